@@ -1,0 +1,115 @@
+#include "core/memory/memory.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/memory/brute_force.h"
+#include "core/memory/sample_store.h"
+
+namespace dynamem {
+namespace {
+
+// Bounds the id gap AddWithId may open, so that a bad id cannot make the id map huge.
+constexpr SampleId kMaxIdGap = SampleId{1} << 24;
+
+absl::Status CheckValues(absl::Span<const double> values, int dim, const char* field) {
+  if (static_cast<int>(values.size()) != dim) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": has ", values.size(), " values, expected ", dim));
+  }
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, "[", i, "]: must be finite, got ", values[i]));
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status MemoryOptions::Validate() const {
+  if (input_dim < 1 || input_dim > 4096) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("input_dim: must be in [1, 4096], got ", input_dim));
+  }
+  if (output_dim < 1 || output_dim > 4096) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("output_dim: must be in [1, 4096], got ", output_dim));
+  }
+  if (capacity > (size_t{1} << 31)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("capacity: must be at most 2^31 (0 = unbounded), got ", capacity));
+  }
+  return metric.Validate(input_dim);
+}
+
+absl::StatusOr<std::unique_ptr<Memory>> Memory::Create(const MemoryOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  return std::unique_ptr<Memory>(new Memory(options));
+}
+
+Memory::Memory(const MemoryOptions& options)
+    : options_(options),
+      store_(std::make_unique<SampleStore>(options.input_dim, options.output_dim)) {}
+
+Memory::~Memory() = default;
+
+absl::StatusOr<SampleId> Memory::Add(absl::Span<const double> input,
+                                     absl::Span<const double> output,
+                                     std::vector<SampleId>* evicted) {
+  const SampleId id = store_->next_id();
+  if (absl::Status s = AddWithId(id, input, output, evicted); !s.ok()) return s;
+  return id;
+}
+
+absl::Status Memory::AddWithId(SampleId id, absl::Span<const double> input,
+                               absl::Span<const double> output, std::vector<SampleId>* evicted) {
+  if (absl::Status s = CheckValues(input, options_.input_dim, "input"); !s.ok()) return s;
+  if (absl::Status s = CheckValues(output, options_.output_dim, "output"); !s.ok()) return s;
+  if (id < store_->next_id() || id == kNoId) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("id: must be >= ", store_->next_id(), " (ids only grow), got ", id));
+  }
+  if (store_->size() > 0 && id - store_->next_id() > kMaxIdGap) {
+    return absl::InvalidArgumentError(absl::StrCat("id: ", id, " skips more than ", kMaxIdGap,
+                                                   " ids past ", store_->next_id()));
+  }
+  if (options_.capacity > 0 && store_->size() >= options_.capacity) {
+    const SampleId oldest = store_->OldestId();
+    store_->Release(store_->Erase(oldest));
+    if (evicted != nullptr) evicted->push_back(oldest);
+  }
+  store_->Insert(id, input.data(), output.data());
+  return absl::OkStatus();
+}
+
+absl::Status Memory::Remove(SampleId id) {
+  if (store_->Find(id) == kNoSlot) {
+    return absl::NotFoundError(absl::StrCat("id: sample ", id, " is not in the memory"));
+  }
+  store_->Release(store_->Erase(id));
+  return absl::OkStatus();
+}
+
+bool Memory::Contains(SampleId id) const { return store_->Find(id) != kNoSlot; }
+
+absl::Span<const double> Memory::input(SampleId id) const {
+  return {store_->input(store_->Find(id)), size_t(options_.input_dim)};
+}
+
+absl::Span<const double> Memory::output(SampleId id) const {
+  return {store_->output(store_->Find(id)), size_t(options_.output_dim)};
+}
+
+size_t Memory::size() const { return store_->size(); }
+SampleId Memory::next_id() const { return store_->next_id(); }
+const MemoryOptions& Memory::options() const { return options_; }
+
+void Memory::FindNearest(absl::Span<const double> query, int k, std::vector<Neighbor>* out) const {
+  BruteForceNearest(*store_, options_.metric, query.data(), k, out);
+}
+
+size_t Memory::IndexBytes() const { return store_->OverheadBytes(); }
+
+}  // namespace dynamem

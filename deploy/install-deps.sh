@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Installs, idempotently, every Debian 12 package dynamem needs to build, test, benchmark and plot.
+# Nothing else is downloaded. Safe to run again: apt-get skips what is already installed.
+set -euo pipefail
+
+packages=(
+  build-essential cmake pkg-config clang-format
+  libeigen3-dev       # dense linear algebra for the LLR fit
+  libabsl-dev         # Status/StatusOr, flags, synchronization
+  libboost-dev        # Boost.Math: exact Student t quantiles (header-only)
+  libgtest-dev libgmock-dev
+  libbenchmark-dev    # Google Benchmark for bench/
+  libnanoflann-dev    # reference kd-tree, used only by bench/
+  python3-matplotlib python3-numpy  # plots of the lab experiments (/usr/bin/python3)
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")
+done
+
+if [ "${#missing[@]}" -gt 0 ]; then
+  if [ "$(id -u)" -ne 0 ]; then
+    echo "install-deps: missing packages (${missing[*]}); run as root" >&2
+    exit 1
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+echo "install-deps: all ${#packages[@]} packages present"
