@@ -1,1 +1,7 @@
-
+# Google Benchmark programs; each prints ratios against references measured in the same run.
+# nanoflann (Debian libnanoflann-dev, header-only) is a benchmark reference only, never a
+# dependency of dynamem_core.
+find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)
+add_executable(kd_tree_bench kd_tree_bench.cc)
+target_include_directories(kd_tree_bench SYSTEM PRIVATE ${NANOFLANN_INCLUDE_DIR})
+target_link_libraries(kd_tree_bench PRIVATE benchmark::benchmark dynamem_core)

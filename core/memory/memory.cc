@@ -3,8 +3,8 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "core/memory/brute_force.h"
 #include "core/memory/sample_store.h"
+#include "core/memory/scan.h"
 
 namespace dynamem {
 namespace {
@@ -51,7 +51,12 @@ absl::StatusOr<std::unique_ptr<Memory>> Memory::Create(const MemoryOptions& opti
 
 Memory::Memory(const MemoryOptions& options)
     : options_(options),
-      store_(std::make_unique<SampleStore>(options.input_dim, options.output_dim)) {}
+      metric_(options.metric, options.input_dim),
+      store_(std::make_unique<SampleStore>(options.input_dim, options.output_dim)) {
+  if (options.search != SearchStrategy::kScan) {
+    index_ = std::make_unique<KdIndex>(store_.get(), &metric_);
+  }
+}
 
 Memory::~Memory() = default;
 
@@ -72,23 +77,33 @@ absl::Status Memory::AddWithId(SampleId id, absl::Span<const double> input,
         absl::StrCat("id: must be >= ", store_->next_id(), " (ids only grow), got ", id));
   }
   if (store_->size() > 0 && id - store_->next_id() > kMaxIdGap) {
-    return absl::InvalidArgumentError(absl::StrCat("id: ", id, " skips more than ", kMaxIdGap,
-                                                   " ids past ", store_->next_id()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("id: ", id, " skips more than ", kMaxIdGap, " ids past ", store_->next_id()));
   }
   if (options_.capacity > 0 && store_->size() >= options_.capacity) {
     const SampleId oldest = store_->OldestId();
-    store_->Release(store_->Erase(oldest));
+    EraseSample(oldest);
     if (evicted != nullptr) evicted->push_back(oldest);
   }
-  store_->Insert(id, input.data(), output.data());
+  const Slot slot = store_->Insert(id, input.data(), output.data());
+  if (index_ != nullptr) index_->Insert(slot);
   return absl::OkStatus();
+}
+
+void Memory::EraseSample(SampleId id) {
+  const Slot slot = store_->Erase(id);
+  if (index_ != nullptr) {
+    index_->Remove(slot);
+  } else {
+    store_->Release(slot);
+  }
 }
 
 absl::Status Memory::Remove(SampleId id) {
   if (store_->Find(id) == kNoSlot) {
     return absl::NotFoundError(absl::StrCat("id: sample ", id, " is not in the memory"));
   }
-  store_->Release(store_->Erase(id));
+  EraseSample(id);
   return absl::OkStatus();
 }
 
@@ -107,9 +122,25 @@ SampleId Memory::next_id() const { return store_->next_id(); }
 const MemoryOptions& Memory::options() const { return options_; }
 
 void Memory::FindNearest(absl::Span<const double> query, int k, std::vector<Neighbor>* out) const {
-  BruteForceNearest(*store_, options_.metric, query.data(), k, out);
+  const bool scan = index_ == nullptr || (options_.search == SearchStrategy::kAuto &&
+                                          PreferScan(options_.input_dim, store_->size(), k));
+  if (scan) {
+    ScanNearest(*store_, metric_, query.data(), k, out);
+  } else {
+    index_->FindNearest(query.data(), k, out);
+  }
 }
 
-size_t Memory::IndexBytes() const { return store_->OverheadBytes(); }
+size_t Memory::IndexBytes() const {
+  return store_->OverheadBytes() + (index_ != nullptr ? index_->IndexBytes() : 0);
+}
+
+void Memory::RebuildIndex() {
+  if (index_ != nullptr) index_->Rebuild();
+}
+
+KdIndexStats Memory::index_stats() const {
+  return index_ != nullptr ? index_->stats() : KdIndexStats{};
+}
 
 }  // namespace dynamem

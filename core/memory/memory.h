@@ -16,12 +16,13 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "core/memory/kd_tree.h"
+#include "core/memory/knn_kernel.h"
 #include "core/memory/metric.h"
 #include "core/memory/neighbor.h"
 #include "core/memory/sample_store.h"
 
 namespace dynamem {
-
 
 // How nearest neighbours are searched.
 enum class SearchStrategy {
@@ -61,8 +62,7 @@ class Memory {
   // Adds a sample under a given id (restoring a stored memory). `id` must be >= next_id();
   // ids skipped over are simply absent.
   absl::Status AddWithId(SampleId id, absl::Span<const double> input,
-                         absl::Span<const double> output,
-                         std::vector<SampleId>* evicted = nullptr);
+                         absl::Span<const double> output, std::vector<SampleId>* evicted = nullptr);
   // Removes a sample. NOT_FOUND if `id` is not in the memory.
   absl::Status Remove(SampleId id);
 
@@ -88,10 +88,22 @@ class Memory {
   // Bytes used by the index structures beyond the sample values and ids themselves.
   size_t IndexBytes() const;
 
+  // Rebuilds the kd-tree over all samples now (a full, synchronous build): after a bulk load,
+  // before a phase of queries. Online use never needs it (the index rebuilds incrementally).
+  void RebuildIndex();
+  // Counters of the kd-tree (rebuilds, dynamic and tombstoned samples); zeros under kScan.
+  KdIndexStats index_stats() const;
+
  private:
   explicit Memory(const MemoryOptions& options);
+  // Drops a sample from the store and the index (the index releases its slot when unused).
+  void EraseSample(SampleId id);
+
   MemoryOptions options_;
+  CompiledMetric metric_;
   std::unique_ptr<SampleStore> store_;
+  // Null under SearchStrategy::kScan, which needs no index.
+  std::unique_ptr<KdIndex> index_;
 };
 
 template <typename Fn>

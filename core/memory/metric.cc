@@ -9,8 +9,8 @@ namespace dynamem {
 absl::Status MetricOptions::Validate(int dim) const {
   if (!scales.empty()) {
     if (static_cast<int>(scales.size()) != dim) {
-      return absl::InvalidArgumentError(absl::StrCat("metric.scales: has ", scales.size(),
-                                                     " entries, expected 0 or ", dim));
+      return absl::InvalidArgumentError(
+          absl::StrCat("metric.scales: has ", scales.size(), " entries, expected 0 or ", dim));
     }
     for (int i = 0; i < dim; ++i) {
       if (!(scales[i] > 0.0) || !std::isfinite(scales[i])) {
@@ -21,14 +21,14 @@ absl::Status MetricOptions::Validate(int dim) const {
   }
   if (!periods.empty()) {
     if (static_cast<int>(periods.size()) != dim) {
-      return absl::InvalidArgumentError(absl::StrCat("metric.periods: has ", periods.size(),
-                                                     " entries, expected 0 or ", dim));
+      return absl::InvalidArgumentError(
+          absl::StrCat("metric.periods: has ", periods.size(), " entries, expected 0 or ", dim));
     }
     for (int i = 0; i < dim; ++i) {
       if (!(periods[i] >= 0.0) || !std::isfinite(periods[i])) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "metric.periods[", i, "]: must be finite and >= 0 (0 = not periodic), got ",
-            periods[i]));
+        return absl::InvalidArgumentError(
+            absl::StrCat("metric.periods[", i,
+                         "]: must be finite and >= 0 (0 = not periodic), got ", periods[i]));
       }
     }
   }

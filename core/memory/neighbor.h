@@ -13,9 +13,9 @@ using SampleId = uint64_t;
 // One result of a K-nearest-neighbour query.
 struct Neighbor {
   SampleId id;
-  double distance;        // under the memory's metric
-  const double* input;    // input_dim values, valid until the next mutation of the memory
-  const double* output;   // output_dim values, valid until the next mutation of the memory
+  double distance;       // under the memory's metric
+  const double* input;   // input_dim values, valid until the next mutation of the memory
+  const double* output;  // output_dim values, valid until the next mutation of the memory
 };
 
 }  // namespace dynamem

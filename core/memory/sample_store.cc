@@ -29,6 +29,7 @@ Slot SampleStore::Insert(SampleId id, const double* input, const double* output)
       block->outputs.reset(new double[size_t(kBlockSize) * output_dim_]);
       block->ids.reset(new SampleId[kBlockSize]);
       std::fill_n(block->ids.get(), kBlockSize, kNoId);
+      block_inputs_.push_back(block->inputs.get());
       blocks_.push_back(std::move(block));
     }
   }
@@ -68,7 +69,7 @@ void SampleStore::DropErasedFront() {
 
 size_t SampleStore::OverheadBytes() const {
   return slot_of_.size() * sizeof(Slot) + free_slots_.capacity() * sizeof(Slot) +
-         blocks_.capacity() * sizeof(void*);
+         (blocks_.capacity() + block_inputs_.capacity()) * sizeof(void*);
 }
 
 }  // namespace dynamem

@@ -59,7 +59,7 @@ class SampleStore {
 
   // Slot accessors. A slot is live when id(slot) != kNoId.
   const double* input(Slot s) const {
-    return blocks_[s >> kBlockBits]->inputs.get() + size_t(s & (kBlockSize - 1)) * input_dim_;
+    return block_inputs_[s >> kBlockBits] + size_t(s & (kBlockSize - 1)) * input_dim_;
   }
   const double* output(Slot s) const {
     return blocks_[s >> kBlockBits]->outputs.get() + size_t(s & (kBlockSize - 1)) * output_dim_;
@@ -73,6 +73,12 @@ class SampleStore {
       if (s != kNoSlot) fn(s);
     }
   }
+
+  // Block view for scans: slots [b * kBlockSize, min((b + 1) * kBlockSize, slot_end())) keep
+  // their inputs contiguously (input_dim values per slot) and their ids (kNoId = not live).
+  size_t num_blocks() const { return blocks_.size(); }
+  const double* block_inputs(size_t b) const { return block_inputs_[b]; }
+  const SampleId* block_ids(size_t b) const { return blocks_[b]->ids.get(); }
 
   // Bytes of bookkeeping beyond the values and ids (the id -> slot map and the free list).
   size_t OverheadBytes() const;
@@ -88,6 +94,8 @@ class SampleStore {
   int input_dim_;
   int output_dim_;
   std::vector<std::unique_ptr<Block>> blocks_;
+  // blocks_[b]->inputs.get(), flat: input() is the hot path of every search, one load shorter.
+  std::vector<const double*> block_inputs_;
   Slot slot_end_ = 0;
   std::vector<Slot> free_slots_;
   // slot_of_[i] is the slot of id first_id_ + i, or kNoSlot when that id is absent.

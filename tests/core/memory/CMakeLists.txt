@@ -1,0 +1,1 @@
+dynamem_test(memory_test SOURCES memory_test.cc LIBS dynamem_core)

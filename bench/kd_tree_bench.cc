@@ -1,0 +1,347 @@
+// kd_tree_bench: the kd-tree memory against nanoflann 1.4 (static KDTreeSingleIndexAdaptor and
+// KDTreeSingleIndexDynamicAdaptor) and against linear scans, on the same trajectory-like data
+// and queries in one run. Each benchmark times its contenders itself and reports absolute
+// times and ratios as counters (us = microseconds per query or per step).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <nanoflann.hpp>
+#include <random>
+#include <vector>
+
+#include "benchmark/benchmark.h"
+#include "core/memory/brute_force.h"
+#include "core/memory/memory.h"
+#include "core/memory/sample_store.h"
+
+namespace dynamem {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+// Trajectory-like inputs: episodes of 200 steps of a damped random walk with momentum (smooth
+// paths that revisit regions, like a pendulum's state-action trajectories), restarting at a
+// random state. Dimensions listed in `periodic` are angles wrapped into [-pi, pi).
+std::vector<double> Trajectories(size_t n, int dim, uint64_t seed, int periodic = 0) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> start(-1.0, 1.0);
+  std::normal_distribution<double> kick(0.0, 0.02);
+  std::vector<double> x(dim), v(dim), out;
+  out.reserve(n * dim);
+  for (size_t i = 0; i < n; ++i) {
+    if (i % 200 == 0) {
+      for (int d = 0; d < dim; ++d) {
+        x[d] = d < periodic ? kPi * start(rng) : start(rng);
+        v[d] = 0.0;
+      }
+    }
+    for (int d = 0; d < dim; ++d) {
+      v[d] = 0.97 * v[d] + kick(rng);
+      x[d] += v[d];
+      if (d < periodic) x[d] = std::remainder(x[d], 2 * kPi);
+      out.push_back(x[d]);
+    }
+  }
+  return out;
+}
+
+// Queries near stored points (where a model is asked for predictions).
+std::vector<double> Queries(const std::vector<double>& data, int dim, size_t count, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<size_t> pick(0, data.size() / dim - 1);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  std::vector<double> q;
+  for (size_t i = 0; i < count; ++i) {
+    const size_t p = pick(rng);
+    for (int d = 0; d < dim; ++d) q.push_back(data[p * dim + d] + noise(rng));
+  }
+  return q;
+}
+
+// nanoflann's dataset adaptor over a flat array; `count` points are visible.
+struct Cloud {
+  const double* data;
+  int dim;
+  size_t count;
+  size_t kdtree_get_point_count() const { return count; }
+  double kdtree_get_pt(size_t i, size_t d) const { return data[i * dim + d]; }
+  template <class B>
+  bool kdtree_get_bbox(B&) const {
+    return false;
+  }
+};
+using NfStatic =
+    nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L1_Adaptor<double, Cloud>, Cloud, -1, uint32_t>;
+using NfDynamic = nanoflann::KDTreeSingleIndexDynamicAdaptor<nanoflann::L1_Adaptor<double, Cloud>,
+                                                             Cloud, -1, uint32_t>;
+
+std::unique_ptr<Memory> MakeMemory(int dim, SearchStrategy search, const std::vector<double>& data,
+                                   std::vector<double> periods = {}) {
+  MemoryOptions o;
+  o.input_dim = dim;
+  o.output_dim = 1;
+  o.search = search;
+  o.metric.periods = std::move(periods);
+  auto m = *Memory::Create(o);
+  const std::vector<double> y = {0.0};
+  for (size_t i = 0; i < data.size() / dim; ++i) {
+    (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
+  }
+  return m;
+}
+
+// Mean seconds per call of fn(i) over the queries, repeated until `min_seconds` have passed.
+template <typename Fn>
+double TimePerQuery(size_t queries, double min_seconds, Fn&& fn) {
+  size_t calls = 0;
+  const Clock::time_point t0 = Clock::now();
+  double elapsed = 0.0;
+  do {
+    for (size_t i = 0; i < queries; ++i) fn(i);
+    calls += queries;
+    elapsed = Seconds(t0, Clock::now());
+  } while (elapsed < min_seconds);
+  return elapsed / calls;
+}
+
+bool SameDistances(const std::vector<Neighbor>& a, const std::vector<double>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (std::fabs(a[i].distance - b[i]) > 1e-12 * (1.0 + b[i])) return false;
+  }
+  return true;
+}
+
+// Static kNN: dynamem's tree (after one full build), its kAuto choice, its fast scan, the plain
+// reference scan and nanoflann's static index. Args: dim, K, N.
+void BM_Static(benchmark::State& state) {
+  const int dim = state.range(0), k = state.range(1);
+  const size_t n = state.range(2);
+  const std::vector<double> data = Trajectories(n, dim, 42);
+  const std::vector<double> q = Queries(data, dim, 512, 43);
+  const size_t nq = q.size() / dim;
+  auto tree = MakeMemory(dim, SearchStrategy::kTree, data);
+  tree->RebuildIndex();
+  auto scan = MakeMemory(dim, SearchStrategy::kScan, data);
+  SampleStore store(dim, 1);
+  const double zero = 0.0;
+  for (size_t i = 0; i < n; ++i) store.Insert(i, &data[i * dim], &zero);
+  Cloud cloud{data.data(), dim, n};
+  NfStatic nf(dim, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+  nf.buildIndex();
+
+  std::vector<Neighbor> out;
+  std::vector<uint32_t> nf_idx(k);
+  std::vector<double> nf_dist(k);
+  int mismatches = 0;
+  for (size_t i = 0; i < nq; ++i) {
+    std::vector<Neighbor> want;
+    BruteForceNearest(store, MetricOptions{}, &q[i * dim], k, &want);
+    tree->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+    bool same = out.size() == want.size();
+    for (size_t j = 0; same && j < out.size(); ++j) same = out[j].id == want[j].id;
+    mismatches += !same;
+  }
+  auto nf_query = [&](size_t i) {
+    nanoflann::KNNResultSet<double, uint32_t> rs(k);
+    rs.init(nf_idx.data(), nf_dist.data());
+    nf.findNeighbors(rs, &q[i * dim], nanoflann::SearchParams());
+    benchmark::DoNotOptimize(nf_dist.data());
+  };
+  auto memory_query = [&](Memory& m) {
+    return [&](size_t i) {
+      m.FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+      benchmark::DoNotOptimize(out.data());
+    };
+  };
+  double t_tree = 0, t_scan = 0, t_bf = 0, t_nf = 0;
+  for (auto _ : state) {
+    t_tree = TimePerQuery(nq, 0.3, memory_query(*tree));
+    t_scan = TimePerQuery(nq, 0.3, memory_query(*scan));
+    t_bf = TimePerQuery(nq, 0.3, [&](size_t i) {
+      BruteForceNearest(store, MetricOptions{}, &q[i * dim], k, &out);
+      benchmark::DoNotOptimize(out.data());
+    });
+    t_nf = TimePerQuery(nq, 0.3, nf_query);
+  }
+  const bool auto_scan = PreferScan(dim, n, k);
+  const double t_auto = auto_scan ? t_scan : t_tree;
+  state.counters["tree_us"] = t_tree * 1e6;
+  state.counters["scan_us"] = t_scan * 1e6;
+  state.counters["auto_us"] = t_auto * 1e6;
+  state.counters["auto_is_scan"] = auto_scan;
+  state.counters["bruteforce_us"] = t_bf * 1e6;
+  state.counters["nanoflann_us"] = t_nf * 1e6;
+  state.counters["nf/auto"] = t_nf / t_auto;
+  state.counters["bf_scan/auto"] = t_bf / t_auto;
+  state.counters["mismatches"] = mismatches;
+  state.counters["bytes/sample"] = double(tree->IndexBytes()) / tree->size();
+}
+BENCHMARK(BM_Static)
+    ->ArgNames({"d", "K", "N"})
+    ->Args({3, 5, 100000})
+    ->Args({6, 10, 100000})
+    ->Args({24, 40, 10000})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
+
+// The kAuto rule: tree versus fast scan across dimensions and sizes (K = 10).
+void BM_AutoRule(benchmark::State& state) {
+  const int dim = state.range(0), k = 10;
+  const size_t n = state.range(1);
+  const std::vector<double> data = Trajectories(n, dim, 7);
+  const std::vector<double> q = Queries(data, dim, 256, 8);
+  auto tree = MakeMemory(dim, SearchStrategy::kTree, data);
+  tree->RebuildIndex();
+  auto scan = MakeMemory(dim, SearchStrategy::kScan, data);
+  std::vector<Neighbor> out;
+  double t_tree = 0, t_scan = 0;
+  for (auto _ : state) {
+    for (auto [m, t] : {std::pair{tree.get(), &t_tree}, std::pair{scan.get(), &t_scan}}) {
+      *t = TimePerQuery(q.size() / dim, 0.1, [&](size_t i) {
+        m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+      });
+    }
+  }
+  state.counters["tree_us"] = t_tree * 1e6;
+  state.counters["scan_us"] = t_scan * 1e6;
+  state.counters["scan/tree"] = t_scan / t_tree;
+  state.counters["auto_is_scan"] = PreferScan(dim, n, k);
+}
+BENCHMARK(BM_AutoRule)
+    ->ArgNames({"d", "N"})
+    ->ArgsProduct({{6, 9, 12, 16, 20, 24}, {1000, 10000, 100000}})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
+
+// The online workload: from an empty memory, N times one insert then one K=5 query near it
+// (d = 3), against nanoflann's dynamic index. Every insert is timed with a steady clock.
+void BM_Online(benchmark::State& state) {
+  const int dim = 3, k = 5;
+  const size_t n = state.range(0);
+  const std::vector<double> data = Trajectories(n, dim, 99);
+  std::vector<double> q = data;
+  std::mt19937_64 rng(100);
+  std::normal_distribution<double> noise(0.0, 0.05);
+  for (double& v : q) v += noise(rng);
+
+  double dm_insert = 0, dm_query = 0, dm_max = 0, nf_insert = 0, nf_query = 0, nf_max = 0;
+  double bytes = 0, peak_bytes = 0;
+  int mismatches = 0, compared = 0, over_1ms = 0;
+  for (auto _ : state) {
+    MemoryOptions o;
+    o.input_dim = dim;
+    o.output_dim = 1;
+    auto m = *Memory::Create(o);
+    Cloud cloud{data.data(), dim, 0};
+    NfDynamic nf(dim, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+    std::vector<Neighbor> out;
+    std::vector<uint32_t> nf_idx(k);
+    std::vector<double> nf_dist(k);
+    const std::vector<double> y = {0.0};
+    for (size_t i = 0; i < n; ++i) {
+      const Clock::time_point t0 = Clock::now();
+      (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
+      const Clock::time_point t1 = Clock::now();
+      m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+      const Clock::time_point t2 = Clock::now();
+      cloud.count = i + 1;
+      nf.addPoints(i, i);
+      const Clock::time_point t3 = Clock::now();
+      nanoflann::KNNResultSet<double, uint32_t> rs(k);
+      rs.init(nf_idx.data(), nf_dist.data());
+      nf.findNeighbors(rs, &q[i * dim], nanoflann::SearchParams());
+      const Clock::time_point t4 = Clock::now();
+      dm_insert += Seconds(t0, t1);
+      dm_max = std::max(dm_max, Seconds(t0, t1));
+      over_1ms += Seconds(t0, t1) > 1e-3;
+      dm_query += Seconds(t1, t2);
+      nf_insert += Seconds(t2, t3);
+      nf_max = std::max(nf_max, Seconds(t2, t3));
+      nf_query += Seconds(t3, t4);
+      if (i % 1000 == 999) {
+        nf_dist.resize(rs.size());
+        mismatches += !SameDistances(out, nf_dist);
+        nf_dist.resize(k);
+        ++compared;
+        if (i >= 50000) peak_bytes = std::max(peak_bytes, double(m->IndexBytes()) / m->size());
+      }
+    }
+    bytes = double(m->IndexBytes()) / m->size();
+    state.counters["rebuilds"] = m->index_stats().rebuilds;
+  }
+  const double dm_step = (dm_insert + dm_query) / n, nf_step = (nf_insert + nf_query) / n;
+  state.counters["dm_step_us"] = dm_step * 1e6;
+  state.counters["dm_insert_us"] = dm_insert / n * 1e6;
+  state.counters["dm_query_us"] = dm_query / n * 1e6;
+  state.counters["dm_max_insert_us"] = dm_max * 1e6;
+  state.counters["dm_inserts_over_1ms"] = over_1ms;
+  state.counters["nf_step_us"] = nf_step * 1e6;
+  state.counters["nf_insert_us"] = nf_insert / n * 1e6;
+  state.counters["nf_max_insert_us"] = nf_max * 1e6;
+  state.counters["nf/dm"] = nf_step / dm_step;
+  state.counters["bytes/sample"] = bytes;
+  state.counters["peak_bytes/sample"] = peak_bytes;
+  state.counters["mismatches"] = mismatches;
+  state.counters["compared"] = compared;
+}
+BENCHMARK(BM_Online)->ArgName("N")->Arg(100000)->Arg(1000000)->Iterations(1)->Unit(
+    benchmark::kMillisecond);
+
+// Periodic dimensions: the same pendulum-like data (theta periodic, omega, u) searched with
+// theta declared periodic and without; half the queries sit at the seam theta = +-pi.
+// Mismatches count periodic answers differing from the brute-force reference.
+void BM_Periodic(benchmark::State& state) {
+  const int dim = 3, k = 5;
+  const size_t n = state.range(0);
+  const std::vector<double> data = Trajectories(n, dim, 5, /*periodic=*/1);
+  std::vector<double> q = Queries(data, dim, 1024, 6);
+  for (size_t i = 0; i < q.size() / dim; i += 2) q[i * dim] = (i % 4 == 0 ? 1 : -1) * 3.13;
+  const std::vector<double> periods = {2 * kPi, 0.0, 0.0};
+  auto wrapped = MakeMemory(dim, SearchStrategy::kTree, data, periods);
+  auto plain = MakeMemory(dim, SearchStrategy::kTree, data);
+  wrapped->RebuildIndex();
+  plain->RebuildIndex();
+  SampleStore store(dim, 1);
+  const double zero = 0.0;
+  for (size_t i = 0; i < n; ++i) store.Insert(i, &data[i * dim], &zero);
+  MetricOptions metric;
+  metric.periods = periods;
+  const size_t nq = q.size() / dim;
+  std::vector<Neighbor> out, want;
+  int mismatches = 0;
+  for (size_t i = 0; i < nq; ++i) {
+    wrapped->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+    BruteForceNearest(store, metric, &q[i * dim], k, &want);
+    bool same = out.size() == want.size();
+    for (size_t j = 0; same && j < out.size(); ++j) {
+      same = out[j].id == want[j].id && out[j].distance == want[j].distance;
+    }
+    mismatches += !same;
+  }
+  double t_wrapped = 0, t_plain = 0;
+  for (auto _ : state) {
+    for (auto [m, t] : {std::pair{wrapped.get(), &t_wrapped}, std::pair{plain.get(), &t_plain}}) {
+      *t = TimePerQuery(nq, 0.3, [&](size_t i) {
+        m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+      });
+    }
+  }
+  state.counters["periodic_us"] = t_wrapped * 1e6;
+  state.counters["plain_us"] = t_plain * 1e6;
+  state.counters["periodic/plain"] = t_wrapped / t_plain;
+  state.counters["mismatches"] = mismatches;
+  state.counters["queries"] = nq;
+}
+BENCHMARK(BM_Periodic)->ArgName("N")->Arg(100000)->Iterations(1)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace dynamem
+
+BENCHMARK_MAIN();

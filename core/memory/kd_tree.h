@@ -1,0 +1,109 @@
+// KdIndex: the kd-tree index of a Memory's inputs, exact K-NN under the L1 (default), L2 and
+// Linf norms with per-dimension scales and exactly handled periodic dimensions (a "circular"
+// kd-tree: each cell's lower bound in a periodic dimension is the distance the shorter way round).
+//
+// Ownership: borrows the SampleStore and the CompiledMetric (both must outlive it); indexes
+// slots, never copies sample values. A removed slot stays tombstoned, and is handed back to the
+// store (SampleStore::Release) only when no tree and no build in progress refers to it.
+// Thread safety: thread-compatible. FindNearest is const and keeps all scratch on its own stack,
+// so concurrent queries are safe; Insert/Remove/Rebuild need exclusive access.
+//
+// Structure and rebuild rule (why: a 150 Hz robot loop must never stall on a rebuild):
+//  - a static main tree: balanced (median splits on the dimension of largest scaled spread),
+//    bucketed (leaves of at most 10 slots), implicit (heap-ordered nodes of a split value and a
+//    dimension, children found by halving the slot range), over a permutation of uint32 slots;
+//  - dynamic trees holding the samples inserted since the main tree was built; a full leaf is
+//    split at the median of its points (below depth 48; deeper or identical points chain leaves);
+//  - removed samples are tombstoned (one bit per slot) and skipped by every search.
+//  When the dynamic samples plus the tombstones exceed half of the live samples, a new main
+//  tree is built from every live sample. Below 4096 live samples it is built at once. Above, it is
+//  built incrementally: a resumable builder (snapshot copy, then per node a resumable
+//  quickselect) does a bounded amount of work on each Insert/Remove, sized so that it finishes
+//  within (live samples / 8) mutations; meanwhile new samples go to a second dynamic tree and
+//  queries search the main tree and both dynamic trees. At completion the new tree replaces the
+//  main tree and the first dynamic tree, and the slots that nothing refers to any more are
+//  released.
+//
+// Tie rule: neighbours are ordered by (distance, id); a cell is pruned only when its lower bound
+// exceeds the current K-th distance by a relative 1e-12 (kPruneSlack), so equal-distance
+// candidates are always examined and the answer equals BruteForceNearest, ties included.
+#ifndef DYNAMEM_CORE_MEMORY_KD_TREE_H_
+#define DYNAMEM_CORE_MEMORY_KD_TREE_H_
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "core/memory/knn_kernel.h"
+#include "core/memory/neighbor.h"
+#include "core/memory/sample_store.h"
+
+namespace dynamem {
+
+struct KdIndexStats {
+  uint64_t rebuilds = 0;              // main trees built, synchronous or incremental
+  uint64_t incremental_rebuilds = 0;  // of which built across several mutations
+  size_t main_size = 0;               // slots in the main tree (live and tombstoned)
+  size_t dynamic_size = 0;            // slots in the dynamic trees
+  size_t tombstones = 0;              // removed samples still referenced by a tree or a build
+  bool building = false;              // an incremental build is in progress
+};
+
+// The SearchStrategy::kAuto rule for a K-NN query: a linear scan (ScanNearest) beats the tree
+// below 256 samples, and for d >= 20 below 8 K^2 samples, where the K-neighbour ball overlaps
+// most cells (measured in bench/kd_tree_bench.cc).
+bool PreferScan(int dim, size_t size, int k);
+
+class KdIndex {
+ public:
+  KdIndex(SampleStore* store, const CompiledMetric* metric);
+  ~KdIndex();
+  KdIndex(const KdIndex&) = delete;
+  KdIndex& operator=(const KdIndex&) = delete;
+
+  // Indexes a slot just stored in the store.
+  void Insert(Slot slot);
+  // Forgets a slot whose id the store has just erased; the index releases the slot later.
+  void Remove(Slot slot);
+  // Builds the main tree from every live sample now (finishing any build in progress), leaving
+  // no dynamic samples and no tombstones: for bulk loads before a phase of queries.
+  void Rebuild();
+
+  // The exact K nearest live samples to `query` (dim values), nearest first, ties by smaller id.
+  void FindNearest(const double* query, int k, std::vector<Neighbor>* out) const;
+
+  // Bytes of the index structures (trees, bit sets, any build in progress).
+  size_t IndexBytes() const;
+  KdIndexStats stats() const;
+
+ private:
+  struct StaticTree;
+  class DynamicTree;
+  class Builder;
+  class Bits;
+  struct Search;
+
+  void AfterMutation();
+  void StartBuild();
+  void FinishBuild();
+
+  SampleStore* store_;
+  const CompiledMetric* metric_;
+  std::unique_ptr<StaticTree> main_;
+  // Samples inserted since main_ was built; while a build runs, active_ is frozen and new
+  // samples go to pending_ (then active_ holds what was inserted before the build started).
+  std::unique_ptr<DynamicTree> active_;
+  std::unique_ptr<DynamicTree> pending_;
+  std::unique_ptr<Bits> dead_;   // tombstoned slots
+  std::unique_ptr<Bits> fresh_;  // slots inserted while the build runs (not in its snapshot)
+  std::unique_ptr<Builder> builder_;
+  int64_t step_budget_ = 0;
+  size_t tombstones_ = 0;
+  uint64_t rebuilds_ = 0;
+  uint64_t incremental_rebuilds_ = 0;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CORE_MEMORY_KD_TREE_H_

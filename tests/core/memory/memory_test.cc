@@ -1,0 +1,403 @@
+// Memory and its kd-tree against the brute-force reference: every query of every memory (tree,
+// scan, auto) must return exactly BruteForceNearest's ids and distances, over random
+// interleavings of inserts, removals and FIFO evictions, all norms, scaled and periodic
+// dimensions, exact ties, and across incremental rebuilds.
+#include "core/memory/memory.h"
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/memory/brute_force.h"
+#include "core/memory/sample_store.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace dynamem {
+namespace {
+
+using ::testing::HasSubstr;
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Feeds the same samples to a kd-tree memory, a scan memory and an auto memory, mirrors them in
+// a SampleStore for BruteForceNearest, and checks queries against it.
+class Harness {
+ public:
+  explicit Harness(MemoryOptions options) : options_(options), mirror_(options.input_dim, 1) {
+    for (SearchStrategy s : {SearchStrategy::kTree, SearchStrategy::kScan, SearchStrategy::kAuto}) {
+      MemoryOptions o = options;
+      o.search = s;
+      auto m = Memory::Create(o);
+      EXPECT_TRUE(m.ok()) << m.status();
+      memories_.push_back(*std::move(m));
+    }
+  }
+
+  void Add(const std::vector<double>& x) {
+    const std::vector<double> y = {static_cast<double>(mirror_.next_id())};
+    SampleId expected = kNoId;
+    for (auto& m : memories_) {
+      std::vector<SampleId> evicted;
+      absl::StatusOr<SampleId> id = m->Add(x, y, &evicted);
+      ASSERT_TRUE(id.ok()) << id.status();
+      if (expected == kNoId) {
+        expected = *id;
+        for (SampleId e : evicted) mirror_.Release(mirror_.Erase(e));
+        mirror_.Insert(*id, x.data(), y.data());
+      }
+      EXPECT_EQ(*id, expected);
+    }
+  }
+
+  void Remove(SampleId id) {
+    for (auto& m : memories_) ASSERT_TRUE(m->Remove(id).ok());
+    mirror_.Release(mirror_.Erase(id));
+  }
+
+  // A random live id (precondition: not empty), found by probing the id range.
+  SampleId RandomLiveId(std::mt19937_64& rng) {
+    std::uniform_int_distribution<SampleId> pick(mirror_.OldestId(), mirror_.next_id() - 1);
+    for (;;) {
+      const SampleId id = pick(rng);
+      if (mirror_.Find(id) != kNoSlot) return id;
+    }
+  }
+
+  // Returns the number of queries whose answer differs from the reference in any memory.
+  int Check(const std::vector<double>& q, int k) {
+    std::vector<Neighbor> want;
+    BruteForceNearest(mirror_, options_.metric, q.data(), k, &want);
+    int mismatches = 0;
+    for (size_t i = 0; i < memories_.size(); ++i) {
+      std::vector<Neighbor> got;
+      memories_[i]->FindNearest(q, k, &got);
+      bool same = got.size() == want.size();
+      for (size_t j = 0; same && j < got.size(); ++j) {
+        same = got[j].id == want[j].id && got[j].distance == want[j].distance &&
+               got[j].input == memories_[i]->input(got[j].id).data();
+      }
+      if (!same) {
+        ++mismatches;
+        ADD_FAILURE() << "memory " << i << " k=" << k << " size=" << mirror_.size()
+                      << " first difference: " << Describe(got, want);
+      }
+    }
+    return mismatches;
+  }
+
+  size_t size() const { return mirror_.size(); }
+  Memory& tree() { return *memories_[0]; }
+
+ private:
+  static std::string Describe(const std::vector<Neighbor>& got, const std::vector<Neighbor>& want) {
+    for (size_t j = 0; j < std::max(got.size(), want.size()); ++j) {
+      if (j >= got.size() || j >= want.size() || got[j].id != want[j].id ||
+          got[j].distance != want[j].distance) {
+        return absl::StrCat(
+            "rank ", j, ": got ",
+            j < got.size() ? absl::StrCat(got[j].id, "@", got[j].distance) : "-", " want ",
+            j < want.size() ? absl::StrCat(want[j].id, "@", want[j].distance) : "-");
+      }
+    }
+    return "input pointers";
+  }
+
+  MemoryOptions options_;
+  SampleStore mirror_;
+  std::vector<std::unique_ptr<Memory>> memories_;
+};
+
+struct Case {
+  int dim;
+  Norm norm;
+  bool scaled;
+  bool periodic;
+};
+
+std::string CaseName(const ::testing::TestParamInfo<Case>& info) {
+  return absl::StrCat("d", info.param.dim, "_", NormName(info.param.norm),
+                      info.param.scaled ? "_scaled" : "", info.param.periodic ? "_periodic" : "");
+}
+
+class RandomCase : public ::testing::TestWithParam<Case> {};
+
+// Random-walk inputs (trajectory-like), with periodic dimensions wandering across many periods,
+// random removals and a FIFO capacity; queries near stored points and near the seam.
+TEST_P(RandomCase, MatchesBruteForce) {
+  const Case c = GetParam();
+  std::mt19937_64 rng(1000 + c.dim * 7 + static_cast<int>(c.norm) * 3 + c.scaled + 2 * c.periodic);
+  std::normal_distribution<double> step(0.0, 0.3);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  MemoryOptions o;
+  o.input_dim = c.dim;
+  o.output_dim = 1;
+  o.capacity = 1500;
+  o.metric.norm = c.norm;
+  if (c.scaled) {
+    for (int i = 0; i < c.dim; ++i) o.metric.scales.push_back(0.25 + 2.0 * unit(rng));
+  }
+  if (c.periodic) {
+    for (int i = 0; i < c.dim; ++i) o.metric.periods.push_back(i % 2 == 0 ? 2 * kPi : 0.0);
+  }
+  Harness h(o);
+  std::vector<double> x(c.dim, 0.0);
+  int queries = 0;
+  for (int op = 0; op < 2500; ++op) {
+    if (h.size() > 0 && unit(rng) < 0.15) {
+      h.Remove(h.RandomLiveId(rng));
+    } else {
+      for (double& v : x) v += step(rng);
+      h.Add(x);
+    }
+    if (op % 25 == 0) {
+      std::vector<double> q = x;
+      for (int i = 0; i < c.dim; ++i) {
+        q[i] += 2.0 * step(rng);
+        // Half the periodic queries sit just beside the seam at +-pi.
+        if (c.periodic && i % 2 == 0 && unit(rng) < 0.5)
+          q[i] = (unit(rng) < 0.5 ? -1 : 1) * (kPi - 0.01 * unit(rng));
+      }
+      const int k = std::vector<int>{1, 2, 5, 16, 40}[op / 25 % 5];
+      EXPECT_EQ(h.Check(q, k), 0);
+      ++queries;
+    }
+  }
+  EXPECT_EQ(h.Check(x, 2000), 0);  // K > size: everything, in order
+  EXPECT_GT(queries, 50);
+}
+
+std::vector<Case> AllCases() {
+  std::vector<Case> cases;
+  for (int dim : {1, 2, 3, 6, 11, 24}) {
+    for (Norm norm : {Norm::kL1, Norm::kL2, Norm::kLinf}) {
+      cases.push_back({dim, norm, false, false});
+      cases.push_back({dim, norm, true, true});
+    }
+  }
+  cases.push_back({3, Norm::kL1, true, false});
+  cases.push_back({3, Norm::kL1, false, true});
+  return cases;
+}
+
+INSTANTIATE_TEST_SUITE_P(Memory, RandomCase, ::testing::ValuesIn(AllCases()), CaseName);
+
+// Integer grid points, each stored twice: distances tie everywhere, so the (distance, id) rule
+// decides most ranks.
+TEST(MemoryTest, ExactTiesOnIntegerGrid) {
+  for (Norm norm : {Norm::kL1, Norm::kL2, Norm::kLinf}) {
+    MemoryOptions o;
+    o.input_dim = 3;
+    o.output_dim = 1;
+    o.metric.norm = norm;
+    Harness h(o);
+    std::mt19937_64 rng(7);
+    std::uniform_int_distribution<int> coord(-4, 4);
+    for (int i = 0; i < 3000; ++i) {
+      std::vector<double> x = {double(coord(rng)), double(coord(rng)), double(coord(rng))};
+      h.Add(x);
+      if (i % 3 == 0) h.Add(x);
+    }
+    for (int i = 0; i < 200; ++i) {
+      std::vector<double> q = {double(coord(rng)), double(coord(rng)), 0.5 * coord(rng)};
+      EXPECT_EQ(h.Check(q, 1 + i % 30), 0);
+    }
+  }
+}
+
+// The circular kd-tree: theta = 3.1 and theta = -3.1 are 2 pi - 6.2 apart, and points stored
+// outside [-pi, pi) (theta + 2 pi n) are the same angle.
+TEST(MemoryTest, PeriodicDimensionWrapsAtTheSeam) {
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  o.metric.periods = {2 * kPi, 0.0};
+  o.search = SearchStrategy::kTree;
+  auto m = *Memory::Create(o);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> theta(-2.5, 0.0);  // far from the seam
+  for (int i = 0; i < 6000; ++i) ASSERT_TRUE(m->Add({theta(rng), 0.0}, {0.0}).ok());
+  const SampleId far_side = *m->Add({-3.1, 0.0}, {1.0});
+  const SampleId wrapped = *m->Add({3.11 + 4 * kPi, 0.0}, {2.0});  // the angle 3.11
+  for (int i = 0; i < 6000; ++i) ASSERT_TRUE(m->Add({theta(rng) - 2 * kPi, 5.0}, {0.0}).ok());
+  std::vector<Neighbor> got;
+  m->FindNearest({3.1, 0.0}, 2, &got);
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(got[0].id, wrapped);
+  EXPECT_NEAR(got[0].distance, 0.01, 1e-9);
+  EXPECT_EQ(got[1].id, far_side);
+  EXPECT_NEAR(got[1].distance, 2 * kPi - 6.2, 1e-9);
+}
+
+// Past several rebuild cycles, with a capacity evicting the oldest samples and queries while
+// an incremental build is in progress.
+TEST(MemoryTest, IncrementalRebuildsStayExact) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  o.capacity = 12000;
+  Harness h(o);
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> step(0.0, 0.1);
+  std::vector<double> x(3, 0.0);
+  int queries_while_building = 0;
+  for (int i = 0; i < 60000; ++i) {
+    for (double& v : x) v += step(rng);
+    h.Add(x);
+    if (i % 997 == 0 && h.size() > 1) h.Remove(h.RandomLiveId(rng));
+    if (i % 250 == 0) {
+      if (h.tree().index_stats().building) ++queries_while_building;
+      std::vector<double> q = x;
+      for (double& v : q) v += 3 * step(rng);
+      EXPECT_EQ(h.Check(q, 10), 0);
+    }
+  }
+  const KdIndexStats stats = h.tree().index_stats();
+  EXPECT_GE(stats.incremental_rebuilds, 4u);
+  EXPECT_GT(queries_while_building, 5);
+  EXPECT_LE(stats.dynamic_size + stats.tombstones, h.size());
+  // A full rebuild leaves only the main tree, and answers stay the same.
+  h.tree().RebuildIndex();
+  EXPECT_EQ(h.tree().index_stats().dynamic_size, 0u);
+  EXPECT_EQ(h.tree().index_stats().tombstones, 0u);
+  EXPECT_EQ(h.tree().index_stats().main_size, h.size());
+  EXPECT_EQ(h.Check(x, 25), 0);
+}
+
+TEST(MemoryTest, EmptyMemoryAndZeroK) {
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  for (SearchStrategy s : {SearchStrategy::kTree, SearchStrategy::kScan, SearchStrategy::kAuto}) {
+    o.search = s;
+    auto m = *Memory::Create(o);
+    std::vector<Neighbor> out = {Neighbor{}};
+    m->FindNearest({0.0, 0.0}, 3, &out);
+    EXPECT_TRUE(out.empty());
+    ASSERT_TRUE(m->Add({1.0, 1.0}, {2.0}).ok());
+    m->FindNearest({0.0, 0.0}, 0, &out);
+    EXPECT_TRUE(out.empty());
+    m->FindNearest({0.0, 0.0}, 5, &out);
+    ASSERT_EQ(out.size(), 1u);
+    EXPECT_EQ(out[0].distance, 2.0);
+    EXPECT_EQ(out[0].output[0], 2.0);
+    ASSERT_TRUE(m->Remove(0).ok());
+    m->FindNearest({0.0, 0.0}, 5, &out);
+    EXPECT_TRUE(out.empty());
+  }
+}
+
+TEST(MemoryTest, CapacityEvictsOldestFirst) {
+  MemoryOptions o;
+  o.input_dim = 1;
+  o.output_dim = 1;
+  o.capacity = 3;
+  auto m = *Memory::Create(o);
+  std::vector<SampleId> evicted;
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE(m->Add({double(i)}, {0.0}, &evicted).ok());
+  EXPECT_EQ(evicted, (std::vector<SampleId>{0, 1}));
+  EXPECT_EQ(m->size(), 3u);
+  ASSERT_TRUE(m->Remove(3).ok());
+  evicted.clear();
+  ASSERT_TRUE(m->Add({9.0}, {0.0}, &evicted).ok());  // below capacity again: nothing evicted
+  EXPECT_TRUE(evicted.empty());
+  ASSERT_TRUE(m->Add({10.0}, {0.0}, &evicted).ok());
+  EXPECT_EQ(evicted, (std::vector<SampleId>{2}));
+  std::vector<SampleId> ids;
+  m->ForEach(
+      [&](SampleId id, absl::Span<const double>, absl::Span<const double>) { ids.push_back(id); });
+  EXPECT_EQ(ids, (std::vector<SampleId>{4, 5, 6}));
+}
+
+TEST(MemoryTest, RemoveUnknownIdIsNotFound) {
+  MemoryOptions o;
+  o.input_dim = 1;
+  o.output_dim = 1;
+  auto m = *Memory::Create(o);
+  ASSERT_TRUE(m->Add({1.0}, {1.0}).ok());
+  EXPECT_EQ(m->Remove(7).code(), absl::StatusCode::kNotFound);
+  ASSERT_TRUE(m->Remove(0).ok());
+  absl::Status again = m->Remove(0);
+  EXPECT_EQ(again.code(), absl::StatusCode::kNotFound);
+  EXPECT_THAT(again.message(), HasSubstr("id"));
+}
+
+TEST(MemoryTest, AddWithIdRequiresGrowingIds) {
+  MemoryOptions o;
+  o.input_dim = 1;
+  o.output_dim = 1;
+  auto m = *Memory::Create(o);
+  ASSERT_TRUE(m->AddWithId(10, {1.0}, {1.0}).ok());
+  EXPECT_EQ(m->next_id(), 11u);
+  absl::Status s = m->AddWithId(10, {1.0}, {1.0});
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(s.message(), HasSubstr("id: must be >= 11"));
+  EXPECT_FALSE(m->AddWithId(3, {1.0}, {1.0}).ok());
+  EXPECT_FALSE(m->AddWithId(kNoId, {1.0}, {1.0}).ok());
+  ASSERT_TRUE(m->AddWithId(20, {2.0}, {2.0}).ok());
+  EXPECT_FALSE(m->Contains(15));
+  EXPECT_EQ(*m->Add({3.0}, {3.0}), 21u);
+}
+
+TEST(MemoryTest, RejectsBadValuesNamingTheField) {
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  auto m = *Memory::Create(o);
+  absl::StatusOr<SampleId> r = m->Add({1.0, NAN}, {1.0});
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(r.status().message(), HasSubstr("input[1]"));
+  r = m->Add({1.0, 2.0}, {INFINITY});
+  EXPECT_THAT(r.status().message(), HasSubstr("output[0]"));
+  r = m->Add({1.0}, {1.0});
+  EXPECT_THAT(r.status().message(), HasSubstr("input: has 1 values, expected 2"));
+  EXPECT_EQ(m->size(), 0u);
+}
+
+TEST(MemoryTest, OptionValidationNamesTheField) {
+  auto message = [](MemoryOptions o) { return std::string(o.Validate().message()); };
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  EXPECT_TRUE(o.Validate().ok());
+  MemoryOptions bad = o;
+  bad.input_dim = 0;
+  EXPECT_THAT(message(bad), HasSubstr("input_dim: must be in [1, 4096]"));
+  bad = o;
+  bad.output_dim = -1;
+  EXPECT_THAT(message(bad), HasSubstr("output_dim"));
+  bad = o;
+  bad.capacity = (size_t{1} << 31) + 1;
+  EXPECT_THAT(message(bad), HasSubstr("capacity"));
+  bad = o;
+  bad.metric.scales = {1.0, 0.0};
+  EXPECT_THAT(message(bad), HasSubstr("metric.scales[1]: must be finite and > 0"));
+  bad = o;
+  bad.metric.scales = {1.0};
+  EXPECT_THAT(message(bad), HasSubstr("metric.scales: has 1 entries, expected 0 or 2"));
+  bad = o;
+  bad.metric.periods = {-1.0, 0.0};
+  EXPECT_THAT(message(bad), HasSubstr("metric.periods[0]"));
+  EXPECT_FALSE(Memory::Create(bad).ok());
+}
+
+TEST(MemoryTest, IndexOverheadIsSmall) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  auto m = *Memory::Create(o);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> step(0.0, 0.1);
+  std::vector<double> x(3, 0.0);
+  for (int i = 0; i < 50000; ++i) {
+    for (double& v : x) v += step(rng);
+    ASSERT_TRUE(m->Add(x, {0.0}).ok());
+  }
+  m->RebuildIndex();
+  EXPECT_LT(double(m->IndexBytes()) / m->size(), 16.0);
+}
+
+}  // namespace
+}  // namespace dynamem
