@@ -5,3 +5,6 @@ find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)
 add_executable(kd_tree_bench kd_tree_bench.cc)
 target_include_directories(kd_tree_bench SYSTEM PRIVATE ${NANOFLANN_INCLUDE_DIR})
 target_link_libraries(kd_tree_bench PRIVATE benchmark::benchmark dynamem_core)
+
+add_executable(llr_bench llr_bench.cc)
+target_link_libraries(llr_bench PRIVATE benchmark::benchmark dynamem_core)

@@ -9,3 +9,4 @@ target_link_libraries(dynamem_core PUBLIC
 add_subdirectory(memory)
 add_subdirectory(model)
 add_subdirectory(sim)
+add_subdirectory(util)

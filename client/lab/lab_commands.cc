@@ -1,0 +1,17 @@
+#include "client/lab/lab_commands.h"
+
+namespace dynamem {
+
+const std::vector<Command>& LabCommands() {
+  static const std::vector<Command>* const commands = new std::vector<Command>{
+      {"llr-1d", "LLR on the 1-D test function: intervals, outliers, K (Figs. 3-6 to 3-10)",
+       RunLabLlr1d},
+      {"two-link", "LLR vs NN vs K-NN on the simulated two-link arm (Figs. 3-12 to 3-14)",
+       RunLabTwoLink},
+      {"model-study", "error against memory size on your own logged transitions (CSV)",
+       RunLabModelStudy},
+  };
+  return *commands;
+}
+
+}  // namespace dynamem

@@ -1,0 +1,106 @@
+// LinearFit: the least-squares core of LLR (thesis Section 3-3-2, Appendix A). Fits K output rows
+// y_i (d_y values) on [x_i 1] (d_x + 1 columns) and gives what prediction intervals and PRESS need.
+// A LinearFit owns reusable buffers that only grow, so refitting same-sized problems allocates
+// nothing. Thread safety: thread-compatible; use one LinearFit per thread (LlrModel keeps one in
+// thread-local storage).
+//
+// Method. Inputs are taken relative to the query point x_q and the bias column comes last; the
+// augmented matrix [X - x_q, 1 | Y] is reduced by Householder QR. QR rather than Cholesky of the
+// Gram matrix X^T X because the Gram matrix squares the condition number: a relative rank test on
+// R's diagonal then resolves near-collinearity only down to sqrt(machine eps) and exact linear data
+// is recovered to ~cond^2 eps instead of ~cond eps. Carrying Y through the same reflections gives
+// Q^T Y, whose bottom K - p rows hold the residual sums of squares without forming residuals. With
+// the query at the origin and the bias last, the fitted value at x_q is the intercept
+// (Q^T Y)_{p-1} / R_{p-1,p-1} and h_q = x_q^T (X^T X)^{-1} x_q = 1 / R_{p-1,p-1}^2, so a
+// prediction needs no back-substitution at all; centring at the query also conditions the bias
+// column far better than raw coordinates do.
+//
+// Degeneracy. An input column that is constant over the K rows (e.g. a discrete action that all
+// neighbours share) is collinear with the bias; it is dropped, the prediction then does not depend
+// on that input (its coefficient is reported as 0), and p counts the fitted columns only:
+// dof = K - p. What remains degenerate is a failure with a reason, never NaN: every input constant,
+// K < p + 1, or a column whose part orthogonal to the earlier columns is below kRankTolerance
+// times its norm (duplicate points, collinear inputs).
+#ifndef DYNAMEM_CORE_MODEL_LINEAR_FIT_H_
+#define DYNAMEM_CORE_MODEL_LINEAR_FIT_H_
+
+#include <string>
+#include <vector>
+
+#include "absl/types/span.h"
+
+namespace dynamem {
+
+enum class FitFailure {
+  kNone,
+  kTooFewRows,      // K < p + 1: no degree of freedom left for the noise estimate
+  kInputsConstant,  // every input column is constant over the rows: no slope can be fitted
+  kCollinear,       // rank deficient after dropping constant columns
+};
+
+class LinearFit {
+ public:
+  // Relative tolerance of the rank test on R's diagonal, and of the constant-column test (spread
+  // over the rows relative to the largest magnitude in the column).
+  static constexpr double kRankTolerance = 1e-9;
+
+  // Fits y_rows[i] (output_dim values) on x_rows[i] (x_q.size() values) for the K =
+  // x_rows.size() rows. Returns true when the fit exists; otherwise failure() and Reason() say
+  // why and the accessors below are not valid. Preconditions: y_rows.size() == x_rows.size(),
+  // output_dim >= 1, finite values.
+  bool Compute(absl::Span<const double* const> x_rows, absl::Span<const double* const> y_rows,
+               absl::Span<const double> x_q, int output_dim);
+
+  FitFailure failure() const { return failure_; }
+  // A sentence naming the degeneracy and the numbers involved; empty after a successful fit.
+  std::string Reason() const;
+
+  // Valid after a successful Compute.
+  int rows() const { return k_; }
+  int input_dim() const { return dx_; }
+  int output_dim() const { return dy_; }
+  // p: the fitted columns, the bias included.
+  int columns() const { return p_; }
+  int dof() const { return k_ - p_; }
+  // False for an input dropped as constant over the rows.
+  bool input_used(int i) const { return column_of_input_[i] >= 0; }
+  // The fitted value at x_q of output j.
+  double prediction(int j) const { return prediction_[j]; }
+  // RSS_j and s_j^2 = RSS_j / (K - p).
+  double rss(int j) const { return rss_[j]; }
+  double s2(int j) const { return rss_[j] / dof(); }
+  // h_q = x_q^T (X^T X)^{-1} x_q over the fitted columns.
+  double query_leverage() const { return query_leverage_; }
+
+  // The coefficients in the original coordinates, (input_dim + 1) x output_dim row-major: row i
+  // is input i's slope (0 when dropped), the last row the intercept. Allocates; not for hot paths.
+  std::vector<double> Beta() const;
+
+  // Computes the residuals e_ij = y_ij - yhat_ij and the leverages h_i = x_i^T (X^T X)^{-1} x_i
+  // from the factorization (for PRESS); costs about 4 K p (p + d_y) flops.
+  void ComputeDiagnostics();
+  // Valid after ComputeDiagnostics.
+  double residual(int i, int j) const { return residuals_[i * dy_ + j]; }
+  double leverage(int i) const { return leverages_[i]; }
+
+ private:
+  // z <- H_c z for a column z of K values (H_c = I - tau_c u_c u_c^T).
+  void Reflect(int c, double* z) const;
+
+  FitFailure failure_ = FitFailure::kNone;
+  int k_ = 0, dx_ = 0, dy_ = 0, p_ = 0;
+  int failed_column_ = -1;  // for kCollinear: the input index, or dx_ for the bias column
+  int distinct_rows_ = 0;   // for kCollinear: distinct input rows among the K
+  double query_leverage_ = 0.0;
+  std::vector<int> column_of_input_;  // fitted column of each input, -1 when dropped
+  std::vector<int> input_of_column_;  // inverse map for the fitted input columns
+  std::vector<double> x_q_;
+  std::vector<double> a_;  // column-major K x (p + d_y): R and reflectors | Q^T Y
+  std::vector<double> tau_, column_norm_;
+  std::vector<double> prediction_, rss_;
+  std::vector<double> residuals_, leverages_, z_;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CORE_MODEL_LINEAR_FIT_H_

@@ -1,0 +1,1 @@
+target_sources(dynamem_core PRIVATE validate.cc)
