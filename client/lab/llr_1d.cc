@@ -24,7 +24,7 @@ constexpr char kDescription[] =
     "uniform random samples with noise variance 0.01, estimated at x = 0, 0.01, ..., 1:\n"
     "  fig_3_6.csv   K = 4 estimate, prediction interval and error |y_hat - y|\n"
     "  fig_3_7.csv   four samples replaced by faulty values at x = 0.2, 0.4, 0.6, 0.8 (the sample\n"
-    "                nearest each moved there, y = f(x) +/- 0.5), without and with PRESS outlier\n"
+    "                nearest each moved there, y = f(x) +/- 1.5), without and with PRESS outlier\n"
     "                rejection; fig_3_7_data.csv flags the planted outliers and those rejected\n"
     "                in at least half of the query neighbourhoods they belong to\n"
     "  fig_3_9.csv   RMS error against K, on the query grid against the true function and\n"
@@ -140,8 +140,10 @@ absl::Status Figure36(const LabOutput& out, const Memory& memory, const Dataset&
 }
 
 absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
-  // The sample nearest each location is moved there and given a spike of +/- 0.5 (5 noise
-  // standard deviations), alternating in sign so that the spikes do not tilt the fit one way.
+  constexpr double kSpike = 1.5;
+  // The sample nearest each location is moved there and given a spike of +/- 1.5 (15 noise
+  // standard deviations: faulty data, a measurement error rather than noise; the thesis does not
+  // give its values), alternating in sign so that the spikes do not tilt the fit one way.
   Dataset data = clean;
   const double locations[] = {0.2, 0.4, 0.6, 0.8};
   std::vector<bool> faulty(data.x.size(), false);
@@ -155,7 +157,7 @@ absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
     }
     faulty[nearest] = true;
     data.x[nearest] = locations[f];
-    data.y[nearest] = ThesisTestFunction(locations[f]) + (f % 2 == 0 ? 0.5 : -0.5);
+    data.y[nearest] = ThesisTestFunction(locations[f]) + (f % 2 == 0 ? kSpike : -kSpike);
   }
   absl::StatusOr<std::unique_ptr<Memory>> memory = MakeMemory(data);
   if (!memory.ok()) return memory.status();
@@ -166,6 +168,14 @@ absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
   options.reject_outliers = true;
   absl::StatusOr<std::vector<Prediction>> press = PredictGrid(**memory, options);
   if (!press.ok()) return press.status();
+  // The thesis' 1.96 compared literally (OutlierRule::kRaw), for comparison.
+  options.outlier_rule = OutlierRule::kRaw;
+  absl::StatusOr<std::vector<Prediction>> raw = PredictGrid(**memory, options);
+  if (!raw.ok()) return raw.status();
+  std::vector<int> raw_flagged(data.x.size(), 0);
+  for (const Prediction& p : *raw) {
+    for (SampleId id : p.outliers) ++raw_flagged[id];
+  }
 
   // A sample is reported as an outlier when PRESS rejects it in at least half of the query
   // neighbourhoods it belongs to: with K = 4 the deleted-residual test has one degree of freedom
@@ -187,13 +197,15 @@ absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
   }
   rows.clear();
   std::vector<std::pair<double, bool>> detected;  // x, planted
-  int ever_flagged = 0, planted_found = 0;
+  int ever_flagged = 0, planted_found = 0, raw_ever_flagged = 0, raw_planted_found = 0;
   for (size_t i = 0; i < data.x.size(); ++i) {
     const bool found = flagged[i] > 0 && 2 * flagged[i] >= member[i];
     rows.push_back({data.x[i], data.y[i], faulty[i] ? 1.0 : 0.0, static_cast<double>(member[i]),
                     static_cast<double>(flagged[i]), found ? 1.0 : 0.0});
     ever_flagged += flagged[i] > 0;
     planted_found += found && faulty[i];
+    raw_ever_flagged += raw_flagged[i] > 0;
+    raw_planted_found += faulty[i] && 2 * raw_flagged[i] >= member[i] && raw_flagged[i] > 0;
     if (found) detected.emplace_back(data.x[i], faulty[i]);
   }
   std::sort(detected.begin(), detected.end());
@@ -211,9 +223,12 @@ absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
       "fig 3-7: %d of 4 planted outliers detected; outliers (rejected in >= half of their "
       "neighbourhoods) at x = %s; %d samples rejected at least once\n"
       "fig 3-7: RMS error %.4f without and %.4f with outlier rejection; mean interval %.3f "
-      "without, %.3f with\n",
+      "without, %.3f with\n"
+      "fig 3-7: with the threshold 1.96 compared literally (OutlierRule::kRaw): %d of 4 planted "
+      "outliers detected, %d samples rejected at least once, RMS error %.4f\n",
       planted_found, list.empty() ? "(none)" : list, ever_flagged, RmsError(*plain),
-      RmsError(*press), Mean(*plain, IntervalOf, 0, 1), Mean(*press, IntervalOf, 0, 1));
+      RmsError(*press), Mean(*plain, IntervalOf, 0, 1), Mean(*press, IntervalOf, 0, 1),
+      raw_planted_found, raw_ever_flagged, RmsError(*raw));
   return absl::OkStatus();
 }
 

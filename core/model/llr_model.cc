@@ -136,9 +136,9 @@ absl::Status LlrOptions::Validate(int input_dim, int output_dim) const {
     return absl::InvalidArgumentError(
         "reject_outliers: PRESS needs a regression, so it needs estimator kLinear");
   }
-  if (!(outlier_threshold > 0.0 && std::isfinite(outlier_threshold))) {
+  if (!(outlier_threshold > 0.0 && outlier_threshold <= 8.0)) {
     return absl::InvalidArgumentError(
-        absl::StrCat("outlier_threshold: must be finite and > 0, got ", outlier_threshold));
+        absl::StrCat("outlier_threshold: must be in (0, 8], got ", outlier_threshold));
   }
   std::vector<char> seen(output_dim, 0);
   for (size_t i = 0; i < periodic_outputs.size(); ++i) {
@@ -176,7 +176,11 @@ LlrModel::LlrModel(const Memory& memory, const LlrOptions& options)
     : memory_(&memory),
       options_(options),
       // dof = K - p <= K - 2, since p counts the bias and at least one slope.
-      t_table_(options.confidence, std::max(1, search_k() - 2)) {
+      t_table_(options.confidence, std::max(1, search_k() - 2)),
+      // The deleted fit has K - p - 1 <= K - 3 degrees of freedom; its confidence is the share of
+      // a standard normal within +-outlier_threshold.
+      outlier_table_(std::erf(options.outlier_threshold / std::sqrt(2.0)),
+                     std::max(1, search_k() - 3)) {
   const std::vector<double>& periods = memory.options().metric.periods;
   if (std::any_of(periods.begin(), periods.end(), [](double p) { return p > 0.0; })) {
     input_periods_ = periods;
@@ -348,8 +352,10 @@ void LlrModel::AnswerLinear(absl::Span<const double> query, absl::Span<const Nei
   if (options_.reject_outliers && ws.fit.dof() >= 2) {
     LinearFit& fit = ws.fit;
     fit.ComputeDiagnostics();
-    FlagOutliers(fit, ws.y_rows, options_.outlier_threshold, &ws.outlier_score, &ws.order,
-                 &ws.is_outlier);
+    const double threshold = options_.outlier_rule == OutlierRule::kStudentT
+                                 ? outlier_table_.Quantile(fit.dof() - 1)
+                                 : options_.outlier_threshold;
+    FlagOutliers(fit, ws.y_rows, threshold, &ws.outlier_score, &ws.order, &ws.is_outlier);
     ws.kept_x_rows.clear();
     ws.kept_y_rows.clear();
     for (int i = 0; i < k; ++i) {

@@ -31,6 +31,18 @@ enum class Estimator {
   kMean,     // average output of the K nearest neighbours
 };
 
+// How LlrOptions::outlier_threshold is compared with a standardized deleted residual.
+enum class OutlierRule {
+  // The threshold is read as a standard normal quantile z (the thesis' 1.96 "cuts off the 5%
+  // area of a normal distribution"); the same two-sided tail, 2 (1 - Phi(z)), is cut off the
+  // residual's exact distribution, Student t with K - p - 1 degrees of freedom. So 1.96 rejects
+  // 5% of ordinary neighbours at every K, and the threshold tends to z as K grows.
+  kStudentT,
+  // Compared as given. At small K the t distribution's heavy tails then reject far more than the
+  // nominal share: with K - p - 1 = 1 (the thesis' K = 4 in 1-D), 1.96 rejects about 30%.
+  kRaw,
+};
+
 enum class KSelection {
   kFixed,  // always `k`
   // Per query, the K in [k_min, k_max] whose fit has the smallest interval score: the largest
@@ -73,7 +85,8 @@ struct LlrOptions {
   // (smaller fits are answered without rejection) and leaves out at most K - p - 1 neighbours,
   // the most extreme first, so that the refit keeps a degree of freedom.
   bool reject_outliers = false;
-  double outlier_threshold = 1.96;  // > 0
+  double outlier_threshold = 1.96;  // in (0, 8], read by outlier_rule
+  OutlierRule outlier_rule = OutlierRule::kStudentT;
   std::vector<PeriodicOutput> periodic_outputs;
 
   // Checks every field against the memory's dimensions; the message names the field.
@@ -137,6 +150,8 @@ class LlrModel {
   const Memory* memory_;
   LlrOptions options_;
   StudentTTable t_table_;
+  // Outlier thresholds by the deleted fit's degrees of freedom, for OutlierRule::kStudentT.
+  StudentTTable outlier_table_;
   std::vector<double> input_periods_;  // per input dimension, 0 = not periodic
   // Per output dimension: period (0 = not periodic) and reference input (-1 = nearest's output).
   std::vector<double> output_periods_;

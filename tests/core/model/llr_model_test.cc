@@ -464,21 +464,21 @@ TEST(LlrModelTest, BaselinesMatchHandComputations) {
 }
 
 // The data set of thesis Fig. 3-7: the 1-D data set with four samples replaced by faulty data at
-// x = 0.2, 0.4, 0.6, 0.8, 1.0 above the function (ten noise standard deviations).
+// x = 0.2, 0.4, 0.6, 0.8, `spike` above the function (in units of y; the noise sd is 0.1).
 struct OutlierDataSet {
   std::unique_ptr<Memory> memory = MakeMemory(1, 1);
   std::vector<SampleId> outlier_ids;
   std::vector<double> outlier_x = {0.2, 0.4, 0.6, 0.8};
 };
 
-OutlierDataSet MakeOutlierDataSet(uint64_t seed) {
+OutlierDataSet MakeOutlierDataSet(uint64_t seed, double spike) {
   OutlierDataSet data;
   std::vector<SampleId> ids;
   auto clean = ThesisDataSet(100, seed, &ids);
   for (size_t i = 0; i < ids.size(); ++i) {
     if (i < data.outlier_x.size()) {
       const double x = data.outlier_x[i];
-      data.outlier_ids.push_back(MustAdd(*data.memory, {x}, {ThesisTestFunction(x) + 1.0}));
+      data.outlier_ids.push_back(MustAdd(*data.memory, {x}, {ThesisTestFunction(x) + spike}));
     } else {
       MustAdd(*data.memory, {clean->input(ids[i])[0]}, {clean->output(ids[i])[0]});
     }
@@ -494,9 +494,11 @@ struct PressOutcome {
 };
 
 // Queries within 0.02 of each outlier, PRESS against the plain fit.
-PressOutcome RunPress(const OutlierDataSet& data, int k, std::vector<int>* flagged_per_outlier) {
+PressOutcome RunPress(const OutlierDataSet& data, int k, OutlierRule rule,
+                      std::vector<int>* flagged_per_outlier) {
   LlrOptions options;
   options.k = k;
+  options.outlier_rule = rule;
   options.reject_outliers = true;
   const LlrModel press = MakeModel(*data.memory, options);
   options.reject_outliers = false;
@@ -525,26 +527,46 @@ PressOutcome RunPress(const OutlierDataSet& data, int k, std::vector<int>* flagg
   return outcome;
 }
 
-// With the thesis' K = 4 a 1-D fit keeps K - p = 2 degrees of freedom and the deleted noise
-// estimate s_(i) only one, so detection is unreliable in a single data set: over 200 seeds of
-// this experiment 82% of the neighbourhoods that hold an outlier flag it (per seed from 33% to
-// 100%, median 85%; 99.8% with K = 6, 100% with K = 8). Hence 20 data sets here.
-TEST(LlrModelTest, PressFindsTheThesisOutliersWithKFour) {
-  PressOutcome total;
-  int outliers_found = 0;
+struct PressTotals {
+  PressOutcome outcome;
+  int outliers_found = 0;  // outliers flagged by at least one neighbourhood, over all data sets
+};
+
+PressTotals RunPressOverSeeds(int k, OutlierRule rule, double spike) {
+  PressTotals total;
   for (uint64_t seed = 20; seed < 40; ++seed) {
     std::vector<int> per_outlier;
-    const PressOutcome outcome = RunPress(MakeOutlierDataSet(seed), 4, &per_outlier);
-    total.queries += outcome.queries;
-    total.flagged += outcome.flagged;
-    total.error2_press += outcome.error2_press;
-    total.error2_plain += outcome.error2_plain;
-    for (int flagged : per_outlier) outliers_found += flagged > 0;
+    const PressOutcome outcome = RunPress(MakeOutlierDataSet(seed, spike), k, rule, &per_outlier);
+    total.outcome.queries += outcome.queries;
+    total.outcome.flagged += outcome.flagged;
+    total.outcome.error2_press += outcome.error2_press;
+    total.outcome.error2_plain += outcome.error2_plain;
+    for (int flagged : per_outlier) total.outliers_found += flagged > 0;
   }
-  EXPECT_GE(total.queries, 20 * 25);
-  EXPECT_GE(total.flagged, 0.75 * total.queries);
-  EXPECT_GE(outliers_found, 0.9 * 20 * 4);
-  EXPECT_LT(total.error2_press, 0.6 * total.error2_plain);
+  return total;
+}
+
+// With the thesis' K = 4 a 1-D fit keeps K - p = 2 degrees of freedom and the deleted noise
+// estimate s_(i) only one, so the default rule (the 5% tail of t(1), |t| > 12.7) finds only gross
+// errors, and in a single data set not reliably: hence 20 data sets, with faulty values 15 noise
+// standard deviations off. Measured: 55% of the neighbourhoods holding an outlier flag it, 69 of
+// the 80 outliers are flagged somewhere, and the flagged answers' squared error drops.
+TEST(LlrModelTest, PressFindsTheThesisOutliersWithKFour) {
+  const PressTotals total = RunPressOverSeeds(4, OutlierRule::kStudentT, 1.5);
+  EXPECT_GE(total.outcome.queries, 20 * 25);
+  EXPECT_GE(total.outcome.flagged, 0.5 * total.outcome.queries);
+  EXPECT_GE(total.outliers_found, 0.8 * 20 * 4);
+  EXPECT_LT(total.outcome.error2_press, 0.6 * total.outcome.error2_plain);
+}
+
+// The thesis' 1.96 compared literally flags smaller errors too (ten noise standard deviations),
+// at the price of rejecting ordinary neighbours (see PressRejectsTheNominalShareOfCleanData).
+TEST(LlrModelTest, PressWithTheRawThresholdFindsTheThesisOutliersWithKFour) {
+  const PressTotals total = RunPressOverSeeds(4, OutlierRule::kRaw, 1.0);
+  EXPECT_GE(total.outcome.queries, 20 * 25);
+  EXPECT_GE(total.outcome.flagged, 0.75 * total.outcome.queries);
+  EXPECT_GE(total.outliers_found, 0.9 * 20 * 4);
+  EXPECT_LT(total.outcome.error2_press, 0.6 * total.outcome.error2_plain);
 }
 
 // With K = 8 every neighbourhood holding an outlier flags it, and leaving it out narrows the
@@ -552,11 +574,41 @@ TEST(LlrModelTest, PressFindsTheThesisOutliersWithKFour) {
 // the answer.
 TEST(LlrModelTest, PressFindsEveryOutlierWithKEight) {
   std::vector<int> per_outlier;
-  const PressOutcome outcome = RunPress(MakeOutlierDataSet(20), 8, &per_outlier);
+  const PressOutcome outcome =
+      RunPress(MakeOutlierDataSet(20, 1.0), 8, OutlierRule::kStudentT, &per_outlier);
   EXPECT_GE(outcome.queries, 30);
   EXPECT_EQ(outcome.flagged, outcome.queries);
   EXPECT_GE(outcome.narrower, 0.9 * outcome.queries);
   EXPECT_LT(outcome.error2_press, 0.5 * outcome.error2_plain);
+}
+
+// On clean linear data with Gaussian noise each deleted residual is t(K - p - 1) distributed, so
+// the default rule rejects 5% of the neighbours (the share 1.96 cuts off a normal), while the raw
+// threshold rejects P(|t(3)| > 1.96) = 14.5%. 6000 independent fits of K = 6 in 1-D.
+TEST(LlrModelTest, PressRejectsTheNominalShareOfCleanData) {
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> position(0.0, 1.0);
+  std::normal_distribution<double> noise(0.0, 0.2);
+  constexpr int kFits = 6000, kK = 6;
+  int rejected_t = 0, rejected_raw = 0;
+  for (int f = 0; f < kFits; ++f) {
+    auto memory = MakeMemory(1, 1);
+    for (int i = 0; i < kK; ++i) {
+      const double x = position(rng);
+      MustAdd(*memory, {x}, {1.0 + 2.0 * x + noise(rng)});
+    }
+    LlrOptions options;
+    options.k = kK;
+    options.reject_outliers = true;
+    const double query = position(rng);
+    rejected_t += MustPredict(MakeModel(*memory, options), {query}).outliers.size();
+    options.outlier_rule = OutlierRule::kRaw;
+    rejected_raw += MustPredict(MakeModel(*memory, options), {query}).outliers.size();
+  }
+  const double share_t = double(rejected_t) / (kFits * kK);
+  const double share_raw = double(rejected_raw) / (kFits * kK);
+  EXPECT_NEAR(share_t, 0.05, 0.006);
+  EXPECT_NEAR(share_raw, 0.145, 0.012);
 }
 
 TEST(LlrModelTest, InvalidQueriesAndOptionsNameTheField) {
