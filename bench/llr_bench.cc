@@ -105,8 +105,9 @@ BENCHMARK_CAPTURE(BM_FitIntervals, humanoid_24to18_k40, kHumanoid, false);
 BENCHMARK_CAPTURE(BM_FitIntervals, pendulum_3to3_k5_press, kPendulum, true);
 BENCHMARK_CAPTURE(BM_FitIntervals, humanoid_24to18_k40_press, kHumanoid, true);
 
-// The least-squares core alone (LinearFit::Compute), for comparison with the above.
-void BM_LinearFitOnly(benchmark::State& state, Shape shape) {
+// The least-squares core alone (LinearFit::Compute), for comparison with the above; with
+// `diagnostics` also the residuals and leverages that PRESS needs (ComputeDiagnostics).
+void BM_LinearFitOnly(benchmark::State& state, Shape shape, bool diagnostics) {
   auto memory = LinearMemory(shape.dx, shape.dy, 20 * shape.k, 1);
   const auto queries = Queries(shape.dx, 1, 2);
   std::vector<Neighbor> neighbors;
@@ -119,12 +120,17 @@ void BM_LinearFitOnly(benchmark::State& state, Shape shape) {
   LinearFit fit;
   for (auto _ : state) {
     benchmark::DoNotOptimize(fit.Compute(x, y, queries[0], shape.dy));
+    if (diagnostics) {
+      fit.ComputeDiagnostics();
+      benchmark::DoNotOptimize(fit.leverage(0));
+    }
     benchmark::DoNotOptimize(fit.prediction(0));
   }
 }
-BENCHMARK_CAPTURE(BM_LinearFitOnly, pendulum_3to3_k5, kPendulum);
-BENCHMARK_CAPTURE(BM_LinearFitOnly, two_link_6to4_k10, kTwoLink);
-BENCHMARK_CAPTURE(BM_LinearFitOnly, humanoid_24to18_k40, kHumanoid);
+BENCHMARK_CAPTURE(BM_LinearFitOnly, pendulum_3to3_k5, kPendulum, false);
+BENCHMARK_CAPTURE(BM_LinearFitOnly, two_link_6to4_k10, kTwoLink, false);
+BENCHMARK_CAPTURE(BM_LinearFitOnly, humanoid_24to18_k40, kHumanoid, false);
+BENCHMARK_CAPTURE(BM_LinearFitOnly, humanoid_24to18_k40_diagnostics, kHumanoid, true);
 
 // The pendulum shape at N = 1e5: inputs (theta, omega, a) with a discrete a in {-1, 0, 1}.
 std::unique_ptr<Memory> PendulumMemory(int n) {

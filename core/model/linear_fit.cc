@@ -3,11 +3,23 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdint>
 
+#include "Eigen/Core"
 #include "absl/strings/str_cat.h"
 
 namespace dynamem {
 namespace {
+
+// A column block: 8 doubles, one 64-byte cache line (one AVX-512 or two AVX registers).
+constexpr int kBlock = 8;
+// Column blocks per pass of the reflector kernel, so that the partial products stay in registers.
+constexpr int kMaxPanel = 4;
+// The fit pairs reflectors only for trailing matrices at least this many blocks wide: pairing
+// saves a pass over the panel but costs a strided update of one column first, which the
+// pendulum (1 block) and two-link (2 blocks) shapes measured 10-15% slower with; the humanoid
+// (6 blocks) gained 8%.
+constexpr int kMinPairBlocks = 3;
 
 // Grows `v` to at least n elements; never shrinks capacity, so a warm buffer does not allocate.
 template <typename T>
@@ -15,6 +27,17 @@ T* Grow(std::vector<T>* v, size_t n) {
   if (v->size() < n) v->resize(n);
   return v->data();
 }
+
+// Grows `v` to hold n doubles from a 64-byte boundary and returns the index of that boundary:
+// with rows a whole number of blocks, every block load and store then stays in one cache line.
+// An index rather than a pointer, so that a copied LinearFit reads its own buffer.
+size_t GrowAligned(std::vector<double>* v, size_t n) {
+  Grow(v, n + kBlock - 1);
+  const uintptr_t address = reinterpret_cast<uintptr_t>(v->data());
+  return (-address % (kBlock * sizeof(double))) / sizeof(double);
+}
+
+int RoundUpToBlock(int n) { return (n + kBlock - 1) / kBlock * kBlock; }
 
 // Distinct input rows among `x_rows` (exact comparison), for the duplicate-point diagnosis.
 int CountDistinctRows(absl::Span<const double* const> x_rows, int dim) {
@@ -29,6 +52,132 @@ int CountDistinctRows(absl::Span<const double* const> x_rows, int dim) {
   return distinct;
 }
 
+// One column block as an Eigen fixed-size array: Eigen maps it onto whole SIMD registers on every
+// target, where the compiler's own vectorizer turned some panel widths into scalar code.
+using Lanes = Eigen::Array<double, kBlock, 1>;
+
+// One or two Householder reflectors applied together, P <- H_2 H_1 P with H_i = I - tau_i v_i
+// v_i^T. Both vectors span the panel's rows; the one that starts lower has zeros on top.
+struct Reflectors {
+  const double* v1;
+  double tau1;
+  const double* v2;  // nullptr: H_1 only
+  double tau2;
+  double v2_dot_v1;
+};
+
+// The rows x (B kBlock) panel at `a` (row stride `ld`) <- H_2 H_1 panel. With y_i = v_i^T P:
+// w_1 = tau_1 y_1, w_2 = tau_2 v_2^T (P - v_1 w_1) = tau_2 (y_2 - (v_2^T v_1) w_1), and
+// P <- P - v_1 w_1 - v_2 w_2 (the compact WY form of two reflectors). Both passes run along rows,
+// so every operation is a full-width vector operation on B registers of partial products with
+// no horizontal reduction, and a pair of reflectors reads and writes the panel once.
+template <int B>
+void ReflectPanel(const Reflectors& h, int rows, int ld, double* a) {
+  Lanes y1[B], y2[B];
+  for (int b = 0; b < B; ++b) {
+    y1[b].setZero();
+    y2[b].setZero();
+  }
+  if (h.v2 == nullptr) {
+    // Even rows into y1 and odd rows into y2: two independent chains of additions per register.
+    int r = 0;
+    for (; r + 2 <= rows; r += 2) {
+      const double v0 = h.v1[r], v1 = h.v1[r + 1];
+      const double* row0 = a + static_cast<size_t>(r) * ld;
+      const double* row1 = row0 + ld;
+      for (int b = 0; b < B; ++b) {
+        y1[b] += v0 * Eigen::Map<const Lanes>(row0 + b * kBlock);
+        y2[b] += v1 * Eigen::Map<const Lanes>(row1 + b * kBlock);
+      }
+    }
+    if (r < rows) {
+      const double* row = a + static_cast<size_t>(r) * ld;
+      for (int b = 0; b < B; ++b) y1[b] += h.v1[r] * Eigen::Map<const Lanes>(row + b * kBlock);
+    }
+    for (int b = 0; b < B; ++b) y1[b] = h.tau1 * (y1[b] + y2[b]);
+    for (r = 0; r < rows; ++r) {
+      const double vr = h.v1[r];
+      double* row = a + static_cast<size_t>(r) * ld;
+      for (int b = 0; b < B; ++b) Eigen::Map<Lanes>(row + b * kBlock) -= vr * y1[b];
+    }
+    return;
+  }
+  for (int r = 0; r < rows; ++r) {
+    const double v1 = h.v1[r], v2 = h.v2[r];
+    const double* row = a + static_cast<size_t>(r) * ld;
+    for (int b = 0; b < B; ++b) {
+      const Lanes x = Eigen::Map<const Lanes>(row + b * kBlock);
+      y1[b] += v1 * x;
+      y2[b] += v2 * x;
+    }
+  }
+  for (int b = 0; b < B; ++b) {
+    y1[b] *= h.tau1;
+    y2[b] = h.tau2 * (y2[b] - h.v2_dot_v1 * y1[b]);
+  }
+  for (int r = 0; r < rows; ++r) {
+    const double v1 = h.v1[r], v2 = h.v2[r];
+    double* row = a + static_cast<size_t>(r) * ld;
+    for (int b = 0; b < B; ++b) Eigen::Map<Lanes>(row + b * kBlock) -= v1 * y1[b] + v2 * y2[b];
+  }
+}
+
+// sum_i x[i sx] y[i sy] for i < n, with four partial sums: the loads are independent, so the
+// additions need not wait for each other.
+double Dot(const double* x, size_t sx, const double* y, size_t sy, int n) {
+  double part[4] = {0.0, 0.0, 0.0, 0.0};
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    for (int l = 0; l < 4; ++l) part[l] += x[(i + l) * sx] * y[(i + l) * sy];
+  }
+  for (; i < n; ++i) part[0] += x[i * sx] * y[i * sy];
+  return (part[0] + part[1]) + (part[2] + part[3]);
+}
+
+// row = x - x_q, and folds it into the per-input minimum, maximum and sum of squares (`first`:
+// start them). The buffers are distinct, which lets the loop vectorize across the inputs.
+void CentreRow(const double* __restrict x, const double* __restrict x_q, int n, bool first,
+               double* __restrict row, double* __restrict lo, double* __restrict hi,
+               double* __restrict norm2) {
+  if (first) {
+    for (int i = 0; i < n; ++i) {
+      const double d = x[i] - x_q[i];
+      row[i] = d;
+      lo[i] = d;
+      hi[i] = d;
+      norm2[i] = d * d;
+    }
+    return;
+  }
+  for (int i = 0; i < n; ++i) {
+    const double d = x[i] - x_q[i];
+    row[i] = d;
+    lo[i] = std::min(lo[i], d);
+    hi[i] = std::max(hi[i], d);
+    norm2[i] += d * d;
+  }
+}
+
+// Applies `h` to the rows x (blocks kBlock) matrix at `a` with row stride `ld`.
+void Reflect(const Reflectors& h, int rows, int ld, int blocks, double* a) {
+  for (; blocks >= kMaxPanel; blocks -= kMaxPanel, a += kMaxPanel * kBlock) {
+    ReflectPanel<kMaxPanel>(h, rows, ld, a);
+  }
+  switch (blocks) {
+    case 1:
+      ReflectPanel<1>(h, rows, ld, a);
+      break;
+    case 2:
+      ReflectPanel<2>(h, rows, ld, a);
+      break;
+    case 3:
+      ReflectPanel<3>(h, rows, ld, a);
+      break;
+    default:
+      break;
+  }
+}
+
 }  // namespace
 
 bool LinearFit::Compute(absl::Span<const double* const> x_rows,
@@ -39,21 +188,33 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
   dx_ = static_cast<int>(x_q.size());
   dy_ = output_dim;
   failure_ = FitFailure::kNone;
-  const int k = k_;
-  std::copy(x_q.begin(), x_q.end(), Grow(&x_q_, dx_));
-  int* column_of_input = Grow(&column_of_input_, dx_);
-  int* input_of_column = Grow(&input_of_column_, dx_);
+  const int k = k_, dx = dx_, dy = dy_;
+  std::copy(x_q.begin(), x_q.end(), Grow(&x_q_, dx));
+  int* column_of_input = Grow(&column_of_input_, dx);
+  int* input_of_column = Grow(&input_of_column_, dx);
+  // The stride fits every column even when none is dropped, so it is known before the drop test.
+  ld_ = RoundUpToBlock(dx + 1 + dy);
+  a_offset_ = GrowAligned(&a_, static_cast<size_t>(k) * ld_);
+  double* a = a_.data() + a_offset_;
+  double* lo = Grow(&lo_, dx);
+  double* hi = Grow(&hi_, dx);
+  double* norm2 = Grow(&column_norm_, dx + 1);
+  if (k == 0) {
+    failure_ = FitFailure::kTooFewRows;
+    p_ = dx + 1;
+    return false;
+  }
 
+  // Pass 1, row by row: X - x_q into the first dx columns, with each input's range and squared
+  // norm.
+  for (int r = 0; r < k; ++r) {
+    CentreRow(x_rows[r], x_q.data(), dx, r == 0, a + static_cast<size_t>(r) * ld_, lo, hi, norm2);
+  }
   // Keep the inputs that vary over the rows.
   int kept = 0;
-  for (int i = 0; i < dx_; ++i) {
-    double lo = 0.0, hi = 0.0;
-    for (int r = 0; r < k; ++r) {
-      const double d = x_rows[r][i] - x_q[i];
-      lo = r == 0 ? d : std::min(lo, d);
-      hi = r == 0 ? d : std::max(hi, d);
-    }
-    const bool constant = hi - lo <= kRankTolerance * std::max(std::fabs(lo), std::fabs(hi));
+  for (int i = 0; i < dx; ++i) {
+    const bool constant =
+        hi[i] - lo[i] <= kRankTolerance * std::max(std::fabs(lo[i]), std::fabs(hi[i]));
     column_of_input[i] = constant ? -1 : kept;
     if (!constant) input_of_column[kept++] = i;
   }
@@ -67,74 +228,98 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
     return false;
   }
 
-  // Column-major [X - x_q (kept columns), 1 | Y], leading dimension K: each reflector works on
-  // contiguous columns. A row-major variant with 64-byte aligned rows measured 1.4x slower for
-  // the pendulum and two-link shapes and 1.25x faster for the humanoid one; the small shapes are
-  // the thesis' working points, so column-major it is.
+  // Pass 2: the row-major augmented matrix [X - x_q (kept columns), 1 | Y | 0 padding] with the
+  // row length a whole number of blocks.
   const int p = p_;
-  const int ncols = p + dy_;
-  double* a = Grow(&a_, static_cast<size_t>(k) * ncols);
-  double* tau = Grow(&tau_, p);
-  double* column_norm = Grow(&column_norm_, p);
-  for (int c = 0; c < kept; ++c) {
-    const int i = input_of_column[c];
-    double* col = a + c * k;
-    double norm2 = 0.0;
-    for (int r = 0; r < k; ++r) {
-      col[r] = x_rows[r][i] - x_q[i];
-      norm2 += col[r] * col[r];
-    }
-    column_norm[c] = std::sqrt(norm2);
-  }
-  std::fill(a + kept * k, a + p * k, 1.0);
+  const int ncols = p + dy;
+  const int blocks = RoundUpToBlock(ncols) / kBlock;
+  double* column_norm = norm2;  // compacted in place: input_of_column[c] >= c
+  for (int c = 0; c < kept; ++c) column_norm[c] = std::sqrt(norm2[input_of_column[c]]);
   column_norm[kept] = std::sqrt(static_cast<double>(k));
-  for (int j = 0; j < dy_; ++j) {
-    double* col = a + (p + j) * k;
-    for (int r = 0; r < k; ++r) col[r] = y_rows[r][j];
+  for (int r = 0; r < k; ++r) {
+    double* row = a + static_cast<size_t>(r) * ld_;
+    if (kept < dx) {
+      for (int c = 0; c < kept; ++c) row[c] = row[input_of_column[c]];
+    }
+    row[kept] = 1.0;
+    std::copy(y_rows[r], y_rows[r] + dy, row + p);
+    std::fill(row + ncols, row + blocks * kBlock, 0.0);
   }
 
-  // Householder QR (LAPACK convention: H_c = I - tau_c u u^T with u = [1; a(c+1:K, c)]).
-  for (int c = 0; c < p; ++c) {
-    double* v = a + c * k;
-    double sigma = 0.0;
-    for (int r = c + 1; r < k; ++r) sigma += v[r] * v[r];
-    const double x0 = v[c];
-    const double norm = std::sqrt(x0 * x0 + sigma);
+  // Householder QR (LAPACK convention: H_c = I - tau_c v_c v_c^T, with v_c 1 in row c and the
+  // scaled part of column c below it). The reflectors are kept apart in v_ and R's sub-diagonal
+  // is stored as exact zeros, so reflectors can be applied to whole blocks: columns before c are
+  // zero in rows c..K-1 and come out unchanged, and the columns being reduced are overwritten
+  // with their exact R part afterwards. On wide matrices the reflectors of columns c and c + 1
+  // go together: H_c is first applied to column c + 1 alone to form v_{c+1}, then both to the
+  // trailing blocks in one pass.
+  double* tau = Grow(&tau_, p);
+  double* vs = Grow(&v_, static_cast<size_t>(p) * k);
+  double* next = Grow(&next_column_, k);
+  const size_t ld = ld_;
+  // v_c and tau_c from x (n values, stride s, starting at row c); false for a rank deficiency.
+  auto make_reflector = [&](int c, const double* x, size_t s, int n, double* beta) {
+    const double x0 = x[0];
+    const double norm = std::sqrt(x0 * x0 + Dot(x + s, s, x + s, s, n - 1));
     if (!(norm > kRankTolerance * column_norm[c])) {
       failure_ = FitFailure::kCollinear;
-      failed_column_ = c < kept ? input_of_column[c] : dx_;
-      distinct_rows_ = CountDistinctRows(x_rows, dx_);
+      failed_column_ = c < kept ? input_of_column[c] : dx;
+      distinct_rows_ = CountDistinctRows(x_rows, dx);
       return false;
     }
-    const double beta = x0 >= 0.0 ? -norm : norm;
-    tau[c] = (beta - x0) / beta;
-    const double scale = 1.0 / (x0 - beta);
-    for (int r = c + 1; r < k; ++r) v[r] *= scale;
-    v[c] = beta;
-    for (int d = c + 1; d < ncols; ++d) Reflect(c, a + d * k);
+    *beta = x0 >= 0.0 ? -norm : norm;
+    tau[c] = (*beta - x0) / *beta;
+    const double scale = 1.0 / (x0 - *beta);
+    double* v = vs + static_cast<size_t>(c) * k + c;
+    if (c > 0) v[-1] = 0.0;  // so that v_c also spans row c - 1, for pairs
+    v[0] = 1.0;
+    for (int r = 1; r < n; ++r) v[r] = x[r * s] * scale;
+    return true;
+  };
+  for (int c = 0; c < p;) {
+    const int rows = k - c;
+    double* corner = a + c * ld + c;  // A(c, c)
+    double beta1 = 0.0, beta2 = 0.0;
+    if (!make_reflector(c, corner, ld, rows, &beta1)) return false;
+    const double* v1 = vs + static_cast<size_t>(c) * k + c;
+    Reflectors h{v1, tau[c], nullptr, 0.0, 0.0};
+    const bool pair = c + 1 < p && blocks - (c + 2) / kBlock >= kMinPairBlocks;
+    if (pair) {
+      // Column c + 1 after H_c, rows c..K-1.
+      const double t = tau[c] * Dot(v1, 1, corner + 1, ld, rows);
+      for (int r = 0; r < rows; ++r) next[r] = corner[r * ld + 1] - t * v1[r];
+      if (!make_reflector(c + 1, next + 1, 1, rows - 1, &beta2)) return false;
+      h.v2 = v1 + k;  // v_{c+1} from row c, where it is 0
+      h.tau2 = tau[c + 1];
+      h.v2_dot_v1 = Dot(h.v2 + 1, 1, v1 + 1, 1, rows - 1);
+    }
+    const int first = (c + (pair ? 2 : 1)) / kBlock;
+    Reflect(h, rows, ld_, blocks - first, a + c * ld + first * kBlock);
+    corner[0] = beta1;
+    for (int r = 1; r < rows; ++r) corner[r * ld] = 0.0;
+    if (pair) {
+      corner[1] = next[0];
+      corner[ld + 1] = beta2;
+      for (int r = 2; r < rows; ++r) corner[r * ld + 1] = 0.0;
+    }
+    c += pair ? 2 : 1;
   }
 
-  const double r_last = a[(p - 1) * k + (p - 1)];
+  const double* r_last_row = a + static_cast<size_t>(p - 1) * ld_;
+  const double r_last = r_last_row[p - 1];
   query_leverage_ = 1.0 / (r_last * r_last);
-  double* prediction = Grow(&prediction_, dy_);
-  double* rss = Grow(&rss_, dy_);
-  for (int j = 0; j < dy_; ++j) {
-    const double* qty = a + (p + j) * k;
-    prediction[j] = qty[p - 1] / r_last;
-    double sum = 0.0;
-    for (int r = p; r < k; ++r) sum += qty[r] * qty[r];
-    rss[j] = sum;
+  double* prediction = Grow(&prediction_, dy);
+  double* rss = Grow(&rss_, dy);
+  for (int j = 0; j < dy; ++j) {
+    prediction[j] = r_last_row[p + j] / r_last;
+    rss[j] = 0.0;
+  }
+  // RSS_j = ||(Q^T Y)_{p:K, j}||^2, accumulated row by row (vectorizes across the outputs).
+  for (int r = p; r < k; ++r) {
+    const double* qty = a + static_cast<size_t>(r) * ld_ + p;
+    for (int j = 0; j < dy; ++j) rss[j] += qty[j] * qty[j];
   }
   return true;
-}
-
-void LinearFit::Reflect(int c, double* z) const {
-  const double* v = a_.data() + c * k_;
-  double dot = z[c];
-  for (int r = c + 1; r < k_; ++r) dot += v[r] * z[r];
-  dot *= tau_[c];
-  z[c] -= dot;
-  for (int r = c + 1; r < k_; ++r) z[r] -= dot * v[r];
 }
 
 std::string LinearFit::Reason() const {
@@ -169,16 +354,16 @@ std::string LinearFit::Reason() const {
 
 std::vector<double> LinearFit::Beta() const {
   assert(failure_ == FitFailure::kNone);
-  const int k = k_, p = p_;
-  const double* a = a_.data();
+  const int p = p_;
+  const double* a = a_.data() + a_offset_;
+  auto at = [&](int r, int c) { return a[static_cast<size_t>(r) * ld_ + c]; };
   std::vector<double> beta((dx_ + 1) * dy_, 0.0);
   std::vector<double> b(p);
   for (int j = 0; j < dy_; ++j) {
-    const double* qty = a + (p + j) * k;
     for (int c = p - 1; c >= 0; --c) {
-      double sum = qty[c];
-      for (int d = c + 1; d < p; ++d) sum -= a[d * k + c] * b[d];
-      b[c] = sum / a[c * k + c];
+      double sum = at(c, p + j);
+      for (int d = c + 1; d < p; ++d) sum -= at(c, d) * b[d];
+      b[c] = sum / at(c, c);
     }
     // y = sum_i b_i (x_i - x_q,i) + b_bias, so the intercept absorbs -b_i x_q,i.
     double intercept = b[p - 1];
@@ -194,25 +379,44 @@ std::vector<double> LinearFit::Beta() const {
 
 void LinearFit::ComputeDiagnostics() {
   assert(failure_ == FitFailure::kNone);
-  const int k = k_, p = p_;
-  double* residuals = Grow(&residuals_, static_cast<size_t>(k) * dy_);
+  const int k = k_, p = p_, dy = dy_;
+  const int ncols = p + dy;
+  const int blocks = RoundUpToBlock(ncols) / kBlock;
+  z_offset_ = GrowAligned(&z_, static_cast<size_t>(k) * ld_);
+  double* z = z_.data() + z_offset_;
   double* leverages = Grow(&leverages_, k);
-  double* z = Grow(&z_, k);
-  // Residuals: Q [0; (Q^T Y)_{p:K}] = H_0 ... H_{p-1} applied last first.
-  for (int j = 0; j < dy_; ++j) {
-    const double* qty = a_.data() + (p + j) * k;
-    std::fill(z, z + p, 0.0);
-    std::copy(qty + p, qty + k, z + p);
-    for (int c = p - 1; c >= 0; --c) Reflect(c, z);
-    for (int r = 0; r < k; ++r) residuals[r * dy_ + j] = z[r];
+  // Z = Q [I_p 0; 0 (Q^T Y)_{p:K}]: its first p columns are the thin Q, whose squared row norms
+  // are the leverages, and its last d_y columns are the residuals Q [0; (Q^T Y)_{p:K}]. One
+  // backward sweep H_{p-1}, ..., H_0 with the fit's own kernel; H_m leaves the columns before m
+  // alone (they are e_c with c < m), so it starts at the block holding column m.
+  for (int r = 0; r < k; ++r) {
+    double* row = z + static_cast<size_t>(r) * ld_;
+    std::fill(row, row + blocks * kBlock, 0.0);
+    if (r < p) {
+      row[r] = 1.0;
+    } else {
+      const double* qty = a_.data() + a_offset_ + static_cast<size_t>(r) * ld_ + p;
+      std::copy(qty, qty + dy, row + p);
+    }
   }
-  // Leverages: squared row norms of the thin Q = Q [I_p; 0]; H_m leaves e_c alone for m > c.
-  std::fill(leverages, leverages + k, 0.0);
-  for (int c = 0; c < p; ++c) {
-    std::fill(z, z + k, 0.0);
-    z[c] = 1.0;
-    for (int m = c; m >= 0; --m) Reflect(m, z);
-    for (int r = 0; r < k; ++r) leverages[r] += z[r] * z[r];
+  // Pairs (m - 1, m) from the last reflector down, H_m applied first.
+  for (int m = p - 1; m >= 0; m -= 2) {
+    const int top = m > 0 ? m - 1 : 0;
+    const double* vm = v_.data() + static_cast<size_t>(m) * k + top;
+    Reflectors h{vm, tau_[m], nullptr, 0.0, 0.0};
+    if (m > 0) {
+      h.v2 = vm - k;  // v_{m-1} from row m - 1
+      h.tau2 = tau_[m - 1];
+      h.v2_dot_v1 = Dot(h.v2 + 1, 1, vm + 1, 1, k - m);
+    }
+    const int first = top / kBlock;
+    Reflect(h, k - top, ld_, blocks - first, z + static_cast<size_t>(top) * ld_ + first * kBlock);
+  }
+  for (int r = 0; r < k; ++r) {
+    const double* row = z + static_cast<size_t>(r) * ld_;
+    double h = 0.0;
+    for (int c = 0; c < p; ++c) h += row[c] * row[c];
+    leverages[r] = h;
   }
 }
 

@@ -15,6 +15,15 @@
 // prediction needs no back-substitution at all; centring at the query also conditions the bias
 // column far better than raw coordinates do.
 //
+// Layout and speed. The matrix is row-major with rows padded to whole 64-byte blocks of 8
+// doubles, and a reflector is applied to all trailing columns at once (w = tau v^T A, then
+// A -= v w) on a few blocks held in SIMD registers: column-major per-column dot products are
+// serial reductions the compiler does not vectorize without -ffast-math, this form has none. On
+// matrices 3 or more blocks wide (the humanoid shape) reflectors are applied in pairs in compact
+// WY form, which halves the passes over the matrix. The PRESS diagnostics use the same kernel.
+// Every step is still Householder QR arithmetic (no normal equations), so the accuracy above
+// holds; only the rounding order differs from a textbook column-by-column loop.
+//
 // Degeneracy. An input column that is constant over the K rows (e.g. a discrete action that all
 // neighbours share) is collinear with the bias; it is dropped, the prediction then does not depend
 // on that input (its coefficient is reported as 0), and p counts the fitted columns only:
@@ -24,6 +33,7 @@
 #ifndef DYNAMEM_CORE_MODEL_LINEAR_FIT_H_
 #define DYNAMEM_CORE_MODEL_LINEAR_FIT_H_
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -77,28 +87,37 @@ class LinearFit {
   std::vector<double> Beta() const;
 
   // Computes the residuals e_ij = y_ij - yhat_ij and the leverages h_i = x_i^T (X^T X)^{-1} x_i
-  // from the factorization (for PRESS); costs about 4 K p (p + d_y) flops.
+  // (for PRESS) in one backward sweep of the reflectors over [I_p 0; 0 (Q^T Y)_{p:K}], which
+  // yields the thin Q (h_i is the squared norm of its row i) and the residuals together; costs
+  // about as much as Compute.
   void ComputeDiagnostics();
   // Valid after ComputeDiagnostics.
-  double residual(int i, int j) const { return residuals_[i * dy_ + j]; }
+  double residual(int i, int j) const {
+    return z_[z_offset_ + static_cast<size_t>(i) * ld_ + p_ + j];
+  }
   double leverage(int i) const { return leverages_[i]; }
 
  private:
-  // z <- H_c z for a column z of K values (H_c = I - tau_c u_c u_c^T).
-  void Reflect(int c, double* z) const;
-
   FitFailure failure_ = FitFailure::kNone;
   int k_ = 0, dx_ = 0, dy_ = 0, p_ = 0;
+  // Row stride of a_ and z_: d_x + 1 + d_y rounded up to a multiple of 8.
+  int ld_ = 0;
+  // Where the 64-byte aligned matrices start in a_ and z_.
+  size_t a_offset_ = 0, z_offset_ = 0;
   int failed_column_ = -1;  // for kCollinear: the input index, or dx_ for the bias column
   int distinct_rows_ = 0;   // for kCollinear: distinct input rows among the K
   double query_leverage_ = 0.0;
   std::vector<int> column_of_input_;  // fitted column of each input, -1 when dropped
   std::vector<int> input_of_column_;  // inverse map for the fitted input columns
   std::vector<double> x_q_;
-  std::vector<double> a_;  // column-major K x (p + d_y): R and reflectors | Q^T Y
-  std::vector<double> tau_, column_norm_;
+  std::vector<double> a_;  // row-major K x ld_: R (zeros below the diagonal) | Q^T Y | padding
+  // Reflector c in v_[c K + c - 1, c K + K): 0 (for c > 0), 1, then the scaled column.
+  std::vector<double> v_;
+  std::vector<double> next_column_;  // column c + 1 after H_c, while pairing reflectors
+  std::vector<double> tau_, column_norm_, lo_, hi_;
   std::vector<double> prediction_, rss_;
-  std::vector<double> residuals_, leverages_, z_;
+  std::vector<double> z_;  // row-major K x ld_: thin Q | residuals, after ComputeDiagnostics
+  std::vector<double> leverages_;
 };
 
 }  // namespace dynamem

@@ -89,10 +89,13 @@ TEST(LinearFitTest, RecoversExactLinearFunction) {
   }
 }
 
-// The closed forms of Appendix A with an explicit (X^T X)^{-1}, as the reference.
+// The closed forms of Appendix A with an explicit (X^T X)^{-1}, as the reference. Besides the
+// thesis' three shapes: 1 block of columns, 3 blocks (reflectors applied in pairs, p even) and 9
+// blocks (several kernel panels plus a remainder, p odd).
 TEST(LinearFitTest, MatchesClosedFormStatistics) {
   std::mt19937_64 rng(2);
-  for (auto [k, dx, dy] : {std::tuple{5, 3, 3}, {10, 6, 4}, {40, 24, 18}}) {
+  for (auto [k, dx, dy] :
+       {std::tuple{5, 3, 3}, {10, 6, 4}, {40, 24, 18}, {6, 1, 2}, {30, 13, 10}, {90, 60, 5}}) {
     const Problem p = LinearProblem(k, dx, dy, 0.1, rng, nullptr, nullptr);
     MatrixXd x(k, dx + 1), y(k, dy);
     for (int r = 0; r < k; ++r) {
@@ -121,9 +124,13 @@ TEST(LinearFitTest, MatchesClosedFormStatistics) {
       for (int i = 0; i <= dx; ++i) EXPECT_NEAR(b[i * dy + j], beta(i, j), 1e-8);
       for (int r = 0; r < k; ++r) EXPECT_NEAR(fit.residual(r, j), resid(r, j), 1e-9);
     }
+    double trace = 0.0;
     for (int r = 0; r < k; ++r) {
       EXPECT_NEAR(fit.leverage(r), x.row(r).dot(inv * x.row(r).transpose()), 1e-9);
+      trace += fit.leverage(r);
     }
+    // The hat matrix is a projection onto p columns: its trace is p.
+    EXPECT_NEAR(trace, dx + 1, 1e-9);
   }
 }
 
@@ -159,6 +166,13 @@ TEST(LinearFitTest, DropsConstantColumn) {
   for (int r = 0; r < 6; ++r) x.row(r) << p.x[r][0], p.x[r][1], 1.0;
   const Eigen::Vector3d xq(p.x_q[0], p.x_q[1], 1.0);
   EXPECT_NEAR(fit.query_leverage(), xq.dot((x.transpose() * x).inverse() * xq), 1e-10);
+  // The diagnostics work on the reduced columns too: exact data leaves no residual.
+  fit.ComputeDiagnostics();
+  const MatrixXd inv = (x.transpose() * x).inverse();
+  for (int r = 0; r < 6; ++r) {
+    EXPECT_NEAR(fit.leverage(r), x.row(r).dot(inv * x.row(r).transpose()), 1e-10);
+    for (int j = 0; j < 2; ++j) EXPECT_NEAR(fit.residual(r, j), 0.0, 1e-12);
+  }
 }
 
 TEST(LinearFitTest, TooFewRows) {
@@ -224,20 +238,50 @@ TEST(LinearFitTest, ExtrapolationStaysFinite) {
   EXPECT_TRUE(std::isfinite(fit.query_leverage()));
 }
 
-// Refitting reuses the buffers; a larger problem after a smaller one must not see stale data.
+// Refitting reuses the buffers; a larger problem after a smaller one, or one with another row
+// stride, must not see stale data in the fit or in the diagnostics.
 TEST(LinearFitTest, ReusedAcrossSizes) {
   std::mt19937_64 rng(9);
   LinearFit fit;
-  for (int k : {40, 5, 12, 5, 40}) {
+  for (auto [k, dx, dy] : {std::tuple{40, 3, 2},
+                           {5, 3, 2},
+                           {12, 3, 2},
+                           {40, 24, 18},
+                           {5, 3, 2},
+                           {90, 60, 5},
+                           {10, 6, 4},
+                           {40, 3, 2}}) {
     MatrixXd b;
     VectorXd c;
-    const Problem p = LinearProblem(k, 3, 2, 0.0, rng, &b, &c);
+    const Problem p = LinearProblem(k, dx, dy, 0.0, rng, &b, &c);
     ASSERT_TRUE(p.Fit(&fit));
-    for (int j = 0; j < 2; ++j) {
-      double truth = c(j);
-      for (int i = 0; i < 3; ++i) truth += b(i, j) * p.x_q[i];
-      EXPECT_NEAR(fit.prediction(j), truth, 1e-10);
+    fit.ComputeDiagnostics();
+    double trace = 0.0;
+    for (int r = 0; r < k; ++r) {
+      trace += fit.leverage(r);
+      for (int j = 0; j < dy; ++j) EXPECT_NEAR(fit.residual(r, j), 0.0, 1e-10);
     }
+    EXPECT_NEAR(trace, dx + 1, 1e-9);
+    for (int j = 0; j < dy; ++j) {
+      double truth = c(j);
+      for (int i = 0; i < dx; ++i) truth += b(i, j) * p.x_q[i];
+      EXPECT_NEAR(fit.prediction(j), truth, 1e-10) << "k " << k << " dx " << dx;
+    }
+  }
+}
+
+// A copied fit reads its own buffers (they start at a 64-byte boundary found per buffer).
+TEST(LinearFitTest, CopyKeepsResults) {
+  std::mt19937_64 rng(10);
+  const Problem p = LinearProblem(40, 24, 18, 0.1, rng, nullptr, nullptr);
+  LinearFit fit;
+  ASSERT_TRUE(p.Fit(&fit));
+  fit.ComputeDiagnostics();
+  const LinearFit copy = fit;
+  EXPECT_EQ(copy.Beta(), fit.Beta());
+  for (int r = 0; r < 40; ++r) {
+    EXPECT_EQ(copy.leverage(r), fit.leverage(r));
+    for (int j = 0; j < 18; ++j) EXPECT_EQ(copy.residual(r, j), fit.residual(r, j));
   }
 }
 
