@@ -6,7 +6,9 @@ target_link_libraries(dynamem_core PUBLIC
   absl::status absl::statusor absl::strings absl::str_format absl::span absl::inlined_vector
   absl::flat_hash_map absl::random_random)
 
+add_subdirectory(approx)
 add_subdirectory(memory)
 add_subdirectory(model)
+add_subdirectory(rl)
 add_subdirectory(sim)
 add_subdirectory(util)

@@ -1,4 +1,6 @@
 target_sources(dynamem_core PRIVATE
+  pendulum.cc
   random_input.cc
   test_functions.cc
-  two_link_arm.cc)
+  two_link_arm.cc
+  two_link_task.cc)

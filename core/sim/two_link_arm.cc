@@ -7,23 +7,10 @@
 #include "Eigen/Dense"
 #include "absl/strings/str_cat.h"
 #include "core/sim/integrator.h"
+#include "core/util/validate.h"
 
 namespace dynamem {
-namespace {
-
-absl::Status CheckPositive(const char* field, double value) {
-  if (std::isfinite(value) && value > 0.0) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      absl::StrCat("TwoLinkArmOptions.", field, " must be finite and > 0, got ", value));
-}
-
-absl::Status CheckNonNegative(const char* field, double value) {
-  if (std::isfinite(value) && value >= 0.0) return absl::OkStatus();
-  return absl::InvalidArgumentError(
-      absl::StrCat("TwoLinkArmOptions.", field, " must be finite and >= 0, got ", value));
-}
-
-}  // namespace
+namespace {}  // namespace
 
 absl::Status TwoLinkArmOptions::Validate() const {
   const TwoLinkArmParams& p = params;
@@ -37,13 +24,16 @@ absl::Status TwoLinkArmOptions::Validate() const {
                                      {"sample_time", sample_time},
                                      {"max_u1", max_u1},
                                      {"max_u2", max_u2}}) {
-    if (absl::Status s = CheckPositive(field, value); !s.ok()) return s;
+    if (absl::Status s = CheckPositive(absl::StrCat("TwoLinkArmOptions.", field), value); !s.ok())
+      return s;
   }
   for (const auto& [field, value] : {std::pair<const char*, double>{"params.I1", p.I1},
                                      {"params.I2", p.I2},
                                      {"params.b1", p.b1},
                                      {"params.b2", p.b2}}) {
-    if (absl::Status s = CheckNonNegative(field, value); !s.ok()) return s;
+    if (absl::Status s = CheckNonNegative(absl::StrCat("TwoLinkArmOptions.", field), value);
+        !s.ok())
+      return s;
   }
   if (substeps < 1) {
     return absl::InvalidArgumentError(
@@ -119,14 +109,6 @@ double TwoLinkArm::Energy(const State& x) const {
   const double kinetic = 0.5 * omega.dot(MassMatrix(theta) * omega);
   const double potential = g1_ * std::cos(theta[0]) + g2_ * std::cos(theta[0] + theta[1]);
   return kinetic + potential;
-}
-
-double WrapAngle(double theta) {
-  double wrapped = std::fmod(theta + M_PI, 2.0 * M_PI);
-  if (wrapped < 0.0) wrapped += 2.0 * M_PI;
-  // Adding 2 pi to a tiny negative remainder rounds to exactly 2 pi, i.e. +pi after the shift.
-  wrapped -= M_PI;
-  return wrapped >= M_PI ? -M_PI : wrapped;
 }
 
 }  // namespace dynamem

@@ -17,6 +17,7 @@
 #include "Eigen/Core"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "core/util/angle.h"
 
 namespace dynamem {
 
@@ -86,9 +87,6 @@ class TwoLinkArm {
   // The lumped parameters of Section 3-4-2.
   double p1_, p2_, p3_, g1_, g2_;
 };
-
-// theta wrapped to [-pi, pi).
-double WrapAngle(double theta);
 
 }  // namespace dynamem
 

@@ -20,4 +20,14 @@ absl::Status CheckFiniteVector(absl::Span<const double> values, int dim, absl::s
   return absl::OkStatus();
 }
 
+absl::Status CheckPositive(absl::string_view field, double value) {
+  if (std::isfinite(value) && value > 0.0) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(field, " must be finite and > 0, got ", value));
+}
+
+absl::Status CheckNonNegative(absl::string_view field, double value) {
+  if (std::isfinite(value) && value >= 0.0) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(field, " must be finite and >= 0, got ", value));
+}
+
 }  // namespace dynamem

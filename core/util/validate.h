@@ -13,6 +13,11 @@ namespace dynamem {
 // the first non-finite entry) in the message.
 absl::Status CheckFiniteVector(absl::Span<const double> values, int dim, absl::string_view field);
 
+// OK when `value` is finite and > 0 (CheckPositive) or >= 0 (CheckNonNegative); the message reads
+// "<field> must be finite and > 0, got <value>".
+absl::Status CheckPositive(absl::string_view field, double value);
+absl::Status CheckNonNegative(absl::string_view field, double value);
+
 }  // namespace dynamem
 
 #endif  // DYNAMEM_CORE_UTIL_VALIDATE_H_

@@ -1,0 +1,39 @@
+// QFunction: the action-value function Q(s, a) over a continuous state and a discrete action set,
+// the representation half of value-function approximation. A state is encoded once (its active
+// features, computed by a Projector) and the encoding is reused for the values of every action
+// and for the update, so an agent projects each state once per step. Not thread-safe: Update
+// mutates; the const methods may run concurrently with each other.
+#ifndef DYNAMEM_CORE_APPROX_Q_FUNCTION_H_
+#define DYNAMEM_CORE_APPROX_Q_FUNCTION_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/types/span.h"
+
+namespace dynamem {
+
+// A state's active feature indices; reuse one object across steps to avoid allocation.
+using Features = std::vector<uint32_t>;
+
+class QFunction {
+ public:
+  virtual ~QFunction() = default;
+
+  virtual int state_dim() const = 0;
+  virtual int num_actions() const = 0;
+
+  // Encodes `state` (state_dim finite values, asserted) into `features`.
+  virtual void Encode(absl::Span<const double> state, Features* features) const = 0;
+  // Q(s, action) for the state encoded in `features`.
+  virtual double Value(const Features& features, int action) const = 0;
+  // Q(s, a) for every action into `values` (num_actions entries).
+  virtual void Values(const Features& features, absl::Span<double> values) const = 0;
+  // The TD update towards `target`: delta = target - Q(s, action) and Q(s, action) moves by
+  // alpha * delta. Returns delta (prioritized sweeping queues on |delta|).
+  virtual double Update(const Features& features, int action, double target, double alpha) = 0;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CORE_APPROX_Q_FUNCTION_H_

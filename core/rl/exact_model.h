@@ -1,0 +1,44 @@
+// ExactModel: the Model of an agent that knows the true system (thesis Fig. 4-8, "Dyna with the
+// exact model", prediction interval I = [0, 0]): every answer is accepted; the next state comes
+// from the Dynamics, the reward and the goal from the Task, and lead-ins from the dynamics run
+// backwards one sampling interval. Borrows both (they must outlive it); immutable and
+// thread-safe.
+#ifndef DYNAMEM_CORE_RL_EXACT_MODEL_H_
+#define DYNAMEM_CORE_RL_EXACT_MODEL_H_
+
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "core/rl/dynamics.h"
+#include "core/rl/model.h"
+#include "core/rl/task.h"
+
+namespace dynamem {
+
+class ExactModel final : public Model {
+ public:
+  // INVALID_ARGUMENT when the dimensions of `dynamics` and `task` differ.
+  static absl::StatusOr<ExactModel> Create(const Dynamics& dynamics, const Task& task);
+
+  // Checks the arguments; nothing to learn.
+  absl::Status Observe(absl::Span<const double> state, int action, double reward,
+                       absl::Span<const double> next_state, bool terminal) override;
+  absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
+                                      absl::Span<double> next_state) const override;
+  // UNIMPLEMENTED when the dynamics has no StepBackward.
+  absl::Status LeadIns(absl::Span<const double> target,
+                       std::vector<ModelLeadIn>* lead_ins) const override;
+
+ private:
+  ExactModel(const Dynamics& dynamics, const Task& task) : dynamics_(&dynamics), task_(&task) {}
+  absl::Status CheckAction(int action) const;
+
+  const Dynamics* dynamics_;  // borrowed
+  const Task* task_;          // borrowed
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CORE_RL_EXACT_MODEL_H_

@@ -1,0 +1,65 @@
+// Model: what a model-learning agent asks of its model of the environment (thesis Chapter 4):
+// the forward answer (s, a) -> (s', r) for Dyna and Look-Ahead Dyna, and the lead-in pairs
+// (s-bar, a) -> target of Algorithm 5 for prioritized sweeping, each accepted or discarded (its
+// prediction interval over the limit, Section 4-3-1). The LLR transition model and the exact
+// simulator (ExactModel, prediction interval 0) stand behind the same interface, so they are
+// interchangeable in every agent. Thread safety: Observe mutates; the const queries may run
+// concurrently with each other.
+#ifndef DYNAMEM_CORE_RL_MODEL_H_
+#define DYNAMEM_CORE_RL_MODEL_H_
+
+#include <vector>
+
+#include "absl/container/inlined_vector.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+
+namespace dynamem {
+
+// A forward answer. When !accepted, the model declined (no answer or an interval over the limit)
+// and neither the other fields nor the next state written by Predict may be used.
+struct ModelAnswer {
+  bool accepted = false;
+  // The reward of the transition, as the model predicts it (or the known reward function).
+  double reward = 0.0;
+  // The predicted next state ends the trial (a goal state): its value is not bootstrapped.
+  bool terminal = false;
+};
+
+// One candidate lead-in pair of Algorithm 5: `state` is predicted to lead to the target under
+// `action`. Only accepted candidates may be used.
+struct ModelLeadIn {
+  int action = 0;
+  bool accepted = false;
+  // The reward of the transition state --action--> target, as the model predicts it.
+  double reward = 0.0;
+  absl::InlinedVector<double, 4> state;
+};
+
+class Model {
+ public:
+  virtual ~Model() = default;
+
+  // Learns the real transition (state, action) -> (reward, next_state); a learned model stores
+  // it, an exact model ignores it. INVALID_ARGUMENT (naming the field) on wrong sizes or
+  // non-finite values.
+  virtual absl::Status Observe(absl::Span<const double> state, int action, double reward,
+                               absl::Span<const double> next_state, bool terminal) = 0;
+
+  // The forward answer for (state, action); writes the predicted next state into `next_state`
+  // (state_dim entries). Errors are for invalid arguments only: a model that cannot answer says
+  // so with accepted = false.
+  virtual absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
+                                              absl::Span<double> next_state) const = 0;
+
+  // Algorithm 5 for `target`: one candidate per discrete action, in action order, replacing the
+  // contents of `lead_ins` (its capacity is reused). UNIMPLEMENTED when the model has no
+  // inverse.
+  virtual absl::Status LeadIns(absl::Span<const double> target,
+                               std::vector<ModelLeadIn>* lead_ins) const = 0;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CORE_RL_MODEL_H_

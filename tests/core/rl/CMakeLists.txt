@@ -1,0 +1,7 @@
+dynamem_test(environment_test SOURCES environment_test.cc LIBS dynamem_core)
+dynamem_test(epsilon_greedy_test SOURCES epsilon_greedy_test.cc LIBS dynamem_core)
+dynamem_test(exact_model_test SOURCES exact_model_test.cc LIBS dynamem_core)
+dynamem_test(planning_budget_test SOURCES planning_budget_test.cc LIBS dynamem_core)
+dynamem_test(runner_test SOURCES runner_test.cc LIBS dynamem_core)
+dynamem_test(sarsa_pendulum_test SOURCES sarsa_pendulum_test.cc LIBS dynamem_core)
+dynamem_test(td_agent_test SOURCES td_agent_test.cc LIBS dynamem_core)

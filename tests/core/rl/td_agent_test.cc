@@ -1,0 +1,258 @@
+#include "core/rl/td_agent.h"
+
+#include <algorithm>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "core/approx/linear_q_function.h"
+#include "core/approx/tile_coder.h"
+#include "core/rl/exact_model.h"
+#include "core/rl/tile_coded_q.h"
+#include "core/sim/pendulum.h"
+#include "gtest/gtest.h"
+
+namespace dynamem {
+namespace {
+
+// A tabular Q over the 1-D states k + 0.5 (one tiling of unit tiles without displacement, so
+// tile k holds state k + 0.5 alone), its values set exactly: an update with alpha = 1 puts
+// Q(s, a) on its target.
+std::unique_ptr<LinearQFunction> Tabular(const std::vector<std::vector<double>>& values) {
+  TileCoderOptions coder;
+  coder.lower = {0.0};
+  coder.upper = {static_cast<double>(values.size())};
+  coder.tiles = {static_cast<int>(values.size())};
+  coder.num_tilings = 1;
+  coder.displacement = TileDisplacement::kUniform;
+  absl::StatusOr<std::unique_ptr<TileCoder>> projector = TileCoder::Create(coder);
+  EXPECT_TRUE(projector.ok()) << projector.status();
+  LinearQOptions options;
+  options.num_actions = static_cast<int>(values.front().size());
+  absl::StatusOr<std::unique_ptr<LinearQFunction>> q =
+      LinearQFunction::Create(*std::move(projector), options);
+  EXPECT_TRUE(q.ok()) << q.status();
+  Features f;
+  for (size_t s = 0; s < values.size(); ++s) {
+    (*q)->Encode(std::vector<double>{s + 0.5}, &f);
+    for (size_t a = 0; a < values[s].size(); ++a) (*q)->Update(f, a, values[s][a], 1.0);
+  }
+  return *std::move(q);
+}
+
+double Q(const QFunction& q, int s, int a) {
+  Features f;
+  q.Encode(std::vector<double>{s + 0.5}, &f);
+  return q.Value(f, a);
+}
+
+std::vector<double> S(int s) { return {s + 0.5}; }
+
+TdAgentOptions Greedy(TdRule rule) {
+  TdAgentOptions options;
+  options.rule = rule;
+  options.epsilon.initial = 0.0;
+  options.epsilon.minimum = 0.0;
+  return options;
+}
+
+std::unique_ptr<TdAgent> MakeAgent(const TdAgentOptions& options, std::unique_ptr<QFunction> q) {
+  absl::StatusOr<std::unique_ptr<TdAgent>> agent = TdAgent::Create(options, std::move(q));
+  EXPECT_TRUE(agent.ok()) << agent.status();
+  return *std::move(agent);
+}
+
+TEST(TdAgentTest, SarsaUpdatesByHandIncludingTerminalAndTruncation) {
+  std::unique_ptr<TdAgent> agent =
+      MakeAgent(Greedy(TdRule::kSarsa), Tabular({{1.0, 2.0}, {5.0, 3.0}, {0.0, 0.0}}));
+  const QFunction& q = agent->q_function();
+  // Greedy in s0 = {1, 2}: action 1.
+  ASSERT_EQ(*agent->Start(S(0)), 1);
+  // r = -1 into s1 = {5, 3}: a' = 0, delta = -1 + 0.98 * 5 - 2 = 1.9, Q(s0, 1) = 2 + 0.8 * 1.9.
+  ASSERT_EQ(*agent->Step(-1.0, S(1)), 0);
+  EXPECT_NEAR(Q(q, 0, 1), 3.52, 1e-12);
+  // Terminal: no bootstrap. delta = 2 - Q(s1, 0) = -3, Q(s1, 0) = 5 - 2.4 = 2.6.
+  ASSERT_TRUE(agent->End(2.0, S(2), /*terminal=*/true).ok());
+  EXPECT_NEAR(Q(q, 1, 0), 2.6, 1e-12);
+  EXPECT_DOUBLE_EQ(Q(q, 2, 0), 0.0);
+  // Truncated: in s1 = {2.6, 3} the agent takes 1; the trial stops in s0 = {1, 3.52}, whose
+  // value still counts: delta = -1 + 0.98 * 3.52 - 3 = -0.5504, Q(s1, 1) = 3 - 0.8 * 0.5504.
+  ASSERT_EQ(*agent->Start(S(1)), 1);
+  ASSERT_TRUE(agent->End(-1.0, S(0), /*terminal=*/false).ok());
+  EXPECT_NEAR(Q(q, 1, 1), 2.55968, 1e-12);
+  EXPECT_EQ(agent->counters().trials, 2);
+  EXPECT_EQ(agent->counters().real_updates, 3);
+  EXPECT_EQ(agent->counters().model_updates, 0);
+}
+
+TEST(TdAgentTest, QLearningBootstrapsWithTheMaximumWhileSarsaUsesTheActionTaken) {
+  for (TdRule rule : {TdRule::kSarsa, TdRule::kQLearning}) {
+    TdAgentOptions options;
+    options.rule = rule;
+    options.epsilon.initial = options.epsilon.minimum = 1.0;  // every action random
+    options.seed = 5;
+    std::unique_ptr<TdAgent> agent =
+        MakeAgent(options, Tabular({{1.0, 2.0, 3.0}, {6.0, 4.0, 5.0}, {-1.0, 0.0, -2.0}}));
+    const QFunction& q = agent->q_function();
+    std::mt19937_64 rng(3);
+    int s = 0;
+    absl::StatusOr<int> a = agent->Start(S(s));
+    ASSERT_TRUE(a.ok());
+    int off_greedy = 0;
+    for (int t = 0; t < 60; ++t) {
+      const int next = static_cast<int>(rng() % 3);
+      const double reward = static_cast<double>(t % 5) - 2.0;
+      const double before = Q(q, s, *a);
+      std::vector<double> next_values(3);
+      for (int b = 0; b < 3; ++b) next_values[b] = Q(q, next, b);
+      const int taken = *a;
+      a = agent->Step(reward, S(next));
+      ASSERT_TRUE(a.ok());
+      const double best = *std::max_element(next_values.begin(), next_values.end());
+      off_greedy += next_values[*a] < best;
+      const double bootstrap = rule == TdRule::kSarsa ? next_values[*a] : best;
+      // Q(s, a) after the update, unless (s, a) is also (s', a') and the update moved both.
+      EXPECT_NEAR(Q(q, s, taken), before + 0.8 * (reward + 0.98 * bootstrap - before), 1e-12)
+          << "step " << t;
+      s = next;
+    }
+    EXPECT_GT(off_greedy, 10);  // the two rules were told apart many times
+  }
+}
+
+TEST(TdAgentTest, CallsOutsideATrialAndBadStatesAreRejected) {
+  std::unique_ptr<TdAgent> agent = MakeAgent(Greedy(TdRule::kSarsa), Tabular({{0.0}, {0.0}}));
+  EXPECT_EQ(agent->Step(0.0, S(0)).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(agent->End(0.0, S(0), true).code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(agent->Start(std::vector<double>{0.5, 1.0}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  ASSERT_TRUE(agent->Start(S(0)).ok());
+  EXPECT_EQ(agent->Step(0.0, std::vector<double>{NAN}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  TdAgentOptions options;
+  options.alpha = 0.0;
+  EXPECT_NE(TdAgent::Create(options, Tabular({{0.0}})).status().message().find("alpha"),
+            std::string::npos);
+  options = {};
+  options.planning.max_transitions = -2;
+  EXPECT_NE(TdAgent::Create(options, Tabular({{0.0}})).status().message().find("max_transitions"),
+            std::string::npos);
+  EXPECT_FALSE(TdAgent::Create({}, nullptr).ok());
+}
+
+TEST(TdAgentTest, EpsilonFollowsTheScheduleByTrial) {
+  std::unique_ptr<TdAgent> agent = MakeAgent({}, Tabular({{0.0, 1.0}}));
+  for (int trial = 0; trial < 3; ++trial) {
+    ASSERT_TRUE(agent->Start(S(0)).ok());
+    EXPECT_DOUBLE_EQ(agent->epsilon(), std::max(0.1 * std::pow(0.99, trial), 0.001));
+    ASSERT_TRUE(agent->End(0.0, S(0), true).ok());
+  }
+}
+
+// A planning agent as a later engineer writes one: Dyna-like, N_m model transitions from the
+// exact pendulum model per real step, recording what the hook was given.
+class ExactDynaForTest : public TdAgent {
+ public:
+  ExactDynaForTest(const TdAgentOptions& options, std::unique_ptr<QFunction> q,
+                   const ExactModel& model, const StateSpace& space)
+      : TdAgent(options, std::move(q)), model_(model), space_(space) {}
+
+  struct Seen {
+    bool has_transition;
+    std::vector<double> state, current_state;
+    int action, current_action, granted;
+  };
+  std::vector<Seen> seen;
+
+  using TdAgent::ModelUpdate;
+  using TdAgent::ModelUpdateTowards;
+  using TdAgent::ValueOf;
+
+ protected:
+  absl::Status Plan(const PlanContext& context, PlanningBudget& budget) override {
+    Seen record{context.has_transition,
+                std::vector<double>(context.state.begin(), context.state.end()),
+                std::vector<double>(context.current_state.begin(), context.current_state.end()),
+                context.action,
+                context.current_action,
+                0};
+    if (context.has_transition) {
+      std::vector<double> s(2), next(2);
+      while (budget.Next()) {
+        SampleUniformState(space_, rng(), absl::MakeSpan(s));
+        const int a = static_cast<int>(rng()() % 3);
+        absl::StatusOr<ModelAnswer> answer = model_.Predict(s, a, absl::MakeSpan(next));
+        if (!answer.ok()) return answer.status();
+        if (!answer->accepted) {
+          CountDiscarded();
+          continue;
+        }
+        ModelUpdate(s, a, answer->reward, next, answer->terminal);
+      }
+      record.granted = budget.used();
+    }
+    seen.push_back(record);
+    return absl::OkStatus();
+  }
+
+ private:
+  const ExactModel& model_;
+  const StateSpace& space_;
+};
+
+TEST(TdAgentTest, PlanHookSeesEachRealStepAndSpendsItsBudget) {
+  absl::StatusOr<PendulumDynamics> dynamics = PendulumDynamics::Create();
+  absl::StatusOr<PendulumTask> task = PendulumTask::Create();
+  ASSERT_TRUE(dynamics.ok() && task.ok());
+  absl::StatusOr<ExactModel> model = ExactModel::Create(*dynamics, *task);
+  ASSERT_TRUE(model.ok());
+  absl::StatusOr<std::unique_ptr<LinearQFunction>> q = MakeTileCodedQ(*task, {});
+  ASSERT_TRUE(q.ok());
+  ExactDynaForTest agent({}, *std::move(q), *model, task->state_space());
+
+  const std::vector<double> s0 = {M_PI, 0.0}, s1 = {3.0, -0.5}, s2 = {2.9, -1.0};
+  const int a0 = *agent.Start(s0);
+  const int a1 = *agent.Step(-1.0, s1);
+  ASSERT_TRUE(agent.End(-2.0, s2, false).ok());
+  ASSERT_EQ(agent.seen.size(), 3u);
+  EXPECT_FALSE(agent.seen[0].has_transition);
+  EXPECT_EQ(agent.seen[0].current_state, s0);
+  EXPECT_EQ(agent.seen[0].current_action, a0);
+  EXPECT_TRUE(agent.seen[1].has_transition);
+  EXPECT_EQ(agent.seen[1].state, s0);
+  EXPECT_EQ(agent.seen[1].action, a0);
+  EXPECT_EQ(agent.seen[1].current_state, s1);
+  EXPECT_EQ(agent.seen[1].current_action, a1);
+  EXPECT_EQ(agent.seen[2].state, s1);
+  EXPECT_EQ(agent.seen[2].current_action, -1);
+  EXPECT_EQ(agent.seen[1].granted, 3);
+  EXPECT_EQ(agent.seen[2].granted, 3);
+  EXPECT_EQ(agent.counters().real_updates, 2);
+  EXPECT_EQ(agent.counters().model_updates, 6);  // N_m = 3 per real step, all accepted
+  EXPECT_EQ(agent.counters().model_discarded, 0);
+}
+
+TEST(TdAgentTest, ModelUpdatesByHand) {
+  const absl::StatusOr<PendulumDynamics> dynamics = PendulumDynamics::Create();
+  const absl::StatusOr<PendulumTask> task = PendulumTask::Create();
+  absl::StatusOr<ExactModel> model = ExactModel::Create(*dynamics, *task);
+  ASSERT_TRUE(model.ok());
+  ExactDynaForTest agent(Greedy(TdRule::kQLearning), Tabular({{1.0, 2.0}, {5.0, 3.0}, {0.0, 0.0}}),
+                         *model, task->state_space());
+  // Q-learning model update s0 --1--> s1, r = 0.5: delta = 0.5 + 0.98 * 5 - 2 = 3.4.
+  EXPECT_NEAR(agent.ModelUpdate(S(0), 1, 0.5, S(1), false), 3.4, 1e-12);
+  EXPECT_NEAR(Q(agent.q_function(), 0, 1), 2.0 + 0.8 * 3.4, 1e-12);
+  // Terminal: delta = 0.5 - 1 for Q(s0, 0).
+  EXPECT_NEAR(agent.ModelUpdate(S(0), 0, 0.5, S(1), true), -0.5, 1e-12);
+  EXPECT_NEAR(Q(agent.q_function(), 0, 0), 0.6, 1e-12);
+  // An explicit target (prioritized sweeping's r + gamma Q(s, a)): 0 + 0.98 * Q(s1, 1) = 2.94.
+  const double target = 0.98 * agent.ValueOf(S(1), 1);
+  EXPECT_DOUBLE_EQ(target, 2.94);
+  EXPECT_NEAR(agent.ModelUpdateTowards(S(2), 1, target), 2.94, 1e-12);
+  EXPECT_NEAR(Q(agent.q_function(), 2, 1), 0.8 * 2.94, 1e-12);
+  EXPECT_EQ(agent.counters().model_updates, 3);
+  EXPECT_EQ(agent.counters().real_updates, 0);
+}
+
+}  // namespace
+}  // namespace dynamem
