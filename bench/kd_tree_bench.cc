@@ -1,10 +1,15 @@
 // kd_tree_bench: the kd-tree memory against nanoflann 1.4 (static KDTreeSingleIndexAdaptor and
 // KDTreeSingleIndexDynamicAdaptor) and against linear scans, on the same trajectory-like data
-// and queries in one run. Each benchmark times its contenders itself and reports absolute
-// times and ratios as counters (us = microseconds per query or per step).
+// and queries in one run. Each benchmark times its contenders itself, alternating between them
+// (CompareTimes), and reports absolute times and ratios as counters (us = microseconds per
+// query or per step).
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <nanoflann.hpp>
 #include <random>
@@ -23,6 +28,14 @@ using Clock = std::chrono::steady_clock;
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
+}
+
+// CPU seconds this thread has run (page faults included): an insert whose wall time far
+// exceeds its CPU time was descheduled rather than busy.
+double ThreadCpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
 }
 
 // Trajectory-like inputs: episodes of 200 steps of a damped random walk with momentum (smooth
@@ -110,6 +123,21 @@ double TimePerQuery(size_t queries, double min_seconds, Fn&& fn) {
   return elapsed / calls;
 }
 
+// Seconds per query of each contender on the shared machine: 5 rounds alternate between the
+// contenders (a change of load hits them all alike) and each keeps its fastest round
+// (descheduling only ever adds time), `seconds` in all per contender.
+std::vector<double> CompareTimes(size_t queries, double seconds,
+                                 const std::vector<std::function<void(size_t)>>& contenders) {
+  constexpr int kRounds = 5;
+  std::vector<double> best(contenders.size(), std::numeric_limits<double>::infinity());
+  for (int r = 0; r < kRounds; ++r) {
+    for (size_t c = 0; c < contenders.size(); ++c) {
+      best[c] = std::min(best[c], TimePerQuery(queries, seconds / kRounds, contenders[c]));
+    }
+  }
+  return best;
+}
+
 bool SameDistances(const std::vector<Neighbor>& a, const std::vector<double>& b) {
   if (a.size() != b.size()) return false;
   for (size_t i = 0; i < a.size(); ++i) {
@@ -162,13 +190,16 @@ void BM_Static(benchmark::State& state) {
   };
   double t_tree = 0, t_scan = 0, t_bf = 0, t_nf = 0;
   for (auto _ : state) {
-    t_tree = TimePerQuery(nq, 0.3, memory_query(*tree));
-    t_scan = TimePerQuery(nq, 0.3, memory_query(*scan));
-    t_bf = TimePerQuery(nq, 0.3, [&](size_t i) {
+    const std::vector<double> t =
+        CompareTimes(nq, 0.3, {memory_query(*tree), memory_query(*scan), nf_query});
+    t_tree = t[0];
+    t_scan = t[1];
+    t_nf = t[2];
+    // The plain reference scan is 1000x slower: one pass, outside the alternating rounds.
+    t_bf = TimePerQuery(nq, 0.0, [&](size_t i) {
       BruteForceNearest(store, MetricOptions{}, &q[i * dim], k, &out);
       benchmark::DoNotOptimize(out.data());
     });
-    t_nf = TimePerQuery(nq, 0.3, nf_query);
   }
   const bool auto_scan = PreferScan(dim, n, k);
   const double t_auto = auto_scan ? t_scan : t_tree;
@@ -202,12 +233,13 @@ void BM_AutoRule(benchmark::State& state) {
   auto scan = MakeMemory(dim, SearchStrategy::kScan, data);
   std::vector<Neighbor> out;
   double t_tree = 0, t_scan = 0;
+  auto query = [&](const Memory& m) {
+    return [&](size_t i) { m.FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out); };
+  };
   for (auto _ : state) {
-    for (auto [m, t] : {std::pair{tree.get(), &t_tree}, std::pair{scan.get(), &t_scan}}) {
-      *t = TimePerQuery(q.size() / dim, 0.1, [&](size_t i) {
-        m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
-      });
-    }
+    const std::vector<double> t = CompareTimes(q.size() / dim, 0.1, {query(*tree), query(*scan)});
+    t_tree = t[0];
+    t_scan = t[1];
   }
   state.counters["tree_us"] = t_tree * 1e6;
   state.counters["scan_us"] = t_scan * 1e6;
@@ -221,7 +253,10 @@ BENCHMARK(BM_AutoRule)
     ->Unit(benchmark::kMillisecond);
 
 // The online workload: from an empty memory, N times one insert then one K=5 query near it
-// (d = 3), against nanoflann's dynamic index. Every insert is timed with a steady clock.
+// (d = 3), against nanoflann's dynamic index. Every insert is timed with a steady clock and
+// with the thread's CPU clock: dm_max_insert_cpu_us is the most CPU any insert took, and
+// dm_slowest_insert_cpu_us the CPU time of the insert with the largest wall time;
+// dm_*_insert_work count the build work units (KdIndexStats::last_mutation_work) likewise.
 void BM_Online(benchmark::State& state) {
   const int dim = 3, k = 5;
   const size_t n = state.range(0);
@@ -231,6 +266,7 @@ void BM_Online(benchmark::State& state) {
   std::normal_distribution<double> noise(0.0, 0.05);
   for (double& v : q) v += noise(rng);
 
+  double dm_max_cpu = 0, dm_slowest_cpu = 0, dm_max_work = 0, dm_slowest_work = 0;
   double dm_insert = 0, dm_query = 0, dm_max = 0, nf_insert = 0, nf_query = 0, nf_max = 0;
   double bytes = 0, peak_bytes = 0;
   int mismatches = 0, compared = 0, over_1ms = 0;
@@ -246,9 +282,18 @@ void BM_Online(benchmark::State& state) {
     std::vector<double> nf_dist(k);
     const std::vector<double> y = {0.0};
     for (size_t i = 0; i < n; ++i) {
+      const double cpu0 = ThreadCpuSeconds();
       const Clock::time_point t0 = Clock::now();
       (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
       const Clock::time_point t1 = Clock::now();
+      const double cpu = ThreadCpuSeconds() - cpu0;
+      const double work = m->index_stats().last_mutation_work;
+      dm_max_cpu = std::max(dm_max_cpu, cpu);
+      dm_max_work = std::max(dm_max_work, work);
+      if (Seconds(t0, t1) > dm_max) {
+        dm_slowest_cpu = cpu;
+        dm_slowest_work = work;
+      }
       m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
       const Clock::time_point t2 = Clock::now();
       cloud.count = i + 1;
@@ -282,6 +327,10 @@ void BM_Online(benchmark::State& state) {
   state.counters["dm_query_us"] = dm_query / n * 1e6;
   state.counters["dm_max_insert_us"] = dm_max * 1e6;
   state.counters["dm_inserts_over_1ms"] = over_1ms;
+  state.counters["dm_max_insert_cpu_us"] = dm_max_cpu * 1e6;
+  state.counters["dm_slowest_insert_cpu_us"] = dm_slowest_cpu * 1e6;
+  state.counters["dm_max_insert_work"] = dm_max_work;
+  state.counters["dm_slowest_insert_work"] = dm_slowest_work;
   state.counters["nf_step_us"] = nf_step * 1e6;
   state.counters["nf_insert_us"] = nf_insert / n * 1e6;
   state.counters["nf_max_insert_us"] = nf_max * 1e6;
@@ -326,12 +375,13 @@ void BM_Periodic(benchmark::State& state) {
     mismatches += !same;
   }
   double t_wrapped = 0, t_plain = 0;
+  auto query = [&](const Memory& m) {
+    return [&](size_t i) { m.FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out); };
+  };
   for (auto _ : state) {
-    for (auto [m, t] : {std::pair{wrapped.get(), &t_wrapped}, std::pair{plain.get(), &t_plain}}) {
-      *t = TimePerQuery(nq, 0.3, [&](size_t i) {
-        m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
-      });
-    }
+    const std::vector<double> t = CompareTimes(nq, 0.3, {query(*wrapped), query(*plain)});
+    t_wrapped = t[0];
+    t_plain = t[1];
   }
   state.counters["periodic_us"] = t_wrapped * 1e6;
   state.counters["plain_us"] = t_plain * 1e6;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -14,7 +15,7 @@ namespace {
 constexpr int kLeafSize = 10;        // main tree: at most this many slots per leaf
 constexpr int kDynLeafSize = 16;     // dynamic tree: slots per leaf record
 constexpr int kMaxDynDepth = 48;     // dynamic leaves this deep chain instead of splitting
-constexpr size_t kSyncBelow = 4096;  // smaller memories rebuild at once
+constexpr size_t kSyncBelow = 1024;  // smaller memories rebuild at once (within ~0.2 ms)
 constexpr size_t kMinPending = 32;   // never rebuild for fewer dynamic samples + tombstones
 constexpr double kRebuildFraction = 0.5;
 constexpr size_t kBuildSpread = 8;  // an incremental build ends within live / 8 mutations
@@ -48,6 +49,25 @@ double CircularGap(double q, double lo, double hi, double p) {
   return gap > margin ? gap - margin : 0.0;
 }
 
+// A split bound stored as a float, rounded outward (a side's max up, its min down), so that a
+// cell stays a superset of its points: pruning stays exact at half the memory per bound.
+float RoundUp(double x) {
+  constexpr float kMax = std::numeric_limits<float>::max();
+  if (x > kMax) return std::numeric_limits<float>::infinity();
+  if (x < -kMax) return -kMax;
+  float f = static_cast<float>(x);
+  if (f < x) {
+    // The next float up (std::nextafter is a libm call, too slow for every insert).
+    if (f == 0.0f) return std::numeric_limits<float>::denorm_min();
+    uint32_t bits;
+    std::memcpy(&bits, &f, sizeof(f));
+    bits = f > 0.0f ? bits + 1 : bits - 1;
+    std::memcpy(&f, &bits, sizeof(f));
+  }
+  return f;
+}
+float RoundDown(double x) { return -RoundUp(-x); }
+
 // A vector that grows by whole blocks, so that growing never copies what it holds: a dynamic
 // tree of a million-sample memory must not stall an insert on a reallocation.
 template <typename T>
@@ -76,6 +96,57 @@ class BlockVector {
  private:
   std::vector<std::unique_ptr<T[]>> blocks_;
   size_t size_ = 0;
+};
+
+// Rows of `width` values in blocks of 256 rows: like BlockVector, growing never copies, and
+// a row is contiguous.
+template <typename T>
+class RowBlocks {
+ public:
+  static constexpr size_t kBits = 8;
+  explicit RowBlocks(int width) : width_(width) {}
+  T* row(size_t i) { return blocks_[i >> kBits].get() + (i & ((1 << kBits) - 1)) * width_; }
+  const T* row(size_t i) const {
+    return blocks_[i >> kBits].get() + (i & ((1 << kBits) - 1)) * width_;
+  }
+  T* push_back() {
+    if ((rows_ >> kBits) == blocks_.size()) {
+      blocks_.emplace_back(new T[(size_t{1} << kBits) * width_]);
+    }
+    return row(rows_++);
+  }
+  void clear() {
+    blocks_.clear();
+    blocks_.shrink_to_fit();
+    rows_ = 0;
+  }
+  size_t Bytes() const {
+    return (blocks_.size() << kBits) * width_ * sizeof(T) + blocks_.capacity() * sizeof(void*);
+  }
+
+ private:
+  size_t width_;
+  std::vector<std::unique_ptr<T[]>> blocks_;
+  size_t rows_ = 0;
+};
+
+// The bounding box of a tree's points in its periodic dimensions (kept only when the metric
+// has some): the search starts from it, so that a cell bounded by one split on a periodic
+// dimension is already shorter than the period and its circular gap prunes.
+struct PeriodicBox {
+  std::vector<double> lo, hi;
+
+  void Clear(const CompiledMetric& m) {
+    lo.assign(m.periodic ? m.dim : 0, kInf);
+    hi.assign(m.periodic ? m.dim : 0, -kInf);
+  }
+  void Extend(const double* x) {
+    for (size_t d = 0; d < lo.size(); ++d) {
+      lo[d] = std::min(lo[d], x[d]);
+      hi[d] = std::max(hi[d], x[d]);
+    }
+  }
+  size_t Bytes() const { return (lo.capacity() + hi.capacity()) * sizeof(double); }
 };
 
 }  // namespace
@@ -111,25 +182,43 @@ class KdIndex::Bits {
 };
 
 struct KdIndex::StaticTree {
+  // An inner node: its left half (by halving its slot range) has values <= divlow in dimension
+  // dim, its right half values >= divhigh (the max of the left and the min of the right half,
+  // so that the gap between them is pruned too).
+  struct Node {
+    float divlow;   // rounded up
+    float divhigh;  // rounded down
+    uint32_t dim;
+  };
   std::vector<Slot> perm;
   int levels = 0;
-  // Node i (heap order: children 2i+1, 2i+2) covers a slot range; its left half (by halving)
-  // has values <= split[i] in dimension dim[i], its right half values >= split[i].
-  std::vector<double> split;
-  std::vector<uint16_t> dim;
+  // The complete tree of 2^levels - 1 inner nodes in preorder: a node's left child follows it
+  // and its right child follows the left subtree, so a subtree's last levels share cache
+  // lines. Left uninitialized until the builder writes them: no stall on zeroing a large tree.
+  std::unique_ptr<Node[]> nodes;
+  size_t num_nodes = 0;
+  PeriodicBox box;
 
+  // The right child of the node `i` at `level` (its left child is i + 1).
+  size_t RightChild(size_t i, int level) const { return i + (size_t{1} << (levels - level - 1)); }
   size_t Bytes() const {
-    return perm.capacity() * sizeof(Slot) + split.capacity() * sizeof(double) +
-           dim.capacity() * sizeof(uint16_t);
+    return perm.capacity() * sizeof(Slot) + num_nodes * sizeof(Node) + box.Bytes();
   }
 };
 
 class KdIndex::DynamicTree {
  public:
+  // A child reference: >= 0 an inner node, < 0 the leaf record ~child (no node per leaf).
+  using Child = int32_t;
+  // An inner node: the left subtree's values in dimension `dim` are <= divlow, the right
+  // subtree's >= divhigh (floats rounded outward, see RoundUp). An insert into the gap goes to
+  // the nearer side and moves that side's bound, so the gap stays empty and the search prunes
+  // it.
   struct Node {
-    double split;
-    int32_t left;  // < 0: a leaf, whose record is `right`
-    int32_t right;
+    float divlow;
+    float divhigh;
+    Child left;
+    Child right;
     uint32_t dim;
   };
   struct Leaf {
@@ -138,34 +227,65 @@ class KdIndex::DynamicTree {
     int32_t next;  // overflow chain, -1 at the end
   };
 
+  explicit DynamicTree(const CompiledMetric& metric) : dim_(metric.dim), leaf_boxes_(2 * dim_) {
+    box_.Clear(metric);
+  }
+
   size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  Child root() const { return root_; }
   const BlockVector<Node>& nodes() const { return nodes_; }
   const BlockVector<Leaf>& leaves() const { return leaves_; }
-  size_t Bytes() const { return nodes_.Bytes() + leaves_.Bytes(); }
-  void Clear() {
+  // The bounding box of a leaf chain's points (dim lows, then dim highs), kept at its first
+  // record: leaves filled along a trajectory are thin slabs of unbounded cells, and their
+  // boxes prune where the cells cannot.
+  const float* leaf_box(int32_t leaf) const { return leaf_boxes_.row(leaf); }
+  const PeriodicBox& box() const { return box_; }
+  size_t Bytes() const {
+    return nodes_.Bytes() + leaves_.Bytes() + leaf_boxes_.Bytes() + box_.Bytes();
+  }
+  void Clear(const CompiledMetric& metric) {
     nodes_.clear();
     leaves_.clear();
+    leaf_boxes_.clear();
+    box_.Clear(metric);
+    root_ = 0;
     size_ = 0;
   }
 
   void Insert(const SampleStore& store, const CompiledMetric& metric, Slot slot) {
-    ++size_;
-    if (nodes_.empty()) {
-      nodes_.push_back({0.0, -1, NewLeaf(), 0});
-      Append(nodes_[0].right, slot);
+    const double* x = store.input(slot);
+    box_.Extend(x);
+    if (size_++ == 0) {
+      root_ = ~NewLeaf();
+      Append(store, ~root_, slot);
       return;
     }
-    const double* x = store.input(slot);
-    int32_t n = 0;
+    Child* link = &root_;
     int depth = 0;
-    while (nodes_[n].left >= 0) {
-      n = x[nodes_[n].dim] < nodes_[n].split ? nodes_[n].left : nodes_[n].right;
+    while (*link >= 0) {
+      Node& node = nodes_[*link];
+      const double v = x[node.dim];
+      bool left;
+      if (v <= node.divlow) {
+        left = true;
+      } else if (v >= node.divhigh) {
+        left = false;
+      } else {
+        left = v - node.divlow < node.divhigh - v;
+        if (left) {
+          node.divlow = RoundUp(v);
+        } else {
+          node.divhigh = RoundDown(v);
+        }
+      }
+      link = left ? &node.left : &node.right;
       ++depth;
     }
-    const int32_t leaf = nodes_[n].right;
+    const int32_t leaf = ~*link;
     if (leaves_[leaf].count < kDynLeafSize || leaves_[leaf].next >= 0 || depth >= kMaxDynDepth ||
-        !Split(store, metric, n, slot)) {
-      Append(leaf, slot);
+        !Split(store, metric, link, slot)) {
+      Append(store, leaf, slot);
     }
   }
 
@@ -174,10 +294,26 @@ class KdIndex::DynamicTree {
     leaves_.push_back(Leaf{});
     leaves_.back().count = 0;
     leaves_.back().next = -1;
+    ClearBox(leaf_boxes_.push_back());
     return static_cast<int32_t>(leaves_.size() - 1);
   }
 
-  void Append(int32_t leaf, Slot slot) {
+  void ClearBox(float* box) const {
+    std::fill_n(box, dim_, std::numeric_limits<float>::infinity());
+    std::fill_n(box + dim_, dim_, -std::numeric_limits<float>::infinity());
+  }
+
+  void ExtendLeafBox(int32_t leaf, const double* x) {
+    float* box = leaf_boxes_.row(leaf);
+    for (int d = 0; d < dim_; ++d) {
+      box[d] = std::min(box[d], RoundDown(x[d]));
+      box[dim_ + d] = std::max(box[dim_ + d], RoundUp(x[d]));
+    }
+  }
+
+  // Appends to the chain starting at `leaf`, whose box it extends.
+  void Append(const SampleStore& store, int32_t leaf, Slot slot) {
+    ExtendLeafBox(leaf, store.input(slot));
     while (leaves_[leaf].count == kDynLeafSize) {
       if (leaves_[leaf].next < 0) {
         const int32_t added = NewLeaf();
@@ -188,11 +324,12 @@ class KdIndex::DynamicTree {
     leaves_[leaf].slots[leaves_[leaf].count++] = slot;
   }
 
-  // Splits the full, unchained leaf node `n` plus `slot` at the median of the dimension of
-  // largest scaled spread. False (nothing changed) when all the points coincide.
-  bool Split(const SampleStore& store, const CompiledMetric& metric, int32_t n, Slot slot) {
+  // Splits the full, unchained leaf that `link` refers to, plus `slot`, at the median of the
+  // dimension of largest scaled spread; `link` then refers to the new node. False (nothing
+  // changed) when all the points coincide.
+  bool Split(const SampleStore& store, const CompiledMetric& metric, Child* link, Slot slot) {
     Slot slots[kDynLeafSize + 1];
-    const int32_t leaf = nodes_[n].right;
+    const int32_t leaf = ~*link;
     std::copy_n(leaves_[leaf].slots, kDynLeafSize, slots);
     slots[kDynLeafSize] = slot;
     int best_dim = 0;
@@ -219,19 +356,25 @@ class KdIndex::DynamicTree {
 
     const int32_t right_leaf = NewLeaf();
     leaves_[leaf].count = 0;
+    ClearBox(leaf_boxes_.row(leaf));
     for (Slot s : slots) {
-      Leaf& target = leaves_[store.input(s)[best_dim] < split ? leaf : right_leaf];
-      target.slots[target.count++] = s;
+      const int32_t target = store.input(s)[best_dim] < split ? leaf : right_leaf;
+      leaves_[target].slots[leaves_[target].count++] = s;
+      ExtendLeafBox(target, store.input(s));
     }
-    const int32_t left_node = static_cast<int32_t>(nodes_.size());
-    nodes_.push_back({0.0, -1, leaf, 0});
-    nodes_.push_back({0.0, -1, right_leaf, 0});
-    nodes_[n] = {split, left_node, left_node + 1, static_cast<uint32_t>(best_dim)};
+    const double divlow = *(std::lower_bound(keys, keys + kDynLeafSize + 1, split) - 1);
+    *link = static_cast<Child>(nodes_.size());
+    nodes_.push_back(
+        {RoundUp(divlow), RoundDown(split), ~leaf, ~right_leaf, static_cast<uint32_t>(best_dim)});
     return true;
   }
 
+  int dim_;
   BlockVector<Node> nodes_;
   BlockVector<Leaf> leaves_;
+  RowBlocks<float> leaf_boxes_;
+  PeriodicBox box_;
+  Child root_ = 0;
   size_t size_ = 0;
 };
 
@@ -243,33 +386,41 @@ class KdIndex::Builder {
           const Bits& fresh)
       : store_(store), metric_(metric), dead_(dead), fresh_(fresh), copy_end_(store.slot_end()) {
     tree_.perm.reserve(store.size());
+    tree_.box.Clear(metric);
   }
 
   // The work a build of the store's current samples takes, in Step budget units.
-  static int64_t EstimatedWork(const SampleStore& store, int dim) {
+  static int64_t EstimatedWork(const SampleStore& store, const CompiledMetric& metric) {
+    const int dim = metric.dim;
     const int64_t n = static_cast<int64_t>(store.size());
     const int levels = LevelsFor(store.size());
     const int64_t nodes = (int64_t{1} << levels) - 1;
-    return store.slot_end() + n * (3 * levels + 1) + nodes * kDimSamples * dim;
+    return store.slot_end() + n * (3 * levels + 1 + (metric.periodic ? dim : 0)) + n / 2 * levels +
+           nodes * kDimSamples * dim;
   }
 
-  // Does about `budget` units of work (one unit: a slot copied or a key compared). True when
+  // Does about `budget` units of work (one unit: a slot copied or a key read). True when
   // the tree is complete.
   bool Step(int64_t budget) {
     while (budget > 0) {
+      int64_t work;
       if (copying_) {
-        budget -= Copy(budget);
-        continue;
+        work = Copy(budget);
+      } else if (selecting_) {
+        work = Select(budget);
+      } else if (tasks_.empty()) {
+        return true;
+      } else {
+        work = StartTask();
       }
-      if (!selecting_) {
-        if (tasks_.empty()) return true;
-        budget -= StartTask();
-        continue;
-      }
-      budget -= Select(budget);
+      budget -= work;
+      work_done_ += work;
     }
     return !copying_ && !selecting_ && tasks_.empty();
   }
+
+  // Units of work done by every Step so far.
+  int64_t work_done() const { return work_done_; }
 
   StaticTree TakeTree() { return std::move(tree_); }
   // Tombstoned slots the snapshot left out: unreferenced once the new tree replaces the old.
@@ -298,15 +449,15 @@ class KdIndex::Builder {
         unreferenced_.push_back(cursor_);
       } else if (store_.id(cursor_) != kNoId) {
         tree_.perm.push_back(cursor_);
+        tree_.box.Extend(store_.input(cursor_));
       }
     }
     if (cursor_ == copy_end_) {
       copying_ = false;
       const size_t n = tree_.perm.size();
       tree_.levels = LevelsFor(n);
-      const size_t nodes = (size_t{1} << tree_.levels) - 1;
-      tree_.split.resize(nodes);
-      tree_.dim.resize(nodes);
+      tree_.num_nodes = (size_t{1} << tree_.levels) - 1;
+      tree_.nodes.reset(new StaticTree::Node[tree_.num_nodes]);
       if (tree_.levels > 0) tasks_.push_back({0, 0, static_cast<Slot>(n), 0});
     }
     return std::max<int64_t>(work, 1);
@@ -368,6 +519,7 @@ class KdIndex::Builder {
   int64_t Select(int64_t budget) {
     int64_t used = 0;
     while (used < budget) {
+      if (phase_ == Phase::kScanLeft) return used + ScanLeft(budget - used);
       if (phase_ == Phase::kAdvanceI) {
         while (used < budget && Key(i_) < pivot_) ++i_, ++used;
         if (used >= budget) break;
@@ -393,25 +545,38 @@ class KdIndex::Builder {
         lo_ = j_ + 1;
       }
       if (lo_ >= hi_) {
-        FinishTask();
-        break;
+        // The median is in place; divlow is the max of the left half, found by a scan.
+        phase_ = Phase::kScanLeft;
+        i_ = task_.begin;
+        divlow_ = -kInf;
+        continue;
       }
       StartPartition();
     }
     return std::max<int64_t>(used, 1);
   }
 
+  // Scans the left half for its max for about `budget` keys; finishes the node at the end.
+  int64_t ScanLeft(int64_t budget) {
+    const Slot stop = static_cast<Slot>(std::min<int64_t>(median_, int64_t{i_} + budget));
+    const int64_t work = stop - i_;
+    for (; i_ < stop; ++i_) divlow_ = std::max(divlow_, Key(i_));
+    if (i_ == median_) FinishTask();
+    return std::max<int64_t>(work, 1);
+  }
+
   void FinishTask() {
     selecting_ = false;
-    tree_.split[task_.node] = store_.input(tree_.perm[median_])[dim_];
-    tree_.dim[task_.node] = static_cast<uint16_t>(dim_);
+    tree_.nodes[task_.node] = {RoundUp(divlow_), RoundDown(Key(median_)),
+                               static_cast<uint32_t>(dim_)};
     if (task_.level + 1 < tree_.levels) {
-      tasks_.push_back({2 * task_.node + 2, median_, task_.end, task_.level + 1});
-      tasks_.push_back({2 * task_.node + 1, task_.begin, median_, task_.level + 1});
+      const uint32_t right = static_cast<uint32_t>(tree_.RightChild(task_.node, task_.level));
+      tasks_.push_back({right, median_, task_.end, task_.level + 1});
+      tasks_.push_back({task_.node + 1, task_.begin, median_, task_.level + 1});
     }
   }
 
-  enum class Phase { kAdvanceI, kAdvanceJ, kSwap };
+  enum class Phase { kAdvanceI, kAdvanceJ, kSwap, kScanLeft };
 
   const SampleStore& store_;
   const CompiledMetric& metric_;
@@ -429,104 +594,149 @@ class KdIndex::Builder {
   Slot median_ = 0;
   Slot lo_ = 0, hi_ = 0, i_ = 0, j_ = 0;
   double pivot_ = 0.0;
+  double divlow_ = 0.0;
   Phase phase_ = Phase::kAdvanceI;
   uint64_t rng_ = 0x6b64747265655eedULL;
+  int64_t work_done_ = 0;
 };
 
-// One query's traversal state: the current cell [lo, hi] per dimension, each dimension's
-// contribution to the cell's lower bound, and the bound itself, updated as in nanoflann (a
-// child differs from its parent in the split dimension only).
+// One query's traversal, as in nanoflann: each dimension's contribution to the current cell's
+// lower bound and the bound itself, updated incrementally (a child differs from its parent in
+// the split dimension only). The nearer child is entered with the parent's bound, the farther
+// one only if the bound through the split gap can still beat the K-th distance. Periodic
+// dimensions also track the cell's [lo, hi], whose circular gap can shrink the other way round.
 struct KdIndex::Search {
   template <Norm kNorm, bool kPeriodic, int kDim>
   struct Walker {
     const CompiledMetric& m;
     const SampleStore& store;
     const Bits& dead;
+    bool any_dead;
     const double* q;
-    KnnHeap<kNorm>& heap;
+    KnnSet<kNorm>& set;
     double* lo;
     double* hi;
     double* contrib;
-    double bound = 0.0;
 
-    void Reset() {
-      std::fill_n(lo, m.dim, -kInf);
-      std::fill_n(hi, m.dim, kInf);
+    void Reset(const PeriodicBox& box) {
       std::fill_n(contrib, m.dim, 0.0);
-      bound = 0.0;
+      if (kPeriodic) {
+        std::copy(box.lo.begin(), box.lo.end(), lo);
+        std::copy(box.hi.begin(), box.hi.end(), hi);
+      }
     }
 
-    double Contribution(int d, double cell_lo, double cell_hi) const {
-      double gap;
-      if (kPeriodic && m.periods[d] > 0.0) {
-        gap = CircularGap(q[d], cell_lo, cell_hi, m.periods[d]);
-      } else {
-        gap = q[d] < cell_lo ? cell_lo - q[d] : (q[d] > cell_hi ? q[d] - cell_hi : 0.0);
-      }
-      return NormOps<kNorm>::Term(gap * m.scales[d]);
+    static double Replace(double bound, double old_c, double c) {
+      return kNorm == Norm::kLinf ? std::max(bound, c) : bound - old_c + c;
     }
 
     void Visit(Slot s) {
-      if (dead.Get(s)) return;
-      const double raw = RawDistance<kNorm, kPeriodic, kDim>(m, q, store.input(s), heap.limit());
-      if (raw <= heap.limit()) heap.Offer(raw, s);
+      if (any_dead && dead.Get(s)) return;
+      const double raw = RawDistance<kNorm, kPeriodic, kDim>(m, q, store.input(s), set.limit());
+      if (raw <= set.limit()) set.Offer(raw, s);
     }
 
-    // Enters the children [lo, split] and [split, hi] of a node splitting dimension d, the one
-    // with the smaller bound first, each only if its bound can still beat the K-th distance.
+    // The lower bound of the distance from q to a box (dim lows, then dim highs).
+    double BoxBound(const float* box) const {
+      const int dim = kDim > 0 ? kDim : m.dim;
+      double acc = 0.0;
+      for (int d = 0; d < dim; ++d) {
+        const double lo_d = box[d], hi_d = box[dim + d];
+        double gap;
+        if (kPeriodic && m.periods[d] > 0.0) {
+          gap = CircularGap(q[d], lo_d, hi_d, m.periods[d]);
+        } else {
+          gap = q[d] < lo_d ? lo_d - q[d] : (q[d] > hi_d ? q[d] - hi_d : 0.0);
+        }
+        acc = NormOps<kNorm>::Add(acc, NormOps<kNorm>::Term(gap * m.scales[d]));
+      }
+      return acc;
+    }
+
+    // A node whose left side holds values <= divlow and right side values >= divhigh in
+    // dimension d; left(b) and right(b) enter a side with lower bound b.
     template <typename Left, typename Right>
-    void Children(int d, double split, Left&& left, Right&& right) {
-      const double lo0 = lo[d], hi0 = hi[d], c0 = contrib[d], bound0 = bound;
-      const double cl = Contribution(d, lo0, split);
-      const double cr = Contribution(d, split, hi0);
+    void Node(int d, double divlow, double divhigh, double bound, Left&& left, Right&& right) {
+      if (kPeriodic && m.periods[d] > 0.0) {
+        PeriodicNode(d, divlow, divhigh, bound, left, right);
+        return;
+      }
+      const double v = q[d];
+      // Bounds rounded outward may overlap by an ulp: a negative gap counts as none.
+      const double below = v - divlow, above = divhigh - v;
+      const double old_c = contrib[d];
+      // The nearer side first; q lies on its side of the gap, so the farther side's gap in d is
+      // the distance to its bound, never below the parent's.
+      if (below < above) {
+        left(bound);
+        const double c = NormOps<kNorm>::Term(std::max(above, 0.0) * m.scales[d]);
+        const double b = Replace(bound, old_c, c);
+        if (b > set.limit()) return;
+        contrib[d] = c;
+        right(b);
+      } else {
+        right(bound);
+        const double c = NormOps<kNorm>::Term(std::max(below, 0.0) * m.scales[d]);
+        const double b = Replace(bound, old_c, c);
+        if (b > set.limit()) return;
+        contrib[d] = c;
+        left(b);
+      }
+      contrib[d] = old_c;
+    }
+
+    template <typename Left, typename Right>
+    void PeriodicNode(int d, double divlow, double divhigh, double bound, Left& left,
+                      Right& right) {
+      const double lo0 = lo[d], hi0 = hi[d], old_c = contrib[d];
+      const double p = m.periods[d];
+      const double cl = NormOps<kNorm>::Term(CircularGap(q[d], lo0, divlow, p) * m.scales[d]);
+      const double cr = NormOps<kNorm>::Term(CircularGap(q[d], divhigh, hi0, p) * m.scales[d]);
       auto enter = [&](double c, bool is_left) {
-        const double b = kNorm == Norm::kLinf ? std::max(bound0, c) : bound0 - c0 + c;
-        if (b > heap.limit()) return;
-        bound = b;
+        const double b = Replace(bound, old_c, c);
+        if (b > set.limit()) return;
         contrib[d] = c;
         if (is_left) {
-          hi[d] = split;
-          left();
+          hi[d] = divlow;
+          left(b);
           hi[d] = hi0;
         } else {
-          lo[d] = split;
-          right();
+          lo[d] = divhigh;
+          right(b);
           lo[d] = lo0;
         }
       };
-      if (cl <= cr) {
-        enter(cl, true);
-        enter(cr, false);
-      } else {
-        enter(cr, false);
-        enter(cl, true);
-      }
-      contrib[d] = c0;
-      bound = bound0;
+      enter(std::min(cl, cr), cl <= cr);
+      enter(std::max(cl, cr), cl > cr);
+      contrib[d] = old_c;
     }
 
-    void Static(const StaticTree& t, size_t node, Slot begin, Slot end, int level) {
+    void Static(const StaticTree& t, size_t node, Slot begin, Slot end, int level, double bound) {
       if (level == t.levels) {
         for (Slot i = begin; i < end; ++i) Visit(t.perm[i]);
         return;
       }
       const Slot mid = begin + (end - begin) / 2;
-      Children(
-          t.dim[node], t.split[node], [&] { Static(t, 2 * node + 1, begin, mid, level + 1); },
-          [&] { Static(t, 2 * node + 2, mid, end, level + 1); });
+      const StaticTree::Node& n = t.nodes[node];
+      Node(
+          n.dim, n.divlow, n.divhigh, bound,
+          [&](double b) { Static(t, node + 1, begin, mid, level + 1, b); },
+          [&](double b) { Static(t, t.RightChild(node, level), mid, end, level + 1, b); });
     }
 
-    void Dynamic(const DynamicTree& t, int32_t node) {
-      const DynamicTree::Node& n = t.nodes()[node];
-      if (n.left < 0) {
-        for (int32_t leaf = n.right; leaf >= 0; leaf = t.leaves()[leaf].next) {
+    void Dynamic(const DynamicTree& t, DynamicTree::Child child, double bound) {
+      if (child < 0) {
+        if (BoxBound(t.leaf_box(~child)) > set.limit()) return;
+        for (int32_t leaf = ~child; leaf >= 0; leaf = t.leaves()[leaf].next) {
           const DynamicTree::Leaf& l = t.leaves()[leaf];
           for (int32_t i = 0; i < l.count; ++i) Visit(l.slots[i]);
         }
         return;
       }
-      Children(
-          n.dim, n.split, [&] { Dynamic(t, n.left); }, [&] { Dynamic(t, n.right); });
+      const DynamicTree::Node& n = t.nodes()[child];
+      Node(
+          n.dim, n.divlow, n.divhigh, bound, [&](double b) { Dynamic(t, n.left, b); },
+          [&](double b) { Dynamic(t, n.right, b); });
     }
   };
 
@@ -538,22 +748,25 @@ struct KdIndex::Search {
   template <Norm kNorm, bool kPeriodic, int kDim>
   void Run() const {
     const CompiledMetric& m = *index.metric_;
-    KnnHeap<kNorm> heap(*index.store_, k);
+    KnnSet<kNorm> set(*index.store_, k);
     absl::InlinedVector<double, 48> cells(3 * size_t(m.dim));
     Walker<kNorm, kPeriodic, kDim> w{
-        m,    *index.store_, *index.dead_,         query,
-        heap, cells.data(),  cells.data() + m.dim, cells.data() + 2 * m.dim};
+        m,   *index.store_, *index.dead_,         index.tombstones_ > 0,   query,
+        set, cells.data(),  cells.data() + m.dim, cells.data() + 2 * m.dim};
+    // Newest samples first: online queries follow the trajectory that is being recorded, so
+    // the dynamic trees usually hold most neighbours and their K-th distance prunes the main
+    // tree down to a few leaves.
+    for (const DynamicTree* t : {index.pending_.get(), index.active_.get()}) {
+      if (t->empty()) continue;
+      w.Reset(t->box());
+      w.Dynamic(*t, t->root(), 0.0);
+    }
     const StaticTree& main = *index.main_;
     if (!main.perm.empty()) {
-      w.Reset();
-      w.Static(main, 0, 0, static_cast<Slot>(main.perm.size()), 0);
+      w.Reset(main.box);
+      w.Static(main, 0, 0, static_cast<Slot>(main.perm.size()), 0, 0.0);
     }
-    for (const DynamicTree* t : {index.active_.get(), index.pending_.get()}) {
-      if (t->nodes().empty()) continue;
-      w.Reset();
-      w.Dynamic(*t, 0);
-    }
-    heap.Extract(out);
+    set.Extract(out);
   }
 };
 
@@ -561,8 +774,8 @@ KdIndex::KdIndex(SampleStore* store, const CompiledMetric* metric)
     : store_(store),
       metric_(metric),
       main_(std::make_unique<StaticTree>()),
-      active_(std::make_unique<DynamicTree>()),
-      pending_(std::make_unique<DynamicTree>()),
+      active_(std::make_unique<DynamicTree>(*metric)),
+      pending_(std::make_unique<DynamicTree>(*metric)),
       dead_(std::make_unique<Bits>()),
       fresh_(std::make_unique<Bits>()) {}
 
@@ -586,8 +799,12 @@ void KdIndex::Remove(Slot slot) {
 }
 
 void KdIndex::AfterMutation() {
+  last_mutation_work_ = 0;
   if (builder_ != nullptr) {
-    if (builder_->Step(step_budget_)) FinishBuild();
+    const int64_t before = builder_->work_done();
+    const bool done = builder_->Step(step_budget_);
+    last_mutation_work_ = builder_->work_done() - before;
+    if (done) FinishBuild();
     return;
   }
   const size_t stale = active_->size() + tombstones_;
@@ -595,6 +812,7 @@ void KdIndex::AfterMutation() {
   StartBuild();
   if (store_->size() < kSyncBelow) {
     builder_->Step(std::numeric_limits<int64_t>::max());
+    last_mutation_work_ = builder_->work_done();
     FinishBuild();
   } else {
     ++incremental_rebuilds_;
@@ -603,7 +821,7 @@ void KdIndex::AfterMutation() {
 
 void KdIndex::StartBuild() {
   builder_ = std::make_unique<Builder>(*store_, *metric_, *dead_, *fresh_);
-  const int64_t work = Builder::EstimatedWork(*store_, metric_->dim);
+  const int64_t work = Builder::EstimatedWork(*store_, *metric_);
   const int64_t mutations = std::max<int64_t>(1, store_->size() / kBuildSpread);
   step_budget_ = std::max(kMinStepBudget, work / mutations + 1);
 }
@@ -616,7 +834,7 @@ void KdIndex::FinishBuild() {
   }
   tombstones_ -= builder_->unreferenced().size();
   builder_.reset();
-  active_->Clear();
+  active_->Clear(*metric_);
   std::swap(active_, pending_);
   fresh_->ClearAll();
   ++rebuilds_;
@@ -652,6 +870,8 @@ KdIndexStats KdIndex::stats() const {
   s.dynamic_size = active_->size() + pending_->size();
   s.tombstones = tombstones_;
   s.building = builder_ != nullptr;
+  s.last_mutation_work = last_mutation_work_;
+  s.step_budget = step_budget_;
   return s;
 }
 

@@ -10,19 +10,30 @@
 //
 // Structure and rebuild rule (why: a 150 Hz robot loop must never stall on a rebuild):
 //  - a static main tree: balanced (median splits on the dimension of largest scaled spread),
-//    bucketed (leaves of at most 10 slots), implicit (heap-ordered nodes of a split value and a
-//    dimension, children found by halving the slot range), over a permutation of uint32 slots;
+//    bucketed (leaves of at most 10 slots), implicit (complete, in preorder, children found by
+//    halving the slot range), over a permutation of uint32 slots; each node keeps the max of
+//    its left half and the min of its right half (nanoflann's divlow / divhigh), so the gap
+//    between them is pruned too, stored as floats rounded outward (cells stay supersets of
+//    their points, so pruning stays exact);
 //  - dynamic trees holding the samples inserted since the main tree was built; a full leaf is
-//    split at the median of its points (below depth 48; deeper or identical points chain leaves);
+//    split at the median of its points (below depth 48; deeper or identical points chain
+//    leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
+//    the bounding box of its points, which prunes leaves that trajectories fill as thin slabs;
 //  - removed samples are tombstoned (one bit per slot) and skipped by every search.
+//  Queries search the dynamic trees (newest first: online queries follow the trajectory being
+//  recorded) and then the main tree, all nearer child first with nanoflann's incremental bound.
+//  With periodic dimensions every tree also keeps its points' bounding box there, where the
+//  search starts, so that one split already gives a cell shorter than the period.
 //  When the dynamic samples plus the tombstones exceed half of the live samples, a new main
-//  tree is built from every live sample. Below 4096 live samples it is built at once. Above, it is
+//  tree is built from every live sample. Below 1024 live samples it is built at once. Above, it is
 //  built incrementally: a resumable builder (snapshot copy, then per node a resumable
-//  quickselect) does a bounded amount of work on each Insert/Remove, sized so that it finishes
-//  within (live samples / 8) mutations; meanwhile new samples go to a second dynamic tree and
-//  queries search the main tree and both dynamic trees. At completion the new tree replaces the
-//  main tree and the first dynamic tree, and the slots that nothing refers to any more are
-//  released.
+//  quickselect and a scan of its left half for divlow) does a bounded amount of work on each
+//  Insert/Remove, sized so that it finishes within (live samples / 8) mutations; meanwhile new
+//  samples go to a second dynamic tree and queries search the main tree and both dynamic
+//  trees. At completion the new tree replaces the main tree and the first dynamic tree, and
+//  the slots that nothing refers to any more are released. (A smaller dynamic part, rebuilt
+//  at 1/4 to 1/16 of the live samples, was measured: the query gained under 10% while the
+//  amortized insert grew 2x to 8x, past its 1 us target.)
 //
 // Tie rule: neighbours are ordered by (distance, id); a cell is pruned only when its lower bound
 // exceeds the current K-th distance by a relative 1e-12 (kPruneSlack), so equal-distance
@@ -48,6 +59,10 @@ struct KdIndexStats {
   size_t dynamic_size = 0;            // slots in the dynamic trees
   size_t tombstones = 0;              // removed samples still referenced by a tree or a build
   bool building = false;              // an incremental build is in progress
+  // Build work units (a slot copied or a key read) done by the last Insert/Remove, and the
+  // per-mutation budget of the current or last incremental build: what bounds an insert.
+  int64_t last_mutation_work = 0;
+  int64_t step_budget = 0;
 };
 
 // The SearchStrategy::kAuto rule for a K-NN query: a linear scan (ScanNearest) beats the tree
@@ -102,6 +117,7 @@ class KdIndex {
   size_t tombstones_ = 0;
   uint64_t rebuilds_ = 0;
   uint64_t incremental_rebuilds_ = 0;
+  int64_t last_mutation_work_ = 0;
 };
 
 }  // namespace dynamem

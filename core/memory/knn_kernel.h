@@ -1,7 +1,7 @@
 // Internal building blocks of the exact K-NN searches (the kd-tree and the linear scan): the
 // metric resolved into flat arrays, distance kernels specialized per norm, and the bounded
-// result heap that implements the tie rule. Not part of the public API (memory.h is).
-// Thread safety: plain values; a KnnHeap belongs to one query.
+// result set that implements the tie rule. Not part of the public API (memory.h is).
+// Thread safety: plain values; a KnnSet belongs to one query.
 #ifndef DYNAMEM_CORE_MEMORY_KNN_KERNEL_H_
 #define DYNAMEM_CORE_MEMORY_KNN_KERNEL_H_
 
@@ -10,6 +10,7 @@
 #include <limits>
 #include <vector>
 
+#include "absl/container/inlined_vector.h"
 #include "core/memory/metric.h"
 #include "core/memory/neighbor.h"
 #include "core/memory/sample_store.h"
@@ -63,17 +64,19 @@ inline double RawDistance(const CompiledMetric& m, const double* q, const double
   return acc;
 }
 
-// The K best candidates seen so far, a max-heap ordered by (distance, id): the top is the worst
-// kept neighbour. A candidate enters when it beats the top in that order, so ties in distance
-// go to the smaller id exactly as in BruteForceNearest.
+// The K best candidates seen so far, ordered by (distance, id). For the small K of model
+// learning (K <= kMaxSorted) they are kept sorted, nearest first: an insertion moves fewer
+// entries than a heap operation does. A larger K keeps a max-heap, so that a query for most of
+// the memory stays O(N log K). A candidate enters when it beats the K-th in that order, so ties
+// in distance go to the smaller id exactly as in BruteForceNearest.
 template <Norm kNorm>
-class KnnHeap {
+class KnnSet {
  public:
+  static constexpr int kMaxSorted = 32;
+
   // Keeps min(k, store.size()) neighbours; precondition k >= 1 and a non-empty store.
-  KnnHeap(const SampleStore& store, int k)
-      : store_(store), k_(static_cast<int>(std::min<size_t>(k, store.size()))) {
-    entries_.reserve(k_);
-  }
+  KnnSet(const SampleStore& store, int k)
+      : store_(store), k_(static_cast<int>(std::min<size_t>(k, store.size()))), entries_(k_) {}
 
   // Raw distances above limit() can never enter (see kPruneSlack): the searches prune on it.
   double limit() const { return limit_; }
@@ -81,27 +84,45 @@ class KnnHeap {
   void Offer(double raw, Slot slot) {
     if (raw > limit_) return;
     const Entry e{NormOps<kNorm>::Final(raw), raw, slot};
-    const auto less = [this](const Entry& a, const Entry& b) { return Less(a, b); };
-    if (static_cast<int>(entries_.size()) < k_) {
-      entries_.push_back(e);
-      std::push_heap(entries_.begin(), entries_.end(), less);
-    } else if (Less(e, entries_.front())) {
-      std::pop_heap(entries_.begin(), entries_.end(), less);
-      entries_.back() = e;
-      std::push_heap(entries_.begin(), entries_.end(), less);
+    Entry* entries = entries_.data();  // unchecked: every index stays within [0, k)
+    if (k_ > kMaxSorted) {
+      const auto less = [this](const Entry& a, const Entry& b) { return Less(a, b); };
+      if (count_ < k_) {
+        entries[count_++] = e;
+        std::push_heap(entries, entries + count_, less);
+      } else if (Less(e, entries[0])) {
+        std::pop_heap(entries, entries + k_, less);
+        entries[k_ - 1] = e;
+        std::push_heap(entries, entries + k_, less);
+      } else {
+        return;
+      }
+      if (count_ == k_) limit_ = entries[0].raw * kPruneSlack;
+      return;
+    }
+    int i = count_;
+    if (count_ < k_) {
+      ++count_;
+    } else if (Less(e, entries[k_ - 1])) {
+      i = k_ - 1;
     } else {
       return;
     }
-    if (static_cast<int>(entries_.size()) == k_) limit_ = entries_.front().raw * kPruneSlack;
+    for (; i > 0 && Less(e, entries[i - 1]); --i) entries[i] = entries[i - 1];
+    entries[i] = e;
+    if (count_ == k_) limit_ = entries[k_ - 1].raw * kPruneSlack;
   }
 
   // Writes the neighbours nearest first.
   void Extract(std::vector<Neighbor>* out) {
-    std::sort_heap(entries_.begin(), entries_.end(),
-                   [this](const Entry& a, const Entry& b) { return Less(a, b); });
+    if (k_ > kMaxSorted) {
+      std::sort_heap(entries_.begin(), entries_.begin() + count_,
+                     [this](const Entry& a, const Entry& b) { return Less(a, b); });
+    }
     out->clear();
-    out->reserve(entries_.size());
-    for (const Entry& e : entries_) {
+    out->reserve(count_);
+    for (int i = 0; i < count_; ++i) {
+      const Entry& e = entries_[i];
       out->push_back({store_.id(e.slot), e.distance, store_.input(e.slot), store_.output(e.slot)});
     }
   }
@@ -120,8 +141,9 @@ class KnnHeap {
 
   const SampleStore& store_;
   int k_;
+  int count_ = 0;
   double limit_ = std::numeric_limits<double>::infinity();
-  std::vector<Entry> entries_;
+  absl::InlinedVector<Entry, 16> entries_;
 };
 
 // Calls fn.template Run<kNorm, kPeriodic, kDim>() for the metric's norm, periodicity and

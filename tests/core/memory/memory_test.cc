@@ -266,6 +266,92 @@ TEST(MemoryTest, IncrementalRebuildsStayExact) {
   EXPECT_EQ(h.Check(x, 25), 0);
 }
 
+// Dynamic-tree splits keep an empty gap between their sides; later inserts that land in a gap
+// move the nearer side's bound. Coarse points first, then ever finer ones in between (and in a
+// periodic dimension, the same angles shifted by whole periods), with queries in the gaps.
+TEST(MemoryTest, InsertsIntoSplitGapsStayExact) {
+  for (bool periodic : {false, true}) {
+    MemoryOptions o;
+    o.input_dim = 2;
+    o.output_dim = 1;
+    if (periodic) o.metric.periods = {8.0, 0.0};
+    Harness h(o);
+    std::mt19937_64 rng(17);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    for (double spacing = 1.0; spacing > 1.0 / 64; spacing /= 2) {
+      for (double x = 0.0; x < 8.0; x += spacing) {
+        const double shift = periodic ? 8.0 * std::floor(3 * unit(rng) - 1) : 0.0;
+        h.Add({x + shift + 0.01 * unit(rng), unit(rng)});
+      }
+      for (int i = 0; i < 20; ++i) {
+        std::vector<double> q = {8.0 * unit(rng), unit(rng)};
+        EXPECT_EQ(h.Check(q, 1 + i % 7), 0);
+      }
+    }
+    EXPECT_GT(h.tree().index_stats().dynamic_size, 0u);
+  }
+}
+
+// Split bounds and leaf boxes are stored as floats rounded outward: values beyond the float
+// range, and distinct doubles that round to the same float, must not lose a neighbour.
+TEST(MemoryTest, FloatRoundedBoundsStayExact) {
+  for (Norm norm : {Norm::kL1, Norm::kL2, Norm::kLinf}) {
+    MemoryOptions o;
+    o.input_dim = 2;
+    o.output_dim = 1;
+    o.metric.norm = norm;
+    Harness h(o);
+    std::mt19937_64 rng(23);
+    std::uniform_int_distribution<int> pick(0, 3);
+    std::uniform_int_distribution<int> step(-50, 50);
+    auto value = [&](int kind) {
+      switch (kind) {
+        case 0:
+          return 1.0 + step(rng) * 0x1p-40;  // 101 doubles, a handful of floats
+        case 1:
+          return step(rng) * 1e37;  // beyond the float range for |step| >= 35
+        case 2:
+          return -1.0 - step(rng) * 0x1p-45;
+        default:
+          return step(rng) * 0.01;
+      }
+    };
+    for (int i = 0; i < 3000; ++i) {
+      h.Add({value(pick(rng)), value(pick(rng))});
+      if (i % 50 == 0) {
+        std::vector<double> q = {value(pick(rng)), value(pick(rng))};
+        EXPECT_EQ(h.Check(q, 1 + i % 9), 0);
+      }
+    }
+  }
+}
+
+// The per-insert bound behind the 1 ms target: above the synchronous-build size, no mutation
+// does more build work than the step budget plus one node's choice of dimension (32 sampled
+// points times dim), while builds still complete.
+TEST(MemoryTest, EveryInsertDoesBoundedBuildWork) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  o.capacity = 30000;
+  auto m = *Memory::Create(o);
+  std::mt19937_64 rng(29);
+  std::normal_distribution<double> step(0.0, 0.1);
+  std::vector<double> x(3, 0.0);
+  int64_t total_work = 0;
+  for (int i = 0; i < 60000; ++i) {
+    for (double& v : x) v += step(rng);
+    ASSERT_TRUE(m->Add(x, {0.0}).ok());
+    const KdIndexStats s = m->index_stats();
+    total_work += s.last_mutation_work;
+    if (m->size() >= 1024) {
+      ASSERT_LE(s.last_mutation_work, s.step_budget + 32 * 3) << i;
+    }
+  }
+  EXPECT_GE(m->index_stats().incremental_rebuilds, 3u);
+  EXPECT_GT(total_work, 0);
+}
+
 TEST(MemoryTest, EmptyMemoryAndZeroK) {
   MemoryOptions o;
   o.input_dim = 2;
