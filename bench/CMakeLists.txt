@@ -8,3 +8,6 @@ target_link_libraries(kd_tree_bench PRIVATE benchmark::benchmark dynamem_core)
 
 add_executable(llr_bench llr_bench.cc)
 target_link_libraries(llr_bench PRIVATE benchmark::benchmark dynamem_core)
+
+add_executable(agent_bench agent_bench.cc)
+target_link_libraries(agent_bench PRIVATE benchmark::benchmark dynamem_core)

@@ -1,0 +1,211 @@
+#include "core/rl/learned_model.h"
+
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "core/memory/neighbor.h"
+#include "core/util/validate.h"
+
+namespace dynamem {
+namespace {
+
+// Per-thread scratch of the const queries: no heap allocation once warm, and concurrent queries
+// from several threads do not share it.
+struct Scratch {
+  std::vector<double> query;
+  Prediction prediction;
+  Prediction reward;
+  std::vector<Neighbor> neighbors;
+};
+
+Scratch& ThreadScratch() {
+  thread_local Scratch scratch;
+  return scratch;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Create(
+    const Task& task, const LearnedModelOptions& options) {
+  const int d = task.state_dim();
+  if (!options.interval_limit.empty() && static_cast<int>(options.interval_limit.size()) != d) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LearnedModelOptions.interval_limit: has ", options.interval_limit.size(),
+                     " entries, expected 0 or the task's state_dim ", d));
+  }
+  for (size_t i = 0; i < options.interval_limit.size(); ++i) {
+    if (!(options.interval_limit[i] >= 0.0)) {
+      return absl::InvalidArgumentError(absl::StrCat("LearnedModelOptions.interval_limit[", i,
+                                                     "]: must be >= 0, got ",
+                                                     options.interval_limit[i]));
+    }
+  }
+  if (!(options.reward_interval_limit >= 0.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LearnedModelOptions.reward_interval_limit: must be >= 0, got ",
+                     options.reward_interval_limit));
+  }
+  TransitionModelOptions t;
+  t.state_dim = d;
+  t.action_dim = task.action_dim();
+  t.norm = options.norm;
+  t.state_scales = options.state_scales;
+  t.action_scales = options.action_scales;
+  const StateSpace& space = task.state_space();
+  if (!space.periodic.empty()) {
+    t.state_periods.assign(d, 0.0);
+    for (int i = 0; i < d; ++i) {
+      if (space.is_periodic(i)) t.state_periods[i] = space.upper[i] - space.lower[i];
+    }
+  }
+  t.capacity = options.capacity;
+  t.search = options.search;
+  t.forward.k = options.k;
+  t.forward.confidence = options.confidence;
+  if (!options.interval_limit.empty() || std::isfinite(options.reward_interval_limit)) {
+    t.forward.interval_limit = options.interval_limit.empty()
+                                   ? std::vector<double>(d, std::numeric_limits<double>::infinity())
+                                   : options.interval_limit;
+    t.forward.interval_limit.push_back(options.reward_interval_limit);
+  }
+  // The lead-in model takes the forward model's state limits (TransitionModelOptions::inverse).
+  t.inverse.k = options.k;
+  t.inverse.confidence = options.confidence;
+  absl::StatusOr<std::unique_ptr<TransitionModel>> transitions = TransitionModel::Create(t);
+  if (!transitions.ok()) {
+    return absl::Status(transitions.status().code(),
+                        absl::StrCat("LearnedModelOptions: ", transitions.status().message()));
+  }
+  return std::unique_ptr<LearnedModel>(new LearnedModel(task, options, *std::move(transitions)));
+}
+
+LearnedModel::LearnedModel(const Task& task, const LearnedModelOptions& options,
+                           std::unique_ptr<TransitionModel> transitions)
+    : task_(&task), options_(options), transitions_(std::move(transitions)) {}
+
+absl::Status LearnedModel::CheckAction(int action) const {
+  if (action >= 0 && action < task_->num_actions()) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat("LearnedModel: action must be in [0, ",
+                                                 task_->num_actions(), "), got ", action));
+}
+
+void LearnedModel::Query(absl::Span<const double> state, int action,
+                         std::vector<double>* query) const {
+  const absl::Span<const double> input = task_->action(action);
+  query->assign(state.begin(), state.end());
+  query->insert(query->end(), input.begin(), input.end());
+}
+
+absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, double reward,
+                                   absl::Span<const double> next_state, bool terminal) {
+  if (absl::Status s = CheckAction(action); !s.ok()) return s;
+  key_.assign(state.begin(), state.end());
+  key_.push_back(action);
+  key_.push_back(reward);
+  key_.insert(key_.end(), next_state.begin(), next_state.end());
+  if (stored_.contains(key_)) {
+    ++repeats_;
+    return absl::OkStatus();
+  }
+  evicted_.clear();
+  absl::StatusOr<SampleId> id =
+      transitions_->AddTransition(state, task_->action(action), reward, next_state, &evicted_);
+  if (!id.ok()) {
+    return absl::Status(id.status().code(),
+                        absl::StrCat("LearnedModel::Observe: ", id.status().message()));
+  }
+  for (SampleId gone : evicted_) {
+    auto it = keys_.find(gone);
+    stored_.erase(it->second);
+    keys_.erase(it);
+  }
+  stored_.emplace(key_, *id);
+  keys_.emplace(*id, key_);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ModelAnswer> LearnedModel::Predict(absl::Span<const double> state, int action,
+                                                  absl::Span<double> next_state) const {
+  if (absl::Status s = CheckAction(action); !s.ok()) return s;
+  const int d = task_->state_dim();
+  if (absl::Status s = CheckFiniteVector(state, d, "LearnedModel::Predict state"); !s.ok()) {
+    return s;
+  }
+  if (static_cast<int>(next_state.size()) != d) {
+    return absl::InvalidArgumentError(absl::StrCat("LearnedModel::Predict next_state: needs ", d,
+                                                   " entries, got ", next_state.size()));
+  }
+  Scratch& scratch = ThreadScratch();
+  Query(state, action, &scratch.query);
+  if (absl::Status s = transitions_->forward_model().Predict(scratch.query, &scratch.prediction);
+      !s.ok()) {
+    return s;
+  }
+  ModelAnswer answer;
+  if (!scratch.prediction.accepted()) return answer;
+  const std::vector<double>& mean = scratch.prediction.mean;
+  std::copy(mean.begin(), mean.begin() + d, next_state.begin());
+  answer.accepted = true;
+  answer.reward = options_.known_reward ? task_->Reward(state, action, next_state) : mean[d];
+  answer.terminal = task_->IsTerminal(next_state);
+  return answer;
+}
+
+absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
+                                   std::vector<ModelLeadIn>* lead_ins) const {
+  const int d = task_->state_dim();
+  if (absl::Status s = CheckFiniteVector(target, d, "LearnedModel::LeadIns target"); !s.ok()) {
+    return s;
+  }
+  Scratch& scratch = ThreadScratch();
+  // Algorithm 5 directly on the inverse LLR model rather than TransitionModel::LeadIns, which
+  // allocates its answer: this runs N_m times per real step.
+  lead_ins->resize(task_->num_actions());
+  for (int a = 0; a < task_->num_actions(); ++a) {
+    ModelLeadIn& lead_in = (*lead_ins)[a];
+    lead_in.action = a;
+    lead_in.accepted = false;
+    lead_in.reward = 0.0;
+    Query(target, a, &scratch.query);
+    if (absl::Status s = transitions_->inverse_model().Predict(scratch.query, &scratch.prediction);
+        !s.ok()) {
+      return s;
+    }
+    if (!scratch.prediction.accepted()) {
+      lead_in.state.clear();
+      continue;
+    }
+    lead_in.state.assign(scratch.prediction.mean.begin(), scratch.prediction.mean.end());
+    if (options_.known_reward) {
+      lead_in.reward = task_->Reward(lead_in.state, a, target);
+      lead_in.accepted = true;
+      continue;
+    }
+    // The reward of s-bar --a--> target: the forward model's fit at (s-bar, a) over the
+    // transitions the lead-in was regressed from (the same ids in the forward memory), which
+    // saves a second search.
+    const Memory& forward_memory = transitions_->forward_memory();
+    scratch.neighbors.clear();
+    for (SampleId id : scratch.prediction.neighbors) {
+      scratch.neighbors.push_back(
+          Neighbor{id, 0.0, forward_memory.input(id).data(), forward_memory.output(id).data()});
+    }
+    Query(lead_in.state, a, &scratch.query);
+    if (absl::Status s = transitions_->forward_model().PredictFromNeighbors(
+            scratch.query, scratch.neighbors, &scratch.reward);
+        !s.ok()) {
+      return s;
+    }
+    const Prediction& forward = scratch.reward;
+    if (forward.verdict == Verdict::kNoAnswer ||
+        !(forward.interval[d] <= options_.reward_interval_limit)) {
+      continue;
+    }
+    lead_in.reward = forward.mean[d];
+    lead_in.accepted = true;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace dynamem

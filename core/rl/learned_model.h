@@ -1,0 +1,112 @@
+// LearnedModel: the LLR Model of the model-learning agents (thesis Section 4-3): a
+// TransitionModel over every real transition, answering the forward (s, a) -> (s', r) with K = 5
+// neighbours and the lead-ins of Algorithm 5 through the inverse (s', a) -> s model, each held to
+// the interval limit of Section 4-3-1. The agent knows neither the dynamics nor the reward: the
+// reward is predicted by the model (the known reward function is an option); the goal test on
+// a predicted state is the task's, since the agent is told when a trial ends. A transition that
+// is already stored bit for bit is not stored again (see Observe).
+// Borrows the task (it must outlive the model); owns its TransitionModel. Thread safety: Observe
+// needs exclusive access; Predict and LeadIns may run concurrently (per-thread scratch).
+#ifndef DYNAMEM_CORE_RL_LEARNED_MODEL_H_
+#define DYNAMEM_CORE_RL_LEARNED_MODEL_H_
+
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <memory>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "core/memory/memory.h"
+#include "core/memory/metric.h"
+#include "core/model/transition_model.h"
+#include "core/rl/model.h"
+#include "core/rl/task.h"
+
+namespace dynamem {
+
+struct LearnedModelOptions {
+  // Neighbours per LLR fit. Default 5 (thesis Section 4-3). [3, 4096].
+  int k = 5;
+  // Confidence level of the prediction intervals. Default 0.95. In (0, 1).
+  double confidence = 0.95;
+  // Interval limit per state dimension (the thesis' [delta_theta, delta_omega]): a forward answer
+  // or a lead-in is discarded when the interval of any state dimension exceeds it. Empty means no
+  // limit; otherwise one entry >= 0 per state dimension (infinity allowed).
+  std::vector<double> interval_limit;
+  // Interval limit of the predicted reward. Default infinity: the thesis limits states only.
+  // >= 0.
+  double reward_interval_limit = std::numeric_limits<double>::infinity();
+  // False (default): the reward of a model transition is the model's prediction. True: the task's
+  // reward function of (s, a, predicted s').
+  bool known_reward = false;
+  // Distance over [s, u] (u the action's input vector). Default the unscaled 1-norm on
+  // [theta, omega, u], as in the thesis; the action's spacing (3 V for the pendulum) then keeps
+  // neighbours of other actions away. The task's periodic state dimensions wrap in the distance
+  // and in the predicted state.
+  Norm norm = Norm::kL1;
+  // Scale factors of the state and action parts; empty means 1 (unscaled).
+  std::vector<double> state_scales;
+  std::vector<double> action_scales;
+  // Stored transitions, FIFO eviction; 0 (default) keeps every transition, as the thesis does.
+  size_t capacity = 0;
+  SearchStrategy search = SearchStrategy::kAuto;
+};
+
+class LearnedModel final : public Model {
+ public:
+  // INVALID_ARGUMENT (naming the field) when the options do not fit the task.
+  static absl::StatusOr<std::unique_ptr<LearnedModel>> Create(const Task& task,
+                                                              const LearnedModelOptions& options);
+
+  // Stores the real transition (`terminal` is not stored: the goal test is the task's), unless
+  // the identical transition is stored already. A converged policy on a deterministic system
+  // with a fixed start repeats its trajectory exactly, and K copies of one sample leave the LLR
+  // fit without a slope (core/model/linear_fit.h: identical or too few distinct inputs are
+  // degenerate): without this rule LA Dyna lost about 90% of its look-aheads along the learned
+  // trajectory. An exact repeat carries no information about a deterministic system.
+  absl::Status Observe(absl::Span<const double> state, int action, double reward,
+                       absl::Span<const double> next_state, bool terminal) override;
+  // accepted = false while fewer than K transitions are stored, when the fit is degenerate, or when
+  // an interval exceeds its limit.
+  absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
+                                      absl::Span<double> next_state) const override;
+  // Algorithm 5: per action a, s-bar from the inverse model at [target, a], accepted when every
+  // state interval is within the limit and the reward of s-bar --a--> target can be given: the
+  // forward model's reward fit at (s-bar, a) over the K transitions s-bar was regressed from
+  // (its reward interval within reward_interval_limit; the forward state intervals are not
+  // checked again), or the task's reward with known_reward. Each lead-in thus costs one search
+  // and one or two LLR fits.
+  absl::Status LeadIns(absl::Span<const double> target,
+                       std::vector<ModelLeadIn>* lead_ins) const override;
+
+  const TransitionModel& transitions() const { return *transitions_; }
+  size_t size() const { return transitions_->size(); }
+  // Real transitions not stored because the identical one was.
+  int64_t repeats() const { return repeats_; }
+
+ private:
+  LearnedModel(const Task& task, const LearnedModelOptions& options,
+               std::unique_ptr<TransitionModel> transitions);
+  absl::Status CheckAction(int action) const;
+  // [state, input vector of `action`] into `query` (resized).
+  void Query(absl::Span<const double> state, int action, std::vector<double>* query) const;
+
+  const Task* task_;  // borrowed
+  LearnedModelOptions options_;
+  std::unique_ptr<TransitionModel> transitions_;
+  // The stored transitions [s, action index, r, s'] by value, and back from their ids for
+  // FIFO eviction.
+  absl::flat_hash_map<std::vector<double>, SampleId> stored_;
+  absl::flat_hash_map<SampleId, std::vector<double>> keys_;
+  std::vector<double> key_;
+  std::vector<SampleId> evicted_;
+  int64_t repeats_ = 0;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CORE_RL_LEARNED_MODEL_H_

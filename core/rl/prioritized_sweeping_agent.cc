@@ -1,0 +1,78 @@
+#include "core/rl/prioritized_sweeping_agent.h"
+
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+
+namespace dynamem {
+
+absl::Status PrioritizedSweepingOptions::Validate() const {
+  if (queue_capacity < 1) {
+    return absl::InvalidArgumentError("PrioritizedSweepingOptions.queue_capacity must be >= 1");
+  }
+  if (!(min_priority >= 0.0 && std::isfinite(min_priority))) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "PrioritizedSweepingOptions.min_priority must be finite and >= 0, got ", min_priority));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<PrioritizedSweepingAgent>> PrioritizedSweepingAgent::Create(
+    const TdAgentOptions& options, const PrioritizedSweepingOptions& ps_options,
+    std::unique_ptr<QFunction> q, std::unique_ptr<Model> model, const Task& task) {
+  if (absl::Status s = CheckModelArguments(options, q.get(), model.get(), task); !s.ok()) return s;
+  if (absl::Status s = ps_options.Validate(); !s.ok()) return s;
+  return std::unique_ptr<PrioritizedSweepingAgent>(
+      new PrioritizedSweepingAgent(options, ps_options, std::move(q), std::move(model), task));
+}
+
+PrioritizedSweepingAgent::PrioritizedSweepingAgent(const TdAgentOptions& options,
+                                                   const PrioritizedSweepingOptions& ps_options,
+                                                   std::unique_ptr<QFunction> q,
+                                                   std::unique_ptr<Model> model, const Task& task)
+    : ModelBasedAgent(options, std::move(q), std::move(model), task),
+      ps_options_(ps_options),
+      queue_(ps_options.queue_capacity) {}
+
+void PrioritizedSweepingAgent::Insert(absl::Span<const double> state, int action, double delta) {
+  const double priority = std::abs(delta);
+  if (priority > ps_options_.min_priority) queue_.Push(state, action, priority);
+}
+
+absl::Status PrioritizedSweepingAgent::PlanWithModel(const PlanContext& context,
+                                                     PlanningBudget& budget) {
+  if (!context.has_transition) return absl::OkStatus();
+  Insert(context.state, context.action, context.delta);
+  bool budget_left = true;
+  // The unit of a popped pair's first candidate is taken before popping, so that an exhausted
+  // budget leaves the queue as it is.
+  while (budget_left && !queue_.empty() && budget.Next()) {
+    queue_.Pop(&popped_);
+    if (absl::Status s = model().LeadIns(popped_.state, &lead_ins_); !s.ok()) return s;
+    // A popped goal state is not bootstrapped: reaching it ends the trial.
+    const bool terminal = task().IsTerminal(popped_.state);
+    for (size_t i = 0; i < lead_ins_.size(); ++i) {
+      if (i > 0 && !budget.Next()) {
+        budget_left = false;
+        break;
+      }
+      const ModelLeadIn& lead_in = lead_ins_[i];
+      if (!lead_in.accepted) {
+        CountDiscarded();
+        continue;
+      }
+      // Line 12 reads Q(s, a) of the popped pair afresh for each lead-in: an earlier lead-in's
+      // update may have moved it through shared tiles.
+      const double target =
+          lead_in.reward +
+          (terminal ? 0.0 : options().gamma * ValueOf(popped_.state, popped_.action));
+      NotifyModelUpdate(lead_in.state, lead_in.action);
+      const double delta = ModelUpdateTowards(lead_in.state, lead_in.action, target);
+      Insert(lead_in.state, lead_in.action, delta);
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace dynamem
