@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds into build/, and runs the thesis' modeling
-# experiments (Chapter 3), writing CSVs and PNG plots under out/. (Once the daemon exists, this
-# starts dynamemd and learns the pendulum swing-up through it.)
+# The main job: installs what is missing, builds into build/, and runs the thesis' experiments
+# in-process: the modeling experiments of Chapter 3 and the pendulum swing-up learning grid of
+# Chapter 4 (SARSA, Q-learning, Dyna, Prioritized Sweeping, Look-Ahead Dyna), writing CSVs,
+# Markdown tables and PNG plots under out/. (Once the daemon exists, this starts dynamemd and
+# learns the pendulum swing-up through it.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/install-deps.sh
@@ -13,4 +15,5 @@ build/bin/dynamem lab two-link --out "$out/two-link"
 build/bin/dynamem lab model-study --data "$out/two-link/transitions.csv" \
   --inputs theta1,theta2,omega1,omega2,u1,u2 --outputs next_theta1,next_theta2,next_omega1,next_omega2 \
   --k 10 --periodic theta1:2pi,theta2:2pi,next_theta1:2pi:theta1,next_theta2:2pi:theta2 --out "$out/model-study"
-echo "main: plots and CSVs are in $(cd "$out" && pwd)/{llr-1d,two-link,model-study}"
+build/bin/dynamem lab pendulum --out "$out/pendulum"
+echo "main: plots, tables and CSVs are in $(cd "$out" && pwd)/{llr-1d,two-link,model-study,pendulum}"

@@ -10,7 +10,7 @@
 
 int main(int argc, char** argv) {
   const std::vector<dynamem::Command> commands = {
-      {"lab", "reproduce the thesis' modeling experiments (llr-1d, two-link, model-study)",
+      {"lab", "reproduce the thesis' experiments (llr-1d, two-link, model-study, pendulum)",
        [](const std::string& path, absl::Span<const std::string> args) {
          return dynamem::Dispatch(path, dynamem::LabCommands(), args);
        },

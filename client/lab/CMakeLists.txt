@@ -6,6 +6,8 @@ add_library(dynamem_lab STATIC
   llr_1d.cc
   memory_study.cc
   model_study.cc
+  pendulum.cc
+  pendulum_grid.cc
   two_link.cc)
 target_link_libraries(dynamem_lab PUBLIC dynamem_cli dynamem_core)
 

@@ -2,8 +2,8 @@
 """Plots of `dynamem lab` experiments, in the thesis' style: estimate solid, truth dashed,
 prediction interval shaded. Run by the dynamem binary as
     /usr/bin/python3 dynamem_plot.py EXPERIMENT DIR
-(EXPERIMENT: llr-1d, two-link or model-study); reads DIR/*.csv, writes DIR/*.png and prints the
-path of every PNG it writes. Needs Debian's python3-matplotlib and python3-numpy."""
+(EXPERIMENT: llr-1d, two-link, model-study or pendulum); reads DIR/*.csv, writes DIR/*.png
+and prints the path of every PNG it writes. Needs Debian's python3-matplotlib and python3-numpy."""
 
 import io
 import os
@@ -187,10 +187,167 @@ def model_study(d):
     save(fig, d, "rms_vs_memory.png")
 
 
+# --- pendulum (thesis Chapter 4) ---------------------------------------------------------------
+
+ALGO_TITLES = {"sarsa": "SARSA", "qlearning": "Q-learning", "dyna": "Dyna", "ps": "PS",
+               "ladyna": "LA Dyna", "dyna-exact": "Dyna (exact model)"}
+LIMIT_TITLES = {"tight": "[0.001, 0.01]", "resolution": "[0.01, 0.1]",
+                "tile": "[0.2094, 2.0944]", "none": "[inf, inf]"}
+LIMIT_ORDER = ("tight", "resolution", "tile", "none")
+LINE_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "0.3")
+
+
+def load_grouped(d, name, value_columns):
+    """Rows of a CSV with text columns algo and limit: {(algo, limit): {column: array}}."""
+    import csv
+    groups = {}
+    with open(os.path.join(d, name)) as f:
+        for row in csv.DictReader(f):
+            g = groups.setdefault((row["algo"], row["limit"]), {c: [] for c in value_columns})
+            for c in value_columns:
+                g[c].append(float(row[c]))
+    return {k: {c: np.array(v) for c, v in g.items()} for k, g in groups.items()}
+
+
+def config_title(key):
+    algo, limit = key
+    return ALGO_TITLES.get(algo, algo) + (" " + LIMIT_TITLES.get(limit, limit) if limit else "")
+
+
+def spread_plot(ax, c, title):
+    """The thesis' form: mean solid, standard deviation shaded, min and max dashed."""
+    x = c["minutes"]
+    ax.fill_between(x, c["mean"] - c["sd"], c["mean"] + c["sd"], label="standard deviation",
+                    **BAND)
+    ax.plot(x, c["mean"], label="mean", **EST)
+    ax.plot(x, c["min"], label="min / max", **TRUTH)
+    ax.plot(x, c["max"], **TRUTH)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("learning time [min]")
+    ax.set_ylabel("reward per trial")
+
+
+def means_plot(ax, curves, keys, title):
+    for key, color in zip(keys, LINE_COLORS):
+        ax.plot(curves[key]["minutes"], curves[key]["mean"], color=color, lw=1.1,
+                label=config_title(key))
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("learning time [min]")
+    ax.set_ylabel("mean reward per trial")
+    ax.legend(fontsize=7, loc="lower right")
+
+
+def best_limit(curves, algo):
+    """The limit whose mean reward over all trials is highest (the area under the curve)."""
+    keys = [k for k in curves if k[0] == algo]
+    return max(keys, key=lambda k: curves[k]["mean"].mean()) if keys else None
+
+
+def pendulum(d):
+    curves = load_grouped(d, "curve_stats.csv", ("minutes", "mean", "sd", "min", "max"))
+    algos = []
+    for algo, _ in curves:
+        if algo not in algos:
+            algos.append(algo)
+    if ("sarsa", "") in curves:
+        both = ("qlearning", "") in curves
+        fig, ax = plt.subplots(1, 2 if both else 1, figsize=(11 if both else 6, 3.8),
+                               squeeze=False)
+        spread_plot(ax[0, 0], curves[("sarsa", "")], "(a) SARSA")
+        ax[0, 0].legend(fontsize=7, loc="lower right")
+        if both:
+            means_plot(ax[0, 1], curves, [("sarsa", ""), ("qlearning", "")],
+                       "(b) SARSA and Q-learning")
+        save(fig, d, "fig_4_4.png")
+    for algo, spread_name, compare_name in (("dyna", "fig_4_5.png", "fig_4_7.png"),
+                                            ("ps", "fig_4_9.png", "fig_4_10.png"),
+                                            ("ladyna", "fig_4_11.png", "fig_4_12.png")):
+        keys = [(algo, l) for l in LIMIT_ORDER if (algo, l) in curves]
+        if not keys:
+            continue
+        fig, ax = plt.subplots(1, len(keys), figsize=(3.4 * len(keys), 3.4), squeeze=False,
+                               sharey=True)
+        for i, key in enumerate(keys):
+            spread_plot(ax[0, i], curves[key], "(%s) %s" % ("abcd"[i], config_title(key)))
+        ax[0, 0].legend(fontsize=6, loc="lower right")
+        save(fig, d, spread_name)
+        # Fig. 4-7 adds SARSA to Dyna's limits; Figs. 4-10 and 4-12 add (b), the best settings.
+        base = [("sarsa", "")] if ("sarsa", "") in curves else []
+        if algo == "dyna":
+            fig, ax = plt.subplots(figsize=(6, 3.8))
+            means_plot(ax, curves, base + keys, "SARSA and Dyna for each interval limit")
+        else:
+            fig, ax = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+            means_plot(ax[0], curves, keys, "(a) %s for each interval limit" % ALGO_TITLES[algo])
+            order = ["sarsa", "dyna", "ps"] + (["ladyna"] if algo == "ladyna" else [])
+            best = [("sarsa", "")] if ("sarsa", "") in curves else []
+            best += [best_limit(curves, a) for a in order[1:] if best_limit(curves, a)]
+            means_plot(ax[1], curves, best, "(b) the best setting of each algorithm")
+        save(fig, d, compare_name)
+    if ("dyna-exact", "") in curves:
+        keys = [("dyna", "tile")] if ("dyna", "tile") in curves else []
+        keys.append(("dyna-exact", ""))
+        fig, ax = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 3.6), squeeze=False,
+                               sharey=True)
+        for i, key in enumerate(keys):
+            spread_plot(ax[0, i], curves[key], config_title(key))
+        save(fig, d, "fig_4_8.png")
+
+    policies = load_grouped(d, "policy.csv", ("theta", "omega", "voltage"))
+    raster_figure(d, policies, "voltage", "policy.png",
+                  "final greedy policy of run 0: white +3 V, gray 0, black -3 V", policy=True)
+    density = load_grouped(d, "density.csv", ("theta", "omega", "model_updates"))
+    for algo, name in (("dyna", "fig_4_6.png"), ("ladyna", "fig_4_13.png"),
+                       ("ps", "density_ps.png")):
+        sub = {k: v for k, v in density.items() if k[0] == algo}
+        raster_figure(d, sub, "model_updates", name,
+                      "model updates per cell, mean per run (log colour scale)", policy=False)
+
+
+def raster_figure(d, groups, column, name, title, policy):
+    if not groups:
+        return
+    keys = sorted(groups, key=lambda k: (list(ALGO_TITLES).index(k[0])
+                                         if k[0] in ALGO_TITLES else 99,
+                                         LIMIT_ORDER.index(k[1]) if k[1] in LIMIT_ORDER else -1))
+    cols = min(4, len(keys))
+    rows = (len(keys) + cols - 1) // cols
+    # One panel gets room for the title, which is a line of its own above the panels.
+    width = 3.2 * cols if cols > 1 else 5.0
+    fig, ax = plt.subplots(rows, cols, figsize=(width, (width / cols) * 0.9 * rows + 0.3),
+                           squeeze=False)
+    for a in ax.flat[len(keys):]:
+        a.axis("off")
+    for a, key in zip(ax.flat, keys):
+        g = groups[key]
+        thetas, omegas = np.unique(g["theta"]), np.unique(g["omega"])
+        z = g[column].reshape(len(omegas), len(thetas))
+        extent = (thetas[0], thetas[-1], omegas[0], omegas[-1])
+        if policy:
+            a.imshow(z, origin="lower", aspect="auto", extent=extent, cmap="gray", vmin=-3,
+                     vmax=3, interpolation="nearest")
+        else:
+            from matplotlib.colors import LogNorm
+            positive = z[z > 0]
+            norm = LogNorm(vmin=max(positive.min(), 1e-3), vmax=positive.max()) \
+                if positive.size else None
+            im = a.imshow(np.where(z > 0, z, np.nan), origin="lower", aspect="auto",
+                          extent=extent, cmap="viridis", norm=norm, interpolation="nearest")
+            fig.colorbar(im, ax=a, fraction=0.05)
+        a.set_title(config_title(key), fontsize=8)
+        a.set_xlabel("theta [rad]", fontsize=7)
+        a.set_ylabel("omega [rad/s]", fontsize=7)
+        a.tick_params(labelsize=6)
+    fig.suptitle(title, fontsize=9)
+    save(fig, d, name)
+
+
 def main():
-    if len(sys.argv) != 3 or sys.argv[1] not in ("llr-1d", "two-link", "model-study"):
-        sys.exit("usage: dynamem_plot.py llr-1d|two-link|model-study DIR")
-    {"llr-1d": llr_1d, "two-link": two_link, "model-study": model_study}[sys.argv[1]](sys.argv[2])
+    kinds = {"llr-1d": llr_1d, "two-link": two_link, "model-study": model_study,
+             "pendulum": pendulum}
+    if len(sys.argv) != 3 or sys.argv[1] not in kinds:
+        sys.exit("usage: dynamem_plot.py %s DIR" % "|".join(kinds))
+    kinds[sys.argv[1]](sys.argv[2])
 
 
 if __name__ == "__main__":

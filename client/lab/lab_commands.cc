@@ -1,5 +1,7 @@
 #include "client/lab/lab_commands.h"
 
+#include "client/lab/pendulum.h"
+
 namespace dynamem {
 
 const std::vector<Command>& LabCommands() {
@@ -10,6 +12,8 @@ const std::vector<Command>& LabCommands() {
        RunLabTwoLink},
       {"model-study", "error against memory size on your own logged transitions (CSV)",
        RunLabModelStudy},
+      {"pendulum", "SARSA, Dyna, PS and LA Dyna learning the pendulum swing-up (Chapter 4)",
+       RunLabPendulum},
   };
   return *commands;
 }

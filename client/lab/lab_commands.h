@@ -1,6 +1,7 @@
-// The `dynamem lab` experiments, which regenerate the figures of thesis Chapter 3 as CSV + PNG
-// (see docs/results-modeling.md): llr-1d (Section 3-4-1), two-link (3-4-2) and model-study (the
-// memory-size study on a user's own logged transitions). Each returns a Status; see command.h.
+// The `dynamem lab` experiments, which regenerate the thesis' figures as CSV + PNG: llr-1d
+// (Section 3-4-1), two-link (3-4-2) and model-study (the memory-size study on a user's own logged
+// transitions), see docs/results-modeling.md; pendulum (Chapter 4's learning experiments), see
+// docs/results-learning.md. Each returns a Status; see command.h.
 #ifndef DYNAMEM_CLIENT_LAB_LAB_COMMANDS_H_
 #define DYNAMEM_CLIENT_LAB_LAB_COMMANDS_H_
 

@@ -1,7 +1,4 @@
 // End-to-end runs of the real `dynamem` binary (its path comes from CMake as DYNAMEM_BINARY).
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -13,6 +10,7 @@
 #include "client/cli/csv.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/testing/run_dynamem.h"
 
 namespace dynamem {
 namespace {
@@ -20,38 +18,18 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::StartsWith;
 
-struct RunResult {
-  int exit_code;
-  std::string out, err;
-};
+using ::dynamem::testing::RunResult;
+using ::dynamem::testing::Slurp;
 
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// One folder per test and process: CTest runs the tests of this file in parallel.
-std::string Dir() {
-  const ::testing::TestInfo* test = ::testing::UnitTest::GetInstance()->current_test_info();
-  return absl::StrCat(::testing::TempDir(), "dynamem_cli_test_", test->name(), "_", getpid());
-}
+std::string Dir() { return ::dynamem::testing::TestDir("dynamem_cli_test"); }
 
 std::string WriteFile(const std::string& name, const std::string& text) {
-  std::system(absl::StrCat("mkdir -p '", Dir(), "'").c_str());
   const std::string path = Dir() + "/" + name;
   std::ofstream(path) << text;
   return path;
 }
 
-RunResult Dynamem(const std::string& args) {
-  const std::string out = Dir() + "/stdout", err = Dir() + "/stderr";
-  std::system(absl::StrCat("mkdir -p '", Dir(), "'").c_str());
-  const int status =
-      std::system(absl::StrCat(DYNAMEM_BINARY, " ", args, " >", out, " 2>", err).c_str());
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, Slurp(out), Slurp(err)};
-}
+RunResult Dynamem(const std::string& args) { return ::dynamem::testing::RunDynamem(Dir(), args); }
 
 // One error line on stderr, exit status 2, nothing on stdout.
 void ExpectError(const RunResult& run, const std::string& message) {
@@ -155,13 +133,14 @@ TEST(DynamemCliTest, PredictErrorsAreOneLineWithExitCode2) {
   ExpectError(Dynamem("frobnicate"),
               "dynamem: unknown command 'frobnicate' (commands: lab, "
               "predict)");
-  ExpectError(Dynamem("lab pendulum"),
-              "dynamem lab: unknown command 'pendulum' (commands: "
-              "llr-1d, two-link, model-study)");
+  ExpectError(Dynamem("lab frobnicate"),
+              "dynamem lab: unknown command 'frobnicate' (commands: "
+              "llr-1d, two-link, model-study, pendulum)");
 }
 
 TEST(DynamemCliTest, EveryCommandHasHelp) {
-  for (const char* command : {"predict", "lab llr-1d", "lab two-link", "lab model-study"}) {
+  for (const char* command :
+       {"predict", "lab llr-1d", "lab two-link", "lab model-study", "lab pendulum"}) {
     const RunResult run = Dynamem(absl::StrCat(command, " --help"));
     EXPECT_EQ(run.exit_code, 0) << command;
     EXPECT_THAT(run.out, StartsWith(absl::StrCat("usage: dynamem ", command))) << command;
