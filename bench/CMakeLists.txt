@@ -11,3 +11,7 @@ target_link_libraries(llr_bench PRIVATE benchmark::benchmark dynamem_core)
 
 add_executable(agent_bench agent_bench.cc)
 target_link_libraries(agent_bench PRIVATE benchmark::benchmark dynamem_core)
+
+# Not a timing benchmark: the measurement of docs/results-learning.md "Q-iteration (Appendix C)".
+add_executable(q_iteration_appendix_c q_iteration_appendix_c.cc)
+target_link_libraries(q_iteration_appendix_c PRIVATE dynamem_core)

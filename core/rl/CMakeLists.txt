@@ -4,6 +4,7 @@ target_sources(dynamem_core PRIVATE
   epsilon_greedy.cc
   exact_model.cc
   planning_budget.cc
+  q_iteration.cc
   runner.cc
   task.cc
   td_agent.cc
