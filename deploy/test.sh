@@ -1,8 +1,17 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds into build/, and runs the whole test suite with CTest.
+# Installs what is missing, builds into build/, and runs the whole test suite with CTest; then
+# builds and runs it once more with AddressSanitizer and UndefinedBehaviorSanitizer (build-asan/),
+# so that a memory error or undefined behaviour fails the run even where the tests' assertions
+# pass. DYNAMEM_SKIP_SANITIZE=1 skips the second pass.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/install-deps.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
 ctest --test-dir build --output-on-failure -j"$(nproc)" --timeout 600
+if [ "${DYNAMEM_SKIP_SANITIZE:-0}" != 1 ]; then
+  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDYNAMEM_SANITIZE=ON \
+    -DDYNAMEM_BUILD_BENCHMARKS=OFF
+  cmake --build build-asan -j"$(nproc)"
+  ctest --test-dir build-asan --output-on-failure -j"$(nproc)" --timeout 900
+fi
