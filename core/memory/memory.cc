@@ -5,26 +5,13 @@
 #include "absl/strings/str_cat.h"
 #include "core/memory/sample_store.h"
 #include "core/memory/scan.h"
+#include "core/util/validate.h"
 
 namespace dynamem {
 namespace {
 
 // Bounds the id gap AddWithId may open, so that a bad id cannot make the id map huge.
 constexpr SampleId kMaxIdGap = SampleId{1} << 24;
-
-absl::Status CheckValues(absl::Span<const double> values, int dim, const char* field) {
-  if (static_cast<int>(values.size()) != dim) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(field, ": has ", values.size(), " values, expected ", dim));
-  }
-  for (size_t i = 0; i < values.size(); ++i) {
-    if (!std::isfinite(values[i])) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, "[", i, "]: must be finite, got ", values[i]));
-    }
-  }
-  return absl::OkStatus();
-}
 
 }  // namespace
 
@@ -70,8 +57,8 @@ absl::StatusOr<SampleId> Memory::Add(absl::Span<const double> input,
 
 absl::Status Memory::AddWithId(SampleId id, absl::Span<const double> input,
                                absl::Span<const double> output, std::vector<SampleId>* evicted) {
-  if (absl::Status s = CheckValues(input, options_.input_dim, "input"); !s.ok()) return s;
-  if (absl::Status s = CheckValues(output, options_.output_dim, "output"); !s.ok()) return s;
+  if (absl::Status s = CheckFiniteVector(input, options_.input_dim, "input"); !s.ok()) return s;
+  if (absl::Status s = CheckFiniteVector(output, options_.output_dim, "output"); !s.ok()) return s;
   if (id < store_->next_id() || id == kNoId) {
     return absl::InvalidArgumentError(
         absl::StrCat("id: must be >= ", store_->next_id(), " (ids only grow), got ", id));

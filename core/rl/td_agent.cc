@@ -82,19 +82,11 @@ absl::StatusOr<int> TdAgent::Step(double reward, absl::Span<const double> next_s
   }
   if (absl::Status s = CheckState(next_state, "TdAgent::Step next_state"); !s.ok()) return s;
   int next_action = -1;
-  const double target = Target(reward, next_state, /*terminal=*/false, &next_action);
-  ++counters_.real_updates;
-  const double delta = q_->Update(features_, action_, target, options_.alpha);
-  PlanContext context;
-  context.has_transition = true;
-  context.state = state_;
-  context.action = action_;
-  context.reward = reward;
-  context.next_state = next_state;
-  context.delta = delta;
-  context.current_state = next_state;
-  context.current_action = next_action;
-  if (absl::Status s = RunPlan(context); !s.ok()) return s;
+  if (absl::Status s = LearnAndPlan(reward, next_state, /*terminal=*/false,
+                                    /*trial_continues=*/true, &next_action);
+      !s.ok()) {
+    return s;
+  }
   std::copy(next_state.begin(), next_state.end(), state_.begin());
   std::swap(features_, next_features_);
   action_ = next_action;
@@ -106,12 +98,17 @@ absl::Status TdAgent::End(double reward, absl::Span<const double> next_state, bo
     return absl::FailedPreconditionError("TdAgent::End: no trial running (call Start first)");
   }
   if (absl::Status s = CheckState(next_state, "TdAgent::End next_state"); !s.ok()) return s;
+  in_trial_ = false;
   // After truncation SARSA bootstraps with the action the policy would take next.
   int unused_action = -1;
-  const double target = Target(reward, next_state, terminal, &unused_action);
+  return LearnAndPlan(reward, next_state, terminal, /*trial_continues=*/false, &unused_action);
+}
+
+absl::Status TdAgent::LearnAndPlan(double reward, absl::Span<const double> next_state,
+                                   bool terminal, bool trial_continues, int* next_action) {
+  const double target = Target(reward, next_state, terminal, next_action);
   ++counters_.real_updates;
   const double delta = q_->Update(features_, action_, target, options_.alpha);
-  in_trial_ = false;
   PlanContext context;
   context.has_transition = true;
   context.state = state_;
@@ -121,6 +118,7 @@ absl::Status TdAgent::End(double reward, absl::Span<const double> next_state, bo
   context.terminal = terminal;
   context.delta = delta;
   context.current_state = next_state;
+  context.current_action = trial_continues ? *next_action : -1;
   return RunPlan(context);
 }
 

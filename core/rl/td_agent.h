@@ -120,6 +120,10 @@ class TdAgent : public Agent {
   // (next_features_ and values_ then hold next_state's encoding and values).
   double Target(double reward, absl::Span<const double> next_state, bool terminal,
                 int* next_action);
+  // The real update of the pending transition (state_, action_) -> (reward, next_state), then
+  // planning; *next_action gets the policy's next action at next_state.
+  absl::Status LearnAndPlan(double reward, absl::Span<const double> next_state, bool terminal,
+                            bool trial_continues, int* next_action);
   absl::Status RunPlan(const PlanContext& context);
 
   TdAgentOptions options_;
