@@ -5,9 +5,16 @@
 #include <random>
 #include <utility>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "core/util/checkpoint_codec.h"
 
 namespace dynamem {
+namespace {
+
+constexpr absl::string_view kWeightsKind = "LinearQFunction";
+
+}  // namespace
 
 absl::Status LinearQOptions::Validate() const {
   if (num_actions < 1) {
@@ -70,6 +77,63 @@ double LinearQFunction::Update(const Features& features, int action, double targ
   const double step = alpha * delta;
   for (uint32_t f : features) weights_[static_cast<size_t>(f) * num_actions_ + action] += step;
   return delta;
+}
+
+void LinearQFunction::SaveWeights(std::string* out) const {
+  CheckpointWriter writer(out);
+  writer.PutBytes(kWeightsKind);
+  writer.PutU64(projector_->num_features());
+  writer.PutU32(static_cast<uint32_t>(num_actions_));
+  writer.PutU32(static_cast<uint32_t>(projector_->num_active()));
+  for (double w : weights_) writer.PutDouble(w);
+}
+
+absl::Status LinearQFunction::RestoreWeights(absl::string_view bytes) {
+  CheckpointReader in(bytes);
+  absl::string_view kind;
+  if (absl::Status s = in.ReadBytes("LinearQFunction weights: kind", &kind); !s.ok()) return s;
+  if (kind != kWeightsKind) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LinearQFunction::RestoreWeights: the bytes hold the weights of a '",
+                     absl::CHexEscape(kind.substr(0, 64)), "', not of a LinearQFunction"));
+  }
+  uint64_t num_features;
+  uint32_t num_actions, num_active;
+  if (absl::Status s = in.ReadU64("LinearQFunction weights: num_features", &num_features);
+      !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = in.ReadU32("LinearQFunction weights: num_actions", &num_actions); !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = in.ReadU32("LinearQFunction weights: num_active", &num_active); !s.ok()) {
+    return s;
+  }
+  if (num_features != projector_->num_features() ||
+      num_actions != static_cast<uint32_t>(num_actions_) ||
+      num_active != static_cast<uint32_t>(projector_->num_active())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "LinearQFunction::RestoreWeights: the weights were saved for num_features ", num_features,
+        ", num_actions ", num_actions, ", num_active ", num_active, "; this function has ",
+        projector_->num_features(), ", ", num_actions_, ", ", projector_->num_active()));
+  }
+  if (in.remaining() != weights_.size() * sizeof(double)) {
+    return absl::DataLossError(absl::StrCat("LinearQFunction::RestoreWeights: ", in.remaining(),
+                                            " bytes of weights, expected ",
+                                            weights_.size() * sizeof(double)));
+  }
+  std::vector<double> weights(weights_.size());
+  for (size_t i = 0; i < weights.size(); ++i) {
+    if (absl::Status s = in.ReadDouble("LinearQFunction weights: weight", &weights[i]); !s.ok()) {
+      return s;
+    }
+    if (!std::isfinite(weights[i])) {
+      return absl::DataLossError(absl::StrCat("LinearQFunction::RestoreWeights: weight ", i,
+                                              " is not finite (", weights[i], ")"));
+    }
+  }
+  weights_.swap(weights);
+  return absl::OkStatus();
 }
 
 }  // namespace dynamem

@@ -1,6 +1,7 @@
 // LinearQFunction: Q(s, a) as the mean of the weights of s's active features, one weight set per
 // discrete action, over any Projector (a TileCoder for the thesis' Section 4-2-3). Owns the
-// projector and the weights; not thread-safe (Update mutates; const methods may run concurrently).
+// projector and the weights; not thread-safe (Update and RestoreWeights mutate; const methods may
+// run concurrently).
 //
 // How the thesis' alpha = 0.8 maps onto tile weights: Q(s, a) is the MEAN of the n active weights
 // and Update adds alpha * delta to each of them, so Q(s, a) itself moves by exactly alpha * delta
@@ -18,6 +19,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -53,6 +55,12 @@ class LinearQFunction final : public QFunction {
   double Value(const Features& features, int action) const override;
   void Values(const Features& features, absl::Span<double> values) const override;
   double Update(const Features& features, int action, double target, double alpha) override;
+  // The bytes: the kind "LinearQFunction", num_features (u64), num_actions and num_active (u32),
+  // then every weight feature-major. RestoreWeights checks the three sizes (INVALID_ARGUMENT)
+  // and that every weight is finite (DATA_LOSS otherwise); the tile layout itself (bounds,
+  // displacements) is not in the bytes, so restore into a function built from the same options.
+  void SaveWeights(std::string* out) const override;
+  absl::Status RestoreWeights(absl::string_view bytes) override;
 
   // The weight of (feature, action).
   double weight(uint32_t feature, int action) const {

@@ -1,14 +1,19 @@
 // QFunction: the action-value function Q(s, a) over a continuous state and a discrete action set,
 // the representation half of value-function approximation. A state is encoded once (its active
 // features, computed by a Projector) and the encoding is reused for the values of every action
-// and for the update, so an agent projects each state once per step. Not thread-safe: Update
-// mutates; the const methods may run concurrently with each other.
+// and for the update, so an agent projects each state once per step. The learned weights can be
+// saved as bytes and restored into a function built the same way (agent checkpoints). Not
+// thread-safe: Update and RestoreWeights mutate; the const methods may run concurrently with each
+// other.
 #ifndef DYNAMEM_CORE_APPROX_Q_FUNCTION_H_
 #define DYNAMEM_CORE_APPROX_Q_FUNCTION_H_
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
+#include "absl/status/status.h"
+#include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 
 namespace dynamem {
@@ -32,6 +37,15 @@ class QFunction {
   // The TD update towards `target`: delta = target - Q(s, action) and Q(s, action) moves by
   // alpha * delta. Returns delta (prioritized sweeping queues on |delta|).
   virtual double Update(const Features& features, int action, double target, double alpha) = 0;
+
+  // Appends the learned weights, with the sizes they fit, to `*out`, in the exact encoding of
+  // core/util/checkpoint_codec.h. The structure (the projector, the action set) is not saved:
+  // it is the constructor's.
+  virtual void SaveWeights(std::string* out) const = 0;
+  // Replaces the weights with those SaveWeights wrote. INVALID_ARGUMENT when they were saved by
+  // a function of another kind or other sizes, DATA_LOSS when the bytes are truncated or
+  // malformed; on error the function is unchanged.
+  virtual absl::Status RestoreWeights(absl::string_view bytes) = 0;
 };
 
 }  // namespace dynamem

@@ -9,3 +9,5 @@ target_sources(dynamem_core PRIVATE
   task.cc
   td_agent.cc
   tile_coded_q.cc)
+# The agents' checkpoint hooks (AnyInvocable) and the sweep queue's restore (flat_hash_set).
+target_link_libraries(dynamem_core PUBLIC absl::any_invocable absl::flat_hash_set)

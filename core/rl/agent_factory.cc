@@ -105,14 +105,13 @@ absl::StatusOr<std::unique_ptr<TdAgent>> MakeAgent(const AgentConfig& config, co
     if (!exact.ok()) return exact.status();
     model = std::make_unique<ExactModel>(*std::move(exact));
   } else {
-    if (!config.model.interval_limit.empty()) {
-      return absl::InvalidArgumentError(
-          "AgentConfig.model.interval_limit must be empty: the limit comes from AgentConfig.limit");
-    }
     LearnedModelOptions model_options = config.model;
-    absl::StatusOr<std::vector<double>> limit = IntervalLimitValues(config.limit, task.state_dim());
-    if (!limit.ok()) return limit.status();
-    model_options.interval_limit = *std::move(limit);
+    if (model_options.interval_limit.empty()) {
+      absl::StatusOr<std::vector<double>> limit =
+          IntervalLimitValues(config.limit, task.state_dim());
+      if (!limit.ok()) return limit.status();
+      model_options.interval_limit = *std::move(limit);
+    }
     absl::StatusOr<std::unique_ptr<LearnedModel>> learned =
         LearnedModel::Create(task, model_options);
     if (!learned.ok()) return learned.status();

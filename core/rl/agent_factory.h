@@ -64,7 +64,8 @@ struct AgentConfig {
   // The value function: 20 tilings of 30 x 30 tiles (thesis defaults).
   TileCodedQOptions q;
   // The LLR model: K = 5, the unscaled 1-norm on [theta, omega, u], the reward predicted.
-  // model.interval_limit must be empty here: the factory fills it from `limit`.
+  // An empty model.interval_limit (the default) is filled from `limit`; a given one is used as
+  // it is and `limit` is ignored.
   LearnedModelOptions model;
   // The queue of prioritized sweeping (bound, threshold).
   PrioritizedSweepingOptions ps;

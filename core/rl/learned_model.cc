@@ -72,6 +72,10 @@ absl::StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Create(
   // The lead-in model takes the forward model's state limits (TransitionModelOptions::inverse).
   t.inverse.k = options.k;
   t.inverse.confidence = options.confidence;
+  for (LlrOptions* llr : {&t.forward, &t.inverse}) {
+    llr->reject_outliers = options.reject_outliers;
+    llr->outlier_threshold = options.outlier_threshold;
+  }
   absl::StatusOr<std::unique_ptr<TransitionModel>> transitions = TransitionModel::Create(t);
   if (!transitions.ok()) {
     return absl::Status(transitions.status().code(),

@@ -54,6 +54,10 @@ struct LearnedModelOptions {
   // Stored transitions, FIFO eviction; 0 (default) keeps every transition, as the thesis does.
   size_t capacity = 0;
   SearchStrategy search = SearchStrategy::kAuto;
+  // PRESS outlier rejection in the forward and lead-in fits (LlrOptions::reject_outliers, with
+  // the threshold read by the default OutlierRule). Default off, as in the thesis' agents.
+  bool reject_outliers = false;
+  double outlier_threshold = 1.96;
 };
 
 class LearnedModel final : public Model {

@@ -35,4 +35,10 @@ absl::Status ModelBasedAgent::Plan(const PlanContext& context, PlanningBudget& b
   return status;
 }
 
+absl::Status ModelBasedAgent::ObserveTransition(absl::Span<const double> state, int action,
+                                                double reward, absl::Span<const double> next_state,
+                                                bool terminal) {
+  return model_->Observe(state, action, reward, next_state, terminal);
+}
+
 }  // namespace dynamem

@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "core/util/checkpoint_codec.h"
 
 namespace dynamem {
 
@@ -73,6 +74,27 @@ absl::Status PrioritizedSweepingAgent::PlanWithModel(const PlanContext& context,
     }
   }
   return absl::OkStatus();
+}
+
+void PrioritizedSweepingAgent::SavePlanningState(std::string* out) const {
+  CheckpointWriter writer(out);
+  queue_.Save(writer);
+}
+
+absl::StatusOr<absl::AnyInvocable<void()>> PrioritizedSweepingAgent::ParsePlanningState(
+    absl::string_view bytes) {
+  if (bytes.empty()) {
+    return absl::InvalidArgumentError(
+        "PrioritizedSweepingAgent::RestoreState: the checkpoint holds no sweep queue (saved by "
+        "another kind of agent)");
+  }
+  CheckpointReader in(bytes);
+  absl::StatusOr<SweepQueue> queue =
+      SweepQueue::Restore(in, ps_options_.queue_capacity, task().state_dim(), task().num_actions());
+  if (!queue.ok()) return queue.status();
+  if (absl::Status s = in.ExpectEnd("the sweep queue"); !s.ok()) return s;
+  return absl::AnyInvocable<void()>(
+      [this, restored = *std::move(queue)]() mutable { queue_ = std::move(restored); });
 }
 
 }  // namespace dynamem

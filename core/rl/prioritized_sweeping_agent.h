@@ -10,16 +10,21 @@
 // model updates and Table 4-2's model-to-real ratio is at most 1:N_m (the thesis' 1:3); with the
 // pendulum's three actions N_m = 3 sweeps exactly one popped pair per step. Candidates of the
 // last popped pair beyond the budget are not used.
+// The queue is part of the agent's checkpoints (SaveState), so a restored agent sweeps exactly
+// as the saved one would have; LearnTransition's pairs are not queued (that would be planning).
 // Owns its value function, model and queue; borrows the task. Not thread-safe.
 #ifndef DYNAMEM_CORE_RL_PRIORITIZED_SWEEPING_AGENT_H_
 #define DYNAMEM_CORE_RL_PRIORITIZED_SWEEPING_AGENT_H_
 
 #include <cstddef>
 #include <memory>
+#include <string>
 #include <vector>
 
+#include "absl/functional/any_invocable.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "core/approx/q_function.h"
 #include "core/rl/model.h"
 #include "core/rl/model_based_agent.h"
@@ -59,6 +64,10 @@ class PrioritizedSweepingAgent final : public ModelBasedAgent {
                            const Task& task);
   // Sweeps after real transitions only (none at the start of a trial).
   absl::Status PlanWithModel(const PlanContext& context, PlanningBudget& budget) override;
+  // The queue (SweepQueue::Save); restoring needs the pairs to fit the task and
+  // ps_options.queue_capacity.
+  void SavePlanningState(std::string* out) const override;
+  absl::StatusOr<absl::AnyInvocable<void()>> ParsePlanningState(absl::string_view bytes) override;
   void Insert(absl::Span<const double> state, int action, double delta);
 
   PrioritizedSweepingOptions ps_options_;

@@ -1,7 +1,8 @@
 // SweepQueue: the priority queue of prioritized sweeping (thesis Algorithm 4): (state, action)
 // pairs keyed by |delta|, popped highest first, ties in the order they were pushed, and bounded
-// in size by dropping the lowest-priority pair (among equal lowest ones, the newest). A value type
-// owned by its agent; not thread-safe.
+// in size by dropping the lowest-priority pair (among equal lowest ones, the newest). Its contents
+// can be saved as bytes and restored exactly (agent checkpoints). A value type owned by its
+// agent; not thread-safe.
 #ifndef DYNAMEM_CORE_RL_SWEEP_QUEUE_H_
 #define DYNAMEM_CORE_RL_SWEEP_QUEUE_H_
 
@@ -10,7 +11,9 @@
 #include <set>
 
 #include "absl/container/inlined_vector.h"
+#include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "core/util/checkpoint_codec.h"
 
 namespace dynamem {
 
@@ -36,6 +39,17 @@ class SweepQueue {
   size_t capacity() const { return capacity_; }
   // Pairs dropped by the bound so far.
   int64_t dropped() const { return dropped_; }
+
+  // Appends every pair (with its push order) and the counters to `out`; not the capacity, which
+  // is the owner's option.
+  void Save(CheckpointWriter& out) const;
+  // The queue Save wrote, bounded by `capacity`, popping and dropping exactly as the saved one
+  // would. DATA_LOSS when the bytes are truncated or malformed (a non-finite or negative
+  // priority, a repeated push order); INVALID_ARGUMENT when they hold more than `capacity`
+  // pairs, or pairs whose state has other than `state_dim` values or whose action is outside
+  // [0, num_actions).
+  static absl::StatusOr<SweepQueue> Restore(CheckpointReader& in, size_t capacity, int state_dim,
+                                            int num_actions);
 
  private:
   struct Node {

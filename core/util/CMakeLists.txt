@@ -1,1 +1,1 @@
-target_sources(dynamem_core PRIVATE validate.cc)
+target_sources(dynamem_core PRIVATE checkpoint_codec.cc validate.cc)

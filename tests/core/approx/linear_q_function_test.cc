@@ -2,8 +2,10 @@
 
 #include <cmath>
 #include <memory>
+#include <string>
 #include <vector>
 
+#include "core/util/checkpoint_codec.h"
 #include "core/approx/tile_coder.h"
 #include "gtest/gtest.h"
 
@@ -98,6 +100,80 @@ TEST(LinearQFunctionTest, CreateValidates) {
             std::string::npos);
   options.init_low = 0.0;
   EXPECT_FALSE(LinearQFunction::Create(nullptr, options).ok());
+}
+
+TEST(LinearQFunctionTest, WeightsRoundTripExactly) {
+  LinearQOptions options;
+  options.num_actions = 3;
+  std::unique_ptr<LinearQFunction> q = MakeQ(options);
+  Features f;
+  q->Encode(std::vector<double>{1.0, 2.0}, &f);
+  q->Update(f, 1, 1.0 / 3.0, 0.8);
+  q->Update(f, 2, -1e-300, 0.8);  // a subnormal step
+  std::string bytes;
+  q->SaveWeights(&bytes);
+  options.seed = 2;
+  std::unique_ptr<LinearQFunction> other = MakeQ(options);
+  ASSERT_TRUE(other->RestoreWeights(bytes).ok());
+  for (uint32_t feature = 0; feature < q->projector().num_features(); ++feature) {
+    for (int a = 0; a < 3; ++a) {
+      ASSERT_EQ(other->weight(feature, a), q->weight(feature, a)) << feature << " " << a;
+    }
+  }
+  std::string again;
+  other->SaveWeights(&again);
+  EXPECT_TRUE(again == bytes);
+}
+
+std::unique_ptr<LinearQFunction> SmallQ(int num_actions, int tiles) {
+  TileCoderOptions coder;
+  coder.lower = {0.0};
+  coder.upper = {1.0};
+  coder.tiles = {tiles};
+  coder.num_tilings = 2;
+  LinearQOptions options;
+  options.num_actions = num_actions;
+  absl::StatusOr<std::unique_ptr<LinearQFunction>> q =
+      LinearQFunction::Create(*TileCoder::Create(coder), options);
+  EXPECT_TRUE(q.ok()) << q.status();
+  return *std::move(q);
+}
+
+TEST(LinearQFunctionTest, RestoreWeightsRejectsOtherSizesAndDamageAndChangesNothing) {
+  std::unique_ptr<LinearQFunction> q = SmallQ(2, 3);
+  std::string original;
+  q->SaveWeights(&original);
+  const auto unchanged = [&q, &original] {
+    std::string now;
+    q->SaveWeights(&now);
+    return now == original;
+  };
+  std::string bytes;
+  SmallQ(3, 3)->SaveWeights(&bytes);
+  absl::Status s = q->RestoreWeights(bytes);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("num_actions 3"), std::string::npos) << s;
+  bytes.clear();
+  SmallQ(2, 4)->SaveWeights(&bytes);
+  s = q->RestoreWeights(bytes);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("num_features"), std::string::npos) << s;
+  EXPECT_EQ(q->RestoreWeights(std::string("\x05\0\0\0\0\0\0\0Other", 13)).code(),
+            absl::StatusCode::kInvalidArgument);
+  for (size_t n = 0; n < original.size(); ++n) {
+    EXPECT_EQ(q->RestoreWeights(absl::string_view(original).substr(0, n)).code(),
+              absl::StatusCode::kDataLoss)
+        << n;
+  }
+  EXPECT_EQ(q->RestoreWeights(original + "x").code(), absl::StatusCode::kDataLoss);
+  std::string not_finite = original;
+  std::string nan_bits;
+  CheckpointWriter(&nan_bits).PutDouble(NAN);
+  not_finite.replace(not_finite.size() - 8, 8, nan_bits);
+  s = q->RestoreWeights(not_finite);
+  EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss);
+  EXPECT_NE(s.message().find("not finite"), std::string::npos) << s;
+  EXPECT_TRUE(unchanged());
 }
 
 }  // namespace

@@ -7,3 +7,4 @@ dynamem_test(sarsa_pendulum_test SOURCES sarsa_pendulum_test.cc LIBS dynamem_cor
 dynamem_test(td_agent_test SOURCES td_agent_test.cc LIBS dynamem_core)
 dynamem_test(model_agents_test SOURCES agent_factory_test.cc dyna_agent_test.cc learned_model_test.cc look_ahead_dyna_agent_test.cc model_agents_pendulum_test.cc prioritized_sweeping_agent_test.cc sweep_queue_test.cc LIBS dynamem_core)
 dynamem_test(q_iteration_test SOURCES q_iteration_test.cc LIBS dynamem_core)
+dynamem_test(agent_host_test SOURCES agent_episode_pendulum_test.cc agent_checkpoint_test.cc LIBS dynamem_core)

@@ -1,12 +1,16 @@
 #include "core/rl/agent_factory.h"
 
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <vector>
 
 #include "core/rl/environment.h"
 #include "core/rl/runner.h"
 #include "core/sim/pendulum.h"
+#include "core/rl/learned_model.h"
+#include "core/rl/model_based_agent.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace dynamem {
@@ -73,11 +77,26 @@ TEST(AgentFactoryTest, RejectsInconsistentConfigs) {
   config.kind = AgentKind::kDynaExact;
   EXPECT_FALSE(MakeAgent(config, task, nullptr).ok());
   config.kind = AgentKind::kDyna;
-  config.model.interval_limit = {1.0, 1.0};
+  config.model.interval_limit = {1.0};  // one entry for two state dimensions
   EXPECT_FALSE(MakeAgent(config, task, nullptr).ok());
   config.model.interval_limit.clear();
   config.td.alpha = 0.0;
   EXPECT_FALSE(MakeAgent(config, task, nullptr).ok());
+}
+
+// A given model.interval_limit is the model's, whatever `limit` names.
+TEST(AgentFactoryTest, AGivenIntervalLimitOverridesTheNamedOne) {
+  const PendulumTask task = *PendulumTask::Create();
+  AgentConfig config;
+  config.kind = AgentKind::kPs;
+  config.limit = IntervalLimit::kTight;
+  config.model.interval_limit = {0.5, 5.0};
+  absl::StatusOr<std::unique_ptr<TdAgent>> agent = MakeAgent(config, task, nullptr);
+  ASSERT_TRUE(agent.ok()) << agent.status();
+  const auto& model =
+      dynamic_cast<const LearnedModel&>(dynamic_cast<ModelBasedAgent&>(**agent).model());
+  EXPECT_THAT(model.transitions().options().forward.interval_limit,
+              ::testing::ElementsAre(0.5, 5.0, std::numeric_limits<double>::infinity()));
 }
 
 }  // namespace

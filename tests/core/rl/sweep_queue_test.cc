@@ -1,5 +1,7 @@
 #include "core/rl/sweep_queue.h"
 
+#include <cmath>
+#include <string>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -59,6 +61,72 @@ TEST(SweepQueueTest, BoundDropsTheLowestNewestFirst) {
   EXPECT_EQ(queue.size(), 3u);
   EXPECT_EQ(queue.dropped(), 3);
   EXPECT_EQ(PopActions(queue), (std::vector<int>{2, 3, 0}));
+}
+
+TEST(SweepQueueTest, RestoredQueuePopsAndDropsExactlyAsTheSavedOne) {
+  SweepQueue queue(4);
+  const double a[] = {0.25, -1.5};
+  const double b[] = {-3.0, 4.5};
+  queue.Push(a, 0, 0.3);
+  queue.Push(b, 1, 2.0);
+  queue.Push(a, 2, 0.3);  // ties with action 0: pops after it
+  queue.Push(b, 0, 0.1);
+  queue.Push(a, 1, 0.05);  // dropped
+  SweepEntry entry;
+  ASSERT_TRUE(queue.Pop(&entry));
+  std::string bytes;
+  CheckpointWriter writer(&bytes);
+  queue.Save(writer);
+  CheckpointReader reader(bytes);
+  absl::StatusOr<SweepQueue> restored = SweepQueue::Restore(reader, 4, 2, 3);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ(reader.remaining(), 0u);
+  EXPECT_EQ(restored->size(), queue.size());
+  EXPECT_EQ(restored->dropped(), 1);
+  // The same pushes afterwards: the same pairs leave in the same order, ties included.
+  for (SweepQueue* q : {&queue, &*restored}) {
+    q->Push(b, 2, 0.3);
+    q->Push(a, 1, 0.2);
+  }
+  SweepEntry x, y;
+  while (queue.Pop(&x)) {
+    ASSERT_TRUE(restored->Pop(&y));
+    EXPECT_EQ(y.action, x.action);
+    EXPECT_EQ(y.priority, x.priority);
+    EXPECT_EQ(y.state, x.state);
+  }
+  EXPECT_TRUE(restored->empty());
+  EXPECT_EQ(restored->dropped(), queue.dropped());
+}
+
+TEST(SweepQueueTest, RestoreRejectsQueuesThatDoNotFit) {
+  SweepQueue queue(4);
+  const double s[] = {1.0, 2.0};
+  queue.Push(s, 2, 0.5);
+  queue.Push(s, 1, 0.7);
+  std::string bytes;
+  CheckpointWriter writer(&bytes);
+  queue.Save(writer);
+  const auto restore = [&bytes](size_t capacity, int state_dim, int num_actions) {
+    CheckpointReader reader(bytes);
+    return SweepQueue::Restore(reader, capacity, state_dim, num_actions).status();
+  };
+  EXPECT_TRUE(restore(2, 2, 3).ok());
+  EXPECT_EQ(restore(1, 2, 3).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(restore(4, 3, 3).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(restore(4, 2, 2).code(), absl::StatusCode::kInvalidArgument);
+  for (size_t n = 0; n < bytes.size(); ++n) {
+    CheckpointReader reader(absl::string_view(bytes).substr(0, n));
+    EXPECT_EQ(SweepQueue::Restore(reader, 4, 2, 3).status().code(), absl::StatusCode::kDataLoss)
+        << n;
+  }
+  // A priority that is not a number.
+  std::string nan_priority = bytes;
+  std::string nan_bits;
+  CheckpointWriter(&nan_bits).PutDouble(NAN);
+  nan_priority.replace(8 + 8 + 8 + 8, 8, nan_bits);  // next_sequence, dropped, size, sequence
+  CheckpointReader reader(nan_priority);
+  EXPECT_EQ(SweepQueue::Restore(reader, 4, 2, 3).status().code(), absl::StatusCode::kDataLoss);
 }
 
 }  // namespace

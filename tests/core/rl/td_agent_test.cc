@@ -254,5 +254,233 @@ TEST(TdAgentTest, ModelUpdatesByHand) {
   EXPECT_EQ(agent.counters().real_updates, 0);
 }
 
+TEST(TdAgentTest, InterleavedEpisodesLearnIntoOneValueFunctionByHand) {
+  std::unique_ptr<TdAgent> agent =
+      MakeAgent(Greedy(TdRule::kSarsa), Tabular({{1.0, 2.0}, {5.0, 3.0}, {0.0, 4.0}, {0.0, 0.0}}));
+  const QFunction& q = agent->q_function();
+  TdAgent::Episode a, b;
+  ASSERT_EQ(*agent->Start(a, S(0)), 1);  // s0 = {1, 2}
+  ASSERT_EQ(*agent->Start(b, S(2)), 1);  // s2 = {0, 4}
+  // a: (s0, 1) -> s1 = {5, 3}, a' = 0: Q(s0, 1) = 2 + 0.8 * (-1 + 0.98 * 5 - 2) = 3.52.
+  ASSERT_EQ(*agent->Step(a, -1.0, S(1)), 0);
+  EXPECT_NEAR(Q(q, 0, 1), 3.52, 1e-12);
+  // b's pending pair is its own: (s2, 1) -> s1, Q(s2, 1) = 4 + 0.8 * (0.5 + 0.98 * 5 - 4) = 5.12.
+  ASSERT_EQ(*agent->Step(b, 0.5, S(1)), 0);
+  EXPECT_NEAR(Q(q, 2, 1), 5.12, 1e-12);
+  // a ends in the goal: Q(s1, 0) = 5 + 0.8 * (2 - 5) = 2.6.
+  ASSERT_TRUE(agent->End(a, 2.0, S(3), /*terminal=*/true).ok());
+  EXPECT_NEAR(Q(q, 1, 0), 2.6, 1e-12);
+  // b sees a's update of the shared Q(s1, 0): truncated in s0 = {1, 3.52},
+  // Q(s1, 0) = 2.6 + 0.8 * (-1 + 0.98 * 3.52 - 2.6) = 2.47968.
+  ASSERT_TRUE(agent->End(b, -1.0, S(0), /*terminal=*/false).ok());
+  EXPECT_NEAR(Q(q, 1, 0), 2.47968, 1e-12);
+  EXPECT_FALSE(a.in_trial());
+  EXPECT_FALSE(b.in_trial());
+  EXPECT_EQ(agent->counters().trials, 2);
+  EXPECT_EQ(agent->counters().real_updates, 4);
+}
+
+TEST(TdAgentTest, EachEpisodeKeepsTheEpsilonOfItsStart) {
+  std::unique_ptr<TdAgent> agent = MakeAgent({}, Tabular({{0.0, 1.0}}));
+  const EpsilonSchedule schedule;
+  EXPECT_DOUBLE_EQ(agent->epsilon(), schedule.At(0));  // the first trial's, before it starts
+  TdAgent::Episode a, b;
+  ASSERT_TRUE(agent->Start(a, S(0)).ok());
+  ASSERT_TRUE(agent->Start(b, S(0)).ok());
+  ASSERT_TRUE(agent->Start(S(0)).ok());  // the Agent interface's episode counts too
+  EXPECT_EQ(a.epsilon(), schedule.At(0));
+  EXPECT_EQ(b.epsilon(), schedule.At(1));
+  EXPECT_EQ(agent->epsilon(), schedule.At(2));
+  ASSERT_TRUE(agent->Step(a, 0.0, S(0)).ok());
+  EXPECT_EQ(a.epsilon(), schedule.At(0));
+  ASSERT_TRUE(agent->End(a, 0.0, S(0), true).ok());
+  ASSERT_TRUE(agent->Start(a, S(0)).ok());
+  EXPECT_EQ(a.epsilon(), schedule.At(3));
+  EXPECT_EQ(agent->counters().trials, 4);
+}
+
+// Records, after every real update, the bootstrap value of state 1 = {0, 10}: 10 for a greedy
+// policy, 0 whenever it explores action 0.
+class BootstrapProbe : public TdAgent {
+ public:
+  BootstrapProbe(const TdAgentOptions& options, std::unique_ptr<QFunction> q)
+      : TdAgent(options, std::move(q)) {}
+  std::vector<double> seen;
+
+ protected:
+  absl::Status Plan(const PlanContext& context, PlanningBudget& budget) override {
+    if (context.has_transition) seen.push_back(BootstrapValue(S(1)));
+    return absl::OkStatus();
+  }
+};
+
+TEST(TdAgentTest, PlanningUsesTheEpsilonOfTheEpisodeItPlansFor) {
+  TdAgentOptions options;
+  options.epsilon.initial = 1.0;  // trial 0 explores always, trial 1 practically never
+  options.epsilon.decay = 1e-12;
+  options.epsilon.minimum = 0.0;
+  BootstrapProbe agent(options, Tabular({{0.0, 0.0}, {0.0, 10.0}}));
+  TdAgent::Episode exploring, greedy;
+  ASSERT_TRUE(agent.Start(exploring, S(0)).ok());
+  ASSERT_TRUE(agent.Start(greedy, S(0)).ok());
+  int explored = 0;
+  for (int t = 0; t < 100; ++t) {
+    ASSERT_TRUE(agent.Step(exploring, 0.0, S(0)).ok());
+    ASSERT_TRUE(agent.Step(greedy, 0.0, S(0)).ok());
+    ASSERT_EQ(agent.seen.size(), 2u * (t + 1));
+    explored += agent.seen[2 * t] == 0.0;
+    EXPECT_EQ(agent.seen[2 * t + 1], 10.0) << "step " << t;
+  }
+  EXPECT_GT(explored, 20);  // about half of 100
+}
+
+TEST(TdAgentTest, StartOnARunningEpisodeAbandonsItsTrial) {
+  std::unique_ptr<TdAgent> agent =
+      MakeAgent(Greedy(TdRule::kSarsa), Tabular({{1.0, 2.0}, {5.0, 3.0}, {0.0, 0.0}}));
+  const QFunction& q = agent->q_function();
+  TdAgent::Episode episode;
+  ASSERT_EQ(*agent->Start(episode, S(0)), 1);
+  ASSERT_EQ(*agent->Start(episode, S(1)), 0);  // (s0, 1) is never learned
+  EXPECT_EQ(agent->counters().real_updates, 0);
+  EXPECT_EQ(agent->counters().trials, 2);
+  EXPECT_DOUBLE_EQ(Q(q, 0, 1), 2.0);
+  // The pending pair is (s1, 0): terminal, Q(s1, 0) = 5 + 0.8 * (1 - 5) = 1.8.
+  ASSERT_TRUE(agent->End(episode, 1.0, S(2), true).ok());
+  EXPECT_NEAR(Q(q, 1, 0), 1.8, 1e-12);
+  EXPECT_DOUBLE_EQ(Q(q, 0, 1), 2.0);
+}
+
+TEST(TdAgentTest, EpisodeCallsOutsideTheirTrialOrAgentAreRejected) {
+  std::unique_ptr<TdAgent> agent = MakeAgent(Greedy(TdRule::kSarsa), Tabular({{0.0}, {0.0}}));
+  std::unique_ptr<TdAgent> other = MakeAgent(Greedy(TdRule::kSarsa), Tabular({{0.0}, {0.0}}));
+  TdAgent::Episode episode;
+  EXPECT_EQ(agent->Step(episode, 0.0, S(0)).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(agent->End(episode, 0.0, S(0), true).code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(agent->Start(episode, std::vector<double>{0.5, 1.0}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_FALSE(episode.in_trial());
+  // The Agent interface's trial is not an explicit episode's, and an episode is its agent's.
+  ASSERT_TRUE(agent->Start(S(0)).ok());
+  EXPECT_EQ(agent->Step(episode, 0.0, S(0)).status().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(agent->Start(episode, S(0)).ok());
+  const absl::Status foreign = other->Step(episode, 0.0, S(1)).status();
+  EXPECT_EQ(foreign.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(foreign.message().find("another agent"), std::string::npos) << foreign;
+  EXPECT_EQ(other->End(episode, 0.0, S(1), true).code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(other->counters().real_updates, 0);
+  EXPECT_EQ(agent->Step(episode, 0.0, std::vector<double>{NAN}).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  ASSERT_TRUE(agent->End(episode, 0.0, S(1), true).ok());
+  EXPECT_EQ(agent->Step(episode, 0.0, S(0)).status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(agent->counters().real_updates, 1);
+}
+
+TEST(TdAgentTest, LearnTransitionUpdatesByHandWithoutPlanningOrTrials) {
+  // Q-learning bootstraps with the maximum, SARSA at epsilon 0 with the greedy action: the same.
+  for (TdRule rule : {TdRule::kQLearning, TdRule::kSarsa}) {
+    BootstrapProbe agent(Greedy(rule), Tabular({{1.0, 2.0}, {5.0, 3.0}, {0.0, 0.0}}));
+    const QFunction& q = agent.q_function();
+    // (s0, 0) -> s1, r = 0.5: Q(s0, 0) = 1 + 0.8 * (0.5 + 0.98 * 5 - 1) = 4.52.
+    ASSERT_TRUE(agent.LearnTransition(S(0), 0, 0.5, S(1), false).ok());
+    EXPECT_NEAR(Q(q, 0, 0), 4.52, 1e-12);
+    // Terminal: Q(s1, 1) = 3 + 0.8 * (2 - 3) = 2.2.
+    ASSERT_TRUE(agent.LearnTransition(S(1), 1, 2.0, S(2), true).ok());
+    EXPECT_NEAR(Q(q, 1, 1), 2.2, 1e-12);
+    EXPECT_DOUBLE_EQ(Q(q, 0, 1), 2.0);
+    EXPECT_TRUE(agent.seen.empty());  // no planning
+    EXPECT_EQ(agent.counters().real_updates, 2);
+    EXPECT_EQ(agent.counters().trials, 0);
+    EXPECT_EQ(agent.counters().model_updates, 0);
+  }
+}
+
+TEST(TdAgentTest, LearnTransitionOfSarsaBootstrapsWithTheEpsilonGreedyAction) {
+  TdAgentOptions options;
+  options.epsilon.initial = options.epsilon.minimum = 1.0;
+  options.seed = 11;
+  std::unique_ptr<TdAgent> agent = MakeAgent(options, Tabular({{1.0, 2.0, 3.0}, {6.0, 4.0, 5.0}}));
+  std::mt19937_64 reference(11);
+  for (int t = 0; t < 20; ++t) {
+    const std::vector<double> next = {Q(agent->q_function(), 1, 0), Q(agent->q_function(), 1, 1),
+                                      Q(agent->q_function(), 1, 2)};
+    const double before = Q(agent->q_function(), 0, 2);
+    const double bootstrap = next[EpsilonGreedyAction(next, 1.0, reference)];
+    ASSERT_TRUE(agent->LearnTransition(S(0), 2, -1.0, S(1), false).ok());
+    EXPECT_NEAR(Q(agent->q_function(), 0, 2), before + 0.8 * (-1.0 + 0.98 * bootstrap - before),
+                1e-12)
+        << "transition " << t;
+  }
+}
+
+TEST(TdAgentTest, LearnTransitionRejectsBadArgumentsAndLearnsNothing) {
+  std::unique_ptr<TdAgent> agent =
+      MakeAgent(Greedy(TdRule::kSarsa), Tabular({{1.0, 2.0}, {3.0, 4.0}}));
+  const struct {
+    std::vector<double> state;
+    int action;
+    double reward;
+    std::vector<double> next;
+    const char* names;
+  } bad[] = {
+      {{0.5, 0.5}, 0, 0.0, S(1), "LearnTransition state"},
+      {S(0), 0, 0.0, {NAN}, "LearnTransition next_state"},
+      {S(0), -1, 0.0, S(1), "LearnTransition action"},
+      {S(0), 2, 0.0, S(1), "LearnTransition action"},
+      {S(0), 0, INFINITY, S(1), "LearnTransition reward"},
+  };
+  for (const auto& b : bad) {
+    const absl::Status s = agent->LearnTransition(b.state, b.action, b.reward, b.next, false);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << b.names;
+    EXPECT_NE(s.message().find(b.names), std::string::npos) << s;
+  }
+  EXPECT_EQ(agent->counters().real_updates, 0);
+  EXPECT_DOUBLE_EQ(Q(agent->q_function(), 0, 0), 1.0);
+}
+
+TEST(TdAgentTest, ActReturnsValuesAndTheGreedyActionWithoutLearning) {
+  std::unique_ptr<TdAgent> agent =
+      MakeAgent(Greedy(TdRule::kSarsa), Tabular({{2.0, 2.0, 1.0}, {1.0, 3.0, 3.0}}));
+  std::vector<double> values(3);
+  EXPECT_EQ(*agent->Act(S(0), false, absl::MakeSpan(values)), 0);  // ties to the smallest index
+  EXPECT_EQ(values, (std::vector<double>{2.0, 2.0, 1.0}));
+  EXPECT_EQ(*agent->Act(S(1), true, absl::MakeSpan(values)), 1);  // epsilon 0: greedy
+  EXPECT_EQ(values, (std::vector<double>{1.0, 3.0, 3.0}));
+  EXPECT_EQ(agent->counters().trials, 0);
+  EXPECT_EQ(agent->counters().real_updates, 0);
+  EXPECT_DOUBLE_EQ(Q(agent->q_function(), 1, 2), 3.0);
+  EXPECT_EQ(
+      agent->Act(std::vector<double>{0.5, 0.5}, false, absl::MakeSpan(values)).status().code(),
+      absl::StatusCode::kInvalidArgument);
+  std::vector<double> short_values(2);
+  const absl::Status s = agent->Act(S(0), false, absl::MakeSpan(short_values)).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("values"), std::string::npos) << s;
+}
+
+TEST(TdAgentTest, ActExploresAtTheCurrentEpsilonWithTheAgentsGenerator) {
+  TdAgentOptions options;
+  options.epsilon.initial = 0.5;
+  options.epsilon.minimum = 0.0;
+  options.epsilon.decay = 0.5;
+  options.seed = 4;
+  std::unique_ptr<TdAgent> agent = MakeAgent(options, Tabular({{1.0, 3.0, 2.0}}));
+  std::mt19937_64 reference(4);
+  std::vector<double> values(3);
+  int explored = 0;
+  for (int t = 0; t < 200; ++t) {
+    if (t == 100) {  // the second trial's rate is 0.25 (each Start draws its action once)
+      ASSERT_EQ(*agent->Start(S(0)), EpsilonGreedyAction(values, 0.5, reference));
+      EXPECT_EQ(agent->epsilon(), 0.5);
+      ASSERT_EQ(*agent->Start(S(0)), EpsilonGreedyAction(values, 0.25, reference));
+      EXPECT_EQ(agent->epsilon(), 0.25);
+    }
+    const int action = *agent->Act(S(0), true, absl::MakeSpan(values));
+    EXPECT_EQ(action, EpsilonGreedyAction(values, t < 100 ? 0.5 : 0.25, reference)) << t;
+    explored += action != 1;
+  }
+  EXPECT_GT(explored, 20);
+  EXPECT_EQ(agent->counters().real_updates, 0);
+}
+
 }  // namespace
 }  // namespace dynamem

@@ -1,0 +1,1 @@
+dynamem_test(checkpoint_codec_test SOURCES checkpoint_codec_test.cc LIBS dynamem_core)
