@@ -29,11 +29,16 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(absl REQUIRED)
 find_package(Boost 1.74 REQUIRED)  # header-only Boost.Math
 find_package(Threads REQUIRED)
+find_package(SQLite3 REQUIRED)  # server/store: SQLite::SQLite3
+find_package(Protobuf 3.21 REQUIRED)  # the API's messages (proto/)
+find_package(gRPC CONFIG REQUIRED)    # the service (server/, client/)
 
 # Include paths are from the repository root: #include "core/model/llr_model.h".
 include_directories(${PROJECT_SOURCE_DIR})
 
 add_subdirectory(core)
+add_subdirectory(server)
+add_subdirectory(proto)
 add_subdirectory(client)
 
 if(DYNAMEM_BUILD_TESTS)

@@ -15,3 +15,15 @@ target_link_libraries(agent_bench PRIVATE benchmark::benchmark dynamem_core)
 # Not a timing benchmark: the measurement of docs/results-learning.md "Q-iteration (Appendix C)".
 add_executable(q_iteration_appendix_c q_iteration_appendix_c.cc)
 target_link_libraries(q_iteration_appendix_c PRIVATE dynamem_core)
+
+# A plain program: the store's durable append rate against a plain batched SQLite insert
+# measured in the same run, and the time to read a log of 1e6 transitions back.
+add_executable(store_bench store_bench.cc)
+target_link_libraries(store_bench PRIVATE dynamem_store SQLite::SQLite3 absl::strings absl::time)
+
+# A plain program: the service targets of issue #4 over gRPC loopback (Control against an echo
+# ping-pong of the same server, 16 clients, durable Ingest against plain SQLite, restart with 1e6
+# transitions, also of the real dynamemd), all in one run.
+add_executable(service_bench service_bench.cc)
+target_link_libraries(service_bench PRIVATE dynamem_server dynamem_commands SQLite::SQLite3 absl::strings)
+add_dependencies(service_bench dynamemd)

@@ -9,8 +9,10 @@ packages=(
   libabsl-dev         # Status/StatusOr, flags, synchronization
   libboost-dev        # Boost.Math: exact Student t quantiles (header-only)
   libgtest-dev libgmock-dev
+  libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc  # the service API
   libbenchmark-dev    # Google Benchmark for bench/
   libnanoflann-dev    # reference kd-tree, used only by bench/
+  libsqlite3-dev      # dynamemd's store (server/store/): sessions, logs, snapshots
   python3-matplotlib python3-numpy  # plots of the lab experiments (/usr/bin/python3)
 )
 

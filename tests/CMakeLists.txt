@@ -11,4 +11,13 @@ add_subdirectory(core/memory)
 add_subdirectory(core/model)
 add_subdirectory(core/rl)
 add_subdirectory(core/sim)
+add_subdirectory(core/util)
 add_subdirectory(client)
+# server/store: the SQLite store, with a fault-injecting VFS (links SQLite itself to inspect
+# and damage the file).
+dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
+  LIBS dynamem_store SQLite::SQLite3)
+
+# The service through its real API: starts build/bin/dynamemd.
+dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_commands dynamem_proto)
+add_dependencies(service_test dynamemd)

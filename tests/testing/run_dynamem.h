@@ -7,13 +7,12 @@
 #include <unistd.h>
 
 #include <cstdlib>
-#include <fstream>
-#include <sstream>
 #include <string>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "gtest/gtest.h"
+#include "tests/testing/files.h"
 
 #ifndef DYNAMEM_BINARY
 #error "DYNAMEM_BINARY must name the dynamem binary (target_compile_definitions)"
@@ -25,13 +24,6 @@ struct RunResult {
   int exit_code;
   std::string out, err;
 };
-
-inline std::string Slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 // A folder of the current test and process under the test temp dir, created on first use.
 inline std::string TestDir(absl::string_view prefix) {

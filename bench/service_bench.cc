@@ -1,0 +1,793 @@
+// service_bench: the daemon's service targets (issue #4) measured side by side in one run, over
+// TCP loopback against an in-process gRPC server that hosts DynamemService (SessionManager over
+// a Store on a temporary database) and, in the same server, an empty echo ping-pong
+// (CallbackGenericService) as the reference of the gRPC build. A plain program printing tables;
+// about two minutes.
+//
+//   service_bench [--dir=DIR] [--rounds=N]
+//
+// 1. Control against ping-pong: a prioritized-sweeping session (N_m = 3, memory capacity 5e4)
+//    is filled to 5e4 pendulum transitions by Ingest; then N rounds (default 20) alternate 1000
+//    echo exchanges of a Control request's size with 10 pendulum episodes of 100 steps from
+//    [pi, 0]. Both clients are the same code (one stream, one completion queue polled by the
+//    calling thread, a Write and a Read outstanding per exchange), so the ratio is the cost of
+//    the step: protobuf, the session and the agent's learning and planning.
+// 2. 16 clients on 16 such sessions, each its own thread, channel and connection: 3 rounds of
+//    3 s alternating the echo and Control loops; per-exchange percentiles and total per second.
+// 3. Ingest with every ack durable: batches of 500, a window of 8 in flight, counting acked
+//    transitions, into a model-only session on a fresh Store per run (kNormal and kFull
+//    alternated, 2 runs each), against a plain batched SQLite insert of the same rows
+//    (bench/sqlite_reference.h) before and after.
+// 4. Restart with a session of 1e6 transitions: Store::Open + SessionManager::Open (every
+//    session loaded, kd-tree built) + a server answering GetStats, in process; and the real
+//    dynamemd (next to this binary) until it accepts connections; alternated, 3 runs each.
+//
+// DIR (default: a new folder under $TMPDIR or /tmp, removed at the end) must be on the disk to
+// measure.
+#include <grpcpp/create_channel.h>
+#include <grpcpp/generic/async_generic_service.h>
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/security/credentials.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server.h>
+#include <grpcpp/server_builder.h>
+#include <sqlite3.h>
+#include <sys/resource.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "bench/sqlite_reference.h"
+#include "core/sim/pendulum.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "server/service/dynamem_service.h"
+#include "server/session/session_manager.h"
+#include "server/session/transition_proto.h"
+#include "server/store/store.h"
+#include "tests/testing/dynamemd.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr char kEchoMethod[] = "/dynamem.bench.Echo/PingPong";
+constexpr int kMemory = 50000;
+constexpr int kEpisodeSteps = 100;
+constexpr int kBatch = 500;
+constexpr int kWindow = 8;
+constexpr int kIngestRows = 200000;
+constexpr int64_t kRestartRows = 1000000;
+constexpr int kClients = 16;
+constexpr double kClientSeconds = 3.0;
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+// CPU seconds of every thread of this process, or of the calling thread.
+double ProcessCpu() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+double ThreadCpu() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+// CPU seconds of the waited-for children (dynamemd).
+double ChildrenCpu() {
+  rusage u;
+  getrusage(RUSAGE_CHILDREN, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+double Micros(Clock::time_point since) {
+  return std::chrono::duration<double, std::micro>(Clock::now() - since).count();
+}
+
+void Die(const std::string& what) {
+  std::fprintf(stderr, "service_bench: %s\n", what.c_str());
+  std::exit(1);
+}
+void Check(const absl::Status& status, const char* what) {
+  if (!status.ok()) Die(absl::StrCat(what, ": ", status.ToString()));
+}
+void Check(const grpc::Status& status, const char* what) {
+  if (!status.ok()) Die(absl::StrCat(what, ": ", status.error_message()));
+}
+
+// ---- Session options and data ----
+
+// The pendulum swing-up session of service_test (PS or model only), N_m = 3, its memory bounded.
+v1::SessionOptions PendulumSession(v1::Algorithm algorithm, uint64_t capacity) {
+  v1::SessionOptions o = testing::PendulumSession(algorithm);
+  o.mutable_model()->set_capacity(capacity);
+  return o;
+}
+
+v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef r;
+  r.set_name(name);
+  return r;
+}
+
+using testing::PendulumReward;
+using testing::PendulumTransitions;
+
+std::vector<v1::IngestRequest> Batches(const std::string& session, const std::string& client,
+                                       const std::vector<v1::Transition>& transitions) {
+  std::vector<v1::IngestRequest> batches;
+  for (size_t i = 0; i < transitions.size(); i += kBatch) {
+    v1::IngestRequest& r = batches.emplace_back();
+    *r.mutable_session() = Ref(session);
+    r.set_client_id(client);
+    r.set_sequence(batches.size());
+    for (size_t j = i; j < std::min(transitions.size(), i + kBatch); ++j) {
+      *r.add_transitions() = transitions[j];
+    }
+  }
+  return batches;
+}
+
+// ---- Percentiles ----
+
+struct Latency {
+  size_t n = 0;
+  double p50 = 0, p90 = 0, p99 = 0, max = 0;
+};
+
+Latency Percentiles(std::vector<double> us) {
+  Latency l;
+  if (us.empty()) return l;
+  std::sort(us.begin(), us.end());
+  auto at = [&](double q) { return us[std::min(us.size() - 1, static_cast<size_t>(q * us.size()))]; };
+  l.n = us.size();
+  l.p50 = at(0.50);
+  l.p90 = at(0.90);
+  l.p99 = at(0.99);
+  l.max = us.back();
+  return l;
+}
+
+void PrintLatency(const char* name, const Latency& l) {
+  std::printf("  %-34s %8zu  %8.1f  %8.1f  %8.1f  %9.1f\n", name, l.n, l.p50, l.p90, l.p99, l.max);
+}
+
+// ---- The server ----
+
+// The reference: echoes each message of a bidi stream.
+class EchoReactor final : public grpc::ServerGenericBidiReactor {
+ public:
+  EchoReactor() { StartRead(&buffer_); }
+  void OnReadDone(bool ok) override {
+    if (!ok) return Finish(grpc::Status::OK);
+    StartWrite(&buffer_);
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+    StartRead(&buffer_);
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  grpc::ByteBuffer buffer_;
+};
+
+class EchoService final : public grpc::CallbackGenericService {
+ public:
+  grpc::ServerGenericBidiReactor* CreateReactor(grpc::GenericCallbackServerContext* context) override {
+    if (context->method() != kEchoMethod) return CallbackGenericService::CreateReactor(context);
+    return new EchoReactor;
+  }
+};
+
+// Store, SessionManager, DynamemService and the echo in one gRPC server on 127.0.0.1:port.
+struct Server {
+  ~Server() {
+    if (server != nullptr) {
+      server->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+      server->Wait();
+    }
+    server.reset();
+    service.reset();
+    manager.reset();
+    if (store != nullptr) Check(store->Flush(), "Flush");
+    store.reset();
+  }
+  std::string address() const { return absl::StrCat("127.0.0.1:", port); }
+
+  std::unique_ptr<Store> store;
+  std::unique_ptr<SessionManager> manager;
+  std::unique_ptr<DynamemService> service;
+  EchoService echo;
+  std::unique_ptr<grpc::Server> server;
+  int port = 0;
+};
+
+void StartGrpc(Server* s) {
+  s->service = std::make_unique<DynamemService>(s->manager.get());
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &s->port);
+  builder.RegisterService(s->service.get());
+  builder.RegisterCallbackGenericService(&s->echo);
+  builder.SetMaxReceiveMessageSize(64 << 20);
+  s->server = builder.BuildAndStart();
+  if (s->server == nullptr || s->port == 0) Die("cannot start the gRPC server");
+}
+
+std::unique_ptr<Server> StartServer(const std::string& path, Durability durability) {
+  auto s = std::make_unique<Server>();
+  StoreOptions options;
+  options.path = path;
+  options.durability = durability;
+  absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
+  Check(store.status(), "Store::Open");
+  s->store = *std::move(store);
+  absl::StatusOr<std::unique_ptr<SessionManager>> manager = SessionManager::Open(s->store.get(), {});
+  Check(manager.status(), "SessionManager::Open");
+  s->manager = *std::move(manager);
+  StartGrpc(s.get());
+  return s;
+}
+
+// A channel of its own TCP connection (gRPC would otherwise share one between channels).
+std::shared_ptr<grpc::Channel> Connect(const std::string& address) {
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  args.SetMaxReceiveMessageSize(64 << 20);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+}
+
+void CreateSession(v1::Dynamem::Stub* stub, const std::string& name,
+                   const v1::SessionOptions& options) {
+  grpc::ClientContext context;
+  v1::CreateSessionRequest request;
+  request.set_name(name);
+  *request.mutable_options() = options;
+  v1::Session session;
+  Check(stub->CreateSession(&context, request, &session), "CreateSession");
+}
+
+v1::Stats GetStats(v1::Dynamem::Stub* stub, const std::string& name) {
+  grpc::ClientContext context;
+  v1::GetStatsRequest request;
+  *request.mutable_session() = Ref(name);
+  v1::Stats stats;
+  Check(stub->GetStats(&context, request, &stats), "GetStats");
+  return stats;
+}
+
+// ---- Clients ----
+
+// One bidi stream driven through a completion queue that the calling thread polls: the Control
+// client and the echo client are this same code.
+template <typename W, typename R>
+class Exchanger {
+ public:
+  using Stream = grpc::ClientAsyncReaderWriter<W, R>;
+  template <typename Prepare>
+  explicit Exchanger(Prepare prepare) {
+    stream_ = prepare(&context_, &cq_);
+    if (stream_ == nullptr) Die("PrepareCall failed");
+    stream_->StartCall(this);
+    Await(1);
+  }
+  ~Exchanger() {
+    cq_.Shutdown();
+    void* tag;
+    bool ok;
+    while (cq_.Next(&tag, &ok)) {
+    }
+  }
+  // Sends `w` and waits for the answer.
+  void Exchange(const W& w, R* r) {
+    stream_->Write(w, this);
+    stream_->Read(r, this);
+    Await(2);
+  }
+  void Finish() {
+    stream_->WritesDone(this);
+    Await(1);
+    grpc::Status status;
+    stream_->Finish(&status, this);
+    Await(1);
+    Check(status, "stream Finish");
+  }
+
+ private:
+  void Await(int events) {
+    for (int i = 0; i < events; ++i) {
+      void* tag;
+      bool ok = false;
+      if (!cq_.Next(&tag, &ok) || !ok) Die("stream broke");
+    }
+  }
+  grpc::ClientContext context_;
+  grpc::CompletionQueue cq_;
+  std::unique_ptr<Stream> stream_;
+};
+
+// The ping-pong: `bytes` of payload each way per exchange.
+class EchoClient {
+ public:
+  EchoClient(const std::shared_ptr<grpc::Channel>& channel, size_t bytes)
+      : stub_(channel), exchanger_([&](grpc::ClientContext* c, grpc::CompletionQueue* cq) {
+          return stub_.PrepareCall(c, kEchoMethod, cq);
+        }) {
+    const std::string payload(bytes, 'x');
+    grpc::Slice slice(payload);
+    request_ = grpc::ByteBuffer(&slice, 1);
+  }
+  ~EchoClient() { exchanger_.Finish(); }
+  // `n` exchanges, each one's latency (us) appended to `us`.
+  void Run(int n, std::vector<double>* us) {
+    for (int i = 0; i < n; ++i) {
+      const Clock::time_point start = Clock::now();
+      exchanger_.Exchange(request_, &response_);
+      us->push_back(Micros(start));
+      if (response_.Length() != request_.Length()) Die("echo: wrong length");
+    }
+  }
+
+ private:
+  grpc::GenericStub stub_;
+  Exchanger<grpc::ByteBuffer, grpc::ByteBuffer> exchanger_;
+  grpc::ByteBuffer request_, response_;
+};
+
+// A pendulum control loop on one Control stream, as service_test's: each observation carries
+// previous_state and previous_action; episodes of kEpisodeSteps from [pi, 0], truncated.
+class ControlClient {
+ public:
+  ControlClient(const std::shared_ptr<grpc::Channel>& channel, std::string session,
+                std::string client)
+      : stub_(v1::Dynamem::NewStub(channel)),
+        exchanger_([&](grpc::ClientContext* c, grpc::CompletionQueue* cq) {
+          return stub_->PrepareAsyncControl(c, cq);
+        }),
+        session_(std::move(session)),
+        client_(std::move(client)),
+        dynamics_(*PendulumDynamics::Create({})) {}
+  ~ControlClient() { exchanger_.Finish(); }
+
+  // One episode; the latency (us) of each of its learning steps (not of the start) goes to `us`.
+  void Episode(std::vector<double>* us) {
+    double state[2] = {M_PI, 0.0};
+    v1::ControlRequest request;
+    if (step_ == 0) {
+      *request.mutable_session() = Ref(session_);
+      request.set_client_id(client_);
+    }
+    request.set_step(++step_);
+    request.set_episode_start(true);
+    request.add_state(state[0]);
+    request.add_state(state[1]);
+    v1::ControlResponse response;
+    exchanger_.Exchange(request, &response);
+    for (int k = 0; k < kEpisodeSteps; ++k) {
+      const int action = response.action();
+      if (action < 0) Die("Control answered no action mid-episode");
+      const double u[1] = {-3.0 + 3.0 * action};
+      double next[2];
+      Check(dynamics_.Step(state, u, next), "pendulum step");
+      request.Clear();
+      request.set_step(++step_);
+      request.add_previous_state(state[0]);
+      request.add_previous_state(state[1]);
+      request.set_previous_action(action);
+      request.set_reward(PendulumReward(next));
+      request.add_state(next[0]);
+      request.add_state(next[1]);
+      request.set_truncated(k + 1 == kEpisodeSteps);
+      const Clock::time_point start = Clock::now();
+      exchanger_.Exchange(request, &response);
+      us->push_back(Micros(start));
+      if (response.step() != step_) Die("Control answered another step");
+      state[0] = next[0];
+      state[1] = next[1];
+    }
+  }
+  // The wire size of a mid-episode request.
+  static size_t TypicalRequestBytes() {
+    v1::ControlRequest r;
+    r.set_step(12345);
+    r.add_previous_state(2.5);
+    r.add_previous_state(-7.25);
+    r.set_previous_action(2);
+    r.set_reward(-31.2);
+    r.add_state(2.3);
+    r.add_state(-7.5);
+    return r.ByteSizeLong();
+  }
+
+ private:
+  std::unique_ptr<v1::Dynamem::Stub> stub_;
+  Exchanger<v1::ControlRequest, v1::ControlResponse> exchanger_;
+  const std::string session_, client_;
+  const PendulumDynamics dynamics_;
+  uint64_t step_ = 0;
+};
+
+// Acked (durable) transitions per second of sending `batches` on one Ingest stream with at most
+// `window` batches unacknowledged. `stored` gets the transitions the acks reported.
+double IngestRate(v1::Dynamem::Stub* stub, const std::vector<v1::IngestRequest>& batches,
+                  int window, uint64_t* stored) {
+  grpc::ClientContext context;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::IngestRequest, v1::IngestResponse>> stream =
+      stub->Ingest(&context);
+  std::mutex mu;
+  std::condition_variable room;
+  int in_flight = 0;
+  *stored = 0;
+  const Clock::time_point start = Clock::now();
+  std::thread writer([&] {
+    for (const v1::IngestRequest& batch : batches) {
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        room.wait(lock, [&] { return in_flight < window; });
+        ++in_flight;
+      }
+      if (!stream->Write(batch)) break;
+    }
+    stream->WritesDone();
+  });
+  for (v1::IngestResponse ack; stream->Read(&ack);) {
+    *stored += ack.stored();
+    std::lock_guard<std::mutex> lock(mu);
+    --in_flight;
+    room.notify_one();
+  }
+  const double seconds = Seconds(start);
+  writer.join();
+  Check(stream->Finish(), "Ingest");
+  return *stored / seconds;
+}
+
+// ---- The parts ----
+
+void ControlVersusPingPong(Server* server, int rounds) {
+  auto channel = Connect(server->address());
+  auto stub = v1::Dynamem::NewStub(channel);
+  CreateSession(stub.get(), "ps", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING, kMemory));
+  uint64_t stored = 0;
+  const double fill = IngestRate(
+      stub.get(), Batches("ps", "filler", PendulumTransitions(kMemory, 1)), kWindow, &stored);
+  const v1::Stats filled = GetStats(stub.get(), "ps");
+  std::printf("\n1. Control (PS, N_m = 3, memory %llu) against an echo ping-pong, one client\n",
+              static_cast<unsigned long long>(filled.memory_size()));
+  std::printf("  filled by Ingest: %llu transitions at %.0f /s (the PS agent learns from each)\n",
+              static_cast<unsigned long long>(stored), fill);
+
+  const size_t bytes = ControlClient::TypicalRequestBytes();
+  EchoClient echo(channel, bytes);
+  ControlClient control(channel, "ps", "robot");
+  std::vector<double> echo_us, control_us, scratch;
+  // Warm-up: the agent learns some episodes, both streams are connected and hot.
+  for (int e = 0; e < 30; ++e) control.Episode(&scratch);
+  echo.Run(1000, &scratch);
+  const v1::Stats before = GetStats(stub.get(), "ps");
+  std::vector<double> round_ratio;
+  double echo_cpu = 0, control_cpu = 0;
+  const Clock::time_point start = Clock::now();
+  for (int r = 0; r < rounds; ++r) {
+    std::vector<double> e_us, c_us;
+    double cpu = ProcessCpu();
+    echo.Run(1000, &e_us);
+    echo_cpu += ProcessCpu() - cpu;
+    cpu = ProcessCpu();
+    for (int e = 0; e < 10; ++e) control.Episode(&c_us);
+    control_cpu += ProcessCpu() - cpu;
+    round_ratio.push_back(Percentiles(c_us).p50 / Percentiles(e_us).p50);
+    echo_us.insert(echo_us.end(), e_us.begin(), e_us.end());
+    control_us.insert(control_us.end(), c_us.begin(), c_us.end());
+  }
+  const double seconds = Seconds(start);
+  const v1::Stats after = GetStats(stub.get(), "ps");
+  const Latency e = Percentiles(echo_us), c = Percentiles(control_us);
+  std::sort(round_ratio.begin(), round_ratio.end());
+  std::printf("  %d rounds alternating 1000 echo exchanges (%zu bytes each way) with 10 episodes "
+              "of %d steps; %.1f s\n",
+              rounds, bytes, kEpisodeSteps, seconds);
+  std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90", "p99",
+              "max");
+  PrintLatency("echo ping-pong", e);
+  PrintLatency("Control step", c);
+  std::printf("  Control / echo: p50 %.2fx (per round: min %.2f, median %.2f, max %.2f), p90 "
+              "%.2fx, p99 %.2fx\n",
+              c.p50 / e.p50, round_ratio.front(), round_ratio[round_ratio.size() / 2],
+              round_ratio.back(), c.p90 / e.p90, c.p99 / e.p99);
+  std::printf("  CPU of the whole process (client and server threads) per exchange: echo %.1f us, "
+              "Control %.1f us (%.2fx)\n",
+              1e6 * echo_cpu / e.n, 1e6 * control_cpu / c.n, (control_cpu / c.n) / (echo_cpu / e.n));
+  const double steps = after.steps() - before.steps();
+  std::printf("  server side during the rounds: %.0f steps, %.2f model updates and %.2f discarded "
+              "per step; agent time per step (Stats.mean_step_us, all steps so far) %.1f us, max "
+              "%.0f us; memory %llu\n",
+              steps, (after.model_updates() - before.model_updates()) / steps,
+              (after.discarded() - before.discarded()) / steps, after.mean_step_us(),
+              after.max_step_us(), static_cast<unsigned long long>(after.memory_size()));
+}
+
+void SixteenClients(Server* server) {
+  auto admin = v1::Dynamem::NewStub(Connect(server->address()));
+  const std::vector<v1::Transition> fill = PendulumTransitions(kMemory, 2);
+  const Clock::time_point fill_start = Clock::now();
+  for (int c = 0; c < kClients; ++c) {
+    const std::string name = absl::StrCat("ps", c);
+    CreateSession(admin.get(), name, PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING, kMemory));
+    uint64_t stored = 0;
+    IngestRate(admin.get(), Batches(name, "filler", fill), kWindow, &stored);
+  }
+  std::printf("\n2. %d clients on %d PS sessions (each filled to %d by Ingest, %.1f s for all), "
+              "each its own thread and connection; 3 rounds of %.0f s per contender, alternated\n",
+              kClients, kClients, kMemory, Seconds(fill_start), kClientSeconds);
+
+  struct Result {
+    std::vector<double> us;
+    double per_second = 0;
+  };
+  // All clients of one contender for kClientSeconds; returns their latencies and total rate.
+  auto run = [&](bool control) {
+    std::vector<std::vector<double>> us(kClients);
+    std::atomic<int> ready{0};
+    std::atomic<bool> go{false};
+    std::vector<std::thread> threads;
+    Clock::time_point start;
+    for (int c = 0; c < kClients; ++c) {
+      threads.emplace_back([&, c] {
+        auto channel = Connect(server->address());
+        std::unique_ptr<ControlClient> cc;
+        std::unique_ptr<EchoClient> ec;
+        std::vector<double> scratch;
+        if (control) {
+          cc = std::make_unique<ControlClient>(channel, absl::StrCat("ps", c), "robot");
+          cc->Episode(&scratch);  // connected and warm
+        } else {
+          ec = std::make_unique<EchoClient>(channel, ControlClient::TypicalRequestBytes());
+          ec->Run(100, &scratch);
+        }
+        ++ready;
+        while (!go.load()) std::this_thread::yield();
+        while (Seconds(start) < kClientSeconds) {
+          if (control) {
+            cc->Episode(&us[c]);
+          } else {
+            ec->Run(kEpisodeSteps, &us[c]);
+          }
+        }
+      });
+    }
+    while (ready.load() < kClients) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    start = Clock::now();
+    go = true;
+    for (std::thread& t : threads) t.join();
+    const double seconds = Seconds(start);
+    Result result;
+    for (const auto& u : us) result.us.insert(result.us.end(), u.begin(), u.end());
+    result.per_second = result.us.size() / seconds;
+    return result;
+  };
+  Result echo, control;
+  std::vector<double> echo_rates, control_rates;
+  for (int r = 0; r < 3; ++r) {
+    Result e = run(false);
+    Result c = run(true);
+    echo_rates.push_back(e.per_second);
+    control_rates.push_back(c.per_second);
+    echo.us.insert(echo.us.end(), e.us.begin(), e.us.end());
+    control.us.insert(control.us.end(), c.us.begin(), c.us.end());
+  }
+  std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)  total per second, rounds\n",
+              "", "n", "p50", "p90", "p99", "max");
+  auto line = [](const char* name, const Latency& l, const std::vector<double>& rates) {
+    std::printf("  %-34s %8zu  %8.1f  %8.1f  %8.1f  %9.1f   %6.0f %6.0f %6.0f\n", name, l.n, l.p50,
+                l.p90, l.p99, l.max, rates[0], rates[1], rates[2]);
+  };
+  line("16 echo ping-pong clients", Percentiles(echo.us), echo_rates);
+  line("16 Control clients (steps)", Percentiles(control.us), control_rates);
+}
+
+void IngestThroughput(const std::string& dir) {
+  const std::vector<v1::Transition> transitions = PendulumTransitions(kIngestRows, 3);
+  std::vector<Transition> rows;
+  rows.reserve(transitions.size());
+  for (const v1::Transition& t : transitions) rows.push_back(FromProto(t));
+  const std::vector<v1::IngestRequest> batches = Batches("model", "logger", transitions);
+  const std::string ref_path = dir + "/reference.db";
+
+  std::printf("\n3. Ingest, every ack durable: %d transitions in batches of %d, window %d, into a "
+              "model-only session (unbounded memory) on a fresh Store (commit_delay 10 ms)\n",
+              kIngestRows, kBatch, kWindow);
+  const double ref_before = bench::ReferenceInsert(ref_path, rows, /*rowid=*/false);
+  const double ref_full_before = bench::ReferenceInsert(ref_path, rows, false, /*full=*/true);
+  std::vector<double> normal, full;
+  double normal_cpu = 0, full_cpu = 0;  // us of process CPU per transition, mean of the runs
+  for (int r = 0; r < 2; ++r) {
+    for (Durability durability : {Durability::kNormal, Durability::kFull}) {
+      const std::string path = absl::StrCat(dir, "/ingest", r, durability == Durability::kFull ? "f" : "n", ".db");
+      std::unique_ptr<Server> server = StartServer(path, durability);
+      auto stub = v1::Dynamem::NewStub(Connect(server->address()));
+      CreateSession(stub.get(), "model", PendulumSession(v1::ALGORITHM_NONE, 0));
+      uint64_t stored = 0;
+      const double cpu = ProcessCpu();
+      const double rate = IngestRate(stub.get(), batches, kWindow, &stored);
+      (durability == Durability::kFull ? full_cpu : normal_cpu) +=
+          1e6 * (ProcessCpu() - cpu) / kIngestRows / 2;
+      if (stored != static_cast<uint64_t>(kIngestRows)) Die("Ingest: not every row acked");
+      (durability == Durability::kFull ? full : normal).push_back(rate);
+    }
+  }
+  const double ref_after = bench::ReferenceInsert(ref_path, rows, false);
+  const double ref_full_after = bench::ReferenceInsert(ref_path, rows, false, true);
+  const double reference = (ref_before + ref_after) / 2;
+  const double reference_full = (ref_full_before + ref_full_after) / 2;
+  std::printf("  %-44s %9.0f %9.0f  transitions/s   %.2fx the reference\n",
+              "Ingest, Durability::kNormal (runs 1, 2)", normal[0], normal[1],
+              (normal[0] + normal[1]) / 2 / reference);
+  std::printf("  %-44s %9.0f %9.0f  transitions/s   %.2fx the reference\n",
+              "Ingest, Durability::kFull (runs 1, 2)", full[0], full[1],
+              (full[0] + full[1]) / 2 / reference);
+  std::printf("  process CPU (client and server) per transition: kNormal %.2f us, kFull %.2f us\n",
+              normal_cpu, full_cpu);
+  std::printf("  %-44s %9.0f %9.0f  rows/s (before, after)\n",
+              "reference: plain SQLite, 1000 rows/txn, NORMAL", ref_before, ref_after);
+  std::printf("  %-44s %9.0f %9.0f  rows/s (before, after); kFull / it: %.2fx\n",
+              "reference: plain SQLite, 1000 rows/txn, FULL", ref_full_before, ref_full_after,
+              (full[0] + full[1]) / 2 / reference_full);
+}
+
+void Restart(const std::string& dir) {
+  const std::string path = dir + "/dynamem.db";  // where testing::Dynamemd looks
+  {  // The session through the manager (its options as the daemon stores them), its log direct.
+    StoreOptions options;
+    options.path = path;
+    options.commit_delay = absl::ZeroDuration();
+    std::unique_ptr<Store> store = *Store::Open(options);
+    int64_t id = 0;
+    {
+      std::unique_ptr<SessionManager> manager = *SessionManager::Open(store.get(), {});
+      v1::CreateSessionRequest request;
+      request.set_name("big");
+      *request.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING, 0);
+      absl::StatusOr<std::shared_ptr<Session>> session = manager->Create(request);
+      Check(session.status(), "Create");
+      id = (*session)->id();
+    }
+    for (int64_t first = 0; first < kRestartRows; first += 10000) {
+      std::vector<Transition> batch;
+      for (const v1::Transition& t : PendulumTransitions(10000, 100 + first)) {
+        batch.push_back(FromProto(t));
+      }
+      store->Append(id, "", 0, std::move(batch), nullptr);
+    }
+    Check(store->Flush(), "Flush");
+  }
+  std::printf("\n4. Restart with one PS session of %lld transitions (random pendulum states; "
+              "page cache warm), 3 runs each, alternated\n",
+              static_cast<long long>(kRestartRows));
+  std::printf("  %-58s %8s %8s %8s\n", "", "run 1", "run 2", "run 3");
+  std::vector<double> store_open, manager_open, manager_cpu, answer, total, daemon_serving,
+      daemon_answer, daemon_cpu;
+  uint64_t memory = 0, daemon_memory = 0;
+  for (int r = 0; r < 3; ++r) {
+    {
+      const Clock::time_point start = Clock::now();
+      auto server = std::make_unique<Server>();
+      StoreOptions options;
+      options.path = path;
+      server->store = *Store::Open(options);
+      store_open.push_back(Seconds(start));
+      Clock::time_point t = Clock::now();
+      const double cpu = ThreadCpu();
+      absl::StatusOr<std::unique_ptr<SessionManager>> manager =
+          SessionManager::Open(server->store.get(), {});
+      manager_cpu.push_back(ThreadCpu() - cpu);
+      Check(manager.status(), "SessionManager::Open");
+      server->manager = *std::move(manager);
+      manager_open.push_back(Seconds(t));
+      t = Clock::now();
+      StartGrpc(server.get());
+      auto stub = v1::Dynamem::NewStub(Connect(server->address()));
+      memory = GetStats(stub.get(), "big").memory_size();
+      answer.push_back(Seconds(t));
+      total.push_back(Seconds(start));
+    }
+    {
+      const double cpu = ChildrenCpu();
+      const Clock::time_point start = Clock::now();
+      absl::StatusOr<std::unique_ptr<testing::Dynamemd>> started = testing::Dynamemd::Start(dir);
+      Check(started.status(), "dynamemd");
+      testing::Dynamemd& daemon = **started;
+      daemon_serving.push_back(Seconds(start));
+      auto stub = v1::Dynamem::NewStub(Connect(daemon.address()));
+      daemon_memory = GetStats(stub.get(), "big").memory_size();
+      daemon_answer.push_back(Seconds(start));
+      if (daemon.Stop() != 0) Die("dynamemd did not exit 0");
+      daemon_cpu.push_back(ChildrenCpu() - cpu);
+    }
+  }
+  auto line = [](const char* name, const std::vector<double>& s) {
+    std::printf("  %-58s %7.3fs %7.3fs %7.3fs\n", name, s[0], s[1], s[2]);
+  };
+  line("in process: Store::Open", store_open);
+  line("in process: SessionManager::Open (replay, kd-tree, agent)", manager_open);
+  line("in process: SessionManager::Open, CPU of its thread", manager_cpu);
+  line("in process: gRPC server started, first GetStats answered", answer);
+  line("in process: total until it serves", total);
+  line("dynamemd: exec until it accepts connections", daemon_serving);
+  line("dynamemd: exec until the first GetStats answer", daemon_answer);
+  line("dynamemd: CPU of the whole run (start, answer, SIGTERM, exit)", daemon_cpu);
+  std::printf("  memory after the restart: %llu in process, %llu in dynamemd\n",
+              static_cast<unsigned long long>(memory), static_cast<unsigned long long>(daemon_memory));
+}
+
+int Run(int argc, char** argv) {
+  std::string dir;
+  int rounds = 20;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.rfind("--dir=", 0) == 0) {
+      dir = arg.substr(6);
+    } else if (arg.rfind("--rounds=", 0) == 0) {
+      rounds = std::max(1, std::atoi(arg.c_str() + 9));
+    } else {
+      Die(absl::StrCat("unknown argument ", arg,
+                       "; usage: service_bench [--dir=DIR] [--rounds=N]"));
+    }
+  }
+  bool remove_dir = false;
+  if (dir.empty()) {
+    const char* tmp = std::getenv("TMPDIR");
+    std::string templ = absl::StrCat(tmp ? tmp : "/tmp", "/service_bench_XXXXXX");
+    if (mkdtemp(templ.data()) == nullptr) Die("mkdtemp");
+    dir = templ;
+    remove_dir = true;
+  }
+  double load[3] = {0, 0, 0};
+  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;
+    std::fclose(f);
+  }
+  std::printf("service_bench --dir=%s --rounds=%d  (gRPC %s, SQLite %s, %u cores, load average "
+              "%.2f %.2f %.2f at the start)\n",
+              dir.c_str(), rounds, grpc::Version().c_str(), sqlite3_libversion(),
+              std::thread::hardware_concurrency(), load[0], load[1], load[2]);
+  const Clock::time_point start = Clock::now();
+  {
+    std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);
+    ControlVersusPingPong(server.get(), rounds);
+    SixteenClients(server.get());
+  }
+  IngestThroughput(dir);
+  Restart(dir);
+  if (FILE* f = std::fopen("/proc/loadavg", "r")) {
+    if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;
+    std::fclose(f);
+  }
+  std::printf("\n%.0f s in all; load average %.2f %.2f %.2f at the end\n", Seconds(start), load[0],
+              load[1], load[2]);
+  if (remove_dir) std::filesystem::remove_all(dir);
+  return 0;
+}
+
+}  // namespace
+}  // namespace dynamem::server
+
+int main(int argc, char** argv) { return dynamem::server::Run(argc, argv); }

@@ -1,0 +1,15 @@
+# dynamemd: the gRPC daemon (issue #4). Each part adds its own targets.
+add_subdirectory(store)
+
+# dynamem_server: sessions (core's model and agents behind the API's options) and the gRPC
+# service; dynamemd is its main.
+add_library(dynamem_server STATIC
+  session/session_options.cc
+  session/session.cc
+  session/session_manager.cc
+  service/dynamem_service.cc)
+target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_store)
+
+add_executable(dynamemd dynamemd.cc)
+target_link_libraries(dynamemd PRIVATE dynamem_server gRPC::grpc++_reflection
+  absl::flags absl::flags_parse absl::flags_usage)

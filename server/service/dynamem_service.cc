@@ -1,0 +1,372 @@
+#include "server/service/dynamem_service.h"
+
+#include <deque>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "absl/functional/function_ref.h"
+#include "absl/strings/str_cat.h"
+#include "server/service/grpc_status.h"
+
+namespace dynamem::server {
+namespace {
+
+const grpc::Status kShuttingDown(grpc::StatusCode::UNAVAILABLE, "dynamemd is shutting down");
+
+// A unary call: runs `handler` on the callback thread and finishes with its status.
+grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* context,
+                                absl::FunctionRef<absl::Status()> handler) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(ToGrpcStatus(handler()));
+  return reactor;
+}
+
+// The stream's client id, prefixed by the stream kind so that a robot may use one id for its
+// Control loop and its Ingest batches (their numbers are separate sequences).
+absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::string& client_id) {
+  if (client_id.empty() || client_id.size() > 128) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("client_id must be 1 to 128 bytes, got ", client_id.size()));
+  }
+  return absl::StrCat(prefix, client_id);
+}
+
+// One observation in, one answer out, strictly alternating: the robot's loop.
+class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
+ public:
+  explicit ControlReactor(DynamemService* service) : service_(service) { StartRead(&request_); }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) return Finish(grpc::Status::OK);  // the client closed its side
+    if (service_->shutting_down()) return Finish(kShuttingDown);
+    if (session_ == nullptr) {
+      absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
+      if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
+      absl::StatusOr<std::string> key = ClientKey("c:", request_.client_id());
+      if (!key.ok()) return Finish(ToGrpcStatus(key.status()));
+      session_ = *std::move(session);
+      key_ = *std::move(key);
+    }
+    response_.Clear();
+    if (absl::Status s = session_->Control(key_, request_, &response_); !s.ok()) {
+      return Finish(ToGrpcStatus(s));
+    }
+    StartWrite(&response_);
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    StartRead(&request_);
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  DynamemService* const service_;
+  std::shared_ptr<Session> session_;
+  std::string key_;
+  v1::ControlRequest request_;
+  v1::ControlResponse response_;
+};
+
+// Batches are read on while earlier ones commit; each is acknowledged from the store's commit
+// callback. The stream finishes once the client is done and every batch is acknowledged, so no
+// callback can outlive the reactor.
+class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse> {
+ public:
+  explicit IngestReactor(DynamemService* service) : service_(service) { StartRead(&request_); }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) return StopReading(absl::OkStatus());
+    if (service_->shutting_down()) {
+      return StopReading(absl::UnavailableError("dynamemd is shutting down"));
+    }
+    if (session_ == nullptr) {
+      absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
+      if (!session.ok()) return StopReading(session.status());
+      session_ = *std::move(session);
+    } else if (absl::StatusOr<std::shared_ptr<Session>> same =
+                   service_->manager().Find(request_.session());
+               !same.ok() || *same != session_) {
+      return StopReading(absl::InvalidArgumentError(
+          "session: a stream feeds the session of its first batch only"));
+    }
+    absl::StatusOr<std::string> key = ClientKey("i:", request_.client_id());
+    if (!key.ok()) return StopReading(key.status());
+    {
+      absl::MutexLock lock(&mu_);
+      ++pending_;
+    }
+    const uint64_t sequence = request_.sequence();
+    absl::Status s = session_->Ingest(*key, request_, [this, sequence](absl::Status status,
+                                                                        uint64_t stored) {
+      OnDurable(sequence, std::move(status), stored);
+    });
+    if (!s.ok()) {
+      {
+        absl::MutexLock lock(&mu_);
+        --pending_;
+      }
+      return StopReading(
+          absl::Status(s.code(), absl::StrCat("batch ", sequence, ": ", s.message())));
+    }
+    StartRead(&request_);
+  }
+
+  void OnWriteDone(bool ok) override {
+    absl::MutexLock lock(&mu_);
+    writing_ = false;
+    if (!ok && error_.ok()) error_ = absl::CancelledError("the client went away");
+    if (!ok) queue_.clear();
+    Progress();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void OnDurable(uint64_t sequence, absl::Status status, uint64_t stored) {
+    absl::MutexLock lock(&mu_);
+    --pending_;
+    if (!status.ok()) {
+      if (error_.ok()) {
+        error_ = absl::Status(status.code(),
+                              absl::StrCat("batch ", sequence, " not committed: ", status.message()));
+      }
+    } else if (error_.ok()) {
+      v1::IngestResponse ack;
+      ack.set_durable_sequence(sequence);
+      ack.set_stored(stored);
+      queue_.push_back(std::move(ack));
+    }
+    Progress();
+  }
+  void StopReading(absl::Status status) {
+    absl::MutexLock lock(&mu_);
+    reads_done_ = true;
+    if (!status.ok() && error_.ok()) error_ = std::move(status);
+    Progress();
+  }
+  // Starts the next write, or finishes when nothing is left to do.
+  void Progress() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || writing_) return;
+    if (!queue_.empty()) {
+      writing_ = true;
+      current_ = std::move(queue_.front());
+      queue_.pop_front();
+      StartWrite(&current_);
+      return;
+    }
+    if (reads_done_ && pending_ == 0) {
+      finished_ = true;
+      Finish(ToGrpcStatus(error_));
+    }
+  }
+
+  DynamemService* const service_;
+  std::shared_ptr<Session> session_;  // set by the first batch, read thread only
+  v1::IngestRequest request_;
+  absl::Mutex mu_;
+  std::deque<v1::IngestResponse> queue_ ABSL_GUARDED_BY(mu_);
+  v1::IngestResponse current_ ABSL_GUARDED_BY(mu_);
+  int pending_ ABSL_GUARDED_BY(mu_) = 0;  // batches learned, not yet committed
+  bool writing_ ABSL_GUARDED_BY(mu_) = false;
+  bool reads_done_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status error_ ABSL_GUARDED_BY(mu_);
+};
+
+class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
+ public:
+  ExportReactor(DynamemService* service, const v1::ExportSessionRequest& request) {
+    absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
+      chunks_.push_back(c);
+      return absl::OkStatus();
+    });
+    if (!s.ok()) {
+      Finish(ToGrpcStatus(s));
+      return;
+    }
+    Next();
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    Next();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void Next() {
+    if (next_ == chunks_.size()) return Finish(grpc::Status::OK);
+    StartWrite(&chunks_[next_++]);
+  }
+  std::vector<v1::SessionChunk> chunks_;
+  size_t next_ = 0;
+};
+
+class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
+ public:
+  ImportReactor(DynamemService* service, v1::Session* response)
+      : service_(service), response_(response) {
+    StartRead(&chunk_);
+  }
+  void OnReadDone(bool ok) override {
+    if (ok) {
+      chunks_.push_back(std::move(chunk_));
+      chunk_.Clear();
+      StartRead(&chunk_);
+      return;
+    }
+    absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Import(chunks_);
+    if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
+    *response_ = (*session)->ToProto();
+    Finish(grpc::Status::OK);
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  DynamemService* const service_;
+  v1::Session* const response_;
+  v1::SessionChunk chunk_;
+  std::vector<v1::SessionChunk> chunks_;
+};
+
+}  // namespace
+
+grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerContext* context,
+                                                        const v1::CreateSessionRequest* request,
+                                                        v1::Session* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
+    if (!session.ok()) return session.status();
+    *response = (*session)->ToProto();
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
+                                                     const v1::GetSessionRequest* request,
+                                                     v1::Session* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
+    if (!session.ok()) return session.status();
+    *response = (*session)->ToProto();
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
+                                                       const v1::ListSessionsRequest* request,
+                                                       v1::ListSessionsResponse* response) {
+  return Unary(context, [&]() -> absl::Status {
+    for (const std::shared_ptr<Session>& s : manager_->List()) {
+      *response->add_sessions() = s->ToProto();
+    }
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerContext* context,
+                                                        const v1::DeleteSessionRequest* request,
+                                                        v1::DeleteSessionResponse* response) {
+  return Unary(context, [&] { return manager_->Delete(request->session()); });
+}
+
+grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* DynamemService::Control(
+    grpc::CallbackServerContext* context) {
+  return new ControlReactor(this);
+}
+
+grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::Ingest(
+    grpc::CallbackServerContext* context) {
+  return new IngestReactor(this);
+}
+
+grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
+                                              const v1::ActRequest* request,
+                                              v1::ActResponse* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
+    if (!session.ok()) return session.status();
+    return (*session)->Act(*request, response);
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
+                                                  const v1::PredictRequest* request,
+                                                  v1::PredictResponse* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
+    if (!session.ok()) return session.status();
+    return (*session)->Predict(*request, response);
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
+                                                 const v1::LeadInRequest* request,
+                                                 v1::LeadInResponse* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
+    if (!session.ok()) return session.status();
+    return (*session)->LeadIn(*request, response);
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
+                                                   const v1::GetStatsRequest* request,
+                                                   v1::Stats* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
+    if (!session.ok()) return session.status();
+    (*session)->Stats(response);
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerContext* context,
+                                                         const v1::CreateSnapshotRequest* request,
+                                                         v1::Snapshot* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
+    if (!snapshot.ok()) return snapshot.status();
+    *response = *std::move(snapshot);
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerContext* context,
+                                                        const v1::ListSnapshotsRequest* request,
+                                                        v1::ListSnapshotsResponse* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+    if (!snapshots.ok()) return snapshots.status();
+    for (v1::Snapshot& s : *snapshots) *response->add_snapshots() = std::move(s);
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerContext* context,
+                                                          const v1::RestoreSnapshotRequest* request,
+                                                          v1::Session* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->RestoreSnapshot(*request);
+    if (!session.ok()) return session.status();
+    *response = (*session)->ToProto();
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerContext* context,
+                                                         const v1::DeleteSnapshotRequest* request,
+                                                         v1::DeleteSnapshotResponse* response) {
+  return Unary(context, [&] { return manager_->DeleteSnapshot(*request); });
+}
+
+grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
+    grpc::CallbackServerContext* context, const v1::ExportSessionRequest* request) {
+  return new ExportReactor(this, *request);
+}
+
+grpc::ServerReadReactor<v1::SessionChunk>* DynamemService::ImportSession(
+    grpc::CallbackServerContext* context, v1::Session* response) {
+  return new ImportReactor(this, response);
+}
+
+}  // namespace dynamem::server

@@ -1,0 +1,79 @@
+// DynamemService: the dynamem.v1.Dynamem gRPC service over the SessionManager, on gRPC's callback
+// API (the performance guide's advice for servers with many streams). Each handler works only on
+// the session it names, so a request never waits for the learning work of another session; a
+// Control stream answers each observation once the session has learned from it, and an Ingest
+// stream acknowledges each batch once the store has committed it, reading on meanwhile.
+//
+// Borrows the manager (it must outlive the gRPC server). Thread-safe; after BeginShutdown, new
+// stream messages are answered UNAVAILABLE so that the server can drain.
+#ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
+#define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
+
+#include <atomic>
+
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "server/session/session_manager.h"
+
+namespace dynamem::server {
+
+class DynamemService final : public v1::Dynamem::CallbackService {
+ public:
+  explicit DynamemService(SessionManager* manager) : manager_(manager) {}
+
+  // Streams end (UNAVAILABLE, "shutting down") at their next message.
+  void BeginShutdown() { shutting_down_ = true; }
+  bool shutting_down() const { return shutting_down_.load(); }
+  SessionManager& manager() { return *manager_; }
+
+  grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
+                                          const v1::CreateSessionRequest* request,
+                                          v1::Session* response) override;
+  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* context,
+                                       const v1::GetSessionRequest* request,
+                                       v1::Session* response) override;
+  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* context,
+                                         const v1::ListSessionsRequest* request,
+                                         v1::ListSessionsResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* context,
+                                          const v1::DeleteSessionRequest* request,
+                                          v1::DeleteSessionResponse* response) override;
+  grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* Control(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* Ingest(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* Act(grpc::CallbackServerContext* context,
+                                const v1::ActRequest* request, v1::ActResponse* response) override;
+  grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* context,
+                                    const v1::PredictRequest* request,
+                                    v1::PredictResponse* response) override;
+  grpc::ServerUnaryReactor* LeadIn(grpc::CallbackServerContext* context,
+                                   const v1::LeadInRequest* request,
+                                   v1::LeadInResponse* response) override;
+  grpc::ServerUnaryReactor* GetStats(grpc::CallbackServerContext* context,
+                                     const v1::GetStatsRequest* request,
+                                     v1::Stats* response) override;
+  grpc::ServerUnaryReactor* CreateSnapshot(grpc::CallbackServerContext* context,
+                                           const v1::CreateSnapshotRequest* request,
+                                           v1::Snapshot* response) override;
+  grpc::ServerUnaryReactor* ListSnapshots(grpc::CallbackServerContext* context,
+                                          const v1::ListSnapshotsRequest* request,
+                                          v1::ListSnapshotsResponse* response) override;
+  grpc::ServerUnaryReactor* RestoreSnapshot(grpc::CallbackServerContext* context,
+                                            const v1::RestoreSnapshotRequest* request,
+                                            v1::Session* response) override;
+  grpc::ServerUnaryReactor* DeleteSnapshot(grpc::CallbackServerContext* context,
+                                           const v1::DeleteSnapshotRequest* request,
+                                           v1::DeleteSnapshotResponse* response) override;
+  grpc::ServerWriteReactor<v1::SessionChunk>* ExportSession(
+      grpc::CallbackServerContext* context, const v1::ExportSessionRequest* request) override;
+  grpc::ServerReadReactor<v1::SessionChunk>* ImportSession(grpc::CallbackServerContext* context,
+                                                           v1::Session* response) override;
+
+ private:
+  SessionManager* const manager_;
+  std::atomic<bool> shutting_down_{false};
+};
+
+}  // namespace dynamem::server
+
+#endif  // DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_

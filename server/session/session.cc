@@ -1,0 +1,486 @@
+#include "server/session/session.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "core/rl/model_based_agent.h"
+#include "server/session/transition_proto.h"
+
+namespace dynamem::server {
+namespace {
+
+// Raises `target` to at least `value`.
+void RaiseTo(std::atomic<uint64_t>& target, uint64_t value) {
+  uint64_t seen = target.load();
+  while (seen < value && !target.compare_exchange_weak(seen, value)) {
+  }
+}
+
+v1::Verdict VerdictToProto(Verdict v) {
+  switch (v) {
+    case Verdict::kAccepted:
+      return v1::VERDICT_ACCEPTED;
+    case Verdict::kIntervalTooWide:
+      return v1::VERDICT_INTERVAL_TOO_WIDE;
+    case Verdict::kNoAnswer:
+      return v1::VERDICT_NO_ANSWER;
+  }
+  return v1::VERDICT_UNSPECIFIED;
+}
+
+constexpr int kMaxPredictQueries = 10000;
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& record,
+                                                         const v1::SessionOptions& options,
+                                                         Store* store) {
+  absl::StatusOr<SessionConfig> config = MakeSessionConfig(options);
+  if (!config.ok()) return config.status();
+  std::unique_ptr<TdAgent> agent;
+  std::unique_ptr<LearnedModel> own_model;
+  if (config->agent.has_value()) {
+    absl::StatusOr<std::unique_ptr<TdAgent>> made =
+        MakeAgent(*config->agent, *config->task, /*exact_dynamics=*/nullptr);
+    if (!made.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("options.agent: ", made.status().message()));
+    }
+    agent = *std::move(made);
+  }
+  if (agent == nullptr || dynamic_cast<ModelBasedAgent*>(agent.get()) == nullptr) {
+    absl::StatusOr<std::unique_ptr<LearnedModel>> model =
+        LearnedModel::Create(*config->task, config->model);
+    if (!model.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("options.model: ", model.status().message()));
+    }
+    own_model = *std::move(model);
+  }
+  return std::unique_ptr<Session>(new Session(record, options, *std::move(config),
+                                              std::move(agent), std::move(own_model), store));
+}
+
+Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
+                 SessionConfig config, std::unique_ptr<TdAgent> agent,
+                 std::unique_ptr<LearnedModel> own_model, Store* store)
+    : id_(record.id),
+      name_(record.name),
+      created_unix_micros_(record.created_unix_micros),
+      options_(options),
+      config_(std::move(config)),
+      store_(store),
+      agent_(std::move(agent)),
+      own_model_(std::move(own_model)),
+      durable_log_size_(std::make_shared<std::atomic<int64_t>>(0)) {
+  if (own_model_ != nullptr) {
+    model_ = own_model_.get();
+  } else {
+    // A model-based agent made by MakeAgent over the session's model options: its model is the
+    // LearnedModel of every real transition.
+    model_ = &static_cast<LearnedModel&>(static_cast<ModelBasedAgent&>(*agent_).mutable_model());
+  }
+  values_.resize(config_.task->num_actions());
+}
+
+v1::Session Session::ToProto() const {
+  v1::Session s;
+  s.set_id(static_cast<uint64_t>(id_));
+  s.set_name(name_);
+  *s.mutable_options() = options_;
+  s.set_created_unix_micros(created_unix_micros_);
+  return s;
+}
+
+absl::Status Session::CheckOpen() const {
+  if (closed_) {
+    return absl::NotFoundError(absl::StrCat("session '", name_, "' was deleted or replaced"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,
+                                 absl::string_view field) const {
+  const int dim = config_.task->state_dim();
+  if (state.size() != dim) {
+    return absl::InvalidArgumentError(absl::StrCat(field, " has ", state.size(),
+                                                   " values; the session's state has ", dim));
+  }
+  for (int i = 0; i < dim; ++i) {
+    if (!std::isfinite(state[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, "[", i, "] must be finite, got ", state[i]));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Session::CheckAction(int action, absl::string_view field) const {
+  const int n = config_.task->num_actions();
+  if (action < 0 || action >= n) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " must be an action index in [0, ", n, "), got ", action));
+  }
+  return absl::OkStatus();
+}
+
+std::shared_ptr<Session::Client> Session::GetClient(absl::string_view key) {
+  std::shared_ptr<Client>& client = clients_[key];
+  if (client == nullptr) client = std::make_shared<Client>();
+  return client;
+}
+
+void Session::SetWatermark(absl::string_view client_key, int64_t durable) {
+  absl::MutexLock lock(&mu_);
+  std::shared_ptr<Client> client = GetClient(client_key);
+  client->last = std::max<uint64_t>(client->last, durable);
+  RaiseTo(client->durable, durable);
+}
+
+absl::Status Session::ObserveOwn(const Transition& t) {
+  if (own_model_ == nullptr) return absl::OkStatus();
+  return own_model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
+}
+
+absl::Status Session::Replay(const Transition& t) {
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
+      !s.ok()) {
+    return s;
+  }
+  ++learned_;
+  return absl::OkStatus();
+}
+
+absl::Status Session::RestoreAgent(absl::string_view agent_state) {
+  absl::MutexLock lock(&mu_);
+  // No checkpoint yet (a crash before the first one): the agent starts afresh over the memory.
+  if (agent_state.empty()) return absl::OkStatus();
+  if (agent_ == nullptr) {
+    return absl::DataLossError(
+        absl::StrCat("session '", name_, "': agent state given for a session without agent"));
+  }
+  return agent_->RestoreState(agent_state);
+}
+
+void Session::Append(const std::shared_ptr<Client>& client, absl::string_view key, uint64_t seq,
+                     std::vector<Transition> rows, std::function<void(absl::Status)> then) {
+  const int64_t n = static_cast<int64_t>(rows.size());
+  learned_ += n;
+  dirty_ = true;
+  store_->Append(id_, std::string(key), static_cast<int64_t>(seq), std::move(rows),
+                 [client, seq, n, log_size = durable_log_size_,
+                  then = std::move(then)](absl::Status status) {
+                   if (status.ok()) {
+                     *log_size += n;
+                     RaiseTo(client->durable, seq);
+                   }
+                   if (then) then(std::move(status));
+                 });
+}
+
+absl::Status Session::Control(absl::string_view client_key, const v1::ControlRequest& request,
+                              v1::ControlResponse* response) {
+  const bool ends = request.terminal() || request.truncated();
+  if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
+  if (request.step() == 0) {
+    return absl::InvalidArgumentError("step must be >= 1 (steps are numbered from 1)");
+  }
+  if (request.episode_start() && ends) {
+    return absl::InvalidArgumentError(
+        "episode_start cannot be combined with terminal or truncated (an episode needs a step)");
+  }
+  if (request.terminal() && request.truncated()) {
+    return absl::InvalidArgumentError("terminal and truncated are exclusive");
+  }
+  if (!request.episode_start()) {
+    if (!std::isfinite(request.reward())) {
+      return absl::InvalidArgumentError(absl::StrCat("reward must be finite, got ", request.reward()));
+    }
+    if (absl::Status s = CheckState(request.previous_state(), "previous_state"); !s.ok()) return s;
+    if (absl::Status s = CheckAction(request.previous_action(), "previous_action"); !s.ok()) {
+      return s;
+    }
+  }
+
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  if (agent_ == nullptr) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn"));
+  }
+  std::shared_ptr<Client> client = GetClient(client_key);
+  response->set_step(request.step());
+  const absl::Span<const double> state(request.state().data(), request.state().size());
+
+  if (request.step() <= client->last) {
+    // A resent step: already learned and stored. Answer the policy's action without learning.
+    int action = -1;
+    if (!ends) {
+      absl::StatusOr<int> a = agent_->Act(state, /*explore=*/true, absl::MakeSpan(values_));
+      if (!a.ok()) return a.status();
+      action = *a;
+    }
+    response->set_action(action);
+    response->set_durable_step(client->durable.load());
+    return absl::OkStatus();
+  }
+
+  const AgentCounters before = agent_->counters();
+  const auto start = std::chrono::steady_clock::now();
+  int action = -1;
+  std::vector<Transition> rows;
+  if (request.episode_start()) {
+    absl::StatusOr<int> a = agent_->Start(client->episode, state);
+    if (!a.ok()) return a.status();
+    action = *a;
+    client->in_episode = true;
+    ++episodes_;
+  } else {
+    Transition t;
+    t.state.assign(request.previous_state().begin(), request.previous_state().end());
+    t.action = request.previous_action();
+    t.reward = request.reward();
+    t.next_state.assign(state.begin(), state.end());
+    t.terminal = request.terminal();
+    if (client->in_episode) {
+      // The agent's own pending (state, action) is the one the client echoes: it learns from it.
+      if (ends) {
+        if (absl::Status s = agent_->End(client->episode, t.reward, state, t.terminal); !s.ok()) {
+          return s;
+        }
+        client->in_episode = false;
+      } else {
+        absl::StatusOr<int> a = agent_->Step(client->episode, t.reward, state);
+        if (!a.ok()) return a.status();
+        action = *a;
+      }
+    } else {
+      // No episode here for this client (the daemon restarted, or the session was restored): the
+      // transition is learned as it stands and, if the episode goes on, a new one begins.
+      if (absl::Status s = agent_->LearnTransition(t.state, t.action, t.reward, state, t.terminal);
+          !s.ok()) {
+        return s;
+      }
+      if (!ends) {
+        absl::StatusOr<int> a = agent_->Start(client->episode, state);
+        if (!a.ok()) return a.status();
+        action = *a;
+        client->in_episode = true;
+        ++episodes_;
+      }
+    }
+    if (absl::Status s = ObserveOwn(t); !s.ok()) return s;
+    ++steps_;
+    rows.push_back(std::move(t));
+  }
+  const double us =
+      std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count();
+  step_us_sum_ += us;
+  step_us_max_ = std::max(step_us_max_, us);
+  ++timed_steps_;
+  client->last = request.step();
+  Append(client, client_key, request.step(), std::move(rows), nullptr);
+
+  const AgentCounters& after = agent_->counters();
+  response->set_action(action);
+  response->set_model_updates(static_cast<uint32_t>(after.model_updates - before.model_updates));
+  response->set_model_discarded(
+      static_cast<uint32_t>(after.model_discarded - before.model_discarded));
+  response->set_durable_step(client->durable.load());
+  return absl::OkStatus();
+}
+
+absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestRequest& request,
+                             std::function<void(absl::Status, uint64_t)> on_durable) {
+  if (request.sequence() == 0) {
+    return absl::InvalidArgumentError("sequence must be >= 1 (batches are numbered from 1)");
+  }
+  std::vector<Transition> rows;
+  rows.reserve(request.transitions_size());
+  for (int i = 0; i < request.transitions_size(); ++i) {
+    const v1::Transition& in = request.transitions(i);
+    const std::string field = absl::StrCat("transitions[", i, "]");
+    if (absl::Status s = CheckState(in.state(), absl::StrCat(field, ".state")); !s.ok()) return s;
+    if (absl::Status s = CheckState(in.next_state(), absl::StrCat(field, ".next_state")); !s.ok()) {
+      return s;
+    }
+    if (absl::Status s = CheckAction(in.action(), absl::StrCat(field, ".action")); !s.ok()) {
+      return s;
+    }
+    if (!std::isfinite(in.reward())) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".reward must be finite, got ", in.reward()));
+    }
+    rows.push_back(FromProto(in));
+  }
+
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  std::shared_ptr<Client> client = GetClient(client_key);
+  if (request.sequence() <= client->last) {
+    // Resent: record nothing new, but ack only once the original is durable. An empty append
+    // commits after it (appends of a session commit in order).
+    if (request.sequence() <= client->durable.load()) {
+      mu_.Unlock();
+      on_durable(absl::OkStatus(), 0);
+      mu_.Lock();
+      return absl::OkStatus();
+    }
+    Append(client, client_key, client->last, {},
+           [on_durable](absl::Status s) { on_durable(std::move(s), 0); });
+    return absl::OkStatus();
+  }
+  for (const Transition& t : rows) {
+    absl::Status s = agent_ != nullptr
+                         ? agent_->LearnTransition(t.state, t.action, t.reward, t.next_state,
+                                                   t.terminal)
+                         : absl::OkStatus();
+    if (s.ok()) s = ObserveOwn(t);
+    if (!s.ok()) return s;  // unreachable after the checks above; never half a batch silently
+  }
+  ingested_ += rows.size();
+  client->last = request.sequence();
+  const uint64_t n = rows.size();
+  Append(client, client_key, request.sequence(), std::move(rows),
+         [on_durable, n](absl::Status s) { on_durable(std::move(s), s.ok() ? n : 0); });
+  return absl::OkStatus();
+}
+
+absl::Status Session::Act(const v1::ActRequest& request, v1::ActResponse* response) {
+  if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  if (agent_ == nullptr) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("session '", name_, "' has no agent (ALGORITHM_NONE)"));
+  }
+  absl::StatusOr<int> action =
+      agent_->Act(absl::MakeConstSpan(request.state().data(), request.state().size()),
+                  request.explore(), absl::MakeSpan(values_));
+  if (!action.ok()) return action.status();
+  response->set_action(*action);
+  response->mutable_q_values()->Assign(values_.begin(), values_.end());
+  return absl::OkStatus();
+}
+
+void Session::FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const {
+  const int state_dim = config_.task->state_dim();
+  out->set_verdict(VerdictToProto(p.verdict));
+  out->set_accepted(p.accepted());
+  out->set_reason(p.reason);
+  if (p.failed_output >= 0) {
+    out->set_failed_output(p.failed_output < state_dim ? options_.state(p.failed_output).name()
+                                                       : "reward");
+    if (out->failed_output().empty()) out->set_failed_output(absl::StrCat("state[", p.failed_output, "]"));
+  }
+  if (!p.mean.empty()) {
+    out->mutable_next_state()->Assign(p.mean.begin(), p.mean.begin() + state_dim);
+    out->mutable_next_state_interval()->Assign(p.interval.begin(), p.interval.begin() + state_dim);
+    if (is_forward) {
+      out->set_reward(p.mean[state_dim]);
+      out->set_reward_interval(p.interval[state_dim]);
+    }
+  }
+  out->set_k(static_cast<uint32_t>(p.k));
+  out->set_dof(static_cast<uint32_t>(std::max(p.dof, 0)));
+  out->set_outliers(static_cast<uint32_t>(p.outliers.size()));
+}
+
+absl::Status Session::Predict(const v1::PredictRequest& request,
+                              v1::PredictResponse* response) const {
+  if (request.queries_size() > kMaxPredictQueries) {
+    return absl::InvalidArgumentError(absl::StrCat("queries has ", request.queries_size(),
+                                                   " entries, at most ", kMaxPredictQueries));
+  }
+  for (int i = 0; i < request.queries_size(); ++i) {
+    const std::string field = absl::StrCat("queries[", i, "]");
+    if (absl::Status s = CheckState(request.queries(i).state(), absl::StrCat(field, ".state"));
+        !s.ok()) {
+      return s;
+    }
+    if (absl::Status s = CheckAction(request.queries(i).action(), absl::StrCat(field, ".action"));
+        !s.ok()) {
+      return s;
+    }
+  }
+  absl::ReaderMutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  const TransitionModel& model = model_->transitions();
+  for (const v1::PredictQuery& q : request.queries()) {
+    absl::StatusOr<Prediction> p = model.PredictNext(
+        absl::MakeConstSpan(q.state().data(), q.state().size()), config_.task->action(q.action()));
+    if (!p.ok()) return p.status();
+    FillPrediction(*p, /*is_forward=*/true, response->add_predictions());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response) const {
+  if (absl::Status s = CheckState(request.target(), "target"); !s.ok()) return s;
+  absl::ReaderMutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  std::vector<std::vector<double>> actions;
+  for (int a = 0; a < config_.task->num_actions(); ++a) {
+    const absl::Span<const double> values = config_.task->action(a);
+    actions.emplace_back(values.begin(), values.end());
+  }
+  absl::StatusOr<std::vector<dynamem::LeadIn>> lead_ins = model_->transitions().LeadIns(
+      absl::MakeConstSpan(request.target().data(), request.target().size()), actions);
+  if (!lead_ins.ok()) return lead_ins.status();
+  for (size_t a = 0; a < lead_ins->size(); ++a) {
+    v1::Prediction p;
+    FillPrediction((*lead_ins)[a].state, /*is_forward=*/false, &p);
+    v1::LeadIn* out = response->add_lead_ins();
+    out->set_action(static_cast<int32_t>(a));
+    out->set_verdict(p.verdict());
+    out->set_accepted(p.accepted());
+    out->set_reason(p.reason());
+    out->set_failed_output(p.failed_output());
+    *out->mutable_state() = p.next_state();
+    *out->mutable_state_interval() = p.next_state_interval();
+    out->set_k(p.k());
+  }
+  return absl::OkStatus();
+}
+
+void Session::Stats(v1::Stats* stats) const {
+  absl::ReaderMutexLock lock(&mu_);
+  stats->set_memory_size(model_->size());
+  stats->set_repeats(static_cast<uint64_t>(model_->repeats()));
+  stats->set_log_size(static_cast<uint64_t>(durable_log_size_->load()));
+  stats->set_steps(steps_);
+  stats->set_episodes(episodes_);
+  stats->set_ingested(ingested_);
+  if (agent_ != nullptr) {
+    const AgentCounters& c = agent_->counters();
+    stats->set_real_updates(static_cast<uint64_t>(c.real_updates));
+    stats->set_model_updates(static_cast<uint64_t>(c.model_updates));
+    stats->set_discarded(static_cast<uint64_t>(c.model_discarded));
+    stats->set_epsilon(agent_->epsilon());
+  }
+  stats->set_mean_step_us(timed_steps_ > 0 ? step_us_sum_ / timed_steps_ : 0.0);
+  stats->set_max_step_us(step_us_max_);
+  stats->set_last_checkpoint_unix_micros(last_checkpoint_.load());
+}
+
+absl::StatusOr<Session::Cut> Session::TakeCut() {
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  Cut cut;
+  cut.log_size = learned_;
+  if (agent_ != nullptr) {
+    if (absl::Status s = agent_->SaveState(&cut.agent_state); !s.ok()) return s;
+  }
+  dirty_ = false;
+  return cut;
+}
+
+void Session::Close() {
+  absl::MutexLock lock(&mu_);
+  closed_ = true;
+}
+
+}  // namespace dynamem::server

@@ -1,0 +1,147 @@
+// Session: one learning context of the daemon, shared by every client that names it: the task
+// (state space, actions, goal) from the session's options, the LLR model of every real transition,
+// and optionally an agent (SARSA, Q-learning, Dyna, prioritized sweeping, Look-Ahead Dyna) that
+// learns from the Control streams and the Ingest batches. Several robots may drive one session at
+// once: each Control client has its own episode while the value function and the model are
+// shared, and every change happens under the session's mutex, so the answers are those of some
+// serial order of the requests.
+//
+// Durability: every real transition is appended, in the order it was learned, to the session's
+// log in the Store (group commit); a request is answered without waiting for the disk, and the
+// durable watermark of its client (the highest step or batch number committed) is tracked from
+// the store's callbacks. Resent steps and batches (numbers not above the client's last accepted
+// one) are not learned or stored again.
+//
+// Owns its task, model and agent; borrows the Store (it must outlive the session and every
+// append the session made). Thread-safe: all public methods may be called concurrently.
+#ifndef DYNAMEM_SERVER_SESSION_SESSION_H_
+#define DYNAMEM_SERVER_SESSION_SESSION_H_
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "core/rl/learned_model.h"
+#include "core/rl/td_agent.h"
+#include "dynamem/v1/dynamem.pb.h"
+#include "server/session/session_options.h"
+#include "server/store/store.h"
+
+namespace dynamem::server {
+
+class Session {
+ public:
+  // INVALID_ARGUMENT (the field under "options.") when the options are invalid.
+  static absl::StatusOr<std::unique_ptr<Session>> Create(const SessionRecord& record,
+                                                         const v1::SessionOptions& options,
+                                                         Store* store);
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+
+  int64_t id() const { return id_; }
+  const std::string& name() const { return name_; }
+  const v1::SessionOptions& options() const { return options_; }
+  // The API view: id, name, options, creation time.
+  v1::Session ToProto() const;
+
+  // Rebuilding after a restart or from a snapshot: the model stores `transition` (the agent does
+  // not learn from it); then RestoreAgent puts back the agent's learned state.
+  absl::Status Replay(const Transition& transition);
+  absl::Status RestoreAgent(absl::string_view agent_state);
+  // The durable watermarks of the session's clients, as the store has them.
+  void SetWatermark(absl::string_view client_key, int64_t durable);
+  // The log's length on disk (after Replay).
+  void SetLogSize(int64_t log_size) { *durable_log_size_ = log_size; }
+
+  // One step of a control loop; `client_key` identifies the loop (dedup and its episode).
+  // INVALID_ARGUMENT names the request field; FAILED_PRECONDITION for a session without agent.
+  absl::Status Control(absl::string_view client_key, const v1::ControlRequest& request,
+                       v1::ControlResponse* response);
+  // Learns a batch and appends it to the log. `on_durable(status, stored)` runs (on the store's
+  // thread or, for a batch already durable, on this one) when the batch is committed, with the
+  // number of transitions it stored (0 for a resent batch). Errors returned here are about the
+  // request; nothing of the batch is learned or stored then.
+  absl::Status Ingest(absl::string_view client_key, const v1::IngestRequest& request,
+                      std::function<void(absl::Status, uint64_t stored)> on_durable);
+  absl::Status Act(const v1::ActRequest& request, v1::ActResponse* response);
+  absl::Status Predict(const v1::PredictRequest& request, v1::PredictResponse* response) const;
+  absl::Status LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response) const;
+  void Stats(v1::Stats* stats) const;
+
+  // The agent's learned state (empty for a model-only session) and the number of transitions the
+  // session had learned from when it was taken: a consistent cut of memory and agent, since the
+  // log holds the transitions in the order they were learned.
+  struct Cut {
+    std::string agent_state;
+    int64_t log_size = 0;
+  };
+  absl::StatusOr<Cut> TakeCut();
+  // True when something was learned since the last TakeCut (a checkpoint is due).
+  bool dirty() const { return dirty_.load(); }
+  void set_last_checkpoint(int64_t unix_micros) { last_checkpoint_ = unix_micros; }
+
+  // After Close every call answers NOT_FOUND (the session was deleted or replaced), so that
+  // streams still holding it stop.
+  void Close();
+
+ private:
+  struct Client {
+    uint64_t last = 0;                // highest step / batch accepted
+    std::atomic<uint64_t> durable{0};  // highest committed
+    TdAgent::Episode episode;
+    bool in_episode = false;
+  };
+
+  Session(const SessionRecord& record, const v1::SessionOptions& options, SessionConfig config,
+          std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model, Store* store);
+  absl::Status CheckOpen() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
+  absl::Status CheckState(const google::protobuf::RepeatedField<double>& state,
+                          absl::string_view field) const;
+  absl::Status CheckAction(int action, absl::string_view field) const;
+  std::shared_ptr<Client> GetClient(absl::string_view key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A real transition not taken by the agent itself goes to the session's own model.
+  absl::Status ObserveOwn(const Transition& t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Appends rows under the client's number; the watermark and log size follow the commit.
+  void Append(const std::shared_ptr<Client>& client, absl::string_view key, uint64_t seq,
+              std::vector<Transition> rows, std::function<void(absl::Status)> then)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const;
+
+  const int64_t id_;
+  const std::string name_;
+  const int64_t created_unix_micros_;
+  const v1::SessionOptions options_;
+  const SessionConfig config_;
+  Store* const store_;
+
+  mutable absl::Mutex mu_;
+  bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  std::unique_ptr<TdAgent> agent_ ABSL_GUARDED_BY(mu_);   // null: model only
+  std::unique_ptr<LearnedModel> own_model_ ABSL_GUARDED_BY(mu_);  // when the agent has none
+  LearnedModel* model_;  // own_model_ or the agent's; mutated under mu_ exclusively
+  absl::flat_hash_map<std::string, std::shared_ptr<Client>> clients_ ABSL_GUARDED_BY(mu_);
+  std::vector<double> values_ ABSL_GUARDED_BY(mu_);  // Act's scratch
+
+  uint64_t steps_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t episodes_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t ingested_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t learned_ ABSL_GUARDED_BY(mu_) = 0;  // transitions learned = appended to the log
+  double step_us_sum_ ABSL_GUARDED_BY(mu_) = 0;
+  double step_us_max_ ABSL_GUARDED_BY(mu_) = 0;
+  uint64_t timed_steps_ ABSL_GUARDED_BY(mu_) = 0;
+  // Raised by the store's commit callbacks, which may outlive a deleted session.
+  std::shared_ptr<std::atomic<int64_t>> durable_log_size_;
+  std::atomic<bool> dirty_{false};
+  std::atomic<int64_t> last_checkpoint_{0};
+};
+
+}  // namespace dynamem::server
+
+#endif  // DYNAMEM_SERVER_SESSION_SESSION_H_

@@ -1,0 +1,432 @@
+#include "server/session/session_manager.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "server/session/transition_proto.h"
+
+namespace dynamem::server {
+namespace {
+
+constexpr uint32_t kExportFormatVersion = 1;
+// The store's watermark keys of the import path (a client id no Control or Ingest client has:
+// those are prefixed "c:" and "i:" by the service).
+constexpr char kImportClient[] = "import";
+
+v1::Snapshot ToProto(const SnapshotRecord& r) {
+  v1::Snapshot s;
+  s.set_id(static_cast<uint64_t>(r.id));
+  s.set_name(r.name);
+  s.set_session_name(r.session_name);
+  s.set_memory_size(static_cast<uint64_t>(r.log_size));
+  s.set_created_unix_micros(r.created_unix_micros);
+  return s;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
+    Store* store, const SessionManagerOptions& options) {
+  if (!(options.checkpoint_interval > absl::ZeroDuration())) {
+    return absl::InvalidArgumentError("checkpoint interval must be > 0");
+  }
+  std::unique_ptr<SessionManager> manager(new SessionManager(store, options));
+  absl::StatusOr<std::vector<SessionRecord>> records = store->ListSessions();
+  if (!records.ok()) return records.status();
+  for (const SessionRecord& record : *records) {
+    std::string agent_state;
+    if (absl::StatusOr<CheckpointRecord> checkpoint = store->GetCheckpoint(record.id);
+        checkpoint.ok()) {
+      agent_state = std::move(checkpoint->agent_state);
+    } else if (!absl::IsNotFound(checkpoint.status())) {
+      return checkpoint.status();
+    }
+    absl::StatusOr<std::unique_ptr<Session>> session = manager->Build(
+        record, record.options,
+        [&](const auto& fn) { return store->ReadLog(record.id, 0, fn); }, agent_state);
+    if (!session.ok()) {
+      return absl::Status(session.status().code(),
+                          absl::StrCat("loading session '", record.name, "' (id ", record.id,
+                                       "): ", session.status().message()));
+    }
+    absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> marks =
+        store->Watermarks(record.id);
+    if (!marks.ok()) return marks.status();
+    for (const auto& [client, seq] : *marks) (*session)->SetWatermark(client, seq);
+    absl::MutexLock lock(&manager->mu_);
+    manager->Register(*std::move(session));
+  }
+  manager->checkpointer_ = std::thread([m = manager.get()] { m->CheckpointLoop(); });
+  return manager;
+}
+
+SessionManager::SessionManager(Store* store, const SessionManagerOptions& options)
+    : store_(store), options_(options) {}
+
+SessionManager::~SessionManager() {
+  {
+    absl::MutexLock lock(&stop_mu_);
+    stop_ = true;
+  }
+  if (checkpointer_.joinable()) checkpointer_.join();
+}
+
+absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
+    const SessionRecord& record, const std::string& options_bytes,
+    const std::function<absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>&
+        read_log,
+    absl::string_view agent_state) {
+  v1::SessionOptions options;
+  if (!options.ParseFromString(options_bytes)) {
+    return absl::DataLossError("the stored options do not parse as dynamem.v1.SessionOptions");
+  }
+  absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, options, store_);
+  if (!session.ok()) return session.status();
+  int64_t count = 0;
+  absl::Status replayed = read_log([&](int64_t index, const Transition& t) -> absl::Status {
+    ++count;
+    if (absl::Status s = (*session)->Replay(t); !s.ok()) {
+      return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
+    }
+    return absl::OkStatus();
+  });
+  if (!replayed.ok()) return replayed;
+  if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
+    return absl::DataLossError(absl::StrCat("agent state: ", s.message()));
+  }
+  (*session)->SetLogSize(count);
+  return session;
+}
+
+void SessionManager::Register(std::shared_ptr<Session> session) {
+  by_name_[session->name()] = session->id();
+  by_id_[session->id()] = std::move(session);
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
+    const v1::CreateSessionRequest& request) {
+  if (absl::Status s = CheckSessionName(request.name(), "name"); !s.ok()) return s;
+  // Check the options before anything is stored.
+  if (absl::StatusOr<SessionConfig> config = MakeSessionConfig(request.options()); !config.ok()) {
+    return config.status();
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    if (by_name_.contains(request.name())) {
+      return absl::AlreadyExistsError(absl::StrCat("name: session '", request.name(), "' exists"));
+    }
+    if (static_cast<int>(by_id_.size()) >= options_.max_sessions) {
+      return absl::ResourceExhaustedError(
+          absl::StrCat("the daemon holds its maximum of ", options_.max_sessions, " sessions"));
+    }
+  }
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSession(request.name(), request.options().SerializeAsString());
+  if (!record.ok()) return record.status();
+  absl::StatusOr<std::unique_ptr<Session>> session =
+      Session::Create(*record, request.options(), store_);
+  if (!session.ok()) {
+    store_->DeleteSession(record->id).IgnoreError();  // checked above; cannot happen
+    return session.status();
+  }
+  std::shared_ptr<Session> shared = *std::move(session);
+  absl::MutexLock lock(&mu_);
+  Register(shared);
+  return shared;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const v1::SessionRef& ref,
+                                                              absl::string_view field) const {
+  absl::MutexLock lock(&mu_);
+  switch (ref.ref_case()) {
+    case v1::SessionRef::kName: {
+      auto it = by_name_.find(ref.name());
+      if (it == by_name_.end()) {
+        return absl::NotFoundError(absl::StrCat(field, ": no session named '", ref.name(), "'"));
+      }
+      return by_id_.at(it->second);
+    }
+    case v1::SessionRef::kId: {
+      auto it = by_id_.find(static_cast<int64_t>(ref.id()));
+      if (it == by_id_.end()) {
+        return absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id()));
+      }
+      return it->second;
+    }
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(field, " must give a session name or id"));
+  }
+}
+
+std::vector<std::shared_ptr<Session>> SessionManager::List() const {
+  absl::MutexLock lock(&mu_);
+  std::vector<std::shared_ptr<Session>> sessions;
+  for (const auto& [id, session] : by_id_) sessions.push_back(session);
+  std::sort(sessions.begin(), sessions.end(),
+            [](const auto& a, const auto& b) { return a->id() < b->id(); });
+  return sessions;
+}
+
+absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
+  absl::MutexLock admin(&admin_mu_);
+  absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
+  if (!session.ok()) return session.status();
+  (*session)->Close();
+  {
+    absl::MutexLock lock(&mu_);
+    by_name_.erase((*session)->name());
+    by_id_.erase((*session)->id());
+  }
+  return store_->DeleteSession((*session)->id());
+}
+
+absl::Status SessionManager::Checkpoint(Session& session) {
+  absl::StatusOr<Session::Cut> cut = session.TakeCut();
+  if (!cut.ok()) return absl::IsNotFound(cut.status()) ? absl::OkStatus() : cut.status();
+  CheckpointRecord record;
+  record.agent_state = std::move(cut->agent_state);
+  record.log_size = cut->log_size;
+  record.created_unix_micros = absl::ToUnixMicros(absl::Now());
+  if (absl::Status s = store_->PutCheckpoint(session.id(), record);
+      !s.ok() && !absl::IsNotFound(s)) {
+    return s;
+  }
+  session.set_last_checkpoint(record.created_unix_micros);
+  return absl::OkStatus();
+}
+
+absl::Status SessionManager::CheckpointAll() {
+  absl::Status first;
+  for (const std::shared_ptr<Session>& session : List()) {
+    if (!session->dirty()) continue;
+    if (absl::Status s = Checkpoint(*session); !s.ok() && first.ok()) first = s;
+  }
+  return first;
+}
+
+void SessionManager::CheckpointLoop() {
+  absl::MutexLock lock(&stop_mu_);
+  while (!stop_) {
+    stop_mu_.AwaitWithTimeout(absl::Condition(&stop_), options_.checkpoint_interval);
+    if (stop_) break;
+    stop_mu_.Unlock();
+    // A failed checkpoint is retried at the next interval; the previous one stays valid.
+    CheckpointAll().IgnoreError();
+    stop_mu_.Lock();
+  }
+}
+
+absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
+    const v1::CreateSnapshotRequest& request) {
+  if (absl::Status s = CheckSessionName(request.name(), "name"); !s.ok()) return s;
+  absl::MutexLock admin(&admin_mu_);
+  absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
+  if (!session.ok()) return session.status();
+  absl::StatusOr<Session::Cut> cut = (*session)->TakeCut();
+  if (!cut.ok()) return cut.status();
+  absl::StatusOr<SnapshotRecord> record =
+      store_->CreateSnapshot(request.name(), (*session)->id(),
+                             (*session)->options().SerializeAsString(), cut->agent_state,
+                             cut->log_size);
+  if (!record.ok()) return record.status();
+  return ToProto(*record);
+}
+
+absl::StatusOr<std::vector<v1::Snapshot>> SessionManager::ListSnapshots() {
+  absl::StatusOr<std::vector<SnapshotRecord>> records = store_->ListSnapshots();
+  if (!records.ok()) return records.status();
+  std::vector<v1::Snapshot> snapshots;
+  for (const SnapshotRecord& r : *records) snapshots.push_back(ToProto(r));
+  return snapshots;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
+    const v1::RestoreSnapshotRequest& request) {
+  if (request.snapshot().empty()) return absl::InvalidArgumentError("snapshot must be given");
+  absl::MutexLock admin(&admin_mu_);
+  absl::StatusOr<SnapshotRecord> snapshot = store_->GetSnapshot(request.snapshot());
+  if (!snapshot.ok()) return snapshot.status();
+  const auto read_snapshot = [&](const auto& fn) {
+    return store_->ReadSnapshotLog(request.snapshot(), fn);
+  };
+  switch (request.target_case()) {
+    case v1::RestoreSnapshotRequest::kNewSession: {
+      if (absl::Status s = CheckSessionName(request.new_session(), "new_session"); !s.ok()) {
+        return s;
+      }
+      {
+        absl::MutexLock lock(&mu_);
+        if (by_name_.contains(request.new_session())) {
+          return absl::AlreadyExistsError(
+              absl::StrCat("new_session: session '", request.new_session(), "' exists"));
+        }
+      }
+      // Read and check the snapshot completely before anything is stored.
+      SessionRecord probe;
+      probe.name = request.new_session();
+      absl::StatusOr<std::unique_ptr<Session>> checked =
+          Build(probe, snapshot->options, read_snapshot, snapshot->agent_state);
+      if (!checked.ok()) {
+        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
+                                                "' is unusable: ", checked.status().message()));
+      }
+      absl::StatusOr<SessionRecord> record =
+          store_->CreateSessionFromSnapshot(request.snapshot(), request.new_session());
+      if (!record.ok()) return record.status();
+      absl::StatusOr<std::unique_ptr<Session>> session =
+          Build(*record, snapshot->options, read_snapshot, snapshot->agent_state);
+      if (!session.ok()) return session.status();
+      std::shared_ptr<Session> shared = *std::move(session);
+      absl::MutexLock lock(&mu_);
+      Register(shared);
+      return shared;
+    }
+    case v1::RestoreSnapshotRequest::kReplace: {
+      absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace(), "replace");
+      if (!old.ok()) return old.status();
+      SessionRecord record;
+      record.id = (*old)->id();
+      record.name = (*old)->name();
+      record.created_unix_micros = (*old)->ToProto().created_unix_micros();
+      absl::StatusOr<std::unique_ptr<Session>> session =
+          Build(record, snapshot->options, read_snapshot, snapshot->agent_state);
+      if (!session.ok()) {
+        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
+                                                "' is unusable (session '", record.name,
+                                                "' left unchanged): ", session.status().message()));
+      }
+      absl::StatusOr<SessionRecord> replaced =
+          store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id);
+      if (!replaced.ok()) return replaced.status();
+      (*old)->Close();
+      std::shared_ptr<Session> shared = *std::move(session);
+      absl::MutexLock lock(&mu_);
+      Register(shared);
+      return shared;
+    }
+    default:
+      return absl::InvalidArgumentError("target: give new_session or replace");
+  }
+}
+
+absl::Status SessionManager::DeleteSnapshot(const v1::DeleteSnapshotRequest& request) {
+  if (request.snapshot().empty()) return absl::InvalidArgumentError("snapshot must be given");
+  absl::MutexLock admin(&admin_mu_);
+  return store_->DeleteSnapshot(request.snapshot());
+}
+
+absl::Status SessionManager::Export(
+    const v1::SessionRef& ref, const std::function<absl::Status(const v1::SessionChunk&)>& emit) {
+  absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
+  if (!session.ok()) return session.status();
+  absl::StatusOr<Session::Cut> cut = (*session)->TakeCut();
+  if (!cut.ok()) return cut.status();
+  if (absl::Status s = store_->Flush(); !s.ok()) return s;
+  v1::SessionChunk header;
+  header.mutable_header()->set_format_version(kExportFormatVersion);
+  header.mutable_header()->set_name((*session)->name());
+  *header.mutable_header()->mutable_options() = (*session)->options();
+  header.mutable_header()->set_agent_state(cut->agent_state);
+  header.mutable_header()->set_memory_size(static_cast<uint64_t>(cut->log_size));
+  if (absl::Status s = emit(header); !s.ok()) return s;
+  v1::SessionChunk chunk;
+  absl::Status read = store_->ReadLog(
+      (*session)->id(), 0, [&](int64_t index, const Transition& t) -> absl::Status {
+        // Later transitions were learned after the cut.
+        if (index >= cut->log_size) return absl::CancelledError("cut");
+        ToProto(t, chunk.mutable_transitions()->add_transitions());
+        if (chunk.transitions().transitions_size() == kChunkTransitions) {
+          if (absl::Status s = emit(chunk); !s.ok()) return s;
+          chunk.Clear();
+        }
+        return absl::OkStatus();
+      });
+  if (!read.ok() && !(absl::IsCancelled(read) && read.message() == "cut")) return read;
+  if (chunk.transitions().transitions_size() > 0) return emit(chunk);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
+    const std::vector<v1::SessionChunk>& chunks) {
+  if (chunks.empty() || !chunks[0].has_header()) {
+    return absl::InvalidArgumentError("the first chunk must be the header");
+  }
+  const v1::SessionHeader& header = chunks[0].header();
+  if (header.format_version() != kExportFormatVersion) {
+    return absl::InvalidArgumentError(absl::StrCat("header.format_version ",
+                                                   header.format_version(), " is not supported (",
+                                                   kExportFormatVersion, ")"));
+  }
+  if (absl::Status s = CheckSessionName(header.name(), "header.name"); !s.ok()) return s;
+  std::vector<Transition> rows;
+  for (size_t c = 1; c < chunks.size(); ++c) {
+    if (!chunks[c].has_transitions()) {
+      return absl::InvalidArgumentError(absl::StrCat("chunk ", c, " must hold transitions"));
+    }
+    for (const v1::Transition& t : chunks[c].transitions().transitions()) rows.push_back(FromProto(t));
+  }
+  if (rows.size() != header.memory_size()) {
+    return absl::InvalidArgumentError(absl::StrCat("header.memory_size is ", header.memory_size(),
+                                                   " but the stream holds ", rows.size(),
+                                                   " transitions"));
+  }
+  absl::MutexLock admin(&admin_mu_);
+  // Read and check everything before anything is stored.
+  SessionRecord probe;
+  probe.name = header.name();
+  const auto read_rows = [&](const auto& fn) -> absl::Status {
+    for (size_t i = 0; i < rows.size(); ++i) {
+      if (absl::Status s = fn(static_cast<int64_t>(i), rows[i]); !s.ok()) return s;
+    }
+    return absl::OkStatus();
+  };
+  absl::StatusOr<std::unique_ptr<Session>> checked =
+      Build(probe, header.options().SerializeAsString(), read_rows, header.agent_state());
+  if (!checked.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("import: ", checked.status().message()));
+  }
+  {
+    absl::MutexLock lock(&mu_);
+    if (by_name_.contains(header.name())) {
+      return absl::AlreadyExistsError(absl::StrCat("header.name: session '", header.name(), "' exists"));
+    }
+  }
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSession(header.name(), header.options().SerializeAsString());
+  if (!record.ok()) return record.status();
+  absl::Status appended;
+  absl::Mutex append_mu;
+  for (size_t first = 0; first < rows.size(); first += kChunkTransitions) {
+    const size_t last = std::min(rows.size(), first + kChunkTransitions);
+    store_->Append(record->id, kImportClient, static_cast<int64_t>(last),
+                   std::vector<Transition>(rows.begin() + first, rows.begin() + last),
+                   [&](absl::Status s) {
+                     absl::MutexLock lock(&append_mu);
+                     if (appended.ok()) appended = s;
+                   });
+  }
+  absl::Status flushed = store_->Flush();
+  {
+    absl::MutexLock lock(&append_mu);
+    if (flushed.ok()) flushed = appended;
+  }
+  CheckpointRecord checkpoint;
+  checkpoint.agent_state = header.agent_state();
+  checkpoint.log_size = static_cast<int64_t>(rows.size());
+  checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
+  if (flushed.ok()) flushed = store_->PutCheckpoint(record->id, checkpoint);
+  if (!flushed.ok()) {
+    store_->DeleteSession(record->id).IgnoreError();
+    return flushed;
+  }
+  absl::StatusOr<std::unique_ptr<Session>> session =
+      Build(*record, header.options().SerializeAsString(), read_rows, header.agent_state());
+  if (!session.ok()) return session.status();
+  std::shared_ptr<Session> shared = *std::move(session);
+  absl::MutexLock lock(&mu_);
+  Register(shared);
+  return shared;
+}
+
+}  // namespace dynamem::server

@@ -1,0 +1,100 @@
+// SessionManager: the daemon's sessions, by id and by name, over the Store: it creates, finds and
+// deletes sessions, brings every stored session back at start-up (options, the memory replayed
+// from the log, the agent from its latest checkpoint), checkpoints the agents periodically and at
+// shutdown, and carries out snapshots, restores, export and import, each as a consistent cut of
+// a session (Session::TakeCut).
+//
+// What a crash costs: every committed transition survives (the memory is complete after a
+// restart); the agent comes back as of its latest checkpoint, so the value-function updates made
+// since (at most checkpoint_interval of learning) are lost, and episodes in progress restart.
+//
+// Owns the sessions; borrows the Store (it must outlive the manager). Thread-safe.
+#ifndef DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
+#define DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "dynamem/v1/dynamem.pb.h"
+#include "server/session/session.h"
+#include "server/store/store.h"
+
+namespace dynamem::server {
+
+struct SessionManagerOptions {
+  // How often agents that learned something are checkpointed. Default 30 s. > 0.
+  absl::Duration checkpoint_interval = absl::Seconds(30);
+  // At most this many sessions. Default 1000.
+  int max_sessions = 1000;
+};
+
+class SessionManager {
+ public:
+  // Loads every stored session and starts the checkpoint thread. A stored session that cannot be
+  // loaded (options from a newer version, a corrupt row) is an error naming it: the daemon does
+  // not start rather than serve without it.
+  static absl::StatusOr<std::unique_ptr<SessionManager>> Open(Store* store,
+                                                              const SessionManagerOptions& options);
+  // Stops the checkpoint thread; call CheckpointAll first for a clean shutdown.
+  ~SessionManager();
+
+  absl::StatusOr<std::shared_ptr<Session>> Create(const v1::CreateSessionRequest& request);
+  // INVALID_ARGUMENT when `ref` names nothing; NOT_FOUND naming it when unknown.
+  absl::StatusOr<std::shared_ptr<Session>> Find(const v1::SessionRef& ref,
+                                                absl::string_view field = "session") const;
+  std::vector<std::shared_ptr<Session>> List() const;
+  absl::Status Delete(const v1::SessionRef& ref);
+
+  // Checkpoints every session that learned since its last checkpoint.
+  absl::Status CheckpointAll();
+
+  absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::CreateSnapshotRequest& request);
+  absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots();
+  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(const v1::RestoreSnapshotRequest& request);
+  absl::Status DeleteSnapshot(const v1::DeleteSnapshotRequest& request);
+
+  // The session as a header chunk and transition chunks of at most `batch` transitions.
+  absl::Status Export(const v1::SessionRef& ref,
+                      const std::function<absl::Status(const v1::SessionChunk&)>& emit);
+  // A new session from an export stream's chunks (header first).
+  absl::StatusOr<std::shared_ptr<Session>> Import(const std::vector<v1::SessionChunk>& chunks);
+
+  // The store's durable log of a session is read in chunks of this many transitions.
+  static constexpr int kChunkTransitions = 4096;
+
+ private:
+  SessionManager(Store* store, const SessionManagerOptions& options);
+  // A session from a record, its memory replayed by `read_log` and its agent restored from
+  // `agent_state`: the same path for start-up, restore and import.
+  absl::StatusOr<std::unique_ptr<Session>> Build(
+      const SessionRecord& record, const std::string& options_bytes,
+      const std::function<absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>&
+          read_log,
+      absl::string_view agent_state);
+  absl::Status Checkpoint(Session& session);
+  void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void CheckpointLoop();
+
+  Store* const store_;
+  const SessionManagerOptions options_;
+  mutable absl::Mutex mu_;
+  absl::flat_hash_map<int64_t, std::shared_ptr<Session>> by_id_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, int64_t> by_name_ ABSL_GUARDED_BY(mu_);
+  // Serializes snapshot, restore, import and delete against each other.
+  absl::Mutex admin_mu_;
+  absl::Mutex stop_mu_;
+  bool stop_ ABSL_GUARDED_BY(stop_mu_) = false;
+  std::thread checkpointer_;
+};
+
+}  // namespace dynamem::server
+
+#endif  // DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_

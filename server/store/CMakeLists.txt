@@ -1,0 +1,7 @@
+# dynamem_store: the daemon's SQLite persistence. Pure C++: SQLite3 and Abseil only, never gRPC
+# or Protobuf.
+add_library(dynamem_store STATIC schema.cc sqlite.cc store.cc)
+target_link_libraries(dynamem_store
+  PUBLIC absl::status absl::statusor absl::strings absl::synchronization absl::time
+         absl::function_ref
+  PRIVATE SQLite::SQLite3 absl::flat_hash_map Threads::Threads)

@@ -1,0 +1,149 @@
+#include "server/store/schema.h"
+
+#include <string>
+
+#include "absl/strings/str_cat.h"
+
+namespace dynamem::server {
+namespace {
+
+// What the file holds before anything is changed.
+struct Header {
+  int64_t application_id = 0;
+  int64_t user_version = 0;
+  int64_t objects = 0;  // entries of sqlite_schema: tables, indexes, ...
+};
+
+absl::StatusOr<Header> ReadHeader(sqlite::Connection& connection) {
+  Header header;
+  absl::StatusOr<int64_t> value =
+      connection.QueryInt("PRAGMA application_id", "reading the application_id");
+  if (!value.ok()) return value.status();
+  header.application_id = *value;
+  value = connection.QueryInt("PRAGMA user_version", "reading the schema version");
+  if (!value.ok()) return value.status();
+  header.user_version = *value;
+  value = connection.QueryInt("SELECT count(*) FROM sqlite_schema", "listing the tables");
+  if (!value.ok()) return value.status();
+  header.objects = *value;
+  return header;
+}
+
+bool IsEmpty(const Header& header) {
+  return header.application_id == 0 && header.user_version == 0 && header.objects == 0;
+}
+
+absl::Status CheckHeader(const Header& header, const std::string& path) {
+  if (IsEmpty(header)) return absl::OkStatus();
+  if (header.application_id != kApplicationId) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, " is not a dynamem database (an SQLite file with application_id ",
+                     header.application_id, " and ", header.objects, " schema objects)"));
+  }
+  if (header.user_version > kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        path, " has schema version ", header.user_version, ", newer than this build's ",
+        kSchemaVersion, "; open it with a newer dynamemd"));
+  }
+  if (header.user_version < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, " has an invalid schema version ", header.user_version));
+  }
+  return absl::OkStatus();
+}
+
+// Migration v -> v + 1 for v = 0, 1, ...: version 0 is the empty file.
+absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
+  switch (from) {
+    case 0: {
+      // AUTOINCREMENT: ids are never reused, so an append still queued for a deleted session can
+      // never land in a newer one.
+      const std::string sql = absl::StrCat(
+          "CREATE TABLE sessions ("
+          "  id INTEGER PRIMARY KEY AUTOINCREMENT,"
+          "  name TEXT NOT NULL UNIQUE,"
+          "  options BLOB NOT NULL,"
+          "  created_unix_micros INTEGER NOT NULL,"
+          "  log_size INTEGER NOT NULL) STRICT;",
+          LogTableSql("transitions", "session"), ";",
+          "CREATE TABLE watermarks ("
+          "  session INTEGER NOT NULL,"
+          "  client_id TEXT NOT NULL,"
+          "  seq INTEGER NOT NULL,"
+          "  PRIMARY KEY (session, client_id)) STRICT, WITHOUT ROWID;"
+          "CREATE TABLE checkpoints ("
+          "  session INTEGER PRIMARY KEY,"
+          "  agent_state BLOB NOT NULL,"
+          "  log_size INTEGER NOT NULL,"
+          "  created_unix_micros INTEGER NOT NULL) STRICT;"
+          "CREATE TABLE snapshots ("
+          "  id INTEGER PRIMARY KEY AUTOINCREMENT,"
+          "  name TEXT NOT NULL UNIQUE,"
+          "  session_name TEXT NOT NULL,"
+          "  options BLOB NOT NULL,"
+          "  agent_state BLOB NOT NULL,"
+          "  log_size INTEGER NOT NULL,"
+          "  created_unix_micros INTEGER NOT NULL) STRICT;",
+          LogTableSql("snapshot_transitions", "snapshot"), ";");
+      return connection.Exec(sql.c_str(), "creating schema version 1");
+    }
+    default:
+      return absl::InternalError(absl::StrCat("no migration from schema version ", from));
+  }
+}
+
+absl::Status InPath(absl::Status status, const std::string& path) {
+  if (status.ok()) return status;
+  // A file that SQLite cannot read as a database at all.
+  if (status.code() == absl::StatusCode::kDataLoss) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(path, " is not a dynamem database: ", status.message()));
+  }
+  return absl::Status(status.code(), absl::StrCat(path, ": ", status.message()));
+}
+
+}  // namespace
+
+std::string LogTableSql(absl::string_view table, absl::string_view owner_column) {
+  return absl::StrCat("CREATE TABLE ", table, " (", owner_column,
+                      " INTEGER NOT NULL,"
+                      "  idx INTEGER NOT NULL,"
+                      "  state BLOB NOT NULL,"
+                      "  action INTEGER NOT NULL,"
+                      "  reward ANY NOT NULL,"
+                      "  next_state BLOB NOT NULL,"
+                      "  terminal INTEGER NOT NULL,"
+                      "  PRIMARY KEY (",
+                      owner_column, ", idx)) STRICT, WITHOUT ROWID");
+}
+
+absl::Status CheckAndMigrate(sqlite::Connection& connection) {
+  const std::string& path = connection.path();
+  // Checked before anything is written, so that another application's file is left as it was.
+  absl::StatusOr<Header> header = ReadHeader(connection);
+  if (!header.ok()) return InPath(header.status(), path);
+  absl::Status status = CheckHeader(*header, path);
+  if (!status.ok()) return status;
+  status = connection.Exec("PRAGMA journal_mode=WAL", "switching to WAL");
+  if (!status.ok()) return InPath(status, path);
+
+  status = connection.Transaction(/*write=*/true, "migrating the schema", [&]() -> absl::Status {
+    // Again under the write lock: another process may have created the schema meanwhile.
+    absl::StatusOr<Header> locked = ReadHeader(connection);
+    if (!locked.ok()) return locked.status();
+    absl::Status checked = CheckHeader(*locked, path);
+    if (!checked.ok()) return checked;
+    if (locked->user_version == kSchemaVersion) return absl::OkStatus();
+    for (int64_t version = locked->user_version; version < kSchemaVersion; ++version) {
+      absl::Status migrated = Migrate(connection, version);
+      if (!migrated.ok()) return migrated;
+    }
+    return connection.Exec(absl::StrCat("PRAGMA application_id=", kApplicationId,
+                                        "; PRAGMA user_version=", kSchemaVersion)
+                               .c_str(),
+                           "setting the schema version");
+  });
+  return status.code() == absl::StatusCode::kFailedPrecondition ? status : InPath(status, path);
+}
+
+}  // namespace dynamem::server

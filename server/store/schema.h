@@ -1,0 +1,37 @@
+// The store's SQLite schema and its versions: what the tables are, and the check-and-migrate step
+// every Store::Open runs. Internal to the store (the benchmark borrows the log table's definition).
+// Pure functions over a borrowed Connection; thread-compatible.
+#ifndef DYNAMEM_SERVER_STORE_SCHEMA_H_
+#define DYNAMEM_SERVER_STORE_SCHEMA_H_
+
+#include <cstdint>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/string_view.h"
+#include "server/store/sqlite.h"
+
+namespace dynamem::server {
+
+// PRAGMA user_version of the schema this build writes. Version history:
+//   1: sessions, transitions, watermarks, checkpoints, snapshots, snapshot_transitions.
+inline constexpr int64_t kSchemaVersion = 1;
+// PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
+// another application's SQLite file.
+inline constexpr int64_t kApplicationId = 0x64796e6d;
+
+// CREATE TABLE for a log of transitions keyed by (`owner_column`, idx): the layout of
+// `transitions` (owner `session`) and of `snapshot_transitions` (owner `snapshot`). States are
+// DoubleBlobs; the reward column is ANY because a REAL column would store -0.0 as the integer 0.
+// Part of schema version 1: changing it needs a new version and a migration.
+std::string LogTableSql(absl::string_view table, absl::string_view owner_column);
+
+// Makes the database of `connection` a dynamem database of kSchemaVersion in one transaction:
+// creates the schema in an empty file, migrates an older version, leaves a current one alone.
+// FAILED_PRECONDITION, naming the path, for a file that is not a dynamem database (not SQLite, or
+// another application's tables) or whose schema is newer than this build's.
+absl::Status CheckAndMigrate(sqlite::Connection& connection);
+
+}  // namespace dynamem::server
+
+#endif  // DYNAMEM_SERVER_STORE_SCHEMA_H_

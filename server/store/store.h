@@ -1,0 +1,230 @@
+// Store: dynamemd's persistence, one SQLite file (WAL) holding every session's durable content:
+// its options, its append-only log of real transitions, per-client watermarks for deduplication
+// and its latest agent checkpoint; and named snapshots, point-in-time copies of a session that
+// survive the session's deletion. Appends are group-committed by a writer thread.
+//
+// Ownership: the Store owns its two SQLite connections and the writer thread; the caller owns the
+// Store. Records are returned by value. Options and agent states are opaque bytes to the store.
+// Thread safety: every method may be called from any thread at any time, until the destructor
+// starts. An Append's `done` runs on the writer thread: it should be quick (the next group waits
+// for it) and must not call the methods that flush (Flush, DeleteSession, PutCheckpoint,
+// CreateSnapshot, ReplaceSessionFromSnapshot: they would wait for the writer forever). The `fn`
+// of ReadLog / ReadSnapshotLog runs on the caller's thread with the read connection held: it must
+// not call into the Store.
+#ifndef DYNAMEM_SERVER_STORE_STORE_H_
+#define DYNAMEM_SERVER_STORE_STORE_H_
+
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <memory>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/functional/function_ref.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+
+namespace dynamem::server {
+
+namespace sqlite {
+class Connection;
+}  // namespace sqlite
+
+// How a commit reaches the disk (the file is always in WAL mode).
+enum class Durability {
+  // PRAGMA synchronous=NORMAL: a commit survives a crash of the process, not of the machine (the
+  // WAL is synced at checkpoints only).
+  kNormal,
+  // PRAGMA synchronous=FULL: the WAL is synced at every commit; survives a power loss.
+  kFull,
+};
+
+struct StoreOptions {
+  // The SQLite file, created if missing (its folder must exist). Required; not ":memory:" (the
+  // store opens the file twice).
+  std::string path;
+  Durability durability = Durability::kNormal;
+  // The longest an appended batch waits for its group commit to start: the writer holds a group
+  // open this long after its first append, for more appends to share the commit. Zero (the
+  // default) commits as soon as the writer is free; appends that arrive during a commit share the
+  // next one, so groups grow with the load by themselves. A delay only lowered the rate in every
+  // configuration of bench/store_bench.cc (10 ms: one client waiting for each ack of 100 rows
+  // gets 100 rows per 10 ms). >= 0, finite.
+  absl::Duration commit_delay = absl::ZeroDuration();
+  // A group is committed at once when this many rows wait, and holds at most about this many
+  // rows (a single larger append is committed alone). >= 1.
+  size_t max_group_rows = 50000;
+
+  // Checks every field; the message names the field and its allowed range.
+  absl::Status Validate() const;
+};
+
+// One real transition of a session's log. Non-finite numbers are the caller's to reject; the
+// store keeps whatever doubles it is given, except a NaN reward, which SQLite cannot store (the
+// append fails).
+struct Transition {
+  std::vector<double> state;
+  int32_t action = 0;
+  double reward = 0;
+  std::vector<double> next_state;
+  bool terminal = false;
+};
+
+struct SessionRecord {
+  int64_t id = 0;  // assigned by the store, never reused
+  std::string name;
+  std::string options;
+  int64_t created_unix_micros = 0;
+  int64_t log_size = 0;  // durable transitions: the log is indices [0, log_size)
+};
+
+struct CheckpointRecord {
+  std::string agent_state;
+  int64_t log_size = 0;             // the prefix of the log the agent state covers
+  int64_t created_unix_micros = 0;  // 0 on PutCheckpoint: the store sets the time of the put
+};
+
+struct SnapshotRecord {
+  int64_t id = 0;  // assigned by the store, never reused
+  std::string name;
+  std::string session_name;  // the session it was taken of, at the time
+  std::string options;
+  std::string agent_state;  // left empty by ListSnapshots
+  int64_t log_size = 0;
+  int64_t created_unix_micros = 0;
+};
+
+class Store {
+ public:
+  // Opens or creates the file, creates or migrates the schema (its version is PRAGMA
+  // user_version), and starts the writer thread. FAILED_PRECONDITION, naming the path, for a file
+  // that is not a dynamem database or whose schema is newer than this build's.
+  static absl::StatusOr<std::unique_ptr<Store>> Open(const StoreOptions& options);
+  // Commits everything appended (running every `done`), then stops the writer thread.
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one.
+  absl::StatusOr<SessionRecord> CreateSession(absl::string_view name, absl::string_view options);
+  absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by id
+  absl::StatusOr<SessionRecord> GetSession(int64_t id);       // NOT_FOUND
+  // Flushes, then deletes the session with its log, watermarks and checkpoint in one transaction;
+  // its snapshots stay. An append of it still queued afterwards fails with NOT_FOUND. NOT_FOUND.
+  absl::Status DeleteSession(int64_t id);
+
+  // Group commit: queues `rows` for the end of the session's log and, unless `client_id` is
+  // empty, raises the watermark of (session, client_id) to `client_seq` (never lowers it), both
+  // in the same transaction. Never blocks on disk. Rows of one session keep their Append order
+  // (the order of the calls). `done` runs once, on the writer thread, after the commit (OK) or
+  // with the reason it failed: NOT_FOUND for an unknown session or INVALID_ARGUMENT for a NaN
+  // reward (that append alone), or the status of a failed commit, which fails every append of the
+  // group and keeps none of it (a later append may retry). Empty `rows` with a client_id just
+  // records the watermark. `done` may be empty.
+  void Append(int64_t session, std::string client_id, int64_t client_seq,
+              std::vector<Transition> rows, std::function<void(absl::Status)> done);
+  // Blocks until every append made before the call is committed or failed and its `done` has
+  // run; commits at once rather than after commit_delay. Returns the first failure among the
+  // appends it waited for (each also went to its `done`), else OK.
+  absl::Status Flush();
+  // The durable watermarks of the session, by client_id. NOT_FOUND.
+  absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Watermarks(int64_t session);
+  // Calls fn(index, transition) for the session's durable log from index `first` on (none when
+  // `first` >= log_size), in order, in one read transaction; stops at the first non-OK from fn
+  // and returns it. NOT_FOUND; INVALID_ARGUMENT on a negative `first`; DATA_LOSS, naming the
+  // session and the index, on a state or next_state blob whose length is not a multiple of 8, or
+  // on a gap in the log.
+  absl::Status ReadLog(int64_t session, int64_t first,
+                       const std::function<absl::Status(int64_t index, const Transition&)>& fn);
+
+  // Checkpoints. PutCheckpoint flushes, then replaces the session's checkpoint; its log_size must
+  // be within [0, the durable log size] (OUT_OF_RANGE). NOT_FOUND for an unknown session, and
+  // from GetCheckpoint when the session has none.
+  absl::Status PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint);
+  absl::StatusOr<CheckpointRecord> GetCheckpoint(int64_t session);
+
+  // Snapshots. CreateSnapshot flushes, then in one transaction copies the session's log
+  // [0, log_size) (OUT_OF_RANGE past the durable log) with the given options and agent bytes.
+  // INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one, NOT_FOUND for an unknown
+  // session. The other methods give NOT_FOUND for an unknown snapshot name.
+  absl::StatusOr<SnapshotRecord> CreateSnapshot(absl::string_view name, int64_t session,
+                                                absl::string_view options,
+                                                absl::string_view agent_state, int64_t log_size);
+  // By name; agent_state is left empty (it can be large: GetSnapshot has it).
+  absl::StatusOr<std::vector<SnapshotRecord>> ListSnapshots();
+  absl::StatusOr<SnapshotRecord> GetSnapshot(absl::string_view name);
+  // As ReadLog, over the snapshot's whole log.
+  absl::Status ReadSnapshotLog(absl::string_view name,
+                               const std::function<absl::Status(int64_t, const Transition&)>& fn);
+  absl::Status DeleteSnapshot(absl::string_view name);
+
+  // Restore, each in one transaction. CreateSessionFromSnapshot: a new session `new_name` with
+  // the snapshot's options and log, and its agent bytes as the checkpoint (covering the whole
+  // log); no watermarks. ReplaceSessionFromSnapshot flushes, then gives the existing session the
+  // snapshot's options, log and checkpoint and clears its watermarks (a snapshot has none: its
+  // log predates them); the session keeps its id, name and creation time, and its old content is
+  // gone only if the whole transaction commits. An append racing with the replace lands either
+  // before it (and is replaced) or after it (at the end of the snapshot's log).
+  absl::StatusOr<SessionRecord> CreateSessionFromSnapshot(absl::string_view snapshot,
+                                                          absl::string_view new_name);
+  absl::StatusOr<SessionRecord> ReplaceSessionFromSnapshot(absl::string_view snapshot,
+                                                           int64_t session);
+
+ private:
+  struct PendingAppend {
+    int64_t session;
+    std::string client_id;
+    int64_t client_seq;
+    std::vector<Transition> rows;
+    std::function<void(absl::Status)> done;
+    uint64_t ticket;  // its place in the order of all appends
+    absl::Time queued;
+  };
+  struct FlushWaiter;
+
+  Store(const StoreOptions& options, std::unique_ptr<sqlite::Connection> writer,
+        std::unique_ptr<sqlite::Connection> reader);
+  void WriterLoop();
+  // Commits `group` on the writer connection; the status of each append, in order.
+  std::vector<absl::Status> CommitGroup(const std::deque<PendingAppend>& group);
+  // Flush for the methods that must follow every earlier append; their own transaction reports
+  // what matters to them, and each append's failure went to its `done`.
+  void DrainAppends();
+  // Runs `body` in a write transaction on the read connection, serialized with the writer.
+  absl::Status WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(reader_mu_);
+
+  const StoreOptions options_;
+
+  // Writer thread state. The writer connection is used by the writer thread only.
+  std::unique_ptr<sqlite::Connection> writer_;
+  absl::Mutex queue_mu_;
+  absl::CondVar work_cv_;     // the writer waits here: an append, a Flush, the destructor
+  absl::CondVar flushed_cv_;  // Flush waits here: a group finished
+  std::deque<PendingAppend> queue_ ABSL_GUARDED_BY(queue_mu_);
+  size_t queued_rows_ ABSL_GUARDED_BY(queue_mu_) = 0;
+  uint64_t next_ticket_ ABSL_GUARDED_BY(queue_mu_) = 1;      // appends are numbered 1, 2, ...
+  uint64_t finished_ticket_ ABSL_GUARDED_BY(queue_mu_) = 0;  // every ticket <= it is done
+  std::vector<FlushWaiter*> flush_waiters_ ABSL_GUARDED_BY(queue_mu_);
+  bool stopping_ ABSL_GUARDED_BY(queue_mu_) = false;
+  std::thread writer_thread_;
+
+  // The read connection, which also runs every write transaction other than a group commit.
+  absl::Mutex reader_mu_ ABSL_ACQUIRED_BEFORE(write_mu_);
+  std::unique_ptr<sqlite::Connection> reader_ ABSL_GUARDED_BY(reader_mu_);
+  // Held for every write transaction of either connection, so that they queue here instead of
+  // polling SQLite's busy handler (busy_timeout remains for other processes).
+  absl::Mutex write_mu_;
+};
+
+}  // namespace dynamem::server
+
+#endif  // DYNAMEM_SERVER_STORE_STORE_H_

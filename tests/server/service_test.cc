@@ -1,0 +1,708 @@
+// The service through its real API: the dynamemd binary on a free loopback port with a temporary
+// database, driven with the generated stubs. Restart (clean and crash), snapshot and export
+// round trips, several clients on one session, and the error of every RPC.
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <filesystem>
+#include <mutex>
+#include <memory>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "core/sim/pendulum.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "grpcpp/create_channel.h"
+#include "grpcpp/generic/generic_stub.h"
+#include "grpcpp/security/credentials.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/testing/dynamemd.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::PendulumSession;
+using testing::PendulumTransitions;
+using testing::PendulumReward;
+
+v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef r;
+  r.set_name(name);
+  return r;
+}
+
+class ServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::testing::TempDir() + "/" +
+           ::testing::UnitTest::GetInstance()->current_test_info()->name();
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    Start();
+  }
+  void Start() {
+    absl::StatusOr<std::unique_ptr<testing::Dynamemd>> daemon = testing::Dynamemd::Start(dir_);
+    ASSERT_TRUE(daemon.ok()) << daemon.status();
+    daemon_ = *std::move(daemon);
+    channel_ = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
+    stub_ = v1::Dynamem::NewStub(channel_);
+  }
+  void Restart() {
+    ASSERT_EQ(daemon_->Stop(), 0) << daemon_->log();
+    Start();
+  }
+
+  v1::Session Create(const std::string& name, const v1::SessionOptions& options) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(name);
+    *request.mutable_options() = options;
+    v1::Session session;
+    const grpc::Status status = stub_->CreateSession(&context, request, &session);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return session;
+  }
+
+  // Ingests `transitions` in batches of `batch` as client `client`, numbered from `first_seq`;
+  // returns the acks.
+  std::vector<v1::IngestResponse> Ingest(const std::string& name, const std::string& client,
+                                         const std::vector<v1::Transition>& transitions,
+                                         int batch, uint64_t first_seq = 1) {
+    grpc::ClientContext context;
+    auto stream = stub_->Ingest(&context);
+    uint64_t seq = first_seq;
+    for (size_t i = 0; i < transitions.size(); i += batch, ++seq) {
+      v1::IngestRequest request;
+      *request.mutable_session() = Ref(name);
+      request.set_client_id(client);
+      request.set_sequence(seq);
+      for (size_t j = i; j < std::min(transitions.size(), i + batch); ++j) {
+        *request.add_transitions() = transitions[j];
+      }
+      EXPECT_TRUE(stream->Write(request));
+    }
+    stream->WritesDone();
+    std::vector<v1::IngestResponse> acks;
+    for (v1::IngestResponse ack; stream->Read(&ack);) acks.push_back(ack);
+    const grpc::Status status = stream->Finish();
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return acks;
+  }
+
+  v1::Stats Stats(const std::string& name) {
+    grpc::ClientContext context;
+    v1::GetStatsRequest request;
+    *request.mutable_session() = Ref(name);
+    v1::Stats stats;
+    EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
+    return stats;
+  }
+
+  // Predictions of a fixed grid of queries, as bytes (comparable exactly).
+  std::string Predictions(const std::string& name) {
+    grpc::ClientContext context;
+    v1::PredictRequest request;
+    *request.mutable_session() = Ref(name);
+    for (int i = 0; i < 60; ++i) {
+      v1::PredictQuery* q = request.add_queries();
+      q->add_state(-3.1 + 0.105 * i);
+      q->add_state(-9 + 0.3 * i);
+      q->set_action(i % 3);
+    }
+    v1::PredictResponse response;
+    const grpc::Status status = stub_->Predict(&context, request, &response);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    EXPECT_EQ(response.predictions_size(), 60);
+    return response.SerializeAsString();
+  }
+
+  // Greedy actions and Q values over the same grid, as bytes.
+  std::string Actions(const std::string& name) {
+    std::string out;
+    for (int i = 0; i < 30; ++i) {
+      grpc::ClientContext context;
+      v1::ActRequest request;
+      *request.mutable_session() = Ref(name);
+      request.add_state(-3 + 0.2 * i);
+      request.add_state(5 - 0.33 * i);
+      v1::ActResponse response;
+      EXPECT_TRUE(stub_->Act(&context, request, &response).ok());
+      out += response.SerializeAsString();
+    }
+    return out;
+  }
+
+  // Runs `episodes` pendulum episodes of `steps` steps through one Control stream; returns the
+  // transitions it sent.
+  int RunControl(const std::string& name, const std::string& client, int episodes, int steps) {
+    const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+    grpc::ClientContext context;
+    auto stream = stub_->Control(&context);
+    uint64_t step = 0;
+    int transitions = 0;
+    for (int e = 0; e < episodes; ++e) {
+      double state[2] = {M_PI, 0.0};
+      v1::ControlRequest request;
+      *request.mutable_session() = Ref(name);
+      request.set_client_id(client);
+      request.set_step(++step);
+      request.set_episode_start(true);
+      request.add_state(state[0]);
+      request.add_state(state[1]);
+      v1::ControlResponse response;
+      EXPECT_TRUE(stream->Write(request) && stream->Read(&response));
+      for (int k = 0; k < steps; ++k) {
+        const int action = response.action();
+        EXPECT_GE(action, 0);
+        const double u[1] = {-3.0 + 3.0 * action};
+        double next[2];
+        EXPECT_TRUE(dynamics.Step(state, u, next).ok());
+        request.Clear();
+        request.set_step(++step);
+        request.add_previous_state(state[0]);
+        request.add_previous_state(state[1]);
+        request.set_previous_action(action);
+        request.set_reward(PendulumReward(next));
+        request.add_state(next[0]);
+        request.add_state(next[1]);
+        request.set_truncated(k + 1 == steps);
+        EXPECT_TRUE(stream->Write(request) && stream->Read(&response));
+        EXPECT_EQ(response.step(), step);
+        ++transitions;
+        state[0] = next[0];
+        state[1] = next[1];
+      }
+      EXPECT_EQ(response.action(), -1);  // the episode ended
+    }
+    stream->WritesDone();
+    const grpc::Status status = stream->Finish();
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return transitions;
+  }
+
+  std::string dir_;
+  std::unique_ptr<testing::Dynamemd> daemon_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Dynamem::Stub> stub_;
+};
+
+TEST_F(ServiceTest, SessionsCreateGetListDelete) {
+  const v1::Session created = Create("arm", PendulumSession(v1::ALGORITHM_SARSA));
+  EXPECT_EQ(created.name(), "arm");
+  EXPECT_GT(created.id(), 0u);
+  Create("model-only", PendulumSession(v1::ALGORITHM_NONE));
+  {
+    grpc::ClientContext context;
+    v1::ListSessionsResponse list;
+    ASSERT_TRUE(stub_->ListSessions(&context, {}, &list).ok());
+    ASSERT_EQ(list.sessions_size(), 2);
+    EXPECT_EQ(list.sessions(0).name(), "arm");
+    EXPECT_EQ(list.sessions(1).name(), "model-only");
+  }
+  {
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    request.mutable_session()->set_id(created.id());
+    v1::Session got;
+    ASSERT_TRUE(stub_->GetSession(&context, request, &got).ok());
+    EXPECT_EQ(got.SerializeAsString(), created.SerializeAsString());
+  }
+  {
+    grpc::ClientContext context;
+    v1::DeleteSessionRequest request;
+    *request.mutable_session() = Ref("arm");
+    v1::DeleteSessionResponse response;
+    ASSERT_TRUE(stub_->DeleteSession(&context, request, &response).ok());
+  }
+  Restart();
+  grpc::ClientContext context;
+  v1::ListSessionsResponse list;
+  ASSERT_TRUE(stub_->ListSessions(&context, {}, &list).ok());
+  ASSERT_EQ(list.sessions_size(), 1);
+  EXPECT_EQ(list.sessions(0).name(), "model-only");
+}
+
+TEST_F(ServiceTest, RestartKeepsSessionMemoryAgentAndPredictions) {
+  Create("p", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
+  const std::vector<v1::Transition> transitions = PendulumTransitions(3000, 1);
+  const std::vector<v1::IngestResponse> acks = Ingest("p", "logger", transitions, 100);
+  ASSERT_EQ(acks.size(), 30u);
+  EXPECT_EQ(acks.back().durable_sequence(), 30u);
+  EXPECT_EQ(RunControl("p", "robot", 3, 50), 150);
+  const std::string predictions = Predictions("p");
+  const std::string actions = Actions("p");
+  const v1::Stats before = Stats("p");
+  EXPECT_EQ(before.memory_size(), 3150u);
+
+  Restart();
+  const v1::Stats after = Stats("p");
+  EXPECT_EQ(after.memory_size(), 3150u);
+  EXPECT_EQ(after.log_size(), 3150u);
+  EXPECT_EQ(after.model_updates(), before.model_updates());
+  EXPECT_EQ(after.real_updates(), before.real_updates());
+  EXPECT_EQ(Predictions("p"), predictions);
+  EXPECT_EQ(Actions("p"), actions);
+}
+
+TEST_F(ServiceTest, CrashLosesNothingAcknowledged) {
+  Create("p", PendulumSession(v1::ALGORITHM_DYNA));
+  const std::vector<v1::Transition> transitions = PendulumTransitions(2000, 2);
+  const std::vector<v1::IngestResponse> acks = Ingest("p", "logger", transitions, 50);
+  ASSERT_EQ(acks.size(), 40u);
+  daemon_->Kill();
+  Start();
+  EXPECT_EQ(Stats("p").memory_size(), 2000u);
+  // A batch resent after the crash is acknowledged without being stored again.
+  const std::vector<v1::Transition> again(transitions.end() - 50, transitions.end());
+  const std::vector<v1::IngestResponse> resent = Ingest("p", "logger", again, 50, /*first_seq=*/40);
+  ASSERT_EQ(resent.size(), 1u);
+  EXPECT_EQ(resent[0].stored(), 0u);
+  EXPECT_EQ(Stats("p").memory_size(), 2000u);
+}
+
+// A control loop learns without waiting for the disk; each answer says how far its steps are
+// durable, and after a crash the client resends the rest, which are stored once.
+TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
+  Create("p", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  std::vector<v1::ControlRequest> sent;
+  uint64_t durable = 0;
+  {
+    grpc::ClientContext context;
+    auto stream = stub_->Control(&context);
+    double state[2] = {M_PI, 0.0};
+    v1::ControlRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_client_id("robot");
+    request.set_step(1);
+    request.set_episode_start(true);
+    request.add_state(state[0]);
+    request.add_state(state[1]);
+    v1::ControlResponse response;
+    for (uint64_t step = 1; step <= 300; ++step) {
+      sent.push_back(request);
+      ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+      EXPECT_LE(response.durable_step(), step);
+      EXPECT_GE(response.durable_step(), durable);  // never goes back
+      durable = response.durable_step();
+      // Slow the loop now and then so that group commits land within it.
+      if (step % 50 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(40));
+      const int action = response.action();
+      const double u[1] = {-3.0 + 3.0 * action};
+      double next[2];
+      ASSERT_TRUE(dynamics.Step(state, u, next).ok());
+      request.Clear();
+      request.set_step(step + 1);
+      request.add_previous_state(state[0]);
+      request.add_previous_state(state[1]);
+      request.set_previous_action(action);
+      request.set_reward(PendulumReward(next));
+      request.add_state(next[0]);
+      request.add_state(next[1]);
+      state[0] = next[0];
+      state[1] = next[1];
+    }
+    EXPECT_GE(durable, 200u);  // the 40 ms pauses let commits through
+    daemon_->Kill();            // the crash; the stream dies with it
+    stream->Finish().IgnoreError();
+  }
+  Start();
+  const uint64_t memory_after_crash = Stats("p").memory_size();
+  EXPECT_GE(memory_after_crash, durable - 1);  // step 1 started the episode: no transition
+  // The client resends everything not known durable, and a few it knows are (harmless).
+  grpc::ClientContext context;
+  auto stream = stub_->Control(&context);
+  for (uint64_t step = durable - 5; step <= sent.size(); ++step) {
+    v1::ControlRequest request = sent[step - 1];
+    *request.mutable_session() = Ref("p");
+    request.set_client_id("robot");
+    v1::ControlResponse response;
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+    EXPECT_EQ(response.step(), step);
+  }
+  stream->WritesDone();
+  ASSERT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(Stats("p").memory_size(), 299u);
+  Restart();
+  EXPECT_EQ(Stats("p").memory_size(), 299u);
+  EXPECT_EQ(Stats("p").log_size(), 299u);
+}
+
+TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
+  Create("p", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
+  Ingest("p", "logger", PendulumTransitions(1500, 3), 100);
+  RunControl("p", "robot", 2, 40);
+  const std::string predictions = Predictions("p");
+  const std::string actions = Actions("p");
+  {
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_name("first");
+    v1::Snapshot snapshot;
+    ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
+    EXPECT_EQ(snapshot.memory_size(), 1580u);
+    EXPECT_EQ(snapshot.session_name(), "p");
+  }
+  // Learning goes on after the snapshot...
+  Ingest("p", "logger", PendulumTransitions(500, 4), 100, /*first_seq=*/100);
+  RunControl("p", "robot2", 2, 40);
+  EXPECT_NE(Predictions("p"), predictions);
+  {  // ...into a new session, the snapshot's state.
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot("first");
+    request.set_new_session("p-copy");
+    v1::Session session;
+    ASSERT_TRUE(stub_->RestoreSnapshot(&context, request, &session).ok());
+    EXPECT_EQ(Predictions("p-copy"), predictions);
+    EXPECT_EQ(Actions("p-copy"), actions);
+  }
+  {  // A restore from an unknown snapshot leaves the session as it was.
+    const std::string now = Predictions("p");
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot("nope");
+    *request.mutable_replace() = Ref("p");
+    v1::Session session;
+    const grpc::Status status = stub_->RestoreSnapshot(&context, request, &session);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_THAT(status.error_message(), HasSubstr("nope"));
+    EXPECT_EQ(Predictions("p"), now);
+  }
+  {  // Replacing the session puts it back.
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot("first");
+    *request.mutable_replace() = Ref("p");
+    v1::Session session;
+    ASSERT_TRUE(stub_->RestoreSnapshot(&context, request, &session).ok());
+    EXPECT_EQ(Predictions("p"), predictions);
+    EXPECT_EQ(Actions("p"), actions);
+  }
+  // Export and import.
+  std::vector<v1::SessionChunk> chunks;
+  {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    *request.mutable_session() = Ref("p");
+    auto reader = stub_->ExportSession(&context, request);
+    for (v1::SessionChunk chunk; reader->Read(&chunk);) chunks.push_back(chunk);
+    ASSERT_TRUE(reader->Finish().ok());
+  }
+  ASSERT_GE(chunks.size(), 2u);
+  ASSERT_TRUE(chunks[0].has_header());
+  EXPECT_EQ(chunks[0].header().memory_size(), 1580u);
+  chunks[0].mutable_header()->set_name("p-imported");
+  {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    for (const v1::SessionChunk& chunk : chunks) ASSERT_TRUE(writer->Write(chunk));
+    writer->WritesDone();
+    const grpc::Status status = writer->Finish();
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    EXPECT_EQ(session.name(), "p-imported");
+  }
+  EXPECT_EQ(Predictions("p-imported"), predictions);
+  EXPECT_EQ(Actions("p-imported"), actions);
+  // All of it survives a restart.
+  Restart();
+  EXPECT_EQ(Predictions("p-copy"), predictions);
+  EXPECT_EQ(Predictions("p-imported"), predictions);
+  EXPECT_EQ(Actions("p-imported"), actions);
+  {
+    grpc::ClientContext context;
+    v1::ListSnapshotsResponse list;
+    ASSERT_TRUE(stub_->ListSnapshots(&context, {}, &list).ok());
+    ASSERT_EQ(list.snapshots_size(), 1);
+    EXPECT_EQ(list.snapshots(0).name(), "first");
+  }
+  {
+    grpc::ClientContext context;
+    v1::DeleteSnapshotRequest request;
+    request.set_snapshot("first");
+    v1::DeleteSnapshotResponse response;
+    ASSERT_TRUE(stub_->DeleteSnapshot(&context, request, &response).ok());
+  }
+}
+
+TEST_F(ServiceTest, SeveralClientsOnOneSession) {
+  Create("shared", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
+  const std::vector<v1::Transition> logged = PendulumTransitions(2000, 5);
+  std::vector<std::thread> threads;
+  int control_transitions[4] = {0, 0, 0, 0};
+  for (int c = 0; c < 4; ++c) {
+    threads.emplace_back([&, c] {
+      control_transitions[c] = RunControl("shared", "robot" + std::to_string(c), 5, 40);
+    });
+  }
+  uint64_t stored = 0;
+  threads.emplace_back([&] {
+    // 20 batches, then the last 5 sent again (a reconnect): stored once.
+    for (const v1::IngestResponse& ack : Ingest("shared", "logger", logged, 100)) {
+      stored += ack.stored();
+    }
+    const std::vector<v1::Transition> tail(logged.end() - 500, logged.end());
+    for (const v1::IngestResponse& ack : Ingest("shared", "logger", tail, 100, 16)) {
+      stored += ack.stored();
+    }
+  });
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(stored, 2000u);
+  const v1::Stats stats = Stats("shared");
+  EXPECT_EQ(stats.steps(), 4u * 5 * 40);
+  EXPECT_EQ(stats.episodes(), 4u * 5);
+  EXPECT_EQ(stats.ingested(), 2000u);
+  // The robots start alike and may repeat one another's transitions exactly: those are learned
+  // and logged, but stored in the memory once.
+  EXPECT_EQ(stats.memory_size() + stats.repeats(), 2000u + 800);
+  EXPECT_EQ(stats.real_updates(), 2000u + 800);
+  Restart();
+  EXPECT_EQ(Stats("shared").memory_size(), stats.memory_size());
+  EXPECT_EQ(Stats("shared").log_size(), 2800u);
+}
+
+// Each RPC's error for a bad request: the code and a message that names the field.
+TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
+  Create("p", PendulumSession(v1::ALGORITHM_SARSA));
+  Create("m", PendulumSession(v1::ALGORITHM_NONE));
+  const auto expect = [](const grpc::Status& status, grpc::StatusCode code,
+                         const std::string& words) {
+    EXPECT_EQ(status.error_code(), code) << status.error_message();
+    EXPECT_THAT(status.error_message(), HasSubstr(words));
+  };
+  {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name("p");
+    *request.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
+    v1::Session s;
+    expect(stub_->CreateSession(&context, request, &s), grpc::StatusCode::ALREADY_EXISTS, "'p'");
+  }
+  const auto create_with = [&](auto mutate, const std::string& words) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name("new");
+    *request.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
+    mutate(request);
+    v1::Session s;
+    expect(stub_->CreateSession(&context, request, &s), grpc::StatusCode::INVALID_ARGUMENT, words);
+  };
+  create_with([](v1::CreateSessionRequest& r) { r.set_name(""); }, "name");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_state(1)->set_upper(-100); },
+              "options.state[1]");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->clear_actions(); },
+              "options.actions");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_actions(1)->add_values(1); },
+              "options.actions[1].values");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_model()->set_k(2); },
+              "options.model.k");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_model()->add_interval_limit(1); },
+              "options.model.interval_limit");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_alpha(2); },
+              "alpha");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_algorithm(v1::ALGORITHM_UNSPECIFIED); },
+              "options.agent.algorithm");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_goal()->add_lower(0); },
+              "options.goal");
+  {
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    *request.mutable_session() = Ref("nope");
+    v1::Session s;
+    expect(stub_->GetSession(&context, request, &s), grpc::StatusCode::NOT_FOUND, "'nope'");
+  }
+  {
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    v1::Session s;
+    expect(stub_->GetSession(&context, request, &s), grpc::StatusCode::INVALID_ARGUMENT, "session");
+  }
+  {
+    grpc::ClientContext context;
+    v1::DeleteSessionRequest request;
+    request.mutable_session()->set_id(999);
+    v1::DeleteSessionResponse r;
+    expect(stub_->DeleteSession(&context, request, &r), grpc::StatusCode::NOT_FOUND, "999");
+  }
+  {
+    grpc::ClientContext context;
+    v1::ActRequest request;
+    *request.mutable_session() = Ref("p");
+    request.add_state(0);
+    v1::ActResponse r;
+    expect(stub_->Act(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT, "state");
+  }
+  {
+    grpc::ClientContext context;
+    v1::ActRequest request;
+    *request.mutable_session() = Ref("m");
+    request.add_state(0);
+    request.add_state(0);
+    v1::ActResponse r;
+    expect(stub_->Act(&context, request, &r), grpc::StatusCode::FAILED_PRECONDITION, "no agent");
+  }
+  {
+    grpc::ClientContext context;
+    v1::PredictRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::PredictQuery* q = request.add_queries();
+    q->add_state(0);
+    q->add_state(NAN);
+    v1::PredictResponse r;
+    expect(stub_->Predict(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT,
+           "queries[0].state[1]");
+  }
+  {
+    grpc::ClientContext context;
+    v1::PredictRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::PredictQuery* q = request.add_queries();
+    q->add_state(0);
+    q->add_state(0);
+    q->set_action(3);
+    v1::PredictResponse r;
+    expect(stub_->Predict(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT,
+           "queries[0].action");
+  }
+  {
+    grpc::ClientContext context;
+    v1::LeadInRequest request;
+    *request.mutable_session() = Ref("p");
+    request.add_target(1);
+    v1::LeadInResponse r;
+    expect(stub_->LeadIn(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT, "target");
+  }
+  {
+    grpc::ClientContext context;
+    v1::GetStatsRequest request;
+    *request.mutable_session() = Ref("zzz");
+    v1::Stats r;
+    expect(stub_->GetStats(&context, request, &r), grpc::StatusCode::NOT_FOUND, "'zzz'");
+  }
+  {
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::Snapshot r;
+    expect(stub_->CreateSnapshot(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT, "name");
+  }
+  {
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot("none");
+    request.set_new_session("x");
+    v1::Session r;
+    expect(stub_->RestoreSnapshot(&context, request, &r), grpc::StatusCode::NOT_FOUND, "none");
+  }
+  {
+    grpc::ClientContext context;
+    v1::DeleteSnapshotRequest request;
+    request.set_snapshot("none");
+    v1::DeleteSnapshotResponse r;
+    expect(stub_->DeleteSnapshot(&context, request, &r), grpc::StatusCode::NOT_FOUND, "none");
+  }
+  {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    *request.mutable_session() = Ref("nope");
+    auto reader = stub_->ExportSession(&context, request);
+    v1::SessionChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    expect(reader->Finish(), grpc::StatusCode::NOT_FOUND, "'nope'");
+  }
+  {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    v1::SessionChunk chunk;
+    chunk.mutable_transitions();
+    writer->Write(chunk);
+    writer->WritesDone();
+    expect(writer->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "header");
+  }
+  const auto control_error = [&](auto mutate, grpc::StatusCode code, const std::string& words) {
+    grpc::ClientContext context;
+    auto stream = stub_->Control(&context);
+    v1::ControlRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_client_id("r");
+    request.set_step(1);
+    request.set_episode_start(true);
+    request.add_state(M_PI);
+    request.add_state(0);
+    mutate(request);
+    stream->Write(request);
+    v1::ControlResponse response;
+    EXPECT_FALSE(stream->Read(&response));
+    expect(stream->Finish(), code, words);
+  };
+  control_error([](v1::ControlRequest& r) { r.clear_session(); }, grpc::StatusCode::INVALID_ARGUMENT,
+                "session");
+  control_error([](v1::ControlRequest& r) { *r.mutable_session() = Ref("m"); },
+                grpc::StatusCode::FAILED_PRECONDITION, "no agent");
+  control_error([](v1::ControlRequest& r) { r.clear_client_id(); }, grpc::StatusCode::INVALID_ARGUMENT,
+                "client_id");
+  control_error([](v1::ControlRequest& r) { r.set_state(1, INFINITY); },
+                grpc::StatusCode::INVALID_ARGUMENT, "state[1]");
+  control_error([](v1::ControlRequest& r) { r.set_episode_start(false); },
+                grpc::StatusCode::INVALID_ARGUMENT, "previous_state");
+  control_error([](v1::ControlRequest& r) { r.set_step(0); }, grpc::StatusCode::INVALID_ARGUMENT,
+                "step");
+  {
+    grpc::ClientContext context;
+    auto stream = stub_->Ingest(&context);
+    v1::IngestRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_client_id("l");
+    request.set_sequence(1);
+    *request.add_transitions() = PendulumTransitions(1, 1)[0];
+    request.mutable_transitions(0)->add_next_state(1);
+    stream->Write(request);
+    stream->WritesDone();
+    v1::IngestResponse response;
+    EXPECT_FALSE(stream->Read(&response));
+    expect(stream->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "transitions[0].next_state");
+  }
+  // Nothing of it reached the sessions, and the daemon is fine.
+  EXPECT_EQ(Stats("p").memory_size(), 0u);
+  EXPECT_EQ(Stats("p").steps(), 0u);
+}
+
+TEST_F(ServiceTest, HealthServiceAnswersServing) {
+  grpc::GenericStub generic(channel_);
+  grpc::ClientContext context;
+  grpc::ByteBuffer request;  // HealthCheckRequest{service: ""} is the empty message
+  grpc::Slice empty("");
+  request = grpc::ByteBuffer(&empty, 1);
+  grpc::ByteBuffer response;
+  std::mutex mu;
+  std::condition_variable done_cv;
+  bool done = false;
+  grpc::Status status;
+  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
+                    &response, [&](grpc::Status s) {
+                      std::lock_guard<std::mutex> lock(mu);
+                      status = s;
+                      done = true;
+                      done_cv.notify_one();
+                    });
+  std::unique_lock<std::mutex> lock(mu);
+  done_cv.wait(lock, [&] { return done; });
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
+}
+
+}  // namespace
+}  // namespace dynamem

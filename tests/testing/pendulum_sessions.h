@@ -1,0 +1,78 @@
+// The pendulum swing-up as the service tests and benchmarks use it: its SessionOptions (the ones
+// `dynamem train --env pendulum` sends, client/cli/env_sessions.h, with the thesis' tile interval
+// limit) for any algorithm including ALGORITHM_NONE, and transitions of the real simulator from
+// uniformly random states under random actions, seeded. Pure functions.
+#ifndef DYNAMEM_TESTS_TESTING_PENDULUM_SESSIONS_H_
+#define DYNAMEM_TESTS_TESTING_PENDULUM_SESSIONS_H_
+
+#include <cstdint>
+#include <cstdlib>
+#include <random>
+#include <vector>
+
+#include "client/cli/env_sessions.h"
+#include "core/sim/pendulum.h"
+#include "dynamem/v1/dynamem.pb.h"
+
+namespace dynamem::testing {
+
+inline v1::SessionOptions PendulumSession(v1::Algorithm algorithm, uint64_t seed = 7) {
+  TrainAgent agent;
+  agent.limit = IntervalLimit::kTile;
+  agent.seed = seed;
+  switch (algorithm) {
+    case v1::ALGORITHM_Q_LEARNING:
+      agent.kind = AgentKind::kQLearning;
+      break;
+    case v1::ALGORITHM_DYNA:
+      agent.kind = AgentKind::kDyna;
+      break;
+    case v1::ALGORITHM_PRIORITIZED_SWEEPING:
+      agent.kind = AgentKind::kPs;
+      break;
+    case v1::ALGORITHM_LOOK_AHEAD_DYNA:
+      agent.kind = AgentKind::kLaDyna;
+      break;
+    default:  // SARSA, and NONE below
+      agent.kind = AgentKind::kSarsa;
+  }
+  const PendulumTask task = *PendulumTask::Create();
+  v1::SessionOptions options = *PendulumSessionOptions(task, agent);
+  options.mutable_agent()->set_algorithm(algorithm);
+  return options;
+}
+
+// -(5 theta^2 + 0.1 omega^2) of the state reached (the action's term left out: data, not a task).
+inline double PendulumReward(const double next[2]) {
+  return -(5 * next[0] * next[0] + 0.1 * next[1] * next[1]);
+}
+
+inline std::vector<v1::Transition> PendulumTransitions(int64_t n, uint64_t seed) {
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> theta(-M_PI, M_PI),
+      omega(-kPendulumMaxVelocity, kPendulumMaxVelocity);
+  std::uniform_int_distribution<int> action(0, 2);
+  std::vector<v1::Transition> out;
+  out.reserve(n);
+  for (int64_t i = 0; i < n; ++i) {
+    const double s[2] = {theta(rng), omega(rng)};
+    const int a = action(rng);
+    const double u[1] = {-3.0 + 3.0 * a};
+    double next[2];
+    if (!dynamics.Step(s, u, next).ok()) std::abort();  // finite inputs: cannot fail
+    v1::Transition t;
+    t.add_state(s[0]);
+    t.add_state(s[1]);
+    t.set_action(a);
+    t.set_reward(PendulumReward(next));
+    t.add_next_state(next[0]);
+    t.add_next_state(next[1]);
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+}  // namespace dynamem::testing
+
+#endif  // DYNAMEM_TESTS_TESTING_PENDULUM_SESSIONS_H_
