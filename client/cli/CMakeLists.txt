@@ -1,12 +1,27 @@
-# dynamem_cli: the CLI's building blocks (flag parser, CSV reader/writer, subcommand table,
-# predict); the `dynamem` binary adds the lab experiments and main.
+# dynamem_cli: the CLI's building blocks (flag parser, CSV reader/writer, JSON writer,
+# subcommand table, model flags); the lab experiments build on it.
 add_library(dynamem_cli STATIC
   command.cc
   csv.cc
   flag_parser.cc
-  model_flags.cc
-  predict_command.cc)
+  json.cc
+  model_flags.cc)
 target_link_libraries(dynamem_cli PUBLIC dynamem_core)
 
+# dynamem_commands: the commands beside `lab`: predict (local, or a session's model), train
+# and the session commands over the client library; the environment sessions take the lab's
+# seeds.
+add_library(dynamem_commands STATIC
+  env_sessions.cc
+  predict_command.cc
+  server_flags.cc
+  session_commands.cc
+  train_command.cc)
+target_link_libraries(dynamem_commands PUBLIC dynamem_cli dynamem_lab dynamem_client)
+
 add_executable(dynamem main.cc)
-target_link_libraries(dynamem PRIVATE dynamem_lab dynamem_cli)
+target_link_libraries(dynamem PRIVATE dynamem_commands dynamem_lab dynamem_cli)
+
+# The train curve's plot script, next to the binary and the lab's dynamem_plot.py it imports.
+configure_file(dynamem_train_plot.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/dynamem_train_plot.py
+  COPYONLY)

@@ -6,6 +6,8 @@
 
 #include "client/cli/command.h"
 #include "client/cli/predict_command.h"
+#include "client/cli/session_commands.h"
+#include "client/cli/train_command.h"
 #include "client/lab/lab_commands.h"
 
 int main(int argc, char** argv) {
@@ -15,8 +17,20 @@ int main(int argc, char** argv) {
          return dynamem::Dispatch(path, dynamem::LabCommands(), args);
        },
        /*is_group=*/true},
-      {"predict", "predict outputs for query rows from a memory CSV (LLR with intervals)",
+      {"predict", "predict from a memory CSV, or from a session's model (--session)",
        dynamem::RunPredict},
+      {"train", "learn a simulated pendulum or two-link arm through dynamemd", dynamem::RunTrain},
+      {"sessions", "list the sessions of dynamemd", dynamem::RunSessions},
+      {"stats", "print a session's counters (--json)", dynamem::RunStats},
+      {"leadin", "print the lead-in states of a target state", dynamem::RunLeadIn},
+      {"snapshot", "create, list, restore or delete snapshots of sessions",
+       [](const std::string& path, absl::Span<const std::string> args) {
+         return dynamem::Dispatch(path, dynamem::SnapshotCommands(), args);
+       },
+       /*is_group=*/true},
+      {"export", "write a session to a file", dynamem::RunExport},
+      {"import", "add a CSV of transitions to a session, or read an exported file",
+       dynamem::RunImport},
   };
   const std::vector<std::string> args(argv + 1, argv + argc);
   const absl::Status status = dynamem::Dispatch("dynamem", commands, args);

@@ -11,6 +11,7 @@
 #include <system_error>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "client/cli/csv.h"
 
 extern char** environ;
@@ -54,8 +55,8 @@ absl::Status LabOutput::WriteCsv(const std::string& name, const std::vector<std:
   return absl::OkStatus();
 }
 
-absl::Status LabOutput::Plot(const std::string& experiment) const {
-  const std::string script = (std::filesystem::path(BinaryDir()) / kPlotScript).string();
+absl::Status RunPlotScript(const std::string& script_name, const std::vector<std::string>& args) {
+  const std::string script = (std::filesystem::path(BinaryDir()) / script_name).string();
   if (access(kPython, X_OK) != 0 || access(script.c_str(), R_OK) != 0) {
     std::cerr << "warning: plots skipped: needs " << kPython << " (with python3-matplotlib) and "
               << script << "\n";
@@ -63,7 +64,8 @@ absl::Status LabOutput::Plot(const std::string& experiment) const {
   }
   std::cout.flush();
   std::fflush(stdout);
-  std::vector<std::string> argv_storage = {kPython, script, experiment, dir_};
+  std::vector<std::string> argv_storage = {kPython, script};
+  argv_storage.insert(argv_storage.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (std::string& arg : argv_storage) argv.push_back(arg.data());
   argv.push_back(nullptr);
@@ -75,9 +77,14 @@ absl::Status LabOutput::Plot(const std::string& experiment) const {
   int wait_status = 0;
   if (waitpid(pid, &wait_status, 0) != pid || !WIFEXITED(wait_status) ||
       WEXITSTATUS(wait_status) != 0) {
-    return absl::InternalError(absl::StrCat("plot script ", script, " failed for ", dir_));
+    return absl::InternalError(
+        absl::StrCat("plot script ", script, " failed for ", absl::StrJoin(args, " ")));
   }
   return absl::OkStatus();
+}
+
+absl::Status LabOutput::Plot(const std::string& experiment) const {
+  return RunPlotScript(kPlotScript, {experiment, dir_});
 }
 
 }  // namespace dynamem

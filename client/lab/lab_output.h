@@ -37,6 +37,12 @@ class LabOutput {
   std::string dir_;
 };
 
+// Runs `/usr/bin/python3 <script_name> <args...>`, the script taken from the folder of the
+// running binary (where CMake copies the plot scripts). When the script or /usr/bin/python3 is
+// missing, prints a warning and returns OK (the CSVs are the results; the PNGs are views of
+// them); a script that fails is INTERNAL.
+absl::Status RunPlotScript(const std::string& script_name, const std::vector<std::string>& args);
+
 }  // namespace dynamem
 
 #endif  // DYNAMEM_CLIENT_LAB_LAB_OUTPUT_H_

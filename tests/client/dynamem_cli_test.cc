@@ -131,8 +131,8 @@ TEST(DynamemCliTest, PredictErrorsAreOneLineWithExitCode2) {
   ExpectError(Dynamem("predict --queries q.csv --inputs 2"),
               "dynamem predict: missing required flag --memory");
   ExpectError(Dynamem("frobnicate"),
-              "dynamem: unknown command 'frobnicate' (commands: lab, "
-              "predict)");
+              "dynamem: unknown command 'frobnicate' (commands: lab, predict, train, "
+              "sessions, stats, leadin, snapshot, export, import)");
   ExpectError(Dynamem("lab frobnicate"),
               "dynamem lab: unknown command 'frobnicate' (commands: "
               "llr-1d, two-link, model-study, pendulum)");

@@ -1,0 +1,59 @@
+#include "client/cli/server_flags.h"
+
+#include <unistd.h>
+
+#include <cmath>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+
+namespace dynamem {
+
+void ServerFlags::Register(FlagParser* parser) {
+  parser->AddString("server", &server, "address of dynamemd, HOST:PORT");
+  parser->AddDouble("timeout", &timeout, "seconds to wait for the connection and for each answer",
+                    NumericRange{0.0, std::nullopt, true, false});
+}
+
+absl::StatusOr<std::unique_ptr<Client>> ServerFlags::Connect() const {
+  ClientOptions options;
+  options.address = server;
+  options.timeout = absl::Seconds(timeout);
+  if (server.empty()) return absl::InvalidArgumentError("--server must be HOST:PORT, got ''");
+  return Client::Connect(options);
+}
+
+absl::StatusOr<std::vector<double>> ParseNumberList(absl::string_view flag,
+                                                    absl::string_view text) {
+  std::vector<double> values;
+  int index = 0;
+  for (absl::string_view cell : absl::StrSplit(text, ',')) {
+    double value;
+    if (!absl::SimpleAtod(cell, &value) || !std::isfinite(value)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--", flag, ": entry ", index + 1, " '", cell, "' is not a finite number"));
+    }
+    values.push_back(value);
+    ++index;
+  }
+  return values;
+}
+
+std::string UniqueClientId(absl::string_view prefix) {
+  char host[256] = "";
+  gethostname(host, sizeof(host) - 1);
+  return absl::StrCat(prefix, "-", host, "-", getpid(), "-", absl::ToUnixMicros(absl::Now()));
+}
+
+std::vector<std::string> StateNames(const v1::SessionOptions& options) {
+  std::vector<std::string> names;
+  for (int d = 0; d < options.state_size(); ++d) {
+    const std::string& name = options.state(d).name();
+    names.push_back(name.empty() ? absl::StrCat("s", d) : name);
+  }
+  return names;
+}
+
+}  // namespace dynamem

@@ -1,0 +1,39 @@
+// The flags every remote command shares (--server, --timeout) and the connection they describe,
+// plus small parsers the remote commands have in common. Plain values and free functions.
+#ifndef DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_
+#define DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "client/cli/flag_parser.h"
+#include "client/lib/client.h"
+
+namespace dynamem {
+
+struct ServerFlags {
+  std::string server = ClientOptions().address;
+  // Seconds; the client's per-call deadline (ClientOptions::timeout).
+  double timeout = absl::ToDoubleSeconds(ClientOptions().timeout);
+
+  // Declares --server and --timeout on `parser` (defaults: the fields' values).
+  void Register(FlagParser* parser);
+  // Connects to --server; UNAVAILABLE naming the address when nothing answers in --timeout.
+  absl::StatusOr<std::unique_ptr<Client>> Connect() const;
+};
+
+// "0.5,-1,2" as numbers; INVALID_ARGUMENT naming `flag` and the entry.
+absl::StatusOr<std::vector<double>> ParseNumberList(absl::string_view flag, absl::string_view text);
+
+// A client_id no other run uses: `prefix`, the host, the process id and the time.
+std::string UniqueClientId(absl::string_view prefix);
+
+// The names of a session's state dimensions, "s<d>" for an unnamed one.
+std::vector<std::string> StateNames(const v1::SessionOptions& options);
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_

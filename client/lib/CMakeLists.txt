@@ -1,0 +1,10 @@
+# dynamem_client: the C++ client library of dynamemd (Client, ControlLoop, IngestStream, the
+# export file format) over the generated stubs. No dependency on core/.
+add_library(dynamem_client STATIC
+  client.cc
+  control_loop.cc
+  grpc_status.cc
+  ingest_stream.cc
+  session_file.cc)
+target_link_libraries(dynamem_client PUBLIC dynamem_proto absl::status absl::statusor absl::time
+  absl::strings absl::span)

@@ -1,0 +1,291 @@
+#include "client/lib/client.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "client/lib/async_call.h"
+#include "client/lib/grpc_status.h"
+#include "client/lib/session_file.h"
+#include "grpcpp/grpcpp.h"
+
+namespace dynamem {
+namespace {
+
+using Stub = v1::Dynamem::Stub;
+
+using ExportCall = AsyncCall<grpc::ClientAsyncReaderInterface<v1::SessionChunk>>;
+using ImportCall = AsyncCall<grpc::ClientAsyncWriterInterface<v1::SessionChunk>>;
+
+template <typename T>
+std::vector<T> ToVector(google::protobuf::RepeatedPtrField<T>* field) {
+  return std::vector<T>(std::make_move_iterator(field->begin()),
+                        std::make_move_iterator(field->end()));
+}
+
+}  // namespace
+
+absl::Status ClientOptions::Validate() const {
+  if (address.empty()) return absl::InvalidArgumentError("ClientOptions.address must be non-empty");
+  if (timeout <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("ClientOptions.timeout must be > 0, got ", absl::FormatDuration(timeout)));
+  }
+  return absl::OkStatus();
+}
+
+v1::SessionRef SessionName(absl::string_view name) {
+  v1::SessionRef ref;
+  ref.set_name(std::string(name));
+  return ref;
+}
+
+v1::SessionRef SessionId(uint64_t id) {
+  v1::SessionRef ref;
+  ref.set_id(id);
+  return ref;
+}
+
+Client::Client(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel)
+    : options_(options), channel_(std::move(channel)), stub_(v1::Dynamem::NewStub(channel_)) {}
+
+absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  std::shared_ptr<grpc::Channel> channel =
+      grpc::CreateChannel(options.address, grpc::InsecureChannelCredentials());
+  if (!channel->WaitForConnected(absl::ToChronoTime(absl::Now() + options.timeout))) {
+    return absl::UnavailableError(absl::StrCat("cannot connect to dynamemd at ", options.address,
+                                               " within ", absl::FormatDuration(options.timeout)));
+  }
+  return std::unique_ptr<Client>(new Client(options, std::move(channel)));
+}
+
+template <typename Request, typename Response>
+absl::Status Client::Call(UnaryMethod<Request, Response> method, const Request& request,
+                          Response* response) const {
+  grpc::ClientContext context;
+  context.set_deadline(absl::ToChronoTime(absl::Now() + options_.timeout));
+  return FromGrpcStatus((stub_.get()->*method)(&context, request, response));
+}
+
+absl::StatusOr<v1::Session> Client::CreateSession(const std::string& name,
+                                                  const v1::SessionOptions& options) const {
+  v1::CreateSessionRequest request;
+  request.set_name(name);
+  *request.mutable_options() = options;
+  v1::Session response;
+  if (absl::Status s = Call(&Stub::CreateSession, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<v1::Session> Client::GetSession(const v1::SessionRef& session) const {
+  v1::GetSessionRequest request;
+  *request.mutable_session() = session;
+  v1::Session response;
+  if (absl::Status s = Call(&Stub::GetSession, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<std::vector<v1::Session>> Client::ListSessions() const {
+  v1::ListSessionsResponse response;
+  if (absl::Status s = Call(&Stub::ListSessions, v1::ListSessionsRequest(), &response); !s.ok()) {
+    return s;
+  }
+  return ToVector(response.mutable_sessions());
+}
+
+absl::Status Client::DeleteSession(const v1::SessionRef& session) const {
+  v1::DeleteSessionRequest request;
+  *request.mutable_session() = session;
+  v1::DeleteSessionResponse response;
+  if (absl::Status s = Call(&Stub::DeleteSession, request, &response); !s.ok()) {
+    return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::ActResponse> Client::Act(const v1::SessionRef& session,
+                                            absl::Span<const double> state, bool explore) const {
+  v1::ActRequest request;
+  *request.mutable_session() = session;
+  request.mutable_state()->Add(state.begin(), state.end());
+  request.set_explore(explore);
+  v1::ActResponse response;
+  if (absl::Status s = Call(&Stub::Act, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<std::vector<v1::Prediction>> Client::Predict(
+    const v1::SessionRef& session, absl::Span<const v1::PredictQuery> queries) const {
+  v1::PredictRequest request;
+  *request.mutable_session() = session;
+  request.mutable_queries()->Add(queries.begin(), queries.end());
+  v1::PredictResponse response;
+  if (absl::Status s = Call(&Stub::Predict, request, &response); !s.ok()) {
+    return s;
+  }
+  if (response.predictions_size() != static_cast<int>(queries.size())) {
+    return absl::InternalError(absl::StrCat("Predict: ", response.predictions_size(),
+                                            " predictions for ", queries.size(), " queries"));
+  }
+  return ToVector(response.mutable_predictions());
+}
+
+absl::StatusOr<std::vector<v1::LeadIn>> Client::LeadIn(const v1::SessionRef& session,
+                                                       absl::Span<const double> target) const {
+  v1::LeadInRequest request;
+  *request.mutable_session() = session;
+  request.mutable_target()->Add(target.begin(), target.end());
+  v1::LeadInResponse response;
+  if (absl::Status s = Call(&Stub::LeadIn, request, &response); !s.ok()) {
+    return s;
+  }
+  return ToVector(response.mutable_lead_ins());
+}
+
+absl::StatusOr<v1::Stats> Client::GetStats(const v1::SessionRef& session) const {
+  v1::GetStatsRequest request;
+  *request.mutable_session() = session;
+  v1::Stats response;
+  if (absl::Status s = Call(&Stub::GetStats, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<v1::Snapshot> Client::CreateSnapshot(const v1::SessionRef& session,
+                                                    const std::string& name) const {
+  v1::CreateSnapshotRequest request;
+  *request.mutable_session() = session;
+  request.set_name(name);
+  v1::Snapshot response;
+  if (absl::Status s = Call(&Stub::CreateSnapshot, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<std::vector<v1::Snapshot>> Client::ListSnapshots() const {
+  v1::ListSnapshotsResponse response;
+  if (absl::Status s = Call(&Stub::ListSnapshots, v1::ListSnapshotsRequest(), &response); !s.ok()) {
+    return s;
+  }
+  return ToVector(response.mutable_snapshots());
+}
+
+absl::StatusOr<v1::Session> Client::RestoreSnapshot(const std::string& snapshot,
+                                                    const std::string& new_session) const {
+  v1::RestoreSnapshotRequest request;
+  request.set_snapshot(snapshot);
+  request.set_new_session(new_session);
+  v1::Session response;
+  if (absl::Status s = Call(&Stub::RestoreSnapshot, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<v1::Session> Client::RestoreSnapshotInto(const std::string& snapshot,
+                                                        const v1::SessionRef& replace) const {
+  v1::RestoreSnapshotRequest request;
+  request.set_snapshot(snapshot);
+  *request.mutable_replace() = replace;
+  v1::Session response;
+  if (absl::Status s = Call(&Stub::RestoreSnapshot, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::Status Client::DeleteSnapshot(const std::string& snapshot) const {
+  v1::DeleteSnapshotRequest request;
+  request.set_snapshot(snapshot);
+  v1::DeleteSnapshotResponse response;
+  if (absl::Status s = Call(&Stub::DeleteSnapshot, request, &response); !s.ok()) {
+    return s;
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<uint64_t> Client::Export(const v1::SessionRef& session,
+                                        const std::string& path) const {
+  absl::StatusOr<std::unique_ptr<SessionFileWriter>> file = SessionFileWriter::Create(path);
+  if (!file.ok()) return file.status();
+  v1::ExportSessionRequest request;
+  *request.mutable_session() = session;
+  ExportCall call(options_.address, "ExportSession", options_.timeout);
+  if (absl::Status s =
+          call.Start(stub_->PrepareAsyncExportSession(call.context(), request, call.queue()));
+      !s.ok()) {
+    return s;
+  }
+  v1::SessionChunk chunk;
+  while (true) {
+    call.StartRead(&chunk);
+    absl::StatusOr<bool> read = call.AwaitRead();
+    if (!read.ok()) return read.status();
+    if (!*read) break;
+    if (absl::Status s = (*file)->Append(chunk); !s.ok()) return s;
+  }
+  if (absl::Status s = call.Finish(); !s.ok()) return s;
+  if (absl::Status s = (*file)->Commit(); !s.ok()) return s;
+  return (*file)->transitions();
+}
+
+absl::StatusOr<v1::Session> Client::Import(const std::string& path,
+                                           const std::string& new_name) const {
+  absl::StatusOr<std::unique_ptr<SessionFileReader>> file = SessionFileReader::Open(path);
+  if (!file.ok()) return file.status();
+  v1::Session session;
+  ImportCall call(options_.address, "ImportSession", options_.timeout);
+  if (absl::Status s =
+          call.Start(stub_->PrepareAsyncImportSession(call.context(), &session, call.queue()));
+      !s.ok()) {
+    return s;
+  }
+  v1::SessionChunk chunk;
+  *chunk.mutable_header() = (*file)->header();
+  if (!new_name.empty()) chunk.mutable_header()->set_name(new_name);
+  while (true) {
+    if (absl::Status s = call.Write(chunk); !s.ok()) return s;
+    absl::StatusOr<bool> more = (*file)->Next(&chunk);
+    // On a damaged file the call is cancelled (by the destructor) before the server has seen
+    // the end of the stream, so no session is created from part of it.
+    if (!more.ok()) return more.status();
+    if (!*more) break;
+  }
+  if (absl::Status s = call.WritesDone(); !s.ok()) return s;
+  if (absl::Status s = call.Finish(); !s.ok()) return s;
+  return session;
+}
+
+absl::StatusOr<std::unique_ptr<ControlLoop>> Client::OpenControl(
+    const v1::SessionRef& session, const ControlLoopOptions& options) const {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  std::unique_ptr<ControlLoop> loop(
+      new ControlLoop(stub_.get(), options_.address, options_.timeout, session, options));
+  if (absl::Status s = loop->Open(); !s.ok()) return s;
+  return loop;
+}
+
+absl::StatusOr<std::unique_ptr<IngestStream>> Client::OpenIngest(
+    const v1::SessionRef& session, const std::string& client_id) const {
+  if (client_id.empty()) {
+    return absl::InvalidArgumentError("OpenIngest: client_id must be non-empty");
+  }
+  auto call = std::make_unique<IngestStream::Call>(options_.address, "Ingest", options_.timeout);
+  if (absl::Status s = call->Start(stub_->PrepareAsyncIngest(call->context(), call->queue()));
+      !s.ok()) {
+    return s;
+  }
+  return std::unique_ptr<IngestStream>(
+      new IngestStream(options_.address, session, client_id, std::move(call)));
+}
+
+}  // namespace dynamem

@@ -1,0 +1,131 @@
+// dynamem::Client: the C++ API of a dynamemd daemon (proto/dynamem/v1/dynamem.proto), one
+// typed method per RPC returning absl::Status / absl::StatusOr, each call with a deadline. The
+// requests and answers are the API's own messages (dynamem::v1); a session is named by a
+// v1::SessionRef (SessionName / SessionId below). Errors are the server's statuses with the
+// same code and message (the message names the offending field), or UNAVAILABLE /
+// DEADLINE_EXCEEDED naming the address when the daemon cannot be reached in time.
+//
+// The streams have classes of their own: ControlLoop (a robot's control loop,
+// client/lib/control_loop.h), IngestStream (batches of logged transitions,
+// client/lib/ingest_stream.h); Export and Import move a whole session to and from a file
+// (format in client/lib/session_file.h).
+//
+// Ownership: a Client owns its channel and stub; the ControlLoops and IngestStreams it opens
+// borrow the stub, so the Client must outlive them. Thread safety: every Client method may be
+// called from several threads at once (gRPC stubs are thread-safe); a ControlLoop or an
+// IngestStream is driven by one thread.
+#ifndef DYNAMEM_CLIENT_LIB_CLIENT_H_
+#define DYNAMEM_CLIENT_LIB_CLIENT_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "absl/time/time.h"
+#include "absl/types/span.h"
+#include "client/lib/control_loop.h"
+#include "client/lib/ingest_stream.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "dynamem/v1/dynamem.pb.h"
+
+namespace dynamem {
+
+struct ClientOptions {
+  // The daemon's address, HOST:PORT. Default "127.0.0.1:50051" (dynamemd's default).
+  std::string address = "127.0.0.1:50051";
+  // The deadline of Connect and of each unary call, and the longest wait for any one message
+  // of a stream (a Control step's answer, an Ingest acknowledgement, an Export chunk). Default
+  // 10 s. > 0.
+  absl::Duration timeout = absl::Seconds(10);
+
+  // INVALID_ARGUMENT naming the field for an empty address or a timeout <= 0.
+  absl::Status Validate() const;
+};
+
+// A SessionRef by name or by id.
+v1::SessionRef SessionName(absl::string_view name);
+v1::SessionRef SessionId(uint64_t id);
+
+class Client {
+ public:
+  // Opens a channel to options.address and waits up to options.timeout until it is connected:
+  // UNAVAILABLE naming the address when it is not (no daemon there, or not yet).
+  static absl::StatusOr<std::unique_ptr<Client>> Connect(const ClientOptions& options);
+  Client(const Client&) = delete;
+  Client& operator=(const Client&) = delete;
+
+  // Sessions. CreateSession: ALREADY_EXISTS for a taken name, INVALID_ARGUMENT naming the
+  // option that the server rejects.
+  absl::StatusOr<v1::Session> CreateSession(const std::string& name,
+                                            const v1::SessionOptions& options) const;
+  absl::StatusOr<v1::Session> GetSession(const v1::SessionRef& session) const;
+  absl::StatusOr<std::vector<v1::Session>> ListSessions() const;
+  // Deletes the session, its memory and its checkpoint (its snapshots are kept).
+  absl::Status DeleteSession(const v1::SessionRef& session) const;
+
+  // The agent's action for `state`: greedy, or epsilon-greedy when `explore`.
+  absl::StatusOr<v1::ActResponse> Act(const v1::SessionRef& session, absl::Span<const double> state,
+                                      bool explore) const;
+  // The forward model (s, a) -> (s', r), one prediction per query, in order.
+  absl::StatusOr<std::vector<v1::Prediction>> Predict(
+      const v1::SessionRef& session, absl::Span<const v1::PredictQuery> queries) const;
+  // The lead-ins of `target`, one per action, in action order.
+  absl::StatusOr<std::vector<v1::LeadIn>> LeadIn(const v1::SessionRef& session,
+                                                 absl::Span<const double> target) const;
+  absl::StatusOr<v1::Stats> GetStats(const v1::SessionRef& session) const;
+
+  // Snapshots: named point-in-time copies of a session.
+  absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::SessionRef& session,
+                                              const std::string& name) const;
+  absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots() const;
+  // Into a new session called `new_session`.
+  absl::StatusOr<v1::Session> RestoreSnapshot(const std::string& snapshot,
+                                              const std::string& new_session) const;
+  // Replacing the memory, agent and options of the existing session `replace`.
+  absl::StatusOr<v1::Session> RestoreSnapshotInto(const std::string& snapshot,
+                                                  const v1::SessionRef& replace) const;
+  absl::Status DeleteSnapshot(const std::string& snapshot) const;
+
+  // Writes the session's ExportSession stream to the file `path` (client/lib/session_file.h),
+  // through a temporary file renamed at the end, so `path` is complete or untouched. Returns
+  // the number of transitions written.
+  absl::StatusOr<uint64_t> Export(const v1::SessionRef& session, const std::string& path) const;
+  // Reads an export file into a new session called `new_name` (empty: the name in the file).
+  // The file is checked while it is streamed; a damaged one is DATA_LOSS naming the file, and
+  // the server creates no session from an incomplete stream.
+  absl::StatusOr<v1::Session> Import(const std::string& path, const std::string& new_name) const;
+
+  // Opens the Control stream of `session` for a control loop (see ControlLoop).
+  // INVALID_ARGUMENT for invalid options; errors of the session itself (NOT_FOUND, ...) come
+  // with the first step.
+  absl::StatusOr<std::unique_ptr<ControlLoop>> OpenControl(const v1::SessionRef& session,
+                                                           const ControlLoopOptions& options) const;
+  // Opens an Ingest stream into `session` under `client_id` (non-empty; see IngestStream).
+  absl::StatusOr<std::unique_ptr<IngestStream>> OpenIngest(const v1::SessionRef& session,
+                                                           const std::string& client_id) const;
+
+  const ClientOptions& options() const { return options_; }
+
+ private:
+  template <typename Request, typename Response>
+  using UnaryMethod = grpc::Status (v1::Dynamem::Stub::*)(grpc::ClientContext*, const Request&,
+                                                          Response*);
+
+  Client(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel);
+  // A unary call with the per-call deadline, its status converted.
+  template <typename Request, typename Response>
+  absl::Status Call(UnaryMethod<Request, Response> method, const Request& request,
+                    Response* response) const;
+
+  ClientOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::Dynamem::Stub> stub_;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CLIENT_LIB_CLIENT_H_

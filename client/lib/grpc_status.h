@@ -1,0 +1,17 @@
+// The client library's one translation of a gRPC status into an absl::Status: both use the
+// google.rpc.Code numbers, so the code maps 1:1, and the message is kept as the server wrote it
+// (it names the offending field). Internal to client/lib: the public headers expose no
+// grpc::Status. Pure and thread-safe.
+#ifndef DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_
+#define DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_
+
+#include "absl/status/status.h"
+#include "grpcpp/support/status.h"
+
+namespace dynamem {
+
+absl::Status FromGrpcStatus(const grpc::Status& status);
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_

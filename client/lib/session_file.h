@@ -1,0 +1,78 @@
+// The export file: a session as written by Client::Export and read by Client::Import, the
+// ExportSession stream stored as is. Layout:
+//
+//   bytes 0-7    magic "DYNAMEM\0"
+//   bytes 8-11   the file format's version, unsigned 32-bit little-endian: 1
+//   then         v1::SessionChunk messages, each preceded by its size as a varint (protobuf's
+//                length-delimited form): first a SessionHeader, then TransitionBatches holding
+//                header.memory_size transitions in all, in memory order; then the end of file.
+//
+// SessionFileWriter writes "<path>.tmp" and renames it to `path` on Commit, so a failed export
+// leaves no partial file; SessionFileReader checks the magic, the version, that the header
+// comes first and only once, and that the transitions add up to header.memory_size. Errors name
+// the file (DATA_LOSS for a damaged or truncated one). One object per file; not thread-safe.
+#ifndef DYNAMEM_CLIENT_LIB_SESSION_FILE_H_
+#define DYNAMEM_CLIENT_LIB_SESSION_FILE_H_
+
+#include <cstdint>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "dynamem/v1/dynamem.pb.h"
+#include "google/protobuf/io/zero_copy_stream_impl.h"
+
+namespace dynamem {
+
+inline constexpr uint32_t kSessionFileVersion = 1;
+
+class SessionFileWriter {
+ public:
+  // PERMISSION_DENIED style error naming the path when it cannot be created.
+  static absl::StatusOr<std::unique_ptr<SessionFileWriter>> Create(const std::string& path);
+  // Removes the temporary file unless Commit succeeded.
+  ~SessionFileWriter();
+
+  // Appends a chunk: the first must be the header.
+  absl::Status Append(const v1::SessionChunk& chunk);
+  // Checks the transition count against the header, flushes and renames into place.
+  absl::Status Commit();
+  uint64_t transitions() const { return transitions_; }
+
+ private:
+  SessionFileWriter(std::string path, std::string temp_path);
+
+  std::string path_, temp_path_;
+  std::ofstream out_;
+  bool has_header_ = false;
+  uint64_t expected_ = 0;
+  uint64_t transitions_ = 0;
+  bool committed_ = false;
+};
+
+class SessionFileReader {
+ public:
+  // NOT_FOUND naming the path when it cannot be opened; DATA_LOSS when it is not an export
+  // file of a known version or does not begin with a header. The header is then header().
+  static absl::StatusOr<std::unique_ptr<SessionFileReader>> Open(const std::string& path);
+
+  const v1::SessionHeader& header() const { return header_; }
+  // The next transition batch: true with *chunk filled, false at a clean end of file (the
+  // count checked). DATA_LOSS naming the file for a damaged or truncated one.
+  absl::StatusOr<bool> Next(v1::SessionChunk* chunk);
+
+ private:
+  explicit SessionFileReader(std::string path);
+
+  std::string path_;
+  std::ifstream in_;
+  std::unique_ptr<google::protobuf::io::IstreamInputStream> stream_;
+  v1::SessionHeader header_;
+  uint64_t transitions_ = 0;
+};
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_CLIENT_LIB_SESSION_FILE_H_

@@ -1,0 +1,234 @@
+// The client library against the real dynamemd: Connect's deadline, the ControlLoop's episode
+// rules and its resending after the daemon restarts (nothing lost, nothing stored twice), the
+// pipelined IngestStream and its deduplication, and the errors of unknown sessions.
+#include <chrono>
+#include <memory>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/cli/env_sessions.h"
+#include "client/lib/client.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/client/remote_testing.h"
+
+namespace dynamem {
+namespace {
+
+using ::dynamem::testing::Dynamemd;
+using ::dynamem::testing::FreeLoopbackPort;
+using ::testing::HasSubstr;
+
+class ClientLibraryTest : public ::dynamem::testing::RemoteTest {
+ protected:
+  std::unique_ptr<Client> Connect() const {
+    ClientOptions options;
+    options.address = daemon_->address();
+    absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+    EXPECT_TRUE(client.ok()) << client.status();
+    return client.ok() ? *std::move(client) : nullptr;
+  }
+  // A pendulum session with the ps agent of `dynamem train`.
+  static v1::SessionOptions PendulumOptions() {
+    const PendulumTask task = *PendulumTask::Create();
+    TrainAgent agent;
+    agent.kind = AgentKind::kPs;
+    return *PendulumSessionOptions(task, agent);
+  }
+};
+
+TEST_F(ClientLibraryTest, ConnectGivesUpAfterItsTimeoutNamingTheAddress) {
+  ClientOptions options;
+  options.address = absl::StrCat("127.0.0.1:", FreeLoopbackPort());
+  options.timeout = absl::Milliseconds(300);
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(3));
+  EXPECT_TRUE(absl::IsUnavailable(client.status())) << client.status();
+  EXPECT_THAT(std::string(client.status().message()), HasSubstr(options.address));
+  options.timeout = absl::ZeroDuration();
+  EXPECT_TRUE(absl::IsInvalidArgument(Client::Connect(options).status()));
+}
+
+TEST_F(ClientLibraryTest, SessionCallsReturnTheServersStatuses) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("pendulum", PendulumOptions()).ok());
+  EXPECT_TRUE(absl::IsAlreadyExists(client->CreateSession("pendulum", PendulumOptions()).status()));
+  EXPECT_TRUE(absl::IsNotFound(client->GetStats(SessionName("nosuch")).status()));
+  v1::SessionOptions bad = PendulumOptions();
+  bad.mutable_state(1)->set_upper(-100);
+  const absl::Status invalid = client->CreateSession("bad", bad).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(invalid)) << invalid;
+  absl::StatusOr<std::vector<v1::Session>> sessions = client->ListSessions();
+  ASSERT_TRUE(sessions.ok()) << sessions.status();
+  ASSERT_EQ(sessions->size(), 1u);
+  EXPECT_EQ((*sessions)[0].name(), "pendulum");
+  absl::StatusOr<v1::ActResponse> act = client->Act(SessionName("pendulum"), {M_PI, 0.0}, false);
+  ASSERT_TRUE(act.ok()) << act.status();
+  EXPECT_EQ(act->q_values_size(), 3);
+  EXPECT_TRUE(client->DeleteSession(SessionName("pendulum")).ok());
+  EXPECT_TRUE(absl::IsNotFound(client->GetSession(SessionName("pendulum")).status()));
+}
+
+TEST_F(ClientLibraryTest, ControlLoopKeepsToEpisodes) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("loop", PendulumOptions()).ok());
+  ControlLoopOptions options;
+  EXPECT_TRUE(absl::IsInvalidArgument(client->OpenControl(SessionName("loop"), options).status()));
+  options.client_id = "robot";
+  absl::StatusOr<std::unique_ptr<ControlLoop>> loop =
+      client->OpenControl(SessionName("loop"), options);
+  ASSERT_TRUE(loop.ok()) << loop.status();
+  EXPECT_TRUE(absl::IsFailedPrecondition((*loop)->Step(-1.0, {M_PI, 0.0}).status()));
+  absl::StatusOr<int> action = (*loop)->Start({M_PI, 0.0});
+  ASSERT_TRUE(action.ok()) << action.status();
+  EXPECT_GE(*action, 0);
+  EXPECT_LT(*action, 3);
+  EXPECT_TRUE(absl::IsFailedPrecondition((*loop)->Start({M_PI, 0.0}).status()));
+  ASSERT_TRUE((*loop)->Step(-1.0, {3.1, 0.1}).ok());
+  ASSERT_TRUE((*loop)->End(-1.0, {3.0, 0.2}, /*terminal=*/false).ok());
+  EXPECT_EQ((*loop)->last_step(), 3u);
+  EXPECT_EQ((*loop)->last_response().action(), -1);
+  // A refused step is dropped: the episode did not begin, and after Reconnect the loop goes on.
+  const absl::Status refused = (*loop)->Start({M_PI, 0.0, 1.0}).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(refused)) << refused;
+  EXPECT_FALSE(IsStreamBreak(refused));
+  EXPECT_FALSE((*loop)->in_episode());
+  EXPECT_TRUE(absl::IsFailedPrecondition((*loop)->Start({M_PI, 0.0}).status()));
+  ASSERT_TRUE((*loop)->Reconnect().ok());
+  ASSERT_TRUE((*loop)->Start({M_PI, 0.0}).ok());
+  EXPECT_TRUE((*loop)->in_episode());
+  EXPECT_TRUE((*loop)->Close().ok());
+
+  absl::StatusOr<std::unique_ptr<ControlLoop>> unknown =
+      client->OpenControl(SessionName("nosuch"), options);
+  ASSERT_TRUE(unknown.ok()) << unknown.status();
+  EXPECT_TRUE(absl::IsNotFound((*unknown)->Start({M_PI, 0.0}).status()));
+}
+
+// The loop runs on through a restart of the daemon: the steps it had not seen durable are
+// resent, and the server's log holds every transition exactly once.
+TEST_F(ClientLibraryTest, ControlLoopResendsAfterTheDaemonRestarts) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("robot", PendulumOptions()).ok());
+  std::unique_ptr<TrainSimulator> robot = *TrainSimulator::Create(TrainEnv::kPendulum);
+  Environment& env = robot->environment();
+  std::mt19937_64 rng(1);
+  ControlLoopOptions options;
+  options.client_id = "arm-1";
+  std::unique_ptr<ControlLoop> loop = *client->OpenControl(SessionName("robot"), options);
+  int transitions = 0;
+  ASSERT_TRUE(env.Reset(rng).ok());
+  absl::StatusOr<int> action = loop->Start(env.state());
+  ASSERT_TRUE(action.ok()) << action.status();
+  for (int step = 0; step < 150; ++step) {
+    if (step == 60) {
+      EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
+      absl::StatusOr<std::unique_ptr<Dynamemd>> restarted = Dynamemd::Start(Dir(), daemon_->port());
+      ASSERT_TRUE(restarted.ok()) << restarted.status();
+      daemon_ = *std::move(restarted);
+    }
+    const StepOutcome outcome = *env.Step(*action);
+    ++transitions;
+    if (outcome.ended()) {
+      absl::Status end = loop->End(outcome.reward, env.state(), outcome.terminal);
+      if (!end.ok()) {
+        ASSERT_TRUE(IsStreamBreak(end)) << end;
+        ASSERT_TRUE(loop->Reconnect().ok());
+      }
+      ASSERT_TRUE(env.Reset(rng).ok());
+      action = loop->Start(env.state());
+    } else {
+      action = loop->Step(outcome.reward, env.state());
+    }
+    if (!action.ok()) {
+      ASSERT_TRUE(IsStreamBreak(action.status())) << action.status();
+      action = loop->Reconnect();
+      ASSERT_TRUE(action.ok()) << action.status();
+      ASSERT_GE(*action, 0);
+    }
+  }
+  ASSERT_TRUE(loop->End(-1.0, env.state(), false).ok());
+  ++transitions;
+  // The watermark comes with the answers: once the commit delay has passed, the next answer
+  // covers every step before it.
+  const uint64_t ended = loop->last_step();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  ASSERT_TRUE(loop->Start(env.state()).ok());
+  EXPECT_GE(loop->durable_step(), ended);
+  EXPECT_LE(loop->unacknowledged(), 1u);
+  ASSERT_TRUE(loop->Close().ok());
+  absl::StatusOr<v1::Stats> stats = client->GetStats(SessionName("robot"));
+  ASSERT_TRUE(stats.ok()) << stats.status();
+  EXPECT_EQ(stats->log_size(), static_cast<uint64_t>(transitions)) << stats->DebugString();
+}
+
+std::vector<v1::Transition> Batch(int n, double offset) {
+  std::vector<v1::Transition> batch(n);
+  for (int i = 0; i < n; ++i) {
+    v1::Transition& t = batch[i];
+    const double theta = -3.0 + 6.0 * i / n, omega = offset + 0.01 * i;
+    t.add_state(theta);
+    t.add_state(omega);
+    t.set_action(i % 3);
+    t.set_reward(-theta * theta);
+    t.add_next_state(theta + 0.01);
+    t.add_next_state(omega - 0.02);
+  }
+  return batch;
+}
+
+TEST_F(ClientLibraryTest, IngestStreamPipelinesAndStoresEachBatchOnce) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("logs", PendulumOptions()).ok());
+  {
+    std::unique_ptr<IngestStream> ingest = *client->OpenIngest(SessionName("logs"), "logger");
+    for (uint64_t seq = 1; seq <= 5; ++seq) {
+      ASSERT_TRUE(ingest->Send(seq, Batch(100, seq)).ok());
+    }
+    EXPECT_TRUE(absl::IsInvalidArgument(ingest->Send(5, Batch(1, 0))));
+    ASSERT_TRUE(ingest->WaitDurable(5).ok());
+    EXPECT_EQ(ingest->durable_sequence(), 5u);
+    ASSERT_TRUE(ingest->Close().ok());
+    EXPECT_EQ(ingest->stored(), 500u);
+  }
+  {
+    // Batches 4 and 5 again, as after a crash of the sender: acknowledged, not stored.
+    std::unique_ptr<IngestStream> ingest = *client->OpenIngest(SessionName("logs"), "logger");
+    ASSERT_TRUE(ingest->Send(4, Batch(100, 4)).ok());
+    ASSERT_TRUE(ingest->Send(5, Batch(100, 5)).ok());
+    ASSERT_TRUE(ingest->Send(6, Batch(10, 6)).ok());
+    ASSERT_TRUE(ingest->Close().ok());
+    EXPECT_EQ(ingest->stored(), 10u);
+  }
+  EXPECT_EQ(client->GetStats(SessionName("logs"))->ingested(), 510u);
+  std::unique_ptr<IngestStream> bad = *client->OpenIngest(SessionName("logs"), "bad");
+  std::vector<v1::Transition> wrong = Batch(3, 0);
+  wrong[1].add_state(1.0);  // three values for two dimensions
+  absl::Status status = bad->Send(1, wrong);
+  if (status.ok()) status = bad->Close();
+  EXPECT_TRUE(absl::IsInvalidArgument(status)) << status;
+}
+
+TEST_F(ClientLibraryTest, ExportNamesAPathItCannotWrite) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("s", PendulumOptions()).ok());
+  const absl::StatusOr<uint64_t> written =
+      client->Export(SessionName("s"), "/nonexistent-folder/s.dynamem");
+  EXPECT_FALSE(written.ok());
+  EXPECT_THAT(std::string(written.status().message()), HasSubstr("/nonexistent-folder/s.dynamem"));
+  EXPECT_TRUE(absl::IsNotFound(client->Export(SessionName("nosuch"), Dir() + "/x").status()));
+  EXPECT_FALSE(std::filesystem::exists(Dir() + "/x"));
+  EXPECT_FALSE(std::filesystem::exists(Dir() + "/x.tmp"));
+}
+
+}  // namespace
+}  // namespace dynamem
