@@ -1,19 +1,42 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds into build/, and runs the thesis' experiments
-# in-process: the modeling experiments of Chapter 3 and the pendulum swing-up learning grid of
-# Chapter 4 (SARSA, Q-learning, Dyna, Prioritized Sweeping, Look-Ahead Dyna), writing CSVs,
-# Markdown tables and PNG plots under out/. (Once the daemon exists, this starts dynamemd and
-# learns the pendulum swing-up through it.)
+# The main job: installs what is missing, builds into build/, starts dynamemd on its embedded
+# SQLite store, learns the pendulum swing-up with Prioritized Sweeping through it (`dynamem
+# train`, progress printed, the learning curve written as CSV and PNG), takes a snapshot of the
+# session, and stops the daemon cleanly (SIGTERM: drain, checkpoint, commit, exit 0).
+# The thesis' experiments in-process are deploy/lab.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/install-deps.sh
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)"
-out=${DYNAMEM_OUT:-out}
-build/bin/dynamem lab llr-1d --out "$out/llr-1d"
-build/bin/dynamem lab two-link --out "$out/two-link"
-build/bin/dynamem lab model-study --data "$out/two-link/transitions.csv" \
-  --inputs theta1,theta2,omega1,omega2,u1,u2 --outputs next_theta1,next_theta2,next_omega1,next_omega2 \
-  --k 10 --periodic theta1:2pi,theta2:2pi,next_theta1:2pi:theta1,next_theta2:2pi:theta2 --out "$out/model-study"
-build/bin/dynamem lab pendulum --out "$out/pendulum"
-echo "main: plots, tables and CSVs are in $(cd "$out" && pwd)/{llr-1d,two-link,model-study,pendulum}"
+
+out=${DYNAMEM_OUT:-out}/pendulum-ps
+mkdir -p "$out"
+db="$out/dynamem.db"
+rm -f "$db" "$db-wal" "$db-shm"
+log="$out/dynamemd.log"
+
+# Port 0: the daemon picks a free port and prints it on its "serving on" line.
+build/bin/dynamemd --address 127.0.0.1:0 --db "$db" >"$log" 2>&1 &
+daemon=$!
+trap 'kill "$daemon" 2>/dev/null || true' EXIT
+address=""
+for _ in $(seq 1 100); do
+  address=$(sed -n 's/^dynamemd: serving on \([^ ]*\).*/\1/p' "$log")
+  [ -n "$address" ] && break
+  kill -0 "$daemon" 2>/dev/null || { cat "$log" >&2; exit 1; }
+  sleep 0.1
+done
+[ -n "$address" ] || { echo "main: dynamemd did not start" >&2; cat "$log" >&2; exit 1; }
+echo "main: dynamemd serving on $address, database $db"
+
+build/bin/dynamem train --env pendulum --algo ps --trials "${DYNAMEM_TRIALS:-1000}" \
+  --server "$address" --session pendulum-ps --out "$out"
+build/bin/dynamem snapshot create --server "$address" --session pendulum-ps --name after-training
+build/bin/dynamem stats --server "$address" --session pendulum-ps
+
+kill -TERM "$daemon"
+trap - EXIT
+wait "$daemon"
+cat "$log"
+echo "main: learning curve, CSV and snapshot: $(cd "$out" && pwd)"
