@@ -753,18 +753,33 @@ struct KdIndex::Search {
     Walker<kNorm, kPeriodic, kDim> w{
         m,   *index.store_, *index.dead_,         index.tombstones_ > 0,   query,
         set, cells.data(),  cells.data() + m.dim, cells.data() + 2 * m.dim};
-    // Newest samples first: online queries follow the trajectory that is being recorded, so
-    // the dynamic trees usually hold most neighbours and their K-th distance prunes the main
-    // tree down to a few leaves.
-    for (const DynamicTree* t : {index.pending_.get(), index.active_.get()}) {
-      if (t->empty()) continue;
-      w.Reset(t->box());
-      w.Dynamic(*t, t->root(), 0.0);
-    }
     const StaticTree& main = *index.main_;
-    if (!main.perm.empty()) {
+    auto search_main = [&] {
+      if (main.perm.empty()) return;
       w.Reset(main.box);
       w.Static(main, 0, 0, static_cast<Slot>(main.perm.size()), 0, 0.0);
+    };
+    auto search_dynamic = [&] {
+      for (const DynamicTree* t : {index.pending_.get(), index.active_.get()}) {
+        if (t->empty()) continue;
+        w.Reset(t->box());
+        w.Dynamic(*t, t->root(), 0.0);
+      }
+    };
+    const bool main_first = index.main_first_.load(std::memory_order_relaxed);
+    if (main_first) {
+      search_main();
+    } else {
+      search_dynamic();
+    }
+    const Slot first_nearest = set.Nearest();
+    if (main_first) {
+      search_dynamic();
+    } else {
+      search_main();
+    }
+    if (!main.perm.empty() && !(index.pending_->empty() && index.active_->empty())) {
+      index.LearnOrder(set.Nearest() != first_nearest);
     }
     set.Extract(out);
   }
@@ -777,12 +792,18 @@ KdIndex::KdIndex(SampleStore* store, const CompiledMetric* metric)
       active_(std::make_unique<DynamicTree>(*metric)),
       pending_(std::make_unique<DynamicTree>(*metric)),
       dead_(std::make_unique<Bits>()),
-      fresh_(std::make_unique<Bits>()) {}
+      fresh_(std::make_unique<Bits>()),
+      unindexed_(std::make_unique<Bits>()) {}
 
 KdIndex::~KdIndex() = default;
 
 void KdIndex::Insert(Slot slot) {
   assert(!dead_->Get(slot));
+  if (deferred_) {
+    unindexed_->Set(slot);
+    last_mutation_work_ = 0;
+    return;
+  }
   if (builder_ != nullptr) {
     fresh_->Set(slot);
     pending_->Insert(*store_, *metric_, slot);
@@ -793,6 +814,17 @@ void KdIndex::Insert(Slot slot) {
 }
 
 void KdIndex::Remove(Slot slot) {
+  if (deferred_) {
+    last_mutation_work_ = 0;
+    if (unindexed_->Get(slot)) {
+      unindexed_->Clear(slot);
+      store_->Release(slot);
+    } else {
+      dead_->Set(slot);  // in a tree: released by the Rebuild that ends the deferral
+      ++tombstones_;
+    }
+    return;
+  }
   dead_->Set(slot);
   ++tombstones_;
   AfterMutation();
@@ -819,6 +851,16 @@ void KdIndex::AfterMutation() {
   }
 }
 
+void KdIndex::LearnOrder(bool second_supplied_nearest) const {
+  constexpr int kFlipVotes = 16;
+  int votes = order_votes_.load(std::memory_order_relaxed) + (second_supplied_nearest ? 1 : -1);
+  if (votes >= kFlipVotes) {
+    main_first_.store(!main_first_.load(std::memory_order_relaxed), std::memory_order_relaxed);
+    votes = 0;
+  }
+  order_votes_.store(std::max(votes, 0), std::memory_order_relaxed);
+}
+
 void KdIndex::StartBuild() {
   builder_ = std::make_unique<Builder>(*store_, *metric_, *dead_, *fresh_);
   const int64_t work = Builder::EstimatedWork(*store_, *metric_);
@@ -840,18 +882,34 @@ void KdIndex::FinishBuild() {
   ++rebuilds_;
 }
 
+void KdIndex::DeferIndexing() {
+  if (deferred_) return;
+  if (builder_ != nullptr) {
+    builder_->Step(std::numeric_limits<int64_t>::max());
+    FinishBuild();
+  }
+  deferred_ = true;
+}
+
 void KdIndex::Rebuild() {
   if (builder_ != nullptr) {
     builder_->Step(std::numeric_limits<int64_t>::max());
     FinishBuild();
   }
-  if (active_->size() == 0 && tombstones_ == 0) return;
+  if (deferred_) {
+    // The builder's snapshot takes every live slot from the store, the deferred ones included.
+    deferred_ = false;
+    unindexed_ = std::make_unique<Bits>();
+  } else if (active_->size() == 0 && tombstones_ == 0) {
+    return;
+  }
   StartBuild();
   builder_->Step(std::numeric_limits<int64_t>::max());
   FinishBuild();
 }
 
 void KdIndex::FindNearest(const double* query, int k, std::vector<Neighbor>* out) const {
+  assert(!deferred_);
   out->clear();
   if (k <= 0 || store_->size() == 0) return;
   DispatchMetric(*metric_, Search{*this, query, k, out});
@@ -859,6 +917,7 @@ void KdIndex::FindNearest(const double* query, int k, std::vector<Neighbor>* out
 
 size_t KdIndex::IndexBytes() const {
   return main_->Bytes() + active_->Bytes() + pending_->Bytes() + dead_->Bytes() + fresh_->Bytes() +
+         unindexed_->Bytes() +
          (builder_ != nullptr ? builder_->Bytes() : 0);
 }
 
@@ -870,6 +929,7 @@ KdIndexStats KdIndex::stats() const {
   s.dynamic_size = active_->size() + pending_->size();
   s.tombstones = tombstones_;
   s.building = builder_ != nullptr;
+  s.main_first = main_first_.load(std::memory_order_relaxed);
   s.last_mutation_work = last_mutation_work_;
   s.step_budget = step_budget_;
   return s;

@@ -6,7 +6,9 @@
 // slots, never copies sample values. A removed slot stays tombstoned, and is handed back to the
 // store (SampleStore::Release) only when no tree and no build in progress refers to it.
 // Thread safety: thread-compatible. FindNearest is const and keeps all scratch on its own stack,
-// so concurrent queries are safe; Insert/Remove/Rebuild need exclusive access.
+// so concurrent queries are safe (the only state it writes is the search-order heuristic below,
+// relaxed atomics that affect which tree is searched first, never the answer);
+// Insert/Remove/Rebuild need exclusive access.
 //
 // Structure and rebuild rule (why: a 150 Hz robot loop must never stall on a rebuild):
 //  - a static main tree: balanced (median splits on the dimension of largest scaled spread),
@@ -20,8 +22,15 @@
 //    leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
 //    the bounding box of its points, which prunes leaves that trajectories fill as thin slabs;
 //  - removed samples are tombstoned (one bit per slot) and skipped by every search.
-//  Queries search the dynamic trees (newest first: online queries follow the trajectory being
-//  recorded) and then the main tree, all nearer child first with nanoflann's incremental bound.
+//  Queries search the dynamic trees (newest first) and the main tree, each nearer child first
+//  with nanoflann's incremental bound, in the order that recent queries favour: the group
+//  searched first sets the K-th distance that prunes the other, and which group holds the
+//  neighbours depends on the queries. Online queries follow the trajectory being recorded and
+//  find them among the newest samples; a Dyna query at a random state finds them mostly in the
+//  main tree, which holds most samples (searched first, it cut the dynamic trees' share of the
+//  visited points about 4x on the agent benchmark's memory). The order flips when the group
+//  searched second supplied the nearest neighbour in 16 more queries than it did not (a
+//  counter that never goes below 0), so an order that is right for most queries stays.
 //  With periodic dimensions every tree also keeps its points' bounding box there, where the
 //  search starts, so that one split already gives a cell shorter than the period.
 //  When the dynamic samples plus the tombstones exceed half of the live samples, a new main
@@ -41,6 +50,7 @@
 #ifndef DYNAMEM_CORE_MEMORY_KD_TREE_H_
 #define DYNAMEM_CORE_MEMORY_KD_TREE_H_
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -59,6 +69,7 @@ struct KdIndexStats {
   size_t dynamic_size = 0;            // slots in the dynamic trees
   size_t tombstones = 0;              // removed samples still referenced by a tree or a build
   bool building = false;              // an incremental build is in progress
+  bool main_first = false;            // queries search the main tree before the dynamic trees
   // Build work units (a slot copied or a key read) done by the last Insert/Remove, and the
   // per-mutation budget of the current or last incremental build: what bounds an insert.
   int64_t last_mutation_work = 0;
@@ -82,8 +93,17 @@ class KdIndex {
   // Forgets a slot whose id the store has just erased; the index releases the slot later.
   void Remove(Slot slot);
   // Builds the main tree from every live sample now (finishing any build in progress), leaving
-  // no dynamic samples and no tombstones: for bulk loads before a phase of queries.
+  // no dynamic samples and no tombstones: for bulk loads before a phase of queries. Ends a
+  // deferral (DeferIndexing).
   void Rebuild();
+  // Bulk loading: until the next Rebuild, Insert only notes the slot (no tree holds it), Remove
+  // of such a slot hands it back to the store at once (so a memory at capacity reuses its
+  // slots), and no incremental build runs; Rebuild then builds one main tree over every live
+  // sample, a fraction of the work of indexing each one online (dynamic-tree inserts and the
+  // incremental rebuilds as the memory grows). FindNearest is not allowed meanwhile (its answer
+  // would miss the deferred slots; Memory scans instead). Finishes a build in progress first.
+  void DeferIndexing();
+  bool deferred() const { return deferred_; }
 
   // The exact K nearest live samples to `query` (dim values), nearest first, ties by smaller id.
   void FindNearest(const double* query, int k, std::vector<Neighbor>* out) const;
@@ -100,6 +120,8 @@ class KdIndex {
   struct Search;
 
   void AfterMutation();
+  // Updates the search-order heuristic after a query that searched both tree groups.
+  void LearnOrder(bool second_supplied_nearest) const;
   void StartBuild();
   void FinishBuild();
 
@@ -112,12 +134,19 @@ class KdIndex {
   std::unique_ptr<DynamicTree> pending_;
   std::unique_ptr<Bits> dead_;   // tombstoned slots
   std::unique_ptr<Bits> fresh_;  // slots inserted while the build runs (not in its snapshot)
+  // Under DeferIndexing: the slots inserted since, in no tree.
+  bool deferred_ = false;
+  std::unique_ptr<Bits> unindexed_;
   std::unique_ptr<Builder> builder_;
   int64_t step_budget_ = 0;
   size_t tombstones_ = 0;
   uint64_t rebuilds_ = 0;
   uint64_t incremental_rebuilds_ = 0;
   int64_t last_mutation_work_ = 0;
+  // The search-order heuristic (see the file comment): main tree first or dynamic trees first,
+  // and the count towards flipping it.
+  mutable std::atomic<bool> main_first_{false};
+  mutable std::atomic<int> order_votes_{0};
 };
 
 }  // namespace dynamem

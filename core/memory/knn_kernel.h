@@ -81,6 +81,15 @@ class KnnSet {
   // Raw distances above limit() can never enter (see kPruneSlack): the searches prune on it.
   double limit() const { return limit_; }
 
+  // The slot of the nearest candidate so far, kNoSlot while there is none.
+  Slot Nearest() const {
+    if (count_ == 0) return kNoSlot;
+    if (k_ <= kMaxSorted) return entries_[0].slot;
+    return std::min_element(entries_.begin(), entries_.begin() + count_,
+                            [this](const Entry& a, const Entry& b) { return Less(a, b); })
+        ->slot;
+  }
+
   void Offer(double raw, Slot slot) {
     if (raw > limit_) return;
     const Entry e{NormOps<kNorm>::Final(raw), raw, slot};

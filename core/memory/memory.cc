@@ -109,8 +109,9 @@ SampleId Memory::next_id() const { return store_->next_id(); }
 const MemoryOptions& Memory::options() const { return options_; }
 
 void Memory::FindNearest(absl::Span<const double> query, int k, std::vector<Neighbor>* out) const {
-  const bool scan = index_ == nullptr || (options_.search == SearchStrategy::kAuto &&
-                                          PreferScan(options_.input_dim, store_->size(), k));
+  const bool scan = index_ == nullptr || index_->deferred() ||
+                    (options_.search == SearchStrategy::kAuto &&
+                     PreferScan(options_.input_dim, store_->size(), k));
   if (scan) {
     ScanNearest(*store_, metric_, query.data(), k, out);
   } else {
@@ -125,6 +126,12 @@ size_t Memory::IndexBytes() const {
 void Memory::RebuildIndex() {
   if (index_ != nullptr) index_->Rebuild();
 }
+
+void Memory::DeferIndexing() {
+  if (index_ != nullptr) index_->DeferIndexing();
+}
+
+bool Memory::indexing_deferred() const { return index_ != nullptr && index_->deferred(); }
 
 KdIndexStats Memory::index_stats() const {
   return index_ != nullptr ? index_->stats() : KdIndexStats{};

@@ -90,7 +90,16 @@ class Memory {
 
   // Rebuilds the kd-tree over all samples now (a full, synchronous build): after a bulk load,
   // before a phase of queries. Online use never needs it (the index rebuilds incrementally).
+  // Ends DeferIndexing.
   void RebuildIndex();
+  // Bulk loading (replaying a log): from here until RebuildIndex, Add, AddWithId and Remove
+  // store, assign ids and evict exactly as always but leave the kd-tree alone, and RebuildIndex
+  // then builds it once over all samples (one median-split static tree: several times less work
+  // than indexing every sample online). Queries meanwhile stay exact, by a linear scan. Answers
+  // after RebuildIndex equal those of a memory filled online (they are exact, ties by id, so the
+  // tree's shape does not show). No effect under SearchStrategy::kScan.
+  void DeferIndexing();
+  bool indexing_deferred() const;
   // Counters of the kd-tree (rebuilds, dynamic and tombstoned samples); zeros under kScan.
   KdIndexStats index_stats() const;
 

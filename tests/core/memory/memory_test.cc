@@ -266,6 +266,90 @@ TEST(MemoryTest, IncrementalRebuildsStayExact) {
   EXPECT_EQ(h.Check(x, 25), 0);
 }
 
+// Bulk loading: with indexing deferred the memory stores, numbers and evicts as always (queries
+// are exact by a scan meanwhile), reuses evicted slots at once, and RebuildIndex leaves one main
+// tree over every live sample. Deferred from a memory that already has a main tree, dynamic
+// samples and tombstones, with a periodic dimension and evictions at capacity.
+TEST(MemoryTest, DeferredIndexingStaysExact) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  o.capacity = 3000;
+  o.metric.periods = {2 * kPi, 0.0, 0.0};
+  Harness h(o);
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> box(-kPi, kPi);
+  auto random_point = [&] { return std::vector<double>{box(rng), box(rng), box(rng)}; };
+  for (int i = 0; i < 2500; ++i) h.Add(random_point());
+  for (int i = 0; i < 50; ++i) h.Remove(h.RandomLiveId(rng));
+  ASSERT_GT(h.tree().index_stats().main_size, 0u);
+  ASSERT_GT(h.tree().index_stats().dynamic_size + h.tree().index_stats().tombstones, 0u);
+  // The store's first block (slots 0 to 4095) starts at the input of id 0's slot 0.
+  const double* block = nullptr;
+  h.tree().ForEach([&](SampleId, absl::Span<const double> x, absl::Span<const double>) {
+    if (block == nullptr || x.data() < block) block = x.data();
+  });
+  h.tree().DeferIndexing();  // finishes a build in progress
+  EXPECT_TRUE(h.tree().indexing_deferred());
+  EXPECT_FALSE(h.tree().index_stats().building);
+  const uint64_t rebuilds = h.tree().index_stats().rebuilds;
+  for (int i = 0; i < 20000; ++i) {
+    h.Add(random_point());
+    if (i % 331 == 0) h.Remove(h.RandomLiveId(rng));
+    if (i % 1000 == 0) EXPECT_EQ(h.Check(random_point(), 7), 0);
+  }
+  EXPECT_EQ(h.tree().index_stats().rebuilds, rebuilds);  // no build ran meanwhile
+  // Evicted slots were reused: every live sample is still in the first block.
+  h.tree().ForEach([&](SampleId id, absl::Span<const double> x, absl::Span<const double>) {
+    EXPECT_TRUE(x.data() >= block && x.data() < block + 4096 * 3) << "id " << id;
+  });
+  h.tree().RebuildIndex();
+  EXPECT_FALSE(h.tree().indexing_deferred());
+  const KdIndexStats stats = h.tree().index_stats();
+  EXPECT_EQ(stats.rebuilds, rebuilds + 1);
+  EXPECT_EQ(stats.main_size, h.size());
+  EXPECT_EQ(stats.dynamic_size, 0u);
+  EXPECT_EQ(stats.tombstones, 0u);
+  for (int i = 0; i < 300; ++i) EXPECT_EQ(h.Check(random_point(), 1 + i % 12), 0);
+  // Online again afterwards.
+  for (int i = 0; i < 3000; ++i) {
+    h.Add(random_point());
+    if (i % 100 == 0) EXPECT_EQ(h.Check(random_point(), 5), 0);
+  }
+}
+
+// The search order follows the queries: spread-out queries find their nearest neighbours in the
+// main tree, which holds most samples, and make it go first; queries next to the newest
+// samples make the dynamic trees go first again. Answers are exact in either order.
+TEST(MemoryTest, SearchOrderFollowsTheQueries) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  Harness h(o);
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> box(-1.0, 1.0);
+  for (int i = 0; i < 5000; ++i) h.Add({box(rng), box(rng), box(rng)});
+  h.tree().RebuildIndex();
+  std::normal_distribution<double> step(0.0, 0.002);
+  std::vector<double> x = {0.5, 0.5, 0.5};
+  auto walk = [&] {
+    for (double& v : x) v += step(rng);
+    h.Add(x);
+  };
+  for (int i = 0; i < 200; ++i) walk();
+  EXPECT_FALSE(h.tree().index_stats().main_first);
+  for (int i = 0; i < 300; ++i) EXPECT_EQ(h.Check({box(rng), box(rng), box(rng)}, 5), 0);
+  EXPECT_TRUE(h.tree().index_stats().main_first);
+  for (int i = 0; i < 300; ++i) {
+    walk();
+    std::vector<double> q = x;
+    for (double& v : q) v += step(rng);
+    EXPECT_EQ(h.Check(q, 5), 0);
+  }
+  EXPECT_FALSE(h.tree().index_stats().main_first);
+  EXPECT_GT(h.tree().index_stats().dynamic_size, 0u);
+}
+
 // Dynamic-tree splits keep an empty gap between their sides; later inserts that land in a gap
 // move the nearer side's bound. Coarse points first, then ever finer ones in between (and in a
 // periodic dimension, the same angles shifted by whole periods), with queries in the gaps.
