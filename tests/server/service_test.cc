@@ -704,5 +704,44 @@ TEST_F(ServiceTest, HealthServiceAnswersServing) {
   EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
 }
 
+// Server reflection lists the service: a raw ServerReflectionRequest{list_services: ""} on the
+// generic stub (the reflection client is not part of Debian's gRPC).
+TEST_F(ServiceTest, ReflectionListsTheService) {
+  grpc::GenericStub generic(channel_);
+  grpc::ClientContext context;
+  grpc::CompletionQueue cq;
+  std::unique_ptr<grpc::GenericClientAsyncReaderWriter> call = generic.PrepareCall(
+      &context, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  const auto wait = [&cq](void* tag) {
+    void* got = nullptr;
+    bool ok = false;
+    return cq.Next(&got, &ok) && got == tag && ok;
+  };
+  int tag = 0;
+  call->StartCall(&tag);
+  ASSERT_TRUE(wait(&tag));
+  grpc::Slice request_bytes(std::string("\x3a\x00", 2));  // field 7 (list_services), empty
+  grpc::ByteBuffer request(&request_bytes, 1);
+  call->Write(request, &tag);
+  ASSERT_TRUE(wait(&tag));
+  grpc::ByteBuffer response;
+  call->Read(&response, &tag);
+  ASSERT_TRUE(wait(&tag));
+  call->WritesDone(&tag);
+  ASSERT_TRUE(wait(&tag));
+  grpc::Status status;
+  call->Finish(&status, &tag);
+  void* got = nullptr;
+  bool ok = false;
+  ASSERT_TRUE(cq.Next(&got, &ok));
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  EXPECT_THAT(bytes, HasSubstr("dynamem.v1.Dynamem"));
+  EXPECT_THAT(bytes, HasSubstr("grpc.health.v1.Health"));
+}
+
 }  // namespace
 }  // namespace dynamem
