@@ -4,7 +4,9 @@
 // (CallbackGenericService) as the reference of the gRPC build. A plain program printing tables;
 // about two minutes.
 //
-//   service_bench [--dir=DIR] [--rounds=N]
+//   service_bench [--dir=DIR] [--rounds=N] [--only=restart]
+//
+// --only=restart runs section 4 alone.
 //
 // 1. Control against ping-pong: a prioritized-sweeping session (N_m = 3, memory capacity 5e4)
 //    is filled to 5e4 pendulum transitions by Ingest; then N rounds (default 20) alternate 1000
@@ -741,15 +743,18 @@ void Restart(const std::string& dir) {
 int Run(int argc, char** argv) {
   std::string dir;
   int rounds = 20;
+  bool only_restart = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg.rfind("--dir=", 0) == 0) {
       dir = arg.substr(6);
     } else if (arg.rfind("--rounds=", 0) == 0) {
       rounds = std::max(1, std::atoi(arg.c_str() + 9));
+    } else if (arg == "--only=restart") {
+      only_restart = true;
     } else {
       Die(absl::StrCat("unknown argument ", arg,
-                       "; usage: service_bench [--dir=DIR] [--rounds=N]"));
+                       "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=restart]"));
     }
   }
   bool remove_dir = false;
@@ -770,12 +775,14 @@ int Run(int argc, char** argv) {
               dir.c_str(), rounds, grpc::Version().c_str(), sqlite3_libversion(),
               std::thread::hardware_concurrency(), load[0], load[1], load[2]);
   const Clock::time_point start = Clock::now();
-  {
-    std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);
-    ControlVersusPingPong(server.get(), rounds);
-    SixteenClients(server.get());
+  if (!only_restart) {
+    {
+      std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);
+      ControlVersusPingPong(server.get(), rounds);
+      SixteenClients(server.get());
+    }
+    IngestThroughput(dir);
   }
-  IngestThroughput(dir);
   Restart(dir);
   if (FILE* f = std::fopen("/proc/loadavg", "r")) {
     if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;

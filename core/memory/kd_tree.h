@@ -34,7 +34,8 @@
 //  With periodic dimensions every tree also keeps its points' bounding box there, where the
 //  search starts, so that one split already gives a cell shorter than the period.
 //  When the dynamic samples plus the tombstones exceed half of the live samples, a new main
-//  tree is built from every live sample. Below 1024 live samples it is built at once. Above, it is
+//  tree is built from every live sample. Below 1024 live samples it is built at once (as by
+//  Rebuild: each median by std::nth_element over the node's gathered keys). Above, it is
 //  built incrementally: a resumable builder (snapshot copy, then per node a resumable
 //  quickselect and a scan of its left half for divlow) does a bounded amount of work on each
 //  Insert/Remove, sized so that it finishes within (live samples / 8) mutations; meanwhile new

@@ -177,6 +177,16 @@ absl::StatusOr<SampleId> TransitionModel::AddTransition(absl::Span<const double>
   return id;
 }
 
+void TransitionModel::DeferIndexing() {
+  forward_memory_->DeferIndexing();
+  inverse_memory_->DeferIndexing();
+}
+
+void TransitionModel::RebuildIndex() {
+  forward_memory_->RebuildIndex();
+  inverse_memory_->RebuildIndex();
+}
+
 absl::StatusOr<Prediction> TransitionModel::PredictNext(absl::Span<const double> state,
                                                         absl::Span<const double> action) const {
   if (absl::Status s = CheckFiniteVector(state, options_.state_dim, "state"); !s.ok()) return s;

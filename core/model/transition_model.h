@@ -5,7 +5,8 @@
 // Memory; every transition is added to both under the same id, so FIFO eviction keeps them equal.
 //
 // Ownership: owns both memories and both models. Thread safety: thread-compatible; the const
-// predictions may run concurrently, AddTransition needs exclusive access.
+// predictions may run concurrently, AddTransition, DeferIndexing and RebuildIndex need
+// exclusive access.
 #ifndef DYNAMEM_CORE_MODEL_TRANSITION_MODEL_H_
 #define DYNAMEM_CORE_MODEL_TRANSITION_MODEL_H_
 
@@ -73,6 +74,12 @@ class TransitionModel {
                                          absl::Span<const double> action, double reward,
                                          absl::Span<const double> next_state,
                                          std::vector<SampleId>* evicted = nullptr);
+
+  // Bulk loading of both memories (Memory::DeferIndexing): transitions added until
+  // RebuildIndex are stored, numbered and evicted as always; RebuildIndex indexes them all at
+  // once. Predictions in between are exact (linear scans).
+  void DeferIndexing();
+  void RebuildIndex();
 
   // The forward prediction over [s', r] (state_dim + 1 outputs, the reward last).
   absl::StatusOr<Prediction> PredictNext(absl::Span<const double> state,

@@ -1,8 +1,11 @@
 #include "core/rl/learned_model.h"
 
+#include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <utility>
 
+#include "absl/hash/hash.h"
 #include "absl/strings/str_cat.h"
 #include "core/memory/neighbor.h"
 #include "core/util/validate.h"
@@ -86,7 +89,40 @@ absl::StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Create(
 
 LearnedModel::LearnedModel(const Task& task, const LearnedModelOptions& options,
                            std::unique_ptr<TransitionModel> transitions)
-    : task_(&task), options_(options), transitions_(std::move(transitions)) {}
+    : task_(&task),
+      options_(options),
+      transitions_(std::move(transitions)),
+      stored_(0, KeyHash{this}, KeyEq{this}) {}
+
+struct LearnedModel::Candidate {
+  uint64_t hash;
+  absl::Span<const double> state;
+  int action;
+  double reward;
+  absl::Span<const double> next_state;
+};
+
+uint64_t LearnedModel::HashOf(absl::Span<const double> state, int action, double reward,
+                              absl::Span<const double> next_state) {
+  // absl hashes 0.0 and -0.0 alike, as == has them equal.
+  return absl::HashOf(state, action, reward, next_state);
+}
+
+size_t LearnedModel::KeyHash::operator()(SampleId id) const { return model->stored_key(id).hash; }
+
+size_t LearnedModel::KeyHash::operator()(const Candidate& c) const { return c.hash; }
+
+bool LearnedModel::KeyEq::operator()(SampleId id, const Candidate& c) const {
+  const StoredKey& key = model->stored_key(id);
+  if (key.hash != c.hash || key.action != c.action) return false;
+  const Memory& forward = model->transitions_->forward_memory();
+  const absl::Span<const double> input = forward.input(id);    // [s, u]
+  const absl::Span<const double> output = forward.output(id);  // [s', r]
+  const size_t d = c.state.size();
+  return std::equal(c.state.begin(), c.state.end(), input.begin()) &&
+         std::equal(c.next_state.begin(), c.next_state.end(), output.begin()) &&
+         c.reward == output[d];
+}
 
 absl::Status LearnedModel::CheckAction(int action) const {
   if (action >= 0 && action < task_->num_actions()) return absl::OkStatus();
@@ -104,11 +140,10 @@ void LearnedModel::Query(absl::Span<const double> state, int action,
 absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, double reward,
                                    absl::Span<const double> next_state, bool terminal) {
   if (absl::Status s = CheckAction(action); !s.ok()) return s;
-  key_.assign(state.begin(), state.end());
-  key_.push_back(action);
-  key_.push_back(reward);
-  key_.insert(key_.end(), next_state.begin(), next_state.end());
-  if (stored_.contains(key_)) {
+  const size_t d = static_cast<size_t>(task_->state_dim());
+  const uint64_t hash = HashOf(state, action, reward, next_state);
+  if (state.size() == d && next_state.size() == d &&
+      stored_.contains(Candidate{hash, state, action, reward, next_state})) {
     ++repeats_;
     return absl::OkStatus();
   }
@@ -120,12 +155,14 @@ absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, d
                         absl::StrCat("LearnedModel::Observe: ", id.status().message()));
   }
   for (SampleId gone : evicted_) {
-    auto it = keys_.find(gone);
-    stored_.erase(it->second);
-    keys_.erase(it);
+    assert(gone == first_stored_id_);
+    stored_.erase(gone);  // before its key goes: the set hashes it through stored_keys_
+    stored_keys_.pop_front();
+    ++first_stored_id_;
   }
-  stored_.emplace(key_, *id);
-  keys_.emplace(*id, key_);
+  assert(*id == first_stored_id_ + stored_keys_.size());
+  stored_keys_.push_back({hash, action});
+  stored_.insert(*id);
   return absl::OkStatus();
 }
 

@@ -5,18 +5,20 @@
 // reward is predicted by the model (the known reward function is an option); the goal test on
 // a predicted state is the task's, since the agent is told when a trial ends. A transition that
 // is already stored bit for bit is not stored again (see Observe).
-// Borrows the task (it must outlive the model); owns its TransitionModel. Thread safety: Observe
-// needs exclusive access; Predict and LeadIns may run concurrently (per-thread scratch).
+// Borrows the task (it must outlive the model); owns its TransitionModel. Thread safety: Observe,
+// DeferIndexing and RebuildIndex need exclusive access; Predict and LeadIns may run concurrently
+// (per-thread scratch).
 #ifndef DYNAMEM_CORE_RL_LEARNED_MODEL_H_
 #define DYNAMEM_CORE_RL_LEARNED_MODEL_H_
 
 #include <cstddef>
 #include <cstdint>
+#include <deque>
 #include <limits>
 #include <memory>
 #include <vector>
 
-#include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
@@ -74,6 +76,13 @@ class LearnedModel final : public Model {
   // trajectory. An exact repeat carries no information about a deterministic system.
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
                        absl::Span<const double> next_state, bool terminal) override;
+  // Bulk loading (a host replaying its stored transitions): Observe calls between DeferIndexing
+  // and RebuildIndex store, number, evict and skip repeats exactly as always, but the kd-trees
+  // are built once at RebuildIndex instead of growing with every transition
+  // (TransitionModel::DeferIndexing), so the model then answers exactly as one filled by Observe
+  // alone. Predict and LeadIns in between are exact but scan the memories linearly.
+  void DeferIndexing() { transitions_->DeferIndexing(); }
+  void RebuildIndex() { transitions_->RebuildIndex(); }
   // accepted = false while fewer than K transitions are stored, when the fit is degenerate, or when
   // an interval exceeds its limit.
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
@@ -99,14 +108,42 @@ class LearnedModel final : public Model {
   // [state, input vector of `action`] into `query` (resized).
   void Query(absl::Span<const double> state, int action, std::vector<double>* query) const;
 
+  // The exact-repeat check: the stored transitions' ids in a hash set, found by a hash of the
+  // transition [s, action index, r, s'] and told apart by comparing its values with those the
+  // forward memory holds ([s, u] -> [s', r]) and its action index, so that no copy of a
+  // transition is kept. Values compare with ==, as the vectors of doubles used to (0.0 equals
+  // -0.0, so both hash alike). A transition with wrong lengths is never a repeat (AddTransition
+  // rejects it).
+  struct Candidate;   // an observed transition and its hash, looked up in stored_
+  struct StoredKey {  // what the forward memory does not hold of a stored transition
+    uint64_t hash;
+    int action;
+  };
+  struct KeyHash {
+    using is_transparent = void;
+    const LearnedModel* model;
+    size_t operator()(SampleId id) const;
+    size_t operator()(const Candidate& c) const;
+  };
+  struct KeyEq {
+    using is_transparent = void;
+    const LearnedModel* model;
+    bool operator()(SampleId a, SampleId b) const { return a == b; }
+    bool operator()(SampleId id, const Candidate& c) const;
+    bool operator()(const Candidate& c, SampleId id) const { return (*this)(id, c); }
+  };
+  static uint64_t HashOf(absl::Span<const double> state, int action, double reward,
+                         absl::Span<const double> next_state);
+  const StoredKey& stored_key(SampleId id) const { return stored_keys_[id - first_stored_id_]; }
+
   const Task* task_;  // borrowed
   LearnedModelOptions options_;
   std::unique_ptr<TransitionModel> transitions_;
-  // The stored transitions [s, action index, r, s'] by value, and back from their ids for
-  // FIFO eviction.
-  absl::flat_hash_map<std::vector<double>, SampleId> stored_;
-  absl::flat_hash_map<SampleId, std::vector<double>> keys_;
-  std::vector<double> key_;
+  // Per stored id, oldest first: ids [first_stored_id_, first_stored_id_ + size()), which is
+  // every id the model holds (ids are consecutive and evicted oldest first).
+  std::deque<StoredKey> stored_keys_;
+  SampleId first_stored_id_ = 0;
+  absl::flat_hash_set<SampleId, KeyHash, KeyEq> stored_;
   std::vector<SampleId> evicted_;
   int64_t repeats_ = 0;
 };

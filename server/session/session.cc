@@ -144,14 +144,22 @@ absl::Status Session::ObserveOwn(const Transition& t) {
   return own_model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
 }
 
-absl::Status Session::Replay(const Transition& t) {
+absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
   absl::MutexLock lock(&mu_);
-  if (absl::Status s = model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
-      !s.ok()) {
-    return s;
-  }
-  ++learned_;
-  return absl::OkStatus();
+  int64_t count = 0;
+  model_->DeferIndexing();
+  absl::Status read = read_log([&](int64_t index, const Transition& t) -> absl::Status {
+    ++count;
+    if (absl::Status s = model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
+        !s.ok()) {
+      return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
+    }
+    ++learned_;
+    return absl::OkStatus();
+  });
+  model_->RebuildIndex();
+  if (!read.ok()) return read;
+  return count;
 }
 
 absl::Status Session::RestoreAgent(absl::string_view agent_state) {

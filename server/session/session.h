@@ -51,9 +51,15 @@ class Session {
   // The API view: id, name, options, creation time.
   v1::Session ToProto() const;
 
-  // Rebuilding after a restart or from a snapshot: the model stores `transition` (the agent does
-  // not learn from it); then RestoreAgent puts back the agent's learned state.
-  absl::Status Replay(const Transition& transition);
+  // Rebuilding after a restart or from a snapshot: `read_log` calls its argument with every
+  // stored transition in log order (as Store::ReadLog does), and the model stores each one (the
+  // agent does not learn from them), streaming: nothing is buffered, and the kd-trees are built
+  // once at the end (LearnedModel::DeferIndexing). Returns the number of transitions read;
+  // DATA_LOSS naming the log index for a transition the model refuses, or read_log's error.
+  // Then RestoreAgent puts back the agent's learned state.
+  using LogReader = std::function<absl::Status(
+      const std::function<absl::Status(int64_t index, const Transition&)>&)>;
+  absl::StatusOr<int64_t> Replay(const LogReader& read_log);
   absl::Status RestoreAgent(absl::string_view agent_state);
   // The durable watermarks of the session's clients, as the store has them.
   void SetWatermark(absl::string_view client_key, int64_t durable);

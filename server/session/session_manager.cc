@@ -83,19 +83,12 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
   }
   absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, options, store_);
   if (!session.ok()) return session.status();
-  int64_t count = 0;
-  absl::Status replayed = read_log([&](int64_t index, const Transition& t) -> absl::Status {
-    ++count;
-    if (absl::Status s = (*session)->Replay(t); !s.ok()) {
-      return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
-    }
-    return absl::OkStatus();
-  });
-  if (!replayed.ok()) return replayed;
+  absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
+  if (!count.ok()) return count.status();
   if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
     return absl::DataLossError(absl::StrCat("agent state: ", s.message()));
   }
-  (*session)->SetLogSize(count);
+  (*session)->SetLogSize(*count);
   return session;
 }
 

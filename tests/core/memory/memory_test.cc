@@ -280,15 +280,13 @@ TEST(MemoryTest, DeferredIndexingStaysExact) {
   std::mt19937_64 rng(21);
   std::uniform_real_distribution<double> box(-kPi, kPi);
   auto random_point = [&] { return std::vector<double>{box(rng), box(rng), box(rng)}; };
-  for (int i = 0; i < 2500; ++i) h.Add(random_point());
+  h.Add(random_point());
+  // The store's first block (slots 0 to 4095) starts at the input of id 0, in slot 0.
+  const double* block = h.tree().input(0).data();
+  for (int i = 0; i < 1000; ++i) h.Add(random_point());
   for (int i = 0; i < 50; ++i) h.Remove(h.RandomLiveId(rng));
   ASSERT_GT(h.tree().index_stats().main_size, 0u);
   ASSERT_GT(h.tree().index_stats().dynamic_size + h.tree().index_stats().tombstones, 0u);
-  // The store's first block (slots 0 to 4095) starts at the input of id 0's slot 0.
-  const double* block = nullptr;
-  h.tree().ForEach([&](SampleId, absl::Span<const double> x, absl::Span<const double>) {
-    if (block == nullptr || x.data() < block) block = x.data();
-  });
   h.tree().DeferIndexing();  // finishes a build in progress
   EXPECT_TRUE(h.tree().indexing_deferred());
   EXPECT_FALSE(h.tree().index_stats().building);
@@ -296,10 +294,13 @@ TEST(MemoryTest, DeferredIndexingStaysExact) {
   for (int i = 0; i < 20000; ++i) {
     h.Add(random_point());
     if (i % 331 == 0) h.Remove(h.RandomLiveId(rng));
-    if (i % 1000 == 0) EXPECT_EQ(h.Check(random_point(), 7), 0);
+    if (i % 1000 == 0) {
+      EXPECT_EQ(h.Check(random_point(), 7), 0);
+    }
   }
   EXPECT_EQ(h.tree().index_stats().rebuilds, rebuilds);  // no build ran meanwhile
-  // Evicted slots were reused: every live sample is still in the first block.
+  // Evicted slots were reused: every live sample is still in the first block (which holds
+  // capacity plus the samples of before the deferral, tombstoned until the rebuild).
   h.tree().ForEach([&](SampleId id, absl::Span<const double> x, absl::Span<const double>) {
     EXPECT_TRUE(x.data() >= block && x.data() < block + 4096 * 3) << "id " << id;
   });
@@ -314,7 +315,9 @@ TEST(MemoryTest, DeferredIndexingStaysExact) {
   // Online again afterwards.
   for (int i = 0; i < 3000; ++i) {
     h.Add(random_point());
-    if (i % 100 == 0) EXPECT_EQ(h.Check(random_point(), 5), 0);
+    if (i % 100 == 0) {
+      EXPECT_EQ(h.Check(random_point(), 5), 0);
+    }
   }
 }
 

@@ -197,6 +197,45 @@ TEST(TransitionModelTest, BothMemoriesHoldTheSameIdsUnderEviction) {
   EXPECT_DOUBLE_EQ(model->inverse_memory().output(40)[0], 0.4);
 }
 
+// Deferred indexing covers both memories, and the model built that way predicts bit for bit as
+// one filled online (forward and lead-ins, under eviction).
+TEST_F(LinearSystemTest, DeferredIndexingAnswersAsOnline) {
+  TransitionModelOptions options;
+  options.state_dim = 2;
+  options.action_dim = 1;
+  options.capacity = 1500;
+  auto online = MakeModel(options);
+  auto bulk = MakeModel(options);
+  Fill(*online, 4000, 41);
+  bulk->DeferIndexing();
+  EXPECT_TRUE(bulk->forward_memory().indexing_deferred());
+  EXPECT_TRUE(bulk->inverse_memory().indexing_deferred());
+  Fill(*bulk, 4000, 41);
+  bulk->RebuildIndex();
+  EXPECT_FALSE(bulk->forward_memory().indexing_deferred());
+  EXPECT_FALSE(bulk->inverse_memory().indexing_deferred());
+  EXPECT_EQ(bulk->inverse_memory().index_stats().main_size, 1500u);
+  ASSERT_EQ(bulk->size(), online->size());
+  std::mt19937_64 rng(43);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const std::vector<std::vector<double>> actions = {{-1.0}, {0.0}, {1.0}};
+  for (int i = 0; i < 200; ++i) {
+    const std::vector<double> s = {u(rng), u(rng)};
+    const Prediction want = *online->PredictNext(s, {double(i % 3 - 1)});
+    const Prediction got = *bulk->PredictNext(s, {double(i % 3 - 1)});
+    EXPECT_EQ(got.neighbors, want.neighbors);
+    EXPECT_EQ(got.mean, want.mean);
+    EXPECT_EQ(got.interval, want.interval);
+    const std::vector<LeadIn> want_in = *online->LeadIns(s, actions);
+    const std::vector<LeadIn> got_in = *bulk->LeadIns(s, actions);
+    for (size_t a = 0; a < actions.size(); ++a) {
+      EXPECT_EQ(got_in[a].state.neighbors, want_in[a].state.neighbors);
+      EXPECT_EQ(got_in[a].state.mean, want_in[a].state.mean);
+      EXPECT_EQ(got_in[a].state.interval, want_in[a].state.interval);
+    }
+  }
+}
+
 TEST(TransitionModelTest, InvalidInputsNameTheField) {
   TransitionModelOptions options;
   options.state_dim = 2;

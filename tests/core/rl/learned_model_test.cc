@@ -1,9 +1,11 @@
 #include "core/rl/learned_model.h"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <random>
+#include <tuple>
 #include <vector>
 
 #include "Eigen/Dense"
@@ -181,6 +183,167 @@ TEST(LearnedModelTest, PendulumAngleWrapsAcrossTheSeam) {
     crossing += (s[0] > 0.0) != (expected[0] > 0.0);
   }
   EXPECT_GT(crossing, 5);  // the check did exercise the seam
+}
+
+bool SameBits(double a, double b) { return std::memcmp(&a, &b, sizeof(double)) == 0; }
+
+template <typename A, typename B>
+bool SameBits(const A& a, const B& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (!SameBits(a[i], b[i])) return false;
+  }
+  return true;
+}
+
+// Pendulum transitions on a coarse grid of states (exact distance ties between neighbours),
+// with exact repeats of earlier transitions mixed in, some of them of transitions evicted by
+// then when the model has a capacity.
+std::vector<std::tuple<std::vector<double>, int, double, std::vector<double>>>
+PendulumTransitionsWithRepeats(const PendulumTask& task, int n) {
+  const PendulumDynamics dynamics = *PendulumDynamics::Create();
+  std::mt19937_64 rng(17);
+  std::uniform_int_distribution<int> theta(-62, 62);
+  std::uniform_int_distribution<int> omega(-40, 40);
+  std::vector<std::tuple<std::vector<double>, int, double, std::vector<double>>> out;
+  for (int i = 0; i < n; ++i) {
+    if (i > 10 && i % 7 == 0) {
+      std::uniform_int_distribution<int> earlier(0, i - 1);
+      out.push_back(out[earlier(rng)]);
+      continue;
+    }
+    std::vector<double> s = {WrapAngle(0.05 * theta(rng)), 0.25 * omega(rng)};
+    const int a = static_cast<int>(rng() % 3);
+    std::vector<double> next(2);
+    EXPECT_TRUE(dynamics.Step(s, task.action(a), absl::MakeSpan(next)).ok());
+    out.emplace_back(s, a, task.Reward(s, a, next), next);
+  }
+  return out;
+}
+
+// The bulk path (DeferIndexing, Observe each, RebuildIndex) gives the model that Observe alone
+// gives: the same ids and values, the same repeats skipped, and bit for bit the same forward
+// answers and lead-ins, across the periodic angle's seam, with and without a capacity.
+TEST(LearnedModelTest, DeferredIndexingAnswersAsObserve) {
+  const PendulumTask task = *PendulumTask::Create();
+  const auto transitions = PendulumTransitionsWithRepeats(task, 8000);
+  for (size_t capacity : {size_t{0}, size_t{2500}}) {
+    SCOPED_TRACE(capacity);
+    LearnedModelOptions options;
+    options.capacity = capacity;
+    options.interval_limit = {0.3, 3.0};
+    std::unique_ptr<LearnedModel> online = *LearnedModel::Create(task, options);
+    std::unique_ptr<LearnedModel> bulk = *LearnedModel::Create(task, options);
+    bulk->DeferIndexing();
+    for (const auto& [s, a, r, next] : transitions) {
+      ASSERT_TRUE(online->Observe(s, a, r, next, false).ok());
+      ASSERT_TRUE(bulk->Observe(s, a, r, next, false).ok());
+    }
+    std::vector<double> got(2), want(2);
+    std::mt19937_64 rng(capacity + 3);
+    std::vector<double> q(2);
+    // While deferred the answers (by scans) are the same already.
+    for (int i = 0; i < 20; ++i) {
+      SampleUniformState(task.state_space(), rng, absl::MakeSpan(q));
+      const ModelAnswer w = *online->Predict(q, i % 3, absl::MakeSpan(want));
+      const ModelAnswer g = *bulk->Predict(q, i % 3, absl::MakeSpan(got));
+      EXPECT_EQ(g.accepted, w.accepted);
+      if (w.accepted) {
+        EXPECT_TRUE(SameBits(got, want));
+      }
+    }
+    bulk->RebuildIndex();
+    EXPECT_GT(online->repeats(), 500);
+    EXPECT_EQ(bulk->repeats(), online->repeats());
+    ASSERT_EQ(bulk->size(), online->size());
+    EXPECT_EQ(online->size(), capacity > 0 ? capacity : transitions.size() - online->repeats());
+    std::vector<SampleId> online_ids, bulk_ids;
+    online->transitions().forward_memory().ForEach(
+        [&](SampleId id, absl::Span<const double>, absl::Span<const double>) {
+          online_ids.push_back(id);
+        });
+    bulk->transitions().forward_memory().ForEach(
+        [&](SampleId id, absl::Span<const double> x, absl::Span<const double> y) {
+          bulk_ids.push_back(id);
+          EXPECT_TRUE(SameBits(x, online->transitions().forward_memory().input(id)));
+          EXPECT_TRUE(SameBits(y, online->transitions().forward_memory().output(id)));
+        });
+    EXPECT_EQ(bulk_ids, online_ids);
+    EXPECT_EQ(bulk->transitions().forward_memory().index_stats().main_size, bulk->size());
+
+    std::vector<ModelLeadIn> got_in, want_in;
+    int accepted = 0, lead_ins = 0;
+    for (int i = 0; i < 3000; ++i) {
+      if (i % 3 == 0) {  // a stored state: exact distance ties on the grid
+        const auto& t = transitions[rng() % transitions.size()];
+        q = std::get<0>(t);
+      } else {
+        SampleUniformState(task.state_space(), rng, absl::MakeSpan(q));
+        if (i % 3 == 1) q[0] = WrapAngle(M_PI + 0.2 * (q[0] / M_PI));  // near the seam
+      }
+      const int a = i % 3;
+      const ModelAnswer w = *online->Predict(q, a, absl::MakeSpan(want));
+      const ModelAnswer g = *bulk->Predict(q, a, absl::MakeSpan(got));
+      ASSERT_EQ(g.accepted, w.accepted) << "query " << i;
+      if (w.accepted) {
+        ++accepted;
+        EXPECT_TRUE(SameBits(got, want)) << "query " << i;
+        EXPECT_TRUE(SameBits(g.reward, w.reward)) << "query " << i;
+        EXPECT_EQ(g.terminal, w.terminal);
+      }
+      ASSERT_TRUE(online->LeadIns(q, &want_in).ok());
+      ASSERT_TRUE(bulk->LeadIns(q, &got_in).ok());
+      ASSERT_EQ(got_in.size(), want_in.size());
+      for (size_t j = 0; j < want_in.size(); ++j) {
+        EXPECT_EQ(got_in[j].action, want_in[j].action);
+        ASSERT_EQ(got_in[j].accepted, want_in[j].accepted) << "query " << i << " action " << j;
+        lead_ins += want_in[j].accepted;
+        EXPECT_TRUE(SameBits(got_in[j].reward, want_in[j].reward));
+        EXPECT_TRUE(SameBits(got_in[j].state, want_in[j].state));
+      }
+    }
+    EXPECT_GT(accepted, 300);  // the comparison covered accepted answers of both kinds
+    EXPECT_GT(lead_ins, 300);
+  }
+}
+
+// The exact-repeat rule: a transition stored bit for bit (0.0 and -0.0 equal) is skipped and
+// counted; one differing in any value or only in the action index is stored; one whose copy
+// was evicted is stored again.
+TEST(LearnedModelTest, ExactRepeatsAreSkipped) {
+  class TwinActions final : public Task {  // actions 0 and 1 have the same input vector
+   public:
+    TwinActions() : Task(StateSpace{{-1.0}, {1.0}, {}}, {{1.0}, {1.0}, {-1.0}}, 10) {}
+    void Start(std::mt19937_64&, absl::Span<double> s) const override { s[0] = 0.0; }
+    double Reward(absl::Span<const double>, int, absl::Span<const double>) const override {
+      return 0.0;
+    }
+    bool IsTerminal(absl::Span<const double>) const override { return false; }
+  };
+  const TwinActions task;
+  LearnedModelOptions options;
+  options.capacity = 4;
+  std::unique_ptr<LearnedModel> model = *LearnedModel::Create(task, options);
+  auto observe = [&](double s, int a, double r, double next) {
+    ASSERT_TRUE(model->Observe({s}, a, r, {next}, false).ok());
+  };
+  observe(0.0, 0, 1.0, 0.5);
+  observe(-0.0, 0, 1.0, 0.5);  // equal values
+  EXPECT_EQ(model->repeats(), 1);
+  EXPECT_EQ(model->size(), 1u);
+  observe(0.0, 1, 1.0, 0.5);  // the twin action: another transition
+  observe(0.0, 0, 1.0, std::nextafter(0.5, 1.0));
+  observe(0.0, 0, std::nextafter(1.0, 2.0), 0.5);
+  EXPECT_EQ(model->size(), 4u);
+  EXPECT_EQ(model->repeats(), 1);
+  observe(0.0, 2, 1.0, 0.5);  // evicts the first
+  observe(0.0, 1, 1.0, 0.5);  // still stored: a repeat
+  EXPECT_EQ(model->repeats(), 2);
+  observe(0.0, 0, 1.0, 0.5);  // evicted before: stored again
+  EXPECT_EQ(model->repeats(), 2);
+  EXPECT_EQ(model->size(), 4u);
+  EXPECT_EQ(model->transitions().forward_memory().next_id(), 6u);
+  EXPECT_FALSE(model->Observe({0.0, 0.0}, 0, 1.0, {}, false).ok());  // wrong lengths
 }
 
 }  // namespace
