@@ -4,16 +4,18 @@
 // (CallbackGenericService) as the reference of the gRPC build. A plain program printing tables;
 // about two minutes.
 //
-//   service_bench [--dir=DIR] [--rounds=N] [--only=restart]
+//   service_bench [--dir=DIR] [--rounds=N] [--only=control|restart]
 //
-// --only=restart runs section 4 alone.
+// --only=control runs section 1 alone, --only=restart section 4.
 //
 // 1. Control against ping-pong: a prioritized-sweeping session (N_m = 3, memory capacity 5e4)
 //    is filled to 5e4 pendulum transitions by Ingest; then N rounds (default 20) alternate 1000
 //    echo exchanges of a Control request's size with 10 pendulum episodes of 100 steps from
 //    [pi, 0]. Both clients are the same code (one stream, one completion queue polled by the
 //    calling thread, a Write and a Read outstanding per exchange), so the ratio is the cost of
-//    the step: protobuf, the session and the agent's learning and planning.
+//    the step: protobuf, the session and the agent's learning and planning. Each round also runs
+//    10 episodes straight into Session::Control (no gRPC) on the same session, which separates
+//    the daemon's own cost from the transport's.
 // 2. 16 clients on 16 such sessions, each its own thread, channel and connection: 3 rounds of
 //    3 s alternating the echo and Control loops; per-exchange percentiles and total per second.
 // 3. Ingest with every ack durable: batches of 500, a window of 8 in flight, counting acked
@@ -47,6 +49,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <random>
@@ -354,20 +357,17 @@ class EchoClient {
   grpc::ByteBuffer request_, response_;
 };
 
-// A pendulum control loop on one Control stream, as service_test's: each observation carries
-// previous_state and previous_action; episodes of kEpisodeSteps from [pi, 0], truncated.
-class ControlClient {
+// A pendulum control loop, as service_test's: each observation carries previous_state and
+// previous_action; episodes of kEpisodeSteps from [pi, 0], truncated. `exchange` sends a request
+// and waits for its answer: over a Control stream, or straight into Session::Control.
+class PendulumLoop {
  public:
-  ControlClient(const std::shared_ptr<grpc::Channel>& channel, std::string session,
-                std::string client)
-      : stub_(v1::Dynamem::NewStub(channel)),
-        exchanger_([&](grpc::ClientContext* c, grpc::CompletionQueue* cq) {
-          return stub_->PrepareAsyncControl(c, cq);
-        }),
+  using Exchange = std::function<void(const v1::ControlRequest&, v1::ControlResponse*)>;
+  PendulumLoop(Exchange exchange, std::string session, std::string client)
+      : exchange_(std::move(exchange)),
         session_(std::move(session)),
         client_(std::move(client)),
         dynamics_(*PendulumDynamics::Create({})) {}
-  ~ControlClient() { exchanger_.Finish(); }
 
   // One episode; the latency (us) of each of its learning steps (not of the start) goes to `us`.
   void Episode(std::vector<double>* us) {
@@ -382,7 +382,7 @@ class ControlClient {
     request.add_state(state[0]);
     request.add_state(state[1]);
     v1::ControlResponse response;
-    exchanger_.Exchange(request, &response);
+    exchange_(request, &response);
     for (int k = 0; k < kEpisodeSteps; ++k) {
       const int action = response.action();
       if (action < 0) Die("Control answered no action mid-episode");
@@ -399,7 +399,7 @@ class ControlClient {
       request.add_state(next[1]);
       request.set_truncated(k + 1 == kEpisodeSteps);
       const Clock::time_point start = Clock::now();
-      exchanger_.Exchange(request, &response);
+      exchange_(request, &response);
       us->push_back(Micros(start));
       if (response.step() != step_) Die("Control answered another step");
       state[0] = next[0];
@@ -420,11 +420,31 @@ class ControlClient {
   }
 
  private:
-  std::unique_ptr<v1::Dynamem::Stub> stub_;
-  Exchanger<v1::ControlRequest, v1::ControlResponse> exchanger_;
+  const Exchange exchange_;
   const std::string session_, client_;
   const PendulumDynamics dynamics_;
   uint64_t step_ = 0;
+};
+
+// The loop over one Control stream.
+class ControlClient {
+ public:
+  ControlClient(const std::shared_ptr<grpc::Channel>& channel, std::string session,
+                std::string client)
+      : stub_(v1::Dynamem::NewStub(channel)),
+        exchanger_([&](grpc::ClientContext* c, grpc::CompletionQueue* cq) {
+          return stub_->PrepareAsyncControl(c, cq);
+        }),
+        loop_([this](const v1::ControlRequest& request,
+                     v1::ControlResponse* response) { exchanger_.Exchange(request, response); },
+              std::move(session), std::move(client)) {}
+  ~ControlClient() { exchanger_.Finish(); }
+  void Episode(std::vector<double>* us) { loop_.Episode(us); }
+
+ private:
+  std::unique_ptr<v1::Dynamem::Stub> stub_;
+  Exchanger<v1::ControlRequest, v1::ControlResponse> exchanger_;
+  PendulumLoop loop_;
 };
 
 // Acked (durable) transitions per second of sending `batches` on one Ingest stream with at most
@@ -477,12 +497,22 @@ void ControlVersusPingPong(Server* server, int rounds) {
   std::printf("  filled by Ingest: %llu transitions at %.0f /s (the PS agent learns from each)\n",
               static_cast<unsigned long long>(stored), fill);
 
-  const size_t bytes = ControlClient::TypicalRequestBytes();
+  const size_t bytes = PendulumLoop::TypicalRequestBytes();
   EchoClient echo(channel, bytes);
   ControlClient control(channel, "ps", "robot");
-  std::vector<double> echo_us, control_us, scratch;
+  // The same steps without gRPC: straight into the session (its learning and the store's append),
+  // to tell the daemon's own cost from the transport's.
+  absl::StatusOr<std::shared_ptr<Session>> session = server->manager->Find(Ref("ps"));
+  Check(session.status(), "Find");
+  PendulumLoop direct(
+      [&](const v1::ControlRequest& request, v1::ControlResponse* response) {
+        Check((*session)->Control("c:direct", request, response), "Session::Control");
+      },
+      "ps", "direct");
+  std::vector<double> echo_us, control_us, direct_us, scratch;
   // Warm-up: the agent learns some episodes, both streams are connected and hot.
   for (int e = 0; e < 30; ++e) control.Episode(&scratch);
+  for (int e = 0; e < 10; ++e) direct.Episode(&scratch);
   echo.Run(1000, &scratch);
   const v1::Stats before = GetStats(stub.get(), "ps");
   std::vector<double> round_ratio;
@@ -496,6 +526,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
     cpu = ProcessCpu();
     for (int e = 0; e < 10; ++e) control.Episode(&c_us);
     control_cpu += ProcessCpu() - cpu;
+    for (int e = 0; e < 10; ++e) direct.Episode(&direct_us);
     round_ratio.push_back(Percentiles(c_us).p50 / Percentiles(e_us).p50);
     echo_us.insert(echo_us.end(), e_us.begin(), e_us.end());
     control_us.insert(control_us.end(), c_us.begin(), c_us.end());
@@ -511,6 +542,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
               "max");
   PrintLatency("echo ping-pong", e);
   PrintLatency("Control step", c);
+  PrintLatency("Session::Control, no gRPC", Percentiles(direct_us));
   std::printf("  Control / echo: p50 %.2fx (per round: min %.2f, median %.2f, max %.2f), p90 "
               "%.2fx, p99 %.2fx\n",
               c.p50 / e.p50, round_ratio.front(), round_ratio[round_ratio.size() / 2],
@@ -562,7 +594,7 @@ void SixteenClients(Server* server) {
           cc = std::make_unique<ControlClient>(channel, absl::StrCat("ps", c), "robot");
           cc->Episode(&scratch);  // connected and warm
         } else {
-          ec = std::make_unique<EchoClient>(channel, ControlClient::TypicalRequestBytes());
+          ec = std::make_unique<EchoClient>(channel, PendulumLoop::TypicalRequestBytes());
           ec->Run(100, &scratch);
         }
         ++ready;
@@ -743,18 +775,18 @@ void Restart(const std::string& dir) {
 int Run(int argc, char** argv) {
   std::string dir;
   int rounds = 20;
-  bool only_restart = false;
+  std::string only;  // "", "control" (section 1) or "restart" (section 4)
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg.rfind("--dir=", 0) == 0) {
       dir = arg.substr(6);
     } else if (arg.rfind("--rounds=", 0) == 0) {
       rounds = std::max(1, std::atoi(arg.c_str() + 9));
-    } else if (arg == "--only=restart") {
-      only_restart = true;
+    } else if (arg == "--only=restart" || arg == "--only=control") {
+      only = arg.substr(7);
     } else {
       Die(absl::StrCat("unknown argument ", arg,
-                       "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=restart]"));
+                       "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=control|restart]"));
     }
   }
   bool remove_dir = false;
@@ -775,15 +807,13 @@ int Run(int argc, char** argv) {
               dir.c_str(), rounds, grpc::Version().c_str(), sqlite3_libversion(),
               std::thread::hardware_concurrency(), load[0], load[1], load[2]);
   const Clock::time_point start = Clock::now();
-  if (!only_restart) {
-    {
-      std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);
-      ControlVersusPingPong(server.get(), rounds);
-      SixteenClients(server.get());
-    }
-    IngestThroughput(dir);
+  if (only != "restart") {
+    std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);
+    ControlVersusPingPong(server.get(), rounds);
+    if (only.empty()) SixteenClients(server.get());
   }
-  Restart(dir);
+  if (only.empty()) IngestThroughput(dir);
+  if (only != "control") Restart(dir);
   if (FILE* f = std::fopen("/proc/loadavg", "r")) {
     if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;
     std::fclose(f);
