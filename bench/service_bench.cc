@@ -4,7 +4,7 @@
 // (CallbackGenericService) as the reference of the gRPC build. A plain program printing tables;
 // about two minutes.
 //
-//   service_bench [--dir=DIR] [--rounds=N] [--only=control|restart]
+//   service_bench [--dir=DIR] [--rounds=N] [--only=control|restart] [--echo_work_us=US]
 //
 // --only=control runs section 1 alone, --only=restart section 4.
 //
@@ -177,12 +177,23 @@ void PrintLatency(const char* name, const Latency& l) {
 
 // ---- The server ----
 
+// How long the echo works on each message before answering (--echo_work_us): 0, the bare
+// ping-pong of the target; the Control step's own work (Session::Control's p50) tells what of
+// the step's cost a handler that busy for as long pays in gRPC alone.
+double echo_work_us = 0;
+
 // The reference: echoes each message of a bidi stream.
 class EchoReactor final : public grpc::ServerGenericBidiReactor {
  public:
   EchoReactor() { StartRead(&buffer_); }
   void OnReadDone(bool ok) override {
     if (!ok) return Finish(grpc::Status::OK);
+    if (echo_work_us > 0) {
+      const Clock::time_point until =
+          Clock::now() + std::chrono::nanoseconds(static_cast<int64_t>(echo_work_us * 1000));
+      while (Clock::now() < until) {
+      }
+    }
     StartWrite(&buffer_);
   }
   void OnWriteDone(bool ok) override {
@@ -535,9 +546,9 @@ void ControlVersusPingPong(Server* server, int rounds) {
   const v1::Stats after = GetStats(stub.get(), "ps");
   const Latency e = Percentiles(echo_us), c = Percentiles(control_us);
   std::sort(round_ratio.begin(), round_ratio.end());
-  std::printf("  %d rounds alternating 1000 echo exchanges (%zu bytes each way) with 10 episodes "
-              "of %d steps; %.1f s\n",
-              rounds, bytes, kEpisodeSteps, seconds);
+  std::printf("  %d rounds alternating 1000 echo exchanges (%zu bytes each way, the echo working "
+              "%.1f us on each) with 10 episodes of %d steps; %.1f s\n",
+              rounds, bytes, echo_work_us, kEpisodeSteps, seconds);
   std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90", "p99",
               "max");
   PrintLatency("echo ping-pong", e);
@@ -782,11 +793,14 @@ int Run(int argc, char** argv) {
       dir = arg.substr(6);
     } else if (arg.rfind("--rounds=", 0) == 0) {
       rounds = std::max(1, std::atoi(arg.c_str() + 9));
+    } else if (arg.rfind("--echo_work_us=", 0) == 0) {
+      echo_work_us = std::max(0.0, std::atof(arg.c_str() + 15));
     } else if (arg == "--only=restart" || arg == "--only=control") {
       only = arg.substr(7);
     } else {
       Die(absl::StrCat("unknown argument ", arg,
-                       "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=control|restart]"));
+                       "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=control|restart] "
+                       "[--echo_work_us=US]"));
     }
   }
   bool remove_dir = false;
