@@ -182,6 +182,10 @@ void PrintLatency(const char* name, const Latency& l) {
 // the step's cost a handler that busy for as long pays in gRPC alone.
 double echo_work_us = 0;
 
+// dynamemd's default --commit_delay_ms, which the in-process server uses too (the store's own
+// default, 0, commits after every Control step).
+constexpr absl::Duration kDaemonCommitDelay = absl::Milliseconds(10);
+
 // The reference: echoes each message of a bidi stream.
 class EchoReactor final : public grpc::ServerGenericBidiReactor {
  public:
@@ -253,6 +257,7 @@ std::unique_ptr<Server> StartServer(const std::string& path, Durability durabili
   StoreOptions options;
   options.path = path;
   options.durability = durability;
+  options.commit_delay = kDaemonCommitDelay;
   absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
   Check(store.status(), "Store::Open");
   s->store = *std::move(store);
