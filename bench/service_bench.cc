@@ -49,6 +49,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -91,6 +92,21 @@ double ProcessCpu() {
   timespec t;
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
   return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+// Context switches (voluntary and not) of every thread of this process so far: where a gRPC
+// exchange's time goes when it is not spent computing.
+double ProcessSwitches() {
+  double switches = 0;
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task")) {
+    std::ifstream status(task.path() / "status");
+    for (std::string line; std::getline(status, line);) {
+      if (line.rfind("voluntary_ctxt_switches:", 0) == 0 ||
+          line.rfind("nonvoluntary_ctxt_switches:", 0) == 0) {
+        switches += std::atof(line.substr(line.find(':') + 1).c_str());
+      }
+    }
+  }
+  return switches;
 }
 double ThreadCpu() {
   timespec t;
@@ -532,16 +548,19 @@ void ControlVersusPingPong(Server* server, int rounds) {
   echo.Run(1000, &scratch);
   const v1::Stats before = GetStats(stub.get(), "ps");
   std::vector<double> round_ratio;
-  double echo_cpu = 0, control_cpu = 0;
+  double echo_cpu = 0, control_cpu = 0, echo_switches = 0, control_switches = 0;
   const Clock::time_point start = Clock::now();
   for (int r = 0; r < rounds; ++r) {
     std::vector<double> e_us, c_us;
-    double cpu = ProcessCpu();
+    double cpu = ProcessCpu(), switches = ProcessSwitches();
     echo.Run(1000, &e_us);
     echo_cpu += ProcessCpu() - cpu;
+    echo_switches += ProcessSwitches() - switches;
     cpu = ProcessCpu();
+    switches = ProcessSwitches();
     for (int e = 0; e < 10; ++e) control.Episode(&c_us);
     control_cpu += ProcessCpu() - cpu;
+    control_switches += ProcessSwitches() - switches;
     for (int e = 0; e < 10; ++e) direct.Episode(&direct_us);
     round_ratio.push_back(Percentiles(c_us).p50 / Percentiles(e_us).p50);
     echo_us.insert(echo_us.end(), e_us.begin(), e_us.end());
@@ -566,6 +585,8 @@ void ControlVersusPingPong(Server* server, int rounds) {
   std::printf("  CPU of the whole process (client and server threads) per exchange: echo %.1f us, "
               "Control %.1f us (%.2fx)\n",
               1e6 * echo_cpu / e.n, 1e6 * control_cpu / c.n, (control_cpu / c.n) / (echo_cpu / e.n));
+  std::printf("  context switches of the whole process per exchange: echo %.2f, Control %.2f\n",
+              echo_switches / e.n, control_switches / c.n);
   const double steps = after.steps() - before.steps();
   std::printf("  server side during the rounds: %.0f steps, %.2f model updates and %.2f discarded "
               "per step; agent time per step (Stats.mean_step_us, all steps so far) %.1f us, max "
