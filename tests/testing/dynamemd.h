@@ -15,6 +15,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -38,7 +39,8 @@ inline std::string BinaryDir() {
   return error ? std::string(".") : self.parent_path().string();
 }
 
-// A TCP port of 127.0.0.1 that was free a moment ago: bound as port 0, read back, closed.
+// A TCP port of 127.0.0.1 that was free a moment ago: bound as port 0, read back, closed (for
+// tests that need a port nothing listens on).
 inline int FreeLoopbackPort() {
   const int fd = socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in address{};
@@ -55,33 +57,17 @@ inline int FreeLoopbackPort() {
   return port;
 }
 
-// True when something accepts TCP connections on 127.0.0.1:port.
-inline bool Accepts(int port) {
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  address.sin_port = htons(port);
-  const bool ok = connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address)) == 0;
-  close(fd);
-  return ok;
-}
-
 class Dynamemd {
  public:
   // Starts `dynamemd --address 127.0.0.1:PORT --db DIR/dynamem.db EXTRA...` with its output in
-  // DIR/dynamemd.log and waits up to 30 s until it accepts connections. port 0: a free one
-  // (tried again on another port if the daemon exits at once, e.g. because the port was taken
-  // meanwhile); a given port restarts a daemon where the previous one listened.
+  // DIR/dynamemd.log and waits up to 30 s for its "serving on" line. port 0: the daemon binds a
+  // free port itself and the line says which (no window in which another test could take it); a
+  // given port restarts a daemon where the previous one listened.
   static absl::StatusOr<std::unique_ptr<Dynamemd>> Start(const std::string& dir, int port = 0,
                                                          std::vector<std::string> extra = {}) {
-    absl::Status last;
-    for (int attempt = 0; attempt < (port == 0 ? 3 : 1); ++attempt) {
-      std::unique_ptr<Dynamemd> daemon(new Dynamemd(dir, port == 0 ? FreeLoopbackPort() : port));
-      last = daemon->Spawn(extra);
-      if (last.ok()) return daemon;
-    }
-    return last;
+    std::unique_ptr<Dynamemd> daemon(new Dynamemd(dir, port));
+    if (absl::Status s = daemon->Spawn(extra); !s.ok()) return s;
+    return daemon;
   }
 
   ~Dynamemd() {
@@ -129,6 +115,7 @@ class Dynamemd {
     posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, log_path().c_str(),
                                      O_WRONLY | O_CREAT | O_APPEND, 0644);
     posix_spawn_file_actions_adddup2(&files, STDOUT_FILENO, STDERR_FILENO);
+    const size_t log_start = log().size();
     const int error = posix_spawn(&pid_, binary.c_str(), &files, nullptr, argv.data(), environ);
     posix_spawn_file_actions_destroy(&files);
     if (error != 0) {
@@ -143,7 +130,13 @@ class Dynamemd {
         return absl::UnavailableError(
             absl::StrCat("dynamemd on port ", port_, " exited at start: ", log()));
       }
-      if (Accepts(port_)) return absl::OkStatus();
+      // The log is appended to across restarts: only this start's lines count.
+      const std::string started = log().substr(log_start);
+      const std::string kServing = "dynamemd: serving on 127.0.0.1:";
+      if (const size_t at = started.find(kServing); at != std::string::npos) {
+        port_ = std::atoi(started.c_str() + at + kServing.size());
+        return absl::OkStatus();
+      }
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     return absl::DeadlineExceededError(
