@@ -149,7 +149,6 @@ v1::SessionRef Ref(const std::string& name) {
   return r;
 }
 
-using testing::PendulumReward;
 using testing::PendulumTransitions;
 
 std::vector<v1::IngestRequest> Batches(const std::string& session, const std::string& client,
@@ -416,26 +415,13 @@ class PendulumLoop {
     v1::ControlResponse response;
     exchange_(request, &response);
     for (int k = 0; k < kEpisodeSteps; ++k) {
-      const int action = response.action();
-      if (action < 0) Die("Control answered no action mid-episode");
-      const double u[1] = {-3.0 + 3.0 * action};
-      double next[2];
-      Check(dynamics_.Step(state, u, next), "pendulum step");
-      request.Clear();
-      request.set_step(++step_);
-      request.add_previous_state(state[0]);
-      request.add_previous_state(state[1]);
-      request.set_previous_action(action);
-      request.set_reward(PendulumReward(next));
-      request.add_state(next[0]);
-      request.add_state(next[1]);
+      if (response.action() < 0) Die("Control answered no action mid-episode");
+      request = testing::PendulumStepRequest(dynamics_, ++step_, response.action(), state);
       request.set_truncated(k + 1 == kEpisodeSteps);
       const Clock::time_point start = Clock::now();
       exchange_(request, &response);
       us->push_back(Micros(start));
       if (response.step() != step_) Die("Control answered another step");
-      state[0] = next[0];
-      state[1] = next[1];
     }
   }
   // The wire size of a mid-episode request.

@@ -325,34 +325,43 @@ absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestReque
     rows.push_back(FromProto(in));
   }
 
-  absl::MutexLock lock(&mu_);
-  if (absl::Status s = CheckOpen(); !s.ok()) return s;
-  std::shared_ptr<Client> client = GetClient(client_key);
-  if (request.sequence() <= client->last) {
+  {
+    absl::MutexLock lock(&mu_);
+    if (absl::Status s = CheckOpen(); !s.ok()) return s;
+    std::shared_ptr<Client> client = GetClient(client_key);
+    if (request.sequence() > client->last) {
+      return LearnBatch(client, client_key, request.sequence(), std::move(rows),
+                        std::move(on_durable));
+    }
     // Resent: record nothing new, but ack only once the original is durable. An empty append
     // commits after it (appends of a session commit in order).
-    if (request.sequence() <= client->durable.load()) {
-      mu_.Unlock();
-      on_durable(absl::OkStatus(), 0);
-      mu_.Lock();
+    if (request.sequence() > client->durable.load()) {
+      Append(client, client_key, client->last, {},
+             [on_durable](absl::Status s) { on_durable(std::move(s), 0); });
       return absl::OkStatus();
     }
-    Append(client, client_key, client->last, {},
-           [on_durable](absl::Status s) { on_durable(std::move(s), 0); });
-    return absl::OkStatus();
   }
+  // Durable already: acknowledged at once, outside the lock (the callback may take others).
+  on_durable(absl::OkStatus(), 0);
+  return absl::OkStatus();
+}
+
+absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
+                                 absl::string_view client_key, uint64_t sequence,
+                                 std::vector<Transition> rows,
+                                 std::function<void(absl::Status, uint64_t)> on_durable) {
   for (const Transition& t : rows) {
     absl::Status s = agent_ != nullptr
                          ? agent_->LearnTransition(t.state, t.action, t.reward, t.next_state,
                                                    t.terminal)
                          : absl::OkStatus();
     if (s.ok()) s = ObserveOwn(t);
-    if (!s.ok()) return s;  // unreachable after the checks above; never half a batch silently
+    if (!s.ok()) return s;  // unreachable after Ingest's checks; never half a batch silently
   }
   ingested_ += rows.size();
-  client->last = request.sequence();
+  client->last = sequence;
   const uint64_t n = rows.size();
-  Append(client, client_key, request.sequence(), std::move(rows),
+  Append(client, client_key, sequence, std::move(rows),
          [on_durable, n](absl::Status s) { on_durable(std::move(s), s.ok() ? n : 0); });
   return absl::OkStatus();
 }

@@ -118,6 +118,11 @@ class Session {
   void Append(const std::shared_ptr<Client>& client, absl::string_view key, uint64_t seq,
               std::vector<Transition> rows, std::function<void(absl::Status)> then)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Learns a new batch (numbered `sequence`) and appends it under the client's number.
+  absl::Status LearnBatch(const std::shared_ptr<Client>& client, absl::string_view client_key,
+                          uint64_t sequence, std::vector<Transition> rows,
+                          std::function<void(absl::Status, uint64_t)> on_durable)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const;
 
   const int64_t id_;

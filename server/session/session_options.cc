@@ -13,7 +13,6 @@ namespace {
 constexpr int kMaxStateDim = 64;
 constexpr int kMaxActions = 1024;
 constexpr int kMaxActionDim = 64;
-constexpr double kInf = std::numeric_limits<double>::infinity();
 
 absl::Status Invalid(absl::string_view field, absl::string_view what) {
   return absl::InvalidArgumentError(absl::StrCat(field, " ", what));

@@ -29,7 +29,7 @@ namespace {
 using ::testing::HasSubstr;
 using testing::PendulumSession;
 using testing::PendulumTransitions;
-using testing::PendulumReward;
+using testing::PendulumStepRequest;
 
 v1::SessionRef Ref(const std::string& name) {
   v1::SessionRef r;
@@ -158,25 +158,12 @@ class ServiceTest : public ::testing::Test {
       v1::ControlResponse response;
       EXPECT_TRUE(stream->Write(request) && stream->Read(&response));
       for (int k = 0; k < steps; ++k) {
-        const int action = response.action();
-        EXPECT_GE(action, 0);
-        const double u[1] = {-3.0 + 3.0 * action};
-        double next[2];
-        EXPECT_TRUE(dynamics.Step(state, u, next).ok());
-        request.Clear();
-        request.set_step(++step);
-        request.add_previous_state(state[0]);
-        request.add_previous_state(state[1]);
-        request.set_previous_action(action);
-        request.set_reward(PendulumReward(next));
-        request.add_state(next[0]);
-        request.add_state(next[1]);
+        EXPECT_GE(response.action(), 0);
+        request = PendulumStepRequest(dynamics, ++step, response.action(), state);
         request.set_truncated(k + 1 == steps);
         EXPECT_TRUE(stream->Write(request) && stream->Read(&response));
         EXPECT_EQ(response.step(), step);
         ++transitions;
-        state[0] = next[0];
-        state[1] = next[1];
       }
       EXPECT_EQ(response.action(), -1);  // the episode ended
     }
@@ -293,20 +280,7 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
       durable = response.durable_step();
       // Slow the loop now and then so that group commits land within it.
       if (step % 50 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(40));
-      const int action = response.action();
-      const double u[1] = {-3.0 + 3.0 * action};
-      double next[2];
-      ASSERT_TRUE(dynamics.Step(state, u, next).ok());
-      request.Clear();
-      request.set_step(step + 1);
-      request.add_previous_state(state[0]);
-      request.add_previous_state(state[1]);
-      request.set_previous_action(action);
-      request.set_reward(PendulumReward(next));
-      request.add_state(next[0]);
-      request.add_state(next[1]);
-      state[0] = next[0];
-      state[1] = next[1];
+      request = PendulumStepRequest(dynamics, step + 1, response.action(), state);
     }
     EXPECT_GE(durable, 200u);  // the 40 ms pauses let commits through
     daemon_->Kill();            // the crash; the stream dies with it

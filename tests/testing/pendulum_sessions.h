@@ -10,6 +10,7 @@
 #include <random>
 #include <vector>
 
+#include "absl/types/span.h"
 #include "client/cli/env_sessions.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.pb.h"
@@ -71,6 +72,27 @@ inline std::vector<v1::Transition> PendulumTransitions(int64_t n, uint64_t seed)
     out.push_back(std::move(t));
   }
   return out;
+}
+
+// One step of a pendulum control loop: applies `action` (an index into {-3, 0, 3} V) to `state`,
+// which moves to the state reached, and returns the Control request reporting the transition as
+// step `step` (previous_state, previous_action, reward, state; the caller sets truncated).
+inline v1::ControlRequest PendulumStepRequest(const PendulumDynamics& dynamics, uint64_t step,
+                                              int action, double state[2]) {
+  const double u[1] = {-3.0 + 3.0 * action};
+  double next[2];
+  if (!dynamics.Step(absl::MakeConstSpan(state, 2), u, next).ok()) std::abort();  // finite
+  v1::ControlRequest request;
+  request.set_step(step);
+  request.add_previous_state(state[0]);
+  request.add_previous_state(state[1]);
+  request.set_previous_action(action);
+  request.set_reward(PendulumReward(next));
+  request.add_state(next[0]);
+  request.add_state(next[1]);
+  state[0] = next[0];
+  state[1] = next[1];
+  return request;
 }
 
 }  // namespace dynamem::testing
