@@ -403,15 +403,10 @@ class PendulumLoop {
   // One episode; the latency (us) of each of its learning steps (not of the start) goes to `us`.
   void Episode(std::vector<double>* us) {
     double state[2] = {M_PI, 0.0};
-    v1::ControlRequest request;
-    if (step_ == 0) {
-      *request.mutable_session() = Ref(session_);
-      request.set_client_id(client_);
-    }
-    request.set_step(++step_);
-    request.set_episode_start(true);
-    request.add_state(state[0]);
-    request.add_state(state[1]);
+    // The first message of the stream names the session and the client.
+    v1::ControlRequest request =
+        testing::PendulumStartRequest(step_ == 0 ? session_ : "", client_, step_ + 1, state);
+    ++step_;
     v1::ControlResponse response;
     exchange_(request, &response);
     for (int k = 0; k < kEpisodeSteps; ++k) {
@@ -518,13 +513,15 @@ void ControlVersusPingPong(Server* server, int rounds) {
   const size_t bytes = PendulumLoop::TypicalRequestBytes();
   EchoClient echo(channel, bytes);
   ControlClient control(channel, "ps", "robot");
-  // The same steps without gRPC: straight into the session (its learning and the store's append),
-  // to tell the daemon's own cost from the transport's.
+  // The same steps without gRPC: straight into the session (the answer, then the learning and
+  // the store's append, as the Control handler does), to tell the daemon's own cost from the
+  // transport's.
   absl::StatusOr<std::shared_ptr<Session>> session = server->manager->Find(Ref("ps"));
   Check(session.status(), "Find");
   PendulumLoop direct(
       [&](const v1::ControlRequest& request, v1::ControlResponse* response) {
         Check((*session)->Control("c:direct", request, response), "Session::Control");
+        Check((*session)->CompleteStep("c:direct"), "Session::CompleteStep");
       },
       "ps", "direct");
   std::vector<double> echo_us, control_us, direct_us, scratch;

@@ -159,6 +159,18 @@ absl::StatusOr<v1::Stats> Client::GetStats(const v1::SessionRef& session) const 
   return response;
 }
 
+absl::StatusOr<v1::ClientState> Client::GetClient(const v1::SessionRef& session,
+                                                  const std::string& client_id) const {
+  v1::GetClientRequest request;
+  *request.mutable_session() = session;
+  request.set_client_id(client_id);
+  v1::ClientState response;
+  if (absl::Status s = Call(&Stub::GetClient, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
 absl::StatusOr<v1::Snapshot> Client::CreateSnapshot(const v1::SessionRef& session,
                                                     const std::string& name) const {
   v1::CreateSnapshotRequest request;
@@ -268,8 +280,14 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
 absl::StatusOr<std::unique_ptr<ControlLoop>> Client::OpenControl(
     const v1::SessionRef& session, const ControlLoopOptions& options) const {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
+  ControlLoopOptions numbered = options;
+  if (numbered.first_step == 0) {
+    absl::StatusOr<v1::ClientState> state = GetClient(session, options.client_id);
+    if (!state.ok()) return state.status();
+    numbered.first_step = state->control_last_step() + 1;
+  }
   std::unique_ptr<ControlLoop> loop(
-      new ControlLoop(stub_.get(), options_.address, options_.timeout, session, options));
+      new ControlLoop(stub_.get(), options_.address, options_.timeout, session, numbered));
   if (absl::Status s = loop->Open(); !s.ok()) return s;
   return loop;
 }

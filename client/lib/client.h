@@ -77,6 +77,9 @@ class Client {
   absl::StatusOr<std::vector<v1::LeadIn>> LeadIn(const v1::SessionRef& session,
                                                  absl::Span<const double> target) const;
   absl::StatusOr<v1::Stats> GetStats(const v1::SessionRef& session) const;
+  // The session's numbering of `client_id`'s Control steps and Ingest batches.
+  absl::StatusOr<v1::ClientState> GetClient(const v1::SessionRef& session,
+                                            const std::string& client_id) const;
 
   // Snapshots: named point-in-time copies of a session.
   absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::SessionRef& session,
@@ -100,8 +103,9 @@ class Client {
   absl::StatusOr<v1::Session> Import(const std::string& path, const std::string& new_name) const;
 
   // Opens the Control stream of `session` for a control loop (see ControlLoop).
-  // INVALID_ARGUMENT for invalid options; errors of the session itself (NOT_FOUND, ...) come
-  // with the first step.
+  // INVALID_ARGUMENT for invalid options. With options.first_step 0 it first asks GetClient
+  // where the client_id's steps go on (NOT_FOUND for an unknown session then); otherwise the
+  // errors of the session itself (NOT_FOUND, ...) come with the first step.
   absl::StatusOr<std::unique_ptr<ControlLoop>> OpenControl(const v1::SessionRef& session,
                                                            const ControlLoopOptions& options) const;
   // Opens an Ingest stream into `session` under `client_id` (non-empty; see IngestStream).

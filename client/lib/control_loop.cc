@@ -16,9 +16,6 @@ absl::Status ControlLoopOptions::Validate() const {
   if (client_id.empty()) {
     return absl::InvalidArgumentError("ControlLoopOptions.client_id must be non-empty");
   }
-  if (first_step < 1) {
-    return absl::InvalidArgumentError("ControlLoopOptions.first_step must be >= 1, got 0");
-  }
   return absl::OkStatus();
 }
 
@@ -151,10 +148,19 @@ absl::StatusOr<int> ControlLoop::Reconnect() {
 }
 
 absl::Status ControlLoop::Close() {
-  if (call_ == nullptr) return absl::OkStatus();
+  if (call_ == nullptr) {
+    if (unacknowledged_.empty()) return absl::OkStatus();
+    return absl::FailedPreconditionError(absl::StrCat(
+        "Control: the stream broke with ", unacknowledged_.size(),
+        " steps not known to be durable; Reconnect() to send them again before Close()"));
+  }
   absl::Status status = call_->WritesDone();
   if (status.ok()) status = call_->Finish();
   call_.reset();
+  if (status.ok()) {  // the server finishes only once every step is durable
+    durable_step_ = last_step();
+    unacknowledged_.clear();
+  }
   return status;
 }
 

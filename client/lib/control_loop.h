@@ -11,12 +11,12 @@
 // Durability and reconnecting: every answer carries the server's durable watermark
 // (durable_step()); the loop keeps every step above it, and after a broken stream (UNAVAILABLE,
 // DEADLINE_EXCEEDED, a restarted daemon) Reconnect() opens a new stream and sends them again in
-// order, so the server's log misses nothing. What a crash loses: when the daemon crashes, the
-// steps above its watermark, unless this loop resends them; when this process crashes, the
-// steps above the watermark it last heard of (they were only in its memory), and its step
-// counter: a restarted robot continues with a new client_id, or with ControlLoopOptions
-// .first_step above every step it ever sent (the API has no call that asks the server for a
-// client_id's last step).
+// order, so the server's log misses nothing. Close() returns OK only once the server has every
+// step on disk. What a crash loses: when the daemon crashes, the steps above its watermark,
+// unless this loop resends them; when this process crashes, the steps above the watermark it
+// last heard of (they were only in its memory). A restarted robot opens its loop with the same
+// client_id and, by default, goes on numbering after the last step the server accepted from it
+// (ControlLoopOptions.first_step).
 //
 // Ownership: opened by Client::OpenControl; borrows the Client's stub (the Client must outlive
 // it) and owns its stream. The destructor cancels an open stream; Close() ends it cleanly.
@@ -44,9 +44,11 @@ namespace dynamem {
 struct ControlLoopOptions {
   // Names this control loop (a robot) for the server's deduplication. Required, non-empty.
   std::string client_id;
-  // The number of the first step sent; each later one is one more. Default 1. >= 1; above
-  // every step this client_id sent before (those would be taken for resends and not learned).
-  uint64_t first_step = 1;
+  // The number of the first step sent; each later one is one more. Default 0: one more than
+  // the last step the server accepted from this client_id (Client::GetClient; 1 for a new
+  // one), so that a restarted robot goes on where it was. A number given must be above every
+  // step this client_id sent before: those would be taken for resends and not learned.
+  uint64_t first_step = 0;
 
   // INVALID_ARGUMENT naming the field.
   absl::Status Validate() const;
@@ -84,7 +86,10 @@ class ControlLoop {
   // action answered for the newest of them (what to apply now, when the break interrupted a
   // Start or Step), or -1 when none was resent or the newest ended an episode.
   absl::StatusOr<int> Reconnect();
-  // Half-closes the stream and waits for the server's status.
+  // Half-closes the stream and waits for the server's status, which comes once every step
+  // sent is durable: OK means no crash can lose any of them (durable_step() is then
+  // last_step()). After a break with steps not known durable: FAILED_PRECONDITION (Reconnect
+  // first).
   absl::Status Close();
 
   // The server's answer to the last step (its model updates, discarded answers, watermark).

@@ -76,8 +76,12 @@ absl::Status TdAgent::End(double reward, absl::Span<const double> next_state, bo
   return End(episode_, reward, next_state, terminal);
 }
 
-absl::StatusOr<int> TdAgent::Start(Episode& episode, absl::Span<const double> state) {
+absl::StatusOr<int> TdAgent::Start(Episode& episode, absl::Span<const double> state,
+                                   Learning learning) {
   if (absl::Status s = CheckState(state, "TdAgent::Start state"); !s.ok()) return s;
+  if (episode.pending_ != Episode::Pending::kNone) {
+    if (absl::Status s = Learn(episode); !s.ok()) return s;
+  }
   episode.agent_ = this;
   episode.epsilon_ = options_.epsilon.At(static_cast<int>(counters_.trials));
   ++counters_.trials;
@@ -87,10 +91,10 @@ absl::StatusOr<int> TdAgent::Start(Episode& episode, absl::Span<const double> st
   q_->Values(episode.features_, absl::MakeSpan(values_));
   call_epsilon_ = episode.epsilon_;
   episode.action_ = EpsilonGreedyAction(values_, call_epsilon_, rng_);
-  PlanContext context;
-  context.current_state = episode.state_;
-  context.current_action = episode.action_;
-  if (absl::Status s = RunPlan(context); !s.ok()) return s;
+  episode.pending_ = Episode::Pending::kStartPlan;
+  if (learning == Learning::kNow) {
+    if (absl::Status s = Learn(episode); !s.ok()) return s;
+  }
   return episode.action_;
 }
 
@@ -106,51 +110,83 @@ double TdAgent::Target(double reward, absl::Span<const double> next_state, bool 
   return reward + options_.gamma * bootstrap;
 }
 
+int TdAgent::Decide(Episode& episode, double reward, absl::Span<const double> next_state,
+                    bool terminal, bool trial_continues) {
+  call_epsilon_ = episode.epsilon_;
+  int next_action = -1;
+  episode.pending_target_ = Target(reward, next_state, terminal, &next_action);
+  episode.pending_reward_ = reward;
+  episode.pending_next_state_.assign(next_state.begin(), next_state.end());
+  if (!terminal) std::swap(episode.pending_features_, next_features_);
+  episode.pending_action_ = next_action;
+  episode.pending_terminal_ = terminal;
+  episode.pending_continues_ = trial_continues;
+  episode.pending_ = Episode::Pending::kStep;
+  return next_action;
+}
+
 absl::StatusOr<int> TdAgent::Step(Episode& episode, double reward,
-                                  absl::Span<const double> next_state) {
+                                  absl::Span<const double> next_state, Learning learning) {
+  if (episode.pending_ != Episode::Pending::kNone) {
+    if (absl::Status s = Learn(episode); !s.ok()) return s;
+  }
   if (absl::Status s = CheckInTrial(episode, "TdAgent::Step"); !s.ok()) return s;
   if (absl::Status s = CheckState(next_state, "TdAgent::Step next_state"); !s.ok()) return s;
-  int next_action = -1;
-  if (absl::Status s = LearnAndPlan(episode, reward, next_state, /*terminal=*/false,
-                                    /*trial_continues=*/true, &next_action);
-      !s.ok()) {
-    return s;
+  const int next_action =
+      Decide(episode, reward, next_state, /*terminal=*/false, /*trial_continues=*/true);
+  if (learning == Learning::kNow) {
+    if (absl::Status s = Learn(episode); !s.ok()) return s;
   }
-  std::copy(next_state.begin(), next_state.end(), episode.state_.begin());
-  std::swap(episode.features_, next_features_);
-  episode.action_ = next_action;
-  return episode.action_;
+  return next_action;
 }
 
 absl::Status TdAgent::End(Episode& episode, double reward, absl::Span<const double> next_state,
                           bool terminal) {
+  if (episode.pending_ != Episode::Pending::kNone) {
+    if (absl::Status s = Learn(episode); !s.ok()) return s;
+  }
   if (absl::Status s = CheckInTrial(episode, "TdAgent::End"); !s.ok()) return s;
   if (absl::Status s = CheckState(next_state, "TdAgent::End next_state"); !s.ok()) return s;
   episode.in_trial_ = false;
   // After truncation SARSA bootstraps with the action the policy would take next.
-  int unused_action = -1;
-  return LearnAndPlan(episode, reward, next_state, terminal, /*trial_continues=*/false,
-                      &unused_action);
+  Decide(episode, reward, next_state, terminal, /*trial_continues=*/false);
+  return Learn(episode);
 }
 
-absl::Status TdAgent::LearnAndPlan(Episode& episode, double reward,
-                                   absl::Span<const double> next_state, bool terminal,
-                                   bool trial_continues, int* next_action) {
+absl::Status TdAgent::Learn(Episode& episode) {
+  if (episode.pending_ == Episode::Pending::kNone) return absl::OkStatus();
+  if (episode.agent_ != this) {
+    return absl::FailedPreconditionError(
+        "TdAgent::Learn: the episode's learning is pending on another agent");
+  }
+  const Episode::Pending pending = episode.pending_;
+  episode.pending_ = Episode::Pending::kNone;
   call_epsilon_ = episode.epsilon_;
-  const double target = Target(reward, next_state, terminal, next_action);
-  ++counters_.real_updates;
-  const double delta = q_->Update(episode.features_, episode.action_, target, options_.alpha);
   PlanContext context;
+  if (pending == Episode::Pending::kStartPlan) {
+    context.current_state = episode.state_;
+    context.current_action = episode.action_;
+    return RunPlan(context);
+  }
+  ++counters_.real_updates;
+  const double delta =
+      q_->Update(episode.features_, episode.action_, episode.pending_target_, options_.alpha);
   context.has_transition = true;
   context.state = episode.state_;
   context.action = episode.action_;
-  context.reward = reward;
-  context.next_state = next_state;
-  context.terminal = terminal;
+  context.reward = episode.pending_reward_;
+  context.next_state = episode.pending_next_state_;
+  context.terminal = episode.pending_terminal_;
   context.delta = delta;
-  context.current_state = next_state;
-  context.current_action = trial_continues ? *next_action : -1;
-  return RunPlan(context);
+  context.current_state = episode.pending_next_state_;
+  context.current_action = episode.pending_continues_ ? episode.pending_action_ : -1;
+  const absl::Status planned = RunPlan(context);
+  if (episode.pending_continues_) {
+    std::swap(episode.state_, episode.pending_next_state_);
+    std::swap(episode.features_, episode.pending_features_);
+    episode.action_ = episode.pending_action_;
+  }
+  return planned;
 }
 
 absl::Status TdAgent::RunPlan(const PlanContext& context) {

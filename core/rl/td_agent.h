@@ -96,13 +96,37 @@ class TdAgent : public Agent {
    private:
     friend class TdAgent;
 
+    // What a deferred Start or Step left for Learn.
+    enum class Pending { kNone, kStartPlan, kStep };
+
     const TdAgent* agent_ = nullptr;  // the agent of the trial; not owned
     bool in_trial_ = false;
     double epsilon_ = 0.0;
     std::vector<double> state_;  // s of the pending transition
     int action_ = -1;            // a of the pending transition
     Features features_;          // encoding of state_
+    // A decided but not yet learned step: its reward, the state reached and its encoding, the
+    // TD target (computed when deciding, as Step always did) and the action chosen there;
+    // whether the trial goes on and whether the state reached is terminal (End).
+    Pending pending_ = Pending::kNone;
+    double pending_reward_ = 0.0;
+    double pending_target_ = 0.0;
+    std::vector<double> pending_next_state_;
+    Features pending_features_;
+    int pending_action_ = -1;
+    bool pending_terminal_ = false;
+    bool pending_continues_ = false;
   };
+
+  // When Start and Step learn. kNow: before they return (the Agent interface, the lab). kDeferred:
+  // they choose the action and return it at once, leaving the step's real update and its
+  // planning pending in the episode until Learn(episode). The action is the same either way:
+  // the next action is drawn before the update (SARSA's target needs it) and planning comes
+  // after it, so nothing of a step's learning could change it. A host that must answer at once
+  // (the daemon answers the robot, then learns while the robot acts) defers; Start, Step and
+  // End on an episode with learning pending make it first, so the episode's learning happens in
+  // the same order, with the same random draws, as without deferring.
+  enum class Learning { kNow, kDeferred };
 
   // INVALID_ARGUMENT on invalid options or a null QFunction.
   static absl::StatusOr<std::unique_ptr<TdAgent>> Create(const TdAgentOptions& options,
@@ -120,13 +144,22 @@ class TdAgent : public Agent {
 
   // The same on `episode`. Start takes the trial's epsilon from the schedule at the agent-wide
   // trial count (shared by every episode) and binds the episode to this agent; on an episode
-  // that is still in a trial it abandons that trial, whose pending transition is not learned.
-  // The planning of a call uses its episode's epsilon. Step and End give FAILED_PRECONDITION
+  // that is still in a trial it abandons that trial, whose pending transition is not learned
+  // (learning deferred there is made first: that step was answered). The planning of a call uses its episode's epsilon. Step and End give FAILED_PRECONDITION
   // as above, and for an episode whose trial another agent runs.
-  absl::StatusOr<int> Start(Episode& episode, absl::Span<const double> state);
-  absl::StatusOr<int> Step(Episode& episode, double reward, absl::Span<const double> next_state);
+  absl::StatusOr<int> Start(Episode& episode, absl::Span<const double> state,
+                            Learning learning = Learning::kNow);
+  absl::StatusOr<int> Step(Episode& episode, double reward, absl::Span<const double> next_state,
+                           Learning learning = Learning::kNow);
   absl::Status End(Episode& episode, double reward, absl::Span<const double> next_state,
                    bool terminal);
+  // Makes the learning a kDeferred Start or Step left in `episode`: the real update and the
+  // planning (OK and nothing when none is pending). The episode advances to the step's state
+  // and action even when planning fails (the action was given out); the error is returned.
+  // The agent's other calls do not make it: a host that shares the agent between episodes (or
+  // calls LearnTransition, Act, SaveState) makes it first, so that the agent sees the steps in
+  // the order they were answered.
+  absl::Status Learn(Episode& episode);
 
   // One real update from a transition outside this agent's trials: Q(state, action) towards
   // reward, plus gamma times the bootstrap value of next_state (the rule's, as for a model
@@ -213,10 +246,10 @@ class TdAgent : public Agent {
   // (next_features_ and values_ then hold next_state's encoding and values).
   double Target(double reward, absl::Span<const double> next_state, bool terminal,
                 int* next_action);
-  // The real update of the episode's pending transition (state, action) -> (reward,
-  // next_state), then planning; *next_action gets the policy's next action at next_state.
-  absl::Status LearnAndPlan(Episode& episode, double reward, absl::Span<const double> next_state,
-                            bool terminal, bool trial_continues, int* next_action);
+  // Decides the step of the episode's transition (state, action) -> (reward, next_state): its
+  // target and next action, kept in the episode as pending learning (its next action returned).
+  int Decide(Episode& episode, double reward, absl::Span<const double> next_state, bool terminal,
+             bool trial_continues);
   absl::Status RunPlan(const PlanContext& context);
   // Q(state, action) towards `target` (encodes `state`); returns delta. Counts nothing.
   double UpdateTowards(absl::Span<const double> state, int action, double target);
@@ -227,7 +260,7 @@ class TdAgent : public Agent {
   AgentCounters counters_;
   Episode episode_;            // the Agent interface's trial
   double call_epsilon_ = 0.0;  // the exploration rate of the call in progress
-  Features next_features_;     // encoding of the state reached
+  Features next_features_;     // encoding of the state reached (Target's scratch)
   Features plan_features_;     // scratch for model updates
   std::vector<double> values_;
 };

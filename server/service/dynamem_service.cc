@@ -32,13 +32,20 @@ absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::strin
   return absl::StrCat(prefix, client_id);
 }
 
-// One observation in, one answer out, strictly alternating: the robot's loop.
+// One observation in, one answer out, strictly alternating: the robot's loop. The answer goes
+// out before the step is learned (Session::Control); the learning runs once the answer is
+// written, while the robot applies the action, and the next observation is read after it. When
+// the client half-closes, the stream finishes once every step it sent is durable, so an OK
+// status tells the robot that nothing it sent can be lost.
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
   explicit ControlReactor(DynamemService* service) : service_(service) { StartRead(&request_); }
 
   void OnReadDone(bool ok) override {
-    if (!ok) return Finish(grpc::Status::OK);  // the client closed its side
+    if (!ok) {  // the client closed its side
+      if (session_ == nullptr) return Finish(grpc::Status::OK);
+      return session_->WhenDurable(key_, [this](absl::Status s) { Finish(ToGrpcStatus(s)); });
+    }
     if (service_->shutting_down()) return Finish(kShuttingDown);
     if (session_ == nullptr) {
       absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
@@ -55,7 +62,10 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
     StartWrite(&response_);
   }
   void OnWriteDone(bool ok) override {
+    // Learned whether or not the answer arrived: the step was taken.
+    const absl::Status learned = session_->CompleteStep(key_);
     if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    if (!learned.ok()) return Finish(ToGrpcStatus(learned));
     StartRead(&request_);
   }
   void OnDone() override { delete this; }
@@ -306,6 +316,25 @@ grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* co
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->LeadIn(*request, response);
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
+                                                    const v1::GetClientRequest* request,
+                                                    v1::ClientState* response) {
+  return Unary(context, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
+    if (!session.ok()) return session.status();
+    absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
+    if (!control.ok()) return control.status();
+    const Session::Numbering steps = (*session)->ClientNumbering(*control);
+    const Session::Numbering batches =
+        (*session)->ClientNumbering(*ClientKey("i:", request->client_id()));
+    response->set_control_last_step(steps.last);
+    response->set_control_durable_step(steps.durable);
+    response->set_ingest_last_sequence(batches.last);
+    response->set_ingest_durable_sequence(batches.durable);
+    return absl::OkStatus();
   });
 }
 

@@ -128,7 +128,7 @@ absl::Status Session::CheckAction(int action, absl::string_view field) const {
 
 std::shared_ptr<Session::Client> Session::GetClient(absl::string_view key) {
   std::shared_ptr<Client>& client = clients_[key];
-  if (client == nullptr) client = std::make_shared<Client>();
+  if (client == nullptr) client = std::make_shared<Client>(key);
   return client;
 }
 
@@ -219,7 +219,9 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
     return absl::FailedPreconditionError(absl::StrCat(
         "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn"));
   }
+  LearnPendingLocked();
   std::shared_ptr<Client> client = GetClient(client_key);
+  if (!client->error.ok()) return std::exchange(client->error, absl::OkStatus());
   response->set_step(request.step());
   const absl::Span<const double> state(request.state().data(), request.state().size());
 
@@ -236,12 +238,13 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
     return absl::OkStatus();
   }
 
+  constexpr TdAgent::Learning kDeferred = TdAgent::Learning::kDeferred;
   const AgentCounters before = agent_->counters();
   const auto start = std::chrono::steady_clock::now();
   int action = -1;
   std::vector<Transition> rows;
   if (request.episode_start()) {
-    absl::StatusOr<int> a = agent_->Start(client->episode, state);
+    absl::StatusOr<int> a = agent_->Start(client->episode, state, kDeferred);
     if (!a.ok()) return a.status();
     action = *a;
     client->in_episode = true;
@@ -261,7 +264,7 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
         }
         client->in_episode = false;
       } else {
-        absl::StatusOr<int> a = agent_->Step(client->episode, t.reward, state);
+        absl::StatusOr<int> a = agent_->Step(client->episode, t.reward, state, kDeferred);
         if (!a.ok()) return a.status();
         action = *a;
       }
@@ -273,32 +276,100 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
         return s;
       }
       if (!ends) {
-        absl::StatusOr<int> a = agent_->Start(client->episode, state);
+        absl::StatusOr<int> a = agent_->Start(client->episode, state, kDeferred);
         if (!a.ok()) return a.status();
         action = *a;
         client->in_episode = true;
         ++episodes_;
       }
     }
-    if (absl::Status s = ObserveOwn(t); !s.ok()) return s;
-    ++steps_;
     rows.push_back(std::move(t));
   }
+  client->last = request.step();
+  client->pending_rows = std::move(rows);
+  client->pending_step = request.step();
+  client->pending_us =
+      std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count();
+  Count(*client, before);
+  pending_ = client;
+  has_pending_ = true;
+  // An episode's last step has no action to hurry: its answer waits for its learning, so that
+  // the episode's answers count all of it.
+  if (ends) LearnPendingLocked();
+
+  response->set_action(action);
+  response->set_model_updates(static_cast<uint32_t>(std::exchange(client->unreported_updates, 0)));
+  response->set_model_discarded(
+      static_cast<uint32_t>(std::exchange(client->unreported_discarded, 0)));
+  response->set_durable_step(client->durable.load());
+  return absl::OkStatus();
+}
+
+void Session::Count(Client& client, const AgentCounters& before) {
+  const AgentCounters& after = agent_->counters();
+  client.unreported_updates += static_cast<uint64_t>(after.model_updates - before.model_updates);
+  client.unreported_discarded +=
+      static_cast<uint64_t>(after.model_discarded - before.model_discarded);
+}
+
+void Session::LearnPendingLocked() {
+  if (pending_ == nullptr) return;
+  const std::shared_ptr<Client> client = std::move(pending_);
+  pending_ = nullptr;
+  has_pending_ = false;
+  const AgentCounters before = agent_->counters();
+  const auto start = std::chrono::steady_clock::now();
+  absl::Status s = agent_->Learn(client->episode);
+  for (const Transition& t : client->pending_rows) {
+    if (s.ok()) s = ObserveOwn(t);
+  }
+  Count(*client, before);
+  if (!s.ok()) {
+    // Not stored either: a transition in the log that the model refused would fail the replay.
+    client->error = std::move(s);
+    client->pending_rows.clear();
+    return;
+  }
   const double us =
+      client->pending_us +
       std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count();
   step_us_sum_ += us;
   step_us_max_ = std::max(step_us_max_, us);
   ++timed_steps_;
-  client->last = request.step();
-  Append(client, client_key, request.step(), std::move(rows), nullptr);
+  if (!client->pending_rows.empty()) ++steps_;
+  Append(client, client->key, client->pending_step, std::exchange(client->pending_rows, {}),
+         nullptr);
+}
 
-  const AgentCounters& after = agent_->counters();
-  response->set_action(action);
-  response->set_model_updates(static_cast<uint32_t>(after.model_updates - before.model_updates));
-  response->set_model_discarded(
-      static_cast<uint32_t>(after.model_discarded - before.model_discarded));
-  response->set_durable_step(client->durable.load());
-  return absl::OkStatus();
+void Session::LearnPending() {
+  if (!has_pending_.load()) return;
+  absl::MutexLock lock(&mu_);
+  LearnPendingLocked();
+}
+
+absl::Status Session::CompleteStep(absl::string_view client_key) {
+  absl::MutexLock lock(&mu_);
+  LearnPendingLocked();
+  const auto it = clients_.find(client_key);
+  if (it == clients_.end()) return absl::OkStatus();
+  return std::exchange(it->second->error, absl::OkStatus());
+}
+
+void Session::WhenDurable(absl::string_view client_key, std::function<void(absl::Status)> then) {
+  absl::Status status;
+  {
+    absl::MutexLock lock(&mu_);
+    status = CheckOpen();
+    if (status.ok()) LearnPendingLocked();
+    std::shared_ptr<Client> client = GetClient(client_key);
+    if (status.ok() && client->last > client->durable.load()) {
+      // An empty append commits after the client's earlier ones (a session's appends commit in
+      // order).
+      Append(client, client_key, client->last, {}, std::move(then));
+      return;
+    }
+  }
+  then(std::move(status));
 }
 
 absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestRequest& request,
@@ -328,6 +399,7 @@ absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestReque
   {
     absl::MutexLock lock(&mu_);
     if (absl::Status s = CheckOpen(); !s.ok()) return s;
+    LearnPendingLocked();
     std::shared_ptr<Client> client = GetClient(client_key);
     if (request.sequence() > client->last) {
       return LearnBatch(client, client_key, request.sequence(), std::move(rows),
@@ -374,6 +446,7 @@ absl::Status Session::Act(const v1::ActRequest& request, v1::ActResponse* respon
     return absl::FailedPreconditionError(
         absl::StrCat("session '", name_, "' has no agent (ALGORITHM_NONE)"));
   }
+  LearnPendingLocked();
   absl::StatusOr<int> action =
       agent_->Act(absl::MakeConstSpan(request.state().data(), request.state().size()),
                   request.explore(), absl::MakeSpan(values_));
@@ -407,7 +480,7 @@ void Session::FillPrediction(const Prediction& p, bool is_forward, v1::Predictio
 }
 
 absl::Status Session::Predict(const v1::PredictRequest& request,
-                              v1::PredictResponse* response) const {
+                              v1::PredictResponse* response) {
   if (request.queries_size() > kMaxPredictQueries) {
     return absl::InvalidArgumentError(absl::StrCat("queries has ", request.queries_size(),
                                                    " entries, at most ", kMaxPredictQueries));
@@ -423,6 +496,7 @@ absl::Status Session::Predict(const v1::PredictRequest& request,
       return s;
     }
   }
+  LearnPending();
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   const TransitionModel& model = model_->transitions();
@@ -435,8 +509,9 @@ absl::Status Session::Predict(const v1::PredictRequest& request,
   return absl::OkStatus();
 }
 
-absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response) const {
+absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response) {
   if (absl::Status s = CheckState(request.target(), "target"); !s.ok()) return s;
+  LearnPending();
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   std::vector<std::vector<double>> actions;
@@ -463,7 +538,8 @@ absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInRespons
   return absl::OkStatus();
 }
 
-void Session::Stats(v1::Stats* stats) const {
+void Session::Stats(v1::Stats* stats) {
+  LearnPending();
   absl::ReaderMutexLock lock(&mu_);
   stats->set_memory_size(model_->size());
   stats->set_repeats(static_cast<uint64_t>(model_->repeats()));
@@ -483,9 +559,18 @@ void Session::Stats(v1::Stats* stats) const {
   stats->set_last_checkpoint_unix_micros(last_checkpoint_.load());
 }
 
+Session::Numbering Session::ClientNumbering(absl::string_view client_key) {
+  LearnPending();
+  absl::ReaderMutexLock lock(&mu_);
+  const auto it = clients_.find(client_key);
+  if (it == clients_.end()) return {};
+  return {it->second->last, it->second->durable.load()};
+}
+
 absl::StatusOr<Session::Cut> Session::TakeCut() {
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  LearnPendingLocked();
   Cut cut;
   cut.log_size = learned_;
   if (agent_ != nullptr) {

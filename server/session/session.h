@@ -6,6 +6,14 @@
 // shared, and every change happens under the session's mutex, so the answers are those of some
 // serial order of the requests.
 //
+// Answer first, learn after: a Control step is answered as soon as its action is chosen (the
+// agent draws it before the step's update, TdAgent::Learning), and the step's learning (the real
+// update, the planning, the model, the log) is made by CompleteStep once the answer is on its
+// way, or by whichever call of the session comes next: every call makes a pending step first,
+// so the session learns the steps in the order it answered them and nobody sees a state without
+// a step that was answered. The robot's latency is then the transport's plus the choice of an
+// action, while the learning overlaps the robot's own step.
+//
 // Durability: every real transition is appended, in the order it was learned, to the session's
 // log in the Store (group commit); a request is answered without waiting for the disk, and the
 // durable watermark of its client (the highest step or batch number committed) is tracked from
@@ -68,18 +76,38 @@ class Session {
 
   // One step of a control loop; `client_key` identifies the loop (dedup and its episode).
   // INVALID_ARGUMENT names the request field; FAILED_PRECONDITION for a session without agent.
+  // A step that goes on with an action leaves its learning pending (see the top): the caller
+  // sends the answer, then calls CompleteStep. The answer's model_updates and model_discarded
+  // count what was made for this client since its previous answer (the pending learning of its
+  // previous step, and this step's own when it ends the episode), so that an episode's answers
+  // add up to its learning. An error of the learning of an answered step comes back from
+  // CompleteStep, or else from the client's next Control.
   absl::Status Control(absl::string_view client_key, const v1::ControlRequest& request,
                        v1::ControlResponse* response);
+  // Makes the pending learning, if any, and returns the error it gave `client_key`'s step.
+  absl::Status CompleteStep(absl::string_view client_key);
+  // Runs `then` once every step and batch accepted under `client_key` is durable: at once (on
+  // this thread) when they are, else from the store's thread after their commit, with the
+  // commit's status.
+  void WhenDurable(absl::string_view client_key, std::function<void(absl::Status)> then);
   // Learns a batch and appends it to the log. `on_durable(status, stored)` runs (on the store's
   // thread or, for a batch already durable, on this one) when the batch is committed, with the
   // number of transitions it stored (0 for a resent batch). Errors returned here are about the
   // request; nothing of the batch is learned or stored then.
   absl::Status Ingest(absl::string_view client_key, const v1::IngestRequest& request,
                       std::function<void(absl::Status, uint64_t stored)> on_durable);
+  // The reads below make a pending step first, like every call (hence not const).
   absl::Status Act(const v1::ActRequest& request, v1::ActResponse* response);
-  absl::Status Predict(const v1::PredictRequest& request, v1::PredictResponse* response) const;
-  absl::Status LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response) const;
-  void Stats(v1::Stats* stats) const;
+  absl::Status Predict(const v1::PredictRequest& request, v1::PredictResponse* response);
+  absl::Status LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response);
+  void Stats(v1::Stats* stats);
+  // A client's numbering: the highest step or batch accepted under `client_key`, and the
+  // highest committed (0 and 0 for a key never seen).
+  struct Numbering {
+    uint64_t last = 0;
+    uint64_t durable = 0;
+  };
+  Numbering ClientNumbering(absl::string_view client_key);
 
   // The agent's learned state (empty for a model-only session) and the number of transitions the
   // session had learned from when it was taken: a consistent cut of memory and agent, since the
@@ -99,10 +127,22 @@ class Session {
 
  private:
   struct Client {
+    explicit Client(absl::string_view key) : key(key) {}
+    const std::string key;
     uint64_t last = 0;                // highest step / batch accepted
     std::atomic<uint64_t> durable{0};  // highest committed
     TdAgent::Episode episode;
     bool in_episode = false;
+    // The answered step whose learning is pending: its transition (none for an episode's
+    // start), its number, and the microseconds its answer took.
+    std::vector<Transition> pending_rows;
+    uint64_t pending_step = 0;
+    double pending_us = 0.0;
+    // Made for this client and not yet in an answer.
+    uint64_t unreported_updates = 0;
+    uint64_t unreported_discarded = 0;
+    // The error of a pending step's learning, for the client's next call.
+    absl::Status error;
   };
 
   Session(const SessionRecord& record, const v1::SessionOptions& options, SessionConfig config,
@@ -112,6 +152,12 @@ class Session {
                           absl::string_view field) const;
   absl::Status CheckAction(int action, absl::string_view field) const;
   std::shared_ptr<Client> GetClient(absl::string_view key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Makes the pending step's learning (the client's episode, the model, the log).
+  void LearnPendingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The same for the readers, which take the lock shared otherwise.
+  void LearnPending() ABSL_LOCKS_EXCLUDED(mu_);
+  // Adds the agent's model updates and discarded answers since `before` to the client's.
+  void Count(Client& client, const AgentCounters& before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A real transition not taken by the agent itself goes to the session's own model.
   absl::Status ObserveOwn(const Transition& t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Appends rows under the client's number; the watermark and log size follow the commit.
@@ -138,6 +184,9 @@ class Session {
   std::unique_ptr<LearnedModel> own_model_ ABSL_GUARDED_BY(mu_);  // when the agent has none
   LearnedModel* model_;  // own_model_ or the agent's; mutated under mu_ exclusively
   absl::flat_hash_map<std::string, std::shared_ptr<Client>> clients_ ABSL_GUARDED_BY(mu_);
+  // The client whose last step's learning is pending (at most one: every call makes it first).
+  std::shared_ptr<Client> pending_ ABSL_GUARDED_BY(mu_);
+  std::atomic<bool> has_pending_{false};  // pending_ != nullptr, read without the lock
   std::vector<double> values_ ABSL_GUARDED_BY(mu_);  // Act's scratch
 
   uint64_t steps_ ABSL_GUARDED_BY(mu_) = 0;

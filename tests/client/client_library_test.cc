@@ -105,10 +105,63 @@ TEST_F(ClientLibraryTest, ControlLoopKeepsToEpisodes) {
   EXPECT_TRUE((*loop)->in_episode());
   EXPECT_TRUE((*loop)->Close().ok());
 
+  // An unknown session: at once when the loop asks where its steps go on (the default), else
+  // with the first step.
+  EXPECT_TRUE(absl::IsNotFound(client->OpenControl(SessionName("nosuch"), options).status()));
+  options.first_step = 1;
   absl::StatusOr<std::unique_ptr<ControlLoop>> unknown =
       client->OpenControl(SessionName("nosuch"), options);
   ASSERT_TRUE(unknown.ok()) << unknown.status();
   EXPECT_TRUE(absl::IsNotFound((*unknown)->Start({M_PI, 0.0}).status()));
+}
+
+// Close returns once every step is on disk, and a loop opened again under the same client_id
+// (a restarted robot) goes on numbering where the server is: none of its steps is taken for a
+// resend, and a kill of the daemon right after a Close loses none.
+TEST_F(ClientLibraryTest, ClosedStepsAreDurableAndAReopenedLoopGoesOn) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("arm", PendulumOptions()).ok());
+  ControlLoopOptions options;
+  options.client_id = "arm-7";
+  constexpr int kSteps = 20;
+  uint64_t transitions = 0;
+  for (int run = 0; run < 2; ++run) {
+    SCOPED_TRACE(run);
+    std::unique_ptr<ControlLoop> loop = *client->OpenControl(SessionName("arm"), options);
+    EXPECT_EQ(loop->last_step(), run * (kSteps + 2u));  // the step before its first
+    ASSERT_TRUE(loop->Start({M_PI, 0.0}).ok());
+    for (int k = 0; k < kSteps; ++k) {
+      ASSERT_TRUE(loop->Step(-1.0, {3.0 - 0.01 * k, 0.1}).ok());
+      ++transitions;
+    }
+    ASSERT_TRUE(loop->End(-1.0, {2.7, 0.2}, /*terminal=*/false).ok());
+    ++transitions;
+    ASSERT_TRUE(loop->Close().ok());
+    EXPECT_EQ(loop->durable_step(), loop->last_step());
+    EXPECT_EQ(loop->unacknowledged(), 0u);
+    absl::StatusOr<v1::ClientState> state = client->GetClient(SessionName("arm"), "arm-7");
+    ASSERT_TRUE(state.ok()) << state.status();
+    EXPECT_EQ(state->control_last_step(), loop->last_step());
+    EXPECT_EQ(state->control_durable_step(), loop->last_step());
+    EXPECT_EQ(state->ingest_last_sequence(), 0u);
+  }
+  client.reset();  // its connection would die with the daemon
+  daemon_->Kill();
+  absl::StatusOr<std::unique_ptr<Dynamemd>> restarted = Dynamemd::Start(Dir(), daemon_->port());
+  ASSERT_TRUE(restarted.ok()) << restarted.status();
+  daemon_ = *std::move(restarted);
+  client = Connect();
+  ASSERT_NE(client, nullptr);
+  absl::StatusOr<v1::Stats> stats = client->GetStats(SessionName("arm"));
+  ASSERT_TRUE(stats.ok()) << stats.status();
+  EXPECT_EQ(stats->log_size(), transitions);
+  absl::StatusOr<v1::ClientState> state = client->GetClient(SessionName("arm"), "arm-7");
+  ASSERT_TRUE(state.ok()) << state.status();
+  EXPECT_EQ(state->control_last_step(), 2 * (kSteps + 2u));
+  EXPECT_EQ(state->control_durable_step(), 2 * (kSteps + 2u));
+  EXPECT_TRUE(absl::IsInvalidArgument(client->GetClient(SessionName("arm"), "").status()));
+  EXPECT_TRUE(absl::IsNotFound(client->GetClient(SessionName("nosuch"), "arm-7").status()));
 }
 
 // The loop runs on through a restart of the daemon: the steps it had not seen durable are

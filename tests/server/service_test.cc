@@ -29,6 +29,7 @@ namespace {
 using ::testing::HasSubstr;
 using testing::PendulumSession;
 using testing::PendulumTransitions;
+using testing::PendulumStartRequest;
 using testing::PendulumStepRequest;
 
 v1::SessionRef Ref(const std::string& name) {
@@ -148,13 +149,7 @@ class ServiceTest : public ::testing::Test {
     int transitions = 0;
     for (int e = 0; e < episodes; ++e) {
       double state[2] = {M_PI, 0.0};
-      v1::ControlRequest request;
-      *request.mutable_session() = Ref(name);
-      request.set_client_id(client);
-      request.set_step(++step);
-      request.set_episode_start(true);
-      request.add_state(state[0]);
-      request.add_state(state[1]);
+      v1::ControlRequest request = PendulumStartRequest(name, client, ++step, state);
       v1::ControlResponse response;
       EXPECT_TRUE(stream->Write(request) && stream->Read(&response));
       for (int k = 0; k < steps; ++k) {
@@ -264,13 +259,7 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
     grpc::ClientContext context;
     auto stream = stub_->Control(&context);
     double state[2] = {M_PI, 0.0};
-    v1::ControlRequest request;
-    *request.mutable_session() = Ref("p");
-    request.set_client_id("robot");
-    request.set_step(1);
-    request.set_episode_start(true);
-    request.add_state(state[0]);
-    request.add_state(state[1]);
+    v1::ControlRequest request = PendulumStartRequest("p", "robot", 1, state);
     v1::ControlResponse response;
     for (uint64_t step = 1; step <= 300; ++step) {
       sent.push_back(request);
@@ -306,6 +295,39 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
   Restart();
   EXPECT_EQ(Stats("p").memory_size(), 299u);
   EXPECT_EQ(Stats("p").log_size(), 299u);
+}
+
+// A step is answered before it is learned (the learning runs while the robot acts), yet no call
+// sees the session without a step that was answered, and an episode's answers count all of its
+// learning.
+TEST_F(ServiceTest, EveryCallSeesTheAnsweredStepsLearned) {
+  Create("p", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  grpc::ClientContext context;
+  auto stream = stub_->Control(&context);
+  double state[2] = {M_PI, 0.0};
+  v1::ControlRequest request = PendulumStartRequest("p", "robot", 1, state);
+  v1::ControlResponse response;
+  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  uint64_t answered_updates = response.model_updates();
+  constexpr int kSteps = 30;
+  for (int k = 1; k <= kSteps; ++k) {
+    request = PendulumStepRequest(dynamics, k + 1, response.action(), state);
+    request.set_truncated(k == kSteps);
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+    answered_updates += response.model_updates();
+    // Asked at once, before the next observation: the step is in the model and the counters.
+    const v1::Stats stats = Stats("p");
+    EXPECT_EQ(stats.steps(), static_cast<uint64_t>(k));
+    EXPECT_EQ(stats.real_updates(), static_cast<uint64_t>(k));
+    EXPECT_EQ(stats.memory_size(), static_cast<uint64_t>(k));
+  }
+  EXPECT_EQ(response.action(), -1);
+  EXPECT_EQ(answered_updates, Stats("p").model_updates());
+  EXPECT_GT(answered_updates, 0u);
+  stream->WritesDone();
+  const grpc::Status status = stream->Finish();
+  EXPECT_TRUE(status.ok()) << status.error_message();
 }
 
 TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
@@ -501,6 +523,22 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
   }
   {
     grpc::ClientContext context;
+    v1::GetClientRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::ClientState r;
+    expect(stub_->GetClient(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT,
+           "client_id");
+  }
+  {
+    grpc::ClientContext context;
+    v1::GetClientRequest request;
+    *request.mutable_session() = Ref("nope");
+    request.set_client_id("robot");
+    v1::ClientState r;
+    expect(stub_->GetClient(&context, request, &r), grpc::StatusCode::NOT_FOUND, "'nope'");
+  }
+  {
+    grpc::ClientContext context;
     v1::DeleteSessionRequest request;
     request.mutable_session()->set_id(999);
     v1::DeleteSessionResponse r;
@@ -605,13 +643,8 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
   const auto control_error = [&](auto mutate, grpc::StatusCode code, const std::string& words) {
     grpc::ClientContext context;
     auto stream = stub_->Control(&context);
-    v1::ControlRequest request;
-    *request.mutable_session() = Ref("p");
-    request.set_client_id("r");
-    request.set_step(1);
-    request.set_episode_start(true);
-    request.add_state(M_PI);
-    request.add_state(0);
+    const double start[2] = {M_PI, 0.0};
+    v1::ControlRequest request = PendulumStartRequest("p", "r", 1, start);
     mutate(request);
     stream->Write(request);
     v1::ControlResponse response;

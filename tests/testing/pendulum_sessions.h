@@ -74,6 +74,23 @@ inline std::vector<v1::Transition> PendulumTransitions(int64_t n, uint64_t seed)
   return out;
 }
 
+// The first message of a pendulum episode: step `step` starts it in `state`; with a non-empty
+// `session` it names the session and the client (the first message of a stream).
+inline v1::ControlRequest PendulumStartRequest(const std::string& session,
+                                               const std::string& client, uint64_t step,
+                                               const double state[2]) {
+  v1::ControlRequest request;
+  if (!session.empty()) {
+    request.mutable_session()->set_name(session);
+    request.set_client_id(client);
+  }
+  request.set_step(step);
+  request.set_episode_start(true);
+  request.add_state(state[0]);
+  request.add_state(state[1]);
+  return request;
+}
+
 // One step of a pendulum control loop: applies `action` (an index into {-3, 0, 3} V) to `state`,
 // which moves to the state reached, and returns the Control request reporting the transition as
 // step `step` (previous_state, previous_action, reward, state; the caller sets truncated).
