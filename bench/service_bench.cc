@@ -5,8 +5,12 @@
 // about two minutes.
 //
 //   service_bench [--dir=DIR] [--rounds=N] [--only=control|restart] [--echo_work_us=US]
+//                 [--pace_us=US]
 //
-// --only=control runs section 1 alone, --only=restart section 4.
+// --only=control runs section 1 alone, --only=restart section 4. Section 1 runs its rounds back
+// to back (the client's and the server's threads then compete for the 2 cores while the server
+// learns), then half as many paced: the clients wait --pace_us (default 500; 0 skips it) between
+// exchanges, as a robot does while it applies an action until its next sample.
 //
 // 1. Control against ping-pong: a prioritized-sweeping session (N_m = 3, memory capacity 5e4)
 //    is filled to 5e4 pendulum transitions by Ingest; then N rounds (default 20) alternate 1000
@@ -15,7 +19,7 @@
 //    calling thread, a Write and a Read outstanding per exchange), so the ratio is the cost of
 //    the step: protobuf, the session and the agent's learning and planning. Each round also runs
 //    10 episodes straight into Session::Control (no gRPC) on the same session, which separates
-//    the daemon's own cost from the transport's.
+//    the daemon's own cost from the transport's. The same again with the clients paced.
 // 2. 16 clients on 16 such sessions, each its own thread, channel and connection: 3 rounds of
 //    3 s alternating the echo and Control loops; per-exchange percentiles and total per second.
 // 3. Ingest with every ack durable: batches of 500, a window of 8 in flight, counting acked
@@ -196,6 +200,16 @@ void PrintLatency(const char* name, const Latency& l) {
 // ping-pong of the target; the Control step's own work (Session::Control's p50) tells what of
 // the step's cost a handler that busy for as long pays in gRPC alone.
 double echo_work_us = 0;
+// How long section 1's clients wait between two exchanges: 0 in its first part, --pace_us
+// (default 500) in its second.
+double pace_us = 0;
+double paced_us = 500;
+
+void Pace() {
+  if (pace_us > 0) {
+    std::this_thread::sleep_for(std::chrono::nanoseconds(static_cast<int64_t>(pace_us * 1000)));
+  }
+}
 
 // dynamemd's default --commit_delay_ms, which the in-process server uses too (the store's own
 // default, 0, commits after every Control step).
@@ -375,6 +389,7 @@ class EchoClient {
   // `n` exchanges, each one's latency (us) appended to `us`.
   void Run(int n, std::vector<double>* us) {
     for (int i = 0; i < n; ++i) {
+      Pace();
       const Clock::time_point start = Clock::now();
       exchanger_.Exchange(request_, &response_);
       us->push_back(Micros(start));
@@ -413,6 +428,7 @@ class PendulumLoop {
       if (response.action() < 0) Die("Control answered no action mid-episode");
       request = testing::PendulumStepRequest(dynamics_, ++step_, response.action(), state);
       request.set_truncated(k + 1 == kEpisodeSteps);
+      Pace();
       const Clock::time_point start = Clock::now();
       exchange_(request, &response);
       us->push_back(Micros(start));
@@ -521,7 +537,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
   PendulumLoop direct(
       [&](const v1::ControlRequest& request, v1::ControlResponse* response) {
         Check((*session)->Control("c:direct", request, response), "Session::Control");
-        Check((*session)->CompleteStep("c:direct"), "Session::CompleteStep");
+        (*session)->LearnPending();
       },
       "ps", "direct");
   std::vector<double> echo_us, control_us, direct_us, scratch;
@@ -529,54 +545,67 @@ void ControlVersusPingPong(Server* server, int rounds) {
   for (int e = 0; e < 30; ++e) control.Episode(&scratch);
   for (int e = 0; e < 10; ++e) direct.Episode(&scratch);
   echo.Run(1000, &scratch);
-  const v1::Stats before = GetStats(stub.get(), "ps");
-  std::vector<double> round_ratio;
-  double echo_cpu = 0, control_cpu = 0, echo_switches = 0, control_switches = 0;
-  const Clock::time_point start = Clock::now();
-  for (int r = 0; r < rounds; ++r) {
-    std::vector<double> e_us, c_us;
-    double cpu = ProcessCpu(), switches = ProcessSwitches();
-    echo.Run(1000, &e_us);
-    echo_cpu += ProcessCpu() - cpu;
-    echo_switches += ProcessSwitches() - switches;
-    cpu = ProcessCpu();
-    switches = ProcessSwitches();
-    for (int e = 0; e < 10; ++e) control.Episode(&c_us);
-    control_cpu += ProcessCpu() - cpu;
-    control_switches += ProcessSwitches() - switches;
-    for (int e = 0; e < 10; ++e) direct.Episode(&direct_us);
-    round_ratio.push_back(Percentiles(c_us).p50 / Percentiles(e_us).p50);
-    echo_us.insert(echo_us.end(), e_us.begin(), e_us.end());
-    control_us.insert(control_us.end(), c_us.begin(), c_us.end());
-  }
-  const double seconds = Seconds(start);
-  const v1::Stats after = GetStats(stub.get(), "ps");
-  const Latency e = Percentiles(echo_us), c = Percentiles(control_us);
-  std::sort(round_ratio.begin(), round_ratio.end());
-  std::printf("  %d rounds alternating 1000 echo exchanges (%zu bytes each way, the echo working "
-              "%.1f us on each) with 10 episodes of %d steps; %.1f s\n",
-              rounds, bytes, echo_work_us, kEpisodeSteps, seconds);
-  std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90", "p99",
-              "max");
-  PrintLatency("echo ping-pong", e);
-  PrintLatency("Control step", c);
-  PrintLatency("Session::Control, no gRPC", Percentiles(direct_us));
-  std::printf("  Control / echo: p50 %.2fx (per round: min %.2f, median %.2f, max %.2f), p90 "
-              "%.2fx, p99 %.2fx\n",
-              c.p50 / e.p50, round_ratio.front(), round_ratio[round_ratio.size() / 2],
-              round_ratio.back(), c.p90 / e.p90, c.p99 / e.p99);
-  std::printf("  CPU of the whole process (client and server threads) per exchange: echo %.1f us, "
-              "Control %.1f us (%.2fx)\n",
-              1e6 * echo_cpu / e.n, 1e6 * control_cpu / c.n, (control_cpu / c.n) / (echo_cpu / e.n));
-  std::printf("  context switches of the whole process per exchange: echo %.2f, Control %.2f\n",
-              echo_switches / e.n, control_switches / c.n);
-  const double steps = after.steps() - before.steps();
-  std::printf("  server side during the rounds: %.0f steps, %.2f model updates and %.2f discarded "
-              "per step; agent time per step (Stats.mean_step_us, all steps so far) %.1f us, max "
-              "%.0f us; memory %llu\n",
-              steps, (after.model_updates() - before.model_updates()) / steps,
-              (after.discarded() - before.discarded()) / steps, after.mean_step_us(),
-              after.max_step_us(), static_cast<unsigned long long>(after.memory_size()));
+  // Back to back, then paced as a robot's loop is (the learning of a step then overlaps the
+  // client's wait, as it overlaps the robot's own step).
+  const auto measure = [&](double pace, int rounds) {
+    pace_us = pace;
+    echo_us.clear();
+    control_us.clear();
+    direct_us.clear();
+    const v1::Stats before = GetStats(stub.get(), "ps");
+    std::vector<double> round_ratio;
+    double echo_cpu = 0, control_cpu = 0, echo_switches = 0, control_switches = 0;
+    const Clock::time_point start = Clock::now();
+    for (int r = 0; r < rounds; ++r) {
+      std::vector<double> e_us, c_us;
+      double cpu = ProcessCpu(), switches = ProcessSwitches();
+      echo.Run(1000, &e_us);
+      echo_cpu += ProcessCpu() - cpu;
+      echo_switches += ProcessSwitches() - switches;
+      cpu = ProcessCpu();
+      switches = ProcessSwitches();
+      for (int e = 0; e < 10; ++e) control.Episode(&c_us);
+      control_cpu += ProcessCpu() - cpu;
+      control_switches += ProcessSwitches() - switches;
+      for (int e = 0; e < 10; ++e) direct.Episode(&direct_us);
+      round_ratio.push_back(Percentiles(c_us).p50 / Percentiles(e_us).p50);
+      echo_us.insert(echo_us.end(), e_us.begin(), e_us.end());
+      control_us.insert(control_us.end(), c_us.begin(), c_us.end());
+    }
+    const double seconds = Seconds(start);
+    const v1::Stats after = GetStats(stub.get(), "ps");
+    const Latency e = Percentiles(echo_us), c = Percentiles(control_us);
+    std::sort(round_ratio.begin(), round_ratio.end());
+    const std::string how =
+        pace_us > 0 ? absl::StrCat("paced, the clients waiting ", pace_us, " us between exchanges")
+                    : "back to back";
+    std::printf("\n  %s: %d rounds alternating 1000 echo exchanges (%zu bytes each way, the echo "
+                "working %.1f us on each) with 10 episodes of %d steps; %.1f s\n",
+                how.c_str(), rounds, bytes, echo_work_us, kEpisodeSteps, seconds);
+    std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90", "p99",
+                "max");
+    PrintLatency("echo ping-pong", e);
+    PrintLatency("Control step", c);
+    PrintLatency("Session::Control, no gRPC", Percentiles(direct_us));
+    std::printf("  Control / echo: p50 %.2fx (per round: min %.2f, median %.2f, max %.2f), p90 "
+                "%.2fx, p99 %.2fx\n",
+                c.p50 / e.p50, round_ratio.front(), round_ratio[round_ratio.size() / 2],
+                round_ratio.back(), c.p90 / e.p90, c.p99 / e.p99);
+    std::printf("  CPU of the whole process (client and server threads) per exchange: echo %.1f us, "
+                "Control %.1f us (%.2fx)\n",
+                1e6 * echo_cpu / e.n, 1e6 * control_cpu / c.n, (control_cpu / c.n) / (echo_cpu / e.n));
+    std::printf("  context switches of the whole process per exchange: echo %.2f, Control %.2f\n",
+                echo_switches / e.n, control_switches / c.n);
+    const double steps = after.steps() - before.steps();
+    std::printf("  server side during the rounds: %.0f steps, %.2f model updates and %.2f discarded "
+                "per step; agent time per step (Stats.mean_step_us, all steps so far) %.1f us, max "
+                "%.0f us; memory %llu\n",
+                steps, (after.model_updates() - before.model_updates()) / steps,
+                (after.discarded() - before.discarded()) / steps, after.mean_step_us(),
+                after.max_step_us(), static_cast<unsigned long long>(after.memory_size()));
+  };
+  measure(0, rounds);
+  if (paced_us > 0) measure(paced_us, std::max(1, rounds / 2));
 }
 
 void SixteenClients(Server* server) {
@@ -804,12 +833,14 @@ int Run(int argc, char** argv) {
       rounds = std::max(1, std::atoi(arg.c_str() + 9));
     } else if (arg.rfind("--echo_work_us=", 0) == 0) {
       echo_work_us = std::max(0.0, std::atof(arg.c_str() + 15));
+    } else if (arg.rfind("--pace_us=", 0) == 0) {
+      paced_us = std::max(0.0, std::atof(arg.c_str() + 10));
     } else if (arg == "--only=restart" || arg == "--only=control") {
       only = arg.substr(7);
     } else {
       Die(absl::StrCat("unknown argument ", arg,
                        "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=control|restart] "
-                       "[--echo_work_us=US]"));
+                       "[--echo_work_us=US] [--pace_us=US]"));
     }
   }
   bool remove_dir = false;

@@ -7,7 +7,8 @@ add_library(dynamem_server STATIC
   session/session_options.cc
   session/session.cc
   session/session_manager.cc
-  service/dynamem_service.cc)
+  service/dynamem_service.cc
+  service/learner.cc)
 target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_store)
 
 add_executable(dynamemd dynamemd.cc)

@@ -102,13 +102,13 @@ int main(int argc, char** argv) {
       dynamem::server::SessionManager::Open(store->get(), manager_options);
   if (!manager.ok()) return Fail(manager.status());
 
-  dynamem::server::DynamemService service(manager->get());
+  auto service = std::make_unique<dynamem::server::DynamemService>(manager->get());
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(absl::GetFlag(FLAGS_address), grpc::InsecureServerCredentials(), &port);
-  builder.RegisterService(&service);
+  builder.RegisterService(service.get());
   // Export chunks and Predict batches of high-dimensional sessions exceed gRPC's 4 MB default.
   builder.SetMaxReceiveMessageSize(64 << 20);
   builder.SetMaxSendMessageSize(64 << 20);
@@ -130,10 +130,12 @@ int main(int argc, char** argv) {
   std::cout << "dynamemd: " << (signal_number == SIGINT ? "SIGINT" : "SIGTERM")
             << ": draining streams" << std::endl;
   server->GetHealthCheckService()->SetServingStatus(false);
-  service.BeginShutdown();
+  service->BeginShutdown();
   server->Shutdown(std::chrono::system_clock::now() +
                    std::chrono::seconds(absl::GetFlag(FLAGS_drain_timeout_s)));
   server->Wait();
+  server.reset();
+  service.reset();  // the learning of the last answered steps runs here
   absl::Status checkpointed = (*manager)->CheckpointAll();
   absl::Status flushed = (*store)->Flush();
   manager->reset();

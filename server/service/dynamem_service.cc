@@ -33,8 +33,9 @@ absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::strin
 }
 
 // One observation in, one answer out, strictly alternating: the robot's loop. The answer goes
-// out before the step is learned (Session::Control); the learning runs once the answer is
-// written, while the robot applies the action, and the next observation is read after it. When
+// out before the step is learned (Session::Control); once it is written the learning goes to the
+// Learner, to run while the robot applies the action (a next observation that comes sooner has
+// the session make it first). When
 // the client half-closes, the stream finishes once every step it sent is durable, so an OK
 // status tells the robot that nothing it sent can be lost.
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
@@ -62,10 +63,10 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
     StartWrite(&response_);
   }
   void OnWriteDone(bool ok) override {
-    // Learned whether or not the answer arrived: the step was taken.
-    const absl::Status learned = session_->CompleteStep(key_);
+    // Learned whether or not the answer arrived: the step was taken. The closure holds the
+    // session, not this reactor, which may be gone by the time it runs.
+    service_->learner().Post([session = session_] { session->LearnPending(); });
     if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
-    if (!learned.ok()) return Finish(ToGrpcStatus(learned));
     StartRead(&request_);
   }
   void OnDone() override { delete this; }

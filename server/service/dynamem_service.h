@@ -1,29 +1,38 @@
 // DynamemService: the dynamem.v1.Dynamem gRPC service over the SessionManager, on gRPC's callback
 // API (the performance guide's advice for servers with many streams). Each handler works only on
 // the session it names, so a request never waits for the learning work of another session; a
-// Control stream answers each observation once the session has learned from it, and an Ingest
-// stream acknowledges each batch once the store has committed it, reading on meanwhile.
+// Control stream answers each observation as soon as its action is chosen and has the step
+// learned on the Learner's threads meanwhile (Session's "answer first, learn after"), and an
+// Ingest stream acknowledges each batch once the store has committed it, reading on meanwhile.
 //
-// Borrows the manager (it must outlive the gRPC server). Thread-safe; after BeginShutdown, new
-// stream messages are answered UNAVAILABLE so that the server can drain.
+// Borrows the manager (it must outlive the gRPC server); owns the Learner (its destructor runs
+// the learning still posted, so destroy the service before the manager and the store).
+// Thread-safe; after BeginShutdown, new stream messages are answered UNAVAILABLE so that the
+// server can drain.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
 #include <atomic>
+#include <thread>
 
 #include "dynamem/v1/dynamem.grpc.pb.h"
+#include "server/service/learner.h"
 #include "server/session/session_manager.h"
 
 namespace dynamem::server {
 
 class DynamemService final : public v1::Dynamem::CallbackService {
  public:
-  explicit DynamemService(SessionManager* manager) : manager_(manager) {}
+  // `learning_threads`: the Learner's threads (default: one per core).
+  explicit DynamemService(SessionManager* manager,
+                          int learning_threads = std::thread::hardware_concurrency())
+      : manager_(manager), learner_(learning_threads) {}
 
   // Streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
   bool shutting_down() const { return shutting_down_.load(); }
   SessionManager& manager() { return *manager_; }
+  Learner& learner() { return learner_; }
 
   grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
                                           const v1::CreateSessionRequest* request,
@@ -75,6 +84,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
  private:
   SessionManager* const manager_;
   std::atomic<bool> shutting_down_{false};
+  Learner learner_;
 };
 
 }  // namespace dynamem::server

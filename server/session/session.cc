@@ -342,17 +342,9 @@ void Session::LearnPendingLocked() {
 }
 
 void Session::LearnPending() {
-  if (!has_pending_.load()) return;
+  if (!has_pending_.load()) return;  // the common case for the readers: no lock taken
   absl::MutexLock lock(&mu_);
   LearnPendingLocked();
-}
-
-absl::Status Session::CompleteStep(absl::string_view client_key) {
-  absl::MutexLock lock(&mu_);
-  LearnPendingLocked();
-  const auto it = clients_.find(client_key);
-  if (it == clients_.end()) return absl::OkStatus();
-  return std::exchange(it->second->error, absl::OkStatus());
 }
 
 void Session::WhenDurable(absl::string_view client_key, std::function<void(absl::Status)> then) {
@@ -362,6 +354,7 @@ void Session::WhenDurable(absl::string_view client_key, std::function<void(absl:
     status = CheckOpen();
     if (status.ok()) LearnPendingLocked();
     std::shared_ptr<Client> client = GetClient(client_key);
+    if (status.ok()) status = std::exchange(client->error, absl::OkStatus());
     if (status.ok() && client->last > client->durable.load()) {
       // An empty append commits after the client's earlier ones (a session's appends commit in
       // order).

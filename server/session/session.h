@@ -8,8 +8,8 @@
 //
 // Answer first, learn after: a Control step is answered as soon as its action is chosen (the
 // agent draws it before the step's update, TdAgent::Learning), and the step's learning (the real
-// update, the planning, the model, the log) is made by CompleteStep once the answer is on its
-// way, or by whichever call of the session comes next: every call makes a pending step first,
+// update, the planning, the model, the log) is made by LearnPending once the answer is on its
+// way, or by whichever call of the session comes first: every call makes a pending step first,
 // so the session learns the steps in the order it answered them and nobody sees a state without
 // a step that was answered. The robot's latency is then the transport's plus the choice of an
 // action, while the learning overlaps the robot's own step.
@@ -77,18 +77,18 @@ class Session {
   // One step of a control loop; `client_key` identifies the loop (dedup and its episode).
   // INVALID_ARGUMENT names the request field; FAILED_PRECONDITION for a session without agent.
   // A step that goes on with an action leaves its learning pending (see the top): the caller
-  // sends the answer, then calls CompleteStep. The answer's model_updates and model_discarded
+  // sends the answer, then calls LearnPending. The answer's model_updates and model_discarded
   // count what was made for this client since its previous answer (the pending learning of its
   // previous step, and this step's own when it ends the episode), so that an episode's answers
-  // add up to its learning. An error of the learning of an answered step comes back from
-  // CompleteStep, or else from the client's next Control.
+  // add up to its learning. An error of the learning of an answered step comes back from the
+  // client's next Control (or WhenDurable).
   absl::Status Control(absl::string_view client_key, const v1::ControlRequest& request,
                        v1::ControlResponse* response);
-  // Makes the pending learning, if any, and returns the error it gave `client_key`'s step.
-  absl::Status CompleteStep(absl::string_view client_key);
+  // Makes the pending step's learning, if there is one.
+  void LearnPending() ABSL_LOCKS_EXCLUDED(mu_);
   // Runs `then` once every step and batch accepted under `client_key` is durable: at once (on
   // this thread) when they are, else from the store's thread after their commit, with the
-  // commit's status.
+  // commit's status (or the error of the client's last step's learning).
   void WhenDurable(absl::string_view client_key, std::function<void(absl::Status)> then);
   // Learns a batch and appends it to the log. `on_durable(status, stored)` runs (on the store's
   // thread or, for a batch already durable, on this one) when the batch is committed, with the
@@ -154,8 +154,6 @@ class Session {
   std::shared_ptr<Client> GetClient(absl::string_view key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Makes the pending step's learning (the client's episode, the model, the log).
   void LearnPendingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // The same for the readers, which take the lock shared otherwise.
-  void LearnPending() ABSL_LOCKS_EXCLUDED(mu_);
   // Adds the agent's model updates and discarded answers since `before` to the client's.
   void Count(Client& client, const AgentCounters& before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A real transition not taken by the agent itself goes to the session's own model.

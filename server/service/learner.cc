@@ -1,0 +1,43 @@
+#include "server/service/learner.h"
+
+#include <algorithm>
+#include <utility>
+
+namespace dynamem::server {
+
+Learner::Learner(int threads) {
+  for (int i = 0; i < std::max(threads, 1); ++i) threads_.emplace_back([this] { Run(); });
+}
+
+Learner::~Learner() {
+  {
+    absl::MutexLock lock(&mu_);
+    stopping_ = true;
+  }
+  for (std::thread& t : threads_) t.join();
+}
+
+void Learner::Post(absl::AnyInvocable<void() &&> work) {
+  absl::MutexLock lock(&mu_);
+  queue_.push_back(std::move(work));
+}
+
+void Learner::Run() {
+  for (;;) {
+    absl::AnyInvocable<void() &&> work;
+    {
+      absl::MutexLock lock(&mu_);
+      mu_.Await(absl::Condition(
+          +[](Learner* l) ABSL_EXCLUSIVE_LOCKS_REQUIRED(l->mu_) {
+            return l->stopping_ || !l->queue_.empty();
+          },
+          this));
+      if (queue_.empty()) return;  // stopping, and everything posted has run
+      work = std::move(queue_.front());
+      queue_.pop_front();
+    }
+    std::move(work)();
+  }
+}
+
+}  // namespace dynamem::server
