@@ -108,6 +108,9 @@ int main(int argc, char** argv) {
   grpc::ServerBuilder builder;
   int port = 0;
   builder.AddListeningPort(absl::GetFlag(FLAGS_address), grpc::InsecureServerCredentials(), &port);
+  // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
+  // connections, each with its own database. Refuse instead ("cannot listen").
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service.get());
   // Export chunks and Predict batches of high-dimensional sessions exceed gRPC's 4 MB default.
   builder.SetMaxReceiveMessageSize(64 << 20);

@@ -85,6 +85,11 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
   values_.resize(config_.task->num_actions());
 }
 
+void Session::Adopt(const SessionRecord& record) {
+  id_ = record.id;
+  created_unix_micros_ = record.created_unix_micros;
+}
+
 v1::Session Session::ToProto() const {
   v1::Session s;
   s.set_id(static_cast<uint64_t>(id_));

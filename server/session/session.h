@@ -53,6 +53,11 @@ class Session {
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
 
+  // Gives a session built from a probe record (to check a snapshot or an import completely
+  // before anything is stored) the id and creation time the store then assigned. Only before the
+  // session is shared: id() is read without a lock.
+  void Adopt(const SessionRecord& record);
+
   int64_t id() const { return id_; }
   const std::string& name() const { return name_; }
   const v1::SessionOptions& options() const { return options_; }
@@ -169,9 +174,9 @@ class Session {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const;
 
-  const int64_t id_;
+  int64_t id_;  // set once more by Adopt, before the session is shared
   const std::string name_;
-  const int64_t created_unix_micros_;
+  int64_t created_unix_micros_;
   const v1::SessionOptions options_;
   const SessionConfig config_;
   Store* const store_;

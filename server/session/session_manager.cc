@@ -255,21 +255,20 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
               absl::StrCat("new_session: session '", request.new_session(), "' exists"));
         }
       }
-      // Read and check the snapshot completely before anything is stored.
+      // Read and check the snapshot completely before anything is stored; the session built
+      // then takes the record the store gives it.
       SessionRecord probe;
       probe.name = request.new_session();
-      absl::StatusOr<std::unique_ptr<Session>> checked =
+      absl::StatusOr<std::unique_ptr<Session>> session =
           Build(probe, snapshot->options, read_snapshot, snapshot->agent_state);
-      if (!checked.ok()) {
+      if (!session.ok()) {
         return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
-                                                "' is unusable: ", checked.status().message()));
+                                                "' is unusable: ", session.status().message()));
       }
       absl::StatusOr<SessionRecord> record =
           store_->CreateSessionFromSnapshot(request.snapshot(), request.new_session());
       if (!record.ok()) return record.status();
-      absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(*record, snapshot->options, read_snapshot, snapshot->agent_state);
-      if (!session.ok()) return session.status();
+      (*session)->Adopt(*record);
       std::shared_ptr<Session> shared = *std::move(session);
       absl::MutexLock lock(&mu_);
       Register(shared);
@@ -374,10 +373,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
     }
     return absl::OkStatus();
   };
-  absl::StatusOr<std::unique_ptr<Session>> checked =
+  absl::StatusOr<std::unique_ptr<Session>> session =
       Build(probe, header.options().SerializeAsString(), read_rows, header.agent_state());
-  if (!checked.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("import: ", checked.status().message()));
+  if (!session.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("import: ", session.status().message()));
   }
   {
     absl::MutexLock lock(&mu_);
@@ -413,9 +412,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
     store_->DeleteSession(record->id).IgnoreError();
     return flushed;
   }
-  absl::StatusOr<std::unique_ptr<Session>> session =
-      Build(*record, header.options().SerializeAsString(), read_rows, header.agent_state());
-  if (!session.ok()) return session.status();
+  (*session)->Adopt(*record);
   std::shared_ptr<Session> shared = *std::move(session);
   absl::MutexLock lock(&mu_);
   Register(shared);

@@ -1,5 +1,7 @@
 #include "client/cli/csv.h"
 
+#include <unistd.h>
+
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -68,7 +70,8 @@ TEST(CsvTest, MissingFileIsNotFoundAndNamesThePath) {
 }
 
 TEST(CsvTest, WriterOutputReadsBack) {
-  const std::string path = ::testing::TempDir() + "/csv_writer_test.csv";
+  const std::string path =
+      ::testing::TempDir() + "/csv_writer_test_" + std::to_string(getpid()) + ".csv";
   absl::StatusOr<CsvWriter> w = CsvWriter::Open(path, {"x", "y"});
   ASSERT_TRUE(w.ok()) << w.status();
   w->Row({0.1, -2.5e-7});

@@ -1,6 +1,8 @@
 // The service through its real API: the dynamemd binary on a free loopback port with a temporary
 // database, driven with the generated stubs. Restart (clean and crash), snapshot and export
 // round trips, several clients on one session, and the error of every RPC.
+#include <stdlib.h>
+
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -13,6 +15,7 @@
 #include <vector>
 
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "grpcpp/create_channel.h"
@@ -41,11 +44,18 @@ v1::SessionRef Ref(const std::string& name) {
 class ServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = ::testing::TempDir() + "/" +
-           ::testing::UnitTest::GetInstance()->current_test_info()->name();
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+    // A folder of this run's own: other runs of the suite (another build tree, CI) may be on
+    // the machine at the same time.
+    std::string dir = absl::StrCat(::testing::TempDir(), "/",
+                                   ::testing::UnitTest::GetInstance()->current_test_info()->name(),
+                                   "_XXXXXX");
+    ASSERT_NE(mkdtemp(dir.data()), nullptr);
+    dir_ = dir;
     Start();
+  }
+  void TearDown() override {
+    daemon_.reset();
+    std::filesystem::remove_all(dir_);
   }
   void Start() {
     absl::StatusOr<std::unique_ptr<testing::Dynamemd>> daemon = testing::Dynamemd::Start(dir_);
