@@ -188,13 +188,35 @@ void BM_Static(benchmark::State& state) {
       benchmark::DoNotOptimize(out.data());
     };
   };
-  double t_tree = 0, t_scan = 0, t_bf = 0, t_nf = 0;
+  // The same contenders on a stream of distinct queries, each asked once: the 512 queries above
+  // are repeated until their points sit in the cache, which a stream of new queries (an online
+  // model's) does not enjoy. Only for d <= 8, where a pass over 1e5 queries takes a second.
+  const std::vector<double> fresh = dim <= 8 ? Queries(data, dim, 100000, 44) : std::vector<double>();
+  auto fresh_query = [&](auto&& query) {
+    return [&, query](size_t i) { query(fresh.data() + i * dim); };
+  };
+  auto nf_fresh = fresh_query([&](const double* x) {
+    nanoflann::KNNResultSet<double, uint32_t> rs(k);
+    rs.init(nf_idx.data(), nf_dist.data());
+    nf.findNeighbors(rs, x, nanoflann::SearchParams());
+    benchmark::DoNotOptimize(nf_dist.data());
+  });
+  auto tree_fresh = fresh_query([&](const double* x) {
+    tree->FindNearest(absl::Span<const double>(x, dim), k, &out);
+    benchmark::DoNotOptimize(out.data());
+  });
+  double t_tree = 0, t_scan = 0, t_bf = 0, t_nf = 0, t_tree_fresh = 0, t_nf_fresh = 0;
   for (auto _ : state) {
     const std::vector<double> t =
         CompareTimes(nq, 0.3, {memory_query(*tree), memory_query(*scan), nf_query});
     t_tree = t[0];
     t_scan = t[1];
     t_nf = t[2];
+    if (!fresh.empty()) {
+      const std::vector<double> tf = CompareTimes(fresh.size() / dim, 0.0, {tree_fresh, nf_fresh});
+      t_tree_fresh = tf[0];
+      t_nf_fresh = tf[1];
+    }
     // The plain reference scan is 1000x slower: one pass, outside the alternating rounds.
     t_bf = TimePerQuery(nq, 0.0, [&](size_t i) {
       BruteForceNearest(store, MetricOptions{}, &q[i * dim], k, &out);
@@ -210,6 +232,8 @@ void BM_Static(benchmark::State& state) {
   state.counters["bruteforce_us"] = t_bf * 1e6;
   state.counters["nanoflann_us"] = t_nf * 1e6;
   state.counters["nf/auto"] = t_nf / t_auto;
+  state.counters["tree_fresh_us"] = t_tree_fresh * 1e6;
+  state.counters["nanoflann_fresh_us"] = t_nf_fresh * 1e6;
   state.counters["bf_scan/auto"] = t_bf / t_auto;
   state.counters["mismatches"] = mismatches;
   state.counters["bytes/sample"] = double(tree->IndexBytes()) / tree->size();
@@ -257,6 +281,8 @@ BENCHMARK(BM_AutoRule)
 // with the thread's CPU clock: dm_max_insert_cpu_us is the most CPU any insert took, and
 // dm_slowest_insert_cpu_us the CPU time of the insert with the largest wall time;
 // dm_*_insert_work count the build work units (KdIndexStats::last_mutation_work) likewise.
+// dm_rebuilt_query_us and nf_static_query_us replay the stream's queries against one static
+// tree over all the points: what a query would cost if the index were always fully built.
 void BM_Online(benchmark::State& state) {
   const int dim = 3, k = 5;
   const size_t n = state.range(0);
@@ -268,7 +294,7 @@ void BM_Online(benchmark::State& state) {
 
   double dm_max_cpu = 0, dm_slowest_cpu = 0, dm_max_work = 0, dm_slowest_work = 0;
   double dm_insert = 0, dm_query = 0, dm_max = 0, nf_insert = 0, nf_query = 0, nf_max = 0;
-  double bytes = 0, peak_bytes = 0;
+  double bytes = 0, peak_bytes = 0, rebuilt_query = 0, nf_static_query = 0;
   int mismatches = 0, compared = 0, over_1ms = 0;
   for (auto _ : state) {
     MemoryOptions o;
@@ -320,6 +346,27 @@ void BM_Online(benchmark::State& state) {
     }
     bytes = double(m->IndexBytes()) / m->size();
     state.counters["rebuilds"] = m->index_stats().rebuilds;
+    // The floor for any single-tree index: the last 1e5 queries of the stream, in order, against
+    // one static tree over all N points (dynamem after RebuildIndex, and nanoflann's static
+    // index), alternated as in CompareTimes.
+    m->RebuildIndex();
+    NfStatic nf_static(dim, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+    nf_static.buildIndex();
+    const size_t first = n - std::min<size_t>(n, 100000);
+    const std::vector<double> t = CompareTimes(
+        n - first, 0.0,
+        {[&](size_t i) {
+           m->FindNearest(absl::Span<const double>(&q[(first + i) * dim], dim), k, &out);
+           benchmark::DoNotOptimize(out.data());
+         },
+         [&](size_t i) {
+           nanoflann::KNNResultSet<double, uint32_t> rs(k);
+           rs.init(nf_idx.data(), nf_dist.data());
+           nf_static.findNeighbors(rs, &q[(first + i) * dim], nanoflann::SearchParams());
+           benchmark::DoNotOptimize(nf_dist.data());
+         }});
+    rebuilt_query = t[0];
+    nf_static_query = t[1];
   }
   const double dm_step = (dm_insert + dm_query) / n, nf_step = (nf_insert + nf_query) / n;
   state.counters["dm_step_us"] = dm_step * 1e6;
@@ -331,6 +378,9 @@ void BM_Online(benchmark::State& state) {
   state.counters["dm_slowest_insert_cpu_us"] = dm_slowest_cpu * 1e6;
   state.counters["dm_max_insert_work"] = dm_max_work;
   state.counters["dm_slowest_insert_work"] = dm_slowest_work;
+  state.counters["dm_rebuilt_query_us"] = rebuilt_query * 1e6;
+  state.counters["nf_static_query_us"] = nf_static_query * 1e6;
+  state.counters["nf_query_us"] = nf_query / n * 1e6;
   state.counters["nf_step_us"] = nf_step * 1e6;
   state.counters["nf_insert_us"] = nf_insert / n * 1e6;
   state.counters["nf_max_insert_us"] = nf_max * 1e6;
