@@ -274,18 +274,21 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
 
 absl::Status RunStats(const std::string& path, absl::Span<const std::string> args) {
   ServerFlags server;
-  std::string session;
+  std::string session, client_id;
   bool json = false;
   FlagParser parser(
-      path, "--session NAME [--server HOST:PORT] [--json]",
+      path, "--session NAME [--client-id ID] [--server HOST:PORT] [--json]",
       absl::StrCat(
           "Prints the counters of a session, one `name value` per line (see Stats in\n"
           "proto/dynamem/v1/dynamem.proto): memory_size, repeats, log_size, steps, episodes,\n"
           "ingested, real_updates, model_updates, discarded, mean_step_us, max_step_us,\n"
-          "epsilon, last_checkpoint_unix_micros. --json prints them as one object.\n",
+          "epsilon, last_checkpoint_unix_micros. With --client-id, also that client's\n"
+          "numbering (GetClient): control_last_step, control_durable_step,\n"
+          "ingest_last_sequence, ingest_durable_sequence. --json prints one object.\n",
           kErrors));
   server.Register(&parser);
   parser.AddString("session", &session, "the session's name", /*required=*/true);
+  parser.AddString("client-id", &client_id, "a robot's or an importer's client id");
   parser.AddBool("json", &json, "print one JSON object");
   absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
   if (!run.ok() || !*run) return run.status();
@@ -293,12 +296,22 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
   if (!client.ok()) return client.status();
   absl::StatusOr<v1::Stats> stats = (*client)->GetStats(SessionName(session));
   if (!stats.ok()) return stats.status();
-  const std::pair<const char*, uint64_t> counts[] = {
+  std::vector<std::pair<const char*, uint64_t>> counts = {
       {"memory_size", stats->memory_size()},   {"repeats", stats->repeats()},
       {"log_size", stats->log_size()},         {"steps", stats->steps()},
       {"episodes", stats->episodes()},         {"ingested", stats->ingested()},
       {"real_updates", stats->real_updates()}, {"model_updates", stats->model_updates()},
       {"discarded", stats->discarded()}};
+  if (!client_id.empty()) {
+    absl::StatusOr<v1::ClientState> numbering =
+        (*client)->GetClient(SessionName(session), client_id);
+    if (!numbering.ok()) return numbering.status();
+    counts.insert(counts.end(),
+                  {{"control_last_step", numbering->control_last_step()},
+                   {"control_durable_step", numbering->control_durable_step()},
+                   {"ingest_last_sequence", numbering->ingest_last_sequence()},
+                   {"ingest_durable_sequence", numbering->ingest_durable_sequence()}});
+  }
   const std::pair<const char*, double> values[] = {{"mean_step_us", stats->mean_step_us()},
                                                    {"max_step_us", stats->max_step_us()},
                                                    {"epsilon", stats->epsilon()}};

@@ -202,6 +202,12 @@ TEST_F(ClientCliTest, ImportCsvIngestsTransitionsOnce) {
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_THAT(again.out, HasSubstr("stored 0 of 250 transitions"));
   EXPECT_EQ(JsonNumber(Remote("stats --session logged --json").out, "ingested"), 250);
+  // Where the importer's numbering stands: 7 batches, all durable.
+  const RunResult numbering = Remote("stats --session logged --client-id log1 --json");
+  ASSERT_EQ(numbering.exit_code, 0) << numbering.err;
+  EXPECT_EQ(JsonNumber(numbering.out, "ingest_last_sequence"), 7);
+  EXPECT_EQ(JsonNumber(numbering.out, "ingest_durable_sequence"), 7);
+  EXPECT_EQ(JsonNumber(numbering.out, "control_last_step"), 0);
 }
 
 TEST_F(ClientCliTest, BadInputIsOneLineWithExitCode2) {
