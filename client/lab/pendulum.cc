@@ -88,13 +88,8 @@ absl::Status WriteMarkdown(const LabOutput& out, const std::string& name, const 
   return absl::OkStatus();
 }
 
-// The early part of learning that the thesis compares ("the first five minutes"), minutes.
-constexpr double kEarlyMinutes = 5.0;
-
-// Runs of different lengths share one time axis by trial index: the x of trial t is the mean
-// over runs of the learning time up to and including trial t. Also writes learning-speed.md,
-// the curves in three numbers: the mean reward per trial over the first kEarlyMinutes of that
-// axis, over the last tenth of the trials, and the mean sd over runs in the last half.
+// Writes curve_stats.csv (CurveStats per configuration and trial) and learning-speed.md (each
+// curve in the three numbers of SummarizeSpeed).
 absl::Status WriteCurveStats(const LabOutput& out, const std::vector<PendulumConfigResult>& results,
                              double sample_time) {
   absl::StatusOr<CsvWriter> writer = CsvWriter::Open(
@@ -106,44 +101,19 @@ absl::Status WriteCurveStats(const LabOutput& out, const std::vector<PendulumCon
       "sd over runs, last 50 %% of trials |\n|---|---|---|---|---|\n",
       kEarlyMinutes);
   for (const PendulumConfigResult& result : results) {
-    const int runs = static_cast<int>(result.runs.size());
-    const size_t trials = result.runs[0].trials.size();
-    const size_t late_start = trials - std::max<size_t>(1, trials / 10);
-    const size_t half = trials / 2;
-    double early_sum = 0, late_sum = 0, sd_sum = 0;
-    int early_n = 0;
-    std::vector<int64_t> cumulative(runs, 0);
-    for (size_t t = 0; t < trials; ++t) {
-      double sum = 0, sum_sq = 0, low = INFINITY, high = -INFINITY, steps = 0, goals = 0;
-      for (int r = 0; r < runs; ++r) {
-        const TrialRecord& x = result.runs[r].trials[t];
-        cumulative[r] += x.steps;
-        steps += cumulative[r];
-        sum += x.reward;
-        sum_sq += x.reward * x.reward;
-        low = std::min(low, x.reward);
-        high = std::max(high, x.reward);
-        goals += x.reached_goal;
-      }
-      const double mean = sum / runs;
-      const double sd =
-          runs > 1 ? std::sqrt(std::max(0.0, (sum_sq - runs * mean * mean) / (runs - 1))) : 0.0;
-      const double minutes = Minutes(1, sample_time) * steps / runs;
-      if (minutes <= kEarlyMinutes) {
-        early_sum += mean;
-        ++early_n;
-      }
-      if (t >= late_start) late_sum += mean;
-      if (t >= half) sd_sum += sd;
+    const std::vector<TrialStats> stats = CurveStats(result.runs, sample_time);
+    for (size_t t = 0; t < stats.size(); ++t) {
+      const TrialStats& x = stats[t];
       writer->TextRow({result.config.algo_name(), result.config.limit_name(), absl::StrCat(t),
-                       CsvWriter::FormatCell(minutes), CsvWriter::FormatCell(mean),
-                       CsvWriter::FormatCell(sd), CsvWriter::FormatCell(low),
-                       CsvWriter::FormatCell(high), CsvWriter::FormatCell(goals / runs)});
+                       CsvWriter::FormatCell(x.minutes), CsvWriter::FormatCell(x.mean),
+                       CsvWriter::FormatCell(x.sd), CsvWriter::FormatCell(x.low),
+                       CsvWriter::FormatCell(x.high), CsvWriter::FormatCell(x.goal_share)});
     }
+    const LearningSpeed s = SummarizeSpeed(stats);
     absl::StrAppendFormat(&speed, "| %s | %s | %s | %.0f | %.0f |\n", result.config.algo_name(),
                           LimitText(result.config),
-                          early_n > 0 ? absl::StrFormat("%.0f", early_sum / early_n) : "-",
-                          late_sum / (trials - late_start), sd_sum / (trials - half));
+                          s.has_early ? absl::StrFormat("%.0f", s.early_mean) : "-", s.late_mean,
+                          s.late_sd);
   }
   if (absl::Status s = writer->Close(); !s.ok()) return s;
   std::cout << "wrote " << writer->path() << "\n";
@@ -246,11 +216,12 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
   PendulumGridOptions options;
   options.jobs = std::max(1u, std::thread::hardware_concurrency());
   std::string out_dir = "lab-out/pendulum";
+  std::string ps_bootstrap(LeadInBootstrapName(options.ps.bootstrap));
   bool no_plots = false;
   FlagParser parser(path,
                     "[--algos sarsa,qlearning,dyna,ps,ladyna,dyna-exact] [--limits "
                     "tight,resolution,tile,none] [--runs 30] [--trials 1000] [--seed S] "
-                    "[--jobs N] [--out DIR]",
+                    "[--ps-bootstrap policy|popped-pair] [--jobs N] [--out DIR]",
                     kDescription);
   parser.AddString("algos", &algos,
                    "comma-separated algorithms (sarsa, qlearning, dyna, ps, ladyna, dyna-exact); "
@@ -264,12 +235,21 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
   parser.AddInt("planning", &options.planning,
                 "model transitions per real step of dyna, ps, ladyna, dyna-exact (N_m)",
                 NumericRange::AtLeast(0));
+  parser.AddString("ps-bootstrap", &ps_bootstrap,
+                   "what the lead-ins of ps bootstrap on: policy (the policy's action at the "
+                   "popped state, default) or popped-pair (Algorithm 4 line 12 as printed)");
   parser.AddInt("jobs", &options.jobs, "worker threads (default: all cores)",
                 NumericRange::AtLeast(1));
   parser.AddString("out", &out_dir, "folder for the CSV, Markdown and PNG files");
   parser.AddBool("no-plots", &no_plots, "write the CSV and Markdown files only");
   absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
   if (!run.ok() || !*run) return run.status();
+  absl::StatusOr<LeadInBootstrap> bootstrap = ParseLeadInBootstrap(ps_bootstrap);
+  if (!bootstrap.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--ps-bootstrap: ", bootstrap.status().message()));
+  }
+  options.ps.bootstrap = *bootstrap;
   absl::StatusOr<std::vector<PendulumConfig>> configs = ParsePendulumGrid(algos, limits);
   if (!configs.ok()) return configs.status();
   absl::StatusOr<LabOutput> out = LabOutput::Create(out_dir);

@@ -145,6 +145,7 @@ absl::Status RunOne(Shared& shared, const PendulumConfig& config, int run, Pendu
   agent_config.q.seed = seed;
   agent_config.td.seed = seed + 2;  // the value function uses seed and seed + 1
   agent_config.td.planning.max_transitions = options.planning;
+  agent_config.ps = options.ps;
   out->density.assign(options.density_grid.size(), 0);
   const StateGrid& density_grid = options.density_grid;
   std::vector<int64_t>& density = out->density;
@@ -241,6 +242,56 @@ double StateGrid::Theta(int cell) const {
 
 double StateGrid::Omega(int cell) const {
   return -max_velocity + (cell / theta_cells + 0.5) * 2 * max_velocity / omega_cells;
+}
+
+std::vector<TrialStats> CurveStats(const std::vector<PendulumRun>& runs, double sample_time) {
+  const int n = static_cast<int>(runs.size());
+  const size_t trials = runs[0].trials.size();
+  std::vector<TrialStats> stats(trials);
+  std::vector<int64_t> cumulative(n, 0);
+  for (size_t t = 0; t < trials; ++t) {
+    double sum = 0, sum_sq = 0, steps = 0, goals = 0;
+    TrialStats& x = stats[t];
+    x.low = INFINITY;
+    x.high = -INFINITY;
+    for (int r = 0; r < n; ++r) {
+      const TrialRecord& record = runs[r].trials[t];
+      cumulative[r] += record.steps;
+      steps += cumulative[r];
+      sum += record.reward;
+      sum_sq += record.reward * record.reward;
+      x.low = std::min(x.low, record.reward);
+      x.high = std::max(x.high, record.reward);
+      goals += record.reached_goal;
+    }
+    x.mean = sum / n;
+    x.sd = n > 1 ? std::sqrt(std::max(0.0, (sum_sq - n * x.mean * x.mean) / (n - 1))) : 0.0;
+    x.minutes = sample_time / 60.0 * steps / n;
+    x.goal_share = goals / n;
+  }
+  return stats;
+}
+
+LearningSpeed SummarizeSpeed(const std::vector<TrialStats>& stats) {
+  const size_t trials = stats.size();
+  const size_t late_start = trials - std::max<size_t>(1, trials / 10);
+  const size_t half = trials / 2;
+  double early_sum = 0, late_sum = 0, sd_sum = 0;
+  int early_n = 0;
+  for (size_t t = 0; t < trials; ++t) {
+    if (stats[t].minutes <= kEarlyMinutes) {
+      early_sum += stats[t].mean;
+      ++early_n;
+    }
+    if (t >= late_start) late_sum += stats[t].mean;
+    if (t >= half) sd_sum += stats[t].sd;
+  }
+  LearningSpeed speed;
+  speed.has_early = early_n > 0;
+  speed.early_mean = early_n > 0 ? early_sum / early_n : 0.0;
+  speed.late_mean = late_sum / (trials - late_start);
+  speed.late_sd = sd_sum / (trials - half);
+  return speed;
 }
 
 absl::StatusOr<std::vector<PendulumConfigResult>> RunPendulumGrid(

@@ -13,6 +13,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/rl/agent_factory.h"
+#include "core/rl/prioritized_sweeping_agent.h"
 #include "core/rl/runner.h"
 #include "core/sim/pendulum.h"
 
@@ -62,6 +63,8 @@ struct PendulumGridOptions {
   // Model transitions per real step of the planning agents (the thesis' N_m). Default 3
   // (thesis); Appendix D's reference policy uses 10. >= 0.
   int planning = 3;
+  // The ps agents' queue options (PrioritizedSweepingOptions' defaults).
+  PrioritizedSweepingOptions ps;
   // Worker threads. >= 1.
   int jobs = 1;
   // Greedy policy raster of run 0 (Appendix D) and density raster of every run (Figs. 4-6,
@@ -86,6 +89,28 @@ struct PendulumConfigResult {
   // The voltage of the greedy action of run 0's final value function per policy_grid cell.
   std::vector<double> policy;
 };
+
+// The learning curve of one configuration per trial t, over its runs: the learning time (the
+// mean over runs of the cumulative steps of trials 0..t, times Ts, in minutes: runs of different
+// lengths share one axis by trial index) and the mean, sd, min and max of the reward, and the
+// share of runs that reached the goal.
+struct TrialStats {
+  double minutes = 0, mean = 0, sd = 0, low = 0, high = 0, goal_share = 0;
+};
+// Every run must have the same number of trials (>= 1).
+std::vector<TrialStats> CurveStats(const std::vector<PendulumRun>& runs, double sample_time);
+
+// The early part of learning that the thesis compares ("the first five minutes"), minutes.
+inline constexpr double kEarlyMinutes = 5.0;
+
+// A learning curve in three numbers (learning-speed.md).
+struct LearningSpeed {
+  bool has_early = false;  // false when even trial 0 ends after kEarlyMinutes
+  double early_mean = 0;   // mean reward per trial over the first kEarlyMinutes
+  double late_mean = 0;    // mean reward over the last tenth of the trials
+  double late_sd = 0;      // mean sd over runs in the last half of the trials
+};
+LearningSpeed SummarizeSpeed(const std::vector<TrialStats>& stats);
 
 // Runs every configuration options.runs times on the default DCSC pendulum task (Section 4-2).
 // The first failing run's error is returned.

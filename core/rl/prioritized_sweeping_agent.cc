@@ -8,6 +8,18 @@
 
 namespace dynamem {
 
+absl::StatusOr<LeadInBootstrap> ParseLeadInBootstrap(absl::string_view name) {
+  for (LeadInBootstrap b : {LeadInBootstrap::kPolicy, LeadInBootstrap::kPoppedPair}) {
+    if (name == LeadInBootstrapName(b)) return b;
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("lead-in bootstrap must be one of policy, popped-pair; got '", name, "'"));
+}
+
+absl::string_view LeadInBootstrapName(LeadInBootstrap bootstrap) {
+  return bootstrap == LeadInBootstrap::kPolicy ? "policy" : "popped-pair";
+}
+
 absl::Status PrioritizedSweepingOptions::Validate() const {
   if (queue_capacity < 1) {
     return absl::InvalidArgumentError("PrioritizedSweepingOptions.queue_capacity must be >= 1");
@@ -41,6 +53,11 @@ void PrioritizedSweepingAgent::Insert(absl::Span<const double> state, int action
   if (priority > ps_options_.min_priority) queue_.Push(state, action, priority);
 }
 
+double PrioritizedSweepingAgent::Bootstrap() {
+  return ps_options_.bootstrap == LeadInBootstrap::kPolicy ? BootstrapValue(popped_.state)
+                                                           : ValueOf(popped_.state, popped_.action);
+}
+
 absl::Status PrioritizedSweepingAgent::PlanWithModel(const PlanContext& context,
                                                      PlanningBudget& budget) {
   if (!context.has_transition) return absl::OkStatus();
@@ -63,11 +80,9 @@ absl::Status PrioritizedSweepingAgent::PlanWithModel(const PlanContext& context,
         CountDiscarded();
         continue;
       }
-      // Line 12 reads Q(s, a) of the popped pair afresh for each lead-in: an earlier lead-in's
-      // update may have moved it through shared tiles.
-      const double target =
-          lead_in.reward +
-          (terminal ? 0.0 : options().gamma * ValueOf(popped_.state, popped_.action));
+      // The bootstrap value is read afresh for each lead-in: an earlier lead-in's update may
+      // have moved it through shared tiles.
+      const double target = lead_in.reward + (terminal ? 0.0 : options().gamma * Bootstrap());
       NotifyModelUpdate(lead_in.state, lead_in.action);
       const double delta = ModelUpdateTowards(lead_in.state, lead_in.action, target);
       Insert(lead_in.state, lead_in.action, delta);

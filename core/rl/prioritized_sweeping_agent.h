@@ -2,14 +2,18 @@
 // Algorithm 5 (Section 4-3-2). After each real update of (s, a) with TD error delta, (s, a) goes
 // into a SweepQueue with priority |delta|; then, while the budget lasts, the highest pair (s, a)
 // is popped, the model gives one lead-in candidate (s-bar, a-bar) per action, and each accepted
-// one is updated towards r-bar + gamma Q(s, a) (the popped pair's value, as Algorithm 4 line 12
-// reads) and pushed with its own |delta|.
+// one is updated towards r-bar + gamma Q(s, a') and pushed with its own |delta|. By default a'
+// is the policy's action at s, as in every other update of the agent (SARSA, which the thesis
+// uses throughout Chapter 4); Algorithm 4 line 12 read literally bootstraps with the popped
+// pair's own action instead (LeadInBootstrap::kPoppedPair, see there for why that is not the
+// default).
 //
 // One unit of the budget (one "model transition", N_m = 3) is one lead-in candidate, accepted or
 // discarded: a discarded candidate is counted and not replaced. So a real step makes at most N_m
 // model updates and Table 4-2's model-to-real ratio is at most 1:N_m (the thesis' 1:3); with the
 // pendulum's three actions N_m = 3 sweeps exactly one popped pair per step. Candidates of the
-// last popped pair beyond the budget are not used.
+// last popped pair beyond the budget are not used. The queue is emptied only when the agent is
+// built (Algorithm 4 line 1), not per trial.
 // The queue is part of the agent's checkpoints (SaveState), so a restored agent sweeps exactly
 // as the saved one would have; LearnTransition's pairs are not queued (that would be planning).
 // Owns its value function, model and queue; borrows the task. Not thread-safe.
@@ -34,6 +38,26 @@
 
 namespace dynamem {
 
+// The value a lead-in (s-bar, a-bar) of a popped pair (s, a) bootstraps on.
+enum class LeadInBootstrap {
+  // Q(s, a'), a' drawn at s by the agent's policy at the trial's epsilon (TdAgent::BootstrapValue;
+  // max_b Q(s, b) under TdRule::kQLearning): the update rule of the agent's real and other model
+  // updates. Default.
+  kPolicy,
+  // Q(s, a) of the popped pair, Algorithm 4 line 12 as printed. For the real pair a is the action
+  // the policy took at s, so this is the same SARSA update; but a popped lead-in pair carries
+  // each of the actions, and its lead-ins then learn the value of whatever action that is as if
+  // the policy took it. On the pendulum at the tile limit 64 % of the popped pairs carry a
+  // non-greedy action, and the value they pass on lies on average 128 below the greedy one,
+  // against a mean target error of 22 from the LLR lead-ins; PS then learns slower than Dyna
+  // and some runs lose the swing-up (docs/results-learning.md).
+  kPoppedPair,
+};
+
+// The command-line names "policy" and "popped-pair"; INVALID_ARGUMENT listing them otherwise.
+absl::StatusOr<LeadInBootstrap> ParseLeadInBootstrap(absl::string_view name);
+absl::string_view LeadInBootstrapName(LeadInBootstrap bootstrap);
+
 struct PrioritizedSweepingOptions {
   // Bound on the queue, pairs; the lowest priority is dropped beyond it. The thesis gives none;
   // default 1000, about 330 real steps of pushes (one real pair and up to N_m lead-ins per step
@@ -42,6 +66,8 @@ struct PrioritizedSweepingOptions {
   // A pair enters the queue only when |delta| > min_priority (Queue-Dyna's threshold, Section
   // 2-3-3). Default 0: every pair that changed a value. >= 0.
   double min_priority = 0.0;
+  // What the lead-ins of a popped pair bootstrap on. Default kPolicy.
+  LeadInBootstrap bootstrap = LeadInBootstrap::kPolicy;
 
   // Checks every field; the message names the field and the allowed range.
   absl::Status Validate() const;
@@ -69,6 +95,8 @@ class PrioritizedSweepingAgent final : public ModelBasedAgent {
   void SavePlanningState(std::string* out) const override;
   absl::StatusOr<absl::AnyInvocable<void()>> ParsePlanningState(absl::string_view bytes) override;
   void Insert(absl::Span<const double> state, int action, double delta);
+  // The value the lead-ins of popped_ bootstrap on (ps_options_.bootstrap).
+  double Bootstrap();
 
   PrioritizedSweepingOptions ps_options_;
   SweepQueue queue_;

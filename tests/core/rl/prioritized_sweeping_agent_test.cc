@@ -14,61 +14,96 @@
 namespace dynamem {
 namespace {
 
-// One real step of PS on the exact model, replayed by hand on a value function with the same
-// seed: the real update of (s0, a0), its insertion, the pop, the lead-ins s-bar_b one step
-// backwards from s0 under each action b, each updated towards r-bar + gamma Q(s0, a0).
-TEST(PrioritizedSweepingAgentTest, OneStepMatchesAlgorithm4ByHand) {
+// Prioritized sweeping replayed by hand on a value function with the same seed, on the exact
+// model (lead-ins one step backwards) with epsilon 0: per real step, the real update of (s, a),
+// its insertion with |delta|, the pop of the highest pair (s-p, a-p), and the update of each
+// lead-in s-bar_b of s-p towards r-bar + gamma times the bootstrap value, each pushed with its
+// own |delta|. The bootstrap value is max_b Q(s-p, b) (kPolicy, greedy) or Q(s-p, a-p)
+// (kPoppedPair). Over several steps the popped pairs include lead-ins, whose action is not the
+// greedy one, so the two readings part.
+void ExpectMatchesReplay(LeadInBootstrap bootstrap) {
   const PendulumDynamics dynamics = *PendulumDynamics::Create();
   const PendulumTask task = *PendulumTask::Create();
   const TdAgentOptions options = GreedyOptions();
+  PrioritizedSweepingOptions ps;
+  ps.bootstrap = bootstrap;
   std::unique_ptr<PrioritizedSweepingAgent> agent = *PrioritizedSweepingAgent::Create(
-      options, PrioritizedSweepingOptions(), PendulumQ(task),
+      options, ps, PendulumQ(task),
       std::make_unique<ExactModel>(*ExactModel::Create(dynamics, task)), task);
   std::unique_ptr<LinearQFunction> ref = PendulumQ(task);
-
-  const std::vector<double> s0 = {2.0, 1.5};
-  const int a0 = *agent->Start(s0);
-  EXPECT_EQ(a0, GreedyAt(*ref, s0));
-  EXPECT_EQ(agent->counters().model_updates, 0);
-  std::vector<double> s1(2);
-  ASSERT_TRUE(dynamics.Step(s0, task.action(a0), absl::MakeSpan(s1)).ok());
-  const double r = task.Reward(s0, a0, s1);
-  ASSERT_TRUE(agent->Step(r, s1).ok());
-
+  SweepQueue ref_queue(ps.queue_capacity);
   const double gamma = options.gamma;
-  const int a1 = GreedyAt(*ref, s1);
-  const double real_delta = UpdateTowards(*ref, s0, a0, r + gamma * ValuesAt(*ref, s1)[a1]);
-  std::vector<double> priorities;
-  std::vector<std::vector<double>> lead_states;
-  for (int b = 0; b < 3; ++b) {
-    std::vector<double> bar(2);
-    ASSERT_TRUE(dynamics.StepBackward(s0, task.action(b), absl::MakeSpan(bar)).ok());
-    const double target = task.Reward(bar, b, s0) + gamma * ValuesAt(*ref, s0)[a0];
-    priorities.push_back(std::abs(UpdateTowards(*ref, bar, b, target)));
-    lead_states.push_back(bar);
+
+  std::vector<double> s = {2.0, 1.5};
+  int a = *agent->Start(s);
+  ASSERT_EQ(a, GreedyAt(*ref, s));
+  EXPECT_EQ(agent->counters().model_updates, 0);
+  std::vector<std::vector<double>> updated;  // every state the replay changed
+  int popped_non_greedy = 0;
+  constexpr int kSteps = 12;
+  for (int k = 0; k < kSteps; ++k) {
+    std::vector<double> next(2);
+    ASSERT_TRUE(dynamics.Step(s, task.action(a), absl::MakeSpan(next)).ok());
+    ASSERT_FALSE(task.IsTerminal(next));
+    const double r = task.Reward(s, a, next);
+    const int next_action = GreedyAt(*ref, next);
+    const double real_delta =
+        UpdateTowards(*ref, s, a, r + gamma * ValuesAt(*ref, next)[next_action]);
+    ref_queue.Push(s, a, std::abs(real_delta));
+    updated.push_back(s);
+    SweepEntry popped;
+    ASSERT_TRUE(ref_queue.Pop(&popped));
+    popped_non_greedy += popped.action != GreedyAt(*ref, popped.state);
+    for (int b = 0; b < 3; ++b) {
+      std::vector<double> bar(2);
+      ASSERT_TRUE(dynamics.StepBackward(popped.state, task.action(b), absl::MakeSpan(bar)).ok());
+      const std::vector<double> values = ValuesAt(*ref, popped.state);
+      const double value = bootstrap == LeadInBootstrap::kPolicy
+                               ? *std::max_element(values.begin(), values.end())
+                               : values[popped.action];
+      const double target = task.Reward(bar, b, popped.state) + gamma * value;
+      ref_queue.Push(bar, b, std::abs(UpdateTowards(*ref, bar, b, target)));
+      updated.push_back(bar);
+    }
+    const absl::StatusOr<int> got_action = agent->Step(r, next);
+    ASSERT_TRUE(got_action.ok());
+    ASSERT_EQ(*got_action, next_action) << "step " << k;
+    s = next;
+    a = next_action;
   }
-  EXPECT_GT(std::abs(real_delta), 0.0);
-  EXPECT_EQ(agent->counters().model_updates, 3);
+  EXPECT_GT(popped_non_greedy, 0) << "the replay never popped a non-greedy pair";
+  EXPECT_EQ(agent->counters().model_updates, 3 * kSteps);
   EXPECT_EQ(agent->counters().model_discarded, 0);
-  for (int b = 0; b < 3; ++b) {
-    const std::vector<double> got = ValuesAt(agent->q_function(), lead_states[b]);
-    const std::vector<double> want = ValuesAt(*ref, lead_states[b]);
-    for (int a = 0; a < 3; ++a) EXPECT_NEAR(got[a], want[a], 1e-12) << b << " " << a;
+  for (const std::vector<double>& state : updated) {
+    const std::vector<double> got = ValuesAt(agent->q_function(), state);
+    const std::vector<double> want = ValuesAt(*ref, state);
+    for (int b = 0; b < 3; ++b) EXPECT_NEAR(got[b], want[b], 1e-9) << state[0] << " " << b;
   }
-  // The real pair was popped; the three lead-ins wait, highest |delta| first.
   SweepQueue queue = agent->queue();
-  ASSERT_EQ(queue.size(), 3u);
-  std::vector<int> order = {0, 1, 2};
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int x, int y) { return priorities[x] > priorities[y]; });
-  SweepEntry entry;
-  for (int b : order) {
-    ASSERT_TRUE(queue.Pop(&entry));
-    EXPECT_EQ(entry.action, b);
-    EXPECT_NEAR(entry.priority, priorities[b], 1e-12);
-    EXPECT_NEAR(entry.state[0], lead_states[b][0], 1e-12);
-    EXPECT_NEAR(entry.state[1], lead_states[b][1], 1e-12);
+  ASSERT_EQ(queue.size(), ref_queue.size());
+  SweepEntry got, want;
+  while (ref_queue.Pop(&want)) {
+    ASSERT_TRUE(queue.Pop(&got));
+    EXPECT_EQ(got.action, want.action);
+    EXPECT_NEAR(got.priority, want.priority, 1e-9);
+    EXPECT_NEAR(got.state[0], want.state[0], 1e-12);
+    EXPECT_NEAR(got.state[1], want.state[1], 1e-12);
   }
+}
+
+TEST(PrioritizedSweepingAgentTest, PolicyBootstrapMatchesReplay) {
+  ExpectMatchesReplay(LeadInBootstrap::kPolicy);
+}
+
+TEST(PrioritizedSweepingAgentTest, PoppedPairBootstrapMatchesReplay) {
+  ExpectMatchesReplay(LeadInBootstrap::kPoppedPair);
+}
+
+TEST(PrioritizedSweepingAgentTest, ParsesBootstrapNames) {
+  for (LeadInBootstrap b : {LeadInBootstrap::kPolicy, LeadInBootstrap::kPoppedPair}) {
+    EXPECT_EQ(*ParseLeadInBootstrap(LeadInBootstrapName(b)), b);
+  }
+  EXPECT_FALSE(ParseLeadInBootstrap("max").ok());
 }
 
 // The queue stays within its bound over a run, and each real step grants N_m = 3 lead-in
