@@ -8,6 +8,7 @@ add_library(dynamem_lab STATIC
   model_study.cc
   pendulum.cc
   pendulum_grid.cc
+  pendulum_probe.cc
   two_link.cc)
 target_link_libraries(dynamem_lab PUBLIC dynamem_cli dynamem_core)
 

@@ -14,6 +14,8 @@ const std::vector<Command>& LabCommands() {
        RunLabModelStudy},
       {"pendulum", "SARSA, Dyna, PS and LA Dyna learning the pendulum swing-up (Chapter 4)",
        RunLabPendulum},
+      {"pendulum-probe", "model answers of Dyna, PS, LA Dyna checked against the exact pendulum",
+       RunLabPendulumProbe},
   };
   return *commands;
 }

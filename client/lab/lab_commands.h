@@ -17,6 +17,7 @@ namespace dynamem {
 absl::Status RunLabLlr1d(const std::string& path, absl::Span<const std::string> args);
 absl::Status RunLabTwoLink(const std::string& path, absl::Span<const std::string> args);
 absl::Status RunLabModelStudy(const std::string& path, absl::Span<const std::string> args);
+absl::Status RunLabPendulumProbe(const std::string& path, absl::Span<const std::string> args);
 
 // The table of `dynamem lab` subcommands.
 const std::vector<Command>& LabCommands();

@@ -135,7 +135,7 @@ TEST(DynamemCliTest, PredictErrorsAreOneLineWithExitCode2) {
               "sessions, stats, leadin, snapshot, export, import)");
   ExpectError(Dynamem("lab frobnicate"),
               "dynamem lab: unknown command 'frobnicate' (commands: "
-              "llr-1d, two-link, model-study, pendulum)");
+              "llr-1d, two-link, model-study, pendulum, pendulum-probe)");
 }
 
 TEST(DynamemCliTest, EveryCommandHasHelp) {
