@@ -221,9 +221,8 @@ class ProbeModel final : public Model {
 // accepts its own lead-in. Forward answers are the LLR model's.
 class ExactLeadInModel final : public Model {
  public:
-  ExactLeadInModel(std::unique_ptr<LearnedModel> llr, const PendulumDynamics& dynamics,
-                   const PendulumTask& task, bool where_llr)
-      : llr_(std::move(llr)), dynamics_(&dynamics), task_(&task), where_llr_(where_llr) {}
+  ExactLeadInModel(std::unique_ptr<LearnedModel> llr, ExactModel exact, bool where_llr)
+      : llr_(std::move(llr)), exact_(std::move(exact)), where_llr_(where_llr) {}
 
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
                        absl::Span<const double> next_state, bool terminal) override {
@@ -235,37 +234,17 @@ class ExactLeadInModel final : public Model {
   }
   absl::Status LeadIns(absl::Span<const double> target,
                        std::vector<ModelLeadIn>* lead_ins) const override {
-    if (where_llr_) {
-      if (absl::Status s = llr_->LeadIns(target, lead_ins); !s.ok()) return s;
-    } else {
-      lead_ins->assign(task_->num_actions(), ModelLeadIn());
-      for (ModelLeadIn& lead_in : *lead_ins) lead_in.accepted = true;
-    }
-    for (int a = 0; a < task_->num_actions(); ++a) {
-      ModelLeadIn& lead_in = (*lead_ins)[a];
-      lead_in.action = a;
-      if (!lead_in.accepted) continue;
-      std::array<double, 2> back, forth;
-      if (absl::Status s = dynamics_->StepBackward(target, task_->action(a), absl::MakeSpan(back));
-          !s.ok()) {
-        return s;
-      }
-      if (absl::Status s = dynamics_->Step(back, task_->action(a), absl::MakeSpan(forth));
-          !s.ok()) {
-        return s;
-      }
-      lead_in.state.assign(back.begin(), back.end());
-      lead_in.accepted =
-          std::abs(WrapAngle(forth[0] - target[0])) < 1e-6 && std::abs(forth[1] - target[1]) < 1e-6;
-      lead_in.reward = task_->Reward(lead_in.state, a, target);
-    }
+    if (absl::Status s = exact_.LeadIns(target, lead_ins); !s.ok()) return s;
+    if (!where_llr_) return absl::OkStatus();
+    std::vector<ModelLeadIn> llr;
+    if (absl::Status s = llr_->LeadIns(target, &llr); !s.ok()) return s;
+    for (size_t a = 0; a < lead_ins->size(); ++a) (*lead_ins)[a].accepted &= llr[a].accepted;
     return absl::OkStatus();
   }
 
  private:
   std::unique_ptr<LearnedModel> llr_;
-  const PendulumDynamics* dynamics_;  // borrowed
-  const PendulumTask* task_;          // borrowed
+  ExactModel exact_;
   bool where_llr_;
 };
 
@@ -302,7 +281,9 @@ absl::StatusOr<std::unique_ptr<Model>> MakeModel(const ProbeOptions& options,
   if (!learned.ok()) return learned.status();
   if (options.model == "llr") return std::unique_ptr<Model>(*std::move(learned));
   if (options.model == "exact-lead-ins" || options.model == "exact-lead-ins-where-llr") {
-    return std::make_unique<ExactLeadInModel>(*std::move(learned), dynamics, task,
+    absl::StatusOr<ExactModel> exact = ExactModel::Create(dynamics, task);
+    if (!exact.ok()) return exact.status();
+    return std::make_unique<ExactLeadInModel>(*std::move(learned), *std::move(exact),
                                               options.model == "exact-lead-ins-where-llr");
   }
   return absl::InvalidArgumentError(

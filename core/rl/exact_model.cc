@@ -1,5 +1,8 @@
 #include "core/rl/exact_model.h"
 
+#include <cmath>
+#include <vector>
+
 #include "absl/strings/str_cat.h"
 #include "core/util/validate.h"
 
@@ -53,6 +56,17 @@ absl::StatusOr<ModelAnswer> ExactModel::Predict(absl::Span<const double> state, 
   return answer;
 }
 
+bool ExactModel::Reaches(absl::Span<const double> reached, absl::Span<const double> target) const {
+  const StateSpace& space = task_->state_space();
+  for (int d = 0; d < space.dim(); ++d) {
+    const double extent = space.upper[d] - space.lower[d];
+    double miss = reached[d] - target[d];
+    if (space.is_periodic(d)) miss = std::remainder(miss, extent);
+    if (std::fabs(miss) > kLeadInTolerance * extent) return false;
+  }
+  return true;
+}
+
 absl::Status ExactModel::LeadIns(absl::Span<const double> target,
                                  std::vector<ModelLeadIn>* lead_ins) const {
   if (absl::Status s = CheckFiniteVector(target, task_->state_dim(), "ExactModel::LeadIns target");
@@ -60,6 +74,7 @@ absl::Status ExactModel::LeadIns(absl::Span<const double> target,
     return s;
   }
   lead_ins->resize(task_->num_actions());
+  std::vector<double> reached(task_->state_dim());
   for (int a = 0; a < task_->num_actions(); ++a) {
     ModelLeadIn& lead_in = (*lead_ins)[a];
     lead_in.action = a;
@@ -69,7 +84,11 @@ absl::Status ExactModel::LeadIns(absl::Span<const double> target,
         !s.ok()) {
       return s;
     }
-    lead_in.accepted = true;
+    if (absl::Status s = dynamics_->Step(lead_in.state, task_->action(a), absl::MakeSpan(reached));
+        !s.ok()) {
+      return s;
+    }
+    lead_in.accepted = Reaches(reached, target);
     lead_in.reward = task_->Reward(lead_in.state, a, target);
   }
   return absl::OkStatus();

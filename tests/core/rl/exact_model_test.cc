@@ -67,6 +67,20 @@ TEST_F(ExactModelTest, LeadInsLeadToTheTarget) {
   }
 }
 
+// Beyond what a step clipped at omega = 10 pi reaches, running backwards invents a predecessor
+// (omega pinned at the limit) whose forward step misses the target: declined.
+TEST_F(ExactModelTest, LeadInsThatNoStateLeadsToAreDeclined) {
+  std::vector<ModelLeadIn> lead_ins;
+  const std::vector<double> target = {0.042, 29.935};
+  ASSERT_TRUE(model_.LeadIns(target, &lead_ins).ok());
+  const ModelLeadIn& coasting = lead_ins[1];  // u = 0
+  EXPECT_NEAR(coasting.state[1], 10 * M_PI, 1e-9);
+  EXPECT_FALSE(coasting.accepted);
+  std::vector<double> reached(2);
+  ASSERT_TRUE(dynamics_.Step(coasting.state, task_.action(1), absl::MakeSpan(reached)).ok());
+  EXPECT_GT(std::fabs(reached[1] - target[1]), 1.0);
+}
+
 TEST_F(ExactModelTest, ArgumentsAreChecked) {
   std::vector<double> next(2);
   EXPECT_EQ(model_.Predict(std::vector<double>{0.0, 0.0}, 3, absl::MakeSpan(next)).status().code(),
