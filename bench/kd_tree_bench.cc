@@ -191,7 +191,8 @@ void BM_Static(benchmark::State& state) {
   // The same contenders on a stream of distinct queries, each asked once: the 512 queries above
   // are repeated until their points sit in the cache, which a stream of new queries (an online
   // model's) does not enjoy. Only for d <= 8, where a pass over 1e5 queries takes a second.
-  const std::vector<double> fresh = dim <= 8 ? Queries(data, dim, 100000, 44) : std::vector<double>();
+  const std::vector<double> fresh =
+      dim <= 8 ? Queries(data, dim, 100000, 44) : std::vector<double>();
   auto fresh_query = [&](auto&& query) {
     return [&, query](size_t i) { query(fresh.data() + i * dim); };
   };
@@ -392,6 +393,42 @@ void BM_Online(benchmark::State& state) {
 }
 BENCHMARK(BM_Online)->ArgName("N")->Arg(100000)->Arg(1000000)->Iterations(1)->Unit(
     benchmark::kMillisecond);
+
+// Index overhead over time (Memory::IndexBytes per live sample, sampled every 256 inserts, the
+// store's id map included): a FIFO memory (capacity 5e4, 3e5 trajectory inserts, d = 3), whose
+// rebuilds are driven by tombstones, and a memory growing to 3e5 along the same trajectories.
+// Args: capacity (0 = unbounded).
+void BM_IndexBytes(benchmark::State& state) {
+  const int dim = 3;
+  const size_t n = 300000;
+  const std::vector<double> data = Trajectories(n, dim, 77);
+  double peak = 0, end = 0, rebuilds = 0;
+  for (auto _ : state) {
+    MemoryOptions o;
+    o.input_dim = dim;
+    o.output_dim = 1;
+    o.capacity = state.range(0);
+    auto m = *Memory::Create(o);
+    const std::vector<double> y = {0.0};
+    for (size_t i = 0; i < n; ++i) {
+      (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
+      if (i % 256 == 255 && m->size() >= 1024) {
+        peak = std::max(peak, double(m->IndexBytes()) / m->size());
+      }
+    }
+    end = double(m->IndexBytes()) / m->size();
+    rebuilds = m->index_stats().rebuilds;
+  }
+  state.counters["bytes/sample_end"] = end;
+  state.counters["bytes/sample_peak"] = peak;
+  state.counters["rebuilds"] = rebuilds;
+}
+BENCHMARK(BM_IndexBytes)
+    ->ArgName("capacity")
+    ->Arg(50000)
+    ->Arg(0)
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 // Periodic dimensions: the same pendulum-like data (theta periodic, omega, u) searched with
 // theta declared periodic and without; half the queries sit at the seam theta = +-pi.
