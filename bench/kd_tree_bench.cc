@@ -394,10 +394,10 @@ void BM_Online(benchmark::State& state) {
 BENCHMARK(BM_Online)->ArgName("N")->Arg(100000)->Arg(1000000)->Iterations(1)->Unit(
     benchmark::kMillisecond);
 
-// Index overhead over time (Memory::IndexBytes per live sample, sampled every 256 inserts, the
-// store's id map included): a FIFO memory (capacity 5e4, 3e5 trajectory inserts, d = 3), whose
-// rebuilds are driven by tombstones, and a memory growing to 3e5 along the same trajectories.
-// Args: capacity (0 = unbounded).
+// Index overhead over time (Memory::IndexBytes per live sample, sampled every 256 inserts from
+// 5e4 samples on, the store's id map included): a FIFO memory (capacity 5e4, 3e5 trajectory
+// inserts, d = 3), whose rebuilds are driven by tombstones, and a memory growing to 3e5 along the
+// same trajectories. Args: capacity (0 = unbounded).
 void BM_IndexBytes(benchmark::State& state) {
   const int dim = 3;
   const size_t n = 300000;
@@ -412,7 +412,9 @@ void BM_IndexBytes(benchmark::State& state) {
     const std::vector<double> y = {0.0};
     for (size_t i = 0; i < n; ++i) {
       (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
-      if (i % 256 == 255 && m->size() >= 1024) {
+      // From 5e4 samples on: below, the blocks that the trees grow by (256 leaves, 256 nodes)
+      // are a fixed cost that dominates (33 bytes/sample at 1024 samples).
+      if (i % 256 == 255 && m->size() >= 50000) {
         peak = std::max(peak, double(m->IndexBytes()) / m->size());
       }
     }
