@@ -16,8 +16,12 @@ constexpr int kLeafSize = 10;        // main tree: at most this many slots per l
 constexpr int kDynLeafSize = 16;     // dynamic tree: slots per leaf record
 constexpr int kMaxDynDepth = 48;     // dynamic leaves this deep chain instead of splitting
 constexpr size_t kSyncBelow = 1024;  // smaller memories rebuild at once (within ~0.2 ms)
-constexpr size_t kMinPending = 32;   // never rebuild for fewer dynamic samples + tombstones
-constexpr double kRebuildFraction = 0.5;
+constexpr size_t kMinPending = 32;   // never rebuild for fewer tombstones
+// The rebuild rule (kd_tree.h): too many tombstones, or too many chained samples in a dynamic
+// tree that holds enough of the live samples to pay for the build.
+constexpr double kTombstoneFraction = 0.25;
+constexpr double kChainedFraction = 1.0 / 16;
+constexpr double kChainRebuildFraction = 0.5;
 constexpr size_t kBuildSpread = 8;  // an incremental build ends within live / 8 mutations
 constexpr int64_t kMinStepBudget = 256;
 constexpr int kDimSamples = 32;  // points sampled per node to choose its split dimension
@@ -233,12 +237,16 @@ class KdIndex::DynamicTree {
 
   size_t size() const { return size_; }
   bool empty() const { return size_ == 0; }
+  // Slots in chain records after the first of their chain (past kMaxDynDepth, or identical
+  // points): an insert order that keeps growing one region (sorted along a dimension) chains
+  // most of its samples, and only a rebuild flattens them.
+  size_t chained() const { return chained_; }
   Child root() const { return root_; }
   const BlockVector<Node>& nodes() const { return nodes_; }
   const BlockVector<Leaf>& leaves() const { return leaves_; }
-  // The bounding box of a leaf chain's points (dim lows, then dim highs), kept at its first
-  // record: leaves filled along a trajectory are thin slabs of unbounded cells, and their
-  // boxes prune where the cells cannot.
+  // The bounding box of a leaf record's points (dim lows, then dim highs); a chain's first
+  // record covers the whole chain. Leaves filled along a trajectory are thin slabs of
+  // unbounded cells, and their boxes prune where the cells cannot.
   const float* leaf_box(int32_t leaf) const { return leaf_boxes_.row(leaf); }
   const PeriodicBox& box() const { return box_; }
   size_t Bytes() const {
@@ -251,6 +259,7 @@ class KdIndex::DynamicTree {
     box_.Clear(metric);
     root_ = 0;
     size_ = 0;
+    chained_ = 0;
   }
 
   void Insert(const SampleStore& store, const CompiledMetric& metric, Slot slot) {
@@ -311,15 +320,23 @@ class KdIndex::DynamicTree {
     }
   }
 
-  // Appends to the chain starting at `leaf`, whose box it extends.
+  // Appends to the chain starting at `leaf`. The first record's box covers the whole chain;
+  // every later record has its own box too, so that a search prunes most of a long chain
+  // record by record.
   void Append(const SampleStore& store, int32_t leaf, Slot slot) {
-    ExtendLeafBox(leaf, store.input(slot));
+    const double* x = store.input(slot);
+    ExtendLeafBox(leaf, x);
+    const int32_t head = leaf;
     while (leaves_[leaf].count == kDynLeafSize) {
       if (leaves_[leaf].next < 0) {
         const int32_t added = NewLeaf();
         leaves_[leaf].next = added;
       }
       leaf = leaves_[leaf].next;
+    }
+    if (leaf != head) {
+      ExtendLeafBox(leaf, x);
+      ++chained_;
     }
     leaves_[leaf].slots[leaves_[leaf].count++] = slot;
   }
@@ -376,6 +393,7 @@ class KdIndex::DynamicTree {
   PeriodicBox box_;
   Child root_ = 0;
   size_t size_ = 0;
+  size_t chained_ = 0;
 };
 
 // Builds a StaticTree over every live slot not marked fresh, in bounded steps. The pivots of
@@ -768,6 +786,7 @@ struct KdIndex::Search {
       if (child < 0) {
         if (BoxBound(t.leaf_box(~child)) > set.limit()) return;
         for (int32_t leaf = ~child; leaf >= 0; leaf = t.leaves()[leaf].next) {
+          if (leaf != ~child && BoxBound(t.leaf_box(leaf)) > set.limit()) continue;
           const DynamicTree::Leaf& l = t.leaves()[leaf];
           for (int32_t i = 0; i < l.count; ++i) Visit(l.slots[i]);
         }
@@ -879,8 +898,11 @@ void KdIndex::AfterMutation() {
     if (done) FinishBuild();
     return;
   }
-  const size_t stale = active_->size() + tombstones_;
-  if (stale <= kMinPending || stale <= kRebuildFraction * store_->size()) return;
+  const double live = static_cast<double>(store_->size());
+  const bool tombstoned = tombstones_ > kMinPending && tombstones_ > kTombstoneFraction * live;
+  const bool chained = active_->chained() > kChainedFraction * live &&
+                       active_->size() >= kChainRebuildFraction * live;
+  if (!tombstoned && !chained) return;
   StartBuild();
   if (store_->size() < kSyncBelow) {
     builder_->BuildAll();

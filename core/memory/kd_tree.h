@@ -33,17 +33,32 @@
 //  counter that never goes below 0), so an order that is right for most queries stays.
 //  With periodic dimensions every tree also keeps its points' bounding box there, where the
 //  search starts, so that one split already gives a cell shorter than the period.
-//  When the dynamic samples plus the tombstones exceed half of the live samples, a new main
-//  tree is built from every live sample. Below 1024 live samples it is built at once (as by
-//  Rebuild: each median by std::nth_element over the node's gathered keys). Above, it is
-//  built incrementally: a resumable builder (snapshot copy, then per node a resumable
-//  quickselect and a scan of its left half for divlow) does a bounded amount of work on each
-//  Insert/Remove, sized so that it finishes within (live samples / 8) mutations; meanwhile new
-//  samples go to a second dynamic tree and queries search the main tree and both dynamic
-//  trees. At completion the new tree replaces the main tree and the first dynamic tree, and
-//  the slots that nothing refers to any more are released. (A smaller dynamic part, rebuilt
-//  at 1/4 to 1/16 of the live samples, was measured: the query gained under 10% while the
-//  amortized insert grew 2x to 8x, past its 1 us target.)
+//  Rebuild rule. A new main tree is built from every live sample when either
+//   - the tombstones exceed a quarter of the live samples (a FIFO memory at capacity starts a
+//     build every quarter capacity of inserts; with the removals during a build, the tombstones
+//     stay below about 3/8 of the live samples), or
+//   - more than 1/16 of the live samples sit in chained leaf records of the dynamic tree
+//     (leaves at depth 48 chain instead of splitting) and it holds at least half the live
+//     samples. An insert order that keeps growing one region (sorted along a dimension)
+//     chains most of its samples, and the rebuild flattens them; every chain record keeps its
+//     own box, so a query scans a long chain's boxes, not its points, until then. The half
+//     bounds the amortized build work to about twice a build's work per sample, as the size
+//     rule before it did. An unbounded random walk keeps exploring and chains too (a 3-d walk
+//     of 0.1 steps is rebuilt once by 4e4 samples); trajectories in a bounded state space
+//     (episodes, as a robot's and the benchmarks') are not rebuilt.
+//  So a memory that grows along such trajectories keeps every sample in one dynamic tree and
+//  queries search one tree: a main tree plus a dynamic tree of half the density cost about twice
+//  one tree (both intersect the K-ball in as many leaves), and the dynamic tree's leaf boxes and
+//  one-sided splits of equal values (a discrete action dimension) prune better than the main tree.
+//  Below 1024 live samples the new tree is built at once (as by Rebuild: each median by
+//  std::nth_element over the node's gathered keys). Above, it is built incrementally: a
+//  resumable builder (snapshot copy, then per node a resumable quickselect and a scan of its
+//  left half for divlow) does a bounded amount of work on each Insert/Remove, sized so that it
+//  finishes within (live samples / 8) mutations; meanwhile new samples go to a second dynamic
+//  tree and queries search the main tree and both dynamic trees. At completion the new tree
+//  replaces the main tree and the first dynamic tree, and the slots that nothing refers to any
+//  more are released. (Rebuilding whenever the dynamic part reached 1/2, and 1/4 to 1/16, of
+//  the live samples was measured: see docs/benchmarks.md.)
 //
 // Tie rule: neighbours are ordered by (distance, id); a cell is pruned only when its lower bound
 // exceeds the current K-th distance by a relative 1e-12 (kPruneSlack), so equal-distance

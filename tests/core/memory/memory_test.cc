@@ -5,6 +5,7 @@
 #include "core/memory/memory.h"
 
 #include <cmath>
+#include <functional>
 #include <random>
 #include <string>
 #include <vector>
@@ -283,7 +284,9 @@ TEST(MemoryTest, DeferredIndexingStaysExact) {
   h.Add(random_point());
   // The store's first block (slots 0 to 4095) starts at the input of id 0, in slot 0.
   const double* block = h.tree().input(0).data();
-  for (int i = 0; i < 1000; ++i) h.Add(random_point());
+  for (int i = 0; i < 800; ++i) h.Add(random_point());
+  h.tree().RebuildIndex();
+  for (int i = 0; i < 200; ++i) h.Add(random_point());
   for (int i = 0; i < 50; ++i) h.Remove(h.RandomLiveId(rng));
   ASSERT_GT(h.tree().index_stats().main_size, 0u);
   ASSERT_GT(h.tree().index_stats().dynamic_size + h.tree().index_stats().tombstones, 0u);
@@ -413,30 +416,118 @@ TEST(MemoryTest, FloatRoundedBoundsStayExact) {
   }
 }
 
-// The per-insert bound behind the 1 ms target: above the synchronous-build size, no mutation
-// does more build work than the step budget plus one node's choice of dimension (32 sampled
-// points times dim), while builds still complete.
-TEST(MemoryTest, EveryInsertDoesBoundedBuildWork) {
+// Checks the per-insert bound behind the 1 ms target on one insert order: above the
+// synchronous-build size, no mutation does more build work than the step budget plus one node's
+// choice of dimension (32 sampled points times dim). Returns the incremental rebuilds.
+uint64_t CheckBoundedBuildWork(size_t capacity, int n,
+                               const std::function<void(int, std::vector<double>*)>& next) {
   MemoryOptions o;
   o.input_dim = 3;
   o.output_dim = 1;
-  o.capacity = 30000;
+  o.capacity = capacity;
   auto m = *Memory::Create(o);
-  std::mt19937_64 rng(29);
-  std::normal_distribution<double> step(0.0, 0.1);
   std::vector<double> x(3, 0.0);
   int64_t total_work = 0;
-  for (int i = 0; i < 60000; ++i) {
-    for (double& v : x) v += step(rng);
-    ASSERT_TRUE(m->Add(x, {0.0}).ok());
+  for (int i = 0; i < n; ++i) {
+    next(i, &x);
+    EXPECT_TRUE(m->Add(x, {0.0}).ok());
     const KdIndexStats s = m->index_stats();
     total_work += s.last_mutation_work;
     if (m->size() >= 1024) {
-      ASSERT_LE(s.last_mutation_work, s.step_budget + 32 * 3) << i;
+      EXPECT_LE(s.last_mutation_work, s.step_budget + 32 * 3) << i;
+      if (s.last_mutation_work > s.step_budget + 32 * 3) break;
+    }
+    // The tombstone rule's bound (kd_tree.h), with the removals while a build runs.
+    EXPECT_LE(s.tombstones, 3 * m->size() / 8 + 64) << i;
+  }
+  EXPECT_GT(total_work, 0);
+  return m->index_stats().incremental_rebuilds;
+}
+
+// Both rebuild triggers: FIFO eviction at capacity (tombstones) and an insert order sorted
+// along one dimension (depth), each rebuilding incrementally within the per-insert bound.
+TEST(MemoryTest, EveryInsertDoesBoundedBuildWork) {
+  std::mt19937_64 rng(29);
+  std::normal_distribution<double> step(0.0, 0.1);
+  const uint64_t fifo = CheckBoundedBuildWork(30000, 60000, [&](int, std::vector<double>* x) {
+    for (double& v : *x) v += step(rng);
+  });
+  EXPECT_GE(fifo, 3u);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const uint64_t sorted = CheckBoundedBuildWork(0, 60000, [&](int i, std::vector<double>* x) {
+    *x = {1e-3 * i, 1e-3 * unit(rng), 1e-3 * unit(rng)};
+  });
+  EXPECT_GE(sorted, 3u);
+}
+
+// A memory that only grows along trajectories in a bounded state space (episodes of 200 steps
+// of a damped random walk from random starts, as a robot's) keeps one dynamic tree: no rebuild,
+// no main tree.
+TEST(MemoryTest, GrowingMemoryKeepsOneTree) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  Harness h(o);
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> start(-1.0, 1.0);
+  std::normal_distribution<double> kick(0.0, 0.02);
+  std::vector<double> x(3), v(3);
+  for (int i = 0; i < 60000; ++i) {
+    for (int d = 0; d < 3; ++d) {
+      if (i % 200 == 0) x[d] = start(rng), v[d] = 0.0;
+      v[d] = 0.97 * v[d] + kick(rng);
+      x[d] += v[d];
+    }
+    h.Add(x);
+    if (i % 500 == 0) {
+      std::vector<double> q = x;
+      for (double& c : q) c += kick(rng);
+      EXPECT_EQ(h.Check(q, 5), 0);
     }
   }
-  EXPECT_GE(m->index_stats().incremental_rebuilds, 3u);
-  EXPECT_GT(total_work, 0);
+  const KdIndexStats s = h.tree().index_stats();
+  EXPECT_EQ(s.rebuilds, 0u);
+  EXPECT_EQ(s.main_size, 0u);
+  EXPECT_EQ(s.dynamic_size, h.size());
+}
+
+// Adversarial insert orders for the depth rule: sorted along one dimension (ascending,
+// descending, and in a periodic dimension wrapping round many periods), with exact queries next
+// to the newest points and anywhere, random removals, and a FIFO capacity in one of them.
+TEST(MemoryTest, SortedInsertOrdersStayExactAndGetFlattened) {
+  struct Order {
+    double slope;
+    size_t capacity;
+    bool periodic;
+  };
+  for (const Order& order : {Order{1e-3, 0, false}, Order{-1e-3, 0, false},
+                             Order{1e-3, 5000, false}, Order{1e-2, 0, true}}) {
+    MemoryOptions o;
+    o.input_dim = 3;
+    o.output_dim = 1;
+    o.capacity = order.capacity;
+    if (order.periodic) o.metric.periods = {2 * kPi, 0.0, 0.0};
+    Harness h(o);
+    std::mt19937_64 rng(37);
+    std::uniform_real_distribution<double> unit(0.0, 1.0);
+    std::vector<double> x;
+    for (int i = 0; i < 20000; ++i) {
+      x = {order.slope * i, 1e-3 * unit(rng), 1e-3 * unit(rng)};
+      h.Add(x);
+      if (i % 613 == 0 && h.size() > 1) h.Remove(h.RandomLiveId(rng));
+      if (i % 400 == 0) {
+        std::vector<double> near = x;
+        near[1] += 1e-3;
+        EXPECT_EQ(h.Check(near, 5), 0);
+        EXPECT_EQ(h.Check({order.slope * i * unit(rng), 1e-3 * unit(rng), 1e-3 * unit(rng)}, 9), 0);
+      }
+    }
+    // Chains past depth 48 were flattened: the dynamic tree is at most half of the memory,
+    // apart from what a build in progress (finishing within live / 8 inserts) let in.
+    const KdIndexStats s = h.tree().index_stats();
+    EXPECT_GE(s.rebuilds, 2u);
+    EXPECT_LE(s.dynamic_size, h.size() * 2 / 3 + 32);
+  }
 }
 
 TEST(MemoryTest, EmptyMemoryAndZeroK) {
