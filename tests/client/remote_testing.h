@@ -5,6 +5,7 @@
 #ifndef DYNAMEM_TESTS_CLIENT_REMOTE_TESTING_H_
 #define DYNAMEM_TESTS_CLIENT_REMOTE_TESTING_H_
 
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <regex>
@@ -30,6 +31,7 @@ class RemoteTest : public ::testing::Test {
     if (daemon_ != nullptr) {
       EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
     }
+    if (!HasFailure()) std::filesystem::remove_all(Dir());  // kept to look at when it failed
   }
 
   static std::string Dir() { return TestDir("client_remote_test"); }

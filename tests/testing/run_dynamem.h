@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include <cstdlib>
+#include <filesystem>
+#include <set>
 #include <string>
 
 #include "absl/strings/str_cat.h"
@@ -25,12 +27,16 @@ struct RunResult {
   std::string out, err;
 };
 
-// A folder of the current test and process under the test temp dir, created on first use.
+// A folder of the current test and process under the test temp dir, created empty on first use
+// in the process: a folder left by an earlier run whose process had the same pid (pids are
+// reused) would otherwise hand this test its database.
 inline std::string TestDir(absl::string_view prefix) {
   const ::testing::TestInfo* test = ::testing::UnitTest::GetInstance()->current_test_info();
   const std::string dir =
       absl::StrCat(::testing::TempDir(), prefix, "_", test->name(), "_", getpid());
-  std::system(absl::StrCat("mkdir -p '", dir, "'").c_str());
+  static std::set<std::string>* const prepared = new std::set<std::string>;
+  if (prepared->insert(dir).second) std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
   return dir;
 }
 
