@@ -181,9 +181,9 @@ void BM_PredictPendulum1e5(benchmark::State& state) {
 }
 BENCHMARK(BM_PredictPendulum1e5);
 
-void BM_SearchPendulum1e5(benchmark::State& state) {
-  const Memory& memory = Pendulum1e5();
-  const auto queries = PendulumQueries();
+// K = 5 searches of `queries` in turn.
+void SearchLoop(benchmark::State& state, const Memory& memory,
+                const std::vector<std::vector<double>>& queries) {
   std::vector<Neighbor> neighbors;
   size_t i = 0;
   for (auto _ : state) {
@@ -192,12 +192,16 @@ void BM_SearchPendulum1e5(benchmark::State& state) {
     i = (i + 1) % queries.size();
   }
 }
+
+void BM_SearchPendulum1e5(benchmark::State& state) {
+  SearchLoop(state, Pendulum1e5(), PendulumQueries());
+}
 BENCHMARK(BM_SearchPendulum1e5);
 
 // Why the search above costs several static kNN queries of kd_tree_bench: the same memory
-// after RebuildIndex (one static tree instead of the main tree plus the dynamic tree that an
-// online fill leaves), and the first 16 queries cycled instead of 1024 (their points then stay
-// in the cache, as the 512 queries of kd_tree_bench's static benchmark largely do).
+// after RebuildIndex (one static tree instead of the dynamic tree that an online fill leaves),
+// and the first 16 queries cycled instead of 1024 (their points then stay in the cache, as the
+// 512 queries of kd_tree_bench's static benchmark largely do).
 // Args: rebuilt (0/1), queries (1024 or 16).
 void BM_SearchPendulum1e5Parts(benchmark::State& state) {
   static const Memory* rebuilt = [] {
@@ -205,16 +209,9 @@ void BM_SearchPendulum1e5Parts(benchmark::State& state) {
     m->RebuildIndex();
     return m;
   }();
-  const Memory& memory = state.range(0) ? *rebuilt : Pendulum1e5();
   std::vector<std::vector<double>> queries = PendulumQueries();
   queries.resize(state.range(1));
-  std::vector<Neighbor> neighbors;
-  size_t i = 0;
-  for (auto _ : state) {
-    memory.FindNearest(queries[i], 5, &neighbors);
-    benchmark::DoNotOptimize(neighbors.data());
-    i = (i + 1) % queries.size();
-  }
+  SearchLoop(state, state.range(0) ? *rebuilt : Pendulum1e5(), queries);
 }
 BENCHMARK(BM_SearchPendulum1e5Parts)
     ->ArgNames({"rebuilt", "queries"})

@@ -79,9 +79,7 @@ absl::Status TdAgent::End(double reward, absl::Span<const double> next_state, bo
 absl::StatusOr<int> TdAgent::Start(Episode& episode, absl::Span<const double> state,
                                    Learning learning) {
   if (absl::Status s = CheckState(state, "TdAgent::Start state"); !s.ok()) return s;
-  if (episode.pending_ != Episode::Pending::kNone) {
-    if (absl::Status s = Learn(episode); !s.ok()) return s;
-  }
+  if (absl::Status s = Learn(episode); !s.ok()) return s;  // a step deferred before
   episode.agent_ = this;
   episode.epsilon_ = options_.epsilon.At(static_cast<int>(counters_.trials));
   ++counters_.trials;
@@ -127,9 +125,7 @@ int TdAgent::Decide(Episode& episode, double reward, absl::Span<const double> ne
 
 absl::StatusOr<int> TdAgent::Step(Episode& episode, double reward,
                                   absl::Span<const double> next_state, Learning learning) {
-  if (episode.pending_ != Episode::Pending::kNone) {
-    if (absl::Status s = Learn(episode); !s.ok()) return s;
-  }
+  if (absl::Status s = Learn(episode); !s.ok()) return s;  // a step deferred before
   if (absl::Status s = CheckInTrial(episode, "TdAgent::Step"); !s.ok()) return s;
   if (absl::Status s = CheckState(next_state, "TdAgent::Step next_state"); !s.ok()) return s;
   const int next_action =
@@ -142,9 +138,7 @@ absl::StatusOr<int> TdAgent::Step(Episode& episode, double reward,
 
 absl::Status TdAgent::End(Episode& episode, double reward, absl::Span<const double> next_state,
                           bool terminal) {
-  if (episode.pending_ != Episode::Pending::kNone) {
-    if (absl::Status s = Learn(episode); !s.ok()) return s;
-  }
+  if (absl::Status s = Learn(episode); !s.ok()) return s;  // a step deferred before
   if (absl::Status s = CheckInTrial(episode, "TdAgent::End"); !s.ok()) return s;
   if (absl::Status s = CheckState(next_state, "TdAgent::End next_state"); !s.ok()) return s;
   episode.in_trial_ = false;

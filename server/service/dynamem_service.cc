@@ -35,9 +35,8 @@ absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::strin
 // One observation in, one answer out, strictly alternating: the robot's loop. The answer goes
 // out before the step is learned (Session::Control); once it is written the learning goes to the
 // Learner, to run while the robot applies the action (a next observation that comes sooner has
-// the session make it first). When
-// the client half-closes, the stream finishes once every step it sent is durable, so an OK
-// status tells the robot that nothing it sent can be lost.
+// the session make it first). When the client half-closes, the stream finishes once every step
+// it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
   explicit ControlReactor(DynamemService* service) : service_(service) { StartRead(&request_); }
