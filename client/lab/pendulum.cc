@@ -221,7 +221,9 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
   FlagParser parser(path,
                     "[--algos sarsa,qlearning,dyna,ps,ladyna,dyna-exact] [--limits "
                     "tight,resolution,tile,none] [--runs 30] [--trials 1000] [--seed S] "
-                    "[--ps-bootstrap policy|popped-pair] [--jobs N] [--out DIR]",
+                    "[--alpha 0.8] [--q-init-low 0] [--q-init-high 1] [--ps-bootstrap "
+                    "policy|popped-pair] [--jobs N] "
+                    "[--out DIR]",
                     kDescription);
   parser.AddString("algos", &algos,
                    "comma-separated algorithms (sarsa, qlearning, dyna, ps, ladyna, dyna-exact); "
@@ -235,6 +237,11 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
   parser.AddInt("planning", &options.planning,
                 "model transitions per real step of dyna, ps, ladyna, dyna-exact (N_m)",
                 NumericRange::AtLeast(0));
+  parser.AddDouble("alpha", &options.alpha, "learning rate of the real and the model updates",
+                   NumericRange{0.0, 1.0, true, false});
+  parser.AddDouble("q-init-low", &options.q_init_low,
+                   "every tile weight starts uniformly in [q-init-low, q-init-high]");
+  parser.AddDouble("q-init-high", &options.q_init_high, "see --q-init-low");
   parser.AddString("ps-bootstrap", &ps_bootstrap,
                    "what the lead-ins of ps bootstrap on: policy (the policy's action at the "
                    "popped state, default) or popped-pair (Algorithm 4 line 12 as printed)");
@@ -250,6 +257,12 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
         absl::StrCat("--ps-bootstrap: ", bootstrap.status().message()));
   }
   options.ps.bootstrap = *bootstrap;
+  if (!std::isfinite(options.q_init_low) || !std::isfinite(options.q_init_high) ||
+      options.q_init_low > options.q_init_high) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--q-init-low, --q-init-high: must be finite with low <= high, got ",
+                     options.q_init_low, " and ", options.q_init_high));
+  }
   absl::StatusOr<std::vector<PendulumConfig>> configs = ParsePendulumGrid(algos, limits);
   if (!configs.ok()) return configs.status();
   absl::StatusOr<LabOutput> out = LabOutput::Create(out_dir);

@@ -143,7 +143,10 @@ absl::Status RunOne(Shared& shared, const PendulumConfig& config, int run, Pendu
   agent_config.kind = config.kind;
   agent_config.limit = config.limit;
   agent_config.q.seed = seed;
+  agent_config.q.init_low = options.q_init_low;
+  agent_config.q.init_high = options.q_init_high;
   agent_config.td.seed = seed + 2;  // the value function uses seed and seed + 1
+  agent_config.td.alpha = options.alpha;
   agent_config.td.planning.max_transitions = options.planning;
   agent_config.ps = options.ps;
   out->density.assign(options.density_grid.size(), 0);

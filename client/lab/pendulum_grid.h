@@ -63,6 +63,13 @@ struct PendulumGridOptions {
   // Model transitions per real step of the planning agents (the thesis' N_m). Default 3
   // (thesis); Appendix D's reference policy uses 10. >= 0.
   int planning = 3;
+  // The learning rate of every update, real and model (TdAgentOptions::alpha). Default 0.8
+  // (thesis). In (0, 1].
+  double alpha = 0.8;
+  // Every tile weight starts uniformly in [q_init_low, q_init_high]. Defaults 0 and 1 (thesis
+  // Section 4-2-3). Finite, q_init_low <= q_init_high.
+  double q_init_low = 0.0;
+  double q_init_high = 1.0;
   // The ps agents' queue options (PrioritizedSweepingOptions' defaults).
   PrioritizedSweepingOptions ps;
   // Worker threads. >= 1.

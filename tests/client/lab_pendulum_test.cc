@@ -186,6 +186,10 @@ TEST(LabPendulumTest, FlagErrorsNameTheFlag) {
   ExpectError(Pendulum("--trials -3"), "dynamem lab pendulum: --trials: must be >= 1, got -3");
   ExpectError(Pendulum("--jobs 0"), "dynamem lab pendulum: --jobs: must be >= 1, got 0");
   ExpectError(Pendulum("--planning -1"), "dynamem lab pendulum: --planning: must be >= 0, got -1");
+  ExpectError(Pendulum("--alpha 0"), "dynamem lab pendulum: --alpha: must be in (0, 1], got 0");
+  ExpectError(Pendulum("--q-init-low 2 --q-init-high 1"),
+              "dynamem lab pendulum: --q-init-low, --q-init-high: must be finite with low <= "
+              "high, got 2 and 1");
   ExpectError(Pendulum("--limits tight,tight"),
               "dynamem lab pendulum: --limits: 'tight' is listed twice");
   ExpectError(Pendulum("--algos sarsa,sarsa"),
