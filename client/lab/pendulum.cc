@@ -36,8 +36,9 @@ constexpr char kDescription[] =
     "  table-4-2.md    iterations, value-function updates, model-to-real ratio, share discarded\n"
     "  table-4-3.md    mean and maximum computation time per step, microseconds\n"
     "  first-goal.md   the trial and learning time when the goal is first reached\n"
-    "  learning-speed.md  mean reward over the first 5 minutes and the last 10 % of trials, and\n"
-    "                  the spread over runs late in learning\n"
+    "  learning-speed.md  mean reward over the first 5 minutes and the last 10 % of trials, the\n"
+    "                  spread over runs and the share of trials reaching the goal late in\n"
+    "                  learning\n"
     "  policy.csv      the greedy voltage of run 0's final value function over (theta, omega)\n"
     "  density.csv     model updates per (theta, omega) cell, mean per run (Figs. 4-6, 4-13)\n"
     "  *.png           learning curves (Figs. 4-4, 4-5, 4-7 to 4-12), policies, densities";
@@ -98,7 +99,8 @@ absl::Status WriteCurveStats(const LabOutput& out, const std::vector<PendulumCon
   if (!writer.ok()) return writer.status();
   std::string speed = absl::StrFormat(
       "| Algorithm | Limit | Mean reward, first %.0f min | Mean reward, last 10 %% of trials | "
-      "sd over runs, last 50 %% of trials |\n|---|---|---|---|---|\n",
+      "sd over runs, last 50 %% of trials | Trials reaching the goal, last 50 %% |\n"
+      "|---|---|---|---|---|---|\n",
       kEarlyMinutes);
   for (const PendulumConfigResult& result : results) {
     const std::vector<TrialStats> stats = CurveStats(result.runs, sample_time);
@@ -110,10 +112,10 @@ absl::Status WriteCurveStats(const LabOutput& out, const std::vector<PendulumCon
                        CsvWriter::FormatCell(x.high), CsvWriter::FormatCell(x.goal_share)});
     }
     const LearningSpeed s = SummarizeSpeed(stats);
-    absl::StrAppendFormat(&speed, "| %s | %s | %s | %.0f | %.0f |\n", result.config.algo_name(),
-                          LimitText(result.config),
+    absl::StrAppendFormat(&speed, "| %s | %s | %s | %.0f | %.0f | %.1f %% |\n",
+                          result.config.algo_name(), LimitText(result.config),
                           s.has_early ? absl::StrFormat("%.0f", s.early_mean) : "-", s.late_mean,
-                          s.late_sd);
+                          s.late_sd, 100 * s.late_goal_share);
   }
   if (absl::Status s = writer->Close(); !s.ok()) return s;
   std::cout << "wrote " << writer->path() << "\n";

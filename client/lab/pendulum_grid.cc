@@ -279,7 +279,7 @@ LearningSpeed SummarizeSpeed(const std::vector<TrialStats>& stats) {
   const size_t trials = stats.size();
   const size_t late_start = trials - std::max<size_t>(1, trials / 10);
   const size_t half = trials / 2;
-  double early_sum = 0, late_sum = 0, sd_sum = 0;
+  double early_sum = 0, late_sum = 0, sd_sum = 0, goal_sum = 0;
   int early_n = 0;
   for (size_t t = 0; t < trials; ++t) {
     if (stats[t].minutes <= kEarlyMinutes) {
@@ -287,13 +287,17 @@ LearningSpeed SummarizeSpeed(const std::vector<TrialStats>& stats) {
       ++early_n;
     }
     if (t >= late_start) late_sum += stats[t].mean;
-    if (t >= half) sd_sum += stats[t].sd;
+    if (t >= half) {
+      sd_sum += stats[t].sd;
+      goal_sum += stats[t].goal_share;
+    }
   }
   LearningSpeed speed;
   speed.has_early = early_n > 0;
   speed.early_mean = early_n > 0 ? early_sum / early_n : 0.0;
   speed.late_mean = late_sum / (trials - late_start);
   speed.late_sd = sd_sum / (trials - half);
+  speed.late_goal_share = goal_sum / (trials - half);
   return speed;
 }
 

@@ -110,12 +110,15 @@ std::vector<TrialStats> CurveStats(const std::vector<PendulumRun>& runs, double 
 // The early part of learning that the thesis compares ("the first five minutes"), minutes.
 inline constexpr double kEarlyMinutes = 5.0;
 
-// A learning curve in three numbers (learning-speed.md).
+// A learning curve in four numbers (learning-speed.md).
 struct LearningSpeed {
   bool has_early = false;  // false when even trial 0 ends after kEarlyMinutes
   double early_mean = 0;   // mean reward per trial over the first kEarlyMinutes
   double late_mean = 0;    // mean reward over the last tenth of the trials
   double late_sd = 0;      // mean sd over runs in the last half of the trials
+  // The share of the last half's trials that reached the goal, over every run: a policy that
+  // stops short of the goal region (PS hovering near upright) shows here, not in the reward.
+  double late_goal_share = 0;
 };
 LearningSpeed SummarizeSpeed(const std::vector<TrialStats>& stats);
 

@@ -354,11 +354,12 @@ void PrintSummary(const ProbeOptions& options, const std::vector<ProbeRun>& resu
   const LearningSpeed speed = SummarizeSpeed(CurveStats(runs, sample_time));
   std::cout << absl::StrFormat(
       "%s, model %s%s%s: mean reward first %.0f min %s, last 10 %% of trials %.0f, sd over runs "
-      "in the last 50 %% %.0f; iterations %.2fe4, ratio 1:%.2f, discarded %.0f %%\n\n",
+      "in the last 50 %% %.0f, trials reaching the goal in the last 50 %% %.1f %%; iterations "
+      "%.2fe4, ratio 1:%.2f, discarded %.0f %%\n\n",
       options.algo, options.model, options.model == "exact" ? "" : ", limit ",
       options.model == "exact" ? "" : options.limit, kEarlyMinutes,
       speed.has_early ? absl::StrFormat("%.0f", speed.early_mean) : "-", speed.late_mean,
-      speed.late_sd, steps / runs.size() / 1e4, model / steps,
+      speed.late_sd, 100 * speed.late_goal_share, steps / runs.size() / 1e4, model / steps,
       100 * discarded / std::max(1.0, model + discarded));
   std::cout << "| answers | trials | asked per run | accepted | abs error theta', omega' | "
                "lead-in state error theta, omega | tilings differing | any tiling differs | "

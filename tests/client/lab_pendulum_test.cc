@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "gmock/gmock.h"
@@ -100,6 +101,28 @@ TEST(LabPendulumTest, LearningTimeIsTheMeanOfTheCumulativeSteps) {
     EXPECT_NEAR(std::stod(rows[1 + t][3]), mean_steps * 0.03 / 60, 1e-9) << t;
     EXPECT_NEAR(std::stod(rows[1 + t][4]), mean_reward, 1e-6 * std::abs(mean_reward)) << t;
   }
+}
+
+// learning-speed.md's last column: the share of the last half's trials, over every run, that
+// reached the goal (SARSA first reaches it after about 40 trials, so late trials do).
+TEST(LabPendulumTest, LearningSpeedCountsTheLateTrialsReachingTheGoal) {
+  const std::string out = Dir() + "/goal";
+  ASSERT_EQ(Pendulum(absl::StrCat("--algos sarsa --runs 2 --trials 120 --no-plots --out ", out))
+                .exit_code,
+            0);
+  const std::vector<std::vector<std::string>> curves = ReadRows(out + "/curves.csv");
+  ASSERT_EQ(curves.size(), 1u + 2 * 120);
+  int reached = 0;
+  for (int r = 0; r < 2; ++r) {
+    for (int t = 60; t < 120; ++t) reached += curves[1 + r * 120 + t][9] == "1";
+  }
+  ASSERT_GT(reached, 0);
+  ASSERT_LT(reached, 120);
+  std::ifstream speed(out + "/learning-speed.md");
+  std::string header, rule, row;
+  ASSERT_TRUE(std::getline(speed, header) && std::getline(speed, rule) && std::getline(speed, row));
+  EXPECT_THAT(header, EndsWith("| Trials reaching the goal, last 50 % |"));
+  EXPECT_THAT(row, EndsWith(absl::StrFormat("| %.1f %% |", 100.0 * reached / 120)));
 }
 
 // Run r's seed depends on --seed and r only: the curves do not change with --jobs, and the
