@@ -21,3 +21,6 @@ dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
 # The service through its real API: starts build/bin/dynamemd.
 dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_commands dynamem_proto)
 add_dependencies(service_test dynamemd)
+# Sessions over a real Store, in process (what the service tests cannot time).
+dynamem_test(session_manager_test SOURCES server/session_manager_test.cc
+  LIBS dynamem_server dynamem_commands)

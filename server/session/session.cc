@@ -318,7 +318,7 @@ void Session::Count(Client& client, const AgentCounters& before) {
 }
 
 void Session::LearnPendingLocked() {
-  if (pending_ == nullptr) return;
+  if (pending_ == nullptr || closed_) return;  // Close drops it; see there
   const std::shared_ptr<Client> client = std::move(pending_);
   pending_ = nullptr;
   has_pending_ = false;
@@ -581,6 +581,17 @@ absl::StatusOr<Session::Cut> Session::TakeCut() {
 void Session::Close() {
   absl::MutexLock lock(&mu_);
   closed_ = true;
+  pending_ = nullptr;
+  has_pending_ = false;
+}
+
+absl::Status Session::CloseReplacing(absl::FunctionRef<absl::Status()> replace) {
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  LearnPendingLocked();
+  if (absl::Status s = replace(); !s.ok()) return s;
+  closed_ = true;
+  return absl::OkStatus();
 }
 
 }  // namespace dynamem::server

@@ -33,6 +33,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
@@ -127,8 +128,15 @@ class Session {
   void set_last_checkpoint(int64_t unix_micros) { last_checkpoint_ = unix_micros; }
 
   // After Close every call answers NOT_FOUND (the session was deleted or replaced), so that
-  // streams still holding it stop.
+  // streams still holding it stop. An answered step whose learning is still pending is dropped:
+  // nothing is appended to the store for a closed session.
   void Close();
+  // Runs `replace` (which replaces the session's stored content, e.g. with a snapshot's) with
+  // the session quiet: its pending step learned and appended first, and no call of the session
+  // running until `replace` returns, so no step can land in the replaced log after the store's
+  // last drain. Closes the session when `replace` succeeds; otherwise it stays open and
+  // unchanged. NOT_FOUND when already closed.
+  absl::Status CloseReplacing(absl::FunctionRef<absl::Status()> replace);
 
  private:
   struct Client {

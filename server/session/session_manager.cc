@@ -288,10 +288,14 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
                                                 "' is unusable (session '", record.name,
                                                 "' left unchanged): ", session.status().message()));
       }
-      absl::StatusOr<SessionRecord> replaced =
-          store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id);
-      if (!replaced.ok()) return replaced.status();
-      (*old)->Close();
+      // With the old session quiet from before the store's drain until it is closed: a step it
+      // stored in between would land in the restored log but not in the new session.
+      if (absl::Status s = (*old)->CloseReplacing([&] {
+            return store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id).status();
+          });
+          !s.ok()) {
+        return s;
+      }
       std::shared_ptr<Session> shared = *std::move(session);
       absl::MutexLock lock(&mu_);
       Register(shared);

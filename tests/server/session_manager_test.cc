@@ -1,0 +1,153 @@
+// SessionManager and Session over a real Store in a temporary folder, in process: what the
+// service tests cannot time, such as a Control step answered but not yet learned when its
+// session is replaced (the service's Learner makes it a moment later).
+#include "server/session/session_manager.h"
+
+#include <stdlib.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "gtest/gtest.h"
+#include "server/session/session.h"
+#include "server/store/store.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem::server {
+namespace {
+
+using testing::PendulumSession;
+using testing::PendulumStartRequest;
+using testing::PendulumStepRequest;
+using testing::PendulumTransitions;
+
+v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef r;
+  r.set_name(name);
+  return r;
+}
+
+class SessionManagerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    std::string dir =
+        absl::StrCat(::testing::TempDir(), "/",
+                     ::testing::UnitTest::GetInstance()->current_test_info()->name(), "_XXXXXX");
+    ASSERT_NE(mkdtemp(dir.data()), nullptr);
+    dir_ = dir;
+    Open();
+  }
+  void TearDown() override {
+    Close();
+    std::filesystem::remove_all(dir_);
+  }
+  void Open() {
+    StoreOptions options;
+    options.path = dir_ + "/dynamem.db";
+    absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
+    ASSERT_TRUE(store.ok()) << store.status();
+    store_ = *std::move(store);
+    absl::StatusOr<std::unique_ptr<SessionManager>> manager =
+        SessionManager::Open(store_.get(), SessionManagerOptions());
+    ASSERT_TRUE(manager.ok()) << manager.status();
+    manager_ = *std::move(manager);
+  }
+  void Close() {
+    manager_.reset();
+    store_.reset();
+  }
+
+  std::shared_ptr<Session> Create(const std::string& name) {
+    v1::CreateSessionRequest request;
+    request.set_name(name);
+    *request.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(request);
+    EXPECT_TRUE(session.ok()) << session.status();
+    return session.ok() ? *session : nullptr;
+  }
+  // One durable batch of `n` transitions.
+  void Ingest(Session& session, int n) {
+    v1::IngestRequest request;
+    *request.mutable_session() = Ref(session.name());
+    request.set_client_id("logger");
+    request.set_sequence(1);
+    for (const v1::Transition& t : PendulumTransitions(n, 3)) *request.add_transitions() = t;
+    absl::Notification durable;
+    absl::Status committed;
+    ASSERT_TRUE(session
+                    .Ingest("i:logger", request,
+                            [&](absl::Status s, uint64_t) {
+                              committed = s;
+                              durable.Notify();
+                            })
+                    .ok());
+    durable.WaitForNotification();
+    ASSERT_TRUE(committed.ok()) << committed;
+  }
+  // Starts an episode and answers one step of it: that step's learning is left pending.
+  void AnswerOneStep(Session& session) {
+    const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+    double state[2] = {M_PI, 0.0};
+    v1::ControlResponse response;
+    ASSERT_TRUE(
+        session
+            .Control("c:robot", PendulumStartRequest(session.name(), "robot", 1, state), &response)
+            .ok());
+    session.LearnPending();
+    ASSERT_TRUE(session
+                    .Control("c:robot", PendulumStepRequest(dynamics, 2, response.action(), state),
+                             &response)
+                    .ok());
+  }
+  uint64_t MemorySize(const std::string& name) {
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(Ref(name));
+    EXPECT_TRUE(session.ok()) << session.status();
+    if (!session.ok()) return 0;
+    v1::Stats stats;
+    (*session)->Stats(&stats);
+    return stats.memory_size();
+  }
+
+  std::string dir_;
+  std::unique_ptr<Store> store_;
+  std::unique_ptr<SessionManager> manager_;
+};
+
+// The old session's answered step is learned before the store replaces the log, so it is in
+// neither the restored session nor the restored log: the session is the snapshot's, before a
+// restart and after.
+TEST_F(SessionManagerTest, AStepPendingWhenItsSessionIsReplacedIsNotStoredInTheReplacement) {
+  std::shared_ptr<Session> old = Create("arm");
+  ASSERT_NE(old, nullptr);
+  Ingest(*old, 200);
+  v1::CreateSnapshotRequest snapshot;
+  *snapshot.mutable_session() = Ref("arm");
+  snapshot.set_name("before");
+  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+
+  AnswerOneStep(*old);
+  v1::RestoreSnapshotRequest restore;
+  restore.set_snapshot("before");
+  *restore.mutable_replace() = Ref("arm");
+  ASSERT_TRUE(manager_->RestoreSnapshot(restore).ok());
+  old->LearnPending();  // as the service's Learner would, after the answer was written
+  v1::Stats stats;
+  old->Stats(&stats);  // a closed session still answers Stats; its calls answer NOT_FOUND
+  v1::ControlResponse response;
+  double state[2] = {0.0, 0.0};
+  EXPECT_EQ(
+      old->Control("c:robot", PendulumStartRequest("arm", "robot", 3, state), &response).code(),
+      absl::StatusCode::kNotFound);
+
+  EXPECT_EQ(MemorySize("arm"), 200u);
+  Close();
+  Open();
+  EXPECT_EQ(MemorySize("arm"), 200u);
+}
+
+}  // namespace
+}  // namespace dynamem::server
