@@ -125,6 +125,12 @@ void TileCoder::Project(absl::Span<const double> state, absl::Span<uint32_t> act
     const double n = options_.tiles[d];
     double v = (state[d] - options_.lower[d]) * inv_width_[d];
     if (periodic_[d]) {
+      if (!std::isfinite(v)) {
+        // A finite state so far out that the product overflows (an angle of 1e308): wrap it in
+        // state units first, where fmod is exact, else fmod(inf) below is NaN and the cast UB.
+        const double period = options_.upper[d] - options_.lower[d];
+        v = (std::fmod(state[d], period) - std::fmod(options_.lower[d], period)) * inv_width_[d];
+      }
       if (v < 0.0 || v >= n) {
         v = std::fmod(v, n);
         if (v < 0.0) v += n;

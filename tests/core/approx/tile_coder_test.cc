@@ -1,6 +1,7 @@
 #include "core/approx/tile_coder.h"
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <memory>
 #include <random>
@@ -164,6 +165,20 @@ TEST(TileCoderTest, PeriodicDimensionSharesTilesAcrossTheSeam) {
   // pi itself is -pi.
   EXPECT_EQ(Project(*periodic, {M_PI, 1.0}), Project(*periodic, {-M_PI, 1.0}));
   EXPECT_EQ(Project(*periodic, {M_PI + 0.5, 1.0}), Project(*periodic, {-M_PI + 0.5, 1.0}));
+}
+
+// Any finite angle is an angle: one so large that its distance from the lower bound in tile
+// widths overflows still lands on the tiles of its wrapped value (it once made NaN tile indices
+// that wrote outside the weights, the daemon's Act and Control with theta = DBL_MAX).
+TEST(TileCoderTest, HugeFiniteAnglesWrapLikeSmallOnes) {
+  const std::unique_ptr<TileCoder> coder = Make(Pendulum());
+  const double period = 2 * M_PI;
+  for (const double x : {DBL_MAX, -DBL_MAX, 1e308, -1.5e308}) {
+    const std::vector<uint32_t> active = Project(*coder, {x, 1.0});
+    for (uint32_t f : active) EXPECT_LT(f, coder->num_features()) << x;
+    const double wrapped = std::fmod(x, period) - std::fmod(-M_PI, period) - M_PI;
+    EXPECT_EQ(active, Project(*coder, {wrapped, 1.0})) << x;
+  }
 }
 
 TEST(TileCoderTest, HashedIndicesStayInRangeAndKeepNeighbourhoods) {
