@@ -565,7 +565,7 @@ Session::Numbering Session::ClientNumbering(absl::string_view client_key) {
   return {it->second->last, it->second->durable.load()};
 }
 
-absl::StatusOr<Session::Cut> Session::TakeCut() {
+absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   LearnPendingLocked();
@@ -574,7 +574,7 @@ absl::StatusOr<Session::Cut> Session::TakeCut() {
   if (agent_ != nullptr) {
     if (absl::Status s = agent_->SaveState(&cut.agent_state); !s.ok()) return s;
   }
-  dirty_ = false;
+  if (for_checkpoint) dirty_ = false;
   return cut;
 }
 

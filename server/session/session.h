@@ -122,8 +122,10 @@ class Session {
     std::string agent_state;
     int64_t log_size = 0;
   };
-  absl::StatusOr<Cut> TakeCut();
-  // True when something was learned since the last TakeCut (a checkpoint is due).
+  // `for_checkpoint`: the cut goes to the session's checkpoint, which is then no longer due.
+  // A snapshot's or an export's cut leaves it due (they copy the agent elsewhere).
+  absl::StatusOr<Cut> TakeCut(bool for_checkpoint);
+  // True when something was learned since the last checkpoint's TakeCut (a checkpoint is due).
   bool dirty() const { return dirty_.load(); }
   void set_last_checkpoint(int64_t unix_micros) { last_checkpoint_ = unix_micros; }
 

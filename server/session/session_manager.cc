@@ -175,7 +175,7 @@ absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
 }
 
 absl::Status SessionManager::Checkpoint(Session& session) {
-  absl::StatusOr<Session::Cut> cut = session.TakeCut();
+  absl::StatusOr<Session::Cut> cut = session.TakeCut(/*for_checkpoint=*/true);
   if (!cut.ok()) return absl::IsNotFound(cut.status()) ? absl::OkStatus() : cut.status();
   CheckpointRecord record;
   record.agent_state = std::move(cut->agent_state);
@@ -216,7 +216,7 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
   if (!session.ok()) return session.status();
-  absl::StatusOr<Session::Cut> cut = (*session)->TakeCut();
+  absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
   absl::StatusOr<SnapshotRecord> record =
       store_->CreateSnapshot(request.name(), (*session)->id(),
@@ -316,7 +316,7 @@ absl::Status SessionManager::Export(
     const v1::SessionRef& ref, const std::function<absl::Status(const v1::SessionChunk&)>& emit) {
   absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
   if (!session.ok()) return session.status();
-  absl::StatusOr<Session::Cut> cut = (*session)->TakeCut();
+  absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
   if (absl::Status s = store_->Flush(); !s.ok()) return s;
   v1::SessionChunk header;

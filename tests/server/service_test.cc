@@ -439,6 +439,39 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   }
 }
 
+// A snapshot or an export copies the agent, and the session's own checkpoint is still due: a
+// restart after either keeps what the agent learned (both once marked it checkpointed).
+TEST_F(ServiceTest, SnapshotAndExportLeaveTheCheckpointDue) {
+  Create("snap", PendulumSession(v1::ALGORITHM_SARSA));
+  Create("export", PendulumSession(v1::ALGORITHM_SARSA));
+  RunControl("snap", "robot", 2, 30);
+  RunControl("export", "robot", 2, 30);
+  const std::string snap_actions = Actions("snap");
+  const std::string export_actions = Actions("export");
+  {
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref("snap");
+    request.set_name("s");
+    v1::Snapshot snapshot;
+    ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
+  }
+  {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    *request.mutable_session() = Ref("export");
+    auto reader = stub_->ExportSession(&context, request);
+    for (v1::SessionChunk chunk; reader->Read(&chunk);) {
+    }
+    ASSERT_TRUE(reader->Finish().ok());
+  }
+  Restart();
+  EXPECT_EQ(Stats("snap").real_updates(), 60u);
+  EXPECT_EQ(Stats("export").real_updates(), 60u);
+  EXPECT_EQ(Actions("snap"), snap_actions);
+  EXPECT_EQ(Actions("export"), export_actions);
+}
+
 TEST_F(ServiceTest, SeveralClientsOnOneSession) {
   Create("shared", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
   const std::vector<v1::Transition> logged = PendulumTransitions(2000, 5);
