@@ -32,6 +32,18 @@ absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::strin
   return absl::StrCat(prefix, client_id);
 }
 
+// Whether `ref` names `session` (by name or id), whether or not it is still registered.
+bool Names(const v1::SessionRef& ref, const Session& session) {
+  switch (ref.ref_case()) {
+    case v1::SessionRef::kName:
+      return ref.name() == session.name();
+    case v1::SessionRef::kId:
+      return ref.id() == static_cast<uint64_t>(session.id());
+    default:
+      return false;
+  }
+}
+
 // One observation in, one answer out, strictly alternating: the robot's loop. The answer goes
 // out before the step is learned (Session::Control); once it is written the learning goes to the
 // Learner, to run while the robot applies the action (a next observation that comes sooner has
@@ -94,12 +106,13 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
       if (!session.ok()) return StopReading(session.status());
       session_ = *std::move(session);
-    } else if (absl::StatusOr<std::shared_ptr<Session>> same =
-                   service_->manager().Find(request_.session());
-               !same.ok() || *same != session_) {
+    } else if (!Names(request_.session(), *session_)) {
+      // An unset or unknown ref fails as in a first batch; another session is a switch.
+      absl::StatusOr<std::shared_ptr<Session>> other = service_->manager().Find(request_.session());
+      if (!other.ok()) return StopReading(other.status());
       return StopReading(absl::InvalidArgumentError(
           "session: a stream feeds the session of its first batch only"));
-    }
+    }  // else: the stream's session, or NOT_FOUND from it once deleted or replaced
     absl::StatusOr<std::string> key = ClientKey("i:", request_.client_id());
     if (!key.ok()) return StopReading(key.status());
     {

@@ -721,6 +721,30 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     EXPECT_FALSE(stream->Read(&response));
     expect(stream->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "transitions[0].next_state");
   }
+  {  // A session deleted under an Ingest stream: its next batch is NOT_FOUND.
+    Create("d", PendulumSession(v1::ALGORITHM_NONE));
+    grpc::ClientContext context;
+    auto stream = stub_->Ingest(&context);
+    v1::IngestRequest request;
+    *request.mutable_session() = Ref("d");
+    request.set_client_id("l");
+    request.set_sequence(1);
+    *request.add_transitions() = PendulumTransitions(1, 1)[0];
+    v1::IngestResponse response;
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+    {
+      grpc::ClientContext delete_context;
+      v1::DeleteSessionRequest del;
+      *del.mutable_session() = Ref("d");
+      v1::DeleteSessionResponse r;
+      ASSERT_TRUE(stub_->DeleteSession(&delete_context, del, &r).ok());
+    }
+    request.set_sequence(2);
+    stream->Write(request);
+    stream->WritesDone();
+    EXPECT_FALSE(stream->Read(&response));
+    expect(stream->Finish(), grpc::StatusCode::NOT_FOUND, "'d'");
+  }
   // Nothing of it reached the sessions, and the daemon is fine.
   EXPECT_EQ(Stats("p").memory_size(), 0u);
   EXPECT_EQ(Stats("p").steps(), 0u);
