@@ -564,6 +564,15 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     v1::Session s;
     expect(stub_->GetSession(&context, request, &s), grpc::StatusCode::INVALID_ARGUMENT, "session");
   }
+  {  // A message that echoes a huge name is cut, not turned into RESOURCE_EXHAUSTED by gRPC.
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    *request.mutable_session() = Ref(std::string(20000, 'y'));
+    v1::Session s;
+    const grpc::Status status = stub_->GetSession(&context, request, &s);
+    expect(status, grpc::StatusCode::NOT_FOUND, "session: no session named 'yyy");
+    EXPECT_LT(status.error_message().size(), 1100u);
+  }
   {
     grpc::ClientContext context;
     v1::GetClientRequest request;
