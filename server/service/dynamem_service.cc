@@ -1,6 +1,7 @@
 #include "server/service/dynamem_service.h"
 
 #include <deque>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -136,51 +137,66 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
 
   void OnWriteDone(bool ok) override {
-    absl::MutexLock lock(&mu_);
-    writing_ = false;
-    if (!ok && error_.ok()) error_ = absl::CancelledError("the client went away");
-    if (!ok) queue_.clear();
-    Progress();
+    std::optional<grpc::Status> done;
+    {
+      absl::MutexLock lock(&mu_);
+      writing_ = false;
+      if (!ok && error_.ok()) error_ = absl::CancelledError("the client went away");
+      if (!ok) queue_.clear();
+      done = Progress();
+    }
+    if (done) Finish(*std::move(done));
   }
   void OnDone() override { delete this; }
 
  private:
   void OnDurable(uint64_t sequence, absl::Status status, uint64_t stored) {
-    absl::MutexLock lock(&mu_);
-    --pending_;
-    if (!status.ok()) {
-      if (error_.ok()) {
-        error_ = absl::Status(status.code(),
-                              absl::StrCat("batch ", sequence, " not committed: ", status.message()));
+    std::optional<grpc::Status> done;
+    {
+      absl::MutexLock lock(&mu_);
+      --pending_;
+      if (!status.ok()) {
+        if (error_.ok()) {
+          error_ = absl::Status(status.code(), absl::StrCat("batch ", sequence,
+                                                            " not committed: ", status.message()));
+        }
+      } else if (error_.ok()) {
+        v1::IngestResponse ack;
+        ack.set_durable_sequence(sequence);
+        ack.set_stored(stored);
+        queue_.push_back(std::move(ack));
       }
-    } else if (error_.ok()) {
-      v1::IngestResponse ack;
-      ack.set_durable_sequence(sequence);
-      ack.set_stored(stored);
-      queue_.push_back(std::move(ack));
+      done = Progress();
     }
-    Progress();
+    if (done) Finish(*std::move(done));
   }
   void StopReading(absl::Status status) {
-    absl::MutexLock lock(&mu_);
-    reads_done_ = true;
-    if (!status.ok() && error_.ok()) error_ = std::move(status);
-    Progress();
+    std::optional<grpc::Status> done;
+    {
+      absl::MutexLock lock(&mu_);
+      reads_done_ = true;
+      if (!status.ok() && error_.ok()) error_ = std::move(status);
+      done = Progress();
+    }
+    if (done) Finish(*std::move(done));
   }
-  // Starts the next write, or finishes when nothing is left to do.
-  void Progress() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_ || writing_) return;
+  // Starts the next write; or, when nothing is left to do, returns the status to finish with,
+  // which the caller passes to Finish once it has released mu_: OnDone may run at once on another
+  // thread and delete the reactor, its mutex with it.
+  std::optional<grpc::Status> Progress() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || writing_) return std::nullopt;
     if (!queue_.empty()) {
       writing_ = true;
       current_ = std::move(queue_.front());
       queue_.pop_front();
       StartWrite(&current_);
-      return;
+      return std::nullopt;
     }
     if (reads_done_ && pending_ == 0) {
       finished_ = true;
-      Finish(ToGrpcStatus(error_));
+      return ToGrpcStatus(error_);
     }
+    return std::nullopt;
   }
 
   DynamemService* const service_;

@@ -759,6 +759,39 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
   EXPECT_EQ(Stats("p").steps(), 0u);
 }
 
+// An Ingest stream that fails while a batch is committing finishes from the store's commit
+// callback. It used to call Finish with its mutex held, and gRPC could run OnDone (which deletes
+// the reactor) on another thread before the lock was released: dynamemd aborted with "Mutex
+// unlocked when destroyed". A race, so many streams; it fails only now and then without the fix.
+TEST_F(ServiceTest, IngestStreamsFailingWhileBatchesCommit) {
+  Create("p", PendulumSession(v1::ALGORITHM_NONE));
+  const std::vector<v1::Transition> transitions = PendulumTransitions(4, 9);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int i = 0; i < 300; ++i) {
+        grpc::ClientContext context;
+        auto stream = stub_->Ingest(&context);
+        v1::IngestRequest request;
+        *request.mutable_session() = Ref("p");
+        request.set_client_id(absl::StrCat("l", t));
+        request.set_sequence(i + 1);
+        *request.add_transitions() = transitions[(i + t) % 4];
+        stream->Write(request);
+        request.set_sequence(0);  // the next batch is bad: the stream fails while the first commits
+        stream->Write(request);
+        stream->WritesDone();
+        for (v1::IngestResponse ack; stream->Read(&ack);) {
+        }
+        const grpc::Status status = stream->Finish();
+        EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(Stats("p").ingested(), 4u * 300);
+}
+
 TEST_F(ServiceTest, HealthServiceAnswersServing) {
   grpc::GenericStub generic(channel_);
   grpc::ClientContext context;
