@@ -210,7 +210,7 @@ absl::StatusOr<AgentKind> MakeKind(v1::Algorithm algorithm) {
 }
 
 absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state_dim,
-                                            const LearnedModelOptions& model) {
+                                            int num_actions, const LearnedModelOptions& model) {
   AgentConfig config;
   absl::StatusOr<AgentKind> kind = MakeKind(a.algorithm());
   if (!kind.ok()) return kind.status();
@@ -304,20 +304,25 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
                    absl::StrCat("needs finite init_low <= init_high, got ", config.q.init_low,
                                 " and ", config.q.init_high));
   }
-  // Dense tables beyond 2^28 weights per action would be gigabytes: ask for hashing instead.
+  // The weight table holds its weights for every action: beyond 2^28 weights in all it would be
+  // gigabytes, and beyond the memory its allocation throws (1024 actions of 2^28 hashed weights
+  // each took the daemon down): ask for hashing, or a smaller table, instead.
+  constexpr double kMaxWeights = double{1 << 28};
   if (config.q.hash_size == 0) {
     double weights = config.q.num_tilings;
     for (int d = 0; d < state_dim; ++d) {
       weights *= (config.q.tiles.empty() ? 30 : config.q.tiles[d]) + 1;
     }
-    if (weights > double{1 << 28}) {
+    if (weights * num_actions > kMaxWeights) {
       return Invalid("options.agent.tile_coding",
-                     absl::StrCat("needs ", weights,
-                                  " dense weights per action (more than 2^28): set hash_size"));
+                     absl::StrCat("needs ", weights, " dense weights per action, ",
+                                  weights * num_actions, " for the ", num_actions,
+                                  " actions (more than 2^28): set hash_size"));
     }
-  } else if (config.q.hash_size > (1u << 28)) {
+  } else if (double{config.q.hash_size} * num_actions > kMaxWeights) {
     return Invalid("options.agent.tile_coding.hash_size",
-                   absl::StrCat("must be at most 2^28, got ", config.q.hash_size));
+                   absl::StrCat("must be at most 2^28 / ", num_actions, " actions = ",
+                                (1u << 28) / num_actions, ", got ", config.q.hash_size));
   }
   const v1::PrioritizedSweepingOptions& ps = a.prioritized_sweeping();
   if (ps.has_queue_capacity()) {
@@ -414,7 +419,9 @@ absl::StatusOr<SessionConfig> MakeSessionConfig(const v1::SessionOptions& option
     return absl::InvalidArgumentError(absl::StrCat("options.model: ", probe.status().message()));
   }
   if (options.agent().algorithm() != v1::ALGORITHM_NONE) {
-    absl::StatusOr<AgentConfig> agent = MakeAgentConfig(options.agent(), state_dim, config.model);
+    absl::StatusOr<AgentConfig> agent = MakeAgentConfig(options.agent(), state_dim,
+                                                          static_cast<int>(actions->size()),
+                                                          config.model);
     if (!agent.ok()) return agent.status();
     config.agent = *std::move(agent);
   }

@@ -551,6 +551,16 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
               "options.agent.algorithm");
   create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_goal()->add_lower(0); },
               "options.goal");
+  // 2^28 hashed weights for each of 1024 actions: 2 TiB, whose allocation threw in the handler
+  // (gRPC answered UNIMPLEMENTED, and the stored session could not be loaded again).
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        v1::SessionOptions* o = r.mutable_options();
+        o->clear_actions();
+        for (int a = 0; a < 1024; ++a) o->add_actions()->add_values(a);
+        o->mutable_agent()->mutable_tile_coding()->set_hash_size(1u << 28);
+      },
+      "options.agent.tile_coding.hash_size must be at most 2^28 / 1024 actions");
   {
     grpc::ClientContext context;
     v1::GetSessionRequest request;
