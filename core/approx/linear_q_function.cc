@@ -75,6 +75,13 @@ void LinearQFunction::Values(const Features& features, absl::Span<double> values
 double LinearQFunction::Update(const Features& features, int action, double target, double alpha) {
   const double delta = target - Value(features, action);
   const double step = alpha * delta;
+  // All or nothing: a non-finite weight would poison every Q value that shares its tile, and
+  // the checkpoint it lands in could not be restored.
+  for (uint32_t f : features) {
+    if (!std::isfinite(weights_[static_cast<size_t>(f) * num_actions_ + action] + step)) {
+      return delta;
+    }
+  }
   for (uint32_t f : features) weights_[static_cast<size_t>(f) * num_actions_ + action] += step;
   return delta;
 }

@@ -35,7 +35,8 @@ class QFunction {
   // Q(s, a) for every action into `values` (num_actions entries).
   virtual void Values(const Features& features, absl::Span<double> values) const = 0;
   // The TD update towards `target`: delta = target - Q(s, action) and Q(s, action) moves by
-  // alpha * delta. Returns delta (prioritized sweeping queues on |delta|).
+  // alpha * delta. Returns delta (prioritized sweeping queues on |delta|). The weights stay
+  // finite: an update that would overflow one (huge finite rewards) is not made.
   virtual double Update(const Features& features, int action, double target, double alpha) = 0;
 
   // Appends the learned weights, with the sizes they fit, to `*out`, in the exact encoding of

@@ -27,6 +27,10 @@ Scratch& ThreadScratch() {
   return scratch;
 }
 
+bool AllFinite(absl::Span<const double> values) {
+  return std::all_of(values.begin(), values.end(), [](double x) { return std::isfinite(x); });
+}
+
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Create(
@@ -184,8 +188,12 @@ absl::StatusOr<ModelAnswer> LearnedModel::Predict(absl::Span<const double> state
     return s;
   }
   ModelAnswer answer;
-  if (!scratch.prediction.accepted()) return answer;
   const std::vector<double>& mean = scratch.prediction.mean;
+  // Without interval limits a fit over huge (finite) samples can overflow: such an answer is no
+  // answer, else its states would reach the value function.
+  if (!scratch.prediction.accepted() || !AllFinite(absl::MakeConstSpan(mean).first(d + 1))) {
+    return answer;
+  }
   std::copy(mean.begin(), mean.begin() + d, next_state.begin());
   answer.accepted = true;
   answer.reward = options_.known_reward ? task_->Reward(state, action, next_state) : mean[d];
@@ -213,7 +221,7 @@ absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
         !s.ok()) {
       return s;
     }
-    if (!scratch.prediction.accepted()) {
+    if (!scratch.prediction.accepted() || !AllFinite(scratch.prediction.mean)) {
       lead_in.state.clear();
       continue;
     }
@@ -240,7 +248,8 @@ absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
     }
     const Prediction& forward = scratch.reward;
     if (forward.verdict == Verdict::kNoAnswer ||
-        !(forward.interval[d] <= options_.reward_interval_limit)) {
+        !(forward.interval[d] <= options_.reward_interval_limit) ||
+        !std::isfinite(forward.mean[d])) {
       continue;
     }
     lead_in.reward = forward.mean[d];

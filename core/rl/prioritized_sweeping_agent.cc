@@ -50,7 +50,12 @@ PrioritizedSweepingAgent::PrioritizedSweepingAgent(const TdAgentOptions& options
 
 void PrioritizedSweepingAgent::Insert(absl::Span<const double> state, int action, double delta) {
   const double priority = std::abs(delta);
-  if (priority > ps_options_.min_priority) queue_.Push(state, action, priority);
+  // The queue holds finite pairs only (its checkpoint's restore refuses others).
+  if (!(priority > ps_options_.min_priority) || !std::isfinite(priority)) return;
+  for (double x : state) {
+    if (!std::isfinite(x)) return;
+  }
+  queue_.Push(state, action, priority);
 }
 
 double PrioritizedSweepingAgent::Bootstrap() {

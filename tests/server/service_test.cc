@@ -3,6 +3,7 @@
 // round trips, several clients on one session, and the error of every RPC.
 #include <stdlib.h>
 
+#include <cfloat>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -470,6 +471,43 @@ TEST_F(ServiceTest, SnapshotAndExportLeaveTheCheckpointDue) {
   EXPECT_EQ(Stats("export").real_updates(), 60u);
   EXPECT_EQ(Actions("snap"), snap_actions);
   EXPECT_EQ(Actions("export"), export_actions);
+}
+
+// Huge finite rewards and states are valid numbers. The TD updates they caused overflowed
+// weights to -inf, the checkpoint stored them, and the next start refused the session's agent
+// state: dynamemd did not start at all. The agents now keep their learned state finite.
+TEST_F(ServiceTest, HugeFiniteValuesLeaveTheDaemonRestartable) {
+  v1::SessionOptions no_limits = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+  no_limits.mutable_model()->clear_interval_limit();
+  no_limits.mutable_model()->clear_reward_interval_limit();
+  Create("sarsa", PendulumSession(v1::ALGORITHM_SARSA));
+  Create("ps", no_limits);
+  std::vector<v1::Transition> huge = PendulumTransitions(60, 11);
+  for (size_t i = 0; i < huge.size(); i += 3) {
+    huge[i].set_reward(-DBL_MAX);
+    huge[i].set_state(1, 1e300);
+  }
+  Ingest("ps", "logger", huge, 20);
+  Ingest("sarsa", "logger", huge, 20);
+  grpc::ClientContext context;
+  auto stream = stub_->Control(&context);
+  double state[2] = {0.5, 0.0};
+  v1::ControlRequest request = PendulumStartRequest("sarsa", "robot", 1, state);
+  v1::ControlResponse response;
+  ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  for (uint64_t step = 2; step <= 20; ++step) {
+    request = PendulumStepRequest(*PendulumDynamics::Create({}), step, response.action(), state);
+    request.set_reward(step % 2 ? -DBL_MAX : DBL_MAX);
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+  }
+  stream->WritesDone();
+  ASSERT_TRUE(stream->Finish().ok());
+  RunControl("ps", "robot", 2, 20);
+  const std::string actions = Actions("sarsa");
+  Restart();
+  EXPECT_EQ(Stats("sarsa").memory_size(), 60u + 19);
+  EXPECT_EQ(Stats("ps").memory_size(), 60u + 40);
+  EXPECT_EQ(Actions("sarsa"), actions);
 }
 
 TEST_F(ServiceTest, SeveralClientsOnOneSession) {
