@@ -24,3 +24,8 @@ add_dependencies(service_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc
   LIBS dynamem_server dynamem_commands)
+
+# Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
+# wrong status, no lost data.
+dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_commands dynamem_proto)
+add_dependencies(service_storm_test dynamemd)
