@@ -242,8 +242,9 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
 
 class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
  public:
-  ImportReactor(DynamemService* service, v1::Session* response)
-      : service_(service), response_(response) {
+  ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
+                v1::Session* response)
+      : service_(service), context_(context), response_(response) {
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {
@@ -252,6 +253,11 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       chunk_.Clear();
       StartRead(&chunk_);
       return;
+    }
+    // A read fails when the client half-closes, the end of the stream, and also when it
+    // cancels: a cancelled import must not create its session.
+    if (context_->IsCancelled()) {
+      return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the import was cancelled"));
     }
     absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Import(chunks_);
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
@@ -262,6 +268,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
 
  private:
   DynamemService* const service_;
+  grpc::CallbackServerContext* const context_;
   v1::Session* const response_;
   v1::SessionChunk chunk_;
   std::vector<v1::SessionChunk> chunks_;
@@ -424,7 +431,7 @@ grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
 
 grpc::ServerReadReactor<v1::SessionChunk>* DynamemService::ImportSession(
     grpc::CallbackServerContext* context, v1::Session* response) {
-  return new ImportReactor(this, response);
+  return new ImportReactor(this, context, response);
 }
 
 }  // namespace dynamem::server

@@ -510,6 +510,38 @@ TEST_F(ServiceTest, HugeFiniteValuesLeaveTheDaemonRestartable) {
   EXPECT_EQ(Actions("sarsa"), actions);
 }
 
+// A client that cancels an import (instead of half-closing its stream) gets CANCELLED, and the
+// session is not created (a failed read used to end the stream like a half-close).
+TEST_F(ServiceTest, CancelledImportCreatesNothing) {
+  Create("p", PendulumSession(v1::ALGORITHM_NONE));
+  Ingest("p", "logger", PendulumTransitions(100, 3), 50);
+  std::vector<v1::SessionChunk> chunks;
+  {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    *request.mutable_session() = Ref("p");
+    auto reader = stub_->ExportSession(&context, request);
+    for (v1::SessionChunk chunk; reader->Read(&chunk);) chunks.push_back(chunk);
+    ASSERT_TRUE(reader->Finish().ok());
+  }
+  chunks[0].mutable_header()->set_name("imported");
+  {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    for (const v1::SessionChunk& chunk : chunks) ASSERT_TRUE(writer->Write(chunk));
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));  // every chunk read
+    context.TryCancel();
+    EXPECT_EQ(writer->Finish().error_code(), grpc::StatusCode::CANCELLED);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  grpc::ClientContext context;
+  v1::GetSessionRequest get;
+  *get.mutable_session() = Ref("imported");
+  v1::Session got;
+  EXPECT_EQ(stub_->GetSession(&context, get, &got).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
 TEST_F(ServiceTest, SeveralClientsOnOneSession) {
   Create("shared", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
   const std::vector<v1::Transition> logged = PendulumTransitions(2000, 5);
