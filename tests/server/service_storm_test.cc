@@ -56,7 +56,7 @@ using testing::PendulumTransitions;
 using Doubles = google::protobuf::RepeatedField<double>;
 
 constexpr uint64_t kDefaultSeed = 20261212;
-constexpr uint64_t kDefaultIterations = 2500;
+constexpr uint64_t kDefaultIterations = 5000;
 constexpr int kDim = 2;      // the pendulum's state: theta, omega
 constexpr int kActions = 3;  // -3, 0, 3 V
 
@@ -352,6 +352,16 @@ bool HasExtremeValues(const std::vector<v1::SessionChunk>& chunks) {
     }
   }
   return false;
+}
+
+// The transitions of an export (and the memory size its header states), as bytes.
+std::string ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
+  std::string out;
+  for (const v1::SessionChunk& chunk : chunks) {
+    out += chunk.has_header() ? absl::StrCat("size ", chunk.header().memory_size(), ";")
+                              : chunk.transitions().SerializeAsString();
+  }
+  return out;
 }
 
 // What a frozen session answers: every read the storm must leave as it was.
@@ -1348,11 +1358,22 @@ class ServiceStormTest : public ::testing::Test {
       default:
         break;  // as exported, under another name: may be OK
     }
+    const bool cancel = r.Chance(0.1);
+    const std::string import_name =
+        !chunks.empty() && chunks[0].has_header() ? chunks[0].header().name() : "";
+    bool existed = false;
+    if (cancel && !import_name.empty()) {
+      grpc::ClientContext get_context;
+      Prepare(&get_context);
+      v1::GetSessionRequest get;
+      *get.mutable_session() = Ref(import_name);
+      v1::Session session;
+      existed = stub_->GetSession(&get_context, get, &session).ok();
+    }
     grpc::ClientContext context;
     Prepare(&context);
     v1::Session response;
     auto writer = stub_->ImportSession(&context, &response);
-    const bool cancel = r.Chance(0.1);
     for (const v1::SessionChunk& chunk : chunks) {
       if (!writer->Write(chunk)) break;
     }
@@ -1365,6 +1386,17 @@ class ServiceStormTest : public ::testing::Test {
     const std::string call = absl::StrCat("ImportSession kind ", kind, " as '",
                                           chunks.empty() ? "" : chunks[0].has_header() ? chunks[0].header().name().substr(0, 40) : "", "'");
     ExpectSane(status, call, cancel);
+    if (cancel && !existed && !import_name.empty() && !racing_) {
+      // Cancelled, never half-closed: the import did not happen.
+      grpc::ClientContext get_context;
+      Prepare(&get_context);
+      v1::GetSessionRequest get;
+      *get.mutable_session() = Ref(import_name);
+      v1::Session session;
+      EXPECT_FALSE(stub_->GetSession(&get_context, get, &session).ok())
+          << call << ": a cancelled import created its session (status "
+          << CodeName(status.error_code()) << ")";
+    }
     if (!words.empty() && !cancel && status.error_code() != grpc::StatusCode::ALREADY_EXISTS) {
       ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, "", call);
     }
@@ -1499,14 +1531,16 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
 
   // The frozen sessions answer as before; every session answers.
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/false);
-  std::map<std::string, std::string> before_restart;
+  std::map<std::string, std::string> before_restart, memory_before;
   for (const v1::Session& s : List()) {
     const v1::Stats stats = Stats(s.name());
     before_restart[s.name()] = LearnedCounters(stats, false);
+    const std::vector<v1::SessionChunk> chunks = Export(s.name());
+    memory_before[s.name()] = ExportedMemory(chunks);
     // Predictions must come back the same, except over samples so extreme that neighbour
     // distances overflow: the kd-tree built at load breaks those ties (inf) otherwise than the
     // one grown online (a known limit, not data loss: the memory itself is compared).
-    if (!HasExtremeValues(Export(s.name()))) {
+    if (!HasExtremeValues(chunks)) {
       absl::StrAppend(&before_restart[s.name()], " ",
                       absl::BytesToHexString(Predictions(s.name())));
     }
@@ -1520,6 +1554,9 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
   std::map<std::string, std::string> after_restart;
   for (const v1::Session& s : List()) {
     after_restart[s.name()] = LearnedCounters(Stats(s.name()), false);
+    // The memory, transition by transition in memory order, as it was.
+    EXPECT_TRUE(ExportedMemory(Export(s.name())) == memory_before[s.name()])
+        << s.name() << ": the exported memory changed across the restart";
     if (before_restart.count(s.name()) &&
         before_restart[s.name()].size() > after_restart[s.name()].size()) {
       absl::StrAppend(&after_restart[s.name()], " ",
@@ -1527,9 +1564,13 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
     }
   }
   for (const auto& [name, state] : before_restart) {
-    EXPECT_TRUE(after_restart.count(name) && after_restart[name] == state)
-        << name << " changed across the restart: "
-        << state.substr(0, 200) << " vs " << after_restart[name].substr(0, 200);
+    const std::string& after = after_restart[name];
+    size_t at = 0;
+    while (at < state.size() && at < after.size() && state[at] == after[at]) ++at;
+    EXPECT_TRUE(after == state) << name << " changed across the restart, from byte " << at
+                                << ": " << state.substr(0, 100) << "... "
+                                << state.substr(at > 40 ? at - 40 : 0, 120) << " vs "
+                                << after.substr(at > 40 ? at - 40 : 0, 120);
   }
   EXPECT_EQ(after_restart.size(), before_restart.size());
   std::cout << "storm took "
