@@ -22,9 +22,9 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <iostream>
 #include <map>
 #include <memory>
-#include <iostream>
 #include <random>
 #include <set>
 #include <string>
@@ -80,7 +80,9 @@ class Rng {
   explicit Rng(uint64_t seed) : gen_(seed) {}
   int Int(int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(gen_); }
   bool Chance(double p) { return std::uniform_real_distribution<double>(0, 1)(gen_) < p; }
-  double Uniform(double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(gen_); }
+  double Uniform(double lo, double hi) {
+    return std::uniform_real_distribution<double>(lo, hi)(gen_);
+  }
   template <class T>
   T Pick(const std::vector<T>& v) {
     return v[Int(0, static_cast<int>(v.size()) - 1)];
@@ -198,9 +200,13 @@ std::vector<OptionMutation> OptionMutations() {
          o->mutable_goal()->add_upper(1);
        },
        "options.goal"},
-      {[](Rng& r, O* o) { o->mutable_model()->set_k(r.Pick<uint32_t>({0, 1, 2, 4097, UINT32_MAX})); },
+      {[](Rng& r, O* o) {
+         o->mutable_model()->set_k(r.Pick<uint32_t>({0, 1, 2, 4097, UINT32_MAX}));
+       },
        "options.model.k"},
-      {[](Rng& r, O* o) { o->mutable_model()->set_norm(static_cast<v1::Norm>(r.Pick<int>({-1, 4, 99}))); },
+      {[](Rng& r, O* o) {
+         o->mutable_model()->set_norm(static_cast<v1::Norm>(r.Pick<int>({-1, 4, 99})));
+       },
        "options.model.norm"},
       {[](Rng&, O* o) { o->mutable_model()->add_state_scales(1); }, "options.model.state_scales"},
       {[](Rng& r, O* o) {
@@ -215,25 +221,33 @@ std::vector<OptionMutation> OptionMutations() {
          o->mutable_model()->add_action_scales(1);
        },
        "options.model.action_scales"},
-      {[](Rng& r, O* o) { o->mutable_model()->set_confidence(r.Pick<double>({0, 1, -0.5, 2, NAN, INFINITY})); },
+      {[](Rng& r, O* o) {
+         o->mutable_model()->set_confidence(r.Pick<double>({0, 1, -0.5, 2, NAN, INFINITY}));
+       },
        "options.model.confidence"},
-      {[](Rng&, O* o) { o->mutable_model()->add_interval_limit(1); }, "options.model.interval_limit"},
+      {[](Rng&, O* o) { o->mutable_model()->add_interval_limit(1); },
+       "options.model.interval_limit"},
       {[](Rng& r, O* o) {
          o->mutable_model()->clear_interval_limit();
          o->mutable_model()->add_interval_limit(r.Pick<double>({-1, NAN, -INFINITY}));
          o->mutable_model()->add_interval_limit(1);
        },
        "options.model.interval_limit[0]"},
-      {[](Rng& r, O* o) { o->mutable_model()->set_reward_interval_limit(r.Pick<double>({-1, NAN})); },
+      {[](Rng& r, O* o) {
+         o->mutable_model()->set_reward_interval_limit(r.Pick<double>({-1, NAN}));
+       },
        "options.model.reward_interval_limit"},
-      {[](Rng& r, O* o) { o->mutable_model()->set_outlier_threshold(r.Pick<double>({0, 8.5, NAN, -INFINITY})); },
+      {[](Rng& r, O* o) {
+         o->mutable_model()->set_outlier_threshold(r.Pick<double>({0, 8.5, NAN, -INFINITY}));
+       },
        "options.model.outlier_threshold"},
       {[](Rng& r, O* o) {
          o->mutable_model()->set_capacity(r.Pick<uint64_t>({(uint64_t{1} << 31) + 1, UINT64_MAX}));
        },
        "capacity"},
       {[](Rng& r, O* o) {
-         o->mutable_agent()->set_algorithm(static_cast<v1::Algorithm>(r.Pick<int>({0, 7, -3, 1 << 20})));
+         o->mutable_agent()->set_algorithm(
+             static_cast<v1::Algorithm>(r.Pick<int>({0, 7, -3, 1 << 20})));
        },
        "options.agent.algorithm"},
       {[](Rng& r, O* o) {
@@ -276,12 +290,14 @@ std::vector<OptionMutation> OptionMutations() {
          SetAlgorithm(o, v1::ALGORITHM_SARSA);
          o->mutable_agent()->mutable_tile_coding()->clear_tiles();
          o->mutable_agent()->mutable_tile_coding()->add_tiles(10);
-         o->mutable_agent()->mutable_tile_coding()->add_tiles(r.Pick<uint32_t>({0, 100001, UINT32_MAX}));
+         o->mutable_agent()->mutable_tile_coding()->add_tiles(
+             r.Pick<uint32_t>({0, 100001, UINT32_MAX}));
        },
        "options.agent.tile_coding.tiles[1]"},
       {[](Rng& r, O* o) {
          SetAlgorithm(o, v1::ALGORITHM_SARSA);
-         o->mutable_agent()->mutable_tile_coding()->set_tilings(r.Pick<uint32_t>({0, 1025, UINT32_MAX}));
+         o->mutable_agent()->mutable_tile_coding()->set_tilings(
+             r.Pick<uint32_t>({0, 1025, UINT32_MAX}));
        },
        "options.agent.tile_coding.tilings"},
       {[](Rng&, O* o) {
@@ -298,7 +314,8 @@ std::vector<OptionMutation> OptionMutations() {
        "options.agent.tile_coding.hash_size"},
       {[](Rng& r, O* o) {
          SetAlgorithm(o, v1::ALGORITHM_SARSA);
-         o->mutable_agent()->mutable_tile_coding()->set_init_low(r.Pick<double>({2, NAN, -INFINITY}));
+         o->mutable_agent()->mutable_tile_coding()->set_init_low(
+             r.Pick<double>({2, NAN, -INFINITY}));
        },
        "options.agent.tile_coding"},
       {[](Rng&, O* o) {
@@ -332,9 +349,15 @@ std::vector<OptionMutation> OptionMutations() {
        "options.agent.tile_coding"},
       // Harmless ones: the options may stay valid.
       {[](Rng& r, O* o) { o->mutable_model()->set_capacity(r.Int(1, 50)); }, ""},
-      {[](Rng& r, O* o) { o->mutable_model()->set_norm(r.Chance(0.5) ? v1::NORM_L2 : v1::NORM_LINF); }, ""},
+      {[](Rng& r, O* o) {
+         o->mutable_model()->set_norm(r.Chance(0.5) ? v1::NORM_L2 : v1::NORM_LINF);
+       },
+       ""},
       {[](Rng&, O* o) { o->mutable_model()->set_reject_outliers(true); }, ""},
-      {[](Rng& r, O* o) { o->mutable_agent()->set_seed(r.Pick<uint64_t>({0, UINT64_MAX, 12345})); }, ""},
+      {[](Rng& r, O* o) {
+         o->mutable_agent()->set_seed(r.Pick<uint64_t>({0, UINT64_MAX, 12345}));
+       },
+       ""},
       {[](Rng&, O* o) { SetAlgorithm(o, v1::ALGORITHM_NONE); }, ""},
   };
   return m;
@@ -372,10 +395,10 @@ struct Record {
 
 // The counters that only learning moves (not the timings, nor the checkpoint time).
 std::string LearnedCounters(const v1::Stats& s, bool with_session_counters) {
-  std::string out = absl::StrCat("memory_size ", s.memory_size(), " repeats ", s.repeats(),
-                                 " log_size ", s.log_size(), " real_updates ", s.real_updates(),
-                                 " model_updates ", s.model_updates(), " discarded ",
-                                 s.discarded());
+  std::string out =
+      absl::StrCat("memory_size ", s.memory_size(), " repeats ", s.repeats(), " log_size ",
+                   s.log_size(), " real_updates ", s.real_updates(), " model_updates ",
+                   s.model_updates(), " discarded ", s.discarded());
   // Steps, episodes and ingested count this run of the daemon only.
   if (with_session_counters) {
     absl::StrAppend(&out, " steps ", s.steps(), " episodes ", s.episodes(), " ingested ",
@@ -443,8 +466,8 @@ class ServiceStormTest : public ::testing::Test {
       default:
         break;
     }
-    ADD_FAILURE() << call << ": " << CodeName(status.error_code()) << ": "
-                  << status.error_message() << "\n--- dynamemd log (tail) ---\n"
+    ADD_FAILURE() << call << ": " << CodeName(status.error_code()) << ": " << status.error_message()
+                  << "\n--- dynamemd log (tail) ---\n"
                   << LogTail();
   }
   void ExpectError(const grpc::Status& status, grpc::StatusCode code, const std::string& words,
@@ -644,7 +667,8 @@ class ServiceStormTest : public ::testing::Test {
     } else if (kind == 7) {
       ref.set_name(absl::StrCat("nope-", r.Int(0, 1000)));
     } else if (kind == 8) {
-      ref.set_id(r.Pick<uint64_t>({0, 1000000, uint64_t{1} << 63, UINT64_MAX, (uint64_t{1} << 32) + 1}));
+      ref.set_id(
+          r.Pick<uint64_t>({0, 1000000, uint64_t{1} << 63, UINT64_MAX, (uint64_t{1} << 32) + 1}));
     }  // else: unset
     return ref;
   }
@@ -734,9 +758,9 @@ class ServiceStormTest : public ::testing::Test {
     Prepare(&context);
     v1::Session response;
     const grpc::Status status = stub_->CreateSession(&context, request, &response);
-    const std::string call = absl::StrCat("CreateSession '", request.name().substr(0, 40),
-                                          "' mutations", applied, ", single-mutation field '",
-                                          words, "'");
+    const std::string call =
+        absl::StrCat("CreateSession '", request.name().substr(0, 40), "' mutations", applied,
+                     ", single-mutation field '", words, "'");
     ExpectSane(status, call);
     if (!words.empty()) ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, call);
     if (status.ok() && kind != 0) {
@@ -746,8 +770,9 @@ class ServiceStormTest : public ::testing::Test {
 
   // Act, Predict, LeadIn, GetStats, GetClient: reads, of any session, with broken fields.
   void StormQuery(Rng& r) {
-    v1::SessionRef ref = r.Chance(0.85) ? Ref(frozen_[r.Int(0, static_cast<int>(frozen_.size()) - 1)].name)
-                                        : AnyRef(r, true);
+    v1::SessionRef ref = r.Chance(0.85)
+                             ? Ref(frozen_[r.Int(0, static_cast<int>(frozen_.size()) - 1)].name)
+                             : AnyRef(r, true);
     const bool known = ref.ref_case() == v1::SessionRef::kName &&
                        std::any_of(frozen_.begin(), frozen_.end(),
                                    [&](const Frozen& f) { return f.name == ref.name(); });
@@ -846,8 +871,8 @@ class ServiceStormTest : public ::testing::Test {
       default: {
         v1::GetClientRequest request;
         *request.mutable_session() = ref;
-        request.set_client_id(r.Pick<std::string>({"robot", "logger", "", std::string(129, 'c'),
-                                                   std::string(128, 'c'), "caf\xc3\xa9"}));
+        request.set_client_id(r.Pick<std::string>(
+            {"robot", "logger", "", std::string(129, 'c'), std::string(128, 'c'), "caf\xc3\xa9"}));
         v1::ClientState response;
         const grpc::Status status = stub_->GetClient(&context, request, &response);
         ExpectSane(status, "GetClient");
@@ -956,7 +981,8 @@ class ServiceStormTest : public ::testing::Test {
       bool resend = false;
       if (to_frozen) {
         if (f->robot_last > 0 && f->algorithm != v1::ALGORITHM_NONE && r.Chance(0.6)) {
-          request = ValidControl(r, static_cast<uint64_t>(r.Int(1, static_cast<int>(f->robot_last))));
+          request =
+              ValidControl(r, static_cast<uint64_t>(r.Int(1, static_cast<int>(f->robot_last))));
           resend = true;
         } else {
           request = ValidControl(r, r.Int(1, 100000));
@@ -1009,9 +1035,9 @@ class ServiceStormTest : public ::testing::Test {
     }
     if (!ended && !cancelled) stream->WritesDone();
     const grpc::Status status = stream->Finish();
-    const std::string call = absl::StrCat("Control to ", to_frozen ? f->name : scratch,
-                                          " (messages ", messages, ", cancel_at ", cancel_at,
-                                          ", delete_at ", delete_at, "):", transcript);
+    const std::string call =
+        absl::StrCat("Control to ", to_frozen ? f->name : scratch, " (messages ", messages,
+                     ", cancel_at ", cancel_at, ", delete_at ", delete_at, "):", transcript);
     ExpectSane(status, call, cancelled);
     if (to_frozen && !cancelled && ended) {
       // Ended by the server: the message that must fail did.
@@ -1084,7 +1110,8 @@ class ServiceStormTest : public ::testing::Test {
               request.clear_session();
               words = "session";
             } else {  // switching session mid-stream
-              *request.mutable_session() = Ref(frozen_[(f - frozen_.data() + 1) % frozen_.size()].name);
+              *request.mutable_session() =
+                  Ref(frozen_[(f - frozen_.data() + 1) % frozen_.size()].name);
               words = "session";
             }
           }
@@ -1122,9 +1149,9 @@ class ServiceStormTest : public ::testing::Test {
       }
     }
     const grpc::Status status = stream->Finish();
-    const std::string call = absl::StrCat("Ingest to ", target, " (batches ", batches,
-                                          ", bad_at ", bad_at, " '", words, "', cancel_at ",
-                                          cancel_at, ", delete_at ", delete_at, "):", transcript);
+    const std::string call =
+        absl::StrCat("Ingest to ", target, " (batches ", batches, ", bad_at ", bad_at, " '", words,
+                     "', cancel_at ", cancel_at, ", delete_at ", delete_at, "):", transcript);
     ExpectSane(status, call, cancelled);
     if (to_frozen && !cancelled) {
       if (bad_at < 0) {
@@ -1383,8 +1410,12 @@ class ServiceStormTest : public ::testing::Test {
       writer->WritesDone();
     }
     const grpc::Status status = writer->Finish();
-    const std::string call = absl::StrCat("ImportSession kind ", kind, " as '",
-                                          chunks.empty() ? "" : chunks[0].has_header() ? chunks[0].header().name().substr(0, 40) : "", "'");
+    const std::string call =
+        absl::StrCat("ImportSession kind ", kind, " as '",
+                     chunks.empty()           ? ""
+                     : chunks[0].has_header() ? chunks[0].header().name().substr(0, 40)
+                                              : "",
+                     "'");
     ExpectSane(status, call, cancel);
     if (cancel && !existed && !import_name.empty() && !racing_) {
       // Cancelled, never half-closed: the import did not happen.
@@ -1525,7 +1556,8 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
     std::cout << "storm: " << calls_ << " calls, " << errors_ << " errors:";
     for (const auto& [code, n] : codes_) std::cout << " " << code << " " << n;
     std::cout << std::endl;
-    for (const auto& [code, message] : examples_) std::cout << "  " << code << ": " << message << "\n";
+    for (const auto& [code, message] : examples_)
+      std::cout << "  " << code << ": " << message << "\n";
   }
   ASSERT_FALSE(HasFailure());
 
@@ -1559,16 +1591,15 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
         << s.name() << ": the exported memory changed across the restart";
     if (before_restart.count(s.name()) &&
         before_restart[s.name()].size() > after_restart[s.name()].size()) {
-      absl::StrAppend(&after_restart[s.name()], " ",
-                      absl::BytesToHexString(Predictions(s.name())));
+      absl::StrAppend(&after_restart[s.name()], " ", absl::BytesToHexString(Predictions(s.name())));
     }
   }
   for (const auto& [name, state] : before_restart) {
     const std::string& after = after_restart[name];
     size_t at = 0;
     while (at < state.size() && at < after.size() && state[at] == after[at]) ++at;
-    EXPECT_TRUE(after == state) << name << " changed across the restart, from byte " << at
-                                << ": " << state.substr(0, 100) << "... "
+    EXPECT_TRUE(after == state) << name << " changed across the restart, from byte " << at << ": "
+                                << state.substr(0, 100) << "... "
                                 << state.substr(at > 40 ? at - 40 : 0, 120) << " vs "
                                 << after.substr(at > 40 ? at - 40 : 0, 120);
   }
