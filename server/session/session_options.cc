@@ -314,10 +314,10 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
       weights *= (config.q.tiles.empty() ? 30 : config.q.tiles[d]) + 1;
     }
     if (weights * num_actions > kMaxWeights) {
-      return Invalid("options.agent.tile_coding",
-                     absl::StrCat("needs ", weights, " dense weights per action, ",
-                                  weights * num_actions, " for the ", num_actions,
-                                  " actions (more than 2^28): set hash_size"));
+      return Invalid(
+          "options.agent.tile_coding",
+          absl::StrCat("needs ", weights, " dense weights per action, ", weights * num_actions,
+                       " for the ", num_actions, " actions (more than 2^28): set hash_size"));
     }
   } else if (double{config.q.hash_size} * num_actions > kMaxWeights) {
     return Invalid("options.agent.tile_coding.hash_size",
@@ -419,9 +419,8 @@ absl::StatusOr<SessionConfig> MakeSessionConfig(const v1::SessionOptions& option
     return absl::InvalidArgumentError(absl::StrCat("options.model: ", probe.status().message()));
   }
   if (options.agent().algorithm() != v1::ALGORITHM_NONE) {
-    absl::StatusOr<AgentConfig> agent = MakeAgentConfig(options.agent(), state_dim,
-                                                          static_cast<int>(actions->size()),
-                                                          config.model);
+    absl::StatusOr<AgentConfig> agent = MakeAgentConfig(
+        options.agent(), state_dim, static_cast<int>(actions->size()), config.model);
     if (!agent.ok()) return agent.status();
     config.agent = *std::move(agent);
   }

@@ -864,7 +864,8 @@ TEST_F(ServiceTest, IngestStreamsFailingWhileBatchesCommit) {
         for (v1::IngestResponse ack; stream->Read(&ack);) {
         }
         const grpc::Status status = stream->Finish();
-        EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+        EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+            << status.error_message();
       }
     });
   }
