@@ -319,7 +319,7 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
           absl::StrCat("needs ", weights, " dense weights per action, ", weights * num_actions,
                        " for the ", num_actions, " actions (more than 2^28): set hash_size"));
     }
-  } else if (double{config.q.hash_size} * num_actions > kMaxWeights) {
+  } else if (static_cast<double>(config.q.hash_size) * num_actions > kMaxWeights) {
     return Invalid("options.agent.tile_coding.hash_size",
                    absl::StrCat("must be at most 2^28 / ", num_actions, " actions = ",
                                 (1u << 28) / num_actions, ", got ", config.q.hash_size));
