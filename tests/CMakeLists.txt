@@ -22,8 +22,8 @@ dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
 dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_commands dynamem_proto)
 add_dependencies(service_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
-dynamem_test(session_manager_test SOURCES server/session_manager_test.cc
-  LIBS dynamem_server dynamem_commands)
+dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
+  LIBS dynamem_server dynamem_commands SQLite::SQLite3)
 
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -33,6 +34,9 @@ v1::Verdict VerdictToProto(Verdict v) {
 }
 
 constexpr int kMaxPredictQueries = 10000;
+// Step and batch numbers are stored as SQLite's signed 64-bit integers: a larger one would come
+// back negative after a restart and take the client's watermark back with it.
+constexpr uint64_t kMaxNumber = uint64_t{std::numeric_limits<int64_t>::max()};
 
 }  // namespace
 
@@ -198,8 +202,10 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
                               v1::ControlResponse* response) {
   const bool ends = request.terminal() || request.truncated();
   if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
-  if (request.step() == 0) {
-    return absl::InvalidArgumentError("step must be >= 1 (steps are numbered from 1)");
+  if (request.step() == 0 || request.step() > kMaxNumber) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("step must be in [1, 2^63 - 1] (steps are numbered from 1), got ",
+                     request.step()));
   }
   if (request.episode_start() && ends) {
     return absl::InvalidArgumentError(
@@ -372,8 +378,10 @@ void Session::WhenDurable(absl::string_view client_key, std::function<void(absl:
 
 absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestRequest& request,
                              std::function<void(absl::Status, uint64_t)> on_durable) {
-  if (request.sequence() == 0) {
-    return absl::InvalidArgumentError("sequence must be >= 1 (batches are numbered from 1)");
+  if (request.sequence() == 0 || request.sequence() > kMaxNumber) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ",
+                     request.sequence()));
   }
   std::vector<Transition> rows;
   rows.reserve(request.transitions_size());

@@ -127,6 +127,8 @@ class Session {
   absl::StatusOr<Cut> TakeCut(bool for_checkpoint);
   // True when something was learned since the last checkpoint's TakeCut (a checkpoint is due).
   bool dirty() const { return dirty_.load(); }
+  // Marks a checkpoint due again, after one that failed to be stored.
+  void set_dirty() { dirty_ = true; }
   void set_last_checkpoint(int64_t unix_micros) { last_checkpoint_ = unix_micros; }
 
   // After Close every call answers NOT_FOUND (the session was deleted or replaced), so that

@@ -183,6 +183,7 @@ absl::Status SessionManager::Checkpoint(Session& session) {
   record.created_unix_micros = absl::ToUnixMicros(absl::Now());
   if (absl::Status s = store_->PutCheckpoint(session.id(), record);
       !s.ok() && !absl::IsNotFound(s)) {
+    session.set_dirty();  // retried at the next round, even if the agent learns nothing more
     return s;
   }
   session.set_last_checkpoint(record.created_unix_micros);

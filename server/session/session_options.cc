@@ -236,9 +236,29 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
   }
   if (a.has_alpha()) config.td.alpha = a.alpha();
   if (a.has_gamma()) config.td.gamma = a.gamma();
-  if (a.exploration().has_initial()) config.td.epsilon.initial = a.exploration().initial();
-  if (a.exploration().has_decay()) config.td.epsilon.decay = a.exploration().decay();
-  if (a.exploration().has_minimum()) config.td.epsilon.minimum = a.exploration().minimum();
+  // Checked here, so that the message names the API's fields (EpsilonSchedule names its own).
+  const v1::Exploration& e = a.exploration();
+  if (e.has_initial()) {
+    if (absl::Status s = CheckIn("options.agent.exploration.initial", e.initial(), 0, false, 1,
+                                 false);
+        !s.ok()) {
+      return s;
+    }
+    config.td.epsilon.initial = e.initial();
+  }
+  if (e.has_decay()) {
+    if (absl::Status s = CheckIn("options.agent.exploration.decay", e.decay(), 0, true, 1, false);
+        !s.ok()) {
+      return s;
+    }
+    config.td.epsilon.decay = e.decay();
+  }
+  if (e.has_minimum()) config.td.epsilon.minimum = e.minimum();
+  if (absl::Status s = CheckIn("options.agent.exploration.minimum", config.td.epsilon.minimum, 0,
+                               false, config.td.epsilon.initial, false);
+      !s.ok()) {
+    return s;
+  }
   if (a.planning().has_model_steps()) {
     if (a.planning().model_steps() > 100000) {
       return Invalid("options.agent.planning.model_steps",

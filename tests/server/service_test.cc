@@ -617,6 +617,12 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
               "options.model.interval_limit");
   create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_alpha(2); },
               "alpha");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->mutable_exploration()->set_decay(0); },
+              "options.agent.exploration.decay must be in (0, 1], got 0");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->mutable_exploration()->set_initial(1.5); },
+              "options.agent.exploration.initial must be in [0, 1], got 1.5");
+  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->mutable_exploration()->set_minimum(0.5); },
+              "options.agent.exploration.minimum must be in [0, 0.1], got 0.5");
   create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_algorithm(v1::ALGORITHM_UNSPECIFIED); },
               "options.agent.algorithm");
   create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_goal()->add_lower(0); },
@@ -795,6 +801,26 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
                 grpc::StatusCode::INVALID_ARGUMENT, "previous_state");
   control_error([](v1::ControlRequest& r) { r.set_step(0); }, grpc::StatusCode::INVALID_ARGUMENT,
                 "step");
+  // Numbers are stored as signed 64-bit: a larger one would come back negative after a restart.
+  control_error([](v1::ControlRequest& r) { r.set_step(uint64_t{1} << 63); },
+                grpc::StatusCode::INVALID_ARGUMENT,
+                "step must be in [1, 2^63 - 1] (steps are numbered from 1), got 9223372036854775808");
+  for (const uint64_t sequence : {uint64_t{0}, uint64_t{1} << 63}) {
+    grpc::ClientContext context;
+    auto stream = stub_->Ingest(&context);
+    v1::IngestRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_client_id("l");
+    request.set_sequence(sequence);
+    *request.add_transitions() = PendulumTransitions(1, 1)[0];
+    stream->Write(request);
+    stream->WritesDone();
+    v1::IngestResponse response;
+    EXPECT_FALSE(stream->Read(&response));
+    expect(stream->Finish(), grpc::StatusCode::INVALID_ARGUMENT,
+           absl::StrCat("sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ",
+                        sequence));
+  }
   {
     grpc::ClientContext context;
     auto stream = stub_->Ingest(&context);

@@ -1,6 +1,7 @@
 // SessionManager and Session over a real Store in a temporary folder, in process: what the
-// service tests cannot time, such as a Control step answered but not yet learned when its
-// session is replaced (the service's Learner makes it a moment later).
+// service tests cannot time or provoke, such as a Control step answered but not yet learned when
+// its session is replaced (the service's Learner makes it a moment later), or a full disk at a
+// checkpoint.
 #include "server/session/session_manager.h"
 
 #include <stdlib.h>
@@ -15,15 +16,16 @@
 #include "gtest/gtest.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
+#include "tests/server/store_fault_vfs.h"
 #include "tests/testing/pendulum_sessions.h"
 
 namespace dynamem::server {
 namespace {
 
-using testing::PendulumSession;
-using testing::PendulumStartRequest;
-using testing::PendulumStepRequest;
-using testing::PendulumTransitions;
+using dynamem::testing::PendulumSession;
+using dynamem::testing::PendulumStartRequest;
+using dynamem::testing::PendulumStepRequest;
+using dynamem::testing::PendulumTransitions;
 
 v1::SessionRef Ref(const std::string& name) {
   v1::SessionRef r;
@@ -39,6 +41,7 @@ class SessionManagerTest : public ::testing::Test {
                      ::testing::UnitTest::GetInstance()->current_test_info()->name(), "_XXXXXX");
     ASSERT_NE(mkdtemp(dir.data()), nullptr);
     dir_ = dir;
+    vfs_ = &testing::FaultVfs::Install();  // disarmed: a plain disk until a test arms it
     Open();
   }
   void TearDown() override {
@@ -113,6 +116,7 @@ class SessionManagerTest : public ::testing::Test {
   }
 
   std::string dir_;
+  testing::FaultVfs* vfs_ = nullptr;
   std::unique_ptr<Store> store_;
   std::unique_ptr<SessionManager> manager_;
 };
@@ -147,6 +151,26 @@ TEST_F(SessionManagerTest, AStepPendingWhenItsSessionIsReplacedIsNotStoredInTheR
   Close();
   Open();
   EXPECT_EQ(MemorySize("arm"), 200u);
+}
+
+// A checkpoint that could not be stored stays due: the next round stores it even though the
+// agent learned nothing since.
+TEST_F(SessionManagerTest, ACheckpointThatFailedIsRetriedAtTheNextRound) {
+  std::shared_ptr<Session> session = Create("arm");
+  ASSERT_NE(session, nullptr);
+  Ingest(*session, 20);
+  AnswerOneStep(*session);
+  session->LearnPending();
+  ASSERT_TRUE(store_->Flush().ok());
+  {
+    testing::ScopedDiskFull full(*vfs_);
+    EXPECT_FALSE(manager_->CheckpointAll().ok());
+  }
+  EXPECT_TRUE(session->dirty());
+  ASSERT_TRUE(manager_->CheckpointAll().ok());
+  absl::StatusOr<CheckpointRecord> checkpoint = store_->GetCheckpoint(session->id());
+  ASSERT_TRUE(checkpoint.ok()) << checkpoint.status();
+  EXPECT_EQ(checkpoint->log_size, 21);  // the 20 ingested transitions and the answered step
 }
 
 }  // namespace
