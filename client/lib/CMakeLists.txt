@@ -5,6 +5,7 @@ add_library(dynamem_client STATIC
   control_loop.cc
   grpc_status.cc
   ingest_stream.cc
+  request_check.cc
   session_file.cc)
 target_link_libraries(dynamem_client PUBLIC dynamem_proto absl::status absl::statusor absl::time
   absl::strings absl::span)

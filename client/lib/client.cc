@@ -6,6 +6,7 @@
 #include "absl/time/clock.h"
 #include "client/lib/async_call.h"
 #include "client/lib/grpc_status.h"
+#include "client/lib/request_check.h"
 #include "client/lib/session_file.h"
 #include "grpcpp/grpcpp.h"
 
@@ -63,6 +64,7 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
 template <typename Request, typename Response>
 absl::Status Client::Call(UnaryMethod<Request, Response> method, const Request& request,
                           Response* response) const {
+  if (absl::Status s = CheckStrings(request); !s.ok()) return s;
   grpc::ClientContext context;
   context.set_deadline(absl::ToChronoTime(absl::Now() + options_.timeout));
   return FromGrpcStatus((stub_.get()->*method)(&context, request, response));
@@ -231,6 +233,7 @@ absl::StatusOr<uint64_t> Client::Export(const v1::SessionRef& session,
   if (!file.ok()) return file.status();
   v1::ExportSessionRequest request;
   *request.mutable_session() = session;
+  if (absl::Status s = CheckStrings(request); !s.ok()) return s;
   ExportCall call(options_.address, "ExportSession", options_.timeout);
   if (absl::Status s =
           call.Start(stub_->PrepareAsyncExportSession(call.context(), request, call.queue()));
@@ -254,6 +257,11 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
                                            const std::string& new_name) const {
   absl::StatusOr<std::unique_ptr<SessionFileReader>> file = SessionFileReader::Open(path);
   if (!file.ok()) return file.status();
+  v1::SessionChunk header;
+  *header.mutable_header() = (*file)->header();
+  if (!new_name.empty()) header.mutable_header()->set_name(new_name);
+  // Only the header carries strings; the transition chunks are numbers.
+  if (absl::Status s = CheckStrings(header); !s.ok()) return s;
   v1::Session session;
   ImportCall call(options_.address, "ImportSession", options_.timeout);
   if (absl::Status s =
@@ -261,9 +269,7 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
       !s.ok()) {
     return s;
   }
-  v1::SessionChunk chunk;
-  *chunk.mutable_header() = (*file)->header();
-  if (!new_name.empty()) chunk.mutable_header()->set_name(new_name);
+  v1::SessionChunk chunk = std::move(header);
   while (true) {
     if (absl::Status s = call.Write(chunk); !s.ok()) return s;
     absl::StatusOr<bool> more = (*file)->Next(&chunk);
@@ -280,6 +286,12 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
 absl::StatusOr<std::unique_ptr<ControlLoop>> Client::OpenControl(
     const v1::SessionRef& session, const ControlLoopOptions& options) const {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
+  {  // the strings every step of the stream carries
+    v1::ControlRequest request;
+    *request.mutable_session() = session;
+    request.set_client_id(options.client_id);
+    if (absl::Status s = CheckStrings(request); !s.ok()) return s;
+  }
   ControlLoopOptions numbered = options;
   if (numbered.first_step == 0) {
     absl::StatusOr<v1::ClientState> state = GetClient(session, options.client_id);
@@ -296,6 +308,12 @@ absl::StatusOr<std::unique_ptr<IngestStream>> Client::OpenIngest(
     const v1::SessionRef& session, const std::string& client_id) const {
   if (client_id.empty()) {
     return absl::InvalidArgumentError("OpenIngest: client_id must be non-empty");
+  }
+  {  // the strings every batch of the stream carries
+    v1::IngestRequest request;
+    *request.mutable_session() = session;
+    request.set_client_id(client_id);
+    if (absl::Status s = CheckStrings(request); !s.ok()) return s;
   }
   auto call = std::make_unique<IngestStream::Call>(options_.address, "Ingest", options_.timeout);
   if (absl::Status s = call->Start(stub_->PrepareAsyncIngest(call->context(), call->queue()));

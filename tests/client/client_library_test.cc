@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/cli/env_sessions.h"
 #include "client/lib/client.h"
+#include "client/lib/request_check.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/client/remote_testing.h"
@@ -72,6 +73,36 @@ TEST_F(ClientLibraryTest, SessionCallsReturnTheServersStatuses) {
   EXPECT_EQ(act->q_values_size(), 3);
   EXPECT_TRUE(client->DeleteSession(SessionName("pendulum")).ok());
   EXPECT_TRUE(absl::IsNotFound(client->GetSession(SessionName("pendulum")).status()));
+}
+
+// gRPC's server refuses a proto3 string that is not UTF-8 before dynamemd sees it (UNIMPLEMENTED,
+// no message; on a stream it looks like the end of the stream): the library says which field.
+TEST_F(ClientLibraryTest, StringsThatAreNotUtf8AreRefusedNamingTheField) {
+  EXPECT_TRUE(IsUtf8("pendulum, \xCE\xB8 and \xF0\x9F\xA4\x96"));  // theta, a robot emoji
+  for (const char* bad :
+       {"\xFF", "\xC0\xAF", "\xE2\x82", "\xED\xA0\x80", "\xF4\x90\x80\x80", "\x80" "abc"}) {
+    EXPECT_FALSE(IsUtf8(bad)) << bad;  // stray, overlong, cut, surrogate, past U+10FFFF, stray
+  }
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  ASSERT_TRUE(client->CreateSession("pendulum", PendulumOptions()).ok());
+  const std::string latin1 = "pendel-\xE4";  // "pendel-ä" in Latin-1
+  const absl::Status get = client->GetStats(SessionName(latin1)).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(get)) << get;
+  EXPECT_THAT(std::string(get.message()), HasSubstr("GetStatsRequest.session.name is not UTF-8"));
+  const absl::Status create = client->CreateSession(latin1, PendulumOptions()).status();
+  EXPECT_THAT(std::string(create.message()), HasSubstr("CreateSessionRequest.name is not UTF-8"));
+  ControlLoopOptions options;
+  options.client_id = latin1;
+  const absl::Status control = client->OpenControl(SessionName("pendulum"), options).status();
+  EXPECT_TRUE(absl::IsInvalidArgument(control)) << control;
+  EXPECT_THAT(std::string(control.message()), HasSubstr("ControlRequest.client_id is not UTF-8"));
+  const absl::Status ingest = client->OpenIngest(SessionName(latin1), "logger").status();
+  EXPECT_THAT(std::string(ingest.message()), HasSubstr("IngestRequest.session.name is not UTF-8"));
+  // Nothing reached the server: the session is as it was.
+  absl::StatusOr<std::vector<v1::Session>> sessions = client->ListSessions();
+  ASSERT_TRUE(sessions.ok()) << sessions.status();
+  EXPECT_EQ(sessions->size(), 1u);
 }
 
 TEST_F(ClientLibraryTest, ControlLoopKeepsToEpisodes) {
