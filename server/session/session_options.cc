@@ -324,10 +324,13 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
                    absl::StrCat("needs finite init_low <= init_high, got ", config.q.init_low,
                                 " and ", config.q.init_high));
   }
-  // The weight table holds its weights for every action: beyond 2^28 weights in all it would be
-  // gigabytes, and beyond the memory its allocation throws (1024 actions of 2^28 hashed weights
-  // each took the daemon down): ask for hashing, or a smaller table, instead.
-  constexpr double kMaxWeights = double{1 << 28};
+  // The weight table holds its weights for every action, and a checkpoint stores them as one
+  // SQLite value, which SQLite caps at 1e9 bytes: beyond 2^26 weights in all (512 MiB) the
+  // agent could never be checkpointed, and far beyond the memory its allocation throws (1024
+  // actions of 2^28 hashed weights each took the daemon down). Ask for hashing, or a smaller
+  // table, instead.
+  constexpr int kMaxWeightsLog2 = 26;
+  constexpr double kMaxWeights = double{1 << kMaxWeightsLog2};
   if (config.q.hash_size == 0) {
     double weights = config.q.num_tilings;
     for (int d = 0; d < state_dim; ++d) {
@@ -337,12 +340,14 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
       return Invalid(
           "options.agent.tile_coding",
           absl::StrCat("needs ", weights, " dense weights per action, ", weights * num_actions,
-                       " for the ", num_actions, " actions (more than 2^28): set hash_size"));
+                       " for the ", num_actions, " actions (more than 2^", kMaxWeightsLog2,
+                       "): set hash_size"));
     }
   } else if (static_cast<double>(config.q.hash_size) * num_actions > kMaxWeights) {
     return Invalid("options.agent.tile_coding.hash_size",
-                   absl::StrCat("must be at most 2^28 / ", num_actions, " actions = ",
-                                (1u << 28) / num_actions, ", got ", config.q.hash_size));
+                   absl::StrCat("must be at most 2^", kMaxWeightsLog2, " / ", num_actions,
+                                " actions = ", (1u << kMaxWeightsLog2) / num_actions, ", got ",
+                                config.q.hash_size));
   }
   const v1::PrioritizedSweepingOptions& ps = a.prioritized_sweeping();
   if (ps.has_queue_capacity()) {

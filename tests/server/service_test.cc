@@ -636,7 +636,18 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
         for (int a = 0; a < 1024; ++a) o->add_actions()->add_values(a);
         o->mutable_agent()->mutable_tile_coding()->set_hash_size(1u << 28);
       },
-      "options.agent.tile_coding.hash_size must be at most 2^28 / 1024 actions");
+      "options.agent.tile_coding.hash_size must be at most 2^26 / 1024 actions = 65536, got "
+      "268435456");
+  // 2^24 hashed weights for each of 5 actions: 640 MiB of weights, past the 2^26 (512 MiB) that
+  // keeps a checkpoint, the PS queue beside them, under SQLite's 1e9 bytes a value.
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        v1::SessionOptions* o = r.mutable_options();
+        o->clear_actions();
+        for (int a = 0; a < 5; ++a) o->add_actions()->add_values(a);
+        o->mutable_agent()->mutable_tile_coding()->set_hash_size(1u << 24);
+      },
+      "options.agent.tile_coding.hash_size must be at most 2^26 / 5 actions");
   {
     grpc::ClientContext context;
     v1::GetSessionRequest request;
