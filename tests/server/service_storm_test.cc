@@ -11,8 +11,6 @@
 //
 // DYNAMEM_STORM_SEED and DYNAMEM_STORM_ITERATIONS override the seed and the length; a failure
 // prints the seed and the iteration (the requests of a seed are the same on every run).
-#include <stdlib.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cfloat>
@@ -44,6 +42,7 @@
 #include "gtest/gtest.h"
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/test_dir.h"
 
 namespace dynamem {
 namespace {
@@ -419,9 +418,7 @@ struct Frozen {
 class ServiceStormTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string dir = absl::StrCat(::testing::TempDir(), "/ServiceStorm_XXXXXX");
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    dir_ = dir;
+    dir_ = testing::TestDir("service_storm_test");
     Start();
   }
   void TearDown() override {

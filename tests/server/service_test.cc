@@ -1,8 +1,6 @@
 // The service through its real API: the dynamemd binary on a free loopback port with a temporary
 // database, driven with the generated stubs. Restart (clean and crash), snapshot and export
 // round trips, several clients on one session, and the error of every RPC.
-#include <stdlib.h>
-
 #include <cfloat>
 #include <chrono>
 #include <cmath>
@@ -26,6 +24,7 @@
 #include "gtest/gtest.h"
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/test_dir.h"
 
 namespace dynamem {
 namespace {
@@ -45,13 +44,7 @@ v1::SessionRef Ref(const std::string& name) {
 class ServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    // A folder of this run's own: other runs of the suite (another build tree, CI) may be on
-    // the machine at the same time.
-    std::string dir = absl::StrCat(::testing::TempDir(), "/",
-                                   ::testing::UnitTest::GetInstance()->current_test_info()->name(),
-                                   "_XXXXXX");
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    dir_ = dir;
+    dir_ = testing::TestDir("service_test");
     Start();
   }
   void TearDown() override {
@@ -114,6 +107,30 @@ class ServiceTest : public ::testing::Test {
     v1::Stats stats;
     EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
     return stats;
+  }
+
+  v1::Snapshot Snapshot(const std::string& session, const std::string& name) {
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref(session);
+    request.set_name(name);
+    v1::Snapshot snapshot;
+    const grpc::Status status = stub_->CreateSnapshot(&context, request, &snapshot);
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return snapshot;
+  }
+
+  // The session's export stream, header first.
+  std::vector<v1::SessionChunk> Export(const std::string& session) {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    *request.mutable_session() = Ref(session);
+    auto reader = stub_->ExportSession(&context, request);
+    std::vector<v1::SessionChunk> chunks;
+    for (v1::SessionChunk chunk; reader->Read(&chunk);) chunks.push_back(chunk);
+    const grpc::Status status = reader->Finish();
+    EXPECT_TRUE(status.ok()) << status.error_message();
+    return chunks;
   }
 
   // Predictions of a fixed grid of queries, as bytes (comparable exactly).
@@ -348,12 +365,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   const std::string predictions = Predictions("p");
   const std::string actions = Actions("p");
   {
-    grpc::ClientContext context;
-    v1::CreateSnapshotRequest request;
-    *request.mutable_session() = Ref("p");
-    request.set_name("first");
-    v1::Snapshot snapshot;
-    ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
+    const v1::Snapshot snapshot = Snapshot("p", "first");
     EXPECT_EQ(snapshot.memory_size(), 1580u);
     EXPECT_EQ(snapshot.session_name(), "p");
   }
@@ -394,15 +406,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
     EXPECT_EQ(Actions("p"), actions);
   }
   // Export and import.
-  std::vector<v1::SessionChunk> chunks;
-  {
-    grpc::ClientContext context;
-    v1::ExportSessionRequest request;
-    *request.mutable_session() = Ref("p");
-    auto reader = stub_->ExportSession(&context, request);
-    for (v1::SessionChunk chunk; reader->Read(&chunk);) chunks.push_back(chunk);
-    ASSERT_TRUE(reader->Finish().ok());
-  }
+  std::vector<v1::SessionChunk> chunks = Export("p");
   ASSERT_GE(chunks.size(), 2u);
   ASSERT_TRUE(chunks[0].has_header());
   EXPECT_EQ(chunks[0].header().memory_size(), 1580u);
@@ -449,23 +453,8 @@ TEST_F(ServiceTest, SnapshotAndExportLeaveTheCheckpointDue) {
   RunControl("export", "robot", 2, 30);
   const std::string snap_actions = Actions("snap");
   const std::string export_actions = Actions("export");
-  {
-    grpc::ClientContext context;
-    v1::CreateSnapshotRequest request;
-    *request.mutable_session() = Ref("snap");
-    request.set_name("s");
-    v1::Snapshot snapshot;
-    ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
-  }
-  {
-    grpc::ClientContext context;
-    v1::ExportSessionRequest request;
-    *request.mutable_session() = Ref("export");
-    auto reader = stub_->ExportSession(&context, request);
-    for (v1::SessionChunk chunk; reader->Read(&chunk);) {
-    }
-    ASSERT_TRUE(reader->Finish().ok());
-  }
+  Snapshot("snap", "s");
+  ASSERT_FALSE(Export("export").empty());
   Restart();
   EXPECT_EQ(Stats("snap").real_updates(), 60u);
   EXPECT_EQ(Stats("export").real_updates(), 60u);
@@ -515,15 +504,8 @@ TEST_F(ServiceTest, HugeFiniteValuesLeaveTheDaemonRestartable) {
 TEST_F(ServiceTest, CancelledImportCreatesNothing) {
   Create("p", PendulumSession(v1::ALGORITHM_NONE));
   Ingest("p", "logger", PendulumTransitions(100, 3), 50);
-  std::vector<v1::SessionChunk> chunks;
-  {
-    grpc::ClientContext context;
-    v1::ExportSessionRequest request;
-    *request.mutable_session() = Ref("p");
-    auto reader = stub_->ExportSession(&context, request);
-    for (v1::SessionChunk chunk; reader->Read(&chunk);) chunks.push_back(chunk);
-    ASSERT_TRUE(reader->Finish().ok());
-  }
+  std::vector<v1::SessionChunk> chunks = Export("p");
+  ASSERT_FALSE(chunks.empty());
   chunks[0].mutable_header()->set_name("imported");
   {
     grpc::ClientContext context;

@@ -4,8 +4,6 @@
 // checkpoint.
 #include "server/session/session_manager.h"
 
-#include <stdlib.h>
-
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -18,6 +16,7 @@
 #include "server/store/store.h"
 #include "tests/server/store_fault_vfs.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/test_dir.h"
 
 namespace dynamem::server {
 namespace {
@@ -36,11 +35,7 @@ v1::SessionRef Ref(const std::string& name) {
 class SessionManagerTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    std::string dir =
-        absl::StrCat(::testing::TempDir(), "/",
-                     ::testing::UnitTest::GetInstance()->current_test_info()->name(), "_XXXXXX");
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    dir_ = dir;
+    dir_ = dynamem::testing::TestDir("session_manager_test");
     vfs_ = &testing::FaultVfs::Install();  // disarmed: a plain disk until a test arms it
     Open();
   }

@@ -1,5 +1,5 @@
 // Helpers for end-to-end tests that run the real `dynamem` binary, whose path the test target
-// compiles in as DYNAMEM_BINARY. Each test gets its own folder (CTest runs tests in parallel).
+// compiles in as DYNAMEM_BINARY, in a folder of the test (test_dir.h).
 #ifndef DYNAMEM_TESTS_TESTING_RUN_DYNAMEM_H_
 #define DYNAMEM_TESTS_TESTING_RUN_DYNAMEM_H_
 
@@ -7,14 +7,11 @@
 #include <unistd.h>
 
 #include <cstdlib>
-#include <filesystem>
-#include <set>
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "absl/strings/string_view.h"
-#include "gtest/gtest.h"
 #include "tests/testing/files.h"
+#include "tests/testing/test_dir.h"
 
 #ifndef DYNAMEM_BINARY
 #error "DYNAMEM_BINARY must name the dynamem binary (target_compile_definitions)"
@@ -26,19 +23,6 @@ struct RunResult {
   int exit_code;
   std::string out, err;
 };
-
-// A folder of the current test and process under the test temp dir, created empty on first use
-// in the process: a folder left by an earlier run whose process had the same pid (pids are
-// reused) would otherwise hand this test its database.
-inline std::string TestDir(absl::string_view prefix) {
-  const ::testing::TestInfo* test = ::testing::UnitTest::GetInstance()->current_test_info();
-  const std::string dir =
-      absl::StrCat(::testing::TempDir(), prefix, "_", test->name(), "_", getpid());
-  static std::set<std::string>* const prepared = new std::set<std::string>;
-  if (prepared->insert(dir).second) std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  return dir;
-}
 
 // Runs `dynamem ARGS` with stdout and stderr captured in files of `dir`.
 inline RunResult RunDynamem(const std::string& dir, const std::string& args) {
