@@ -13,6 +13,21 @@ using google::protobuf::FieldDescriptor;
 using google::protobuf::Message;
 using google::protobuf::Reflection;
 
+// Whether messages of `type` can hold a string field at any depth: the walk below skips the
+// others without visiting their elements (a Predict batch's thousands of numeric queries).
+bool HoldsStrings(const google::protobuf::Descriptor* type, int depth = 0) {
+  if (depth > 32) return true;  // a recursive type: walk it
+  for (int i = 0; i < type->field_count(); ++i) {
+    const FieldDescriptor* field = type->field(i);
+    if (field->type() == FieldDescriptor::TYPE_STRING) return true;
+    if (field->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE &&
+        HoldsStrings(field->message_type(), depth + 1)) {
+      return true;
+    }
+  }
+  return false;
+}
+
 // The path of the first non-UTF-8 string below `message`, or "" when there is none.
 std::string FirstBadString(const Message& message) {
   const Reflection* reflection = message.GetReflection();
@@ -20,7 +35,8 @@ std::string FirstBadString(const Message& message) {
   reflection->ListFields(message, &fields);
   for (const FieldDescriptor* field : fields) {
     const bool text = field->type() == FieldDescriptor::TYPE_STRING;
-    const bool nested = field->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE;
+    const bool nested = field->cpp_type() == FieldDescriptor::CPPTYPE_MESSAGE &&
+                        HoldsStrings(field->message_type());
     if (!text && !nested) continue;
     const int n = field->is_repeated() ? reflection->FieldSize(message, field) : 1;
     for (int i = 0; i < n; ++i) {
