@@ -278,96 +278,130 @@ BENCHMARK(BM_AutoRule)
     ->Unit(benchmark::kMillisecond);
 
 // The online workload: from an empty memory, N times one insert then one K=5 query near it
-// (d = 3), against nanoflann's dynamic index. Every insert is timed with a steady clock and
-// with the thread's CPU clock: dm_max_insert_cpu_us is the most CPU any insert took, and
-// dm_slowest_insert_cpu_us the CPU time of the insert with the largest wall time;
-// dm_*_insert_work count the build work units (KdIndexStats::last_mutation_work) likewise.
-// dm_rebuilt_query_us and nf_static_query_us replay the stream's queries against one static
-// tree over all the points: what a query would cost if the index were always fully built.
+// (d = 3), against nanoflann's dynamic index on the same stream. The contenders take turns by
+// chunks of `chunk` steps (arg C): with C = 1 each step of one follows a step of the other, so
+// each query finds its index's lines evicted by the other index (a pair no user runs); with
+// C = 1000 each index works on its own stream as in a control loop, and a change of load still
+// hits both alike. Steps are timed with the steady clock only; a second pass of dynamem alone
+// times every insert with the thread's CPU clock too (a system call, kept out of the timed
+// pass): dm_max_insert_cpu_us is the most CPU any insert took, dm_slowest_insert_cpu_us the CPU
+// time of that pass's insert with the largest wall time, dm_*_insert_work the build work units
+// (KdIndexStats::last_mutation_work) likewise. dm_replay_query_us replays the stream's last 1e5
+// queries against the index the stream left, and dm_rebuilt_query_us and nf_static_query_us
+// against one static tree over all the points: what a query would cost if the index were always
+// fully built.
 void BM_Online(benchmark::State& state) {
   const int dim = 3, k = 5;
-  const size_t n = state.range(0);
+  const size_t n = state.range(0), chunk = state.range(1);
   const std::vector<double> data = Trajectories(n, dim, 99);
   std::vector<double> q = data;
   std::mt19937_64 rng(100);
   std::normal_distribution<double> noise(0.0, 0.05);
   for (double& v : q) v += noise(rng);
+  const std::vector<double> y = {0.0};
+  MemoryOptions o;
+  o.input_dim = dim;
+  o.output_dim = 1;
 
   double dm_max_cpu = 0, dm_slowest_cpu = 0, dm_max_work = 0, dm_slowest_work = 0;
   double dm_insert = 0, dm_query = 0, dm_max = 0, nf_insert = 0, nf_query = 0, nf_max = 0;
   double bytes = 0, peak_bytes = 0, rebuilt_query = 0, nf_static_query = 0;
+  double online_replay_query = 0;
   int mismatches = 0, compared = 0, over_1ms = 0;
   for (auto _ : state) {
-    MemoryOptions o;
-    o.input_dim = dim;
-    o.output_dim = 1;
     auto m = *Memory::Create(o);
     Cloud cloud{data.data(), dim, 0};
     NfDynamic nf(dim, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
     std::vector<Neighbor> out;
+    std::vector<double> dm_dist;
     std::vector<uint32_t> nf_idx(k);
     std::vector<double> nf_dist(k);
-    const std::vector<double> y = {0.0};
-    for (size_t i = 0; i < n; ++i) {
-      const double cpu0 = ThreadCpuSeconds();
-      const Clock::time_point t0 = Clock::now();
-      (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
-      const Clock::time_point t1 = Clock::now();
-      const double cpu = ThreadCpuSeconds() - cpu0;
-      const double work = m->index_stats().last_mutation_work;
-      dm_max_cpu = std::max(dm_max_cpu, cpu);
-      dm_max_work = std::max(dm_max_work, work);
-      if (Seconds(t0, t1) > dm_max) {
-        dm_slowest_cpu = cpu;
-        dm_slowest_work = work;
+    for (size_t c0 = 0; c0 < n; c0 += chunk) {
+      const size_t c1 = std::min(n, c0 + chunk);
+      for (size_t i = c0; i < c1; ++i) {
+        const Clock::time_point t0 = Clock::now();
+        (void)*m->Add(absl::Span<const double>(&data[i * dim], dim), y);
+        const Clock::time_point t1 = Clock::now();
+        m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+        const Clock::time_point t2 = Clock::now();
+        dm_insert += Seconds(t0, t1);
+        dm_max = std::max(dm_max, Seconds(t0, t1));
+        over_1ms += Seconds(t0, t1) > 1e-3;
+        dm_query += Seconds(t1, t2);
+        if (i % 1000 == 999) {
+          dm_dist.clear();
+          for (const Neighbor& nb : out) dm_dist.push_back(nb.distance);
+          if (i >= 50000) peak_bytes = std::max(peak_bytes, double(m->IndexBytes()) / m->size());
+        }
       }
-      m->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
-      const Clock::time_point t2 = Clock::now();
-      cloud.count = i + 1;
-      nf.addPoints(i, i);
-      const Clock::time_point t3 = Clock::now();
-      nanoflann::KNNResultSet<double, uint32_t> rs(k);
-      rs.init(nf_idx.data(), nf_dist.data());
-      nf.findNeighbors(rs, &q[i * dim], nanoflann::SearchParams());
-      const Clock::time_point t4 = Clock::now();
-      dm_insert += Seconds(t0, t1);
-      dm_max = std::max(dm_max, Seconds(t0, t1));
-      over_1ms += Seconds(t0, t1) > 1e-3;
-      dm_query += Seconds(t1, t2);
-      nf_insert += Seconds(t2, t3);
-      nf_max = std::max(nf_max, Seconds(t2, t3));
-      nf_query += Seconds(t3, t4);
-      if (i % 1000 == 999) {
-        nf_dist.resize(rs.size());
-        mismatches += !SameDistances(out, nf_dist);
-        nf_dist.resize(k);
-        ++compared;
-        if (i >= 50000) peak_bytes = std::max(peak_bytes, double(m->IndexBytes()) / m->size());
+      for (size_t i = c0; i < c1; ++i) {
+        const Clock::time_point t2 = Clock::now();
+        cloud.count = i + 1;
+        nf.addPoints(i, i);
+        const Clock::time_point t3 = Clock::now();
+        nanoflann::KNNResultSet<double, uint32_t> rs(k);
+        rs.init(nf_idx.data(), nf_dist.data());
+        nf.findNeighbors(rs, &q[i * dim], nanoflann::SearchParams());
+        const Clock::time_point t4 = Clock::now();
+        nf_insert += Seconds(t2, t3);
+        nf_max = std::max(nf_max, Seconds(t2, t3));
+        nf_query += Seconds(t3, t4);
+        if (i % 1000 == 999) {
+          nf_dist.resize(rs.size());
+          std::vector<Neighbor> dm(dm_dist.size());
+          for (size_t j = 0; j < dm.size(); ++j) dm[j].distance = dm_dist[j];
+          mismatches += !SameDistances(dm, nf_dist);
+          nf_dist.resize(k);
+          ++compared;
+        }
       }
     }
     bytes = double(m->IndexBytes()) / m->size();
     state.counters["rebuilds"] = m->index_stats().rebuilds;
+    const size_t first = n - std::min<size_t>(n, 100000);
+    const auto replay = [&](size_t i) {
+      m->FindNearest(absl::Span<const double>(&q[(first + i) * dim], dim), k, &out);
+      benchmark::DoNotOptimize(out.data());
+    };
+    // The same queries against the index the stream left (no inserts between them): what the
+    // online index's structure costs, apart from the stream's cache misses.
+    online_replay_query = CompareTimes(n - first, 0.0, {replay})[0];
     // The floor for any single-tree index: the last 1e5 queries of the stream, in order, against
     // one static tree over all N points (dynamem after RebuildIndex, and nanoflann's static
     // index), alternated as in CompareTimes.
     m->RebuildIndex();
     NfStatic nf_static(dim, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
     nf_static.buildIndex();
-    const size_t first = n - std::min<size_t>(n, 100000);
-    const std::vector<double> t = CompareTimes(
-        n - first, 0.0,
-        {[&](size_t i) {
-           m->FindNearest(absl::Span<const double>(&q[(first + i) * dim], dim), k, &out);
-           benchmark::DoNotOptimize(out.data());
-         },
-         [&](size_t i) {
-           nanoflann::KNNResultSet<double, uint32_t> rs(k);
-           rs.init(nf_idx.data(), nf_dist.data());
-           nf_static.findNeighbors(rs, &q[(first + i) * dim], nanoflann::SearchParams());
-           benchmark::DoNotOptimize(nf_dist.data());
-         }});
+    const auto nf_replay = [&](size_t i) {
+      nanoflann::KNNResultSet<double, uint32_t> rs(k);
+      rs.init(nf_idx.data(), nf_dist.data());
+      nf_static.findNeighbors(rs, &q[(first + i) * dim], nanoflann::SearchParams());
+      benchmark::DoNotOptimize(nf_dist.data());
+    };
+    const std::vector<double> t = CompareTimes(n - first, 0.0, {replay, nf_replay});
     rebuilt_query = t[0];
     nf_static_query = t[1];
+
+    // The slowest inserts: dynamem alone, each insert under both clocks.
+    m.reset();
+    auto solo = *Memory::Create(o);
+    double slowest_wall = 0;
+    for (size_t i = 0; i < n; ++i) {
+      const double cpu0 = ThreadCpuSeconds();
+      const Clock::time_point t0 = Clock::now();
+      (void)*solo->Add(absl::Span<const double>(&data[i * dim], dim), y);
+      const double wall = Seconds(t0, Clock::now());
+      const double cpu = ThreadCpuSeconds() - cpu0;
+      const double work = solo->index_stats().last_mutation_work;
+      dm_max_cpu = std::max(dm_max_cpu, cpu);
+      dm_max_work = std::max(dm_max_work, work);
+      if (wall > slowest_wall) {
+        slowest_wall = wall;
+        dm_slowest_cpu = cpu;
+        dm_slowest_work = work;
+      }
+      solo->FindNearest(absl::Span<const double>(&q[i * dim], dim), k, &out);
+    }
   }
   const double dm_step = (dm_insert + dm_query) / n, nf_step = (nf_insert + nf_query) / n;
   state.counters["dm_step_us"] = dm_step * 1e6;
@@ -379,6 +413,7 @@ void BM_Online(benchmark::State& state) {
   state.counters["dm_slowest_insert_cpu_us"] = dm_slowest_cpu * 1e6;
   state.counters["dm_max_insert_work"] = dm_max_work;
   state.counters["dm_slowest_insert_work"] = dm_slowest_work;
+  state.counters["dm_replay_query_us"] = online_replay_query * 1e6;
   state.counters["dm_rebuilt_query_us"] = rebuilt_query * 1e6;
   state.counters["nf_static_query_us"] = nf_static_query * 1e6;
   state.counters["nf_query_us"] = nf_query / n * 1e6;
@@ -391,8 +426,11 @@ void BM_Online(benchmark::State& state) {
   state.counters["mismatches"] = mismatches;
   state.counters["compared"] = compared;
 }
-BENCHMARK(BM_Online)->ArgName("N")->Arg(100000)->Arg(1000000)->Iterations(1)->Unit(
-    benchmark::kMillisecond);
+BENCHMARK(BM_Online)
+    ->ArgNames({"N", "C"})
+    ->ArgsProduct({{100000, 1000000}, {1, 1000}})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 // Index overhead over time (Memory::IndexBytes per live sample, sampled every 256 inserts from
 // 5e4 samples on, the store's id map included): a FIFO memory (capacity 5e4, 3e5 trajectory
