@@ -8,10 +8,10 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
-#include <regex>
 #include <string>
 #include <vector>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "client/cli/csv.h"
 #include "gtest/gtest.h"
@@ -59,13 +59,17 @@ inline void ExpectCliError(const RunResult& run, const std::string& message) {
   EXPECT_EQ(run.out, "");
 }
 
-// The number after "key": in a JSON text, if any.
+// The number after the first "key": in a JSON text that a number follows, if any. (Not
+// <regex>: with -fsanitize GCC 12 warns inside libstdc++'s regex code.)
 inline std::optional<double> JsonNumber(const std::string& json, const std::string& key) {
-  std::smatch match;
-  if (!std::regex_search(json, match, std::regex(absl::StrCat("\"", key, "\":(-?[0-9.eE+-]+)")))) {
-    return std::nullopt;
+  const std::string needle = absl::StrCat("\"", key, "\":");
+  for (size_t at = json.find(needle); at != std::string::npos; at = json.find(needle, at + 1)) {
+    const size_t begin = at + needle.size();
+    const size_t end = json.find_first_not_of("-+.0123456789eE", begin);
+    double value;
+    if (absl::SimpleAtod(json.substr(begin, end - begin), &value)) return value;
   }
-  return std::stod(match[1]);
+  return std::nullopt;
 }
 
 inline CsvTable ReadTable(const std::string& path) {
