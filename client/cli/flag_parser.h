@@ -15,6 +15,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 
@@ -49,6 +50,20 @@ class FlagParser {
   void AddDouble(std::string name, double* value, std::string help, NumericRange range = {});
   // Declares a switch: --name sets it, --name=true|false sets it explicitly.
   void AddBool(std::string name, bool* value, std::string help);
+  // Declares --name VALUE of any type that `parse` reads from text (an enum's names, say);
+  // `default_text` is the variable's initial value as Help shows it. parse's error message is
+  // the flag's (Parse prefixes the flag name).
+  template <typename T>
+  void AddParsed(std::string name, T* value, absl::string_view default_text,
+                 absl::StatusOr<T> (*parse)(absl::string_view), std::string help) {
+    Add({std::move(name), std::move(help), absl::StrCat("\"", default_text, "\""), false, false,
+         false, [value, parse](absl::string_view text) {
+           absl::StatusOr<T> parsed = parse(text);
+           if (!parsed.ok()) return parsed.status();
+           *value = *std::move(parsed);
+           return absl::OkStatus();
+         }});
+  }
 
   // Parses `args` (the arguments after the subcommand). Accepts --name VALUE and --name=VALUE.
   // INVALID_ARGUMENT, with one line naming the flag, on: an unknown flag, a missing value, a value

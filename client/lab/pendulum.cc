@@ -218,7 +218,6 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
   PendulumGridOptions options;
   options.jobs = std::max(1u, std::thread::hardware_concurrency());
   std::string out_dir = "lab-out/pendulum";
-  std::string ps_bootstrap(LeadInBootstrapName(options.ps.bootstrap));
   bool no_plots = false;
   FlagParser parser(path,
                     "[--algos sarsa,qlearning,dyna,ps,ladyna,dyna-exact] [--limits "
@@ -244,21 +243,16 @@ absl::Status RunLabPendulum(const std::string& path, absl::Span<const std::strin
   parser.AddDouble("q-init-low", &options.q_init_low,
                    "every tile weight starts uniformly in [q-init-low, q-init-high]");
   parser.AddDouble("q-init-high", &options.q_init_high, "see --q-init-low");
-  parser.AddString("ps-bootstrap", &ps_bootstrap,
+  parser.AddParsed("ps-bootstrap", &options.ps.bootstrap, LeadInBootstrapName(options.ps.bootstrap),
+                   ParseLeadInBootstrap,
                    "what the lead-ins of ps bootstrap on: policy (the policy's action at the "
-                   "popped state, default) or popped-pair (Algorithm 4 line 12 as printed)");
+                   "popped state) or popped-pair (Algorithm 4 line 12 as printed)");
   parser.AddInt("jobs", &options.jobs, "worker threads (default: all cores)",
                 NumericRange::AtLeast(1));
   parser.AddString("out", &out_dir, "folder for the CSV, Markdown and PNG files");
   parser.AddBool("no-plots", &no_plots, "write the CSV and Markdown files only");
   absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
   if (!run.ok() || !*run) return run.status();
-  absl::StatusOr<LeadInBootstrap> bootstrap = ParseLeadInBootstrap(ps_bootstrap);
-  if (!bootstrap.ok()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--ps-bootstrap: ", bootstrap.status().message()));
-  }
-  options.ps.bootstrap = *bootstrap;
   if (!std::isfinite(options.q_init_low) || !std::isfinite(options.q_init_high) ||
       options.q_init_low > options.q_init_high) {
     return absl::InvalidArgumentError(

@@ -417,7 +417,6 @@ constexpr char kDescription[] =
 absl::Status RunLabPendulumProbe(const std::string& path, absl::Span<const std::string> args) {
   ProbeOptions options;
   options.jobs = std::max(1u, std::thread::hardware_concurrency());
-  std::string ps_bootstrap(LeadInBootstrapName(options.ps.bootstrap));
   FlagParser parser(path,
                     "[--algo dyna|ps|ladyna] [--model llr|exact|exact-lead-ins|"
                     "exact-lead-ins-where-llr] [--limit tight|resolution|tile|none] [--runs 30] "
@@ -433,18 +432,13 @@ absl::Status RunLabPendulumProbe(const std::string& path, absl::Span<const std::
   parser.AddUint64("seed", &options.seed, "seed from which every run's seed is derived");
   parser.AddInt("planning", &options.planning, "model transitions per real step (N_m)",
                 NumericRange::AtLeast(0));
-  parser.AddString("ps-bootstrap", &ps_bootstrap,
+  parser.AddParsed("ps-bootstrap", &options.ps.bootstrap, LeadInBootstrapName(options.ps.bootstrap),
+                   ParseLeadInBootstrap,
                    "what the lead-ins of ps bootstrap on: policy or popped-pair");
   parser.AddInt("jobs", &options.jobs, "worker threads (default: all cores)",
                 NumericRange::AtLeast(1));
   absl::StatusOr<bool> go = parser.ParseOrHelp(args, std::cout);
   if (!go.ok() || !*go) return go.status();
-  absl::StatusOr<LeadInBootstrap> bootstrap = ParseLeadInBootstrap(ps_bootstrap);
-  if (!bootstrap.ok()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--ps-bootstrap: ", bootstrap.status().message()));
-  }
-  options.ps.bootstrap = *bootstrap;
   absl::StatusOr<PendulumDynamics> dynamics = PendulumDynamics::Create();
   if (!dynamics.ok()) return dynamics.status();
   absl::StatusOr<PendulumTask> task = PendulumTask::Create();

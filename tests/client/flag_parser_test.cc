@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -92,6 +93,27 @@ TEST(FlagParserTest, HelpStopsParsingAndListsDefaults) {
   EXPECT_THAT(help, HasSubstr("--memory VALUE\n      memory CSV (required)"));
   EXPECT_THAT(help, HasSubstr("--k VALUE\n      neighbours (default 5)"));
   EXPECT_THAT(help, HasSubstr("--outliers\n      PRESS (default false)"));
+}
+
+enum class Side { kLeft, kRight };
+absl::StatusOr<Side> ParseSide(absl::string_view text) {
+  if (text == "left") return Side::kLeft;
+  if (text == "right") return Side::kRight;
+  return absl::InvalidArgumentError(absl::StrCat("must be left or right, got '", text, "'"));
+}
+
+TEST(FlagParserTest, ParsedFlagsTakeTheParsersValueAndError) {
+  Side side = Side::kLeft;
+  FlagParser parser("dynamem walk", "[--side left|right]", "Walks.");
+  parser.AddParsed("side", &side, "left", ParseSide, "which side");
+  ASSERT_TRUE(parser.Parse({"--side=right"}).ok());
+  EXPECT_EQ(side, Side::kRight);
+  EXPECT_THAT(parser.Help(), HasSubstr("--side VALUE\n      which side (default \"left\")"));
+
+  FlagParser bad("dynamem walk", "[--side left|right]", "Walks.");
+  bad.AddParsed("side", &side, "left", ParseSide, "which side");
+  EXPECT_EQ(bad.Parse({"--side", "up"}).message(), "--side: must be left or right, got 'up'");
+  EXPECT_EQ(side, Side::kRight);  // unchanged by the failed parse
 }
 
 }  // namespace
