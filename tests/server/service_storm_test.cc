@@ -18,7 +18,6 @@
 #include <climits>
 #include <cmath>
 #include <cstdint>
-#include <filesystem>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -37,12 +36,9 @@
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gmock/gmock.h"
-#include "grpcpp/create_channel.h"
-#include "grpcpp/security/credentials.h"
 #include "gtest/gtest.h"
-#include "tests/testing/dynamemd.h"
+#include "tests/testing/daemon_test.h"
 #include "tests/testing/pendulum_sessions.h"
-#include "tests/testing/test_dir.h"
 
 namespace dynamem {
 namespace {
@@ -415,23 +411,9 @@ struct Frozen {
   Record before;
 };
 
-class ServiceStormTest : public ::testing::Test {
+class ServiceStormTest : public testing::DaemonTest {
  protected:
-  void SetUp() override {
-    dir_ = testing::TestDir("service_storm_test");
-    Start();
-  }
-  void TearDown() override {
-    daemon_.reset();
-    if (!HasFailure()) std::filesystem::remove_all(dir_);
-  }
-  void Start() {
-    absl::StatusOr<std::unique_ptr<testing::Dynamemd>> daemon = testing::Dynamemd::Start(dir_);
-    ASSERT_TRUE(daemon.ok()) << daemon.status();
-    daemon_ = *std::move(daemon);
-    channel_ = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
-    stub_ = v1::Dynamem::NewStub(channel_);
-  }
+  ServiceStormTest() : DaemonTest("service_storm_test") {}
 
   // A context with a deadline: a call that hangs fails the storm instead of the test runner.
   static void Prepare(grpc::ClientContext* context) {
@@ -1429,11 +1411,6 @@ class ServiceStormTest : public ::testing::Test {
       ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, "", call);
     }
   }
-
-  std::string dir_;
-  std::unique_ptr<testing::Dynamemd> daemon_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::Dynamem::Stub> stub_;
 
   std::vector<Frozen> frozen_;
   const std::vector<std::string> scratch_names_ = {"s-0", "s-1", "s-2", "s-3"};

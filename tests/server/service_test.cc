@@ -5,7 +5,6 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
-#include <filesystem>
 #include <mutex>
 #include <memory>
 #include <random>
@@ -17,14 +16,11 @@
 #include "absl/strings/str_cat.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
-#include "grpcpp/create_channel.h"
 #include "grpcpp/generic/generic_stub.h"
-#include "grpcpp/security/credentials.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tests/testing/dynamemd.h"
+#include "tests/testing/daemon_test.h"
 #include "tests/testing/pendulum_sessions.h"
-#include "tests/testing/test_dir.h"
 
 namespace dynamem {
 namespace {
@@ -41,27 +37,9 @@ v1::SessionRef Ref(const std::string& name) {
   return r;
 }
 
-class ServiceTest : public ::testing::Test {
+class ServiceTest : public testing::DaemonTest {
  protected:
-  void SetUp() override {
-    dir_ = testing::TestDir("service_test");
-    Start();
-  }
-  void TearDown() override {
-    daemon_.reset();
-    std::filesystem::remove_all(dir_);
-  }
-  void Start() {
-    absl::StatusOr<std::unique_ptr<testing::Dynamemd>> daemon = testing::Dynamemd::Start(dir_);
-    ASSERT_TRUE(daemon.ok()) << daemon.status();
-    daemon_ = *std::move(daemon);
-    channel_ = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
-    stub_ = v1::Dynamem::NewStub(channel_);
-  }
-  void Restart() {
-    ASSERT_EQ(daemon_->Stop(), 0) << daemon_->log();
-    Start();
-  }
+  ServiceTest() : DaemonTest("service_test") {}
 
   v1::Session Create(const std::string& name, const v1::SessionOptions& options) {
     grpc::ClientContext context;
@@ -195,11 +173,6 @@ class ServiceTest : public ::testing::Test {
     EXPECT_TRUE(status.ok()) << status.error_message();
     return transitions;
   }
-
-  std::string dir_;
-  std::unique_ptr<testing::Dynamemd> daemon_;
-  std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<v1::Dynamem::Stub> stub_;
 };
 
 TEST_F(ServiceTest, SessionsCreateGetListDelete) {
