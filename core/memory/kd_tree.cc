@@ -15,6 +15,7 @@ namespace {
 constexpr int kLeafSize = 10;        // main tree: at most this many slots per leaf
 constexpr int kDynLeafSize = 16;     // dynamic tree: slots per leaf record
 constexpr int kMaxDynDepth = 48;     // dynamic leaves this deep chain instead of splitting
+constexpr int kMergeAtMost = 14;     // sibling dynamic leaves holding this many in all merge
 constexpr size_t kSyncBelow = 1024;  // smaller memories rebuild at once (within ~0.2 ms)
 constexpr size_t kMinPending = 32;   // never rebuild for fewer tombstones
 // The rebuild rule (kd_tree.h): too many tombstones, or too many chained samples in a dynamic
@@ -250,16 +251,39 @@ class KdIndex::DynamicTree {
   const float* leaf_box(int32_t leaf) const { return leaf_boxes_.row(leaf); }
   const PeriodicBox& box() const { return box_; }
   size_t Bytes() const {
-    return nodes_.Bytes() + leaves_.Bytes() + leaf_boxes_.Bytes() + box_.Bytes();
+    return nodes_.Bytes() + leaves_.Bytes() + leaf_boxes_.Bytes() + box_.Bytes() +
+           (free_nodes_.capacity() + free_leaves_.capacity()) * sizeof(int32_t);
   }
   void Clear(const CompiledMetric& metric) {
     nodes_.clear();
     leaves_.clear();
     leaf_boxes_.clear();
+    free_nodes_ = {};
+    free_leaves_ = {};
     box_.Clear(metric);
     root_ = 0;
     size_ = 0;
     chained_ = 0;
+  }
+
+  // Removes `slot` (in this tree, precondition; its input still readable) from its leaf: the
+  // last slot of the chain takes its place, and a leaf left empty goes with its parent node,
+  // whose other child takes the parent's place. Bounds and boxes are not narrowed (they stay
+  // supersets of their points, so pruning stays exact); what they lose in tightness the
+  // inserts that follow a robot's trajectories back into a region refill.
+  void Erase(const SampleStore& store, Slot slot) {
+    [[maybe_unused]] const EraseResult result = Erase(store, store.input(slot), slot, &root_);
+    assert(result != EraseResult::kNotFound);
+    if (--size_ == 0) {
+      // Keeps the box: Clear would need the metric, and an empty tree is never searched.
+      nodes_.clear();
+      leaves_.clear();
+      leaf_boxes_.clear();
+      free_nodes_ = {};
+      free_leaves_ = {};
+      root_ = 0;
+      chained_ = 0;
+    }
   }
 
   void Insert(const SampleStore& store, const CompiledMetric& metric, Slot slot) {
@@ -299,12 +323,107 @@ class KdIndex::DynamicTree {
   }
 
  private:
+  enum class EraseResult { kNotFound, kErased, kLeafEmptied };
+
+  // Looks for `slot` at input `x` in the subtree `*link` refers to. A value equal to both
+  // bounds of a split (after their float rounding) may sit on either side: both are tried.
+  EraseResult Erase(const SampleStore& store, const double* x, Slot slot, Child* link) {
+    if (*link < 0) return EraseFromLeaf(store, ~*link, slot);
+    const int32_t index = *link;
+    Node& node = nodes_[index];
+    const double v = x[node.dim];
+    for (Child* side : {&node.left, &node.right}) {
+      if (side == &node.left ? !(v <= node.divlow) : !(v >= node.divhigh)) continue;
+      const EraseResult result = Erase(store, x, slot, side);
+      if (result == EraseResult::kNotFound) continue;
+      if (result == EraseResult::kLeafEmptied) {
+        free_leaves_.push_back(~*side);
+        *link = side == &node.left ? node.right : node.left;
+        free_nodes_.push_back(index);
+      } else if (node.left < 0 && node.right < 0) {
+        MergeLeaves(link);
+      }
+      return EraseResult::kErased;
+    }
+    return EraseResult::kNotFound;
+  }
+
+  // Two unchained leaf children that together hold at most kMergeAtMost slots become one leaf
+  // in their parent's place: a memory whose old samples leave (FIFO) keeps its leaves filled
+  // instead of accumulating thin ones (measured on the FIFO of BM_IndexBytes: 19.1 bytes per
+  // sample without merging, 17.3 merging at 12 slots, 16.7 at 14 or 16). Below a split's 17
+  // slots, so that a merged leaf does not split again at the next insert.
+  void MergeLeaves(Child* link) {
+    const Node& node = nodes_[*link];
+    Leaf& left = leaves_[~node.left];
+    const Leaf& right = leaves_[~node.right];
+    if (left.next >= 0 || right.next >= 0 || left.count + right.count > kMergeAtMost) return;
+    float* box = leaf_boxes_.row(~node.left);
+    const float* other = leaf_boxes_.row(~node.right);
+    for (int d = 0; d < dim_; ++d) {
+      box[d] = std::min(box[d], other[d]);
+      box[dim_ + d] = std::max(box[dim_ + d], other[dim_ + d]);
+    }
+    std::copy_n(right.slots, right.count, left.slots + left.count);
+    left.count += right.count;
+    free_leaves_.push_back(~node.right);
+    free_nodes_.push_back(*link);
+    *link = node.left;
+  }
+
+  EraseResult EraseFromLeaf(const SampleStore& store, int32_t head, Slot slot) {
+    int32_t record = head, last = head, before_last = -1;
+    int32_t at = -1, found_in = -1;
+    for (; record >= 0; record = leaves_[record].next) {
+      const Leaf& l = leaves_[record];
+      for (int32_t i = 0; i < l.count && at < 0; ++i) {
+        if (l.slots[i] == slot) at = i, found_in = record;
+      }
+      if (l.next >= 0) before_last = record;
+      last = record;
+    }
+    if (at < 0) return EraseResult::kNotFound;
+    Leaf& tail = leaves_[last];
+    const Slot moved = tail.slots[--tail.count];
+    if (found_in != last || at != tail.count) {
+      leaves_[found_in].slots[at] = moved;
+      if (found_in != head) ExtendLeafBox(found_in, store.input(moved));
+    }
+    if (last != head) {
+      --chained_;
+      if (tail.count == 0) {
+        leaves_[before_last].next = -1;
+        free_leaves_.push_back(last);
+      }
+    }
+    return leaves_[head].count == 0 ? EraseResult::kLeafEmptied : EraseResult::kErased;
+  }
+
   int32_t NewLeaf() {
-    leaves_.push_back(Leaf{});
-    leaves_.back().count = 0;
-    leaves_.back().next = -1;
-    ClearBox(leaf_boxes_.push_back());
-    return static_cast<int32_t>(leaves_.size() - 1);
+    int32_t leaf;
+    if (!free_leaves_.empty()) {
+      leaf = free_leaves_.back();
+      free_leaves_.pop_back();
+    } else {
+      leaves_.push_back(Leaf{});
+      leaf_boxes_.push_back();
+      leaf = static_cast<int32_t>(leaves_.size() - 1);
+    }
+    leaves_[leaf].count = 0;
+    leaves_[leaf].next = -1;
+    ClearBox(leaf_boxes_.row(leaf));
+    return leaf;
+  }
+
+  Child NewNode(const Node& node) {
+    if (free_nodes_.empty()) {
+      nodes_.push_back(node);
+      return static_cast<Child>(nodes_.size() - 1);
+    }
+    const Child index = free_nodes_.back();
+    free_nodes_.pop_back();
+    nodes_[index] = node;
+    return index;
   }
 
   void ClearBox(float* box) const {
@@ -380,8 +499,7 @@ class KdIndex::DynamicTree {
       ExtendLeafBox(target, store.input(s));
     }
     const double divlow = *(std::lower_bound(keys, keys + kDynLeafSize + 1, split) - 1);
-    *link = static_cast<Child>(nodes_.size());
-    nodes_.push_back(
+    *link = NewNode(
         {RoundUp(divlow), RoundDown(split), ~leaf, ~right_leaf, static_cast<uint32_t>(best_dim)});
     return true;
   }
@@ -390,6 +508,9 @@ class KdIndex::DynamicTree {
   BlockVector<Node> nodes_;
   BlockVector<Leaf> leaves_;
   RowBlocks<float> leaf_boxes_;
+  // Nodes and leaf records that Erase freed, reused before the vectors grow.
+  std::vector<Child> free_nodes_;
+  std::vector<int32_t> free_leaves_;
   PeriodicBox box_;
   Child root_ = 0;
   size_t size_ = 0;
@@ -863,12 +984,8 @@ void KdIndex::Insert(Slot slot) {
     last_mutation_work_ = 0;
     return;
   }
-  if (builder_ != nullptr) {
-    fresh_->Set(slot);
-    pending_->Insert(*store_, *metric_, slot);
-  } else {
-    active_->Insert(*store_, *metric_, slot);
-  }
+  fresh_->Set(slot);
+  (builder_ != nullptr ? pending_ : active_)->Insert(*store_, *metric_, slot);
   AfterMutation();
 }
 
@@ -884,8 +1001,16 @@ void KdIndex::Remove(Slot slot) {
     }
     return;
   }
-  dead_->Set(slot);
-  ++tombstones_;
+  // A slot of the dynamic tree that takes inserts leaves it at once and goes back to the store;
+  // one that the main tree or a build in progress refers to is tombstoned.
+  if (fresh_->Get(slot)) {
+    (builder_ != nullptr ? pending_ : active_)->Erase(*store_, slot);
+    fresh_->Clear(slot);
+    store_->Release(slot);
+  } else {
+    dead_->Set(slot);
+    ++tombstones_;
+  }
   AfterMutation();
 }
 
@@ -924,6 +1049,7 @@ void KdIndex::LearnOrder(bool second_supplied_nearest) const {
 }
 
 void KdIndex::StartBuild() {
+  fresh_->ClearAll();  // active_'s slots are the snapshot's now
   builder_ = std::make_unique<Builder>(*store_, *metric_, *dead_, *fresh_);
   const int64_t work = Builder::EstimatedWork(*store_, *metric_);
   const int64_t mutations = std::max<int64_t>(1, store_->size() / kBuildSpread);
@@ -940,7 +1066,6 @@ void KdIndex::FinishBuild() {
   builder_.reset();
   active_->Clear(*metric_);
   std::swap(active_, pending_);
-  fresh_->ClearAll();
   ++rebuilds_;
 }
 
@@ -951,6 +1076,16 @@ void KdIndex::DeferIndexing() {
     FinishBuild();
   }
   deferred_ = true;
+}
+
+void KdIndex::InsertDeferred() {
+  if (!deferred_) return;
+  deferred_ = false;
+  const std::unique_ptr<Bits> deferred = std::move(unindexed_);
+  unindexed_ = std::make_unique<Bits>();
+  store_->ForEachById([&](Slot s) {
+    if (deferred->Get(s)) Insert(s);
+  });
 }
 
 void KdIndex::Rebuild() {

@@ -3,8 +3,9 @@
 // kd-tree: each cell's lower bound in a periodic dimension is the distance the shorter way round).
 //
 // Ownership: borrows the SampleStore and the CompiledMetric (both must outlive it); indexes
-// slots, never copies sample values. A removed slot stays tombstoned, and is handed back to the
-// store (SampleStore::Release) only when no tree and no build in progress refers to it.
+// slots, never copies sample values. A removed slot leaves the dynamic tree that takes inserts
+// at once and goes back to the store (SampleStore::Release); one that the main tree or a build
+// in progress refers to stays tombstoned until no tree and no build refers to it.
 // Thread safety: thread-compatible. FindNearest is const and keeps all scratch on its own stack,
 // so concurrent queries are safe (the only state it writes is the search-order heuristic below,
 // relaxed atomics that affect which tree is searched first, never the answer);
@@ -21,7 +22,14 @@
 //    split at the median of its points (below depth 48; deeper or identical points chain
 //    leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
 //    the bounding box of its points, which prunes leaves that trajectories fill as thin slabs;
-//  - removed samples are tombstoned (one bit per slot) and skipped by every search.
+//  - removal from the dynamic tree that takes inserts is in place: the sample's leaf is found by
+//    descending with its input, the chain's last slot takes its place, a leaf left empty goes
+//    with its parent (the sibling takes the parent's place), and two sibling leaves that hold
+//    at most 14 slots together merge, so a FIFO memory's leaves stay filled; bounds and boxes
+//    are not narrowed (supersets of their points, so pruning stays exact). A FIFO memory that
+//    grew in one dynamic tree keeps it: its evictions never tombstone and never start a build;
+//  - removed samples of the main tree (and of a dynamic tree frozen while a build runs) are
+//    tombstoned (one bit per slot) and skipped by every search.
 //  Queries search the dynamic trees (newest first) and the main tree, each nearer child first
 //  with nanoflann's incremental bound, in the order that recent queries favour: the group
 //  searched first sets the K-th distance that prunes the other, and which group holds the
@@ -34,9 +42,10 @@
 //  With periodic dimensions every tree also keeps its points' bounding box there, where the
 //  search starts, so that one split already gives a cell shorter than the period.
 //  Rebuild rule. A new main tree is built from every live sample when either
-//   - the tombstones exceed a quarter of the live samples (a FIFO memory at capacity starts a
-//     build every quarter capacity of inserts; with the removals during a build, the tombstones
-//     stay below about 3/8 of the live samples), or
+//   - the tombstones exceed a quarter of the live samples (a FIFO memory at capacity that has
+//     a main tree, after a rebuild or a bulk load, starts a build every quarter capacity of
+//     inserts; with the removals during a build, the tombstones stay below about 3/8 of the live
+//     samples), or
 //   - more than 1/16 of the live samples sit in chained leaf records of the dynamic tree
 //     (leaves at depth 48 chain instead of splitting) and it holds at least half the live
 //     samples. An insert order that keeps growing one region (sorted along a dimension)
@@ -46,10 +55,11 @@
 //     rule before it did. An unbounded random walk keeps exploring and chains too (a 3-d walk
 //     of 0.1 steps is rebuilt once by 4e4 samples); trajectories in a bounded state space
 //     (episodes, as a robot's and the benchmarks') are not rebuilt.
-//  So a memory that grows along such trajectories keeps every sample in one dynamic tree and
-//  queries search one tree: a main tree plus a dynamic tree of half the density cost about twice
-//  one tree (both intersect the K-ball in as many leaves), and the dynamic tree's leaf boxes and
-//  one-sided splits of equal values (a discrete action dimension) prune better than the main tree.
+//  So a memory that grows along such trajectories, and then evicts its oldest at capacity,
+//  keeps every sample in one dynamic tree and queries search one tree: a main tree plus a
+//  dynamic tree of half the density cost about twice one tree (both intersect the K-ball in as
+//  many leaves), and the dynamic tree's leaf boxes and one-sided splits of equal values (a
+//  discrete action dimension) prune better than the main tree.
 //  Below 1024 live samples the new tree is built at once (as by Rebuild: each median by
 //  std::nth_element over the node's gathered keys). Above, it is built incrementally: a
 //  resumable builder (snapshot copy, then per node a resumable quickselect and a scan of its
@@ -119,6 +129,11 @@ class KdIndex {
   // incremental rebuilds as the memory grows). FindNearest is not allowed meanwhile (its answer
   // would miss the deferred slots; Memory scans instead). Finishes a build in progress first.
   void DeferIndexing();
+  // Ends a deferral by indexing each deferred slot as Insert does, in id order (into the
+  // dynamic tree, with the usual rebuild rule), instead of building one main tree as Rebuild
+  // does: for a memory at capacity, whose evictions a dynamic tree takes in place while they
+  // would tombstone a main tree away and rebuild it every quarter capacity.
+  void InsertDeferred();
   bool deferred() const { return deferred_; }
 
   // The exact K nearest live samples to `query` (dim values), nearest first, ties by smaller id.
@@ -148,8 +163,10 @@ class KdIndex {
   // samples go to pending_ (then active_ holds what was inserted before the build started).
   std::unique_ptr<DynamicTree> active_;
   std::unique_ptr<DynamicTree> pending_;
-  std::unique_ptr<Bits> dead_;   // tombstoned slots
-  std::unique_ptr<Bits> fresh_;  // slots inserted while the build runs (not in its snapshot)
+  std::unique_ptr<Bits> dead_;  // tombstoned slots
+  // Slots of the dynamic tree that takes inserts: active_, or pending_ while a build runs (then
+  // they are not in its snapshot). They are removed in place; every other slot is tombstoned.
+  std::unique_ptr<Bits> fresh_;
   // Under DeferIndexing: the slots inserted since, in no tree.
   bool deferred_ = false;
   std::unique_ptr<Bits> unindexed_;

@@ -131,6 +131,15 @@ void Memory::DeferIndexing() {
   if (index_ != nullptr) index_->DeferIndexing();
 }
 
+void Memory::IndexDeferred() {
+  if (index_ == nullptr) return;
+  if (options_.capacity > 0) {
+    index_->InsertDeferred();
+  } else {
+    index_->Rebuild();
+  }
+}
+
 bool Memory::indexing_deferred() const { return index_ != nullptr && index_->deferred(); }
 
 KdIndexStats Memory::index_stats() const {

@@ -99,6 +99,11 @@ class Memory {
   // after RebuildIndex equal those of a memory filled online (they are exact, ties by id, so the
   // tree's shape does not show). No effect under SearchStrategy::kScan.
   void DeferIndexing();
+  // Ends DeferIndexing the way that suits the memory: without a capacity as RebuildIndex (one
+  // main tree); with a capacity by indexing the deferred samples as Add does, into the dynamic
+  // tree, which takes the evictions to come in place (a main tree would be tombstoned away by
+  // them and rebuilt every quarter capacity). Answers are the same either way.
+  void IndexDeferred();
   bool indexing_deferred() const;
   // Counters of the kd-tree (rebuilds, dynamic and tombstoned samples); zeros under kScan.
   KdIndexStats index_stats() const;

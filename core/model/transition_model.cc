@@ -182,9 +182,9 @@ void TransitionModel::DeferIndexing() {
   inverse_memory_->DeferIndexing();
 }
 
-void TransitionModel::RebuildIndex() {
-  forward_memory_->RebuildIndex();
-  inverse_memory_->RebuildIndex();
+void TransitionModel::IndexDeferred() {
+  forward_memory_->IndexDeferred();
+  inverse_memory_->IndexDeferred();
 }
 
 absl::StatusOr<Prediction> TransitionModel::PredictNext(absl::Span<const double> state,

@@ -5,7 +5,7 @@
 // Memory; every transition is added to both under the same id, so FIFO eviction keeps them equal.
 //
 // Ownership: owns both memories and both models. Thread safety: thread-compatible; the const
-// predictions may run concurrently, AddTransition, DeferIndexing and RebuildIndex need
+// predictions may run concurrently, AddTransition, DeferIndexing and IndexDeferred need
 // exclusive access.
 #ifndef DYNAMEM_CORE_MODEL_TRANSITION_MODEL_H_
 #define DYNAMEM_CORE_MODEL_TRANSITION_MODEL_H_
@@ -76,10 +76,10 @@ class TransitionModel {
                                          std::vector<SampleId>* evicted = nullptr);
 
   // Bulk loading of both memories (Memory::DeferIndexing): transitions added until
-  // RebuildIndex are stored, numbered and evicted as always; RebuildIndex indexes them all at
-  // once. Predictions in between are exact (linear scans).
+  // IndexDeferred are stored, numbered and evicted as always; IndexDeferred indexes them all
+  // (Memory::IndexDeferred). Predictions in between are exact (linear scans).
   void DeferIndexing();
-  void RebuildIndex();
+  void IndexDeferred();
 
   // The forward prediction over [s', r] (state_dim + 1 outputs, the reward last).
   absl::StatusOr<Prediction> PredictNext(absl::Span<const double> state,

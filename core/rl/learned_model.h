@@ -6,7 +6,7 @@
 // a predicted state is the task's, since the agent is told when a trial ends. A transition that
 // is already stored bit for bit is not stored again (see Observe).
 // Borrows the task (it must outlive the model); owns its TransitionModel. Thread safety: Observe,
-// DeferIndexing and RebuildIndex need exclusive access; Predict and LeadIns may run concurrently
+// DeferIndexing and IndexDeferred need exclusive access; Predict and LeadIns may run concurrently
 // (per-thread scratch).
 #ifndef DYNAMEM_CORE_RL_LEARNED_MODEL_H_
 #define DYNAMEM_CORE_RL_LEARNED_MODEL_H_
@@ -77,12 +77,12 @@ class LearnedModel final : public Model {
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
                        absl::Span<const double> next_state, bool terminal) override;
   // Bulk loading (a host replaying its stored transitions): Observe calls between DeferIndexing
-  // and RebuildIndex store, number, evict and skip repeats exactly as always, but the kd-trees
-  // are built once at RebuildIndex instead of growing with every transition
+  // and IndexDeferred store, number, evict and skip repeats exactly as always, but the kd-trees
+  // are built once at IndexDeferred instead of growing with every transition
   // (TransitionModel::DeferIndexing), so the model then answers exactly as one filled by Observe
   // alone. Predict and LeadIns in between are exact but scan the memories linearly.
   void DeferIndexing() { transitions_->DeferIndexing(); }
-  void RebuildIndex() { transitions_->RebuildIndex(); }
+  void IndexDeferred() { transitions_->IndexDeferred(); }
   // accepted = false while fewer than K transitions are stored, when the fit is degenerate, or when
   // an interval exceeds its limit.
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,

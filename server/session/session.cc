@@ -166,7 +166,7 @@ absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
     ++learned_;
     return absl::OkStatus();
   });
-  model_->RebuildIndex();
+  model_->IndexDeferred();
   if (!read.ok()) return read;
   return count;
 }

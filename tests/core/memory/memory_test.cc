@@ -324,6 +324,48 @@ TEST(MemoryTest, DeferredIndexingStaysExact) {
   }
 }
 
+// IndexDeferred ends a deferral as suits the memory: one main tree without a capacity; at
+// capacity the deferred samples go into the dynamic tree as Add would put them, and the
+// evictions that follow leave it in place (no tombstone, no build). Exact all along.
+TEST(MemoryTest, IndexDeferredSuitsTheMemory) {
+  for (size_t capacity : {size_t{0}, size_t{4000}}) {
+    SCOPED_TRACE(capacity);
+    MemoryOptions o;
+    o.input_dim = 3;
+    o.output_dim = 1;
+    o.capacity = capacity;
+    o.metric.periods = {2 * kPi, 0.0, 0.0};
+    Harness h(o);
+    std::mt19937_64 rng(47);
+    std::uniform_real_distribution<double> box(-kPi, kPi);
+    auto random_point = [&] { return std::vector<double>{box(rng), box(rng), box(rng)}; };
+    h.tree().DeferIndexing();
+    for (int i = 0; i < 9000; ++i) {
+      h.Add(random_point());
+      if (i % 101 == 0) h.Remove(h.RandomLiveId(rng));
+    }
+    h.tree().IndexDeferred();
+    EXPECT_FALSE(h.tree().indexing_deferred());
+    KdIndexStats s = h.tree().index_stats();
+    EXPECT_EQ(s.main_size, capacity > 0 ? 0u : h.size());
+    EXPECT_EQ(s.dynamic_size, capacity > 0 ? h.size() : 0u);
+    EXPECT_EQ(s.tombstones, 0u);
+    for (int i = 0; i < 100; ++i) EXPECT_EQ(h.Check(random_point(), 1 + i % 9), 0);
+    for (int i = 0; i < 6000; ++i) {
+      h.Add(random_point());
+      if (i % 500 == 0) {
+        EXPECT_EQ(h.Check(random_point(), 5), 0);
+      }
+    }
+    if (capacity > 0) {
+      s = h.tree().index_stats();
+      EXPECT_EQ(s.rebuilds, 0u);
+      EXPECT_EQ(s.tombstones, 0u);
+      EXPECT_EQ(s.dynamic_size, capacity);
+    }
+  }
+}
+
 // The search order follows the queries: spread-out queries find their nearest neighbours in the
 // main tree, which holds most samples, and make it go first; queries next to the newest
 // samples make the dynamic trees go first again. Answers are exact in either order.
@@ -489,6 +531,93 @@ TEST(MemoryTest, GrowingMemoryKeepsOneTree) {
   EXPECT_EQ(s.rebuilds, 0u);
   EXPECT_EQ(s.main_size, 0u);
   EXPECT_EQ(s.dynamic_size, h.size());
+}
+
+// A FIFO memory along bounded trajectories, with removals by id besides the evictions: the
+// dynamic tree removes in place (its leaves found by descending, emptied leaves collapsed,
+// thin siblings merged), so nothing is ever tombstoned, no main tree is ever built, and the
+// index's bytes per sample stay bounded; every answer stays exact, at the seam of a periodic
+// dimension too.
+TEST(MemoryTest, FifoMemoryRemovesInPlaceAndKeepsOneTree) {
+  MemoryOptions o;
+  o.input_dim = 3;
+  o.output_dim = 1;
+  o.capacity = 30000;
+  o.metric.periods = {2 * kPi, 0.0, 0.0};
+  Harness h(o);
+  std::mt19937_64 rng(41);
+  std::uniform_real_distribution<double> start(-1.0, 1.0);
+  std::normal_distribution<double> kick(0.0, 0.02);
+  std::vector<double> x(3), v(3);
+  double max_bytes = 0;
+  for (int i = 0; i < 90000; ++i) {
+    for (int d = 0; d < 3; ++d) {
+      if (i % 200 == 0) x[d] = (d == 0 ? kPi : 1.0) * start(rng), v[d] = 0.0;
+      v[d] = 0.97 * v[d] + (d == 0 ? 5 : 1) * kick(rng);
+      x[d] += v[d];
+    }
+    x[0] = std::remainder(x[0], 2 * kPi);
+    h.Add(x);
+    if (i % 7 == 0 && h.size() > 1) h.Remove(h.RandomLiveId(rng));
+    if (i % 1000 == 0) {
+      std::vector<double> q = x;
+      for (double& c : q) c += kick(rng);
+      EXPECT_EQ(h.Check(q, 5), 0);
+      EXPECT_EQ(h.Check({kPi * start(rng), start(rng), start(rng)}, 9), 0);
+      EXPECT_EQ(h.Check({3.14, start(rng), start(rng)}, 5), 0);
+    }
+    if (i >= 40000 && i % 256 == 0) {
+      max_bytes = std::max(max_bytes, double(h.tree().IndexBytes()) / h.tree().size());
+    }
+  }
+  const KdIndexStats s = h.tree().index_stats();
+  EXPECT_EQ(s.rebuilds, 0u);
+  EXPECT_EQ(s.main_size, 0u);
+  EXPECT_EQ(s.tombstones, 0u);
+  EXPECT_EQ(s.dynamic_size, h.size());
+  // A growing memory's index holds about 15 bytes per sample (IndexOverheadIsSmall); a FIFO
+  // one whose leaves thinned out without merging held 19 (docs/benchmarks.md).
+  EXPECT_LT(max_bytes, 18.5);
+}
+
+// Removing every sample, in random order, empties the dynamic tree leaf by leaf (collapsing
+// and merging down to the root) with exact answers all the way, and it grows again after.
+// The second round puts the points on a coarse grid: many coincide (chained leaves, a main
+// tree built by the chain rule) and share split values (either side of a split may hold them).
+TEST(MemoryTest, RemovingEverySampleStaysExact) {
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  Harness h(o);
+  std::mt19937_64 rng(43);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  std::uniform_int_distribution<int> grid(0, 9);
+  for (int round = 0; round < 2; ++round) {
+    for (int i = 0; i < 3000; ++i) {
+      if (round == 0) {
+        h.Add({unit(rng), unit(rng)});
+      } else {
+        h.Add({0.1 * grid(rng), i % 3 == 0 ? unit(rng) : 0.5});
+      }
+    }
+    if (round == 0) {
+      EXPECT_EQ(h.tree().index_stats().rebuilds, 0u);
+    } else {
+      EXPECT_GT(h.tree().index_stats().rebuilds, 0u);
+    }
+    while (h.size() > 0) {
+      h.Remove(h.RandomLiveId(rng));
+      if (h.size() % 97 == 0 && h.size() > 0) {
+        EXPECT_EQ(h.Check({unit(rng), unit(rng)}, 1 + h.size() % 11), 0);
+      }
+    }
+    EXPECT_EQ(h.tree().index_stats().dynamic_size, 0u);
+    if (round == 0) {
+      EXPECT_EQ(h.tree().index_stats().tombstones, 0u);
+    }
+  }
+  h.Add({0.25, 0.75});
+  EXPECT_EQ(h.Check({0.0, 0.0}, 3), 0);
 }
 
 // Adversarial insert orders for the depth rule: sorted along one dimension (ascending,

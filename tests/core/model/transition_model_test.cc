@@ -211,10 +211,13 @@ TEST_F(LinearSystemTest, DeferredIndexingAnswersAsOnline) {
   EXPECT_TRUE(bulk->forward_memory().indexing_deferred());
   EXPECT_TRUE(bulk->inverse_memory().indexing_deferred());
   Fill(*bulk, 4000, 41);
-  bulk->RebuildIndex();
+  bulk->IndexDeferred();
   EXPECT_FALSE(bulk->forward_memory().indexing_deferred());
   EXPECT_FALSE(bulk->inverse_memory().indexing_deferred());
-  EXPECT_EQ(bulk->inverse_memory().index_stats().main_size, 1500u);
+  // At capacity, IndexDeferred puts the samples in the dynamic tree, which takes the evictions
+  // in place (Memory::IndexDeferred).
+  EXPECT_EQ(bulk->inverse_memory().index_stats().dynamic_size, 1500u);
+  EXPECT_EQ(bulk->inverse_memory().index_stats().main_size, 0u);
   ASSERT_EQ(bulk->size(), online->size());
   std::mt19937_64 rng(43);
   std::uniform_real_distribution<double> u(-1.0, 1.0);

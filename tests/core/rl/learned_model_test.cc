@@ -221,7 +221,7 @@ PendulumTransitionsWithRepeats(const PendulumTask& task, int n) {
   return out;
 }
 
-// The bulk path (DeferIndexing, Observe each, RebuildIndex) gives the model that Observe alone
+// The bulk path (DeferIndexing, Observe each, IndexDeferred) gives the model that Observe alone
 // gives: the same ids and values, the same repeats skipped, and bit for bit the same forward
 // answers and lead-ins, across the periodic angle's seam, with and without a capacity.
 TEST(LearnedModelTest, DeferredIndexingAnswersAsObserve) {
@@ -252,7 +252,7 @@ TEST(LearnedModelTest, DeferredIndexingAnswersAsObserve) {
         EXPECT_TRUE(SameBits(got, want));
       }
     }
-    bulk->RebuildIndex();
+    bulk->IndexDeferred();
     EXPECT_GT(online->repeats(), 500);
     EXPECT_EQ(bulk->repeats(), online->repeats());
     ASSERT_EQ(bulk->size(), online->size());
@@ -269,7 +269,9 @@ TEST(LearnedModelTest, DeferredIndexingAnswersAsObserve) {
           EXPECT_TRUE(SameBits(y, online->transitions().forward_memory().output(id)));
         });
     EXPECT_EQ(bulk_ids, online_ids);
-    EXPECT_EQ(bulk->transitions().forward_memory().index_stats().main_size, bulk->size());
+    // Without a capacity one main tree; at capacity the dynamic tree (Memory::IndexDeferred).
+    const KdIndexStats stats = bulk->transitions().forward_memory().index_stats();
+    EXPECT_EQ(capacity > 0 ? stats.dynamic_size : stats.main_size, bulk->size());
 
     std::vector<ModelLeadIn> got_in, want_in;
     int accepted = 0, lead_ins = 0;
