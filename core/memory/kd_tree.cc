@@ -12,10 +12,13 @@
 namespace dynamem {
 namespace {
 
-constexpr int kLeafSize = 10;        // main tree: at most this many slots per leaf
-constexpr int kDynLeafSize = 16;     // dynamic tree: slots per leaf record
+constexpr int kLeafSize = 10;  // main tree: at most this many slots per leaf
+// Dynamic tree: slots per leaf record. 20 rather than 16: the FIFO memory of BM_IndexBytes
+// holds 15.3 instead of 16.3 index bytes per sample, the growing one 13.7 instead of 14.6, at
+// the same online and agent query times (docs/benchmarks.md).
+constexpr int kDynLeafSize = 20;
 constexpr int kMaxDynDepth = 48;     // dynamic leaves this deep chain instead of splitting
-constexpr int kMergeAtMost = 14;     // sibling dynamic leaves holding this many in all merge
+constexpr int kMergeAtMost = 18;     // sibling dynamic leaves holding this many in all merge
 constexpr size_t kSyncBelow = 1024;  // smaller memories rebuild at once (within ~0.2 ms)
 constexpr size_t kMinPending = 32;   // never rebuild for fewer tombstones
 // The rebuild rule (kd_tree.h): too many tombstones, or too many chained samples in a dynamic
@@ -226,10 +229,21 @@ class KdIndex::DynamicTree {
     Child right;
     uint32_t dim;
   };
+  // A leaf record: its slots fill the array from the front, kNoSlot marks the free entries (no
+  // count field: 4 bytes less a record, 0.4 bytes per sample).
   struct Leaf {
     Slot slots[kDynLeafSize];
-    int32_t count;
     int32_t next;  // overflow chain, -1 at the end
+
+    int32_t count() const {
+      int32_t n = 0;
+      while (n < kDynLeafSize && slots[n] != kNoSlot) ++n;
+      return n;
+    }
+    void Clear() {
+      std::fill_n(slots, kDynLeafSize, kNoSlot);
+      next = -1;
+    }
   };
 
   explicit DynamicTree(const CompiledMetric& metric) : dim_(metric.dim), leaf_boxes_(2 * dim_) {
@@ -316,7 +330,7 @@ class KdIndex::DynamicTree {
       ++depth;
     }
     const int32_t leaf = ~*link;
-    if (leaves_[leaf].count < kDynLeafSize || leaves_[leaf].next >= 0 || depth >= kMaxDynDepth ||
+    if (leaves_[leaf].count() < kDynLeafSize || leaves_[leaf].next >= 0 || depth >= kMaxDynDepth ||
         !Split(store, metric, link, slot)) {
       Append(store, leaf, slot);
     }
@@ -350,22 +364,22 @@ class KdIndex::DynamicTree {
 
   // Two unchained leaf children that together hold at most kMergeAtMost slots become one leaf
   // in their parent's place: a memory whose old samples leave (FIFO) keeps its leaves filled
-  // instead of accumulating thin ones (measured on the FIFO of BM_IndexBytes: 19.1 bytes per
-  // sample without merging, 17.3 merging at 12 slots, 16.7 at 14 or 16). Below a split's 17
-  // slots, so that a merged leaf does not split again at the next insert.
+  // instead of accumulating thin ones (measured on the FIFO of BM_IndexBytes with leaves of 16:
+  // 19.1 bytes per sample without merging, 17.3 merging at 12 slots, 16.7 at 14 or 16). Below
+  // a full leaf, so that a merged leaf does not split again at the next insert.
   void MergeLeaves(Child* link) {
     const Node& node = nodes_[*link];
     Leaf& left = leaves_[~node.left];
     const Leaf& right = leaves_[~node.right];
-    if (left.next >= 0 || right.next >= 0 || left.count + right.count > kMergeAtMost) return;
+    const int32_t left_count = left.count(), right_count = right.count();
+    if (left.next >= 0 || right.next >= 0 || left_count + right_count > kMergeAtMost) return;
     float* box = leaf_boxes_.row(~node.left);
     const float* other = leaf_boxes_.row(~node.right);
     for (int d = 0; d < dim_; ++d) {
       box[d] = std::min(box[d], other[d]);
       box[dim_ + d] = std::max(box[dim_ + d], other[dim_ + d]);
     }
-    std::copy_n(right.slots, right.count, left.slots + left.count);
-    left.count += right.count;
+    std::copy_n(right.slots, right_count, left.slots + left_count);
     free_leaves_.push_back(~node.right);
     free_nodes_.push_back(*link);
     *link = node.left;
@@ -376,7 +390,7 @@ class KdIndex::DynamicTree {
     int32_t at = -1, found_in = -1;
     for (; record >= 0; record = leaves_[record].next) {
       const Leaf& l = leaves_[record];
-      for (int32_t i = 0; i < l.count && at < 0; ++i) {
+      for (int32_t i = 0; i < kDynLeafSize && at < 0; ++i) {
         if (l.slots[i] == slot) at = i, found_in = record;
       }
       if (l.next >= 0) before_last = record;
@@ -384,19 +398,21 @@ class KdIndex::DynamicTree {
     }
     if (at < 0) return EraseResult::kNotFound;
     Leaf& tail = leaves_[last];
-    const Slot moved = tail.slots[--tail.count];
-    if (found_in != last || at != tail.count) {
+    const int32_t tail_end = tail.count() - 1;
+    const Slot moved = tail.slots[tail_end];
+    tail.slots[tail_end] = kNoSlot;
+    if (found_in != last || at != tail_end) {
       leaves_[found_in].slots[at] = moved;
       if (found_in != head) ExtendLeafBox(found_in, store.input(moved));
     }
     if (last != head) {
       --chained_;
-      if (tail.count == 0) {
+      if (tail_end == 0) {
         leaves_[before_last].next = -1;
         free_leaves_.push_back(last);
       }
     }
-    return leaves_[head].count == 0 ? EraseResult::kLeafEmptied : EraseResult::kErased;
+    return leaves_[head].slots[0] == kNoSlot ? EraseResult::kLeafEmptied : EraseResult::kErased;
   }
 
   int32_t NewLeaf() {
@@ -409,8 +425,7 @@ class KdIndex::DynamicTree {
       leaf_boxes_.push_back();
       leaf = static_cast<int32_t>(leaves_.size() - 1);
     }
-    leaves_[leaf].count = 0;
-    leaves_[leaf].next = -1;
+    leaves_[leaf].Clear();
     ClearBox(leaf_boxes_.row(leaf));
     return leaf;
   }
@@ -446,7 +461,7 @@ class KdIndex::DynamicTree {
     const double* x = store.input(slot);
     ExtendLeafBox(leaf, x);
     const int32_t head = leaf;
-    while (leaves_[leaf].count == kDynLeafSize) {
+    while (leaves_[leaf].slots[kDynLeafSize - 1] != kNoSlot) {
       if (leaves_[leaf].next < 0) {
         const int32_t added = NewLeaf();
         leaves_[leaf].next = added;
@@ -457,7 +472,7 @@ class KdIndex::DynamicTree {
       ExtendLeafBox(leaf, x);
       ++chained_;
     }
-    leaves_[leaf].slots[leaves_[leaf].count++] = slot;
+    leaves_[leaf].slots[leaves_[leaf].count()] = slot;
   }
 
   // Splits the full, unchained leaf that `link` refers to, plus `slot`, at the median of the
@@ -491,11 +506,13 @@ class KdIndex::DynamicTree {
     if (split == keys[0]) split = *std::upper_bound(keys, keys + kDynLeafSize + 1, keys[0]);
 
     const int32_t right_leaf = NewLeaf();
-    leaves_[leaf].count = 0;
+    leaves_[leaf].Clear();
     ClearBox(leaf_boxes_.row(leaf));
+    int32_t count[2] = {0, 0};
     for (Slot s : slots) {
-      const int32_t target = store.input(s)[best_dim] < split ? leaf : right_leaf;
-      leaves_[target].slots[leaves_[target].count++] = s;
+      const bool right = !(store.input(s)[best_dim] < split);
+      const int32_t target = right ? right_leaf : leaf;
+      leaves_[target].slots[count[right]++] = s;
       ExtendLeafBox(target, store.input(s));
     }
     const double divlow = *(std::lower_bound(keys, keys + kDynLeafSize + 1, split) - 1);
@@ -909,7 +926,7 @@ struct KdIndex::Search {
         for (int32_t leaf = ~child; leaf >= 0; leaf = t.leaves()[leaf].next) {
           if (leaf != ~child && BoxBound(t.leaf_box(leaf)) > set.limit()) continue;
           const DynamicTree::Leaf& l = t.leaves()[leaf];
-          for (int32_t i = 0; i < l.count; ++i) Visit(l.slots[i]);
+          for (int32_t i = 0; i < kDynLeafSize && l.slots[i] != kNoSlot; ++i) Visit(l.slots[i]);
         }
         return;
       }

@@ -18,14 +18,14 @@
 //    its left half and the min of its right half (nanoflann's divlow / divhigh), so the gap
 //    between them is pruned too, stored as floats rounded outward (cells stay supersets of
 //    their points, so pruning stays exact);
-//  - dynamic trees holding the samples inserted since the main tree was built; a full leaf is
-//    split at the median of its points (below depth 48; deeper or identical points chain
+//  - dynamic trees holding the samples inserted since the main tree was built; a full leaf
+//    (20 slots) is split at the median of its points (below depth 48; deeper or identical points chain
 //    leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
 //    the bounding box of its points, which prunes leaves that trajectories fill as thin slabs;
 //  - removal from the dynamic tree that takes inserts is in place: the sample's leaf is found by
 //    descending with its input, the chain's last slot takes its place, a leaf left empty goes
 //    with its parent (the sibling takes the parent's place), and two sibling leaves that hold
-//    at most 14 slots together merge, so a FIFO memory's leaves stay filled; bounds and boxes
+//    at most 18 slots together merge, so a FIFO memory's leaves stay filled; bounds and boxes
 //    are not narrowed (supersets of their points, so pruning stays exact). A FIFO memory that
 //    grew in one dynamic tree keeps it: its evictions never tombstone and never start a build;
 //  - removed samples of the main tree (and of a dynamic tree frozen while a build runs) are

@@ -460,8 +460,9 @@ TEST(MemoryTest, FloatRoundedBoundsStayExact) {
 
 // Checks the per-insert bound behind the 1 ms target on one insert order: above the
 // synchronous-build size, no mutation does more build work than the step budget plus one node's
-// choice of dimension (32 sampled points times dim). Returns the incremental rebuilds.
-uint64_t CheckBoundedBuildWork(size_t capacity, int n,
+// choice of dimension (32 sampled points times dim). Returns the incremental rebuilds. With
+// `rebuild_at` >= 0, RebuildIndex puts every sample in a main tree after that insert.
+uint64_t CheckBoundedBuildWork(size_t capacity, int n, int rebuild_at,
                                const std::function<void(int, std::vector<double>*)>& next) {
   MemoryOptions o;
   o.input_dim = 3;
@@ -473,6 +474,7 @@ uint64_t CheckBoundedBuildWork(size_t capacity, int n,
   for (int i = 0; i < n; ++i) {
     next(i, &x);
     EXPECT_TRUE(m->Add(x, {0.0}).ok());
+    if (i == rebuild_at) m->RebuildIndex();
     const KdIndexStats s = m->index_stats();
     total_work += s.last_mutation_work;
     if (m->size() >= 1024) {
@@ -486,17 +488,19 @@ uint64_t CheckBoundedBuildWork(size_t capacity, int n,
   return m->index_stats().incremental_rebuilds;
 }
 
-// Both rebuild triggers: FIFO eviction at capacity (tombstones) and an insert order sorted
-// along one dimension (depth), each rebuilding incrementally within the per-insert bound.
+// Both rebuild triggers: FIFO eviction at capacity (tombstones, once the samples sit in a main
+// tree, as after a bulk load) and an insert order sorted along one dimension (depth), each
+// rebuilding incrementally within the per-insert bound.
 TEST(MemoryTest, EveryInsertDoesBoundedBuildWork) {
   std::mt19937_64 rng(29);
   std::normal_distribution<double> step(0.0, 0.1);
-  const uint64_t fifo = CheckBoundedBuildWork(30000, 60000, [&](int, std::vector<double>* x) {
-    for (double& v : *x) v += step(rng);
-  });
+  const uint64_t fifo =
+      CheckBoundedBuildWork(30000, 60000, 29999, [&](int, std::vector<double>* x) {
+        for (double& v : *x) v += step(rng);
+      });
   EXPECT_GE(fifo, 3u);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
-  const uint64_t sorted = CheckBoundedBuildWork(0, 60000, [&](int i, std::vector<double>* x) {
+  const uint64_t sorted = CheckBoundedBuildWork(0, 60000, -1, [&](int i, std::vector<double>* x) {
     *x = {1e-3 * i, 1e-3 * unit(rng), 1e-3 * unit(rng)};
   });
   EXPECT_GE(sorted, 3u);
