@@ -829,7 +829,13 @@ struct KdIndex::Search {
     void Visit(Slot s) {
       if (any_dead && dead.Get(s)) return;
       const double raw = RawDistance<kNorm, kPeriodic, kDim>(m, q, store.input(s), set.limit());
-      if (raw <= set.limit()) set.Offer(raw, s);
+      if (raw <= set.limit()) {
+        set.Offer(raw, s);
+        // A neighbour's output and id are read after the search (the fit, Extract): start
+        // loading them now, so that their cache misses overlap the rest of the search.
+        __builtin_prefetch(store.output(s));
+        __builtin_prefetch(store.id_address(s));
+      }
     }
 
     // The lower bound of the distance from q to a box (dim lows, then dim highs).
@@ -909,6 +915,7 @@ struct KdIndex::Search {
 
     void Static(const StaticTree& t, size_t node, Slot begin, Slot end, int level, double bound) {
       if (level == t.levels) {
+        for (Slot i = begin; i < end; ++i) __builtin_prefetch(store.input(t.perm[i]));
         for (Slot i = begin; i < end; ++i) Visit(t.perm[i]);
         return;
       }
@@ -926,7 +933,13 @@ struct KdIndex::Search {
         for (int32_t leaf = ~child; leaf >= 0; leaf = t.leaves()[leaf].next) {
           if (leaf != ~child && BoxBound(t.leaf_box(leaf)) > set.limit()) continue;
           const DynamicTree::Leaf& l = t.leaves()[leaf];
-          for (int32_t i = 0; i < kDynLeafSize && l.slots[i] != kNoSlot; ++i) Visit(l.slots[i]);
+          // The slots' inputs are scattered over the store: request them all before the first
+          // distance needs one, so that their cache misses overlap.
+          int32_t n = 0;
+          for (; n < kDynLeafSize && l.slots[n] != kNoSlot; ++n) {
+            __builtin_prefetch(store.input(l.slots[n]));
+          }
+          for (int32_t i = 0; i < n; ++i) Visit(l.slots[i]);
         }
         return;
       }

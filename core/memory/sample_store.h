@@ -64,7 +64,10 @@ class SampleStore {
   const double* output(Slot s) const {
     return blocks_[s >> kBlockBits]->outputs.get() + size_t(s & (kBlockSize - 1)) * output_dim_;
   }
-  SampleId id(Slot s) const { return blocks_[s >> kBlockBits]->ids[s & (kBlockSize - 1)]; }
+  SampleId id(Slot s) const { return *id_address(s); }
+  const SampleId* id_address(Slot s) const {
+    return &blocks_[s >> kBlockBits]->ids[s & (kBlockSize - 1)];
+  }
 
   // Calls fn(slot) for every live slot in increasing id order.
   template <typename Fn>
