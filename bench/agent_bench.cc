@@ -41,7 +41,7 @@ class Loop {
     if (kind == AgentKind::kSarsa) {
       agent_ = *TdAgent::Create(td, std::move(q));
     } else {
-      std::unique_ptr<Model> model = FilledModel();
+      std::unique_ptr<Model> model = FilledModel(/*lead_ins=*/kind == AgentKind::kPs);
       if (kind == AgentKind::kDyna) {
         agent_ = *DynaAgent::Create(td, std::move(q), std::move(model), task_);
       } else if (kind == AgentKind::kPs) {
@@ -85,9 +85,11 @@ class Loop {
   // The LLR model at its capacity of 5e4 distinct transitions: 500 trajectories of 100 steps
   // from states uniform over the state space under random actions (a learning run repeats its
   // trajectories, and exact repeats are not stored, so learning alone would take long to fill it).
-  std::unique_ptr<Model> FilledModel() {
+  // Only prioritized sweeping keeps the lead-in memory, as in `dynamem lab pendulum`.
+  std::unique_ptr<Model> FilledModel(bool lead_ins) {
     LearnedModelOptions options;
     options.interval_limit = *IntervalLimitValues(IntervalLimit::kTile, 2);
+    options.lead_ins = lead_ins;
     options.capacity = kMemory;
     std::unique_ptr<LearnedModel> model = *LearnedModel::Create(task_, options);
     std::mt19937_64 rng(2);

@@ -112,9 +112,13 @@ absl::StatusOr<std::unique_ptr<TransitionModel>> TransitionModel::Create(
   memory_options.output_dim = options.state_dim + 1;
   absl::StatusOr<std::unique_ptr<Memory>> forward_memory = Memory::Create(memory_options);
   if (!forward_memory.ok()) return forward_memory.status();
-  memory_options.output_dim = options.state_dim;
-  absl::StatusOr<std::unique_ptr<Memory>> inverse_memory = Memory::Create(memory_options);
-  if (!inverse_memory.ok()) return inverse_memory.status();
+  std::unique_ptr<Memory> inverse_memory;
+  if (options.lead_ins) {
+    memory_options.output_dim = options.state_dim;
+    absl::StatusOr<std::unique_ptr<Memory>> created = Memory::Create(memory_options);
+    if (!created.ok()) return created.status();
+    inverse_memory = *std::move(created);
+  }
 
   LlrOptions forward = options.forward;
   forward.periodic_outputs = PeriodicStates(options);
@@ -126,17 +130,21 @@ absl::StatusOr<std::unique_ptr<TransitionModel>> TransitionModel::Create(
   }
   absl::StatusOr<LlrModel> forward_model = LlrModel::Create(**forward_memory, forward);
   if (!forward_model.ok()) return Prefixed("forward.", forward_model.status());
-  absl::StatusOr<LlrModel> inverse_model = LlrModel::Create(**inverse_memory, inverse);
-  if (!inverse_model.ok()) return Prefixed("inverse.", inverse_model.status());
+  std::optional<LlrModel> inverse_model;
+  if (inverse_memory != nullptr) {
+    absl::StatusOr<LlrModel> created = LlrModel::Create(*inverse_memory, inverse);
+    if (!created.ok()) return Prefixed("inverse.", created.status());
+    inverse_model = *std::move(created);
+  }
   return std::unique_ptr<TransitionModel>(
-      new TransitionModel(options, *std::move(forward_memory), *std::move(inverse_memory),
-                          *std::move(forward_model), *std::move(inverse_model)));
+      new TransitionModel(options, *std::move(forward_memory), std::move(inverse_memory),
+                          *std::move(forward_model), std::move(inverse_model)));
 }
 
 TransitionModel::TransitionModel(const TransitionModelOptions& options,
                                  std::unique_ptr<Memory> forward_memory,
                                  std::unique_ptr<Memory> inverse_memory, LlrModel forward_model,
-                                 LlrModel inverse_model)
+                                 std::optional<LlrModel> inverse_model)
     : options_(options),
       forward_memory_(std::move(forward_memory)),
       inverse_memory_(std::move(inverse_memory)),
@@ -170,21 +178,29 @@ absl::StatusOr<SampleId> TransitionModel::AddTransition(absl::Span<const double>
       forward_memory_->Add(Concat(state, action), forward_output, evicted);
   if (!id.ok()) return id.status();
   // Same capacity and the same ids in the same order: the inverse memory evicts the same ids.
-  if (absl::Status s = inverse_memory_->AddWithId(*id, Concat(next_state, action), state);
-      !s.ok()) {
-    return s;
+  if (inverse_memory_ != nullptr) {
+    if (absl::Status s = inverse_memory_->AddWithId(*id, Concat(next_state, action), state);
+        !s.ok()) {
+      return s;
+    }
   }
   return id;
 }
 
 void TransitionModel::DeferIndexing() {
   forward_memory_->DeferIndexing();
-  inverse_memory_->DeferIndexing();
+  if (inverse_memory_ != nullptr) inverse_memory_->DeferIndexing();
 }
 
 void TransitionModel::IndexDeferred() {
   forward_memory_->IndexDeferred();
-  inverse_memory_->IndexDeferred();
+  if (inverse_memory_ != nullptr) inverse_memory_->IndexDeferred();
+}
+
+absl::Status TransitionModel::CheckLeadIns(absl::string_view caller) const {
+  if (has_lead_ins()) return absl::OkStatus();
+  return absl::FailedPreconditionError(absl::StrCat(
+      caller, ": this model keeps no lead-ins (it was created with lead_ins = false)"));
 }
 
 absl::StatusOr<Prediction> TransitionModel::PredictNext(absl::Span<const double> state,
@@ -196,6 +212,7 @@ absl::StatusOr<Prediction> TransitionModel::PredictNext(absl::Span<const double>
 
 absl::StatusOr<std::vector<LeadIn>> TransitionModel::LeadIns(
     absl::Span<const double> target_state, absl::Span<const std::vector<double>> actions) const {
+  if (absl::Status s = CheckLeadIns("TransitionModel::LeadIns"); !s.ok()) return s;
   if (absl::Status s = CheckFiniteVector(target_state, options_.state_dim, "target_state");
       !s.ok()) {
     return s;
@@ -209,7 +226,7 @@ absl::StatusOr<std::vector<LeadIn>> TransitionModel::LeadIns(
     }
     lead_ins[i].action = actions[i];
     if (absl::Status s =
-            inverse_model_.Predict(Concat(target_state, actions[i]), &lead_ins[i].state);
+            inverse_model_->Predict(Concat(target_state, actions[i]), &lead_ins[i].state);
         !s.ok()) {
       return s;
     }

@@ -12,11 +12,13 @@
 
 #include <cstddef>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "absl/container/inlined_vector.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/types/span.h"
 #include "core/memory/memory.h"
 #include "core/memory/metric.h"
@@ -47,6 +49,10 @@ struct TransitionModelOptions {
   // model's limits of the state dimensions, since Algorithm 5 holds a lead-in state to the same
   // per-dimension limit as a predicted next state. periodic_outputs must be empty.
   LlrOptions inverse;
+  // True (default): keep the inverse memory and answer LeadIns. False: forward predictions only
+  // (what Dyna and Look-Ahead Dyna use), with half the memory and insert work; LeadIns is then
+  // FAILED_PRECONDITION.
+  bool lead_ins = true;
 
   // Checks every field; the message names the field and its allowed range.
   absl::Status Validate() const;
@@ -86,30 +92,35 @@ class TransitionModel {
                                          absl::Span<const double> action) const;
 
   // Algorithm 5: for each candidate action a, the lead-in state s-bar with (s-bar, a) -> target,
-  // in the order of `actions`. INVALID_ARGUMENT on a wrong length or non-finite value.
+  // in the order of `actions`. INVALID_ARGUMENT on a wrong length or non-finite value,
+  // FAILED_PRECONDITION without lead-ins (TransitionModelOptions::lead_ins).
   absl::StatusOr<std::vector<LeadIn>> LeadIns(absl::Span<const double> target_state,
                                               absl::Span<const std::vector<double>> actions) const;
 
   size_t size() const { return forward_memory_->size(); }
   const TransitionModelOptions& options() const { return options_; }
   const Memory& forward_memory() const { return *forward_memory_; }
-  const Memory& inverse_memory() const { return *inverse_memory_; }
   const LlrModel& forward_model() const { return forward_model_; }
-  const LlrModel& inverse_model() const { return inverse_model_; }
+  // The lead-in side; precondition has_lead_ins().
+  bool has_lead_ins() const { return inverse_memory_ != nullptr; }
+  const Memory& inverse_memory() const { return *inverse_memory_; }
+  const LlrModel& inverse_model() const { return *inverse_model_; }
+  // FAILED_PRECONDITION naming the option when there are no lead-ins; `caller` prefixes it.
+  absl::Status CheckLeadIns(absl::string_view caller) const;
 
  private:
   TransitionModel(const TransitionModelOptions& options, std::unique_ptr<Memory> forward_memory,
                   std::unique_ptr<Memory> inverse_memory, LlrModel forward_model,
-                  LlrModel inverse_model);
+                  std::optional<LlrModel> inverse_model);
   // [first, second] as one input vector.
   static absl::InlinedVector<double, 32> Concat(absl::Span<const double> first,
                                                 absl::Span<const double> second);
 
   TransitionModelOptions options_;
   std::unique_ptr<Memory> forward_memory_;
-  std::unique_ptr<Memory> inverse_memory_;
-  LlrModel forward_model_;  // borrows *forward_memory_
-  LlrModel inverse_model_;  // borrows *inverse_memory_
+  std::unique_ptr<Memory> inverse_memory_;  // null without lead-ins
+  LlrModel forward_model_;                  // borrows *forward_memory_
+  std::optional<LlrModel> inverse_model_;   // borrows *inverse_memory_; empty without lead-ins
 };
 
 }  // namespace dynamem

@@ -105,6 +105,10 @@ absl::StatusOr<std::unique_ptr<TdAgent>> MakeAgent(const AgentConfig& config, co
     if (!exact.ok()) return exact.status();
     model = std::make_unique<ExactModel>(*std::move(exact));
   } else {
+    if (config.kind == AgentKind::kPs && !config.model.lead_ins) {
+      return absl::InvalidArgumentError(
+          "AgentConfig.model.lead_ins: prioritized sweeping needs the lead-in model; set it true");
+    }
     LearnedModelOptions model_options = config.model;
     if (model_options.interval_limit.empty()) {
       absl::StatusOr<std::vector<double>> limit =

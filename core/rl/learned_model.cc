@@ -68,6 +68,7 @@ absl::StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Create(
   }
   t.capacity = options.capacity;
   t.search = options.search;
+  t.lead_ins = options.lead_ins;
   t.forward.k = options.k;
   t.forward.confidence = options.confidence;
   if (!options.interval_limit.empty() || std::isfinite(options.reward_interval_limit)) {
@@ -203,6 +204,7 @@ absl::StatusOr<ModelAnswer> LearnedModel::Predict(absl::Span<const double> state
 
 absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
                                    std::vector<ModelLeadIn>* lead_ins) const {
+  if (absl::Status s = transitions_->CheckLeadIns("LearnedModel::LeadIns"); !s.ok()) return s;
   const int d = task_->state_dim();
   if (absl::Status s = CheckFiniteVector(target, d, "LearnedModel::LeadIns target"); !s.ok()) {
     return s;

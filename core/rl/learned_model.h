@@ -60,6 +60,10 @@ struct LearnedModelOptions {
   // the threshold read by the default OutlierRule). Default off, as in the thesis' agents.
   bool reject_outliers = false;
   double outlier_threshold = 1.96;
+  // True (default): keep the inverse memory that answers LeadIns (prioritized sweeping, a host's
+  // lead-in queries). False: forward answers only, enough for Dyna and Look-Ahead Dyna, with
+  // half the memory and insert work; LeadIns is then FAILED_PRECONDITION.
+  bool lead_ins = true;
 };
 
 class LearnedModel final : public Model {

@@ -54,8 +54,9 @@ class Model {
                                               absl::Span<double> next_state) const = 0;
 
   // Algorithm 5 for `target`: one candidate per discrete action, in action order, replacing the
-  // contents of `lead_ins` (its capacity is reused). UNIMPLEMENTED when the model has no
-  // inverse.
+  // contents of `lead_ins` (its capacity is reused). FAILED_PRECONDITION when a learned model
+  // keeps no inverse (LearnedModelOptions::lead_ins), UNIMPLEMENTED when exact dynamics cannot
+  // run backwards.
   virtual absl::Status LeadIns(absl::Span<const double> target,
                                std::vector<ModelLeadIn>* lead_ins) const = 0;
 };

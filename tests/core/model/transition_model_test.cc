@@ -197,6 +197,44 @@ TEST(TransitionModelTest, BothMemoriesHoldTheSameIdsUnderEviction) {
   EXPECT_DOUBLE_EQ(model->inverse_memory().output(40)[0], 0.4);
 }
 
+// Without lead-ins the model keeps the forward memory only and predicts bit for bit as with
+// them, online and deferred, under eviction; asking for lead-ins is FAILED_PRECONDITION.
+TEST_F(LinearSystemTest, ForwardOnlyModelPredictsAsTheFullOne) {
+  TransitionModelOptions options;
+  options.state_dim = 2;
+  options.action_dim = 1;
+  options.capacity = 1500;
+  auto full = MakeModel(options);
+  options.lead_ins = false;
+  auto forward_only = MakeModel(options);
+  auto deferred = MakeModel(options);
+  EXPECT_TRUE(full->has_lead_ins());
+  EXPECT_FALSE(forward_only->has_lead_ins());
+  Fill(*full, 3000, 51);
+  Fill(*forward_only, 3000, 51);
+  deferred->DeferIndexing();
+  Fill(*deferred, 3000, 51);
+  deferred->IndexDeferred();
+  ASSERT_EQ(forward_only->size(), 1500u);
+  ASSERT_EQ(deferred->size(), 1500u);
+  std::mt19937_64 rng(52);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < 200; ++i) {
+    const std::vector<double> s = {u(rng), u(rng)};
+    const Prediction want = *full->PredictNext(s, {double(i % 3 - 1)});
+    for (const TransitionModel* model : {forward_only.get(), deferred.get()}) {
+      const Prediction got = *model->PredictNext(s, {double(i % 3 - 1)});
+      EXPECT_EQ(got.neighbors, want.neighbors);
+      EXPECT_EQ(got.mean, want.mean);
+      EXPECT_EQ(got.interval, want.interval);
+    }
+  }
+  const absl::StatusOr<std::vector<LeadIn>> lead_ins =
+      forward_only->LeadIns({0.0, 0.0}, {{-1.0}, {0.0}, {1.0}});
+  EXPECT_EQ(lead_ins.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(lead_ins.status().message(), HasSubstr("lead_ins = false"));
+}
+
 // Deferred indexing covers both memories, and the model built that way predicts bit for bit as
 // one filled online (forward and lead-ins, under eviction).
 TEST_F(LinearSystemTest, DeferredIndexingAnswersAsOnline) {

@@ -3,13 +3,14 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/rl/environment.h"
-#include "core/rl/runner.h"
-#include "core/sim/pendulum.h"
 #include "core/rl/learned_model.h"
 #include "core/rl/model_based_agent.h"
+#include "core/rl/runner.h"
+#include "core/sim/pendulum.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -82,6 +83,37 @@ TEST(AgentFactoryTest, RejectsInconsistentConfigs) {
   config.model.interval_limit.clear();
   config.td.alpha = 0.0;
   EXPECT_FALSE(MakeAgent(config, task, nullptr).ok());
+}
+
+// Dyna and LA Dyna never ask for lead-ins: without the lead-in memory they learn bit for bit as
+// with it. Prioritized sweeping needs it, and says so when it is switched off.
+TEST(AgentFactoryTest, LeadInsAreOptionalForTheAgentsThatDoNotSweep) {
+  const PendulumDynamics dynamics = *PendulumDynamics::Create();
+  const PendulumTask task = *PendulumTask::Create();
+  for (AgentKind kind : {AgentKind::kDyna, AgentKind::kLaDyna}) {
+    std::string learned[2];
+    for (bool lead_ins : {true, false}) {
+      AgentConfig config;
+      config.kind = kind;
+      config.model.lead_ins = lead_ins;
+      std::unique_ptr<TdAgent> agent = *MakeAgent(config, task, &dynamics);
+      SimulatedEnvironment env = *SimulatedEnvironment::Create(dynamics, task);
+      RunOptions run;
+      run.num_trials = 3;
+      ASSERT_TRUE(RunTrials(env, *agent, run).ok());
+      const auto& model =
+          dynamic_cast<const LearnedModel&>(dynamic_cast<ModelBasedAgent&>(*agent).model());
+      EXPECT_EQ(model.transitions().has_lead_ins(), lead_ins);
+      ASSERT_TRUE(agent->SaveState(&learned[lead_ins]).ok());
+    }
+    EXPECT_EQ(learned[0], learned[1]) << AgentKindName(kind);
+  }
+  AgentConfig config;
+  config.kind = AgentKind::kPs;
+  config.model.lead_ins = false;
+  const absl::StatusOr<std::unique_ptr<TdAgent>> agent = MakeAgent(config, task, &dynamics);
+  EXPECT_EQ(agent.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(agent.status().message(), ::testing::HasSubstr("model.lead_ins"));
 }
 
 // A given model.interval_limit is the model's, whatever `limit` names.

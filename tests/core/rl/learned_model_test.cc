@@ -11,6 +11,7 @@
 #include "Eigen/Dense"
 #include "core/sim/pendulum.h"
 #include "core/util/angle.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
 namespace dynamem {
@@ -147,6 +148,12 @@ TEST(LearnedModelTest, RejectsBadArguments) {
   EXPECT_FALSE(model->Predict(s, -1, absl::MakeSpan(next)).ok());
   const std::vector<double> bad = {0.0, std::nan("")};
   EXPECT_FALSE(model->Predict(bad, 0, absl::MakeSpan(next)).ok());
+  options.lead_ins = false;
+  std::unique_ptr<LearnedModel> forward_only = *LearnedModel::Create(task, options);
+  std::vector<ModelLeadIn> lead_ins;
+  const absl::Status s_lead_ins = forward_only->LeadIns(s, &lead_ins);
+  EXPECT_EQ(s_lead_ins.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s_lead_ins.message(), ::testing::HasSubstr("LearnedModel::LeadIns"));
 }
 
 // The pendulum's theta is periodic: transitions across theta = +-pi are predicted across the
