@@ -190,13 +190,15 @@ class KdIndex::Bits {
 };
 
 struct KdIndex::StaticTree {
-  // An inner node: its left half (by halving its slot range) has values <= divlow in dimension
-  // dim, its right half values >= divhigh (the max of the left and the min of the right half,
-  // so that the gap between them is pruned too).
+  // An inner node: the slots of its range before perm index `mid` have values <= divlow in
+  // dimension dim, those from mid on values >= divhigh (the max of the left and the min of the
+  // right side, so that the gap between them is pruned too). mid halves the range unless the
+  // median value repeats on both sides (see Builder::SplitOffTies).
   struct Node {
     float divlow;   // rounded up
     float divhigh;  // rounded down
     uint32_t dim;
+    Slot mid;
   };
   std::vector<Slot> perm;
   int levels = 0;
@@ -575,10 +577,11 @@ class KdIndex::Builder {
     return !copying_ && !selecting_ && tasks_.empty();
   }
 
-  // The whole build at once (no budget: a synchronous rebuild). The same tree as Step's, but
-  // each node's median is found by std::nth_element over (key, slot) pairs gathered once per
-  // node: one read of the store per slot and level instead of one per comparison of the
-  // resumable quickselect, whose reads of scattered slots miss the cache (2-3x faster at 1e6).
+  // The whole build at once (no budget: a synchronous rebuild). Step's tree, but each node's
+  // median is found by std::nth_element over (key, slot) pairs gathered once per node: one read
+  // of the store per slot and level instead of one per comparison of the resumable quickselect,
+  // whose reads of scattered slots miss the cache (2-3x faster at 1e6); and a median that
+  // repeats on both sides is split off (SplitOffTies), which Step's budgeted passes do not do.
   // Precondition: no Step was done.
   void BuildAll() {
     assert(work_done_ == 0);
@@ -601,15 +604,52 @@ class KdIndex::Builder {
                        [](const KeySlot& a, const KeySlot& b) { return a.key < b.key; });
       divlow_ = -kInf;
       for (Slot i = 0; i < half; ++i) divlow_ = std::max(divlow_, keys[i].key);
+      divhigh_ = keys[half].key;
+      Slot mid = half;
+      if (divlow_ == divhigh_) {
+        // Each side keeps at least a slot per leaf below it, so that no leaf is left empty.
+        const Slot leaves_below = Slot{1} << (tree_.levels - task_.level - 1);
+        mid = SplitOffTies(keys.data(), count, std::max(count / 4, leaves_below));
+      }
       for (Slot i = 0; i < count; ++i) tree_.perm[task_.begin + i] = keys[i].slot;
       work_done_ += int64_t{count} * 3;
-      median_ = task_.begin + half;
+      median_ = task_.begin + mid;
       FinishTask();
     }
   }
 
   // Units of work done by every Step so far.
   int64_t work_done() const { return work_done_; }
+
+  // A median value v that repeats on both sides of the halving point (a discrete input, such as
+  // an action, split there) gives divlow = divhigh = v, and a query at v, the usual case for a
+  // discrete input, must search both sides. Moves the split to one end of the run of v instead,
+  // the end nearer the middle, when that keeps at least `min_side` (>= 1) slots on each side;
+  // returns the split index and sets divlow_ and divhigh_. `keys` is partitioned around
+  // keys[count / 2] (nth_element).
+  template <typename KeySlot>
+  Slot SplitOffTies(KeySlot* keys, Slot count, Slot min_side) {
+    const Slot half = count / 2;
+    const double v = keys[half].key;
+    const Slot first = static_cast<Slot>(
+        std::partition(keys, keys + half, [v](const KeySlot& k) { return k.key < v; }) - keys);
+    const Slot last = static_cast<Slot>(
+        std::partition(keys + half, keys + count, [v](const KeySlot& k) { return k.key == v; }) -
+        keys);
+    const bool first_ok = first >= min_side;
+    const bool last_ok = count - last >= min_side;
+    if (first_ok && (!last_ok || half - first <= last - half)) {
+      divlow_ = -kInf;
+      for (Slot i = 0; i < first; ++i) divlow_ = std::max(divlow_, keys[i].key);
+      return first;  // divhigh_ stays v
+    }
+    if (last_ok) {
+      divhigh_ = kInf;
+      for (Slot i = last; i < count; ++i) divhigh_ = std::min(divhigh_, keys[i].key);
+      return last;  // divlow_ stays v
+    }
+    return half;
+  }
 
   StaticTree TakeTree() { return std::move(tree_); }
   // Tombstoned slots the snapshot left out: unreferenced once the new tree replaces the old.
@@ -757,14 +797,17 @@ class KdIndex::Builder {
     const Slot stop = i_ + static_cast<Slot>(std::min<int64_t>(median_ - i_, budget));
     const int64_t work = stop - i_;
     for (; i_ < stop; ++i_) divlow_ = std::max(divlow_, Key(i_));
-    if (i_ == median_) FinishTask();
+    if (i_ == median_) {
+      divhigh_ = Key(median_);
+      FinishTask();
+    }
     return std::max<int64_t>(work, 1);
   }
 
   void FinishTask() {
     selecting_ = false;
-    tree_.nodes[task_.node] = {RoundUp(divlow_), RoundDown(Key(median_)),
-                               static_cast<uint32_t>(dim_)};
+    tree_.nodes[task_.node] = {RoundUp(divlow_), RoundDown(divhigh_), static_cast<uint32_t>(dim_),
+                               median_};
     if (task_.level + 1 < tree_.levels) {
       const uint32_t right = static_cast<uint32_t>(tree_.RightChild(task_.node, task_.level));
       tasks_.push_back({right, median_, task_.end, task_.level + 1});
@@ -791,6 +834,7 @@ class KdIndex::Builder {
   Slot lo_ = 0, hi_ = 0, i_ = 0, j_ = 0;
   double pivot_ = 0.0;
   double divlow_ = 0.0;
+  double divhigh_ = 0.0;
   Phase phase_ = Phase::kAdvanceI;
   uint64_t rng_ = 0x6b64747265655eedULL;
   int64_t work_done_ = 0;
@@ -919,12 +963,11 @@ struct KdIndex::Search {
         for (Slot i = begin; i < end; ++i) Visit(t.perm[i]);
         return;
       }
-      const Slot mid = begin + (end - begin) / 2;
       const StaticTree::Node& n = t.nodes[node];
       Node(
           n.dim, n.divlow, n.divhigh, bound,
-          [&](double b) { Static(t, node + 1, begin, mid, level + 1, b); },
-          [&](double b) { Static(t, t.RightChild(node, level), mid, end, level + 1, b); });
+          [&](double b) { Static(t, node + 1, begin, n.mid, level + 1, b); },
+          [&](double b) { Static(t, t.RightChild(node, level), n.mid, end, level + 1, b); });
     }
 
     void Dynamic(const DynamicTree& t, DynamicTree::Child child, double bound) {

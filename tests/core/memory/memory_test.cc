@@ -6,8 +6,10 @@
 
 #include <cmath>
 #include <functional>
+#include <memory>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -91,6 +93,9 @@ class Harness {
 
   size_t size() const { return mirror_.size(); }
   Memory& tree() { return *memories_[0]; }
+  void RebuildAll() {
+    for (auto& m : memories_) m->RebuildIndex();
+  }
 
  private:
   static std::string Describe(const std::vector<Neighbor>& got, const std::vector<Neighbor>& want) {
@@ -204,6 +209,57 @@ TEST(MemoryTest, ExactTiesOnIntegerGrid) {
     for (int i = 0; i < 200; ++i) {
       std::vector<double> q = {double(coord(rng)), double(coord(rng)), 0.5 * coord(rng)};
       EXPECT_EQ(h.Check(q, 1 + i % 30), 0);
+    }
+  }
+}
+
+// A rebuilt (static) tree over inputs whose values repeat: a median that repeats on both sides
+// of the halving point moves to the end of its run, down to subtrees left empty. Discrete
+// actions beside continuous states, an integer grid, one value in 90% of the samples, and all
+// samples equal; queries exactly on the repeated values and between them.
+TEST(MemoryTest, RebuiltTreesOverRepeatedValuesStayExact) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  std::uniform_int_distribution<int> small(-1, 1);
+  using Draw = std::function<std::vector<double>()>;
+  const std::vector<std::pair<std::string, Draw>> shapes = {
+      {"discrete action",
+       [&] {
+         return std::vector<double>{unit(rng), unit(rng), 3.0 * small(rng)};
+       }},
+      {"integer grid",
+       [&] {
+         return std::vector<double>{double(small(rng)), double(small(rng)), double(small(rng))};
+       }},
+      {"mostly one value",
+       [&] {
+         return std::vector<double>{unit(rng) < 0.8 ? 0.5 : unit(rng), unit(rng), 0.0};
+       }},
+      {"all equal", [&] {
+         return std::vector<double>{0.25, -0.5, 1.0};
+       }}};
+  for (const auto& [name, draw] : shapes) {
+    for (Norm norm : {Norm::kL1, Norm::kL2}) {
+      MemoryOptions o;
+      o.input_dim = 3;
+      o.output_dim = 1;
+      o.metric.norm = norm;
+      o.metric.periods =
+          std::vector<double>{2.0, 0.0, 0.0};  // not = {...}: GCC 12 warns (-Wnonnull)
+      Harness h(o);
+      for (int i = 0; i < 3000; ++i) h.Add(draw());
+      h.RebuildAll();
+      EXPECT_EQ(h.tree().index_stats().main_size, 3000u) << name;
+      for (int i = 0; i < 150; ++i) {
+        std::vector<double> q = draw();
+        if (i % 2 == 1) {  // between the repeated values
+          q[0] = unit(rng);
+          q[1] = unit(rng);
+          q[2] = 1.5 * unit(rng);
+        }
+        EXPECT_EQ(h.Check(q, 1 + i % 12), 0) << name;
+      }
+      EXPECT_EQ(h.Check(draw(), 3000), 0) << name;
     }
   }
 }
