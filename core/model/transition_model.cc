@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -193,8 +195,20 @@ void TransitionModel::DeferIndexing() {
 }
 
 void TransitionModel::IndexDeferred() {
+  if (inverse_memory_ == nullptr) {
+    forward_memory_->IndexDeferred();
+    return;
+  }
+  // The memories share nothing, and building their trees is most of a restart's replay: the
+  // lead-in memory's on a thread of its own (in turn if none can be started).
+  std::thread inverse;
+  try {
+    inverse = std::thread([this] { inverse_memory_->IndexDeferred(); });
+  } catch (const std::system_error&) {
+    inverse_memory_->IndexDeferred();
+  }
   forward_memory_->IndexDeferred();
-  if (inverse_memory_ != nullptr) inverse_memory_->IndexDeferred();
+  if (inverse.joinable()) inverse.join();
 }
 
 absl::Status TransitionModel::CheckLeadIns(absl::string_view caller) const {

@@ -6,7 +6,7 @@
 //
 // Ownership: owns both memories and both models. Thread safety: thread-compatible; the const
 // predictions may run concurrently, AddTransition, DeferIndexing and IndexDeferred need
-// exclusive access.
+// exclusive access (IndexDeferred indexes the two memories on two threads).
 #ifndef DYNAMEM_CORE_MODEL_TRANSITION_MODEL_H_
 #define DYNAMEM_CORE_MODEL_TRANSITION_MODEL_H_
 
