@@ -12,12 +12,13 @@
 // Insert/Remove/Rebuild need exclusive access.
 //
 // Structure and rebuild rule (why: a 150 Hz robot loop must never stall on a rebuild):
-//  - a static main tree: balanced (median splits on the dimension of largest scaled spread),
-//    bucketed (leaves of at most 10 slots), implicit (complete, in preorder, children found by
-//    halving the slot range), over a permutation of uint32 slots; each node keeps the max of
-//    its left half and the min of its right half (nanoflann's divlow / divhigh), so the gap
-//    between them is pruned too, stored as floats rounded outward (cells stay supersets of
-//    their points, so pruning stays exact);
+//  - a static main tree: balanced (median splits on the dimension of largest scaled spread;
+//    a build at once moves a median that repeats on both sides to the end of its run, so that
+//    a discrete input such as an action separates), bucketed (leaves of about 10 slots),
+//    complete and in preorder, each node keeping its split index, over a permutation of uint32
+//    slots; each node keeps the max of its left side and the min of its right side (nanoflann's
+//    divlow / divhigh), so the gap between them is pruned too, stored as floats rounded outward
+//    (cells stay supersets of their points, so pruning stays exact);
 //  - dynamic trees holding the samples inserted since the main tree was built; a full leaf
 //    (20 slots) is split at the median of its points (below depth 48; deeper or identical points chain
 //    leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
