@@ -133,6 +133,7 @@ class ProbeModel final : public Model {
     return answer;
   }
 
+  bool answers_lead_ins() const override { return inner_->answers_lead_ins(); }
   absl::Status LeadIns(absl::Span<const double> target,
                        std::vector<ModelLeadIn>* lead_ins) const override {
     if (absl::Status s = inner_->LeadIns(target, lead_ins); !s.ok()) return s;

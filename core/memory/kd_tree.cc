@@ -12,7 +12,7 @@
 namespace dynamem {
 namespace {
 
-constexpr int kLeafSize = 10;  // main tree: at most this many slots per leaf
+constexpr int kLeafSize = 10;  // main tree: slots per leaf when every split halves
 // Dynamic tree: slots per leaf record. 20 rather than 16: the FIFO memory of BM_IndexBytes
 // holds 15.3 instead of 16.3 index bytes per sample, the growing one 13.7 instead of 14.6, at
 // the same online and agent query times (docs/benchmarks.md).
@@ -31,7 +31,8 @@ constexpr int64_t kMinStepBudget = 256;
 constexpr int kDimSamples = 32;  // points sampled per node to choose its split dimension
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// Levels of the implicit main tree over n slots: the fewest with leaves of <= kLeafSize slots.
+// Levels of the main tree over n slots: the fewest with leaves of <= kLeafSize slots when every
+// split halves (a split-off run of repeated medians makes some leaves larger).
 int LevelsFor(size_t n) {
   int levels = 0;
   while (((n + (size_t{1} << levels) - 1) >> levels) > size_t{kLeafSize}) ++levels;

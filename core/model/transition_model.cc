@@ -207,8 +207,14 @@ void TransitionModel::IndexDeferred() {
   } catch (const std::system_error&) {
     inverse_memory_->IndexDeferred();
   }
+  // Joined on every way out: a joinable thread's destructor would terminate the process.
+  struct Joiner {
+    std::thread& thread;
+    ~Joiner() {
+      if (thread.joinable()) thread.join();
+    }
+  } joiner{inverse};
   forward_memory_->IndexDeferred();
-  if (inverse.joinable()) inverse.join();
 }
 
 absl::Status TransitionModel::CheckLeadIns(absl::string_view caller) const {

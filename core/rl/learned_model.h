@@ -97,6 +97,7 @@ class LearnedModel final : public Model {
   // (its reward interval within reward_interval_limit; the forward state intervals are not
   // checked again), or the task's reward with known_reward. Each lead-in thus costs one search
   // and one or two LLR fits.
+  bool answers_lead_ins() const override { return transitions_->has_lead_ins(); }
   absl::Status LeadIns(absl::Span<const double> target,
                        std::vector<ModelLeadIn>* lead_ins) const override;
 

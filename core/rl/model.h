@@ -59,6 +59,10 @@ class Model {
   // run backwards.
   virtual absl::Status LeadIns(absl::Span<const double> target,
                                std::vector<ModelLeadIn>* lead_ins) const = 0;
+
+  // False when LeadIns can never answer (a learned model without its lead-in memory), so that
+  // an agent that needs lead-ins can refuse the model when it is built.
+  virtual bool answers_lead_ins() const { return true; }
 };
 
 }  // namespace dynamem

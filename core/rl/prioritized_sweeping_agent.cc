@@ -35,6 +35,11 @@ absl::StatusOr<std::unique_ptr<PrioritizedSweepingAgent>> PrioritizedSweepingAge
     const TdAgentOptions& options, const PrioritizedSweepingOptions& ps_options,
     std::unique_ptr<QFunction> q, std::unique_ptr<Model> model, const Task& task) {
   if (absl::Status s = CheckModelArguments(options, q.get(), model.get(), task); !s.ok()) return s;
+  if (!model->answers_lead_ins()) {
+    return absl::InvalidArgumentError(
+        "PrioritizedSweepingAgent: the model answers no lead-ins (a LearnedModel needs "
+        "LearnedModelOptions::lead_ins = true)");
+  }
   if (absl::Status s = ps_options.Validate(); !s.ok()) return s;
   return std::unique_ptr<PrioritizedSweepingAgent>(
       new PrioritizedSweepingAgent(options, ps_options, std::move(q), std::move(model), task));

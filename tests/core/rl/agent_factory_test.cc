@@ -9,7 +9,9 @@
 #include "core/rl/environment.h"
 #include "core/rl/learned_model.h"
 #include "core/rl/model_based_agent.h"
+#include "core/rl/prioritized_sweeping_agent.h"
 #include "core/rl/runner.h"
+#include "core/rl/tile_coded_q.h"
 #include "core/sim/pendulum.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -114,6 +116,15 @@ TEST(AgentFactoryTest, LeadInsAreOptionalForTheAgentsThatDoNotSweep) {
   const absl::StatusOr<std::unique_ptr<TdAgent>> agent = MakeAgent(config, task, &dynamics);
   EXPECT_EQ(agent.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(agent.status().message(), ::testing::HasSubstr("model.lead_ins"));
+  // Built directly, the agent refuses such a model too, before its first step.
+  LearnedModelOptions forward_only;
+  forward_only.lead_ins = false;
+  const absl::StatusOr<std::unique_ptr<PrioritizedSweepingAgent>> direct =
+      PrioritizedSweepingAgent::Create(TdAgentOptions(), PrioritizedSweepingOptions(),
+                                       *MakeTileCodedQ(task, TileCodedQOptions()),
+                                       *LearnedModel::Create(task, forward_only), task);
+  EXPECT_EQ(direct.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(direct.status().message(), ::testing::HasSubstr("lead_ins"));
 }
 
 // A given model.interval_limit is the model's, whatever `limit` names.
