@@ -41,7 +41,7 @@ class Loop {
     if (kind == AgentKind::kSarsa) {
       agent_ = *TdAgent::Create(td, std::move(q));
     } else {
-      std::unique_ptr<Model> model = FilledModel(/*lead_ins=*/kind == AgentKind::kPs);
+      std::unique_ptr<Model> model = FilledModel(UsesLeadIns(kind));
       if (kind == AgentKind::kDyna) {
         agent_ = *DynaAgent::Create(td, std::move(q), std::move(model), task_);
       } else if (kind == AgentKind::kPs) {

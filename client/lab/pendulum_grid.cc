@@ -149,8 +149,8 @@ absl::Status RunOne(Shared& shared, const PendulumConfig& config, int run, Pendu
   agent_config.td.alpha = options.alpha;
   agent_config.td.planning.max_transitions = options.planning;
   agent_config.ps = options.ps;
-  // Only prioritized sweeping asks for lead-ins: the other agents skip the inverse memory.
-  agent_config.model.lead_ins = config.kind == AgentKind::kPs;
+  // The agents that never ask for lead-ins skip the inverse memory.
+  agent_config.model.lead_ins = UsesLeadIns(config.kind);
   out->density.assign(options.density_grid.size(), 0);
   const StateGrid& density_grid = options.density_grid;
   std::vector<int64_t>& density = out->density;

@@ -72,6 +72,8 @@ bool UsesLearnedModel(AgentKind kind) {
   return kind == AgentKind::kDyna || kind == AgentKind::kPs || kind == AgentKind::kLaDyna;
 }
 
+bool UsesLeadIns(AgentKind kind) { return kind == AgentKind::kPs; }
+
 absl::StatusOr<std::vector<double>> IntervalLimitValues(IntervalLimit limit, int state_dim) {
   if (limit == IntervalLimit::kNone) return std::vector<double>(state_dim, kInf);
   if (state_dim != 2) {
@@ -105,7 +107,7 @@ absl::StatusOr<std::unique_ptr<TdAgent>> MakeAgent(const AgentConfig& config, co
     if (!exact.ok()) return exact.status();
     model = std::make_unique<ExactModel>(*std::move(exact));
   } else {
-    if (config.kind == AgentKind::kPs && !config.model.lead_ins) {
+    if (UsesLeadIns(config.kind) && !config.model.lead_ins) {
       return absl::InvalidArgumentError(
           "AgentConfig.model.lead_ins: prioritized sweeping needs the lead-in model; set it true");
     }

@@ -47,6 +47,8 @@ absl::string_view IntervalLimitName(IntervalLimit limit);
 
 // True for dyna, ps and ladyna: the agents whose model is learned, so `limit` applies.
 bool UsesLearnedModel(AgentKind kind);
+// True for ps, the one agent that asks its model for lead-ins (LearnedModelOptions::lead_ins).
+bool UsesLeadIns(AgentKind kind);
 
 // The limit on each of `state_dim` state dimensions. The named finite limits are the pendulum's
 // [theta, omega] (state_dim 2); kNone fits any dimension. INVALID_ARGUMENT otherwise.

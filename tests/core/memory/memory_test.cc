@@ -214,7 +214,7 @@ TEST(MemoryTest, ExactTiesOnIntegerGrid) {
 }
 
 // A rebuilt (static) tree over inputs whose values repeat: a median that repeats on both sides
-// of the halving point moves to the end of its run, down to subtrees left empty. Discrete
+// of the halving point moves to the end of its run, as long as no leaf is left empty. Discrete
 // actions beside continuous states, an integer grid, one value in 90% of the samples, and all
 // samples equal; queries exactly on the repeated values and between them.
 TEST(MemoryTest, RebuiltTreesOverRepeatedValuesStayExact) {
