@@ -78,7 +78,8 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
       store_(store),
       agent_(std::move(agent)),
       own_model_(std::move(own_model)),
-      durable_log_size_(std::make_shared<std::atomic<int64_t>>(0)) {
+      durable_log_size_(std::make_shared<std::atomic<int64_t>>(0)),
+      fault_(std::make_shared<StoreFault>()) {
   if (own_model_ != nullptr) {
     model_ = own_model_.get();
   } else {
@@ -108,6 +109,16 @@ absl::Status Session::CheckOpen() const {
     return absl::NotFoundError(absl::StrCat("session '", name_, "' was deleted or replaced"));
   }
   return absl::OkStatus();
+}
+
+absl::Status Session::CheckWritable() const {
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  absl::MutexLock lock(&fault_->mu);
+  if (fault_->status.ok()) return absl::OkStatus();
+  return absl::FailedPreconditionError(absl::StrCat(
+      "session '", name_, "' could not store its transitions (", fault_->status.message(),
+      "): it learns nothing more until it is reloaded from the store (restart dynamemd, or "
+      "restore a snapshot over it); then resend from your durable step"));
 }
 
 absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,
@@ -188,11 +199,14 @@ void Session::Append(const std::shared_ptr<Client>& client, absl::string_view ke
   learned_ += n;
   dirty_ = true;
   store_->Append(id_, std::string(key), static_cast<int64_t>(seq), std::move(rows),
-                 [client, seq, n, log_size = durable_log_size_,
+                 [client, seq, n, log_size = durable_log_size_, fault = fault_,
                   then = std::move(then)](absl::Status status) {
                    if (status.ok()) {
                      *log_size += n;
                      RaiseTo(client->durable, seq);
+                   } else {
+                     absl::MutexLock lock(&fault->mu);
+                     if (fault->status.ok()) fault->status = status;
                    }
                    if (then) then(std::move(status));
                  });
@@ -225,7 +239,7 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   }
 
   absl::MutexLock lock(&mu_);
-  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  if (absl::Status s = CheckWritable(); !s.ok()) return s;
   if (agent_ == nullptr) {
     return absl::FailedPreconditionError(absl::StrCat(
         "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn"));
@@ -362,7 +376,7 @@ void Session::WhenDurable(absl::string_view client_key, std::function<void(absl:
   absl::Status status;
   {
     absl::MutexLock lock(&mu_);
-    status = CheckOpen();
+    status = CheckWritable();
     if (status.ok()) LearnPendingLocked();
     std::shared_ptr<Client> client = GetClient(client_key);
     if (status.ok()) status = std::exchange(client->error, absl::OkStatus());
@@ -404,7 +418,7 @@ absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestReque
 
   {
     absl::MutexLock lock(&mu_);
-    if (absl::Status s = CheckOpen(); !s.ok()) return s;
+    if (absl::Status s = CheckWritable(); !s.ok()) return s;
     LearnPendingLocked();
     std::shared_ptr<Client> client = GetClient(client_key);
     if (request.sequence() > client->last) {
@@ -575,7 +589,8 @@ Session::Numbering Session::ClientNumbering(absl::string_view client_key) {
 
 absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
   absl::MutexLock lock(&mu_);
-  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  // A session ahead of its log must not checkpoint (or snapshot, or export) what it learned.
+  if (absl::Status s = CheckWritable(); !s.ok()) return s;
   LearnPendingLocked();
   Cut cut;
   cut.log_size = learned_;

@@ -18,7 +18,12 @@
 // log in the Store (group commit); a request is answered without waiting for the disk, and the
 // durable watermark of its client (the highest step or batch number committed) is tracked from
 // the store's callbacks. Resent steps and batches (numbers not above the client's last accepted
-// one) are not learned or stored again.
+// one) are not learned or stored again. An append that fails to commit (a full disk) leaves the
+// session ahead of its log: from then on it refuses to learn, store or checkpoint
+// (FAILED_PRECONDITION with the cause; reads still answer), the store refuses its later appends,
+// and no watermark passes the lost rows, until the session is reloaded from the store (a
+// restart of the daemon, or a snapshot restored over it); clients then resend from their
+// durable watermark.
 //
 // Owns its task, model and agent; borrows the Store (it must outlive the session and every
 // append the session made). Thread-safe: all public methods may be called concurrently.
@@ -165,6 +170,8 @@ class Session {
   Session(const SessionRecord& record, const v1::SessionOptions& options, SessionConfig config,
           std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model, Store* store);
   absl::Status CheckOpen() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
+  // CheckOpen, and no append of the session failed (see the file comment).
+  absl::Status CheckWritable() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
   absl::Status CheckState(const google::protobuf::RepeatedField<double>& state,
                           absl::string_view field) const;
   absl::Status CheckAction(int action, absl::string_view field) const;
@@ -213,6 +220,12 @@ class Session {
   uint64_t timed_steps_ ABSL_GUARDED_BY(mu_) = 0;
   // Raised by the store's commit callbacks, which may outlive a deleted session.
   std::shared_ptr<std::atomic<int64_t>> durable_log_size_;
+  // The first failed append, set by the store's callbacks likewise.
+  struct StoreFault {
+    absl::Mutex mu;
+    absl::Status status ABSL_GUARDED_BY(mu);
+  };
+  std::shared_ptr<StoreFault> fault_;
   std::atomic<bool> dirty_{false};
   std::atomic<int64_t> last_checkpoint_{0};
 };

@@ -46,6 +46,13 @@ absl::Status NoSession(int64_t id) {
   return absl::NotFoundError(absl::StrCat("session ", id, " not found"));
 }
 
+// An append refused because an earlier append of its session failed with `first`.
+absl::Status RefusedAfter(int64_t session, const absl::Status& first) {
+  return absl::FailedPreconditionError(
+      absl::StrCat("appending to session ", session, ": an earlier append of the session failed (",
+                   first.message(), "); nothing more of it is stored until it is reloaded"));
+}
+
 absl::Status NoSnapshot(absl::string_view name) {
   return absl::NotFoundError(absl::StrCat("snapshot \"", name, "\" not found"));
 }
@@ -313,6 +320,7 @@ void Store::DrainAppends() { Flush().IgnoreError(); }
 void Store::WriterLoop() {
   for (;;) {
     std::deque<PendingAppend> group;
+    std::vector<absl::Status> refused;  // per append of the group
     {
       absl::MutexLock lock(&queue_mu_);
       while (queue_.empty() && !stopping_) work_cv_.Wait(&queue_mu_);
@@ -331,9 +339,21 @@ void Store::WriterLoop() {
         queue_.pop_front();
       }
       queued_rows_ -= rows;
+      for (const PendingAppend& append : group) {
+        const auto failed = failed_.find(append.session);
+        refused.push_back(failed == failed_.end() ? absl::OkStatus()
+                                                  : RefusedAfter(append.session, failed->second));
+      }
     }
 
-    const std::vector<absl::Status> statuses = CommitGroup(group);
+    const std::vector<absl::Status> statuses = CommitGroup(group, refused);
+    {
+      // Before the callbacks: an append they make must find its session refused already.
+      absl::MutexLock lock(&queue_mu_);
+      for (size_t i = 0; i < group.size(); ++i) {
+        if (!statuses[i].ok()) failed_.try_emplace(group[i].session, statuses[i]);
+      }
+    }
     for (size_t i = 0; i < group.size(); ++i) {
       if (group[i].done) group[i].done(statuses[i]);
     }
@@ -357,8 +377,9 @@ void Store::WriterLoop() {
   }
 }
 
-std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& group) {
-  std::vector<absl::Status> statuses(group.size());
+std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& group,
+                                             const std::vector<absl::Status>& refused) {
+  std::vector<absl::Status> statuses = refused;
   size_t rows = 0;
   for (const PendingAppend& append : group) rows += append.rows.size();
 
@@ -366,6 +387,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
     bool exists = false;
     int64_t committed = 0;  // log size before this group
     int64_t size = 0;       // log size with this group's rows
+    absl::Status failed;    // an append of the session failed earlier in the group
   };
   absl::flat_hash_map<int64_t, Tail> tails;
 
@@ -383,6 +405,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
 
     for (size_t i = 0; i < group.size(); ++i) {
       const PendingAppend& append = group[i];
+      if (!statuses[i].ok()) continue;  // refused
       auto [tail, inserted] = tails.try_emplace(append.session);
       if (inserted) {
         Statement statement(*select);
@@ -396,6 +419,10 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         statuses[i] = Annotate(NoSession(append.session), "appending");
         continue;
       }
+      if (!tail->second.failed.ok()) {
+        statuses[i] = RefusedAfter(append.session, tail->second.failed);
+        continue;
+      }
       // SQLite stores a NaN as NULL, which the schema refuses; that would fail the whole group.
       const auto nan = std::find_if(append.rows.begin(), append.rows.end(),
                                     [](const Transition& t) { return std::isnan(t.reward); });
@@ -403,6 +430,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         statuses[i] = absl::InvalidArgumentError(
             absl::StrCat("appending to session ", append.session, ": row ",
                          nan - append.rows.begin(), " has a NaN reward"));
+        tail->second.failed = statuses[i];
         continue;
       }
       for (const Transition& t : append.rows) {
@@ -494,14 +522,17 @@ absl::StatusOr<SessionRecord> Store::GetSession(int64_t id) {
 absl::Status Store::DeleteSession(int64_t id) {
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
-  return WriteTransaction(absl::StrCat("deleting session ", id), [&]() -> absl::Status {
-    absl::StatusOr<SessionRecord> session = LoadSession(*reader_, id);
-    if (!session.ok()) return session.status();
-    absl::Status status = DeleteSessionContent(*reader_, id);
-    if (!status.ok()) return status;
-    return Run(*reader_, "DELETE FROM sessions WHERE id = ?", "deleting a session",
-               [&](Statement& s) { s.BindInt64(1, id); });
-  });
+  const absl::Status status =
+      WriteTransaction(absl::StrCat("deleting session ", id), [&]() -> absl::Status {
+        absl::StatusOr<SessionRecord> session = LoadSession(*reader_, id);
+        if (!session.ok()) return session.status();
+        absl::Status status = DeleteSessionContent(*reader_, id);
+        if (!status.ok()) return status;
+        return Run(*reader_, "DELETE FROM sessions WHERE id = ?", "deleting a session",
+                   [&](Statement& s) { s.BindInt64(1, id); });
+      });
+  if (status.ok()) ForgetFailure(id);
+  return status;
 }
 
 absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Store::Watermarks(int64_t session) {
@@ -754,7 +785,13 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
                    });
       });
   if (!status.ok()) return status;
+  ForgetFailure(session);
   return record;
+}
+
+void Store::ForgetFailure(int64_t session) {
+  absl::MutexLock lock(&queue_mu_);
+  failed_.erase(session);
 }
 
 }  // namespace dynamem::server

@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
 #include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -126,8 +127,12 @@ class Store {
   // in the same transaction. Never blocks on disk. Rows of one session keep their Append order
   // (the order of the calls). `done` runs once, on the writer thread, after the commit (OK) or
   // with the reason it failed: NOT_FOUND for an unknown session or INVALID_ARGUMENT for a NaN
-  // reward (that append alone), or the status of a failed commit, which fails every append of the
-  // group and keeps none of it (a later append may retry). Empty `rows` with a client_id just
+  // reward (that append; the group's others commit), or the status of a failed commit, which
+  // fails every append of the group and keeps none of it. After an append of a session fails, every
+  // later append of that session fails too, FAILED_PRECONDITION naming the first failure, and
+  // stores nothing, until the session is deleted or replaced or the store reopened: a log never
+  // holds rows appended after rows it lost, so no watermark passes a lost row (the caller learned
+  // those rows and must reload the session from the store). Empty `rows` with a client_id just
   // records the watermark. `done` may be empty.
   void Append(int64_t session, std::string client_id, int64_t client_seq,
               std::vector<Transition> rows, std::function<void(absl::Status)> done);
@@ -193,11 +198,15 @@ class Store {
   Store(const StoreOptions& options, std::unique_ptr<sqlite::Connection> writer,
         std::unique_ptr<sqlite::Connection> reader);
   void WriterLoop();
-  // Commits `group` on the writer connection; the status of each append, in order.
-  std::vector<absl::Status> CommitGroup(const std::deque<PendingAppend>& group);
+  // Commits `group` on the writer connection; the status of each append, in order. An append
+  // whose `refused` entry is not OK is not committed and gets that status.
+  std::vector<absl::Status> CommitGroup(const std::deque<PendingAppend>& group,
+                                        const std::vector<absl::Status>& refused);
   // Flush for the methods that must follow every earlier append; their own transaction reports
   // what matters to them, and each append's failure went to its `done`.
   void DrainAppends();
+  // Appends of `session` are accepted again (it was deleted or its content replaced).
+  void ForgetFailure(int64_t session);
   // Runs `body` in a write transaction on the read connection, serialized with the writer.
   absl::Status WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(reader_mu_);
@@ -215,6 +224,9 @@ class Store {
   uint64_t finished_ticket_ ABSL_GUARDED_BY(queue_mu_) = 0;  // every ticket <= it is done
   std::vector<FlushWaiter*> flush_waiters_ ABSL_GUARDED_BY(queue_mu_);
   bool stopping_ ABSL_GUARDED_BY(queue_mu_) = false;
+  // The first failed append of each session that has one: its later appends are refused (see
+  // Append). Cleared when the session is deleted or replaced.
+  absl::flat_hash_map<int64_t, absl::Status> failed_ ABSL_GUARDED_BY(queue_mu_);
   std::thread writer_thread_;
 
   // The read connection, which also runs every write transaction other than a group commit.

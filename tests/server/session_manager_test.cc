@@ -11,6 +11,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
+#include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
@@ -25,6 +26,9 @@ using dynamem::testing::PendulumSession;
 using dynamem::testing::PendulumStartRequest;
 using dynamem::testing::PendulumStepRequest;
 using dynamem::testing::PendulumTransitions;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::Pair;
 
 v1::SessionRef Ref(const std::string& name) {
   v1::SessionRef r;
@@ -67,25 +71,32 @@ class SessionManagerTest : public ::testing::Test {
     EXPECT_TRUE(session.ok()) << session.status();
     return session.ok() ? *session : nullptr;
   }
-  // One durable batch of `n` transitions.
-  void Ingest(Session& session, int n) {
+  // Batch `sequence` of `n` transitions from the client "logger": the refusal, or the status of
+  // its commit, with the number of transitions it stored.
+  absl::Status IngestBatch(Session& session, uint64_t sequence, int n, uint64_t* stored = nullptr) {
     v1::IngestRequest request;
     *request.mutable_session() = Ref(session.name());
     request.set_client_id("logger");
-    request.set_sequence(1);
-    for (const v1::Transition& t : PendulumTransitions(n, 3)) *request.add_transitions() = t;
+    request.set_sequence(sequence);
+    for (const v1::Transition& t : PendulumTransitions(n, sequence + 2)) {
+      *request.add_transitions() = t;
+    }
     absl::Notification durable;
     absl::Status committed;
-    ASSERT_TRUE(session
-                    .Ingest("i:logger", request,
-                            [&](absl::Status s, uint64_t) {
-                              committed = s;
-                              durable.Notify();
-                            })
-                    .ok());
+    uint64_t count = 0;
+    const absl::Status accepted =
+        session.Ingest("i:logger", request, [&](absl::Status s, uint64_t c) {
+          committed = s;
+          count = c;
+          durable.Notify();
+        });
+    if (!accepted.ok()) return accepted;
     durable.WaitForNotification();
-    ASSERT_TRUE(committed.ok()) << committed;
+    if (stored != nullptr) *stored = count;
+    return committed;
   }
+  // One durable batch of `n` transitions.
+  void Ingest(Session& session, int n) { ASSERT_TRUE(IngestBatch(session, 1, n).ok()); }
   // Starts an episode and answers one step of it: that step's learning is left pending.
   void AnswerOneStep(Session& session) {
     const PendulumDynamics dynamics = *PendulumDynamics::Create({});
@@ -166,6 +177,47 @@ TEST_F(SessionManagerTest, ACheckpointThatFailedIsRetriedAtTheNextRound) {
   absl::StatusOr<CheckpointRecord> checkpoint = store_->GetCheckpoint(session->id());
   ASSERT_TRUE(checkpoint.ok()) << checkpoint.status();
   EXPECT_EQ(checkpoint->log_size, 21);  // the 20 ingested transitions and the answered step
+}
+
+// A batch whose commit fails (a full disk) was learned but is not in the log. Nothing after it
+// may land in the log or raise the client's watermark past it, or the client, told that a later
+// batch is durable, would drop it: the session refuses to learn, store and checkpoint until it
+// is reloaded, and after a restart the resent batch is stored.
+TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
+  std::shared_ptr<Session> session = Create("arm");
+  ASSERT_NE(session, nullptr);
+  ASSERT_TRUE(IngestBatch(*session, 1, 20).ok());
+  {
+    testing::ScopedDiskFull full(*vfs_);
+    const absl::Status lost = IngestBatch(*session, 2, 10);
+    EXPECT_EQ(lost.code(), absl::StatusCode::kResourceExhausted) << lost;
+  }
+  for (const uint64_t sequence : {2, 3}) {
+    const absl::Status refused = IngestBatch(*session, sequence, 10);
+    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+    EXPECT_THAT(refused.message(), HasSubstr("could not store its transitions"));
+    EXPECT_THAT(refused.message(), HasSubstr("rolled back"));  // the commit's own message
+  }
+  double state[2] = {M_PI, 0.0};
+  v1::ControlResponse response;
+  EXPECT_EQ(
+      session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &response).code(),
+      absl::StatusCode::kFailedPrecondition);
+  EXPECT_FALSE(manager_->CheckpointAll().ok());
+  ASSERT_TRUE(store_->Flush().ok());
+  EXPECT_EQ(store_->GetSession(session->id())->log_size, 20);
+  EXPECT_THAT(*store_->Watermarks(session->id()), ElementsAre(Pair("i:logger", 1)));
+
+  session.reset();
+  Close();
+  Open();
+  EXPECT_EQ(MemorySize("arm"), 20u);
+  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  uint64_t stored = 0;
+  ASSERT_TRUE(IngestBatch(**reloaded, 2, 10, &stored).ok());
+  EXPECT_EQ(stored, 10u);
+  EXPECT_EQ(MemorySize("arm"), 30u);
 }
 
 }  // namespace

@@ -397,9 +397,10 @@ TEST_F(StoreTest, ConcurrentAppendsKeepTheirOrder) {
   }
 }
 
-// An append to an unknown session, or with a NaN reward (which SQLite cannot store), fails alone;
-// the rest of its group commits.
-TEST_F(StoreTest, AnAppendThatCannotBeStoredFailsAlone) {
+// An append to an unknown session, or with a NaN reward (which SQLite cannot store), fails
+// without failing its group: the other sessions' appends commit, and its own session's later
+// ones are refused.
+TEST_F(StoreTest, AnAppendThatCannotBeStoredFailsWithoutItsGroup) {
   options_.commit_delay = absl::Hours(1);  // one group: Flush commits it
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
@@ -417,13 +418,13 @@ TEST_F(StoreTest, AnAppendThatCannotBeStoredFailsAlone) {
   EXPECT_THAT(statuses[1].message(), HasSubstr(absl::StrCat("session ", s + 1000)));
   EXPECT_EQ(statuses[2].code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(statuses[2].message(), HasSubstr("row 1"));
-  EXPECT_TRUE(statuses[3].ok()) << statuses[3];
-  EXPECT_THAT(*store->Watermarks(s), ElementsAre(Pair("a", 2)));  // none for "b"
+  // The session's later append is refused: its rows would land after the lost ones.
+  EXPECT_EQ(statuses[3].code(), absl::StatusCode::kFailedPrecondition) << statuses[3];
+  EXPECT_THAT(statuses[3].message(), HasSubstr("row 1"));
+  EXPECT_THAT(*store->Watermarks(s), ElementsAre(Pair("a", 1)));  // none for "b"
   absl::StatusOr<std::vector<Transition>> log = ReadAll(*store, s);
   ASSERT_TRUE(log.ok());
-  std::vector<Transition> expected = Rows(0, 2);
-  for (Transition& t : Rows(4, 2)) expected.push_back(t);
-  ExpectSameRows(*log, expected);
+  ExpectSameRows(*log, Rows(0, 2));
 }
 
 // The destructor commits what waits, even with an hour of commit_delay; a new Store on the file
@@ -683,8 +684,10 @@ TEST_F(StoreTest, FailedReplaceLeavesTheSessionUntouched) {
 
 // ---- Failures ----
 
-// A group commit that fails (a full disk) fails every append of the group with the reason, keeps
-// none of its rows or watermarks, and the store goes on: the same appends succeed when retried.
+// A group commit that fails (a full disk) fails every append of the group with the reason and
+// keeps none of its rows or watermarks. The sessions' later appends are refused, so that no row
+// appended after a lost one lands, until the store is reopened (their sessions reloaded): then
+// the same appends succeed when retried.
 TEST_F(StoreTest, FailedGroupCommitFailsTheGroupAndRollsBack) {
   FaultVfs& vfs = FaultVfs::Install();
   options_.commit_delay = absl::Hours(1);  // one group: Flush commits it
@@ -716,13 +719,47 @@ TEST_F(StoreTest, FailedGroupCommitFailsTheGroupAndRollsBack) {
   ASSERT_TRUE(log.ok()) << log.status();
   ExpectSameRows(*log, Rows(0, 10));
 
-  // Retried: the rows land right after the committed ones.
+  // Retried with the disk back: refused, naming the failure, and nothing stored.
+  for (const int64_t session : {a, b}) {
+    const absl::Status refused = AppendNow(*store, session, "c", 9, Rows(700, 3));
+    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+    EXPECT_THAT(refused.message(), HasSubstr(statuses[0].message()));
+  }
+  EXPECT_EQ(store->GetSession(a)->log_size, 10);
+  EXPECT_THAT(*store->Watermarks(a), ElementsAre(Pair("ca", 1)));
+
+  // Retried after reopening: the rows land right after the committed ones.
+  store.reset();
+  store = Open();
+  ASSERT_NE(store, nullptr);
   ASSERT_TRUE(AppendNow(*store, a, "ca", 2, Rows(10, 500)).ok());
   ASSERT_TRUE(AppendNow(*store, b, "cb", 1, Rows(600, 5)).ok());
   log = ReadAll(*store, a);
   ASSERT_TRUE(log.ok());
   ExpectSameRows(*log, Rows(0, 510));
   EXPECT_THAT(*store->Watermarks(b), ElementsAre(Pair("cb", 1)));
+}
+
+// A session whose append failed takes appends again once a snapshot replaces its content.
+TEST_F(StoreTest, AppendsRefusedAfterAFailureResumeWhenTheSessionIsReplaced) {
+  FaultVfs& vfs = FaultVfs::Install();
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const int64_t s = store->CreateSession("a", "")->id;
+  ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 10)).ok());
+  ASSERT_TRUE(store->CreateSnapshot("ten", s, "opts", "agent", 10).ok());
+  {
+    ScopedDiskFull full(vfs);
+    EXPECT_EQ(AppendNow(*store, s, "c", 2, Rows(10, 5)).code(),
+              absl::StatusCode::kResourceExhausted);
+  }
+  EXPECT_EQ(AppendNow(*store, s, "c", 3, Rows(15, 5)).code(),
+            absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(store->ReplaceSessionFromSnapshot("ten", s).ok());
+  ASSERT_TRUE(AppendNow(*store, s, "c", 2, Rows(10, 5)).ok());
+  absl::StatusOr<std::vector<Transition>> log = ReadAll(*store, s);
+  ASSERT_TRUE(log.ok()) << log.status();
+  ExpectSameRows(*log, Rows(0, 15));
 }
 
 TEST_F(StoreTest, CorruptLogIsDataLossNamingSessionAndIndex) {
