@@ -251,9 +251,13 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   const absl::Span<const double> state(request.state().data(), request.state().size());
 
   if (request.step() <= client->last) {
-    // A resent step: already learned and stored. Answer the policy's action without learning.
+    // A resent step: already learned and stored. The newest is answered as it was (its answer
+    // was lost with the stream, and the client will apply and echo it: the episode holds it);
+    // an older one, whose answer the client no longer uses, with the policy's action.
     int action = -1;
-    if (!ends) {
+    if (request.step() == client->last) {
+      action = client->last_action;
+    } else if (!ends) {
       absl::StatusOr<int> a = agent_->Act(state, /*explore=*/true, absl::MakeSpan(values_));
       if (!a.ok()) return a.status();
       action = *a;
@@ -281,8 +285,11 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
     t.reward = request.reward();
     t.next_state.assign(state.begin(), state.end());
     t.terminal = request.terminal();
+    // The agent's own pending (state, action) is the one a client that applied the answer
+    // echoes: it learns from it. A client that applied another action (an override) made
+    // another transition: it is learned as it stands, like one outside an episode.
+    if (client->in_episode && t.action != client->last_action) client->in_episode = false;
     if (client->in_episode) {
-      // The agent's own pending (state, action) is the one the client echoes: it learns from it.
       if (ends) {
         if (absl::Status s = agent_->End(client->episode, t.reward, state, t.terminal); !s.ok()) {
           return s;
@@ -311,6 +318,7 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
     rows.push_back(std::move(t));
   }
   client->last = request.step();
+  client->last_action = action;
   client->pending_rows = std::move(rows);
   client->pending_step = request.step();
   client->pending_us =

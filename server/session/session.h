@@ -152,6 +152,7 @@ class Session {
     explicit Client(absl::string_view key) : key(key) {}
     const std::string key;
     uint64_t last = 0;                // highest step / batch accepted
+    int last_action = -1;             // answered for step `last` (-1: none, or it ended)
     std::atomic<uint64_t> durable{0};  // highest committed
     TdAgent::Episode episode;
     bool in_episode = false;

@@ -220,5 +220,64 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   EXPECT_EQ(MemorySize("arm"), 30u);
 }
 
+// A step resent because its answer was lost (Reconnect) is answered as it was: the client
+// applies that action and echoes it, so the session learns the transition the robot made. A
+// client that applied another action than answered (an override) is learned as it stands. Either
+// way the live model is the one a restart replays from the log.
+TEST_F(SessionManagerTest, AResentStepIsAnsweredAsItWasAndEchoesAreLearnedAsMade) {
+  v1::CreateSessionRequest create;
+  create.set_name("arm");
+  *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
+  create.mutable_options()->mutable_agent()->mutable_exploration()->set_initial(1.0);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(create);
+  ASSERT_TRUE(created.ok()) << created.status();
+  std::shared_ptr<Session> session = *created;
+  Ingest(*session, 300);
+
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  double state[2] = {2.0, 1.0};
+  v1::ControlResponse first;
+  ASSERT_TRUE(
+      session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &first).ok());
+  for (int i = 0; i < 20; ++i) {  // every action random: a fresh choice would differ soon
+    v1::ControlResponse again;
+    ASSERT_TRUE(
+        session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &again).ok());
+    ASSERT_EQ(again.action(), first.action()) << "resend " << i;
+  }
+  v1::ControlResponse second;
+  ASSERT_TRUE(
+      session->Control("c:robot", PendulumStepRequest(dynamics, 2, first.action(), state), &second)
+          .ok());
+  const double s2[2] = {state[0], state[1]};
+  const int overridden = (second.action() + 1) % 3;
+  v1::ControlResponse third;
+  ASSERT_TRUE(
+      session->Control("c:robot", PendulumStepRequest(dynamics, 3, overridden, state), &third)
+          .ok());
+
+  v1::PredictRequest predict;
+  for (int action = 0; action < 3; ++action) {
+    v1::PredictQuery* q = predict.add_queries();
+    q->add_state(s2[0]);
+    q->add_state(s2[1]);
+    q->set_action(action);
+  }
+  const auto answers = [&](Session& s) {
+    v1::PredictResponse response;
+    EXPECT_TRUE(s.Predict(predict, &response).ok());
+    return response.SerializeAsString();
+  };
+  const std::string live = answers(*session);
+  ASSERT_TRUE(store_->Flush().ok());
+  session.reset();
+  Close();
+  Open();
+  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  EXPECT_EQ(answers(**reloaded), live);
+  EXPECT_EQ(MemorySize("arm"), 302u);
+}
+
 }  // namespace
 }  // namespace dynamem::server
