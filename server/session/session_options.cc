@@ -44,6 +44,11 @@ absl::StatusOr<StateSpace> MakeStateSpace(const v1::SessionOptions& options) {
       return Invalid(field, absl::StrCat("needs finite lower < upper, got lower ", dim.lower(),
                                          ", upper ", dim.upper()));
     }
+    // The tile coding divides by the width: one that overflows would make every tile index NaN.
+    if (!std::isfinite(dim.upper() - dim.lower())) {
+      return Invalid(field, absl::StrCat("needs a finite width upper - lower, got lower ",
+                                         dim.lower(), ", upper ", dim.upper()));
+    }
     if (!dim.name().empty() && !names.insert(dim.name()).second) {
       return Invalid(absl::StrCat(field, ".name"), absl::StrCat("'", dim.name(), "' is used twice"));
     }

@@ -173,6 +173,11 @@ std::vector<OptionMutation> OptionMutations() {
       {[](Rng& r, O* o) { o->mutable_state(1)->set_lower(NonFinite(r)); }, "options.state[1]"},
       {[](Rng&, O* o) { o->mutable_state(0)->set_upper(o->state(0).lower()); }, "options.state[0]"},
       {[](Rng&, O* o) {
+         o->mutable_state(1)->set_lower(-1e308);
+         o->mutable_state(1)->set_upper(1e308);
+       },
+       "options.state[1]"},
+      {[](Rng&, O* o) {
          o->mutable_state(0)->set_name("x");
          o->mutable_state(1)->set_name("x");
        },
