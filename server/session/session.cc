@@ -609,6 +609,11 @@ absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
   return cut;
 }
 
+bool Session::closed() const {
+  absl::ReaderMutexLock lock(&mu_);
+  return closed_;
+}
+
 void Session::Close() {
   absl::MutexLock lock(&mu_);
   closed_ = true;

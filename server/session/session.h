@@ -140,6 +140,8 @@ class Session {
   // streams still holding it stop. An answered step whose learning is still pending is dropped:
   // nothing is appended to the store for a closed session.
   void Close();
+  // Closed by Close or CloseReplacing (deleted or replaced).
+  bool closed() const;
   // Runs `replace` (which replaces the session's stored content, e.g. with a snapshot's) with
   // the session quiet: its pending step learned and appended first, and no call of the session
   // running until `replace` returns, so no step can land in the replaced log after the store's

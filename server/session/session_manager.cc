@@ -175,6 +175,9 @@ absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
 }
 
 absl::Status SessionManager::Checkpoint(Session& session) {
+  // The cut and its put in one piece: a restore between them would be overwritten by the agent
+  // it replaced, and of two checkpoints of a session the later cut must land last.
+  absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<Session::Cut> cut = session.TakeCut(/*for_checkpoint=*/true);
   if (!cut.ok()) return absl::IsNotFound(cut.status()) ? absl::OkStatus() : cut.status();
   CheckpointRecord record;
@@ -340,6 +343,12 @@ absl::Status SessionManager::Export(
         return absl::OkStatus();
       });
   if (!read.ok() && !(absl::IsCancelled(read) && read.message() == "cut")) return read;
+  // Not under admin_mu_ (a slow reader would hold up every checkpoint): a restore or delete
+  // that came between the cut and the read gave another log than the header's agent learned.
+  if ((*session)->closed()) {
+    return absl::AbortedError(absl::StrCat("session '", (*session)->name(),
+                                           "' was replaced or deleted during the export"));
+  }
   if (chunk.transitions().transitions_size() > 0) return emit(chunk);
   return absl::OkStatus();
 }

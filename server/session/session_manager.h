@@ -88,7 +88,7 @@ class SessionManager {
   mutable absl::Mutex mu_;
   absl::flat_hash_map<int64_t, std::shared_ptr<Session>> by_id_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int64_t> by_name_ ABSL_GUARDED_BY(mu_);
-  // Serializes snapshot, restore, import and delete against each other.
+  // Serializes snapshot, restore, import, delete and checkpoints against each other.
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;
   bool stop_ ABSL_GUARDED_BY(stop_mu_) = false;
