@@ -20,6 +20,7 @@
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server.h"
 #include "grpcpp/server_builder.h"
+#include "proto/dynamem/v1/limits.h"
 #include "server/service/dynamem_service.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
@@ -112,9 +113,8 @@ int main(int argc, char** argv) {
   // connections, each with its own database. Refuse instead ("cannot listen").
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service.get());
-  // Export chunks and Predict batches of high-dimensional sessions exceed gRPC's 4 MB default.
-  builder.SetMaxReceiveMessageSize(64 << 20);
-  builder.SetMaxSendMessageSize(64 << 20);
+  builder.SetMaxReceiveMessageSize(dynamem::v1::kMaxMessageBytes);
+  builder.SetMaxSendMessageSize(dynamem::v1::kMaxMessageBytes);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     return Fail(absl::UnavailableError(

@@ -9,6 +9,7 @@
 #include "client/lib/request_check.h"
 #include "client/lib/session_file.h"
 #include "grpcpp/grpcpp.h"
+#include "proto/dynamem/v1/limits.h"
 
 namespace dynamem {
 namespace {
@@ -52,8 +53,11 @@ Client::Client(const ClientOptions& options, std::shared_ptr<grpc::Channel> chan
 
 absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(v1::kMaxMessageBytes);
+  arguments.SetMaxSendMessageSize(v1::kMaxMessageBytes);
   std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateChannel(options.address, grpc::InsecureChannelCredentials());
+      grpc::CreateCustomChannel(options.address, grpc::InsecureChannelCredentials(), arguments);
   if (!channel->WaitForConnected(absl::ToChronoTime(absl::Now() + options.timeout))) {
     return absl::UnavailableError(absl::StrCat("cannot connect to dynamemd at ", options.address,
                                                " within ", absl::FormatDuration(options.timeout)));

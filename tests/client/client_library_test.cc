@@ -314,5 +314,23 @@ TEST_F(ClientLibraryTest, ExportNamesAPathItCannotWrite) {
   EXPECT_FALSE(std::filesystem::exists(Dir() + "/x.tmp"));
 }
 
+// An agent state over gRPC's 4 MiB default (30 actions x 20 tilings x 31 x 31 weights, 4.6 MB)
+// travels in one export header and back in one import header.
+TEST_F(ClientLibraryTest, AnAgentLargerThanGrpcsDefaultMessageExportsAndImports) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  v1::SessionOptions options = PendulumOptions();
+  options.clear_actions();
+  for (int a = 0; a < 30; ++a) options.add_actions()->add_values(-3.0 + 0.2 * a);
+  ASSERT_TRUE(client->CreateSession("big", options).ok());
+  const std::string path = Dir() + "/big.dynamem";
+  const absl::StatusOr<uint64_t> written = client->Export(SessionName("big"), path);
+  ASSERT_TRUE(written.ok()) << written.status();
+  EXPECT_GT(std::filesystem::file_size(path), uintmax_t{4} << 20);
+  const absl::StatusOr<v1::Session> imported = client->Import(path, "big-again");
+  ASSERT_TRUE(imported.ok()) << imported.status();
+  EXPECT_EQ(imported->options().actions_size(), 30);
+}
+
 }  // namespace
 }  // namespace dynamem
