@@ -249,6 +249,21 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   }
   void OnReadDone(bool ok) override {
     if (ok) {
+      // The chunks are kept until the stream ends (the session is made of all of them at once):
+      // a stream longer than its header says is refused as soon as it is, not read on.
+      if (chunks_.empty() != chunk_.has_header()) {
+        return Finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                   "the first chunk, and only it, must be the header"));
+      }
+      if (chunk_.has_transitions()) {
+        received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
+        if (received_ > chunks_[0].header().memory_size()) {
+          return Finish(
+              grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                           absl::StrCat("header.memory_size is ", chunks_[0].header().memory_size(),
+                                        " but the stream holds more transitions")));
+        }
+      }
       chunks_.push_back(std::move(chunk_));
       chunk_.Clear();
       StartRead(&chunk_);
@@ -272,6 +287,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   v1::Session* const response_;
   v1::SessionChunk chunk_;
   std::vector<v1::SessionChunk> chunks_;
+  uint64_t received_ = 0;  // transitions in chunks_
 };
 
 }  // namespace

@@ -744,6 +744,27 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     writer->WritesDone();
     expect(writer->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "header");
   }
+  {
+    // More transitions than the header announces: refused while the stream still runs, not
+    // buffered to its end (a client streaming without end would exhaust the daemon's memory).
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    v1::SessionChunk header;
+    header.mutable_header()->set_format_version(1);
+    header.mutable_header()->set_name("imported");
+    *header.mutable_header()->mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
+    header.mutable_header()->set_memory_size(3);
+    ASSERT_TRUE(writer->Write(header));
+    v1::SessionChunk chunk;
+    for (const v1::Transition& t : PendulumTransitions(2, 1)) {
+      *chunk.mutable_transitions()->add_transitions() = t;
+    }
+    for (int i = 0; i < 5; ++i) writer->Write(chunk);
+    writer->WritesDone();
+    expect(writer->Finish(), grpc::StatusCode::INVALID_ARGUMENT,
+           "header.memory_size is 3 but the stream holds more");
+  }
   const auto control_error = [&](auto mutate, grpc::StatusCode code, const std::string& words) {
     grpc::ClientContext context;
     auto stream = stub_->Control(&context);
