@@ -1058,9 +1058,13 @@ void KdIndex::Insert(Slot slot) {
     last_mutation_work_ = 0;
     return;
   }
+  IndexSlot(slot);
+  AfterMutation();
+}
+
+void KdIndex::IndexSlot(Slot slot) {
   fresh_->Set(slot);
   (builder_ != nullptr ? pending_ : active_)->Insert(*store_, *metric_, slot);
-  AfterMutation();
 }
 
 void KdIndex::Remove(Slot slot) {
@@ -1157,9 +1161,15 @@ void KdIndex::InsertDeferred() {
   deferred_ = false;
   const std::unique_ptr<Bits> deferred = std::move(unindexed_);
   unindexed_ = std::make_unique<Bits>();
+  // No build runs under a deferral (DeferIndexing finished any), and none may start until every
+  // deferred slot is in the dynamic tree: a build's snapshot takes every live slot that is not
+  // fresh, so one started part way through would also take the slots not inserted yet, which
+  // would then sit in two trees. The rebuild rule is applied once, after the last insert.
+  assert(builder_ == nullptr);
   store_->ForEachById([&](Slot s) {
-    if (deferred->Get(s)) Insert(s);
+    if (deferred->Get(s)) IndexSlot(s);
   });
+  AfterMutation();
 }
 
 void KdIndex::Rebuild() {

@@ -131,9 +131,11 @@ class KdIndex {
   // would miss the deferred slots; Memory scans instead). Finishes a build in progress first.
   void DeferIndexing();
   // Ends a deferral by indexing each deferred slot as Insert does, in id order (into the
-  // dynamic tree, with the usual rebuild rule), instead of building one main tree as Rebuild
-  // does: for a memory at capacity, whose evictions a dynamic tree takes in place while they
-  // would tombstone a main tree away and rebuild it every quarter capacity.
+  // dynamic tree), instead of building one main tree as Rebuild does: for a memory at capacity,
+  // whose evictions a dynamic tree takes in place while they would tombstone a main tree away
+  // and rebuild it every quarter capacity. The usual rebuild rule is applied once, after the
+  // last slot is in the tree (a build started part way through would snapshot the slots not
+  // inserted yet too, and index them twice); a build it starts runs as after any Insert.
   void InsertDeferred();
   bool deferred() const { return deferred_; }
 
@@ -151,6 +153,8 @@ class KdIndex {
   class Bits;
   struct Search;
 
+  // Puts a slot into the dynamic tree that takes inserts, without applying the rebuild rule.
+  void IndexSlot(Slot slot);
   void AfterMutation();
   // Updates the search-order heuristic after a query that searched both tree groups.
   void LearnOrder(bool second_supplied_nearest) const;

@@ -422,6 +422,78 @@ TEST(MemoryTest, IndexDeferredSuitsTheMemory) {
   }
 }
 
+// Every live slot sits in exactly one tree (or is a tombstone of one): the index's own count.
+void ExpectEachSlotIndexedOnce(Harness& h) {
+  const KdIndexStats s = h.tree().index_stats();
+  EXPECT_EQ(s.main_size + s.dynamic_size, h.size() + s.tombstones)
+      << "main " << s.main_size << " dynamic " << s.dynamic_size << " tombstones " << s.tombstones;
+}
+
+// IndexDeferred inserts the deferred samples one by one; a build that the rebuild rule starts
+// part way through (here: the tombstones that the deferral's evictions left) must not take
+// into its snapshot the deferred samples not inserted yet, which would then sit in two trees
+// (duplicate answers, a missed neighbour, and a removal releasing a slot still referenced).
+TEST(MemoryTest, IndexDeferredAfterTombstoningEvictionsIndexesEachSampleOnce) {
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  o.capacity = 600;
+  Harness h(o);
+  std::mt19937_64 rng(53);
+  std::uniform_real_distribution<double> box(-1.0, 1.0);
+  auto random_point = [&] { return std::vector<double>{box(rng), box(rng)}; };
+  for (int i = 0; i < 600; ++i) h.Add(random_point());
+  h.tree().DeferIndexing();
+  for (int i = 0; i < 300; ++i) h.Add(random_point());  // evicts (tombstones) 300 tree slots
+  ASSERT_EQ(h.tree().index_stats().tombstones, 300u);
+  h.tree().IndexDeferred();
+  ExpectEachSlotIndexedOnce(h);
+  for (int i = 0; i < 200; ++i) {
+    const int k = i < 190 ? 1 + i % 40 : static_cast<int>(h.size());
+    EXPECT_EQ(h.Check(random_point(), k), 0);
+  }
+  for (int i = 0; i < 2000; ++i) {
+    h.Add(random_point());
+    if (i % 7 == 0) h.Remove(h.RandomLiveId(rng));
+    if (i % 100 == 0) {
+      ExpectEachSlotIndexedOnce(h);
+      EXPECT_EQ(h.Check(random_point(), 1 + i % 30), 0);
+    }
+  }
+  ExpectEachSlotIndexedOnce(h);
+  EXPECT_EQ(h.Check(random_point(), static_cast<int>(h.size())), 0);
+}
+
+// The same through the chained-samples rule: inserts sorted along one input chain past depth
+// 48, and the rule starts an (incremental) build while IndexDeferred is still inserting.
+TEST(MemoryTest, IndexDeferredOfSortedInsertsIndexesEachSampleOnce) {
+  MemoryOptions o;
+  o.input_dim = 2;
+  o.output_dim = 1;
+  o.capacity = 6000;
+  Harness h(o);
+  std::mt19937_64 rng(59);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  h.tree().DeferIndexing();
+  for (int i = 0; i < 5000; ++i) h.Add({1e-3 * i, 1e-3 * unit(rng)});
+  h.tree().IndexDeferred();
+  EXPECT_GE(h.tree().index_stats().rebuilds + h.tree().index_stats().building, 1u)
+      << "the chained-samples rule did not start a build";
+  ExpectEachSlotIndexedOnce(h);
+  for (int i = 0; i < 100; ++i) {
+    EXPECT_EQ(h.Check({5.0 * unit(rng), 1e-3 * unit(rng)}, 1 + i % 40), 0);
+  }
+  for (int i = 0; i < 3000; ++i) {
+    h.Add({5.0 + 1e-3 * i, 1e-3 * unit(rng)});
+    if (i % 11 == 0) h.Remove(h.RandomLiveId(rng));
+    if (i % 100 == 0) {
+      ExpectEachSlotIndexedOnce(h);
+      EXPECT_EQ(h.Check({8.0 * unit(rng), 1e-3 * unit(rng)}, 1 + i % 30), 0);
+    }
+  }
+  ExpectEachSlotIndexedOnce(h);
+}
+
 // The search order follows the queries: spread-out queries find their nearest neighbours in the
 // main tree, which holds most samples, and make it go first; queries next to the newest
 // samples make the dynamic trees go first again. Answers are exact in either order.
