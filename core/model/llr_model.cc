@@ -405,6 +405,22 @@ double LlrModel::IntervalScore(const Workspace& ws) const {
 }
 
 void LlrModel::Judge(Prediction* out) const {
+  // Outputs near the largest double overflow the fit's sums (or the baselines' averages): such
+  // an answer is degenerate, not a prediction. The baselines' intervals are infinite by design.
+  const bool linear = options_.estimator == Estimator::kLinear;
+  for (size_t j = 0; j < out->mean.size(); ++j) {
+    const bool mean_bad = !std::isfinite(out->mean[j]);
+    if (mean_bad || (linear && !std::isfinite(out->interval[j]))) {
+      out->reason = absl::StrCat("the ", mean_bad ? "prediction" : "interval", " of output ", j,
+                                 " is not finite (the outputs' values overflow the fit)");
+      out->mean.clear();
+      out->interval.clear();
+      out->k = 0;
+      out->dof = 0;
+      out->outliers.clear();
+      return;
+    }
+  }
   out->verdict = Verdict::kAccepted;
   const std::vector<double>& limit = options_.interval_limit;
   for (size_t j = 0; j < limit.size(); ++j) {
@@ -460,6 +476,11 @@ absl::StatusOr<GlobalKResult> SelectGlobalK(const Memory& memory, const LlrOptio
         const double diff = prediction.mean[j] - output[j];
         const double e = periods[j] > 0.0 ? Wrap(diff, periods[j]) : diff;
         sum += e * e;
+      }
+      if (!std::isfinite(sum)) {
+        // The squared error overflows: the point is not comparable across K either.
+        ++result.skipped;
+        return;
       }
       point[c] = sum;
     }

@@ -96,7 +96,7 @@ struct LlrOptions {
 enum class Verdict {
   kAccepted,         // every interval within its limit
   kIntervalTooWide,  // an interval exceeds its limit: `failed_output` says which
-  kNoAnswer,         // no fit possible: `reason` says why (too few samples, degenerate)
+  kNoAnswer,         // no fit possible: `reason` says why (too few samples, degenerate, not finite)
 };
 
 struct Prediction {
@@ -145,6 +145,8 @@ class LlrModel {
                     Workspace& ws, Prediction* out) const;
   // Score of a successful fit for kLocal (see KSelection::kLocal).
   double IntervalScore(const Workspace& ws) const;
+  // Sets the verdict of an answer: kNoAnswer if a mean or a kLinear interval is not finite,
+  // else accepted or not against interval_limit.
   void Judge(Prediction* out) const;
 
   const Memory* memory_;
@@ -169,7 +171,9 @@ struct GlobalKResult {
   std::vector<int> ks;      // k_min, ..., k_max
   std::vector<double> rms;  // RMS error per K: sqrt(mean over points of sum_j (yhat_j - y_j)^2)
   int evaluated = 0;        // points answered at every K; the RMS is over exactly these
-  int skipped = 0;          // points that some K left without an answer (kNoAnswer)
+  // Points that some K left without an answer (kNoAnswer) or with a squared error that
+  // overflows (not finite, so not comparable across K).
+  int skipped = 0;
 };
 
 // The globally optimal K of Section 3-4-1: the K in [k_min, k_max] with the least RMS error

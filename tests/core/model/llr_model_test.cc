@@ -223,6 +223,54 @@ TEST(LlrModelTest, DegenerateNeighbourhoodsGiveNoAnswerWithReason) {
   expect_no_answer(*few, "too few neighbours: K = 4 for p = 4");
 }
 
+// Outputs near the largest double overflow the fit's sums: the answer is then "no answer" with
+// a reason, never a NaN or infinite mean or interval taken as accepted.
+TEST(LlrModelTest, OverflowingFitsGiveNoAnswerNeverNonFinite) {
+  auto memory = MakeMemory(1, 1);
+  for (int i = 0; i < 5; ++i) MustAdd(*memory, {1.0 * i}, {1e308});
+  for (Estimator estimator : {Estimator::kLinear, Estimator::kMean}) {
+    for (bool limited : {false, true}) {
+      SCOPED_TRACE(static_cast<int>(estimator) * 2 + limited);
+      LlrOptions options;
+      options.estimator = estimator;
+      options.k = 5;
+      if (limited) options.interval_limit = {std::numeric_limits<double>::infinity()};
+      const Prediction p = MustPredict(MakeModel(*memory, options), {2.0});
+      if (p.verdict == Verdict::kNoAnswer) {
+        EXPECT_THAT(p.reason, HasSubstr("not finite"));
+        EXPECT_TRUE(p.mean.empty());
+        EXPECT_TRUE(p.interval.empty());
+      } else {
+        ASSERT_EQ(p.mean.size(), 1u);
+        EXPECT_TRUE(std::isfinite(p.mean[0])) << p.mean[0];
+        if (estimator == Estimator::kLinear) {
+          EXPECT_TRUE(std::isfinite(p.interval[0])) << p.interval[0];
+        }
+      }
+    }
+  }
+  // Leave-one-out over that memory answers no point: refused, not an RMS of NaN.
+  absl::StatusOr<GlobalKResult> global = SelectGlobalK(*memory, LlrOptions{}, 3, 4);
+  if (global.ok()) {
+    for (double rms : global->rms) EXPECT_TRUE(std::isfinite(rms)) << rms;
+  } else {
+    EXPECT_EQ(global.status().code(), absl::StatusCode::kFailedPrecondition);
+  }
+}
+
+// A finite prediction whose squared error against a validation output overflows: that point is
+// skipped (as one without an answer), so every RMS stays finite and comparable.
+TEST(LlrModelTest, GlobalKSkipsPointsWhoseErrorOverflows) {
+  auto memory = MakeMemory(1, 1);
+  for (int i = 0; i < 10; ++i) MustAdd(*memory, {1.0 * i}, {1e150 + i});
+  const std::vector<LabeledSample> validation = {{{4.5}, {1e150}}, {{5.5}, {-1e308}}};
+  absl::StatusOr<GlobalKResult> result = SelectGlobalK(*memory, LlrOptions{}, 3, 5, validation);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_EQ(result->evaluated, 1);
+  EXPECT_EQ(result->skipped, 1);
+  for (double rms : result->rms) EXPECT_TRUE(std::isfinite(rms)) << rms;
+}
+
 // theta' = theta + 0.05 omega + 0.02 wrapped into [-pi, pi): near pi, neighbours and answers lie
 // on both sides of the seam.
 TEST(LlrModelTest, PeriodicOutputAcrossTheSeam) {

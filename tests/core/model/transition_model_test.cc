@@ -277,6 +277,45 @@ TEST_F(LinearSystemTest, DeferredIndexingAnswersAsOnline) {
   }
 }
 
+// A prediction is either no answer (with a reason) or finite, also when the stored values are
+// so large that the fit's sums overflow.
+void ExpectNoAnswerOrFinite(const Prediction& p) {
+  if (p.verdict == Verdict::kNoAnswer) {
+    EXPECT_FALSE(p.reason.empty());
+    EXPECT_TRUE(p.mean.empty());
+    return;
+  }
+  for (double v : p.mean) EXPECT_TRUE(std::isfinite(v)) << v;
+  for (double v : p.interval) EXPECT_TRUE(std::isfinite(v)) << v;
+}
+
+TEST(TransitionModelTest, OverflowingFitsAreNeverAnsweredWithNonFiniteValues) {
+  TransitionModelOptions options;
+  options.state_dim = 1;
+  options.action_dim = 1;
+  options.forward.k = 5;
+  options.inverse.k = 5;
+  // Forward: next states and rewards near the largest double.
+  auto forward = MakeModel(options);
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE(forward->AddTransition({1.0 * i}, {0.0}, 1e308, {1e308}).ok());
+  }
+  absl::StatusOr<Prediction> next = forward->PredictNext({2.0}, {0.0});
+  ASSERT_TRUE(next.ok()) << next.status();
+  EXPECT_EQ(next->verdict, Verdict::kNoAnswer);
+  ExpectNoAnswerOrFinite(*next);
+  // Inverse: lead-in states near the largest double.
+  auto inverse = MakeModel(options);
+  for (int i = 0; i < 5; ++i) {
+    ASSERT_TRUE(inverse->AddTransition({1e308}, {0.0}, 0.0, {1.0 * i}).ok());
+  }
+  absl::StatusOr<std::vector<LeadIn>> lead_ins = inverse->LeadIns({2.0}, {{0.0}});
+  ASSERT_TRUE(lead_ins.ok()) << lead_ins.status();
+  ASSERT_EQ(lead_ins->size(), 1u);
+  EXPECT_EQ((*lead_ins)[0].state.verdict, Verdict::kNoAnswer);
+  ExpectNoAnswerOrFinite((*lead_ins)[0].state);
+}
+
 TEST(TransitionModelTest, InvalidInputsNameTheField) {
   TransitionModelOptions options;
   options.state_dim = 2;
