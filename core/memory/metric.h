@@ -33,10 +33,14 @@ struct MetricOptions {
   absl::Status Validate(int dim) const;
 };
 
-// The per-dimension absolute difference, the shorter way round when `period` > 0.
+// The per-dimension absolute difference, the shorter way round when `period` > 0; finite for
+// any finite a and b.
 inline double AxisDistance(double a, double b, double period) {
   double d = std::fabs(a - b);
   if (period > 0.0) {
+    // a - b overflowed (a = 1e308, b = -1e308), and fmod(inf, p) would be NaN: reduce each first
+    // (fmod is exact). Ordinary values never take this branch, so their results stay the same.
+    if (!std::isfinite(d)) d = std::fabs(std::fmod(a, period) - std::fmod(b, period));
     if (d >= period) d = std::fmod(d, period);
     if (d > 0.5 * period) d = period - d;
   }

@@ -288,6 +288,36 @@ TEST(MemoryTest, PeriodicDimensionWrapsAtTheSeam) {
   EXPECT_NEAR(got[1].distance, 2 * kPi - 6.2, 1e-9);
 }
 
+// Periodic inputs so far apart that their difference overflows (1e308 - -1e308 = inf): the
+// distance is still finite, the shorter way round, and the scan, the tree (dynamic and main)
+// and the brute force all find both samples.
+TEST(MemoryTest, PeriodicDistanceOfHugeValuesIsFinite) {
+  const double p = 2 * kPi;
+  const double d = AxisDistance(1e308, -1e308, p);
+  EXPECT_TRUE(d >= 0.0 && d <= 0.5 * p) << d;
+  const double a = std::fmod(1e308, p), b = std::fmod(-1e308, p);
+  EXPECT_DOUBLE_EQ(d, AxisDistance(a, b, p));
+  EXPECT_EQ(AxisDistance(0.5, 0.5 + 3 * p + 0.25, p), std::fmod(3 * p + 0.25, p));
+
+  MemoryOptions o;
+  o.input_dim = 1;
+  o.output_dim = 1;
+  o.metric.periods = {p};
+  Harness h(o);
+  h.Add({1e308});
+  h.Add({0.0});
+  for (bool rebuilt : {false, true}) {
+    SCOPED_TRACE(rebuilt);
+    if (rebuilt) h.RebuildAll();
+    std::vector<Neighbor> got;
+    h.tree().FindNearest({-1e308}, 2, &got);
+    ASSERT_EQ(got.size(), 2u);
+    for (const Neighbor& n : got) EXPECT_TRUE(std::isfinite(n.distance)) << n.distance;
+    EXPECT_EQ(h.Check({-1e308}, 2), 0);
+    EXPECT_EQ(h.Check({1e308}, 2), 0);
+  }
+}
+
 // Past several rebuild cycles, with a capacity evicting the oldest samples and queries while
 // an incremental build is in progress.
 TEST(MemoryTest, IncrementalRebuildsStayExact) {
