@@ -26,7 +26,12 @@ absl::Status PlanningBudgetOptions::Validate() const {
 
 PlanningBudget::PlanningBudget(const PlanningBudgetOptions& options)
     : max_transitions_(options.max_transitions), timed_(std::isfinite(options.max_seconds)) {
-  if (timed_) {
+  if (!timed_) return;
+  if (options.max_seconds > kNoTimeLimitAbove) {
+    // duration_cast of such a limit overflows the clock's int64 ticks (undefined behaviour,
+    // in practice a deadline in the past that stopped planning at once).
+    deadline_ = Clock::time_point::max();
+  } else {
     deadline_ = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                    std::chrono::duration<double>(options.max_seconds));
   }

@@ -17,7 +17,8 @@ struct PlanningBudgetOptions {
   // Section 4-3-1). Default 3 (thesis' N_m). >= 0, or -1 for no count limit.
   int max_transitions = 3;
   // Wall time per real step, s. Default infinity (no time limit). > 0. With max_transitions = -1
-  // it must be finite.
+  // it must be finite. A limit above PlanningBudget::kNoTimeLimitAbove is no time limit in practice
+  // (and too long for the clock's nanoseconds): the deadline saturates at the clock's end.
   double max_seconds = std::numeric_limits<double>::infinity();
 
   // Checks every field; the message names the field and the allowed range.
@@ -26,6 +27,10 @@ struct PlanningBudgetOptions {
 
 class PlanningBudget {
  public:
+  // About 31.7 years: a deadline this far off is still representable (steady_clock counts int64
+  // nanoseconds, ~292 years), so longer limits need not be converted at all.
+  static constexpr double kNoTimeLimitAbove = 1e9;
+
   // Starts the clock now.
   explicit PlanningBudget(const PlanningBudgetOptions& options);
 

@@ -41,6 +41,26 @@ TEST(PlanningBudgetTest, TimeBudgetStopsAtTheDeadline) {
   EXPECT_EQ(both.used(), 5);
 }
 
+// A finite limit too long for the clock (1e12 s does not fit its nanoseconds) is no time limit
+// in practice: planning is not cut short by an overflowed deadline.
+TEST(PlanningBudgetTest, HugeTimeLimitDoesNotStopPlanning) {
+  for (double seconds : {1e12, 1e300, 9.3e9, 2e9}) {
+    SCOPED_TRACE(seconds);
+    PlanningBudgetOptions options;
+    options.max_transitions = 5;
+    options.max_seconds = seconds;
+    ASSERT_TRUE(options.Validate().ok());
+    PlanningBudget counted(options);
+    while (counted.Next()) {
+    }
+    EXPECT_EQ(counted.used(), 5);
+    options.max_transitions = -1;
+    ASSERT_TRUE(options.Validate().ok());
+    PlanningBudget timed(options);
+    for (int i = 0; i < 1000; ++i) ASSERT_TRUE(timed.Next()) << i;
+  }
+}
+
 TEST(PlanningBudgetTest, Validates) {
   PlanningBudgetOptions options;
   options.max_transitions = -1;  // and no time limit: would never end
