@@ -41,9 +41,22 @@ absl::Status TileCoderOptions::Validate() const {
                                                      "] must hold with both finite, got ", lower[d],
                                                      " and ", upper[d]));
     }
-    if (tiles[d] < 1) {
+    if (tiles[d] < 1 || tiles[d] > kMaxTiles) {
       return absl::InvalidArgumentError(
-          absl::StrCat("TileCoderOptions.tiles[", d, "] must be >= 1, got ", tiles[d]));
+          absl::StrCat("TileCoderOptions.tiles[", d, "] must be in [1, 2^30], got ", tiles[d]));
+    }
+    // Project scales a state by tiles / (upper - lower): an infinite width makes that 0 and an
+    // overflowing inverse infinite, and either turns a tile coordinate into NaN.
+    const double span = upper[d] - lower[d];
+    if (!std::isfinite(span)) {
+      return absl::InvalidArgumentError(absl::StrCat("TileCoderOptions.upper[", d, "] - lower[", d,
+                                                     "] must be finite, got ", lower[d], " and ",
+                                                     upper[d]));
+    }
+    if (!std::isfinite(tiles[d] / span)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("TileCoderOptions.tiles[", d, "] / (upper[", d, "] - lower[", d,
+                       "]) (the inverse tile width) must be finite, got ", tiles[d], " / ", span));
     }
     const bool wraps = !periodic.empty() && periodic[d];
     per_tiling *= static_cast<uint64_t>(tiles[d]) + (wraps ? 0 : 1);

@@ -33,11 +33,15 @@ enum class TileDisplacement {
 };
 
 struct TileCoderOptions {
-  // The state box, one entry per dimension: required, lower[d] < upper[d], both finite.
+  // The most tiles along one dimension: a tile coordinate (up to tiles + 1) stays an int.
+  static constexpr int kMaxTiles = 1 << 30;
+
+  // The state box, one entry per dimension: required, lower[d] < upper[d], both finite, and so
+  // are upper[d] - lower[d] and tiles[d] / (upper[d] - lower[d]).
   std::vector<double> lower;
   std::vector<double> upper;
-  // Tiles per dimension over [lower, upper] in each tiling: required, one entry >= 1 per dimension.
-  // The thesis uses 30 x 30 over (theta, omega).
+  // Tiles per dimension over [lower, upper] in each tiling: required, one entry in
+  // [1, kMaxTiles] per dimension. The thesis uses 30 x 30 over (theta, omega).
   std::vector<int> tiles;
   // Periodic dimensions (period upper - lower); empty means none.
   std::vector<bool> periodic;

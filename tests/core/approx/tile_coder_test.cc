@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <random>
 #include <set>
@@ -228,6 +229,42 @@ TEST(TileCoderTest, OptionsAreValidated) {
   options = Pendulum();
   options.periodic = {true};
   EXPECT_NE(TileCoder::Create(options).status().message().find("periodic"), std::string::npos);
+}
+
+// Options that used to pass and then break Project: a tile count whose extent (tiles + 1)
+// overflows an int, and a box whose width (upper - lower) or inverse tile width is not finite,
+// which made a tile index NaN (an undefined cast, an out-of-bounds weight).
+TEST(TileCoderTest, RejectsTileCountsAndWidthsProjectCannotHandle) {
+  for (uint32_t hash_size : {0u, 4093u}) {
+    for (bool periodic : {false, true}) {
+      SCOPED_TRACE(hash_size + periodic);
+      TileCoderOptions options;
+      options.lower = {0.0};
+      options.upper = {1.0};
+      options.tiles = {std::numeric_limits<int>::max()};
+      options.periodic = {periodic};
+      options.num_tilings = 1;
+      options.hash_size = hash_size;
+      absl::Status s = TileCoder::Create(options).status();
+      EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+      EXPECT_NE(s.message().find("tiles[0]"), std::string::npos) << s;
+      options.tiles = {TileCoderOptions::kMaxTiles};
+      EXPECT_TRUE(TileCoder::Create(options).ok());
+
+      options.tiles = {30};
+      options.lower = {-1e308};
+      options.upper = {1e308};
+      s = TileCoder::Create(options).status();
+      EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+      EXPECT_NE(s.message().find("upper[0] - lower[0] must be finite"), std::string::npos) << s;
+
+      options.lower = {0.0};
+      options.upper = {1e-320};  // a tile width whose inverse overflows
+      s = TileCoder::Create(options).status();
+      EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+      EXPECT_NE(s.message().find("tiles[0] / (upper[0] - lower[0])"), std::string::npos) << s;
+    }
+  }
 }
 
 }  // namespace
