@@ -35,6 +35,13 @@ absl::StatusOr<std::unique_ptr<LinearQFunction>> LinearQFunction::Create(
     return absl::InvalidArgumentError("LinearQFunction::Create: projector must not be null");
   }
   if (absl::Status s = options.Validate(); !s.ok()) return s;
+  const uint64_t weights = uint64_t{projector->num_features()} * uint64_t(options.num_actions);
+  if (weights > kMaxWeights) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "LinearQFunction::Create: the projector's num_features (", projector->num_features(),
+        ") x LinearQOptions.num_actions (", options.num_actions, ") = ", weights,
+        " weights must be at most 2^28 (e.g. a smaller TileCoderOptions.hash_size)"));
+  }
   return std::unique_ptr<LinearQFunction>(new LinearQFunction(std::move(projector), options));
 }
 

@@ -45,7 +45,11 @@ struct LinearQOptions {
 
 class LinearQFunction final : public QFunction {
  public:
-  // INVALID_ARGUMENT on invalid options or a null projector.
+  // The most weights (num_features x num_actions) Create allocates: 2^28 doubles, 2 GiB, so a
+  // mistaken hash_size is an error, not a std::bad_alloc (the server caps sessions lower).
+  static constexpr uint64_t kMaxWeights = uint64_t{1} << 28;
+
+  // INVALID_ARGUMENT on invalid options, a null projector, or a weight table over kMaxWeights.
   static absl::StatusOr<std::unique_ptr<LinearQFunction>> Create(
       std::unique_ptr<Projector> projector, const LinearQOptions& options);
 

@@ -1,12 +1,13 @@
 #include "core/approx/linear_q_function.h"
 
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include "core/util/checkpoint_codec.h"
 #include "core/approx/tile_coder.h"
+#include "core/util/checkpoint_codec.h"
 #include "gtest/gtest.h"
 
 namespace dynamem {
@@ -100,6 +101,28 @@ TEST(LinearQFunctionTest, CreateValidates) {
             std::string::npos);
   options.init_low = 0.0;
   EXPECT_FALSE(LinearQFunction::Create(nullptr, options).ok());
+}
+
+// A weight table too large to allocate (2^32 - 1 hashed features x 3 actions, ~100 GB) is an
+// INVALID_ARGUMENT naming the sizes, not a std::bad_alloc escaping Create.
+TEST(LinearQFunctionTest, CreateRefusesAWeightTableOverTheCap) {
+  TileCoderOptions coder;
+  coder.lower = {0.0, 0.0};
+  coder.upper = {1.0, 1.0};
+  coder.tiles = {10, 10};
+  coder.hash_size = std::numeric_limits<uint32_t>::max();
+  LinearQOptions options;
+  options.num_actions = 3;
+  absl::StatusOr<std::unique_ptr<LinearQFunction>> q =
+      LinearQFunction::Create(*TileCoder::Create(coder), options);
+  EXPECT_EQ(q.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(q.status().message().find("num_features"), std::string::npos) << q.status();
+  EXPECT_NE(q.status().message().find("num_actions"), std::string::npos) << q.status();
+  // Just over the cap (a table at the cap, 2 GiB, is not built here).
+  coder.hash_size = LinearQFunction::kMaxWeights / 4 + 1;
+  options.num_actions = 4;
+  q = LinearQFunction::Create(*TileCoder::Create(coder), options);
+  EXPECT_EQ(q.status().code(), absl::StatusCode::kInvalidArgument);
 }
 
 TEST(LinearQFunctionTest, WeightsRoundTripExactly) {
