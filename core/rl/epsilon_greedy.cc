@@ -8,8 +8,9 @@
 
 namespace dynamem {
 
-double EpsilonSchedule::At(int trial) const {
-  return std::max(initial * std::pow(decay, trial), minimum);
+double EpsilonSchedule::At(int64_t trial) const {
+  assert(trial >= 0);
+  return std::max(initial * std::pow(decay, static_cast<double>(trial)), minimum);
 }
 
 absl::Status EpsilonSchedule::Validate() const {

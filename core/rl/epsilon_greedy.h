@@ -4,6 +4,7 @@
 #ifndef DYNAMEM_CORE_RL_EPSILON_GREEDY_H_
 #define DYNAMEM_CORE_RL_EPSILON_GREEDY_H_
 
+#include <cstdint>
 #include <random>
 
 #include "absl/status/status.h"
@@ -20,8 +21,9 @@ struct EpsilonSchedule {
   // policy. In [0, initial].
   double minimum = 0.001;
 
-  // The exploration rate of trial `trial` (0-based).
-  double At(int trial) const;
+  // The exploration rate of trial `trial` (0-based, >= 0): any trial count, so that a long-lived
+  // agent's count is never truncated (a negative exponent would give epsilon > 1).
+  double At(int64_t trial) const;
   // Checks every field; the message names the field and the allowed range.
   absl::Status Validate() const;
 };

@@ -53,9 +53,15 @@ absl::StatusOr<SweepQueue> SweepQueue::Restore(CheckpointReader& in, size_t capa
   }
   if (absl::Status s = in.ReadI64("SweepQueue dropped", &queue.dropped_); !s.ok()) return s;
   if (absl::Status s = in.ReadU64("SweepQueue size", &size); !s.ok()) return s;
-  if (queue.dropped_ < 0) {
+  // Bounded so that the next Push neither wraps the push order (ties would pop out of order)
+  // nor overflows the drop count.
+  if (queue.next_sequence_ > kMaxCheckpointCount) {
+    return absl::DataLossError(absl::StrCat(
+        "SweepQueue::Restore: next_sequence must be below 2^62, got ", queue.next_sequence_));
+  }
+  if (queue.dropped_ < 0 || static_cast<uint64_t>(queue.dropped_) > kMaxCheckpointCount) {
     return absl::DataLossError(
-        absl::StrCat("SweepQueue::Restore: dropped must be >= 0, got ", queue.dropped_));
+        absl::StrCat("SweepQueue::Restore: dropped must be in [0, 2^62), got ", queue.dropped_));
   }
   if (size > capacity) {
     return absl::InvalidArgumentError(absl::StrCat("SweepQueue::Restore: the queue holds ", size,

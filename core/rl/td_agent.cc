@@ -61,7 +61,7 @@ absl::Status TdAgent::CheckInTrial(const Episode& episode, const char* call) con
 }
 
 double TdAgent::epsilon() const {
-  return options_.epsilon.At(static_cast<int>(std::max<int64_t>(counters_.trials - 1, 0)));
+  return options_.epsilon.At(std::max<int64_t>(counters_.trials - 1, 0));
 }
 
 absl::StatusOr<int> TdAgent::Start(absl::Span<const double> state) {
@@ -81,7 +81,7 @@ absl::StatusOr<int> TdAgent::Start(Episode& episode, absl::Span<const double> st
   if (absl::Status s = CheckState(state, "TdAgent::Start state"); !s.ok()) return s;
   if (absl::Status s = Learn(episode); !s.ok()) return s;  // a step deferred before
   episode.agent_ = this;
-  episode.epsilon_ = options_.epsilon.At(static_cast<int>(counters_.trials));
+  episode.epsilon_ = options_.epsilon.At(counters_.trials);
   ++counters_.trials;
   episode.in_trial_ = true;
   episode.state_.assign(state.begin(), state.end());
@@ -372,9 +372,9 @@ absl::Status TdAgent::RestoreState(absl::string_view bytes) {
   };
   for (const auto& counter : counter_fields) {
     if (absl::Status s = in.ReadI64(counter.field, counter.value); !s.ok()) return s;
-    if (*counter.value < 0) {
+    if (*counter.value < 0 || static_cast<uint64_t>(*counter.value) > kMaxCheckpointCount) {
       return absl::DataLossError(absl::StrCat("TdAgent::RestoreState: ", counter.field,
-                                              " must be >= 0, got ", *counter.value));
+                                              " must be in [0, 2^62), got ", *counter.value));
     }
   }
   absl::string_view rng_text, weights, planning;

@@ -57,6 +57,11 @@ class CheckpointReader {
   absl::string_view rest_;
 };
 
+// Counts kept in checkpoints (trials, updates, push orders, drops) are below 2^62: a reader
+// refuses larger ones as damage, so that counting on after a restore never overflows (2^62
+// more increments would take centuries).
+constexpr uint64_t kMaxCheckpointCount = (uint64_t{1} << 62) - 1;
+
 // 64-bit FNV-1a of `bytes`. Each byte's step is a bijection of the hash state, so any one
 // changed byte changes the hash for certain; other corruptions go unnoticed with a chance of
 // about 2^-64. A checksum against damage in storage, not an authenticator.

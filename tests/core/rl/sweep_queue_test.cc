@@ -1,6 +1,7 @@
 #include "core/rl/sweep_queue.h"
 
 #include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -127,6 +128,18 @@ TEST(SweepQueueTest, RestoreRejectsQueuesThatDoNotFit) {
   nan_priority.replace(8 + 8 + 8 + 8, 8, nan_bits);  // next_sequence, dropped, size, sequence
   CheckpointReader reader(nan_priority);
   EXPECT_EQ(SweepQueue::Restore(reader, 4, 2, 3).status().code(), absl::StatusCode::kDataLoss);
+  // Counters so large that the next Push would wrap the push order or overflow the drop count.
+  for (size_t at : {size_t{0}, size_t{8}}) {
+    std::string huge = bytes;
+    std::string max_bits;
+    CheckpointWriter(&max_bits).PutU64(at == 0 ? std::numeric_limits<uint64_t>::max()
+                                               : uint64_t{std::numeric_limits<int64_t>::max()});
+    huge.replace(at, 8, max_bits);
+    CheckpointReader huge_reader(huge);
+    const absl::Status s = SweepQueue::Restore(huge_reader, 4, 2, 3).status();
+    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << at;
+    EXPECT_NE(s.message().find(at == 0 ? "next_sequence" : "dropped"), std::string::npos) << s;
+  }
 }
 
 }  // namespace

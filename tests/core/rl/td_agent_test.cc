@@ -1,8 +1,11 @@
 #include "core/rl/td_agent.h"
 
 #include <algorithm>
+#include <cstdint>
+#include <limits>
 #include <memory>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "core/approx/linear_q_function.h"
@@ -10,6 +13,7 @@
 #include "core/rl/exact_model.h"
 #include "core/rl/tile_coded_q.h"
 #include "core/sim/pendulum.h"
+#include "core/util/checkpoint_codec.h"
 #include "gtest/gtest.h"
 
 namespace dynamem {
@@ -147,6 +151,45 @@ TEST(TdAgentTest, EpsilonFollowsTheScheduleByTrial) {
     EXPECT_DOUBLE_EQ(agent->epsilon(), std::max(0.1 * std::pow(0.99, trial), 0.001));
     ASSERT_TRUE(agent->End(0.0, S(0), true).ok());
   }
+}
+
+// The agent's checkpoint with its trial counter replaced and the size and checksum redone (the
+// layout of td_agent.cc: magic, version, size, then the counters, trials first).
+std::string WithTrials(const TdAgent& agent, int64_t trials) {
+  std::string bytes;
+  EXPECT_TRUE(agent.SaveState(&bytes).ok());
+  bytes.resize(bytes.size() - 8);  // the checksum
+  std::string field;
+  CheckpointWriter(&field).PutI64(trials);
+  bytes.replace(8 + 4 + 8, 8, field);
+  CheckpointWriter(&bytes).PutU64(Fingerprint64(bytes));
+  return bytes;
+}
+
+// A trial count past 2^31 used to be truncated to a negative int, and epsilon = initial *
+// decay^n exceeded 1 (or was infinite); a count near INT64_MAX would overflow at the next
+// Start. The first gives the schedule's floor, the second is refused as damaged.
+TEST(TdAgentTest, HugeTrialCountsFromACheckpointKeepEpsilonInRange) {
+  std::unique_ptr<TdAgent> agent = MakeAgent({}, Tabular({{0.0, 1.0}}));
+  const std::string bytes = WithTrials(*agent, int64_t{1} << 31);
+  ASSERT_TRUE(agent->RestoreState(bytes).ok());
+  EXPECT_EQ(agent->counters().trials, int64_t{1} << 31);
+  EXPECT_DOUBLE_EQ(agent->epsilon(), 0.001);
+  ASSERT_TRUE(agent->Start(S(0)).ok());
+  EXPECT_DOUBLE_EQ(agent->epsilon(), 0.001);
+  ASSERT_TRUE(agent->End(0.0, S(0), true).ok());
+
+  for (int64_t absurd : {std::numeric_limits<int64_t>::max(), int64_t{1} << 62}) {
+    std::unique_ptr<TdAgent> fresh = MakeAgent({}, Tabular({{0.0, 1.0}}));
+    const absl::Status s = fresh->RestoreState(WithTrials(*fresh, absurd));
+    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << s;
+    EXPECT_NE(s.message().find("counters.trials"), std::string::npos) << s;
+    EXPECT_EQ(fresh->counters().trials, 0);
+  }
+  // The schedule itself takes any trial count.
+  const EpsilonSchedule schedule;
+  EXPECT_DOUBLE_EQ(schedule.At(int64_t{1} << 31), 0.001);
+  EXPECT_DOUBLE_EQ(schedule.At(std::numeric_limits<int64_t>::max()), 0.001);
 }
 
 // A planning agent as a later engineer writes one: Dyna-like, N_m model transitions from the
