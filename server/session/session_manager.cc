@@ -12,7 +12,6 @@ namespace {
 constexpr uint32_t kExportFormatVersion = 1;
 // The store's watermark keys of the import path (a client id no Control or Ingest client has:
 // those are prefixed "c:" and "i:" by the service).
-constexpr char kImportClient[] = "import";
 
 v1::Snapshot ToProto(const SnapshotRecord& r) {
   v1::Snapshot s;
@@ -398,34 +397,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
       return absl::AlreadyExistsError(absl::StrCat("header.name: session '", header.name(), "' exists"));
     }
   }
-  absl::StatusOr<SessionRecord> record =
-      store_->CreateSession(header.name(), header.options().SerializeAsString());
-  if (!record.ok()) return record.status();
-  absl::Status appended;
-  absl::Mutex append_mu;
-  for (size_t first = 0; first < rows.size(); first += kChunkTransitions) {
-    const size_t last = std::min(rows.size(), first + kChunkTransitions);
-    store_->Append(record->id, kImportClient, static_cast<int64_t>(last),
-                   std::vector<Transition>(rows.begin() + first, rows.begin() + last),
-                   [&](absl::Status s) {
-                     absl::MutexLock lock(&append_mu);
-                     if (appended.ok()) appended = s;
-                   });
-  }
-  absl::Status flushed = store_->Flush();
-  {
-    absl::MutexLock lock(&append_mu);
-    if (flushed.ok()) flushed = appended;
-  }
   CheckpointRecord checkpoint;
   checkpoint.agent_state = header.agent_state();
   checkpoint.log_size = static_cast<int64_t>(rows.size());
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
-  if (flushed.ok()) flushed = store_->PutCheckpoint(record->id, checkpoint);
-  if (!flushed.ok()) {
-    store_->DeleteSession(record->id).IgnoreError();
-    return flushed;
-  }
+  absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
+      header.name(), header.options().SerializeAsString(), rows, checkpoint);
+  if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   std::shared_ptr<Session> shared = *std::move(session);
   absl::MutexLock lock(&mu_);

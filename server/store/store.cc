@@ -169,6 +169,21 @@ absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapsh
              });
 }
 
+// Writes (or replaces) the checkpoint row of `session`.
+absl::Status WriteCheckpoint(Connection& connection, int64_t session,
+                             const CheckpointRecord& checkpoint) {
+  return Run(connection,
+             "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
+             "created_unix_micros) VALUES (?, ?, ?, ?)",
+             "writing a checkpoint", [&](Statement& s) {
+               s.BindInt64(1, session);
+               s.BindBlob(2, checkpoint.agent_state);
+               s.BindInt64(3, checkpoint.log_size);
+               s.BindInt64(4, checkpoint.created_unix_micros != 0 ? checkpoint.created_unix_micros
+                                                                  : NowMicros());
+             });
+}
+
 // Binds and inserts one transition with `insert` (owner, idx, then the kLogColumns).
 absl::Status InsertTransition(sqlite3_stmt* insert, int64_t owner, int64_t idx,
                               const Transition& t) {
@@ -514,6 +529,41 @@ absl::StatusOr<std::vector<SessionRecord>> Store::ListSessions() {
   return sessions;
 }
 
+absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name,
+                                                          absl::string_view options,
+                                                          const std::vector<Transition>& rows,
+                                                          const CheckpointRecord& checkpoint) {
+  if (name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
+  const int64_t size = static_cast<int64_t>(rows.size());
+  if (checkpoint.log_size < 0 || checkpoint.log_size > size) {
+    return absl::OutOfRangeError(absl::StrCat("checkpoint log_size ", checkpoint.log_size,
+                                              " is outside [0, ", size, "], the log given"));
+  }
+  for (int64_t i = 0; i < size; ++i) {
+    if (std::isnan(rows[i].reward)) {
+      return absl::InvalidArgumentError(absl::StrCat("row ", i, " has a NaN reward"));
+    }
+  }
+  absl::MutexLock lock(&reader_mu_);
+  absl::StatusOr<SessionRecord> record;
+  absl::Status status = WriteTransaction(
+      absl::StrCat("creating session \"", name, "\" with its log"), [&]() -> absl::Status {
+        record = InsertSession(*reader_, name, options, size);
+        if (!record.ok()) return record.status();
+        absl::StatusOr<sqlite3_stmt*> insert = reader_->Prepare(absl::StrCat(
+            "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?)"));
+        if (!insert.ok()) return insert.status();
+        for (int64_t i = 0; i < size; ++i) {
+          if (absl::Status s = InsertTransition(*insert, record->id, i, rows[i]); !s.ok()) {
+            return s;
+          }
+        }
+        return WriteCheckpoint(*reader_, record->id, checkpoint);
+      });
+  if (!status.ok()) return status;
+  return record;
+}
+
 absl::StatusOr<SessionRecord> Store::GetSession(int64_t id) {
   absl::MutexLock lock(&reader_mu_);
   return LoadSession(*reader_, id);
@@ -593,17 +643,7 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
                                                     " is outside [0, ", record->log_size,
                                                     "], the durable log of session ", session));
         }
-        return Run(*reader_,
-                   "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
-                   "created_unix_micros) VALUES (?, ?, ?, ?)",
-                   "writing a checkpoint", [&](Statement& s) {
-                     s.BindInt64(1, session);
-                     s.BindBlob(2, checkpoint.agent_state);
-                     s.BindInt64(3, checkpoint.log_size);
-                     s.BindInt64(4, checkpoint.created_unix_micros != 0
-                                        ? checkpoint.created_unix_micros
-                                        : NowMicros());
-                   });
+        return WriteCheckpoint(*reader_, session, checkpoint);
       });
 }
 

@@ -116,6 +116,13 @@ class Store {
 
   // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one.
   absl::StatusOr<SessionRecord> CreateSession(absl::string_view name, absl::string_view options);
+  // A new session with `rows` as its whole log and `checkpoint` (log_size <= rows.size(), else
+  // OUT_OF_RANGE) as its agent's, in one transaction: after a crash it exists entirely or not
+  // at all (an import). ALREADY_EXISTS on a taken name; INVALID_ARGUMENT for a NaN reward.
+  absl::StatusOr<SessionRecord> CreateSessionWithLog(absl::string_view name,
+                                                     absl::string_view options,
+                                                     const std::vector<Transition>& rows,
+                                                     const CheckpointRecord& checkpoint);
   absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by id
   absl::StatusOr<SessionRecord> GetSession(int64_t id);       // NOT_FOUND
   // Flushes, then deletes the session with its log, watermarks and checkpoint in one transaction;

@@ -762,6 +762,39 @@ TEST_F(StoreTest, AppendsRefusedAfterAFailureResumeWhenTheSessionIsReplaced) {
   ExpectSameRows(*log, Rows(0, 15));
 }
 
+// An import's session is created with its log and checkpoint in one transaction: a disk that
+// fills up part way leaves no session at all (not a partial one that a restart would load).
+TEST_F(StoreTest, ASessionCreatedWithItsLogExistsWhollyOrNotAtAll) {
+  FaultVfs& vfs = FaultVfs::Install();
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const CheckpointRecord checkpoint{"agent", 300, 0};
+  {
+    ScopedDiskFull full(vfs);
+    EXPECT_EQ(
+        store->CreateSessionWithLog("imported", "opts", Rows(0, 300), checkpoint).status().code(),
+        absl::StatusCode::kResourceExhausted);
+  }
+  EXPECT_TRUE(store->ListSessions()->empty());
+  absl::StatusOr<SessionRecord> record =
+      store->CreateSessionWithLog("imported", "opts", Rows(0, 300), checkpoint);
+  ASSERT_TRUE(record.ok()) << record.status();
+  EXPECT_EQ(record->log_size, 300);
+  EXPECT_EQ(store->CreateSessionWithLog("imported", "opts", {}, {"", 0, 0}).status().code(),
+            absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(store->CreateSessionWithLog("other", "opts", Rows(0, 3), {"", 4, 0}).status().code(),
+            absl::StatusCode::kOutOfRange);
+  store.reset();
+  store = Open();
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::vector<Transition>> log = ReadAll(*store, record->id);
+  ASSERT_TRUE(log.ok()) << log.status();
+  ExpectSameRows(*log, Rows(0, 300));
+  EXPECT_EQ(store->GetCheckpoint(record->id)->agent_state, "agent");
+  EXPECT_EQ(store->GetCheckpoint(record->id)->log_size, 300);
+  EXPECT_EQ(store->ListSessions()->size(), 1u);
+}
+
 TEST_F(StoreTest, CorruptLogIsDataLossNamingSessionAndIndex) {
   int64_t s = 0;
   {
