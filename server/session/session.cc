@@ -106,7 +106,8 @@ v1::Session Session::ToProto() const {
 
 absl::Status Session::CheckOpen() const {
   if (closed_) {
-    return absl::NotFoundError(absl::StrCat("session '", name_, "' was deleted or replaced"));
+    return absl::NotFoundError(absl::StrCat(
+        "session '", name_, "' was deleted or replaced (or its delete failed: retry it)"));
   }
   return absl::OkStatus();
 }

@@ -164,13 +164,15 @@ absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
   if (!session.ok()) return session.status();
+  // Closed first, so that nothing of it is appended after the store's drain; forgotten only once
+  // the store has deleted it. A delete that fails leaves it closed but listed, as it still is in
+  // the store (a restart loads it again), so that the delete can be retried.
   (*session)->Close();
-  {
-    absl::MutexLock lock(&mu_);
-    by_name_.erase((*session)->name());
-    by_id_.erase((*session)->id());
-  }
-  return store_->DeleteSession((*session)->id());
+  if (absl::Status s = store_->DeleteSession((*session)->id()); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  by_name_.erase((*session)->name());
+  by_id_.erase((*session)->id());
+  return absl::OkStatus();
 }
 
 absl::Status SessionManager::Checkpoint(Session& session) {
@@ -225,6 +227,9 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
       store_->CreateSnapshot(request.name(), (*session)->id(),
                              (*session)->options().SerializeAsString(), cut->agent_state,
                              cut->log_size);
+  if (absl::IsAlreadyExists(record.status())) {
+    return absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message()));
+  }
   if (!record.ok()) return record.status();
   return ToProto(*record);
 }

@@ -711,6 +711,16 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     expect(stub_->CreateSnapshot(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT, "name");
   }
   {
+    Snapshot("p", "taken");
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_name("taken");
+    v1::Snapshot r;
+    expect(stub_->CreateSnapshot(&context, request, &r), grpc::StatusCode::ALREADY_EXISTS,
+           "name: snapshot \"taken\"");
+  }
+  {
     grpc::ClientContext context;
     v1::RestoreSnapshotRequest request;
     request.set_snapshot("none");

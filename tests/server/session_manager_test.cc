@@ -220,6 +220,32 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   EXPECT_EQ(MemorySize("arm"), 30u);
 }
 
+// A delete that the store cannot carry out (a full disk) leaves the session listed, closed, so
+// that it can be retried; it is gone once the retry succeeds, also after a restart.
+TEST_F(SessionManagerTest, AFailedDeleteCanBeRetried) {
+  std::shared_ptr<Session> session = Create("arm");
+  ASSERT_NE(session, nullptr);
+  Ingest(*session, 20);
+  {
+    testing::ScopedDiskFull full(*vfs_);
+    EXPECT_EQ(manager_->Delete(Ref("arm")).code(), absl::StatusCode::kResourceExhausted);
+  }
+  ASSERT_TRUE(manager_->Find(Ref("arm")).ok());
+  const absl::Status closed = IngestBatch(*session, 2, 5);
+  EXPECT_EQ(closed.code(), absl::StatusCode::kNotFound) << closed;
+  EXPECT_THAT(closed.message(), HasSubstr("retry"));
+  v1::CreateSessionRequest again;
+  again.set_name("arm");
+  *again.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
+  EXPECT_EQ(manager_->Create(again).status().code(), absl::StatusCode::kAlreadyExists);
+  ASSERT_TRUE(manager_->Delete(Ref("arm")).ok());
+  EXPECT_EQ(manager_->Find(Ref("arm")).status().code(), absl::StatusCode::kNotFound);
+  session.reset();
+  Close();
+  Open();
+  EXPECT_EQ(manager_->Find(Ref("arm")).status().code(), absl::StatusCode::kNotFound);
+}
+
 // A step resent because its answer was lost (Reconnect) is answered as it was: the client
 // applies that action and echoes it, so the session learns the transition the robot made. A
 // client that applied another action than answered (an override) is learned as it stands. Either
