@@ -38,10 +38,12 @@ struct MetricOptions {
 inline double AxisDistance(double a, double b, double period) {
   double d = std::fabs(a - b);
   if (period > 0.0) {
-    // a - b overflowed (a = 1e308, b = -1e308), and fmod(inf, p) would be NaN: reduce each first
-    // (fmod is exact). Ordinary values never take this branch, so their results stay the same.
-    if (!std::isfinite(d)) d = std::fabs(std::fmod(a, period) - std::fmod(b, period));
-    if (d >= period) d = std::fmod(d, period);
+    if (d >= period) {
+      // a - b may have overflowed (a = 1e308, b = -1e308), and fmod(inf, p) would be NaN: then
+      // reduce each first (fmod is exact). Off the common path, where d < period.
+      if (!std::isfinite(d)) d = std::fabs(std::fmod(a, period) - std::fmod(b, period));
+      d = std::fmod(d, period);
+    }
     if (d > 0.5 * period) d = period - d;
   }
   return d;

@@ -10,8 +10,6 @@ namespace dynamem::server {
 namespace {
 
 constexpr uint32_t kExportFormatVersion = 1;
-// The store's watermark keys of the import path (a client id no Control or Ingest client has:
-// those are prefixed "c:" and "i:" by the service).
 
 v1::Snapshot ToProto(const SnapshotRecord& r) {
   v1::Snapshot s;

@@ -46,6 +46,16 @@ absl::Status NoSession(int64_t id) {
   return absl::NotFoundError(absl::StrCat("session ", id, " not found"));
 }
 
+// INVALID_ARGUMENT naming the first row with a NaN reward, which SQLite would store as NULL
+// (refused by the schema); OK when there is none.
+absl::Status CheckRewards(const std::vector<Transition>& rows, absl::string_view context) {
+  const auto nan = std::find_if(rows.begin(), rows.end(),
+                                [](const Transition& t) { return std::isnan(t.reward); });
+  if (nan == rows.end()) return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(context, "row ", nan - rows.begin(), " has a NaN reward"));
+}
+
 // An append refused because an earlier append of its session failed with `first`.
 absl::Status RefusedAfter(int64_t session, const absl::Status& first) {
   return absl::FailedPreconditionError(
@@ -438,14 +448,12 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         statuses[i] = RefusedAfter(append.session, tail->second.failed);
         continue;
       }
-      // SQLite stores a NaN as NULL, which the schema refuses; that would fail the whole group.
-      const auto nan = std::find_if(append.rows.begin(), append.rows.end(),
-                                    [](const Transition& t) { return std::isnan(t.reward); });
-      if (nan != append.rows.end()) {
-        statuses[i] = absl::InvalidArgumentError(
-            absl::StrCat("appending to session ", append.session, ": row ",
-                         nan - append.rows.begin(), " has a NaN reward"));
-        tail->second.failed = statuses[i];
+      // Checked here: inserted, a NaN would fail the whole group.
+      if (absl::Status s = CheckRewards(
+              append.rows, absl::StrCat("appending to session ", append.session, ": "));
+          !s.ok()) {
+        statuses[i] = s;
+        tail->second.failed = std::move(s);
         continue;
       }
       for (const Transition& t : append.rows) {
@@ -539,11 +547,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
     return absl::OutOfRangeError(absl::StrCat("checkpoint log_size ", checkpoint.log_size,
                                               " is outside [0, ", size, "], the log given"));
   }
-  for (int64_t i = 0; i < size; ++i) {
-    if (std::isnan(rows[i].reward)) {
-      return absl::InvalidArgumentError(absl::StrCat("row ", i, " has a NaN reward"));
-    }
-  }
+  if (absl::Status s = CheckRewards(rows, ""); !s.ok()) return s;
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(
@@ -576,8 +580,7 @@ absl::Status Store::DeleteSession(int64_t id) {
       WriteTransaction(absl::StrCat("deleting session ", id), [&]() -> absl::Status {
         absl::StatusOr<SessionRecord> session = LoadSession(*reader_, id);
         if (!session.ok()) return session.status();
-        absl::Status status = DeleteSessionContent(*reader_, id);
-        if (!status.ok()) return status;
+        if (absl::Status s = DeleteSessionContent(*reader_, id); !s.ok()) return s;
         return Run(*reader_, "DELETE FROM sessions WHERE id = ?", "deleting a session",
                    [&](Statement& s) { s.BindInt64(1, id); });
       });
