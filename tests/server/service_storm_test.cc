@@ -377,14 +377,40 @@ bool HasExtremeValues(const std::vector<v1::SessionChunk>& chunks) {
   return false;
 }
 
-// The transitions of an export (and the memory size its header states), as bytes.
+// The transitions of an export (and the memory size and options its header states), as bytes.
 std::string ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
   std::string out;
   for (const v1::SessionChunk& chunk : chunks) {
-    out += chunk.has_header() ? absl::StrCat("size ", chunk.header().memory_size(), ";")
+    out += chunk.has_header() ? absl::StrCat("size ", chunk.header().memory_size(), " options ",
+                                             chunk.header().options().ShortDebugString(), ";")
                               : chunk.transitions().SerializeAsString();
   }
   return out;
+}
+
+// The i-th query of ServiceStormTest::Predictions: a grid across the pendulum's states.
+v1::PredictQuery GridQuery(int i) {
+  v1::PredictQuery q;
+  q.add_state(-3.1 + 0.155 * i);
+  q.add_state(-8 + 0.4 * i);
+  q.set_action(i % kActions);
+  return q;
+}
+
+// Where two serialized answers of ServiceStormTest::Predictions first differ: the query and
+// both predictions.
+std::string FirstDifference(const std::string& a, const std::string& b) {
+  v1::PredictResponse ra, rb;
+  if (!ra.ParseFromString(a) || !rb.ParseFromString(b)) return "(unparsable answers)";
+  for (int i = 0; i < std::max(ra.predictions_size(), rb.predictions_size()); ++i) {
+    const std::string pa = i < ra.predictions_size() ? ra.predictions(i).ShortDebugString() : "";
+    const std::string pb = i < rb.predictions_size() ? rb.predictions(i).ShortDebugString() : "";
+    if (pa != pb) {
+      return absl::StrCat("query ", i, " {", GridQuery(i).ShortDebugString(), "}: {", pa, "} vs {",
+                          pb, "}");
+    }
+  }
+  return "(equal)";
 }
 
 // What a frozen session answers: every read the storm must leave as it was.
@@ -426,7 +452,9 @@ class ServiceStormTest : public testing::DaemonTest {
   }
 
   // The rule for every answer: OK, or a code that a bad request may get, with a message.
-  void ExpectSane(const grpc::Status& status, const std::string& call, bool cancelled = false) {
+  // ABORTED only where the call says a concurrent change may cause it (`may_abort`).
+  void ExpectSane(const grpc::Status& status, const std::string& call, bool cancelled = false,
+                  bool may_abort = false) {
     {
       absl::MutexLock lock(&counts_mu_);
       ++calls_;
@@ -446,6 +474,9 @@ class ServiceStormTest : public testing::DaemonTest {
         return;
       case grpc::StatusCode::CANCELLED:
         if (cancelled) return;
+        break;
+      case grpc::StatusCode::ABORTED:
+        if (may_abort) return;
         break;
       default:
         break;
@@ -542,12 +573,7 @@ class ServiceStormTest : public testing::DaemonTest {
     Prepare(&context);
     v1::PredictRequest request;
     *request.mutable_session() = Ref(name);
-    for (int i = 0; i < 40; ++i) {
-      v1::PredictQuery* q = request.add_queries();
-      q->add_state(-3.1 + 0.155 * i);
-      q->add_state(-8 + 0.4 * i);
-      q->set_action(i % kActions);
-    }
+    for (int i = 0; i < 40; ++i) *request.add_queries() = GridQuery(i);
     v1::PredictResponse response;
     const grpc::Status status = stub_->Predict(&context, request, &response);
     EXPECT_TRUE(status.ok()) << name << ": " << status.error_message();
@@ -1305,7 +1331,8 @@ class ServiceStormTest : public testing::DaemonTest {
         break;
       }
     }
-    ExpectSane(reader->Finish(), "ExportSession", cancel);
+    // Racing, the session may be replaced or deleted under the export, which then ends ABORTED.
+    ExpectSane(reader->Finish(), "ExportSession", cancel, /*may_abort=*/racing_);
   }
 
   void StormImport(Rng& r) {
@@ -1542,47 +1569,49 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
 
   // The frozen sessions answer as before; every session answers.
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/false);
-  std::map<std::string, std::string> before_restart, memory_before;
+  struct Reads {
+    std::string counters, memory;
+    std::string predictions;  // empty over samples so extreme that distances overflow (below)
+  };
+  std::map<std::string, Reads> before;
   for (const v1::Session& s : List()) {
-    const v1::Stats stats = Stats(s.name());
-    before_restart[s.name()] = LearnedCounters(stats, false);
+    Reads& reads = before[s.name()];
+    reads.counters = LearnedCounters(Stats(s.name()), false);
     const std::vector<v1::SessionChunk> chunks = Export(s.name());
-    memory_before[s.name()] = ExportedMemory(chunks);
+    reads.memory = ExportedMemory(chunks);
     // Predictions must come back the same, except over samples so extreme that neighbour
     // distances overflow: the kd-tree built at load breaks those ties (inf) otherwise than the
     // one grown online (a known limit, not data loss: the memory itself is compared).
-    if (!HasExtremeValues(chunks)) {
-      absl::StrAppend(&before_restart[s.name()], " ",
-                      absl::BytesToHexString(Predictions(s.name())));
-    }
+    if (!HasExtremeValues(chunks)) reads.predictions = Predictions(s.name());
   }
-  EXPECT_GE(before_restart.size(), frozen_.size());
+  EXPECT_GE(before.size(), frozen_.size());
 
   // A restart reloads everything as it was.
   ASSERT_EQ(daemon_->Stop(), 0) << LogTail();
   Start();
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/true);
-  std::map<std::string, std::string> after_restart;
+  size_t listed = 0;
   for (const v1::Session& s : List()) {
-    after_restart[s.name()] = LearnedCounters(Stats(s.name()), false);
+    const auto it = before.find(s.name());
+    if (it == before.end()) {
+      ADD_FAILURE() << s.name() << " appeared across the restart";
+      continue;
+    }
+    ++listed;
+    const Reads& was = it->second;
+    EXPECT_EQ(LearnedCounters(Stats(s.name()), false), was.counters)
+        << s.name() << ": the counters changed across the restart";
     // The memory, transition by transition in memory order, as it was.
-    EXPECT_TRUE(ExportedMemory(Export(s.name())) == memory_before[s.name()])
+    EXPECT_TRUE(ExportedMemory(Export(s.name())) == was.memory)
         << s.name() << ": the exported memory changed across the restart";
-    if (before_restart.count(s.name()) &&
-        before_restart[s.name()].size() > after_restart[s.name()].size()) {
-      absl::StrAppend(&after_restart[s.name()], " ", absl::BytesToHexString(Predictions(s.name())));
+    if (!was.predictions.empty()) {
+      const std::string now = Predictions(s.name());
+      EXPECT_TRUE(now == was.predictions)
+          << s.name() << ": a prediction changed across the restart, "
+          << FirstDifference(was.predictions, now);
     }
   }
-  for (const auto& [name, state] : before_restart) {
-    const std::string& after = after_restart[name];
-    size_t at = 0;
-    while (at < state.size() && at < after.size() && state[at] == after[at]) ++at;
-    EXPECT_TRUE(after == state) << name << " changed across the restart, from byte " << at << ": "
-                                << state.substr(0, 100) << "... "
-                                << state.substr(at > 40 ? at - 40 : 0, 120) << " vs "
-                                << after.substr(at > 40 ? at - 40 : 0, 120);
-  }
-  EXPECT_EQ(after_restart.size(), before_restart.size());
+  EXPECT_EQ(listed, before.size()) << "sessions lost across the restart";
   std::cout << "storm took "
             << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
             << " s" << std::endl;
