@@ -130,12 +130,19 @@ int main(int argc, char** argv) {
 
   int signal_number = 0;
   sigwait(&signals, &signal_number);
-  std::cout << "dynamemd: " << (signal_number == SIGINT ? "SIGINT" : "SIGTERM")
-            << ": draining streams" << std::endl;
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
-  server->Shutdown(std::chrono::system_clock::now() +
-                   std::chrono::seconds(absl::GetFlag(FLAGS_drain_timeout_s)));
+  std::cout << "dynamemd: " << (signal_number == SIGINT ? "SIGINT" : "SIGTERM")
+            << ": draining streams" << std::endl;
+  // The streams get the drain timeout to end; then the server stops at once, cancelling what is
+  // left: a deadline given to Shutdown instead would be waited out whenever a client is still
+  // connected, even one with no call open.
+  const absl::Duration drain = absl::Seconds(absl::GetFlag(FLAGS_drain_timeout_s));
+  if (!service->AwaitNoCalls(drain)) {
+    std::cout << "dynamemd: calls still open after " << absl::FormatDuration(drain)
+              << " are cancelled" << std::endl;
+  }
+  server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
   server.reset();
   service.reset();  // the learning of the last answered steps runs here

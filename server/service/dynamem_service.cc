@@ -15,10 +15,20 @@ namespace {
 
 const grpc::Status kShuttingDown(grpc::StatusCode::UNAVAILABLE, "dynamemd is shutting down");
 
-// A unary call: runs `handler` on the callback thread and finishes with its status.
-grpc::ServerUnaryReactor* Unary(grpc::CallbackServerContext* context,
+// A unary call, counted in flight until gRPC is done with it.
+class UnaryReactor final : public grpc::ServerUnaryReactor {
+ public:
+  explicit UnaryReactor(DynamemService* service) : in_flight_(service) {}
+  void OnDone() override { delete this; }
+
+ private:
+  DynamemService::InFlight in_flight_;
+};
+
+// Runs `handler` on the callback thread and finishes the call with its status.
+grpc::ServerUnaryReactor* Unary(DynamemService* service,
                                 absl::FunctionRef<absl::Status()> handler) {
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
   reactor->Finish(ToGrpcStatus(handler()));
   return reactor;
 }
@@ -52,7 +62,9 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
-  explicit ControlReactor(DynamemService* service) : service_(service) { StartRead(&request_); }
+  explicit ControlReactor(DynamemService* service) : service_(service), in_flight_(service) {
+    StartRead(&request_);
+  }
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // the client closed its side
@@ -85,6 +97,7 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
 
  private:
   DynamemService* const service_;
+  DynamemService::InFlight in_flight_;
   std::shared_ptr<Session> session_;
   std::string key_;
   v1::ControlRequest request_;
@@ -96,7 +109,9 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
 // callback can outlive the reactor.
 class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse> {
  public:
-  explicit IngestReactor(DynamemService* service) : service_(service) { StartRead(&request_); }
+  explicit IngestReactor(DynamemService* service) : service_(service), in_flight_(service) {
+    StartRead(&request_);
+  }
 
   void OnReadDone(bool ok) override {
     if (!ok) return StopReading(absl::OkStatus());
@@ -200,6 +215,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
 
   DynamemService* const service_;
+  DynamemService::InFlight in_flight_;
   std::shared_ptr<Session> session_;  // set by the first batch, read thread only
   v1::IngestRequest request_;
   absl::Mutex mu_;
@@ -214,7 +230,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
 
 class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
  public:
-  ExportReactor(DynamemService* service, const v1::ExportSessionRequest& request) {
+  ExportReactor(DynamemService* service, const v1::ExportSessionRequest& request)
+      : in_flight_(service) {
     absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
       chunks_.push_back(c);
       return absl::OkStatus();
@@ -236,6 +253,7 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
     if (next_ == chunks_.size()) return Finish(grpc::Status::OK);
     StartWrite(&chunks_[next_++]);
   }
+  DynamemService::InFlight in_flight_;
   std::vector<v1::SessionChunk> chunks_;
   size_t next_ = 0;
 };
@@ -244,7 +262,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
  public:
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
-      : service_(service), context_(context), response_(response) {
+      : service_(service), in_flight_(service), context_(context), response_(response) {
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {
@@ -283,6 +301,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
 
  private:
   DynamemService* const service_;
+  DynamemService::InFlight in_flight_;
   grpc::CallbackServerContext* const context_;
   v1::Session* const response_;
   v1::SessionChunk chunk_;
@@ -292,10 +311,26 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
 
 }  // namespace
 
+DynamemService::InFlight::InFlight(DynamemService* service) : service_(service) {
+  absl::MutexLock lock(&service_->calls_mu_);
+  ++service_->calls_;
+}
+
+DynamemService::InFlight::~InFlight() {
+  absl::MutexLock lock(&service_->calls_mu_);
+  --service_->calls_;
+}
+
+bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
+  absl::MutexLock lock(&calls_mu_);
+  bool (*const none)(int*) = [](int* calls) { return *calls == 0; };
+  return calls_mu_.AwaitWithTimeout(absl::Condition(none, &calls_), timeout);
+}
+
 grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerContext* context,
                                                         const v1::CreateSessionRequest* request,
                                                         v1::Session* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
     if (!session.ok()) return session.status();
     *response = (*session)->ToProto();
@@ -306,7 +341,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     *response = (*session)->ToProto();
@@ -317,7 +352,7 @@ grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
                                                        const v1::ListSessionsRequest* request,
                                                        v1::ListSessionsResponse* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     for (const std::shared_ptr<Session>& s : manager_->List()) {
       *response->add_sessions() = s->ToProto();
     }
@@ -328,7 +363,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerContext* context,
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
-  return Unary(context, [&] { return manager_->Delete(request->session()); });
+  return Unary(this, [&] { return manager_->Delete(request->session()); });
 }
 
 grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* DynamemService::Control(
@@ -344,7 +379,7 @@ grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::
 grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
                                               const v1::ActRequest* request,
                                               v1::ActResponse* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->Act(*request, response);
@@ -354,7 +389,7 @@ grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* conte
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->Predict(*request, response);
@@ -364,7 +399,7 @@ grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* c
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->LeadIn(*request, response);
@@ -374,7 +409,7 @@ grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* co
 grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
                                                     const v1::GetClientRequest* request,
                                                     v1::ClientState* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
@@ -393,7 +428,7 @@ grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext*
 grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
                                                    const v1::GetStatsRequest* request,
                                                    v1::Stats* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     (*session)->Stats(response);
@@ -404,7 +439,7 @@ grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* 
 grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::CreateSnapshotRequest* request,
                                                          v1::Snapshot* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
     if (!snapshot.ok()) return snapshot.status();
     *response = *std::move(snapshot);
@@ -415,7 +450,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerCon
 grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerContext* context,
                                                         const v1::ListSnapshotsRequest* request,
                                                         v1::ListSnapshotsResponse* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
     for (v1::Snapshot& s : *snapshots) *response->add_snapshots() = std::move(s);
@@ -426,7 +461,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerContext* context,
                                                           const v1::RestoreSnapshotRequest* request,
                                                           v1::Session* response) {
-  return Unary(context, [&]() -> absl::Status {
+  return Unary(this, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->RestoreSnapshot(*request);
     if (!session.ok()) return session.status();
     *response = (*session)->ToProto();
@@ -437,7 +472,7 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
 grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
-  return Unary(context, [&] { return manager_->DeleteSnapshot(*request); });
+  return Unary(this, [&] { return manager_->DeleteSnapshot(*request); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(

@@ -8,13 +8,16 @@
 // Borrows the manager (it must outlive the gRPC server); owns the Learner (its destructor runs
 // the learning still posted, so destroy the service before the manager and the store).
 // Thread-safe; after BeginShutdown, new stream messages are answered UNAVAILABLE so that the
-// server can drain.
+// server can drain, and AwaitNoCalls tells when it has.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
 #include <atomic>
 #include <thread>
 
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "server/service/learner.h"
 #include "server/session/session_manager.h"
@@ -31,8 +34,24 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   // Streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
   bool shutting_down() const { return shutting_down_.load(); }
+  // Waits until no call is in flight or `timeout` has passed; true if none is. After
+  // BeginShutdown this is the drain: the server can then stop at once (grpc::Server::Shutdown
+  // with a deadline waits it out whenever a client is connected, even an idle one).
+  bool AwaitNoCalls(absl::Duration timeout);
   SessionManager& manager() { return *manager_; }
   Learner& learner() { return learner_; }
+
+  // Counts one call in flight for its lifetime: a member of each call's reactor.
+  class InFlight {
+   public:
+    explicit InFlight(DynamemService* service);
+    ~InFlight();
+    InFlight(const InFlight&) = delete;
+    InFlight& operator=(const InFlight&) = delete;
+
+   private:
+    DynamemService* const service_;
+  };
 
   grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
                                           const v1::CreateSessionRequest* request,
@@ -84,6 +103,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
  private:
   SessionManager* const manager_;
   std::atomic<bool> shutting_down_{false};
+  absl::Mutex calls_mu_;
+  int calls_ ABSL_GUARDED_BY(calls_mu_) = 0;
   Learner learner_;
 };
 

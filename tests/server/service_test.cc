@@ -26,10 +26,11 @@ namespace dynamem {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using testing::PendulumSession;
-using testing::PendulumTransitions;
 using testing::PendulumStartRequest;
 using testing::PendulumStepRequest;
+using testing::PendulumTransitions;
 
 v1::SessionRef Ref(const std::string& name) {
   v1::SessionRef r;
@@ -296,6 +297,68 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
   Restart();
   EXPECT_EQ(Stats("p").memory_size(), 299u);
   EXPECT_EQ(Stats("p").log_size(), 299u);
+}
+
+// SIGTERM: an open stream ends UNAVAILABLE at its next message, and the daemon stops as soon as
+// no call is open, though clients stay connected. The drain timeout is an hour, so a daemon that
+// waited for the connection to close would outlast the test's timeout.
+TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--drain_timeout_s", "3600"});
+  Create("p", PendulumSession(v1::ALGORITHM_SARSA));
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  grpc::ClientContext context;
+  // Should the step below be answered, the stream would wait for the next one: bounded.
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  auto stream = stub_->Control(&context);
+  double state[2] = {M_PI, 0.0};
+  v1::ControlRequest request = PendulumStartRequest("p", "robot", 1, state);
+  v1::ControlResponse response;
+  for (uint64_t step = 1; step <= 3; ++step) {
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+    request = PendulumStepRequest(dynamics, step + 1, response.action(), state);
+  }
+  const size_t log_before = daemon_->log().size();  // it holds the first daemon's lines too
+  int exit_status = -2;
+  std::thread stopper([&] { exit_status = daemon_->Stop(); });
+  // The step after SIGTERM has arrived (the daemon's log says so) is not answered.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (!absl::StrContains(daemon_->log().substr(log_before), "SIGTERM: draining streams") &&
+         std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_FALSE(stream->Write(request) && stream->Read(&response));
+  const grpc::Status status = stream->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << status.error_message();
+  EXPECT_THAT(status.error_message(), HasSubstr("shutting down"));
+  stopper.join();
+  EXPECT_EQ(exit_status, 0) << daemon_->log();
+  EXPECT_THAT(daemon_->log(), Not(HasSubstr("are cancelled")));
+  // The answered steps were kept: two transitions after the episode's start.
+  Start();
+  EXPECT_EQ(Stats("p").memory_size(), 2u);
+}
+
+// A stream still open when the drain timeout has passed is cancelled, and what it sent is kept.
+TEST_F(ServiceTest, SigtermCancelsTheStreamsStillOpenAfterTheDrainTimeout) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--drain_timeout_s", "1"});
+  Create("p", PendulumSession(v1::ALGORITHM_SARSA));
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  grpc::ClientContext context;
+  auto stream = stub_->Control(&context);
+  double state[2] = {M_PI, 0.0};
+  v1::ControlRequest request = PendulumStartRequest("p", "robot", 1, state);
+  v1::ControlResponse response;
+  for (uint64_t step = 1; step <= 3; ++step) {
+    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
+    request = PendulumStepRequest(dynamics, step + 1, response.action(), state);
+  }
+  EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();  // the robot sends nothing more
+  EXPECT_THAT(daemon_->log(), HasSubstr("calls still open after 1s are cancelled"));
+  EXPECT_FALSE(stream->Finish().ok());
+  Start();
+  EXPECT_EQ(Stats("p").memory_size(), 2u);
 }
 
 // A step is answered before it is learned (the learning runs while the robot acts), yet no call

@@ -10,6 +10,7 @@
 #include <memory>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "grpcpp/create_channel.h"
@@ -34,9 +35,10 @@ class DaemonTest : public ::testing::Test {
     if (!HasFailure()) std::filesystem::remove_all(dir_);
   }
 
-  // Starts dynamemd on the test's database and connects the stub to it.
-  void Start() {
-    absl::StatusOr<std::unique_ptr<Dynamemd>> daemon = Dynamemd::Start(dir_);
+  // Starts dynamemd (with `flags` added to its command line) on the test's database and
+  // connects the stub to it.
+  void Start(std::vector<std::string> flags = {}) {
+    absl::StatusOr<std::unique_ptr<Dynamemd>> daemon = Dynamemd::Start(dir_, 0, std::move(flags));
     ASSERT_TRUE(daemon.ok()) << daemon.status();
     daemon_ = *std::move(daemon);
     channel_ = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
