@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -19,6 +20,12 @@ void RaiseTo(std::atomic<uint64_t>& target, uint64_t value) {
   uint64_t seen = target.load();
   while (seen < value && !target.compare_exchange_weak(seen, value)) {
   }
+}
+
+// Whether two vectors hold the same doubles bit for bit (-0.0 is not 0.0 here).
+bool SameBits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
 }
 
 v1::Verdict VerdictToProto(Verdict v) {
@@ -287,9 +294,14 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
     t.next_state.assign(state.begin(), state.end());
     t.terminal = request.terminal();
     // The agent's own pending (state, action) is the one a client that applied the answer
-    // echoes: it learns from it. A client that applied another action (an override) made
-    // another transition: it is learned as it stands, like one outside an episode.
-    if (client->in_episode && t.action != client->last_action) client->in_episode = false;
+    // echoes: it learns from it. A client that reports another (it applied another action, an
+    // override, or re-estimated the state it was in) made another transition: it is learned as
+    // it stands, like one outside an episode, so that the model learns what the log stores
+    // (bit for bit: a restart replays the log).
+    if (client->in_episode &&
+        (t.action != client->last_action || !SameBits(t.state, client->last_state))) {
+      client->in_episode = false;
+    }
     if (client->in_episode) {
       if (ends) {
         if (absl::Status s = agent_->End(client->episode, t.reward, state, t.terminal); !s.ok()) {
@@ -320,6 +332,7 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   }
   client->last = request.step();
   client->last_action = action;
+  client->last_state.assign(state.begin(), state.end());
   client->pending_rows = std::move(rows);
   client->pending_step = request.step();
   client->pending_us =

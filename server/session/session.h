@@ -155,6 +155,7 @@ class Session {
     const std::string key;
     uint64_t last = 0;                // highest step / batch accepted
     int last_action = -1;             // answered for step `last` (-1: none, or it ended)
+    std::vector<double> last_state;   // of step `last`: the episode's state while in_episode
     std::atomic<uint64_t> durable{0};  // highest committed
     TdAgent::Episode episode;
     bool in_episode = false;

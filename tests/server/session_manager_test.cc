@@ -305,5 +305,56 @@ TEST_F(SessionManagerTest, AResentStepIsAnsweredAsItWasAndEchoesAreLearnedAsMade
   EXPECT_EQ(MemorySize("arm"), 302u);
 }
 
+// A client that reports another previous state than the one it sent (a robot that re-estimated
+// where it was) made another transition than the agent's episode holds: it is learned as
+// reported, the one the log stores, so the live model is the one a restart replays.
+TEST_F(SessionManagerTest, AReportedPreviousStateOtherThanTheOneSentIsLearnedAsReported) {
+  v1::CreateSessionRequest create;
+  create.set_name("arm");
+  *create.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(create);
+  ASSERT_TRUE(created.ok()) << created.status();
+  std::shared_ptr<Session> session = *created;
+  Ingest(*session, 300);
+
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  double state[2] = {2.0, 1.0};
+  const double sent[2] = {state[0], state[1]};
+  v1::ControlResponse response;
+  ASSERT_TRUE(
+      session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &response).ok());
+  // The answered action, echoed, but from a corrected state.
+  v1::ControlRequest step = PendulumStepRequest(dynamics, 2, response.action(), state);
+  step.set_previous_state(0, sent[0] + 0.05);
+  ASSERT_TRUE(session->Control("c:robot", step, &response).ok());
+  step = PendulumStepRequest(dynamics, 3, response.action(), state);
+  step.set_truncated(true);
+  ASSERT_TRUE(session->Control("c:robot", step, &response).ok());
+
+  v1::PredictRequest predict;
+  for (const double angle : {sent[0], sent[0] + 0.05}) {
+    for (int action = 0; action < 3; ++action) {
+      v1::PredictQuery* q = predict.add_queries();
+      q->add_state(angle);
+      q->add_state(sent[1]);
+      q->set_action(action);
+    }
+  }
+  const auto answers = [&](Session& s) {
+    v1::PredictResponse response;
+    EXPECT_TRUE(s.Predict(predict, &response).ok());
+    return response.SerializeAsString();
+  };
+  const std::string live = answers(*session);
+  ASSERT_TRUE(store_->Flush().ok());
+  session.reset();
+  Close();
+  Open();
+  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  EXPECT_EQ(answers(**reloaded), live);
+  EXPECT_EQ(MemorySize("arm"), 302u);
+}
+
 }  // namespace
 }  // namespace dynamem::server
