@@ -363,20 +363,6 @@ std::vector<OptionMutation> OptionMutations() {
   return m;
 }
 
-// Whether an export holds a number so large that distances between samples can overflow.
-bool HasExtremeValues(const std::vector<v1::SessionChunk>& chunks) {
-  const auto extreme = [](double x) { return !(std::abs(x) < 1e150); };
-  for (const v1::SessionChunk& chunk : chunks) {
-    for (const v1::Transition& t : chunk.transitions().transitions()) {
-      if (extreme(t.reward()) || std::any_of(t.state().begin(), t.state().end(), extreme) ||
-          std::any_of(t.next_state().begin(), t.next_state().end(), extreme)) {
-        return true;
-      }
-    }
-  }
-  return false;
-}
-
 // The transitions of an export (and the memory size and options its header states), as bytes.
 std::string ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
   std::string out;
@@ -1570,19 +1556,15 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
   // The frozen sessions answer as before; every session answers.
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/false);
   struct Reads {
-    std::string counters, memory;
-    std::string predictions;  // empty over samples so extreme that distances overflow (below)
+    std::string counters, memory, predictions;
   };
   std::map<std::string, Reads> before;
   for (const v1::Session& s : List()) {
     Reads& reads = before[s.name()];
     reads.counters = LearnedCounters(Stats(s.name()), false);
-    const std::vector<v1::SessionChunk> chunks = Export(s.name());
-    reads.memory = ExportedMemory(chunks);
-    // Predictions must come back the same, except over samples so extreme that neighbour
-    // distances overflow: the kd-tree built at load breaks those ties (inf) otherwise than the
-    // one grown online (a known limit, not data loss: the memory itself is compared).
-    if (!HasExtremeValues(chunks)) reads.predictions = Predictions(s.name());
+    reads.memory = ExportedMemory(Export(s.name()));
+    // Over samples of any size too: the model a restart replays from the log is the live one.
+    reads.predictions = Predictions(s.name());
   }
   EXPECT_GE(before.size(), frozen_.size());
 
@@ -1601,15 +1583,13 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
     const Reads& was = it->second;
     EXPECT_EQ(LearnedCounters(Stats(s.name()), false), was.counters)
         << s.name() << ": the counters changed across the restart";
-    // The memory, transition by transition in memory order, as it was.
+    // The log (what Export streams), transition by transition, as it was.
     EXPECT_TRUE(ExportedMemory(Export(s.name())) == was.memory)
         << s.name() << ": the exported memory changed across the restart";
-    if (!was.predictions.empty()) {
-      const std::string now = Predictions(s.name());
-      EXPECT_TRUE(now == was.predictions)
-          << s.name() << ": a prediction changed across the restart, "
-          << FirstDifference(was.predictions, now);
-    }
+    const std::string predictions = Predictions(s.name());
+    EXPECT_TRUE(predictions == was.predictions)
+        << s.name() << ": a prediction changed across the restart, "
+        << FirstDifference(was.predictions, predictions);
   }
   EXPECT_EQ(listed, before.size()) << "sessions lost across the restart";
   std::cout << "storm took "

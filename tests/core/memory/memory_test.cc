@@ -452,6 +452,77 @@ TEST(MemoryTest, IndexDeferredSuitsTheMemory) {
   }
 }
 
+// A daemon's session memory before and after a restart: a snapshot's samples bulk loaded and a
+// few added online, then the same samples bulk loaded in one go. On pendulum-like inputs (the
+// session's metric: L1, theta periodic) full of exact repeats, theta at +pi and -pi (one angle
+// whose distances differ in the last bit), -0.0 and denormals, both answer the brute force's
+// neighbours, ties included, for the service tests' query grid and for stored points.
+TEST(MemoryTest, BulkLoadPlusOnlineAddsAnswersAsOneBulkLoad) {
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const double special[] = {kPi, -kPi, -0.0, 0.0, 4.9e-324, 3.1, -3.1};
+  std::vector<std::vector<double>> inputs;
+  while (inputs.size() < 355) {
+    const double u = -3.0 + 3.0 * static_cast<int>(rng() % 3);
+    const double r = unit(rng);
+    if (r < 0.25 && !inputs.empty()) {
+      inputs.push_back(inputs[rng() % inputs.size()]);
+    } else if (r < 0.5) {
+      inputs.push_back({special[rng() % 7], r < 0.4 ? special[rng() % 7] : 16 * unit(rng) - 8, u});
+    } else {
+      inputs.push_back({(2 * unit(rng) - 1) * kPi, 16 * unit(rng) - 8, u});
+    }
+  }
+  for (size_t capacity : {size_t{0}, size_t{300}}) {
+    SCOPED_TRACE(capacity);
+    MemoryOptions o;
+    o.input_dim = 3;
+    o.output_dim = 1;
+    o.capacity = capacity;
+    o.metric.periods = {kPi - -kPi, 0.0, 0.0};
+    SampleStore mirror(3, 1);
+    const auto fill = [&](size_t online) {
+      std::unique_ptr<Memory> m = *Memory::Create(o);
+      m->DeferIndexing();
+      for (size_t i = 0; i < inputs.size(); ++i) {
+        if (i == inputs.size() - online) m->IndexDeferred();
+        EXPECT_TRUE(m->Add(inputs[i], {static_cast<double>(i)}).ok());
+      }
+      if (online == 0) m->IndexDeferred();
+      return m;
+    };
+    for (size_t i = 0; i < inputs.size(); ++i) {
+      if (capacity > 0 && mirror.size() >= capacity) {
+        mirror.Release(mirror.Erase(mirror.OldestId()));
+      }
+      const double y = static_cast<double>(i);
+      mirror.Insert(i, inputs[i].data(), &y);
+    }
+    const std::unique_ptr<Memory> live = fill(5), restarted = fill(0);
+    std::vector<std::vector<double>> queries;
+    for (int i = 0; i < 40; ++i) {
+      queries.push_back({-3.1 + 0.155 * i, -8 + 0.4 * i, -3.0 + 3.0 * (i % 3)});
+    }
+    for (int i = 0; i < 60; ++i) queries.push_back(inputs[rng() % inputs.size()]);
+    for (const std::vector<double>& q : queries) {
+      for (int k : {1, 5, 12}) {
+        std::vector<Neighbor> want, a, b;
+        BruteForceNearest(mirror, o.metric, q.data(), k, &want);
+        live->FindNearest(q, k, &a);
+        restarted->FindNearest(q, k, &b);
+        ASSERT_EQ(a.size(), want.size());
+        ASSERT_EQ(b.size(), want.size());
+        for (size_t j = 0; j < want.size(); ++j) {
+          EXPECT_EQ(a[j].id, want[j].id) << "live, rank " << j << " k " << k;
+          EXPECT_EQ(b[j].id, want[j].id) << "restarted, rank " << j << " k " << k;
+          EXPECT_EQ(a[j].distance, want[j].distance);
+          EXPECT_EQ(b[j].distance, want[j].distance);
+        }
+      }
+    }
+  }
+}
+
 // Every live slot sits in exactly one tree (or is a tombstone of one): the index's own count.
 void ExpectEachSlotIndexedOnce(Harness& h) {
   const KdIndexStats s = h.tree().index_stats();
