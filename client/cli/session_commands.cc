@@ -206,25 +206,39 @@ absl::Status ImportCsv(const Client& client, const std::string& session, const s
     if (!t.ok()) return t.status();
     transitions.push_back(*std::move(t));
   }
+  // A batch is numbered by its last row (from 1), so the client id's numbering says how many
+  // rows of the file the session has taken, whatever --batch was: an import run again goes on
+  // after them.
+  absl::StatusOr<v1::ClientState> numbering = client.GetClient(SessionName(session), client_id);
+  if (!numbering.ok()) return numbering.status();
+  const uint64_t held = numbering->ingest_last_sequence();
+  if (held > transitions.size()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        file, ": client id ", client_id, " has given session ", session, " ", held,
+        " rows, more than the file's ", transitions.size(), ": it imported another file"));
+  }
   absl::StatusOr<std::unique_ptr<IngestStream>> ingest =
       client.OpenIngest(SessionName(session), client_id);
   if (!ingest.ok()) return ingest.status();
   const auto prefixed = [&file](const absl::Status& s) {
     return absl::Status(s.code(), absl::StrCat(file, ": ", s.message()));
   };
-  uint64_t sequence = 0;
-  for (size_t begin = 0; begin < transitions.size(); begin += batch) {
+  int batches = 0;
+  for (size_t begin = held; begin < transitions.size(); begin += batch) {
     const size_t size = std::min(transitions.size() - begin, static_cast<size_t>(batch));
     if (absl::Status s =
-            (*ingest)->Send(++sequence, absl::MakeConstSpan(transitions).subspan(begin, size));
+            (*ingest)->Send(begin + size, absl::MakeConstSpan(transitions).subspan(begin, size));
         !s.ok()) {
       return prefixed(s);
     }
+    ++batches;
   }
   if (absl::Status s = (*ingest)->Close(); !s.ok()) return prefixed(s);
   std::cout << "stored " << (*ingest)->stored() << " of " << transitions.size()
             << " transitions from " << file << " in session " << session << " (client id "
-            << client_id << ", " << sequence << " batches)\n";
+            << client_id << ", " << batches << " batches";
+  if (held > 0) std::cout << "; the first " << held << " rows were taken before";
+  std::cout << ")\n";
   return absl::OkStatus();
 }
 
@@ -439,8 +453,9 @@ absl::Status RunImport(const std::string& path, absl::Span<const std::string> ar
           "Ingest stream. Its header names the session's state dimensions S..., then action,\n"
           "reward, next_S... and terminal (e.g. theta,omega,action,reward,next_theta,next_omega,\n"
           "terminal); action is an index into the session's actions, terminal 0 or 1. Batches\n"
-          "are numbered under --client-id: importing again under the same id stores nothing\n"
-          "twice, so an interrupted import can simply be repeated.\n"
+          "are numbered by row under --client-id: importing the file again under the same id\n"
+          "(with any --batch) goes on after the rows the session has taken, so an interrupted\n"
+          "import can simply be repeated.\n"
           "--file: reads a file of `dynamem export` into a new session, called NEW or, without\n"
           "--session, by the name in the file.\n",
           kErrors));
