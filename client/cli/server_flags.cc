@@ -3,7 +3,9 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <utility>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
@@ -48,10 +50,18 @@ std::string UniqueClientId(absl::string_view prefix) {
 }
 
 std::vector<std::string> StateNames(const v1::SessionOptions& options) {
+  absl::flat_hash_set<std::string> taken;
+  for (const v1::StateDimension& d : options.state()) {
+    if (!d.name().empty()) taken.insert(d.name());
+  }
   std::vector<std::string> names;
   for (int d = 0; d < options.state_size(); ++d) {
-    const std::string& name = options.state(d).name();
-    names.push_back(name.empty() ? absl::StrCat("s", d) : name);
+    std::string name = options.state(d).name();
+    if (name.empty()) {
+      name = absl::StrCat("s", d);
+      while (!taken.insert(name).second) name += "_";
+    }
+    names.push_back(std::move(name));
   }
   return names;
 }

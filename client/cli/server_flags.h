@@ -31,7 +31,8 @@ absl::StatusOr<std::vector<double>> ParseNumberList(absl::string_view flag, absl
 // A client_id no other run uses: `prefix`, the host, the process id and the time.
 std::string UniqueClientId(absl::string_view prefix);
 
-// The names of a session's state dimensions, "s<d>" for an unnamed one.
+// The names of a session's state dimensions (CSV columns): "s<d>" for an unnamed one, with "_"
+// appended while a named one is called so (the server refuses only equal given names).
 std::vector<std::string> StateNames(const v1::SessionOptions& options);
 
 }  // namespace dynamem

@@ -8,6 +8,8 @@ add_dependencies(dynamem_cli_test dynamem)
 dynamem_test(lab_pendulum_test SOURCES lab_pendulum_test.cc LIBS dynamem_cli)
 target_compile_definitions(lab_pendulum_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
 add_dependencies(lab_pendulum_test dynamem)
+# The session commands' helpers, without a server.
+dynamem_test(server_flags_test SOURCES server_flags_test.cc LIBS dynamem_commands)
 # The client library's export file format, without a server.
 dynamem_test(session_file_test SOURCES session_file_test.cc LIBS dynamem_client)
 # End-to-end against the real dynamemd, started from the build tree's bin/ next to the test.
