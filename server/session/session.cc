@@ -112,11 +112,10 @@ v1::Session Session::ToProto() const {
 }
 
 absl::Status Session::CheckOpen() const {
-  if (closed_) {
-    return absl::NotFoundError(absl::StrCat(
-        "session '", name_, "' was deleted or replaced (or its delete failed: retry it)"));
-  }
-  return absl::OkStatus();
+  if (!closed_) return absl::OkStatus();
+  if (!closed_as_.ok()) return closed_as_;
+  return absl::NotFoundError(absl::StrCat(
+      "session '", name_, "' was deleted or replaced (or its delete failed: retry it)"));
 }
 
 absl::Status Session::CheckWritable() const {
@@ -125,8 +124,9 @@ absl::Status Session::CheckWritable() const {
   if (fault_->status.ok()) return absl::OkStatus();
   return absl::FailedPreconditionError(absl::StrCat(
       "session '", name_, "' could not store its transitions (", fault_->status.message(),
-      "): it learns nothing more until it is reloaded from the store (restart dynamemd, or "
-      "restore a snapshot over it); then resend from your durable step"));
+      "): it learns nothing more until it is reloaded from the store (at dynamemd's next "
+      "checkpoint round, which retries until the store can be read, or at a restart); then "
+      "resend from your durable step"));
 }
 
 absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,
@@ -635,13 +635,20 @@ void Session::Close() {
   has_pending_ = false;
 }
 
-absl::Status Session::CloseReplacing(absl::FunctionRef<absl::Status()> replace) {
+absl::Status Session::CloseReplacing(absl::FunctionRef<absl::Status()> replace,
+                                     absl::Status closed_as) {
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   LearnPendingLocked();
   if (absl::Status s = replace(); !s.ok()) return s;
   closed_ = true;
+  closed_as_ = std::move(closed_as);
   return absl::OkStatus();
+}
+
+absl::Status Session::store_fault() const {
+  absl::MutexLock lock(&fault_->mu);
+  return fault_->status;
 }
 
 }  // namespace dynamem::server

@@ -21,9 +21,9 @@
 // one) are not learned or stored again. An append that fails to commit (a full disk) leaves the
 // session ahead of its log: from then on it refuses to learn, store or checkpoint
 // (FAILED_PRECONDITION with the cause; reads still answer), the store refuses its later appends,
-// and no watermark passes the lost rows, until the session is reloaded from the store (a
-// restart of the daemon, or a snapshot restored over it); clients then resend from their
-// durable watermark.
+// and no watermark passes the lost rows, until the session is reloaded from the store (by the
+// SessionManager's next checkpoint round, a restart of the daemon, or a snapshot restored over
+// it); clients then resend from their durable watermark.
 //
 // Owns its task, model and agent; borrows the Store (it must outlive the session and every
 // append the session made). Thread-safe: all public methods may be called concurrently.
@@ -140,14 +140,19 @@ class Session {
   // streams still holding it stop. An answered step whose learning is still pending is dropped:
   // nothing is appended to the store for a closed session.
   void Close();
-  // Closed by Close or CloseReplacing (deleted or replaced).
+  // Closed by Close or CloseReplacing (deleted, replaced or reloaded).
   bool closed() const;
   // Runs `replace` (which replaces the session's stored content, e.g. with a snapshot's) with
   // the session quiet: its pending step learned and appended first, and no call of the session
   // running until `replace` returns, so no step can land in the replaced log after the store's
-  // last drain. Closes the session when `replace` succeeds; otherwise it stays open and
-  // unchanged. NOT_FOUND when already closed.
-  absl::Status CloseReplacing(absl::FunctionRef<absl::Status()> replace);
+  // last drain. Closes the session when `replace` succeeds, every call answering `closed_as`
+  // from then on (NOT_FOUND as after Close when OK); otherwise it stays open and unchanged.
+  // NOT_FOUND when already closed.
+  absl::Status CloseReplacing(absl::FunctionRef<absl::Status()> replace,
+                              absl::Status closed_as = absl::OkStatus());
+  // The first append of the session that failed to commit (OK if none): the session refuses to
+  // learn until it is reloaded.
+  absl::Status store_fault() const;
 
  private:
   struct Client {
@@ -206,6 +211,7 @@ class Session {
 
   mutable absl::Mutex mu_;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
+  absl::Status closed_as_ ABSL_GUARDED_BY(mu_);  // what calls answer once closed; OK: NOT_FOUND
   std::unique_ptr<TdAgent> agent_ ABSL_GUARDED_BY(mu_);   // null: model only
   std::unique_ptr<LearnedModel> own_model_ ABSL_GUARDED_BY(mu_);  // when the agent has none
   LearnedModel* model_;  // own_model_ or the agent's; mutated under mu_ exclusively

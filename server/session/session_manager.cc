@@ -32,25 +32,8 @@ absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
   absl::StatusOr<std::vector<SessionRecord>> records = store->ListSessions();
   if (!records.ok()) return records.status();
   for (const SessionRecord& record : *records) {
-    std::string agent_state;
-    if (absl::StatusOr<CheckpointRecord> checkpoint = store->GetCheckpoint(record.id);
-        checkpoint.ok()) {
-      agent_state = std::move(checkpoint->agent_state);
-    } else if (!absl::IsNotFound(checkpoint.status())) {
-      return checkpoint.status();
-    }
-    absl::StatusOr<std::unique_ptr<Session>> session = manager->Build(
-        record, record.options,
-        [&](const auto& fn) { return store->ReadLog(record.id, 0, fn); }, agent_state);
-    if (!session.ok()) {
-      return absl::Status(session.status().code(),
-                          absl::StrCat("loading session '", record.name, "' (id ", record.id,
-                                       "): ", session.status().message()));
-    }
-    absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> marks =
-        store->Watermarks(record.id);
-    if (!marks.ok()) return marks.status();
-    for (const auto& [client, seq] : *marks) (*session)->SetWatermark(client, seq);
+    absl::StatusOr<std::unique_ptr<Session>> session = manager->Load(record);
+    if (!session.ok()) return session.status();
     absl::MutexLock lock(&manager->mu_);
     manager->Register(*std::move(session));
   }
@@ -67,6 +50,29 @@ SessionManager::~SessionManager() {
     stop_ = true;
   }
   if (checkpointer_.joinable()) checkpointer_.join();
+}
+
+absl::StatusOr<std::unique_ptr<Session>> SessionManager::Load(const SessionRecord& record) {
+  std::string agent_state;
+  if (absl::StatusOr<CheckpointRecord> checkpoint = store_->GetCheckpoint(record.id);
+      checkpoint.ok()) {
+    agent_state = std::move(checkpoint->agent_state);
+  } else if (!absl::IsNotFound(checkpoint.status())) {
+    return checkpoint.status();
+  }
+  absl::StatusOr<std::unique_ptr<Session>> session = Build(
+      record, record.options, [&](const auto& fn) { return store_->ReadLog(record.id, 0, fn); },
+      agent_state);
+  if (!session.ok()) {
+    return absl::Status(session.status().code(),
+                        absl::StrCat("loading session '", record.name, "' (id ", record.id,
+                                     "): ", session.status().message()));
+  }
+  absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> marks =
+      store_->Watermarks(record.id);
+  if (!marks.ok()) return marks.status();
+  for (const auto& [client, seq] : *marks) (*session)->SetWatermark(client, seq);
+  return session;
 }
 
 absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
@@ -201,13 +207,54 @@ absl::Status SessionManager::CheckpointAll() {
   return first;
 }
 
+absl::Status SessionManager::ReloadStopped() {
+  absl::MutexLock admin(&admin_mu_);
+  absl::Status first;
+  const auto failed = [&first](absl::Status s) {
+    if (first.ok()) first = std::move(s);
+  };
+  for (const std::shared_ptr<Session>& old : List()) {
+    if (old->closed() || old->store_fault().ok()) continue;
+    absl::StatusOr<SessionRecord> record = store_->GetSession(old->id());
+    if (!record.ok()) {
+      failed(record.status());
+      continue;
+    }
+    absl::StatusOr<std::unique_ptr<Session>> session = Load(*record);
+    if (!session.ok()) {
+      failed(session.status());
+      continue;
+    }
+    // The log read above is the whole of it: the store refuses the old session's appends, and
+    // once its queued ones are drained (refused too) the new session's may commit.
+    const absl::Status closed = old->CloseReplacing(
+        [&] {
+          store_->Flush().IgnoreError();  // each failure went to its append's callback
+          store_->AcceptAppends(old->id());
+          return absl::OkStatus();
+        },
+        absl::AbortedError(absl::StrCat("session '", old->name(),
+                                        "' was reloaded from the store after an append failed to "
+                                        "commit: reconnect and resend from the durable step")));
+    if (!closed.ok()) {
+      failed(closed);
+      continue;
+    }
+    absl::MutexLock lock(&mu_);
+    Register(*std::move(session));
+  }
+  return first;
+}
+
 void SessionManager::CheckpointLoop() {
   absl::MutexLock lock(&stop_mu_);
   while (!stop_) {
     stop_mu_.AwaitWithTimeout(absl::Condition(&stop_), options_.checkpoint_interval);
     if (stop_) break;
     stop_mu_.Unlock();
-    // A failed checkpoint is retried at the next interval; the previous one stays valid.
+    // A failed checkpoint or reload is retried at the next interval; the previous checkpoint
+    // stays valid.
+    ReloadStopped().IgnoreError();
     CheckpointAll().IgnoreError();
     stop_mu_.Lock();
   }

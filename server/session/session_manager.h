@@ -7,6 +7,8 @@
 // What a crash costs: every committed transition survives (the memory is complete after a
 // restart); the agent comes back as of its latest checkpoint, so the value-function updates made
 // since (at most checkpoint_interval of learning) are lost, and episodes in progress restart.
+// A session stopped by an append that failed to commit (a full disk; Session) costs the same:
+// each checkpoint round reloads it from the store as a restart would.
 //
 // Owns the sessions; borrows the Store (it must outlive the manager). Thread-safe.
 #ifndef DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
@@ -55,6 +57,12 @@ class SessionManager {
 
   // Checkpoints every session that learned since its last checkpoint.
   absl::Status CheckpointAll();
+  // Reloads every session stopped by a failed append (Session::store_fault) from the store, as a
+  // restart would: the log, the latest checkpoint, the clients' watermarks. Streams on the old
+  // session end ABORTED (a break: the client library reconnects and resends). A session whose
+  // reload fails (the disk still full) stays stopped. The checkpoint thread calls it each round;
+  // returns the first error.
+  absl::Status ReloadStopped();
 
   absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::CreateSnapshotRequest& request);
   absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots();
@@ -79,6 +87,8 @@ class SessionManager {
       const std::function<absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>&
           read_log,
       absl::string_view agent_state);
+  // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
+  absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void CheckpointLoop();

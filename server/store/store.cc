@@ -584,7 +584,7 @@ absl::Status Store::DeleteSession(int64_t id) {
         return Run(*reader_, "DELETE FROM sessions WHERE id = ?", "deleting a session",
                    [&](Statement& s) { s.BindInt64(1, id); });
       });
-  if (status.ok()) ForgetFailure(id);
+  if (status.ok()) AcceptAppends(id);
   return status;
 }
 
@@ -828,11 +828,11 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
                    });
       });
   if (!status.ok()) return status;
-  ForgetFailure(session);
+  AcceptAppends(session);
   return record;
 }
 
-void Store::ForgetFailure(int64_t session) {
+void Store::AcceptAppends(int64_t session) {
   absl::MutexLock lock(&queue_mu_);
   failed_.erase(session);
 }

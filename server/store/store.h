@@ -147,6 +147,11 @@ class Store {
   // run; commits at once rather than after commit_delay. Returns the first failure among the
   // appends it waited for (each also went to its `done`), else OK.
   absl::Status Flush();
+  // After an append of `session` failed to commit, the store refuses the session's later appends
+  // (FAILED_PRECONDITION naming the first failure) so that no row lands after a lost one; this
+  // accepts them again, for a session object reloaded from the log after a Flush (deleting or
+  // replacing the session does it too).
+  void AcceptAppends(int64_t session);
   // The durable watermarks of the session, by client_id. NOT_FOUND.
   absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Watermarks(int64_t session);
   // Calls fn(index, transition) for the session's durable log from index `first` on (none when
@@ -212,8 +217,6 @@ class Store {
   // Flush for the methods that must follow every earlier append; their own transaction reports
   // what matters to them, and each append's failure went to its `done`.
   void DrainAppends();
-  // Appends of `session` are accepted again (it was deleted or its content replaced).
-  void ForgetFailure(int64_t session);
   // Runs `body` in a write transaction on the read connection, serialized with the writer.
   absl::Status WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(reader_mu_);

@@ -182,7 +182,7 @@ TEST_F(SessionManagerTest, ACheckpointThatFailedIsRetriedAtTheNextRound) {
 // A batch whose commit fails (a full disk) was learned but is not in the log. Nothing after it
 // may land in the log or raise the client's watermark past it, or the client, told that a later
 // batch is durable, would drop it: the session refuses to learn, store and checkpoint until it
-// is reloaded, and after a restart the resent batch is stored.
+// is reloaded from the store (the next checkpoint round), and the resent batch is then stored.
 TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   std::shared_ptr<Session> session = Create("arm");
   ASSERT_NE(session, nullptr);
@@ -208,16 +208,32 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   EXPECT_EQ(store_->GetSession(session->id())->log_size, 20);
   EXPECT_THAT(*store_->Watermarks(session->id()), ElementsAre(Pair("i:logger", 1)));
 
-  session.reset();
-  Close();
-  Open();
+  // The checkpoint round reloads it from the store: a stream still on the old one ends ABORTED
+  // (the client library reconnects), and the resent batch is stored.
+  ASSERT_TRUE(manager_->ReloadStopped().ok());
+  const absl::Status old = IngestBatch(*session, 2, 10);
+  EXPECT_EQ(old.code(), absl::StatusCode::kAborted) << old;
+  EXPECT_THAT(old.message(), HasSubstr("reloaded from the store"));
   EXPECT_EQ(MemorySize("arm"), 20u);
   absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
   ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  EXPECT_NE(reloaded->get(), session.get());
+  EXPECT_EQ((*reloaded)->ClientNumbering("i:logger").durable, 1u);
   uint64_t stored = 0;
   ASSERT_TRUE(IngestBatch(**reloaded, 2, 10, &stored).ok());
   EXPECT_EQ(stored, 10u);
   EXPECT_EQ(MemorySize("arm"), 30u);
+  EXPECT_TRUE(manager_->CheckpointAll().ok());
+  EXPECT_TRUE(manager_->ReloadStopped().ok());  // nothing stopped: nothing reloaded
+  EXPECT_EQ(manager_->Find(Ref("arm"))->get(), reloaded->get());
+
+  // A restart finds what the reloaded session stored.
+  session.reset();
+  reloaded->reset();
+  Close();
+  Open();
+  EXPECT_EQ(MemorySize("arm"), 30u);
+  EXPECT_EQ(store_->GetSession(manager_->Find(Ref("arm")).value()->id())->log_size, 30);
 }
 
 // A delete that the store cannot carry out (a full disk) leaves the session listed, closed, so
