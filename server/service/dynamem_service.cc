@@ -25,11 +25,14 @@ class UnaryReactor final : public grpc::ServerUnaryReactor {
   DynamemService::InFlight in_flight_;
 };
 
-// Runs `handler` on the callback thread and finishes the call with its status.
+// Runs `handler` on the callback thread and finishes the call with its status. A call that
+// begins after SIGTERM is refused: the server may cancel it any moment, even once it took
+// effect. (It is counted in flight before the check, so the drain waits for the calls that
+// passed it.)
 grpc::ServerUnaryReactor* Unary(DynamemService* service,
                                 absl::FunctionRef<absl::Status()> handler) {
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
-  reactor->Finish(ToGrpcStatus(handler()));
+  reactor->Finish(service->shutting_down() ? kShuttingDown : ToGrpcStatus(handler()));
   return reactor;
 }
 
@@ -63,6 +66,10 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
   explicit ControlReactor(DynamemService* service) : service_(service), in_flight_(service) {
+    if (service_->shutting_down()) {
+      Finish(kShuttingDown);
+      return;
+    }
     StartRead(&request_);
   }
 
@@ -110,6 +117,10 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
 class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse> {
  public:
   explicit IngestReactor(DynamemService* service) : service_(service), in_flight_(service) {
+    if (service_->shutting_down()) {
+      Finish(kShuttingDown);
+      return;
+    }
     StartRead(&request_);
   }
 
@@ -232,6 +243,10 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
  public:
   ExportReactor(DynamemService* service, const v1::ExportSessionRequest& request)
       : in_flight_(service) {
+    if (service->shutting_down()) {
+      Finish(kShuttingDown);
+      return;
+    }
     absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
       chunks_.push_back(c);
       return absl::OkStatus();
@@ -263,6 +278,10 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
       : service_(service), in_flight_(service), context_(context), response_(response) {
+    if (service_->shutting_down()) {
+      Finish(kShuttingDown);
+      return;
+    }
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {

@@ -7,8 +7,8 @@
 //
 // Borrows the manager (it must outlive the gRPC server); owns the Learner (its destructor runs
 // the learning still posted, so destroy the service before the manager and the store).
-// Thread-safe; after BeginShutdown, new stream messages are answered UNAVAILABLE so that the
-// server can drain, and AwaitNoCalls tells when it has.
+// Thread-safe; after BeginShutdown, new calls and new stream messages are answered UNAVAILABLE
+// so that the server can drain, and AwaitNoCalls tells when it has.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
@@ -31,7 +31,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
                           int learning_threads = std::thread::hardware_concurrency())
       : manager_(manager), learner_(learning_threads) {}
 
-  // Streams end (UNAVAILABLE, "shutting down") at their next message.
+  // New calls are refused and streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
   bool shutting_down() const { return shutting_down_.load(); }
   // Waits until no call is in flight or `timeout` has passed; true if none is. After

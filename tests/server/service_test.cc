@@ -327,6 +327,24 @@ TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen
          std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
+  // Meanwhile (the stream is still open) a new call is refused before it takes effect, and so
+  // is a new stream.
+  {
+    grpc::ClientContext create_context;
+    v1::CreateSessionRequest create;
+    create.set_name("late");
+    *create.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
+    v1::Session created;
+    const grpc::Status refused = stub_->CreateSession(&create_context, create, &created);
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::UNAVAILABLE) << refused.error_message();
+    EXPECT_THAT(refused.error_message(), HasSubstr("shutting down"));
+    grpc::ClientContext late_context;
+    auto late = stub_->Control(&late_context);
+    v1::ControlResponse late_response;
+    EXPECT_FALSE(late->Write(PendulumStartRequest("p", "late", 1, state)) &&
+                 late->Read(&late_response));
+    EXPECT_EQ(late->Finish().error_code(), grpc::StatusCode::UNAVAILABLE);
+  }
   EXPECT_FALSE(stream->Write(request) && stream->Read(&response));
   const grpc::Status status = stream->Finish();
   EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << status.error_message();
@@ -337,6 +355,12 @@ TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen
   // The answered steps were kept: two transitions after the episode's start.
   Start();
   EXPECT_EQ(Stats("p").memory_size(), 2u);
+  grpc::ClientContext get_context;
+  v1::GetSessionRequest get;
+  *get.mutable_session() = Ref("late");
+  v1::Session late_session;
+  EXPECT_EQ(stub_->GetSession(&get_context, get, &late_session).error_code(),
+            grpc::StatusCode::NOT_FOUND);
 }
 
 // A stream still open when the drain timeout has passed is cancelled, and what it sent is kept.
