@@ -122,11 +122,11 @@ absl::Status Session::CheckWritable() const {
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   absl::MutexLock lock(&fault_->mu);
   if (fault_->status.ok()) return absl::OkStatus();
-  return absl::FailedPreconditionError(absl::StrCat(
+  // UNAVAILABLE: the daemon reloads the session by itself once the store takes writes again.
+  return absl::UnavailableError(absl::StrCat(
       "session '", name_, "' could not store its transitions (", fault_->status.message(),
-      "): it learns nothing more until it is reloaded from the store (at dynamemd's next "
-      "checkpoint round, which retries until the store can be read, or at a restart); then "
-      "resend from your durable step"));
+      "): it learns nothing more until dynamemd has reloaded it from the store (within a second "
+      "once the store takes writes again); then resend from your durable step"));
 }
 
 absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,

@@ -20,10 +20,10 @@
 // the store's callbacks. Resent steps and batches (numbers not above the client's last accepted
 // one) are not learned or stored again. An append that fails to commit (a full disk) leaves the
 // session ahead of its log: from then on it refuses to learn, store or checkpoint
-// (FAILED_PRECONDITION with the cause; reads still answer), the store refuses its later appends,
-// and no watermark passes the lost rows, until the session is reloaded from the store (by the
-// SessionManager's next checkpoint round, a restart of the daemon, or a snapshot restored over
-// it); clients then resend from their durable watermark.
+// (UNAVAILABLE with the cause, a transient error; reads still answer), the store refuses its
+// later appends, and no watermark passes the lost rows, until the session is reloaded from the
+// store (by the SessionManager once the store takes writes again, a restart of the daemon, or a
+// snapshot restored over it); clients then resend from their durable watermark.
 //
 // Owns its task, model and agent; borrows the Store (it must outlive the session and every
 // append the session made). Thread-safe: all public methods may be called concurrently.

@@ -1,5 +1,6 @@
 #include "server/session/session_manager.h"
 
+#include <algorithm>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -208,13 +209,23 @@ absl::Status SessionManager::CheckpointAll() {
 }
 
 absl::Status SessionManager::ReloadStopped() {
+  std::vector<std::shared_ptr<Session>> stopped = List();
+  stopped.erase(std::remove_if(stopped.begin(), stopped.end(),
+                               [](const auto& s) { return s->store_fault().ok(); }),
+                stopped.end());
+  if (stopped.empty()) return absl::OkStatus();  // the common case: no lock taken
   absl::MutexLock admin(&admin_mu_);
   absl::Status first;
   const auto failed = [&first](absl::Status s) {
     if (first.ok()) first = std::move(s);
   };
-  for (const std::shared_ptr<Session>& old : List()) {
-    if (old->closed() || old->store_fault().ok()) continue;
+  for (const std::shared_ptr<Session>& old : stopped) {
+    if (old->closed()) continue;  // deleted or replaced meanwhile
+    // Not while the disk is still full: the reloaded session would fail at its first append.
+    if (absl::Status s = store_->ProbeWrite(); !s.ok()) {
+      failed(s);
+      continue;
+    }
     absl::StatusOr<SessionRecord> record = store_->GetSession(old->id());
     if (!record.ok()) {
       failed(record.status());
@@ -226,36 +237,42 @@ absl::Status SessionManager::ReloadStopped() {
       continue;
     }
     // The log read above is the whole of it: the store refuses the old session's appends, and
-    // once its queued ones are drained (refused too) the new session's may commit.
+    // once its queued ones are drained (refused too) the new session's may commit. It is
+    // registered before the old one answers ABORTED, so that a client reconnecting at once
+    // finds it.
+    std::shared_ptr<Session> reloaded = *std::move(session);
     const absl::Status closed = old->CloseReplacing(
         [&] {
           store_->Flush().IgnoreError();  // each failure went to its append's callback
           store_->AcceptAppends(old->id());
+          absl::MutexLock lock(&mu_);
+          Register(reloaded);
           return absl::OkStatus();
         },
         absl::AbortedError(absl::StrCat("session '", old->name(),
                                         "' was reloaded from the store after an append failed to "
                                         "commit: reconnect and resend from the durable step")));
-    if (!closed.ok()) {
-      failed(closed);
-      continue;
-    }
-    absl::MutexLock lock(&mu_);
-    Register(*std::move(session));
+    if (!closed.ok()) failed(closed);
   }
   return first;
 }
 
 void SessionManager::CheckpointLoop() {
+  constexpr absl::Duration kReloadPoll = absl::Seconds(1);
   absl::MutexLock lock(&stop_mu_);
+  absl::Time next_checkpoint = absl::Now() + options_.checkpoint_interval;
   while (!stop_) {
-    stop_mu_.AwaitWithTimeout(absl::Condition(&stop_), options_.checkpoint_interval);
+    stop_mu_.AwaitWithTimeout(absl::Condition(&stop_),
+                              std::min(kReloadPoll, next_checkpoint - absl::Now()));
     if (stop_) break;
     stop_mu_.Unlock();
-    // A failed checkpoint or reload is retried at the next interval; the previous checkpoint
-    // stays valid.
+    // A failed reload is tried again at the next poll, a failed checkpoint at the next interval
+    // (the previous checkpoint stays valid).
     ReloadStopped().IgnoreError();
-    CheckpointAll().IgnoreError();
+    if (absl::Now() >= next_checkpoint) {
+      CheckpointAll().IgnoreError();
+      next_checkpoint = absl::Now() + options_.checkpoint_interval;
+    }
     stop_mu_.Lock();
   }
 }

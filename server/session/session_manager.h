@@ -8,7 +8,8 @@
 // restart); the agent comes back as of its latest checkpoint, so the value-function updates made
 // since (at most checkpoint_interval of learning) are lost, and episodes in progress restart.
 // A session stopped by an append that failed to commit (a full disk; Session) costs the same:
-// each checkpoint round reloads it from the store as a restart would.
+// the checkpoint thread reloads it from the store as a restart would, within a second of the
+// store taking writes again.
 //
 // Owns the sessions; borrows the Store (it must outlive the manager). Thread-safe.
 #ifndef DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
@@ -59,9 +60,9 @@ class SessionManager {
   absl::Status CheckpointAll();
   // Reloads every session stopped by a failed append (Session::store_fault) from the store, as a
   // restart would: the log, the latest checkpoint, the clients' watermarks. Streams on the old
-  // session end ABORTED (a break: the client library reconnects and resends). A session whose
-  // reload fails (the disk still full) stays stopped. The checkpoint thread calls it each round;
-  // returns the first error.
+  // session end ABORTED (a break: the client library reconnects and resends). A session stays
+  // stopped while the store cannot take a write (Store::ProbeWrite: the disk still full) or its
+  // reload fails. The checkpoint thread calls it every second; returns the first error.
   absl::Status ReloadStopped();
 
   absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::CreateSnapshotRequest& request);

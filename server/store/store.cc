@@ -832,6 +832,20 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
   return record;
 }
 
+absl::Status Store::ProbeWrite() {
+  absl::MutexLock lock(&reader_mu_);
+  return WriteTransaction("probing for a write", [&] {
+    // A row put and taken away again in one transaction: its page is written at the commit (an
+    // UPDATE to the same values writes nothing). Session 0 and client "" are nobody's.
+    absl::Status s =
+        Run(*reader_, "INSERT INTO watermarks (session, client_id, seq) VALUES (0, '', 0)",
+            "probing for a write", [](Statement&) {});
+    if (!s.ok()) return s;
+    return Run(*reader_, "DELETE FROM watermarks WHERE session = 0 AND client_id = ''",
+               "probing for a write", [](Statement&) {});
+  });
+}
+
 void Store::AcceptAppends(int64_t session) {
   absl::MutexLock lock(&queue_mu_);
   failed_.erase(session);

@@ -152,6 +152,10 @@ class Store {
   // accepts them again, for a session object reloaded from the log after a Flush (deleting or
   // replacing the session does it too).
   void AcceptAppends(int64_t session);
+  // Commits a write that changes nothing: OK when the database can take a write now
+  // (RESOURCE_EXHAUSTED on a full disk), so that a session stopped by a failed append is not
+  // reloaded only to fail again.
+  absl::Status ProbeWrite();
   // The durable watermarks of the session, by client_id. NOT_FOUND.
   absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Watermarks(int64_t session);
   // Calls fn(index, transition) for the session's durable log from index `first` on (none when

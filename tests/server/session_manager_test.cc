@@ -11,6 +11,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/session/session.h"
@@ -194,7 +196,7 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   }
   for (const uint64_t sequence : {2, 3}) {
     const absl::Status refused = IngestBatch(*session, sequence, 10);
-    EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+    EXPECT_EQ(refused.code(), absl::StatusCode::kUnavailable) << refused;
     EXPECT_THAT(refused.message(), HasSubstr("could not store its transitions"));
     EXPECT_THAT(refused.message(), HasSubstr("rolled back"));  // the commit's own message
   }
@@ -202,14 +204,21 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   v1::ControlResponse response;
   EXPECT_EQ(
       session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &response).code(),
-      absl::StatusCode::kFailedPrecondition);
+      absl::StatusCode::kUnavailable);
   EXPECT_FALSE(manager_->CheckpointAll().ok());
   ASSERT_TRUE(store_->Flush().ok());
   EXPECT_EQ(store_->GetSession(session->id())->log_size, 20);
   EXPECT_THAT(*store_->Watermarks(session->id()), ElementsAre(Pair("i:logger", 1)));
 
-  // The checkpoint round reloads it from the store: a stream still on the old one ends ABORTED
-  // (the client library reconnects), and the resent batch is stored.
+  // Not while the disk is still full (it would fail again at once).
+  {
+    testing::ScopedDiskFull full(*vfs_);
+    const absl::Status waits = manager_->ReloadStopped();
+    EXPECT_EQ(waits.code(), absl::StatusCode::kResourceExhausted) << waits;
+    EXPECT_EQ(manager_->Find(Ref("arm"))->get(), session.get());
+  }
+  // Then the checkpoint round reloads it from the store: a stream still on the old one ends
+  // ABORTED (the client library reconnects), and the resent batch is stored.
   ASSERT_TRUE(manager_->ReloadStopped().ok());
   const absl::Status old = IngestBatch(*session, 2, 10);
   EXPECT_EQ(old.code(), absl::StatusCode::kAborted) << old;
@@ -234,6 +243,27 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
   Open();
   EXPECT_EQ(MemorySize("arm"), 30u);
   EXPECT_EQ(store_->GetSession(manager_->Find(Ref("arm")).value()->id())->log_size, 30);
+}
+
+// Nobody needs to call ReloadStopped: the checkpoint thread polls for stopped sessions.
+TEST_F(SessionManagerTest, TheCheckpointThreadReloadsAStoppedSession) {
+  std::shared_ptr<Session> session = Create("arm");
+  ASSERT_NE(session, nullptr);
+  ASSERT_TRUE(IngestBatch(*session, 1, 20).ok());
+  {
+    testing::ScopedDiskFull full(*vfs_);
+    EXPECT_EQ(IngestBatch(*session, 2, 10).code(), absl::StatusCode::kResourceExhausted);
+  }
+  const auto deadline = absl::Now() + absl::Seconds(60);
+  while (manager_->Find(Ref("arm")).value() == session && absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  ASSERT_NE(*reloaded, session) << "not reloaded within 60 s";
+  uint64_t stored = 0;
+  ASSERT_TRUE(IngestBatch(**reloaded, 2, 10, &stored).ok());
+  EXPECT_EQ(stored, 10u);
 }
 
 // A delete that the store cannot carry out (a full disk) leaves the session listed, closed, so
