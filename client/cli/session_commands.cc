@@ -223,9 +223,13 @@ absl::Status ImportCsv(const Client& client, const std::string& session, const s
   const auto prefixed = [&file](const absl::Status& s) {
     return absl::Status(s.code(), absl::StrCat(file, ": ", s.message()));
   };
+  // The rows taken but not yet committed go again too, in batches that end where they did: the
+  // session stores them only if it lost them meanwhile (a restart), else they are resends.
+  const size_t durable = numbering->ingest_durable_sequence();
   int batches = 0;
-  for (size_t begin = held; begin < transitions.size(); begin += batch) {
-    const size_t size = std::min(transitions.size() - begin, static_cast<size_t>(batch));
+  for (size_t begin = durable, size = 0; begin < transitions.size(); begin += size) {
+    const size_t end = begin < held ? held : transitions.size();
+    size = std::min(end - begin, static_cast<size_t>(batch));
     if (absl::Status s =
             (*ingest)->Send(begin + size, absl::MakeConstSpan(transitions).subspan(begin, size));
         !s.ok()) {
