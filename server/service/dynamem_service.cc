@@ -36,6 +36,14 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service,
   return reactor;
 }
 
+// Finishes a stream that begins after SIGTERM before it does anything (see Unary); true if so.
+template <typename Reactor>
+bool RefusedAtShutdown(const DynamemService& service, Reactor* reactor) {
+  if (!service.shutting_down()) return false;
+  reactor->Finish(kShuttingDown);
+  return true;
+}
+
 // The stream's client id, prefixed by the stream kind so that a robot may use one id for its
 // Control loop and its Ingest batches (their numbers are separate sequences).
 absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::string& client_id) {
@@ -66,10 +74,7 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
   explicit ControlReactor(DynamemService* service) : service_(service), in_flight_(service) {
-    if (service_->shutting_down()) {
-      Finish(kShuttingDown);
-      return;
-    }
+    if (RefusedAtShutdown(*service_, this)) return;
     StartRead(&request_);
   }
 
@@ -117,10 +122,7 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
 class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse> {
  public:
   explicit IngestReactor(DynamemService* service) : service_(service), in_flight_(service) {
-    if (service_->shutting_down()) {
-      Finish(kShuttingDown);
-      return;
-    }
+    if (RefusedAtShutdown(*service_, this)) return;
     StartRead(&request_);
   }
 
@@ -243,10 +245,7 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
  public:
   ExportReactor(DynamemService* service, const v1::ExportSessionRequest& request)
       : in_flight_(service) {
-    if (service->shutting_down()) {
-      Finish(kShuttingDown);
-      return;
-    }
+    if (RefusedAtShutdown(*service, this)) return;
     absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
       chunks_.push_back(c);
       return absl::OkStatus();
@@ -278,10 +277,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
       : service_(service), in_flight_(service), context_(context), response_(response) {
-    if (service_->shutting_down()) {
-      Finish(kShuttingDown);
-      return;
-    }
+    if (RefusedAtShutdown(*service_, this)) return;
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {

@@ -188,17 +188,20 @@ std::string PendulumTransitions(int n) {
 
 TEST_F(ClientCliTest, ImportCsvIngestsTransitionsOnce) {
   ASSERT_NO_FATAL_FAILURE(Train("logged", "sarsa", 1, Dir() + "/logged"));
-  const std::string csv = WriteFile("transitions.csv", PendulumTransitions(250));
-  const RunResult first =
-      Remote(absl::StrCat("import --csv ", csv, " --session logged --client-id log1 --batch 40"));
+  const std::string all = PendulumTransitions(250);
+  const std::string csv = WriteFile("transitions.csv", all);
+  const auto import = [&](const std::string& file, const std::string& client_id, int batch) {
+    return Remote(absl::StrCat("import --csv ", file, " --session logged --client-id ", client_id,
+                               " --batch ", batch));
+  };
+  const RunResult first = import(csv, "log1", 40);
   ASSERT_EQ(first.exit_code, 0) << first.err;
   EXPECT_THAT(first.out, HasSubstr("stored 250 of 250 transitions"));
   EXPECT_THAT(first.out, HasSubstr("7 batches"));
   const RunResult stats = Remote("stats --session logged --json");
   EXPECT_EQ(JsonNumber(stats.out, "ingested"), 250);
   // The same file under the same client id, in other batches: nothing is stored again.
-  const RunResult again =
-      Remote(absl::StrCat("import --csv ", csv, " --session logged --client-id log1 --batch 64"));
+  const RunResult again = import(csv, "log1", 64);
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_THAT(again.out, HasSubstr("stored 0 of 250 transitions"));
   EXPECT_THAT(again.out, HasSubstr("the first 250 rows were taken before"));
@@ -212,21 +215,18 @@ TEST_F(ClientCliTest, ImportCsvIngestsTransitionsOnce) {
 
   // An import that stopped part way (here: a file of the first 130 rows) goes on after the rows
   // taken when run again, with any batch size; a longer file under an id is refused.
-  const std::string all = PendulumTransitions(250);
   size_t cut = 0;
   for (int line = 0; line <= 130; ++line) cut = all.find('\n', cut) + 1;
   const std::string part = WriteFile("part.csv", all.substr(0, cut));
-  const RunResult first_part =
-      Remote(absl::StrCat("import --csv ", part, " --session logged --client-id log2 --batch 40"));
+  const RunResult first_part = import(part, "log2", 40);
   ASSERT_EQ(first_part.exit_code, 0) << first_part.err;
   EXPECT_THAT(first_part.out, HasSubstr("stored 130 of 130 transitions"));
-  const RunResult rest =
-      Remote(absl::StrCat("import --csv ", csv, " --session logged --client-id log2 --batch 64"));
+  const RunResult rest = import(csv, "log2", 64);
   ASSERT_EQ(rest.exit_code, 0) << rest.err;
   EXPECT_THAT(rest.out, HasSubstr("stored 120 of 250 transitions"));
   EXPECT_THAT(rest.out, HasSubstr("2 batches; the first 130 rows were taken before"));
   EXPECT_EQ(JsonNumber(Remote("stats --session logged --json").out, "ingested"), 500);
-  ExpectCliError(Remote(absl::StrCat("import --csv ", part, " --session logged --client-id log2")),
+  ExpectCliError(import(part, "log2", 1000),
                  absl::StrCat("dynamem import: ", part,
                               ": client id log2 has given session logged 250 rows, more than the "
                               "file's 130: it imported another file"));

@@ -5,19 +5,20 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
-#include <mutex>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
-#include "grpcpp/generic/generic_stub.h"
 #include "gmock/gmock.h"
+#include "grpcpp/generic/generic_stub.h"
 #include "gtest/gtest.h"
 #include "tests/testing/daemon_test.h"
 #include "tests/testing/pendulum_sessions.h"
@@ -110,6 +111,33 @@ class ServiceTest : public testing::DaemonTest {
     const grpc::Status status = reader->Finish();
     EXPECT_TRUE(status.ok()) << status.error_message();
     return chunks;
+  }
+
+  // Restarts dynamemd with `flags`, creates SARSA session "p" and answers three steps of an
+  // episode of client "robot" on a Control stream of `context`, which it leaves open; `next`
+  // gets the step to send after them. Null after a failure.
+  std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>>
+  RestartWithAnEpisodeOpen(std::vector<std::string> flags, grpc::ClientContext* context,
+                           v1::ControlRequest* next) {
+    if (daemon_->Stop() != 0) {
+      ADD_FAILURE() << daemon_->log();
+      return nullptr;
+    }
+    Start(std::move(flags));
+    Create("p", PendulumSession(v1::ALGORITHM_SARSA));
+    const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+    auto stream = stub_->Control(context);
+    double state[2] = {M_PI, 0.0};
+    *next = PendulumStartRequest("p", "robot", 1, state);
+    v1::ControlResponse response;
+    for (uint64_t step = 1; step <= 3; ++step) {
+      if (!(stream->Write(*next) && stream->Read(&response))) {
+        ADD_FAILURE() << "step " << step << " not answered";
+        return nullptr;
+      }
+      *next = PendulumStepRequest(dynamics, step + 1, response.action(), state);
+    }
+    return stream;
   }
 
   // Predictions of a fixed grid of queries, as bytes (comparable exactly).
@@ -303,21 +331,13 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
 // no call is open, though clients stay connected. The drain timeout is an hour, so a daemon that
 // waited for the connection to close would outlast the test's timeout.
 TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen) {
-  ASSERT_EQ(daemon_->Stop(), 0);
-  Start({"--drain_timeout_s", "3600"});
-  Create("p", PendulumSession(v1::ALGORITHM_SARSA));
-  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
   grpc::ClientContext context;
   // Should the step below be answered, the stream would wait for the next one: bounded.
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-  auto stream = stub_->Control(&context);
-  double state[2] = {M_PI, 0.0};
-  v1::ControlRequest request = PendulumStartRequest("p", "robot", 1, state);
+  v1::ControlRequest request;
+  auto stream = RestartWithAnEpisodeOpen({"--drain_timeout_s", "3600"}, &context, &request);
+  ASSERT_NE(stream, nullptr);
   v1::ControlResponse response;
-  for (uint64_t step = 1; step <= 3; ++step) {
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
-    request = PendulumStepRequest(dynamics, step + 1, response.action(), state);
-  }
   const size_t log_before = daemon_->log().size();  // it holds the first daemon's lines too
   int exit_status = -2;
   std::thread stopper([&] { exit_status = daemon_->Stop(); });
@@ -341,7 +361,8 @@ TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen
     grpc::ClientContext late_context;
     auto late = stub_->Control(&late_context);
     v1::ControlResponse late_response;
-    EXPECT_FALSE(late->Write(PendulumStartRequest("p", "late", 1, state)) &&
+    const double start[2] = {M_PI, 0.0};
+    EXPECT_FALSE(late->Write(PendulumStartRequest("p", "late", 1, start)) &&
                  late->Read(&late_response));
     EXPECT_EQ(late->Finish().error_code(), grpc::StatusCode::UNAVAILABLE);
   }
@@ -365,19 +386,10 @@ TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen
 
 // A stream still open when the drain timeout has passed is cancelled, and what it sent is kept.
 TEST_F(ServiceTest, SigtermCancelsTheStreamsStillOpenAfterTheDrainTimeout) {
-  ASSERT_EQ(daemon_->Stop(), 0);
-  Start({"--drain_timeout_s", "1"});
-  Create("p", PendulumSession(v1::ALGORITHM_SARSA));
-  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
   grpc::ClientContext context;
-  auto stream = stub_->Control(&context);
-  double state[2] = {M_PI, 0.0};
-  v1::ControlRequest request = PendulumStartRequest("p", "robot", 1, state);
-  v1::ControlResponse response;
-  for (uint64_t step = 1; step <= 3; ++step) {
-    ASSERT_TRUE(stream->Write(request) && stream->Read(&response));
-    request = PendulumStepRequest(dynamics, step + 1, response.action(), state);
-  }
+  v1::ControlRequest next;
+  auto stream = RestartWithAnEpisodeOpen({"--drain_timeout_s", "1"}, &context, &next);
+  ASSERT_NE(stream, nullptr);
   EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();  // the robot sends nothing more
   EXPECT_THAT(daemon_->log(), HasSubstr("calls still open after 1s are cancelled"));
   EXPECT_FALSE(stream->Finish().ok());

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
@@ -96,6 +97,25 @@ class SessionManagerTest : public ::testing::Test {
     durable.WaitForNotification();
     if (stored != nullptr) *stored = count;
     return committed;
+  }
+  // `session`'s answers to `predict` are those of the session a restart (Close, Open) replays
+  // from the store: the live model is the log's.
+  void ExpectTheSameAnswersAfterARestart(std::shared_ptr<Session> session,
+                                         const v1::PredictRequest& predict) {
+    const auto answers = [&](Session& s) {
+      v1::PredictResponse response;
+      EXPECT_TRUE(s.Predict(predict, &response).ok());
+      return response.SerializeAsString();
+    };
+    const std::string live = answers(*session);
+    ASSERT_TRUE(store_->Flush().ok());
+    const std::string name = session->name();
+    session.reset();
+    Close();
+    Open();
+    absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref(name));
+    ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+    EXPECT_EQ(answers(**reloaded), live);
   }
   // One durable batch of `n` transitions.
   void Ingest(Session& session, int n) { ASSERT_TRUE(IngestBatch(session, 1, n).ok()); }
@@ -335,19 +355,7 @@ TEST_F(SessionManagerTest, AResentStepIsAnsweredAsItWasAndEchoesAreLearnedAsMade
     q->add_state(s2[1]);
     q->set_action(action);
   }
-  const auto answers = [&](Session& s) {
-    v1::PredictResponse response;
-    EXPECT_TRUE(s.Predict(predict, &response).ok());
-    return response.SerializeAsString();
-  };
-  const std::string live = answers(*session);
-  ASSERT_TRUE(store_->Flush().ok());
-  session.reset();
-  Close();
-  Open();
-  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
-  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
-  EXPECT_EQ(answers(**reloaded), live);
+  ExpectTheSameAnswersAfterARestart(std::move(session), predict);
   EXPECT_EQ(MemorySize("arm"), 302u);
 }
 
@@ -386,19 +394,7 @@ TEST_F(SessionManagerTest, AReportedPreviousStateOtherThanTheOneSentIsLearnedAsR
       q->set_action(action);
     }
   }
-  const auto answers = [&](Session& s) {
-    v1::PredictResponse response;
-    EXPECT_TRUE(s.Predict(predict, &response).ok());
-    return response.SerializeAsString();
-  };
-  const std::string live = answers(*session);
-  ASSERT_TRUE(store_->Flush().ok());
-  session.reset();
-  Close();
-  Open();
-  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("arm"));
-  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
-  EXPECT_EQ(answers(**reloaded), live);
+  ExpectTheSameAnswersAfterARestart(std::move(session), predict);
   EXPECT_EQ(MemorySize("arm"), 302u);
 }
 

@@ -480,25 +480,18 @@ TEST(MemoryTest, BulkLoadPlusOnlineAddsAnswersAsOneBulkLoad) {
     o.output_dim = 1;
     o.capacity = capacity;
     o.metric.periods = {kPi - -kPi, 0.0, 0.0};
-    SampleStore mirror(3, 1);
-    const auto fill = [&](size_t online) {
-      std::unique_ptr<Memory> m = *Memory::Create(o);
-      m->DeferIndexing();
+    // The session's memory with its last `online` samples added after the bulk load.
+    const auto fill = [&](Harness& h, size_t online) {
+      h.tree().DeferIndexing();
       for (size_t i = 0; i < inputs.size(); ++i) {
-        if (i == inputs.size() - online) m->IndexDeferred();
-        EXPECT_TRUE(m->Add(inputs[i], {static_cast<double>(i)}).ok());
+        if (i == inputs.size() - online) h.tree().IndexDeferred();
+        h.Add(inputs[i]);
       }
-      if (online == 0) m->IndexDeferred();
-      return m;
+      if (online == 0) h.tree().IndexDeferred();
     };
-    for (size_t i = 0; i < inputs.size(); ++i) {
-      if (capacity > 0 && mirror.size() >= capacity) {
-        mirror.Release(mirror.Erase(mirror.OldestId()));
-      }
-      const double y = static_cast<double>(i);
-      mirror.Insert(i, inputs[i].data(), &y);
-    }
-    const std::unique_ptr<Memory> live = fill(5), restarted = fill(0);
+    Harness live(o), restarted(o);
+    fill(live, 5);
+    fill(restarted, 0);
     std::vector<std::vector<double>> queries;
     for (int i = 0; i < 40; ++i) {
       queries.push_back({-3.1 + 0.155 * i, -8 + 0.4 * i, -3.0 + 3.0 * (i % 3)});
@@ -506,18 +499,8 @@ TEST(MemoryTest, BulkLoadPlusOnlineAddsAnswersAsOneBulkLoad) {
     for (int i = 0; i < 60; ++i) queries.push_back(inputs[rng() % inputs.size()]);
     for (const std::vector<double>& q : queries) {
       for (int k : {1, 5, 12}) {
-        std::vector<Neighbor> want, a, b;
-        BruteForceNearest(mirror, o.metric, q.data(), k, &want);
-        live->FindNearest(q, k, &a);
-        restarted->FindNearest(q, k, &b);
-        ASSERT_EQ(a.size(), want.size());
-        ASSERT_EQ(b.size(), want.size());
-        for (size_t j = 0; j < want.size(); ++j) {
-          EXPECT_EQ(a[j].id, want[j].id) << "live, rank " << j << " k " << k;
-          EXPECT_EQ(b[j].id, want[j].id) << "restarted, rank " << j << " k " << k;
-          EXPECT_EQ(a[j].distance, want[j].distance);
-          EXPECT_EQ(b[j].distance, want[j].distance);
-        }
+        EXPECT_EQ(live.Check(q, k), 0) << "live";
+        EXPECT_EQ(restarted.Check(q, k), 0) << "restarted";
       }
     }
   }
