@@ -522,7 +522,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
       stub.get(), Batches("ps", "filler", PendulumTransitions(kMemory, 1)), kWindow, &stored);
   const v1::Stats filled = GetStats(stub.get(), "ps");
   std::printf("\n1. Control (PS, N_m = 3, memory %llu) against an echo ping-pong, one client\n",
-              static_cast<unsigned long long>(filled.memory_size()));
+              static_cast<unsigned long long>(filled.memory_samples()));
   std::printf("  filled by Ingest: %llu transitions at %.0f /s (the PS agent learns from each)\n",
               static_cast<unsigned long long>(stored), fill);
 
@@ -602,7 +602,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
                 "%.0f us; memory %llu\n",
                 steps, (after.model_updates() - before.model_updates()) / steps,
                 (after.discarded() - before.discarded()) / steps, after.mean_step_us(),
-                after.max_step_us(), static_cast<unsigned long long>(after.memory_size()));
+                after.max_step_us(), static_cast<unsigned long long>(after.memory_samples()));
   };
   measure(0, rounds);
   if (paced_us > 0) measure(paced_us, std::max(1, rounds / 2));
@@ -788,7 +788,7 @@ void Restart(const std::string& dir) {
       t = Clock::now();
       StartGrpc(server.get());
       auto stub = v1::Dynamem::NewStub(Connect(server->address()));
-      memory = GetStats(stub.get(), "big").memory_size();
+      memory = GetStats(stub.get(), "big").memory_samples();
       answer.push_back(Seconds(t));
       total.push_back(Seconds(start));
     }
@@ -800,7 +800,7 @@ void Restart(const std::string& dir) {
       testing::Dynamemd& daemon = **started;
       daemon_serving.push_back(Seconds(start));
       auto stub = v1::Dynamem::NewStub(Connect(daemon.address()));
-      daemon_memory = GetStats(stub.get(), "big").memory_size();
+      daemon_memory = GetStats(stub.get(), "big").memory_samples();
       daemon_answer.push_back(Seconds(start));
       if (daemon.Stop() != 0) Die("dynamemd did not exit 0");
       daemon_cpu.push_back(ChildrenCpu() - cpu);

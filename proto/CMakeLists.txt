@@ -1,26 +1,33 @@
 # dynamem_proto: the API (dynamem.v1) as generated C++ messages and gRPC stubs. Only server/,
 # client/ and their tests link it; core/ never does.
-set(DYNAMEM_PROTO ${CMAKE_CURRENT_SOURCE_DIR}/dynamem/v1/dynamem.proto)
+set(PROTO_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 set(GEN_DIR ${CMAKE_CURRENT_BINARY_DIR}/gen)
-set(GEN_SRCS
-  ${GEN_DIR}/dynamem/v1/dynamem.pb.cc
-  ${GEN_DIR}/dynamem/v1/dynamem.pb.h
-  ${GEN_DIR}/dynamem/v1/dynamem.grpc.pb.cc
-  ${GEN_DIR}/dynamem/v1/dynamem.grpc.pb.h)
 get_target_property(GRPC_CPP_PLUGIN gRPC::grpc_cpp_plugin LOCATION)
-add_custom_command(
-  OUTPUT ${GEN_SRCS}
-  COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
-  COMMAND protobuf::protoc
-    --cpp_out=${GEN_DIR} --grpc_out=${GEN_DIR}
-    --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
-    -I${CMAKE_CURRENT_SOURCE_DIR} ${DYNAMEM_PROTO}
-  DEPENDS ${DYNAMEM_PROTO} protobuf::protoc gRPC::grpc_cpp_plugin
-  COMMENT "protoc: dynamem/v1/dynamem.proto"
-  VERBATIM)
+set(GEN_SRCS)
+foreach(name dynamem errors)
+  set(proto ${PROTO_DIR}/dynamem/v1/${name}.proto)
+  set(out ${GEN_DIR}/dynamem/v1/${name}.pb.cc ${GEN_DIR}/dynamem/v1/${name}.pb.h
+          ${GEN_DIR}/dynamem/v1/${name}.grpc.pb.cc ${GEN_DIR}/dynamem/v1/${name}.grpc.pb.h)
+  add_custom_command(
+    OUTPUT ${out}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${GEN_DIR}
+    COMMAND protobuf::protoc
+      --cpp_out=${GEN_DIR} --grpc_out=${GEN_DIR}
+      --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
+      -I${PROTO_DIR} ${proto}
+    DEPENDS ${proto} protobuf::protoc gRPC::grpc_cpp_plugin
+    COMMENT "protoc: dynamem/v1/${name}.proto"
+    VERBATIM)
+  list(APPEND GEN_SRCS ${out})
+endforeach()
 
 add_library(dynamem_proto STATIC ${GEN_SRCS})
 # Generated code is not ours to keep warning-free.
 target_compile_options(dynamem_proto PRIVATE -w)
 target_include_directories(dynamem_proto SYSTEM PUBLIC ${GEN_DIR})
 target_link_libraries(dynamem_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+# dynamem_wire: the one translation between the API's messages and the domain types of core/
+# and of the daemon, used by server/service/ and the client library.
+add_library(dynamem_wire STATIC convert/status_details.cc)
+target_link_libraries(dynamem_wire PUBLIC dynamem_proto absl::status absl::strings absl::time)

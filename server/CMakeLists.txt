@@ -1,4 +1,4 @@
-# dynamemd: the gRPC daemon (issue #4). Each part adds its own targets.
+# dynamemd: the gRPC daemon. Each part adds its own targets.
 add_subdirectory(store)
 
 # dynamem_server: sessions (core's model and agents behind the API's options) and the gRPC
@@ -9,7 +9,7 @@ add_library(dynamem_server STATIC
   session/session_manager.cc
   service/dynamem_service.cc
   service/learner.cc)
-target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_store)
+target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store)
 
 add_executable(dynamemd dynamemd.cc)
 target_link_libraries(dynamemd PRIVATE dynamem_server gRPC::grpc++_reflection

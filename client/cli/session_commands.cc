@@ -54,7 +54,7 @@ absl::Status SnapshotCreate(const std::string& path, absl::Span<const std::strin
   absl::StatusOr<v1::Snapshot> snapshot = (*client)->CreateSnapshot(SessionName(session), name);
   if (!snapshot.ok()) return snapshot.status();
   std::cout << "snapshot " << snapshot->name() << " of session " << snapshot->session_name() << ": "
-            << snapshot->memory_size() << " transitions\n";
+            << snapshot->logged_transitions() << " transitions\n";
   return absl::OkStatus();
 }
 
@@ -81,7 +81,7 @@ absl::Status SnapshotList(const std::string& path, absl::Span<const std::string>
       out.Key("name").String(s.name());
       out.Key("id").Uint(s.id());
       out.Key("session").String(s.session_name());
-      out.Key("memory_size").Uint(s.memory_size());
+      out.Key("logged_transitions").Uint(s.logged_transitions());
       out.Key("created_unix_micros").Int(s.created_unix_micros());
       out.EndObject();
     }
@@ -92,7 +92,7 @@ absl::Status SnapshotList(const std::string& path, absl::Span<const std::string>
                                "transitions", "created");
   for (const v1::Snapshot& s : *snapshots) {
     std::cout << absl::StrFormat("%-24s %6d  %-24s %11d  %s\n", s.name(), s.id(), s.session_name(),
-                                 s.memory_size(), FormatTime(s.created_unix_micros()));
+                                 s.logged_transitions(), FormatTime(s.created_unix_micros()));
   }
   return absl::OkStatus();
 }
@@ -298,7 +298,7 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
       path, "--session NAME [--client-id ID] [--server HOST:PORT] [--json]",
       absl::StrCat(
           "Prints the counters of a session, one `name value` per line (see Stats in\n"
-          "proto/dynamem/v1/dynamem.proto): memory_size, repeats, log_size, steps, episodes,\n"
+          "proto/dynamem/v1/dynamem.proto): memory_samples, repeats, logged_transitions, steps, episodes,\n"
           "ingested, real_updates, model_updates, discarded, mean_step_us, max_step_us,\n"
           "epsilon, last_checkpoint_unix_micros. With --client-id, also that client's\n"
           "numbering (GetClient): control_last_step, control_durable_step,\n"
@@ -315,8 +315,10 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
   absl::StatusOr<v1::Stats> stats = (*client)->GetStats(SessionName(session));
   if (!stats.ok()) return stats.status();
   std::vector<std::pair<const char*, uint64_t>> counts = {
-      {"memory_size", stats->memory_size()},   {"repeats", stats->repeats()},
-      {"log_size", stats->log_size()},         {"steps", stats->steps()},
+      {"memory_samples", stats->memory_samples()},
+      {"repeats", stats->repeats()},
+      {"logged_transitions", stats->logged_transitions()},
+      {"steps", stats->steps()},
       {"episodes", stats->episodes()},         {"ingested", stats->ingested()},
       {"real_updates", stats->real_updates()}, {"model_updates", stats->model_updates()},
       {"discarded", stats->discarded()}};

@@ -7,5 +7,5 @@ add_library(dynamem_client STATIC
   ingest_stream.cc
   request_check.cc
   session_file.cc)
-target_link_libraries(dynamem_client PUBLIC dynamem_proto absl::status absl::statusor absl::time
+target_link_libraries(dynamem_client PUBLIC dynamem_proto dynamem_wire absl::status absl::statusor absl::time
   absl::strings absl::span)

@@ -2,8 +2,9 @@
 // typed method per RPC returning absl::Status / absl::StatusOr, each call with a deadline. The
 // requests and answers are the API's own messages (dynamem::v1); a session is named by a
 // v1::SessionRef (SessionName / SessionId below). Errors are the server's statuses with the
-// same code and message (the message names the offending field), or UNAVAILABLE /
-// DEADLINE_EXCEEDED naming the address when the daemon cannot be reached in time.
+// same code and message (the message names the offending field) and its machine-readable
+// details, read with ReasonOf, FieldOf and RetryDelayOf (proto/convert/status_details.h); or
+// UNAVAILABLE / DEADLINE_EXCEEDED naming the address when the daemon cannot be reached in time.
 //
 // The streams have classes of their own: ControlLoop (a robot's control loop,
 // client/lib/control_loop.h), IngestStream (batches of logged transitions,
@@ -31,6 +32,7 @@
 #include "client/lib/ingest_stream.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "dynamem/v1/dynamem.pb.h"
+#include "proto/convert/status_details.h"
 
 namespace dynamem {
 

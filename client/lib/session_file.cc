@@ -58,7 +58,7 @@ absl::Status SessionFileWriter::Append(const v1::SessionChunk& chunk) {
   }
   if (chunk.has_header()) {
     has_header_ = true;
-    expected_ = chunk.header().memory_size();
+    expected_ = chunk.header().logged_transitions();
   } else {
     transitions_ += chunk.transitions().transitions_size();
   }
@@ -128,10 +128,10 @@ absl::StatusOr<bool> SessionFileReader::Next(v1::SessionChunk* chunk) {
       return absl::DataLossError(absl::StrCat(path_, ": damaged after ", transitions_,
                                               " transitions (a chunk does not parse)"));
     }
-    if (transitions_ != header_.memory_size()) {
+    if (transitions_ != header_.logged_transitions()) {
       return absl::DataLossError(absl::StrCat(path_, ": truncated: ", transitions_,
                                               " transitions, its header announces ",
-                                              header_.memory_size()));
+                                              header_.logged_transitions()));
     }
     return false;
   }
@@ -140,9 +140,9 @@ absl::StatusOr<bool> SessionFileReader::Next(v1::SessionChunk* chunk) {
         absl::StrCat(path_, ": a second header after ", transitions_, " transitions"));
   }
   transitions_ += chunk->transitions().transitions_size();
-  if (transitions_ > header_.memory_size()) {
+  if (transitions_ > header_.logged_transitions()) {
     return absl::DataLossError(absl::StrCat(path_, ": more transitions than its header announces (",
-                                            header_.memory_size(), ")"));
+                                            header_.logged_transitions(), ")"));
   }
   return true;
 }

@@ -13,7 +13,9 @@
 namespace dynamem::server {
 namespace {
 
-const grpc::Status kShuttingDown(grpc::StatusCode::UNAVAILABLE, "dynamemd is shutting down");
+absl::Status ShuttingDown() {
+  return WithReason(absl::UnavailableError("dynamemd is shutting down"), reason::kShuttingDown);
+}
 
 // A unary call, counted in flight until gRPC is done with it.
 class UnaryReactor final : public grpc::ServerUnaryReactor {
@@ -32,7 +34,7 @@ class UnaryReactor final : public grpc::ServerUnaryReactor {
 grpc::ServerUnaryReactor* Unary(DynamemService* service,
                                 absl::FunctionRef<absl::Status()> handler) {
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
-  reactor->Finish(service->shutting_down() ? kShuttingDown : ToGrpcStatus(handler()));
+  reactor->Finish(ToGrpcStatus(service->shutting_down() ? ShuttingDown() : handler()));
   return reactor;
 }
 
@@ -40,17 +42,14 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service,
 template <typename Reactor>
 bool RefusedAtShutdown(const DynamemService& service, Reactor* reactor) {
   if (!service.shutting_down()) return false;
-  reactor->Finish(kShuttingDown);
+  reactor->Finish(ToGrpcStatus(ShuttingDown()));
   return true;
 }
 
 // The stream's client id, prefixed by the stream kind so that a robot may use one id for its
 // Control loop and its Ingest batches (their numbers are separate sequences).
 absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::string& client_id) {
-  if (client_id.empty() || client_id.size() > 128) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("client_id must be 1 to 128 bytes, got ", client_id.size()));
-  }
+  if (absl::Status s = CheckName(client_id, "client_id"); !s.ok()) return s;
   return absl::StrCat(prefix, client_id);
 }
 
@@ -83,7 +82,7 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
       if (session_ == nullptr) return Finish(grpc::Status::OK);
       return session_->WhenDurable(key_, [this](absl::Status s) { Finish(ToGrpcStatus(s)); });
     }
-    if (service_->shutting_down()) return Finish(kShuttingDown);
+    if (service_->shutting_down()) return Finish(ToGrpcStatus(ShuttingDown()));
     if (session_ == nullptr) {
       absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
       if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
@@ -129,7 +128,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   void OnReadDone(bool ok) override {
     if (!ok) return StopReading(absl::OkStatus());
     if (service_->shutting_down()) {
-      return StopReading(absl::UnavailableError("dynamemd is shutting down"));
+      return StopReading(ShuttingDown());
     }
     if (session_ == nullptr) {
       absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
@@ -158,8 +157,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         absl::MutexLock lock(&mu_);
         --pending_;
       }
-      return StopReading(
-          absl::Status(s.code(), absl::StrCat("batch ", sequence, ": ", s.message())));
+      return StopReading(Prefixed(absl::StrCat("batch ", sequence, ": "), s));
     }
     StartRead(&request_);
   }
@@ -185,8 +183,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       --pending_;
       if (!status.ok()) {
         if (error_.ok()) {
-          error_ = absl::Status(status.code(), absl::StrCat("batch ", sequence,
-                                                            " not committed: ", status.message()));
+          error_ = Prefixed(absl::StrCat("batch ", sequence, " not committed: "), status);
         }
       } else if (error_.ok()) {
         v1::IngestResponse ack;
@@ -285,16 +282,16 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       // The chunks are kept until the stream ends (the session is made of all of them at once):
       // a stream longer than its header says is refused as soon as it is, not read on.
       if (chunks_.empty() != chunk_.has_header()) {
-        return Finish(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                   "the first chunk, and only it, must be the header"));
+        return Finish(ToGrpcStatus(
+            InvalidField("header", "must be in the first chunk, and only in it")));
       }
       if (chunk_.has_transitions()) {
         received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
-        if (received_ > chunks_[0].header().memory_size()) {
-          return Finish(
-              grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                           absl::StrCat("header.memory_size is ", chunks_[0].header().memory_size(),
-                                        " but the stream holds more transitions")));
+        if (received_ > chunks_[0].header().logged_transitions()) {
+          return Finish(ToGrpcStatus(InvalidField(
+              "header.logged_transitions",
+              absl::StrCat("is ", chunks_[0].header().logged_transitions(),
+                           " but the stream holds more transitions"))));
         }
       }
       chunks_.push_back(std::move(chunk_));

@@ -1,8 +1,8 @@
 // The one boundary where the daemon's absl::Status errors become gRPC statuses: the codes map one
-// to one (absl's codes are gRPC's) and the message, which names the offending field, is kept, cut
-// to its first kMaxStatusMessageBytes: gRPC sends it in a trailer, percent-encoded, and clients
-// refuse trailers over 8 KB (a message echoing a 20 000-byte name reached the client as
-// RESOURCE_EXHAUSTED instead of its status). Pure function, thread-safe.
+// to one (absl's codes are gRPC's); the message, which names the offending field, is kept, cut
+// to its first kMaxStatusMessageBytes (gRPC sends it in a trailer, percent-encoded, and clients
+// refuse trailers over 8 KB); the reason, the refused field and the retry delay go into the
+// grpc-status-details-bin trailer (proto/convert/status_details.h). Pure function, thread-safe.
 #ifndef DYNAMEM_SERVER_SERVICE_GRPC_STATUS_H_
 #define DYNAMEM_SERVER_SERVICE_GRPC_STATUS_H_
 
@@ -12,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/string_view.h"
 #include "grpcpp/support/status.h"
+#include "proto/convert/status_details.h"
 
 namespace dynamem::server {
 
@@ -24,7 +25,9 @@ inline grpc::Status ToGrpcStatus(const absl::Status& status) {
   if (message.size() > kMaxStatusMessageBytes) {
     absl::StrAppend(&text, "... (", message.size() - kMaxStatusMessageBytes, " more bytes)");
   }
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::move(text));
+  std::string details = EncodeDetails(status, text);
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::move(text),
+                      std::move(details));
 }
 
 }  // namespace dynamem::server

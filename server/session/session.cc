@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/rl/model_based_agent.h"
+#include "proto/convert/status_details.h"
 #include "server/session/transition_proto.h"
 
 namespace dynamem::server {
@@ -114,8 +115,10 @@ v1::Session Session::ToProto() const {
 absl::Status Session::CheckOpen() const {
   if (!closed_) return absl::OkStatus();
   if (!closed_as_.ok()) return closed_as_;
-  return absl::NotFoundError(absl::StrCat(
-      "session '", name_, "' was deleted or replaced (or its delete failed: retry it)"));
+  return WithReason(absl::NotFoundError(absl::StrCat(
+                        "session '", name_,
+                        "' was deleted or replaced (or its delete failed: retry it)")),
+                    reason::kSessionClosed);
 }
 
 absl::Status Session::CheckWritable() const {
@@ -123,10 +126,15 @@ absl::Status Session::CheckWritable() const {
   absl::MutexLock lock(&fault_->mu);
   if (fault_->status.ok()) return absl::OkStatus();
   // UNAVAILABLE: the daemon reloads the session by itself once the store takes writes again.
-  return absl::UnavailableError(absl::StrCat(
-      "session '", name_, "' could not store its transitions (", fault_->status.message(),
-      "): it learns nothing more until dynamemd has reloaded it from the store (within a second "
-      "once the store takes writes again); then resend from your durable step"));
+  return WithRetryDelay(
+      WithReason(absl::UnavailableError(absl::StrCat(
+                     "session '", name_, "' could not store its transitions (",
+                     fault_->status.message(),
+                     "): it learns nothing more until dynamemd has reloaded it from the store "
+                     "(within a second once the store takes writes again); then resend from "
+                     "your durable step")),
+                 reason::kStoreUnavailable),
+      absl::Seconds(1));
 }
 
 absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,
@@ -249,8 +257,10 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckWritable(); !s.ok()) return s;
   if (agent_ == nullptr) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn"));
+    return WithReason(absl::FailedPreconditionError(absl::StrCat(
+                          "session '", name_,
+                          "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn")),
+                      reason::kNoAgent);
   }
   LearnPendingLocked();
   std::shared_ptr<Client> client = GetClient(client_key);
@@ -485,8 +495,9 @@ absl::Status Session::Act(const v1::ActRequest& request, v1::ActResponse* respon
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   if (agent_ == nullptr) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("session '", name_, "' has no agent (ALGORITHM_NONE)"));
+    return WithReason(absl::FailedPreconditionError(
+                          absl::StrCat("session '", name_, "' has no agent (ALGORITHM_NONE)")),
+                      reason::kNoAgent);
   }
   LearnPendingLocked();
   absl::StatusOr<int> action =
@@ -583,9 +594,9 @@ absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInRespons
 void Session::Stats(v1::Stats* stats) {
   LearnPending();
   absl::ReaderMutexLock lock(&mu_);
-  stats->set_memory_size(model_->size());
+  stats->set_memory_samples(model_->size());
   stats->set_repeats(static_cast<uint64_t>(model_->repeats()));
-  stats->set_log_size(static_cast<uint64_t>(durable_log_size_->load()));
+  stats->set_logged_transitions(static_cast<uint64_t>(durable_log_size_->load()));
   stats->set_steps(steps_);
   stats->set_episodes(episodes_);
   stats->set_ingested(ingested_);

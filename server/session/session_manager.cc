@@ -4,7 +4,9 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "absl/time/clock.h"
+#include "proto/convert/status_details.h"
 #include "server/session/transition_proto.h"
 
 namespace dynamem::server {
@@ -12,12 +14,18 @@ namespace {
 
 constexpr uint32_t kExportFormatVersion = 1;
 
+// The store's NOT_FOUND of a snapshot, in the request's terms.
+absl::Status SnapshotError(absl::Status status) {
+  if (!absl::IsNotFound(status)) return status;
+  return WithReason(Prefixed("snapshot: ", status), reason::kSnapshotNotFound);
+}
+
 v1::Snapshot ToProto(const SnapshotRecord& r) {
   v1::Snapshot s;
   s.set_id(static_cast<uint64_t>(r.id));
   s.set_name(r.name);
   s.set_session_name(r.session_name);
-  s.set_memory_size(static_cast<uint64_t>(r.log_size));
+  s.set_logged_transitions(static_cast<uint64_t>(r.log_size));
   s.set_created_unix_micros(r.created_unix_micros);
   return s;
 }
@@ -90,7 +98,11 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
   absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
   if (!count.ok()) return count.status();
   if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
-    return absl::DataLossError(absl::StrCat("agent state: ", s.message()));
+    // The agent names its own function; the API names the field.
+    return WithField(
+        absl::DataLossError(absl::StrCat("agent_state is damaged: ",
+                                         absl::StripPrefix(s.message(), "TdAgent::RestoreState: "))),
+        "agent_state");
   }
   (*session)->SetLogSize(*count);
   return session;
@@ -103,7 +115,7 @@ void SessionManager::Register(std::shared_ptr<Session> session) {
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
     const v1::CreateSessionRequest& request) {
-  if (absl::Status s = CheckSessionName(request.name(), "name"); !s.ok()) return s;
+  if (absl::Status s = CheckName(request.name(), "name"); !s.ok()) return s;
   // Check the options before anything is stored.
   if (absl::StatusOr<SessionConfig> config = MakeSessionConfig(request.options()); !config.ok()) {
     return config.status();
@@ -111,11 +123,14 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
   {
     absl::MutexLock lock(&mu_);
     if (by_name_.contains(request.name())) {
-      return absl::AlreadyExistsError(absl::StrCat("name: session '", request.name(), "' exists"));
+      return WithReason(
+          absl::AlreadyExistsError(absl::StrCat("name: session '", request.name(), "' exists")),
+          reason::kSessionExists);
     }
     if (static_cast<int>(by_id_.size()) >= options_.max_sessions) {
-      return absl::ResourceExhaustedError(
-          absl::StrCat("the daemon holds its maximum of ", options_.max_sessions, " sessions"));
+      return WithReason(absl::ResourceExhaustedError(absl::StrCat(
+                            "the daemon holds its maximum of ", options_.max_sessions, " sessions")),
+                        reason::kQuotaExceeded);
     }
   }
   absl::StatusOr<SessionRecord> record =
@@ -140,14 +155,17 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const v1::SessionR
     case v1::SessionRef::kName: {
       auto it = by_name_.find(ref.name());
       if (it == by_name_.end()) {
-        return absl::NotFoundError(absl::StrCat(field, ": no session named '", ref.name(), "'"));
+        return WithReason(
+            absl::NotFoundError(absl::StrCat(field, ": no session named '", ref.name(), "'")),
+            reason::kSessionNotFound);
       }
       return by_id_.at(it->second);
     }
     case v1::SessionRef::kId: {
       auto it = by_id_.find(static_cast<int64_t>(ref.id()));
       if (it == by_id_.end()) {
-        return absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id()));
+        return WithReason(absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id())),
+                          reason::kSessionNotFound);
       }
       return it->second;
     }
@@ -249,9 +267,11 @@ absl::Status SessionManager::ReloadStopped() {
           Register(reloaded);
           return absl::OkStatus();
         },
-        absl::AbortedError(absl::StrCat("session '", old->name(),
-                                        "' was reloaded from the store after an append failed to "
-                                        "commit: reconnect and resend from the durable step")));
+        WithReason(absl::AbortedError(absl::StrCat(
+                       "session '", old->name(),
+                       "' was reloaded from the store after an append failed to commit: "
+                       "reconnect and resend from the durable step")),
+                   reason::kSessionReloaded));
     if (!closed.ok()) failed(closed);
   }
   return first;
@@ -279,7 +299,7 @@ void SessionManager::CheckpointLoop() {
 
 absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
     const v1::CreateSnapshotRequest& request) {
-  if (absl::Status s = CheckSessionName(request.name(), "name"); !s.ok()) return s;
+  if (absl::Status s = CheckName(request.name(), "name"); !s.ok()) return s;
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
   if (!session.ok()) return session.status();
@@ -290,7 +310,8 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
                              (*session)->options().SerializeAsString(), cut->agent_state,
                              cut->log_size);
   if (absl::IsAlreadyExists(record.status())) {
-    return absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message()));
+    return WithReason(absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message())),
+                      reason::kSnapshotExists);
   }
   if (!record.ok()) return record.status();
   return ToProto(*record);
@@ -306,23 +327,24 @@ absl::StatusOr<std::vector<v1::Snapshot>> SessionManager::ListSnapshots() {
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
     const v1::RestoreSnapshotRequest& request) {
-  if (request.snapshot().empty()) return absl::InvalidArgumentError("snapshot must be given");
+  if (request.snapshot().empty()) return InvalidField("snapshot", "must be given");
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<SnapshotRecord> snapshot = store_->GetSnapshot(request.snapshot());
-  if (!snapshot.ok()) return snapshot.status();
+  if (!snapshot.ok()) return SnapshotError(snapshot.status());
   const auto read_snapshot = [&](const auto& fn) {
     return store_->ReadSnapshotLog(request.snapshot(), fn);
   };
   switch (request.target_case()) {
     case v1::RestoreSnapshotRequest::kNewSession: {
-      if (absl::Status s = CheckSessionName(request.new_session(), "new_session"); !s.ok()) {
+      if (absl::Status s = CheckName(request.new_session(), "new_session"); !s.ok()) {
         return s;
       }
       {
         absl::MutexLock lock(&mu_);
         if (by_name_.contains(request.new_session())) {
-          return absl::AlreadyExistsError(
-              absl::StrCat("new_session: session '", request.new_session(), "' exists"));
+          return WithReason(absl::AlreadyExistsError(absl::StrCat(
+                                "new_session: session '", request.new_session(), "' exists")),
+                            reason::kSessionExists);
         }
       }
       // Read and check the snapshot completely before anything is stored; the session built
@@ -377,9 +399,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
 }
 
 absl::Status SessionManager::DeleteSnapshot(const v1::DeleteSnapshotRequest& request) {
-  if (request.snapshot().empty()) return absl::InvalidArgumentError("snapshot must be given");
+  if (request.snapshot().empty()) return InvalidField("snapshot", "must be given");
   absl::MutexLock admin(&admin_mu_);
-  return store_->DeleteSnapshot(request.snapshot());
+  return SnapshotError(store_->DeleteSnapshot(request.snapshot()));
 }
 
 absl::Status SessionManager::Export(
@@ -394,7 +416,7 @@ absl::Status SessionManager::Export(
   header.mutable_header()->set_name((*session)->name());
   *header.mutable_header()->mutable_options() = (*session)->options();
   header.mutable_header()->set_agent_state(cut->agent_state);
-  header.mutable_header()->set_memory_size(static_cast<uint64_t>(cut->log_size));
+  header.mutable_header()->set_logged_transitions(static_cast<uint64_t>(cut->log_size));
   if (absl::Status s = emit(header); !s.ok()) return s;
   v1::SessionChunk chunk;
   absl::Status read = store_->ReadLog(
@@ -412,8 +434,9 @@ absl::Status SessionManager::Export(
   // Not under admin_mu_ (a slow reader would hold up every checkpoint): a restore or delete
   // that came between the cut and the read gave another log than the header's agent learned.
   if ((*session)->closed()) {
-    return absl::AbortedError(absl::StrCat("session '", (*session)->name(),
-                                           "' was replaced or deleted during the export"));
+    return WithReason(absl::AbortedError(absl::StrCat("session '", (*session)->name(),
+                                                      "' was replaced or deleted during the export")),
+                      reason::kSessionClosed);
   }
   if (chunk.transitions().transitions_size() > 0) return emit(chunk);
   return absl::OkStatus();
@@ -430,7 +453,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
                                                    header.format_version(), " is not supported (",
                                                    kExportFormatVersion, ")"));
   }
-  if (absl::Status s = CheckSessionName(header.name(), "header.name"); !s.ok()) return s;
+  if (absl::Status s = CheckName(header.name(), "header.name"); !s.ok()) return s;
   std::vector<Transition> rows;
   for (size_t c = 1; c < chunks.size(); ++c) {
     if (!chunks[c].has_transitions()) {
@@ -438,8 +461,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
     }
     for (const v1::Transition& t : chunks[c].transitions().transitions()) rows.push_back(FromProto(t));
   }
-  if (rows.size() != header.memory_size()) {
-    return absl::InvalidArgumentError(absl::StrCat("header.memory_size is ", header.memory_size(),
+  if (rows.size() != header.logged_transitions()) {
+    return absl::InvalidArgumentError(absl::StrCat("header.logged_transitions is ", header.logged_transitions(),
                                                    " but the stream holds ", rows.size(),
                                                    " transitions"));
   }
@@ -456,12 +479,18 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   absl::StatusOr<std::unique_ptr<Session>> session =
       Build(probe, header.options().SerializeAsString(), read_rows, header.agent_state());
   if (!session.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("import: ", session.status().message()));
+    // What the store would call damaged is, in an import, the client's request.
+    const absl::Status& s = session.status();
+    return InField("header", absl::IsDataLoss(s) ? WithField(absl::InvalidArgumentError(s.message()),
+                                                             FieldOf(s).value_or("agent_state"))
+                                                 : s);
   }
   {
     absl::MutexLock lock(&mu_);
     if (by_name_.contains(header.name())) {
-      return absl::AlreadyExistsError(absl::StrCat("header.name: session '", header.name(), "' exists"));
+      return WithReason(absl::AlreadyExistsError(
+                            absl::StrCat("header.name: session '", header.name(), "' exists")),
+                        reason::kSessionExists);
     }
   }
   CheckpointRecord checkpoint;

@@ -1,11 +1,13 @@
 #include "server/session/session_options.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
+#include "proto/convert/status_details.h"
 
 namespace dynamem::server {
 namespace {
@@ -13,9 +15,12 @@ namespace {
 constexpr int kMaxStateDim = 64;
 constexpr int kMaxActions = 1024;
 constexpr int kMaxActionDim = 64;
+constexpr size_t kMaxDimensionNameBytes = 64;
+constexpr size_t kMaxNameBytes = 128;
+constexpr uint64_t kMaxCapacity = uint64_t{1} << 31;
 
 absl::Status Invalid(absl::string_view field, absl::string_view what) {
-  return absl::InvalidArgumentError(absl::StrCat(field, " ", what));
+  return InvalidField(field, what);
 }
 
 absl::Status CheckIn(absl::string_view field, double value, double low, bool low_open, double high,
@@ -48,6 +53,16 @@ absl::StatusOr<StateSpace> MakeStateSpace(const v1::SessionOptions& options) {
     if (!std::isfinite(dim.upper() - dim.lower())) {
       return Invalid(field, absl::StrCat("needs a finite width upper - lower, got lower ",
                                          dim.lower(), ", upper ", dim.upper()));
+    }
+    if (dim.name().size() > kMaxDimensionNameBytes) {
+      return Invalid(absl::StrCat(field, ".name"),
+                     absl::StrCat("must be at most ", kMaxDimensionNameBytes, " bytes, got ",
+                                  dim.name().size()));
+    }
+    for (const char c : dim.name()) {
+      if (c <= ' ' || c > '~') {
+        return Invalid(absl::StrCat(field, ".name"), "must be printable ASCII without spaces");
+      }
     }
     if (!dim.name().empty() && !names.insert(dim.name()).second) {
       return Invalid(absl::StrCat(field, ".name"), absl::StrCat("'", dim.name(), "' is used twice"));
@@ -190,6 +205,13 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
     }
     model.outlier_threshold = m.outlier_threshold();
   }
+  // A memory that holds fewer samples than a fit needs could never answer.
+  if (m.capacity() != 0 && (m.capacity() < static_cast<uint64_t>(model.k) ||
+                            m.capacity() > kMaxCapacity)) {
+    return Invalid("options.model.capacity",
+                   absl::StrCat("must be 0 (unbounded) or in [k = ", model.k, ", 2^31], got ",
+                                m.capacity()));
+  }
   model.capacity = m.capacity();
   return model;
 }
@@ -239,8 +261,20 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
       return Invalid("options.agent.rule", "contradicts options.agent.algorithm (leave it unset)");
     }
   }
-  if (a.has_alpha()) config.td.alpha = a.alpha();
-  if (a.has_gamma()) config.td.gamma = a.gamma();
+  // An empty options.model.interval_limit means no limit, for every algorithm.
+  config.limit = IntervalLimit::kNone;
+  if (a.has_alpha()) {
+    if (absl::Status s = CheckIn("options.agent.alpha", a.alpha(), 0, true, 1, false); !s.ok()) {
+      return s;
+    }
+    config.td.alpha = a.alpha();
+  }
+  if (a.has_gamma()) {
+    if (absl::Status s = CheckIn("options.agent.gamma", a.gamma(), 0, false, 1, false); !s.ok()) {
+      return s;
+    }
+    config.td.gamma = a.gamma();
+  }
   // Checked here, so that the message names the API's fields (EpsilonSchedule names its own).
   const v1::Exploration& e = a.exploration();
   if (e.has_initial()) {
@@ -258,7 +292,9 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
     }
     config.td.epsilon.decay = e.decay();
   }
-  if (e.has_minimum()) config.td.epsilon.minimum = e.minimum();
+  // An unset minimum never exceeds the initial rate: initial = 0 alone means no exploration.
+  config.td.epsilon.minimum =
+      e.has_minimum() ? e.minimum() : std::min(config.td.epsilon.minimum, config.td.epsilon.initial);
   if (absl::Status s = CheckIn("options.agent.exploration.minimum", config.td.epsilon.minimum, 0,
                                false, config.td.epsilon.initial, false);
       !s.ok()) {
@@ -283,8 +319,9 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
       config.td.planning.max_transitions = std::numeric_limits<int>::max();
     }
   }
+  // Every field was checked above; this backstop keeps a gap from reaching the agent.
   if (absl::Status s = config.td.Validate(); !s.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("options.agent: ", s.message()));
+    return Invalid("options.agent", absl::StrCat("is not accepted: ", s.message()));
   }
   const v1::TileCoding& t = a.tile_coding();
   if (!t.tiles().empty()) {
@@ -412,9 +449,9 @@ bool RemoteTask::IsTerminal(absl::Span<const double> state) const {
   return true;
 }
 
-absl::Status CheckSessionName(absl::string_view name, absl::string_view field) {
-  if (name.empty() || name.size() > 128) {
-    return Invalid(field, absl::StrCat("must be 1 to 128 bytes, got ", name.size()));
+absl::Status CheckName(absl::string_view name, absl::string_view field) {
+  if (name.empty() || name.size() > kMaxNameBytes) {
+    return Invalid(field, absl::StrCat("must be 1 to ", kMaxNameBytes, " bytes, got ", name.size()));
   }
   for (const char c : name) {
     if (c <= ' ' || c > '~') {
@@ -446,7 +483,7 @@ absl::StatusOr<SessionConfig> MakeSessionConfig(const v1::SessionOptions& option
   if (absl::StatusOr<std::unique_ptr<LearnedModel>> probe =
           LearnedModel::Create(*config.task, config.model);
       !probe.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("options.model: ", probe.status().message()));
+    return Invalid("options.model", absl::StrCat("is not accepted: ", probe.status().message()));
   }
   if (options.agent().algorithm() != v1::ALGORITHM_NONE) {
     absl::StatusOr<AgentConfig> agent = MakeAgentConfig(

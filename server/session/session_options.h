@@ -56,8 +56,9 @@ struct SessionConfig {
 // Checks `options` (the message names the field under "options.") and applies the defaults.
 absl::StatusOr<SessionConfig> MakeSessionConfig(const v1::SessionOptions& options);
 
-// A session name is non-empty, at most 128 bytes, printable ASCII without spaces.
-absl::Status CheckSessionName(absl::string_view name, absl::string_view field);
+// A name (of a session, a snapshot, a client) or a request id: 1 to 128 bytes of printable ASCII
+// without spaces. INVALID_ARGUMENT naming `field` otherwise.
+absl::Status CheckName(absl::string_view name, absl::string_view field);
 
 }  // namespace dynamem::server
 

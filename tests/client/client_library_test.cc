@@ -186,7 +186,7 @@ TEST_F(ClientLibraryTest, ClosedStepsAreDurableAndAReopenedLoopGoesOn) {
   ASSERT_NE(client, nullptr);
   absl::StatusOr<v1::Stats> stats = client->GetStats(SessionName("arm"));
   ASSERT_TRUE(stats.ok()) << stats.status();
-  EXPECT_EQ(stats->log_size(), transitions);
+  EXPECT_EQ(stats->logged_transitions(), transitions);
   absl::StatusOr<v1::ClientState> state = client->GetClient(SessionName("arm"), "arm-7");
   ASSERT_TRUE(state.ok()) << state.status();
   EXPECT_EQ(state->control_last_step(), 2 * (kSteps + 2u));
@@ -250,7 +250,7 @@ TEST_F(ClientLibraryTest, ControlLoopResendsAfterTheDaemonRestarts) {
   ASSERT_TRUE(loop->Close().ok());
   absl::StatusOr<v1::Stats> stats = client->GetStats(SessionName("robot"));
   ASSERT_TRUE(stats.ok()) << stats.status();
-  EXPECT_EQ(stats->log_size(), static_cast<uint64_t>(transitions)) << stats->DebugString();
+  EXPECT_EQ(stats->logged_transitions(), static_cast<uint64_t>(transitions)) << stats->DebugString();
 }
 
 std::vector<v1::Transition> Batch(int n, double offset) {

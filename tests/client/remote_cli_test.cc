@@ -63,9 +63,9 @@ TEST_F(ClientCliTest, StatsJsonHasTheCounters) {
   EXPECT_EQ(JsonNumber(run.out, "steps"), steps);
   EXPECT_EQ(JsonNumber(run.out, "model_updates"), model_updates);
   EXPECT_EQ(JsonNumber(run.out, "discarded"), discarded);
-  ASSERT_TRUE(JsonNumber(run.out, "memory_size").has_value()) << run.out;
-  EXPECT_GT(*JsonNumber(run.out, "memory_size"), 0);
-  EXPECT_LE(*JsonNumber(run.out, "memory_size"), steps);
+  ASSERT_TRUE(JsonNumber(run.out, "memory_samples").has_value()) << run.out;
+  EXPECT_GT(*JsonNumber(run.out, "memory_samples"), 0);
+  EXPECT_LE(*JsonNumber(run.out, "memory_samples"), steps);
   EXPECT_EQ(JsonNumber(run.out, "episodes"), 5);
   const RunResult text = Remote("stats --session counted");
   ASSERT_EQ(text.exit_code, 0) << text.err;
@@ -147,7 +147,7 @@ TEST_F(ClientCliTest, ExportImportRoundTripGivesIdenticalPredictions) {
   EXPECT_EQ(Predict("imported", queries), Predict("original", queries));
   const RunResult a = Remote("stats --session original --json");
   const RunResult b = Remote("stats --session imported --json");
-  EXPECT_EQ(JsonNumber(a.out, "memory_size"), JsonNumber(b.out, "memory_size"));
+  EXPECT_EQ(JsonNumber(a.out, "memory_samples"), JsonNumber(b.out, "memory_samples"));
   // The same lead-ins: the inverse model came along too.
   EXPECT_EQ(Remote("leadin --session imported --target 0.1,0.2").out,
             Remote("leadin --session original --target 0.1,0.2").out);

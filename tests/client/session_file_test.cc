@@ -30,7 +30,7 @@ v1::SessionChunk Header(uint64_t memory_size) {
   header->set_name("arm");
   header->mutable_options()->add_state()->set_name("theta");
   header->set_agent_state(std::string("\0\1\2opaque", 9));
-  header->set_memory_size(memory_size);
+  header->set_logged_transitions(memory_size);
   return chunk;
 }
 

@@ -367,7 +367,7 @@ std::vector<OptionMutation> OptionMutations() {
 std::string ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
   std::string out;
   for (const v1::SessionChunk& chunk : chunks) {
-    out += chunk.has_header() ? absl::StrCat("size ", chunk.header().memory_size(), " options ",
+    out += chunk.has_header() ? absl::StrCat("size ", chunk.header().logged_transitions(), " options ",
                                              chunk.header().options().ShortDebugString(), ";")
                               : chunk.transitions().SerializeAsString();
   }
@@ -408,8 +408,8 @@ struct Record {
 // The counters that only learning moves (not the timings, nor the checkpoint time).
 std::string LearnedCounters(const v1::Stats& s, bool with_session_counters) {
   std::string out =
-      absl::StrCat("memory_size ", s.memory_size(), " repeats ", s.repeats(), " log_size ",
-                   s.log_size(), " real_updates ", s.real_updates(), " model_updates ",
+      absl::StrCat("memory_samples ", s.memory_samples(), " repeats ", s.repeats(), " log_size ",
+                   s.logged_transitions(), " real_updates ", s.real_updates(), " model_updates ",
                    s.model_updates(), " discarded ", s.discarded());
   // Steps, episodes and ingested count this run of the daemon only.
   if (with_session_counters) {
@@ -1341,8 +1341,8 @@ class ServiceStormTest : public testing::DaemonTest {
         words = "format_version";
         break;
       case 3:
-        header->set_memory_size(header->memory_size() + r.Pick<uint64_t>({1, UINT64_MAX}));
-        words = "memory_size";
+        header->set_logged_transitions(header->logged_transitions() + r.Pick<uint64_t>({1, UINT64_MAX}));
+        words = "logged_transitions";
         break;
       case 4: {
         v1::TransitionBatch* batch = chunks[1].mutable_transitions();
@@ -1480,7 +1480,7 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
     frozen_.push_back(std::move(f));
   }
   ASSERT_FALSE(HasFailure());
-  EXPECT_EQ(Stats("f-fifo").memory_size(), 150u);
+  EXPECT_EQ(Stats("f-fifo").memory_samples(), 150u);
   {
     grpc::ClientContext context;
     v1::CreateSnapshotRequest request;

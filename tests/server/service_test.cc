@@ -250,12 +250,12 @@ TEST_F(ServiceTest, RestartKeepsSessionMemoryAgentAndPredictions) {
   const std::string predictions = Predictions("p");
   const std::string actions = Actions("p");
   const v1::Stats before = Stats("p");
-  EXPECT_EQ(before.memory_size(), 3150u);
+  EXPECT_EQ(before.memory_samples(), 3150u);
 
   Restart();
   const v1::Stats after = Stats("p");
-  EXPECT_EQ(after.memory_size(), 3150u);
-  EXPECT_EQ(after.log_size(), 3150u);
+  EXPECT_EQ(after.memory_samples(), 3150u);
+  EXPECT_EQ(after.logged_transitions(), 3150u);
   EXPECT_EQ(after.model_updates(), before.model_updates());
   EXPECT_EQ(after.real_updates(), before.real_updates());
   EXPECT_EQ(Predictions("p"), predictions);
@@ -269,13 +269,13 @@ TEST_F(ServiceTest, CrashLosesNothingAcknowledged) {
   ASSERT_EQ(acks.size(), 40u);
   daemon_->Kill();
   Start();
-  EXPECT_EQ(Stats("p").memory_size(), 2000u);
+  EXPECT_EQ(Stats("p").memory_samples(), 2000u);
   // A batch resent after the crash is acknowledged without being stored again.
   const std::vector<v1::Transition> again(transitions.end() - 50, transitions.end());
   const std::vector<v1::IngestResponse> resent = Ingest("p", "logger", again, 50, /*first_seq=*/40);
   ASSERT_EQ(resent.size(), 1u);
   EXPECT_EQ(resent[0].stored(), 0u);
-  EXPECT_EQ(Stats("p").memory_size(), 2000u);
+  EXPECT_EQ(Stats("p").memory_samples(), 2000u);
 }
 
 // A control loop learns without waiting for the disk; each answer says how far its steps are
@@ -306,7 +306,7 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
     stream->Finish().IgnoreError();
   }
   Start();
-  const uint64_t memory_after_crash = Stats("p").memory_size();
+  const uint64_t memory_after_crash = Stats("p").memory_samples();
   EXPECT_GE(memory_after_crash, durable - 1);  // step 1 started the episode: no transition
   // The client resends everything not known durable, and a few it knows are (harmless).
   grpc::ClientContext context;
@@ -321,10 +321,10 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
   }
   stream->WritesDone();
   ASSERT_TRUE(stream->Finish().ok());
-  EXPECT_EQ(Stats("p").memory_size(), 299u);
+  EXPECT_EQ(Stats("p").memory_samples(), 299u);
   Restart();
-  EXPECT_EQ(Stats("p").memory_size(), 299u);
-  EXPECT_EQ(Stats("p").log_size(), 299u);
+  EXPECT_EQ(Stats("p").memory_samples(), 299u);
+  EXPECT_EQ(Stats("p").logged_transitions(), 299u);
 }
 
 // SIGTERM: an open stream ends UNAVAILABLE at its next message, and the daemon stops as soon as
@@ -375,7 +375,7 @@ TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen
   EXPECT_THAT(daemon_->log(), Not(HasSubstr("are cancelled")));
   // The answered steps were kept: two transitions after the episode's start.
   Start();
-  EXPECT_EQ(Stats("p").memory_size(), 2u);
+  EXPECT_EQ(Stats("p").memory_samples(), 2u);
   grpc::ClientContext get_context;
   v1::GetSessionRequest get;
   *get.mutable_session() = Ref("late");
@@ -394,7 +394,7 @@ TEST_F(ServiceTest, SigtermCancelsTheStreamsStillOpenAfterTheDrainTimeout) {
   EXPECT_THAT(daemon_->log(), HasSubstr("calls still open after 1s are cancelled"));
   EXPECT_FALSE(stream->Finish().ok());
   Start();
-  EXPECT_EQ(Stats("p").memory_size(), 2u);
+  EXPECT_EQ(Stats("p").memory_samples(), 2u);
 }
 
 // A step is answered before it is learned (the learning runs while the robot acts), yet no call
@@ -420,7 +420,7 @@ TEST_F(ServiceTest, EveryCallSeesTheAnsweredStepsLearned) {
     const v1::Stats stats = Stats("p");
     EXPECT_EQ(stats.steps(), static_cast<uint64_t>(k));
     EXPECT_EQ(stats.real_updates(), static_cast<uint64_t>(k));
-    EXPECT_EQ(stats.memory_size(), static_cast<uint64_t>(k));
+    EXPECT_EQ(stats.memory_samples(), static_cast<uint64_t>(k));
   }
   EXPECT_EQ(response.action(), -1);
   EXPECT_EQ(answered_updates, Stats("p").model_updates());
@@ -438,7 +438,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   const std::string actions = Actions("p");
   {
     const v1::Snapshot snapshot = Snapshot("p", "first");
-    EXPECT_EQ(snapshot.memory_size(), 1580u);
+    EXPECT_EQ(snapshot.logged_transitions(), 1580u);
     EXPECT_EQ(snapshot.session_name(), "p");
   }
   // Learning goes on after the snapshot...
@@ -481,7 +481,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   std::vector<v1::SessionChunk> chunks = Export("p");
   ASSERT_GE(chunks.size(), 2u);
   ASSERT_TRUE(chunks[0].has_header());
-  EXPECT_EQ(chunks[0].header().memory_size(), 1580u);
+  EXPECT_EQ(chunks[0].header().logged_transitions(), 1580u);
   chunks[0].mutable_header()->set_name("p-imported");
   {
     grpc::ClientContext context;
@@ -566,8 +566,8 @@ TEST_F(ServiceTest, HugeFiniteValuesLeaveTheDaemonRestartable) {
   RunControl("ps", "robot", 2, 20);
   const std::string actions = Actions("sarsa");
   Restart();
-  EXPECT_EQ(Stats("sarsa").memory_size(), 60u + 19);
-  EXPECT_EQ(Stats("ps").memory_size(), 60u + 40);
+  EXPECT_EQ(Stats("sarsa").memory_samples(), 60u + 19);
+  EXPECT_EQ(Stats("ps").memory_samples(), 60u + 40);
   EXPECT_EQ(Actions("sarsa"), actions);
 }
 
@@ -625,11 +625,11 @@ TEST_F(ServiceTest, SeveralClientsOnOneSession) {
   EXPECT_EQ(stats.ingested(), 2000u);
   // The robots start alike and may repeat one another's transitions exactly: those are learned
   // and logged, but stored in the memory once.
-  EXPECT_EQ(stats.memory_size() + stats.repeats(), 2000u + 800);
+  EXPECT_EQ(stats.memory_samples() + stats.repeats(), 2000u + 800);
   EXPECT_EQ(stats.real_updates(), 2000u + 800);
   Restart();
-  EXPECT_EQ(Stats("shared").memory_size(), stats.memory_size());
-  EXPECT_EQ(Stats("shared").log_size(), 2800u);
+  EXPECT_EQ(Stats("shared").memory_samples(), stats.memory_samples());
+  EXPECT_EQ(Stats("shared").logged_transitions(), 2800u);
 }
 
 // Each RPC's error for a bad request: the code and a message that names the field.
@@ -863,7 +863,7 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     header.mutable_header()->set_format_version(1);
     header.mutable_header()->set_name("imported");
     *header.mutable_header()->mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
-    header.mutable_header()->set_memory_size(3);
+    header.mutable_header()->set_logged_transitions(3);
     ASSERT_TRUE(writer->Write(header));
     v1::SessionChunk chunk;
     for (const v1::Transition& t : PendulumTransitions(2, 1)) {
@@ -872,7 +872,7 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     for (int i = 0; i < 5; ++i) writer->Write(chunk);
     writer->WritesDone();
     expect(writer->Finish(), grpc::StatusCode::INVALID_ARGUMENT,
-           "header.memory_size is 3 but the stream holds more");
+           "header.logged_transitions is 3 but the stream holds more");
   }
   const auto control_error = [&](auto mutate, grpc::StatusCode code, const std::string& words) {
     grpc::ClientContext context;
@@ -957,7 +957,7 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     expect(stream->Finish(), grpc::StatusCode::NOT_FOUND, "'d'");
   }
   // Nothing of it reached the sessions, and the daemon is fine.
-  EXPECT_EQ(Stats("p").memory_size(), 0u);
+  EXPECT_EQ(Stats("p").memory_samples(), 0u);
   EXPECT_EQ(Stats("p").steps(), 0u);
 }
 

@@ -140,7 +140,7 @@ class SessionManagerTest : public ::testing::Test {
     if (!session.ok()) return 0;
     v1::Stats stats;
     (*session)->Stats(&stats);
-    return stats.memory_size();
+    return stats.memory_samples();
   }
 
   std::string dir_;
