@@ -23,7 +23,7 @@ dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_commands d
 add_dependencies(service_test dynamemd)
 # The v1 contract (error details, defaults for any robot, client ids, request ids, pagination)
 # through the real daemon.
-dynamem_test(api_contract_test SOURCES server/api_contract_test.cc LIBS dynamem_wire)
+dynamem_test(api_contract_test SOURCES server/api_contract_test.cc LIBS dynamem_client)
 add_dependencies(api_contract_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc

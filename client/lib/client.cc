@@ -71,6 +71,7 @@ absl::Status Client::Call(UnaryMethod<Request, Response> method, const Request& 
   if (absl::Status s = CheckStrings(request); !s.ok()) return s;
   grpc::ClientContext context;
   context.set_deadline(absl::ToChronoTime(absl::Now() + options_.timeout));
+  AddSessionMetadata(&context, SessionNameOf(request));
   return FromGrpcStatus((stub_.get()->*method)(&context, request, response));
 }
 
@@ -239,6 +240,7 @@ absl::StatusOr<uint64_t> Client::Export(const v1::SessionRef& session,
   *request.mutable_session() = session;
   if (absl::Status s = CheckStrings(request); !s.ok()) return s;
   ExportCall call(options_.address, "ExportSession", options_.timeout);
+  AddSessionMetadata(call.context(), SessionNameOf(request));
   if (absl::Status s =
           call.Start(stub_->PrepareAsyncExportSession(call.context(), request, call.queue()));
       !s.ok()) {
@@ -268,6 +270,7 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
   if (absl::Status s = CheckStrings(header); !s.ok()) return s;
   v1::Session session;
   ImportCall call(options_.address, "ImportSession", options_.timeout);
+  AddSessionMetadata(call.context(), SessionNameOf(header.header()));
   if (absl::Status s =
           call.Start(stub_->PrepareAsyncImportSession(call.context(), &session, call.queue()));
       !s.ok()) {
@@ -320,6 +323,7 @@ absl::StatusOr<std::unique_ptr<IngestStream>> Client::OpenIngest(
     if (absl::Status s = CheckStrings(request); !s.ok()) return s;
   }
   auto call = std::make_unique<IngestStream::Call>(options_.address, "Ingest", options_.timeout);
+  AddSessionMetadata(call->context(), SessionNameOf(session));
   if (absl::Status s = call->Start(stub_->PrepareAsyncIngest(call->context(), call->queue()));
       !s.ok()) {
     return s;

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "client/lib/grpc_status.h"
 
 namespace dynamem {
 
@@ -32,6 +33,7 @@ ControlLoop::~ControlLoop() = default;
 
 absl::Status ControlLoop::Open() {
   call_ = std::make_unique<Call>(address_, "Control", timeout_);
+  AddSessionMetadata(call_->context(), SessionNameOf(session_));
   first_on_stream_ = true;
   absl::Status status = call_->Start(stub_->PrepareAsyncControl(call_->context(), call_->queue()));
   if (!status.ok()) call_.reset();
@@ -42,6 +44,9 @@ absl::Status ControlLoop::Exchange(v1::ControlRequest request) {
   if (first_on_stream_) {
     *request.mutable_session() = session_;
     request.set_client_id(client_id_);
+    // Once reconnected, the old stream may still hold the client id at the server (a broken
+    // connection it has not noticed yet): this robot's new stream takes its own id over.
+    request.set_take_over(reconnected_);
   }
   absl::Status status = call_->Write(request);
   if (status.ok()) {
@@ -136,6 +141,7 @@ absl::Status ControlLoop::End(double reward, absl::Span<const double> state, boo
 
 absl::StatusOr<int> ControlLoop::Reconnect() {
   call_.reset();
+  reconnected_ = true;
   if (absl::Status s = Open(); !s.ok()) return s;
   // A copy: each answer may move the watermark and drop resent steps from the deque.
   const std::vector<v1::ControlRequest> resend(unacknowledged_.begin(), unacknowledged_.end());

@@ -128,6 +128,7 @@ class ControlLoop {
   std::string client_id_;
   std::unique_ptr<Call> call_;  // null after a break, until Reconnect
   bool first_on_stream_ = true;
+  bool reconnected_ = false;  // Reconnect was called: new streams take the client id over
   uint64_t next_step_;
   uint64_t durable_step_ = 0;
   std::deque<v1::ControlRequest> unacknowledged_;

@@ -6,12 +6,22 @@
 #ifndef DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_
 #define DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_
 
+#include <string>
+
 #include "absl/status/status.h"
+#include "grpcpp/client_context.h"
 #include "grpcpp/support/status.h"
+#include "proto/convert/session_metadata.h"
 
 namespace dynamem {
 
 absl::Status FromGrpcStatus(const grpc::Status& status);
+
+// Names the session a call concerns in its metadata (dynamem-session), unless `name` is empty
+// (a session named by id, or none).
+inline void AddSessionMetadata(grpc::ClientContext* context, const std::string& name) {
+  if (!name.empty()) context->AddMetadata(kSessionMetadataKey, name);
+}
 
 }  // namespace dynamem
 

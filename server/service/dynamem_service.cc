@@ -8,6 +8,7 @@
 
 #include "absl/functional/function_ref.h"
 #include "absl/strings/str_cat.h"
+#include "proto/convert/session_metadata.h"
 #include "server/service/grpc_status.h"
 
 namespace dynamem::server {
@@ -31,10 +32,29 @@ class UnaryReactor final : public grpc::ServerUnaryReactor {
 // begins after SIGTERM is refused: the server may cancel it any moment, even once it took
 // effect. (It is counted in flight before the check, so the drain waits for the calls that
 // passed it.)
-grpc::ServerUnaryReactor* Unary(DynamemService* service,
-                                absl::FunctionRef<absl::Status()> handler) {
+// A call whose dynamem-session metadata names another session than its request does (a proxy
+// routes on the metadata, so such a call may have reached the wrong daemon).
+absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::string& name) {
+  if (name.empty()) return absl::OkStatus();
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find(kSessionMetadataKey);
+  if (it == metadata.end() || absl::string_view(it->second.data(), it->second.size()) == name) {
+    return absl::OkStatus();
+  }
+  return WithReason(
+      absl::InvalidArgumentError(absl::StrCat(
+          "the request concerns session '", name, "' but its metadata ", kSessionMetadataKey,
+          " names '", absl::string_view(it->second.data(), it->second.size()), "'")),
+      reason::kSessionMetadataMismatch);
+}
+
+template <typename Request>
+grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
+                                const Request& request, absl::FunctionRef<absl::Status()> handler) {
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
-  reactor->Finish(ToGrpcStatus(service->shutting_down() ? ShuttingDown() : handler()));
+  absl::Status status = service->shutting_down() ? ShuttingDown()
+                                                  : CheckRouted(*context, SessionNameOf(request));
+  reactor->Finish(ToGrpcStatus(status.ok() ? handler() : status));
   return reactor;
 }
 
@@ -72,28 +92,38 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
 class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
-  explicit ControlReactor(DynamemService* service) : service_(service), in_flight_(service) {
+  ControlReactor(DynamemService* service, grpc::CallbackServerContext* context)
+      : service_(service),
+        context_(context),
+        in_flight_(service),
+        stream_(service->NextStreamId()) {
     if (RefusedAtShutdown(*service_, this)) return;
     StartRead(&request_);
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // the client closed its side
-      if (session_ == nullptr) return Finish(grpc::Status::OK);
-      return session_->WhenDurable(key_, [this](absl::Status s) { Finish(ToGrpcStatus(s)); });
+      if (session_ == nullptr) return End(grpc::Status::OK);
+      return session_->WhenDurable(key_, [this](absl::Status s) { End(ToGrpcStatus(s)); });
     }
-    if (service_->shutting_down()) return Finish(ToGrpcStatus(ShuttingDown()));
+    if (service_->shutting_down()) return End(ToGrpcStatus(ShuttingDown()));
     if (session_ == nullptr) {
+      if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
+        return End(ToGrpcStatus(s));
+      }
       absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
-      if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
+      if (!session.ok()) return End(ToGrpcStatus(session.status()));
       absl::StatusOr<std::string> key = ClientKey("c:", request_.client_id());
-      if (!key.ok()) return Finish(ToGrpcStatus(key.status()));
+      if (!key.ok()) return End(ToGrpcStatus(key.status()));
+      if (absl::Status s = (*session)->Attach(*key, stream_, request_.take_over()); !s.ok()) {
+        return End(ToGrpcStatus(s));
+      }
       session_ = *std::move(session);
       key_ = *std::move(key);
     }
     response_.Clear();
-    if (absl::Status s = session_->Control(key_, request_, &response_); !s.ok()) {
-      return Finish(ToGrpcStatus(s));
+    if (absl::Status s = session_->Control(key_, request_, &response_, stream_); !s.ok()) {
+      return End(ToGrpcStatus(s));
     }
     StartWrite(&response_);
   }
@@ -101,16 +131,27 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
     // Learned whether or not the answer arrived: the step was taken. The closure holds the
     // session, not this reactor, which may be gone by the time it runs.
     service_->learner().Post([session = session_] { session->LearnPending(); });
-    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    if (!ok) return End(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
     StartRead(&request_);
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    if (session_ != nullptr) session_->Detach(key_, stream_);  // a cancelled stream
+    delete this;
+  }
 
  private:
+  // Lets the client id go before the client can see the stream end: its next stream may come
+  // at once.
+  void End(const grpc::Status& status) {
+    if (session_ != nullptr) session_->Detach(key_, stream_);
+    Finish(status);
+  }
   DynamemService* const service_;
+  grpc::CallbackServerContext* const context_;
   DynamemService::InFlight in_flight_;
+  const uint64_t stream_;
   std::shared_ptr<Session> session_;
-  std::string key_;
+  std::string key_;  // of the client the stream drives, set with session_
   v1::ControlRequest request_;
   v1::ControlResponse response_;
 };
@@ -120,7 +161,11 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
 // callback can outlive the reactor.
 class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse> {
  public:
-  explicit IngestReactor(DynamemService* service) : service_(service), in_flight_(service) {
+  IngestReactor(DynamemService* service, grpc::CallbackServerContext* context)
+      : service_(service),
+        context_(context),
+        in_flight_(service),
+        stream_(service->NextStreamId()) {
     if (RefusedAtShutdown(*service_, this)) return;
     StartRead(&request_);
   }
@@ -131,6 +176,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       return StopReading(ShuttingDown());
     }
     if (session_ == nullptr) {
+      if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
+        return StopReading(s);
+      }
       absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
       if (!session.ok()) return StopReading(session.status());
       session_ = *std::move(session);
@@ -143,6 +191,16 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     }  // else: the stream's session, or NOT_FOUND from it once deleted or replaced
     absl::StatusOr<std::string> key = ClientKey("i:", request_.client_id());
     if (!key.ok()) return StopReading(key.status());
+    if (key_.empty()) {
+      if (absl::Status s = session_->Attach(*key, stream_, request_.take_over()); !s.ok()) {
+        return StopReading(s);
+      }
+      key_ = *key;
+    } else if (*key != key_) {
+      return StopReading(InvalidField(
+          "client_id", absl::StrCat("must stay '", key_.substr(2),
+                                    "', the stream's first (one stream feeds one client)")));
+    }
     {
       absl::MutexLock lock(&mu_);
       ++pending_;
@@ -151,7 +209,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     absl::Status s = session_->Ingest(*key, request_, [this, sequence](absl::Status status,
                                                                         uint64_t stored) {
       OnDurable(sequence, std::move(status), stored);
-    });
+    }, stream_);
     if (!s.ok()) {
       {
         absl::MutexLock lock(&mu_);
@@ -171,11 +229,19 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       if (!ok) queue_.clear();
       done = Progress();
     }
-    if (done) Finish(*std::move(done));
+    if (done) End(*std::move(done));
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    if (!key_.empty()) session_->Detach(key_, stream_);  // a cancelled stream
+    delete this;
+  }
 
  private:
+  // As ControlReactor::End. Called without mu_ (see Progress).
+  void End(const grpc::Status& status) {
+    if (!key_.empty()) session_->Detach(key_, stream_);
+    Finish(status);
+  }
   void OnDurable(uint64_t sequence, absl::Status status, uint64_t stored) {
     std::optional<grpc::Status> done;
     {
@@ -193,7 +259,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       }
       done = Progress();
     }
-    if (done) Finish(*std::move(done));
+    if (done) End(*std::move(done));
   }
   void StopReading(absl::Status status) {
     std::optional<grpc::Status> done;
@@ -203,7 +269,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       if (!status.ok() && error_.ok()) error_ = std::move(status);
       done = Progress();
     }
-    if (done) Finish(*std::move(done));
+    if (done) End(*std::move(done));
   }
   // Starts the next write; or, when nothing is left to do, returns the status to finish with,
   // which the caller passes to Finish once it has released mu_: OnDone may run at once on another
@@ -225,8 +291,11 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
 
   DynamemService* const service_;
+  grpc::CallbackServerContext* const context_;
   DynamemService::InFlight in_flight_;
+  const uint64_t stream_;
   std::shared_ptr<Session> session_;  // set by the first batch, read thread only
+  std::string key_;  // the client the stream feeds, attached with its first batch
   v1::IngestRequest request_;
   absl::Mutex mu_;
   std::deque<v1::IngestResponse> queue_ ABSL_GUARDED_BY(mu_);
@@ -240,9 +309,14 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
 
 class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
  public:
-  ExportReactor(DynamemService* service, const v1::ExportSessionRequest& request)
+  ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
+                const v1::ExportSessionRequest& request)
       : in_flight_(service) {
     if (RefusedAtShutdown(*service, this)) return;
+    if (absl::Status s = CheckRouted(*context, SessionNameOf(request)); !s.ok()) {
+      Finish(ToGrpcStatus(s));
+      return;
+    }
     absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
       chunks_.push_back(c);
       return absl::OkStatus();
@@ -284,6 +358,11 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       if (chunks_.empty() != chunk_.has_header()) {
         return Finish(ToGrpcStatus(
             InvalidField("header", "must be in the first chunk, and only in it")));
+      }
+      if (chunk_.has_header()) {
+        if (absl::Status s = CheckRouted(*context_, SessionNameOf(chunk_.header())); !s.ok()) {
+          return Finish(ToGrpcStatus(s));
+        }
       }
       if (chunk_.has_transitions()) {
         received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
@@ -342,7 +421,7 @@ bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
 grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerContext* context,
                                                         const v1::CreateSessionRequest* request,
                                                         v1::Session* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
     if (!session.ok()) return session.status();
     *response = (*session)->ToProto();
@@ -353,7 +432,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     *response = (*session)->ToProto();
@@ -364,7 +443,7 @@ grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
                                                        const v1::ListSessionsRequest* request,
                                                        v1::ListSessionsResponse* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     for (const std::shared_ptr<Session>& s : manager_->List()) {
       *response->add_sessions() = s->ToProto();
     }
@@ -375,23 +454,23 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerContext* context,
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
-  return Unary(this, [&] { return manager_->Delete(request->session()); });
+  return Unary(this, context, *request, [&] { return manager_->Delete(request->session()); });
 }
 
 grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* DynamemService::Control(
     grpc::CallbackServerContext* context) {
-  return new ControlReactor(this);
+  return new ControlReactor(this, context);
 }
 
 grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::Ingest(
     grpc::CallbackServerContext* context) {
-  return new IngestReactor(this);
+  return new IngestReactor(this, context);
 }
 
 grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
                                               const v1::ActRequest* request,
                                               v1::ActResponse* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->Act(*request, response);
@@ -401,7 +480,7 @@ grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* conte
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->Predict(*request, response);
@@ -411,7 +490,7 @@ grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* c
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     return (*session)->LeadIn(*request, response);
@@ -421,7 +500,7 @@ grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* co
 grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
                                                     const v1::GetClientRequest* request,
                                                     v1::ClientState* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
@@ -440,7 +519,7 @@ grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext*
 grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
                                                    const v1::GetStatsRequest* request,
                                                    v1::Stats* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
     if (!session.ok()) return session.status();
     (*session)->Stats(response);
@@ -451,7 +530,7 @@ grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* 
 grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::CreateSnapshotRequest* request,
                                                          v1::Snapshot* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
     if (!snapshot.ok()) return snapshot.status();
     *response = *std::move(snapshot);
@@ -462,7 +541,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerCon
 grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerContext* context,
                                                         const v1::ListSnapshotsRequest* request,
                                                         v1::ListSnapshotsResponse* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
     for (v1::Snapshot& s : *snapshots) *response->add_snapshots() = std::move(s);
@@ -473,7 +552,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerContext* context,
                                                           const v1::RestoreSnapshotRequest* request,
                                                           v1::Session* response) {
-  return Unary(this, [&]() -> absl::Status {
+  return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->RestoreSnapshot(*request);
     if (!session.ok()) return session.status();
     *response = (*session)->ToProto();
@@ -484,12 +563,12 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
 grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
-  return Unary(this, [&] { return manager_->DeleteSnapshot(*request); });
+  return Unary(this, context, *request, [&] { return manager_->DeleteSnapshot(*request); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
     grpc::CallbackServerContext* context, const v1::ExportSessionRequest* request) {
-  return new ExportReactor(this, *request);
+  return new ExportReactor(this, context, *request);
 }
 
 grpc::ServerReadReactor<v1::SessionChunk>* DynamemService::ImportSession(

@@ -39,6 +39,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   // with a deadline waits it out whenever a client is connected, even an idle one).
   bool AwaitNoCalls(absl::Duration timeout);
   SessionManager& manager() { return *manager_; }
+  // A number for each stream, unique in the daemon's life (Session::Attach).
+  uint64_t NextStreamId() { return ++streams_; }
   Learner& learner() { return learner_; }
 
   // Counts one call in flight for its lifetime: a member of each call's reactor.
@@ -103,6 +105,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
  private:
   SessionManager* const manager_;
   std::atomic<bool> shutting_down_{false};
+  std::atomic<uint64_t> streams_{0};
   absl::Mutex calls_mu_;
   int calls_ ABSL_GUARDED_BY(calls_mu_) = 0;
   Learner learner_;

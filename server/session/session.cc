@@ -168,6 +168,13 @@ std::shared_ptr<Session::Client> Session::GetClient(absl::string_view key) {
   return client;
 }
 
+void Session::RestoreCounters(int64_t steps, int64_t episodes, int64_t ingested) {
+  absl::MutexLock lock(&mu_);
+  steps_ = static_cast<uint64_t>(steps);
+  episodes_ = static_cast<uint64_t>(episodes);
+  ingested_ = static_cast<uint64_t>(ingested);
+}
+
 void Session::SetWatermark(absl::string_view client_key, int64_t durable) {
   absl::MutexLock lock(&mu_);
   std::shared_ptr<Client> client = GetClient(client_key);
@@ -228,8 +235,46 @@ void Session::Append(const std::shared_ptr<Client>& client, absl::string_view ke
                  });
 }
 
+absl::StatusOr<std::shared_ptr<Session::Client>> Session::StreamClient(absl::string_view key,
+                                                                       uint64_t stream) {
+  std::shared_ptr<Client> client = GetClient(key);
+  absl::MutexLock lock(&streams_mu_);
+  const auto it = streams_.find(key);
+  if (stream != 0 && (it == streams_.end() || it->second != stream)) {
+    return WithReason(absl::AbortedError(absl::StrCat(
+                          "client_id '", key.substr(2),
+                          "' was taken over by another stream (take_over): this stream ends")),
+                      reason::kClientTakenOver);
+  }
+  return client;
+}
+
+absl::Status Session::Attach(absl::string_view client_key, uint64_t stream, bool take_over) {
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  absl::MutexLock streams_lock(&streams_mu_);
+  uint64_t& holder = streams_[client_key];
+  if (holder != 0 && holder != stream && !take_over) {
+    return WithReason(
+        absl::FailedPreconditionError(absl::StrCat(
+            "client_id '", client_key.substr(2),
+            "' is driven by another open stream: give each robot its own client_id, or set "
+            "take_over to end the other stream (a reconnecting robot whose old stream is "
+            "broken)")),
+        reason::kClientIdInUse);
+  }
+  holder = stream;
+  return absl::OkStatus();
+}
+
+void Session::Detach(absl::string_view client_key, uint64_t stream) {
+  absl::MutexLock lock(&streams_mu_);
+  const auto it = streams_.find(client_key);
+  if (it != streams_.end() && it->second == stream) streams_.erase(it);
+}
+
 absl::Status Session::Control(absl::string_view client_key, const v1::ControlRequest& request,
-                              v1::ControlResponse* response) {
+                              v1::ControlResponse* response, uint64_t stream) {
   const bool ends = request.terminal() || request.truncated();
   if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
   if (request.step() == 0 || request.step() > kMaxNumber) {
@@ -263,7 +308,9 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
                       reason::kNoAgent);
   }
   LearnPendingLocked();
-  std::shared_ptr<Client> client = GetClient(client_key);
+  absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
+  if (!held.ok()) return held.status();
+  std::shared_ptr<Client> client = *std::move(held);
   if (!client->error.ok()) return std::exchange(client->error, absl::OkStatus());
   response->set_step(request.step());
   const absl::Span<const double> state(request.state().data(), request.state().size());
@@ -423,7 +470,8 @@ void Session::WhenDurable(absl::string_view client_key, std::function<void(absl:
 }
 
 absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestRequest& request,
-                             std::function<void(absl::Status, uint64_t)> on_durable) {
+                             std::function<void(absl::Status, uint64_t)> on_durable,
+                             uint64_t stream) {
   if (request.sequence() == 0 || request.sequence() > kMaxNumber) {
     return absl::InvalidArgumentError(
         absl::StrCat("sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ",
@@ -452,7 +500,9 @@ absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestReque
     absl::MutexLock lock(&mu_);
     if (absl::Status s = CheckWritable(); !s.ok()) return s;
     LearnPendingLocked();
-    std::shared_ptr<Client> client = GetClient(client_key);
+    absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
+    if (!held.ok()) return held.status();
+    std::shared_ptr<Client> client = *std::move(held);
     if (request.sequence() > client->last) {
       return LearnBatch(client, client_key, request.sequence(), std::move(rows),
                         std::move(on_durable));
@@ -627,6 +677,14 @@ absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
   LearnPendingLocked();
   Cut cut;
   cut.log_size = learned_;
+  cut.steps = static_cast<int64_t>(steps_);
+  cut.episodes = static_cast<int64_t>(episodes_);
+  cut.ingested = static_cast<int64_t>(ingested_);
+  // Every accepted step and batch is learned, so in the log's first log_size rows.
+  for (const auto& [key, client] : clients_) {
+    if (client->last > 0) cut.watermarks.emplace_back(key, static_cast<int64_t>(client->last));
+  }
+  std::sort(cut.watermarks.begin(), cut.watermarks.end());
   if (agent_ != nullptr) {
     if (absl::Status s = agent_->SaveState(&cut.agent_state); !s.ok()) return s;
   }

@@ -82,10 +82,21 @@ class Session {
   absl::Status RestoreAgent(absl::string_view agent_state);
   // The durable watermarks of the session's clients, as the store has them.
   void SetWatermark(absl::string_view client_key, int64_t durable);
+  // Stats' counters as a checkpoint kept them.
+  void RestoreCounters(int64_t steps, int64_t episodes, int64_t ingested);
   // The log's length on disk (after Replay).
   void SetLogSize(int64_t log_size) { *durable_log_size_ = log_size; }
 
-  // One step of a control loop; `client_key` identifies the loop (dedup and its episode).
+  // Binds `client_key` to the stream `stream` (a number unique per stream, > 0), so that one
+  // stream at a time drives a client: FAILED_PRECONDITION (CLIENT_ID_IN_USE) while another
+  // holds it, unless `take_over`, which moves it here; the other stream's next Control or
+  // Ingest then answers ABORTED (CLIENT_TAKEN_OVER). Detach lets it go if `stream` holds it.
+  absl::Status Attach(absl::string_view client_key, uint64_t stream, bool take_over);
+  void Detach(absl::string_view client_key, uint64_t stream);
+
+  // One step of a control loop; `client_key` identifies the loop (dedup and its episode) and
+  // `stream` the stream it came on (0: no stream, for callers in process; else it must hold
+  // the client, see Attach).
   // INVALID_ARGUMENT names the request field; FAILED_PRECONDITION for a session without agent.
   // A step that goes on with an action leaves its learning pending (see the top): the caller
   // sends the answer, then calls LearnPending. The answer's model_updates and model_discarded
@@ -94,7 +105,7 @@ class Session {
   // add up to its learning. An error of the learning of an answered step comes back from the
   // client's next Control (or WhenDurable).
   absl::Status Control(absl::string_view client_key, const v1::ControlRequest& request,
-                       v1::ControlResponse* response);
+                       v1::ControlResponse* response, uint64_t stream = 0);
   // Makes the pending step's learning, if there is one.
   void LearnPending() ABSL_LOCKS_EXCLUDED(mu_);
   // Runs `then` once every step and batch accepted under `client_key` is durable: at once (on
@@ -104,9 +115,10 @@ class Session {
   // Learns a batch and appends it to the log. `on_durable(status, stored)` runs (on the store's
   // thread or, for a batch already durable, on this one) when the batch is committed, with the
   // number of transitions it stored (0 for a resent batch). Errors returned here are about the
-  // request; nothing of the batch is learned or stored then.
+  // request; nothing of the batch is learned or stored then. `stream` as for Control.
   absl::Status Ingest(absl::string_view client_key, const v1::IngestRequest& request,
-                      std::function<void(absl::Status, uint64_t stored)> on_durable);
+                      std::function<void(absl::Status, uint64_t stored)> on_durable,
+                      uint64_t stream = 0);
   // The reads below make a pending step first, like every call (hence not const).
   absl::Status Act(const v1::ActRequest& request, v1::ActResponse* response);
   absl::Status Predict(const v1::PredictRequest& request, v1::PredictResponse* response);
@@ -126,6 +138,12 @@ class Session {
   struct Cut {
     std::string agent_state;
     int64_t log_size = 0;
+    // Stats' steps, episodes and ingested, and each client's numbering (by client key), as of
+    // the cut.
+    int64_t steps = 0;
+    int64_t episodes = 0;
+    int64_t ingested = 0;
+    ClientWatermarks watermarks;
   };
   // `for_checkpoint`: the cut goes to the session's checkpoint, which is then no longer due.
   // A snapshot's or an export's cut leaves it due (they copy the agent elsewhere).
@@ -185,6 +203,9 @@ class Session {
                           absl::string_view field) const;
   absl::Status CheckAction(int action, absl::string_view field) const;
   std::shared_ptr<Client> GetClient(absl::string_view key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The client of a call on `stream` (see Attach): ABORTED if another stream took it over.
+  absl::StatusOr<std::shared_ptr<Client>> StreamClient(absl::string_view key, uint64_t stream)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Makes the pending step's learning (the client's episode, the model, the log).
   void LearnPendingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Adds the agent's model updates and discarded answers since `before` to the client's.
@@ -218,6 +239,11 @@ class Session {
   absl::flat_hash_map<std::string, std::shared_ptr<Client>> clients_ ABSL_GUARDED_BY(mu_);
   // The client whose last step's learning is pending (at most one: every call makes it first).
   std::shared_ptr<Client> pending_ ABSL_GUARDED_BY(mu_);
+  // The stream that holds each client key (Attach). A lock of its own, after mu_ and never
+  // held while waiting: a stream lets its client go from the store's thread, which mu_'s
+  // holder may be waiting for.
+  mutable absl::Mutex streams_mu_ ABSL_ACQUIRED_AFTER(mu_);
+  absl::flat_hash_map<std::string, uint64_t> streams_ ABSL_GUARDED_BY(streams_mu_);
   std::atomic<bool> has_pending_{false};  // pending_ != nullptr, read without the lock
   std::vector<double> values_ ABSL_GUARDED_BY(mu_);  // Act's scratch
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <utility>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "absl/time/clock.h"
@@ -62,26 +63,28 @@ SessionManager::~SessionManager() {
 }
 
 absl::StatusOr<std::unique_ptr<Session>> SessionManager::Load(const SessionRecord& record) {
-  std::string agent_state;
-  if (absl::StatusOr<CheckpointRecord> checkpoint = store_->GetCheckpoint(record.id);
-      checkpoint.ok()) {
-    agent_state = std::move(checkpoint->agent_state);
-  } else if (!absl::IsNotFound(checkpoint.status())) {
-    return checkpoint.status();
-  }
+  absl::StatusOr<CheckpointRecord> checkpoint = store_->GetCheckpoint(record.id);
+  if (absl::IsNotFound(checkpoint.status())) checkpoint = CheckpointRecord();
+  if (!checkpoint.ok()) return checkpoint.status();
   absl::StatusOr<std::unique_ptr<Session>> session = Build(
       record, record.options, [&](const auto& fn) { return store_->ReadLog(record.id, 0, fn); },
-      agent_state);
+      checkpoint->agent_state);
   if (!session.ok()) {
     return absl::Status(session.status().code(),
                         absl::StrCat("loading session '", record.name, "' (id ", record.id,
                                      "): ", session.status().message()));
   }
-  absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> marks =
-      store_->Watermarks(record.id);
-  if (!marks.ok()) return marks.status();
-  for (const auto& [client, seq] : *marks) (*session)->SetWatermark(client, seq);
+  (*session)->RestoreCounters(checkpoint->steps, checkpoint->episodes, checkpoint->ingested);
+  (*session)->set_last_checkpoint(checkpoint->created_unix_micros);
+  if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
   return session;
+}
+
+absl::Status SessionManager::SetWatermarks(Session& session) {
+  absl::StatusOr<ClientWatermarks> marks = store_->Watermarks(session.id());
+  if (!marks.ok()) return marks.status();
+  for (const auto& [client, seq] : *marks) session.SetWatermark(client, seq);
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
@@ -208,6 +211,9 @@ absl::Status SessionManager::Checkpoint(Session& session) {
   record.agent_state = std::move(cut->agent_state);
   record.log_size = cut->log_size;
   record.created_unix_micros = absl::ToUnixMicros(absl::Now());
+  record.steps = cut->steps;
+  record.episodes = cut->episodes;
+  record.ingested = cut->ingested;
   if (absl::Status s = store_->PutCheckpoint(session.id(), record);
       !s.ok() && !absl::IsNotFound(s)) {
     session.set_dirty();  // retried at the next round, even if the agent learns nothing more
@@ -308,7 +314,7 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
   absl::StatusOr<SnapshotRecord> record =
       store_->CreateSnapshot(request.name(), (*session)->id(),
                              (*session)->options().SerializeAsString(), cut->agent_state,
-                             cut->log_size);
+                             cut->log_size, cut->watermarks);
   if (absl::IsAlreadyExists(record.status())) {
     return WithReason(absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message())),
                       reason::kSnapshotExists);
@@ -361,6 +367,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
           store_->CreateSessionFromSnapshot(request.snapshot(), request.new_session());
       if (!record.ok()) return record.status();
       (*session)->Adopt(*record);
+      if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
       std::shared_ptr<Session> shared = *std::move(session);
       absl::MutexLock lock(&mu_);
       Register(shared);
@@ -388,6 +395,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
           !s.ok()) {
         return s;
       }
+      if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
       std::shared_ptr<Session> shared = *std::move(session);
       absl::MutexLock lock(&mu_);
       Register(shared);
@@ -417,6 +425,7 @@ absl::Status SessionManager::Export(
   *header.mutable_header()->mutable_options() = (*session)->options();
   header.mutable_header()->set_agent_state(cut->agent_state);
   header.mutable_header()->set_logged_transitions(static_cast<uint64_t>(cut->log_size));
+  ToProto(cut->watermarks, header.mutable_header()->mutable_clients());
   if (absl::Status s = emit(header); !s.ok()) return s;
   v1::SessionChunk chunk;
   absl::Status read = store_->ReadLog(
@@ -454,6 +463,21 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
                                                    kExportFormatVersion, ")"));
   }
   if (absl::Status s = CheckName(header.name(), "header.name"); !s.ok()) return s;
+  absl::flat_hash_set<std::string> clients;
+  for (int i = 0; i < header.clients_size(); ++i) {
+    const v1::ClientWatermark& mark = header.clients(i);
+    const std::string field = absl::StrCat("header.clients[", i, "]");
+    if (absl::Status s = CheckName(mark.client_id(), absl::StrCat(field, ".client_id")); !s.ok()) {
+      return s;
+    }
+    if (!clients.insert(mark.client_id()).second) {
+      return InvalidField(absl::StrCat(field, ".client_id"), "is listed twice");
+    }
+    constexpr uint64_t kMaxNumber = (uint64_t{1} << 63) - 1;
+    if (mark.control_step() > kMaxNumber || mark.ingest_sequence() > kMaxNumber) {
+      return InvalidField(field, "numbers must be at most 2^63 - 1");
+    }
+  }
   std::vector<Transition> rows;
   for (size_t c = 1; c < chunks.size(); ++c) {
     if (!chunks[c].has_transitions()) {
@@ -497,10 +521,12 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   checkpoint.agent_state = header.agent_state();
   checkpoint.log_size = static_cast<int64_t>(rows.size());
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
+  const ClientWatermarks watermarks = FromProto(header.clients());
   absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
-      header.name(), header.options().SerializeAsString(), rows, checkpoint);
+      header.name(), header.options().SerializeAsString(), rows, checkpoint, watermarks);
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
+  for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);
   std::shared_ptr<Session> shared = *std::move(session);
   absl::MutexLock lock(&mu_);
   Register(shared);

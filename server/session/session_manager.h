@@ -91,6 +91,8 @@ class SessionManager {
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
+  // Gives `session` the client numbering the store has for it.
+  absl::Status SetWatermarks(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void CheckpointLoop();
 

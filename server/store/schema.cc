@@ -87,6 +87,17 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           LogTableSql("snapshot_transitions", "snapshot"), ";");
       return connection.Exec(sql.c_str(), "creating schema version 1");
     }
+    case 1:
+      return connection.Exec(
+          "ALTER TABLE checkpoints ADD COLUMN steps INTEGER NOT NULL DEFAULT 0;"
+          "ALTER TABLE checkpoints ADD COLUMN episodes INTEGER NOT NULL DEFAULT 0;"
+          "ALTER TABLE checkpoints ADD COLUMN ingested INTEGER NOT NULL DEFAULT 0;"
+          "CREATE TABLE snapshot_watermarks ("
+          "  snapshot INTEGER NOT NULL,"
+          "  client_id TEXT NOT NULL,"
+          "  seq INTEGER NOT NULL,"
+          "  PRIMARY KEY (snapshot, client_id)) STRICT, WITHOUT ROWID;",
+          "migrating to schema version 2");
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

@@ -15,7 +15,8 @@ namespace dynamem::server {
 
 // PRAGMA user_version of the schema this build writes. Version history:
 //   1: sessions, transitions, watermarks, checkpoints, snapshots, snapshot_transitions.
-inline constexpr int64_t kSchemaVersion = 1;
+//   2: the session's counters in its checkpoint; snapshot_watermarks.
+inline constexpr int64_t kSchemaVersion = 2;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.
 inline constexpr int64_t kApplicationId = 0x64796e6d;

@@ -169,6 +169,14 @@ absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapsh
             s.BindInt64(2, snapshot.id);
           });
   if (!status.ok()) return status;
+  status = Run(connection,
+               "INSERT INTO watermarks (session, client_id, seq) SELECT ?, client_id, seq FROM "
+               "snapshot_watermarks WHERE snapshot = ?",
+               "copying the snapshot's watermarks", [&](Statement& s) {
+                 s.BindInt64(1, session);
+                 s.BindInt64(2, snapshot.id);
+               });
+  if (!status.ok()) return status;
   return Run(connection,
              "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
              "created_unix_micros) SELECT ?, agent_state, log_size, ? FROM snapshots WHERE id = ?",
@@ -184,14 +192,36 @@ absl::Status WriteCheckpoint(Connection& connection, int64_t session,
                              const CheckpointRecord& checkpoint) {
   return Run(connection,
              "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
-             "created_unix_micros) VALUES (?, ?, ?, ?)",
+             "created_unix_micros, steps, episodes, ingested) VALUES (?, ?, ?, ?, ?, ?, ?)",
              "writing a checkpoint", [&](Statement& s) {
                s.BindInt64(1, session);
                s.BindBlob(2, checkpoint.agent_state);
                s.BindInt64(3, checkpoint.log_size);
                s.BindInt64(4, checkpoint.created_unix_micros != 0 ? checkpoint.created_unix_micros
                                                                   : NowMicros());
+               s.BindInt64(5, checkpoint.steps);
+               s.BindInt64(6, checkpoint.episodes);
+               s.BindInt64(7, checkpoint.ingested);
              });
+}
+
+// Inserts `watermarks` as the rows of `table` whose owner is `owner`.
+absl::Status WriteWatermarks(Connection& connection, absl::string_view table,
+                             absl::string_view owner_column, int64_t owner,
+                             const ClientWatermarks& watermarks) {
+  for (const auto& [client_id, seq] : watermarks) {
+    absl::Status status =
+        Run(connection,
+            absl::StrCat("INSERT INTO ", table, " (", owner_column,
+                         ", client_id, seq) VALUES (?, ?, ?)"),
+            "writing watermarks", [&](Statement& s) {
+              s.BindInt64(1, owner);
+              s.BindText(2, client_id);
+              s.BindInt64(3, seq);
+            });
+    if (!status.ok()) return status;
+  }
+  return absl::OkStatus();
 }
 
 // Binds and inserts one transition with `insert` (owner, idx, then the kLogColumns).
@@ -540,7 +570,8 @@ absl::StatusOr<std::vector<SessionRecord>> Store::ListSessions() {
 absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name,
                                                           absl::string_view options,
                                                           const std::vector<Transition>& rows,
-                                                          const CheckpointRecord& checkpoint) {
+                                                          const CheckpointRecord& checkpoint,
+                                                          const ClientWatermarks& watermarks) {
   if (name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
   const int64_t size = static_cast<int64_t>(rows.size());
   if (checkpoint.log_size < 0 || checkpoint.log_size > size) {
@@ -561,6 +592,11 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
           if (absl::Status s = InsertTransition(*insert, record->id, i, rows[i]); !s.ok()) {
             return s;
           }
+        }
+        if (absl::Status s = WriteWatermarks(*reader_, "watermarks", "session", record->id,
+                                             watermarks);
+            !s.ok()) {
+          return s;
         }
         return WriteCheckpoint(*reader_, record->id, checkpoint);
       });
@@ -588,9 +624,9 @@ absl::Status Store::DeleteSession(int64_t id) {
   return status;
 }
 
-absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Store::Watermarks(int64_t session) {
+absl::StatusOr<ClientWatermarks> Store::Watermarks(int64_t session) {
   absl::MutexLock lock(&reader_mu_);
-  std::vector<std::pair<std::string, int64_t>> watermarks;
+  ClientWatermarks watermarks;
   absl::Status status = reader_->Transaction(
       /*write=*/false, "reading watermarks", [&]() -> absl::Status {
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
@@ -658,7 +694,8 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
-            "SELECT agent_state, log_size, created_unix_micros FROM checkpoints WHERE session = ?");
+            "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested "
+            "FROM checkpoints WHERE session = ?");
         if (!stmt.ok()) return stmt.status();
         Statement statement(*stmt);
         statement.BindInt64(1, session);
@@ -668,7 +705,8 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
           return absl::NotFoundError(absl::StrCat("session ", session, " has no checkpoint"));
         }
         checkpoint = {statement.ColumnString(0), statement.ColumnInt64(1),
-                      statement.ColumnInt64(2)};
+                      statement.ColumnInt64(2), statement.ColumnInt64(3),
+                      statement.ColumnInt64(4), statement.ColumnInt64(5)};
         return absl::OkStatus();
       });
   if (!status.ok()) return status;
@@ -680,7 +718,8 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
 absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int64_t session,
                                                      absl::string_view options,
                                                      absl::string_view agent_state,
-                                                     int64_t log_size) {
+                                                     int64_t log_size,
+                                                     const ClientWatermarks& watermarks) {
   if (name.empty()) return absl::InvalidArgumentError("a snapshot name must not be empty");
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
@@ -716,6 +755,11 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                 });
         if (!inserted.ok()) return inserted;
         snapshot.id = sqlite3_last_insert_rowid(reader_->db());
+        if (absl::Status s = WriteWatermarks(*reader_, "snapshot_watermarks", "snapshot",
+                                             snapshot.id, watermarks);
+            !s.ok()) {
+          return s;
+        }
         return Run(*reader_,
                    absl::StrCat("INSERT INTO snapshot_transitions (snapshot, ", kLogColumns,
                                 ") SELECT ?, ", kLogColumns,
@@ -775,6 +819,7 @@ absl::Status Store::DeleteSnapshot(absl::string_view name) {
     absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, false);
     if (!snapshot.ok()) return snapshot.status();
     for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
+                            "DELETE FROM snapshot_watermarks WHERE snapshot = ?",
                             "DELETE FROM snapshots WHERE id = ?"}) {
       absl::Status status = Run(*reader_, sql, "deleting a snapshot",
                                 [&](Statement& s) { s.BindInt64(1, snapshot->id); });

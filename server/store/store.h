@@ -87,10 +87,17 @@ struct SessionRecord {
   int64_t log_size = 0;  // durable transitions: the log is indices [0, log_size)
 };
 
+// The durable numbering of each client of a session, by client_id.
+using ClientWatermarks = std::vector<std::pair<std::string, int64_t>>;
+
 struct CheckpointRecord {
   std::string agent_state;
   int64_t log_size = 0;             // the prefix of the log the agent state covers
   int64_t created_unix_micros = 0;  // 0 on PutCheckpoint: the store sets the time of the put
+  // The session's counters as of the agent state (Stats' steps, episodes, ingested).
+  int64_t steps = 0;
+  int64_t episodes = 0;
+  int64_t ingested = 0;
 };
 
 struct SnapshotRecord {
@@ -122,7 +129,8 @@ class Store {
   absl::StatusOr<SessionRecord> CreateSessionWithLog(absl::string_view name,
                                                      absl::string_view options,
                                                      const std::vector<Transition>& rows,
-                                                     const CheckpointRecord& checkpoint);
+                                                     const CheckpointRecord& checkpoint,
+                                                     const ClientWatermarks& watermarks = {});
   absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by id
   absl::StatusOr<SessionRecord> GetSession(int64_t id);       // NOT_FOUND
   // Flushes, then deletes the session with its log, watermarks and checkpoint in one transaction;
@@ -157,7 +165,7 @@ class Store {
   // reloaded only to fail again.
   absl::Status ProbeWrite();
   // The durable watermarks of the session, by client_id. NOT_FOUND.
-  absl::StatusOr<std::vector<std::pair<std::string, int64_t>>> Watermarks(int64_t session);
+  absl::StatusOr<ClientWatermarks> Watermarks(int64_t session);
   // Calls fn(index, transition) for the session's durable log from index `first` on (none when
   // `first` >= log_size), in order, in one read transaction; stops at the first non-OK from fn
   // and returns it. NOT_FOUND; INVALID_ARGUMENT on a negative `first`; DATA_LOSS, naming the
@@ -173,12 +181,14 @@ class Store {
   absl::StatusOr<CheckpointRecord> GetCheckpoint(int64_t session);
 
   // Snapshots. CreateSnapshot flushes, then in one transaction copies the session's log
-  // [0, log_size) (OUT_OF_RANGE past the durable log) with the given options and agent bytes.
+  // [0, log_size) (OUT_OF_RANGE past the durable log) with the given options, agent bytes and
+  // client watermarks (those of the cut: the store's may be ahead of log_size).
   // INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one, NOT_FOUND for an unknown
   // session. The other methods give NOT_FOUND for an unknown snapshot name.
   absl::StatusOr<SnapshotRecord> CreateSnapshot(absl::string_view name, int64_t session,
                                                 absl::string_view options,
-                                                absl::string_view agent_state, int64_t log_size);
+                                                absl::string_view agent_state, int64_t log_size,
+                                                const ClientWatermarks& watermarks = {});
   // By name; agent_state is left empty (it can be large: GetSnapshot has it).
   absl::StatusOr<std::vector<SnapshotRecord>> ListSnapshots();
   absl::StatusOr<SnapshotRecord> GetSnapshot(absl::string_view name);
@@ -188,11 +198,11 @@ class Store {
   absl::Status DeleteSnapshot(absl::string_view name);
 
   // Restore, each in one transaction. CreateSessionFromSnapshot: a new session `new_name` with
-  // the snapshot's options and log, and its agent bytes as the checkpoint (covering the whole
-  // log); no watermarks. ReplaceSessionFromSnapshot flushes, then gives the existing session the
-  // snapshot's options, log and checkpoint and clears its watermarks (a snapshot has none: its
-  // log predates them); the session keeps its id, name and creation time, and its old content is
-  // gone only if the whole transaction commits. An append racing with the replace lands either
+  // the snapshot's options, log and watermarks, and its agent bytes as the checkpoint (covering
+  // the whole log). ReplaceSessionFromSnapshot flushes, then gives the existing session the
+  // snapshot's options, log, checkpoint and watermarks (its own are dropped); the session keeps
+  // its id, name and creation time, and its old content is gone only if the whole transaction
+  // commits. An append racing with the replace lands either
   // before it (and is replaced) or after it (at the end of the snapshot's log).
   absl::StatusOr<SessionRecord> CreateSessionFromSnapshot(absl::string_view snapshot,
                                                           absl::string_view new_name);

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "client/lib/client.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gtest/gtest.h"
 #include "proto/convert/status_details.h"
@@ -146,6 +147,159 @@ TEST_F(ApiContractTest, OptionTrapsAreClosed) {
   EXPECT_EQ(FieldOf(Create("named", named)), "options.state[0].name");
   named.mutable_state(0)->set_name("theta dot");
   EXPECT_EQ(FieldOf(Create("named", named)), "options.state[0].name");
+}
+
+// Opens a Control stream on `context` for `client`, sends an episode start and returns its
+// status: OK with the stream answering, or the refusal.
+absl::Status StartEpisode(
+    v1::Dynamem::Stub& stub, grpc::ClientContext* context, const std::string& session,
+    const std::string& client, uint64_t step, bool take_over,
+    std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>>* stream) {
+  *stream = stub.Control(context);
+  v1::ControlRequest request;
+  *request.mutable_session() = Ref(session);
+  request.set_client_id(client);
+  request.set_take_over(take_over);
+  request.set_step(step);
+  request.add_state(0.1);
+  request.add_state(-0.2);
+  request.set_episode_start(true);
+  v1::ControlResponse response;
+  if ((*stream)->Write(request) && (*stream)->Read(&response)) return absl::OkStatus();
+  return Decoded((*stream)->Finish());
+}
+
+TEST_F(ApiContractTest, OneStreamDrivesAClientIdUnlessItIsTakenOver) {
+  ASSERT_TRUE(Create("s", Robot(2, v1::ALGORITHM_SARSA)).ok());
+  grpc::ClientContext first_context, second_context, third_context;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>> first, second,
+      third;
+  ASSERT_TRUE(StartEpisode(*stub_, &first_context, "s", "robot", 1, false, &first).ok());
+  // A second robot with the same id is refused: its steps would pass for resends.
+  const absl::Status refused =
+      StartEpisode(*stub_, &second_context, "s", "robot", 1, false, &second);
+  EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition) << refused;
+  EXPECT_EQ(ReasonOf(refused), reason::kClientIdInUse);
+  // A reconnecting robot takes its id over; the old stream ends at its next message.
+  ASSERT_TRUE(StartEpisode(*stub_, &third_context, "s", "robot", 2, true, &third).ok());
+  v1::ControlRequest step;
+  step.set_step(3);
+  step.add_state(0.0);
+  step.add_state(0.0);
+  step.set_episode_start(true);
+  v1::ControlResponse response;
+  EXPECT_TRUE(first->Write(step));
+  EXPECT_FALSE(first->Read(&response));
+  const absl::Status taken = Decoded(first->Finish());
+  EXPECT_EQ(taken.code(), absl::StatusCode::kAborted) << taken;
+  EXPECT_EQ(ReasonOf(taken), reason::kClientTakenOver);
+  // The stream that took over goes on.
+  ASSERT_TRUE(third->Write(step));
+  ASSERT_TRUE(third->Read(&response));
+  EXPECT_EQ(response.step(), 3u);
+  third->WritesDone();
+  EXPECT_TRUE(third->Finish().ok());
+  // Once its stream has ended, the id is free for a new stream.
+  grpc::ClientContext fourth_context;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>> fourth;
+  EXPECT_TRUE(StartEpisode(*stub_, &fourth_context, "s", "robot", 4, false, &fourth).ok());
+}
+
+TEST_F(ApiContractTest, MetadataThatNamesAnotherSessionIsRefused) {
+  ASSERT_TRUE(Create("a", Robot(2, v1::ALGORITHM_NONE)).ok());
+  ASSERT_TRUE(Create("b", Robot(2, v1::ALGORITHM_NONE)).ok());
+  v1::GetStatsRequest request;
+  *request.mutable_session() = Ref("a");
+  v1::Stats stats;
+  grpc::ClientContext agreeing;
+  agreeing.AddMetadata("dynamem-session", "a");
+  EXPECT_TRUE(stub_->GetStats(&agreeing, request, &stats).ok());
+  grpc::ClientContext misrouted;
+  misrouted.AddMetadata("dynamem-session", "b");
+  const absl::Status status = Decoded(stub_->GetStats(&misrouted, request, &stats));
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+  EXPECT_EQ(ReasonOf(status), reason::kSessionMetadataMismatch);
+}
+
+// One episode of `steps` transitions through `loop`, on a made-up trajectory.
+void RunEpisode(ControlLoop& loop, int steps) {
+  std::vector<double> state = {0.3, -0.4};
+  ASSERT_TRUE(loop.Start(state).ok());
+  for (int t = 1; t < steps; ++t) {
+    state = {0.3 + 0.01 * t, -0.4 + 0.02 * t};
+    ASSERT_TRUE(loop.Step(-1.0, state).ok());
+  }
+  ASSERT_TRUE(loop.End(-1.0, {0.9, 0.9}, /*terminal=*/true).ok());
+}
+
+TEST_F(ApiContractTest, CountersAndTheCheckpointTimeSurviveARestart) {
+  ClientOptions options;
+  options.address = daemon_->address();
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  ASSERT_TRUE((*client)->CreateSession("c", Robot(2, v1::ALGORITHM_SARSA)).ok());
+  {
+    absl::StatusOr<std::unique_ptr<ControlLoop>> loop =
+        (*client)->OpenControl(SessionName("c"), {"robot"});
+    ASSERT_TRUE(loop.ok()) << loop.status();
+    RunEpisode(**loop, 10);
+    RunEpisode(**loop, 5);
+    ASSERT_TRUE((*loop)->Close().ok());
+  }
+  const absl::StatusOr<v1::Stats> before = (*client)->GetStats(SessionName("c"));
+  ASSERT_TRUE(before.ok());
+  EXPECT_EQ(before->steps(), 15u);
+  EXPECT_EQ(before->episodes(), 2u);
+  Restart();
+  options.address = daemon_->address();
+  client = Client::Connect(options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  const absl::StatusOr<v1::Stats> after = (*client)->GetStats(SessionName("c"));
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->steps(), before->steps());
+  EXPECT_EQ(after->episodes(), before->episodes());
+  EXPECT_EQ(after->real_updates(), before->real_updates());
+  EXPECT_GT(after->last_checkpoint_unix_micros(), 0);
+}
+
+TEST_F(ApiContractTest, ARestoreGivesBackTheSnapshotsNumberingSoAControlLoopResumes) {
+  ClientOptions options;
+  options.address = daemon_->address();
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  ASSERT_TRUE((*client)->CreateSession("r", Robot(2, v1::ALGORITHM_SARSA)).ok());
+  const auto run = [&](int steps) {
+    absl::StatusOr<std::unique_ptr<ControlLoop>> loop =
+        (*client)->OpenControl(SessionName("r"), {"robot"});
+    ASSERT_TRUE(loop.ok()) << loop.status();
+    RunEpisode(**loop, steps);
+    ASSERT_TRUE((*loop)->Close().ok());
+  };
+  run(10);  // steps 1..11 (the start and 10 transitions)
+  absl::StatusOr<v1::Snapshot> snapshot = (*client)->CreateSnapshot(SessionName("r"), "snap");
+  ASSERT_TRUE(snapshot.ok()) << snapshot.status();
+  EXPECT_EQ(snapshot->logged_transitions(), 10u);
+  run(7);  // steps 12..19, lost to the restore
+  ASSERT_TRUE((*client)->RestoreSnapshotInto("snap", SessionName("r")).ok());
+  absl::StatusOr<v1::ClientState> numbering = (*client)->GetClient(SessionName("r"), "robot");
+  ASSERT_TRUE(numbering.ok());
+  EXPECT_EQ(numbering->control_durable_step(), 11u);
+  EXPECT_EQ(numbering->control_last_step(), 11u);
+  // The loop resumes after the snapshot's last step: every new step is learned once.
+  run(6);
+  absl::StatusOr<v1::Stats> stats = (*client)->GetStats(SessionName("r"));
+  ASSERT_TRUE(stats.ok());
+  EXPECT_EQ(stats->logged_transitions(), 10u + 6u);
+  numbering = (*client)->GetClient(SessionName("r"), "robot");
+  EXPECT_EQ(numbering->control_durable_step(), 18u);
+
+  // A new session from the snapshot, and an export's import, start from the same numbering.
+  ASSERT_TRUE((*client)->RestoreSnapshot("snap", "copy").ok());
+  EXPECT_EQ((*client)->GetClient(SessionName("copy"), "robot")->control_durable_step(), 11u);
+  const std::string file = dir_ + "/r.dynamem";
+  ASSERT_TRUE((*client)->Export(SessionName("r"), file).ok());
+  ASSERT_TRUE((*client)->Import(file, "imported").ok());
+  EXPECT_EQ((*client)->GetClient(SessionName("imported"), "robot")->control_durable_step(), 18u);
 }
 
 }  // namespace

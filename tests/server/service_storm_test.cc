@@ -244,7 +244,7 @@ std::vector<OptionMutation> OptionMutations() {
       {[](Rng& r, O* o) {
          o->mutable_model()->set_capacity(r.Pick<uint64_t>({(uint64_t{1} << 31) + 1, UINT64_MAX}));
        },
-       "capacity"},
+       "options.model.capacity"},
       {[](Rng& r, O* o) {
          o->mutable_agent()->set_algorithm(
              static_cast<v1::Algorithm>(r.Pick<int>({0, 7, -3, 1 << 20})));
@@ -348,7 +348,7 @@ std::vector<OptionMutation> OptionMutations() {
        },
        "options.agent.tile_coding"},
       // Harmless ones: the options may stay valid.
-      {[](Rng& r, O* o) { o->mutable_model()->set_capacity(r.Int(1, 50)); }, ""},
+      {[](Rng& r, O* o) { o->mutable_model()->set_capacity(r.Int(5, 50)); }, ""},
       {[](Rng& r, O* o) {
          o->mutable_model()->set_norm(r.Chance(0.5) ? v1::NORM_L2 : v1::NORM_LINF);
        },
@@ -716,7 +716,7 @@ class ServiceStormTest : public testing::DaemonTest {
     v1::SessionOptions options = PendulumSession(r.Pick<v1::Algorithm>(
         {v1::ALGORITHM_NONE, v1::ALGORITHM_SARSA, v1::ALGORITHM_Q_LEARNING, v1::ALGORITHM_DYNA,
          v1::ALGORITHM_PRIORITIZED_SWEEPING, v1::ALGORITHM_LOOK_AHEAD_DYNA}));
-    if (r.Chance(0.3)) options.mutable_model()->set_capacity(r.Int(1, 100));
+    if (r.Chance(0.3)) options.mutable_model()->set_capacity(r.Int(5, 100));  // k = 5 at least
     if (r.Chance(0.3)) {  // no interval limits: planning takes every model answer
       options.mutable_model()->clear_interval_limit();
       options.mutable_model()->clear_reward_interval_limit();

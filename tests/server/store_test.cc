@@ -2,6 +2,7 @@
 // commit under concurrent appenders, reopening, snapshots and restores, refusal of foreign and
 // newer files, a disk that fills up (FaultVfs) and a process that dies right after an ack.
 // Nothing here waits for a clock: Flush, the destructor and callbacks order everything.
+#include "server/store/schema.h"
 #include "server/store/store.h"
 
 #include <sqlite3.h>
@@ -857,8 +858,8 @@ TEST_F(StoreTest, OpenRefusesANewerSchema) {
   { ASSERT_NE(Open(), nullptr); }
   {
     RawDb raw(options_.path);
-    EXPECT_EQ(raw.Int("PRAGMA user_version"), 1);
-    raw.Exec("PRAGMA user_version = 2");
+    EXPECT_EQ(raw.Int("PRAGMA user_version"), kSchemaVersion);
+    raw.Exec(absl::StrCat("PRAGMA user_version = ", kSchemaVersion + 1));
   }
   absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
   EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
