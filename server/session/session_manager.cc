@@ -182,7 +182,7 @@ std::vector<std::shared_ptr<Session>> SessionManager::List() const {
   std::vector<std::shared_ptr<Session>> sessions;
   for (const auto& [id, session] : by_id_) sessions.push_back(session);
   std::sort(sessions.begin(), sessions.end(),
-            [](const auto& a, const auto& b) { return a->id() < b->id(); });
+            [](const auto& a, const auto& b) { return a->name() < b->name(); });
   return sessions;
 }
 

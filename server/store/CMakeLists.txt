@@ -3,5 +3,5 @@
 add_library(dynamem_store STATIC schema.cc sqlite.cc store.cc)
 target_link_libraries(dynamem_store
   PUBLIC absl::status absl::statusor absl::strings absl::synchronization absl::time
-         absl::function_ref
+         absl::function_ref absl::random_random
   PRIVATE SQLite::SQLite3 absl::flat_hash_map Threads::Threads)

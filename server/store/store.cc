@@ -3,9 +3,12 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
+#include "absl/random/bit_gen_ref.h"
+#include "absl/random/distributions.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "server/store/double_blob.h"
@@ -114,8 +117,12 @@ absl::StatusOr<SnapshotRecord> LoadSnapshot(Connection& connection, absl::string
 }
 
 // Inserts a session row (ALREADY_EXISTS on a taken name) and returns it.
-absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::string_view name,
-                                            absl::string_view options, int64_t log_size) {
+// Inserts a session under a random id (63 bits, drawn from `ids`), so that the ids of a fleet's
+// daemons do not collide and an id is not used again after its session is deleted (short of a
+// chance of 2^-63 per draw).
+absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGenRef ids,
+                                            absl::string_view name, absl::string_view options,
+                                            int64_t log_size) {
   {
     absl::StatusOr<sqlite3_stmt*> stmt =
         connection.Prepare("SELECT id FROM sessions WHERE name = ?");
@@ -130,17 +137,27 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::string
     }
   }
   SessionRecord record{0, std::string(name), std::string(options), NowMicros(), log_size};
-  absl::Status status =
-      Run(connection,
-          "INSERT INTO sessions (name, options, created_unix_micros, log_size) VALUES (?, ?, ?, ?)",
-          "inserting a session", [&](Statement& s) {
-            s.BindText(1, record.name);
-            s.BindBlob(2, record.options);
-            s.BindInt64(3, record.created_unix_micros);
-            s.BindInt64(4, record.log_size);
-          });
+  absl::StatusOr<sqlite3_stmt*> taken = connection.Prepare("SELECT 1 FROM sessions WHERE id = ?");
+  if (!taken.ok()) return taken.status();
+  for (bool used = true; used;) {
+    record.id = absl::Uniform<int64_t>(ids, 1, std::numeric_limits<int64_t>::max());
+    Statement statement(*taken);
+    statement.BindInt64(1, record.id);
+    absl::StatusOr<bool> row = statement.Step("looking a session id up");
+    if (!row.ok()) return row.status();
+    used = *row;
+  }
+  absl::Status status = Run(connection,
+                            "INSERT INTO sessions (id, name, options, created_unix_micros, "
+                            "log_size) VALUES (?, ?, ?, ?, ?)",
+                            "inserting a session", [&](Statement& s) {
+                              s.BindInt64(1, record.id);
+                              s.BindText(2, record.name);
+                              s.BindBlob(3, record.options);
+                              s.BindInt64(4, record.created_unix_micros);
+                              s.BindInt64(5, record.log_size);
+                            });
   if (!status.ok()) return status;
-  record.id = sqlite3_last_insert_rowid(connection.db());
   return record;
 }
 
@@ -544,7 +561,7 @@ absl::StatusOr<SessionRecord> Store::CreateSession(absl::string_view name,
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(absl::StrCat("creating session \"", name, "\""), [&] {
-    record = InsertSession(*reader_, name, options, /*log_size=*/0);
+    record = InsertSession(*reader_, ids_, name, options, /*log_size=*/0);
     return record.status();
   });
   if (!status.ok()) return status;
@@ -554,7 +571,7 @@ absl::StatusOr<SessionRecord> Store::CreateSession(absl::string_view name,
 absl::StatusOr<std::vector<SessionRecord>> Store::ListSessions() {
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<sqlite3_stmt*> stmt =
-      reader_->Prepare(absl::StrCat("SELECT ", kSessionColumns, " FROM sessions ORDER BY id"));
+      reader_->Prepare(absl::StrCat("SELECT ", kSessionColumns, " FROM sessions ORDER BY name"));
   if (!stmt.ok()) return stmt.status();
   Statement statement(*stmt);
   std::vector<SessionRecord> sessions;
@@ -583,7 +600,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(
       absl::StrCat("creating session \"", name, "\" with its log"), [&]() -> absl::Status {
-        record = InsertSession(*reader_, name, options, size);
+        record = InsertSession(*reader_, ids_, name, options, size);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> insert = reader_->Prepare(absl::StrCat(
             "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?)"));
@@ -839,7 +856,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
       [&]() -> absl::Status {
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
         if (!source.ok()) return source.status();
-        session = InsertSession(*reader_, new_name, source->options, source->log_size);
+        session = InsertSession(*reader_, ids_, new_name, source->options, source->log_size);
         if (!session.ok()) return session.status();
         return RestoreContent(*reader_, *source, session->id);
       });

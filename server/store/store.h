@@ -27,6 +27,7 @@
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
 #include "absl/functional/function_ref.h"
+#include "absl/random/random.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
@@ -80,7 +81,7 @@ struct Transition {
 };
 
 struct SessionRecord {
-  int64_t id = 0;  // assigned by the store, never reused
+  int64_t id = 0;  // assigned by the store at random in [1, 2^63), never reused
   std::string name;
   std::string options;
   int64_t created_unix_micros = 0;
@@ -131,7 +132,7 @@ class Store {
                                                      const std::vector<Transition>& rows,
                                                      const CheckpointRecord& checkpoint,
                                                      const ClientWatermarks& watermarks = {});
-  absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by id
+  absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by name
   absl::StatusOr<SessionRecord> GetSession(int64_t id);       // NOT_FOUND
   // Flushes, then deletes the session with its log, watermarks and checkpoint in one transaction;
   // its snapshots stay. An append of it still queued afterwards fails with NOT_FOUND. NOT_FOUND.
@@ -256,6 +257,7 @@ class Store {
   // The read connection, which also runs every write transaction other than a group commit.
   absl::Mutex reader_mu_ ABSL_ACQUIRED_BEFORE(write_mu_);
   std::unique_ptr<sqlite::Connection> reader_ ABSL_GUARDED_BY(reader_mu_);
+  absl::BitGen ids_ ABSL_GUARDED_BY(reader_mu_);  // session ids (InsertSession)
   // Held for every write transaction of either connection, so that they queue here instead of
   // polling SQLite's busy handler (busy_timeout remains for other processes).
   absl::Mutex write_mu_;

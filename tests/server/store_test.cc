@@ -193,6 +193,21 @@ TEST(StoreOptionsTest, ValidateNamesTheField) {
 
 // ---- Round trips ----
 
+TEST_F(StoreTest, SessionIdsAreRandomSoThatTwoDatabasesDoNotShareThem) {
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  StoreOptions other = options_;
+  other.path = dir_ + "/other.db";
+  absl::StatusOr<std::unique_ptr<Store>> second = Store::Open(other);
+  ASSERT_TRUE(second.ok()) << second.status();
+  absl::StatusOr<SessionRecord> a = store->CreateSession("robot", "");
+  absl::StatusOr<SessionRecord> b = (*second)->CreateSession("robot", "");
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_GT(a->id, 0);
+  EXPECT_GT(b->id, 0);
+  EXPECT_NE(a->id, b->id);
+}
+
 TEST_F(StoreTest, SessionsRoundTrip) {
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
@@ -221,9 +236,9 @@ TEST_F(StoreTest, SessionsRoundTrip) {
   absl::StatusOr<std::vector<SessionRecord>> all = store->ListSessions();
   ASSERT_TRUE(all.ok()) << all.status();
   ASSERT_EQ(all->size(), 2u);
-  EXPECT_EQ((*all)[0].name, "pendulum");
-  EXPECT_EQ((*all)[1].name, "arm");
-  EXPECT_EQ((*all)[1].options, "");
+  EXPECT_EQ((*all)[0].name, "arm");
+  EXPECT_EQ((*all)[0].options, "");
+  EXPECT_EQ((*all)[1].name, "pendulum");
 }
 
 TEST_F(StoreTest, LogRoundTripIsBitExact) {
