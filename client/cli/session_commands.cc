@@ -279,10 +279,10 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
     PrintJson(out.EndArray().EndObject());
     return absl::OkStatus();
   }
-  std::cout << absl::StrFormat("%-24s %6s  %-10s %-28s %7s  %s\n", "name", "id", "algorithm",
+  std::cout << absl::StrFormat("%-24s %19s  %-10s %-28s %7s  %s\n", "name", "id", "algorithm",
                                "state", "actions", "created");
   for (const v1::Session& s : *sessions) {
-    std::cout << absl::StrFormat("%-24s %6d  %-10s %-28s %7d  %s\n", s.name(), s.id(),
+    std::cout << absl::StrFormat("%-24s %19d  %-10s %-28s %7d  %s\n", s.name(), s.id(),
                                  AlgorithmName(s.options().agent().algorithm()),
                                  absl::StrJoin(StateNames(s.options()), ","),
                                  s.options().actions_size(), FormatTime(s.created_unix_micros()));
