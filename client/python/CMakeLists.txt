@@ -1,0 +1,41 @@
+# The Python client: the package `dynamem` laid out in build/python/, its sources copied from here
+# and its dynamem.v1 stubs generated from proto/ by Debian's protoc and grpc_python_plugin
+# (never committed). PYTHONPATH=build/python makes it importable by /usr/bin/python3.
+find_program(DYNAMEM_GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)
+find_program(DYNAMEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
+
+set(PY_OUT ${PROJECT_BINARY_DIR}/python)
+set(PY_PROTO_DIR ${PROJECT_SOURCE_DIR}/proto)
+set(PY_PROTOS dynamem errors)
+
+set(PY_GENERATED ${PY_OUT}/dynamem/v1/__init__.py)
+set(PY_PROTO_FILES)
+foreach(name ${PY_PROTOS})
+  list(APPEND PY_GENERATED ${PY_OUT}/dynamem/v1/${name}_pb2.py ${PY_OUT}/dynamem/v1/${name}_pb2_grpc.py)
+  list(APPEND PY_PROTO_FILES ${PY_PROTO_DIR}/dynamem/v1/${name}.proto)
+endforeach()
+add_custom_command(
+  OUTPUT ${PY_GENERATED}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${PY_OUT}/dynamem/v1
+  COMMAND protobuf::protoc -I${PY_PROTO_DIR}
+    --python_out=${PY_OUT} --grpc_python_out=${PY_OUT}
+    --plugin=protoc-gen-grpc_python=${DYNAMEM_GRPC_PYTHON_PLUGIN}
+    ${PY_PROTO_FILES}
+  COMMAND ${CMAKE_COMMAND} -E touch ${PY_OUT}/dynamem/v1/__init__.py
+  DEPENDS ${PY_PROTO_FILES} protobuf::protoc
+  COMMENT "protoc (Python): dynamem/v1/{dynamem,errors}.proto"
+  VERBATIM)
+
+file(GLOB PY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dynamem/*.py)
+set(PY_COPIED)
+foreach(source ${PY_SOURCES})
+  get_filename_component(name ${source} NAME)
+  add_custom_command(
+    OUTPUT ${PY_OUT}/dynamem/${name}
+    COMMAND ${CMAKE_COMMAND} -E copy ${source} ${PY_OUT}/dynamem/${name}
+    DEPENDS ${source}
+    VERBATIM)
+  list(APPEND PY_COPIED ${PY_OUT}/dynamem/${name})
+endforeach()
+add_custom_target(dynamem_python ALL DEPENDS ${PY_GENERATED} ${PY_COPIED})
+

@@ -1,0 +1,208 @@
+"""The export file, byte for byte the C++ client's (client/lib/session_file.h), so that files move
+between ``dynamem export`` / ``dynamem import`` and ``Client.export_session`` / ``import_session``:
+
+    bytes 0-7    magic b"DYNAMEM\\0"
+    bytes 8-11   the format version, unsigned 32-bit little-endian: 1
+    then         dynamem.v1.SessionChunk messages, each preceded by its size as a varint
+                 (protobuf's length-delimited form): first a SessionHeader, then
+                 TransitionBatches holding header.memory_size transitions in all.
+
+SessionFileWriter writes "<path>.tmp" and renames it to `path` on commit, so a failed export
+leaves no partial file; SessionFileReader checks the magic, the version, that the header comes
+first and only once, and that the transitions add up to header.memory_size. Errors are
+dynamem.Error naming the file (DATA_LOSS for a damaged or truncated one). One object per file;
+not thread-safe.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from typing import BinaryIO, Iterator, Optional
+
+import grpc
+
+from dynamem.errors import Error
+from dynamem.v1 import dynamem_pb2 as pb
+
+MAGIC = b"DYNAMEM\0"
+VERSION = 1
+
+
+def _data_loss(message: str) -> Error:
+    return Error(grpc.StatusCode.DATA_LOSS, message)
+
+
+def _encode_varint(value: int) -> bytes:
+    out = bytearray()
+    while value >= 0x80:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def _read_varint(stream: BinaryIO) -> Optional[int]:
+    """The next varint, None at a clean end of file; DATA_LOSS-worthy ValueError when cut."""
+    value, shift = 0, 0
+    while True:
+        byte = stream.read(1)
+        if not byte:
+            if shift == 0:
+                return None
+            raise ValueError("the file ends inside a chunk's size")
+        value |= (byte[0] & 0x7F) << shift
+        if byte[0] < 0x80:
+            return value
+        shift += 7
+        if shift >= 64:
+            raise ValueError("a chunk's size is not a varint")
+
+
+class SessionFileWriter:
+    """Writes an export stream to `path` through "<path>.tmp"; use as a context manager, which
+    removes the temporary file unless commit() succeeded."""
+
+    def __init__(self, path: str) -> None:
+        self._path = os.fspath(path)
+        self._temp = self._path + ".tmp"
+        try:
+            self._out: BinaryIO = open(self._temp, "wb")
+        except OSError as e:
+            raise Error(
+                grpc.StatusCode.PERMISSION_DENIED, f"{self._path}: cannot create {self._temp}: {e.strerror}"
+            ) from None
+        self._out.write(MAGIC + struct.pack("<I", VERSION))
+        self._has_header = False
+        self._expected = 0
+        self.transitions = 0
+        self._committed = False
+
+    def append(self, chunk: pb.SessionChunk) -> None:
+        """Appends a chunk; the first must be the header, the others transition batches."""
+        is_header = chunk.WhichOneof("chunk") == "header"
+        if is_header == self._has_header:
+            raise _data_loss(
+                f"{self._path}: the export stream "
+                + ("sent a second header" if self._has_header else "began without a header")
+            )
+        if is_header:
+            self._has_header = True
+            self._expected = chunk.header.memory_size
+        else:
+            self.transitions += len(chunk.transitions.transitions)
+        data = chunk.SerializeToString()
+        try:
+            self._out.write(_encode_varint(len(data)) + data)
+        except OSError as e:
+            raise _data_loss(f"{self._path}: cannot write {self._temp}: {e.strerror}") from None
+
+    def commit(self) -> None:
+        """Checks the transition count against the header, flushes and renames into place."""
+        if not self._has_header:
+            raise _data_loss(f"{self._path}: the export stream was empty")
+        if self.transitions != self._expected:
+            raise _data_loss(
+                f"{self._path}: the export stream held {self.transitions} transitions, "
+                f"its header announced {self._expected}"
+            )
+        try:
+            self._out.close()
+        except OSError as e:
+            raise _data_loss(f"{self._path}: cannot write {self._temp} (disk full?): {e.strerror}") from None
+        try:
+            os.replace(self._temp, self._path)
+        except OSError as e:
+            raise Error(
+                grpc.StatusCode.PERMISSION_DENIED,
+                f"{self._path}: cannot rename {self._temp} into place: {e.strerror}",
+            ) from None
+        self._committed = True
+
+    def close(self) -> None:
+        """Removes the temporary file unless committed."""
+        if self._committed:
+            return
+        self._out.close()
+        try:
+            os.remove(self._temp)
+        except FileNotFoundError:
+            pass
+
+    def __enter__(self) -> "SessionFileWriter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SessionFileReader:
+    """Reads an export file: ``header`` after opening, then ``batches()`` in file order."""
+
+    def __init__(self, path: str) -> None:
+        self._path = os.fspath(path)
+        try:
+            self._in: BinaryIO = open(self._path, "rb")
+        except OSError as e:
+            raise Error(grpc.StatusCode.NOT_FOUND, f"{self._path}: cannot open: {e.strerror}") from None
+        start = self._in.read(len(MAGIC) + 4)
+        if len(start) < len(MAGIC) + 4 or start[: len(MAGIC)] != MAGIC:
+            self._in.close()
+            raise _data_loss(f"{self._path}: not a dynamem export file (no DYNAMEM magic at its start)")
+        (version,) = struct.unpack("<I", start[len(MAGIC):])
+        if version != VERSION:
+            self._in.close()
+            raise _data_loss(f"{self._path}: export file version {version}, this client reads version {VERSION}")
+        first = self._next_chunk()
+        if first is None or first.WhichOneof("chunk") != "header":
+            self._in.close()
+            raise _data_loss(f"{self._path}: no session header after the magic")
+        self.header: pb.SessionHeader = first.header
+        self.transitions = 0
+
+    def _next_chunk(self) -> Optional[pb.SessionChunk]:
+        try:
+            size = _read_varint(self._in)
+            if size is None:
+                return None
+            data = self._in.read(size)
+            if len(data) != size:
+                raise ValueError("the file ends inside a chunk")
+            chunk = pb.SessionChunk()
+            chunk.ParseFromString(data)
+            return chunk
+        except Exception:
+            raise _data_loss(
+                f"{self._path}: damaged after {getattr(self, 'transitions', 0)} transitions "
+                "(a chunk does not parse)"
+            ) from None
+
+    def batches(self) -> Iterator[pb.SessionChunk]:
+        """The transition chunks, each checked; DATA_LOSS naming the file for a damaged or
+        truncated one."""
+        while True:
+            chunk = self._next_chunk()
+            if chunk is None:
+                if self.transitions != self.header.memory_size:
+                    raise _data_loss(
+                        f"{self._path}: truncated: {self.transitions} transitions, "
+                        f"its header announces {self.header.memory_size}"
+                    )
+                return
+            if chunk.WhichOneof("chunk") != "transitions":
+                raise _data_loss(f"{self._path}: a second header after {self.transitions} transitions")
+            self.transitions += len(chunk.transitions.transitions)
+            if self.transitions > self.header.memory_size:
+                raise _data_loss(
+                    f"{self._path}: more transitions than its header announces ({self.header.memory_size})"
+                )
+            yield chunk
+
+    def close(self) -> None:
+        self._in.close()
+
+    def __enter__(self) -> "SessionFileReader":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
