@@ -29,3 +29,15 @@ dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/
 # wrong status, no lost data.
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_commands dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
+
+# The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
+# and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3.
+foreach(name client control_loop session_file errors pendulum)
+  add_test(NAME python_${name}
+    COMMAND /usr/bin/python3 -m unittest -v test_${name}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/client/python/tests)
+  set_tests_properties(python_${name} PROPERTIES
+    TIMEOUT 60
+    LABELS python
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/examples;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
+endforeach()

@@ -2,7 +2,6 @@
 # and its dynamem.v1 stubs generated from proto/ by Debian's protoc and grpc_python_plugin
 # (never committed). PYTHONPATH=build/python makes it importable by /usr/bin/python3.
 find_program(DYNAMEM_GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)
-find_program(DYNAMEM_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH REQUIRED)
 
 set(PY_OUT ${PROJECT_BINARY_DIR}/python)
 set(PY_PROTO_DIR ${PROJECT_SOURCE_DIR}/proto)
@@ -38,4 +37,5 @@ foreach(source ${PY_SOURCES})
   list(APPEND PY_COPIED ${PY_OUT}/dynamem/${name})
 endforeach()
 add_custom_target(dynamem_python ALL DEPENDS ${PY_GENERATED} ${PY_COPIED})
+
 

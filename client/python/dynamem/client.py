@@ -139,9 +139,11 @@ class Client:
             )
             self._channel = grpc.secure_channel(address, credentials, options=channel_options)
         self._stub = pb_grpc.DynamemStub(self._channel)
+        ready = grpc.channel_ready_future(self._channel)
         try:
-            grpc.channel_ready_future(self._channel).result(timeout=self._timeout)
+            ready.result(timeout=self._timeout)
         except grpc.FutureTimeoutError:
+            ready.cancel()
             self._channel.close()
             raise Error(
                 grpc.StatusCode.UNAVAILABLE, f"cannot connect to dynamemd at {address} within {self._timeout:g} s"

@@ -60,7 +60,6 @@ class ControlLoop:
         first_step: int,
     ) -> None:
         """Use Client.control_loop, which finds `first_step` and validates the arguments."""
-        self._channel = channel
         self._stub = pb_grpc.DynamemStub(channel)
         self._address = address
         self._timeout = timeout
@@ -123,19 +122,13 @@ class ControlLoop:
     # The stream.
 
     def reconnect(self) -> int:
-        """Waits up to the client's timeout for the daemon, opens a new stream and sends every
-        step above durable_step again, in order. Returns the action answered for the newest of
-        them (what to apply now, when the break interrupted start or step), or -1 when none was
-        resent or the newest ended an episode."""
+        """Opens a new stream and sends every step above durable_step again, in order, each
+        waiting up to the client's timeout for the daemon to be back. Returns the action
+        answered for the newest of them (what to apply now, when the break interrupted start or
+        step), or -1 when none was resent or the newest ended an episode. A daemon still away
+        raises a stream break again (is_stream_break): call reconnect() again later."""
         self._drop_stream()
-        try:
-            grpc.channel_ready_future(self._channel).result(timeout=self._timeout)
-        except grpc.FutureTimeoutError:
-            raise Error(
-                grpc.StatusCode.UNAVAILABLE,
-                f"ControlLoop.reconnect: cannot connect to dynamemd at {self._address} within {self._timeout:g} s",
-            ) from None
-        self._open()
+        self._open(wait_for_ready=True)
         action = -1
         for request in list(self._unacknowledged):  # each answer may move the watermark
             self._exchange(request)
@@ -213,9 +206,13 @@ class ControlLoop:
 
     # Internals.
 
-    def _open(self) -> None:
+    def _open(self, wait_for_ready: bool = False) -> None:
+        """Opens a stream; with wait_for_ready its messages wait for the channel to connect (for
+        at most the watchdog's timeout) instead of failing at once while it cannot."""
         self._requests: "queue.SimpleQueue[Optional[pb.ControlRequest]]" = queue.SimpleQueue()
-        self._call = self._stub.Control(_drain(self._requests), metadata=self._metadata)
+        self._call = self._stub.Control(
+            _drain(self._requests), metadata=self._metadata, wait_for_ready=wait_for_ready
+        )
         self._watchdog = _calls.Watchdog(self._call, self._timeout)
         self._first_on_stream = True
 

@@ -145,20 +145,27 @@ class SessionFileReader:
             self._in: BinaryIO = open(self._path, "rb")
         except OSError as e:
             raise Error(grpc.StatusCode.NOT_FOUND, f"{self._path}: cannot open: {e.strerror}") from None
+        self.transitions = 0
+        try:
+            self.header: pb.SessionHeader = self._read_header()
+        except Error:
+            self._in.close()
+            raise
+
+    def _read_header(self) -> pb.SessionHeader:
         start = self._in.read(len(MAGIC) + 4)
         if len(start) < len(MAGIC) + 4 or start[: len(MAGIC)] != MAGIC:
-            self._in.close()
             raise _data_loss(f"{self._path}: not a dynamem export file (no DYNAMEM magic at its start)")
         (version,) = struct.unpack("<I", start[len(MAGIC):])
         if version != VERSION:
-            self._in.close()
             raise _data_loss(f"{self._path}: export file version {version}, this client reads version {VERSION}")
-        first = self._next_chunk()
+        try:
+            first = self._next_chunk()
+        except Error:
+            first = None
         if first is None or first.WhichOneof("chunk") != "header":
-            self._in.close()
             raise _data_loss(f"{self._path}: no session header after the magic")
-        self.header: pb.SessionHeader = first.header
-        self.transitions = 0
+        return first.header
 
     def _next_chunk(self) -> Optional[pb.SessionChunk]:
         try:
@@ -173,7 +180,7 @@ class SessionFileReader:
             return chunk
         except Exception:
             raise _data_loss(
-                f"{self._path}: damaged after {getattr(self, 'transitions', 0)} transitions "
+                f"{self._path}: damaged after {self.transitions} transitions "
                 "(a chunk does not parse)"
             ) from None
 
