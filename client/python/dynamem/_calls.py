@@ -1,5 +1,5 @@
 """Internal helpers shared by Client and ControlLoop: call metadata, request strings, and a
-watchdog that gives each message of a stream its own deadline."""
+stream reader that gives each message its own deadline."""
 
 from __future__ import annotations
 
@@ -43,40 +43,49 @@ def check_name(field: str, value: object) -> str:
     return value
 
 
-class Watchdog:
-    """Cancels a stream when one expected message takes longer than `timeout` seconds.
-
-    arm() before waiting for a message, disarm() once it came; expired() tells whether a
-    cancellation was the watchdog's. One thread per stream; stop() ends it.
+class TimedStream:
+    """Reads a stream's messages, each within `timeout` seconds: a watchdog thread cancels the
+    call when one takes longer, and next() then raises DEADLINE_EXCEEDED naming `what` and the
+    address. Arming the deadline is a plain assignment, which the watchdog reads whenever it
+    wakes (at the latest one timeout after the previous deadline), so a message costs no lock or
+    signal. One reader thread; stop() ends the watchdog (and cancels the call).
     """
 
-    def __init__(self, call: grpc.Call, timeout: float) -> None:
+    def __init__(self, call: grpc.Call, timeout: float, what: str, address: str) -> None:
         self._call = call
         self._timeout = timeout
+        self._what = what
+        self._address = address
         self._deadline: Optional[float] = None
         self._expired = False
         self._stopped = False
         self._wake = threading.Condition()
-        self._thread = threading.Thread(target=self._run, name="dynamem-watchdog", daemon=True)
-        self._thread.start()
+        threading.Thread(target=self._watch, name="dynamem-watchdog", daemon=True).start()
 
-    def arm(self) -> None:
-        # A plain assignment: the watchdog reads it whenever it wakes (at the latest one timeout
-        # after the previous deadline), so arming costs no lock or signal on the step's path.
+    def next(self) -> Optional[object]:
+        """The next message; None when the stream ended OK. dynamem.Error when it failed."""
         self._deadline = time.monotonic() + self._timeout
-
-    def disarm(self) -> None:
-        self._deadline = None
-
-    def expired(self) -> bool:
-        return self._expired
+        try:
+            return next(self._call)
+        except StopIteration:
+            return None
+        except grpc.RpcError as e:
+            if self._expired:
+                raise Error(
+                    grpc.StatusCode.DEADLINE_EXCEEDED,
+                    f"{self._what}: no answer from {self._address} within {self._timeout:g} s",
+                ) from None
+            raise from_rpc_error(e) from None
+        finally:
+            self._deadline = None
 
     def stop(self) -> None:
         with self._wake:
             self._stopped = True
             self._wake.notify()
+        self._call.cancel()
 
-    def _run(self) -> None:
+    def _watch(self) -> None:
         with self._wake:
             while not self._stopped:
                 deadline = self._deadline
@@ -89,15 +98,6 @@ class Watchdog:
                     return
                 else:
                     self._wake.wait(deadline - now)
-
-
-def stream_error(error: grpc.RpcError, watchdog: Watchdog, what: str, address: str, timeout: float) -> Error:
-    """The Error of a failed stream: DEADLINE_EXCEEDED when the watchdog cancelled it."""
-    if watchdog.expired():
-        return Error(
-            grpc.StatusCode.DEADLINE_EXCEEDED, f"{what}: no answer from {address} within {timeout:g} s"
-        )
-    return from_rpc_error(error)
 
 
 def read_file(value: Union[bytes, str, None], field: str) -> Optional[bytes]:

@@ -296,20 +296,12 @@ class Client:
         request = pb.ExportSessionRequest(session=self._ref(session))
         with SessionFileWriter(path) as file:
             call = self._stub.ExportSession(request, metadata=_calls.session_metadata(self._metadata, session))
-            watchdog = _calls.Watchdog(call, self._timeout)
+            chunks = _calls.TimedStream(call, self._timeout, "ExportSession", self._address)
             try:
-                while True:
-                    watchdog.arm()
-                    try:
-                        chunk = next(call)
-                    except StopIteration:
-                        break
-                    except grpc.RpcError as e:
-                        raise _calls.stream_error(e, watchdog, "ExportSession", self._address, self._timeout) from None
+                while (chunk := chunks.next()) is not None:
                     file.append(chunk)
             finally:
-                watchdog.stop()
-                call.cancel()
+                chunks.stop()
             file.commit()
             return file.transitions
 

@@ -149,16 +149,10 @@ class ControlLoop:
                 )
             return
         self._requests.put(None)
-        self._watchdog.arm()
         try:
-            extra = next(self._call)
-        except StopIteration:
-            extra = None
-        except grpc.RpcError as e:
-            error = _calls.stream_error(e, self._watchdog, "Control", self._address, self._timeout)
+            extra = self._answers.next()
+        finally:
             self._drop_stream()
-            raise error from None
-        self._drop_stream()
         if extra is not None:
             raise Error(grpc.StatusCode.INTERNAL, f"Control: the daemon answered step {extra.step} after the last one")
         self._durable_step = self.last_step
@@ -213,15 +207,14 @@ class ControlLoop:
         self._call = self._stub.Control(
             _drain(self._requests), metadata=self._metadata, wait_for_ready=wait_for_ready
         )
-        self._watchdog = _calls.Watchdog(self._call, self._timeout)
+        self._answers = _calls.TimedStream(self._call, self._timeout, "Control", self._address)
         self._first_on_stream = True
 
     def _drop_stream(self) -> None:
         if self._call is None:
             return
         self._requests.put(None)  # ends the thread that feeds the stream
-        self._watchdog.stop()
-        self._call.cancel()
+        self._answers.stop()
         self._call = None
 
     def _check_open(self, method: str) -> None:
@@ -263,16 +256,11 @@ class ControlLoop:
             self._first_on_stream = False
         else:
             self._requests.put(request)
-        self._watchdog.arm()
         try:
-            response = next(self._call)
-        except StopIteration:
-            response = None
-        except grpc.RpcError as e:
-            error = _calls.stream_error(e, self._watchdog, "Control", self._address, self._timeout)
+            response = self._answers.next()
+        except Error:
             self._drop_stream()
-            raise error from None
-        self._watchdog.disarm()
+            raise
         if response is None:
             self._drop_stream()
             raise Error(grpc.StatusCode.UNAVAILABLE, f"Control: {self._address} ended the stream without answering")

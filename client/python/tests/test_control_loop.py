@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import time
 import unittest
-from typing import Callable
 
 import grpc
 import numpy as np
