@@ -43,47 +43,48 @@ def check_name(field: str, value: object) -> str:
     return value
 
 
-class TimedStream:
-    """Reads a stream's messages, each within `timeout` seconds: a watchdog thread cancels the
-    call when one takes longer, and next() then raises DEADLINE_EXCEEDED naming `what` and the
-    address. Arming the deadline is a plain assignment, which the watchdog reads whenever it
-    wakes (at the latest one timeout after the previous deadline), so a message costs no lock or
-    signal. One reader thread; stop() ends the watchdog (and cancels the call).
+class Watchdog:
+    """Cancels a call when the deadline that arm() sets passes: each message of a stream gets
+    `timeout` seconds of its own. arm() is a plain assignment, which the watchdog's thread reads
+    whenever it wakes (at the latest one timeout after the previous deadline), so a message
+    costs no lock or signal. attach() gives it the call (which may be created after the request
+    iterator that arms it); stop() ends its thread.
     """
 
-    def __init__(self, call: grpc.Call, timeout: float, what: str, address: str) -> None:
-        self._call = call
-        self._timeout = timeout
-        self._what = what
-        self._address = address
+    def __init__(self, timeout: float) -> None:
+        self.timeout = timeout
+        self._call: Optional[grpc.Call] = None
+        self._attached = threading.Event()
         self._deadline: Optional[float] = None
         self._expired = False
         self._stopped = False
         self._wake = threading.Condition()
+
+    def attach(self, call: grpc.Call) -> None:
+        self._call = call
+        self._attached.set()
         threading.Thread(target=self._watch, name="dynamem-watchdog", daemon=True).start()
 
-    def next(self) -> Optional[object]:
-        """The next message; None when the stream ended OK. dynamem.Error when it failed."""
-        self._deadline = time.monotonic() + self._timeout
-        try:
-            return next(self._call)
-        except StopIteration:
-            return None
-        except grpc.RpcError as e:
-            if self._expired:
-                raise Error(
-                    grpc.StatusCode.DEADLINE_EXCEEDED,
-                    f"{self._what}: no answer from {self._address} within {self._timeout:g} s",
-                ) from None
-            raise from_rpc_error(e) from None
-        finally:
-            self._deadline = None
+    def arm(self) -> None:
+        self._deadline = time.monotonic() + self.timeout
+
+    def disarm(self) -> None:
+        self._deadline = None
+
+    def expired(self) -> bool:
+        """Whether the watchdog cancelled the call."""
+        return self._expired
+
+    def cancel(self) -> None:
+        """Cancels the call (once attached) and stops the watchdog."""
+        self._attached.wait()
+        self.stop()
+        self._call.cancel()
 
     def stop(self) -> None:
         with self._wake:
             self._stopped = True
             self._wake.notify()
-        self._call.cancel()
 
     def _watch(self) -> None:
         with self._wake:
@@ -91,13 +92,47 @@ class TimedStream:
                 deadline = self._deadline
                 now = time.monotonic()
                 if deadline is None:
-                    self._wake.wait(self._timeout)
+                    self._wake.wait(self.timeout)
                 elif now >= deadline:
                     self._expired = True
                     self._call.cancel()
                     return
                 else:
                     self._wake.wait(deadline - now)
+
+
+def deadline_error(what: str, address: str, timeout: float) -> Error:
+    return Error(grpc.StatusCode.DEADLINE_EXCEEDED, f"{what}: no answer from {address} within {timeout:g} s")
+
+
+class TimedStream:
+    """Reads a stream's messages, each within `timeout` seconds (a Watchdog): next() raises
+    DEADLINE_EXCEEDED naming `what` and the address when one takes longer. One reader thread;
+    stop() ends the watchdog and cancels the call."""
+
+    def __init__(self, call: grpc.Call, timeout: float, what: str, address: str) -> None:
+        self._call = call
+        self._what = what
+        self._address = address
+        self._watchdog = Watchdog(timeout)
+        self._watchdog.attach(call)
+
+    def next(self) -> Optional[object]:
+        """The next message; None when the stream ended OK. dynamem.Error when it failed."""
+        self._watchdog.arm()
+        try:
+            return next(self._call)
+        except StopIteration:
+            return None
+        except grpc.RpcError as e:
+            if self._watchdog.expired():
+                raise deadline_error(self._what, self._address, self._watchdog.timeout) from None
+            raise from_rpc_error(e) from None
+        finally:
+            self._watchdog.disarm()
+
+    def stop(self) -> None:
+        self._watchdog.cancel()
 
 
 def read_file(value: Union[bytes, str, None], field: str) -> Optional[bytes]:

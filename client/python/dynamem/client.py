@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import threading
 from typing import Callable, Iterator, List, Optional, Sequence, Tuple, TypeVar, Union
 
 import grpc
@@ -316,32 +315,36 @@ class Client:
                 header.header.name = _calls.check_name("new_name", new_name)
             name = header.header.name
             failure: List[Error] = []
-            started = threading.Event()
-            holder: List[grpc.Future] = []
+            # Each chunk is taken, and the answer comes, within the timeout.
+            watchdog = _calls.Watchdog(self._timeout)
 
             def chunks() -> Iterator[pb.SessionChunk]:
+                watchdog.arm()
                 yield header
                 try:
-                    yield from file.batches()
+                    for chunk in file.batches():
+                        watchdog.arm()
+                        yield chunk
                 except Error as e:
                     # Cancel rather than half-close: the daemon must not see a complete stream.
                     failure.append(e)
-                    started.wait()
-                    holder[0].cancel()
+                    watchdog.cancel()
+                watchdog.arm()
 
             call = self._stub.ImportSession.future(chunks(), metadata=_calls.session_metadata(self._metadata, name))
-            holder.append(call)
-            started.set()
+            watchdog.attach(call)
             try:
                 return call.result()
-            except grpc.FutureCancelledError:
+            except (grpc.FutureCancelledError, grpc.RpcError) as e:
                 if failure:
                     raise failure[0] from None
+                if watchdog.expired():
+                    raise _calls.deadline_error("ImportSession", self._address, self._timeout) from None
+                if isinstance(e, grpc.RpcError):
+                    raise from_rpc_error(e) from None
                 raise Error(grpc.StatusCode.CANCELLED, "ImportSession: cancelled") from None
-            except grpc.RpcError as e:
-                if failure:
-                    raise failure[0] from None
-                raise from_rpc_error(e) from None
+            finally:
+                watchdog.stop()
 
     # Control.
 

@@ -125,6 +125,25 @@ class SessionFileTest(DaemonTest):
             self.client.export_session("lin", self.path("no-such-folder/x.dynamem"))
         self.assertEqual(denied.exception.code, grpc.StatusCode.PERMISSION_DENIED)
 
+    def test_a_hung_daemon_is_a_deadline_and_the_export_leaves_no_file(self) -> None:
+        path = self.export()
+        client = dynamem.Client(self.daemon.address, timeout=0.5)
+        self.addCleanup(client.close)
+        self.daemon.pause()
+        try:
+            with self.assertRaises(dynamem.Error) as export:
+                client.export_session("lin", self.path("hung.dynamem"))
+            with self.assertRaises(dynamem.Error) as imported:
+                client.import_session(path, "hung")
+        finally:
+            self.daemon.resume()
+        for caught, what in ((export, "ExportSession"), (imported, "ImportSession")):
+            self.assertEqual(caught.exception.code, grpc.StatusCode.DEADLINE_EXCEEDED)
+            self.assertIn(f"{what}: no answer from {self.daemon.address} within 0.5 s", caught.exception.message)
+        # (Whether the import, sent in full before its answer was late, made the session is
+        # for get_session to tell, as after any deadline.)
+        self.assertFalse(any(f.startswith("hung") for f in os.listdir(self.directory)))
+
 
 if __name__ == "__main__":
     import unittest
