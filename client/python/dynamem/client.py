@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from typing import Callable, Iterator, List, Optional, Sequence, Tuple, TypeVar, Union
 
 import grpc
@@ -108,7 +109,7 @@ class Client:
         _calls.check_name("address", address)
         if not address:
             raise ValueError("address must be non-empty (HOST:PORT)")
-        if not (isinstance(timeout, (int, float)) and timeout > 0 and math.isfinite(timeout)):
+        if not (isinstance(timeout, numbers.Real) and timeout > 0 and math.isfinite(timeout)):
             raise ValueError(f"timeout must be > 0 seconds, got {timeout!r}")
         if (tls_cert is None) != (tls_key is None):
             raise ValueError("tls_cert and tls_key go together (mutual TLS): give both or neither")

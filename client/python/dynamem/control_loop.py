@@ -158,6 +158,14 @@ class ControlLoop:
         self._durable_step = self.last_step
         self._unacknowledged.clear()
 
+    def __del__(self) -> None:
+        # As the C++ destructor: a loop dropped without close() cancels its stream (and ends the
+        # thread feeding it) rather than leaving both open.
+        try:
+            self._drop_stream()
+        except Exception:
+            pass
+
     def __enter__(self) -> "ControlLoop":
         return self
 

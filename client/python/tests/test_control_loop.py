@@ -116,6 +116,35 @@ class NumberingTest(DaemonTest):
         loop.close()
         self.assertEqual(self.client.stats("lin").log_size, 2)
 
+    def test_remote_agent_takes_the_older_gym_api(self) -> None:
+        class OldGym:
+            """reset() -> observation; step() -> (observation, reward, done, info); actions -1 / +1."""
+
+            def __init__(self) -> None:
+                self.last_done = []  # per episode: what its last step said
+
+            def reset(self):
+                self.state = np.array([0.0, 0.0])
+                self.last_done.append(False)
+                return self.state
+
+            def step(self, u: float):
+                self.state = linear.next_state(self.state, 0 if u < 0 else 1)
+                self.last_done[-1] = bool(abs(self.state[0]) >= 1.0)
+                return self.state, linear.reward(self.state), self.last_done[-1], {}
+
+        env = OldGym()
+        episodes = dynamem.remote_agent(env, self.client, "lin", episodes=3, client_id="gym",
+                                        max_steps=4, action_map=lambda index: linear.ACTIONS[index])
+        self.assertEqual([e.terminated for e in episodes], env.last_done)
+        for episode in episodes:
+            # done (terminated) once |x| reaches 1, else cut (truncated) after 4 steps.
+            self.assertLessEqual(episode.steps, 4)
+            if not episode.terminated:
+                self.assertEqual(episode.steps, 4)
+        self.assertEqual(self.client.stats("lin").steps, sum(e.steps for e in episodes))
+        self.assertEqual(self.client.stats("lin").episodes, 3)
+
 
 class RestartTest(DaemonTest):
     # Groups commit 300 ms after their first step: a kill finds steps not yet durable.
