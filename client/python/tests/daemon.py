@@ -79,8 +79,15 @@ class Dynamemd:
         self._signal(signal.SIGKILL)
 
     def pause(self) -> None:
-        """SIGSTOP: a daemon that hangs (its sockets stay open)."""
+        """SIGSTOP: a daemon that hangs (its sockets stay open). Returns once every thread of it
+        has stopped: the signal alone takes effect only when each is next scheduled."""
         self._process.send_signal(signal.SIGSTOP)
+        tasks = f"/proc/{self._process.pid}/task"
+        deadline = time.monotonic() + 10
+        while not all(_task_state(os.path.join(tasks, t)) in "tT" for t in os.listdir(tasks)):
+            if time.monotonic() > deadline:
+                raise RuntimeError("dynamemd did not stop within 10 s of SIGSTOP")
+            time.sleep(0.001)
 
     def resume(self) -> None:
         self._process.send_signal(signal.SIGCONT)
@@ -97,6 +104,16 @@ class Dynamemd:
     def close(self) -> None:
         if self._process is not None:
             self.kill()
+
+
+def _task_state(task: str) -> str:
+    """The state letter of /proc/PID/task/TID/stat (after the parenthesized name); "T" for a
+    task that ended meanwhile."""
+    try:
+        with open(os.path.join(task, "stat")) as f:
+            return f.read().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError):
+        return "T"
 
 
 class DaemonTest(unittest.TestCase):
