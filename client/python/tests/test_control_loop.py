@@ -184,13 +184,19 @@ class RestartTest(DaemonTest):
             action = reconnect_within(loop, 20)
             self.assertIn(action, (0, 1))
 
+        def wait_until_committed() -> None:
+            deadline = time.monotonic() + 10
+            while self.client.get_client("lin", "robot").control_durable_step < loop.last_step:
+                self.assertLess(time.monotonic(), deadline, "the daemon committed nothing in 10 s")
+                time.sleep(0.02)
+
         for _ in range(5):
             advance()
-        time.sleep(0.6)  # these commit, and the next answer says so
+        wait_until_committed()  # and the next answer says so
         for _ in range(5):
             advance()
         self.assertEqual((loop.durable_step, loop.unacknowledged), (6, 5))
-        time.sleep(0.6)  # these commit too, but no answer tells the loop: resent, not stored again
+        wait_until_committed()  # but no answer tells the loop: resent, not stored again
         crash_and_resume()
         for _ in range(3):
             advance()  # these are lost with the daemon: resent and stored
