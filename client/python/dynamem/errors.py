@@ -59,11 +59,22 @@ class Error(Exception):
         self.domain = domain
         self.metadata: Dict[str, str] = dict(metadata or {})
 
+    def __reduce__(self):
+        # Picklable (to hand errors between processes) although __init__ is not Exception's.
+        return (
+            _rebuild,
+            (self.code, self.message, self.reason, self.field_violations, self.retry_delay, self.domain, self.metadata),
+        )
+
     def __repr__(self) -> str:
         return (
             f"dynamem.Error({self.code.name}, {self.message!r}, reason={self.reason!r}, "
             f"field_violations={list(self.field_violations)!r}, retry_delay={self.retry_delay!r})"
         )
+
+
+def _rebuild(code, message, reason, field_violations, retry_delay, domain, metadata) -> Error:
+    return Error(code, message, reason, field_violations, retry_delay, domain=domain, metadata=metadata)
 
 
 _STREAM_BREAKS = frozenset(

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import os
+import pickle
 import shutil
 import subprocess
 import tempfile
@@ -110,6 +111,8 @@ class DetailsTest(unittest.TestCase):
             ),
         )
         self.assertEqual(error.retry_delay, 1.5)
+        self.assertEqual(repr(pickle.loads(pickle.dumps(error))), repr(error))
+        self.assertEqual(pickle.loads(pickle.dumps(error)).metadata, {"field": "k"})
 
     def test_a_damaged_trailer_leaves_the_status(self) -> None:
         with self.assertRaises(dynamem.Error) as caught:
