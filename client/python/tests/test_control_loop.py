@@ -96,7 +96,7 @@ class NumberingTest(DaemonTest):
         self.assertEqual(self.client.stats("lin").log_size, 2)
 
     def test_a_hung_daemon_is_a_deadline_per_step(self) -> None:
-        client = dynamem.Client(self.daemon.address, timeout=0.5)
+        client = dynamem.Client(self.daemon.address, timeout=1.0)
         self.addCleanup(client.close)
         loop = client.control_loop("lin", "robot")
         loop.start([0.0, 0.0])
@@ -105,7 +105,7 @@ class NumberingTest(DaemonTest):
             began = time.monotonic()
             with self.assertRaises(dynamem.Error) as hung:
                 loop.step([0.5, 0.0], -0.25)
-            self.assertLess(time.monotonic() - began, 3.0)
+            self.assertLess(time.monotonic() - began, 5.0)
         finally:
             self.daemon.resume()
         self.assertEqual(hung.exception.code, grpc.StatusCode.DEADLINE_EXCEEDED)

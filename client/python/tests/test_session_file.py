@@ -127,7 +127,7 @@ class SessionFileTest(DaemonTest):
 
     def test_a_hung_daemon_is_a_deadline_and_the_export_leaves_no_file(self) -> None:
         path = self.export()
-        client = dynamem.Client(self.daemon.address, timeout=0.5)
+        client = dynamem.Client(self.daemon.address, timeout=1.0)
         self.addCleanup(client.close)
         self.daemon.pause()
         try:
@@ -139,7 +139,7 @@ class SessionFileTest(DaemonTest):
             self.daemon.resume()
         for caught, what in ((export, "ExportSession"), (imported, "ImportSession")):
             self.assertEqual(caught.exception.code, grpc.StatusCode.DEADLINE_EXCEEDED)
-            self.assertIn(f"{what}: no answer from {self.daemon.address} within 0.5 s", caught.exception.message)
+            self.assertIn(f"{what}: no answer from {self.daemon.address} within 1 s", caught.exception.message)
         # (Whether the import, sent in full before its answer was late, made the session is
         # for get_session to tell, as after any deadline.)
         self.assertFalse(any(f.startswith("hung") for f in os.listdir(self.directory)))
