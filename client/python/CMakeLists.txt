@@ -37,5 +37,3 @@ foreach(source ${PY_SOURCES})
   list(APPEND PY_COPIED ${PY_OUT}/dynamem/${name})
 endforeach()
 add_custom_target(dynamem_python ALL DEPENDS ${PY_GENERATED} ${PY_COPIED})
-
-
