@@ -7,7 +7,7 @@ set(PY_OUT ${PROJECT_BINARY_DIR}/python)
 set(PY_PROTO_DIR ${PROJECT_SOURCE_DIR}/proto)
 set(PY_PROTOS dynamem errors)
 
-set(PY_GENERATED ${PY_OUT}/dynamem/v1/__init__.py)
+set(PY_GENERATED)
 set(PY_PROTO_FILES)
 foreach(name ${PY_PROTOS})
   list(APPEND PY_GENERATED ${PY_OUT}/dynamem/v1/${name}_pb2.py ${PY_OUT}/dynamem/v1/${name}_pb2_grpc.py)
@@ -20,20 +20,19 @@ add_custom_command(
     --python_out=${PY_OUT} --grpc_python_out=${PY_OUT}
     --plugin=protoc-gen-grpc_python=${DYNAMEM_GRPC_PYTHON_PLUGIN}
     ${PY_PROTO_FILES}
-  COMMAND ${CMAKE_COMMAND} -E touch ${PY_OUT}/dynamem/v1/__init__.py
   DEPENDS ${PY_PROTO_FILES} protobuf::protoc
   COMMENT "protoc (Python): dynamem/v1/{dynamem,errors}.proto"
   VERBATIM)
 
-file(GLOB PY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dynamem/*.py)
+file(GLOB_RECURSE PY_SOURCES CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}
+  ${CMAKE_CURRENT_SOURCE_DIR}/dynamem/*.py)
 set(PY_COPIED)
 foreach(source ${PY_SOURCES})
-  get_filename_component(name ${source} NAME)
   add_custom_command(
-    OUTPUT ${PY_OUT}/dynamem/${name}
-    COMMAND ${CMAKE_COMMAND} -E copy ${source} ${PY_OUT}/dynamem/${name}
-    DEPENDS ${source}
+    OUTPUT ${PY_OUT}/${source}
+    COMMAND ${CMAKE_COMMAND} -E copy ${CMAKE_CURRENT_SOURCE_DIR}/${source} ${PY_OUT}/${source}
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${source}
     VERBATIM)
-  list(APPEND PY_COPIED ${PY_OUT}/dynamem/${name})
+  list(APPEND PY_COPIED ${PY_OUT}/${source})
 endforeach()
 add_custom_target(dynamem_python ALL DEPENDS ${PY_GENERATED} ${PY_COPIED})

@@ -8,7 +8,7 @@ agents per session, for robots and simulators on the network.
             action = loop.start(state)
             ...
 
-See docs/python.md. The API's messages are dynamem.v1.dynamem_pb2 (generated at build time).
+See docs/python.md. The API's messages and enums are dynamem.v1 (generated at build time).
 """
 
 from dynamem.client import ActResult, Client, LeadIns, Predictions
@@ -16,7 +16,7 @@ from dynamem.control_loop import ControlLoop
 from dynamem.errors import Error, FieldViolation, is_stream_break
 from dynamem.options import SessionOptions
 from dynamem.remote_agent import Episode, remote_agent
-from dynamem.v1 import dynamem_pb2 as v1
+from dynamem import v1
 
 __all__ = [
     "ActResult",
