@@ -246,7 +246,7 @@ def main(argv: Sequence[str]) -> int:
         print(f"  ControlLoop / echo: p50 {c['p50'] / e['p50']:.2f}x (per round: min {min(rounds):.2f}, "
               f"median {np.median(rounds):.2f}, max {max(rounds):.2f}), p99 {c['p99'] / e['p99']:.2f}x")
         print(f"  ControlLoop / raw Control: p50 {c['p50'] / r['p50']:.2f}x, p99 {c['p99'] / r['p99']:.2f}x")
-        print(f"  server side: agent time per step {stats.mean_step_us:.1f} us, memory {stats.memory_size}")
+        print(f"  server side: agent time per step {stats.mean_step_us:.1f} us, memory {stats.memory_samples}")
         client.close()
         return 0
     finally:

@@ -17,18 +17,13 @@ Metadata = Tuple[Tuple[str, str], ...]
 SESSION_KEY = "dynamem-session"
 
 
-def header_value(text: str) -> str:
-    """`text` as a gRPC ASCII header value: UTF-8, percent-encoding every byte outside printable
-    ASCII and '%' itself (the encoding of grpc-message)."""
-    out: List[str] = []
-    for byte in text.encode("utf-8"):
-        out.append(chr(byte) if 0x20 <= byte <= 0x7E and byte != 0x25 else f"%{byte:02X}")
-    return "".join(out)
-
-
 def session_metadata(base: Metadata, session: str) -> Metadata:
-    """The call metadata of a call that concerns `session`."""
-    return base + ((SESSION_KEY, header_value(session)),)
+    """The call metadata of a call that concerns `session`. A session name is printable ASCII
+    without spaces, which a header carries as it is; a name that is not goes without the header
+    (the daemon refuses the name itself, naming the field)."""
+    if session and all("!" <= c <= "~" for c in session):
+        return base + ((SESSION_KEY, session),)
+    return base
 
 
 def check_name(field: str, value: object) -> str:

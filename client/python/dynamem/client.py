@@ -8,7 +8,7 @@ the daemon's code and message (which names the offending field); arguments that 
 request (a wrong shape, a non-number) raise ValueError first.
 
 Every call sends ``authorization: Bearer <token>`` when a token is given, and every call that
-concerns one session sends ``dynamem-session: <name>`` (percent-encoded outside printable
+concerns one session sends ``dynamem-session: <name>`` (left out for a name outside printable
 ASCII). Ownership: a Client owns its channel; close() it (or use ``with``). Thread safety: every
 method may be called from several threads at once; a ControlLoop is driven by one thread.
 """

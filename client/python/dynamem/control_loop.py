@@ -67,6 +67,7 @@ class ControlLoop:
         self._session = session
         self._client_id = client_id
         self._next_step = first_step
+        self._reconnected = False  # reconnect() was called: new streams take the client id over
         self._durable_step = 0
         self._unacknowledged: Deque[pb.ControlRequest] = collections.deque()
         self._response = pb.ControlResponse()
@@ -128,6 +129,7 @@ class ControlLoop:
         step), or -1 when none was resent or the newest ended an episode. A daemon still away
         raises a stream break again (is_stream_break): call reconnect() again later."""
         self._drop_stream()
+        self._reconnected = True
         self._open(wait_for_ready=True)
         action = -1
         for request in list(self._unacknowledged):  # each answer may move the watermark
@@ -260,6 +262,9 @@ class ControlLoop:
             first.CopyFrom(request)
             first.session.name = self._session
             first.client_id = self._client_id
+            # Once reconnected, the old stream may still hold the client id at the daemon (a
+            # broken connection it has not noticed yet): this robot's new stream takes it over.
+            first.take_over = self._reconnected
             self._requests.put(first)
             self._first_on_stream = False
         else:

@@ -5,11 +5,11 @@ between ``dynamem export`` / ``dynamem import`` and ``Client.export_session`` / 
     bytes 8-11   the format version, unsigned 32-bit little-endian: 1
     then         dynamem.v1.SessionChunk messages, each preceded by its size as a varint
                  (protobuf's length-delimited form): first a SessionHeader, then
-                 TransitionBatches holding header.memory_size transitions in all.
+                 TransitionBatches holding header.logged_transitions transitions in all.
 
 SessionFileWriter writes "<path>.tmp" and renames it to `path` on commit, so a failed export
 leaves no partial file; SessionFileReader checks the magic, the version, that the header comes
-first and only once, and that the transitions add up to header.memory_size. Errors are
+first and only once, and that the transitions add up to header.logged_transitions. Errors are
 dynamem.Error naming the file (DATA_LOSS for a damaged or truncated one). One object per file;
 not thread-safe.
 """
@@ -88,7 +88,7 @@ class SessionFileWriter:
             )
         if is_header:
             self._has_header = True
-            self._expected = chunk.header.memory_size
+            self._expected = chunk.header.logged_transitions
         else:
             self.transitions += len(chunk.transitions.transitions)
         data = chunk.SerializeToString()
@@ -190,18 +190,18 @@ class SessionFileReader:
         while True:
             chunk = self._next_chunk()
             if chunk is None:
-                if self.transitions != self.header.memory_size:
+                if self.transitions != self.header.logged_transitions:
                     raise _data_loss(
                         f"{self._path}: truncated: {self.transitions} transitions, "
-                        f"its header announces {self.header.memory_size}"
+                        f"its header announces {self.header.logged_transitions}"
                     )
                 return
             if chunk.WhichOneof("chunk") != "transitions":
                 raise _data_loss(f"{self._path}: a second header after {self.transitions} transitions")
             self.transitions += len(chunk.transitions.transitions)
-            if self.transitions > self.header.memory_size:
+            if self.transitions > self.header.logged_transitions:
                 raise _data_loss(
-                    f"{self._path}: more transitions than its header announces ({self.header.memory_size})"
+                    f"{self._path}: more transitions than its header announces ({self.header.logged_transitions})"
                 )
             yield chunk
 

@@ -152,7 +152,7 @@ class ModelTest(DaemonTest):
         stats = self.client.stats("lin")
         self.assertEqual(stats.steps, len(self.sent))
         self.assertEqual(stats.episodes, 60)
-        self.assertEqual(stats.log_size, len(self.sent))
+        self.assertEqual(stats.logged_transitions, len(self.sent))
         state = self.client.get_client("lin", "filler")
         self.assertEqual(state.control_last_step, 60 * 4)
         self.assertEqual(state.control_durable_step, 60 * 4)
@@ -166,9 +166,10 @@ class ErrorTest(DaemonTest):
         self.assertEqual(error.code, grpc.StatusCode.INVALID_ARGUMENT)
         self.assertIn("options.model.k", error.message)
         self.assertIn("options.model.k", str(error))
-        # Without the details trailer these are empty.
-        self.assertEqual(error.reason, "")
-        self.assertEqual(error.field_violations, ())
+        # The details trailer: a stable reason and the refused field's path.
+        self.assertEqual(error.reason, "INVALID_FIELD")
+        self.assertEqual(error.domain, "dynamem.v1")
+        self.assertEqual([v.field for v in error.field_violations], ["options.model.k"])
         self.assertIsNone(error.retry_delay)
 
         self.client.create_session("lin", linear.options())
@@ -176,6 +177,7 @@ class ErrorTest(DaemonTest):
             self.client.predict("lin", [[1.0, 2.0, 3.0]], [0])
         self.assertEqual(wrong.exception.code, grpc.StatusCode.INVALID_ARGUMENT)
         self.assertIn("queries[0].state", wrong.exception.message)
+        self.assertEqual([v.field for v in wrong.exception.field_violations], ["queries[0].state"])
 
     def test_model_only_session_has_no_agent(self) -> None:
         self.client.create_session("model", linear.options("none"))
@@ -214,20 +216,20 @@ class SnapshotTest(DaemonTest):
         with self.client.control_loop("lin", "robot") as loop:
             first = linear.drive(loop, episodes=5, steps=4, seed=1)
         snapshot = self.client.create_snapshot("lin", "five")
-        self.assertEqual((snapshot.name, snapshot.session_name, snapshot.memory_size), ("five", "lin", len(first)))
+        self.assertEqual((snapshot.name, snapshot.session_name, snapshot.logged_transitions), ("five", "lin", len(first)))
         self.assertEqual([s.name for s in self.client.list_snapshots()], ["five"])
 
         with self.client.control_loop("lin", "robot") as loop:
             linear.drive(loop, episodes=5, steps=4, seed=2)
-        self.assertEqual(self.client.stats("lin").memory_size, 2 * len(first))
+        self.assertEqual(self.client.stats("lin").memory_samples, 2 * len(first))
 
         copy = self.client.restore_snapshot("five", new_session="copy")
         self.assertEqual(copy.name, "copy")
         self.assertEqual(copy.options, self.client.get_session("lin").options)
-        self.assertEqual(self.client.stats("copy").memory_size, len(first))
+        self.assertEqual(self.client.stats("copy").memory_samples, len(first))
 
         self.client.restore_snapshot("five", replace="lin")
-        self.assertEqual(self.client.stats("lin").memory_size, len(first))
+        self.assertEqual(self.client.stats("lin").memory_samples, len(first))
 
         self.client.delete_snapshot("five")
         self.assertEqual(self.client.list_snapshots(), [])

@@ -93,7 +93,7 @@ class NumberingTest(DaemonTest):
         self.assertEqual(loop.reconnect(), -1)  # nothing to resend
         linear.drive(loop, episodes=1, steps=2, seed=3)
         loop.close()
-        self.assertEqual(self.client.stats("lin").log_size, 2)
+        self.assertEqual(self.client.stats("lin").logged_transitions, 2)
 
     def test_a_hung_daemon_is_a_deadline_per_step(self) -> None:
         client = dynamem.Client(self.daemon.address, timeout=1.0)
@@ -114,7 +114,7 @@ class NumberingTest(DaemonTest):
         self.assertIn(reconnect_within(loop, 10), (0, 1))
         loop.end([1.0, 0.05], -1.0, terminal=False)
         loop.close()
-        self.assertEqual(self.client.stats("lin").log_size, 2)
+        self.assertEqual(self.client.stats("lin").logged_transitions, 2)
 
     def test_remote_agent_takes_the_older_gym_api(self) -> None:
         class OldGym:
@@ -212,8 +212,8 @@ class RestartTest(DaemonTest):
         self.assertEqual(client_state.control_last_step, loop.last_step)
         self.assertEqual(client_state.control_durable_step, loop.last_step)
         stats = self.client.stats("lin")
-        self.assertEqual(stats.log_size, transitions)  # none lost, none stored twice
-        self.assertEqual(stats.memory_size + stats.repeats, transitions)
+        self.assertEqual(stats.logged_transitions, transitions)  # none lost, none stored twice
+        self.assertEqual(stats.memory_samples + stats.repeats, transitions)
 
     def test_remote_agent_rides_through_a_restart(self) -> None:
         def kill_after_second(index: int, episode: dynamem.Episode) -> None:
@@ -226,7 +226,7 @@ class RestartTest(DaemonTest):
         )
         self.assertEqual([e.steps for e in episodes], [6] * 5)
         self.assertFalse(any(e.terminated for e in episodes))
-        self.assertEqual(self.client.stats("lin").log_size, 30)
+        self.assertEqual(self.client.stats("lin").logged_transitions, 30)
         self.assertEqual(self.client.get_client("lin", "env").control_last_step, 35)
 
     def test_close_after_a_break_wants_a_reconnect(self) -> None:
@@ -243,7 +243,7 @@ class RestartTest(DaemonTest):
         reconnect_within(loop, 20)
         loop.end([1.5, 0.15], -2.25, terminal=False)
         loop.close()
-        self.assertEqual(self.client.stats("lin").log_size, 3)
+        self.assertEqual(self.client.stats("lin").logged_transitions, 3)
 
 
 if __name__ == "__main__":

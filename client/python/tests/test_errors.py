@@ -123,15 +123,16 @@ class DetailsTest(unittest.TestCase):
 
     def test_every_call_carries_the_token_and_session_calls_the_session(self) -> None:
         self.client.get_session("arm")
-        self.client.get_session("bras articulé 100%")
+        self.client.get_session("bras articulé")
         self.client.list_sessions()
         calls = [(method, dict(metadata)) for method, metadata in self.server.servicer.metadata]
         self.assertEqual([m for m, _ in calls], ["GetSession", "GetSession", "ListSessions"])
         for _, metadata in calls:
             self.assertEqual(metadata["authorization"], "Bearer s3cret")
         self.assertEqual(calls[0][1]["dynamem-session"], "arm")
-        # Outside printable ASCII (and '%') as percent-encoded UTF-8.
-        self.assertEqual(calls[1][1]["dynamem-session"], "bras articul%C3%A9 100%25")
+        # A name that is not one (outside printable ASCII without spaces) goes without it: the
+        # daemon refuses the name itself.
+        self.assertNotIn("dynamem-session", calls[1][1])
         self.assertNotIn("dynamem-session", calls[2][1])
 
     def test_a_token_must_be_printable_ascii(self) -> None:

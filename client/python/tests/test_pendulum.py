@@ -62,7 +62,7 @@ class LearningTest(DaemonTest):
         stats = self.client.stats("ps")
         self.assertEqual(stats.episodes, TRIALS)
         self.assertEqual(stats.steps, sum(e.steps for e in episodes))
-        self.assertEqual(stats.log_size, stats.steps)
+        self.assertEqual(stats.logged_transitions, stats.steps)
 
         # Seeded: a second session learns exactly the same.
         self.assertEqual(self.learn("again"), episodes)

@@ -27,7 +27,7 @@ class SessionFileTest(DaemonTest):
 
     def assert_same_session(self, name: str, original: str = "lin") -> None:
         self.assertEqual(self.client.get_session(name).options, self.client.get_session(original).options)
-        self.assertEqual(self.client.stats(name).memory_size, self.client.stats(original).memory_size)
+        self.assertEqual(self.client.stats(name).memory_samples, self.client.stats(original).memory_samples)
         mine, theirs = (self.client.predict(s, QUERIES, ACTIONS) for s in (name, original))
         np.testing.assert_array_equal(mine.next_state, theirs.next_state)
         np.testing.assert_array_equal(mine.next_state_interval, theirs.next_state_interval)
@@ -42,7 +42,7 @@ class SessionFileTest(DaemonTest):
             self.assertEqual(f.read(12), b"DYNAMEM\0" + struct.pack("<I", 1))
         with SessionFileReader(path) as file:
             self.assertEqual(file.header.name, "lin")
-            self.assertEqual(file.header.memory_size, len(self.sent))
+            self.assertEqual(file.header.logged_transitions, len(self.sent))
             transitions = [t for chunk in file.batches() for t in chunk.transitions.transitions]
         # In memory order, each exactly as the loop sent it.
         self.assertEqual(
