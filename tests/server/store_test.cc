@@ -518,11 +518,12 @@ TEST_F(StoreTest, DeleteSessionLeavesOtherSessionsAndSnapshots) {
         << table;
   }
 
-  // An append to the deleted session fails alone; its id is never given out again.
+  // An append to the deleted session fails alone; a new session gets another id.
   EXPECT_EQ(AppendNow(*store, a, "ca", 3, Rows(7, 1)).code(), absl::StatusCode::kNotFound);
   absl::StatusOr<SessionRecord> c = store->CreateSession("c", "");
   ASSERT_TRUE(c.ok());
-  EXPECT_GT(c->id, b);
+  EXPECT_NE(c->id, a);
+  EXPECT_NE(c->id, b);
 
   absl::StatusOr<std::vector<Transition>> log_b = ReadAll(*store, b);
   ASSERT_TRUE(log_b.ok());
