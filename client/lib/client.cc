@@ -65,6 +65,20 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   return std::unique_ptr<Client>(new Client(options, std::move(channel)));
 }
 
+template <typename Request, typename Response, typename Item>
+absl::Status Client::ListAll(UnaryMethod<Request, Response> method,
+                             google::protobuf::RepeatedPtrField<Item>* (Response::*items)(),
+                             std::vector<Item>* out) const {
+  Request request;
+  do {
+    Response response;
+    if (absl::Status s = Call(method, request, &response); !s.ok()) return s;
+    for (Item& item : *(response.*items)()) out->push_back(std::move(item));
+    request.set_page_token(response.next_page_token());
+  } while (!request.page_token().empty());
+  return absl::OkStatus();
+}
+
 template <typename Request, typename Response>
 absl::Status Client::Call(UnaryMethod<Request, Response> method, const Request& request,
                           Response* response) const {
@@ -98,11 +112,13 @@ absl::StatusOr<v1::Session> Client::GetSession(const v1::SessionRef& session) co
 }
 
 absl::StatusOr<std::vector<v1::Session>> Client::ListSessions() const {
-  v1::ListSessionsResponse response;
-  if (absl::Status s = Call(&Stub::ListSessions, v1::ListSessionsRequest(), &response); !s.ok()) {
+  std::vector<v1::Session> sessions;
+  if (absl::Status s = ListAll(&Stub::ListSessions, &v1::ListSessionsResponse::mutable_sessions,
+                               &sessions);
+      !s.ok()) {
     return s;
   }
-  return ToVector(response.mutable_sessions());
+  return sessions;
 }
 
 absl::Status Client::DeleteSession(const v1::SessionRef& session) const {
@@ -191,11 +207,13 @@ absl::StatusOr<v1::Snapshot> Client::CreateSnapshot(const v1::SessionRef& sessio
 }
 
 absl::StatusOr<std::vector<v1::Snapshot>> Client::ListSnapshots() const {
-  v1::ListSnapshotsResponse response;
-  if (absl::Status s = Call(&Stub::ListSnapshots, v1::ListSnapshotsRequest(), &response); !s.ok()) {
+  std::vector<v1::Snapshot> snapshots;
+  if (absl::Status s = ListAll(&Stub::ListSnapshots,
+                               &v1::ListSnapshotsResponse::mutable_snapshots, &snapshots);
+      !s.ok()) {
     return s;
   }
-  return ToVector(response.mutable_snapshots());
+  return snapshots;
 }
 
 absl::StatusOr<v1::Session> Client::RestoreSnapshot(const std::string& snapshot,

@@ -65,6 +65,7 @@ class Client {
   absl::StatusOr<v1::Session> CreateSession(const std::string& name,
                                             const v1::SessionOptions& options) const;
   absl::StatusOr<v1::Session> GetSession(const v1::SessionRef& session) const;
+  // Every session (all pages), in name order.
   absl::StatusOr<std::vector<v1::Session>> ListSessions() const;
   // Deletes the session, its memory and its checkpoint (its snapshots are kept).
   absl::Status DeleteSession(const v1::SessionRef& session) const;
@@ -86,6 +87,7 @@ class Client {
   // Snapshots: named point-in-time copies of a session.
   absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::SessionRef& session,
                                               const std::string& name) const;
+  // Every snapshot (all pages), in name order.
   absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots() const;
   // Into a new session called `new_session`.
   absl::StatusOr<v1::Session> RestoreSnapshot(const std::string& snapshot,
@@ -122,6 +124,11 @@ class Client {
                                                           Response*);
 
   Client(const ClientOptions& options, std::shared_ptr<grpc::Channel> channel);
+  // Every page of a List call, into `out`.
+  template <typename Request, typename Response, typename Item>
+  absl::Status ListAll(UnaryMethod<Request, Response> method,
+                       google::protobuf::RepeatedPtrField<Item>* (Response::*items)(),
+                       std::vector<Item>* out) const;
   // A unary call with the per-call deadline, its status converted.
   template <typename Request, typename Response>
   absl::Status Call(UnaryMethod<Request, Response> method, const Request& request,

@@ -1,12 +1,15 @@
 #include "server/service/dynamem_service.h"
 
+#include <algorithm>
 #include <deque>
+#include <iterator>
 #include <optional>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/functional/function_ref.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "proto/convert/session_metadata.h"
 #include "server/service/grpc_status.h"
@@ -56,6 +59,29 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
                                                   : CheckRouted(*context, SessionNameOf(request));
   reactor->Finish(ToGrpcStatus(status.ok() ? handler() : status));
   return reactor;
+}
+
+const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
+const std::string& Name(const v1::Snapshot& snapshot) { return snapshot.name(); }
+
+// A page of `items` (sorted by name) after `page_token`: what a List call answers. The token is
+// the last name of the previous page, base64-encoded (opaque to clients).
+template <typename Item, typename Add>
+absl::Status Page(const std::vector<Item>& items, uint32_t page_size,
+                  const std::string& page_token, std::string* next_page_token, Add add) {
+  constexpr uint32_t kDefaultPageSize = 100, kMaxPageSize = 1000;
+  const uint32_t size = page_size == 0 ? kDefaultPageSize : std::min(page_size, kMaxPageSize);
+  std::string after;
+  if (!page_token.empty() && !absl::WebSafeBase64Unescape(page_token, &after)) {
+    return InvalidField("page_token", "is not a token this daemon gave");
+  }
+  auto it = std::upper_bound(items.begin(), items.end(), after,
+                             [](const std::string& name, const Item& item) {
+                               return name < Name(item);
+                             });
+  for (uint32_t n = 0; it != items.end() && n < size; ++it, ++n) add(*it);
+  if (it != items.end()) *next_page_token = absl::WebSafeBase64Escape(Name(*std::prev(it)));
+  return absl::OkStatus();
 }
 
 // Finishes a stream that begins after SIGTERM before it does anything (see Unary); true if so.
@@ -444,10 +470,10 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                                                        const v1::ListSessionsRequest* request,
                                                        v1::ListSessionsResponse* response) {
   return Unary(this, context, *request, [&]() -> absl::Status {
-    for (const std::shared_ptr<Session>& s : manager_->List()) {
-      *response->add_sessions() = s->ToProto();
-    }
-    return absl::OkStatus();
+    return Page(manager_->List(), request->page_size(), request->page_token(),
+                response->mutable_next_page_token(), [&](const std::shared_ptr<Session>& s) {
+                  *response->add_sessions() = s->ToProto();
+                });
   });
 }
 
@@ -544,8 +570,9 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
   return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
-    for (v1::Snapshot& s : *snapshots) *response->add_snapshots() = std::move(s);
-    return absl::OkStatus();
+    return Page(*snapshots, request->page_size(), request->page_token(),
+                response->mutable_next_page_token(),
+                [&](const v1::Snapshot& s) { *response->add_snapshots() = s; });
   });
 }
 

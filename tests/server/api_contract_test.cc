@@ -221,6 +221,46 @@ TEST_F(ApiContractTest, MetadataThatNamesAnotherSessionIsRefused) {
   EXPECT_EQ(ReasonOf(status), reason::kSessionMetadataMismatch);
 }
 
+TEST_F(ApiContractTest, ListsArePagedInNameOrder) {
+  const std::vector<std::string> names = {"e", "a", "d", "b", "c"};
+  for (const std::string& name : names)
+    ASSERT_TRUE(Create(name, Robot(1, v1::ALGORITHM_NONE)).ok());
+  std::vector<std::string> listed;
+  int pages = 0;
+  v1::ListSessionsRequest request;
+  request.set_page_size(2);
+  do {
+    grpc::ClientContext context;
+    v1::ListSessionsResponse response;
+    ASSERT_TRUE(stub_->ListSessions(&context, request, &response).ok());
+    EXPECT_LE(response.sessions_size(), 2);
+    for (const v1::Session& s : response.sessions()) listed.push_back(s.name());
+    request.set_page_token(response.next_page_token());
+    ++pages;
+  } while (!request.page_token().empty());
+  EXPECT_EQ(listed, (std::vector<std::string>{"a", "b", "c", "d", "e"}));
+  EXPECT_EQ(pages, 3);
+
+  grpc::ClientContext context;
+  request.set_page_token("not a token");
+  v1::ListSessionsResponse response;
+  EXPECT_EQ(FieldOf(Decoded(stub_->ListSessions(&context, request, &response))), "page_token");
+
+  // The client library reads every page.
+  ClientOptions options;
+  options.address = daemon_->address();
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  ASSERT_TRUE(client.ok());
+  for (int i = 0; i < 120; ++i) {
+    ASSERT_TRUE((*client)
+                    ->CreateSession(absl::StrCat("many-", 100 + i), Robot(1, v1::ALGORITHM_NONE))
+                    .ok());
+  }
+  absl::StatusOr<std::vector<v1::Session>> all = (*client)->ListSessions();
+  ASSERT_TRUE(all.ok());
+  EXPECT_EQ(all->size(), 125u);
+}
+
 // One episode of `steps` transitions through `loop`, on a made-up trajectory.
 void RunEpisode(ControlLoop& loop, int steps) {
   std::vector<double> state = {0.3, -0.4};

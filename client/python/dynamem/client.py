@@ -183,7 +183,8 @@ class Client:
         return self._unary(self._stub.GetSession, pb.GetSessionRequest(session=self._ref(session)), session)
 
     def list_sessions(self) -> List[pb.Session]:
-        return list(self._unary(self._stub.ListSessions, pb.ListSessionsRequest()).sessions)
+        """Every session, in name order (all pages)."""
+        return self._list_all(self._stub.ListSessions, pb.ListSessionsRequest, "sessions")
 
     def delete_session(self, session: str) -> None:
         """Deletes the session, its memory and its checkpoint (its snapshots are kept)."""
@@ -270,7 +271,18 @@ class Client:
         return self._unary(self._stub.CreateSnapshot, request, session)
 
     def list_snapshots(self) -> List[pb.Snapshot]:
-        return list(self._unary(self._stub.ListSnapshots, pb.ListSnapshotsRequest()).snapshots)
+        """Every snapshot, in name order (all pages)."""
+        return self._list_all(self._stub.ListSnapshots, pb.ListSnapshotsRequest, "snapshots")
+
+    def _list_all(self, method, request_type, field: str) -> list:
+        items: list = []
+        token = ""
+        while True:
+            response = self._unary(method, request_type(page_token=token))
+            items.extend(getattr(response, field))
+            token = response.next_page_token
+            if not token:
+                return items
 
     def restore_snapshot(self, snapshot: str, *, new_session: Optional[str] = None, replace: Optional[str] = None) -> pb.Session:
         """Restores `snapshot` into a new session `new_session`, or over the existing session
