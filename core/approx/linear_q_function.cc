@@ -2,6 +2,7 @@
 
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <utility>
 
@@ -50,6 +51,7 @@ LinearQFunction::LinearQFunction(std::unique_ptr<Projector> projector,
     : projector_(std::move(projector)),
       num_actions_(options.num_actions),
       inv_active_(1.0 / projector_->num_active()),
+      max_weight_(std::numeric_limits<double>::max() / projector_->num_active()),
       weights_(static_cast<size_t>(projector_->num_features()) * options.num_actions) {
   std::mt19937_64 rng(options.seed);
   std::uniform_real_distribution<double> init(options.init_low, options.init_high);
@@ -83,9 +85,12 @@ double LinearQFunction::Update(const Features& features, int action, double targ
   const double delta = target - Value(features, action);
   const double step = alpha * delta;
   // All or nothing: a non-finite weight would poison every Q value that shares its tile, and
-  // the checkpoint it lands in could not be restored.
+  // the checkpoint it lands in could not be restored. A weight is also kept within
+  // max_weight_, so that the sum of a state's weights (its Q value) cannot overflow either.
   for (uint32_t f : features) {
-    if (!std::isfinite(weights_[static_cast<size_t>(f) * num_actions_ + action] + step)) {
+    if (!(std::abs(weights_[static_cast<size_t>(f) * num_actions_ + action] + step) <=
+          max_weight_)) {
+      ++refused_updates_;
       return delta;
     }
   }

@@ -12,8 +12,10 @@
 // [0, 1]" means; with the mean, Q starts in [0, 1] (about 0.5 +- 0.065 over 20 tilings), with
 // the sum it would start near n / 2 = 10. The thesis initialises the tiles, not Q, in [0, 1]
 // and does not say which convention it used; we take the mean so that Q's initial values stay
-// in the stated interval. (With hashing, two tilings of one state may share a weight; the step
-// of Q(s, a) is then larger than alpha * delta, in proportion to the collisions.)
+// in the stated interval. Per active feature the step is therefore alpha * delta, undivided; in
+// Sutton's sum convention that is alpha / num_tilings per weight. (With hashing, two tilings of
+// one state may share a weight; the step of Q(s, a) is then larger than alpha * delta, in
+// proportion to the collisions.)
 #ifndef DYNAMEM_CORE_APPROX_LINEAR_Q_FUNCTION_H_
 #define DYNAMEM_CORE_APPROX_LINEAR_Q_FUNCTION_H_
 
@@ -59,6 +61,7 @@ class LinearQFunction final : public QFunction {
   double Value(const Features& features, int action) const override;
   void Values(const Features& features, absl::Span<double> values) const override;
   double Update(const Features& features, int action, double target, double alpha) override;
+  int64_t refused_updates() const override { return refused_updates_; }
   // The bytes: the kind "LinearQFunction", num_features (u64), num_actions and num_active (u32),
   // then every weight feature-major. RestoreWeights checks the three sizes (INVALID_ARGUMENT)
   // and that every weight is finite (DATA_LOSS otherwise); the tile layout itself (bounds,
@@ -78,9 +81,11 @@ class LinearQFunction final : public QFunction {
   std::unique_ptr<Projector> projector_;
   int num_actions_;
   double inv_active_;  // 1 / num_active
+  double max_weight_;  // the largest |weight| an update may leave: DBL_MAX / num_active
   // Feature-major (the actions of one feature are adjacent): Values reads one cache line per
   // active feature.
   std::vector<double> weights_;
+  int64_t refused_updates_ = 0;
 };
 
 }  // namespace dynamem

@@ -35,9 +35,12 @@ class QFunction {
   // Q(s, a) for every action into `values` (num_actions entries).
   virtual void Values(const Features& features, absl::Span<double> values) const = 0;
   // The TD update towards `target`: delta = target - Q(s, action) and Q(s, action) moves by
-  // alpha * delta. Returns delta (prioritized sweeping queues on |delta|). The weights stay
-  // finite: an update that would overflow one (huge finite rewards) is not made.
+  // alpha * delta. Returns delta (prioritized sweeping queues on |delta|). The weights and the
+  // values stay finite: an update that would overflow one (huge finite rewards, a diverging
+  // planner) is not made, and counted in refused_updates.
   virtual double Update(const Features& features, int action, double target, double alpha) = 0;
+  // Updates refused so far because a weight would not have stayed finite.
+  virtual int64_t refused_updates() const { return 0; }
 
   // Appends the learned weights, with the sizes they fit, to `*out`, in the exact encoding of
   // core/util/checkpoint_codec.h. The structure (the projector, the action set) is not saved:

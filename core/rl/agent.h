@@ -7,6 +7,7 @@
 #define DYNAMEM_CORE_RL_AGENT_H_
 
 #include <cstdint>
+#include <limits>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -19,6 +20,14 @@ struct AgentCounters {
   int64_t real_updates = 0;     // value-function updates from real transitions
   int64_t model_updates = 0;    // value-function updates from accepted model answers
   int64_t model_discarded = 0;  // model answers discarded (prediction interval over its limit)
+  // Not in the agent's checkpoints (they restart with a restored agent):
+  // TD updates refused because a weight would have left the finite doubles (a runaway value
+  // function: a diverging planner, or rewards too large); the value function is then unchanged.
+  int64_t refused_updates = 0;
+  // The least and the largest Q(s, a) an update left (real or model updates), infinite before
+  // the first: a value outside the range of possible returns shows divergence.
+  double q_min = std::numeric_limits<double>::infinity();
+  double q_max = -std::numeric_limits<double>::infinity();
 };
 
 class Agent {

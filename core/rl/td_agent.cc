@@ -163,8 +163,7 @@ absl::Status TdAgent::Learn(Episode& episode) {
     return RunPlan(context);
   }
   ++counters_.real_updates;
-  const double delta =
-      q_->Update(episode.features_, episode.action_, episode.pending_target_, options_.alpha);
+  const double delta = Apply(episode.features_, episode.action_, episode.pending_target_);
   context.has_transition = true;
   context.state = episode.state_;
   context.action = episode.action_;
@@ -248,7 +247,17 @@ double TdAgent::BootstrapValue(absl::Span<const double> state) {
 
 double TdAgent::UpdateTowards(absl::Span<const double> state, int action, double target) {
   q_->Encode(state, &plan_features_);
-  return q_->Update(plan_features_, action, target, options_.alpha);
+  return Apply(plan_features_, action, target);
+}
+
+double TdAgent::Apply(const Features& features, int action, double target) {
+  const int64_t refused = q_->refused_updates();
+  const double delta = q_->Update(features, action, target, options_.alpha);
+  counters_.refused_updates += q_->refused_updates() - refused;
+  const double value = q_->Value(features, action);
+  counters_.q_min = std::min(counters_.q_min, value);
+  counters_.q_max = std::max(counters_.q_max, value);
+  return delta;
 }
 
 double TdAgent::ModelUpdateTowards(absl::Span<const double> state, int action, double target) {

@@ -251,8 +251,11 @@ class TdAgent : public Agent {
   int Decide(Episode& episode, double reward, absl::Span<const double> next_state, bool terminal,
              bool trial_continues);
   absl::Status RunPlan(const PlanContext& context);
-  // Q(state, action) towards `target` (encodes `state`); returns delta. Counts nothing.
+  // Q(state, action) towards `target` (encodes `state`); returns delta. Counts no update.
   double UpdateTowards(absl::Span<const double> state, int action, double target);
+  // Every TD update goes through here: the update, then the refusal count and the Q range of
+  // the counters.
+  double Apply(const Features& features, int action, double target);
 
   TdAgentOptions options_;
   std::unique_ptr<QFunction> q_;
