@@ -29,6 +29,13 @@ absl::Status StateSpace::Validate() const {
   return absl::OkStatus();
 }
 
+double StateSpace::Wrap(int d, double x) const {
+  if (!is_periodic(d) || (x >= lower[d] && x < upper[d])) return x;
+  const double period = upper[d] - lower[d];
+  const double wrapped = x - period * std::floor((x - lower[d]) / period);
+  return wrapped < upper[d] ? wrapped : lower[d];
+}
+
 void SampleUniformState(const StateSpace& space, std::mt19937_64& rng, absl::Span<double> state) {
   assert(static_cast<int>(state.size()) == space.dim());
   for (int d = 0; d < space.dim(); ++d) {

@@ -23,6 +23,8 @@ struct StateSpace {
 
   int dim() const { return static_cast<int>(lower.size()); }
   bool is_periodic(int d) const { return !periodic.empty() && periodic[d]; }
+  // x wrapped into [lower[d], upper[d]) when dimension d is periodic, else x itself.
+  double Wrap(int d, double x) const;
 
   // OK when lower and upper have the same length >= 1, every lower < upper (finite), and periodic
   // is empty or has one entry per dimension; the message names the field and index.
