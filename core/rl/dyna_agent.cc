@@ -33,7 +33,7 @@ absl::Status DynaAgent::PlanWithModel(const PlanContext& context, PlanningBudget
       continue;
     }
     NotifyModelUpdate(state_, action);
-    ModelUpdate(state_, action, answer->reward, next_state_, answer->terminal);
+    ModelUpdate(state_, action, answer->reward, next_state_, answer->termination_probability);
   }
   return absl::OkStatus();
 }

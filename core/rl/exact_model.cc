@@ -53,6 +53,7 @@ absl::StatusOr<ModelAnswer> ExactModel::Predict(absl::Span<const double> state, 
   answer.accepted = true;
   answer.reward = task_->Reward(state, action, next_state);
   answer.terminal = task_->IsTerminal(next_state);
+  answer.termination_probability = answer.terminal ? 1.0 : 0.0;
   return answer;
 }
 

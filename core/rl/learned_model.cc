@@ -146,6 +146,10 @@ absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, d
                                    absl::Span<const double> next_state, bool terminal) {
   if (absl::Status s = CheckAction(action); !s.ok()) return s;
   const size_t d = static_cast<size_t>(task_->state_dim());
+  if (std::isfinite(reward)) {
+    reward_min_ = std::min(reward_min_, reward);
+    reward_max_ = std::max(reward_max_, reward);
+  }
   const uint64_t hash = HashOf(state, action, reward, next_state);
   if (state.size() == d && next_state.size() == d &&
       stored_.contains(Candidate{hash, state, action, reward, next_state})) {
@@ -166,7 +170,7 @@ absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, d
     ++first_stored_id_;
   }
   assert(*id == first_stored_id_ + stored_keys_.size());
-  stored_keys_.push_back({hash, action});
+  stored_keys_.push_back({hash, action, terminal});
   stored_.insert(*id);
   return absl::OkStatus();
 }
@@ -197,9 +201,79 @@ absl::StatusOr<ModelAnswer> LearnedModel::Predict(absl::Span<const double> state
   }
   std::copy(mean.begin(), mean.begin() + d, next_state.begin());
   answer.accepted = true;
-  answer.reward = options_.known_reward ? task_->Reward(state, action, next_state) : mean[d];
-  answer.terminal = task_->IsTerminal(next_state);
+  const bool task_terminal = task_->IsTerminal(next_state);
+  const double share = task_terminal ? 0.0 : TerminationShare(scratch.prediction.neighbors);
+  answer.termination_probability = task_terminal ? 1.0 : share;
+  answer.terminal = task_terminal || share > 0.5;
+  answer.reward = options_.known_reward
+                      ? KnownReward(state, action, next_state, scratch.prediction.neighbors, share)
+                      : Clamped(mean[d]);
   return answer;
+}
+
+double LearnedModel::KnownReward(absl::Span<const double> state, int action,
+                                 absl::Span<const double> next_state,
+                                 absl::Span<const SampleId> neighbors, double share) const {
+  const double known = task_->Reward(state, action, next_state);
+  if (share == 0.0) return known;
+  // The task's reward of a step that goes on, and the terminal neighbours' own rewards for the
+  // share that ends: the task cannot tell which failure the model predicts.
+  const Memory& forward = transitions_->forward_memory();
+  const size_t d = static_cast<size_t>(task_->state_dim());
+  double sum = 0.0;
+  int terminal = 0;
+  for (SampleId id : neighbors) {
+    if (!stored_key(id).terminal) continue;
+    sum += forward.output(id)[d];
+    ++terminal;
+  }
+  return (1.0 - share) * known + share * (sum / terminal);
+}
+
+double LearnedModel::Clamped(double reward) const {
+  if (!options_.clamp_reward || !(reward_min_ <= reward_max_)) return reward;
+  return std::clamp(reward, reward_min_, reward_max_);
+}
+
+double LearnedModel::TerminationShare(absl::Span<const SampleId> neighbors) const {
+  if (!options_.learn_termination || neighbors.empty()) return 0.0;
+  int terminal = 0;
+  for (SampleId id : neighbors) terminal += stored_key(id).terminal ? 1 : 0;
+  return static_cast<double>(terminal) / static_cast<double>(neighbors.size());
+}
+
+bool LearnedModel::SampleVisitedState(std::mt19937_64& rng, absl::Span<double> state) const {
+  if (stored_keys_.empty()) return false;
+  const SampleId id =
+      first_stored_id_ + std::uniform_int_distribution<SampleId>(
+                             0, static_cast<SampleId>(stored_keys_.size()) - 1)(rng);
+  const absl::Span<const double> input = transitions_->forward_memory().input(id);
+  std::copy(input.begin(), input.begin() + state.size(), state.begin());
+  return true;
+}
+
+absl::StatusOr<bool> LearnedModel::LeadInReward(absl::Span<const double> lead_in, int action,
+                                                absl::Span<const SampleId> neighbors,
+                                                double* reward, double* interval) const {
+  Scratch& scratch = ThreadScratch();
+  const Memory& forward_memory = transitions_->forward_memory();
+  scratch.neighbors.clear();
+  for (SampleId id : neighbors) {
+    scratch.neighbors.push_back(
+        Neighbor{id, 0.0, forward_memory.input(id).data(), forward_memory.output(id).data()});
+  }
+  Query(lead_in, action, &scratch.query);
+  if (absl::Status s = transitions_->forward_model().PredictFromNeighbors(
+          scratch.query, scratch.neighbors, &scratch.reward);
+      !s.ok()) {
+    return s;
+  }
+  const int d = task_->state_dim();
+  const Prediction& forward = scratch.reward;
+  if (forward.verdict == Verdict::kNoAnswer || !std::isfinite(forward.mean[d])) return false;
+  *reward = Clamped(forward.mean[d]);
+  *interval = forward.interval[d];
+  return true;
 }
 
 absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
@@ -218,6 +292,7 @@ absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
     lead_in.action = a;
     lead_in.accepted = false;
     lead_in.reward = 0.0;
+    lead_in.termination_probability = 0.0;
     Query(target, a, &scratch.query);
     if (absl::Status s = transitions_->inverse_model().Predict(scratch.query, &scratch.prediction);
         !s.ok()) {
@@ -228,36 +303,80 @@ absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
       continue;
     }
     lead_in.state.assign(scratch.prediction.mean.begin(), scratch.prediction.mean.end());
+    lead_in.termination_probability = TerminationShare(scratch.prediction.neighbors);
     if (options_.known_reward) {
-      lead_in.reward = task_->Reward(lead_in.state, a, target);
+      lead_in.reward = KnownReward(lead_in.state, a, target, scratch.prediction.neighbors,
+                                   lead_in.termination_probability);
       lead_in.accepted = true;
       continue;
     }
-    // The reward of s-bar --a--> target: the forward model's fit at (s-bar, a) over the
-    // transitions the lead-in was regressed from (the same ids in the forward memory), which
-    // saves a second search.
-    const Memory& forward_memory = transitions_->forward_memory();
-    scratch.neighbors.clear();
-    for (SampleId id : scratch.prediction.neighbors) {
-      scratch.neighbors.push_back(
-          Neighbor{id, 0.0, forward_memory.input(id).data(), forward_memory.output(id).data()});
-    }
-    Query(lead_in.state, a, &scratch.query);
-    if (absl::Status s = transitions_->forward_model().PredictFromNeighbors(
-            scratch.query, scratch.neighbors, &scratch.reward);
-        !s.ok()) {
-      return s;
-    }
-    const Prediction& forward = scratch.reward;
-    if (forward.verdict == Verdict::kNoAnswer ||
-        !(forward.interval[d] <= options_.reward_interval_limit) ||
-        !std::isfinite(forward.mean[d])) {
-      continue;
-    }
-    lead_in.reward = forward.mean[d];
-    lead_in.accepted = true;
+    double interval = 0.0;
+    absl::StatusOr<bool> answered =
+        LeadInReward(lead_in.state, a, scratch.prediction.neighbors, &lead_in.reward, &interval);
+    if (!answered.ok()) return answered.status();
+    lead_in.accepted = *answered && interval <= options_.reward_interval_limit;
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<ForwardAnswer> LearnedModel::Describe(absl::Span<const double> state,
+                                                     int action) const {
+  if (absl::Status s = CheckAction(action); !s.ok()) return s;
+  const int d = task_->state_dim();
+  if (absl::Status s = CheckFiniteVector(state, d, "LearnedModel::Describe state"); !s.ok()) {
+    return s;
+  }
+  std::vector<double> query;
+  Query(state, action, &query);
+  ForwardAnswer answer;
+  if (absl::Status s = transitions_->forward_model().Predict(query, &answer.prediction); !s.ok()) {
+    return s;
+  }
+  const Prediction& p = answer.prediction;
+  if (p.verdict == Verdict::kNoAnswer) return answer;
+  const absl::Span<const double> next_state = absl::MakeConstSpan(p.mean).first(d);
+  const bool task_terminal = task_->IsTerminal(next_state);
+  const double share = task_terminal ? 0.0 : TerminationShare(p.neighbors);
+  answer.termination_probability = task_terminal ? 1.0 : share;
+  answer.reward = options_.known_reward ? KnownReward(state, action, next_state, p.neighbors, share)
+                                        : Clamped(p.mean[d]);
+  return answer;
+}
+
+absl::StatusOr<std::vector<LeadInAnswer>> LearnedModel::DescribeLeadIns(
+    absl::Span<const double> target) const {
+  if (absl::Status s = transitions_->CheckLeadIns("LearnedModel::DescribeLeadIns"); !s.ok()) {
+    return s;
+  }
+  const int d = task_->state_dim();
+  if (absl::Status s = CheckFiniteVector(target, d, "LearnedModel::DescribeLeadIns target");
+      !s.ok()) {
+    return s;
+  }
+  std::vector<LeadInAnswer> answers(task_->num_actions());
+  std::vector<double> query;
+  for (int a = 0; a < task_->num_actions(); ++a) {
+    LeadInAnswer& answer = answers[a];
+    answer.action = a;
+    Query(target, a, &query);
+    if (absl::Status s = transitions_->inverse_model().Predict(query, &answer.state); !s.ok()) {
+      return s;
+    }
+    if (answer.state.verdict == Verdict::kNoAnswer) continue;
+    const bool task_terminal = task_->IsTerminal(target);
+    const double share = task_terminal ? 0.0 : TerminationShare(answer.state.neighbors);
+    answer.termination_probability = task_terminal ? 1.0 : share;
+    if (options_.known_reward) {
+      answer.reward = KnownReward(answer.state.mean, a, target, answer.state.neighbors, share);
+      answer.reward_answered = true;
+      continue;
+    }
+    absl::StatusOr<bool> answered = LeadInReward(answer.state.mean, a, answer.state.neighbors,
+                                                 &answer.reward, &answer.reward_interval);
+    if (!answered.ok()) return answered.status();
+    answer.reward_answered = *answered;
+  }
+  return answers;
 }
 
 }  // namespace dynamem

@@ -2,9 +2,11 @@
 // TransitionModel over every real transition, answering the forward (s, a) -> (s', r) with K = 5
 // neighbours and the lead-ins of Algorithm 5 through the inverse (s', a) -> s model, each held to
 // the interval limit of Section 4-3-1. The agent knows neither the dynamics nor the reward: the
-// reward is predicted by the model (the known reward function is an option); the goal test on
-// a predicted state is the task's, since the agent is told when a trial ends. A transition that
-// is already stored bit for bit is not stored again (see Observe).
+// reward is predicted by the model (the known reward function is an option, and so is clamping
+// a predicted reward to the range observed); the goal test on a predicted state is the task's,
+// and optionally also the share of the neighbours whose transition ended the trial (a failure
+// the task does not describe). A transition that is already stored bit for bit is not stored
+// again (see Observe).
 // Borrows the task (it must outlive the model); owns its TransitionModel. Thread safety: Observe,
 // DeferIndexing and IndexDeferred need exclusive access; Predict and LeadIns may run concurrently
 // (per-thread scratch).
@@ -43,7 +45,8 @@ struct LearnedModelOptions {
   // >= 0.
   double reward_interval_limit = std::numeric_limits<double>::infinity();
   // False (default): the reward of a model transition is the model's prediction. True: the task's
-  // reward function of (s, a, predicted s').
+  // reward function of (s, a, predicted s'), with learn_termination blended with the rewards of
+  // the neighbours that ended their trial (see KnownReward).
   bool known_reward = false;
   // Distance over [s, u] (u the action's input vector). Default the unscaled 1-norm on
   // [theta, omega, u], as in the thesis; the action's spacing (3 V for the pendulum) then keeps
@@ -64,6 +67,36 @@ struct LearnedModelOptions {
   // lead-in queries). False: forward answers only, enough for Dyna and Look-Ahead Dyna, with
   // half the memory and insert work; LeadIns is then FAILED_PRECONDITION.
   bool lead_ins = true;
+  // False (default, the thesis): a predicted state ends the trial when the task says so. True:
+  // also when more than half of the K neighbours of the fit ended their trial (each stored
+  // transition keeps the `terminal` of Observe), so planning does not bootstrap past a failure
+  // the task cannot test (a host's robot reports failures the server knows nothing of). The
+  // share is ModelAnswer::termination_probability.
+  bool learn_termination = false;
+  // False (default, the thesis): a predicted reward is the fit's, extrapolation included. True:
+  // clamped to [the least, the largest] reward observed so far, so that a fit across a reward
+  // step (0 beside a failure's -1) cannot invent rewards outside the task's range.
+  bool clamp_reward = false;
+};
+
+// The forward answer in full, for a host's queries: the LLR prediction over [s', r] as fitted,
+// the reward as the agents use it (clamped, or the known one) and the termination probability.
+struct ForwardAnswer {
+  Prediction prediction;
+  double reward = 0.0;
+  double termination_probability = 0.0;
+};
+
+// A lead-in in full, for a host's queries: the lead-in state's LLR prediction and the reward of
+// the transition lead-in --action--> target (the forward fit over the same neighbours, clamped,
+// or the known reward, whose interval is 0); reward_answered is false when that fit failed.
+struct LeadInAnswer {
+  int action = 0;
+  Prediction state;
+  bool reward_answered = false;
+  double reward = 0.0;
+  double reward_interval = 0.0;
+  double termination_probability = 0.0;
 };
 
 class LearnedModel final : public Model {
@@ -72,12 +105,13 @@ class LearnedModel final : public Model {
   static absl::StatusOr<std::unique_ptr<LearnedModel>> Create(const Task& task,
                                                               const LearnedModelOptions& options);
 
-  // Stores the real transition (`terminal` is not stored: the goal test is the task's), unless
-  // the identical transition is stored already. A converged policy on a deterministic system
-  // with a fixed start repeats its trajectory exactly, and K copies of one sample leave the LLR
-  // fit without a slope (core/model/linear_fit.h: identical or too few distinct inputs are
-  // degenerate): without this rule LA Dyna lost about 90% of its look-aheads along the learned
-  // trajectory. An exact repeat carries no information about a deterministic system.
+  // Stores the real transition with its `terminal` flag (read only with learn_termination),
+  // unless the identical transition is stored already (its flag is then not compared). A converged
+  // policy on a deterministic system with a fixed start repeats its trajectory exactly, and K
+  // copies of one sample leave the LLR fit without a slope (core/model/linear_fit.h: identical or
+  // too few distinct inputs are degenerate): without this rule LA Dyna lost about 90% of its
+  // look-aheads along the learned trajectory. An exact repeat carries no information about a
+  // deterministic system.
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
                        absl::Span<const double> next_state, bool terminal) override;
   // Bulk loading (a host replaying its stored transitions): Observe calls between DeferIndexing
@@ -100,11 +134,22 @@ class LearnedModel final : public Model {
   bool answers_lead_ins() const override { return transitions_->has_lead_ins(); }
   absl::Status LeadIns(absl::Span<const double> target,
                        std::vector<ModelLeadIn>* lead_ins) const override;
+  // A stored transition's start state, each stored transition equally likely.
+  bool SampleVisitedState(std::mt19937_64& rng, absl::Span<double> state) const override;
+
+  // Predict and LeadIns with everything the fits say, for a host (its Predict and LeadIn
+  // calls): INVALID_ARGUMENT on a bad action or state, FAILED_PRECONDITION for lead-ins
+  // without the lead-in memory.
+  absl::StatusOr<ForwardAnswer> Describe(absl::Span<const double> state, int action) const;
+  absl::StatusOr<std::vector<LeadInAnswer>> DescribeLeadIns(absl::Span<const double> target) const;
 
   const TransitionModel& transitions() const { return *transitions_; }
   size_t size() const { return transitions_->size(); }
   // Real transitions not stored because the identical one was.
   int64_t repeats() const { return repeats_; }
+  // The least and the largest reward observed (infinite before the first).
+  double reward_min() const { return reward_min_; }
+  double reward_max() const { return reward_max_; }
 
  private:
   LearnedModel(const Task& task, const LearnedModelOptions& options,
@@ -112,6 +157,22 @@ class LearnedModel final : public Model {
   absl::Status CheckAction(int action) const;
   // [state, input vector of `action`] into `query` (resized).
   void Query(absl::Span<const double> state, int action, std::vector<double>* query) const;
+  // A predicted reward as the agents use it: clamped with clamp_reward.
+  double Clamped(double reward) const;
+  // With known_reward: the task's reward of state --action--> next_state for the part 1 - share
+  // of the transition that goes on, the mean reward of the terminal `neighbors` for the `share`
+  // the model predicts to end the trial (the task's reward is that of a step that goes on).
+  double KnownReward(absl::Span<const double> state, int action,
+                     absl::Span<const double> next_state, absl::Span<const SampleId> neighbors,
+                     double share) const;
+  // The share of `neighbors` whose transition ended the trial (0 without learn_termination).
+  double TerminationShare(absl::Span<const SampleId> neighbors) const;
+  // The forward reward fit at (lead_in, action) over the transitions whose ids are `neighbors`
+  // (those the lead-in was regressed from) into *reward and *interval; false when it has no
+  // answer. Saves the second search of a lead-in.
+  absl::StatusOr<bool> LeadInReward(absl::Span<const double> lead_in, int action,
+                                    absl::Span<const SampleId> neighbors, double* reward,
+                                    double* interval) const;
 
   // The exact-repeat check: the stored transitions' ids in a hash set, found by a hash of the
   // transition [s, action index, r, s'] and told apart by comparing its values with those the
@@ -123,6 +184,7 @@ class LearnedModel final : public Model {
   struct StoredKey {  // what the forward memory does not hold of a stored transition
     uint64_t hash;
     int action;
+    bool terminal;
   };
   struct KeyHash {
     using is_transparent = void;
@@ -151,6 +213,8 @@ class LearnedModel final : public Model {
   absl::flat_hash_set<SampleId, KeyHash, KeyEq> stored_;
   std::vector<SampleId> evicted_;
   int64_t repeats_ = 0;
+  double reward_min_ = std::numeric_limits<double>::infinity();
+  double reward_max_ = -std::numeric_limits<double>::infinity();
 };
 
 }  // namespace dynamem

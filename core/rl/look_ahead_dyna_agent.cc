@@ -39,7 +39,7 @@ absl::Status LookAheadDynaAgent::PlanWithModel(const PlanContext& context, Plann
       continue;
     }
     NotifyModelUpdate(next_, b);
-    ModelUpdate(next_, b, answer->reward, next_next_, answer->terminal);
+    ModelUpdate(next_, b, answer->reward, next_next_, answer->termination_probability);
   }
   return absl::OkStatus();
 }

@@ -8,6 +8,7 @@
 #ifndef DYNAMEM_CORE_RL_MODEL_H_
 #define DYNAMEM_CORE_RL_MODEL_H_
 
+#include <random>
 #include <vector>
 
 #include "absl/container/inlined_vector.h"
@@ -23,8 +24,15 @@ struct ModelAnswer {
   bool accepted = false;
   // The reward of the transition, as the model predicts it (or the known reward function).
   double reward = 0.0;
-  // The predicted next state ends the trial (a goal state): its value is not bootstrapped.
+  // The predicted next state ends the trial: a goal or failure state by the task's test, or a
+  // learned termination probability over 0.5 (no trial goes on from it).
   bool terminal = false;
+  // The probability that the transition ends the trial: 0 or 1 by the task's test, or the share
+  // of terminal transitions among the neighbours (LearnedModelOptions::learn_termination). A
+  // model update bootstraps on (1 - p) gamma Q(s', a'): the expected target, which stays within
+  // the range of returns when the predicted reward does (a fit beside a failure predicts part
+  // of the failure's reward and, with it, part of the termination).
+  double termination_probability = 0.0;
 };
 
 // One candidate lead-in pair of Algorithm 5: `state` is predicted to lead to the target under
@@ -34,6 +42,11 @@ struct ModelLeadIn {
   bool accepted = false;
   // The reward of the transition state --action--> target, as the model predicts it.
   double reward = 0.0;
+  // The probability that the transition ends the trial (the target is terminal), learned as
+  // ModelAnswer::termination_probability; 0 without LearnedModelOptions::learn_termination (the
+  // task's test on the target is the agent's then). The lead-in's update bootstraps on
+  // (1 - p) gamma Q(target, a').
+  double termination_probability = 0.0;
   absl::InlinedVector<double, 4> state;
 };
 
@@ -63,6 +76,13 @@ class Model {
   // False when LeadIns can never answer (a learned model without its lead-in memory), so that
   // an agent that needs lead-ins can refuse the model when it is built.
   virtual bool answers_lead_ins() const { return true; }
+
+  // Writes a state the system visited (a stored transition's start state, drawn uniformly) into
+  // `state` (state_dim entries) and returns true; false when the model keeps no visited states
+  // (an exact model, or an empty memory), and `state` is then unchanged.
+  virtual bool SampleVisitedState(std::mt19937_64& rng, absl::Span<double> state) const {
+    return false;
+  }
 };
 
 }  // namespace dynamem

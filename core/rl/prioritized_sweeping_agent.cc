@@ -78,7 +78,8 @@ absl::Status PrioritizedSweepingAgent::PlanWithModel(const PlanContext& context,
   while (budget_left && !queue_.empty() && budget.Next()) {
     queue_.Pop(&popped_);
     if (absl::Status s = model().LeadIns(popped_.state, &lead_ins_); !s.ok()) return s;
-    // A popped goal state is not bootstrapped: reaching it ends the trial.
+    // A popped goal state is not bootstrapped: reaching it ends the trial; one the model learned
+    // to end trials is bootstrapped in proportion (ModelLeadIn::termination_probability).
     const bool terminal = task().IsTerminal(popped_.state);
     for (size_t i = 0; i < lead_ins_.size(); ++i) {
       if (i > 0 && !budget.Next()) {
@@ -92,7 +93,13 @@ absl::Status PrioritizedSweepingAgent::PlanWithModel(const PlanContext& context,
       }
       // The bootstrap value is read afresh for each lead-in: an earlier lead-in's update may
       // have moved it through shared tiles.
-      const double target = lead_in.reward + (terminal ? 0.0 : options().gamma * Bootstrap());
+      // Without a termination probability the expression is the thesis' agent's, kept as it
+      // was so that its results stay the same to the bit (a compiler may fuse multiply and add).
+      const double p = lead_in.termination_probability;
+      const double target =
+          p == 0.0 ? lead_in.reward + (terminal ? 0.0 : options().gamma * Bootstrap())
+                   : lead_in.reward +
+                         (terminal || p >= 1.0 ? 0.0 : (1.0 - p) * options().gamma * Bootstrap());
       NotifyModelUpdate(lead_in.state, lead_in.action);
       const double delta = ModelUpdateTowards(lead_in.state, lead_in.action, target);
       Insert(lead_in.state, lead_in.action, delta);

@@ -266,8 +266,15 @@ double TdAgent::ModelUpdateTowards(absl::Span<const double> state, int action, d
 }
 
 double TdAgent::ModelUpdate(absl::Span<const double> state, int action, double reward,
-                            absl::Span<const double> next_state, bool terminal) {
-  const double target = terminal ? reward : reward + options_.gamma * BootstrapValue(next_state);
+                            absl::Span<const double> next_state, double termination) {
+  double target = reward;
+  if (termination == 0.0) {
+    // The expression of the thesis' agents, kept as it was so that their results stay the same
+    // to the bit (a compiler may fuse its multiply and add).
+    target = reward + options_.gamma * BootstrapValue(next_state);
+  } else if (termination < 1.0) {
+    target = reward + (1.0 - termination) * options_.gamma * BootstrapValue(next_state);
+  }
   return ModelUpdateTowards(state, action, target);
 }
 

@@ -228,10 +228,12 @@ class TdAgent : public Agent {
   // One model update: Q(state, action) towards `target`; returns delta. Counted in
   // counters().model_updates.
   double ModelUpdateTowards(absl::Span<const double> state, int action, double target);
-  // One model update from the transition (state, action) -> (reward, next_state): the target is
-  // reward, plus gamma * BootstrapValue(next_state) unless `terminal`. Returns delta.
+  // One model update from the transition (state, action) -> (reward, next_state) that ends the
+  // trial with probability `termination` in [0, 1]: the target is reward, plus
+  // (1 - termination) gamma BootstrapValue(next_state) unless termination is 1 (no bootstrap).
+  // Returns delta.
   double ModelUpdate(absl::Span<const double> state, int action, double reward,
-                     absl::Span<const double> next_state, bool terminal);
+                     absl::Span<const double> next_state, double termination);
   // Counts a model answer that was discarded.
   void CountDiscarded() { ++counters_.model_discarded; }
 
