@@ -127,7 +127,7 @@ absl::StatusOr<std::unique_ptr<TdAgent>> MakeAgent(const AgentConfig& config, co
   switch (config.kind) {
     case AgentKind::kDyna:
     case AgentKind::kDynaExact:
-      agent = DynaAgent::Create(td, *std::move(q), std::move(model), task);
+      agent = DynaAgent::Create(td, *std::move(q), std::move(model), task, config.dyna);
       break;
     case AgentKind::kPs:
       agent =

@@ -12,6 +12,7 @@
 
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "core/rl/dyna_agent.h"
 #include "core/rl/dynamics.h"
 #include "core/rl/learned_model.h"
 #include "core/rl/model_based_agent.h"
@@ -71,6 +72,8 @@ struct AgentConfig {
   LearnedModelOptions model;
   // The queue of prioritized sweeping (bound, threshold).
   PrioritizedSweepingOptions ps;
+  // Where Dyna's planning starts (dyna and dyna-exact); default uniform, the thesis'.
+  DynaOptions dyna;
   // Optional, for the model-based agents: sees each model-generated (state, action) pair
   // (Figs. 4-6 and 4-13). Empty means none.
   ModelUpdateObserver on_model_update;

@@ -9,3 +9,4 @@ dynamem_test(model_agents_test SOURCES agent_factory_test.cc dyna_agent_test.cc 
 dynamem_test(q_iteration_test SOURCES q_iteration_test.cc LIBS dynamem_core)
 dynamem_test(agent_host_test SOURCES agent_episode_pendulum_test.cc agent_checkpoint_test.cc LIBS dynamem_core)
 dynamem_test(box_task_test SOURCES box_task_test.cc LIBS dynamem_core)
+dynamem_test(model_termination_test SOURCES model_termination_test.cc LIBS dynamem_core)
