@@ -1,4 +1,6 @@
 target_sources(dynamem_core PRIVATE
+  cart_pole.cc
+  mountain_car.cc
   pendulum.cc
   random_input.cc
   test_functions.cc
