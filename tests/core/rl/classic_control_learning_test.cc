@@ -1,0 +1,131 @@
+// SARSA, Dyna and prioritized sweeping learn the cart-pole (4-D, trials end in failure) and the
+// mountain car (2-D, a sparse goal) with the defaults of new sessions (NewSessionAgentConfig,
+// the reward learned): every seeded run reaches its criterion, no update is refused, and every
+// Q value an update leaves lies within the range of possible returns widened by its width on
+// each side (tile coding carries an update to neighbouring states, which can push their values
+// a little past the range, SARSA's too; a divergence, +1e4 or infinity, lies far outside). On
+// the mountain car the model-based agents need at most half of SARSA's real episodes; on the
+// cart-pole they do not (docs/results-learning.md), which is printed, not asserted.
+// DYNAMEM_LEARNING_LONG=1 runs 10 seeds (about a minute); the default is 3.
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/rl/agent_factory.h"
+#include "core/rl/environment.h"
+#include "core/rl/runner.h"
+#include "core/rl/session_defaults.h"
+#include "core/sim/cart_pole.h"
+#include "core/sim/mountain_car.h"
+#include "gtest/gtest.h"
+
+namespace dynamem {
+namespace {
+
+bool LongMode() {
+  const char* value = std::getenv("DYNAMEM_LEARNING_LONG");
+  return value != nullptr && std::string(value) == "1";
+}
+
+struct System {
+  std::string name;
+  const Dynamics* dynamics;
+  const BoxTask* task;
+  double gamma;
+  // The least and the largest possible return.
+  double lowest_return;
+  double highest_return;
+  int max_episodes;
+  // Whether a trial meets the learning criterion.
+  std::function<bool(const TrialRecord&)> criterion;
+};
+
+struct RunResult {
+  // Real episodes up to and including the first to meet the criterion; -1: none did.
+  int episodes = -1;
+  AgentCounters counters;
+};
+
+AgentConfig ConfigFor(AgentKind kind, const System& system, int seed) {
+  AgentConfig config = *NewSessionAgentConfig(kind, *system.task);
+  config.td.gamma = system.gamma;
+  config.td.seed = 100 + seed;
+  config.q.seed = 200 + seed;
+  // Q starts at the highest return: within the range of returns, and optimistic.
+  config.q.init_low = config.q.init_high = system.highest_return;
+  return config;
+}
+
+RunResult Run(AgentKind kind, const System& system, int seed) {
+  std::unique_ptr<TdAgent> agent =
+      *MakeAgent(ConfigFor(kind, system, seed), *system.task, system.dynamics);
+  SimulatedEnvironment env = *SimulatedEnvironment::Create(*system.dynamics, *system.task);
+  std::mt19937_64 rng(seed);
+  RunResult result;
+  for (int episode = 1; episode <= system.max_episodes; ++episode) {
+    const TrialRecord record = *RunTrial(env, *agent, rng);
+    if (system.criterion(record)) {
+      result.episodes = episode;
+      break;
+    }
+  }
+  result.counters = agent->counters();
+  return result;
+}
+
+// Runs every agent on `system` and returns the mean real episodes to the criterion per agent,
+// in the order sarsa, dyna, ps.
+std::vector<double> LearnEach(const System& system) {
+  const int seeds = LongMode() ? 10 : 3;
+  const double width = system.highest_return - system.lowest_return;
+  std::printf("%s: real episodes to the criterion, Q range\n", system.name.c_str());
+  std::vector<double> means;
+  for (AgentKind kind : {AgentKind::kSarsa, AgentKind::kDyna, AgentKind::kPs}) {
+    std::string line = absl::StrCat("  ", AgentKindName(kind), ":");
+    double q_min = system.highest_return, q_max = system.lowest_return;
+    int total = 0;
+    for (int seed = 0; seed < seeds; ++seed) {
+      const RunResult r = Run(kind, system, seed);
+      const std::string run = absl::StrCat(system.name, " ", AgentKindName(kind), " seed ", seed);
+      absl::StrAppend(&line, " ", r.episodes);
+      total += r.episodes;
+      q_min = std::min(q_min, r.counters.q_min);
+      q_max = std::max(q_max, r.counters.q_max);
+      EXPECT_GT(r.episodes, 0) << run << ": no trial met the criterion";
+      EXPECT_EQ(r.counters.refused_updates, 0) << run;
+      EXPECT_GE(r.counters.q_min, system.lowest_return - width) << run;
+      EXPECT_LE(r.counters.q_max, system.highest_return + width) << run;
+    }
+    means.push_back(static_cast<double>(total) / seeds);
+    std::printf("%s  (mean %.1f)  Q in [%.4g, %.4g]\n", line.c_str(), means.back(), q_min, q_max);
+  }
+  return means;
+}
+
+TEST(ClassicControlLearningTest, CartPole) {
+  const CartPoleDynamics dynamics = *CartPoleDynamics::Create();
+  const BoxTask task = *MakeCartPoleTask();
+  const int max_steps = task.max_steps();
+  LearnEach({"cart-pole (balance 500 steps)", &dynamics, &task, 0.98, -1.0, 0.0, 1000,
+             [max_steps](const TrialRecord& r) { return r.steps == max_steps; }});
+}
+
+TEST(ClassicControlLearningTest, MountainCar) {
+  const MountainCarDynamics dynamics;
+  const BoxTask task = *MakeMountainCarTask();
+  const double gamma = 0.99;
+  const std::vector<double> means = LearnEach(
+      {"mountain car (goal within 200 steps)", &dynamics, &task, gamma, -1.0 / (1 - gamma), 0.0,
+       500, [](const TrialRecord& r) { return r.reached_goal && r.steps <= 200; }});
+  EXPECT_LE(means[1], 0.5 * means[0]) << "Dyna against SARSA";
+  EXPECT_LE(means[2], 0.5 * means[0]) << "PS against SARSA";
+}
+
+}  // namespace
+}  // namespace dynamem
