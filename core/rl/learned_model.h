@@ -68,10 +68,11 @@ struct LearnedModelOptions {
   // half the memory and insert work; LeadIns is then FAILED_PRECONDITION.
   bool lead_ins = true;
   // False (default, the thesis): a predicted state ends the trial when the task says so. True:
-  // also when more than half of the K neighbours of the fit ended their trial (each stored
-  // transition keeps the `terminal` of Observe), so planning does not bootstrap past a failure
-  // the task cannot test (a host's robot reports failures the server knows nothing of). The
-  // share is ModelAnswer::termination_probability.
+  // the termination probability of an answer (ModelAnswer::termination_probability,
+  // ModelLeadIn::termination_probability) is the share of the K neighbours of its fit that ended
+  // their trial (each stored transition keeps the `terminal` of Observe), and planning bootstraps
+  // on (1 - p) of the next value, so that it does not bootstrap past a failure the task cannot
+  // test (a host's robot reports failures the server knows nothing of).
   bool learn_termination = false;
   // False (default, the thesis): a predicted reward is the fit's, extrapolation included. True:
   // clamped to [the least, the largest] reward observed so far, so that a fit across a reward
