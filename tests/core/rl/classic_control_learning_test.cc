@@ -79,8 +79,8 @@ RunResult Run(AgentKind kind, const System& system, int seed) {
   return result;
 }
 
-// Runs every agent on `system` and returns the mean real episodes to the criterion per agent,
-// in the order sarsa, dyna, ps.
+// Runs every agent on `system` and returns the mean real episodes to the criterion per agent
+// (over the runs that met it), in the order sarsa, dyna, ps.
 std::vector<double> LearnEach(const System& system) {
   const int seeds = LongMode() ? 10 : 3;
   const double width = system.highest_return - system.lowest_return;
@@ -89,12 +89,15 @@ std::vector<double> LearnEach(const System& system) {
   for (AgentKind kind : {AgentKind::kSarsa, AgentKind::kDyna, AgentKind::kPs}) {
     std::string line = absl::StrCat("  ", AgentKindName(kind), ":");
     double q_min = system.highest_return, q_max = system.lowest_return;
-    int total = 0;
+    int total = 0, met = 0;
     for (int seed = 0; seed < seeds; ++seed) {
       const RunResult r = Run(kind, system, seed);
       const std::string run = absl::StrCat(system.name, " ", AgentKindName(kind), " seed ", seed);
       absl::StrAppend(&line, " ", r.episodes);
-      total += r.episodes;
+      if (r.episodes > 0) {
+        total += r.episodes;
+        ++met;
+      }
       q_min = std::min(q_min, r.counters.q_min);
       q_max = std::max(q_max, r.counters.q_max);
       EXPECT_GT(r.episodes, 0) << run << ": no trial met the criterion";
@@ -102,8 +105,9 @@ std::vector<double> LearnEach(const System& system) {
       EXPECT_GE(r.counters.q_min, system.lowest_return - width) << run;
       EXPECT_LE(r.counters.q_max, system.highest_return + width) << run;
     }
-    means.push_back(static_cast<double>(total) / seeds);
-    std::printf("%s  (mean %.1f)  Q in [%.4g, %.4g]\n", line.c_str(), means.back(), q_min, q_max);
+    means.push_back(met > 0 ? static_cast<double>(total) / met : -1.0);
+    std::printf("%s  (mean %.1f over %d of %d)  Q in [%.4g, %.4g]\n", line.c_str(), means.back(),
+                met, seeds, q_min, q_max);
   }
   return means;
 }
