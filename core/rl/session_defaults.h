@@ -5,6 +5,7 @@
 #define DYNAMEM_CORE_RL_SESSION_DEFAULTS_H_
 
 #include <cstdint>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "core/rl/agent_factory.h"
@@ -16,8 +17,9 @@ namespace dynamem {
 // The LLR fit over [s, u] has up to p = state_dim + action_dim + 1 columns (the bias included;
 // an input constant over the neighbours, such as a discrete action they share, is dropped), and
 // its interval needs K > p. K = 2p leaves K - p = p degrees of freedom, so the t quantile of a
-// 95% interval is at most 2.78 (p = 4, the pendulum: K = 8; the thesis' K = 5 leaves 1 to 2 and
-// a quantile up to 12.7). Clamped to [3, 4096]; arguments >= 1 (asserted).
+// 95% interval is 3.18 at the smallest p = 3 and at most 2.78 from p = 4 on (the pendulum:
+// K = 8; the thesis' K = 5 leaves it 1 to 2 and a quantile up to 12.7). Clamped to [3, 4096];
+// arguments >= 1 (asserted).
 int DefaultK(int state_dim, int action_dim);
 
 // The default byte budget of a value function's weights: 64 MiB.
