@@ -163,8 +163,7 @@ absl::Status TdAgent::Learn(Episode& episode) {
     return RunPlan(context);
   }
   ++counters_.real_updates;
-  const double delta =
-      q_->Update(episode.features_, episode.action_, episode.pending_target_, options_.alpha);
+  const double delta = Apply(episode.features_, episode.action_, episode.pending_target_);
   context.has_transition = true;
   context.state = episode.state_;
   context.action = episode.action_;
@@ -248,7 +247,17 @@ double TdAgent::BootstrapValue(absl::Span<const double> state) {
 
 double TdAgent::UpdateTowards(absl::Span<const double> state, int action, double target) {
   q_->Encode(state, &plan_features_);
-  return q_->Update(plan_features_, action, target, options_.alpha);
+  return Apply(plan_features_, action, target);
+}
+
+double TdAgent::Apply(const Features& features, int action, double target) {
+  const int64_t refused = q_->refused_updates();
+  const double delta = q_->Update(features, action, target, options_.alpha);
+  counters_.refused_updates += q_->refused_updates() - refused;
+  const double value = q_->Value(features, action);
+  counters_.q_min = std::min(counters_.q_min, value);
+  counters_.q_max = std::max(counters_.q_max, value);
+  return delta;
 }
 
 double TdAgent::ModelUpdateTowards(absl::Span<const double> state, int action, double target) {
@@ -257,8 +266,15 @@ double TdAgent::ModelUpdateTowards(absl::Span<const double> state, int action, d
 }
 
 double TdAgent::ModelUpdate(absl::Span<const double> state, int action, double reward,
-                            absl::Span<const double> next_state, bool terminal) {
-  const double target = terminal ? reward : reward + options_.gamma * BootstrapValue(next_state);
+                            absl::Span<const double> next_state, double termination) {
+  double target = reward;
+  if (termination == 0.0) {
+    // The expression of the thesis' agents, kept as it was so that their results stay the same
+    // to the bit (a compiler may fuse its multiply and add).
+    target = reward + options_.gamma * BootstrapValue(next_state);
+  } else if (termination < 1.0) {
+    target = reward + (1.0 - termination) * options_.gamma * BootstrapValue(next_state);
+  }
   return ModelUpdateTowards(state, action, target);
 }
 

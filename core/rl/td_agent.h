@@ -228,10 +228,12 @@ class TdAgent : public Agent {
   // One model update: Q(state, action) towards `target`; returns delta. Counted in
   // counters().model_updates.
   double ModelUpdateTowards(absl::Span<const double> state, int action, double target);
-  // One model update from the transition (state, action) -> (reward, next_state): the target is
-  // reward, plus gamma * BootstrapValue(next_state) unless `terminal`. Returns delta.
+  // One model update from the transition (state, action) -> (reward, next_state) that ends the
+  // trial with probability `termination` in [0, 1]: the target is reward, plus
+  // (1 - termination) gamma BootstrapValue(next_state) unless termination is 1 (no bootstrap).
+  // Returns delta.
   double ModelUpdate(absl::Span<const double> state, int action, double reward,
-                     absl::Span<const double> next_state, bool terminal);
+                     absl::Span<const double> next_state, double termination);
   // Counts a model answer that was discarded.
   void CountDiscarded() { ++counters_.model_discarded; }
 
@@ -251,8 +253,11 @@ class TdAgent : public Agent {
   int Decide(Episode& episode, double reward, absl::Span<const double> next_state, bool terminal,
              bool trial_continues);
   absl::Status RunPlan(const PlanContext& context);
-  // Q(state, action) towards `target` (encodes `state`); returns delta. Counts nothing.
+  // Q(state, action) towards `target` (encodes `state`); returns delta. Counts no update.
   double UpdateTowards(absl::Span<const double> state, int action, double target);
+  // Every TD update goes through here: the update, then the refusal count and the Q range of
+  // the counters.
+  double Apply(const Features& features, int action, double target);
 
   TdAgentOptions options_;
   std::unique_ptr<QFunction> q_;
