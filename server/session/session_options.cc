@@ -7,6 +7,7 @@
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
+#include "core/rl/session_defaults.h"
 #include "proto/convert/status_details.h"
 
 namespace dynamem::server {
@@ -358,6 +359,14 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
                      absl::StrCat("is not a known TileDisplacement: ", t.displacement()));
   }
   config.q.hash_size = t.hash_size();
+  // Unset tiles are sized to the dimension, hashed when a dense table would outgrow the budget
+  // (unless the tilings or the hashing are given): the thesis' 30 x 30 on a 2-D state.
+  if (t.tiles().empty()) {
+    absl::StatusOr<TileCodedQOptions> sized = DefaultTileCoding(state_dim, num_actions);
+    if (!sized.ok()) return Invalid("options.agent.tile_coding", sized.status().message());
+    config.q.tiles = sized->tiles;
+    if (t.hash_size() == 0 && !t.has_tilings()) config.q.hash_size = sized->hash_size;
+  }
   if (t.has_init_low()) config.q.init_low = t.init_low();
   if (t.has_init_high()) config.q.init_high = t.init_high();
   if (!std::isfinite(config.q.init_low) || !std::isfinite(config.q.init_high) ||
@@ -376,7 +385,7 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
   if (config.q.hash_size == 0) {
     double weights = config.q.num_tilings;
     for (int d = 0; d < state_dim; ++d) {
-      weights *= (config.q.tiles.empty() ? 30 : config.q.tiles[d]) + 1;
+      weights *= config.q.tiles[d] + 1;
     }
     if (weights * num_actions > kMaxWeights) {
       return Invalid(

@@ -62,7 +62,7 @@ TEST_F(ApiContractTest, EveryAlgorithmAcceptsARobotOfAnyDimensionWithDefaults) {
                                                  v1::ALGORITHM_DYNA,
                                                  v1::ALGORITHM_PRIORITIZED_SWEEPING,
                                                  v1::ALGORITHM_LOOK_AHEAD_DYNA};
-  for (const int dims : {1, 3, 4}) {
+  for (const int dims : {1, 3, 4, 6}) {
     for (const v1::Algorithm algorithm : algorithms) {
       const std::string name = absl::StrCat("d", dims, "-", v1::Algorithm_Name(algorithm));
       EXPECT_TRUE(Create(name, Robot(dims, algorithm)).ok())

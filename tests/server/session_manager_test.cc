@@ -226,7 +226,11 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
       session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &response).code(),
       absl::StatusCode::kUnavailable);
   EXPECT_FALSE(manager_->CheckpointAll().ok());
-  ASSERT_TRUE(store_->Flush().ok());
+  // The failed group's callbacks run before the writer marks it done, so a Flush right after
+  // them may still wait for it and report its failure; the next one waits for nothing failed.
+  store_->Flush().IgnoreError();
+  const absl::Status flushed = store_->Flush();
+  ASSERT_TRUE(flushed.ok()) << flushed;
   EXPECT_EQ(store_->GetSession(session->id())->log_size, 20);
   EXPECT_THAT(*store_->Watermarks(session->id()), ElementsAre(Pair("i:logger", 1)));
 
