@@ -81,6 +81,7 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
     : id_(record.id),
       name_(record.name),
       created_unix_micros_(record.created_unix_micros),
+      request_id_(record.request_id),
       options_(options),
       config_(std::move(config)),
       store_(store),
@@ -101,6 +102,7 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
 void Session::Adopt(const SessionRecord& record) {
   id_ = record.id;
   created_unix_micros_ = record.created_unix_micros;
+  request_id_ = record.request_id;
 }
 
 v1::Session Session::ToProto() const {

@@ -66,6 +66,8 @@ class Session {
 
   int64_t id() const { return id_; }
   const std::string& name() const { return name_; }
+  // The request_id of the call that created or restored the session (empty: none).
+  const std::string& request_id() const { return request_id_; }
   const v1::SessionOptions& options() const { return options_; }
   // The API view: id, name, options, creation time.
   v1::Session ToProto() const;
@@ -226,6 +228,7 @@ class Session {
   int64_t id_;  // set once more by Adopt, before the session is shared
   const std::string name_;
   int64_t created_unix_micros_;
+  std::string request_id_;  // set once more by Adopt, like id_
   const v1::SessionOptions options_;
   const SessionConfig config_;
   Store* const store_;

@@ -116,9 +116,29 @@ void SessionManager::Register(std::shared_ptr<Session> session) {
   by_id_[session->id()] = std::move(session);
 }
 
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_view request_id,
+                                                                 absl::string_view name,
+                                                                 absl::string_view field) const {
+  if (request_id.empty()) return nullptr;
+  if (absl::Status s = CheckName(request_id, field); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  for (const auto& [id, session] : by_id_) {
+    if (session->request_id() != request_id) continue;
+    if (session->name() == name) return session;
+    return WithReason(InvalidField(field, absl::StrCat("'", request_id,
+                                                       "' was used for session '",
+                                                       session->name(), "'")),
+                      reason::kRequestIdReused);
+  }
+  return nullptr;
+}
+
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
     const v1::CreateSessionRequest& request) {
   if (absl::Status s = CheckName(request.name(), "name"); !s.ok()) return s;
+  absl::StatusOr<std::shared_ptr<Session>> retried =
+      Retried(request.request_id(), request.name(), "request_id");
+  if (!retried.ok() || *retried != nullptr) return retried;
   // Check the options before anything is stored.
   if (absl::StatusOr<SessionConfig> config = MakeSessionConfig(request.options()); !config.ok()) {
     return config.status();
@@ -137,7 +157,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
     }
   }
   absl::StatusOr<SessionRecord> record =
-      store_->CreateSession(request.name(), request.options().SerializeAsString());
+      store_->CreateSession(request.name(), request.options().SerializeAsString(),
+                            request.request_id());
   if (!record.ok()) return record.status();
   absl::StatusOr<std::unique_ptr<Session>> session =
       Session::Create(*record, request.options(), store_);
@@ -307,6 +328,19 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
     const v1::CreateSnapshotRequest& request) {
   if (absl::Status s = CheckName(request.name(), "name"); !s.ok()) return s;
   absl::MutexLock admin(&admin_mu_);
+  if (!request.request_id().empty()) {
+    if (absl::Status s = CheckName(request.request_id(), "request_id"); !s.ok()) return s;
+    absl::StatusOr<std::vector<SnapshotRecord>> snapshots = store_->ListSnapshots();
+    if (!snapshots.ok()) return snapshots.status();
+    for (const SnapshotRecord& r : *snapshots) {
+      if (r.request_id != request.request_id()) continue;
+      if (r.name == request.name()) return ToProto(r);
+      return WithReason(InvalidField("request_id", absl::StrCat("'", r.request_id,
+                                                                "' was used for snapshot '",
+                                                                r.name, "'")),
+                        reason::kRequestIdReused);
+    }
+  }
   absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
   if (!session.ok()) return session.status();
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
@@ -314,7 +348,7 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
   absl::StatusOr<SnapshotRecord> record =
       store_->CreateSnapshot(request.name(), (*session)->id(),
                              (*session)->options().SerializeAsString(), cut->agent_state,
-                             cut->log_size, cut->watermarks);
+                             cut->log_size, cut->watermarks, request.request_id());
   if (absl::IsAlreadyExists(record.status())) {
     return WithReason(absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message())),
                       reason::kSnapshotExists);
@@ -345,6 +379,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       if (absl::Status s = CheckName(request.new_session(), "new_session"); !s.ok()) {
         return s;
       }
+      absl::StatusOr<std::shared_ptr<Session>> retried =
+          Retried(request.request_id(), request.new_session(), "request_id");
+      if (!retried.ok() || *retried != nullptr) return retried;
       {
         absl::MutexLock lock(&mu_);
         if (by_name_.contains(request.new_session())) {
@@ -364,7 +401,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
                                                 "' is unusable: ", session.status().message()));
       }
       absl::StatusOr<SessionRecord> record =
-          store_->CreateSessionFromSnapshot(request.snapshot(), request.new_session());
+          store_->CreateSessionFromSnapshot(request.snapshot(), request.new_session(),
+                                            request.request_id());
       if (!record.ok()) return record.status();
       (*session)->Adopt(*record);
       if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
@@ -376,10 +414,14 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
     case v1::RestoreSnapshotRequest::kReplace: {
       absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace(), "replace");
       if (!old.ok()) return old.status();
+      absl::StatusOr<std::shared_ptr<Session>> retried =
+          Retried(request.request_id(), (*old)->name(), "request_id");
+      if (!retried.ok() || *retried != nullptr) return retried;
       SessionRecord record;
       record.id = (*old)->id();
       record.name = (*old)->name();
       record.created_unix_micros = (*old)->ToProto().created_unix_micros();
+      record.request_id = request.request_id();
       absl::StatusOr<std::unique_ptr<Session>> session =
           Build(record, snapshot->options, read_snapshot, snapshot->agent_state);
       if (!session.ok()) {
@@ -390,7 +432,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       // With the old session quiet from before the store's drain until it is closed: a step it
       // stored in between would land in the restored log but not in the new session.
       if (absl::Status s = (*old)->CloseReplacing([&] {
-            return store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id).status();
+            return store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id,
+                                                      request.request_id())
+                .status();
           });
           !s.ok()) {
         return s;
@@ -463,6 +507,11 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
                                                    kExportFormatVersion, ")"));
   }
   if (absl::Status s = CheckName(header.name(), "header.name"); !s.ok()) return s;
+  {
+    absl::StatusOr<std::shared_ptr<Session>> retried =
+        Retried(header.request_id(), header.name(), "header.request_id");
+    if (!retried.ok() || *retried != nullptr) return retried;
+  }
   absl::flat_hash_set<std::string> clients;
   for (int i = 0; i < header.clients_size(); ++i) {
     const v1::ClientWatermark& mark = header.clients(i);
@@ -523,7 +572,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
   const ClientWatermarks watermarks = FromProto(header.clients());
   absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
-      header.name(), header.options().SerializeAsString(), rows, checkpoint, watermarks);
+      header.name(), header.options().SerializeAsString(), rows, checkpoint, watermarks,
+      header.request_id());
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);

@@ -91,6 +91,13 @@ class SessionManager {
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
+  // The session that the call with `request_id` created or restored, for its retry (null when
+  // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
+  // session is not `name`: the request_id was used for another call. Checks the request_id's
+  // form (`field`).
+  absl::StatusOr<std::shared_ptr<Session>> Retried(absl::string_view request_id,
+                                                   absl::string_view name,
+                                                   absl::string_view field) const;
   // Gives `session` the client numbering the store has for it.
   absl::Status SetWatermarks(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

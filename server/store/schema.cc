@@ -96,7 +96,13 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           "  snapshot INTEGER NOT NULL,"
           "  client_id TEXT NOT NULL,"
           "  seq INTEGER NOT NULL,"
-          "  PRIMARY KEY (snapshot, client_id)) STRICT, WITHOUT ROWID;",
+          "  PRIMARY KEY (snapshot, client_id)) STRICT, WITHOUT ROWID;"
+          "ALTER TABLE sessions ADD COLUMN request_id TEXT;"
+          "CREATE UNIQUE INDEX sessions_by_request_id ON sessions (request_id) "
+          "  WHERE request_id IS NOT NULL;"
+          "ALTER TABLE snapshots ADD COLUMN request_id TEXT;"
+          "CREATE UNIQUE INDEX snapshots_by_request_id ON snapshots (request_id) "
+          "  WHERE request_id IS NOT NULL;",
           "migrating to schema version 2");
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));

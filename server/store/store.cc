@@ -25,12 +25,15 @@ using sqlite::Statement;
 // the writers) before its statement fails with UNAVAILABLE.
 constexpr int kBusyTimeoutMs = 30000;
 
-constexpr char kSessionColumns[] = "id, name, options, created_unix_micros, log_size";
+constexpr char kSessionColumns[] =
+    "id, name, options, created_unix_micros, log_size, coalesce(request_id, '')";
 constexpr char kSnapshotColumns[] =
-    "id, name, session_name, options, agent_state, log_size, created_unix_micros";
+    "id, name, session_name, options, agent_state, log_size, created_unix_micros, "
+    "coalesce(request_id, '')";
 // ListSnapshots leaves the (possibly large) agent state out.
 constexpr char kSnapshotColumnsNoAgent[] =
-    "id, name, session_name, options, x'', log_size, created_unix_micros";
+    "id, name, session_name, options, x'', log_size, created_unix_micros, "
+    "coalesce(request_id, '')";
 constexpr char kLogColumns[] = "idx, state, action, reward, next_state, terminal";
 
 const std::string& SelectSessionSql() {
@@ -82,13 +85,13 @@ absl::Status Run(Connection& connection, absl::string_view sql, absl::string_vie
 
 SessionRecord SessionFromRow(const Statement& row) {
   return SessionRecord{row.ColumnInt64(0), row.ColumnString(1), row.ColumnString(2),
-                       row.ColumnInt64(3), row.ColumnInt64(4)};
+                       row.ColumnInt64(3), row.ColumnInt64(4), row.ColumnString(5)};
 }
 
 SnapshotRecord SnapshotFromRow(const Statement& row) {
   return SnapshotRecord{row.ColumnInt64(0),  row.ColumnString(1), row.ColumnString(2),
                         row.ColumnString(3), row.ColumnString(4), row.ColumnInt64(5),
-                        row.ColumnInt64(6)};
+                        row.ColumnInt64(6),  row.ColumnString(7)};
 }
 
 absl::StatusOr<SessionRecord> LoadSession(Connection& connection, int64_t id) {
@@ -122,7 +125,7 @@ absl::StatusOr<SnapshotRecord> LoadSnapshot(Connection& connection, absl::string
 // chance of 2^-63 per draw).
 absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGenRef ids,
                                             absl::string_view name, absl::string_view options,
-                                            int64_t log_size) {
+                                            int64_t log_size, absl::string_view request_id) {
   {
     absl::StatusOr<sqlite3_stmt*> stmt =
         connection.Prepare("SELECT id FROM sessions WHERE name = ?");
@@ -136,7 +139,8 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGen
                                                    statement.ColumnInt64(0), ")"));
     }
   }
-  SessionRecord record{0, std::string(name), std::string(options), NowMicros(), log_size};
+  SessionRecord record{0,        std::string(name),      std::string(options), NowMicros(),
+                       log_size, std::string(request_id)};
   absl::StatusOr<sqlite3_stmt*> taken = connection.Prepare("SELECT 1 FROM sessions WHERE id = ?");
   if (!taken.ok()) return taken.status();
   for (bool used = true; used;) {
@@ -149,13 +153,14 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGen
   }
   absl::Status status = Run(connection,
                             "INSERT INTO sessions (id, name, options, created_unix_micros, "
-                            "log_size) VALUES (?, ?, ?, ?, ?)",
+                            "log_size, request_id) VALUES (?, ?, ?, ?, ?, NULLIF(?, ''))",
                             "inserting a session", [&](Statement& s) {
                               s.BindInt64(1, record.id);
                               s.BindText(2, record.name);
                               s.BindBlob(3, record.options);
                               s.BindInt64(4, record.created_unix_micros);
                               s.BindInt64(5, record.log_size);
+                              s.BindText(6, record.request_id);
                             });
   if (!status.ok()) return status;
   return record;
@@ -556,12 +561,13 @@ absl::Status Store::WriteTransaction(absl::string_view what,
 }
 
 absl::StatusOr<SessionRecord> Store::CreateSession(absl::string_view name,
-                                                   absl::string_view options) {
+                                                   absl::string_view options,
+                                                   absl::string_view request_id) {
   if (name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(absl::StrCat("creating session \"", name, "\""), [&] {
-    record = InsertSession(*reader_, ids_, name, options, /*log_size=*/0);
+    record = InsertSession(*reader_, ids_, name, options, /*log_size=*/0, request_id);
     return record.status();
   });
   if (!status.ok()) return status;
@@ -588,7 +594,8 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
                                                           absl::string_view options,
                                                           const std::vector<Transition>& rows,
                                                           const CheckpointRecord& checkpoint,
-                                                          const ClientWatermarks& watermarks) {
+                                                          const ClientWatermarks& watermarks,
+                                                          absl::string_view request_id) {
   if (name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
   const int64_t size = static_cast<int64_t>(rows.size());
   if (checkpoint.log_size < 0 || checkpoint.log_size > size) {
@@ -600,7 +607,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(
       absl::StrCat("creating session \"", name, "\" with its log"), [&]() -> absl::Status {
-        record = InsertSession(*reader_, ids_, name, options, size);
+        record = InsertSession(*reader_, ids_, name, options, size, request_id);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> insert = reader_->Prepare(absl::StrCat(
             "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?)"));
@@ -736,13 +743,14 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                                                      absl::string_view options,
                                                      absl::string_view agent_state,
                                                      int64_t log_size,
-                                                     const ClientWatermarks& watermarks) {
+                                                     const ClientWatermarks& watermarks,
+                                                     absl::string_view request_id) {
   if (name.empty()) return absl::InvalidArgumentError("a snapshot name must not be empty");
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
-  SnapshotRecord snapshot{
-      0,        std::string(name), "", std::string(options), std::string(agent_state),
-      log_size, NowMicros()};
+  SnapshotRecord snapshot{0,        std::string(name), "",          std::string(options),
+                          std::string(agent_state), log_size,     NowMicros(),
+                          std::string(request_id)};
   absl::Status status = WriteTransaction(
       absl::StrCat("creating snapshot \"", name, "\" of session ", session), [&]() -> absl::Status {
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
@@ -761,7 +769,7 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
         absl::Status inserted =
             Run(*reader_,
                 "INSERT INTO snapshots (name, session_name, options, agent_state, log_size, "
-                "created_unix_micros) VALUES (?, ?, ?, ?, ?, ?)",
+                "created_unix_micros, request_id) VALUES (?, ?, ?, ?, ?, ?, NULLIF(?, ''))",
                 "inserting a snapshot", [&](Statement& s) {
                   s.BindText(1, snapshot.name);
                   s.BindText(2, snapshot.session_name);
@@ -769,6 +777,7 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                   s.BindBlob(4, snapshot.agent_state);
                   s.BindInt64(5, snapshot.log_size);
                   s.BindInt64(6, snapshot.created_unix_micros);
+                  s.BindText(7, snapshot.request_id);
                 });
         if (!inserted.ok()) return inserted;
         snapshot.id = sqlite3_last_insert_rowid(reader_->db());
@@ -847,7 +856,8 @@ absl::Status Store::DeleteSnapshot(absl::string_view name) {
 }
 
 absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view snapshot,
-                                                               absl::string_view new_name) {
+                                                               absl::string_view new_name,
+                                                               absl::string_view request_id) {
   if (new_name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> session;
@@ -856,7 +866,8 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
       [&]() -> absl::Status {
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
         if (!source.ok()) return source.status();
-        session = InsertSession(*reader_, ids_, new_name, source->options, source->log_size);
+        session = InsertSession(*reader_, ids_, new_name, source->options, source->log_size,
+                                request_id);
         if (!session.ok()) return session.status();
         return RestoreContent(*reader_, *source, session->id);
       });
@@ -865,7 +876,8 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
 }
 
 absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_view snapshot,
-                                                                int64_t session) {
+                                                                int64_t session,
+                                                                absl::string_view request_id) {
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
@@ -882,11 +894,15 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
         if (!replaced.ok()) return replaced;
         record->options = source->options;
         record->log_size = source->log_size;
-        return Run(*reader_, "UPDATE sessions SET options = ?, log_size = ? WHERE id = ?",
+        record->request_id = std::string(request_id);
+        return Run(*reader_,
+                   "UPDATE sessions SET options = ?, log_size = ?, request_id = NULLIF(?, '') "
+                   "WHERE id = ?",
                    "updating the session", [&](Statement& s) {
                      s.BindBlob(1, record->options);
                      s.BindInt64(2, record->log_size);
-                     s.BindInt64(3, session);
+                     s.BindText(3, record->request_id);
+                     s.BindInt64(4, session);
                    });
       });
   if (!status.ok()) return status;

@@ -86,6 +86,8 @@ struct SessionRecord {
   std::string options;
   int64_t created_unix_micros = 0;
   int64_t log_size = 0;  // durable transitions: the log is indices [0, log_size)
+  // The request_id of the call that created (or last restored) the session; empty: none.
+  std::string request_id;
 };
 
 // The durable numbering of each client of a session, by client_id.
@@ -109,6 +111,7 @@ struct SnapshotRecord {
   std::string agent_state;  // left empty by ListSnapshots
   int64_t log_size = 0;
   int64_t created_unix_micros = 0;
+  std::string request_id;  // of the call that created it; empty: none
 };
 
 class Store {
@@ -122,8 +125,11 @@ class Store {
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
 
-  // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one.
-  absl::StatusOr<SessionRecord> CreateSession(absl::string_view name, absl::string_view options);
+  // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one
+  // or on a request_id (non-empty) that a session has already. The same request_id argument of
+  // the other methods that create or restore a session or a snapshot is stored with it likewise.
+  absl::StatusOr<SessionRecord> CreateSession(absl::string_view name, absl::string_view options,
+                                              absl::string_view request_id = "");
   // A new session with `rows` as its whole log and `checkpoint` (log_size <= rows.size(), else
   // OUT_OF_RANGE) as its agent's, in one transaction: after a crash it exists entirely or not
   // at all (an import). ALREADY_EXISTS on a taken name; INVALID_ARGUMENT for a NaN reward.
@@ -131,7 +137,8 @@ class Store {
                                                      absl::string_view options,
                                                      const std::vector<Transition>& rows,
                                                      const CheckpointRecord& checkpoint,
-                                                     const ClientWatermarks& watermarks = {});
+                                                     const ClientWatermarks& watermarks = {},
+                                                     absl::string_view request_id = "");
   absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by name
   absl::StatusOr<SessionRecord> GetSession(int64_t id);       // NOT_FOUND
   // Flushes, then deletes the session with its log, watermarks and checkpoint in one transaction;
@@ -189,7 +196,8 @@ class Store {
   absl::StatusOr<SnapshotRecord> CreateSnapshot(absl::string_view name, int64_t session,
                                                 absl::string_view options,
                                                 absl::string_view agent_state, int64_t log_size,
-                                                const ClientWatermarks& watermarks = {});
+                                                const ClientWatermarks& watermarks = {},
+                                                absl::string_view request_id = "");
   // By name; agent_state is left empty (it can be large: GetSnapshot has it).
   absl::StatusOr<std::vector<SnapshotRecord>> ListSnapshots();
   absl::StatusOr<SnapshotRecord> GetSnapshot(absl::string_view name);
@@ -206,9 +214,11 @@ class Store {
   // commits. An append racing with the replace lands either
   // before it (and is replaced) or after it (at the end of the snapshot's log).
   absl::StatusOr<SessionRecord> CreateSessionFromSnapshot(absl::string_view snapshot,
-                                                          absl::string_view new_name);
+                                                          absl::string_view new_name,
+                                                          absl::string_view request_id = "");
   absl::StatusOr<SessionRecord> ReplaceSessionFromSnapshot(absl::string_view snapshot,
-                                                           int64_t session);
+                                                           int64_t session,
+                                                           absl::string_view request_id = "");
 
  private:
   struct PendingAppend {

@@ -261,6 +261,71 @@ TEST_F(ApiContractTest, ListsArePagedInNameOrder) {
   EXPECT_EQ(all->size(), 125u);
 }
 
+TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
+  const auto create = [&](const std::string& name, const std::string& request_id,
+                          v1::Session* session) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(name);
+    request.set_request_id(request_id);
+    *request.mutable_options() = Robot(2, v1::ALGORITHM_SARSA);
+    return Decoded(stub_->CreateSession(&context, request, session));
+  };
+  v1::Session first, retry, other;
+  ASSERT_TRUE(create("x", "req-1", &first).ok());
+  ASSERT_TRUE(create("x", "req-1", &retry).ok());
+  EXPECT_EQ(retry.id(), first.id());
+  const absl::Status reused = create("y", "req-1", &other);
+  EXPECT_EQ(FieldOf(reused), "request_id") << reused;
+  EXPECT_EQ(ReasonOf(reused), reason::kRequestIdReused);
+  EXPECT_EQ(ReasonOf(create("x", "req-2", &other)), reason::kSessionExists);
+  Restart();
+  ASSERT_TRUE(create("x", "req-1", &retry).ok());
+  EXPECT_EQ(retry.id(), first.id());
+
+  const auto snapshot = [&](const std::string& request_id, v1::Snapshot* out) {
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref("x");
+    request.set_name("snap");
+    request.set_request_id(request_id);
+    return Decoded(stub_->CreateSnapshot(&context, request, out));
+  };
+  v1::Snapshot taken, again;
+  ASSERT_TRUE(snapshot("snap-1", &taken).ok());
+  ASSERT_TRUE(snapshot("snap-1", &again).ok());
+  EXPECT_EQ(again.id(), taken.id());
+  EXPECT_EQ(ReasonOf(snapshot("snap-2", &again)), reason::kSnapshotExists);
+
+  // A restore over a session that goes on learning: its retry does not restore again.
+  const auto restore = [&](const std::string& request_id, v1::Session* out) {
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot("snap");
+    *request.mutable_replace() = Ref("x");
+    request.set_request_id(request_id);
+    return Decoded(stub_->RestoreSnapshot(&context, request, out));
+  };
+  v1::Session restored;
+  ASSERT_TRUE(restore("restore-1", &restored).ok());
+  grpc::ClientContext control_context;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>> stream;
+  ASSERT_TRUE(StartEpisode(*stub_, &control_context, "x", "robot", 1, false, &stream).ok());
+  stream->WritesDone();
+  ASSERT_TRUE(stream->Finish().ok());
+  grpc::ClientContext numbering_context;
+  v1::GetClientRequest numbering;
+  *numbering.mutable_session() = Ref("x");
+  numbering.set_client_id("robot");
+  v1::ClientState state;
+  ASSERT_TRUE(stub_->GetClient(&numbering_context, numbering, &state).ok());
+  EXPECT_EQ(state.control_last_step(), 1u);
+  ASSERT_TRUE(restore("restore-1", &restored).ok());
+  grpc::ClientContext after_context;
+  ASSERT_TRUE(stub_->GetClient(&after_context, numbering, &state).ok());
+  EXPECT_EQ(state.control_last_step(), 1u) << "the retry restored the snapshot again";
+}
+
 // One episode of `steps` transitions through `loop`, on a made-up trajectory.
 void RunEpisode(ControlLoop& loop, int steps) {
   std::vector<double> state = {0.3, -0.4};
