@@ -473,7 +473,10 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         if (!status.ok()) return status;
       }
     }
-    for (const auto& [session, tail] : tails) {
+    for (const auto& entry : tails) {
+      // Not a structured binding: C++17 lambdas cannot capture one (clang refuses).
+      const int64_t session = entry.first;
+      const auto& tail = entry.second;
       if (tail.size == tail.committed) continue;
       absl::Status status = Run(*writer_, "UPDATE sessions SET log_size = ? WHERE id = ?",
                                 "updating a log size", [&](Statement& s) {
