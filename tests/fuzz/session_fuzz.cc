@@ -1,0 +1,525 @@
+// The request handlers against an in-process daemon: the input is a sequence of serialized
+// dynamem.v1 requests (framing in fuzz_sessions.h) played against a SessionManager over a real
+// Store in a fresh temporary folder, the way DynamemService plays them (the same lookups, client
+// keys and stream rules; a Control step's learning made at once or left pending). Besides "no
+// crash, no sanitizer report":
+//   - every refusal has a message and is never UNKNOWN, INTERNAL or DATA_LOSS;
+//   - every commit callback runs once, OK;
+//   - once learned and flushed, a session's log holds its memory and its repeats (without a
+//     capacity) or at least its memory (with one), and no client's durable number passes its
+//     accepted one;
+//   - an exported session imported as a copy answers every prediction as the original does;
+//   - after a restart (the manager and the store closed and opened again) every session is back
+//     with the same log, memory, numbering and answers.
+// A broken invariant aborts.
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "google/protobuf/stubs/logging.h"
+#include "server/session/session_manager.h"
+#include "server/store/store.h"
+#include "tests/fuzz/fuzz_input.h"
+#include "tests/fuzz/fuzz_sessions.h"
+
+namespace dynamem::fuzz {
+namespace {
+
+using server::Session;
+using server::SessionManager;
+
+constexpr int kMaxRecords = 200;
+
+v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef ref;
+  ref.set_name(name);
+  return ref;
+}
+
+// Every refusal must be one the service may give a client.
+void CheckStatus(const absl::Status& s, const char* what) {
+  if (s.ok()) return;
+  if (s.message().empty() || absl::IsUnknown(s) || absl::IsInternal(s) || absl::IsDataLoss(s)) {
+    std::fprintf(stderr, "%s: %s\n", what, s.ToString().c_str());
+    Fail("a refusal the service must not give");
+  }
+}
+
+// As DynamemService's ClientKey.
+absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::string& client_id) {
+  if (client_id.empty() || client_id.size() > 128) {
+    return absl::InvalidArgumentError("client_id must be 1 to 128 bytes");
+  }
+  return absl::StrCat(prefix, client_id);
+}
+
+// What a restart or a copy must give back of a session.
+struct Picture {
+  uint64_t log_size = 0, memory_size = 0;
+  std::string answers;  // serialized Predict answers over a grid, or the refusal
+  bool operator==(const Picture& o) const {
+    return log_size == o.log_size && memory_size == o.memory_size && answers == o.answers;
+  }
+};
+
+class SessionFuzzer {
+ public:
+  explicit SessionFuzzer(std::string dir) : dir_(std::move(dir)) { Open(); }
+  ~SessionFuzzer() {
+    Drain();
+    Close();
+  }
+
+  void Play(FuzzInput& in) {
+    for (int r = 0; r < kMaxRecords && !in.empty(); ++r) {
+      const uint8_t op = in.Byte();
+      const absl::string_view payload = in.Blob();
+      Do(static_cast<SessionOp>((op & 0x1f) % static_cast<int>(SessionOp::kNumOps)), payload,
+         (op & 0x80) != 0);
+    }
+    Drain();
+    Check();
+  }
+
+ private:
+  struct Stream {
+    std::shared_ptr<Session> session;
+    std::string key;
+  };
+  struct PresetClient {
+    uint64_t step = 0;
+    std::vector<double> state;
+    int action = -1;  // answered for `state`; -1: no episode
+  };
+
+  void Open() {
+    server::StoreOptions options;
+    options.path = dir_ + "/dynamem.db";
+    absl::StatusOr<std::unique_ptr<server::Store>> store = server::Store::Open(options);
+    if (!store.ok()) Fail("the store does not open");
+    store_ = *std::move(store);
+    absl::StatusOr<std::unique_ptr<SessionManager>> manager =
+        SessionManager::Open(store_.get(), server::SessionManagerOptions());
+    if (!manager.ok()) {
+      std::fprintf(stderr, "%s\n", manager.status().ToString().c_str());
+      Fail("the sessions do not load");
+    }
+    manager_ = *std::move(manager);
+  }
+  void Close() {
+    control_ = {};
+    ingest_ = {};
+    manager_.reset();
+    store_.reset();
+  }
+  // Every pending step learned and every append committed.
+  void Drain() {
+    for (const std::shared_ptr<Session>& s : manager_->List()) s->LearnPending();
+    CheckStatus(store_->Flush(), "Flush");
+    if (callbacks_expected_ != callbacks_run_.load()) Fail("a commit callback did not run");
+  }
+
+  template <typename Request>
+  bool Parse(absl::string_view payload, Request* request) {
+    return request->ParseFromArray(payload.data(), static_cast<int>(payload.size()));
+  }
+  absl::StatusOr<std::shared_ptr<Session>> Find(const v1::SessionRef& ref) {
+    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(ref);
+    CheckStatus(s.status(), "Find");
+    return s;
+  }
+  // A callback for an append: runs once, on the store's thread, with an OK status.
+  std::function<void(absl::Status, uint64_t)> OnIngested() {
+    ++callbacks_expected_;
+    return [this](absl::Status s, uint64_t) {
+      CheckStatus(s, "an ingest commit");
+      if (!s.ok()) Fail("an ingest commit failed");
+      ++callbacks_run_;
+    };
+  }
+
+  void Do(SessionOp op, absl::string_view payload, bool flag) {
+    switch (op) {
+      case SessionOp::kCreate: {
+        v1::CreateSessionRequest request;
+        if (Parse(payload, &request)) CheckStatus(manager_->Create(request).status(), "Create");
+        break;
+      }
+      case SessionOp::kCreatePreset: {
+        FuzzInput p(reinterpret_cast<const uint8_t*>(payload.data()), payload.size());
+        v1::CreateSessionRequest request;
+        *request.mutable_options() = PresetOptions(p.Byte(), p.Byte() % 32);
+        request.set_name(PresetName(p.Byte()));
+        CheckStatus(manager_->Create(request).status(), "Create");
+        break;
+      }
+      case SessionOp::kDelete: {
+        v1::DeleteSessionRequest request;
+        if (Parse(payload, &request)) CheckStatus(manager_->Delete(request.session()), "Delete");
+        break;
+      }
+      case SessionOp::kControl: {
+        v1::ControlRequest request;
+        if (Parse(payload, &request)) Control(request, flag);
+        break;
+      }
+      case SessionOp::kIngest: {
+        v1::IngestRequest request;
+        if (Parse(payload, &request)) Ingest(request);
+        break;
+      }
+      case SessionOp::kAct: {
+        v1::ActRequest request;
+        v1::ActResponse response;
+        if (!Parse(payload, &request)) break;
+        if (auto s = Find(request.session()); s.ok())
+          CheckStatus((*s)->Act(request, &response), "Act");
+        break;
+      }
+      case SessionOp::kPredict: {
+        v1::PredictRequest request;
+        v1::PredictResponse response;
+        if (!Parse(payload, &request)) break;
+        if (auto s = Find(request.session()); s.ok()) {
+          CheckStatus((*s)->Predict(request, &response), "Predict");
+        }
+        break;
+      }
+      case SessionOp::kLeadIn: {
+        v1::LeadInRequest request;
+        v1::LeadInResponse response;
+        if (!Parse(payload, &request)) break;
+        if (auto s = Find(request.session()); s.ok()) {
+          CheckStatus((*s)->LeadIn(request, &response), "LeadIn");
+        }
+        break;
+      }
+      case SessionOp::kStats: {
+        v1::GetStatsRequest request;
+        if (!Parse(payload, &request)) break;
+        if (auto s = Find(request.session()); s.ok()) {
+          v1::Stats stats;
+          (*s)->Stats(&stats);
+        }
+        break;
+      }
+      case SessionOp::kClient: {
+        v1::GetClientRequest request;
+        if (!Parse(payload, &request)) break;
+        auto s = Find(request.session());
+        if (!s.ok()) break;
+        for (const char* prefix : {"c:", "i:"}) {
+          absl::StatusOr<std::string> key = ClientKey(prefix, request.client_id());
+          if (!key.ok()) break;
+          const Session::Numbering n = (*s)->ClientNumbering(*key);
+          if (n.durable > n.last) Fail("a durable number above the accepted one");
+        }
+        break;
+      }
+      case SessionOp::kCreateSnapshot: {
+        v1::CreateSnapshotRequest request;
+        if (Parse(payload, &request)) {
+          CheckStatus(manager_->CreateSnapshot(request).status(), "CreateSnapshot");
+        }
+        break;
+      }
+      case SessionOp::kRestoreSnapshot: {
+        v1::RestoreSnapshotRequest request;
+        if (Parse(payload, &request)) {
+          CheckStatus(manager_->RestoreSnapshot(request).status(), "RestoreSnapshot");
+        }
+        break;
+      }
+      case SessionOp::kDeleteSnapshot: {
+        v1::DeleteSnapshotRequest request;
+        if (Parse(payload, &request)) {
+          CheckStatus(manager_->DeleteSnapshot(request), "DeleteSnapshot");
+        }
+        break;
+      }
+      case SessionOp::kList:
+        manager_->List();
+        CheckStatus(manager_->ListSnapshots().status(), "ListSnapshots");
+        break;
+      case SessionOp::kExport: {
+        v1::ExportSessionRequest request;
+        if (Parse(payload, &request)) ExportAndCopy(request.session());
+        break;
+      }
+      case SessionOp::kImportChunk: {
+        v1::SessionChunk chunk;
+        if (!Parse(payload, &chunk)) break;
+        // As the ImportReactor: the header first and only first.
+        if (import_.empty() != chunk.has_header()) {
+          import_.clear();
+          break;
+        }
+        import_.push_back(std::move(chunk));
+        if (flag) {
+          CheckStatus(manager_->Import(import_).status(), "Import");
+          import_.clear();
+        }
+        break;
+      }
+      case SessionOp::kCheckpoint:
+        CheckStatus(manager_->CheckpointAll(), "CheckpointAll");
+        break;
+      case SessionOp::kRestart:
+        Restart();
+        break;
+      case SessionOp::kHalfClose:
+        if (control_.session != nullptr) {
+          ++callbacks_expected_;
+          control_.session->WhenDurable(control_.key, [this](absl::Status s) {
+            CheckStatus(s, "WhenDurable");
+            ++callbacks_run_;
+          });
+          control_ = {};
+        }
+        break;
+      case SessionOp::kPresetStep:
+        PresetStep(payload, flag);
+        break;
+      case SessionOp::kPresetIngest:
+        PresetIngest(payload);
+        break;
+      case SessionOp::kNumOps:
+        break;
+    }
+  }
+
+  // As the ControlReactor: the first message finds the session and the client. The answer's
+  // action, or -1 when the step was refused or ended its episode.
+  int Control(const v1::ControlRequest& request, bool leave_pending) {
+    if (request.has_session() || control_.session == nullptr) {
+      absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
+      absl::StatusOr<std::string> key = ClientKey("c:", request.client_id());
+      if (!session.ok() || !key.ok()) {
+        control_ = {};
+        return -1;
+      }
+      control_ = {*session, *key};
+    }
+    v1::ControlResponse response;
+    absl::Status s = control_.session->Control(control_.key, request, &response);
+    CheckStatus(s, "Control");
+    if (!s.ok()) {
+      control_ = {};
+      return -1;
+    }
+    if (response.step() != request.step()) Fail("an answer to another step");
+    if (!leave_pending) control_.session->LearnPending();
+    return response.action();
+  }
+
+  // As the IngestReactor: the stream feeds the session of its first batch only.
+  void Ingest(const v1::IngestRequest& request) {
+    if (ingest_.session == nullptr || request.has_session()) {
+      absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
+      if (!session.ok()) {
+        ingest_ = {};
+        return;
+      }
+      if (ingest_.session != nullptr && *session != ingest_.session) {
+        ingest_ = {};  // a switch: the stream ends
+        return;
+      }
+      ingest_.session = *session;
+    }
+    absl::StatusOr<std::string> key = ClientKey("i:", request.client_id());
+    if (!key.ok()) {
+      ingest_ = {};
+      return;
+    }
+    std::function<void(absl::Status, uint64_t)> done = OnIngested();
+    absl::Status s = ingest_.session->Ingest(*key, request, done);
+    CheckStatus(s, "Ingest");
+    if (!s.ok()) {
+      --callbacks_expected_;  // refused: nothing to commit
+      ingest_ = {};
+    }
+  }
+
+  // A valid step of client `c` of preset session `s`: an episode's start, or the transition
+  // from the state answered before under the action answered (or another: the robot's own).
+  void PresetStep(absl::string_view payload, bool leave_pending) {
+    FuzzInput p(reinterpret_cast<const uint8_t*>(payload.data()), payload.size());
+    const std::string name = PresetName(p.Byte());
+    const int c = p.Byte() % 2;
+    const bool start = p.Bit();
+    const int own_action = p.Byte() % 4;
+    PresetClient& client = preset_clients_[{name, c}];
+    v1::ControlRequest request;
+    request.mutable_session()->set_name(name);
+    request.set_client_id(absl::StrCat("robot-", c));
+    request.set_step(++client.step);
+    const double theta = (p.Byte() - 128) / 40.0, omega = (p.Byte() - 128) / 16.0;
+    request.add_state(theta);
+    request.add_state(omega);
+    if (start || client.action < 0) {
+      request.set_episode_start(true);
+    } else {
+      request.mutable_previous_state()->Add(client.state.begin(), client.state.end());
+      request.set_previous_action(own_action < 3 ? own_action : client.action);
+      request.set_reward(-theta * theta);
+      request.set_terminal(p.Byte() % 16 == 0);
+    }
+    control_ = {};  // each preset step is the first message of a stream
+    client.action = Control(request, leave_pending);
+    client.state = {theta, omega};
+    control_ = {};
+  }
+
+  void PresetIngest(absl::string_view payload) {
+    FuzzInput p(reinterpret_cast<const uint8_t*>(payload.data()), payload.size());
+    const std::string name = PresetName(p.Byte());
+    const int c = p.Byte() % 2;
+    const int n = 1 + p.Byte() % 16;
+    v1::IngestRequest request;
+    request.mutable_session()->set_name(name);
+    request.set_client_id(absl::StrCat("logger-", c));
+    request.set_sequence(++preset_batches_[{name, c}]);
+    for (int i = 0; i < n; ++i) {
+      v1::Transition* t = request.add_transitions();
+      const double theta = (p.Byte() - 128) / 40.0, omega = (p.Byte() - 128) / 16.0;
+      t->add_state(theta);
+      t->add_state(omega);
+      t->set_action(p.Byte() % 3);
+      t->set_reward(-theta * theta);
+      t->add_next_state(theta + (p.Byte() - 128) / 256.0);
+      t->add_next_state(omega * 0.9);
+    }
+    ingest_ = {};
+    Ingest(request);
+    ingest_ = {};
+  }
+
+  // Queries spread over the session's state box, one per action in turn.
+  static v1::PredictRequest Grid(const Session& session) {
+    v1::PredictRequest request;
+    const v1::SessionOptions& o = session.options();
+    for (int q = 0; q < 6; ++q) {
+      v1::PredictQuery* query = request.add_queries();
+      for (const v1::StateDimension& d : o.state()) {
+        query->add_state(d.lower() + (d.upper() - d.lower()) * (q + 0.5) / 6.0);
+      }
+      query->set_action(o.actions_size() > 0 ? q % o.actions_size() : 0);
+    }
+    return request;
+  }
+  static Picture TakePicture(Session& session) {
+    Picture p;
+    v1::Stats stats;
+    session.Stats(&stats);
+    p.log_size = stats.log_size();
+    p.memory_size = stats.memory_size();
+    v1::PredictResponse response;
+    absl::Status s = session.Predict(Grid(session), &response);
+    p.answers = s.ok() ? response.SerializeAsString() : s.ToString();
+    return p;
+  }
+
+  void ExportAndCopy(const v1::SessionRef& ref) {
+    Drain();
+    std::vector<v1::SessionChunk> chunks;
+    absl::Status s = manager_->Export(ref, [&](const v1::SessionChunk& c) {
+      chunks.push_back(c);
+      return absl::OkStatus();
+    });
+    CheckStatus(s, "Export");
+    if (!s.ok()) return;
+    absl::StatusOr<std::shared_ptr<Session>> original = Find(ref);
+    if (!original.ok()) Fail("an exported session is gone");
+    const std::string copy_name = (*original)->name().substr(0, 100) + "-copy";
+    if (manager_->Find(Ref(copy_name)).ok()) return;
+    chunks[0].mutable_header()->set_name(copy_name);
+    absl::StatusOr<std::shared_ptr<Session>> copy = manager_->Import(chunks);
+    if (!copy.ok()) {
+      std::fprintf(stderr, "%s\n", copy.status().ToString().c_str());
+      Fail("an export does not import");
+    }
+    Drain();
+    if (!(TakePicture(**original) == TakePicture(**copy)))
+      Fail("an imported copy answers otherwise");
+  }
+
+  void Restart() {
+    Drain();
+    std::map<std::string, Picture> before;
+    for (const std::shared_ptr<Session>& s : manager_->List()) before[s->name()] = TakePicture(*s);
+    Close();
+    Open();
+    std::map<std::string, Picture> after;
+    for (const std::shared_ptr<Session>& s : manager_->List()) after[s->name()] = TakePicture(*s);
+    if (before.size() != after.size()) Fail("a restart lost or added a session");
+    for (const auto& [name, picture] : before) {
+      if (!after.count(name) || !(after[name] == picture)) {
+        std::fprintf(stderr, "session %s\n", name.c_str());
+        Fail("a session came back from a restart otherwise");
+      }
+    }
+    // Episodes in progress are lost; the numbers go on from the store's watermarks.
+    for (auto& [key, client] : preset_clients_) client.action = -1;
+  }
+
+  // The log against the memory, after everything was learned and committed.
+  void Check() {
+    for (const std::shared_ptr<Session>& s : manager_->List()) {
+      v1::Stats stats;
+      s->Stats(&stats);
+      const uint64_t capacity = s->options().model().capacity();
+      if (capacity == 0 && stats.memory_size() + stats.repeats() != stats.log_size()) {
+        std::fprintf(stderr, "%s\n", stats.ShortDebugString().c_str());
+        Fail("memory_size + repeats != log_size");
+      }
+      if (capacity > 0 && stats.memory_size() > std::min(capacity, stats.log_size())) {
+        Fail("a memory above its capacity or its log");
+      }
+    }
+  }
+
+  const std::string dir_;
+  std::unique_ptr<server::Store> store_;
+  std::unique_ptr<SessionManager> manager_;
+  Stream control_, ingest_;
+  std::vector<v1::SessionChunk> import_;
+  std::map<std::pair<std::string, int>, PresetClient> preset_clients_;
+  std::map<std::pair<std::string, int>, uint64_t> preset_batches_;
+  int callbacks_expected_ = 0;
+  std::atomic<int> callbacks_run_{0};
+};
+
+}  // namespace
+}  // namespace dynamem::fuzz
+
+extern "C" int LLVMFuzzerInitialize(int* argc, char*** argv) {
+  // Requests that do not parse (strings that are not UTF-8) are skipped, as gRPC refuses them;
+  // protobuf's log line for each would drown libFuzzer's.
+  google::protobuf::SetLogHandler(nullptr);
+  return 0;
+}
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  using namespace dynamem;
+  static const std::string base = std::filesystem::exists("/dev/shm")
+                                      ? std::string("/dev/shm")
+                                      : std::filesystem::temp_directory_path().string();
+  const std::string dir = absl::StrCat(base, "/session_fuzz_", getpid());
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  {
+    fuzz::FuzzInput in(data, size);
+    fuzz::SessionFuzzer(dir).Play(in);
+  }
+  std::filesystem::remove_all(dir);
+  return 0;
+}
