@@ -129,12 +129,16 @@ void CsvWriter::Row(absl::Span<const double> values) {
     line += FormatCell(values[i], digits_);
   }
   line += '\n';
-  std::fputs(line.c_str(), stream_.get());
+  Write(line);
 }
 
 void CsvWriter::TextRow(absl::Span<const std::string> cells) {
-  const std::string line = absl::StrCat(absl::StrJoin(cells, ","), "\n");
-  std::fputs(line.c_str(), stream_.get());
+  Write(absl::StrCat(absl::StrJoin(cells, ","), "\n"));
+}
+
+void CsvWriter::Write(absl::string_view line) {
+  // fwrite, not fputs: a cell holding a NUL byte would end the line there, newline and all.
+  std::fwrite(line.data(), 1, line.size(), stream_.get());
 }
 
 absl::Status CsvWriter::Close() {

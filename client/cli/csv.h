@@ -62,6 +62,7 @@ class CsvWriter {
     void operator()(std::FILE* f) const;
   };
   CsvWriter(std::string path, std::FILE* stream, bool owned, int digits);
+  void Write(absl::string_view line);
 
   std::string path_;
   int digits_;

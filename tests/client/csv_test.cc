@@ -87,6 +87,24 @@ TEST(CsvTest, WriterOutputReadsBack) {
   std::remove(path.c_str());
 }
 
+// A header cell holding a NUL byte (the reader takes any bytes but commas and newlines) is
+// written whole: the line does not end at the NUL.
+TEST(CsvTest, WriterWritesCellsWithNulBytesWhole) {
+  const std::string path =
+      ::testing::TempDir() + "/csv_writer_nul_test_" + std::to_string(getpid()) + ".csv";
+  const std::string nul_name("a\0b", 3);
+  absl::StatusOr<CsvWriter> w = CsvWriter::Open(path, {nul_name, "y"});
+  ASSERT_TRUE(w.ok()) << w.status();
+  w->Row({1.0, 2.0});
+  ASSERT_TRUE(w->Close().ok());
+  absl::StatusOr<CsvTable> t = ReadCsv(path);
+  ASSERT_TRUE(t.ok()) << t.status();
+  EXPECT_THAT(t->header, ElementsAre(nul_name, "y"));
+  ASSERT_EQ(t->rows.size(), 1u);
+  EXPECT_THAT(t->rows[0], ElementsAre(1.0, 2.0));
+  std::remove(path.c_str());
+}
+
 TEST(CsvTest, FormatsNonFiniteCells) {
   EXPECT_EQ(CsvWriter::FormatCell(std::nan("")), "nan");
   EXPECT_EQ(CsvWriter::FormatCell(-HUGE_VAL), "-inf");
