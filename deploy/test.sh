@@ -15,3 +15,7 @@ if [ "${DYNAMEM_SKIP_SANITIZE:-0}" != 1 ]; then
   cmake --build build-asan -j"$(nproc)"
   ctest --test-dir build-asan --output-on-failure -j"$(nproc)" --timeout 900
 fi
+# Then the libFuzzer targets, each for a bounded time (deploy/fuzz.sh); DYNAMEM_SKIP_FUZZ=1 skips it.
+if [ "${DYNAMEM_SKIP_FUZZ:-0}" != 1 ]; then
+  bash deploy/fuzz.sh "${DYNAMEM_FUZZ_SECONDS:-30}"
+fi
