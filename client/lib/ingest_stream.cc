@@ -14,7 +14,9 @@ IngestStream::IngestStream(std::string address, v1::SessionRef session, std::str
       client_id_(std::move(client_id)),
       call_(std::move(call)) {}
 
-IngestStream::~IngestStream() = default;
+// The call goes first: ending it completes the read still pending, which fills response_ when an
+// acknowledgement has arrived unread (members are destroyed in reverse order, response_ first).
+IngestStream::~IngestStream() { call_.reset(); }
 
 absl::Status IngestStream::Take(bool got_message) {
   if (!got_message) {
