@@ -29,3 +29,13 @@ dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/
 # wrong status, no lost data.
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_commands dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
+
+# The daemon killed with SIGKILL at random moments (DYNAMEM_CRASH_SEED) and restarted, at least
+# 50 times (DYNAMEM_CRASH_CYCLES), under two Control loops and two Ingest streams: no
+# acknowledged transition lost or stored twice.
+add_executable(crash_loop_test server/crash_loop_test.cc)
+target_link_libraries(crash_loop_test PRIVATE dynamem_commands dynamem_proto GTest::gtest
+  GTest::gtest_main)
+add_dependencies(crash_loop_test dynamemd)
+add_test(NAME crash_loop_test COMMAND crash_loop_test)
+set_tests_properties(crash_loop_test PROPERTIES LABELS e2e TIMEOUT 600)
