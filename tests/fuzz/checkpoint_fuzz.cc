@@ -71,6 +71,17 @@ void RestoreAgent(AgentKind kind, absl::string_view bytes) {
   Exercise(*agent);
 }
 
+// Reads one value and, when that succeeds, writes it again.
+template <typename T>
+absl::Status ReadBack(CheckpointReader& reader,
+                      absl::Status (CheckpointReader::*read)(absl::string_view, T*),
+                      void (CheckpointWriter::*put)(T), CheckpointWriter& writer) {
+  T value{};
+  absl::Status s = (reader.*read)("value", &value);
+  if (s.ok()) (writer.*put)(value);
+  return s;
+}
+
 // Reads codec values as the directing bytes say; each value read and written again must give
 // back exactly the bytes it was read from, and a failed read must consume nothing.
 void ReadValues(FuzzInput& in) {
@@ -85,30 +96,25 @@ void ReadValues(FuzzInput& in) {
     CheckpointWriter writer(&written);
     absl::Status s;
     switch (k) {
-      case 0: {
-        uint32_t v = 0;
-        if ((s = reader.ReadU32("u32", &v)).ok()) writer.PutU32(v);
+      case 0:
+        s = ReadBack<uint32_t>(reader, &CheckpointReader::ReadU32, &CheckpointWriter::PutU32,
+                               writer);
         break;
-      }
-      case 1: {
-        uint64_t v = 0;
-        if ((s = reader.ReadU64("u64", &v)).ok()) writer.PutU64(v);
+      case 1:
+        s = ReadBack<uint64_t>(reader, &CheckpointReader::ReadU64, &CheckpointWriter::PutU64,
+                               writer);
         break;
-      }
-      case 2: {
-        int64_t v = 0;
-        if ((s = reader.ReadI64("i64", &v)).ok()) writer.PutI64(v);
+      case 2:
+        s = ReadBack<int64_t>(reader, &CheckpointReader::ReadI64, &CheckpointWriter::PutI64,
+                              writer);
         break;
-      }
-      case 3: {
-        double v = 0;
-        if ((s = reader.ReadDouble("double", &v)).ok()) writer.PutDouble(v);
+      case 3:
+        s = ReadBack<double>(reader, &CheckpointReader::ReadDouble, &CheckpointWriter::PutDouble,
+                             writer);
         break;
-      }
-      default: {
-        absl::string_view v;
-        if ((s = reader.ReadBytes("bytes", &v)).ok()) writer.PutBytes(v);
-      }
+      default:
+        s = ReadBack<absl::string_view>(reader, &CheckpointReader::ReadBytes,
+                                        &CheckpointWriter::PutBytes, writer);
     }
     const size_t consumed = bytes.size() - reader.remaining() - at;
     if (!s.ok()) {

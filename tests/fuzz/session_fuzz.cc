@@ -137,6 +137,16 @@ class SessionFuzzer {
     CheckStatus(s.status(), "Find");
     return s;
   }
+  // A unary call on the request's session, as the service's handlers make it.
+  template <typename Request, typename Response>
+  void SessionCall(absl::string_view payload,
+                   absl::Status (Session::*method)(const Request&, Response*), const char* what) {
+    Request request;
+    Response response;
+    if (!Parse(payload, &request)) return;
+    if (auto s = Find(request.session()); s.ok())
+      CheckStatus(((**s).*method)(request, &response), what);
+  }
   // A callback for an append: runs once, on the store's thread, with an OK status.
   std::function<void(absl::Status, uint64_t)> OnIngested() {
     ++callbacks_expected_;
@@ -177,32 +187,15 @@ class SessionFuzzer {
         if (Parse(payload, &request)) Ingest(request);
         break;
       }
-      case SessionOp::kAct: {
-        v1::ActRequest request;
-        v1::ActResponse response;
-        if (!Parse(payload, &request)) break;
-        if (auto s = Find(request.session()); s.ok())
-          CheckStatus((*s)->Act(request, &response), "Act");
+      case SessionOp::kAct:
+        SessionCall<v1::ActRequest, v1::ActResponse>(payload, &Session::Act, "Act");
         break;
-      }
-      case SessionOp::kPredict: {
-        v1::PredictRequest request;
-        v1::PredictResponse response;
-        if (!Parse(payload, &request)) break;
-        if (auto s = Find(request.session()); s.ok()) {
-          CheckStatus((*s)->Predict(request, &response), "Predict");
-        }
+      case SessionOp::kPredict:
+        SessionCall<v1::PredictRequest, v1::PredictResponse>(payload, &Session::Predict, "Predict");
         break;
-      }
-      case SessionOp::kLeadIn: {
-        v1::LeadInRequest request;
-        v1::LeadInResponse response;
-        if (!Parse(payload, &request)) break;
-        if (auto s = Find(request.session()); s.ok()) {
-          CheckStatus((*s)->LeadIn(request, &response), "LeadIn");
-        }
+      case SessionOp::kLeadIn:
+        SessionCall<v1::LeadInRequest, v1::LeadInResponse>(payload, &Session::LeadIn, "LeadIn");
         break;
-      }
       case SessionOp::kStats: {
         v1::GetStatsRequest request;
         if (!Parse(payload, &request)) break;
