@@ -1,11 +1,12 @@
 // Memory operation sequences against the brute force: the input chooses a memory (1-4 input
 // dimensions, a norm, scales, periodic dimensions, a FIFO capacity) and then a sequence of
-// inserts (single points on a coarse grid, so that distances tie, or runs sorted along one
-// dimension, which degenerate the dynamic tree), removals, id gaps, deferred indexing, rebuilds
-// and K-nearest queries. Three memories (tree, scan, auto) take every operation; a mirror
-// SampleStore takes the same samples, and every query's ids and distances must equal
+// inserts (single points on a coarse grid, so that distances tie, a few extreme values, or runs
+// sorted along one dimension, which degenerate the dynamic tree), removals, id gaps, deferred
+// indexing, rebuilds and K-nearest queries. Three memories (tree, scan, auto) take every operation;
+// a mirror SampleStore takes the same samples, and every query's ids and distances must equal
 // BruteForceNearest's exactly, every eviction must be the oldest sample, and the sizes must
 // agree. Any difference aborts.
+#include <cfloat>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -23,6 +24,7 @@ namespace {
 constexpr int kMaxOps = 3000;
 constexpr double kScales[] = {1.0, 0.5, 3.0, 1e-3};
 constexpr double kPeriods[] = {0.0, 2 * M_PI, 4.0, 1.0};
+constexpr double kExtremes[] = {1e300, -1e300, DBL_MAX, -DBL_MAX, 1e-310, -0.0, 4e15 + 1, 1e17};
 
 class MemoryFuzzer {
  public:
@@ -75,8 +77,13 @@ class MemoryFuzzer {
   }
 
  private:
-  // On a grid of 1/8 over [-16, 16): ties are common, and periodic dimensions wrap.
-  double Coordinate() { return (static_cast<int>(in_.Byte()) - 128) / 8.0; }
+  // Mostly on a grid of 1/8 over [-15, 15): ties are common, and periodic dimensions wrap; the
+  // top byte values are extremes (differences that overflow, subnormals, -0, far periods).
+  double Coordinate() {
+    const uint8_t b = in_.Byte();
+    if (b >= 248) return kExtremes[b - 248];
+    return (static_cast<int>(b) - 128) / 8.0;
+  }
   std::vector<double> Point() {
     std::vector<double> x(options_.input_dim);
     for (double& v : x) v = Coordinate();
