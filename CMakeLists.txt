@@ -31,8 +31,9 @@ if(DYNAMEM_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "DYNAMEM_FUZZ needs clang (-DCMAKE_CXX_COMPILER=clang++)")
   endif()
+  # -UNDEBUG: the internal invariants' asserts stay on whatever the build type.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
-                      -fno-sanitize-recover=undefined)
+                      -fno-sanitize-recover=undefined -UNDEBUG)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

@@ -13,7 +13,9 @@ targets=(session_file_fuzz checkpoint_fuzz csv_fuzz memory_fuzz session_fuzz)
 if ! command -v clang++ >/dev/null; then
   apt-get install -y clang >/dev/null
 fi
+# -O1 with line tables only: symbolized reports, and a much shorter compile than -O2 -g.
 cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" \
   -DDYNAMEM_FUZZ=ON -DDYNAMEM_BUILD_TESTS=OFF -DDYNAMEM_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build build-fuzz -j"$(nproc)" --target "${targets[@]}"
 mkdir -p build-fuzz/crashes build-fuzz/logs
