@@ -110,6 +110,7 @@ class CrashLoopTest : public ::testing::Test {
   void SetUp() override {
     dir_ = testing::TestDir("crash_loop_test");
     Start(0);
+    address_ = daemon_->address();  // every restart listens there again
   }
   void TearDown() override {
     stop_ = true;
@@ -129,7 +130,7 @@ class CrashLoopTest : public ::testing::Test {
 
   std::unique_ptr<Client> Connect() {
     ClientOptions options;
-    options.address = daemon_->address();
+    options.address = address_;  // not daemon_'s: the test's thread replaces it
     options.timeout = absl::Seconds(5);
     const absl::Time deadline = absl::Now() + kReconnectDeadline;
     for (;;) {
@@ -300,6 +301,7 @@ class CrashLoopTest : public ::testing::Test {
   }
 
   std::string dir_;
+  std::string address_;
   std::unique_ptr<Dynamemd> daemon_;
   std::atomic<bool> stop_{false};
   std::vector<std::unique_ptr<Worker>> workers_;
