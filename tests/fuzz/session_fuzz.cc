@@ -445,19 +445,42 @@ class SessionFuzzer {
       Fail("an imported copy answers otherwise");
   }
 
+  // The durable numbers of the clients the presets and the seeds use, and whether every one is
+  // also the accepted one (as after a restart).
+  static std::string Numberings(Session& session, bool* all_durable) {
+    std::string out;
+    for (const char* key : {"c:robot-0", "c:robot-1", "c:raw", "i:logger-0", "i:logger-1"}) {
+      const Session::Numbering n = session.ClientNumbering(key);
+      absl::StrAppend(&out, key, "=", n.durable, " ");
+      if (n.last != n.durable) *all_durable = false;
+    }
+    return out;
+  }
+
   void Restart() {
     Drain();
-    std::map<std::string, Picture> before;
-    for (const std::shared_ptr<Session>& s : manager_->List()) before[s->name()] = TakePicture(*s);
+    std::map<std::string, std::pair<Picture, std::string>> before, after;
+    bool durable = true;
+    for (const std::shared_ptr<Session>& s : manager_->List()) {
+      before[s->name()] = {TakePicture(*s), Numberings(*s, &durable)};
+    }
+    if (!durable) Fail("a number accepted and flushed is not durable");
     Close();
     Open();
-    std::map<std::string, Picture> after;
-    for (const std::shared_ptr<Session>& s : manager_->List()) after[s->name()] = TakePicture(*s);
+    for (const std::shared_ptr<Session>& s : manager_->List()) {
+      after[s->name()] = {TakePicture(*s), Numberings(*s, &durable)};
+    }
+    if (!durable) Fail("after a restart, a number accepted is not the durable one");
     if (before.size() != after.size()) Fail("a restart lost or added a session");
     for (const auto& [name, picture] : before) {
-      if (!after.count(name) || !(after[name] == picture)) {
+      if (!after.count(name) || !(after[name].first == picture.first)) {
         std::fprintf(stderr, "session %s\n", name.c_str());
-        Fail("a session came back from a restart otherwise");
+        Fail("a session came back from a restart with another log, memory or answers");
+      }
+      if (after[name].second != picture.second) {
+        std::fprintf(stderr, "session %s: %s before, %s after\n", name.c_str(),
+                     picture.second.c_str(), after[name].second.c_str());
+        Fail("a session came back from a restart with other client numbers");
       }
     }
     // Episodes in progress are lost; the numbers go on from the store's watermarks.
