@@ -15,13 +15,25 @@ option(DYNAMEM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSaniti
 option(DYNAMEM_NATIVE "Optimize for the build machine (-march=native)" ON)
 option(DYNAMEM_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(DYNAMEM_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+# libFuzzer targets (tests/fuzz): the libraries are instrumented for coverage, ASan and UBSan,
+# and only the fuzz targets link libFuzzer. Clang only.
+option(DYNAMEM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
-if(DYNAMEM_NATIVE AND NOT DYNAMEM_SANITIZE)
+if(DYNAMEM_NATIVE AND NOT DYNAMEM_SANITIZE AND NOT DYNAMEM_FUZZ)
   add_compile_options(-march=native)
 endif()
 if(DYNAMEM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(DYNAMEM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DYNAMEM_FUZZ needs clang (-DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  # -UNDEBUG: the internal invariants' asserts stay on whatever the build type.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined -UNDEBUG)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -46,6 +58,9 @@ if(DYNAMEM_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   add_subdirectory(tests)
+endif()
+if(DYNAMEM_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 if(DYNAMEM_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

@@ -45,3 +45,13 @@ foreach(name client control_loop session_file errors pendulum)
     LABELS python
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/examples;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 endforeach()
+
+# The daemon killed with SIGKILL at random moments (DYNAMEM_CRASH_SEED) and restarted, at least
+# 50 times (DYNAMEM_CRASH_CYCLES), under two Control loops and two Ingest streams: no
+# acknowledged transition lost or stored twice.
+add_executable(crash_loop_test server/crash_loop_test.cc)
+target_link_libraries(crash_loop_test PRIVATE dynamem_commands dynamem_proto GTest::gtest
+  GTest::gtest_main)
+add_dependencies(crash_loop_test dynamemd)
+add_test(NAME crash_loop_test COMMAND crash_loop_test)
+set_tests_properties(crash_loop_test PROPERTIES LABELS e2e TIMEOUT 600)
