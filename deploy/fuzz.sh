@@ -10,9 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds="${1:-30}"
 targets=(session_file_fuzz checkpoint_fuzz csv_fuzz memory_fuzz session_fuzz)
-if ! command -v clang++ >/dev/null; then
-  apt-get install -y clang >/dev/null
-fi
+command -v clang++ >/dev/null || bash deploy/install-deps.sh
 # -O1 with line tables only: symbolized reports, and a much shorter compile than -O2 -g.
 cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" \

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Installs, idempotently, every Debian 12 package dynamem needs to build, test, benchmark and plot.
-# Nothing else is downloaded. Safe to run again: apt-get skips what is already installed.
+# Installs, idempotently, every Debian 12 package dynamem needs to build, test, benchmark and plot,
+# and from npm the buf CLI (the API's lint and breaking-change checks; Debian does not package
+# it). Nothing else is downloaded. Safe to run again: what is installed is skipped.
 set -euo pipefail
 
 packages=(
   build-essential cmake pkg-config clang-format
+  clang               # the fuzz targets (libFuzzer) and the thread-safety analysis
   libeigen3-dev       # dense linear algebra for the LLR fit
   libabsl-dev         # Status/StatusOr, flags, synchronization
   libboost-dev        # Boost.Math: exact Student t quantiles (header-only)
@@ -31,4 +33,9 @@ if [ "${#missing[@]}" -gt 0 ]; then
   apt-get update -qq
   apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-echo "install-deps: all ${#packages[@]} packages present"
+command -v npm >/dev/null || apt-get install -y -qq --no-install-recommends npm
+readonly buf_version=1.75.0
+if [ "$(buf --version 2>/dev/null)" != "${buf_version}" ]; then
+  npm install -g --no-fund --no-audit "@bufbuild/buf@${buf_version}" >/dev/null
+fi
+echo "install-deps: all ${#packages[@]} packages present, buf ${buf_version}"

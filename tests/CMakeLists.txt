@@ -55,3 +55,22 @@ target_link_libraries(crash_loop_test PRIVATE dynamem_commands dynamem_proto GTe
 add_dependencies(crash_loop_test dynamemd)
 add_test(NAME crash_loop_test COMMAND crash_loop_test)
 set_tests_properties(crash_loop_test PROPERTIES LABELS e2e TIMEOUT 600)
+
+# The API's contract: buf's lint rules (buf.yaml) and no breaking change against the released
+# API (proto/released/dynamem-v1.binpb). deploy/install-deps.sh installs buf.
+find_program(BUF_EXECUTABLE buf)
+if(BUF_EXECUTABLE)
+  add_test(NAME proto_lint COMMAND ${BUF_EXECUTABLE} lint
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  add_test(NAME proto_breaking
+    COMMAND ${BUF_EXECUTABLE} breaking --against proto/released/dynamem-v1.binpb
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+else()
+  add_test(NAME proto_lint COMMAND ${CMAKE_COMMAND} -E echo
+    "buf is not installed: deploy/install-deps.sh installs it")
+  set_tests_properties(proto_lint PROPERTIES WILL_FAIL TRUE)
+endif()
+set_tests_properties(proto_lint PROPERTIES LABELS unit)
+if(TEST proto_breaking)
+  set_tests_properties(proto_breaking PROPERTIES LABELS unit)
+endif()

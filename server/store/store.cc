@@ -231,15 +231,15 @@ absl::Status WriteCheckpoint(Connection& connection, int64_t session,
 absl::Status WriteWatermarks(Connection& connection, absl::string_view table,
                              absl::string_view owner_column, int64_t owner,
                              const ClientWatermarks& watermarks) {
-  for (const auto& [client_id, seq] : watermarks) {
+  for (const std::pair<std::string, int64_t>& mark : watermarks) {
     absl::Status status =
         Run(connection,
             absl::StrCat("INSERT INTO ", table, " (", owner_column,
                          ", client_id, seq) VALUES (?, ?, ?)"),
             "writing watermarks", [&](Statement& s) {
               s.BindInt64(1, owner);
-              s.BindText(2, client_id);
-              s.BindInt64(3, seq);
+              s.BindText(2, mark.first);
+              s.BindInt64(3, mark.second);
             });
     if (!status.ok()) return status;
   }
