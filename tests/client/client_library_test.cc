@@ -58,12 +58,20 @@ TEST_F(ClientLibraryTest, SessionCallsReturnTheServersStatuses) {
   std::unique_ptr<Client> client = Connect();
   ASSERT_NE(client, nullptr);
   ASSERT_TRUE(client->CreateSession("pendulum", PendulumOptions()).ok());
-  EXPECT_TRUE(absl::IsAlreadyExists(client->CreateSession("pendulum", PendulumOptions()).status()));
-  EXPECT_TRUE(absl::IsNotFound(client->GetStats(SessionName("nosuch")).status()));
+  const absl::Status exists = client->CreateSession("pendulum", PendulumOptions()).status();
+  EXPECT_TRUE(absl::IsAlreadyExists(exists));
+  EXPECT_EQ(ReasonOf(exists), reason::kSessionExists);
+  const absl::Status not_found = client->GetStats(SessionName("nosuch")).status();
+  EXPECT_TRUE(absl::IsNotFound(not_found));
+  EXPECT_EQ(ReasonOf(not_found), reason::kSessionNotFound);
   v1::SessionOptions bad = PendulumOptions();
   bad.mutable_state(1)->set_upper(-100);
   const absl::Status invalid = client->CreateSession("bad", bad).status();
   EXPECT_TRUE(absl::IsInvalidArgument(invalid)) << invalid;
+  // The server's details reach the caller as the status' payloads.
+  EXPECT_EQ(FieldOf(invalid), "options.state[1]");
+  EXPECT_EQ(ReasonOf(invalid), reason::kInvalidField);
+  EXPECT_EQ(RetryDelayOf(invalid), std::nullopt);
   absl::StatusOr<std::vector<v1::Session>> sessions = client->ListSessions();
   ASSERT_TRUE(sessions.ok()) << sessions.status();
   ASSERT_EQ(sessions->size(), 1u);
