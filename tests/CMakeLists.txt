@@ -74,3 +74,9 @@ set_tests_properties(proto_lint PROPERTIES LABELS unit)
 if(TEST proto_breaking)
   set_tests_properties(proto_breaking PROPERTIES LABELS unit)
 endif()
+
+# deploy/: the systemd unit as systemd-analyze reads it, and the daemon on its command line.
+add_test(NAME systemd_unit_test
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/systemd_unit_test.sh ${PROJECT_SOURCE_DIR}
+          $<TARGET_FILE:dynamemd>)
+set_tests_properties(systemd_unit_test PROPERTIES LABELS e2e SKIP_RETURN_CODE 77 TIMEOUT 60)
