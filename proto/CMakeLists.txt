@@ -24,7 +24,7 @@ endforeach()
 add_library(dynamem_proto STATIC ${GEN_SRCS})
 # Generated code is not ours to keep warning-free.
 target_compile_options(dynamem_proto PRIVATE -w)
-target_include_directories(dynamem_proto SYSTEM PUBLIC ${GEN_DIR})
+target_include_directories(dynamem_proto SYSTEM PUBLIC $<BUILD_INTERFACE:${GEN_DIR}>)
 target_link_libraries(dynamem_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 # dynamem_wire: the one translation between the API's messages and the domain types of core/

@@ -80,3 +80,11 @@ add_test(NAME systemd_unit_test
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/systemd_unit_test.sh ${PROJECT_SOURCE_DIR}
           $<TARGET_FILE:dynamemd>)
 set_tests_properties(systemd_unit_test PROPERTIES LABELS e2e SKIP_RETURN_CODE 77 TIMEOUT 60)
+# The installed package used by a project of its own, through find_package and pkg-config
+# (not in a sanitizer build: its libraries would need the sanitizers' runtime in that project).
+if(NOT DYNAMEM_SANITIZE)
+  add_test(NAME install_test
+    COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/install_test.sh ${PROJECT_SOURCE_DIR}
+            ${PROJECT_BINARY_DIR})
+  set_tests_properties(install_test PROPERTIES LABELS e2e TIMEOUT 300)
+endif()

@@ -1,11 +1,19 @@
 target_sources(dynamem_core PRIVATE
-  agent_factory.cc box_task.cc dyna_agent.cc learned_model.cc session_defaults.cc look_ahead_dyna_agent.cc model_based_agent.cc prioritized_sweeping_agent.cc sweep_queue.cc
+  agent_factory.cc
+  box_task.cc
+  dyna_agent.cc
   environment.cc
   epsilon_greedy.cc
   exact_model.cc
+  learned_model.cc
+  look_ahead_dyna_agent.cc
+  model_based_agent.cc
   planning_budget.cc
+  prioritized_sweeping_agent.cc
   q_iteration.cc
   runner.cc
+  session_defaults.cc
+  sweep_queue.cc
   task.cc
   td_agent.cc
   tile_coded_q.cc)
