@@ -72,7 +72,9 @@ absl::Status Page(const std::vector<Item>& items, uint32_t page_size,
   constexpr uint32_t kDefaultPageSize = 100, kMaxPageSize = 1000;
   const uint32_t size = page_size == 0 ? kDefaultPageSize : std::min(page_size, kMaxPageSize);
   std::string after;
-  if (!page_token.empty() && !absl::WebSafeBase64Unescape(page_token, &after)) {
+  // A token holds a name (at most 128 bytes) in base64.
+  if (page_token.size() > 256 ||
+      (!page_token.empty() && !absl::WebSafeBase64Unescape(page_token, &after))) {
     return InvalidField("page_token", "is not a token this daemon gave");
   }
   auto it = std::upper_bound(items.begin(), items.end(), after,
