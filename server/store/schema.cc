@@ -1,8 +1,10 @@
 #include "server/store/schema.h"
 
 #include <string>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "server/store/row_checksum.h"
 
 namespace dynamem::server {
 namespace {
@@ -52,6 +54,43 @@ absl::Status CheckHeader(const Header& header, const std::string& path) {
   return absl::OkStatus();
 }
 
+// Gives every row of the log table `table` (owner `owner_column`) its checksum: the rows of a
+// version-1 file, which had none.
+absl::Status FillChecksums(sqlite::Connection& connection, absl::string_view table,
+                           absl::string_view owner_column) {
+  struct Row {
+    int64_t owner, idx, checksum;
+  };
+  std::vector<Row> rows;
+  absl::StatusOr<sqlite3_stmt*> select = connection.Prepare(absl::StrCat(
+      "SELECT ", owner_column, ", idx, state, action, reward, next_state, terminal FROM ", table));
+  if (!select.ok()) return select.status();
+  {
+    sqlite::Statement statement(*select);
+    while (true) {
+      absl::StatusOr<bool> row = statement.Step("reading the log to checksum it");
+      if (!row.ok()) return row.status();
+      if (!*row) break;
+      const int64_t idx = statement.ColumnInt64(1);
+      rows.push_back({statement.ColumnInt64(0), idx,
+                      RowChecksum(idx, statement.ColumnBytes(2), statement.ColumnInt64(3),
+                                  statement.ColumnDouble(4), statement.ColumnBytes(5),
+                                  statement.ColumnInt64(6) != 0)});
+    }
+  }
+  absl::StatusOr<sqlite3_stmt*> update = connection.Prepare(absl::StrCat(
+      "UPDATE ", table, " SET checksum = ? WHERE ", owner_column, " = ? AND idx = ?"));
+  if (!update.ok()) return update.status();
+  for (const Row& r : rows) {
+    sqlite::Statement statement(*update);
+    statement.BindInt64(1, r.checksum);
+    statement.BindInt64(2, r.owner);
+    statement.BindInt64(3, r.idx);
+    if (absl::Status s = statement.Run("checksumming the log"); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
 // Migration v -> v + 1 for v = 0, 1, ...: version 0 is the empty file.
 absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
   switch (from) {
@@ -87,7 +126,14 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           LogTableSql("snapshot_transitions", "snapshot"), ";");
       return connection.Exec(sql.c_str(), "creating schema version 1");
     }
-    case 1:
+    case 1: {
+      absl::Status status = connection.Exec(
+          "ALTER TABLE transitions ADD COLUMN checksum INTEGER;"
+          "ALTER TABLE snapshot_transitions ADD COLUMN checksum INTEGER;",
+          "adding the log's checksums");
+      if (status.ok()) status = FillChecksums(connection, "transitions", "session");
+      if (status.ok()) status = FillChecksums(connection, "snapshot_transitions", "snapshot");
+      if (!status.ok()) return status;
       return connection.Exec(
           "ALTER TABLE checkpoints ADD COLUMN steps INTEGER NOT NULL DEFAULT 0;"
           "ALTER TABLE checkpoints ADD COLUMN episodes INTEGER NOT NULL DEFAULT 0;"
@@ -104,6 +150,7 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           "CREATE UNIQUE INDEX snapshots_by_request_id ON snapshots (request_id) "
           "  WHERE request_id IS NOT NULL;",
           "migrating to schema version 2");
+    }
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

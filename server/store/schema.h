@@ -16,7 +16,8 @@ namespace dynamem::server {
 // PRAGMA user_version of the schema this build writes. Version history:
 //   1: sessions, transitions, watermarks, checkpoints, snapshots, snapshot_transitions.
 //   2: the session's counters in its checkpoint; snapshot_watermarks; the request_id of the
-//      call that created a session (or restored it) or a snapshot.
+//      call that created a session (or restored it) or a snapshot; a checksum per log row
+//      (row_checksum.h), filled in for the rows of a version-1 file.
 inline constexpr int64_t kSchemaVersion = 2;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.

@@ -100,6 +100,8 @@ class Statement {
   // Columns are numbered from 0, as in SQLite.
   int64_t ColumnInt64(int i) const { return sqlite3_column_int64(stmt_, i); }
   double ColumnDouble(int i) const { return sqlite3_column_double(stmt_, i); }
+  // SQLITE_INTEGER, SQLITE_FLOAT, SQLITE_TEXT, SQLITE_BLOB or SQLITE_NULL.
+  int ColumnType(int i) const { return sqlite3_column_type(stmt_, i); }
   // The bytes of a text or blob column, valid until the next Step.
   absl::string_view ColumnBytes(int i) const {
     const void* data = sqlite3_column_blob(stmt_, i);

@@ -12,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "server/store/double_blob.h"
+#include "server/store/row_checksum.h"
 #include "server/store/schema.h"
 #include "server/store/sqlite.h"
 
@@ -34,7 +35,8 @@ constexpr char kSnapshotColumns[] =
 constexpr char kSnapshotColumnsNoAgent[] =
     "id, name, session_name, options, x'', log_size, created_unix_micros, "
     "coalesce(request_id, '')";
-constexpr char kLogColumns[] = "idx, state, action, reward, next_state, terminal";
+// The checksum last: copies between the two logs (INSERT ... SELECT) carry it along.
+constexpr char kLogColumns[] = "idx, state, action, reward, next_state, terminal, checksum";
 
 const std::string& SelectSessionSql() {
   static const std::string* sql =
@@ -258,6 +260,13 @@ absl::Status InsertTransition(sqlite3_stmt* insert, int64_t owner, int64_t idx,
   statement.BindDouble(5, t.reward);
   statement.BindBlob(6, next_state.data(), next_state.size());
   statement.BindInt64(7, t.terminal ? 1 : 0);
+  statement.BindInt64(8, RowChecksum(idx,
+                                     absl::string_view(static_cast<const char*>(state.data()),
+                                                       state.size()),
+                                     t.action, t.reward,
+                                     absl::string_view(static_cast<const char*>(next_state.data()),
+                                                       next_state.size()),
+                                     t.terminal));
   return statement.Run("inserting a transition");
 }
 
@@ -287,9 +296,19 @@ absl::Status ReadTransitions(Statement& statement, absl::string_view owner, int6
     };
     if (absl::Status s = decode(1, "state", &t.state); !s.ok()) return s;
     if (absl::Status s = decode(4, "next_state", &t.next_state); !s.ok()) return s;
-    t.action = static_cast<int32_t>(statement.ColumnInt64(2));
-    t.reward = statement.ColumnDouble(3);
-    t.terminal = statement.ColumnInt64(5) != 0;
+    const int64_t action = statement.ColumnInt64(2);
+    const double reward = statement.ColumnDouble(3);
+    const int64_t terminal = statement.ColumnInt64(5);
+    if (statement.ColumnType(6) != SQLITE_INTEGER ||
+        statement.ColumnInt64(6) != RowChecksum(idx, statement.ColumnBytes(1), action, reward,
+                                                statement.ColumnBytes(4), terminal != 0) ||
+        (terminal != 0 && terminal != 1) || action != static_cast<int32_t>(action)) {
+      return absl::DataLossError(absl::StrCat(owner, ", log index ", idx,
+                                              ": the row does not match its checksum (damaged)"));
+    }
+    t.action = static_cast<int32_t>(action);
+    t.reward = reward;
+    t.terminal = terminal != 0;
     absl::Status status = fn(idx, t);
     if (!status.ok()) return status;
   }
@@ -473,7 +492,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         writer_->Prepare("SELECT log_size FROM sessions WHERE id = ?");
     if (!select.ok()) return select.status();
     absl::StatusOr<sqlite3_stmt*> insert = writer_->Prepare(absl::StrCat(
-        "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?)"));
+        "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
     if (!insert.ok()) return insert.status();
     absl::StatusOr<sqlite3_stmt*> watermark = writer_->Prepare(
         "INSERT INTO watermarks (session, client_id, seq) VALUES (?, ?, ?) "
@@ -613,7 +632,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
         record = InsertSession(*reader_, ids_, name, options, size, request_id);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> insert = reader_->Prepare(absl::StrCat(
-            "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?)"));
+            "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
         if (!insert.ok()) return insert.status();
         for (int64_t i = 0; i < size; ++i) {
           if (absl::Status s = InsertTransition(*insert, record->id, i, rows[i]); !s.ok()) {

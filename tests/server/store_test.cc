@@ -812,6 +812,73 @@ TEST_F(StoreTest, ASessionCreatedWithItsLogExistsWhollyOrNotAtAll) {
   EXPECT_EQ(store->ListSessions()->size(), 1u);
 }
 
+TEST_F(StoreTest, AChangedValueInALogRowIsDataLossNotAnotherTransition) {
+  int64_t s = 0;
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    s = store->CreateSession("c", "")->id;
+    ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 6)).ok());
+    ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "", 6).ok());
+  }
+  // Each a change that leaves the row well-formed: the state's values, the reward, the terminal
+  // flag, the action, two rows' places swapped, a snapshot's next state.
+  const std::vector<std::string> damages = {
+      "UPDATE transitions SET state = zeroblob(length(state)) WHERE idx = 1",
+      "UPDATE transitions SET reward = reward + 1 WHERE idx = 2",
+      "UPDATE transitions SET terminal = 1 - terminal WHERE idx = 3",
+      "UPDATE transitions SET action = action + 1 WHERE idx = 4",
+      "UPDATE transitions SET idx = -1 WHERE idx = 0; UPDATE transitions SET idx = 0 WHERE idx = "
+      "5; UPDATE transitions SET idx = 5 WHERE idx = -1",
+      "UPDATE snapshot_transitions SET next_state = zeroblob(length(next_state)) WHERE idx = 1"};
+  for (const std::string& damage : damages) {
+    const std::string backup = Slurp(options_.path);
+    { RawDb(options_.path).Exec(damage); }
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    const bool snapshot = damage.find("snapshot_transitions") != std::string::npos;
+    const absl::Status status =
+        snapshot ? store->ReadSnapshotLog("snap", [](int64_t, const Transition&) {
+          return absl::OkStatus();
+        })
+                 : ReadAll(*store, s).status();
+    EXPECT_EQ(status.code(), absl::StatusCode::kDataLoss) << damage << ": " << status;
+    EXPECT_THAT(status.message(), HasSubstr("checksum")) << damage;
+    store.reset();
+    std::ofstream(options_.path, std::ios::binary | std::ios::trunc) << backup;
+  }
+}
+
+TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
+  int64_t s = 0;
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    s = store->CreateSession("old", "")->id;
+    ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 5)).ok());
+    ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "", 5).ok());
+  }
+  {  // back to version 1: without what version 2 added
+    RawDb raw(options_.path);
+    raw.Exec(
+        "DROP INDEX sessions_by_request_id; DROP INDEX snapshots_by_request_id;"
+        "ALTER TABLE sessions DROP COLUMN request_id; ALTER TABLE snapshots DROP COLUMN request_id;"
+        "ALTER TABLE checkpoints DROP COLUMN steps; ALTER TABLE checkpoints DROP COLUMN episodes;"
+        "ALTER TABLE checkpoints DROP COLUMN ingested; DROP TABLE snapshot_watermarks;"
+        "ALTER TABLE transitions DROP COLUMN checksum;"
+        "ALTER TABLE snapshot_transitions DROP COLUMN checksum; PRAGMA user_version = 1");
+  }
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::vector<Transition>> log = ReadAll(*store, s);
+  ASSERT_TRUE(log.ok()) << log.status();
+  ExpectSameRows(*log, Rows(0, 5));
+  EXPECT_TRUE(store->ReadSnapshotLog("snap", [](int64_t, const Transition&) {
+                     return absl::OkStatus();
+                   }).ok());
+  EXPECT_EQ(RawDb(options_.path).Int("PRAGMA user_version"), kSchemaVersion);
+}
+
 TEST_F(StoreTest, CorruptLogIsDataLossNamingSessionAndIndex) {
   int64_t s = 0;
   {
