@@ -7,9 +7,14 @@ add_library(dynamem_server STATIC
   session/session_options.cc
   session/session.cc
   session/session_manager.cc
+  service/auth.cc
   service/dynamem_service.cc
   service/learner.cc)
-target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store)
+# libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of
+# the tokens (service/auth.cc), and the certificate checks of dynamemd's --tls_* flags.
+find_package(OpenSSL REQUIRED)
+target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store
+  OpenSSL::Crypto)
 
 add_executable(dynamemd dynamemd.cc)
 target_link_libraries(dynamemd PRIVATE dynamem_server gRPC::grpc++_reflection

@@ -29,6 +29,11 @@ add_dependencies(api_contract_test dynamemd)
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server dynamem_commands SQLite::SQLite3)
 
+# Tokens, roles, session patterns and TLS: the token file's rules in process, then every RPC
+# against every kind of caller through the real daemon over TLS (certificates made with the
+# openssl command at test time).
+dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)
+
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_commands dynamem_proto)

@@ -34,6 +34,11 @@ inline constexpr absl::string_view kNoAgent = "NO_AGENT";
 inline constexpr absl::string_view kQuotaExceeded = "QUOTA_EXCEEDED";
 inline constexpr absl::string_view kStoreUnavailable = "STORE_UNAVAILABLE";
 inline constexpr absl::string_view kShuttingDown = "SHUTTING_DOWN";
+// UNAUTHENTICATED: the call carried no bearer token, or one the daemon does not know.
+inline constexpr absl::string_view kMissingToken = "MISSING_TOKEN";
+inline constexpr absl::string_view kUnknownToken = "UNKNOWN_TOKEN";
+// PERMISSION_DENIED: the token's role, or its session patterns, do not cover the call.
+inline constexpr absl::string_view kRoleRequired = "ROLE_REQUIRED";
 }  // namespace reason
 
 inline constexpr absl::string_view kErrorDomain = "dynamem.v1";
