@@ -8,6 +8,7 @@ add_library(dynamem_server STATIC
   session/session.cc
   session/session_manager.cc
   service/auth.cc
+  service/tls.cc
   service/dynamem_service.cc
   service/learner.cc)
 # libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of

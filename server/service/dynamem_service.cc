@@ -48,14 +48,41 @@ absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::
       reason::kSessionMetadataMismatch);
 }
 
+// The caller is authorized for `access` first (DynamemService::Authorize) and handed to
+// `handler`.
 template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
-                                const Request& request, absl::FunctionRef<absl::Status()> handler) {
+                                const Request& request, const DynamemService::Access& access,
+                                absl::FunctionRef<absl::Status(const Caller&)> handler) {
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
-  absl::Status status = service->shutting_down() ? ShuttingDown()
-                                                  : CheckRouted(*context, SessionNameOf(request));
-  reactor->Finish(ToGrpcStatus(status.ok() ? handler() : status));
+  absl::StatusOr<Caller> caller = service->shutting_down() ? absl::StatusOr<Caller>(ShuttingDown())
+                                                           : service->Authorize(*context, access);
+  absl::Status status =
+      caller.ok() ? CheckRouted(*context, SessionNameOf(request)) : caller.status();
+  reactor->Finish(ToGrpcStatus(status.ok() ? handler(*caller) : status));
   return reactor;
+}
+
+v1::SessionRef Named(const std::string& name) {
+  v1::SessionRef ref;
+  ref.set_name(name);
+  return ref;
+}
+
+// The session a restore creates or replaces.
+v1::SessionRef RestoreTarget(const v1::RestoreSnapshotRequest& request) {
+  return request.has_replace() ? request.replace() : Named(request.new_session());
+}
+
+absl::Status Denied(Method method, absl::string_view session) {
+  const absl::string_view role = RoleName(RequiredRole(method));
+  return WithReason(absl::PermissionDeniedError(
+                        session.empty() ? absl::StrCat(MethodName(method), " needs the role '",
+                                                       role, "', which the token has on no session")
+                                        : absl::StrCat(MethodName(method), " needs the role '",
+                                                       role, "' on session '", session,
+                                                       "', which the token does not have there")),
+                    reason::kRoleRequired);
 }
 
 // Finishes a stream that begins after SIGTERM before it does anything (see Unary); true if so.
@@ -98,6 +125,12 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
         in_flight_(service),
         stream_(service->NextStreamId()) {
     if (RefusedAtShutdown(*service_, this)) return;
+    // A token that may not call Control anywhere is refused before the first message.
+    if (absl::StatusOr<Caller> c = service_->Authorize(*context_, {Method::kControl, {}, ""});
+        !c.ok()) {
+      Finish(ToGrpcStatus(c.status()));
+      return;
+    }
     StartRead(&request_);
   }
 
@@ -108,6 +141,11 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
     }
     if (service_->shutting_down()) return End(ToGrpcStatus(ShuttingDown()));
     if (session_ == nullptr) {
+      if (absl::StatusOr<Caller> c =
+              service_->Authorize(*context_, {Method::kControl, {request_.session()}, ""});
+          !c.ok()) {
+        return End(ToGrpcStatus(c.status()));
+      }
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return End(ToGrpcStatus(s));
       }
@@ -167,6 +205,11 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         in_flight_(service),
         stream_(service->NextStreamId()) {
     if (RefusedAtShutdown(*service_, this)) return;
+    if (absl::StatusOr<Caller> c = service_->Authorize(*context_, {Method::kIngest, {}, ""});
+        !c.ok()) {
+      Finish(ToGrpcStatus(c.status()));
+      return;
+    }
     StartRead(&request_);
   }
 
@@ -176,6 +219,11 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       return StopReading(ShuttingDown());
     }
     if (session_ == nullptr) {
+      if (absl::StatusOr<Caller> c =
+              service_->Authorize(*context_, {Method::kIngest, {request_.session()}, ""});
+          !c.ok()) {
+        return StopReading(c.status());
+      }
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return StopReading(s);
       }
@@ -313,6 +361,12 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
                 const v1::ExportSessionRequest& request)
       : in_flight_(service) {
     if (RefusedAtShutdown(*service, this)) return;
+    if (absl::StatusOr<Caller> c =
+            service->Authorize(*context, {Method::kExportSession, {request.session()}, ""});
+        !c.ok()) {
+      Finish(ToGrpcStatus(c.status()));
+      return;
+    }
     if (absl::Status s = CheckRouted(*context, SessionNameOf(request)); !s.ok()) {
       Finish(ToGrpcStatus(s));
       return;
@@ -349,6 +403,11 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
                 v1::Session* response)
       : service_(service), in_flight_(service), context_(context), response_(response) {
     if (RefusedAtShutdown(*service_, this)) return;
+    if (absl::StatusOr<Caller> c = service_->Authorize(*context_, {Method::kImportSession, {}, ""});
+        !c.ok()) {
+      Finish(ToGrpcStatus(c.status()));
+      return;
+    }
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {
@@ -360,6 +419,11 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
             InvalidField("header", "must be in the first chunk, and only in it")));
       }
       if (chunk_.has_header()) {
+        if (absl::StatusOr<Caller> c = service_->Authorize(
+                *context_, {Method::kImportSession, {Named(chunk_.header().name())}, ""});
+            !c.ok()) {
+          return Finish(ToGrpcStatus(c.status()));
+        }
         if (absl::Status s = CheckRouted(*context_, SessionNameOf(chunk_.header())); !s.ok()) {
           return Finish(ToGrpcStatus(s));
         }
@@ -412,6 +476,43 @@ DynamemService::InFlight::~InFlight() {
   --service_->calls_;
 }
 
+absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerContext& context,
+                                                 const Access& access) {
+  if (authorizer_ == nullptr) return Caller::Anyone();
+  const auto& metadata = context.client_metadata();
+  const auto it = metadata.find("authorization");
+  absl::string_view header;
+  if (it != metadata.end()) header = absl::string_view(it->second.data(), it->second.size());
+  absl::StatusOr<Caller> caller =
+      authorizer_->Authenticate(it == metadata.end() ? nullptr : &header);
+  if (!caller.ok()) return caller.status();
+  const Role role = RequiredRole(access.method);
+  if (caller->MayEverywhere(role)) return caller;
+  if (!caller->MayAnywhere(role)) return Denied(access.method, "");
+  for (const v1::SessionRef& ref : access.sessions) {
+    std::string name = SessionNameOf(ref);
+    if (ref.ref_case() == v1::SessionRef::kId) {
+      // An id names no session to match: the session's own name does (NOT_FOUND says nothing
+      // of any name).
+      absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(ref);
+      if (!session.ok()) return session.status();
+      name = (*session)->name();
+    }
+    // An unset ref concerns no session; the handler refuses it.
+    if (!name.empty() && !caller->May(role, name)) return Denied(access.method, name);
+  }
+  if (!access.snapshot.empty()) {
+    absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+    if (!snapshots.ok()) return snapshots.status();
+    for (const v1::Snapshot& s : *snapshots) {
+      if (s.name() == access.snapshot && !caller->May(role, s.session_name())) {
+        return Denied(access.method, s.session_name());
+      }
+    }
+  }
+  return caller;
+}
+
 bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
   absl::MutexLock lock(&calls_mu_);
   bool (*const none)(int*) = [](int* calls) { return *calls == 0; };
@@ -421,40 +522,45 @@ bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
 grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerContext* context,
                                                         const v1::CreateSessionRequest* request,
                                                         v1::Session* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
-    if (!session.ok()) return session.status();
-    *response = (*session)->ToProto();
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kCreateSession, {Named(request->name())}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
+                 if (!session.ok()) return session.status();
+                 *response = (*session)->ToProto();
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    *response = (*session)->ToProto();
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kGetSession, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Find(request->session());
+                 if (!session.ok()) return session.status();
+                 *response = (*session)->ToProto();
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
                                                        const v1::ListSessionsRequest* request,
                                                        v1::ListSessionsResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    for (const std::shared_ptr<Session>& s : manager_->List()) {
-      *response->add_sessions() = s->ToProto();
-    }
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kListSessions, {}, ""},
+               [&](const Caller& caller) -> absl::Status {
+                 for (const std::shared_ptr<Session>& s : manager_->List()) {
+                   if (caller.May(Role::kRead, s->name())) *response->add_sessions() = s->ToProto();
+                 }
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerContext* context,
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
-  return Unary(this, context, *request, [&] { return manager_->Delete(request->session()); });
+  return Unary(this, context, *request, {Method::kDeleteSession, {request->session()}, ""},
+               [&](const Caller&) { return manager_->Delete(request->session()); });
 }
 
 grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* DynamemService::Control(
@@ -470,100 +576,119 @@ grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::
 grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
                                               const v1::ActRequest* request,
                                               v1::ActResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    return (*session)->Act(*request, response);
-  });
+  return Unary(this, context, *request, {Method::kAct, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Find(request->session());
+                 if (!session.ok()) return session.status();
+                 return (*session)->Act(*request, response);
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    return (*session)->Predict(*request, response);
-  });
+  return Unary(this, context, *request, {Method::kPredict, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Find(request->session());
+                 if (!session.ok()) return session.status();
+                 return (*session)->Predict(*request, response);
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    return (*session)->LeadIn(*request, response);
-  });
+  return Unary(this, context, *request, {Method::kLeadIn, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Find(request->session());
+                 if (!session.ok()) return session.status();
+                 return (*session)->LeadIn(*request, response);
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
                                                     const v1::GetClientRequest* request,
                                                     v1::ClientState* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
-    if (!control.ok()) return control.status();
-    const Session::Numbering steps = (*session)->ClientNumbering(*control);
-    const Session::Numbering batches =
-        (*session)->ClientNumbering(*ClientKey("i:", request->client_id()));
-    response->set_control_last_step(steps.last);
-    response->set_control_durable_step(steps.durable);
-    response->set_ingest_last_sequence(batches.last);
-    response->set_ingest_durable_sequence(batches.durable);
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kGetClient, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Find(request->session());
+                 if (!session.ok()) return session.status();
+                 absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
+                 if (!control.ok()) return control.status();
+                 const Session::Numbering steps = (*session)->ClientNumbering(*control);
+                 const Session::Numbering batches =
+                     (*session)->ClientNumbering(*ClientKey("i:", request->client_id()));
+                 response->set_control_last_step(steps.last);
+                 response->set_control_durable_step(steps.durable);
+                 response->set_ingest_last_sequence(batches.last);
+                 response->set_ingest_durable_sequence(batches.durable);
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
                                                    const v1::GetStatsRequest* request,
                                                    v1::Stats* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    (*session)->Stats(response);
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kGetStats, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Find(request->session());
+                 if (!session.ok()) return session.status();
+                 (*session)->Stats(response);
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::CreateSnapshotRequest* request,
                                                          v1::Snapshot* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
-    if (!snapshot.ok()) return snapshot.status();
-    *response = *std::move(snapshot);
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kCreateSnapshot, {request->session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
+                 if (!snapshot.ok()) return snapshot.status();
+                 *response = *std::move(snapshot);
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerContext* context,
                                                         const v1::ListSnapshotsRequest* request,
                                                         v1::ListSnapshotsResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
-    if (!snapshots.ok()) return snapshots.status();
-    for (v1::Snapshot& s : *snapshots) *response->add_snapshots() = std::move(s);
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request, {Method::kListSnapshots, {}, ""},
+               [&](const Caller& caller) -> absl::Status {
+                 absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+                 if (!snapshots.ok()) return snapshots.status();
+                 for (v1::Snapshot& s : *snapshots) {
+                   if (caller.May(Role::kRead, s.session_name()))
+                     *response->add_snapshots() = std::move(s);
+                 }
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerContext* context,
                                                           const v1::RestoreSnapshotRequest* request,
                                                           v1::Session* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->RestoreSnapshot(*request);
-    if (!session.ok()) return session.status();
-    *response = (*session)->ToProto();
-    return absl::OkStatus();
-  });
+  return Unary(this, context, *request,
+               {Method::kRestoreSnapshot, {RestoreTarget(*request)}, request->snapshot()},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->RestoreSnapshot(*request);
+                 if (!session.ok()) return session.status();
+                 *response = (*session)->ToProto();
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
-  return Unary(this, context, *request, [&] { return manager_->DeleteSnapshot(*request); });
+  return Unary(this, context, *request, {Method::kDeleteSnapshot, {}, request->snapshot()},
+               [&](const Caller&) { return manager_->DeleteSnapshot(*request); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(

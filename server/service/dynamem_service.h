@@ -5,20 +5,28 @@
 // learned on the Learner's threads meanwhile (Session's "answer first, learn after"), and an
 // Ingest stream acknowledges each batch once the store has committed it, reading on meanwhile.
 //
-// Borrows the manager (it must outlive the gRPC server); owns the Learner (its destructor runs
-// the learning still posted, so destroy the service before the manager and the store).
-// Thread-safe; after BeginShutdown, new calls and new stream messages are answered UNAVAILABLE
-// so that the server can drain, and AwaitNoCalls tells when it has.
+// With an Authorizer, every call is checked at its start against the bearer token it carries
+// (server/service/auth.h): the role its method needs, on every session it names (a stream: its
+// first message), before it touches anything; ListSessions and ListSnapshots list only what
+// the token may read. Without one, anyone may call anything.
+//
+// Borrows the manager and the authorizer (they must outlive the gRPC server); owns the Learner (its
+// destructor runs the learning still posted, so destroy the service before the manager and the
+// store). Thread-safe; after BeginShutdown, new calls and new stream messages are answered
+// UNAVAILABLE so that the server can drain, and AwaitNoCalls tells when it has.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
 #include <atomic>
+#include <string>
 #include <thread>
+#include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
+#include "server/service/auth.h"
 #include "server/service/learner.h"
 #include "server/session/session_manager.h"
 
@@ -26,10 +34,12 @@ namespace dynamem::server {
 
 class DynamemService final : public v1::Dynamem::CallbackService {
  public:
-  // `learning_threads`: the Learner's threads (default: one per core).
+  // `learning_threads`: the Learner's threads (default: one per core). `authorizer`: null
+  // checks no tokens.
   explicit DynamemService(SessionManager* manager,
-                          int learning_threads = std::thread::hardware_concurrency())
-      : manager_(manager), learner_(learning_threads) {}
+                          int learning_threads = std::thread::hardware_concurrency(),
+                          const Authorizer* authorizer = nullptr)
+      : manager_(manager), authorizer_(authorizer), learner_(learning_threads) {}
 
   // New calls are refused and streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
@@ -42,6 +52,19 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   // A number for each stream, unique in the daemon's life (Session::Attach).
   uint64_t NextStreamId() { return ++streams_; }
   Learner& learner() { return learner_; }
+
+  // What a call touches, for Authorize: its method, the sessions it names, and the snapshot
+  // whose session it reads or deletes ("" for none).
+  struct Access {
+    Method method;
+    std::vector<v1::SessionRef> sessions;
+    std::string snapshot;
+  };
+  // The caller of `context` if its token allows `access`: UNAUTHENTICATED without a known
+  // token, PERMISSION_DENIED naming the role needed (and the session) outside its rights, or
+  // the error of finding a session named by id. Caller::Anyone() without an authorizer.
+  absl::StatusOr<Caller> Authorize(const grpc::CallbackServerContext& context,
+                                   const Access& access);
 
   // Counts one call in flight for its lifetime: a member of each call's reactor.
   class InFlight {
@@ -104,6 +127,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
 
  private:
   SessionManager* const manager_;
+  const Authorizer* const authorizer_;
   std::atomic<bool> shutting_down_{false};
   std::atomic<uint64_t> streams_{0};
   absl::Mutex calls_mu_;
