@@ -274,7 +274,12 @@ absl::Status CheckMode(const PredictFlags& flags) {
       {"--action", flags.action >= 0},
       {"--json", flags.json},
       {"--server", flags.server.server != server_defaults.server},
-      {"--timeout", flags.server.timeout != server_defaults.timeout}};
+      {"--timeout", flags.server.timeout != server_defaults.timeout},
+      {"--token", !flags.server.token.empty()},
+      {"--token_file", !flags.server.token_file.empty()},
+      {"--tls_ca", !flags.server.tls_ca.empty()},
+      {"--tls_cert", !flags.server.tls_cert.empty()},
+      {"--tls_key", !flags.server.tls_key.empty()}};
   if (remote) {
     for (const auto& [flag, given] : local_only) {
       if (given) {

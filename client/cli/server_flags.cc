@@ -17,12 +17,26 @@ void ServerFlags::Register(FlagParser* parser) {
   parser->AddString("server", &server, "address of dynamemd, HOST:PORT");
   parser->AddDouble("timeout", &timeout, "seconds to wait for the connection and for each answer",
                     NumericRange{0.0, std::nullopt, true, false});
+  parser->AddString("token", &token,
+                    "bearer token for a daemon with --auth_tokens (default: $DYNAMEM_TOKEN; "
+                    "visible in the process list, prefer --token_file)");
+  parser->AddString("token_file", &token_file, "file holding the bearer token");
+  parser->AddString("tls_ca", &tls_ca,
+                    "PEM file of the CAs that sign the daemon's certificate: connect with TLS");
+  parser->AddString("tls_cert", &tls_cert,
+                    "PEM file of this client's certificate, for a daemon with --tls_client_ca");
+  parser->AddString("tls_key", &tls_key, "PEM file of the key of --tls_cert");
 }
 
 absl::StatusOr<std::unique_ptr<Client>> ServerFlags::Connect() const {
   ClientOptions options;
   options.address = server;
   options.timeout = absl::Seconds(timeout);
+  options.token = token;
+  options.token_file = token_file;
+  options.tls_ca = tls_ca;
+  options.tls_cert = tls_cert;
+  options.tls_key = tls_key;
   if (server.empty()) return absl::InvalidArgumentError("--server must be HOST:PORT, got ''");
   return Client::Connect(options);
 }

@@ -1,4 +1,5 @@
-// The flags every remote command shares (--server, --timeout) and the connection they describe,
+// The flags every remote command shares (--server, --timeout, --token, --token_file, --tls_ca,
+// --tls_cert, --tls_key) and the connection they describe,
 // plus small parsers the remote commands have in common. Plain values and free functions.
 #ifndef DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_
 #define DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_
@@ -18,8 +19,14 @@ struct ServerFlags {
   std::string server = ClientOptions().address;
   // Seconds; the client's per-call deadline (ClientOptions::timeout).
   double timeout = absl::ToDoubleSeconds(ClientOptions().timeout);
+  // ClientOptions' fields of the same names (empty token and token_file: $DYNAMEM_TOKEN).
+  std::string token;
+  std::string token_file;
+  std::string tls_ca;
+  std::string tls_cert;
+  std::string tls_key;
 
-  // Declares --server and --timeout on `parser` (defaults: the fields' values).
+  // Declares the flags on `parser` (defaults: the fields' values).
   void Register(FlagParser* parser);
   // Connects to --server; UNAVAILABLE naming the address when nothing answers in --timeout.
   absl::StatusOr<std::unique_ptr<Client>> Connect() const;

@@ -1,7 +1,11 @@
 #include "client/lib/client.h"
 
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
 #include <utility>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "client/lib/async_call.h"
@@ -9,6 +13,7 @@
 #include "client/lib/request_check.h"
 #include "client/lib/session_file.h"
 #include "grpcpp/grpcpp.h"
+#include "grpcpp/support/client_interceptor.h"
 #include "proto/dynamem/v1/limits.h"
 
 namespace dynamem {
@@ -18,6 +23,88 @@ using Stub = v1::Dynamem::Stub;
 
 using ExportCall = AsyncCall<grpc::ClientAsyncReaderInterface<v1::SessionChunk>>;
 using ImportCall = AsyncCall<grpc::ClientAsyncWriterInterface<v1::SessionChunk>>;
+
+// Adds `authorization: Bearer TOKEN` to every call of the channel.
+class TokenInterceptor final : public grpc::experimental::Interceptor {
+ public:
+  explicit TokenInterceptor(const std::string* header) : header_(header) {}
+  void Intercept(grpc::experimental::InterceptorBatchMethods* methods) override {
+    if (methods->QueryInterceptionHookPoint(
+            grpc::experimental::InterceptionHookPoints::PRE_SEND_INITIAL_METADATA)) {
+      methods->GetSendInitialMetadata()->emplace("authorization", *header_);
+    }
+    methods->Proceed();
+  }
+
+ private:
+  const std::string* const header_;  // the factory's
+};
+
+class TokenInterceptorFactory final : public grpc::experimental::ClientInterceptorFactoryInterface {
+ public:
+  explicit TokenInterceptorFactory(absl::string_view token)
+      : header_(absl::StrCat("Bearer ", token)) {}
+  grpc::experimental::Interceptor* CreateClientInterceptor(
+      grpc::experimental::ClientRpcInfo*) override {
+    return new TokenInterceptor(&header_);
+  }
+
+ private:
+  const std::string header_;
+};
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, absl::string_view field) {
+  std::ifstream file(path, std::ios::binary);
+  if (!file) {
+    return absl::NotFoundError(absl::StrCat("ClientOptions.", field, ": cannot read ", path));
+  }
+  std::ostringstream text;
+  text << file.rdbuf();
+  return text.str();
+}
+
+// The token to send (empty: none), from the options or the environment; the messages never
+// quote it.
+absl::StatusOr<std::string> TokenOf(const ClientOptions& options) {
+  std::string token = options.token;
+  if (token.empty() && !options.token_file.empty()) {
+    absl::StatusOr<std::string> text = ReadFile(options.token_file, "token_file");
+    if (!text.ok()) return text.status();
+    token = std::string(absl::StripAsciiWhitespace(*text));
+    if (token.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("ClientOptions.token_file: ", options.token_file, " holds no token"));
+    }
+  }
+  if (token.empty()) {
+    if (const char* env = std::getenv("DYNAMEM_TOKEN"); env != nullptr) token = env;
+  }
+  for (const char c : token) {
+    if (c < 0x21 || c > 0x7e) {
+      return absl::InvalidArgumentError(
+          "ClientOptions.token must be printable ASCII without spaces");
+    }
+  }
+  return token;
+}
+
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> CredentialsOf(
+    const ClientOptions& options) {
+  if (!options.tls()) return grpc::InsecureChannelCredentials();
+  grpc::SslCredentialsOptions ssl;
+  const std::pair<const std::string*, std::string*> files[] = {
+      {&options.tls_ca, &ssl.pem_root_certs},
+      {&options.tls_cert, &ssl.pem_cert_chain},
+      {&options.tls_key, &ssl.pem_private_key}};
+  const absl::string_view fields[] = {"tls_ca", "tls_cert", "tls_key"};
+  for (int i = 0; i < 3; ++i) {
+    if (files[i].first->empty()) continue;
+    absl::StatusOr<std::string> pem = ReadFile(*files[i].first, fields[i]);
+    if (!pem.ok()) return pem.status();
+    *files[i].second = *std::move(pem);
+  }
+  return grpc::SslCredentials(ssl);
+}
 
 template <typename T>
 std::vector<T> ToVector(google::protobuf::RepeatedPtrField<T>* field) {
@@ -32,6 +119,14 @@ absl::Status ClientOptions::Validate() const {
   if (timeout <= absl::ZeroDuration()) {
     return absl::InvalidArgumentError(
         absl::StrCat("ClientOptions.timeout must be > 0, got ", absl::FormatDuration(timeout)));
+  }
+  if (!token.empty() && !token_file.empty()) {
+    return absl::InvalidArgumentError(
+        "ClientOptions.token and ClientOptions.token_file: give one or neither");
+  }
+  if (tls_cert.empty() != tls_key.empty()) {
+    return absl::InvalidArgumentError(
+        "ClientOptions.tls_cert and ClientOptions.tls_key go together: give both or neither");
   }
   return absl::OkStatus();
 }
@@ -56,11 +151,21 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(v1::kMaxMessageBytes);
   arguments.SetMaxSendMessageSize(v1::kMaxMessageBytes);
-  std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(options.address, grpc::InsecureChannelCredentials(), arguments);
+  absl::StatusOr<std::string> token = TokenOf(options);
+  if (!token.ok()) return token.status();
+  absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> credentials = CredentialsOf(options);
+  if (!credentials.ok()) return credentials.status();
+  std::vector<std::unique_ptr<grpc::experimental::ClientInterceptorFactoryInterface>> interceptors;
+  if (!token->empty()) interceptors.push_back(std::make_unique<TokenInterceptorFactory>(*token));
+  std::shared_ptr<grpc::Channel> channel = grpc::experimental::CreateCustomChannelWithInterceptors(
+      options.address, *credentials, arguments, std::move(interceptors));
   if (!channel->WaitForConnected(absl::ToChronoTime(absl::Now() + options.timeout))) {
-    return absl::UnavailableError(absl::StrCat("cannot connect to dynamemd at ", options.address,
-                                               " within ", absl::FormatDuration(options.timeout)));
+    return absl::UnavailableError(absl::StrCat(
+        "cannot connect to dynamemd at ", options.address, " within ",
+        absl::FormatDuration(options.timeout),
+        options.tls() ? " (TLS: is the daemon's certificate signed by tls_ca and valid for the "
+                        "address, and does it require a client certificate?)"
+                      : ""));
   }
   return std::unique_ptr<Client>(new Client(options, std::move(channel)));
 }

@@ -12,9 +12,10 @@
 // (format in client/lib/session_file.h).
 //
 // Ownership: a Client owns its channel and stub; the ControlLoops and IngestStreams it opens
-// borrow the stub, so the Client must outlive them. Thread safety: every Client method may be
-// called from several threads at once (gRPC stubs are thread-safe); a ControlLoop or an
-// IngestStream is driven by one thread.
+// borrow the stub, so the Client must outlive them. The token and the TLS credentials are the
+// channel's, so every call and every stream, reopened or not, carries them. Thread safety: every
+// Client method may be called from several threads at once (gRPC stubs are thread-safe); a
+// ControlLoop or an IngestStream is driven by one thread.
 #ifndef DYNAMEM_CLIENT_LIB_CLIENT_H_
 #define DYNAMEM_CLIENT_LIB_CLIENT_H_
 
@@ -44,8 +45,24 @@ struct ClientOptions {
   // 10 s. > 0.
   absl::Duration timeout = absl::Seconds(10);
 
-  // INVALID_ARGUMENT naming the field for an empty address or a timeout <= 0.
+  // The bearer token sent with every call, streams and their reconnects included
+  // (`authorization: Bearer TOKEN`), for a daemon run with --auth_tokens. Default empty: the
+  // contents of `token_file` (surrounding whitespace dropped) when it is set, else the
+  // environment variable DYNAMEM_TOKEN, else no token. Printable ASCII without spaces.
+  std::string token;
+  std::string token_file;
+  // TLS, for a daemon run with --tls_cert: on when any of the three is set. `tls_ca`: PEM file
+  // of the CAs that sign the daemon's certificate (empty: the system's roots); `tls_cert` and
+  // `tls_key`: PEM files of the client's own certificate and key, for a daemon that requires
+  // one (--tls_client_ca). Default empty: plaintext.
+  std::string tls_ca;
+  std::string tls_cert;
+  std::string tls_key;
+
+  // INVALID_ARGUMENT naming the field for an empty address, a timeout <= 0, both a token and
+  // a token file, or a TLS certificate without its key.
   absl::Status Validate() const;
+  bool tls() const { return !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty(); }
 };
 
 // A SessionRef by name or by id.
@@ -55,7 +72,8 @@ v1::SessionRef SessionId(uint64_t id);
 class Client {
  public:
   // Opens a channel to options.address and waits up to options.timeout until it is connected:
-  // UNAVAILABLE naming the address when it is not (no daemon there, or not yet).
+  // UNAVAILABLE naming the address when it is not (no daemon there, or not yet, or a TLS
+  // handshake it refused); NOT_FOUND naming a token or TLS file that cannot be read.
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const ClientOptions& options);
   Client(const Client&) = delete;
   Client& operator=(const Client&) = delete;
