@@ -33,6 +33,8 @@ dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/
 # against every kind of caller through the real daemon over TLS (certificates made with the
 # openssl command at test time).
 dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)
+dynamem_test(auth_test SOURCES server/auth_test.cc LIBS dynamem_commands dynamem_client)
+add_dependencies(auth_test dynamemd)
 
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.

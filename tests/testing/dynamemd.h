@@ -87,6 +87,15 @@ class Dynamemd {
   int Stop() { return Signal(SIGTERM); }
   // SIGKILL: a crash of the daemon.
   void Kill() { Signal(SIGKILL); }
+  // SIGHUP (re-read the token file), without waiting.
+  void Hangup() {
+    if (pid_ > 0) kill(pid_, SIGHUP);
+  }
+  // Whether the process is still running.
+  bool Running() {
+    if (pid_ > 0 && waitpid(pid_, nullptr, WNOHANG) == pid_) pid_ = -1;
+    return pid_ > 0;
+  }
 
  private:
   Dynamemd(std::string dir, int port) : dir_(std::move(dir)), port_(port) {}
