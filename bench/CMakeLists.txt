@@ -27,3 +27,9 @@ target_link_libraries(store_bench PRIVATE dynamem_store SQLite::SQLite3 absl::st
 add_executable(service_bench service_bench.cc)
 target_link_libraries(service_bench PRIVATE dynamem_server dynamem_commands SQLite::SQLite3 absl::strings)
 add_dependencies(service_bench dynamemd)
+
+# A plain program: a Control step through the client library against real dynamemd daemons
+# with tokens, TLS and mutual TLS, each beside the plaintext one in the same run.
+add_executable(auth_bench auth_bench.cc)
+target_link_libraries(auth_bench PRIVATE dynamem_commands dynamem_client)
+add_dependencies(auth_bench dynamemd)
