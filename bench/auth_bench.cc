@@ -2,16 +2,21 @@
 // against four real dynamemd daemons (next to this binary) on 127.0.0.1: plaintext without
 // tokens (the reference), plaintext with --auth_tokens, TLS with tokens, mutual TLS with
 // tokens; certificates from a throw-away CA made with the `openssl` command. Each daemon hosts
-// a SARSA pendulum session (light learning, so the transport weighs the most) driven by the
-// client library's ControlLoop with the options a robot gives; the rounds alternate the four
-// so that the machine's load falls on all alike. A plain program printing one table.
+// two pendulum sessions driven by the client library's ControlLoop with the options a robot
+// gives: SARSA (light learning, so the transport weighs the most) and prioritized sweeping
+// (N_m = 3) whose memory Ingest fills to M transitions (the Control step of
+// docs/benchmarks.md). The rounds alternate the four daemons so that the machine's load falls
+// on all alike. A plain program printing one table.
 //
-//   auth_bench [--rounds=N] [--episodes=E]
+//   auth_bench [--rounds=N] [--episodes=E] [--memory=M]
 //
-// Each round runs E (default 5) episodes of 100 steps from [pi, 0] per daemon, on a new
-// stream each, the daemons in turn (each round starting with the next); the table gives the
-// median over N (default 30) rounds of the wall time per step, and the median of each round's
-// ratio to the plaintext step.
+// Each round runs E (default 5) episodes of 100 steps from [pi, 0] per daemon and session, on
+// a new stream each, the daemons in turn (each round starting with the next); the table gives
+// the median over N (default 30) rounds of the wall time per step and its ratio to the
+// plaintext daemon's, and the CPU time per step of the daemon and this client together over
+// all rounds (what the cryptography costs, which the scheduling of a loaded machine blurs
+// less). M defaults to 50000.
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -51,15 +56,35 @@ struct Setup {
   ClientOptions client;            // address filled in at start
   std::unique_ptr<testing::Dynamemd> daemon;
   std::unique_ptr<Client> connection;
-  std::vector<double> step_us;  // per round
+  std::vector<double> sarsa_us, ps_us;  // wall time per step, per round
+  double cpu_s = 0;                     // of the daemon and the client, every round
 };
 
+// CPU seconds of process `pid` so far: the sum over its threads (nanoseconds in schedstat).
+double CpuSeconds(pid_t pid) {
+  double total = 0;
+  for (const auto& task :
+       std::filesystem::directory_iterator(absl::StrCat("/proc/", pid, "/task"))) {
+    std::ifstream schedstat(task.path() / "schedstat");
+    double ns = 0;
+    if (schedstat >> ns) total += 1e-9 * ns;
+  }
+  return total;
+}
+double OwnCpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+
 // E episodes of 100 steps on a new ControlLoop; the wall time per step in microseconds.
-double Round(const Client& client, const std::string& client_id, int episodes) {
+double Round(const Client& client, const std::string& session, const std::string& client_id,
+             int episodes) {
   const PendulumDynamics dynamics = *PendulumDynamics::Create({});
   ControlLoopOptions options;
   options.client_id = client_id;
-  absl::StatusOr<std::unique_ptr<ControlLoop>> loop = client.OpenControl(SessionName("p"), options);
+  absl::StatusOr<std::unique_ptr<ControlLoop>> loop =
+      client.OpenControl(SessionName(session), options);
   Check(loop.status(), "OpenControl");
   const Clock::time_point start = Clock::now();
   for (int e = 0; e < episodes; ++e) {
@@ -85,6 +110,20 @@ double Round(const Client& client, const std::string& client_id, int episodes) {
          (episodes * kEpisodeSteps);
 }
 
+// Ingests `transitions` into the session "ps" in batches of 500, every one acknowledged.
+void Fill(const Client& client, const std::vector<v1::Transition>& transitions) {
+  absl::StatusOr<std::unique_ptr<IngestStream>> stream =
+      client.OpenIngest(SessionName("ps"), "filler");
+  Check(stream.status(), "OpenIngest");
+  constexpr size_t kBatch = 500;
+  uint64_t sequence = 0;
+  for (size_t at = 0; at < transitions.size(); at += kBatch) {
+    const size_t n = std::min(kBatch, transitions.size() - at);
+    Check((*stream)->Send(++sequence, absl::MakeConstSpan(transitions).subspan(at, n)), "Ingest");
+  }
+  Check((*stream)->Close(), "Ingest");
+}
+
 double Median(std::vector<double> values) {
   std::sort(values.begin(), values.end());
   return values[values.size() / 2];
@@ -93,14 +132,17 @@ double Median(std::vector<double> values) {
 int Main(int argc, char** argv) {
   int rounds = 30;
   int episodes = 5;
+  int memory = 50000;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg.rfind("--rounds=", 0) == 0) {
       rounds = std::max(1, std::atoi(arg.c_str() + 9));
     } else if (arg.rfind("--episodes=", 0) == 0) {
       episodes = std::max(1, std::atoi(arg.c_str() + 11));
+    } else if (arg.rfind("--memory=", 0) == 0) {
+      memory = std::max(0, std::atoi(arg.c_str() + 9));
     } else {
-      std::fprintf(stderr, "usage: auth_bench [--rounds=N] [--episodes=E]\n");
+      std::fprintf(stderr, "usage: auth_bench [--rounds=N] [--episodes=E] [--memory=M]\n");
       return 2;
     }
   }
@@ -126,6 +168,7 @@ int Main(int argc, char** argv) {
   std::vector<std::string> mtls_flags = tls_flags;
   mtls_flags.insert(mtls_flags.end(), {"--tls_client_ca", tls->ca});
 
+  const std::vector<v1::Transition> fill = testing::PendulumTransitions(memory, 1);
   std::vector<Setup> setups;
   setups.push_back({"plaintext, no token", {}, plain, nullptr, nullptr, {}});
   setups.push_back({"plaintext, token", auth, token, nullptr, nullptr, {}});
@@ -143,25 +186,40 @@ int Main(int argc, char** argv) {
     absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(s.client);
     Check(client.status(), "Connect");
     s.connection = *std::move(client);
-    Check(s.connection->CreateSession("p", testing::PendulumSession(v1::ALGORITHM_SARSA)).status(),
+    Check(s.connection->CreateSession("sarsa", testing::PendulumSession(v1::ALGORITHM_SARSA))
+              .status(),
           "CreateSession");
-    Round(*s.connection, "warm-up", 1);
+    v1::SessionOptions ps = testing::PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+    ps.mutable_model()->set_capacity(std::max(memory, 1));
+    Check(s.connection->CreateSession("ps", ps).status(), "CreateSession");
+    Fill(*s.connection, fill);
+    Round(*s.connection, "sarsa", "warm-up", 1);
+    Round(*s.connection, "ps", "warm-up", 1);
   }
   // Each round starts with another daemon, so that none is always the one after a pause.
   for (int r = 0; r < rounds; ++r) {
     for (size_t k = 0; k < setups.size(); ++k) {
       Setup& s = setups[(r + k) % setups.size()];
-      s.step_us.push_back(Round(*s.connection, absl::StrCat("robot-", r), episodes));
+      const std::string id = absl::StrCat("robot-", r);
+      const double cpu = CpuSeconds(s.daemon->pid()) + OwnCpuSeconds();
+      s.sarsa_us.push_back(Round(*s.connection, "sarsa", id, episodes));
+      s.ps_us.push_back(Round(*s.connection, "ps", id, episodes));
+      s.cpu_s += CpuSeconds(s.daemon->pid()) + OwnCpuSeconds() - cpu;
     }
   }
-  std::printf("Control step (SARSA pendulum, %d rounds x %d episodes x %d steps, median)\n", rounds,
-              episodes, kEpisodeSteps);
-  std::printf("%-22s %10s %8s\n", "daemon", "us/step", "ratio");
+  std::printf("Control step, %d rounds x %d episodes x %d steps, median (PS memory %d)\n", rounds,
+              episodes, kEpisodeSteps, memory);
+  std::printf("%-22s %10s %6s %10s %6s %12s %6s\n", "daemon", "SARSA us", "ratio", "PS us", "ratio",
+              "CPU us/step", "ratio");
+  const double sarsa = Median(setups[0].sarsa_us);
+  const double ps = Median(setups[0].ps_us);
+  const double steps = 2.0 * rounds * episodes * kEpisodeSteps;
+  const double cpu = 1e6 * setups[0].cpu_s / steps;
   for (const Setup& s : setups) {
-    // The ratio is the median of the rounds' own ratios: a round's load falls on both.
-    std::vector<double> ratios;
-    for (int r = 0; r < rounds; ++r) ratios.push_back(s.step_us[r] / setups[0].step_us[r]);
-    std::printf("%-22s %10.1f %8.2f\n", s.name, Median(s.step_us), Median(ratios));
+    const double own_cpu = 1e6 * s.cpu_s / steps;
+    std::printf("%-22s %10.1f %6.2f %10.1f %6.2f %12.1f %6.2f\n", s.name, Median(s.sarsa_us),
+                Median(s.sarsa_us) / sarsa, Median(s.ps_us), Median(s.ps_us) / ps, own_cpu,
+                own_cpu / cpu);
   }
   for (Setup& s : setups) {
     s.connection.reset();

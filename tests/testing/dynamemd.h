@@ -80,6 +80,7 @@ class Dynamemd {
   // "127.0.0.1:PORT".
   std::string address() const { return absl::StrCat("127.0.0.1:", port_); }
   int port() const { return port_; }
+  pid_t pid() const { return pid_; }
   std::string db() const { return dir_ + "/dynamem.db"; }
   std::string log() const { return Slurp(log_path()); }
 
