@@ -60,9 +60,6 @@ ABSL_FLAG(std::string, tls_cert, "",
 ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert");
 ABSL_FLAG(std::string, tls_client_ca, "",
           "PEM CA certificates: every client must present a certificate they sign (mutual TLS)");
-ABSL_FLAG(int, tls_refresh_s, 10,
-          "how often the --tls_* files are read again, seconds (renewed certificates are served "
-          "without a restart)");
 ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
@@ -94,15 +91,16 @@ bool IsLoopback(const std::string& address) {
   return inet_pton(AF_INET6, host.c_str(), &v6) == 1 && IN6_IS_ADDR_LOOPBACK(&v6);
 }
 
-absl::StatusOr<dynamem::server::TlsOptions> TlsOptionsFromFlags() {
+// The TLS files of the flags, checked and put in use (their copies beside --db); null without
+// --tls_cert and --tls_key.
+absl::StatusOr<std::unique_ptr<dynamem::server::TlsFiles>> TlsFromFlags() {
   dynamem::server::TlsOptions options;
   options.cert = absl::GetFlag(FLAGS_tls_cert);
   options.key = absl::GetFlag(FLAGS_tls_key);
   options.client_ca = absl::GetFlag(FLAGS_tls_client_ca);
-  options.refresh = absl::Seconds(absl::GetFlag(FLAGS_tls_refresh_s));
   if (absl::Status s = options.Validate(); !s.ok()) return s;
-  if (absl::Status s = dynamem::server::CheckTlsFiles(options); !s.ok()) return s;
-  return options;
+  if (!options.enabled()) return nullptr;
+  return dynamem::server::TlsFiles::Install(options, absl::GetFlag(FLAGS_db));
 }
 
 // Leaves server reflection out: linking gRPC's reflection library registers its plugin with
@@ -121,7 +119,7 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
 
 // SIGHUP: the token file again (a broken one keeps the rules in force) and a check of the
 // certificate files, which gRPC re-reads on its own. One line each.
-void Reload(dynamem::server::Authorizer* authorizer, const dynamem::server::TlsOptions& tls) {
+void Reload(dynamem::server::Authorizer* authorizer, dynamem::server::TlsFiles* tls) {
   if (authorizer != nullptr) {
     absl::StatusOr<size_t> tokens = authorizer->Reload();
     if (tokens.ok()) {
@@ -132,10 +130,10 @@ void Reload(dynamem::server::Authorizer* authorizer, const dynamem::server::TlsO
                 << std::endl;
     }
   }
-  if (tls.enabled()) {
-    if (absl::Status s = dynamem::server::CheckTlsFiles(tls); s.ok()) {
-      std::cerr << "dynamemd: SIGHUP: the TLS files are good; served within "
-                << absl::FormatDuration(tls.refresh) << std::endl;
+  if (tls != nullptr) {
+    if (absl::Status s = tls->Reload(); s.ok()) {
+      std::cerr << "dynamemd: SIGHUP: the TLS files are in use (new connections within "
+                << absl::FormatDuration(tls->options().refresh) << ")" << std::endl;
     } else {
       std::cerr << "dynamemd: SIGHUP: the TLS files in use stay: " << s.message() << std::endl;
     }
@@ -181,7 +179,7 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   const std::string address = absl::GetFlag(FLAGS_address);
-  absl::StatusOr<dynamem::server::TlsOptions> tls = TlsOptionsFromFlags();
+  absl::StatusOr<std::unique_ptr<dynamem::server::TlsFiles>> tls = TlsFromFlags();
   if (!tls.ok()) return Refuse(tls.status());
   std::unique_ptr<dynamem::server::Authorizer> authorizer;
   if (const std::string path = absl::GetFlag(FLAGS_auth_tokens); !path.empty()) {
@@ -190,7 +188,7 @@ int main(int argc, char** argv) {
     if (!loaded.ok()) return Refuse(loaded.status());
     authorizer = *std::move(loaded);
   }
-  if (!IsLoopback(address) && (authorizer == nullptr || !tls->enabled()) &&
+  if (!IsLoopback(address) && (authorizer == nullptr || *tls == nullptr) &&
       !absl::GetFlag(FLAGS_insecure)) {
     return Refuse(absl::FailedPreconditionError(absl::StrCat(
         "refusing to serve ", address,
@@ -227,7 +225,7 @@ int main(int argc, char** argv) {
     builder.SetOption(std::make_unique<WithoutReflection>());
   }
   int port = 0;
-  builder.AddListeningPort(address, dynamem::server::ServerCredentials(*tls), &port);
+  builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()), &port);
   // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
   // connections, each with its own database. Refuse instead ("cannot listen").
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
@@ -242,13 +240,15 @@ int main(int argc, char** argv) {
   const std::string listening = absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
   std::cout << "dynamemd: serving on " << listening << " (db " << store_options->path << ", "
             << (*manager)->List().size() << " sessions, "
-            << (tls->enabled() ? (tls->client_ca.empty() ? "TLS" : "mutual TLS") : "plaintext")
+            << (*tls == nullptr                       ? "plaintext"
+                : (*tls)->options().client_ca.empty() ? "TLS"
+                                                      : "mutual TLS")
             << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
 
   int signal_number = 0;
   while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
-    Reload(authorizer.get(), *tls);
+    Reload(authorizer.get(), tls->get());
   }
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();

@@ -1,9 +1,13 @@
-// The daemon's TLS: the server credentials of --tls_cert, --tls_key and --tls_client_ca, whose
-// files gRPC re-reads on its own every `refresh` (FileWatcherCertificateProvider: a renewed
-// certificate is served without a restart, and a pair that fails to load keeps the previous one
-// in use), and the check that the files hold what they should (CheckTlsFiles: at start, so that
-// a wrong file is one line and not a handshake that fails later, and on SIGHUP). Plain
-// functions, thread-safe.
+// The daemon's TLS from --tls_cert, --tls_key and --tls_client_ca. The files are read and
+// checked (the certificate and the key parse and belong together, the client CA holds a
+// certificate) at start and on every Reload (SIGHUP), and only files that pass are put in use:
+// gRPC serves copies of them from a private folder (FileWatcherCertificateProvider, which
+// reads the copies again every `refresh`; they change only on Reload, both at once). So a
+// renewed certificate is served without a restart, and a broken or half-written file never
+// reaches a handshake: the pair in use stays.
+//
+// TlsFiles owns the private folder (removed by its destructor; the server must be shut down
+// first). Reload and Credentials may be called from any thread, Reload from one at a time.
 #ifndef DYNAMEM_SERVER_SERVICE_TLS_H_
 #define DYNAMEM_SERVER_SERVICE_TLS_H_
 
@@ -18,15 +22,16 @@
 namespace dynamem::server {
 
 struct TlsOptions {
-  // PEM files: the daemon's certificate chain and its private key. Both or neither; empty:
-  // plaintext.
+  // PEM files: the daemon's certificate chain and its private key (unencrypted). Both or
+  // neither; empty: plaintext.
   std::string cert;
   std::string key;
   // PEM file of the CAs that sign client certificates: when set, every client must present a
   // certificate they sign (mutual TLS). Default empty: no client certificate asked for.
   std::string client_ca;
-  // How often gRPC reads the files again. Default 10 s; in [1 s, 1 day].
-  absl::Duration refresh = absl::Seconds(10);
+  // How often gRPC reads the private copies (a Reload is served within this). Default 1 s;
+  // in [1 s, 1 h].
+  absl::Duration refresh = absl::Seconds(1);
 
   bool enabled() const { return !cert.empty() || !key.empty(); }
   // INVALID_ARGUMENT naming the flag: a cert without a key, a client CA without either, a
@@ -34,13 +39,36 @@ struct TlsOptions {
   absl::Status Validate() const;
 };
 
-// OK if the certificate and the key parse and belong together and the client CA (if any)
-// holds at least one certificate; else the file and what is wrong with it.
-absl::Status CheckTlsFiles(const TlsOptions& options);
+class TlsFiles {
+ public:
+  // Checks the files and copies them into a new private folder `prefix`.tls-XXXXXX (mode 0700;
+  // dynamemd's is beside its database): the error names the flag, the file and what is wrong
+  // with it.
+  static absl::StatusOr<std::unique_ptr<TlsFiles>> Install(const TlsOptions& options,
+                                                           const std::string& prefix);
+  ~TlsFiles();
+  TlsFiles(const TlsFiles&) = delete;
+  TlsFiles& operator=(const TlsFiles&) = delete;
 
-// The credentials to listen with: TLS (options validated and checked) or, when it is not
-// enabled, plaintext.
-std::shared_ptr<grpc::ServerCredentials> ServerCredentials(const TlsOptions& options);
+  // Reads the files again and puts them in use if they pass the checks; else the ones in use
+  // stay and the error says why.
+  absl::Status Reload();
+  // The server credentials over the copies (mutual TLS with a client CA).
+  std::shared_ptr<grpc::ServerCredentials> Credentials() const;
+  const TlsOptions& options() const { return options_; }
+
+ private:
+  TlsFiles(TlsOptions options, std::string dir)
+      : options_(std::move(options)), dir_(std::move(dir)) {}
+
+  const TlsOptions options_;
+  const std::string dir_;
+  int generation_ = 0;      // the copies in use are dir_/<generation_>, linked from dir_/current
+  int64_t last_mtime_ = 0;  // of those copies, seconds (each generation's is later)
+};
+
+// The credentials of `files`, or plaintext for null.
+std::shared_ptr<grpc::ServerCredentials> ServerCredentials(const TlsFiles* files);
 
 }  // namespace dynamem::server
 
