@@ -34,7 +34,7 @@
 #include "core/sim/pendulum.h"
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/pendulum_sessions.h"
-#include "tests/testing/tls_files.h"
+#include "tests/testing/tls_material.h"
 
 namespace dynamem {
 namespace {
@@ -51,7 +51,7 @@ void Check(const absl::Status& status, const char* what) {
 }
 
 struct Setup {
-  const char* name;
+  const char* name = "";
   std::vector<std::string> flags;  // of the daemon, beside --address and --db
   ClientOptions client;            // address filled in at start
   std::unique_ptr<testing::Dynamemd> daemon;
@@ -149,7 +149,7 @@ int Main(int argc, char** argv) {
   const std::string dir =
       absl::StrCat(std::filesystem::temp_directory_path().string(), "/auth_bench_", getpid());
   std::filesystem::create_directories(dir);
-  absl::StatusOr<testing::TlsFiles> tls = testing::MakeTlsFiles(dir);
+  absl::StatusOr<testing::TlsMaterial> tls = testing::MakeTlsMaterial(dir);
   Check(tls.status(), "certificates");
   const std::string tokens = dir + "/tokens";
   std::ofstream(tokens) << kToken << " write\n";
@@ -170,10 +170,17 @@ int Main(int argc, char** argv) {
 
   const std::vector<v1::Transition> fill = testing::PendulumTransitions(memory, 1);
   std::vector<Setup> setups;
-  setups.push_back({"plaintext, no token", {}, plain, nullptr, nullptr, {}});
-  setups.push_back({"plaintext, token", auth, token, nullptr, nullptr, {}});
-  setups.push_back({"TLS, token", tls_flags, over_tls, nullptr, nullptr, {}});
-  setups.push_back({"mutual TLS, token", mtls_flags, mutual, nullptr, nullptr, {}});
+  const auto add = [&setups](const char* name, std::vector<std::string> flags,
+                             const ClientOptions& client) {
+    Setup& s = setups.emplace_back();
+    s.name = name;
+    s.flags = std::move(flags);
+    s.client = client;
+  };
+  add("plaintext, no token", {}, plain);
+  add("plaintext, token", auth, token);
+  add("TLS, token", tls_flags, over_tls);
+  add("mutual TLS, token", mtls_flags, mutual);
   for (size_t i = 0; i < setups.size(); ++i) {
     Setup& s = setups[i];
     const std::string own = absl::StrCat(dir, "/daemon", i);

@@ -34,7 +34,8 @@ dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/
 # openssl command at test time).
 dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)
 dynamem_test(auth_test SOURCES server/auth_test.cc LIBS dynamem_commands dynamem_client)
-add_dependencies(auth_test dynamemd)
+target_compile_definitions(auth_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(auth_test dynamemd dynamem)
 
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.

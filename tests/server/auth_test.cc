@@ -30,8 +30,9 @@
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/files.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/run_dynamem.h"
 #include "tests/testing/test_dir.h"
-#include "tests/testing/tls_files.h"
+#include "tests/testing/tls_material.h"
 
 namespace dynamem {
 namespace {
@@ -63,8 +64,9 @@ void Write(const std::string& path, const std::string& text) {
 class AuthTest : public ::testing::Test {
  protected:
   void SetUp() override {
+    unsetenv("DYNAMEM_TOKEN");  // "no token" must mean none
     dir_ = testing::TestDir("auth_test");
-    absl::StatusOr<testing::TlsFiles> tls = testing::MakeTlsFiles(dir_);
+    absl::StatusOr<testing::TlsMaterial> tls = testing::MakeTlsMaterial(dir_);
     ASSERT_TRUE(tls.ok()) << tls.status();
     tls_ = *tls;
     tokens_ = dir_ + "/tokens";
@@ -141,7 +143,7 @@ class AuthTest : public ::testing::Test {
   }
 
   std::string dir_;
-  testing::TlsFiles tls_;
+  testing::TlsMaterial tls_;
   std::string tokens_;
   std::unique_ptr<testing::Dynamemd> daemon_;
 };
@@ -427,6 +429,31 @@ TEST_F(AuthTest, ControlLoopKeepsItsTokenAcrossAReconnect) {
   EXPECT_TRUE((*loop)->Close().ok());
 }
 
+TEST_F(AuthTest, TheCliTakesTheTokenAndTlsFlags) {
+  Start();
+  Write(dir_ + "/token", absl::StrCat("  ", kWriter, "\n"));
+  const std::string server = absl::StrCat("--server ", daemon_->address(), " --tls_ca ", tls_.ca);
+  testing::RunResult created = testing::RunDynamem(
+      dir_, absl::StrCat("train --env pendulum --algo sarsa --trials 2 --session lab-cli --out ",
+                         dir_, "/train ", server, " --token_file ", dir_, "/token"));
+  EXPECT_EQ(created.exit_code, 0) << created.err;
+  testing::RunResult listed = testing::RunDynamem(
+      dir_, absl::StrCat("sessions ", server, " --token ", kReader, " --tls_cert ",
+                         tls_.client_cert, " --tls_key ", tls_.client_key));
+  EXPECT_EQ(listed.exit_code, 0) << listed.err;
+  EXPECT_THAT(listed.out, HasSubstr("lab-cli"));
+  setenv("DYNAMEM_TOKEN", kReader, 1);
+  testing::RunResult denied = testing::RunDynamem(
+      dir_, absl::StrCat("snapshot create --session lab-cli --name s ", server));
+  unsetenv("DYNAMEM_TOKEN");
+  EXPECT_EQ(denied.exit_code, 2);
+  EXPECT_THAT(denied.err, HasSubstr("needs the role 'write'"));
+  testing::RunResult none =
+      testing::RunDynamem(dir_, absl::StrCat("stats --session lab-cli ", server));
+  EXPECT_EQ(none.exit_code, 2);
+  EXPECT_THAT(none.err, HasSubstr("no token"));
+}
+
 TEST_F(AuthTest, MutualTlsRefusesAClientWithoutACertificate) {
   Start({"--tls_client_ca", tls_.ca});
   EXPECT_THAT(daemon_->log(), HasSubstr("mutual TLS"));
@@ -440,6 +467,34 @@ TEST_F(AuthTest, MutualTlsRefusesAClientWithoutACertificate) {
   const std::unique_ptr<Client> with = Connect(kAdmin, /*client_cert=*/true);
   ASSERT_NE(with, nullptr);
   EXPECT_TRUE(with->ListSessions().ok());
+}
+
+TEST_F(AuthTest, ARenewedCertificateIsServedWithoutARestart) {
+  Start();
+  const std::unique_ptr<Client> before = Connect(kAdmin);
+  ASSERT_NE(before, nullptr);
+  // The renewal, from another CA, renamed over the files in use (the key first).
+  std::filesystem::copy_file(tls_.other_server_key, dir_ + "/new.key");
+  std::filesystem::copy_file(tls_.other_server_cert, dir_ + "/new.pem");
+  std::filesystem::rename(dir_ + "/new.key", tls_.server_key);
+  std::filesystem::rename(dir_ + "/new.pem", tls_.server_cert);
+  daemon_->Hangup();
+  ASSERT_TRUE(LogSays("SIGHUP: the TLS files are in use")) << daemon_->log();
+  ClientOptions options;
+  options.address = daemon_->address();
+  options.timeout = absl::Seconds(1);
+  options.token = kAdmin;
+  options.tls_ca = tls_.other_ca;
+  bool renewed = false;
+  for (int i = 0; i < 10 && !renewed; ++i) renewed = Client::Connect(options).ok();
+  EXPECT_TRUE(renewed) << "no handshake with the renewed certificate within 10 s";
+  // A broken certificate file is reported on SIGHUP, and never served: the pair in use stays,
+  // also after gRPC's next look at the files.
+  Write(tls_.server_cert, "not a certificate\n");
+  daemon_->Hangup();
+  ASSERT_TRUE(LogSays("SIGHUP: the TLS files in use stay: --tls_cert")) << daemon_->log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(2500));
+  EXPECT_TRUE(Client::Connect(options).ok());
 }
 
 TEST_F(AuthTest, AClientRefusesADaemonOfAnotherCa) {

@@ -1,9 +1,10 @@
 // Throw-away TLS material for tests, made with the `openssl` command in a test's folder: a CA
 // (ca.pem), a daemon certificate for 127.0.0.1 and localhost (server.pem, server.key), a client
-// certificate (client.pem, client.key), all signed by the CA, and another CA that signed none
-// of them (other_ca.pem). Valid for a day. Pure function over the folder.
-#ifndef DYNAMEM_TESTS_TESTING_TLS_FILES_H_
-#define DYNAMEM_TESTS_TESTING_TLS_FILES_H_
+// certificate (client.pem, client.key), all signed by the CA, and another CA (other_ca.pem) with
+// a daemon certificate of its own (other_server.pem, other_server.key: a renewal from another
+// CA). Valid for a day. Pure function over the folder.
+#ifndef DYNAMEM_TESTS_TESTING_TLS_MATERIAL_H_
+#define DYNAMEM_TESTS_TESTING_TLS_MATERIAL_H_
 
 #include <cstdlib>
 #include <fstream>
@@ -14,11 +15,12 @@
 
 namespace dynamem::testing {
 
-struct TlsFiles {
-  std::string ca, other_ca, server_cert, server_key, client_cert, client_key;
+struct TlsMaterial {
+  std::string ca, other_ca, server_cert, server_key, client_cert, client_key, other_server_cert,
+      other_server_key;
 };
 
-inline absl::StatusOr<TlsFiles> MakeTlsFiles(const std::string& dir) {
+inline absl::StatusOr<TlsMaterial> MakeTlsMaterial(const std::string& dir) {
   const std::string key = "-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes";
   {
     std::ofstream ext(dir + "/server.ext");
@@ -34,6 +36,10 @@ inline absl::StatusOr<TlsFiles> MakeTlsFiles(const std::string& dir) {
       absl::StrCat("openssl req ", key, " -keyout client.key -out client.csr -subj /CN=robot"),
       "openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 1 "
       "-out client.pem",
+      absl::StrCat("openssl req ", key,
+                   " -keyout other_server.key -out other_server.csr -subj /CN=localhost"),
+      "openssl x509 -req -in other_server.csr -CA other_ca.pem -CAkey other_ca.key "
+      "-CAcreateserial -days 1 -extfile server.ext -out other_server.pem",
   };
   for (const std::string& command : commands) {
     const std::string line = absl::StrCat("cd '", dir, "' && ", command, " >>openssl.log 2>&1");
@@ -41,10 +47,18 @@ inline absl::StatusOr<TlsFiles> MakeTlsFiles(const std::string& dir) {
       return absl::InternalError(absl::StrCat("failed: ", command, " (see ", dir, "/openssl.log)"));
     }
   }
-  return TlsFiles{dir + "/ca.pem",     dir + "/other_ca.pem", dir + "/server.pem",
-                  dir + "/server.key", dir + "/client.pem",   dir + "/client.key"};
+  TlsMaterial files;
+  files.ca = dir + "/ca.pem";
+  files.other_ca = dir + "/other_ca.pem";
+  files.server_cert = dir + "/server.pem";
+  files.server_key = dir + "/server.key";
+  files.client_cert = dir + "/client.pem";
+  files.client_key = dir + "/client.key";
+  files.other_server_cert = dir + "/other_server.pem";
+  files.other_server_key = dir + "/other_server.key";
+  return files;
 }
 
 }  // namespace dynamem::testing
 
-#endif  // DYNAMEM_TESTS_TESTING_TLS_FILES_H_
+#endif  // DYNAMEM_TESTS_TESTING_TLS_MATERIAL_H_
