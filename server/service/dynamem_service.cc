@@ -93,6 +93,17 @@ bool RefusedAtShutdown(const DynamemService& service, Reactor* reactor) {
   return true;
 }
 
+// Finishes a stream whose caller `access` refuses (DynamemService::Authorize) before it reads
+// anything; true if so.
+template <typename Reactor>
+bool RefusedCaller(DynamemService& service, const grpc::CallbackServerContext& context,
+                   const DynamemService::Access& access, Reactor* reactor) {
+  absl::StatusOr<Caller> caller = service.Authorize(context, access);
+  if (caller.ok()) return false;
+  reactor->Finish(ToGrpcStatus(caller.status()));
+  return true;
+}
+
 // The stream's client id, prefixed by the stream kind so that a robot may use one id for its
 // Control loop and its Ingest batches (their numbers are separate sequences).
 absl::StatusOr<std::string> ClientKey(absl::string_view prefix, const std::string& client_id) {
@@ -124,11 +135,9 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
         context_(context),
         in_flight_(service),
         stream_(service->NextStreamId()) {
-    if (RefusedAtShutdown(*service_, this)) return;
     // A token that may not call Control anywhere is refused before the first message.
-    if (absl::StatusOr<Caller> c = service_->Authorize(*context_, {Method::kControl, {}, ""});
-        !c.ok()) {
-      Finish(ToGrpcStatus(c.status()));
+    if (RefusedAtShutdown(*service_, this) ||
+        RefusedCaller(*service_, *context_, {Method::kControl, {}, ""}, this)) {
       return;
     }
     StartRead(&request_);
@@ -204,10 +213,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         context_(context),
         in_flight_(service),
         stream_(service->NextStreamId()) {
-    if (RefusedAtShutdown(*service_, this)) return;
-    if (absl::StatusOr<Caller> c = service_->Authorize(*context_, {Method::kIngest, {}, ""});
-        !c.ok()) {
-      Finish(ToGrpcStatus(c.status()));
+    if (RefusedAtShutdown(*service_, this) ||
+        RefusedCaller(*service_, *context_, {Method::kIngest, {}, ""}, this)) {
       return;
     }
     StartRead(&request_);
@@ -360,11 +367,9 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
   ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 const v1::ExportSessionRequest& request)
       : in_flight_(service) {
-    if (RefusedAtShutdown(*service, this)) return;
-    if (absl::StatusOr<Caller> c =
-            service->Authorize(*context, {Method::kExportSession, {request.session()}, ""});
-        !c.ok()) {
-      Finish(ToGrpcStatus(c.status()));
+    if (RefusedAtShutdown(*service, this) ||
+        RefusedCaller(*service, *context, {Method::kExportSession, {request.session()}, ""},
+                      this)) {
       return;
     }
     if (absl::Status s = CheckRouted(*context, SessionNameOf(request)); !s.ok()) {
@@ -402,10 +407,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
       : service_(service), in_flight_(service), context_(context), response_(response) {
-    if (RefusedAtShutdown(*service_, this)) return;
-    if (absl::StatusOr<Caller> c = service_->Authorize(*context_, {Method::kImportSession, {}, ""});
-        !c.ok()) {
-      Finish(ToGrpcStatus(c.status()));
+    if (RefusedAtShutdown(*service_, this) ||
+        RefusedCaller(*service_, *context_, {Method::kImportSession, {}, ""}, this)) {
       return;
     }
     StartRead(&chunk_);
