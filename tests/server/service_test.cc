@@ -1023,8 +1023,9 @@ TEST_F(ServiceTest, HealthServiceAnswersServing) {
   EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
 }
 
-// Server reflection (dynamemd --reflection) lists the service: a raw ServerReflectionRequest{list_services: ""} on the
-// generic stub (the reflection client is not part of Debian's gRPC).
+// Server reflection (dynamemd --reflection) lists the service: a raw
+// ServerReflectionRequest{list_services: ""} on the generic stub (the reflection client is not part
+// of Debian's gRPC).
 TEST_F(ServiceTest, ReflectionListsTheService) {
   daemon_.reset();
   Start({"--reflection"});
