@@ -4,6 +4,8 @@
 // mended by Reconnect(), which resends what the server has not yet stored.
 //
 //   build/bin/robot_loop_example [HOST:PORT] [SESSION] [EPISODES]
+//
+// Against a daemon with --auth_tokens, the token comes from the environment: DYNAMEM_TOKEN.
 #include <cstdlib>
 #include <iostream>
 #include <random>
