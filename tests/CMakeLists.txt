@@ -29,6 +29,14 @@ add_dependencies(api_contract_test dynamemd)
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server dynamem_commands SQLite::SQLite3)
 
+# Tokens, roles, session patterns and TLS: the token file's rules in process, then every RPC
+# against every kind of caller through the real daemon over TLS (certificates made with the
+# openssl command at test time).
+dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)
+dynamem_test(auth_test SOURCES server/auth_test.cc LIBS dynamem_commands dynamem_client)
+target_compile_definitions(auth_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(auth_test dynamemd dynamem)
+
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_commands dynamem_proto)
@@ -36,7 +44,7 @@ add_dependencies(service_storm_test dynamemd)
 
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
 # and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3.
-foreach(name client control_loop session_file errors pendulum)
+foreach(name client control_loop session_file errors pendulum auth)
   add_test(NAME python_${name}
     COMMAND /usr/bin/python3 -m unittest -v test_${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/client/python/tests)

@@ -80,6 +80,7 @@ class Dynamemd {
   // "127.0.0.1:PORT".
   std::string address() const { return absl::StrCat("127.0.0.1:", port_); }
   int port() const { return port_; }
+  pid_t pid() const { return pid_; }
   std::string db() const { return dir_ + "/dynamem.db"; }
   std::string log() const { return Slurp(log_path()); }
 
@@ -87,6 +88,15 @@ class Dynamemd {
   int Stop() { return Signal(SIGTERM); }
   // SIGKILL: a crash of the daemon.
   void Kill() { Signal(SIGKILL); }
+  // SIGHUP (re-read the token file), without waiting.
+  void Hangup() {
+    if (pid_ > 0) kill(pid_, SIGHUP);
+  }
+  // Whether the process is still running.
+  bool Running() {
+    if (pid_ > 0 && waitpid(pid_, nullptr, WNOHANG) == pid_) pid_ = -1;
+    return pid_ > 0;
+  }
 
  private:
   Dynamemd(std::string dir, int port) : dir_(std::move(dir)), port_(port) {}
