@@ -44,6 +44,7 @@ find_package(Threads REQUIRED)
 find_package(SQLite3 REQUIRED)  # server/store: SQLite::SQLite3
 find_package(Protobuf 3.21 REQUIRED)  # the API's messages (proto/)
 find_package(gRPC CONFIG REQUIRED)    # the service (server/, client/)
+find_package(nlohmann_json 3.11 REQUIRED)  # the CLI's --json output (client/cli/)
 
 # Include paths are from the repository root: #include "core/model/llr_model.h".
 include_directories(${PROJECT_SOURCE_DIR})

@@ -1,10 +1,9 @@
-# dynamem_cli: the CLI's building blocks (flag parser, CSV reader/writer, JSON writer,
-# subcommand table, model flags); the lab experiments build on it.
+# dynamem_cli: the CLI's building blocks (flag parser, CSV reader/writer, subcommand table,
+# model flags); the lab experiments build on it.
 add_library(dynamem_cli STATIC
   command.cc
   csv.cc
   flag_parser.cc
-  json.cc
   model_flags.cc)
 target_link_libraries(dynamem_cli PUBLIC dynamem_core)
 
@@ -17,7 +16,8 @@ add_library(dynamem_commands STATIC
   server_flags.cc
   session_commands.cc
   train_command.cc)
-target_link_libraries(dynamem_commands PUBLIC dynamem_cli dynamem_lab dynamem_client)
+target_link_libraries(dynamem_commands PUBLIC dynamem_cli dynamem_lab dynamem_client
+  nlohmann_json::nlohmann_json)
 
 add_executable(dynamem main.cc)
 target_link_libraries(dynamem PRIVATE dynamem_commands dynamem_lab dynamem_cli)

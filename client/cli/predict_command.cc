@@ -11,7 +11,6 @@
 #include "absl/strings/str_join.h"
 #include "client/cli/csv.h"
 #include "client/cli/flag_parser.h"
-#include "client/cli/json.h"
 #include "client/cli/model_flags.h"
 #include "client/cli/server_flags.h"
 #include "client/lib/client.h"
@@ -209,24 +208,21 @@ absl::Status RemotePredict(const PredictFlags& flags) {
     predictions.insert(predictions.end(), part->begin(), part->end());
   }
   if (flags.json) {
-    JsonWriter out;
-    out.BeginObject().Key("predictions").BeginArray();
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
     for (const v1::Prediction& p : predictions) {
-      out.BeginObject();
-      out.Key("verdict").String(v1::Verdict_Name(p.verdict()));
-      out.Key("accepted").Bool(p.accepted());
-      out.Key("reason").String(p.reason());
-      out.Key("failed_output").String(p.failed_output());
-      out.Key("next_state").Numbers(p.next_state());
-      out.Key("next_state_interval").Numbers(p.next_state_interval());
-      out.Key("reward").Number(p.reward());
-      out.Key("reward_interval").Number(p.reward_interval());
-      out.Key("k").Uint(p.k());
-      out.Key("dof").Uint(p.dof());
-      out.Key("outliers").Uint(p.outliers());
-      out.EndObject();
+      rows.push_back({{"verdict", v1::Verdict_Name(p.verdict())},
+                      {"accepted", p.accepted()},
+                      {"reason", p.reason()},
+                      {"failed_output", p.failed_output()},
+                      {"next_state", p.next_state()},
+                      {"next_state_interval", p.next_state_interval()},
+                      {"reward", p.reward()},
+                      {"reward_interval", p.reward_interval()},
+                      {"k", p.k()},
+                      {"dof", p.dof()},
+                      {"outliers", p.outliers()}});
     }
-    std::cout << out.EndArray().EndObject().text() << "\n";
+    PrintJson({{"predictions", std::move(rows)}});
     return absl::OkStatus();
   }
   const std::vector<std::string> names = StateNames(session->options());

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <iostream>
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
@@ -64,6 +65,12 @@ std::vector<std::string> StateNames(const v1::SessionOptions& options) {
     names.push_back(std::move(name));
   }
   return names;
+}
+
+void PrintJson(const nlohmann::ordered_json& json) {
+  std::cout << json.dump(/*indent=*/-1, ' ', /*ensure_ascii=*/false,
+                         nlohmann::ordered_json::error_handler_t::replace)
+            << "\n";
 }
 
 }  // namespace dynamem

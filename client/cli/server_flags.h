@@ -1,5 +1,6 @@
 // The flags every remote command shares (--server, --timeout) and the connection they describe,
-// plus small parsers the remote commands have in common. Plain values and free functions.
+// plus small parsers and the `--json` printer the remote commands have in common. Plain values and
+// free functions.
 #ifndef DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_
 #define DYNAMEM_CLIENT_CLI_SERVER_FLAGS_H_
 
@@ -11,6 +12,7 @@
 #include "absl/strings/string_view.h"
 #include "client/cli/flag_parser.h"
 #include "client/lib/client.h"
+#include "nlohmann/json.hpp"
 
 namespace dynamem {
 
@@ -27,6 +29,11 @@ struct ServerFlags {
 
 // "0.5,-1,2" as numbers; INVALID_ARGUMENT naming `flag` and the entry.
 absl::StatusOr<std::vector<double>> ParseNumberList(absl::string_view flag, absl::string_view text);
+
+// Prints `json` on one line of stdout, compact: numbers stay numbers (protobuf's JSON mapping
+// quotes 64-bit integers), doubles in their shortest round-trip form, non-finite ones as null,
+// bytes that are not UTF-8 as U+FFFD.
+void PrintJson(const nlohmann::ordered_json& json);
 
 // A client_id no other run uses: `prefix`, the host, the process id and the time.
 std::string UniqueClientId(absl::string_view prefix);

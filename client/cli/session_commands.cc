@@ -12,7 +12,6 @@
 #include "client/cli/csv.h"
 #include "client/cli/env_sessions.h"
 #include "client/cli/flag_parser.h"
-#include "client/cli/json.h"
 #include "client/cli/server_flags.h"
 #include "client/lib/client.h"
 
@@ -25,8 +24,6 @@ std::string FormatTime(int64_t unix_micros) {
   return absl::FormatTime("%Y-%m-%dT%H:%M:%SZ", absl::FromUnixMicros(unix_micros),
                           absl::UTCTimeZone());
 }
-
-void PrintJson(const JsonWriter& json) { std::cout << json.text() << "\n"; }
 
 absl::Status RequireSession(const std::string& session) {
   return session.empty() ? absl::InvalidArgumentError("missing required flag --session")
@@ -74,18 +71,15 @@ absl::Status SnapshotList(const std::string& path, absl::Span<const std::string>
   absl::StatusOr<std::vector<v1::Snapshot>> snapshots = (*client)->ListSnapshots();
   if (!snapshots.ok()) return snapshots.status();
   if (json) {
-    JsonWriter out;
-    out.BeginObject().Key("snapshots").BeginArray();
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
     for (const v1::Snapshot& s : *snapshots) {
-      out.BeginObject();
-      out.Key("name").String(s.name());
-      out.Key("id").Uint(s.id());
-      out.Key("session").String(s.session_name());
-      out.Key("logged_transitions").Uint(s.logged_transitions());
-      out.Key("created_unix_micros").Int(s.created_unix_micros());
-      out.EndObject();
+      rows.push_back({{"name", s.name()},
+                      {"id", s.id()},
+                      {"session", s.session_name()},
+                      {"logged_transitions", s.logged_transitions()},
+                      {"created_unix_micros", s.created_unix_micros()}});
     }
-    PrintJson(out.EndArray().EndObject());
+    PrintJson({{"snapshots", std::move(rows)}});
     return absl::OkStatus();
   }
   std::cout << absl::StrFormat("%-24s %6s  %-24s %11s  %s\n", "name", "id", "session",
@@ -264,19 +258,16 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
   absl::StatusOr<std::vector<v1::Session>> sessions = (*client)->ListSessions();
   if (!sessions.ok()) return sessions.status();
   if (json) {
-    JsonWriter out;
-    out.BeginObject().Key("sessions").BeginArray();
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
     for (const v1::Session& s : *sessions) {
-      out.BeginObject();
-      out.Key("name").String(s.name());
-      out.Key("id").Uint(s.id());
-      out.Key("algorithm").String(AlgorithmName(s.options().agent().algorithm()));
-      out.Key("state").Strings(StateNames(s.options()));
-      out.Key("actions").Int(s.options().actions_size());
-      out.Key("created_unix_micros").Int(s.created_unix_micros());
-      out.EndObject();
+      rows.push_back({{"name", s.name()},
+                      {"id", s.id()},
+                      {"algorithm", AlgorithmName(s.options().agent().algorithm())},
+                      {"state", StateNames(s.options())},
+                      {"actions", s.options().actions_size()},
+                      {"created_unix_micros", s.created_unix_micros()}});
     }
-    PrintJson(out.EndArray().EndObject());
+    PrintJson({{"sessions", std::move(rows)}});
     return absl::OkStatus();
   }
   std::cout << absl::StrFormat("%-24s %19s  %-10s %-28s %7s  %s\n", "name", "id", "algorithm",
@@ -296,14 +287,14 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
   bool json = false;
   FlagParser parser(
       path, "--session NAME [--client-id ID] [--server HOST:PORT] [--json]",
-      absl::StrCat(
-          "Prints the counters of a session, one `name value` per line (see Stats in\n"
-          "proto/dynamem/v1/dynamem.proto): memory_samples, repeats, logged_transitions, steps, episodes,\n"
-          "ingested, real_updates, model_updates, discarded, mean_step_us, max_step_us,\n"
-          "epsilon, last_checkpoint_unix_micros. With --client-id, also that client's\n"
-          "numbering (GetClient): control_last_step, control_durable_step,\n"
-          "ingest_last_sequence, ingest_durable_sequence. --json prints one object.\n",
-          kErrors));
+      absl::StrCat("Prints the counters of a session, one `name value` per line (see Stats in\n"
+                   "proto/dynamem/v1/dynamem.proto): memory_samples, repeats, logged_transitions, "
+                   "steps, episodes,\n"
+                   "ingested, real_updates, model_updates, discarded, mean_step_us, max_step_us,\n"
+                   "epsilon, last_checkpoint_unix_micros. With --client-id, also that client's\n"
+                   "numbering (GetClient): control_last_step, control_durable_step,\n"
+                   "ingest_last_sequence, ingest_durable_sequence. --json prints one object.\n",
+                   kErrors));
   server.Register(&parser);
   parser.AddString("session", &session, "the session's name", /*required=*/true);
   parser.AddString("client-id", &client_id, "a robot's or an importer's client id");
@@ -319,8 +310,10 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
       {"repeats", stats->repeats()},
       {"logged_transitions", stats->logged_transitions()},
       {"steps", stats->steps()},
-      {"episodes", stats->episodes()},         {"ingested", stats->ingested()},
-      {"real_updates", stats->real_updates()}, {"model_updates", stats->model_updates()},
+      {"episodes", stats->episodes()},
+      {"ingested", stats->ingested()},
+      {"real_updates", stats->real_updates()},
+      {"model_updates", stats->model_updates()},
       {"discarded", stats->discarded()}};
   if (!client_id.empty()) {
     absl::StatusOr<v1::ClientState> numbering =
@@ -336,12 +329,11 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
                                                    {"max_step_us", stats->max_step_us()},
                                                    {"epsilon", stats->epsilon()}};
   if (json) {
-    JsonWriter out;
-    out.BeginObject().Key("session").String(session);
-    for (const auto& [name, value] : counts) out.Key(name).Uint(value);
-    for (const auto& [name, value] : values) out.Key(name).Number(value);
-    out.Key("last_checkpoint_unix_micros").Int(stats->last_checkpoint_unix_micros());
-    PrintJson(out.EndObject());
+    nlohmann::ordered_json out = {{"session", session}};
+    for (const auto& [name, value] : counts) out[name] = value;
+    for (const auto& [name, value] : values) out[name] = value;
+    out["last_checkpoint_unix_micros"] = stats->last_checkpoint_unix_micros();
+    PrintJson(out);
     return absl::OkStatus();
   }
   for (const auto& [name, value] : counts) std::cout << name << " " << value << "\n";
@@ -385,21 +377,18 @@ absl::Status RunLeadIn(const std::string& path, absl::Span<const std::string> ar
       (*client)->LeadIn(SessionName(session), *target);
   if (!lead_ins.ok()) return lead_ins.status();
   if (json) {
-    JsonWriter out;
-    out.BeginObject().Key("lead_ins").BeginArray();
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
     for (const v1::LeadIn& l : *lead_ins) {
-      out.BeginObject();
-      out.Key("action").Int(l.action());
-      out.Key("verdict").String(v1::Verdict_Name(l.verdict()));
-      out.Key("accepted").Bool(l.accepted());
-      out.Key("reason").String(l.reason());
-      out.Key("failed_output").String(l.failed_output());
-      out.Key("state").Numbers(l.state());
-      out.Key("state_interval").Numbers(l.state_interval());
-      out.Key("k").Uint(l.k());
-      out.EndObject();
+      rows.push_back({{"action", l.action()},
+                      {"verdict", v1::Verdict_Name(l.verdict())},
+                      {"accepted", l.accepted()},
+                      {"reason", l.reason()},
+                      {"failed_output", l.failed_output()},
+                      {"state", l.state()},
+                      {"state_interval", l.state_interval()},
+                      {"k", l.k()}});
     }
-    PrintJson(out.EndArray().EndObject());
+    PrintJson({{"lead_ins", std::move(rows)}});
     return absl::OkStatus();
   }
   std::vector<std::string> header = {"action"};

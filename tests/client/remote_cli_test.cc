@@ -72,6 +72,15 @@ TEST_F(ClientCliTest, StatsJsonHasTheCounters) {
   EXPECT_THAT(text.out, HasSubstr(absl::StrCat("steps ", steps, "\n")));
 }
 
+// Doubles print in their shortest round-trip form: the first trial's epsilon is 0.1, not
+// 0.10000000000000001.
+TEST_F(ClientCliTest, StatsJsonPrintsShortestRoundTripDoubles) {
+  ASSERT_NO_FATAL_FAILURE(Train("fresh", "sarsa", 1, Dir() + "/fresh"));
+  const RunResult run = Remote("stats --session fresh --json");
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_THAT(run.out, HasSubstr("\"epsilon\":0.1,")) << run.out;
+}
+
 TEST_F(ClientCliTest, SessionsListsTheSessions) {
   ASSERT_NO_FATAL_FAILURE(Train("first", "sarsa", 1, Dir() + "/first"));
   ASSERT_NO_FATAL_FAILURE(Train("second", "dyna", 1, Dir() + "/second"));
