@@ -5,7 +5,7 @@ add_library(dynamem_cli STATIC
   csv.cc
   flag_parser.cc
   model_flags.cc)
-target_link_libraries(dynamem_cli PUBLIC dynamem_core)
+target_link_libraries(dynamem_cli PUBLIC dynamem_core PRIVATE csv)
 
 # dynamem_commands: the commands beside `lab`: predict (local, or a session's model), train
 # and the session commands over the client library; the environment sessions take the lab's

@@ -1,8 +1,9 @@
 // Numeric CSV files with a header row: the memory, query and transition files of the `dynamem`
-// CLI and the tables the lab experiments write. Cells are separated by commas, surrounding spaces
-// and CR line ends are ignored, blank lines are skipped; quoting is not supported (every data cell
-// is a finite number). Error messages name the file, the line (1-based, the header is line 1) and
-// the column (1-based, with its header name). Plain values and free functions; thread-compatible.
+// CLI and the tables the lab experiments write. RFC 4180 (libcsv, strict): commas separate cells,
+// a quoted cell may hold commas, doubled quotes and line breaks; spaces around an unquoted cell,
+// CR line ends and blank lines are ignored; every data cell is a finite number. Error messages
+// name the file, the line (1-based, the header is line 1; a row's first line) and the column
+// (1-based, with its header name). Plain values and free functions; thread-compatible.
 #ifndef DYNAMEM_CLIENT_CLI_CSV_H_
 #define DYNAMEM_CLIENT_CLI_CSV_H_
 
@@ -32,6 +33,7 @@ struct CsvTable {
 //   "mem.csv: line 4, column 2 (x2): 'abc' is not a number"
 //   "mem.csv: line 7 has 3 cells, the header has 4"
 //   "mem.csv: no header row (the file is empty)"
+//   "mem.csv: line 5: a quoted cell is not closed"
 absl::StatusOr<CsvTable> ReadCsv(const std::string& path);
 
 // Parses CSV text as if read from a file called `path` (ReadCsv's parser, for tests).
@@ -48,13 +50,16 @@ class CsvWriter {
   static CsvWriter ForStream(std::FILE* stream, const std::vector<std::string>& header);
 
   void Row(absl::Span<const double> values);
-  // A row of preformatted cells (e.g. empty cells for a missing answer).
+  // A row of preformatted cells (e.g. empty cells for a missing answer); a cell the reader would
+  // not read back as it is (a comma, quote or line break in it, spaces around it) is quoted.
   void TextRow(absl::Span<const std::string> cells);
   // Flushes and closes; reports a write error (disk full) naming the path.
   absl::Status Close();
   const std::string& path() const { return path_; }
 
   static std::string FormatCell(double value, int digits = 10);
+  // `cell` as TextRow writes it.
+  static std::string QuoteIfNeeded(absl::string_view cell);
 
  private:
   struct FileCloser {

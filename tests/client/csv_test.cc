@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <vector>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -24,6 +25,18 @@ TEST(CsvTest, ParsesHeaderRowsSpacesCrlfAndBlankLines) {
   EXPECT_THAT(t->lines, ElementsAre(2, 4));
   EXPECT_EQ(t->ColumnIndex("b"), 1);
   EXPECT_EQ(t->ColumnIndex("z"), -1);
+}
+
+// RFC 4180 quoting: commas, doubled quotes and line breaks inside a quoted cell; a row that
+// spans lines is named by its first line, and the next row by its own.
+TEST(CsvTest, ParsesQuotedCells) {
+  absl::StatusOr<CsvTable> t =
+      ParseCsv("\"a,b\",\"say \"\"hi\"\"\", \"two\nlines\" \n\"1.5\",2,3\n\n4,5,6\n", "m.csv");
+  ASSERT_TRUE(t.ok()) << t.status();
+  EXPECT_THAT(t->header, ElementsAre("a,b", "say \"hi\"", "two\nlines"));
+  ASSERT_EQ(t->rows.size(), 2u);
+  EXPECT_THAT(t->rows[0], ElementsAre(1.5, 2, 3));
+  EXPECT_THAT(t->lines, ElementsAre(3, 5));
 }
 
 TEST(CsvTest, HeaderOnlyIsAnEmptyTable) {
@@ -60,7 +73,16 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"a,b\n1 2,3\n", "m.csv: line 2, column 1 (a): '1 2' is not a finite number"},
         BadCase{"a,,c\n", "m.csv: line 1, column 2: empty column name in the header row"},
         BadCase{"a,b,a\n",
-                "m.csv: line 1, column 3: column name 'a' appears twice in the header row"}));
+                "m.csv: line 1, column 3: column name 'a' appears twice in the header row"},
+        BadCase{"a,\"b\n\nc\",d\n1,x,2\n",
+                "m.csv: line 4, column 2 (b\n\nc): 'x' is not a finite number"},
+        BadCase{"a,b\n1,2\"\n",
+                "m.csv: line 2: malformed quoting: a cell holding a quote must "
+                "be quoted whole, its quotes doubled"},
+        BadCase{"a,\"b\"c\n",
+                "m.csv: line 1: malformed quoting: a cell holding a quote must be "
+                "quoted whole, its quotes doubled"},
+        BadCase{"a,b\n1,\"2\n3\n", "m.csv: line 2: a quoted cell is not closed"}));
 
 TEST(CsvTest, MissingFileIsNotFoundAndNamesThePath) {
   const std::string path = ::testing::TempDir() + "/does_not_exist.csv";
@@ -87,8 +109,8 @@ TEST(CsvTest, WriterOutputReadsBack) {
   std::remove(path.c_str());
 }
 
-// A header cell holding a NUL byte (the reader takes any bytes but commas and newlines) is
-// written whole: the line does not end at the NUL.
+// A header cell holding a NUL byte (the reader takes any bytes) is written whole: the line does
+// not end at the NUL.
 TEST(CsvTest, WriterWritesCellsWithNulBytesWhole) {
   const std::string path =
       ::testing::TempDir() + "/csv_writer_nul_test_" + std::to_string(getpid()) + ".csv";
@@ -102,6 +124,28 @@ TEST(CsvTest, WriterWritesCellsWithNulBytesWhole) {
   EXPECT_THAT(t->header, ElementsAre(nul_name, "y"));
   ASSERT_EQ(t->rows.size(), 1u);
   EXPECT_THAT(t->rows[0], ElementsAre(1.0, 2.0));
+  std::remove(path.c_str());
+}
+
+// A header cell that the reader would not read back as it is gets quoted, and reads back whole.
+TEST(CsvTest, WriterQuotesCellsThatNeedIt) {
+  EXPECT_EQ(CsvWriter::QuoteIfNeeded("x"), "x");
+  EXPECT_EQ(CsvWriter::QuoteIfNeeded(""), "");
+  EXPECT_EQ(CsvWriter::QuoteIfNeeded("a,b"), "\"a,b\"");
+  EXPECT_EQ(CsvWriter::QuoteIfNeeded("say \"hi\""), "\"say \"\"hi\"\"\"");
+  EXPECT_EQ(CsvWriter::QuoteIfNeeded(" x"), "\" x\"");
+  const std::string path =
+      ::testing::TempDir() + "/csv_writer_quote_test_" + std::to_string(getpid()) + ".csv";
+  const std::vector<std::string> header = {"a,b", "say \"hi\"", "two\nlines", " y ", "r\r"};
+  absl::StatusOr<CsvWriter> w = CsvWriter::Open(path, header);
+  ASSERT_TRUE(w.ok()) << w.status();
+  w->Row({1.0, 2.0, 3.0, 4.0, 5.0});
+  ASSERT_TRUE(w->Close().ok());
+  absl::StatusOr<CsvTable> t = ReadCsv(path);
+  ASSERT_TRUE(t.ok()) << t.status();
+  EXPECT_EQ(t->header, header);
+  ASSERT_EQ(t->rows.size(), 1u);
+  EXPECT_THAT(t->rows[0], ElementsAre(1.0, 2.0, 3.0, 4.0, 5.0));
   std::remove(path.c_str());
 }
 

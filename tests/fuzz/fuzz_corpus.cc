@@ -63,6 +63,7 @@ void Csvs(const std::string& dir) {
         "theta,omega,action,reward,next_theta,next_omega,terminal\n0.1,0.2,1,-0.5,0.11,0.19,0\n");
   Write(dir, "bad_cell", "a,b\n1,x\n");
   Write(dir, "ragged", "a,b,c\n1,2\n");
+  Write(dir, "quoted", "\"a,b\",\"say \"\"hi\"\"\",\"two\nlines\"\n\"1.5\",2,3\n");
 }
 
 void MemoryOps(const std::string& dir) {
