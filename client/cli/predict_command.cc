@@ -16,6 +16,7 @@
 #include "client/lib/client.h"
 #include "core/memory/memory.h"
 #include "core/model/llr_model.h"
+#include "nlohmann/json.hpp"
 
 namespace dynamem {
 namespace {

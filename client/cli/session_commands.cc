@@ -14,6 +14,7 @@
 #include "client/cli/flag_parser.h"
 #include "client/cli/server_flags.h"
 #include "client/lib/client.h"
+#include "nlohmann/json.hpp"
 
 namespace dynamem {
 namespace {
