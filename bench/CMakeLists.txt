@@ -25,5 +25,5 @@ target_link_libraries(store_bench PRIVATE dynamem_store SQLite::SQLite3 absl::st
 # ping-pong of the same server, 16 clients, durable Ingest against plain SQLite, restart with 1e6
 # transitions, also of the real dynamemd), all in one run.
 add_executable(service_bench service_bench.cc)
-target_link_libraries(service_bench PRIVATE dynamem_server dynamem_commands SQLite::SQLite3 absl::strings)
+target_link_libraries(service_bench PRIVATE dynamem_server SQLite::SQLite3 absl::strings)
 add_dependencies(service_bench dynamemd)

@@ -4,7 +4,6 @@ add_subdirectory(store)
 # dynamem_server: sessions (core's model and agents behind the API's options) and the gRPC
 # service; dynamemd is its main.
 add_library(dynamem_server STATIC
-  session/session_options.cc
   session/session.cc
   session/session_manager.cc
   service/dynamem_service.cc

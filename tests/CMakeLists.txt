@@ -13,25 +13,23 @@ add_subdirectory(core/rl)
 add_subdirectory(core/sim)
 add_subdirectory(core/util)
 add_subdirectory(client)
+# proto/convert: dynamem_wire's conversions, both ways.
+dynamem_test(convert_test SOURCES proto/convert_test.cc LIBS dynamem_wire)
 # server/store: the SQLite store, with a fault-injecting VFS (links SQLite itself to inspect
 # and damage the file).
 dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
   LIBS dynamem_store SQLite::SQLite3)
 
 # The service through its real API: starts build/bin/dynamemd.
-dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_commands dynamem_proto)
+dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_test dynamemd)
-# The v1 contract (error details, defaults for any robot, client ids, request ids, pagination)
-# through the real daemon.
-dynamem_test(api_contract_test SOURCES server/api_contract_test.cc LIBS dynamem_client)
-add_dependencies(api_contract_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
-  LIBS dynamem_server dynamem_commands SQLite::SQLite3)
+  LIBS dynamem_server SQLite::SQLite3)
 
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.
-dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_commands dynamem_proto)
+dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
@@ -45,16 +43,6 @@ foreach(name client control_loop session_file errors pendulum)
     LABELS python
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/examples;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 endforeach()
-
-# The daemon killed with SIGKILL at random moments (DYNAMEM_CRASH_SEED) and restarted, at least
-# 50 times (DYNAMEM_CRASH_CYCLES), under two Control loops and two Ingest streams: no
-# acknowledged transition lost or stored twice.
-add_executable(crash_loop_test server/crash_loop_test.cc)
-target_link_libraries(crash_loop_test PRIVATE dynamem_commands dynamem_proto GTest::gtest
-  GTest::gtest_main)
-add_dependencies(crash_loop_test dynamemd)
-add_test(NAME crash_loop_test COMMAND crash_loop_test)
-set_tests_properties(crash_loop_test PROPERTIES LABELS e2e TIMEOUT 600)
 
 # The API's contract: buf's lint rules (buf.yaml) and no breaking change against the released
 # API (proto/released/dynamem-v1.binpb). deploy/install-deps.sh installs buf.

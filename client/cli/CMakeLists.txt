@@ -17,7 +17,7 @@ add_library(dynamem_commands STATIC
   server_flags.cc
   session_commands.cc
   train_command.cc)
-target_link_libraries(dynamem_commands PUBLIC dynamem_cli dynamem_lab dynamem_client)
+target_link_libraries(dynamem_commands PUBLIC dynamem_cli dynamem_lab dynamem_client dynamem_wire)
 
 add_executable(dynamem main.cc)
 target_link_libraries(dynamem PRIVATE dynamem_commands dynamem_lab dynamem_cli)

@@ -1,5 +1,5 @@
 target_sources(dynamem_core PRIVATE
-  agent_factory.cc box_task.cc dyna_agent.cc learned_model.cc session_defaults.cc look_ahead_dyna_agent.cc model_based_agent.cc prioritized_sweeping_agent.cc sweep_queue.cc
+  agent_factory.cc box_task.cc remote_task.cc dyna_agent.cc learned_model.cc session_defaults.cc look_ahead_dyna_agent.cc model_based_agent.cc prioritized_sweeping_agent.cc sweep_queue.cc
   environment.cc
   epsilon_greedy.cc
   exact_model.cc

@@ -11,6 +11,7 @@
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "proto/convert/options.h"
 #include "proto/convert/session_metadata.h"
 #include "server/service/grpc_status.h"
 
@@ -55,8 +56,8 @@ template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
                                 const Request& request, absl::FunctionRef<absl::Status()> handler) {
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
-  absl::Status status = service->shutting_down() ? ShuttingDown()
-                                                  : CheckRouted(*context, SessionNameOf(request));
+  absl::Status status =
+      service->shutting_down() ? ShuttingDown() : CheckRouted(*context, SessionNameOf(request));
   reactor->Finish(ToGrpcStatus(status.ok() ? handler() : status));
   return reactor;
 }
@@ -67,18 +68,17 @@ const std::string& Name(const v1::Snapshot& snapshot) { return snapshot.name(); 
 // A page of `items` (sorted by name) after `page_token`: what a List call answers. The token is
 // the last name of the previous page, base64-encoded (opaque to clients).
 template <typename Item, typename Add>
-absl::Status Page(const std::vector<Item>& items, uint32_t page_size,
-                  const std::string& page_token, std::string* next_page_token, Add add) {
+absl::Status Page(const std::vector<Item>& items, uint32_t page_size, const std::string& page_token,
+                  std::string* next_page_token, Add add) {
   constexpr uint32_t kDefaultPageSize = 100, kMaxPageSize = 1000;
   const uint32_t size = page_size == 0 ? kDefaultPageSize : std::min(page_size, kMaxPageSize);
   std::string after;
   if (!page_token.empty() && !absl::WebSafeBase64Unescape(page_token, &after)) {
     return InvalidField("page_token", "is not a token this daemon gave");
   }
-  auto it = std::upper_bound(items.begin(), items.end(), after,
-                             [](const std::string& name, const Item& item) {
-                               return name < Name(item);
-                             });
+  auto it =
+      std::upper_bound(items.begin(), items.end(), after,
+                       [](const std::string& name, const Item& item) { return name < Name(item); });
   for (uint32_t n = 0; it != items.end() && n < size; ++it, ++n) add(*it);
   if (it != items.end()) *next_page_token = absl::WebSafeBase64Escape(Name(*std::prev(it)));
   return absl::OkStatus();
@@ -116,7 +116,8 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 // Learner, to run while the robot applies the action (a next observation that comes sooner has
 // the session make it first). When the client half-closes, the stream finishes once every step
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
-class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
+class ControlReactor final
+    : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
   ControlReactor(DynamemService* service, grpc::CallbackServerContext* context)
       : service_(service),
@@ -137,7 +138,8 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return End(ToGrpcStatus(s));
       }
-      absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
+      absl::StatusOr<std::shared_ptr<Session>> session =
+          service_->manager().Find(request_.session());
       if (!session.ok()) return End(ToGrpcStatus(session.status()));
       absl::StatusOr<std::string> key = ClientKey("c:", request_.client_id());
       if (!key.ok()) return End(ToGrpcStatus(key.status()));
@@ -205,7 +207,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return StopReading(s);
       }
-      absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
+      absl::StatusOr<std::shared_ptr<Session>> session =
+          service_->manager().Find(request_.session());
       if (!session.ok()) return StopReading(session.status());
       session_ = *std::move(session);
     } else if (!Names(request_.session(), *session_)) {
@@ -232,10 +235,12 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       ++pending_;
     }
     const uint64_t sequence = request_.sequence();
-    absl::Status s = session_->Ingest(*key, request_, [this, sequence](absl::Status status,
-                                                                        uint64_t stored) {
-      OnDurable(sequence, std::move(status), stored);
-    }, stream_);
+    absl::Status s = session_->Ingest(
+        *key, request_,
+        [this, sequence](absl::Status status, uint64_t stored) {
+          OnDurable(sequence, std::move(status), stored);
+        },
+        stream_);
     if (!s.ok()) {
       {
         absl::MutexLock lock(&mu_);
@@ -321,7 +326,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   DynamemService::InFlight in_flight_;
   const uint64_t stream_;
   std::shared_ptr<Session> session_;  // set by the first batch, read thread only
-  std::string key_;  // the client the stream feeds, attached with its first batch
+  std::string key_;                   // the client the stream feeds, attached with its first batch
   v1::IngestRequest request_;
   absl::Mutex mu_;
   std::deque<v1::IngestResponse> queue_ ABSL_GUARDED_BY(mu_);
@@ -382,8 +387,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       // The chunks are kept until the stream ends (the session is made of all of them at once):
       // a stream longer than its header says is refused as soon as it is, not read on.
       if (chunks_.empty() != chunk_.has_header()) {
-        return Finish(ToGrpcStatus(
-            InvalidField("header", "must be in the first chunk, and only in it")));
+        return Finish(
+            ToGrpcStatus(InvalidField("header", "must be in the first chunk, and only in it")));
       }
       if (chunk_.has_header()) {
         if (absl::Status s = CheckRouted(*context_, SessionNameOf(chunk_.header())); !s.ok()) {
@@ -393,10 +398,10 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       if (chunk_.has_transitions()) {
         received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
         if (received_ > chunks_[0].header().logged_transitions()) {
-          return Finish(ToGrpcStatus(InvalidField(
-              "header.logged_transitions",
-              absl::StrCat("is ", chunks_[0].header().logged_transitions(),
-                           " but the stream holds more transitions"))));
+          return Finish(ToGrpcStatus(
+              InvalidField("header.logged_transitions",
+                           absl::StrCat("is ", chunks_[0].header().logged_transitions(),
+                                        " but the stream holds more transitions"))));
         }
       }
       chunks_.push_back(std::move(chunk_));

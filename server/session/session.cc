@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/rl/model_based_agent.h"
+#include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
 #include "server/session/transition_proto.h"
 
@@ -51,13 +52,14 @@ constexpr uint64_t kMaxNumber = uint64_t{std::numeric_limits<int64_t>::max()};
 absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& record,
                                                          const v1::SessionOptions& options,
                                                          Store* store) {
-  absl::StatusOr<SessionConfig> config = MakeSessionConfig(options);
+  absl::StatusOr<SessionConfig> config = dynamem::FromProto(options);
   if (!config.ok()) return config.status();
+  auto task = std::make_unique<RemoteTask>(config->task);
   std::unique_ptr<TdAgent> agent;
   std::unique_ptr<LearnedModel> own_model;
   if (config->agent.has_value()) {
     absl::StatusOr<std::unique_ptr<TdAgent>> made =
-        MakeAgent(*config->agent, *config->task, /*exact_dynamics=*/nullptr);
+        MakeAgent(*config->agent, *task, /*exact_dynamics=*/nullptr);
     if (!made.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("options.agent: ", made.status().message()));
     }
@@ -65,25 +67,25 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& re
   }
   if (agent == nullptr || dynamic_cast<ModelBasedAgent*>(agent.get()) == nullptr) {
     absl::StatusOr<std::unique_ptr<LearnedModel>> model =
-        LearnedModel::Create(*config->task, config->model);
+        LearnedModel::Create(*task, config->model);
     if (!model.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("options.model: ", model.status().message()));
     }
     own_model = *std::move(model);
   }
-  return std::unique_ptr<Session>(new Session(record, options, *std::move(config),
-                                              std::move(agent), std::move(own_model), store));
+  return std::unique_ptr<Session>(
+      new Session(record, options, std::move(task), std::move(agent), std::move(own_model), store));
 }
 
 Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
-                 SessionConfig config, std::unique_ptr<TdAgent> agent,
+                 std::unique_ptr<RemoteTask> task, std::unique_ptr<TdAgent> agent,
                  std::unique_ptr<LearnedModel> own_model, Store* store)
     : id_(record.id),
       name_(record.name),
       created_unix_micros_(record.created_unix_micros),
       request_id_(record.request_id),
       options_(options),
-      config_(std::move(config)),
+      task_(std::move(task)),
       store_(store),
       agent_(std::move(agent)),
       own_model_(std::move(own_model)),
@@ -96,7 +98,7 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
     // LearnedModel of every real transition.
     model_ = &static_cast<LearnedModel&>(static_cast<ModelBasedAgent&>(*agent_).mutable_model());
   }
-  values_.resize(config_.task->num_actions());
+  values_.resize(task_->num_actions());
 }
 
 void Session::Adopt(const SessionRecord& record) {
@@ -117,10 +119,10 @@ v1::Session Session::ToProto() const {
 absl::Status Session::CheckOpen() const {
   if (!closed_) return absl::OkStatus();
   if (!closed_as_.ok()) return closed_as_;
-  return WithReason(absl::NotFoundError(absl::StrCat(
-                        "session '", name_,
-                        "' was deleted or replaced (or its delete failed: retry it)")),
-                    reason::kSessionClosed);
+  return WithReason(
+      absl::NotFoundError(absl::StrCat(
+          "session '", name_, "' was deleted or replaced (or its delete failed: retry it)")),
+      reason::kSessionClosed);
 }
 
 absl::Status Session::CheckWritable() const {
@@ -129,22 +131,22 @@ absl::Status Session::CheckWritable() const {
   if (fault_->status.ok()) return absl::OkStatus();
   // UNAVAILABLE: the daemon reloads the session by itself once the store takes writes again.
   return WithRetryDelay(
-      WithReason(absl::UnavailableError(absl::StrCat(
-                     "session '", name_, "' could not store its transitions (",
-                     fault_->status.message(),
-                     "): it learns nothing more until dynamemd has reloaded it from the store "
-                     "(within a second once the store takes writes again); then resend from "
-                     "your durable step")),
-                 reason::kStoreUnavailable),
+      WithReason(
+          absl::UnavailableError(absl::StrCat(
+              "session '", name_, "' could not store its transitions (", fault_->status.message(),
+              "): it learns nothing more until dynamemd has reloaded it from the store "
+              "(within a second once the store takes writes again); then resend from "
+              "your durable step")),
+          reason::kStoreUnavailable),
       absl::Seconds(1));
 }
 
 absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,
                                  absl::string_view field) const {
-  const int dim = config_.task->state_dim();
+  const int dim = task_->state_dim();
   if (state.size() != dim) {
-    return absl::InvalidArgumentError(absl::StrCat(field, " has ", state.size(),
-                                                   " values; the session's state has ", dim));
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " has ", state.size(), " values; the session's state has ", dim));
   }
   for (int i = 0; i < dim; ++i) {
     if (!std::isfinite(state[i])) {
@@ -156,7 +158,7 @@ absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& 
 }
 
 absl::Status Session::CheckAction(int action, absl::string_view field) const {
-  const int n = config_.task->num_actions();
+  const int n = task_->num_actions();
   if (action < 0 || action >= n) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, " must be an action index in [0, ", n, "), got ", action));
@@ -280,9 +282,8 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   const bool ends = request.terminal() || request.truncated();
   if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
   if (request.step() == 0 || request.step() > kMaxNumber) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("step must be in [1, 2^63 - 1] (steps are numbered from 1), got ",
-                     request.step()));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "step must be in [1, 2^63 - 1] (steps are numbered from 1), got ", request.step()));
   }
   if (request.episode_start() && ends) {
     return absl::InvalidArgumentError(
@@ -293,7 +294,8 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   }
   if (!request.episode_start()) {
     if (!std::isfinite(request.reward())) {
-      return absl::InvalidArgumentError(absl::StrCat("reward must be finite, got ", request.reward()));
+      return absl::InvalidArgumentError(
+          absl::StrCat("reward must be finite, got ", request.reward()));
     }
     if (absl::Status s = CheckState(request.previous_state(), "previous_state"); !s.ok()) return s;
     if (absl::Status s = CheckAction(request.previous_action(), "previous_action"); !s.ok()) {
@@ -304,10 +306,10 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckWritable(); !s.ok()) return s;
   if (agent_ == nullptr) {
-    return WithReason(absl::FailedPreconditionError(absl::StrCat(
-                          "session '", name_,
-                          "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn")),
-                      reason::kNoAgent);
+    return WithReason(
+        absl::FailedPreconditionError(absl::StrCat(
+            "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn")),
+        reason::kNoAgent);
   }
   LearnPendingLocked();
   absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
@@ -527,10 +529,9 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
                                  std::vector<Transition> rows,
                                  std::function<void(absl::Status, uint64_t)> on_durable) {
   for (const Transition& t : rows) {
-    absl::Status s = agent_ != nullptr
-                         ? agent_->LearnTransition(t.state, t.action, t.reward, t.next_state,
-                                                   t.terminal)
-                         : absl::OkStatus();
+    absl::Status s = agent_ != nullptr ? agent_->LearnTransition(t.state, t.action, t.reward,
+                                                                 t.next_state, t.terminal)
+                                       : absl::OkStatus();
     if (s.ok()) s = ObserveOwn(t);
     if (!s.ok()) return s;  // unreachable after Ingest's checks; never half a batch silently
   }
@@ -562,14 +563,15 @@ absl::Status Session::Act(const v1::ActRequest& request, v1::ActResponse* respon
 }
 
 void Session::FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const {
-  const int state_dim = config_.task->state_dim();
+  const int state_dim = task_->state_dim();
   out->set_verdict(VerdictToProto(p.verdict));
   out->set_accepted(p.accepted());
   out->set_reason(p.reason);
   if (p.failed_output >= 0) {
     out->set_failed_output(p.failed_output < state_dim ? options_.state(p.failed_output).name()
                                                        : "reward");
-    if (out->failed_output().empty()) out->set_failed_output(absl::StrCat("state[", p.failed_output, "]"));
+    if (out->failed_output().empty())
+      out->set_failed_output(absl::StrCat("state[", p.failed_output, "]"));
   }
   if (!p.mean.empty()) {
     out->mutable_next_state()->Assign(p.mean.begin(), p.mean.begin() + state_dim);
@@ -584,8 +586,7 @@ void Session::FillPrediction(const Prediction& p, bool is_forward, v1::Predictio
   out->set_outliers(static_cast<uint32_t>(p.outliers.size()));
 }
 
-absl::Status Session::Predict(const v1::PredictRequest& request,
-                              v1::PredictResponse* response) {
+absl::Status Session::Predict(const v1::PredictRequest& request, v1::PredictResponse* response) {
   if (request.queries_size() > kMaxPredictQueries) {
     return absl::InvalidArgumentError(absl::StrCat("queries has ", request.queries_size(),
                                                    " entries, at most ", kMaxPredictQueries));
@@ -607,7 +608,7 @@ absl::Status Session::Predict(const v1::PredictRequest& request,
   const TransitionModel& model = model_->transitions();
   for (const v1::PredictQuery& q : request.queries()) {
     absl::StatusOr<Prediction> p = model.PredictNext(
-        absl::MakeConstSpan(q.state().data(), q.state().size()), config_.task->action(q.action()));
+        absl::MakeConstSpan(q.state().data(), q.state().size()), task_->action(q.action()));
     if (!p.ok()) return p.status();
     FillPrediction(*p, /*is_forward=*/true, response->add_predictions());
   }
@@ -620,8 +621,8 @@ absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInRespons
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   std::vector<std::vector<double>> actions;
-  for (int a = 0; a < config_.task->num_actions(); ++a) {
-    const absl::Span<const double> values = config_.task->action(a);
+  for (int a = 0; a < task_->num_actions(); ++a) {
+    const absl::Span<const double> values = task_->action(a);
     actions.emplace_back(values.begin(), values.end());
   }
   absl::StatusOr<std::vector<dynamem::LeadIn>> lead_ins = model_->transitions().LeadIns(

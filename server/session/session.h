@@ -43,9 +43,9 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "core/rl/learned_model.h"
+#include "core/rl/remote_task.h"
 #include "core/rl/td_agent.h"
 #include "dynamem/v1/dynamem.pb.h"
-#include "server/session/session_options.h"
 #include "server/store/store.h"
 
 namespace dynamem::server {
@@ -178,9 +178,9 @@ class Session {
   struct Client {
     explicit Client(absl::string_view key) : key(key) {}
     const std::string key;
-    uint64_t last = 0;                // highest step / batch accepted
-    int last_action = -1;             // answered for step `last` (-1: none, or it ended)
-    std::vector<double> last_state;   // of step `last`: the episode's state while in_episode
+    uint64_t last = 0;                 // highest step / batch accepted
+    int last_action = -1;              // answered for step `last` (-1: none, or it ended)
+    std::vector<double> last_state;    // of step `last`: the episode's state while in_episode
     std::atomic<uint64_t> durable{0};  // highest committed
     TdAgent::Episode episode;
     bool in_episode = false;
@@ -196,8 +196,9 @@ class Session {
     absl::Status error;
   };
 
-  Session(const SessionRecord& record, const v1::SessionOptions& options, SessionConfig config,
-          std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model, Store* store);
+  Session(const SessionRecord& record, const v1::SessionOptions& options,
+          std::unique_ptr<RemoteTask> task, std::unique_ptr<TdAgent> agent,
+          std::unique_ptr<LearnedModel> own_model, Store* store);
   absl::Status CheckOpen() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // CheckOpen, and no append of the session failed (see the file comment).
   absl::Status CheckWritable() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
@@ -230,13 +231,13 @@ class Session {
   int64_t created_unix_micros_;
   std::string request_id_;  // set once more by Adopt, like id_
   const v1::SessionOptions options_;
-  const SessionConfig config_;
+  const std::unique_ptr<const RemoteTask> task_;
   Store* const store_;
 
   mutable absl::Mutex mu_;
   bool closed_ ABSL_GUARDED_BY(mu_) = false;
   absl::Status closed_as_ ABSL_GUARDED_BY(mu_);  // what calls answer once closed; OK: NOT_FOUND
-  std::unique_ptr<TdAgent> agent_ ABSL_GUARDED_BY(mu_);   // null: model only
+  std::unique_ptr<TdAgent> agent_ ABSL_GUARDED_BY(mu_);           // null: model only
   std::unique_ptr<LearnedModel> own_model_ ABSL_GUARDED_BY(mu_);  // when the agent has none
   LearnedModel* model_;  // own_model_ or the agent's; mutated under mu_ exclusively
   absl::flat_hash_map<std::string, std::shared_ptr<Client>> clients_ ABSL_GUARDED_BY(mu_);
@@ -247,7 +248,7 @@ class Session {
   // holder may be waiting for.
   mutable absl::Mutex streams_mu_ ABSL_ACQUIRED_AFTER(mu_);
   absl::flat_hash_map<std::string, uint64_t> streams_ ABSL_GUARDED_BY(streams_mu_);
-  std::atomic<bool> has_pending_{false};  // pending_ != nullptr, read without the lock
+  std::atomic<bool> has_pending_{false};             // pending_ != nullptr, read without the lock
   std::vector<double> values_ ABSL_GUARDED_BY(mu_);  // Act's scratch
 
   uint64_t steps_ ABSL_GUARDED_BY(mu_) = 0;

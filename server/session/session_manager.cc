@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "absl/time/clock.h"
+#include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
 #include "server/session/transition_proto.h"
 
@@ -89,8 +90,8 @@ absl::Status SessionManager::SetWatermarks(Session& session) {
 
 absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
     const SessionRecord& record, const std::string& options_bytes,
-    const std::function<absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>&
-        read_log,
+    const std::function<
+        absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
     absl::string_view agent_state) {
   v1::SessionOptions options;
   if (!options.ParseFromString(options_bytes)) {
@@ -103,8 +104,8 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
   if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
     // The agent names its own function; the API names the field.
     return WithField(
-        absl::DataLossError(absl::StrCat("agent_state is damaged: ",
-                                         absl::StripPrefix(s.message(), "TdAgent::RestoreState: "))),
+        absl::DataLossError(absl::StrCat(
+            "agent_state is damaged: ", absl::StripPrefix(s.message(), "TdAgent::RestoreState: "))),
         "agent_state");
   }
   (*session)->SetLogSize(*count);
@@ -125,8 +126,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_vi
   for (const auto& [id, session] : by_id_) {
     if (session->request_id() != request_id) continue;
     if (session->name() == name) return session;
-    return WithReason(InvalidField(field, absl::StrCat("'", request_id,
-                                                       "' was used for session '",
+    return WithReason(InvalidField(field, absl::StrCat("'", request_id, "' was used for session '",
                                                        session->name(), "'")),
                       reason::kRequestIdReused);
   }
@@ -140,7 +140,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
       Retried(request.request_id(), request.name(), "request_id");
   if (!retried.ok() || *retried != nullptr) return retried;
   // Check the options before anything is stored.
-  if (absl::StatusOr<SessionConfig> config = MakeSessionConfig(request.options()); !config.ok()) {
+  if (absl::StatusOr<SessionConfig> config = dynamem::FromProto(request.options()); !config.ok()) {
     return config.status();
   }
   {
@@ -151,14 +151,14 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
           reason::kSessionExists);
     }
     if (static_cast<int>(by_id_.size()) >= options_.max_sessions) {
-      return WithReason(absl::ResourceExhaustedError(absl::StrCat(
-                            "the daemon holds its maximum of ", options_.max_sessions, " sessions")),
-                        reason::kQuotaExceeded);
+      return WithReason(
+          absl::ResourceExhaustedError(
+              absl::StrCat("the daemon holds its maximum of ", options_.max_sessions, " sessions")),
+          reason::kQuotaExceeded);
     }
   }
-  absl::StatusOr<SessionRecord> record =
-      store_->CreateSession(request.name(), request.options().SerializeAsString(),
-                            request.request_id());
+  absl::StatusOr<SessionRecord> record = store_->CreateSession(
+      request.name(), request.options().SerializeAsString(), request.request_id());
   if (!record.ok()) return record.status();
   absl::StatusOr<std::unique_ptr<Session>> session =
       Session::Create(*record, request.options(), store_);
@@ -188,8 +188,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const v1::SessionR
     case v1::SessionRef::kId: {
       auto it = by_id_.find(static_cast<int64_t>(ref.id()));
       if (it == by_id_.end()) {
-        return WithReason(absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id())),
-                          reason::kSessionNotFound);
+        return WithReason(
+            absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id())),
+            reason::kSessionNotFound);
       }
       return it->second;
     }
@@ -335,20 +336,19 @@ absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
     for (const SnapshotRecord& r : *snapshots) {
       if (r.request_id != request.request_id()) continue;
       if (r.name == request.name()) return ToProto(r);
-      return WithReason(InvalidField("request_id", absl::StrCat("'", r.request_id,
-                                                                "' was used for snapshot '",
-                                                                r.name, "'")),
-                        reason::kRequestIdReused);
+      return WithReason(
+          InvalidField("request_id",
+                       absl::StrCat("'", r.request_id, "' was used for snapshot '", r.name, "'")),
+          reason::kRequestIdReused);
     }
   }
   absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
   if (!session.ok()) return session.status();
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
-  absl::StatusOr<SnapshotRecord> record =
-      store_->CreateSnapshot(request.name(), (*session)->id(),
-                             (*session)->options().SerializeAsString(), cut->agent_state,
-                             cut->log_size, cut->watermarks, request.request_id());
+  absl::StatusOr<SnapshotRecord> record = store_->CreateSnapshot(
+      request.name(), (*session)->id(), (*session)->options().SerializeAsString(), cut->agent_state,
+      cut->log_size, cut->watermarks, request.request_id());
   if (absl::IsAlreadyExists(record.status())) {
     return WithReason(absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message())),
                       reason::kSnapshotExists);
@@ -400,9 +400,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
         return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
                                                 "' is unusable: ", session.status().message()));
       }
-      absl::StatusOr<SessionRecord> record =
-          store_->CreateSessionFromSnapshot(request.snapshot(), request.new_session(),
-                                            request.request_id());
+      absl::StatusOr<SessionRecord> record = store_->CreateSessionFromSnapshot(
+          request.snapshot(), request.new_session(), request.request_id());
       if (!record.ok()) return record.status();
       (*session)->Adopt(*record);
       if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
@@ -432,8 +431,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       // With the old session quiet from before the store's drain until it is closed: a step it
       // stored in between would land in the restored log but not in the new session.
       if (absl::Status s = (*old)->CloseReplacing([&] {
-            return store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id,
-                                                      request.request_id())
+            return store_
+                ->ReplaceSessionFromSnapshot(request.snapshot(), record.id, request.request_id())
                 .status();
           });
           !s.ok()) {
@@ -472,8 +471,8 @@ absl::Status SessionManager::Export(
   ToProto(cut->watermarks, header.mutable_header()->mutable_clients());
   if (absl::Status s = emit(header); !s.ok()) return s;
   v1::SessionChunk chunk;
-  absl::Status read = store_->ReadLog(
-      (*session)->id(), 0, [&](int64_t index, const Transition& t) -> absl::Status {
+  absl::Status read =
+      store_->ReadLog((*session)->id(), 0, [&](int64_t index, const Transition& t) -> absl::Status {
         // Later transitions were learned after the cut.
         if (index >= cut->log_size) return absl::CancelledError("cut");
         ToProto(t, chunk.mutable_transitions()->add_transitions());
@@ -487,9 +486,10 @@ absl::Status SessionManager::Export(
   // Not under admin_mu_ (a slow reader would hold up every checkpoint): a restore or delete
   // that came between the cut and the read gave another log than the header's agent learned.
   if ((*session)->closed()) {
-    return WithReason(absl::AbortedError(absl::StrCat("session '", (*session)->name(),
-                                                      "' was replaced or deleted during the export")),
-                      reason::kSessionClosed);
+    return WithReason(
+        absl::AbortedError(absl::StrCat("session '", (*session)->name(),
+                                        "' was replaced or deleted during the export")),
+        reason::kSessionClosed);
   }
   if (chunk.transitions().transitions_size() > 0) return emit(chunk);
   return absl::OkStatus();
@@ -532,12 +532,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
     if (!chunks[c].has_transitions()) {
       return absl::InvalidArgumentError(absl::StrCat("chunk ", c, " must hold transitions"));
     }
-    for (const v1::Transition& t : chunks[c].transitions().transitions()) rows.push_back(FromProto(t));
+    for (const v1::Transition& t : chunks[c].transitions().transitions())
+      rows.push_back(FromProto(t));
   }
   if (rows.size() != header.logged_transitions()) {
-    return absl::InvalidArgumentError(absl::StrCat("header.logged_transitions is ", header.logged_transitions(),
-                                                   " but the stream holds ", rows.size(),
-                                                   " transitions"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("header.logged_transitions is ", header.logged_transitions(),
+                     " but the stream holds ", rows.size(), " transitions"));
   }
   absl::MutexLock admin(&admin_mu_);
   // Read and check everything before anything is stored.
@@ -554,9 +555,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   if (!session.ok()) {
     // What the store would call damaged is, in an import, the client's request.
     const absl::Status& s = session.status();
-    return InField("header", absl::IsDataLoss(s) ? WithField(absl::InvalidArgumentError(s.message()),
-                                                             FieldOf(s).value_or("agent_state"))
-                                                 : s);
+    return InField("header", absl::IsDataLoss(s)
+                                 ? WithField(absl::InvalidArgumentError(s.message()),
+                                             FieldOf(s).value_or("agent_state"))
+                                 : s);
   }
   {
     absl::MutexLock lock(&mu_);
@@ -571,9 +573,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   checkpoint.log_size = static_cast<int64_t>(rows.size());
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
   const ClientWatermarks watermarks = FromProto(header.clients());
-  absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
-      header.name(), header.options().SerializeAsString(), rows, checkpoint, watermarks,
-      header.request_id());
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSessionWithLog(header.name(), header.options().SerializeAsString(), rows,
+                                   checkpoint, watermarks, header.request_id());
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);

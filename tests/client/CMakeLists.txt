@@ -12,6 +12,19 @@ add_dependencies(lab_pendulum_test dynamem)
 dynamem_test(server_flags_test SOURCES server_flags_test.cc LIBS dynamem_commands)
 # The client library's export file format, without a server.
 dynamem_test(session_file_test SOURCES session_file_test.cc LIBS dynamem_client)
+# The v1 contract (error details, defaults for any robot, client ids, request ids, pagination)
+# through the client library and the real daemon.
+dynamem_test(api_contract_test SOURCES api_contract_test.cc LIBS dynamem_client dynamem_wire)
+add_dependencies(api_contract_test dynamemd)
+# The daemon killed with SIGKILL at random moments (DYNAMEM_CRASH_SEED) and restarted, at least
+# 50 times (DYNAMEM_CRASH_CYCLES), under two ControlLoops and two IngestStreams of the client
+# library: no acknowledged transition lost or stored twice.
+add_executable(crash_loop_test crash_loop_test.cc)
+target_link_libraries(crash_loop_test PRIVATE dynamem_client dynamem_wire GTest::gtest
+  GTest::gtest_main)
+add_dependencies(crash_loop_test dynamemd)
+add_test(NAME crash_loop_test COMMAND crash_loop_test)
+set_tests_properties(crash_loop_test PROPERTIES LABELS e2e TIMEOUT 600)
 # End-to-end against the real dynamemd, started from the build tree's bin/ next to the test.
 foreach(test remote_train_test remote_cli_test client_library_test)
   dynamem_test(${test} SOURCES ${test}.cc LIBS dynamem_commands)

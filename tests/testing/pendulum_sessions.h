@@ -1,7 +1,7 @@
-// The pendulum swing-up as the service tests and benchmarks use it: its SessionOptions (the ones
-// `dynamem train --env pendulum` sends, client/cli/env_sessions.h, with the thesis' tile interval
-// limit) for any algorithm including ALGORITHM_NONE, and transitions of the real simulator from
-// uniformly random states under random actions, seeded. Pure functions.
+// The pendulum swing-up as the service tests and benchmarks use it: its SessionOptions (those of
+// `dynamem train --env pendulum`: the lab's agent with the thesis' tile interval limit, through
+// proto/convert/options.h) for any algorithm including ALGORITHM_NONE, and transitions of the
+// real simulator from uniformly random states under random actions, seeded. Pure functions.
 #ifndef DYNAMEM_TESTS_TESTING_PENDULUM_SESSIONS_H_
 #define DYNAMEM_TESTS_TESTING_PENDULUM_SESSIONS_H_
 
@@ -11,16 +11,20 @@
 #include <vector>
 
 #include "absl/types/span.h"
-#include "client/cli/env_sessions.h"
+#include "core/rl/agent_factory.h"
+#include "core/rl/remote_task.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.pb.h"
+#include "proto/convert/options.h"
 
 namespace dynamem::testing {
 
 inline v1::SessionOptions PendulumSession(v1::Algorithm algorithm, uint64_t seed = 7) {
-  TrainAgent agent;
+  AgentConfig agent;
   agent.limit = IntervalLimit::kTile;
-  agent.seed = seed;
+  agent.q.seed = seed;
+  agent.td.seed = seed + 2;
+  agent.td.planning.max_transitions = 3;
   switch (algorithm) {
     case v1::ALGORITHM_Q_LEARNING:
       agent.kind = AgentKind::kQLearning;
@@ -38,7 +42,10 @@ inline v1::SessionOptions PendulumSession(v1::Algorithm algorithm, uint64_t seed
       agent.kind = AgentKind::kSarsa;
   }
   const PendulumTask task = *PendulumTask::Create();
-  v1::SessionOptions options = *PendulumSessionOptions(task, agent);
+  const PendulumTaskOptions& o = task.options();
+  v1::SessionOptions options =
+      *ToProto(*MakeSessionConfig(task, {"theta", "omega"}, {-o.goal_theta, -o.goal_omega},
+                                  {o.goal_theta, o.goal_omega}, agent));
   options.mutable_agent()->set_algorithm(algorithm);
   return options;
 }

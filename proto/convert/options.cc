@@ -1,16 +1,19 @@
-#include "server/session/session_options.h"
+#include "proto/convert/options.h"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <string>
 #include <utility>
+#include <vector>
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "core/rl/session_defaults.h"
 #include "proto/convert/status_details.h"
 
-namespace dynamem::server {
+namespace dynamem {
 namespace {
 
 constexpr int kMaxStateDim = 64;
@@ -33,7 +36,9 @@ absl::Status CheckIn(absl::string_view field, double value, double low, bool low
                                      high_open ? ")" : "]", ", got ", value));
 }
 
-absl::StatusOr<StateSpace> MakeStateSpace(const v1::SessionOptions& options) {
+// The state space and the dimensions' names.
+absl::StatusOr<StateSpace> MakeStateSpace(const v1::SessionOptions& options,
+                                          std::vector<std::string>* names_out) {
   if (options.state_size() == 0) {
     return Invalid("options.state", "must have at least one dimension");
   }
@@ -46,7 +51,8 @@ absl::StatusOr<StateSpace> MakeStateSpace(const v1::SessionOptions& options) {
   for (int d = 0; d < options.state_size(); ++d) {
     const v1::StateDimension& dim = options.state(d);
     const std::string field = absl::StrCat("options.state[", d, "]");
-    if (!std::isfinite(dim.lower()) || !std::isfinite(dim.upper()) || !(dim.lower() < dim.upper())) {
+    if (!std::isfinite(dim.lower()) || !std::isfinite(dim.upper()) ||
+        !(dim.lower() < dim.upper())) {
       return Invalid(field, absl::StrCat("needs finite lower < upper, got lower ", dim.lower(),
                                          ", upper ", dim.upper()));
     }
@@ -66,20 +72,23 @@ absl::StatusOr<StateSpace> MakeStateSpace(const v1::SessionOptions& options) {
       }
     }
     if (!dim.name().empty() && !names.insert(dim.name()).second) {
-      return Invalid(absl::StrCat(field, ".name"), absl::StrCat("'", dim.name(), "' is used twice"));
+      return Invalid(absl::StrCat(field, ".name"),
+                     absl::StrCat("'", dim.name(), "' is used twice"));
     }
     space.lower.push_back(dim.lower());
     space.upper.push_back(dim.upper());
     space.periodic.push_back(dim.periodic());
+    names_out->push_back(dim.name());
   }
   return space;
 }
 
 absl::StatusOr<std::vector<std::vector<double>>> MakeActions(const v1::SessionOptions& options) {
-  if (options.actions_size() == 0) return Invalid("options.actions", "must have at least one action");
+  if (options.actions_size() == 0)
+    return Invalid("options.actions", "must have at least one action");
   if (options.actions_size() > kMaxActions) {
-    return Invalid("options.actions", absl::StrCat("has ", options.actions_size(),
-                                                   " actions, at most ", kMaxActions));
+    return Invalid("options.actions",
+                   absl::StrCat("has ", options.actions_size(), " actions, at most ", kMaxActions));
   }
   std::vector<std::vector<double>> actions;
   const int action_dim = options.actions(0).values_size();
@@ -108,14 +117,18 @@ absl::StatusOr<std::vector<std::vector<double>>> MakeActions(const v1::SessionOp
 absl::Status CheckGoal(const v1::Box& goal, int state_dim) {
   if (goal.lower_size() == 0 && goal.upper_size() == 0) return absl::OkStatus();
   if (goal.lower_size() != state_dim || goal.upper_size() != state_dim) {
-    return Invalid("options.goal", absl::StrCat("needs ", state_dim, " lower and upper bounds (one per state dimension), got ",
-                                               goal.lower_size(), " and ", goal.upper_size()));
+    return Invalid(
+        "options.goal",
+        absl::StrCat("needs ", state_dim, " lower and upper bounds (one per state dimension), got ",
+                     goal.lower_size(), " and ", goal.upper_size()));
   }
   for (int d = 0; d < state_dim; ++d) {
     // Infinite bounds are allowed: a goal that constrains only some dimensions.
-    if (std::isnan(goal.lower(d)) || std::isnan(goal.upper(d)) || !(goal.lower(d) < goal.upper(d))) {
-      return Invalid(absl::StrCat("options.goal"), absl::StrCat("needs lower[", d, "] < upper[", d, "], got ",
-                                               goal.lower(d), " and ", goal.upper(d)));
+    if (std::isnan(goal.lower(d)) || std::isnan(goal.upper(d)) ||
+        !(goal.lower(d) < goal.upper(d))) {
+      return Invalid(absl::StrCat("options.goal"),
+                     absl::StrCat("needs lower[", d, "] < upper[", d, "], got ", goal.lower(d),
+                                  " and ", goal.upper(d)));
     }
   }
   return absl::OkStatus();
@@ -159,8 +172,8 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
     out->assign(values.begin(), values.end());
     return absl::OkStatus();
   };
-  if (absl::Status s = scales("options.model.state_scales", m.state_scales(), state_dim,
-                              &model.state_scales);
+  if (absl::Status s =
+          scales("options.model.state_scales", m.state_scales(), state_dim, &model.state_scales);
       !s.ok()) {
     return s;
   }
@@ -178,9 +191,10 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
   }
   if (!m.interval_limit().empty()) {
     if (m.interval_limit_size() != state_dim) {
-      return Invalid("options.model.interval_limit",
-                     absl::StrCat("needs ", state_dim, " entries (one per state dimension) or none, got ",
-                                  m.interval_limit_size()));
+      return Invalid(
+          "options.model.interval_limit",
+          absl::StrCat("needs ", state_dim, " entries (one per state dimension) or none, got ",
+                       m.interval_limit_size()));
     }
     for (int i = 0; i < state_dim; ++i) {
       if (std::isnan(m.interval_limit(i)) || m.interval_limit(i) < 0) {
@@ -207,11 +221,11 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
     model.outlier_threshold = m.outlier_threshold();
   }
   // A memory that holds fewer samples than a fit needs could never answer.
-  if (m.capacity() != 0 && (m.capacity() < static_cast<uint64_t>(model.k) ||
-                            m.capacity() > kMaxCapacity)) {
-    return Invalid("options.model.capacity",
-                   absl::StrCat("must be 0 (unbounded) or in [k = ", model.k, ", 2^31], got ",
-                                m.capacity()));
+  if (m.capacity() != 0 &&
+      (m.capacity() < static_cast<uint64_t>(model.k) || m.capacity() > kMaxCapacity)) {
+    return Invalid(
+        "options.model.capacity",
+        absl::StrCat("must be 0 (unbounded) or in [k = ", model.k, ", 2^31], got ", m.capacity()));
   }
   model.capacity = m.capacity();
   return model;
@@ -233,8 +247,199 @@ absl::StatusOr<AgentKind> MakeKind(v1::Algorithm algorithm) {
       return Invalid("options.agent.algorithm",
                      "must be set (ALGORITHM_NONE for a model-only session)");
     default:
-      return Invalid("options.agent.algorithm", absl::StrCat("is not a known Algorithm: ", algorithm));
+      return Invalid("options.agent.algorithm",
+                     absl::StrCat("is not a known Algorithm: ", algorithm));
   }
+}
+
+// The learning rule (sarsa and qlearning imply theirs: a rule given must agree).
+absl::Status MakeRule(const v1::AgentOptions& a, AgentKind kind, TdAgentOptions* td) {
+  switch (a.rule()) {
+    case v1::TD_RULE_UNSPECIFIED:
+    case v1::TD_RULE_SARSA:
+      td->rule = TdRule::kSarsa;
+      break;
+    case v1::TD_RULE_Q_LEARNING:
+      td->rule = TdRule::kQLearning;
+      break;
+    default:
+      return Invalid("options.agent.rule", absl::StrCat("is not a known TdRule: ", a.rule()));
+  }
+  if (a.rule() != v1::TD_RULE_UNSPECIFIED &&
+      (kind == AgentKind::kSarsa || kind == AgentKind::kQLearning)) {
+    const bool matches = (kind == AgentKind::kSarsa) == (a.rule() == v1::TD_RULE_SARSA);
+    if (!matches) {
+      return Invalid("options.agent.rule", "contradicts options.agent.algorithm (leave it unset)");
+    }
+  }
+  return absl::OkStatus();
+}
+
+// alpha, gamma, the exploration schedule and the planning budget.
+absl::Status MakeTdOptions(const v1::AgentOptions& a, TdAgentOptions* td) {
+  if (a.has_alpha()) {
+    if (absl::Status s = CheckIn("options.agent.alpha", a.alpha(), 0, true, 1, false); !s.ok()) {
+      return s;
+    }
+    td->alpha = a.alpha();
+  }
+  if (a.has_gamma()) {
+    if (absl::Status s = CheckIn("options.agent.gamma", a.gamma(), 0, false, 1, false); !s.ok()) {
+      return s;
+    }
+    td->gamma = a.gamma();
+  }
+  // Checked here, so that the message names the API's fields (EpsilonSchedule names its own).
+  const v1::Exploration& e = a.exploration();
+  if (e.has_initial()) {
+    if (absl::Status s =
+            CheckIn("options.agent.exploration.initial", e.initial(), 0, false, 1, false);
+        !s.ok()) {
+      return s;
+    }
+    td->epsilon.initial = e.initial();
+  }
+  if (e.has_decay()) {
+    if (absl::Status s = CheckIn("options.agent.exploration.decay", e.decay(), 0, true, 1, false);
+        !s.ok()) {
+      return s;
+    }
+    td->epsilon.decay = e.decay();
+  }
+  // An unset minimum never exceeds the initial rate: initial = 0 alone means no exploration.
+  td->epsilon.minimum =
+      e.has_minimum() ? e.minimum() : std::min(td->epsilon.minimum, td->epsilon.initial);
+  if (absl::Status s = CheckIn("options.agent.exploration.minimum", td->epsilon.minimum, 0, false,
+                               td->epsilon.initial, false);
+      !s.ok()) {
+    return s;
+  }
+  if (a.planning().has_model_steps()) {
+    if (a.planning().model_steps() > 100000) {
+      return Invalid("options.agent.planning.model_steps",
+                     absl::StrCat("must be at most 100000, got ", a.planning().model_steps()));
+    }
+    td->planning.max_transitions = static_cast<int>(a.planning().model_steps());
+  }
+  if (a.planning().has_time_us()) {
+    if (absl::Status s =
+            CheckIn("options.agent.planning.time_us", a.planning().time_us(), 0, true, 1e9, false);
+        !s.ok()) {
+      return s;
+    }
+    td->planning.max_seconds = a.planning().time_us() * 1e-6;
+    // A time budget alone plans "as long as there is time left".
+    if (!a.planning().has_model_steps()) {
+      td->planning.max_transitions = std::numeric_limits<int>::max();
+    }
+  }
+  // Every field was checked above; this backstop keeps a gap from reaching the agent.
+  if (absl::Status s = td->Validate(); !s.ok()) {
+    return Invalid("options.agent", absl::StrCat("is not accepted: ", s.message()));
+  }
+  return absl::OkStatus();
+}
+
+// The weight table holds its weights for every action, and a checkpoint stores them as one
+// SQLite value, which SQLite caps at 1e9 bytes: beyond 2^26 weights in all (512 MiB) the
+// agent could never be checkpointed, and far beyond the memory its allocation throws (1024
+// actions of 2^28 hashed weights each took the daemon down). Ask for hashing, or a smaller
+// table, instead.
+absl::Status CheckWeightBudget(const TileCodedQOptions& q, int state_dim, int num_actions) {
+  constexpr int kMaxWeightsLog2 = 26;
+  constexpr double kMaxWeights = double{1 << kMaxWeightsLog2};
+  if (q.hash_size == 0) {
+    double weights = q.num_tilings;
+    for (int d = 0; d < state_dim; ++d) {
+      weights *= q.tiles[d] + 1;
+    }
+    if (weights * num_actions > kMaxWeights) {
+      return Invalid("options.agent.tile_coding",
+                     absl::StrCat("needs ", weights, " dense weights per action, ",
+                                  weights * num_actions, " for the ", num_actions,
+                                  " actions (more than 2^", kMaxWeightsLog2, "): set hash_size"));
+    }
+  } else if (static_cast<double>(q.hash_size) * num_actions > kMaxWeights) {
+    return Invalid(
+        "options.agent.tile_coding.hash_size",
+        absl::StrCat("must be at most 2^", kMaxWeightsLog2, " / ", num_actions,
+                     " actions = ", (1u << kMaxWeightsLog2) / num_actions, ", got ", q.hash_size));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status MakeTileCoding(const v1::TileCoding& t, int state_dim, int num_actions,
+                            TileCodedQOptions* q) {
+  if (!t.tiles().empty()) {
+    if (t.tiles_size() != state_dim) {
+      return Invalid(
+          "options.agent.tile_coding.tiles",
+          absl::StrCat("needs ", state_dim, " entries (one per state dimension) or none, got ",
+                       t.tiles_size()));
+    }
+    for (int i = 0; i < t.tiles_size(); ++i) {
+      if (t.tiles(i) < 1 || t.tiles(i) > 100000) {
+        return Invalid(absl::StrCat("options.agent.tile_coding.tiles[", i, "]"),
+                       absl::StrCat("must be in [1, 100000], got ", t.tiles(i)));
+      }
+      q->tiles.push_back(static_cast<int>(t.tiles(i)));
+    }
+  }
+  if (t.has_tilings()) {
+    if (t.tilings() < 1 || t.tilings() > 1024) {
+      return Invalid("options.agent.tile_coding.tilings",
+                     absl::StrCat("must be in [1, 1024], got ", t.tilings()));
+    }
+    q->num_tilings = static_cast<int>(t.tilings());
+  }
+  switch (t.displacement()) {
+    case v1::TILE_DISPLACEMENT_UNSPECIFIED:
+    case v1::TILE_DISPLACEMENT_RANDOM:
+      q->displacement = TileDisplacement::kRandom;
+      break;
+    case v1::TILE_DISPLACEMENT_UNIFORM:
+      q->displacement = TileDisplacement::kUniform;
+      break;
+    default:
+      return Invalid("options.agent.tile_coding.displacement",
+                     absl::StrCat("is not a known TileDisplacement: ", t.displacement()));
+  }
+  q->hash_size = t.hash_size();
+  // Unset tiles are sized to the dimension, hashed when a dense table would outgrow the budget
+  // (unless the tilings or the hashing are given): the thesis' 30 x 30 on a 2-D state.
+  if (t.tiles().empty()) {
+    absl::StatusOr<TileCodedQOptions> sized = DefaultTileCoding(state_dim, num_actions);
+    if (!sized.ok()) return Invalid("options.agent.tile_coding", sized.status().message());
+    q->tiles = sized->tiles;
+    if (t.hash_size() == 0 && !t.has_tilings()) q->hash_size = sized->hash_size;
+  }
+  if (t.has_init_low()) q->init_low = t.init_low();
+  if (t.has_init_high()) q->init_high = t.init_high();
+  if (!std::isfinite(q->init_low) || !std::isfinite(q->init_high) || q->init_low > q->init_high) {
+    return Invalid("options.agent.tile_coding",
+                   absl::StrCat("needs finite init_low <= init_high, got ", q->init_low, " and ",
+                                q->init_high));
+  }
+  return CheckWeightBudget(*q, state_dim, num_actions);
+}
+
+absl::Status MakePsOptions(const v1::PrioritizedSweepingOptions& ps,
+                           PrioritizedSweepingOptions* out) {
+  if (ps.has_queue_capacity()) {
+    if (ps.queue_capacity() < 1 || ps.queue_capacity() > 10000000) {
+      return Invalid("options.agent.prioritized_sweeping.queue_capacity",
+                     absl::StrCat("must be in [1, 10000000], got ", ps.queue_capacity()));
+    }
+    out->queue_capacity = ps.queue_capacity();
+  }
+  if (ps.has_min_priority()) {
+    if (std::isnan(ps.min_priority()) || ps.min_priority() < 0 || std::isinf(ps.min_priority())) {
+      return Invalid("options.agent.prioritized_sweeping.min_priority",
+                     absl::StrCat("must be finite and >= 0, got ", ps.min_priority()));
+    }
+    out->min_priority = ps.min_priority();
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state_dim,
@@ -244,223 +449,139 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
   if (!kind.ok()) return kind.status();
   config.kind = *kind;
   config.model = model;
-  switch (a.rule()) {
-    case v1::TD_RULE_UNSPECIFIED:
-    case v1::TD_RULE_SARSA:
-      config.td.rule = TdRule::kSarsa;
-      break;
-    case v1::TD_RULE_Q_LEARNING:
-      config.td.rule = TdRule::kQLearning;
-      break;
-    default:
-      return Invalid("options.agent.rule", absl::StrCat("is not a known TdRule: ", a.rule()));
-  }
-  if (a.rule() != v1::TD_RULE_UNSPECIFIED &&
-      (config.kind == AgentKind::kSarsa || config.kind == AgentKind::kQLearning)) {
-    const bool matches = (config.kind == AgentKind::kSarsa) == (a.rule() == v1::TD_RULE_SARSA);
-    if (!matches) {
-      return Invalid("options.agent.rule", "contradicts options.agent.algorithm (leave it unset)");
-    }
-  }
+  if (absl::Status s = MakeRule(a, config.kind, &config.td); !s.ok()) return s;
   // An empty options.model.interval_limit means no limit, for every algorithm.
   config.limit = IntervalLimit::kNone;
-  if (a.has_alpha()) {
-    if (absl::Status s = CheckIn("options.agent.alpha", a.alpha(), 0, true, 1, false); !s.ok()) {
-      return s;
-    }
-    config.td.alpha = a.alpha();
-  }
-  if (a.has_gamma()) {
-    if (absl::Status s = CheckIn("options.agent.gamma", a.gamma(), 0, false, 1, false); !s.ok()) {
-      return s;
-    }
-    config.td.gamma = a.gamma();
-  }
-  // Checked here, so that the message names the API's fields (EpsilonSchedule names its own).
-  const v1::Exploration& e = a.exploration();
-  if (e.has_initial()) {
-    if (absl::Status s = CheckIn("options.agent.exploration.initial", e.initial(), 0, false, 1,
-                                 false);
-        !s.ok()) {
-      return s;
-    }
-    config.td.epsilon.initial = e.initial();
-  }
-  if (e.has_decay()) {
-    if (absl::Status s = CheckIn("options.agent.exploration.decay", e.decay(), 0, true, 1, false);
-        !s.ok()) {
-      return s;
-    }
-    config.td.epsilon.decay = e.decay();
-  }
-  // An unset minimum never exceeds the initial rate: initial = 0 alone means no exploration.
-  config.td.epsilon.minimum =
-      e.has_minimum() ? e.minimum() : std::min(config.td.epsilon.minimum, config.td.epsilon.initial);
-  if (absl::Status s = CheckIn("options.agent.exploration.minimum", config.td.epsilon.minimum, 0,
-                               false, config.td.epsilon.initial, false);
+  if (absl::Status s = MakeTdOptions(a, &config.td); !s.ok()) return s;
+  if (absl::Status s = MakeTileCoding(a.tile_coding(), state_dim, num_actions, &config.q);
       !s.ok()) {
     return s;
   }
-  if (a.planning().has_model_steps()) {
-    if (a.planning().model_steps() > 100000) {
-      return Invalid("options.agent.planning.model_steps",
-                     absl::StrCat("must be at most 100000, got ", a.planning().model_steps()));
-    }
-    config.td.planning.max_transitions = static_cast<int>(a.planning().model_steps());
-  }
-  if (a.planning().has_time_us()) {
-    if (absl::Status s = CheckIn("options.agent.planning.time_us", a.planning().time_us(), 0, true,
-                                 1e9, false);
-        !s.ok()) {
-      return s;
-    }
-    config.td.planning.max_seconds = a.planning().time_us() * 1e-6;
-    // A time budget alone plans "as long as there is time left".
-    if (!a.planning().has_model_steps()) {
-      config.td.planning.max_transitions = std::numeric_limits<int>::max();
-    }
-  }
-  // Every field was checked above; this backstop keeps a gap from reaching the agent.
-  if (absl::Status s = config.td.Validate(); !s.ok()) {
-    return Invalid("options.agent", absl::StrCat("is not accepted: ", s.message()));
-  }
-  const v1::TileCoding& t = a.tile_coding();
-  if (!t.tiles().empty()) {
-    if (t.tiles_size() != state_dim) {
-      return Invalid("options.agent.tile_coding.tiles",
-                     absl::StrCat("needs ", state_dim, " entries (one per state dimension) or none, got ",
-                                  t.tiles_size()));
-    }
-    for (int i = 0; i < t.tiles_size(); ++i) {
-      if (t.tiles(i) < 1 || t.tiles(i) > 100000) {
-        return Invalid(absl::StrCat("options.agent.tile_coding.tiles[", i, "]"),
-                       absl::StrCat("must be in [1, 100000], got ", t.tiles(i)));
-      }
-      config.q.tiles.push_back(static_cast<int>(t.tiles(i)));
-    }
-  }
-  if (t.has_tilings()) {
-    if (t.tilings() < 1 || t.tilings() > 1024) {
-      return Invalid("options.agent.tile_coding.tilings",
-                     absl::StrCat("must be in [1, 1024], got ", t.tilings()));
-    }
-    config.q.num_tilings = static_cast<int>(t.tilings());
-  }
-  switch (t.displacement()) {
-    case v1::TILE_DISPLACEMENT_UNSPECIFIED:
-    case v1::TILE_DISPLACEMENT_RANDOM:
-      config.q.displacement = TileDisplacement::kRandom;
-      break;
-    case v1::TILE_DISPLACEMENT_UNIFORM:
-      config.q.displacement = TileDisplacement::kUniform;
-      break;
-    default:
-      return Invalid("options.agent.tile_coding.displacement",
-                     absl::StrCat("is not a known TileDisplacement: ", t.displacement()));
-  }
-  config.q.hash_size = t.hash_size();
-  // Unset tiles are sized to the dimension, hashed when a dense table would outgrow the budget
-  // (unless the tilings or the hashing are given): the thesis' 30 x 30 on a 2-D state.
-  if (t.tiles().empty()) {
-    absl::StatusOr<TileCodedQOptions> sized = DefaultTileCoding(state_dim, num_actions);
-    if (!sized.ok()) return Invalid("options.agent.tile_coding", sized.status().message());
-    config.q.tiles = sized->tiles;
-    if (t.hash_size() == 0 && !t.has_tilings()) config.q.hash_size = sized->hash_size;
-  }
-  if (t.has_init_low()) config.q.init_low = t.init_low();
-  if (t.has_init_high()) config.q.init_high = t.init_high();
-  if (!std::isfinite(config.q.init_low) || !std::isfinite(config.q.init_high) ||
-      config.q.init_low > config.q.init_high) {
-    return Invalid("options.agent.tile_coding",
-                   absl::StrCat("needs finite init_low <= init_high, got ", config.q.init_low,
-                                " and ", config.q.init_high));
-  }
-  // The weight table holds its weights for every action, and a checkpoint stores them as one
-  // SQLite value, which SQLite caps at 1e9 bytes: beyond 2^26 weights in all (512 MiB) the
-  // agent could never be checkpointed, and far beyond the memory its allocation throws (1024
-  // actions of 2^28 hashed weights each took the daemon down). Ask for hashing, or a smaller
-  // table, instead.
-  constexpr int kMaxWeightsLog2 = 26;
-  constexpr double kMaxWeights = double{1 << kMaxWeightsLog2};
-  if (config.q.hash_size == 0) {
-    double weights = config.q.num_tilings;
-    for (int d = 0; d < state_dim; ++d) {
-      weights *= config.q.tiles[d] + 1;
-    }
-    if (weights * num_actions > kMaxWeights) {
-      return Invalid(
-          "options.agent.tile_coding",
-          absl::StrCat("needs ", weights, " dense weights per action, ", weights * num_actions,
-                       " for the ", num_actions, " actions (more than 2^", kMaxWeightsLog2,
-                       "): set hash_size"));
-    }
-  } else if (static_cast<double>(config.q.hash_size) * num_actions > kMaxWeights) {
-    return Invalid("options.agent.tile_coding.hash_size",
-                   absl::StrCat("must be at most 2^", kMaxWeightsLog2, " / ", num_actions,
-                                " actions = ", (1u << kMaxWeightsLog2) / num_actions, ", got ",
-                                config.q.hash_size));
-  }
-  const v1::PrioritizedSweepingOptions& ps = a.prioritized_sweeping();
-  if (ps.has_queue_capacity()) {
-    if (ps.queue_capacity() < 1 || ps.queue_capacity() > 10000000) {
-      return Invalid("options.agent.prioritized_sweeping.queue_capacity",
-                     absl::StrCat("must be in [1, 10000000], got ", ps.queue_capacity()));
-    }
-    config.ps.queue_capacity = ps.queue_capacity();
-  }
-  if (ps.has_min_priority()) {
-    if (std::isnan(ps.min_priority()) || ps.min_priority() < 0 || std::isinf(ps.min_priority())) {
-      return Invalid("options.agent.prioritized_sweeping.min_priority",
-                     absl::StrCat("must be finite and >= 0, got ", ps.min_priority()));
-    }
-    config.ps.min_priority = ps.min_priority();
-  }
+  if (absl::Status s = MakePsOptions(a.prioritized_sweeping(), &config.ps); !s.ok()) return s;
   const uint64_t seed = a.has_seed() ? a.seed() : 1;
   config.q.seed = seed;  // the value function uses seed and seed + 1
   config.td.seed = seed + 2;
   return config;
 }
 
-double WrapInto(double x, double lower, double upper) {
-  if (x >= lower && x < upper) return x;
-  const double period = upper - lower;
-  const double wrapped = x - period * std::floor((x - lower) / period);
-  return wrapped < upper ? wrapped : lower;
+// ToProto's parts, the inverses of the Make* above.
+
+absl::StatusOr<v1::Algorithm> ToAlgorithm(AgentKind kind) {
+  switch (kind) {
+    case AgentKind::kSarsa:
+      return v1::ALGORITHM_SARSA;
+    case AgentKind::kQLearning:
+      return v1::ALGORITHM_Q_LEARNING;
+    case AgentKind::kDyna:
+      return v1::ALGORITHM_DYNA;
+    case AgentKind::kPs:
+      return v1::ALGORITHM_PRIORITIZED_SWEEPING;
+    case AgentKind::kLaDyna:
+      return v1::ALGORITHM_LOOK_AHEAD_DYNA;
+    case AgentKind::kDynaExact:
+      break;
+  }
+  return absl::InvalidArgumentError(
+      "dyna-exact plans with the simulator itself, which the server does not have");
+}
+
+v1::Norm ToNorm(Norm norm) {
+  switch (norm) {
+    case Norm::kL1:
+      return v1::NORM_L1;
+    case Norm::kL2:
+      return v1::NORM_L2;
+    case Norm::kLinf:
+      return v1::NORM_LINF;
+  }
+  return v1::NORM_UNSPECIFIED;
+}
+
+void WriteTask(const RemoteTaskOptions& task, v1::SessionOptions* options) {
+  const StateSpace& space = task.space;
+  for (int d = 0; d < space.dim(); ++d) {
+    v1::StateDimension* dim = options->add_state();
+    if (d < static_cast<int>(task.names.size())) dim->set_name(task.names[d]);
+    dim->set_lower(space.lower[d]);
+    dim->set_upper(space.upper[d]);
+    dim->set_periodic(space.is_periodic(d));
+  }
+  for (const std::vector<double>& values : task.actions) {
+    options->add_actions()->mutable_values()->Add(values.begin(), values.end());
+  }
+  options->mutable_goal()->mutable_lower()->Add(task.goal_lower.begin(), task.goal_lower.end());
+  options->mutable_goal()->mutable_upper()->Add(task.goal_upper.begin(), task.goal_upper.end());
+}
+
+absl::Status WriteModel(const LearnedModelOptions& model, v1::ModelOptions* m) {
+  if (model.known_reward) {
+    return absl::InvalidArgumentError(
+        "the API has no known-reward model: the server's model predicts the reward");
+  }
+  m->set_k(model.k);
+  m->set_norm(ToNorm(model.norm));
+  m->mutable_state_scales()->Add(model.state_scales.begin(), model.state_scales.end());
+  m->mutable_action_scales()->Add(model.action_scales.begin(), model.action_scales.end());
+  m->set_confidence(model.confidence);
+  m->mutable_interval_limit()->Add(model.interval_limit.begin(), model.interval_limit.end());
+  m->set_reward_interval_limit(model.reward_interval_limit);
+  m->set_reject_outliers(model.reject_outliers);
+  if (model.reject_outliers) m->set_outlier_threshold(model.outlier_threshold);
+  m->set_capacity(model.capacity);
+  return absl::OkStatus();
+}
+
+void WriteTd(const TdAgentOptions& td, v1::AgentOptions* agent) {
+  agent->set_rule(td.rule == TdRule::kSarsa ? v1::TD_RULE_SARSA : v1::TD_RULE_Q_LEARNING);
+  agent->set_alpha(td.alpha);
+  agent->set_gamma(td.gamma);
+  agent->mutable_exploration()->set_initial(td.epsilon.initial);
+  agent->mutable_exploration()->set_decay(td.epsilon.decay);
+  agent->mutable_exploration()->set_minimum(td.epsilon.minimum);
+  agent->mutable_planning()->set_model_steps(td.planning.max_transitions);
+  if (std::isfinite(td.planning.max_seconds)) {
+    agent->mutable_planning()->set_time_us(td.planning.max_seconds * 1e6);
+  }
+}
+
+void WriteTileCoding(const TileCodedQOptions& q, v1::TileCoding* tiles) {
+  tiles->mutable_tiles()->Add(q.tiles.begin(), q.tiles.end());
+  tiles->set_tilings(q.num_tilings);
+  tiles->set_displacement(q.displacement == TileDisplacement::kRandom
+                              ? v1::TILE_DISPLACEMENT_RANDOM
+                              : v1::TILE_DISPLACEMENT_UNIFORM);
+  tiles->set_hash_size(q.hash_size);
+  tiles->set_init_low(q.init_low);
+  tiles->set_init_high(q.init_high);
+}
+
+absl::Status WriteAgent(const AgentConfig& config, v1::AgentOptions* agent) {
+  absl::StatusOr<v1::Algorithm> algorithm = ToAlgorithm(config.kind);
+  if (!algorithm.ok()) return algorithm.status();
+  if (config.td.planning.max_transitions < 0) {
+    return absl::InvalidArgumentError(
+        "the planning budget must be >= 0: the API counts model steps");
+  }
+  if (config.td.seed != config.q.seed + 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the API's one seed s means value-function seed s and agent seed s + 2; got ",
+                     config.q.seed, " and ", config.td.seed));
+  }
+  agent->set_algorithm(*algorithm);
+  WriteTd(config.td, agent);
+  WriteTileCoding(config.q, agent->mutable_tile_coding());
+  agent->mutable_prioritized_sweeping()->set_queue_capacity(config.ps.queue_capacity);
+  agent->mutable_prioritized_sweeping()->set_min_priority(config.ps.min_priority);
+  agent->set_seed(config.q.seed);
+  return absl::OkStatus();
 }
 
 }  // namespace
 
-RemoteTask::RemoteTask(StateSpace space, const std::vector<std::vector<double>>& actions,
-                       std::vector<double> goal_lower, std::vector<double> goal_upper)
-    : Task(std::move(space), actions, std::numeric_limits<int>::max()),
-      goal_lower_(std::move(goal_lower)),
-      goal_upper_(std::move(goal_upper)) {}
-
-void RemoteTask::Start(std::mt19937_64& rng, absl::Span<double> state) const {
-  for (int d = 0; d < state_dim(); ++d) {
-    state[d] = 0.5 * (state_space().lower[d] + state_space().upper[d]);
-  }
-}
-
-double RemoteTask::Reward(absl::Span<const double> state, int action,
-                          absl::Span<const double> next_state) const {
-  return 0.0;
-}
-
-bool RemoteTask::IsTerminal(absl::Span<const double> state) const {
-  if (goal_lower_.empty()) return false;
-  const StateSpace& space = state_space();
-  for (int d = 0; d < state_dim(); ++d) {
-    const double x =
-        space.is_periodic(d) ? WrapInto(state[d], space.lower[d], space.upper[d]) : state[d];
-    if (!(x > goal_lower_[d] && x < goal_upper_[d])) return false;
-  }
-  return true;
-}
-
 absl::Status CheckName(absl::string_view name, absl::string_view field) {
   if (name.empty() || name.size() > kMaxNameBytes) {
-    return Invalid(field, absl::StrCat("must be 1 to ", kMaxNameBytes, " bytes, got ", name.size()));
+    return Invalid(field,
+                   absl::StrCat("must be 1 to ", kMaxNameBytes, " bytes, got ", name.size()));
   }
   for (const char c : name) {
     if (c <= ' ' || c > '~') {
@@ -470,8 +591,9 @@ absl::Status CheckName(absl::string_view name, absl::string_view field) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<SessionConfig> MakeSessionConfig(const v1::SessionOptions& options) {
-  absl::StatusOr<StateSpace> space = MakeStateSpace(options);
+absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options) {
+  SessionConfig config;
+  absl::StatusOr<StateSpace> space = MakeStateSpace(options, &config.task.names);
   if (!space.ok()) return space.status();
   absl::StatusOr<std::vector<std::vector<double>>> actions = MakeActions(options);
   if (!actions.ok()) return actions.status();
@@ -482,25 +604,36 @@ absl::StatusOr<SessionConfig> MakeSessionConfig(const v1::SessionOptions& option
       MakeModelOptions(options.model(), state_dim, action_dim);
   if (!model.ok()) return model.status();
 
-  SessionConfig config;
-  config.task = std::make_unique<RemoteTask>(
-      *std::move(space), *actions,
-      std::vector<double>(options.goal().lower().begin(), options.goal().lower().end()),
-      std::vector<double>(options.goal().upper().begin(), options.goal().upper().end()));
+  config.task.space = *std::move(space);
+  config.task.actions = *std::move(actions);
+  config.task.goal_lower.assign(options.goal().lower().begin(), options.goal().lower().end());
+  config.task.goal_upper.assign(options.goal().upper().begin(), options.goal().upper().end());
   config.model = *std::move(model);
   // The model's own check, against the task (scales, k, capacity).
   if (absl::StatusOr<std::unique_ptr<LearnedModel>> probe =
-          LearnedModel::Create(*config.task, config.model);
+          LearnedModel::Create(RemoteTask(config.task), config.model);
       !probe.ok()) {
     return Invalid("options.model", absl::StrCat("is not accepted: ", probe.status().message()));
   }
   if (options.agent().algorithm() != v1::ALGORITHM_NONE) {
     absl::StatusOr<AgentConfig> agent = MakeAgentConfig(
-        options.agent(), state_dim, static_cast<int>(actions->size()), config.model);
+        options.agent(), state_dim, static_cast<int>(config.task.actions.size()), config.model);
     if (!agent.ok()) return agent.status();
     config.agent = *std::move(agent);
   }
   return config;
 }
 
-}  // namespace dynamem::server
+absl::StatusOr<v1::SessionOptions> ToProto(const SessionConfig& config) {
+  v1::SessionOptions options;
+  WriteTask(config.task, &options);
+  if (absl::Status s = WriteModel(config.model, options.mutable_model()); !s.ok()) return s;
+  if (!config.agent.has_value()) {
+    options.mutable_agent()->set_algorithm(v1::ALGORITHM_NONE);
+    return options;
+  }
+  if (absl::Status s = WriteAgent(*config.agent, options.mutable_agent()); !s.ok()) return s;
+  return options;
+}
+
+}  // namespace dynamem

@@ -1,0 +1,35 @@
+// A session's options both ways: the API's dynamem.v1.SessionOptions and core's SessionConfig
+// (the task's state space, actions and goal, the LLR model's options, the agent's
+// configuration). FromProto is the one place where the proto's documented defaults become
+// core's, and where every option is checked: errors are INVALID_ARGUMENT with the field's path
+// in the proto ("options.state[1] needs finite lower < upper ..."). ToProto is its inverse for
+// a config it produced or one that core's defaults describe. Pure functions, thread-safe.
+#ifndef DYNAMEM_PROTO_CONVERT_OPTIONS_H_
+#define DYNAMEM_PROTO_CONVERT_OPTIONS_H_
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
+#include "core/rl/remote_task.h"
+#include "dynamem/v1/dynamem.pb.h"
+
+namespace dynamem {
+
+// Checks `options` (the message names the field under "options.") and applies the defaults:
+// agent->limit is kNone and agent->model equals model, the limit being model.interval_limit;
+// unset tiles are sized by DefaultTileCoding; the seed s gives q.seed = s and td.seed = s + 2.
+absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options);
+
+// The options that FromProto turns into `config`: every value written out (ModelOptions'
+// outlier_threshold only when reject_outliers, PlanningBudget's time_us only when finite).
+// INVALID_ARGUMENT for what the API cannot express: a known-reward model, dyna-exact (the
+// server has no simulator), a negative planning budget, td.seed other than q.seed + 2.
+absl::StatusOr<v1::SessionOptions> ToProto(const SessionConfig& config);
+
+// A name (of a session, a snapshot, a client) or a request id: 1 to 128 bytes of printable ASCII
+// without spaces. INVALID_ARGUMENT naming `field` otherwise.
+absl::Status CheckName(absl::string_view name, absl::string_view field);
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_PROTO_CONVERT_OPTIONS_H_
