@@ -67,6 +67,7 @@
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "server/service/dynamem_service.h"
+#include "server/service/session_proto.h"
 #include "server/session/session_manager.h"
 #include "server/session/transition_proto.h"
 #include "server/store/store.h"
@@ -181,7 +182,9 @@ Latency Percentiles(std::vector<double> us) {
   Latency l;
   if (us.empty()) return l;
   std::sort(us.begin(), us.end());
-  auto at = [&](double q) { return us[std::min(us.size() - 1, static_cast<size_t>(q * us.size()))]; };
+  auto at = [&](double q) {
+    return us[std::min(us.size() - 1, static_cast<size_t>(q * us.size()))];
+  };
   l.n = us.size();
   l.p50 = at(0.50);
   l.p90 = at(0.90);
@@ -241,7 +244,8 @@ class EchoReactor final : public grpc::ServerGenericBidiReactor {
 
 class EchoService final : public grpc::CallbackGenericService {
  public:
-  grpc::ServerGenericBidiReactor* CreateReactor(grpc::GenericCallbackServerContext* context) override {
+  grpc::ServerGenericBidiReactor* CreateReactor(
+      grpc::GenericCallbackServerContext* context) override {
     if (context->method() != kEchoMethod) return CallbackGenericService::CreateReactor(context);
     return new EchoReactor;
   }
@@ -290,7 +294,8 @@ std::unique_ptr<Server> StartServer(const std::string& path, Durability durabili
   absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
   Check(store.status(), "Store::Open");
   s->store = *std::move(store);
-  absl::StatusOr<std::unique_ptr<SessionManager>> manager = SessionManager::Open(s->store.get(), {});
+  absl::StatusOr<std::unique_ptr<SessionManager>> manager =
+      SessionManager::Open(s->store.get(), {});
   Check(manager.status(), "SessionManager::Open");
   s->manager = *std::move(manager);
   StartGrpc(s.get());
@@ -536,7 +541,9 @@ void ControlVersusPingPong(Server* server, int rounds) {
   Check(session.status(), "Find");
   PendulumLoop direct(
       [&](const v1::ControlRequest& request, v1::ControlResponse* response) {
-        Check((*session)->Control("c:direct", request, response), "Session::Control");
+        ControlAnswer answer;
+        Check((*session)->Control("c:direct", FromProto(request), &answer), "Session::Control");
+        ToProto(answer, response);
         (*session)->LearnPending();
       },
       "ps", "direct");
@@ -579,30 +586,34 @@ void ControlVersusPingPong(Server* server, int rounds) {
     const std::string how =
         pace_us > 0 ? absl::StrCat("paced, the clients waiting ", pace_us, " us between exchanges")
                     : "back to back";
-    std::printf("\n  %s: %d rounds alternating 1000 echo exchanges (%zu bytes each way, the echo "
-                "working %.1f us on each) with 10 episodes of %d steps; %.1f s\n",
-                how.c_str(), rounds, bytes, echo_work_us, kEpisodeSteps, seconds);
-    std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90", "p99",
-                "max");
+    std::printf(
+        "\n  %s: %d rounds alternating 1000 echo exchanges (%zu bytes each way, the echo "
+        "working %.1f us on each) with 10 episodes of %d steps; %.1f s\n",
+        how.c_str(), rounds, bytes, echo_work_us, kEpisodeSteps, seconds);
+    std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90",
+                "p99", "max");
     PrintLatency("echo ping-pong", e);
     PrintLatency("Control step", c);
     PrintLatency("Session::Control, no gRPC", Percentiles(direct_us));
-    std::printf("  Control / echo: p50 %.2fx (per round: min %.2f, median %.2f, max %.2f), p90 "
-                "%.2fx, p99 %.2fx\n",
-                c.p50 / e.p50, round_ratio.front(), round_ratio[round_ratio.size() / 2],
-                round_ratio.back(), c.p90 / e.p90, c.p99 / e.p99);
-    std::printf("  CPU of the whole process (client and server threads) per exchange: echo %.1f us, "
-                "Control %.1f us (%.2fx)\n",
-                1e6 * echo_cpu / e.n, 1e6 * control_cpu / c.n, (control_cpu / c.n) / (echo_cpu / e.n));
+    std::printf(
+        "  Control / echo: p50 %.2fx (per round: min %.2f, median %.2f, max %.2f), p90 "
+        "%.2fx, p99 %.2fx\n",
+        c.p50 / e.p50, round_ratio.front(), round_ratio[round_ratio.size() / 2], round_ratio.back(),
+        c.p90 / e.p90, c.p99 / e.p99);
+    std::printf(
+        "  CPU of the whole process (client and server threads) per exchange: echo %.1f us, "
+        "Control %.1f us (%.2fx)\n",
+        1e6 * echo_cpu / e.n, 1e6 * control_cpu / c.n, (control_cpu / c.n) / (echo_cpu / e.n));
     std::printf("  context switches of the whole process per exchange: echo %.2f, Control %.2f\n",
                 echo_switches / e.n, control_switches / c.n);
     const double steps = after.steps() - before.steps();
-    std::printf("  server side during the rounds: %.0f steps, %.2f model updates and %.2f discarded "
-                "per step; agent time per step (Stats.mean_step_us, all steps so far) %.1f us, max "
-                "%.0f us; memory %llu\n",
-                steps, (after.model_updates() - before.model_updates()) / steps,
-                (after.discarded() - before.discarded()) / steps, after.mean_step_us(),
-                after.max_step_us(), static_cast<unsigned long long>(after.memory_samples()));
+    std::printf(
+        "  server side during the rounds: %.0f steps, %.2f model updates and %.2f discarded "
+        "per step; agent time per step (Stats.mean_step_us, all steps so far) %.1f us, max "
+        "%.0f us; memory %llu\n",
+        steps, (after.model_updates() - before.model_updates()) / steps,
+        (after.discarded() - before.discarded()) / steps, after.mean_step_us(), after.max_step_us(),
+        static_cast<unsigned long long>(after.memory_samples()));
   };
   measure(0, rounds);
   if (paced_us > 0) measure(paced_us, std::max(1, rounds / 2));
@@ -618,9 +629,10 @@ void SixteenClients(Server* server) {
     uint64_t stored = 0;
     IngestRate(admin.get(), Batches(name, "filler", fill), kWindow, &stored);
   }
-  std::printf("\n2. %d clients on %d PS sessions (each filled to %d by Ingest, %.1f s for all), "
-              "each its own thread and connection; 3 rounds of %.0f s per contender, alternated\n",
-              kClients, kClients, kMemory, Seconds(fill_start), kClientSeconds);
+  std::printf(
+      "\n2. %d clients on %d PS sessions (each filled to %d by Ingest, %.1f s for all), "
+      "each its own thread and connection; 3 rounds of %.0f s per contender, alternated\n",
+      kClients, kClients, kMemory, Seconds(fill_start), kClientSeconds);
 
   struct Result {
     std::vector<double> us;
@@ -677,8 +689,8 @@ void SixteenClients(Server* server) {
     echo.us.insert(echo.us.end(), e.us.begin(), e.us.end());
     control.us.insert(control.us.end(), c.us.begin(), c.us.end());
   }
-  std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)  total per second, rounds\n",
-              "", "n", "p50", "p90", "p99", "max");
+  std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)  total per second, rounds\n", "",
+              "n", "p50", "p90", "p99", "max");
   auto line = [](const char* name, const Latency& l, const std::vector<double>& rates) {
     std::printf("  %-34s %8zu  %8.1f  %8.1f  %8.1f  %9.1f   %6.0f %6.0f %6.0f\n", name, l.n, l.p50,
                 l.p90, l.p99, l.max, rates[0], rates[1], rates[2]);
@@ -695,16 +707,18 @@ void IngestThroughput(const std::string& dir) {
   const std::vector<v1::IngestRequest> batches = Batches("model", "logger", transitions);
   const std::string ref_path = dir + "/reference.db";
 
-  std::printf("\n3. Ingest, every ack durable: %d transitions in batches of %d, window %d, into a "
-              "model-only session (unbounded memory) on a fresh Store (commit_delay 10 ms)\n",
-              kIngestRows, kBatch, kWindow);
+  std::printf(
+      "\n3. Ingest, every ack durable: %d transitions in batches of %d, window %d, into a "
+      "model-only session (unbounded memory) on a fresh Store (commit_delay 10 ms)\n",
+      kIngestRows, kBatch, kWindow);
   const double ref_before = bench::ReferenceInsert(ref_path, rows, /*rowid=*/false);
   const double ref_full_before = bench::ReferenceInsert(ref_path, rows, false, /*full=*/true);
   std::vector<double> normal, full;
   double normal_cpu = 0, full_cpu = 0;  // us of process CPU per transition, mean of the runs
   for (int r = 0; r < 2; ++r) {
     for (Durability durability : {Durability::kNormal, Durability::kFull}) {
-      const std::string path = absl::StrCat(dir, "/ingest", r, durability == Durability::kFull ? "f" : "n", ".db");
+      const std::string path =
+          absl::StrCat(dir, "/ingest", r, durability == Durability::kFull ? "f" : "n", ".db");
       std::unique_ptr<Server> server = StartServer(path, durability);
       auto stub = v1::Dynamem::NewStub(Connect(server->address()));
       CreateSession(stub.get(), "model", PendulumSession(v1::ALGORITHM_NONE, 0));
@@ -762,9 +776,10 @@ void Restart(const std::string& dir) {
     }
     Check(store->Flush(), "Flush");
   }
-  std::printf("\n4. Restart with one PS session of %lld transitions (random pendulum states; "
-              "page cache warm), 3 runs each, alternated\n",
-              static_cast<long long>(kRestartRows));
+  std::printf(
+      "\n4. Restart with one PS session of %lld transitions (random pendulum states; "
+      "page cache warm), 3 runs each, alternated\n",
+      static_cast<long long>(kRestartRows));
   std::printf("  %-58s %8s %8s %8s\n", "", "run 1", "run 2", "run 3");
   std::vector<double> store_open, manager_open, manager_cpu, answer, total, daemon_serving,
       daemon_answer, daemon_cpu;
@@ -818,7 +833,8 @@ void Restart(const std::string& dir) {
   line("dynamemd: exec until the first GetStats answer", daemon_answer);
   line("dynamemd: CPU of the whole run (start, answer, SIGTERM, exit)", daemon_cpu);
   std::printf("  memory after the restart: %llu in process, %llu in dynamemd\n",
-              static_cast<unsigned long long>(memory), static_cast<unsigned long long>(daemon_memory));
+              static_cast<unsigned long long>(memory),
+              static_cast<unsigned long long>(daemon_memory));
 }
 
 int Run(int argc, char** argv) {
@@ -856,10 +872,11 @@ int Run(int argc, char** argv) {
     if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;
     std::fclose(f);
   }
-  std::printf("service_bench --dir=%s --rounds=%d  (gRPC %s, SQLite %s, %u cores, load average "
-              "%.2f %.2f %.2f at the start)\n",
-              dir.c_str(), rounds, grpc::Version().c_str(), sqlite3_libversion(),
-              std::thread::hardware_concurrency(), load[0], load[1], load[2]);
+  std::printf(
+      "service_bench --dir=%s --rounds=%d  (gRPC %s, SQLite %s, %u cores, load average "
+      "%.2f %.2f %.2f at the start)\n",
+      dir.c_str(), rounds, grpc::Version().c_str(), sqlite3_libversion(),
+      std::thread::hardware_concurrency(), load[0], load[1], load[2]);
   const Clock::time_point start = Clock::now();
   if (only != "restart") {
     std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);

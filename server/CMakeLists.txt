@@ -7,6 +7,7 @@ add_library(dynamem_server STATIC
   session/session.cc
   session/session_manager.cc
   service/dynamem_service.cc
+  service/session_proto.cc
   service/learner.cc)
 target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store)
 

@@ -12,8 +12,10 @@
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "proto/convert/options.h"
+#include "proto/convert/predictions.h"
 #include "proto/convert/session_metadata.h"
 #include "server/service/grpc_status.h"
+#include "server/service/session_proto.h"
 
 namespace dynamem::server {
 namespace {
@@ -60,6 +62,19 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
       service->shutting_down() ? ShuttingDown() : CheckRouted(*context, SessionNameOf(request));
   reactor->Finish(ToGrpcStatus(status.ok() ? handler() : status));
   return reactor;
+}
+
+// Unary on the session that `request` names: `handler` runs with it once found.
+template <typename Request>
+grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
+                                         grpc::CallbackServerContext* context,
+                                         const Request& request,
+                                         absl::FunctionRef<absl::Status(Session&)> handler) {
+  return Unary(service, context, request, [&]() -> absl::Status {
+    absl::StatusOr<std::shared_ptr<Session>> session = service->manager().Find(request.session());
+    if (!session.ok()) return session.status();
+    return handler(**session);
+  });
 }
 
 const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
@@ -149,10 +164,12 @@ class ControlReactor final
       session_ = *std::move(session);
       key_ = *std::move(key);
     }
-    response_.Clear();
-    if (absl::Status s = session_->Control(key_, request_, &response_, stream_); !s.ok()) {
+    ControlAnswer answer;
+    if (absl::Status s = session_->Control(key_, FromProto(request_), &answer, stream_); !s.ok()) {
       return End(ToGrpcStatus(s));
     }
+    response_.Clear();
+    ToProto(answer, &response_);
     StartWrite(&response_);
   }
   void OnWriteDone(bool ok) override {
@@ -236,7 +253,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     }
     const uint64_t sequence = request_.sequence();
     absl::Status s = session_->Ingest(
-        *key, request_,
+        *key, sequence, FromProto(request_),
         [this, sequence](absl::Status status, uint64_t stored) {
           OnDurable(sequence, std::move(status), stored);
         },
@@ -463,10 +480,8 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    *response = (*session)->ToProto();
+  return UnaryOnSession(this, context, *request, [&](Session& session) {
+    *response = session.ToProto();
     return absl::OkStatus();
   });
 }
@@ -501,44 +516,52 @@ grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::
 grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
                                               const v1::ActRequest* request,
                                               v1::ActResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    return (*session)->Act(*request, response);
+  return UnaryOnSession(this, context, *request, [&](Session& session) -> absl::Status {
+    absl::StatusOr<ActAnswer> answer = session.Act(
+        absl::MakeConstSpan(request->state().data(), request->state().size()), request->explore());
+    if (!answer.ok()) return answer.status();
+    ToProto(*answer, response);
+    return absl::OkStatus();
   });
 }
 
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    return (*session)->Predict(*request, response);
+  return UnaryOnSession(this, context, *request, [&](Session& session) -> absl::Status {
+    absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(*request));
+    if (!predictions.ok()) return predictions.status();
+    for (const Prediction& p : *predictions) {
+      dynamem::ToProto(p, /*is_forward=*/true, session.state_names(), response->add_predictions());
+    }
+    return absl::OkStatus();
   });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    return (*session)->LeadIn(*request, response);
+  return UnaryOnSession(this, context, *request, [&](Session& session) -> absl::Status {
+    absl::StatusOr<std::vector<Prediction>> states =
+        session.LeadIn(absl::MakeConstSpan(request->target().data(), request->target().size()));
+    if (!states.ok()) return states.status();
+    for (size_t a = 0; a < states->size(); ++a) {
+      dynamem::ToProto((*states)[a], static_cast<int>(a), session.state_names(),
+                       response->add_lead_ins());
+    }
+    return absl::OkStatus();
   });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
                                                     const v1::GetClientRequest* request,
                                                     v1::ClientState* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
+  return UnaryOnSession(this, context, *request, [&](Session& session) -> absl::Status {
     absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
     if (!control.ok()) return control.status();
-    const Session::Numbering steps = (*session)->ClientNumbering(*control);
+    const Session::Numbering steps = session.ClientNumbering(*control);
     const Session::Numbering batches =
-        (*session)->ClientNumbering(*ClientKey("i:", request->client_id()));
+        session.ClientNumbering(*ClientKey("i:", request->client_id()));
     response->set_control_last_step(steps.last);
     response->set_control_durable_step(steps.durable);
     response->set_ingest_last_sequence(batches.last);
@@ -550,10 +573,8 @@ grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext*
 grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
                                                    const v1::GetStatsRequest* request,
                                                    v1::Stats* response) {
-  return Unary(this, context, *request, [&]() -> absl::Status {
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(request->session());
-    if (!session.ok()) return session.status();
-    (*session)->Stats(response);
+  return UnaryOnSession(this, context, *request, [&](Session& session) {
+    ToProto(session.Stats(), response);
     return absl::OkStatus();
   });
 }

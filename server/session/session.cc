@@ -12,7 +12,6 @@
 #include "core/rl/model_based_agent.h"
 #include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
-#include "server/session/transition_proto.h"
 
 namespace dynamem::server {
 namespace {
@@ -28,18 +27,6 @@ void RaiseTo(std::atomic<uint64_t>& target, uint64_t value) {
 bool SameBits(const std::vector<double>& a, const std::vector<double>& b) {
   return a.size() == b.size() &&
          (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
-}
-
-v1::Verdict VerdictToProto(Verdict v) {
-  switch (v) {
-    case Verdict::kAccepted:
-      return v1::VERDICT_ACCEPTED;
-    case Verdict::kIntervalTooWide:
-      return v1::VERDICT_INTERVAL_TOO_WIDE;
-    case Verdict::kNoAnswer:
-      return v1::VERDICT_NO_ANSWER;
-  }
-  return v1::VERDICT_UNSPECIFIED;
 }
 
 constexpr int kMaxPredictQueries = 10000;
@@ -73,18 +60,21 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& re
     }
     own_model = *std::move(model);
   }
-  return std::unique_ptr<Session>(
-      new Session(record, options, std::move(task), std::move(agent), std::move(own_model), store));
+  return std::unique_ptr<Session>(new Session(record, options, std::move(config->task.names),
+                                              std::move(task), std::move(agent),
+                                              std::move(own_model), store));
 }
 
 Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
-                 std::unique_ptr<RemoteTask> task, std::unique_ptr<TdAgent> agent,
-                 std::unique_ptr<LearnedModel> own_model, Store* store)
+                 std::vector<std::string> state_names, std::unique_ptr<RemoteTask> task,
+                 std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model,
+                 Store* store)
     : id_(record.id),
       name_(record.name),
       created_unix_micros_(record.created_unix_micros),
       request_id_(record.request_id),
       options_(options),
+      state_names_(std::move(state_names)),
       task_(std::move(task)),
       store_(store),
       agent_(std::move(agent)),
@@ -141,10 +131,9 @@ absl::Status Session::CheckWritable() const {
       absl::Seconds(1));
 }
 
-absl::Status Session::CheckState(const google::protobuf::RepeatedField<double>& state,
-                                 absl::string_view field) const {
+absl::Status Session::CheckState(absl::Span<const double> state, absl::string_view field) const {
   const int dim = task_->state_dim();
-  if (state.size() != dim) {
+  if (state.size() != static_cast<size_t>(dim)) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, " has ", state.size(), " values; the session's state has ", dim));
   }
@@ -277,71 +266,59 @@ void Session::Detach(absl::string_view client_key, uint64_t stream) {
   if (it != streams_.end() && it->second == stream) streams_.erase(it);
 }
 
-absl::Status Session::Control(absl::string_view client_key, const v1::ControlRequest& request,
-                              v1::ControlResponse* response, uint64_t stream) {
-  const bool ends = request.terminal() || request.truncated();
-  if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
-  if (request.step() == 0 || request.step() > kMaxNumber) {
+absl::Status Session::CheckStep(const ControlStep& request) const {
+  const bool ends = request.terminal || request.truncated;
+  if (absl::Status s = CheckState(request.state, "state"); !s.ok()) return s;
+  if (request.step == 0 || request.step > kMaxNumber) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "step must be in [1, 2^63 - 1] (steps are numbered from 1), got ", request.step()));
+        "step must be in [1, 2^63 - 1] (steps are numbered from 1), got ", request.step));
   }
-  if (request.episode_start() && ends) {
+  if (request.episode_start && ends) {
     return absl::InvalidArgumentError(
         "episode_start cannot be combined with terminal or truncated (an episode needs a step)");
   }
-  if (request.terminal() && request.truncated()) {
+  if (request.terminal && request.truncated) {
     return absl::InvalidArgumentError("terminal and truncated are exclusive");
   }
-  if (!request.episode_start()) {
-    if (!std::isfinite(request.reward())) {
+  if (!request.episode_start) {
+    if (!std::isfinite(request.reward)) {
       return absl::InvalidArgumentError(
-          absl::StrCat("reward must be finite, got ", request.reward()));
+          absl::StrCat("reward must be finite, got ", request.reward));
     }
-    if (absl::Status s = CheckState(request.previous_state(), "previous_state"); !s.ok()) return s;
-    if (absl::Status s = CheckAction(request.previous_action(), "previous_action"); !s.ok()) {
+    if (absl::Status s = CheckState(request.previous_state, "previous_state"); !s.ok()) return s;
+    if (absl::Status s = CheckAction(request.previous_action, "previous_action"); !s.ok()) {
       return s;
     }
   }
+  return absl::OkStatus();
+}
 
-  absl::MutexLock lock(&mu_);
-  if (absl::Status s = CheckWritable(); !s.ok()) return s;
-  if (agent_ == nullptr) {
-    return WithReason(
-        absl::FailedPreconditionError(absl::StrCat(
-            "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn")),
-        reason::kNoAgent);
-  }
-  LearnPendingLocked();
-  absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
-  if (!held.ok()) return held.status();
-  std::shared_ptr<Client> client = *std::move(held);
-  if (!client->error.ok()) return std::exchange(client->error, absl::OkStatus());
-  response->set_step(request.step());
-  const absl::Span<const double> state(request.state().data(), request.state().size());
-
-  if (request.step() <= client->last) {
-    // A resent step: already learned and stored. The newest is answered as it was (its answer
-    // was lost with the stream, and the client will apply and echo it: the episode holds it);
-    // an older one, whose answer the client no longer uses, with the policy's action.
-    int action = -1;
-    if (request.step() == client->last) {
-      action = client->last_action;
-    } else if (!ends) {
-      absl::StatusOr<int> a = agent_->Act(state, /*explore=*/true, absl::MakeSpan(values_));
-      if (!a.ok()) return a.status();
-      action = *a;
-    }
-    response->set_action(action);
-    response->set_durable_step(client->durable.load());
-    return absl::OkStatus();
-  }
-
-  constexpr TdAgent::Learning kDeferred = TdAgent::Learning::kDeferred;
-  const AgentCounters before = agent_->counters();
-  const auto start = std::chrono::steady_clock::now();
+absl::Status Session::AnswerResent(const Client& client, const ControlStep& request,
+                                   ControlAnswer* answer) {
+  const bool ends = request.terminal || request.truncated;
+  // A resent step: already learned and stored. The newest is answered as it was (its answer
+  // was lost with the stream, and the client will apply and echo it: the episode holds it);
+  // an older one, whose answer the client no longer uses, with the policy's action.
   int action = -1;
-  std::vector<Transition> rows;
-  if (request.episode_start()) {
+  if (request.step == client.last) {
+    action = client.last_action;
+  } else if (!ends) {
+    absl::StatusOr<int> a = agent_->Act(request.state, /*explore=*/true, absl::MakeSpan(values_));
+    if (!a.ok()) return a.status();
+    action = *a;
+  }
+  answer->action = action;
+  answer->durable_step = client.durable.load();
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int> Session::TakeStep(Client* client, const ControlStep& request,
+                                      std::vector<Transition>* rows) {
+  constexpr TdAgent::Learning kDeferred = TdAgent::Learning::kDeferred;
+  const bool ends = request.terminal || request.truncated;
+  const absl::Span<const double> state(request.state);
+  int action = -1;
+  if (request.episode_start) {
     absl::StatusOr<int> a = agent_->Start(client->episode, state, kDeferred);
     if (!a.ok()) return a.status();
     action = *a;
@@ -349,11 +326,11 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
     ++episodes_;
   } else {
     Transition t;
-    t.state.assign(request.previous_state().begin(), request.previous_state().end());
-    t.action = request.previous_action();
-    t.reward = request.reward();
+    t.state = request.previous_state;
+    t.action = request.previous_action;
+    t.reward = request.reward;
     t.next_state.assign(state.begin(), state.end());
-    t.terminal = request.terminal();
+    t.terminal = request.terminal;
     // The agent's own pending (state, action) is the one a client that applied the answer
     // echoes: it learns from it. A client that reports another (it applied another action, an
     // override, or re-estimated the state it was in) made another transition: it is learned as
@@ -389,13 +366,42 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
         ++episodes_;
       }
     }
-    rows.push_back(std::move(t));
+    rows->push_back(std::move(t));
   }
-  client->last = request.step();
-  client->last_action = action;
-  client->last_state.assign(state.begin(), state.end());
+  return action;
+}
+
+absl::Status Session::Control(absl::string_view client_key, const ControlStep& request,
+                              ControlAnswer* answer, uint64_t stream) {
+  if (absl::Status s = CheckStep(request); !s.ok()) return s;
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckWritable(); !s.ok()) return s;
+  if (agent_ == nullptr) {
+    return WithReason(
+        absl::FailedPreconditionError(absl::StrCat(
+            "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn")),
+        reason::kNoAgent);
+  }
+  LearnPendingLocked();
+  absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
+  if (!held.ok()) return held.status();
+  std::shared_ptr<Client> client = *std::move(held);
+  if (!client->error.ok()) return std::exchange(client->error, absl::OkStatus());
+  *answer = ControlAnswer();
+  answer->step = request.step;
+  if (request.step <= client->last) return AnswerResent(*client, request, answer);
+
+  const bool ends = request.terminal || request.truncated;
+  const AgentCounters before = agent_->counters();
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<Transition> rows;
+  absl::StatusOr<int> action = TakeStep(client.get(), request, &rows);
+  if (!action.ok()) return action.status();
+  client->last = request.step;
+  client->last_action = *action;
+  client->last_state = request.state;
   client->pending_rows = std::move(rows);
-  client->pending_step = request.step();
+  client->pending_step = request.step;
   client->pending_us =
       std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - start).count();
   Count(*client, before);
@@ -405,11 +411,10 @@ absl::Status Session::Control(absl::string_view client_key, const v1::ControlReq
   // the episode's answers count all of it.
   if (ends) LearnPendingLocked();
 
-  response->set_action(action);
-  response->set_model_updates(static_cast<uint32_t>(std::exchange(client->unreported_updates, 0)));
-  response->set_model_discarded(
-      static_cast<uint32_t>(std::exchange(client->unreported_discarded, 0)));
-  response->set_durable_step(client->durable.load());
+  answer->action = *action;
+  answer->model_updates = static_cast<uint32_t>(std::exchange(client->unreported_updates, 0));
+  answer->model_discarded = static_cast<uint32_t>(std::exchange(client->unreported_discarded, 0));
+  answer->durable_step = client->durable.load();
   return absl::OkStatus();
 }
 
@@ -473,31 +478,28 @@ void Session::WhenDurable(absl::string_view client_key, std::function<void(absl:
   then(std::move(status));
 }
 
-absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestRequest& request,
+absl::Status Session::Ingest(absl::string_view client_key, uint64_t sequence,
+                             std::vector<Transition> transitions,
                              std::function<void(absl::Status, uint64_t)> on_durable,
                              uint64_t stream) {
-  if (request.sequence() == 0 || request.sequence() > kMaxNumber) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ",
-                     request.sequence()));
+  if (sequence == 0 || sequence > kMaxNumber) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ", sequence));
   }
-  std::vector<Transition> rows;
-  rows.reserve(request.transitions_size());
-  for (int i = 0; i < request.transitions_size(); ++i) {
-    const v1::Transition& in = request.transitions(i);
+  for (size_t i = 0; i < transitions.size(); ++i) {
+    const Transition& in = transitions[i];
     const std::string field = absl::StrCat("transitions[", i, "]");
-    if (absl::Status s = CheckState(in.state(), absl::StrCat(field, ".state")); !s.ok()) return s;
-    if (absl::Status s = CheckState(in.next_state(), absl::StrCat(field, ".next_state")); !s.ok()) {
+    if (absl::Status s = CheckState(in.state, absl::StrCat(field, ".state")); !s.ok()) return s;
+    if (absl::Status s = CheckState(in.next_state, absl::StrCat(field, ".next_state")); !s.ok()) {
       return s;
     }
-    if (absl::Status s = CheckAction(in.action(), absl::StrCat(field, ".action")); !s.ok()) {
+    if (absl::Status s = CheckAction(in.action, absl::StrCat(field, ".action")); !s.ok()) {
       return s;
     }
-    if (!std::isfinite(in.reward())) {
+    if (!std::isfinite(in.reward)) {
       return absl::InvalidArgumentError(
-          absl::StrCat(field, ".reward must be finite, got ", in.reward()));
+          absl::StrCat(field, ".reward must be finite, got ", in.reward));
     }
-    rows.push_back(FromProto(in));
   }
 
   {
@@ -507,13 +509,13 @@ absl::Status Session::Ingest(absl::string_view client_key, const v1::IngestReque
     absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
     if (!held.ok()) return held.status();
     std::shared_ptr<Client> client = *std::move(held);
-    if (request.sequence() > client->last) {
-      return LearnBatch(client, client_key, request.sequence(), std::move(rows),
+    if (sequence > client->last) {
+      return LearnBatch(client, client_key, sequence, std::move(transitions),
                         std::move(on_durable));
     }
     // Resent: record nothing new, but ack only once the original is durable. An empty append
     // commits after it (appends of a session commit in order).
-    if (request.sequence() > client->durable.load()) {
+    if (sequence > client->durable.load()) {
       Append(client, client_key, client->last, {},
              [on_durable](absl::Status s) { on_durable(std::move(s), 0); });
       return absl::OkStatus();
@@ -543,8 +545,8 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
   return absl::OkStatus();
 }
 
-absl::Status Session::Act(const v1::ActRequest& request, v1::ActResponse* response) {
-  if (absl::Status s = CheckState(request.state(), "state"); !s.ok()) return s;
+absl::StatusOr<ActAnswer> Session::Act(absl::Span<const double> state, bool explore) {
+  if (absl::Status s = CheckState(state, "state"); !s.ok()) return s;
   absl::MutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   if (agent_ == nullptr) {
@@ -553,52 +555,22 @@ absl::Status Session::Act(const v1::ActRequest& request, v1::ActResponse* respon
                       reason::kNoAgent);
   }
   LearnPendingLocked();
-  absl::StatusOr<int> action =
-      agent_->Act(absl::MakeConstSpan(request.state().data(), request.state().size()),
-                  request.explore(), absl::MakeSpan(values_));
+  absl::StatusOr<int> action = agent_->Act(state, explore, absl::MakeSpan(values_));
   if (!action.ok()) return action.status();
-  response->set_action(*action);
-  response->mutable_q_values()->Assign(values_.begin(), values_.end());
-  return absl::OkStatus();
+  return ActAnswer{*action, values_};
 }
 
-void Session::FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const {
-  const int state_dim = task_->state_dim();
-  out->set_verdict(VerdictToProto(p.verdict));
-  out->set_accepted(p.accepted());
-  out->set_reason(p.reason);
-  if (p.failed_output >= 0) {
-    out->set_failed_output(p.failed_output < state_dim ? options_.state(p.failed_output).name()
-                                                       : "reward");
-    if (out->failed_output().empty())
-      out->set_failed_output(absl::StrCat("state[", p.failed_output, "]"));
+absl::StatusOr<std::vector<Prediction>> Session::Predict(absl::Span<const PredictQuery> queries) {
+  if (queries.size() > static_cast<size_t>(kMaxPredictQueries)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("queries has ", queries.size(), " entries, at most ", kMaxPredictQueries));
   }
-  if (!p.mean.empty()) {
-    out->mutable_next_state()->Assign(p.mean.begin(), p.mean.begin() + state_dim);
-    out->mutable_next_state_interval()->Assign(p.interval.begin(), p.interval.begin() + state_dim);
-    if (is_forward) {
-      out->set_reward(p.mean[state_dim]);
-      out->set_reward_interval(p.interval[state_dim]);
-    }
-  }
-  out->set_k(static_cast<uint32_t>(p.k));
-  out->set_dof(static_cast<uint32_t>(std::max(p.dof, 0)));
-  out->set_outliers(static_cast<uint32_t>(p.outliers.size()));
-}
-
-absl::Status Session::Predict(const v1::PredictRequest& request, v1::PredictResponse* response) {
-  if (request.queries_size() > kMaxPredictQueries) {
-    return absl::InvalidArgumentError(absl::StrCat("queries has ", request.queries_size(),
-                                                   " entries, at most ", kMaxPredictQueries));
-  }
-  for (int i = 0; i < request.queries_size(); ++i) {
+  for (size_t i = 0; i < queries.size(); ++i) {
     const std::string field = absl::StrCat("queries[", i, "]");
-    if (absl::Status s = CheckState(request.queries(i).state(), absl::StrCat(field, ".state"));
-        !s.ok()) {
+    if (absl::Status s = CheckState(queries[i].state, absl::StrCat(field, ".state")); !s.ok()) {
       return s;
     }
-    if (absl::Status s = CheckAction(request.queries(i).action(), absl::StrCat(field, ".action"));
-        !s.ok()) {
+    if (absl::Status s = CheckAction(queries[i].action, absl::StrCat(field, ".action")); !s.ok()) {
       return s;
     }
   }
@@ -606,17 +578,18 @@ absl::Status Session::Predict(const v1::PredictRequest& request, v1::PredictResp
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   const TransitionModel& model = model_->transitions();
-  for (const v1::PredictQuery& q : request.queries()) {
-    absl::StatusOr<Prediction> p = model.PredictNext(
-        absl::MakeConstSpan(q.state().data(), q.state().size()), task_->action(q.action()));
+  std::vector<Prediction> predictions;
+  predictions.reserve(queries.size());
+  for (const PredictQuery& q : queries) {
+    absl::StatusOr<Prediction> p = model.PredictNext(q.state, task_->action(q.action));
     if (!p.ok()) return p.status();
-    FillPrediction(*p, /*is_forward=*/true, response->add_predictions());
+    predictions.push_back(*std::move(p));
   }
-  return absl::OkStatus();
+  return predictions;
 }
 
-absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response) {
-  if (absl::Status s = CheckState(request.target(), "target"); !s.ok()) return s;
+absl::StatusOr<std::vector<Prediction>> Session::LeadIn(absl::Span<const double> target) {
+  if (absl::Status s = CheckState(target, "target"); !s.ok()) return s;
   LearnPending();
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
@@ -625,44 +598,36 @@ absl::Status Session::LeadIn(const v1::LeadInRequest& request, v1::LeadInRespons
     const absl::Span<const double> values = task_->action(a);
     actions.emplace_back(values.begin(), values.end());
   }
-  absl::StatusOr<std::vector<dynamem::LeadIn>> lead_ins = model_->transitions().LeadIns(
-      absl::MakeConstSpan(request.target().data(), request.target().size()), actions);
+  absl::StatusOr<std::vector<dynamem::LeadIn>> lead_ins =
+      model_->transitions().LeadIns(target, actions);
   if (!lead_ins.ok()) return lead_ins.status();
-  for (size_t a = 0; a < lead_ins->size(); ++a) {
-    v1::Prediction p;
-    FillPrediction((*lead_ins)[a].state, /*is_forward=*/false, &p);
-    v1::LeadIn* out = response->add_lead_ins();
-    out->set_action(static_cast<int32_t>(a));
-    out->set_verdict(p.verdict());
-    out->set_accepted(p.accepted());
-    out->set_reason(p.reason());
-    out->set_failed_output(p.failed_output());
-    *out->mutable_state() = p.next_state();
-    *out->mutable_state_interval() = p.next_state_interval();
-    out->set_k(p.k());
-  }
-  return absl::OkStatus();
+  std::vector<Prediction> states;
+  states.reserve(lead_ins->size());
+  for (dynamem::LeadIn& lead_in : *lead_ins) states.push_back(std::move(lead_in.state));
+  return states;
 }
 
-void Session::Stats(v1::Stats* stats) {
+SessionStats Session::Stats() {
   LearnPending();
   absl::ReaderMutexLock lock(&mu_);
-  stats->set_memory_samples(model_->size());
-  stats->set_repeats(static_cast<uint64_t>(model_->repeats()));
-  stats->set_logged_transitions(static_cast<uint64_t>(durable_log_size_->load()));
-  stats->set_steps(steps_);
-  stats->set_episodes(episodes_);
-  stats->set_ingested(ingested_);
+  SessionStats stats;
+  stats.memory_samples = model_->size();
+  stats.repeats = static_cast<uint64_t>(model_->repeats());
+  stats.logged_transitions = static_cast<uint64_t>(durable_log_size_->load());
+  stats.steps = steps_;
+  stats.episodes = episodes_;
+  stats.ingested = ingested_;
   if (agent_ != nullptr) {
     const AgentCounters& c = agent_->counters();
-    stats->set_real_updates(static_cast<uint64_t>(c.real_updates));
-    stats->set_model_updates(static_cast<uint64_t>(c.model_updates));
-    stats->set_discarded(static_cast<uint64_t>(c.model_discarded));
-    stats->set_epsilon(agent_->epsilon());
+    stats.real_updates = static_cast<uint64_t>(c.real_updates);
+    stats.model_updates = static_cast<uint64_t>(c.model_updates);
+    stats.discarded = static_cast<uint64_t>(c.model_discarded);
+    stats.epsilon = agent_->epsilon();
   }
-  stats->set_mean_step_us(timed_steps_ > 0 ? step_us_sum_ / timed_steps_ : 0.0);
-  stats->set_max_step_us(step_us_max_);
-  stats->set_last_checkpoint_unix_micros(last_checkpoint_.load());
+  stats.mean_step_us = timed_steps_ > 0 ? step_us_sum_ / timed_steps_ : 0.0;
+  stats.max_step_us = step_us_max_;
+  stats.last_checkpoint_unix_micros = last_checkpoint_.load();
+  return stats;
 }
 
 Session::Numbering Session::ClientNumbering(absl::string_view client_key) {

@@ -35,6 +35,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
@@ -42,10 +43,13 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/types/span.h"
+#include "core/model/llr_model.h"
 #include "core/rl/learned_model.h"
 #include "core/rl/remote_task.h"
 #include "core/rl/td_agent.h"
 #include "dynamem/v1/dynamem.pb.h"
+#include "server/session/session_calls.h"
 #include "server/store/store.h"
 
 namespace dynamem::server {
@@ -106,8 +110,8 @@ class Session {
   // previous step, and this step's own when it ends the episode), so that an episode's answers
   // add up to its learning. An error of the learning of an answered step comes back from the
   // client's next Control (or WhenDurable).
-  absl::Status Control(absl::string_view client_key, const v1::ControlRequest& request,
-                       v1::ControlResponse* response, uint64_t stream = 0);
+  absl::Status Control(absl::string_view client_key, const ControlStep& request,
+                       ControlAnswer* answer, uint64_t stream = 0);
   // Makes the pending step's learning, if there is one.
   void LearnPending() ABSL_LOCKS_EXCLUDED(mu_);
   // Runs `then` once every step and batch accepted under `client_key` is durable: at once (on
@@ -118,14 +122,21 @@ class Session {
   // thread or, for a batch already durable, on this one) when the batch is committed, with the
   // number of transitions it stored (0 for a resent batch). Errors returned here are about the
   // request; nothing of the batch is learned or stored then. `stream` as for Control.
-  absl::Status Ingest(absl::string_view client_key, const v1::IngestRequest& request,
+  // A batch numbered `sequence`; errors name the request's fields ("transitions[3].state").
+  absl::Status Ingest(absl::string_view client_key, uint64_t sequence,
+                      std::vector<Transition> transitions,
                       std::function<void(absl::Status, uint64_t stored)> on_durable,
                       uint64_t stream = 0);
   // The reads below make a pending step first, like every call (hence not const).
-  absl::Status Act(const v1::ActRequest& request, v1::ActResponse* response);
-  absl::Status Predict(const v1::PredictRequest& request, v1::PredictResponse* response);
-  absl::Status LeadIn(const v1::LeadInRequest& request, v1::LeadInResponse* response);
-  void Stats(v1::Stats* stats);
+  // The agent's choice in `state` and its Q values, learning nothing.
+  absl::StatusOr<ActAnswer> Act(absl::Span<const double> state, bool explore);
+  // The model's forward answer for each query (at most 10000).
+  absl::StatusOr<std::vector<Prediction>> Predict(absl::Span<const PredictQuery> queries);
+  // The lead-in state of `target` under each action, by action index.
+  absl::StatusOr<std::vector<Prediction>> LeadIn(absl::Span<const double> target);
+  SessionStats Stats();
+  // The state dimensions' names ("" for one without), as the options give them.
+  const std::vector<std::string>& state_names() const { return state_names_; }
   // A client's numbering: the highest step or batch accepted under `client_key`, and the
   // highest committed (0 and 0 for a key never seen).
   struct Numbering {
@@ -197,13 +208,20 @@ class Session {
   };
 
   Session(const SessionRecord& record, const v1::SessionOptions& options,
-          std::unique_ptr<RemoteTask> task, std::unique_ptr<TdAgent> agent,
-          std::unique_ptr<LearnedModel> own_model, Store* store);
+          std::vector<std::string> state_names, std::unique_ptr<RemoteTask> task,
+          std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model, Store* store);
   absl::Status CheckOpen() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // CheckOpen, and no append of the session failed (see the file comment).
   absl::Status CheckWritable() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
-  absl::Status CheckState(const google::protobuf::RepeatedField<double>& state,
-                          absl::string_view field) const;
+  // Control's parts: the request's own checks (before any lock), the answer to a resent step
+  // (already learned and stored), and the agent's part of a new one: the action answered (-1
+  // when the episode ends), the transition to learn added to `rows`.
+  absl::Status CheckStep(const ControlStep& request) const;
+  absl::Status AnswerResent(const Client& client, const ControlStep& request, ControlAnswer* answer)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<int> TakeStep(Client* client, const ControlStep& request,
+                               std::vector<Transition>* rows) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::Status CheckState(absl::Span<const double> state, absl::string_view field) const;
   absl::Status CheckAction(int action, absl::string_view field) const;
   std::shared_ptr<Client> GetClient(absl::string_view key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The client of a call on `stream` (see Attach): ABORTED if another stream took it over.
@@ -224,13 +242,13 @@ class Session {
                           uint64_t sequence, std::vector<Transition> rows,
                           std::function<void(absl::Status, uint64_t)> on_durable)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  void FillPrediction(const Prediction& p, bool is_forward, v1::Prediction* out) const;
 
   int64_t id_;  // set once more by Adopt, before the session is shared
   const std::string name_;
   int64_t created_unix_micros_;
   std::string request_id_;  // set once more by Adopt, like id_
   const v1::SessionOptions options_;
+  const std::vector<std::string> state_names_;
   const std::unique_ptr<const RemoteTask> task_;
   Store* const store_;
 

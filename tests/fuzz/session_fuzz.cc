@@ -23,9 +23,12 @@
 #include <string>
 #include <vector>
 
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/stubs/logging.h"
+#include "proto/convert/predictions.h"
+#include "server/service/session_proto.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
 #include "tests/fuzz/fuzz_input.h"
@@ -34,8 +37,12 @@
 namespace dynamem::fuzz {
 namespace {
 
+using server::ControlAnswer;
+using server::FromProto;
 using server::Session;
 using server::SessionManager;
+using server::SessionStats;
+using server::ToProto;
 
 constexpr int kMaxRecords = 200;
 
@@ -138,14 +145,13 @@ class SessionFuzzer {
     return s;
   }
   // A unary call on the request's session, as the service's handlers make it.
-  template <typename Request, typename Response>
+  template <typename Request>
   void SessionCall(absl::string_view payload,
-                   absl::Status (Session::*method)(const Request&, Response*), const char* what) {
+                   absl::FunctionRef<absl::Status(Session&, const Request&)> call,
+                   const char* what) {
     Request request;
-    Response response;
     if (!Parse(payload, &request)) return;
-    if (auto s = Find(request.session()); s.ok())
-      CheckStatus(((**s).*method)(request, &response), what);
+    if (auto s = Find(request.session()); s.ok()) CheckStatus(call(**s, request), what);
   }
   // A callback for an append: runs once, on the store's thread, with an OK status.
   std::function<void(absl::Status, uint64_t)> OnIngested() {
@@ -188,21 +194,34 @@ class SessionFuzzer {
         break;
       }
       case SessionOp::kAct:
-        SessionCall<v1::ActRequest, v1::ActResponse>(payload, &Session::Act, "Act");
+        SessionCall<v1::ActRequest>(
+            payload,
+            [](Session& s, const v1::ActRequest& r) {
+              return s.Act(absl::MakeConstSpan(r.state().data(), r.state().size()), r.explore())
+                  .status();
+            },
+            "Act");
         break;
       case SessionOp::kPredict:
-        SessionCall<v1::PredictRequest, v1::PredictResponse>(payload, &Session::Predict, "Predict");
+        SessionCall<v1::PredictRequest>(
+            payload,
+            [](Session& s, const v1::PredictRequest& r) {
+              return s.Predict(FromProto(r)).status();
+            },
+            "Predict");
         break;
       case SessionOp::kLeadIn:
-        SessionCall<v1::LeadInRequest, v1::LeadInResponse>(payload, &Session::LeadIn, "LeadIn");
+        SessionCall<v1::LeadInRequest>(
+            payload,
+            [](Session& s, const v1::LeadInRequest& r) {
+              return s.LeadIn(absl::MakeConstSpan(r.target().data(), r.target().size())).status();
+            },
+            "LeadIn");
         break;
       case SessionOp::kStats: {
         v1::GetStatsRequest request;
         if (!Parse(payload, &request)) break;
-        if (auto s = Find(request.session()); s.ok()) {
-          v1::Stats stats;
-          (*s)->Stats(&stats);
-        }
+        if (auto s = Find(request.session()); s.ok()) (*s)->Stats();
         break;
       }
       case SessionOp::kClient: {
@@ -302,16 +321,16 @@ class SessionFuzzer {
       }
       control_ = {*session, *key};
     }
-    v1::ControlResponse response;
-    absl::Status s = control_.session->Control(control_.key, request, &response);
+    ControlAnswer response;
+    absl::Status s = control_.session->Control(control_.key, FromProto(request), &response);
     CheckStatus(s, "Control");
     if (!s.ok()) {
       control_ = {};
       return -1;
     }
-    if (response.step() != request.step()) Fail("an answer to another step");
+    if (response.step != request.step()) Fail("an answer to another step");
     if (!leave_pending) control_.session->LearnPending();
-    return response.action();
+    return response.action;
   }
 
   // As the IngestReactor: the stream feeds the session of its first batch only.
@@ -334,7 +353,7 @@ class SessionFuzzer {
       return;
     }
     std::function<void(absl::Status, uint64_t)> done = OnIngested();
-    absl::Status s = ingest_.session->Ingest(*key, request, done);
+    absl::Status s = ingest_.session->Ingest(*key, request.sequence(), FromProto(request), done);
     CheckStatus(s, "Ingest");
     if (!s.ok()) {
       --callbacks_expected_;  // refused: nothing to commit
@@ -411,13 +430,16 @@ class SessionFuzzer {
   }
   static Picture TakePicture(Session& session) {
     Picture p;
-    v1::Stats stats;
-    session.Stats(&stats);
-    p.log_size = stats.logged_transitions();
-    p.memory_size = stats.memory_samples();
+    const SessionStats stats = session.Stats();
+    p.log_size = stats.logged_transitions;
+    p.memory_size = stats.memory_samples;
+    absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(Grid(session)));
     v1::PredictResponse response;
-    absl::Status s = session.Predict(Grid(session), &response);
-    p.answers = s.ok() ? response.SerializeAsString() : s.ToString();
+    for (const Prediction& answer : predictions.value_or(std::vector<Prediction>())) {
+      dynamem::ToProto(answer, /*is_forward=*/true, session.state_names(),
+                       response.add_predictions());
+    }
+    p.answers = predictions.ok() ? response.SerializeAsString() : predictions.status().ToString();
     return p;
   }
 
@@ -491,7 +513,7 @@ class SessionFuzzer {
   void Check() {
     for (const std::shared_ptr<Session>& s : manager_->List()) {
       v1::Stats stats;
-      s->Stats(&stats);
+      ToProto(s->Stats(), &stats);
       const uint64_t capacity = s->options().model().capacity();
       if (capacity == 0 && stats.memory_samples() + stats.repeats() != stats.logged_transitions()) {
         std::fprintf(stderr, "%s\n", stats.ShortDebugString().c_str());

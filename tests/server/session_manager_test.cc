@@ -9,6 +9,7 @@
 #include <memory>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
@@ -16,6 +17,8 @@
 #include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "proto/convert/predictions.h"
+#include "server/service/session_proto.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store_fault_vfs.h"
@@ -88,7 +91,7 @@ class SessionManagerTest : public ::testing::Test {
     absl::Status committed;
     uint64_t count = 0;
     const absl::Status accepted =
-        session.Ingest("i:logger", request, [&](absl::Status s, uint64_t c) {
+        session.Ingest("i:logger", sequence, FromProto(request), [&](absl::Status s, uint64_t c) {
           committed = s;
           count = c;
           durable.Notify();
@@ -103,8 +106,12 @@ class SessionManagerTest : public ::testing::Test {
   void ExpectTheSameAnswersAfterARestart(std::shared_ptr<Session> session,
                                          const v1::PredictRequest& predict) {
     const auto answers = [&](Session& s) {
+      absl::StatusOr<std::vector<Prediction>> predictions = s.Predict(FromProto(predict));
+      EXPECT_TRUE(predictions.ok());
       v1::PredictResponse response;
-      EXPECT_TRUE(s.Predict(predict, &response).ok());
+      for (const Prediction& p : predictions.value_or(std::vector<Prediction>())) {
+        dynamem::ToProto(p, /*is_forward=*/true, s.state_names(), response.add_predictions());
+      }
       return response.SerializeAsString();
     };
     const std::string live = answers(*session);
@@ -123,14 +130,16 @@ class SessionManagerTest : public ::testing::Test {
   void AnswerOneStep(Session& session) {
     const PendulumDynamics dynamics = *PendulumDynamics::Create({});
     double state[2] = {M_PI, 0.0};
-    v1::ControlResponse response;
-    ASSERT_TRUE(
-        session
-            .Control("c:robot", PendulumStartRequest(session.name(), "robot", 1, state), &response)
-            .ok());
+    ControlAnswer response;
+    ASSERT_TRUE(session
+                    .Control("c:robot",
+                             FromProto(PendulumStartRequest(session.name(), "robot", 1, state)),
+                             &response)
+                    .ok());
     session.LearnPending();
     ASSERT_TRUE(session
-                    .Control("c:robot", PendulumStepRequest(dynamics, 2, response.action(), state),
+                    .Control("c:robot",
+                             FromProto(PendulumStepRequest(dynamics, 2, response.action, state)),
                              &response)
                     .ok());
   }
@@ -138,9 +147,7 @@ class SessionManagerTest : public ::testing::Test {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(Ref(name));
     EXPECT_TRUE(session.ok()) << session.status();
     if (!session.ok()) return 0;
-    v1::Stats stats;
-    (*session)->Stats(&stats);
-    return stats.memory_samples();
+    return (*session)->Stats().memory_samples;
   }
 
   std::string dir_;
@@ -167,12 +174,12 @@ TEST_F(SessionManagerTest, AStepPendingWhenItsSessionIsReplacedIsNotStoredInTheR
   *restore.mutable_replace() = Ref("arm");
   ASSERT_TRUE(manager_->RestoreSnapshot(restore).ok());
   old->LearnPending();  // as the service's Learner would, after the answer was written
-  v1::Stats stats;
-  old->Stats(&stats);  // a closed session still answers Stats; its calls answer NOT_FOUND
-  v1::ControlResponse response;
+  old->Stats();         // a closed session still answers Stats; its calls answer NOT_FOUND
+  ControlAnswer response;
   double state[2] = {0.0, 0.0};
   EXPECT_EQ(
-      old->Control("c:robot", PendulumStartRequest("arm", "robot", 3, state), &response).code(),
+      old->Control("c:robot", FromProto(PendulumStartRequest("arm", "robot", 3, state)), &response)
+          .code(),
       absl::StatusCode::kNotFound);
 
   EXPECT_EQ(MemorySize("arm"), 200u);
@@ -221,9 +228,11 @@ TEST_F(SessionManagerTest, AFailedAppendStopsTheSessionUntilItIsReloaded) {
     EXPECT_THAT(refused.message(), HasSubstr("rolled back"));  // the commit's own message
   }
   double state[2] = {M_PI, 0.0};
-  v1::ControlResponse response;
+  ControlAnswer response;
   EXPECT_EQ(
-      session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &response).code(),
+      session
+          ->Control("c:robot", FromProto(PendulumStartRequest("arm", "robot", 1, state)), &response)
+          .code(),
       absl::StatusCode::kUnavailable);
   EXPECT_FALSE(manager_->CheckpointAll().ok());
   // The failed group's callbacks run before the writer marks it done, so a Flush right after
@@ -332,25 +341,31 @@ TEST_F(SessionManagerTest, AResentStepIsAnsweredAsItWasAndEchoesAreLearnedAsMade
 
   const PendulumDynamics dynamics = *PendulumDynamics::Create({});
   double state[2] = {2.0, 1.0};
-  v1::ControlResponse first;
+  ControlAnswer first;
   ASSERT_TRUE(
-      session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &first).ok());
+      session->Control("c:robot", FromProto(PendulumStartRequest("arm", "robot", 1, state)), &first)
+          .ok());
   for (int i = 0; i < 20; ++i) {  // every action random: a fresh choice would differ soon
-    v1::ControlResponse again;
+    ControlAnswer again;
     ASSERT_TRUE(
-        session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &again).ok());
-    ASSERT_EQ(again.action(), first.action()) << "resend " << i;
+        session
+            ->Control("c:robot", FromProto(PendulumStartRequest("arm", "robot", 1, state)), &again)
+            .ok());
+    ASSERT_EQ(again.action, first.action) << "resend " << i;
   }
-  v1::ControlResponse second;
-  ASSERT_TRUE(
-      session->Control("c:robot", PendulumStepRequest(dynamics, 2, first.action(), state), &second)
-          .ok());
+  ControlAnswer second;
+  ASSERT_TRUE(session
+                  ->Control("c:robot",
+                            FromProto(PendulumStepRequest(dynamics, 2, first.action, state)),
+                            &second)
+                  .ok());
   const double s2[2] = {state[0], state[1]};
-  const int overridden = (second.action() + 1) % 3;
-  v1::ControlResponse third;
-  ASSERT_TRUE(
-      session->Control("c:robot", PendulumStepRequest(dynamics, 3, overridden, state), &third)
-          .ok());
+  const int overridden = (second.action + 1) % 3;
+  ControlAnswer third;
+  ASSERT_TRUE(session
+                  ->Control("c:robot",
+                            FromProto(PendulumStepRequest(dynamics, 3, overridden, state)), &third)
+                  .ok());
 
   v1::PredictRequest predict;
   for (int action = 0; action < 3; ++action) {
@@ -378,16 +393,18 @@ TEST_F(SessionManagerTest, AReportedPreviousStateOtherThanTheOneSentIsLearnedAsR
   const PendulumDynamics dynamics = *PendulumDynamics::Create({});
   double state[2] = {2.0, 1.0};
   const double sent[2] = {state[0], state[1]};
-  v1::ControlResponse response;
+  ControlAnswer response;
   ASSERT_TRUE(
-      session->Control("c:robot", PendulumStartRequest("arm", "robot", 1, state), &response).ok());
+      session
+          ->Control("c:robot", FromProto(PendulumStartRequest("arm", "robot", 1, state)), &response)
+          .ok());
   // The answered action, echoed, but from a corrected state.
-  v1::ControlRequest step = PendulumStepRequest(dynamics, 2, response.action(), state);
+  v1::ControlRequest step = PendulumStepRequest(dynamics, 2, response.action, state);
   step.set_previous_state(0, sent[0] + 0.05);
-  ASSERT_TRUE(session->Control("c:robot", step, &response).ok());
-  step = PendulumStepRequest(dynamics, 3, response.action(), state);
+  ASSERT_TRUE(session->Control("c:robot", FromProto(step), &response).ok());
+  step = PendulumStepRequest(dynamics, 3, response.action, state);
   step.set_truncated(true);
-  ASSERT_TRUE(session->Control("c:robot", step, &response).ok());
+  ASSERT_TRUE(session->Control("c:robot", FromProto(step), &response).ok());
 
   v1::PredictRequest predict;
   for (const double angle : {sent[0], sent[0] + 0.05}) {

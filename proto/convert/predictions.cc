@@ -1,0 +1,61 @@
+#include "proto/convert/predictions.h"
+
+#include <algorithm>
+#include <cstdint>
+
+#include "absl/strings/str_cat.h"
+
+namespace dynamem {
+
+v1::Verdict ToProto(Verdict verdict) {
+  switch (verdict) {
+    case Verdict::kAccepted:
+      return v1::VERDICT_ACCEPTED;
+    case Verdict::kIntervalTooWide:
+      return v1::VERDICT_INTERVAL_TOO_WIDE;
+    case Verdict::kNoAnswer:
+      return v1::VERDICT_NO_ANSWER;
+  }
+  return v1::VERDICT_UNSPECIFIED;
+}
+
+void ToProto(const Prediction& p, bool is_forward, absl::Span<const std::string> state_names,
+             v1::Prediction* out) {
+  const int state_dim = static_cast<int>(state_names.size());
+  out->set_verdict(ToProto(p.verdict));
+  out->set_accepted(p.accepted());
+  out->set_reason(p.reason);
+  if (p.failed_output >= 0) {
+    out->set_failed_output(p.failed_output < state_dim ? state_names[p.failed_output] : "reward");
+    if (out->failed_output().empty()) {
+      out->set_failed_output(absl::StrCat("state[", p.failed_output, "]"));
+    }
+  }
+  if (!p.mean.empty()) {
+    out->mutable_next_state()->Assign(p.mean.begin(), p.mean.begin() + state_dim);
+    out->mutable_next_state_interval()->Assign(p.interval.begin(), p.interval.begin() + state_dim);
+    if (is_forward) {
+      out->set_reward(p.mean[state_dim]);
+      out->set_reward_interval(p.interval[state_dim]);
+    }
+  }
+  out->set_k(static_cast<uint32_t>(p.k));
+  out->set_dof(static_cast<uint32_t>(std::max(p.dof, 0)));
+  out->set_outliers(static_cast<uint32_t>(p.outliers.size()));
+}
+
+void ToProto(const Prediction& state, int action, absl::Span<const std::string> state_names,
+             v1::LeadIn* out) {
+  v1::Prediction p;
+  ToProto(state, /*is_forward=*/false, state_names, &p);
+  out->set_action(static_cast<int32_t>(action));
+  out->set_verdict(p.verdict());
+  out->set_accepted(p.accepted());
+  out->set_reason(p.reason());
+  out->set_failed_output(p.failed_output());
+  *out->mutable_state() = p.next_state();
+  *out->mutable_state_interval() = p.next_state_interval();
+  out->set_k(p.k());
+}
+
+}  // namespace dynamem

@@ -1,0 +1,28 @@
+// A session model's answers as the API's messages: core's Prediction (a forward answer or a
+// lead-in state) as dynamem.v1.Prediction and dynamem.v1.LeadIn. Pure functions, thread-safe.
+#ifndef DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
+#define DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
+
+#include <string>
+
+#include "absl/types/span.h"
+#include "core/model/llr_model.h"
+#include "dynamem/v1/dynamem.pb.h"
+
+namespace dynamem {
+
+// `p` answers a forward query (its outputs: the next state, then the reward) or, with
+// `is_forward` false, a lead-in (the state only). `state_names` names the state dimensions
+// ("" for none): an interval over its limit is reported by name, else as "state[i]", and the
+// reward's as "reward".
+void ToProto(const Prediction& p, bool is_forward, absl::Span<const std::string> state_names,
+             v1::Prediction* out);
+// The lead-in state `state` of the session's action `action`.
+void ToProto(const Prediction& state, int action, absl::Span<const std::string> state_names,
+             v1::LeadIn* out);
+
+v1::Verdict ToProto(Verdict verdict);
+
+}  // namespace dynamem
+
+#endif  // DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
