@@ -433,7 +433,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
     }
     absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Import(chunks_);
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
-    *response_ = (*session)->ToProto();
+    *response_ = ToProto(**session);
     Finish(grpc::Status::OK);
   }
   void OnDone() override { delete this; }
@@ -472,7 +472,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
   return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
     if (!session.ok()) return session.status();
-    *response = (*session)->ToProto();
+    *response = ToProto(**session);
     return absl::OkStatus();
   });
 }
@@ -481,7 +481,7 @@ grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
   return UnaryOnSession(this, context, *request, [&](Session& session) {
-    *response = session.ToProto();
+    *response = ToProto(session);
     return absl::OkStatus();
   });
 }
@@ -492,7 +492,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
   return Unary(this, context, *request, [&]() -> absl::Status {
     return Page(manager_->List(), request->page_size(), request->page_token(),
                 response->mutable_next_page_token(), [&](const std::shared_ptr<Session>& s) {
-                  *response->add_sessions() = s->ToProto();
+                  *response->add_sessions() = ToProto(*s);
                 });
   });
 }
@@ -608,7 +608,7 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
   return Unary(this, context, *request, [&]() -> absl::Status {
     absl::StatusOr<std::shared_ptr<Session>> session = manager_->RestoreSnapshot(*request);
     if (!session.ok()) return session.status();
-    *response = (*session)->ToProto();
+    *response = ToProto(**session);
     return absl::OkStatus();
   });
 }

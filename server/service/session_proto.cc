@@ -62,4 +62,13 @@ void ToProto(const SessionStats& stats, v1::Stats* out) {
   out->set_last_checkpoint_unix_micros(stats.last_checkpoint_unix_micros);
 }
 
+v1::Session ToProto(const Session& session) {
+  v1::Session out;
+  out.set_id(static_cast<uint64_t>(session.id()));
+  out.set_name(session.name());
+  *out.mutable_options() = session.options();
+  out.set_created_unix_micros(session.created_unix_micros());
+  return out;
+}
+
 }  // namespace dynamem::server

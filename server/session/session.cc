@@ -97,15 +97,6 @@ void Session::Adopt(const SessionRecord& record) {
   request_id_ = record.request_id;
 }
 
-v1::Session Session::ToProto() const {
-  v1::Session s;
-  s.set_id(static_cast<uint64_t>(id_));
-  s.set_name(name_);
-  *s.mutable_options() = options_;
-  s.set_created_unix_micros(created_unix_micros_);
-  return s;
-}
-
 absl::Status Session::CheckOpen() const {
   if (!closed_) return absl::OkStatus();
   if (!closed_as_.ok()) return closed_as_;

@@ -73,8 +73,7 @@ class Session {
   // The request_id of the call that created or restored the session (empty: none).
   const std::string& request_id() const { return request_id_; }
   const v1::SessionOptions& options() const { return options_; }
-  // The API view: id, name, options, creation time.
-  v1::Session ToProto() const;
+  int64_t created_unix_micros() const { return created_unix_micros_; }
 
   // Rebuilding after a restart or from a snapshot: `read_log` calls its argument with every
   // stored transition in log order (as Store::ReadLog does), and the model stores each one (the

@@ -419,7 +419,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       SessionRecord record;
       record.id = (*old)->id();
       record.name = (*old)->name();
-      record.created_unix_micros = (*old)->ToProto().created_unix_micros();
+      record.created_unix_micros = (*old)->created_unix_micros();
       record.request_id = request.request_id();
       absl::StatusOr<std::unique_ptr<Session>> session =
           Build(record, snapshot->options, read_snapshot, snapshot->agent_state);

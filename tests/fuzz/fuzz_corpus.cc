@@ -15,6 +15,7 @@
 #include "client/lib/session_file.h"
 #include "core/rl/environment.h"
 #include "core/rl/runner.h"
+#include "server/service/session_proto.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
 #include "tests/fuzz/fuzz_agents.h"
@@ -170,7 +171,12 @@ void Exports(const std::string& dir, const std::string& work) {
       t->add_next_state(-2.9 + 0.5 * i);
       t->add_next_state(0.1 * i - 0.05);
     }
-    if (!session->Ingest("i:logger", ingest, [](absl::Status, uint64_t) {}).ok()) std::exit(1);
+    if (!session
+             ->Ingest("i:logger", ingest.sequence(), server::FromProto(ingest),
+                      [](absl::Status, uint64_t) {})
+             .ok()) {
+      std::exit(1);
+    }
     if (!store->Flush().ok()) std::exit(1);
     const std::string path = absl::StrCat(dir, "/export", variant);
     std::filesystem::create_directories(dir);

@@ -1,5 +1,6 @@
-// The conversions of dynamem_wire both ways: core's SessionConfig -> v1 -> core gives the same
-// config, and a v1 message with every field set -> core -> v1 gives the same message.
+// The conversions of dynamem_wire: core's SessionConfig -> v1 -> core gives the same config, a
+// v1 message with every field set -> core -> v1 gives the same message, and core's Prediction
+// becomes the API's Prediction and LeadIn field by field.
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -13,6 +14,7 @@
 #include "google/protobuf/util/message_differencer.h"
 #include "gtest/gtest.h"
 #include "proto/convert/options.h"
+#include "proto/convert/predictions.h"
 
 namespace dynamem {
 namespace {
@@ -234,6 +236,73 @@ TEST(OptionsTest, FromProtoNamesTheField) {
   options.mutable_state(1)->set_upper(-5.0);
   EXPECT_EQ(FromProto(options).status().message(),
             "options.state[1] needs finite lower < upper, got lower -2, upper -5");
+}
+
+Prediction TooWide() {
+  Prediction p;
+  p.verdict = Verdict::kIntervalTooWide;
+  p.failed_output = 1;
+  p.mean = {0.5, -1.5, -2.0};  // the next state, then the reward
+  p.interval = {0.125, 4.0, 0.25};
+  p.k = 8;
+  p.dof = 4;
+  p.outliers = {3, 9};
+  return p;
+}
+
+TEST(PredictionsTest, ForwardAnswerNamesTheDimensionOverItsLimit) {
+  const std::vector<std::string> names = {"theta", "omega"};
+  v1::Prediction out;
+  ToProto(TooWide(), /*is_forward=*/true, names, &out);
+  EXPECT_EQ(out.verdict(), v1::VERDICT_INTERVAL_TOO_WIDE);
+  EXPECT_FALSE(out.accepted());
+  EXPECT_EQ(out.failed_output(), "omega");
+  EXPECT_EQ(std::vector<double>(out.next_state().begin(), out.next_state().end()),
+            (std::vector<double>{0.5, -1.5}));
+  EXPECT_EQ(std::vector<double>(out.next_state_interval().begin(), out.next_state_interval().end()),
+            (std::vector<double>{0.125, 4.0}));
+  EXPECT_EQ(out.reward(), -2.0);
+  EXPECT_EQ(out.reward_interval(), 0.25);
+  EXPECT_EQ(out.k(), 8u);
+  EXPECT_EQ(out.dof(), 4u);
+  EXPECT_EQ(out.outliers(), 2u);
+}
+
+TEST(PredictionsTest, UnnamedDimensionsAndTheRewardAreNamedByPlace) {
+  Prediction p = TooWide();
+  v1::Prediction out;
+  ToProto(p, /*is_forward=*/true, std::vector<std::string>{"", ""}, &out);
+  EXPECT_EQ(out.failed_output(), "state[1]");
+  p.failed_output = 2;
+  ToProto(p, /*is_forward=*/true, std::vector<std::string>{"", ""}, &out);
+  EXPECT_EQ(out.failed_output(), "reward");
+}
+
+TEST(PredictionsTest, NoAnswerCarriesItsReasonAndNoValues) {
+  Prediction p;
+  p.reason = "too few samples";
+  v1::Prediction out;
+  ToProto(p, /*is_forward=*/true, std::vector<std::string>{"x"}, &out);
+  EXPECT_EQ(out.verdict(), v1::VERDICT_NO_ANSWER);
+  EXPECT_EQ(out.reason(), "too few samples");
+  EXPECT_TRUE(out.next_state().empty());
+  EXPECT_TRUE(out.failed_output().empty());
+}
+
+TEST(PredictionsTest, LeadInIsTheStateOfItsAction) {
+  Prediction p = TooWide();
+  p.mean.pop_back();  // a lead-in predicts the state only
+  p.interval.pop_back();
+  v1::LeadIn out;
+  ToProto(p, /*action=*/2, std::vector<std::string>{"theta", "omega"}, &out);
+  EXPECT_EQ(out.action(), 2);
+  EXPECT_EQ(out.verdict(), v1::VERDICT_INTERVAL_TOO_WIDE);
+  EXPECT_EQ(out.failed_output(), "omega");
+  EXPECT_EQ(std::vector<double>(out.state().begin(), out.state().end()),
+            (std::vector<double>{0.5, -1.5}));
+  EXPECT_EQ(std::vector<double>(out.state_interval().begin(), out.state_interval().end()),
+            (std::vector<double>{0.125, 4.0}));
+  EXPECT_EQ(out.k(), 8u);
 }
 
 }  // namespace
