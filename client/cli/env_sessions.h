@@ -2,7 +2,8 @@
 // dynamemd, and the SessionOptions that describe each one exactly as core sees it: the state
 // dimensions (names, bounds, periodic flags) and the actions of core's Task, the goal box of its
 // IsTerminal, and the model and agent options of the AgentConfig that `dynamem lab pendulum`
-// builds for a run. The server turns these back into an AgentConfig (server/session/), so its
+// builds for a run, written by dynamem_wire (core's MakeSessionConfig, then ToProto of
+// proto/convert/options.h), whose FromProto the server turns back into the AgentConfig, so its
 // agent learns exactly what MakeAgent + RunTrials learn in-process: the same seed gives the
 // same learning curve. One function per system; plain values and factories.
 //
