@@ -134,6 +134,52 @@ absl::Status CheckGoal(const v1::Box& goal, int state_dim) {
   return absl::OkStatus();
 }
 
+// Scale factors, one per dimension, or none (unscaled).
+absl::Status MakeScales(absl::string_view field,
+                        const google::protobuf::RepeatedField<double>& values, int dim,
+                        std::vector<double>* out) {
+  if (values.empty()) return absl::OkStatus();
+  if (values.size() != dim) {
+    return Invalid(field, absl::StrCat("needs ", dim, " entries (or none), got ", values.size()));
+  }
+  for (int i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i]) || !(values[i] > 0.0)) {
+      return Invalid(absl::StrCat(field, "[", i, "]"),
+                     absl::StrCat("must be finite and > 0, got ", values[i]));
+    }
+  }
+  out->assign(values.begin(), values.end());
+  return absl::OkStatus();
+}
+
+// The interval limits of the state dimensions and of the reward.
+absl::Status MakeIntervalLimits(const v1::ModelOptions& m, int state_dim,
+                                LearnedModelOptions* model) {
+  if (!m.interval_limit().empty()) {
+    if (m.interval_limit_size() != state_dim) {
+      return Invalid(
+          "options.model.interval_limit",
+          absl::StrCat("needs ", state_dim, " entries (one per state dimension) or none, got ",
+                       m.interval_limit_size()));
+    }
+    for (int i = 0; i < state_dim; ++i) {
+      if (std::isnan(m.interval_limit(i)) || m.interval_limit(i) < 0) {
+        return Invalid(absl::StrCat("options.model.interval_limit[", i, "]"),
+                       absl::StrCat("must be >= 0 (inf allowed), got ", m.interval_limit(i)));
+      }
+    }
+    model->interval_limit.assign(m.interval_limit().begin(), m.interval_limit().end());
+  }
+  if (m.has_reward_interval_limit()) {
+    if (std::isnan(m.reward_interval_limit()) || m.reward_interval_limit() < 0) {
+      return Invalid("options.model.reward_interval_limit",
+                     absl::StrCat("must be >= 0 (inf allowed), got ", m.reward_interval_limit()));
+    }
+    model->reward_interval_limit = m.reward_interval_limit();
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, int state_dim,
                                                      int action_dim) {
   LearnedModelOptions model;
@@ -157,28 +203,13 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
     default:
       return Invalid("options.model.norm", absl::StrCat("is not a known Norm: ", m.norm()));
   }
-  const auto scales = [](absl::string_view field, const auto& values, int dim,
-                         std::vector<double>* out) -> absl::Status {
-    if (values.empty()) return absl::OkStatus();
-    if (values.size() != dim) {
-      return Invalid(field, absl::StrCat("needs ", dim, " entries (or none), got ", values.size()));
-    }
-    for (int i = 0; i < values.size(); ++i) {
-      if (!std::isfinite(values[i]) || !(values[i] > 0.0)) {
-        return Invalid(absl::StrCat(field, "[", i, "]"),
-                       absl::StrCat("must be finite and > 0, got ", values[i]));
-      }
-    }
-    out->assign(values.begin(), values.end());
-    return absl::OkStatus();
-  };
-  if (absl::Status s =
-          scales("options.model.state_scales", m.state_scales(), state_dim, &model.state_scales);
+  if (absl::Status s = MakeScales("options.model.state_scales", m.state_scales(), state_dim,
+                                  &model.state_scales);
       !s.ok()) {
     return s;
   }
-  if (absl::Status s = scales("options.model.action_scales", m.action_scales(), action_dim,
-                              &model.action_scales);
+  if (absl::Status s = MakeScales("options.model.action_scales", m.action_scales(), action_dim,
+                                  &model.action_scales);
       !s.ok()) {
     return s;
   }
@@ -189,28 +220,7 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
     }
     model.confidence = m.confidence();
   }
-  if (!m.interval_limit().empty()) {
-    if (m.interval_limit_size() != state_dim) {
-      return Invalid(
-          "options.model.interval_limit",
-          absl::StrCat("needs ", state_dim, " entries (one per state dimension) or none, got ",
-                       m.interval_limit_size()));
-    }
-    for (int i = 0; i < state_dim; ++i) {
-      if (std::isnan(m.interval_limit(i)) || m.interval_limit(i) < 0) {
-        return Invalid(absl::StrCat("options.model.interval_limit[", i, "]"),
-                       absl::StrCat("must be >= 0 (inf allowed), got ", m.interval_limit(i)));
-      }
-    }
-    model.interval_limit.assign(m.interval_limit().begin(), m.interval_limit().end());
-  }
-  if (m.has_reward_interval_limit()) {
-    if (std::isnan(m.reward_interval_limit()) || m.reward_interval_limit() < 0) {
-      return Invalid("options.model.reward_interval_limit",
-                     absl::StrCat("must be >= 0 (inf allowed), got ", m.reward_interval_limit()));
-    }
-    model.reward_interval_limit = m.reward_interval_limit();
-  }
+  if (absl::Status s = MakeIntervalLimits(m, state_dim, &model); !s.ok()) return s;
   model.reject_outliers = m.reject_outliers();
   if (m.has_outlier_threshold()) {
     if (absl::Status s =
