@@ -4,12 +4,12 @@ add_subdirectory(store)
 # dynamem_server: sessions (core's model and agents behind the API's options) and the gRPC
 # service; dynamemd is its main.
 add_library(dynamem_server STATIC
-  session/session_options.cc
   session/session.cc
   session/session_manager.cc
   service/auth.cc
   service/tls.cc
   service/dynamem_service.cc
+  service/session_proto.cc
   service/learner.cc)
 # libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of
 # the tokens (service/auth.cc), and the certificate checks of dynamemd's --tls_* flags.

@@ -11,6 +11,7 @@ target_sources(dynamem_core PRIVATE
   planning_budget.cc
   prioritized_sweeping_agent.cc
   q_iteration.cc
+  remote_task.cc
   runner.cc
   session_defaults.cc
   sweep_queue.cc

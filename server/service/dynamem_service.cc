@@ -11,8 +11,11 @@
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "proto/convert/options.h"
+#include "proto/convert/predictions.h"
 #include "proto/convert/session_metadata.h"
 #include "server/service/grpc_status.h"
+#include "server/service/session_proto.h"
 
 namespace dynamem::server {
 namespace {
@@ -65,14 +68,30 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
   return reactor;
 }
 
+// Unary `method` on the session that `request` names: `handler` runs with it once the caller
+// is authorized for it and it is found.
+template <typename Request>
+grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
+                                         grpc::CallbackServerContext* context,
+                                         const Request& request, Method method,
+                                         absl::FunctionRef<absl::Status(Session&)> handler) {
+  return Unary(service, context, request, {method, {request.session()}, ""},
+               [&](const Caller&) -> absl::Status {
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     service->manager().Find(request.session());
+                 if (!session.ok()) return session.status();
+                 return handler(**session);
+               });
+}
+
 const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
 const std::string& Name(const v1::Snapshot& snapshot) { return snapshot.name(); }
 
 // A page of `items` (sorted by name) after `page_token`: what a List call answers. The token is
 // the last name of the previous page, base64-encoded (opaque to clients).
 template <typename Item, typename Add>
-absl::Status Page(const std::vector<Item>& items, uint32_t page_size,
-                  const std::string& page_token, std::string* next_page_token, Add add) {
+absl::Status Page(const std::vector<Item>& items, uint32_t page_size, const std::string& page_token,
+                  std::string* next_page_token, Add add) {
   constexpr uint32_t kDefaultPageSize = 100, kMaxPageSize = 1000;
   const uint32_t size = page_size == 0 ? kDefaultPageSize : std::min(page_size, kMaxPageSize);
   std::string after;
@@ -81,10 +100,9 @@ absl::Status Page(const std::vector<Item>& items, uint32_t page_size,
       (!page_token.empty() && !absl::WebSafeBase64Unescape(page_token, &after))) {
     return InvalidField("page_token", "is not a token this daemon gave");
   }
-  auto it = std::upper_bound(items.begin(), items.end(), after,
-                             [](const std::string& name, const Item& item) {
-                               return name < Name(item);
-                             });
+  auto it =
+      std::upper_bound(items.begin(), items.end(), after,
+                       [](const std::string& name, const Item& item) { return name < Name(item); });
   for (uint32_t n = 0; it != items.end() && n < size; ++it, ++n) add(*it);
   if (it != items.end()) *next_page_token = absl::WebSafeBase64Escape(Name(*std::prev(it)));
   return absl::OkStatus();
@@ -155,7 +173,8 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 // Learner, to run while the robot applies the action (a next observation that comes sooner has
 // the session make it first). When the client half-closes, the stream finishes once every step
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
-class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
+class ControlReactor final
+    : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
  public:
   ControlReactor(DynamemService* service, grpc::CallbackServerContext* context)
       : service_(service),
@@ -185,7 +204,8 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return End(ToGrpcStatus(s));
       }
-      absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
+      absl::StatusOr<std::shared_ptr<Session>> session =
+          service_->manager().Find(request_.session());
       if (!session.ok()) return End(ToGrpcStatus(session.status()));
       absl::StatusOr<std::string> key = ClientKey("c:", request_.client_id());
       if (!key.ok()) return End(ToGrpcStatus(key.status()));
@@ -195,10 +215,12 @@ class ControlReactor final : public grpc::ServerBidiReactor<v1::ControlRequest, 
       session_ = *std::move(session);
       key_ = *std::move(key);
     }
-    response_.Clear();
-    if (absl::Status s = session_->Control(key_, request_, &response_, stream_); !s.ok()) {
+    ControlAnswer answer;
+    if (absl::Status s = session_->Control(key_, FromProto(request_), &answer, stream_); !s.ok()) {
       return End(ToGrpcStatus(s));
     }
+    response_.Clear();
+    ToProto(answer, &response_);
     StartWrite(&response_);
   }
   void OnWriteDone(bool ok) override {
@@ -261,7 +283,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return StopReading(s);
       }
-      absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Find(request_.session());
+      absl::StatusOr<std::shared_ptr<Session>> session =
+          service_->manager().Find(request_.session());
       if (!session.ok()) return StopReading(session.status());
       session_ = *std::move(session);
     } else if (!Names(request_.session(), *session_)) {
@@ -288,10 +311,12 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       ++pending_;
     }
     const uint64_t sequence = request_.sequence();
-    absl::Status s = session_->Ingest(*key, request_, [this, sequence](absl::Status status,
-                                                                        uint64_t stored) {
-      OnDurable(sequence, std::move(status), stored);
-    }, stream_);
+    absl::Status s = session_->Ingest(
+        *key, sequence, FromProto(request_),
+        [this, sequence](absl::Status status, uint64_t stored) {
+          OnDurable(sequence, std::move(status), stored);
+        },
+        stream_);
     if (!s.ok()) {
       {
         absl::MutexLock lock(&mu_);
@@ -377,7 +402,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   DynamemService::InFlight in_flight_;
   const uint64_t stream_;
   std::shared_ptr<Session> session_;  // set by the first batch, read thread only
-  std::string key_;  // the client the stream feeds, attached with its first batch
+  std::string key_;                   // the client the stream feeds, attached with its first batch
   v1::IngestRequest request_;
   absl::Mutex mu_;
   std::deque<v1::IngestResponse> queue_ ABSL_GUARDED_BY(mu_);
@@ -445,8 +470,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       // The chunks are kept until the stream ends (the session is made of all of them at once):
       // a stream longer than its header says is refused as soon as it is, not read on.
       if (chunks_.empty() != chunk_.has_header()) {
-        return Finish(ToGrpcStatus(
-            InvalidField("header", "must be in the first chunk, and only in it")));
+        return Finish(
+            ToGrpcStatus(InvalidField("header", "must be in the first chunk, and only in it")));
       }
       if (chunk_.has_header()) {
         if (absl::StatusOr<Caller> c = service_->Authorize(
@@ -461,10 +486,10 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       if (chunk_.has_transitions()) {
         received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
         if (received_ > chunks_[0].header().logged_transitions()) {
-          return Finish(ToGrpcStatus(InvalidField(
-              "header.logged_transitions",
-              absl::StrCat("is ", chunks_[0].header().logged_transitions(),
-                           " but the stream holds more transitions"))));
+          return Finish(ToGrpcStatus(
+              InvalidField("header.logged_transitions",
+                           absl::StrCat("is ", chunks_[0].header().logged_transitions(),
+                                        " but the stream holds more transitions"))));
         }
       }
       chunks_.push_back(std::move(chunk_));
@@ -479,7 +504,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
     }
     absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Import(chunks_);
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
-    *response_ = (*session)->ToProto();
+    *response_ = ToProto(**session);
     Finish(grpc::Status::OK);
   }
   void OnDone() override { delete this; }
@@ -556,7 +581,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
                  if (!session.ok()) return session.status();
-                 *response = (*session)->ToProto();
+                 *response = ToProto(**session);
                  return absl::OkStatus();
                });
 }
@@ -564,14 +589,11 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return Unary(this, context, *request, {Method::kGetSession, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Find(request->session());
-                 if (!session.ok()) return session.status();
-                 *response = (*session)->ToProto();
-                 return absl::OkStatus();
-               });
+  return UnaryOnSession(this, context, *request, Method::kGetSession,
+                        [&](Session& session) {
+    *response = ToProto(session);
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
@@ -586,7 +608,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                  return Page(readable, request->page_size(), request->page_token(),
                              response->mutable_next_page_token(),
                              [&](const std::shared_ptr<Session>& s) {
-                               *response->add_sessions() = s->ToProto();
+                               *response->add_sessions() = ToProto(*s);
                              });
                });
 }
@@ -611,71 +633,72 @@ grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::
 grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
                                               const v1::ActRequest* request,
                                               v1::ActResponse* response) {
-  return Unary(this, context, *request, {Method::kAct, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Find(request->session());
-                 if (!session.ok()) return session.status();
-                 return (*session)->Act(*request, response);
-               });
+  return UnaryOnSession(this, context, *request, Method::kAct,
+                        [&](Session& session) -> absl::Status {
+    absl::StatusOr<ActAnswer> answer = session.Act(
+        absl::MakeConstSpan(request->state().data(), request->state().size()), request->explore());
+    if (!answer.ok()) return answer.status();
+    ToProto(*answer, response);
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return Unary(this, context, *request, {Method::kPredict, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Find(request->session());
-                 if (!session.ok()) return session.status();
-                 return (*session)->Predict(*request, response);
-               });
+  return UnaryOnSession(this, context, *request, Method::kPredict,
+                        [&](Session& session) -> absl::Status {
+    absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(*request));
+    if (!predictions.ok()) return predictions.status();
+    for (const Prediction& p : *predictions) {
+      dynamem::ToProto(p, /*is_forward=*/true, session.state_names(), response->add_predictions());
+    }
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return Unary(this, context, *request, {Method::kLeadIn, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Find(request->session());
-                 if (!session.ok()) return session.status();
-                 return (*session)->LeadIn(*request, response);
-               });
+  return UnaryOnSession(this, context, *request, Method::kLeadIn,
+                        [&](Session& session) -> absl::Status {
+    absl::StatusOr<std::vector<Prediction>> states =
+        session.LeadIn(absl::MakeConstSpan(request->target().data(), request->target().size()));
+    if (!states.ok()) return states.status();
+    for (size_t a = 0; a < states->size(); ++a) {
+      dynamem::ToProto((*states)[a], static_cast<int>(a), session.state_names(),
+                       response->add_lead_ins());
+    }
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
                                                     const v1::GetClientRequest* request,
                                                     v1::ClientState* response) {
-  return Unary(this, context, *request, {Method::kGetClient, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Find(request->session());
-                 if (!session.ok()) return session.status();
-                 absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
-                 if (!control.ok()) return control.status();
-                 const Session::Numbering steps = (*session)->ClientNumbering(*control);
-                 const Session::Numbering batches =
-                     (*session)->ClientNumbering(*ClientKey("i:", request->client_id()));
-                 response->set_control_last_step(steps.last);
-                 response->set_control_durable_step(steps.durable);
-                 response->set_ingest_last_sequence(batches.last);
-                 response->set_ingest_durable_sequence(batches.durable);
-                 return absl::OkStatus();
-               });
+  return UnaryOnSession(this, context, *request, Method::kGetClient,
+                        [&](Session& session) -> absl::Status {
+    absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
+    if (!control.ok()) return control.status();
+    const Session::Numbering steps = session.ClientNumbering(*control);
+    const Session::Numbering batches =
+        session.ClientNumbering(*ClientKey("i:", request->client_id()));
+    response->set_control_last_step(steps.last);
+    response->set_control_durable_step(steps.durable);
+    response->set_ingest_last_sequence(batches.last);
+    response->set_ingest_durable_sequence(batches.durable);
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
                                                    const v1::GetStatsRequest* request,
                                                    v1::Stats* response) {
-  return Unary(this, context, *request, {Method::kGetStats, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Find(request->session());
-                 if (!session.ok()) return session.status();
-                 (*session)->Stats(response);
-                 return absl::OkStatus();
-               });
+  return UnaryOnSession(this, context, *request, Method::kGetStats,
+                        [&](Session& session) {
+    ToProto(session.Stats(), response);
+    return absl::OkStatus();
+  });
 }
 
 grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerContext* context,
@@ -716,7 +739,7 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
                  absl::StatusOr<std::shared_ptr<Session>> session =
                      manager_->RestoreSnapshot(*request);
                  if (!session.ok()) return session.status();
-                 *response = (*session)->ToProto();
+                 *response = ToProto(**session);
                  return absl::OkStatus();
                });
 }
