@@ -218,8 +218,8 @@ absl::StatusOr<v1::Session> Client::GetSession(const v1::SessionRef& session) co
 
 absl::StatusOr<std::vector<v1::Session>> Client::ListSessions() const {
   std::vector<v1::Session> sessions;
-  if (absl::Status s = ListAll(&Stub::ListSessions, &v1::ListSessionsResponse::mutable_sessions,
-                               &sessions);
+  if (absl::Status s =
+          ListAll(&Stub::ListSessions, &v1::ListSessionsResponse::mutable_sessions, &sessions);
       !s.ok()) {
     return s;
   }
@@ -313,8 +313,8 @@ absl::StatusOr<v1::Snapshot> Client::CreateSnapshot(const v1::SessionRef& sessio
 
 absl::StatusOr<std::vector<v1::Snapshot>> Client::ListSnapshots() const {
   std::vector<v1::Snapshot> snapshots;
-  if (absl::Status s = ListAll(&Stub::ListSnapshots,
-                               &v1::ListSnapshotsResponse::mutable_snapshots, &snapshots);
+  if (absl::Status s =
+          ListAll(&Stub::ListSnapshots, &v1::ListSnapshotsResponse::mutable_snapshots, &snapshots);
       !s.ok()) {
     return s;
   }

@@ -5,12 +5,13 @@
 //   bytes 8-11   the file format's version, unsigned 32-bit little-endian: 1
 //   then         v1::SessionChunk messages, each preceded by its size as a varint (protobuf's
 //                length-delimited form): first a SessionHeader, then TransitionBatches holding
-//                header.logged_transitions transitions in all, in memory order; then the end of file.
+//                header.logged_transitions transitions in all, in memory order; then the end of
+//                file.
 //
 // SessionFileWriter writes "<path>.tmp" and renames it to `path` on Commit, so a failed export
 // leaves no partial file; SessionFileReader checks the magic, the version, that the header
-// comes first and only once, and that the transitions add up to header.logged_transitions. Errors name
-// the file (DATA_LOSS for a damaged or truncated one). One object per file; not thread-safe.
+// comes first and only once, and that the transitions add up to header.logged_transitions. Errors
+// name the file (DATA_LOSS for a damaged or truncated one). One object per file; not thread-safe.
 #ifndef DYNAMEM_CLIENT_LIB_SESSION_FILE_H_
 #define DYNAMEM_CLIENT_LIB_SESSION_FILE_H_
 

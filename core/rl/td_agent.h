@@ -145,8 +145,9 @@ class TdAgent : public Agent {
   // The same on `episode`. Start takes the trial's epsilon from the schedule at the agent-wide
   // trial count (shared by every episode) and binds the episode to this agent; on an episode
   // that is still in a trial it abandons that trial, whose pending transition is not learned
-  // (learning deferred there is made first: that step was answered). The planning of a call uses its episode's epsilon. Step and End give FAILED_PRECONDITION
-  // as above, and for an episode whose trial another agent runs.
+  // (learning deferred there is made first: that step was answered). The planning of a call uses
+  // its episode's epsilon. Step and End give FAILED_PRECONDITION as above, and for an episode whose
+  // trial another agent runs.
   absl::StatusOr<int> Start(Episode& episode, absl::Span<const double> state,
                             Learning learning = Learning::kNow);
   absl::StatusOr<int> Step(Episode& episode, double reward, absl::Span<const double> next_state,

@@ -589,8 +589,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return UnaryOnSession(this, context, *request, Method::kGetSession,
-                        [&](Session& session) {
+  return UnaryOnSession(this, context, *request, Method::kGetSession, [&](Session& session) {
     *response = ToProto(session);
     return absl::OkStatus();
   });
@@ -633,69 +632,70 @@ grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* DynamemService::
 grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* context,
                                               const v1::ActRequest* request,
                                               v1::ActResponse* response) {
-  return UnaryOnSession(this, context, *request, Method::kAct,
-                        [&](Session& session) -> absl::Status {
-    absl::StatusOr<ActAnswer> answer = session.Act(
-        absl::MakeConstSpan(request->state().data(), request->state().size()), request->explore());
-    if (!answer.ok()) return answer.status();
-    ToProto(*answer, response);
-    return absl::OkStatus();
-  });
+  return UnaryOnSession(
+      this, context, *request, Method::kAct, [&](Session& session) -> absl::Status {
+        absl::StatusOr<ActAnswer> answer =
+            session.Act(absl::MakeConstSpan(request->state().data(), request->state().size()),
+                        request->explore());
+        if (!answer.ok()) return answer.status();
+        ToProto(*answer, response);
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return UnaryOnSession(this, context, *request, Method::kPredict,
-                        [&](Session& session) -> absl::Status {
-    absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(*request));
-    if (!predictions.ok()) return predictions.status();
-    for (const Prediction& p : *predictions) {
-      dynamem::ToProto(p, /*is_forward=*/true, session.state_names(), response->add_predictions());
-    }
-    return absl::OkStatus();
-  });
+  return UnaryOnSession(
+      this, context, *request, Method::kPredict, [&](Session& session) -> absl::Status {
+        absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(*request));
+        if (!predictions.ok()) return predictions.status();
+        for (const Prediction& p : *predictions) {
+          dynamem::ToProto(p, /*is_forward=*/true, session.state_names(),
+                           response->add_predictions());
+        }
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return UnaryOnSession(this, context, *request, Method::kLeadIn,
-                        [&](Session& session) -> absl::Status {
-    absl::StatusOr<std::vector<Prediction>> states =
-        session.LeadIn(absl::MakeConstSpan(request->target().data(), request->target().size()));
-    if (!states.ok()) return states.status();
-    for (size_t a = 0; a < states->size(); ++a) {
-      dynamem::ToProto((*states)[a], static_cast<int>(a), session.state_names(),
-                       response->add_lead_ins());
-    }
-    return absl::OkStatus();
-  });
+  return UnaryOnSession(
+      this, context, *request, Method::kLeadIn, [&](Session& session) -> absl::Status {
+        absl::StatusOr<std::vector<Prediction>> states =
+            session.LeadIn(absl::MakeConstSpan(request->target().data(), request->target().size()));
+        if (!states.ok()) return states.status();
+        for (size_t a = 0; a < states->size(); ++a) {
+          dynamem::ToProto((*states)[a], static_cast<int>(a), session.state_names(),
+                           response->add_lead_ins());
+        }
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetClient(grpc::CallbackServerContext* context,
                                                     const v1::GetClientRequest* request,
                                                     v1::ClientState* response) {
-  return UnaryOnSession(this, context, *request, Method::kGetClient,
-                        [&](Session& session) -> absl::Status {
-    absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
-    if (!control.ok()) return control.status();
-    const Session::Numbering steps = session.ClientNumbering(*control);
-    const Session::Numbering batches =
-        session.ClientNumbering(*ClientKey("i:", request->client_id()));
-    response->set_control_last_step(steps.last);
-    response->set_control_durable_step(steps.durable);
-    response->set_ingest_last_sequence(batches.last);
-    response->set_ingest_durable_sequence(batches.durable);
-    return absl::OkStatus();
-  });
+  return UnaryOnSession(
+      this, context, *request, Method::kGetClient, [&](Session& session) -> absl::Status {
+        absl::StatusOr<std::string> control = ClientKey("c:", request->client_id());
+        if (!control.ok()) return control.status();
+        const Session::Numbering steps = session.ClientNumbering(*control);
+        const Session::Numbering batches =
+            session.ClientNumbering(*ClientKey("i:", request->client_id()));
+        response->set_control_last_step(steps.last);
+        response->set_control_durable_step(steps.durable);
+        response->set_ingest_last_sequence(batches.last);
+        response->set_ingest_durable_sequence(batches.durable);
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* context,
                                                    const v1::GetStatsRequest* request,
                                                    v1::Stats* response) {
-  return UnaryOnSession(this, context, *request, Method::kGetStats,
-                        [&](Session& session) {
+  return UnaryOnSession(this, context, *request, Method::kGetStats, [&](Session& session) {
     ToProto(session.Stats(), response);
     return absl::OkStatus();
   });

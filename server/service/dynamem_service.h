@@ -94,8 +94,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
       grpc::CallbackServerContext* context) override;
   grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* Ingest(
       grpc::CallbackServerContext* context) override;
-  grpc::ServerUnaryReactor* Act(grpc::CallbackServerContext* context,
-                                const v1::ActRequest* request, v1::ActResponse* response) override;
+  grpc::ServerUnaryReactor* Act(grpc::CallbackServerContext* context, const v1::ActRequest* request,
+                                v1::ActResponse* response) override;
   grpc::ServerUnaryReactor* Predict(grpc::CallbackServerContext* context,
                                     const v1::PredictRequest* request,
                                     v1::PredictResponse* response) override;

@@ -67,7 +67,8 @@ class SessionManager {
 
   absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::CreateSnapshotRequest& request);
   absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots();
-  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(const v1::RestoreSnapshotRequest& request);
+  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(
+      const v1::RestoreSnapshotRequest& request);
   absl::Status DeleteSnapshot(const v1::DeleteSnapshotRequest& request);
 
   // The session as a header chunk and transition chunks of at most `batch` transitions.
@@ -85,8 +86,8 @@ class SessionManager {
   // `agent_state`: the same path for start-up, restore and import.
   absl::StatusOr<std::unique_ptr<Session>> Build(
       const SessionRecord& record, const std::string& options_bytes,
-      const std::function<absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>&
-          read_log,
+      const std::function<
+          absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
       absl::string_view agent_state);
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);

@@ -78,8 +78,8 @@ absl::Status FillChecksums(sqlite::Connection& connection, absl::string_view tab
                                   statement.ColumnInt64(6) != 0)});
     }
   }
-  absl::StatusOr<sqlite3_stmt*> update = connection.Prepare(absl::StrCat(
-      "UPDATE ", table, " SET checksum = ? WHERE ", owner_column, " = ? AND idx = ?"));
+  absl::StatusOr<sqlite3_stmt*> update = connection.Prepare(
+      absl::StrCat("UPDATE ", table, " SET checksum = ? WHERE ", owner_column, " = ? AND idx = ?"));
   if (!update.ok()) return update.status();
   for (const Row& r : rows) {
     sqlite::Statement statement(*update);
