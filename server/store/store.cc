@@ -87,7 +87,7 @@ absl::Status Run(Connection& connection, absl::string_view sql, absl::string_vie
 
 SessionRecord SessionFromRow(const Statement& row) {
   return SessionRecord{row.ColumnInt64(0), row.ColumnString(1), row.ColumnString(2),
-                       row.ColumnInt64(3), row.ColumnInt64(4), row.ColumnString(5)};
+                       row.ColumnInt64(3), row.ColumnInt64(4),  row.ColumnString(5)};
 }
 
 SnapshotRecord SnapshotFromRow(const Statement& row) {
@@ -141,8 +141,8 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGen
                                                    statement.ColumnInt64(0), ")"));
     }
   }
-  SessionRecord record{0,        std::string(name),      std::string(options), NowMicros(),
-                       log_size, std::string(request_id)};
+  SessionRecord record{0,           std::string(name), std::string(options),
+                       NowMicros(), log_size,          std::string(request_id)};
   absl::StatusOr<sqlite3_stmt*> taken = connection.Prepare("SELECT 1 FROM sessions WHERE id = ?");
   if (!taken.ok()) return taken.status();
   for (bool used = true; used;) {
@@ -234,15 +234,14 @@ absl::Status WriteWatermarks(Connection& connection, absl::string_view table,
                              absl::string_view owner_column, int64_t owner,
                              const ClientWatermarks& watermarks) {
   for (const std::pair<std::string, int64_t>& mark : watermarks) {
-    absl::Status status =
-        Run(connection,
-            absl::StrCat("INSERT INTO ", table, " (", owner_column,
-                         ", client_id, seq) VALUES (?, ?, ?)"),
-            "writing watermarks", [&](Statement& s) {
-              s.BindInt64(1, owner);
-              s.BindText(2, mark.first);
-              s.BindInt64(3, mark.second);
-            });
+    absl::Status status = Run(connection,
+                              absl::StrCat("INSERT INTO ", table, " (", owner_column,
+                                           ", client_id, seq) VALUES (?, ?, ?)"),
+                              "writing watermarks", [&](Statement& s) {
+                                s.BindInt64(1, owner);
+                                s.BindText(2, mark.first);
+                                s.BindInt64(3, mark.second);
+                              });
     if (!status.ok()) return status;
   }
   return absl::OkStatus();
@@ -260,13 +259,12 @@ absl::Status InsertTransition(sqlite3_stmt* insert, int64_t owner, int64_t idx,
   statement.BindDouble(5, t.reward);
   statement.BindBlob(6, next_state.data(), next_state.size());
   statement.BindInt64(7, t.terminal ? 1 : 0);
-  statement.BindInt64(8, RowChecksum(idx,
-                                     absl::string_view(static_cast<const char*>(state.data()),
-                                                       state.size()),
-                                     t.action, t.reward,
-                                     absl::string_view(static_cast<const char*>(next_state.data()),
-                                                       next_state.size()),
-                                     t.terminal));
+  statement.BindInt64(
+      8,
+      RowChecksum(idx, absl::string_view(static_cast<const char*>(state.data()), state.size()),
+                  t.action, t.reward,
+                  absl::string_view(static_cast<const char*>(next_state.data()), next_state.size()),
+                  t.terminal));
   return statement.Run("inserting a transition");
 }
 
@@ -631,16 +629,17 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
       absl::StrCat("creating session \"", name, "\" with its log"), [&]() -> absl::Status {
         record = InsertSession(*reader_, ids_, name, options, size, request_id);
         if (!record.ok()) return record.status();
-        absl::StatusOr<sqlite3_stmt*> insert = reader_->Prepare(absl::StrCat(
-            "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
+        absl::StatusOr<sqlite3_stmt*> insert =
+            reader_->Prepare(absl::StrCat("INSERT INTO transitions (session, ", kLogColumns,
+                                          ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
         if (!insert.ok()) return insert.status();
         for (int64_t i = 0; i < size; ++i) {
           if (absl::Status s = InsertTransition(*insert, record->id, i, rows[i]); !s.ok()) {
             return s;
           }
         }
-        if (absl::Status s = WriteWatermarks(*reader_, "watermarks", "session", record->id,
-                                             watermarks);
+        if (absl::Status s =
+                WriteWatermarks(*reader_, "watermarks", "session", record->id, watermarks);
             !s.ok()) {
           return s;
         }
@@ -751,8 +750,8 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
           return absl::NotFoundError(absl::StrCat("session ", session, " has no checkpoint"));
         }
         checkpoint = {statement.ColumnString(0), statement.ColumnInt64(1),
-                      statement.ColumnInt64(2), statement.ColumnInt64(3),
-                      statement.ColumnInt64(4), statement.ColumnInt64(5)};
+                      statement.ColumnInt64(2),  statement.ColumnInt64(3),
+                      statement.ColumnInt64(4),  statement.ColumnInt64(5)};
         return absl::OkStatus();
       });
   if (!status.ok()) return status;
@@ -770,8 +769,13 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
   if (name.empty()) return absl::InvalidArgumentError("a snapshot name must not be empty");
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
-  SnapshotRecord snapshot{0,        std::string(name), "",          std::string(options),
-                          std::string(agent_state), log_size,     NowMicros(),
+  SnapshotRecord snapshot{0,
+                          std::string(name),
+                          "",
+                          std::string(options),
+                          std::string(agent_state),
+                          log_size,
+                          NowMicros(),
                           std::string(request_id)};
   absl::Status status = WriteTransaction(
       absl::StrCat("creating snapshot \"", name, "\" of session ", session), [&]() -> absl::Status {
@@ -888,8 +892,8 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
       [&]() -> absl::Status {
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
         if (!source.ok()) return source.status();
-        session = InsertSession(*reader_, ids_, new_name, source->options, source->log_size,
-                                request_id);
+        session =
+            InsertSession(*reader_, ids_, new_name, source->options, source->log_size, request_id);
         if (!session.ok()) return session.status();
         return RestoreContent(*reader_, *source, session->id);
       });

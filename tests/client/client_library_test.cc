@@ -87,8 +87,9 @@ TEST_F(ClientLibraryTest, SessionCallsReturnTheServersStatuses) {
 // no message; on a stream it looks like the end of the stream): the library says which field.
 TEST_F(ClientLibraryTest, StringsThatAreNotUtf8AreRefusedNamingTheField) {
   EXPECT_TRUE(IsUtf8("pendulum, \xCE\xB8 and \xF0\x9F\xA4\x96"));  // theta, a robot emoji
-  for (const char* bad :
-       {"\xFF", "\xC0\xAF", "\xE2\x82", "\xED\xA0\x80", "\xF4\x90\x80\x80", "\x80" "abc"}) {
+  for (const char* bad : {"\xFF", "\xC0\xAF", "\xE2\x82", "\xED\xA0\x80", "\xF4\x90\x80\x80",
+                          "\x80"
+                          "abc"}) {
     EXPECT_FALSE(IsUtf8(bad)) << bad;  // stray, overlong, cut, surrogate, past U+10FFFF, stray
   }
   std::unique_ptr<Client> client = Connect();
@@ -258,7 +259,8 @@ TEST_F(ClientLibraryTest, ControlLoopResendsAfterTheDaemonRestarts) {
   ASSERT_TRUE(loop->Close().ok());
   absl::StatusOr<v1::Stats> stats = client->GetStats(SessionName("robot"));
   ASSERT_TRUE(stats.ok()) << stats.status();
-  EXPECT_EQ(stats->logged_transitions(), static_cast<uint64_t>(transitions)) << stats->DebugString();
+  EXPECT_EQ(stats->logged_transitions(), static_cast<uint64_t>(transitions))
+      << stats->DebugString();
 }
 
 std::vector<v1::Transition> Batch(int n, double offset) {

@@ -367,9 +367,10 @@ std::vector<OptionMutation> OptionMutations() {
 std::string ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
   std::string out;
   for (const v1::SessionChunk& chunk : chunks) {
-    out += chunk.has_header() ? absl::StrCat("size ", chunk.header().logged_transitions(), " options ",
-                                             chunk.header().options().ShortDebugString(), ";")
-                              : chunk.transitions().SerializeAsString();
+    out += chunk.has_header()
+               ? absl::StrCat("size ", chunk.header().logged_transitions(), " options ",
+                              chunk.header().options().ShortDebugString(), ";")
+               : chunk.transitions().SerializeAsString();
   }
   return out;
 }
@@ -1341,7 +1342,8 @@ class ServiceStormTest : public testing::DaemonTest {
         words = "format_version";
         break;
       case 3:
-        header->set_logged_transitions(header->logged_transitions() + r.Pick<uint64_t>({1, UINT64_MAX}));
+        header->set_logged_transitions(header->logged_transitions() +
+                                       r.Pick<uint64_t>({1, UINT64_MAX}));
         words = "logged_transitions";
         break;
       case 4: {

@@ -57,8 +57,8 @@ class ServiceTest : public testing::DaemonTest {
   // Ingests `transitions` in batches of `batch` as client `client`, numbered from `first_seq`;
   // returns the acks.
   std::vector<v1::IngestResponse> Ingest(const std::string& name, const std::string& client,
-                                         const std::vector<v1::Transition>& transitions,
-                                         int batch, uint64_t first_seq = 1) {
+                                         const std::vector<v1::Transition>& transitions, int batch,
+                                         uint64_t first_seq = 1) {
     grpc::ClientContext context;
     auto stream = stub_->Ingest(&context);
     uint64_t seq = first_seq;
@@ -302,7 +302,7 @@ TEST_F(ServiceTest, ControlStepsResentAfterACrashAreStoredOnce) {
       request = PendulumStepRequest(dynamics, step + 1, response.action(), state);
     }
     EXPECT_GE(durable, 200u);  // the 40 ms pauses let commits through
-    daemon_->Kill();            // the crash; the stream dies with it
+    daemon_->Kill();           // the crash; the stream dies with it
     stream->Finish().IgnoreError();
   }
   Start();
@@ -659,28 +659,47 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     expect(stub_->CreateSession(&context, request, &s), grpc::StatusCode::INVALID_ARGUMENT, words);
   };
   create_with([](v1::CreateSessionRequest& r) { r.set_name(""); }, "name");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_state(1)->set_upper(-100); },
-              "options.state[1]");
+  create_with(
+      [](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_state(1)->set_upper(-100); },
+      "options.state[1]");
   create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->clear_actions(); },
               "options.actions");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_actions(1)->add_values(1); },
-              "options.actions[1].values");
+  create_with(
+      [](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_actions(1)->add_values(1); },
+      "options.actions[1].values");
   create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_model()->set_k(2); },
               "options.model.k");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_model()->add_interval_limit(1); },
-              "options.model.interval_limit");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_alpha(2); },
-              "alpha");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->mutable_exploration()->set_decay(0); },
-              "options.agent.exploration.decay must be in (0, 1], got 0");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->mutable_exploration()->set_initial(1.5); },
-              "options.agent.exploration.initial must be in [0, 1], got 1.5");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->mutable_exploration()->set_minimum(0.5); },
-              "options.agent.exploration.minimum must be in [0, 0.1], got 0.5");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_algorithm(v1::ALGORITHM_UNSPECIFIED); },
-              "options.agent.algorithm");
-  create_with([](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_goal()->add_lower(0); },
-              "options.goal");
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        r.mutable_options()->mutable_model()->add_interval_limit(1);
+      },
+      "options.model.interval_limit");
+  create_with(
+      [](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_agent()->set_alpha(2); },
+      "alpha");
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        r.mutable_options()->mutable_agent()->mutable_exploration()->set_decay(0);
+      },
+      "options.agent.exploration.decay must be in (0, 1], got 0");
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        r.mutable_options()->mutable_agent()->mutable_exploration()->set_initial(1.5);
+      },
+      "options.agent.exploration.initial must be in [0, 1], got 1.5");
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        r.mutable_options()->mutable_agent()->mutable_exploration()->set_minimum(0.5);
+      },
+      "options.agent.exploration.minimum must be in [0, 0.1], got 0.5");
+  create_with(
+      [](v1::CreateSessionRequest& r) {
+        r.mutable_options()->mutable_agent()->set_algorithm(v1::ALGORITHM_UNSPECIFIED);
+      },
+      "options.agent.algorithm");
+  create_with(
+      [](v1::CreateSessionRequest& r) { r.mutable_options()->mutable_goal()->add_lower(0); },
+      "options.goal");
   // 2^28 hashed weights for each of 1024 actions: 2 TiB, whose allocation threw in the handler
   // (gRPC answered UNIMPLEMENTED, and the stored session could not be loaded again).
   create_with(
@@ -807,7 +826,8 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     v1::CreateSnapshotRequest request;
     *request.mutable_session() = Ref("p");
     v1::Snapshot r;
-    expect(stub_->CreateSnapshot(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT, "name");
+    expect(stub_->CreateSnapshot(&context, request, &r), grpc::StatusCode::INVALID_ARGUMENT,
+           "name");
   }
   {
     Snapshot("p", "taken");
@@ -885,12 +905,12 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     EXPECT_FALSE(stream->Read(&response));
     expect(stream->Finish(), code, words);
   };
-  control_error([](v1::ControlRequest& r) { r.clear_session(); }, grpc::StatusCode::INVALID_ARGUMENT,
-                "session");
+  control_error([](v1::ControlRequest& r) { r.clear_session(); },
+                grpc::StatusCode::INVALID_ARGUMENT, "session");
   control_error([](v1::ControlRequest& r) { *r.mutable_session() = Ref("m"); },
                 grpc::StatusCode::FAILED_PRECONDITION, "no agent");
-  control_error([](v1::ControlRequest& r) { r.clear_client_id(); }, grpc::StatusCode::INVALID_ARGUMENT,
-                "client_id");
+  control_error([](v1::ControlRequest& r) { r.clear_client_id(); },
+                grpc::StatusCode::INVALID_ARGUMENT, "client_id");
   control_error([](v1::ControlRequest& r) { r.set_state(1, INFINITY); },
                 grpc::StatusCode::INVALID_ARGUMENT, "state[1]");
   control_error([](v1::ControlRequest& r) { r.set_episode_start(false); },
@@ -898,9 +918,10 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
   control_error([](v1::ControlRequest& r) { r.set_step(0); }, grpc::StatusCode::INVALID_ARGUMENT,
                 "step");
   // Numbers are stored as signed 64-bit: a larger one would come back negative after a restart.
-  control_error([](v1::ControlRequest& r) { r.set_step(uint64_t{1} << 63); },
-                grpc::StatusCode::INVALID_ARGUMENT,
-                "step must be in [1, 2^63 - 1] (steps are numbered from 1), got 9223372036854775808");
+  control_error(
+      [](v1::ControlRequest& r) { r.set_step(uint64_t{1} << 63); },
+      grpc::StatusCode::INVALID_ARGUMENT,
+      "step must be in [1, 2^63 - 1] (steps are numbered from 1), got 9223372036854775808");
   for (const uint64_t sequence : {uint64_t{0}, uint64_t{1} << 63}) {
     grpc::ClientContext context;
     auto stream = stub_->Ingest(&context);
@@ -1019,7 +1040,8 @@ TEST_F(ServiceTest, HealthServiceAnswersServing) {
   std::vector<grpc::Slice> slices;
   ASSERT_TRUE(response.Dump(&slices).ok());
   std::string bytes;
-  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  for (const grpc::Slice& s : slices)
+    bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
   EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
 }
 
@@ -1060,7 +1082,8 @@ TEST_F(ServiceTest, ReflectionListsTheService) {
   std::vector<grpc::Slice> slices;
   ASSERT_TRUE(response.Dump(&slices).ok());
   std::string bytes;
-  for (const grpc::Slice& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  for (const grpc::Slice& s : slices)
+    bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
   EXPECT_THAT(bytes, HasSubstr("dynamem.v1.Dynamem"));
   EXPECT_THAT(bytes, HasSubstr("grpc.health.v1.Health"));
 }

@@ -2,7 +2,6 @@
 // commit under concurrent appenders, reopening, snapshots and restores, refusal of foreign and
 // newer files, a disk that fills up (FaultVfs) and a process that dies right after an ack.
 // Nothing here waits for a clock: Flush, the destructor and callbacks order everything.
-#include "server/store/schema.h"
 #include "server/store/store.h"
 
 #include <sqlite3.h>
@@ -28,6 +27,7 @@
 #include "absl/synchronization/mutex.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "server/store/schema.h"
 #include "tests/server/store_fault_vfs.h"
 
 namespace dynamem::server {
@@ -838,9 +838,8 @@ TEST_F(StoreTest, AChangedValueInALogRowIsDataLossNotAnotherTransition) {
     ASSERT_NE(store, nullptr);
     const bool snapshot = damage.find("snapshot_transitions") != std::string::npos;
     const absl::Status status =
-        snapshot ? store->ReadSnapshotLog("snap", [](int64_t, const Transition&) {
-          return absl::OkStatus();
-        })
+        snapshot ? store->ReadSnapshotLog(
+                       "snap", [](int64_t, const Transition&) { return absl::OkStatus(); })
                  : ReadAll(*store, s).status();
     EXPECT_EQ(status.code(), absl::StatusCode::kDataLoss) << damage << ": " << status;
     EXPECT_THAT(status.message(), HasSubstr("checksum")) << damage;
@@ -873,9 +872,9 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
   absl::StatusOr<std::vector<Transition>> log = ReadAll(*store, s);
   ASSERT_TRUE(log.ok()) << log.status();
   ExpectSameRows(*log, Rows(0, 5));
-  EXPECT_TRUE(store->ReadSnapshotLog("snap", [](int64_t, const Transition&) {
-                     return absl::OkStatus();
-                   }).ok());
+  EXPECT_TRUE(
+      store->ReadSnapshotLog("snap", [](int64_t, const Transition&) { return absl::OkStatus(); })
+          .ok());
   EXPECT_EQ(RawDb(options_.path).Int("PRAGMA user_version"), kSchemaVersion);
 }
 
