@@ -308,7 +308,7 @@ absl::Status ParseRng(absl::string_view text, std::mt19937_64* rng) {
   in.imbue(std::locale::classic());
   in >> *rng;
   if (in.fail() || !(in >> std::ws).eof()) {
-    return absl::DataLossError("TdAgent::RestoreState: the random generator's state is corrupt");
+    return absl::DataLossError("the random generator's state is corrupt");
   }
   return absl::OkStatus();
 }
@@ -344,8 +344,8 @@ absl::Status TdAgent::SaveState(std::string* out) const {
 absl::Status TdAgent::RestoreState(absl::string_view bytes) {
   if (bytes.size() < kCheckpointHeader + kChecksumSize ||
       bytes.substr(0, kCheckpointMagic.size()) != kCheckpointMagic) {
-    return absl::DataLossError(absl::StrCat("TdAgent::RestoreState: the ", bytes.size(),
-                                            " bytes are not an agent checkpoint (no header)"));
+    return absl::DataLossError(
+        absl::StrCat("the ", bytes.size(), " bytes are not an agent checkpoint (no header)"));
   }
   CheckpointReader header(
       bytes.substr(kCheckpointMagic.size(), kCheckpointHeader - kCheckpointMagic.size()));
@@ -354,8 +354,8 @@ absl::Status TdAgent::RestoreState(absl::string_view bytes) {
   if (absl::Status s = header.ReadU32("TdAgent checkpoint version", &version); !s.ok()) return s;
   if (absl::Status s = header.ReadU64("TdAgent checkpoint size", &size); !s.ok()) return s;
   if (size != bytes.size()) {
-    return absl::DataLossError(absl::StrCat("TdAgent::RestoreState: the checkpoint has ",
-                                            bytes.size(), " bytes, its header says ", size,
+    return absl::DataLossError(absl::StrCat("the checkpoint has ", bytes.size(),
+                                            " bytes, its header says ", size,
                                             " (truncated or damaged)"));
   }
   const absl::string_view sealed = bytes.substr(0, bytes.size() - kChecksumSize);
@@ -365,13 +365,12 @@ absl::Status TdAgent::RestoreState(absl::string_view bytes) {
     return s;
   }
   if (checksum != Fingerprint64(sealed)) {
-    return absl::DataLossError(
-        "TdAgent::RestoreState: checksum mismatch, the checkpoint is damaged");
+    return absl::DataLossError("checksum mismatch, the checkpoint is damaged");
   }
   if (version != kCheckpointVersion) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("TdAgent::RestoreState: the checkpoint has format version ", version,
-                     "; this build reads version ", kCheckpointVersion));
+    return absl::InvalidArgumentError(absl::StrCat("the checkpoint has format version ", version,
+                                                   "; this build reads version ",
+                                                   kCheckpointVersion));
   }
 
   // Everything is parsed and checked into temporaries before the agent changes.
@@ -389,8 +388,8 @@ absl::Status TdAgent::RestoreState(absl::string_view bytes) {
   for (const auto& counter : counter_fields) {
     if (absl::Status s = in.ReadI64(counter.field, counter.value); !s.ok()) return s;
     if (*counter.value < 0 || static_cast<uint64_t>(*counter.value) > kMaxCheckpointCount) {
-      return absl::DataLossError(absl::StrCat("TdAgent::RestoreState: ", counter.field,
-                                              " must be in [0, 2^62), got ", *counter.value));
+      return absl::DataLossError(
+          absl::StrCat("", counter.field, " must be in [0, 2^62), got ", *counter.value));
     }
   }
   absl::string_view rng_text, weights, planning;
@@ -421,7 +420,7 @@ void TdAgent::SavePlanningState(std::string* out) const {}
 absl::StatusOr<absl::AnyInvocable<void()>> TdAgent::ParsePlanningState(absl::string_view bytes) {
   if (!bytes.empty()) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "TdAgent::RestoreState: the checkpoint holds ", bytes.size(),
+        "the checkpoint holds ", bytes.size(),
         " bytes of planning state that this agent does not keep (saved by another kind of agent)"));
   }
   return absl::AnyInvocable<void()>();  // nothing to install

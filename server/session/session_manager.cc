@@ -5,7 +5,6 @@
 
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/strip.h"
 #include "absl/time/clock.h"
 #include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
@@ -102,11 +101,8 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
   absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
   if (!count.ok()) return count.status();
   if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
-    // The agent names its own function; the API names the field.
-    return WithField(
-        absl::DataLossError(absl::StrCat(
-            "agent_state is damaged: ", absl::StripPrefix(s.message(), "TdAgent::RestoreState: "))),
-        "agent_state");
+    return WithField(absl::DataLossError(absl::StrCat("agent_state is damaged: ", s.message())),
+                     "agent_state");
   }
   (*session)->SetLogSize(*count);
   return session;
