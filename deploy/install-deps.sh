@@ -21,6 +21,9 @@ packages=(
   nlohmann-json3-dev  # the CLI's --json output (header-only)
   python3-matplotlib python3-numpy  # plots of the lab experiments (/usr/bin/python3)
   python3-grpcio python3-protobuf  # the Python client (client/python/), with python3-numpy
+  libspdlog-dev       # dynamemd's event log (server/ops/), text or JSON lines
+  libcpp-httplib-dev  # dynamemd's Prometheus endpoint, --metrics_address (server/ops/)
+  prometheus          # promtool: the ops test checks the metrics' exposition with it
 )
 
 missing=()

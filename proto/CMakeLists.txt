@@ -21,6 +21,13 @@ foreach(name dynamem errors)
   list(APPEND GEN_SRCS ${out})
 endforeach()
 
+# dynamem/v1/version.h: the project's and the API's versions (GetServerInfo, the clients' check;
+# the Python client's dynamem/_version.py has the same). The API's minor version counts the
+# wire-compatible additions to dynamem.v1.
+set(DYNAMEM_API_MAJOR 1 CACHE INTERNAL "")
+set(DYNAMEM_API_MINOR 1 CACHE INTERNAL "")
+configure_file(${PROTO_DIR}/dynamem/v1/version.h.in ${GEN_DIR}/dynamem/v1/version.h @ONLY)
+
 add_library(dynamem_proto STATIC ${GEN_SRCS})
 # Generated code is not ours to keep warning-free.
 target_compile_options(dynamem_proto PRIVATE -w)

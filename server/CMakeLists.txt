@@ -1,5 +1,6 @@
 # dynamemd: the gRPC daemon. Each part adds its own targets.
 add_subdirectory(store)
+add_subdirectory(ops)
 
 # dynamem_server: sessions (core's model and agents behind the API's options) and the gRPC
 # service; dynamemd is its main.
@@ -10,12 +11,14 @@ add_library(dynamem_server STATIC
   service/tls.cc
   service/dynamem_service.cc
   service/session_proto.cc
-  service/learner.cc)
+  service/learner.cc
+  service/rpc_metrics.cc
+  service/daemon_metrics.cc)
 # libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of
 # the tokens (service/auth.cc), and the certificate checks of dynamemd's --tls_* flags.
 find_package(OpenSSL REQUIRED)
 target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store
-  OpenSSL::Crypto)
+  dynamem_ops OpenSSL::Crypto)
 
 add_executable(dynamemd dynamemd.cc)
 target_link_libraries(dynamemd PRIVATE dynamem_server gRPC::grpc++_reflection

@@ -29,9 +29,15 @@
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server.h"
 #include "grpcpp/server_builder.h"
+#include "grpcpp/support/server_interceptor.h"
 #include "proto/dynamem/v1/limits.h"
+#include "server/ops/log.h"
+#include "server/ops/metrics.h"
+#include "server/ops/metrics_server.h"
 #include "server/service/auth.h"
+#include "server/service/daemon_metrics.h"
 #include "server/service/dynamem_service.h"
+#include "server/service/rpc_metrics.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
@@ -63,6 +69,17 @@ ABSL_FLAG(std::string, tls_client_ca, "",
 ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
+
+// Operations: the event log and the metrics endpoint (docs/operations.md).
+ABSL_FLAG(std::string, log_format, "text",
+          "text: one line per event on stderr, 'TIME LEVEL EVENT key=value ...'; json: one JSON "
+          "object per line");
+ABSL_FLAG(std::string, log_level, "info",
+          "the least severe events logged: debug, info, warning (refused requests, failed "
+          "reloads), error or off");
+ABSL_FLAG(std::string, metrics_address, "",
+          "HOST:PORT to serve Prometheus metrics on, at /metrics over plain HTTP (port 0 picks "
+          "one and logs it). Default: none");
 
 namespace {
 
@@ -118,26 +135,45 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
 };
 
 // SIGHUP: the token file again (a broken one keeps the rules in force) and a check of the
-// certificate files, which gRPC re-reads on its own. One line each.
+// certificate files, which gRPC re-reads on its own. One event each.
 void Reload(dynamem::server::Authorizer* authorizer, dynamem::server::TlsFiles* tls) {
+  using dynamem::ops::Log;
+  using dynamem::ops::LogLevel;
   if (authorizer != nullptr) {
     absl::StatusOr<size_t> tokens = authorizer->Reload();
     if (tokens.ok()) {
-      std::cerr << "dynamemd: SIGHUP: " << *tokens << " tokens from " << authorizer->path()
-                << std::endl;
+      Log(LogLevel::kInfo, "tokens_reloaded",
+          {{"tokens", absl::StrCat(*tokens)}, {"file", authorizer->path()}});
     } else {
-      std::cerr << "dynamemd: SIGHUP: the previous tokens stay: " << tokens.status().message()
-                << std::endl;
+      Log(LogLevel::kWarning, "tokens_reload_failed",
+          {{"file", authorizer->path()},
+           {"cause", std::string(tokens.status().message())},
+           {"kept", "the previous tokens"}});
     }
   }
   if (tls != nullptr) {
     if (absl::Status s = tls->Reload(); s.ok()) {
-      std::cerr << "dynamemd: SIGHUP: the TLS files are in use (new connections within "
-                << absl::FormatDuration(tls->options().refresh) << ")" << std::endl;
+      Log(LogLevel::kInfo, "tls_reloaded",
+          {{"new_connections_within", absl::FormatDuration(tls->options().refresh)}});
     } else {
-      std::cerr << "dynamemd: SIGHUP: the TLS files in use stay: " << s.message() << std::endl;
+      Log(LogLevel::kWarning, "tls_reload_failed",
+          {{"cause", std::string(s.message())}, {"kept", "the TLS files in use"}});
     }
   }
+}
+
+// The event log's options from --log_format and --log_level.
+absl::StatusOr<dynamem::ops::LogOptions> LogOptionsFromFlags() {
+  dynamem::ops::LogOptions options;
+  absl::StatusOr<dynamem::ops::LogFormat> format =
+      dynamem::ops::ParseLogFormat(absl::GetFlag(FLAGS_log_format), "--log_format");
+  if (!format.ok()) return format.status();
+  absl::StatusOr<dynamem::ops::LogLevel> level =
+      dynamem::ops::ParseLogLevel(absl::GetFlag(FLAGS_log_level), "--log_level");
+  if (!level.ok()) return level.status();
+  options.format = *format;
+  options.level = *level;
+  return options;
 }
 
 absl::StatusOr<dynamem::server::StoreOptions> StoreOptionsFromFlags() {
@@ -169,6 +205,9 @@ int main(int argc, char** argv) {
       "dynamemd [--address HOST:PORT] [--db PATH] [--durability normal|full] ...: the dynamem "
       "daemon (see --helpfull for every flag)");
   absl::ParseCommandLine(argc, argv);
+  absl::StatusOr<dynamem::ops::LogOptions> log_options = LogOptionsFromFlags();
+  if (!log_options.ok()) return Refuse(log_options.status());
+  dynamem::ops::ConfigureLogging(*log_options);
 
   // The signals are taken by a thread of ours (sigwait), so every other thread blocks them.
   sigset_t signals;
@@ -198,6 +237,25 @@ int main(int argc, char** argv) {
 
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
+
+  // The metrics endpoint answers from the start; the collectors join it once the sessions are
+  // loaded. Every call is counted (and an error logged) whether or not it is served.
+  dynamem::server::RpcMetrics rpc_metrics;
+  dynamem::server::DaemonMetrics daemon_metrics;
+  store_options->on_commit = [&daemon_metrics](absl::Duration commit, size_t rows) {
+    daemon_metrics.OnCommit(commit, rows);
+  };
+  dynamem::ops::MetricsRegistry metrics;
+  std::unique_ptr<dynamem::ops::MetricsServer> metrics_server;
+  if (const std::string at = absl::GetFlag(FLAGS_metrics_address); !at.empty()) {
+    absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> started =
+        dynamem::ops::MetricsServer::Start(at, "--metrics_address", &metrics);
+    if (absl::IsInvalidArgument(started.status())) return Refuse(started.status());
+    if (!started.ok()) return Fail(started.status());
+    metrics_server = *std::move(started);
+    dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "metrics_serving",
+                      {{"address", metrics_server->address()}, {"path", "/metrics"}});
+  }
   dynamem::server::SessionManagerOptions manager_options;
   const int interval = absl::GetFlag(FLAGS_checkpoint_interval_s);
   if (interval < 1) return Fail(absl::InvalidArgumentError("--checkpoint_interval_s must be >= 1"));
@@ -217,6 +275,13 @@ int main(int argc, char** argv) {
 
   auto service = std::make_unique<dynamem::server::DynamemService>(
       manager->get(), std::thread::hardware_concurrency(), authorizer.get());
+  std::vector<std::string> features;
+  if (authorizer != nullptr) features.push_back("auth");
+  if (metrics_server != nullptr) features.push_back("metrics");
+  if (*tls != nullptr && !(*tls)->options().client_ca.empty()) features.push_back("mutual_tls");
+  if (absl::GetFlag(FLAGS_reflection)) features.push_back("reflection");
+  if (*tls != nullptr) features.push_back("tls");
+  service->SetServerInfo(std::move(features), start);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   if (absl::GetFlag(FLAGS_reflection)) {
@@ -230,12 +295,16 @@ int main(int argc, char** argv) {
   // connections, each with its own database. Refuse instead ("cannot listen").
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service.get());
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(rpc_metrics.InterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   builder.SetMaxReceiveMessageSize(dynamem::v1::kMaxMessageBytes);
   builder.SetMaxSendMessageSize(dynamem::v1::kMaxMessageBytes);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
   }
+  daemon_metrics.Register(metrics, manager->get(), &rpc_metrics);
   // With port 0 the system chose one: print the address clients can use.
   const std::string listening = absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
   std::cout << "dynamemd: serving on " << listening << " (db " << store_options->path << ", "
@@ -245,6 +314,11 @@ int main(int argc, char** argv) {
                                                       : "mutual TLS")
             << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "started",
+                    {{"address", listening},
+                     {"db", store_options->path},
+                     {"sessions", absl::StrCat((*manager)->List().size())},
+                     {"ready_in", absl::FormatDuration(absl::Now() - start)}});
 
   int signal_number = 0;
   while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
@@ -252,26 +326,30 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
-  std::cout << "dynamemd: " << (signal_number == SIGINT ? "SIGINT" : "SIGTERM")
-            << ": draining streams" << std::endl;
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopping",
+                    {{"signal", signal_number == SIGINT ? "SIGINT" : "SIGTERM"},
+                     {"drain_timeout",
+                      absl::FormatDuration(absl::Seconds(absl::GetFlag(FLAGS_drain_timeout_s)))}});
   // The streams get the drain timeout to end; then the server stops at once, cancelling what is
   // left: a deadline given to Shutdown instead would be waited out whenever a client is still
   // connected, even one with no call open.
   const absl::Duration drain = absl::Seconds(absl::GetFlag(FLAGS_drain_timeout_s));
   if (!service->AwaitNoCalls(drain)) {
-    std::cout << "dynamemd: calls still open after " << absl::FormatDuration(drain)
-              << " are cancelled" << std::endl;
+    dynamem::ops::Log(dynamem::ops::LogLevel::kWarning, "drain_timed_out",
+                      {{"after", absl::FormatDuration(drain)}, {"open_calls", "cancelled"}});
   }
   server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
   server.reset();
   service.reset();  // the learning of the last answered steps runs here
+  metrics_server.reset();
   absl::Status checkpointed = (*manager)->CheckpointAll();
   absl::Status flushed = (*store)->Flush();
   manager->reset();
   store->reset();
   if (!checkpointed.ok()) return Fail(checkpointed);
   if (!flushed.ok()) return Fail(flushed);
-  std::cout << "dynamemd: checkpointed and committed; bye" << std::endl;
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopped",
+                    {{"checkpointed", "every session"}, {"committed", "the store"}});
   return 0;
 }

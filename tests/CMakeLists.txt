@@ -84,3 +84,15 @@ if(NOT DYNAMEM_SANITIZE)
             ${PROJECT_BINARY_DIR})
   set_tests_properties(install_test PROPERTIES LABELS e2e TIMEOUT 300)
 endif()
+
+# The daemon's operations side (tests/server/ops_test.py): the metrics endpoint checked by
+# promtool (Debian's prometheus; the test skips without it) and the event log, through the real
+# dynamemd and the Python client.
+add_test(NAME ops
+  COMMAND /usr/bin/python3 -m unittest -v ops_test
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/server)
+set_tests_properties(ops PROPERTIES
+  TIMEOUT 120
+  LABELS python
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/tests;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
+

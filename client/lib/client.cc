@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <iostream>
 #include <sstream>
 #include <utility>
 
@@ -12,6 +13,7 @@
 #include "client/lib/grpc_status.h"
 #include "client/lib/request_check.h"
 #include "client/lib/session_file.h"
+#include "dynamem/v1/version.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/support/client_interceptor.h"
 #include "proto/dynamem/v1/limits.h"
@@ -167,7 +169,42 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ClientOptions& opt
                         "address, and does it require a client certificate?)"
                       : ""));
   }
-  return std::unique_ptr<Client>(new Client(options, std::move(channel)));
+  std::unique_ptr<Client> client(new Client(options, std::move(channel)));
+  absl::StatusOr<v1::ServerInfo> info = client->GetServerInfo();
+  std::string mismatch;
+  if (info.ok()) {
+    mismatch = VersionMismatch(*info, options.address);
+    if (info->api_major() != v1::kApiMajor) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(mismatch, ": another major version of the API, not compatible"));
+    }
+  } else if (absl::IsUnimplemented(info.status())) {
+    mismatch = absl::StrCat("dynamemd at ", options.address,
+                            " has no GetServerInfo: it is older than this client (", v1::kVersion,
+                            ", API ", v1::kApiMajor, ".", v1::kApiMinor, ")");
+  }
+  if (!mismatch.empty() && options.warn_version_mismatch) {
+    std::cerr << "dynamem: warning: " << mismatch << std::endl;
+  }
+  return client;
+}
+
+std::string VersionMismatch(const v1::ServerInfo& info, absl::string_view address) {
+  if (info.version() == v1::kVersion && info.api_major() == v1::kApiMajor &&
+      info.api_minor() == v1::kApiMinor) {
+    return "";
+  }
+  return absl::StrCat("dynamemd at ", address, " is ", info.version(), " (", info.api_package(),
+                      " API ", info.api_major(), ".", info.api_minor(), "); this client is ",
+                      v1::kVersion, " (API ", v1::kApiMajor, ".", v1::kApiMinor, ")");
+}
+
+absl::StatusOr<v1::ServerInfo> Client::GetServerInfo() const {
+  v1::ServerInfo response;
+  if (absl::Status s = Call(&Stub::GetServerInfo, v1::GetServerInfoRequest(), &response); !s.ok()) {
+    return s;
+  }
+  return response;
 }
 
 template <typename Request, typename Response, typename Item>

@@ -59,11 +59,21 @@ struct ClientOptions {
   std::string tls_cert;
   std::string tls_key;
 
+  // Connect asks the daemon's GetServerInfo and compares it with this library's versions
+  // (dynamem/v1/version.h): another API major version fails the connect; another daemon
+  // version or API minor version is one warning line on stderr, unless this is false. Default
+  // true.
+  bool warn_version_mismatch = true;
+
   // INVALID_ARGUMENT naming the field for an empty address, a timeout <= 0, both a token and
   // a token file, or a TLS certificate without its key.
   absl::Status Validate() const;
   bool tls() const { return !tls_ca.empty() || !tls_cert.empty() || !tls_key.empty(); }
 };
+
+// The line that says how `info` differs from this library's versions ("" when it does not),
+// e.g. "dynamemd at HOST:PORT is 0.2.0 (dynamem.v1 API 1.3); this client is 0.1.0 (API 1.1)".
+std::string VersionMismatch(const v1::ServerInfo& info, absl::string_view address);
 
 // A SessionRef by name or by id.
 v1::SessionRef SessionName(absl::string_view name);
@@ -73,7 +83,10 @@ class Client {
  public:
   // Opens a channel to options.address and waits up to options.timeout until it is connected:
   // UNAVAILABLE naming the address when it is not (no daemon there, or not yet, or a TLS
-  // handshake it refused); NOT_FOUND naming a token or TLS file that cannot be read.
+  // handshake it refused); NOT_FOUND naming a token or TLS file that cannot be read. Then
+  // checks the daemon's versions (ClientOptions::warn_version_mismatch): FAILED_PRECONDITION
+  // for another API major version. A daemon that refuses GetServerInfo (a token it does not
+  // know) is not checked: the calls that follow get its refusal.
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const ClientOptions& options);
   Client(const Client&) = delete;
   Client& operator=(const Client&) = delete;
@@ -133,6 +146,9 @@ class Client {
   // Opens an Ingest stream into `session` under `client_id` (non-empty; see IngestStream).
   absl::StatusOr<std::unique_ptr<IngestStream>> OpenIngest(const v1::SessionRef& session,
                                                            const std::string& client_id) const;
+
+  // The daemon's versions, features and uptime.
+  absl::StatusOr<v1::ServerInfo> GetServerInfo() const;
 
   const ClientOptions& options() const { return options_; }
 

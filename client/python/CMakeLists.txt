@@ -35,4 +35,6 @@ foreach(source ${PY_SOURCES})
     VERBATIM)
   list(APPEND PY_COPIED ${PY_OUT}/${source})
 endforeach()
+# The versions Client checks at connect, the same as the C++ library's (dynamem/v1/version.h).
+configure_file(_version.py.in ${PY_OUT}/dynamem/_version.py @ONLY)
 add_custom_target(dynamem_python ALL DEPENDS ${PY_GENERATED} ${PY_COPIED})

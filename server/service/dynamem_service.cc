@@ -11,6 +11,8 @@
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "dynamem/v1/version.h"
 #include "proto/convert/options.h"
 #include "proto/convert/predictions.h"
 #include "proto/convert/session_metadata.h"
@@ -759,6 +761,23 @@ grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
 grpc::ServerReadReactor<v1::SessionChunk>* DynamemService::ImportSession(
     grpc::CallbackServerContext* context, v1::Session* response) {
   return new ImportReactor(this, context, response);
+}
+
+grpc::ServerUnaryReactor* DynamemService::GetServerInfo(grpc::CallbackServerContext* context,
+                                                        const v1::GetServerInfoRequest* request,
+                                                        v1::ServerInfo* response) {
+  return Unary(this, context, *request, {Method::kGetServerInfo, {}, ""},
+               [&](const Caller&) -> absl::Status {
+                 response->set_version(v1::kVersion);
+                 response->set_api_package(v1::kApiPackage);
+                 response->set_api_major(v1::kApiMajor);
+                 response->set_api_minor(v1::kApiMinor);
+                 for (const std::string& feature : features_) response->add_features(feature);
+                 const absl::Time now = absl::Now();
+                 response->set_started_unix_micros(absl::ToUnixMicros(started_));
+                 response->set_uptime_micros(absl::ToInt64Microseconds(now - started_));
+                 return absl::OkStatus();
+               });
 }
 
 }  // namespace dynamem::server

@@ -24,6 +24,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "server/service/auth.h"
@@ -125,6 +126,16 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   grpc::ServerReadReactor<v1::SessionChunk>* ImportSession(grpc::CallbackServerContext* context,
                                                            v1::Session* response) override;
 
+  // What GetServerInfo reports besides the versions: the daemon's features (sorted) and its
+  // start. Call before the server starts.
+  void SetServerInfo(std::vector<std::string> features, absl::Time started) {
+    features_ = std::move(features);
+    started_ = started;
+  }
+  grpc::ServerUnaryReactor* GetServerInfo(grpc::CallbackServerContext* context,
+                                          const v1::GetServerInfoRequest* request,
+                                          v1::ServerInfo* response) override;
+
  private:
   SessionManager* const manager_;
   const Authorizer* const authorizer_;
@@ -133,6 +144,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   absl::Mutex calls_mu_;
   int calls_ ABSL_GUARDED_BY(calls_mu_) = 0;
   Learner learner_;
+  std::vector<std::string> features_;  // constant once serving
+  absl::Time started_ = absl::Now();   // constant once serving
 };
 
 }  // namespace dynamem::server

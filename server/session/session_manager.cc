@@ -8,6 +8,7 @@
 #include "absl/time/clock.h"
 #include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
+#include "server/ops/log.h"
 #include "server/session/transition_proto.h"
 
 namespace dynamem::server {
@@ -29,6 +30,15 @@ v1::Snapshot ToProto(const SnapshotRecord& r) {
   s.set_logged_transitions(static_cast<uint64_t>(r.log_size));
   s.set_created_unix_micros(r.created_unix_micros);
   return s;
+}
+
+// One line of the event log about `session`: its name and id, then `more`.
+void LogSession(ops::LogLevel level, absl::string_view event, const Session& session,
+                std::initializer_list<ops::LogField> more = {}) {
+  std::vector<ops::LogField> fields = {{"session", session.name()},
+                                       {"id", absl::StrCat(session.id())}};
+  fields.insert(fields.end(), more.begin(), more.end());
+  ops::Log(level, event, fields);
 }
 
 }  // namespace
@@ -163,6 +173,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
     return session.status();
   }
   std::shared_ptr<Session> shared = *std::move(session);
+  LogSession(ops::LogLevel::kInfo, "session_created", *shared);
   absl::MutexLock lock(&mu_);
   Register(shared);
   return shared;
@@ -216,6 +227,7 @@ absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
   absl::MutexLock lock(&mu_);
   by_name_.erase((*session)->name());
   by_id_.erase((*session)->id());
+  LogSession(ops::LogLevel::kInfo, "session_deleted", **session);
   return absl::OkStatus();
 }
 
@@ -223,6 +235,7 @@ absl::Status SessionManager::Checkpoint(Session& session) {
   // The cut and its put in one piece: a restore between them would be overwritten by the agent
   // it replaced, and of two checkpoints of a session the later cut must land last.
   absl::MutexLock admin(&admin_mu_);
+  const absl::Time start = absl::Now();
   absl::StatusOr<Session::Cut> cut = session.TakeCut(/*for_checkpoint=*/true);
   if (!cut.ok()) return absl::IsNotFound(cut.status()) ? absl::OkStatus() : cut.status();
   CheckpointRecord record;
@@ -238,6 +251,7 @@ absl::Status SessionManager::Checkpoint(Session& session) {
     return s;
   }
   session.set_last_checkpoint(record.created_unix_micros);
+  checkpoint_seconds_.Observe(absl::ToDoubleSeconds(absl::Now() - start));
   return absl::OkStatus();
 }
 
@@ -245,7 +259,11 @@ absl::Status SessionManager::CheckpointAll() {
   absl::Status first;
   for (const std::shared_ptr<Session>& session : List()) {
     if (!session->dirty()) continue;
-    if (absl::Status s = Checkpoint(*session); !s.ok() && first.ok()) first = s;
+    absl::Status s = Checkpoint(*session);
+    if (s.ok()) continue;
+    LogSession(ops::LogLevel::kWarning, "checkpoint_failed", *session,
+               {{"cause", ops::StatusField(s)}});
+    if (first.ok()) first = s;
   }
   return first;
 }
@@ -258,11 +276,22 @@ absl::Status SessionManager::ReloadStopped() {
   if (stopped.empty()) return absl::OkStatus();  // the common case: no lock taken
   absl::MutexLock admin(&admin_mu_);
   absl::Status first;
-  const auto failed = [&first](absl::Status s) {
-    if (first.ok()) first = std::move(s);
-  };
   for (const std::shared_ptr<Session>& old : stopped) {
     if (old->closed()) continue;  // deleted or replaced meanwhile
+    // A stopped session's cause, then each new cause that keeps it stopped, is logged once:
+    // the poll repeats every second while the disk stays full.
+    const auto failed = [&](absl::Status s) {
+      std::string& reported = stop_reported_[old->id()];
+      if (reported.empty()) {
+        reported = ops::StatusField(old->store_fault());
+        LogSession(ops::LogLevel::kError, "session_stopped", *old, {{"cause", reported}});
+      }
+      if (const std::string cause = ops::StatusField(s); cause != reported) {
+        reported = cause;
+        LogSession(ops::LogLevel::kWarning, "reload_failed", *old, {{"cause", cause}});
+      }
+      if (first.ok()) first = std::move(s);
+    };
     // Not while the disk is still full: the reloaded session would fail at its first append.
     if (absl::Status s = store_->ProbeWrite(); !s.ok()) {
       failed(s);
@@ -296,7 +325,12 @@ absl::Status SessionManager::ReloadStopped() {
                        "' was reloaded from the store after an append failed to commit: "
                        "reconnect and resend from the durable step")),
                    reason::kSessionReloaded));
-    if (!closed.ok()) failed(closed);
+    if (!closed.ok()) {
+      failed(closed);
+      continue;
+    }
+    stop_reported_.erase(old->id());
+    LogSession(ops::LogLevel::kInfo, "session_reloaded", *reloaded);
   }
   return first;
 }
@@ -402,6 +436,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       (*session)->Adopt(*record);
       if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
       std::shared_ptr<Session> shared = *std::move(session);
+      LogSession(ops::LogLevel::kInfo, "session_restored", *shared,
+                 {{"snapshot", request.snapshot()}});
       absl::MutexLock lock(&mu_);
       Register(shared);
       return shared;
@@ -436,6 +472,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       }
       if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
       std::shared_ptr<Session> shared = *std::move(session);
+      LogSession(ops::LogLevel::kInfo, "session_restored", *shared,
+                 {{"snapshot", request.snapshot()}});
       absl::MutexLock lock(&mu_);
       Register(shared);
       return shared;
@@ -576,6 +614,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);
   std::shared_ptr<Session> shared = *std::move(session);
+  LogSession(ops::LogLevel::kInfo, "session_imported", *shared,
+             {{"transitions", absl::StrCat(rows.size())}});
   absl::MutexLock lock(&mu_);
   Register(shared);
   return shared;

@@ -27,6 +27,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "dynamem/v1/dynamem.pb.h"
+#include "server/ops/metrics.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 
@@ -80,6 +81,9 @@ class SessionManager {
   // The store's durable log of a session is read in chunks of this many transitions.
   static constexpr int kChunkTransitions = 4096;
 
+  // How long each successful checkpoint took, seconds (the daemon's metrics).
+  const ops::Histogram& checkpoint_seconds() const { return checkpoint_seconds_; }
+
  private:
   SessionManager(Store* store, const SessionManagerOptions& options);
   // A session from a record, its memory replayed by `read_log` and its agent restored from
@@ -113,6 +117,9 @@ class SessionManager {
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;
   bool stop_ ABSL_GUARDED_BY(stop_mu_) = false;
+  ops::Histogram checkpoint_seconds_{ops::LatencyBuckets()};
+  // The cause last logged for each stopped session, so that a reload poll logs only changes.
+  absl::flat_hash_map<int64_t, std::string> stop_reported_ ABSL_GUARDED_BY(admin_mu_);
   std::thread checkpointer_;
 };
 

@@ -440,7 +440,13 @@ void Store::WriterLoop() {
       }
     }
 
+    const absl::Time commit_start = absl::Now();
     const std::vector<absl::Status> statuses = CommitGroup(group, refused);
+    if (options_.on_commit) {
+      size_t rows = 0;
+      for (const PendingAppend& append : group) rows += append.rows.size();
+      options_.on_commit(absl::Now() - commit_start, rows);
+    }
     {
       // Before the callbacks: an append they make must find its session refused already.
       absl::MutexLock lock(&queue_mu_);

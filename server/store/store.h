@@ -64,6 +64,9 @@ struct StoreOptions {
   // A group is committed at once when this many rows wait, and holds at most about this many
   // rows (a single larger append is committed alone). >= 1.
   size_t max_group_rows = 50000;
+  // Called on the writer thread after each group commit with how long the commit took and how
+  // many rows it held (the daemon's metrics); quick, and it must not call the store. Default none.
+  std::function<void(absl::Duration commit, size_t rows)> on_commit;
 
   // Checks every field; the message names the field and its allowed range.
   absl::Status Validate() const;

@@ -9,9 +9,11 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "client/cli/env_sessions.h"
 #include "client/lib/client.h"
 #include "client/lib/request_check.h"
+#include "dynamem/v1/version.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/client/remote_testing.h"
@@ -52,6 +54,29 @@ TEST_F(ClientLibraryTest, ConnectGivesUpAfterItsTimeoutNamingTheAddress) {
   EXPECT_THAT(std::string(client.status().message()), HasSubstr(options.address));
   options.timeout = absl::ZeroDuration();
   EXPECT_TRUE(absl::IsInvalidArgument(Client::Connect(options).status()));
+}
+
+TEST_F(ClientLibraryTest, GetServerInfoGivesThisBuildsVersionsAndTheUptime) {
+  std::unique_ptr<Client> client = Connect();
+  ASSERT_NE(client, nullptr);
+  absl::StatusOr<v1::ServerInfo> info = client->GetServerInfo();
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->version(), v1::kVersion);
+  EXPECT_EQ(info->api_package(), "dynamem.v1");
+  EXPECT_EQ(info->api_major(), v1::kApiMajor);
+  EXPECT_EQ(info->api_minor(), v1::kApiMinor);
+  EXPECT_TRUE(info->features().empty());  // plaintext, no tokens, no metrics
+  EXPECT_GT(info->uptime_micros(), 0);
+  EXPECT_NEAR(static_cast<double>(info->started_unix_micros() + info->uptime_micros()),
+              static_cast<double>(absl::ToUnixMicros(absl::Now())), 5e6);
+  EXPECT_EQ(VersionMismatch(*info, "a:1"), "");
+
+  v1::ServerInfo newer = *info;
+  newer.set_version("9.8.7");
+  newer.set_api_minor(v1::kApiMinor + 1);
+  EXPECT_EQ(VersionMismatch(newer, "a:1"),
+            absl::StrCat("dynamemd at a:1 is 9.8.7 (dynamem.v1 API 1.", v1::kApiMinor + 1,
+                         "); this client is ", v1::kVersion, " (API 1.", v1::kApiMinor, ")"));
 }
 
 TEST_F(ClientLibraryTest, SessionCallsReturnTheServersStatuses) {

@@ -245,6 +245,8 @@ const Rpc kRpcs[] = {
      [](const Client& c, const std::string& r, const std::string&) {
        return CodeOf(c.DeleteSession(SessionName("s-" + r)));
      }},
+    {"GetServerInfo", [](const Client& c, const std::string&,
+                         const std::string&) { return CodeOf(c.GetServerInfo()); }},
 };
 
 constexpr absl::StatusCode kOk = absl::StatusCode::kOk;
@@ -274,6 +276,7 @@ const Row kTable[] = {
     {"RestoreSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
+    {"GetServerInfo", kUnauth, kUnauth, kOk, kOk, kOk},
 };
 
 TEST_F(AuthTest, EveryRpcForEveryRoleGivesTheCodeOfTheTable) {
@@ -392,14 +395,14 @@ TEST_F(AuthTest, SighupReloadsTheTokensAndABrokenFileKeepsTheOldOnes) {
   constexpr char kFresh[] = "fresh-token-0123456789";
   Write(tokens_, absl::StrCat(kTokens, kFresh, " read\n"));
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("SIGHUP: 5 tokens from")) << daemon_->log();
+  ASSERT_TRUE(LogSays("tokens_reloaded tokens=5 ")) << daemon_->log();
   const std::unique_ptr<Client> fresh = Connect(kFresh);
   EXPECT_TRUE(fresh->ListSessions().ok());
 
   // A broken file: one line on stderr, and the rules in force stay.
   Write(tokens_, "admin-token-0123456789\nread-token-0123456789 reader\n");
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("SIGHUP: the previous tokens stay: ")) << daemon_->log();
+  ASSERT_TRUE(LogSays("tokens_reload_failed ")) << daemon_->log();
   EXPECT_THAT(daemon_->log(), HasSubstr("line 2: role 'reader' is not read, write or admin"));
   EXPECT_TRUE(fresh->ListSessions().ok());
   EXPECT_TRUE(reader->ListSessions().ok());
@@ -407,7 +410,7 @@ TEST_F(AuthTest, SighupReloadsTheTokensAndABrokenFileKeepsTheOldOnes) {
   // A good file again: a removed token is refused at once, on a connection already open.
   Write(tokens_, absl::StrCat(kAdmin, "\n"));
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("SIGHUP: 1 tokens from")) << daemon_->log();
+  ASSERT_TRUE(LogSays("tokens_reloaded tokens=1 ")) << daemon_->log();
   EXPECT_EQ(reader->ListSessions().status().code(), absl::StatusCode::kUnauthenticated);
   EXPECT_TRUE(daemon_->Running());
   EXPECT_EQ(daemon_->Stop(), 0);
@@ -479,7 +482,7 @@ TEST_F(AuthTest, ARenewedCertificateIsServedWithoutARestart) {
   std::filesystem::rename(dir_ + "/new.key", tls_.server_key);
   std::filesystem::rename(dir_ + "/new.pem", tls_.server_cert);
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("SIGHUP: the TLS files are in use")) << daemon_->log();
+  ASSERT_TRUE(LogSays("tls_reloaded ")) << daemon_->log();
   ClientOptions options;
   options.address = daemon_->address();
   options.timeout = absl::Seconds(1);
@@ -492,7 +495,7 @@ TEST_F(AuthTest, ARenewedCertificateIsServedWithoutARestart) {
   // also after gRPC's next look at the files.
   Write(tls_.server_cert, "not a certificate\n");
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("SIGHUP: the TLS files in use stay: --tls_cert")) << daemon_->log();
+  ASSERT_TRUE(LogSays("tls_reload_failed cause=\"--tls_cert")) << daemon_->log();
   std::this_thread::sleep_for(std::chrono::milliseconds(2500));
   EXPECT_TRUE(Client::Connect(options).ok());
 }

@@ -343,7 +343,7 @@ TEST_F(ServiceTest, SigtermEndsStreamsAtTheirNextMessageAndStopsOnceNoCallIsOpen
   std::thread stopper([&] { exit_status = daemon_->Stop(); });
   // The step after SIGTERM has arrived (the daemon's log says so) is not answered.
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
-  while (!absl::StrContains(daemon_->log().substr(log_before), "SIGTERM: draining streams") &&
+  while (!absl::StrContains(daemon_->log().substr(log_before), "stopping signal=SIGTERM") &&
          std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
@@ -391,7 +391,7 @@ TEST_F(ServiceTest, SigtermCancelsTheStreamsStillOpenAfterTheDrainTimeout) {
   auto stream = RestartWithAnEpisodeOpen({"--drain_timeout_s", "1"}, &context, &next);
   ASSERT_NE(stream, nullptr);
   EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();  // the robot sends nothing more
-  EXPECT_THAT(daemon_->log(), HasSubstr("calls still open after 1s are cancelled"));
+  EXPECT_THAT(daemon_->log(), HasSubstr("drain_timed_out after=1s"));
   EXPECT_FALSE(stream->Finish().ok());
   Start();
   EXPECT_EQ(Stats("p").memory_samples(), 2u);

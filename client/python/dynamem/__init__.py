@@ -11,7 +11,8 @@ agents per session, for robots and simulators on the network.
 See docs/python.md. The API's messages and enums are dynamem.v1 (generated at build time).
 """
 
-from dynamem.client import ActResult, Client, LeadIns, Predictions
+from dynamem._version import API_MAJOR, API_MINOR, __version__
+from dynamem.client import ActResult, Client, LeadIns, Predictions, version_mismatch
 from dynamem.control_loop import ControlLoop
 from dynamem.errors import Error, FieldViolation, is_stream_break
 from dynamem.options import SessionOptions
@@ -19,6 +20,9 @@ from dynamem.remote_agent import Episode, remote_agent
 from dynamem import v1
 
 __all__ = [
+    "API_MAJOR",
+    "API_MINOR",
+    "__version__",
     "ActResult",
     "Client",
     "ControlLoop",
@@ -31,4 +35,5 @@ __all__ = [
     "is_stream_break",
     "remote_agent",
     "v1",
+    "version_mismatch",
 ]

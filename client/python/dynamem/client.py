@@ -18,12 +18,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import sys
 from typing import Callable, Iterator, List, Optional, Sequence, Tuple, TypeVar, Union
 
 import grpc
 import numpy as np
 
-from dynamem import _calls
+from dynamem import _calls, _version
 from dynamem.control_loop import ControlLoop
 from dynamem.errors import Error, from_rpc_error
 from dynamem.options import SessionOptions
@@ -93,9 +94,14 @@ class Client:
         tls_cert: Union[bytes, str, None] = None,
         tls_key: Union[bytes, str, None] = None,
         timeout: float = 10.0,
+        warn_version_mismatch: bool = True,
     ) -> None:
         """Opens a channel to `address` (HOST:PORT) and waits up to `timeout` seconds until it
-        is connected: dynamem.Error UNAVAILABLE naming the address when it is not.
+        is connected: dynamem.Error UNAVAILABLE naming the address when it is not. Then asks
+        the daemon's GetServerInfo (kept as ``server_info``): another API major version than
+        this package's raises dynamem.Error FAILED_PRECONDITION; another daemon version or API
+        minor version is one warning line on stderr (unless `warn_version_mismatch` is False).
+        A daemon that refuses the call (a token it does not know) is not checked.
 
         Args:
           token: sent as ``authorization: Bearer <token>`` on every call.
@@ -148,6 +154,26 @@ class Client:
             raise Error(
                 grpc.StatusCode.UNAVAILABLE, f"cannot connect to dynamemd at {address} within {self._timeout:g} s"
             ) from None
+        self.server_info: Optional[pb.ServerInfo] = None
+        mismatch = ""
+        try:
+            self.server_info = self._unary(self._stub.GetServerInfo, pb.GetServerInfoRequest())
+        except Error as e:
+            if e.code == grpc.StatusCode.UNIMPLEMENTED:
+                mismatch = (
+                    f"dynamemd at {address} has no GetServerInfo: it is older than this client "
+                    f"({_version.__version__}, API {_version.API_MAJOR}.{_version.API_MINOR})"
+                )
+        else:
+            mismatch = version_mismatch(self.server_info, address)
+            if self.server_info.api_major != _version.API_MAJOR:
+                self._channel.close()
+                raise Error(
+                    grpc.StatusCode.FAILED_PRECONDITION,
+                    f"{mismatch}: another major version of the API, not compatible",
+                )
+        if mismatch and warn_version_mismatch:
+            print(f"dynamem: warning: {mismatch}", file=sys.stderr, flush=True)
 
     @property
     def address(self) -> str:
@@ -166,6 +192,10 @@ class Client:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def get_server_info(self) -> pb.ServerInfo:
+        """The daemon's versions, features and uptime (asked again)."""
+        return self._unary(self._stub.GetServerInfo, pb.GetServerInfoRequest())
 
     # Sessions.
 
@@ -387,6 +417,22 @@ class Client:
             return method(request, timeout=self._timeout, metadata=metadata)
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
+
+
+def version_mismatch(info: pb.ServerInfo, address: str) -> str:
+    """The line that says how `info` differs from this package's versions ("" when it does not),
+    worded as the C++ library's."""
+    if (info.version, info.api_major, info.api_minor) == (
+        _version.__version__,
+        _version.API_MAJOR,
+        _version.API_MINOR,
+    ):
+        return ""
+    return (
+        f"dynamemd at {address} is {info.version} ({info.api_package} API {info.api_major}."
+        f"{info.api_minor}); this client is {_version.__version__} (API {_version.API_MAJOR}."
+        f"{_version.API_MINOR})"
+    )
 
 
 def _float_array(field: str, values: Sequence) -> np.ndarray:
