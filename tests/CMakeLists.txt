@@ -42,7 +42,7 @@ add_dependencies(service_storm_test dynamemd)
 
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
 # and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3.
-foreach(name client control_loop session_file errors pendulum auth)
+foreach(name client control_loop session_file errors pendulum auth ingest)
   add_test(NAME python_${name}
     COMMAND /usr/bin/python3 -m unittest -v test_${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/client/python/tests)

@@ -15,6 +15,7 @@ from dynamem._version import API_MAJOR, API_MINOR, __version__
 from dynamem.client import ActResult, Client, LeadIns, Predictions, version_mismatch
 from dynamem.control_loop import ControlLoop
 from dynamem.errors import Error, FieldViolation, is_stream_break
+from dynamem.ingest_stream import IngestStream
 from dynamem.options import SessionOptions
 from dynamem.remote_agent import Episode, remote_agent
 from dynamem import v1
@@ -29,6 +30,7 @@ __all__ = [
     "Episode",
     "Error",
     "FieldViolation",
+    "IngestStream",
     "LeadIns",
     "Predictions",
     "SessionOptions",

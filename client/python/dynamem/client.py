@@ -27,6 +27,7 @@ import numpy as np
 from dynamem import _calls, _version
 from dynamem.control_loop import ControlLoop
 from dynamem.errors import Error, from_rpc_error
+from dynamem.ingest_stream import IngestStream
 from dynamem.options import SessionOptions
 from dynamem.session_file import SessionFileReader, SessionFileWriter
 from dynamem.v1 import dynamem_pb2 as pb
@@ -404,6 +405,21 @@ class Client:
         if first_step == 0:
             first_step = self.get_client(session, client_id).control_last_step + 1
         return ControlLoop(self._channel, self._address, self._timeout, self._metadata, session, client_id, first_step)
+
+    def ingest_stream(self, session: str, client_id: str, *, first_sequence: int = 0) -> IngestStream:
+        """Opens an Ingest stream into `session` under `client_id` (non-empty). first_sequence 0
+        (default): number the batches on after the last one the daemon accepted from client_id
+        (GetClient; NOT_FOUND for an unknown session then)."""
+        _calls.check_name("session", session)
+        if not _calls.check_name("client_id", client_id):
+            raise ValueError("client_id must be non-empty")
+        if isinstance(first_sequence, bool) or not isinstance(first_sequence, int) or first_sequence < 0:
+            raise ValueError(f"first_sequence must be an integer >= 0, got {first_sequence!r}")
+        if first_sequence == 0:
+            first_sequence = self.get_client(session, client_id).ingest_last_sequence + 1
+        return IngestStream(
+            self._channel, self._address, self._timeout, self._metadata, session, client_id, first_sequence
+        )
 
     # Internals.
 
