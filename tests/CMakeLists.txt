@@ -96,3 +96,10 @@ set_tests_properties(ops PROPERTIES
   LABELS python
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/tests;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 
+
+# The container's entrypoint and health check (deploy/docker/) without a container: Docker does
+# not run on the build machines.
+add_test(NAME docker_entrypoint_test
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/docker_entrypoint_test.sh ${PROJECT_SOURCE_DIR}
+          $<TARGET_FILE:dynamemd>)
+set_tests_properties(docker_entrypoint_test PROPERTIES LABELS e2e TIMEOUT 90)
