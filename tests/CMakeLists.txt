@@ -96,7 +96,6 @@ set_tests_properties(ops PROPERTIES
   LABELS python
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/tests;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 
-
 # The container's entrypoint and health check (deploy/docker/) without a container: Docker does
 # not run on the build machines.
 add_test(NAME docker_entrypoint_test
