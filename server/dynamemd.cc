@@ -3,9 +3,12 @@
 // SQLite file --db. --auth_tokens checks every call's bearer token; --tls_cert and --tls_key
 // serve TLS, --tls_client_ca requires client certificates (docs/security.md). An address beyond
 // loopback is refused without both, unless --insecure. SIGHUP re-reads the token file and
-// checks the certificate files. SIGINT and SIGTERM drain the streams, checkpoint every agent,
-// commit the store and exit 0. Flags may also come from a file: --flagfile=PATH, one
-// --flag=value per line. A flag or file that is wrong is one line on stderr and exit status 2.
+// checks the certificate files. The health service answers at once: "" (liveness) SERVING, and
+// dynamem.v1.Dynamem (readiness) SERVING once every session is loaded (docs/operations.md).
+// --log_format, --log_level and --metrics_address are the event log and the Prometheus endpoint.
+// SIGINT and SIGTERM drain the streams, checkpoint every agent, commit the store and exit 0.
+// Flags may also come from a file: --flagfile=PATH, one --flag=value per line. A flag or file that
+// is wrong is one line on stderr and exit status 2.
 #include <arpa/inet.h>
 #include <signal.h>
 
@@ -23,6 +26,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/generic/async_generic_service.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/impl/server_builder_option.h"
 #include "grpcpp/impl/server_builder_plugin.h"
@@ -83,6 +87,10 @@ ABSL_FLAG(std::string, metrics_address, "",
 
 namespace {
 
+// The health service's name for readiness: SERVING once every session is loaded and the API
+// is served ("" is liveness: SERVING from the start).
+constexpr char kReadiness[] = "dynamem.v1.Dynamem";
+
 int Fail(const absl::Status& status) {
   std::cerr << "dynamemd: " << status.message() << "\n";
   return 1;
@@ -131,6 +139,22 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
                                     return plugin->name() == "proto_server_reflection";
                                   }),
                    plugins->end());
+  }
+};
+
+// While the sessions load, every call but the health service's is UNAVAILABLE: retried by
+// the clients once the API's server has taken the address over.
+class Loading final : public grpc::CallbackGenericService {
+ public:
+  grpc::ServerGenericBidiReactor* CreateReactor(grpc::GenericCallbackServerContext*) override {
+    class Refused final : public grpc::ServerGenericBidiReactor {
+     public:
+      Refused() {
+        Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "dynamemd is loading its sessions"));
+      }
+      void OnDone() override { delete this; }
+    };
+    return new Refused;
   }
 };
 
@@ -266,12 +290,42 @@ int main(int argc, char** argv) {
   }
 
   const absl::Time start = absl::Now();
+  // Alive at once, ready once every session is loaded: until then only the health service
+  // answers on the address, the daemon SERVING and its API (kReadiness) NOT_SERVING.
+  grpc::EnableDefaultHealthCheckService(true);
+  int port = 0;
+  Loading refuse_while_loading;
+  std::unique_ptr<grpc::Server> loading;
+  {
+    grpc::ServerBuilder builder;
+    builder.RegisterCallbackGenericService(&refuse_while_loading);
+    builder.SetOption(std::make_unique<WithoutReflection>());
+    builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()), &port);
+    // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
+    // connections, each with its own database. Refuse instead ("cannot listen").
+    builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+    loading = builder.BuildAndStart();
+  }
+  if (loading == nullptr || port == 0) {
+    return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
+  }
+  loading->GetHealthCheckService()->SetServingStatus(kReadiness, false);
+  // With port 0 the system chose one: the address clients can use, and the API's server binds.
+  const std::string listening =
+      address.rfind("unix:", 0) == 0
+          ? address
+          : absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "loading",
+                    {{"address", listening}, {"db", store_options->path}});
   absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
       dynamem::server::Store::Open(*store_options);
   if (!store.ok()) return Fail(store.status());
   absl::StatusOr<std::unique_ptr<dynamem::server::SessionManager>> manager =
       dynamem::server::SessionManager::Open(store->get(), manager_options);
   if (!manager.ok()) return Fail(manager.status());
+  loading->Shutdown(std::chrono::system_clock::now());
+  loading->Wait();
+  loading.reset();
 
   auto service = std::make_unique<dynamem::server::DynamemService>(
       manager->get(), std::thread::hardware_concurrency(), authorizer.get());
@@ -282,17 +336,13 @@ int main(int argc, char** argv) {
   if (absl::GetFlag(FLAGS_reflection)) features.push_back("reflection");
   if (*tls != nullptr) features.push_back("tls");
   service->SetServerInfo(std::move(features), start);
-  grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
     builder.SetOption(std::make_unique<WithoutReflection>());
   }
-  int port = 0;
-  builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()), &port);
-  // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
-  // connections, each with its own database. Refuse instead ("cannot listen").
+  builder.AddListeningPort(listening, dynamem::server::ServerCredentials(tls->get()), &port);
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service.get());
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
@@ -304,9 +354,8 @@ int main(int argc, char** argv) {
   if (server == nullptr || port == 0) {
     return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
   }
+  server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
   daemon_metrics.Register(metrics, manager->get(), &rpc_metrics);
-  // With port 0 the system chose one: print the address clients can use.
-  const std::string listening = absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
   std::cout << "dynamemd: serving on " << listening << " (db " << store_options->path << ", "
             << (*manager)->List().size() << " sessions, "
             << (*tls == nullptr                       ? "plaintext"

@@ -62,7 +62,10 @@ grep -q '"event":"metrics_serving"' "${work}/log" || fail "DYNAMEM_METRICS_ADDRE
 [ -f "${work}/dynamem.db" ] || fail "no database at DYNAMEM_DB"
 
 out="$(/usr/bin/python3 "${healthcheck}" "${address}")" || fail "health check failed: ${out}"
-[ "${out}" = "dynamemd-healthcheck: ${address}: SERVING" ] || fail "health check said: ${out}"
+[ "${out}" = "dynamemd-healthcheck: ${address} 'dynamem.v1.Dynamem': SERVING" ] ||
+  fail "health check said: ${out}"
+out="$(/usr/bin/python3 "${healthcheck}" "${address}" "")" || fail "liveness failed: ${out}"
+[ "${out}" = "dynamemd-healthcheck: ${address} '': SERVING" ] || fail "liveness said: ${out}"
 
 kill -TERM "${pid}"
 set +e

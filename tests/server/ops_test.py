@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import random
 import re
 import shutil
 import subprocess
@@ -16,6 +17,8 @@ import unittest
 import urllib.error
 import urllib.request
 from typing import Dict, Tuple
+
+import grpc
 
 import dynamem
 import linear
@@ -148,6 +151,70 @@ class MetricsTest(unittest.TestCase):
         # Each event line opens with its UTC time.
         refused = next(l for l in log.splitlines() if "request_refused" in l)
         self.assertRegex(refused, r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z warning ")
+
+
+def health(channel: grpc.Channel, service: str) -> str:
+    """The health service's status of `service` ("" is the daemon's), or the call's error code."""
+    check = channel.unary_unary("/grpc.health.v1.Health/Check")
+    request = b"\x0a" + bytes([len(service)]) + service.encode() if service else b""
+    try:
+        answer = check(request, timeout=1)
+    except grpc.RpcError as e:
+        return e.code().name
+    return {b"\x08\x01": "SERVING", b"\x08\x02": "NOT_SERVING"}.get(answer, repr(answer))
+
+
+class HealthTest(unittest.TestCase):
+    def setUp(self) -> None:
+        self.directory = tempfile.mkdtemp(prefix="dynamem-ops-test-")
+        self.addCleanup(shutil.rmtree, self.directory, ignore_errors=True)
+
+    def test_alive_while_the_sessions_load_and_ready_once_they_are(self) -> None:
+        daemon = Dynamemd(self.directory)
+        self.addCleanup(daemon.close)
+        # 100000 transitions: the restart below takes long enough to be seen loading.
+        rng = random.Random(1)
+        rows = []
+        for _ in range(100000):
+            state = [rng.uniform(-10, 10), rng.uniform(-10, 10)]
+            action = rng.randrange(2)
+            rows.append((state, action, 0.0, linear.next_state(state, action).tolist()))
+        with dynamem.Client(daemon.address, timeout=30) as client:
+            client.create_session("lin", linear.options())
+            with client.ingest_stream("lin", "logger") as stream:
+                stream.send_all(rows, batch_size=5000)
+        self.assertEqual(daemon.stop(), 0)
+
+        log = open(daemon.log_path, "ab")
+        self.addCleanup(log.close)
+        process = subprocess.Popen(
+            [os.path.join(BIN, "dynamemd"), "--address", daemon.address, "--db",
+             os.path.join(self.directory, "dynamem.db")], stdout=log, stderr=subprocess.STDOUT)
+        self.addCleanup(process.kill)
+        seen = set()
+        deadline = time.monotonic() + 60
+        while True:
+            # A channel per probe, as a prober makes it: one kept open would wait out gRPC's
+            # reconnect backoff after the daemon's first refused connection.
+            with grpc.insecure_channel(daemon.address) as channel:
+                alive, ready = health(channel, ""), health(channel, "dynamem.v1.Dynamem")
+                if (alive, ready) == ("SERVING", "NOT_SERVING"):
+                    # Meanwhile the API's calls are refused, to be retried.
+                    with self.assertRaises(grpc.RpcError) as loading:
+                        channel.unary_unary("/dynamem.v1.Dynamem/GetServerInfo")(b"", timeout=1)
+                    self.assertEqual(loading.exception.code(), grpc.StatusCode.UNAVAILABLE)
+                    self.assertEqual(loading.exception.details(), "dynamemd is loading its sessions")
+            seen.add((alive, ready))
+            if ready == "SERVING":
+                break
+            self.assertIsNone(process.poll(), daemon.log())
+            self.assertLess(time.monotonic(), deadline, f"not ready within 60 s: {seen}")
+            time.sleep(0.005)
+        self.assertIn(("SERVING", "NOT_SERVING"), seen, daemon.log())
+        self.assertEqual(alive, "SERVING")
+        self.assertRegex(daemon.log(), r"info loading address=127\.0\.0\.1:\d+ ")
+        process.terminate()
+        self.assertEqual(process.wait(timeout=30), 0)
 
 
 class LogFlagsTest(unittest.TestCase):
