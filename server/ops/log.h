@@ -36,8 +36,9 @@ void ConfigureLogging(const LogOptions& options);
 
 using LogField = std::pair<absl::string_view, std::string>;
 
-// One line: `event` with `fields` in their order. Text quotes a value holding a space, a quote or
-// a control character (JSON's escapes); JSON writes every value as a string.
+// One line: `event` with `fields` in their order. Text quotes a value that is empty or holds a
+// space, a quote, an '=' or a control character (JSON's escapes); JSON writes every value as a
+// string.
 void Log(LogLevel level, absl::string_view event, absl::Span<const LogField> fields = {});
 
 // A status as a field value: its code and message ("UNAVAILABLE: disk full").
