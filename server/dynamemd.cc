@@ -3,9 +3,12 @@
 // SQLite file --db. --auth_tokens checks every call's bearer token; --tls_cert and --tls_key
 // serve TLS, --tls_client_ca requires client certificates (docs/security.md). An address beyond
 // loopback is refused without both, unless --insecure. SIGHUP re-reads the token file and
-// checks the certificate files. SIGINT and SIGTERM drain the streams, checkpoint every agent,
-// commit the store and exit 0. Flags may also come from a file: --flagfile=PATH, one
-// --flag=value per line. A flag or file that is wrong is one line on stderr and exit status 2.
+// checks the certificate files. The health service answers at once: "" (liveness) SERVING, and
+// dynamem.v1.Dynamem (readiness) SERVING once every session is loaded (docs/operations.md).
+// --log_format, --log_level and --metrics_address are the event log and the Prometheus endpoint.
+// SIGINT and SIGTERM drain the streams, checkpoint every agent, commit the store and exit 0.
+// Flags may also come from a file: --flagfile=PATH, one --flag=value per line. A flag or file that
+// is wrong is one line on stderr and exit status 2.
 #include <arpa/inet.h>
 #include <signal.h>
 
@@ -23,15 +26,22 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/generic/async_generic_service.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/impl/server_builder_option.h"
 #include "grpcpp/impl/server_builder_plugin.h"
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server.h"
 #include "grpcpp/server_builder.h"
+#include "grpcpp/support/server_interceptor.h"
 #include "proto/dynamem/v1/limits.h"
+#include "server/ops/log.h"
+#include "server/ops/metrics.h"
+#include "server/ops/metrics_server.h"
 #include "server/service/auth.h"
+#include "server/service/daemon_metrics.h"
 #include "server/service/dynamem_service.h"
+#include "server/service/rpc_metrics.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
@@ -64,7 +74,22 @@ ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
 
+// Operations: the event log and the metrics endpoint (docs/operations.md).
+ABSL_FLAG(std::string, log_format, "text",
+          "text: one line per event on stderr, 'TIME LEVEL EVENT key=value ...'; json: one JSON "
+          "object per line");
+ABSL_FLAG(std::string, log_level, "info",
+          "the least severe events logged: debug, info, warning (refused requests, failed "
+          "reloads), error or off");
+ABSL_FLAG(std::string, metrics_address, "",
+          "HOST:PORT to serve Prometheus metrics on, at /metrics over plain HTTP (port 0 picks "
+          "one and logs it). Default: none");
+
 namespace {
+
+// The health service's name for readiness: SERVING once every session is loaded and the API
+// is served ("" is liveness: SERVING from the start).
+constexpr char kReadiness[] = "dynamem.v1.Dynamem";
 
 int Fail(const absl::Status& status) {
   std::cerr << "dynamemd: " << status.message() << "\n";
@@ -117,27 +142,62 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
   }
 };
 
+// While the sessions load, every call but the health service's is UNAVAILABLE: retried by
+// the clients once the API's server has taken the address over.
+class Loading final : public grpc::CallbackGenericService {
+ public:
+  grpc::ServerGenericBidiReactor* CreateReactor(grpc::GenericCallbackServerContext*) override {
+    class Refused final : public grpc::ServerGenericBidiReactor {
+     public:
+      Refused() {
+        Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "dynamemd is loading its sessions"));
+      }
+      void OnDone() override { delete this; }
+    };
+    return new Refused;
+  }
+};
+
 // SIGHUP: the token file again (a broken one keeps the rules in force) and a check of the
-// certificate files, which gRPC re-reads on its own. One line each.
+// certificate files, which gRPC re-reads on its own. One event each.
 void Reload(dynamem::server::Authorizer* authorizer, dynamem::server::TlsFiles* tls) {
+  using dynamem::ops::Log;
+  using dynamem::ops::LogLevel;
   if (authorizer != nullptr) {
     absl::StatusOr<size_t> tokens = authorizer->Reload();
     if (tokens.ok()) {
-      std::cerr << "dynamemd: SIGHUP: " << *tokens << " tokens from " << authorizer->path()
-                << std::endl;
+      Log(LogLevel::kInfo, "tokens_reloaded",
+          {{"tokens", absl::StrCat(*tokens)}, {"file", authorizer->path()}});
     } else {
-      std::cerr << "dynamemd: SIGHUP: the previous tokens stay: " << tokens.status().message()
-                << std::endl;
+      Log(LogLevel::kWarning, "tokens_reload_failed",
+          {{"file", authorizer->path()},
+           {"cause", std::string(tokens.status().message())},
+           {"kept", "the previous tokens"}});
     }
   }
   if (tls != nullptr) {
     if (absl::Status s = tls->Reload(); s.ok()) {
-      std::cerr << "dynamemd: SIGHUP: the TLS files are in use (new connections within "
-                << absl::FormatDuration(tls->options().refresh) << ")" << std::endl;
+      Log(LogLevel::kInfo, "tls_reloaded",
+          {{"new_connections_within", absl::FormatDuration(tls->options().refresh)}});
     } else {
-      std::cerr << "dynamemd: SIGHUP: the TLS files in use stay: " << s.message() << std::endl;
+      Log(LogLevel::kWarning, "tls_reload_failed",
+          {{"cause", std::string(s.message())}, {"kept", "the TLS files in use"}});
     }
   }
+}
+
+// The event log's options from --log_format and --log_level.
+absl::StatusOr<dynamem::ops::LogOptions> LogOptionsFromFlags() {
+  dynamem::ops::LogOptions options;
+  absl::StatusOr<dynamem::ops::LogFormat> format =
+      dynamem::ops::ParseLogFormat(absl::GetFlag(FLAGS_log_format), "--log_format");
+  if (!format.ok()) return format.status();
+  absl::StatusOr<dynamem::ops::LogLevel> level =
+      dynamem::ops::ParseLogLevel(absl::GetFlag(FLAGS_log_level), "--log_level");
+  if (!level.ok()) return level.status();
+  options.format = *format;
+  options.level = *level;
+  return options;
 }
 
 absl::StatusOr<dynamem::server::StoreOptions> StoreOptionsFromFlags() {
@@ -169,6 +229,9 @@ int main(int argc, char** argv) {
       "dynamemd [--address HOST:PORT] [--db PATH] [--durability normal|full] ...: the dynamem "
       "daemon (see --helpfull for every flag)");
   absl::ParseCommandLine(argc, argv);
+  absl::StatusOr<dynamem::ops::LogOptions> log_options = LogOptionsFromFlags();
+  if (!log_options.ok()) return Refuse(log_options.status());
+  dynamem::ops::ConfigureLogging(*log_options);
 
   // The signals are taken by a thread of ours (sigwait), so every other thread blocks them.
   sigset_t signals;
@@ -198,6 +261,25 @@ int main(int argc, char** argv) {
 
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
+
+  // The metrics endpoint answers from the start; the collectors join it once the sessions are
+  // loaded. Every call is counted (and an error logged) whether or not it is served.
+  dynamem::server::RpcMetrics rpc_metrics;
+  dynamem::server::DaemonMetrics daemon_metrics;
+  store_options->on_commit = [&daemon_metrics](absl::Duration commit, size_t rows) {
+    daemon_metrics.OnCommit(commit, rows);
+  };
+  dynamem::ops::MetricsRegistry metrics;
+  std::unique_ptr<dynamem::ops::MetricsServer> metrics_server;
+  if (const std::string at = absl::GetFlag(FLAGS_metrics_address); !at.empty()) {
+    absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> started =
+        dynamem::ops::MetricsServer::Start(at, "--metrics_address", &metrics);
+    if (absl::IsInvalidArgument(started.status())) return Refuse(started.status());
+    if (!started.ok()) return Fail(started.status());
+    metrics_server = *std::move(started);
+    dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "metrics_serving",
+                      {{"address", metrics_server->address()}, {"path", "/metrics"}});
+  }
   dynamem::server::SessionManagerOptions manager_options;
   const int interval = absl::GetFlag(FLAGS_checkpoint_interval_s);
   if (interval < 1) return Fail(absl::InvalidArgumentError("--checkpoint_interval_s must be >= 1"));
@@ -208,36 +290,72 @@ int main(int argc, char** argv) {
   }
 
   const absl::Time start = absl::Now();
+  // Alive at once, ready once every session is loaded: until then only the health service
+  // answers on the address, the daemon SERVING and its API (kReadiness) NOT_SERVING.
+  grpc::EnableDefaultHealthCheckService(true);
+  int port = 0;
+  Loading refuse_while_loading;
+  std::unique_ptr<grpc::Server> loading;
+  {
+    grpc::ServerBuilder builder;
+    builder.RegisterCallbackGenericService(&refuse_while_loading);
+    builder.SetOption(std::make_unique<WithoutReflection>());
+    builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()), &port);
+    // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
+    // connections, each with its own database. Refuse instead ("cannot listen").
+    builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+    loading = builder.BuildAndStart();
+  }
+  if (loading == nullptr || port == 0) {
+    return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
+  }
+  loading->GetHealthCheckService()->SetServingStatus(kReadiness, false);
+  // With port 0 the system chose one: the address clients can use, and the API's server binds.
+  const std::string listening =
+      address.rfind("unix:", 0) == 0
+          ? address
+          : absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "loading",
+                    {{"address", listening}, {"db", store_options->path}});
   absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
       dynamem::server::Store::Open(*store_options);
   if (!store.ok()) return Fail(store.status());
   absl::StatusOr<std::unique_ptr<dynamem::server::SessionManager>> manager =
       dynamem::server::SessionManager::Open(store->get(), manager_options);
   if (!manager.ok()) return Fail(manager.status());
+  loading->Shutdown(std::chrono::system_clock::now());
+  loading->Wait();
+  loading.reset();
 
   auto service = std::make_unique<dynamem::server::DynamemService>(
       manager->get(), std::thread::hardware_concurrency(), authorizer.get());
-  grpc::EnableDefaultHealthCheckService(true);
+  std::vector<std::string> features;
+  if (authorizer != nullptr) features.push_back("auth");
+  if (metrics_server != nullptr) features.push_back("metrics");
+  if (*tls != nullptr && !(*tls)->options().client_ca.empty()) features.push_back("mutual_tls");
+  if (absl::GetFlag(FLAGS_reflection)) features.push_back("reflection");
+  if (*tls != nullptr) features.push_back("tls");
+  service->SetServerInfo(std::move(features), start);
   grpc::ServerBuilder builder;
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
     builder.SetOption(std::make_unique<WithoutReflection>());
   }
-  int port = 0;
-  builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()), &port);
-  // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
-  // connections, each with its own database. Refuse instead ("cannot listen").
+  builder.AddListeningPort(listening, dynamem::server::ServerCredentials(tls->get()), &port);
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service.get());
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(rpc_metrics.InterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   builder.SetMaxReceiveMessageSize(dynamem::v1::kMaxMessageBytes);
   builder.SetMaxSendMessageSize(dynamem::v1::kMaxMessageBytes);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
   }
-  // With port 0 the system chose one: print the address clients can use.
-  const std::string listening = absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
+  server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
+  daemon_metrics.Register(metrics, manager->get(), &rpc_metrics);
   std::cout << "dynamemd: serving on " << listening << " (db " << store_options->path << ", "
             << (*manager)->List().size() << " sessions, "
             << (*tls == nullptr                       ? "plaintext"
@@ -245,6 +363,11 @@ int main(int argc, char** argv) {
                                                       : "mutual TLS")
             << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "started",
+                    {{"address", listening},
+                     {"db", store_options->path},
+                     {"sessions", absl::StrCat((*manager)->List().size())},
+                     {"ready_in", absl::FormatDuration(absl::Now() - start)}});
 
   int signal_number = 0;
   while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
@@ -252,26 +375,30 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
-  std::cout << "dynamemd: " << (signal_number == SIGINT ? "SIGINT" : "SIGTERM")
-            << ": draining streams" << std::endl;
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopping",
+                    {{"signal", signal_number == SIGINT ? "SIGINT" : "SIGTERM"},
+                     {"drain_timeout",
+                      absl::FormatDuration(absl::Seconds(absl::GetFlag(FLAGS_drain_timeout_s)))}});
   // The streams get the drain timeout to end; then the server stops at once, cancelling what is
   // left: a deadline given to Shutdown instead would be waited out whenever a client is still
   // connected, even one with no call open.
   const absl::Duration drain = absl::Seconds(absl::GetFlag(FLAGS_drain_timeout_s));
   if (!service->AwaitNoCalls(drain)) {
-    std::cout << "dynamemd: calls still open after " << absl::FormatDuration(drain)
-              << " are cancelled" << std::endl;
+    dynamem::ops::Log(dynamem::ops::LogLevel::kWarning, "drain_timed_out",
+                      {{"after", absl::FormatDuration(drain)}, {"open_calls", "cancelled"}});
   }
   server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
   server.reset();
   service.reset();  // the learning of the last answered steps runs here
+  metrics_server.reset();
   absl::Status checkpointed = (*manager)->CheckpointAll();
   absl::Status flushed = (*store)->Flush();
   manager->reset();
   store->reset();
   if (!checkpointed.ok()) return Fail(checkpointed);
   if (!flushed.ok()) return Fail(flushed);
-  std::cout << "dynamemd: checkpointed and committed; bye" << std::endl;
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopped",
+                    {{"checkpointed", "every session"}, {"committed", "the store"}});
   return 0;
 }

@@ -42,7 +42,7 @@ add_dependencies(service_storm_test dynamemd)
 
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
 # and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3.
-foreach(name client control_loop session_file errors pendulum auth)
+foreach(name client control_loop session_file errors pendulum auth ingest)
   add_test(NAME python_${name}
     COMMAND /usr/bin/python3 -m unittest -v test_${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/client/python/tests)
@@ -84,3 +84,21 @@ if(NOT DYNAMEM_SANITIZE)
             ${PROJECT_BINARY_DIR})
   set_tests_properties(install_test PROPERTIES LABELS e2e TIMEOUT 300)
 endif()
+
+# The daemon's operations side (tests/server/ops_test.py): the metrics endpoint checked by
+# promtool (Debian's prometheus; the test skips without it) and the event log, through the real
+# dynamemd and the Python client.
+add_test(NAME ops
+  COMMAND /usr/bin/python3 -m unittest -v ops_test
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/server)
+set_tests_properties(ops PROPERTIES
+  TIMEOUT 120
+  LABELS python
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/tests;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
+
+# The container's entrypoint and health check (deploy/docker/) without a container: Docker does
+# not run on the build machines.
+add_test(NAME docker_entrypoint_test
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/docker_entrypoint_test.sh ${PROJECT_SOURCE_DIR}
+          $<TARGET_FILE:dynamemd>)
+set_tests_properties(docker_entrypoint_test PROPERTIES LABELS e2e TIMEOUT 90)
