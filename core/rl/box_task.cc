@@ -154,21 +154,29 @@ bool BoxTask::IsTerminal(absl::Span<const double> state) const {
   return InGoal(state) || IsFailure(state);
 }
 
-double BoxTask::Reward(absl::Span<const double> state, int action,
-                       absl::Span<const double> next_state) const {
-  const KnownReward& reward = options_.reward;
+double ChargeKnownReward(const KnownReward& reward, const StateSpace& space,
+                         absl::Span<const double> u, absl::Span<const double> next_state,
+                         bool in_goal, bool failure) {
   if (reward.kind == RewardKind::kLearned) return 0.0;
-  if (reward.failure.has_value() && IsFailure(next_state)) return *reward.failure;
-  if (reward.goal.has_value() && InGoal(next_state)) return *reward.goal;
+  if (reward.failure.has_value() && failure) return *reward.failure;
+  if (reward.goal.has_value() && in_goal) return *reward.goal;
   if (reward.kind == RewardKind::kConstant) return reward.step;
+  assert(static_cast<int>(reward.state_weights.size()) == space.dim());
+  assert(reward.action_weights.size() == u.size());
   double cost = 0.0;
-  for (int d = 0; d < state_dim(); ++d) {
-    const double x = state_space().Wrap(d, next_state[d]);
+  for (int d = 0; d < space.dim(); ++d) {
+    const double x = space.Wrap(d, next_state[d]);
     cost += reward.state_weights[d] * x * x;
   }
-  const absl::Span<const double> u = this->action(action);
   for (size_t j = 0; j < u.size(); ++j) cost += reward.action_weights[j] * u[j] * u[j];
   return -cost;
+}
+
+double BoxTask::Reward(absl::Span<const double> state, int action,
+                       absl::Span<const double> next_state) const {
+  if (options_.reward.kind == RewardKind::kLearned) return 0.0;
+  return ChargeKnownReward(options_.reward, state_space(), this->action(action), next_state,
+                           InGoal(next_state), IsFailure(next_state));
 }
 
 }  // namespace dynamem

@@ -57,6 +57,14 @@ struct KnownReward {
   absl::Status Validate(int state_dim, int action_dim) const;
 };
 
+// `reward`'s value for a transition by the action of input vector `u` into `next_state`, given
+// whether next_state lies in a goal box and outside the safe box (the failure reward first):
+// what BoxTask and RemoteTask charge. 0 for RewardKind::kLearned. `reward` is valid for `space`
+// and u (asserted).
+double ChargeKnownReward(const KnownReward& reward, const StateSpace& space,
+                         absl::Span<const double> u, absl::Span<const double> next_state,
+                         bool in_goal, bool failure);
+
 struct BoxTaskOptions {
   StateSpace space;  // required (StateSpace::Validate)
   // The discrete actions, one input vector each: required, >= 1, all of one length >= 1, finite.

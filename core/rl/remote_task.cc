@@ -19,7 +19,10 @@ double WrapInto(double x, double lower, double upper) {
 RemoteTask::RemoteTask(const RemoteTaskOptions& options)
     : Task(options.space, options.actions, std::numeric_limits<int>::max()),
       goal_lower_(options.goal_lower),
-      goal_upper_(options.goal_upper) {}
+      goal_upper_(options.goal_upper),
+      goals_(options.goals),
+      safe_(options.safe),
+      reward_(options.reward) {}
 
 void RemoteTask::Start(std::mt19937_64& rng, absl::Span<double> state) const {
   for (int d = 0; d < state_dim(); ++d) {
@@ -29,10 +32,15 @@ void RemoteTask::Start(std::mt19937_64& rng, absl::Span<double> state) const {
 
 double RemoteTask::Reward(absl::Span<const double> state, int action,
                           absl::Span<const double> next_state) const {
-  return 0.0;
+  if (reward_.kind == RewardKind::kLearned) return 0.0;
+  return ChargeKnownReward(reward_, state_space(), this->action(action), next_state,
+                           InGoal(next_state), IsFailure(next_state));
 }
 
-bool RemoteTask::IsTerminal(absl::Span<const double> state) const {
+bool RemoteTask::InGoal(absl::Span<const double> state) const {
+  for (const StateBox& goal : goals_) {
+    if (goal.Contains(state_space(), state)) return true;
+  }
   if (goal_lower_.empty()) return false;
   const StateSpace& space = state_space();
   for (int d = 0; d < state_dim(); ++d) {
@@ -41,6 +49,14 @@ bool RemoteTask::IsTerminal(absl::Span<const double> state) const {
     if (!(x > goal_lower_[d] && x < goal_upper_[d])) return false;
   }
   return true;
+}
+
+bool RemoteTask::IsFailure(absl::Span<const double> state) const {
+  return !safe_.lower.empty() && !safe_.Contains(state_space(), state);
+}
+
+bool RemoteTask::IsTerminal(absl::Span<const double> state) const {
+  return InGoal(state) || IsFailure(state);
 }
 
 absl::StatusOr<SessionConfig> MakeSessionConfig(const Task& task, std::vector<std::string> names,

@@ -1,7 +1,7 @@
 // RemoteTask: the task of a system that runs at a client (a robot, a remote simulator): a host
-// knows its state space, actions and optional goal box, not its dynamics, reward or start
-// state. SessionConfig: everything a host builds a learning session from. Plain values;
-// RemoteTask is immutable and thread-safe.
+// knows its state space, actions, optional goal boxes and safe box and, when declared, its
+// reward; not its dynamics nor its start state. SessionConfig: everything a host builds a
+// learning session from. Plain values; RemoteTask is immutable and thread-safe.
 #ifndef DYNAMEM_CORE_RL_REMOTE_TASK_H_
 #define DYNAMEM_CORE_RL_REMOTE_TASK_H_
 
@@ -13,6 +13,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "core/rl/agent_factory.h"
+#include "core/rl/box_task.h"
 #include "core/rl/learned_model.h"
 #include "core/rl/task.h"
 
@@ -29,10 +30,16 @@ struct RemoteTaskOptions {
   // is terminal.
   std::vector<double> goal_lower;
   std::vector<double> goal_upper;
+  // Further goal boxes, closed (StateBox; a bound may be infinite). Default none.
+  std::vector<StateBox> goals;
+  // Leaving this closed box is a failure; empty (default): no failure region.
+  StateBox safe;
+  // The reward when the session declares it; kLearned (default): the model predicts it.
+  KnownReward reward;
 };
 
 // Start writes the middle of the state space (only an Environment calls it, and a host has
-// none); Reward returns 0 (a host predicts the reward with its model).
+// none); Reward is the declared reward (ChargeKnownReward), 0 when it is learned.
 class RemoteTask final : public Task {
  public:
   // The options are checked by their producer (proto/convert/options.h).
@@ -41,12 +48,20 @@ class RemoteTask final : public Task {
   void Start(std::mt19937_64& rng, absl::Span<double> state) const override;
   double Reward(absl::Span<const double> state, int action,
                 absl::Span<const double> next_state) const override;
-  // Inside the open goal box, periodic dimensions wrapped into [lower, upper) first.
+  // In a goal box or outside the safe box, periodic dimensions wrapped into [lower, upper)
+  // first.
   bool IsTerminal(absl::Span<const double> state) const override;
+  bool InGoal(absl::Span<const double> state) const;
+  bool IsFailure(absl::Span<const double> state) const;
+  // True unless the reward is learned (LearnedModelOptions::known_reward).
+  bool reward_known() const { return reward_.kind != RewardKind::kLearned; }
 
  private:
   std::vector<double> goal_lower_;
   std::vector<double> goal_upper_;
+  std::vector<StateBox> goals_;
+  StateBox safe_;
+  KnownReward reward_;
 };
 
 // A hosted session: its task, its LLR model's options (used for the session's own model when

@@ -63,7 +63,7 @@ absl::StatusOr<AgentConfig> NewSessionAgentConfig(AgentKind kind, const Task& ta
   config.model.learn_termination = true;
   config.model.clamp_reward = true;
   config.dyna.start = PlanningStart::kVisited;
-  config.dyna.perturbation = 0.05;
+  config.dyna.perturbation = kDefaultPlanningPerturbation;
   if (UsesLearnedModel(kind)) config.td.alpha = kModelBasedAlpha;
   return config;
 }

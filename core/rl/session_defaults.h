@@ -48,11 +48,16 @@ std::vector<double> TileWidths(const StateSpace& space, const TileCodedQOptions&
 // (docs/results-learning.md, "Classic control with the defaults of new sessions").
 inline constexpr double kModelBasedAlpha = 0.4;
 
+// The noise of Dyna's planning states in new sessions, a fraction of each dimension's extent
+// (DynaOptions::perturbation): 0.05. On the cart-pole, Dyna without noise or with 1% never
+// balances in 9 of 10 runs, and 10% learned slower at alpha 0.2.
+inline constexpr double kDefaultPlanningPerturbation = 0.05;
+
 // The configuration of `kind` on `task` for a new session: AgentConfig{} (the thesis') with
 // DefaultTileCoding, K = DefaultK, the tile interval limit (TileWidths), termination learned,
 // predicted rewards clamped to the observed range, Dyna planning from visited states perturbed
-// by 5% of each extent (on the cart-pole, Dyna without noise or with 1% never balances in 9 of
-// 10 runs, 10% learned slower at alpha 0.2; uniform planning is 3 times slower) and, for dyna,
+// by kDefaultPlanningPerturbation (uniform planning is 3 times slower on the cart-pole) and,
+// for dyna,
 // ps and ladyna, alpha = kModelBasedAlpha. The caller sets the seeds, and model.known_reward
 // when the task's reward is known (BoxTask::reward_known). INVALID_ARGUMENT as
 // DefaultTileCoding.

@@ -22,6 +22,7 @@ constexpr int kMaxActionDim = 64;
 constexpr size_t kMaxDimensionNameBytes = 64;
 constexpr size_t kMaxNameBytes = 128;
 constexpr uint64_t kMaxCapacity = uint64_t{1} << 31;
+constexpr int kMaxGoals = 64;
 
 absl::Status Invalid(absl::string_view field, absl::string_view what) {
   return InvalidField(field, what);
@@ -134,6 +135,113 @@ absl::Status CheckGoal(const v1::Box& goal, int state_dim) {
   return absl::OkStatus();
 }
 
+// A closed box of `field` (bounds may be infinite, not NaN), or none when both sides are empty
+// and `optional`.
+absl::StatusOr<StateBox> MakeClosedBox(const v1::Box& box, int state_dim, absl::string_view field) {
+  StateBox out;
+  if (box.lower_size() != state_dim || box.upper_size() != state_dim) {
+    return Invalid(field, absl::StrCat("needs ", state_dim,
+                                       " lower and upper bounds (one per state dimension), got ",
+                                       box.lower_size(), " and ", box.upper_size()));
+  }
+  for (int d = 0; d < state_dim; ++d) {
+    if (std::isnan(box.lower(d)) || std::isnan(box.upper(d)) || !(box.lower(d) <= box.upper(d))) {
+      return Invalid(field,
+                     absl::StrCat("needs lower[", d, "] <= upper[", d, "] (inf allowed), got ",
+                                  box.lower(d), " and ", box.upper(d)));
+    }
+  }
+  out.lower.assign(box.lower().begin(), box.lower().end());
+  out.upper.assign(box.upper().begin(), box.upper().end());
+  return out;
+}
+
+// options.goals and options.safe into `task`.
+absl::Status MakeBoxes(const v1::SessionOptions& options, int state_dim, RemoteTaskOptions* task) {
+  if (options.goals_size() > kMaxGoals) {
+    return Invalid("options.goals",
+                   absl::StrCat("has ", options.goals_size(), " boxes, at most ", kMaxGoals));
+  }
+  for (int g = 0; g < options.goals_size(); ++g) {
+    absl::StatusOr<StateBox> box =
+        MakeClosedBox(options.goals(g), state_dim, absl::StrCat("options.goals[", g, "]"));
+    if (!box.ok()) return box.status();
+    task->goals.push_back(*std::move(box));
+  }
+  if (options.safe().lower_size() == 0 && options.safe().upper_size() == 0) {
+    return absl::OkStatus();
+  }
+  absl::StatusOr<StateBox> safe = MakeClosedBox(options.safe(), state_dim, "options.safe");
+  if (!safe.ok()) return safe.status();
+  task->safe = *std::move(safe);
+  return absl::OkStatus();
+}
+
+absl::Status MakeWeights(const google::protobuf::RepeatedField<double>& values, int dim,
+                         absl::string_view field, std::vector<double>* out) {
+  if (values.size() != dim) {
+    return Invalid(field, absl::StrCat("needs ", dim, " entries, got ", values.size()));
+  }
+  for (int i = 0; i < values.size(); ++i) {
+    if (!std::isfinite(values[i]) || values[i] < 0) {
+      return Invalid(absl::StrCat(field, "[", i, "]"),
+                     absl::StrCat("must be finite and >= 0, got ", values[i]));
+    }
+  }
+  out->assign(values.begin(), values.end());
+  return absl::OkStatus();
+}
+
+// options.reward: learned when unset.
+absl::StatusOr<KnownReward> MakeReward(const v1::SessionOptions& options, int state_dim,
+                                       int action_dim) {
+  KnownReward reward;
+  if (!options.has_reward()) return reward;
+  const v1::DeclaredReward& r = options.reward();
+  switch (r.form_case()) {
+    case v1::DeclaredReward::kConstant:
+      reward.kind = RewardKind::kConstant;
+      if (!std::isfinite(r.constant().step())) {
+        return Invalid("options.reward.constant.step",
+                       absl::StrCat("must be finite, got ", r.constant().step()));
+      }
+      reward.step = r.constant().step();
+      break;
+    case v1::DeclaredReward::kQuadratic:
+      reward.kind = RewardKind::kQuadratic;
+      if (absl::Status s =
+              MakeWeights(r.quadratic().state_weights(), state_dim,
+                          "options.reward.quadratic.state_weights", &reward.state_weights);
+          !s.ok()) {
+        return s;
+      }
+      if (absl::Status s =
+              MakeWeights(r.quadratic().action_weights(), action_dim,
+                          "options.reward.quadratic.action_weights", &reward.action_weights);
+          !s.ok()) {
+        return s;
+      }
+      break;
+    case v1::DeclaredReward::FORM_NOT_SET:
+      return Invalid("options.reward", "needs constant or quadratic (or leave it unset)");
+  }
+  if (r.has_goal_reward()) {
+    if (!std::isfinite(r.goal_reward())) {
+      return Invalid("options.reward.goal_reward",
+                     absl::StrCat("must be finite, got ", r.goal_reward()));
+    }
+    reward.goal = r.goal_reward();
+  }
+  if (r.has_failure_reward()) {
+    if (!std::isfinite(r.failure_reward())) {
+      return Invalid("options.reward.failure_reward",
+                     absl::StrCat("must be finite, got ", r.failure_reward()));
+    }
+    reward.failure = r.failure_reward();
+  }
+  return reward;
+}
+
 // Scale factors, one per dimension, or none (unscaled).
 absl::Status MakeScales(absl::string_view field,
                         const google::protobuf::RepeatedField<double>& values, int dim,
@@ -183,6 +291,9 @@ absl::Status MakeIntervalLimits(const v1::ModelOptions& m, int state_dim,
 absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, int state_dim,
                                                      int action_dim) {
   LearnedModelOptions model;
+  model.k = DefaultK(state_dim, action_dim);
+  model.learn_termination = !m.has_learn_termination() || m.learn_termination();
+  model.clamp_reward = !m.has_clamp_reward() || m.clamp_reward();
   if (m.has_k()) {
     if (m.k() < 3 || m.k() > 4096) {
       return Invalid("options.model.k", absl::StrCat("must be in [3, 4096], got ", m.k()));
@@ -286,7 +397,8 @@ absl::Status MakeRule(const v1::AgentOptions& a, AgentKind kind, TdAgentOptions*
 }
 
 // alpha, gamma, the exploration schedule and the planning budget.
-absl::Status MakeTdOptions(const v1::AgentOptions& a, TdAgentOptions* td) {
+absl::Status MakeTdOptions(const v1::AgentOptions& a, AgentKind kind, TdAgentOptions* td) {
+  if (UsesLearnedModel(kind)) td->alpha = kModelBasedAlpha;
   if (a.has_alpha()) {
     if (absl::Status s = CheckIn("options.agent.alpha", a.alpha(), 0, true, 1, false); !s.ok()) {
       return s;
@@ -452,6 +564,31 @@ absl::Status MakePsOptions(const v1::PrioritizedSweepingOptions& ps,
   return absl::OkStatus();
 }
 
+absl::Status MakeDynaOptions(const v1::AgentOptions& a, DynaOptions* dyna) {
+  switch (a.planning_start()) {
+    case v1::PLANNING_START_UNSPECIFIED:
+    case v1::PLANNING_START_VISITED:
+      dyna->start = PlanningStart::kVisited;
+      break;
+    case v1::PLANNING_START_UNIFORM:
+      dyna->start = PlanningStart::kUniform;
+      break;
+    default:
+      return Invalid("options.agent.planning_start",
+                     absl::StrCat("is not a known PlanningStart: ", a.planning_start()));
+  }
+  dyna->perturbation = kDefaultPlanningPerturbation;
+  if (a.has_planning_perturbation()) {
+    if (absl::Status s = CheckIn("options.agent.planning_perturbation", a.planning_perturbation(),
+                                 0, false, 1, false);
+        !s.ok()) {
+      return s;
+    }
+    dyna->perturbation = a.planning_perturbation();
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state_dim,
                                             int num_actions, const LearnedModelOptions& model) {
   AgentConfig config;
@@ -462,12 +599,13 @@ absl::StatusOr<AgentConfig> MakeAgentConfig(const v1::AgentOptions& a, int state
   if (absl::Status s = MakeRule(a, config.kind, &config.td); !s.ok()) return s;
   // An empty options.model.interval_limit means no limit, for every algorithm.
   config.limit = IntervalLimit::kNone;
-  if (absl::Status s = MakeTdOptions(a, &config.td); !s.ok()) return s;
+  if (absl::Status s = MakeTdOptions(a, config.kind, &config.td); !s.ok()) return s;
   if (absl::Status s = MakeTileCoding(a.tile_coding(), state_dim, num_actions, &config.q);
       !s.ok()) {
     return s;
   }
   if (absl::Status s = MakePsOptions(a.prioritized_sweeping(), &config.ps); !s.ok()) return s;
+  if (absl::Status s = MakeDynaOptions(a, &config.dyna); !s.ok()) return s;
   const uint64_t seed = a.has_seed() ? a.seed() : 1;
   config.q.seed = seed;  // the value function uses seed and seed + 1
   config.td.seed = seed + 2;
@@ -521,12 +659,35 @@ void WriteTask(const RemoteTaskOptions& task, v1::SessionOptions* options) {
   }
   options->mutable_goal()->mutable_lower()->Add(task.goal_lower.begin(), task.goal_lower.end());
   options->mutable_goal()->mutable_upper()->Add(task.goal_upper.begin(), task.goal_upper.end());
+  for (const StateBox& goal : task.goals) {
+    v1::Box* box = options->add_goals();
+    box->mutable_lower()->Add(goal.lower.begin(), goal.lower.end());
+    box->mutable_upper()->Add(goal.upper.begin(), goal.upper.end());
+  }
+  if (!task.safe.lower.empty()) {
+    options->mutable_safe()->mutable_lower()->Add(task.safe.lower.begin(), task.safe.lower.end());
+    options->mutable_safe()->mutable_upper()->Add(task.safe.upper.begin(), task.safe.upper.end());
+  }
+  const KnownReward& reward = task.reward;
+  if (reward.kind == RewardKind::kLearned) return;
+  v1::DeclaredReward* r = options->mutable_reward();
+  if (reward.kind == RewardKind::kConstant) {
+    r->mutable_constant()->set_step(reward.step);
+  } else {
+    r->mutable_quadratic()->mutable_state_weights()->Add(reward.state_weights.begin(),
+                                                         reward.state_weights.end());
+    r->mutable_quadratic()->mutable_action_weights()->Add(reward.action_weights.begin(),
+                                                          reward.action_weights.end());
+  }
+  if (reward.goal.has_value()) r->set_goal_reward(*reward.goal);
+  if (reward.failure.has_value()) r->set_failure_reward(*reward.failure);
 }
 
-absl::Status WriteModel(const LearnedModelOptions& model, v1::ModelOptions* m) {
-  if (model.known_reward) {
+absl::Status WriteModel(const LearnedModelOptions& model, bool reward_declared,
+                        v1::ModelOptions* m) {
+  if (model.known_reward != reward_declared) {
     return absl::InvalidArgumentError(
-        "the API has no known-reward model: the server's model predicts the reward");
+        "the API's model uses the known reward exactly when the session declares one (reward)");
   }
   m->set_k(model.k);
   m->set_norm(ToNorm(model.norm));
@@ -538,6 +699,8 @@ absl::Status WriteModel(const LearnedModelOptions& model, v1::ModelOptions* m) {
   m->set_reject_outliers(model.reject_outliers);
   if (model.reject_outliers) m->set_outlier_threshold(model.outlier_threshold);
   m->set_capacity(model.capacity);
+  m->set_learn_termination(model.learn_termination);
+  m->set_clamp_reward(model.clamp_reward);
   return absl::OkStatus();
 }
 
@@ -583,6 +746,10 @@ absl::Status WriteAgent(const AgentConfig& config, v1::AgentOptions* agent) {
   agent->mutable_prioritized_sweeping()->set_queue_capacity(config.ps.queue_capacity);
   agent->mutable_prioritized_sweeping()->set_min_priority(config.ps.min_priority);
   agent->set_seed(config.q.seed);
+  agent->set_planning_start(config.dyna.start == PlanningStart::kVisited
+                                ? v1::PLANNING_START_VISITED
+                                : v1::PLANNING_START_UNIFORM);
+  agent->set_planning_perturbation(config.dyna.perturbation);
   return absl::OkStatus();
 }
 
@@ -610,6 +777,10 @@ absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options) {
   const int state_dim = space->dim();
   const int action_dim = static_cast<int>((*actions)[0].size());
   if (absl::Status s = CheckGoal(options.goal(), state_dim); !s.ok()) return s;
+  if (absl::Status s = MakeBoxes(options, state_dim, &config.task); !s.ok()) return s;
+  absl::StatusOr<KnownReward> reward = MakeReward(options, state_dim, action_dim);
+  if (!reward.ok()) return reward.status();
+  config.task.reward = *std::move(reward);
   absl::StatusOr<LearnedModelOptions> model =
       MakeModelOptions(options.model(), state_dim, action_dim);
   if (!model.ok()) return model.status();
@@ -619,6 +790,7 @@ absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options) {
   config.task.goal_lower.assign(options.goal().lower().begin(), options.goal().lower().end());
   config.task.goal_upper.assign(options.goal().upper().begin(), options.goal().upper().end());
   config.model = *std::move(model);
+  config.model.known_reward = config.task.reward.kind != RewardKind::kLearned;
   // The model's own check, against the task (scales, k, capacity).
   if (absl::StatusOr<std::unique_ptr<LearnedModel>> probe =
           LearnedModel::Create(RemoteTask(config.task), config.model);
@@ -637,7 +809,11 @@ absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options) {
 absl::StatusOr<v1::SessionOptions> ToProto(const SessionConfig& config) {
   v1::SessionOptions options;
   WriteTask(config.task, &options);
-  if (absl::Status s = WriteModel(config.model, options.mutable_model()); !s.ok()) return s;
+  if (absl::Status s = WriteModel(config.model, config.task.reward.kind != RewardKind::kLearned,
+                                  options.mutable_model());
+      !s.ok()) {
+    return s;
+  }
   if (!config.agent.has_value()) {
     options.mutable_agent()->set_algorithm(v1::ALGORITHM_NONE);
     return options;

@@ -15,15 +15,21 @@
 
 namespace dynamem {
 
-// Checks `options` (the message names the field under "options.") and applies the defaults:
-// agent->limit is kNone and agent->model equals model, the limit being model.interval_limit;
-// unset tiles are sized by DefaultTileCoding; the seed s gives q.seed = s and td.seed = s + 2.
+// Checks `options` (the message names the field under "options.") and applies the defaults
+// derived from the session (core/rl/session_defaults.h): k = DefaultK, unset tiles sized by
+// DefaultTileCoding, alpha kModelBasedAlpha for dyna, ps and ladyna, termination learned, a
+// learned reward clamped, Dyna planning from visited states perturbed by
+// kDefaultPlanningPerturbation; an empty interval limit is none. agent->limit is kNone and
+// agent->model equals model, the limit being model.interval_limit; model.known_reward is set
+// exactly when options.reward is; the seed s gives q.seed = s and td.seed = s + 2.
 absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options);
 
 // The options that FromProto turns into `config`: every value written out (ModelOptions'
-// outlier_threshold only when reject_outliers, PlanningBudget's time_us only when finite).
-// INVALID_ARGUMENT for what the API cannot express: a known-reward model, dyna-exact (the
-// server has no simulator), a negative planning budget, td.seed other than q.seed + 2.
+// outlier_threshold only when reject_outliers, PlanningBudget's time_us only when finite), so
+// that a stored session keeps the values chosen for it. INVALID_ARGUMENT for what the API
+// cannot express: model.known_reward without a declared task.reward (or the reverse),
+// dyna-exact (the server has no simulator), a negative planning budget, td.seed other than
+// q.seed + 2.
 absl::StatusOr<v1::SessionOptions> ToProto(const SessionConfig& config);
 
 // A name (of a session, a snapshot, a client) or a request id: 1 to 128 bytes of printable ASCII

@@ -58,4 +58,23 @@ void ToProto(const Prediction& state, int action, absl::Span<const std::string> 
   out->set_k(p.k());
 }
 
+void ToProto(const ForwardAnswer& answer, absl::Span<const std::string> state_names,
+             v1::Prediction* out) {
+  ToProto(answer.prediction, /*is_forward=*/true, state_names, out);
+  if (answer.prediction.verdict == Verdict::kNoAnswer) return;
+  out->set_planning_reward(answer.reward);
+  out->set_termination_probability(answer.termination_probability);
+}
+
+void ToProto(const LeadInAnswer& answer, absl::Span<const std::string> state_names,
+             v1::LeadIn* out) {
+  ToProto(answer.state, answer.action, state_names, out);
+  out->set_reward_answered(answer.reward_answered);
+  if (answer.reward_answered) {
+    out->set_reward(answer.reward);
+    out->set_reward_interval(answer.reward_interval);
+  }
+  out->set_termination_probability(answer.termination_probability);
+}
+
 }  // namespace dynamem

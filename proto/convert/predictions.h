@@ -1,5 +1,7 @@
 // A session model's answers as the API's messages: core's Prediction (a forward answer or a
-// lead-in state) as dynamem.v1.Prediction and dynamem.v1.LeadIn. Pure functions, thread-safe.
+// lead-in state) and the learned model's full answers (ForwardAnswer, LeadInAnswer: the reward as
+// planning uses it, the termination probability) as dynamem.v1.Prediction and dynamem.v1.LeadIn.
+// Pure functions, thread-safe.
 #ifndef DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
 #define DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
 
@@ -7,6 +9,7 @@
 
 #include "absl/types/span.h"
 #include "core/model/llr_model.h"
+#include "core/rl/learned_model.h"
 #include "dynamem/v1/dynamem.pb.h"
 
 namespace dynamem {
@@ -19,6 +22,14 @@ void ToProto(const Prediction& p, bool is_forward, absl::Span<const std::string>
              v1::Prediction* out);
 // The lead-in state `state` of the session's action `action`.
 void ToProto(const Prediction& state, int action, absl::Span<const std::string> state_names,
+             v1::LeadIn* out);
+
+// `answer.prediction` as above (is_forward), with planning_reward and termination_probability
+// (both 0 for VERDICT_NO_ANSWER).
+void ToProto(const ForwardAnswer& answer, absl::Span<const std::string> state_names,
+             v1::Prediction* out);
+// `answer.state` as above, with the lead-in transition's reward and termination probability.
+void ToProto(const LeadInAnswer& answer, absl::Span<const std::string> state_names,
              v1::LeadIn* out);
 
 v1::Verdict ToProto(Verdict verdict);

@@ -648,11 +648,10 @@ grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* c
                                                   v1::PredictResponse* response) {
   return UnaryOnSession(
       this, context, *request, Method::kPredict, [&](Session& session) -> absl::Status {
-        absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(*request));
+        const auto predictions = session.Predict(FromProto(*request));
         if (!predictions.ok()) return predictions.status();
-        for (const Prediction& p : *predictions) {
-          dynamem::ToProto(p, /*is_forward=*/true, session.state_names(),
-                           response->add_predictions());
+        for (const ForwardAnswer& p : *predictions) {
+          dynamem::ToProto(p, session.state_names(), response->add_predictions());
         }
         return absl::OkStatus();
       });
@@ -663,12 +662,11 @@ grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* co
                                                  v1::LeadInResponse* response) {
   return UnaryOnSession(
       this, context, *request, Method::kLeadIn, [&](Session& session) -> absl::Status {
-        absl::StatusOr<std::vector<Prediction>> states =
+        absl::StatusOr<std::vector<LeadInAnswer>> lead_ins =
             session.LeadIn(absl::MakeConstSpan(request->target().data(), request->target().size()));
-        if (!states.ok()) return states.status();
-        for (size_t a = 0; a < states->size(); ++a) {
-          dynamem::ToProto((*states)[a], static_cast<int>(a), session.state_names(),
-                           response->add_lead_ins());
+        if (!lead_ins.ok()) return lead_ins.status();
+        for (const LeadInAnswer& lead_in : *lead_ins) {
+          dynamem::ToProto(lead_in, session.state_names(), response->add_lead_ins());
         }
         return absl::OkStatus();
       });

@@ -60,6 +60,10 @@ void ToProto(const SessionStats& stats, v1::Stats* out) {
   out->set_mean_step_us(stats.mean_step_us);
   out->set_max_step_us(stats.max_step_us);
   out->set_last_checkpoint_unix_micros(stats.last_checkpoint_unix_micros);
+  out->set_refused_updates(stats.refused_updates);
+  out->set_q_min(stats.q_min);
+  out->set_q_max(stats.q_max);
+  out->set_diverged(stats.refused_updates > 0);
 }
 
 v1::Session ToProto(const Session& session) {

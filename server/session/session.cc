@@ -551,7 +551,8 @@ absl::StatusOr<ActAnswer> Session::Act(absl::Span<const double> state, bool expl
   return ActAnswer{*action, values_};
 }
 
-absl::StatusOr<std::vector<Prediction>> Session::Predict(absl::Span<const PredictQuery> queries) {
+absl::StatusOr<std::vector<ForwardAnswer>> Session::Predict(
+    absl::Span<const PredictQuery> queries) {
   if (queries.size() > static_cast<size_t>(kMaxPredictQueries)) {
     return absl::InvalidArgumentError(
         absl::StrCat("queries has ", queries.size(), " entries, at most ", kMaxPredictQueries));
@@ -568,34 +569,22 @@ absl::StatusOr<std::vector<Prediction>> Session::Predict(absl::Span<const Predic
   LearnPending();
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
-  const TransitionModel& model = model_->transitions();
-  std::vector<Prediction> predictions;
+  std::vector<ForwardAnswer> predictions;
   predictions.reserve(queries.size());
   for (const PredictQuery& q : queries) {
-    absl::StatusOr<Prediction> p = model.PredictNext(q.state, task_->action(q.action));
+    absl::StatusOr<ForwardAnswer> p = model_->Describe(q.state, q.action);
     if (!p.ok()) return p.status();
     predictions.push_back(*std::move(p));
   }
   return predictions;
 }
 
-absl::StatusOr<std::vector<Prediction>> Session::LeadIn(absl::Span<const double> target) {
+absl::StatusOr<std::vector<LeadInAnswer>> Session::LeadIn(absl::Span<const double> target) {
   if (absl::Status s = CheckState(target, "target"); !s.ok()) return s;
   LearnPending();
   absl::ReaderMutexLock lock(&mu_);
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
-  std::vector<std::vector<double>> actions;
-  for (int a = 0; a < task_->num_actions(); ++a) {
-    const absl::Span<const double> values = task_->action(a);
-    actions.emplace_back(values.begin(), values.end());
-  }
-  absl::StatusOr<std::vector<dynamem::LeadIn>> lead_ins =
-      model_->transitions().LeadIns(target, actions);
-  if (!lead_ins.ok()) return lead_ins.status();
-  std::vector<Prediction> states;
-  states.reserve(lead_ins->size());
-  for (dynamem::LeadIn& lead_in : *lead_ins) states.push_back(std::move(lead_in.state));
-  return states;
+  return model_->DescribeLeadIns(target);
 }
 
 SessionStats Session::Stats() {
@@ -613,6 +602,11 @@ SessionStats Session::Stats() {
     stats.real_updates = static_cast<uint64_t>(c.real_updates);
     stats.model_updates = static_cast<uint64_t>(c.model_updates);
     stats.discarded = static_cast<uint64_t>(c.model_discarded);
+    stats.refused_updates = static_cast<uint64_t>(c.refused_updates);
+    if (c.q_min <= c.q_max) {
+      stats.q_min = c.q_min;
+      stats.q_max = c.q_max;
+    }
     stats.epsilon = agent_->epsilon();
   }
   stats.mean_step_us = timed_steps_ > 0 ? step_us_sum_ / timed_steps_ : 0.0;

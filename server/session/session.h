@@ -130,9 +130,9 @@ class Session {
   // The agent's choice in `state` and its Q values, learning nothing.
   absl::StatusOr<ActAnswer> Act(absl::Span<const double> state, bool explore);
   // The model's forward answer for each query (at most 10000).
-  absl::StatusOr<std::vector<Prediction>> Predict(absl::Span<const PredictQuery> queries);
+  absl::StatusOr<std::vector<ForwardAnswer>> Predict(absl::Span<const PredictQuery> queries);
   // The lead-in state of `target` under each action, by action index.
-  absl::StatusOr<std::vector<Prediction>> LeadIn(absl::Span<const double> target);
+  absl::StatusOr<std::vector<LeadInAnswer>> LeadIn(absl::Span<const double> target);
   SessionStats Stats();
   // The state dimensions' names ("" for one without), as the options give them.
   const std::vector<std::string>& state_names() const { return state_names_; }

@@ -56,6 +56,9 @@ struct SessionStats {
   double max_step_us = 0.0;
   double epsilon = 0.0;
   int64_t last_checkpoint_unix_micros = 0;
+  uint64_t refused_updates = 0;
+  double q_min = 0.0;  // both 0 before the first update
+  double q_max = 0.0;
 };
 
 }  // namespace dynamem::server

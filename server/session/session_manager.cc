@@ -135,10 +135,12 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
   absl::StatusOr<std::shared_ptr<Session>> retried =
       Retried(request.request_id(), request.name(), "request_id");
   if (!retried.ok() || *retried != nullptr) return retried;
-  // Check the options before anything is stored.
-  if (absl::StatusOr<SessionConfig> config = dynamem::FromProto(request.options()); !config.ok()) {
-    return config.status();
-  }
+  // Check the options before anything is stored, and store them with every default chosen
+  // written out, so that GetSession shows what runs.
+  absl::StatusOr<SessionConfig> config = dynamem::FromProto(request.options());
+  if (!config.ok()) return config.status();
+  absl::StatusOr<v1::SessionOptions> chosen = dynamem::ToProto(*config);
+  if (!chosen.ok()) return absl::InternalError(chosen.status().message());
   {
     absl::MutexLock lock(&mu_);
     if (by_name_.contains(request.name())) {
@@ -153,11 +155,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
           reason::kQuotaExceeded);
     }
   }
-  absl::StatusOr<SessionRecord> record = store_->CreateSession(
-      request.name(), request.options().SerializeAsString(), request.request_id());
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSession(request.name(), chosen->SerializeAsString(), request.request_id());
   if (!record.ok()) return record.status();
-  absl::StatusOr<std::unique_ptr<Session>> session =
-      Session::Create(*record, request.options(), store_);
+  absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(*record, *chosen, store_);
   if (!session.ok()) {
     store_->DeleteSession(record->id).IgnoreError();  // checked above; cannot happen
     return session.status();

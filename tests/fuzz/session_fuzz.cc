@@ -433,11 +433,11 @@ class SessionFuzzer {
     const SessionStats stats = session.Stats();
     p.log_size = stats.logged_transitions;
     p.memory_size = stats.memory_samples;
-    absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(Grid(session)));
+    absl::StatusOr<std::vector<ForwardAnswer>> predictions =
+        session.Predict(FromProto(Grid(session)));
     v1::PredictResponse response;
-    for (const Prediction& answer : predictions.value_or(std::vector<Prediction>())) {
-      dynamem::ToProto(answer, /*is_forward=*/true, session.state_names(),
-                       response.add_predictions());
+    for (const ForwardAnswer& answer : predictions.value_or(std::vector<ForwardAnswer>())) {
+      dynamem::ToProto(answer, session.state_names(), response.add_predictions());
     }
     p.answers = predictions.ok() ? response.SerializeAsString() : predictions.status().ToString();
     return p;

@@ -9,6 +9,7 @@
 
 #include "core/rl/agent_factory.h"
 #include "core/rl/remote_task.h"
+#include "core/rl/session_defaults.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.pb.h"
 #include "google/protobuf/util/message_differencer.h"
@@ -19,6 +20,8 @@
 namespace dynamem {
 namespace {
 
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
 void ExpectSameTask(const RemoteTaskOptions& a, const RemoteTaskOptions& b) {
   EXPECT_EQ(a.space.lower, b.space.lower);
   EXPECT_EQ(a.space.upper, b.space.upper);
@@ -27,6 +30,19 @@ void ExpectSameTask(const RemoteTaskOptions& a, const RemoteTaskOptions& b) {
   EXPECT_EQ(a.actions, b.actions);
   EXPECT_EQ(a.goal_lower, b.goal_lower);
   EXPECT_EQ(a.goal_upper, b.goal_upper);
+  ASSERT_EQ(a.goals.size(), b.goals.size());
+  for (size_t g = 0; g < a.goals.size(); ++g) {
+    EXPECT_EQ(a.goals[g].lower, b.goals[g].lower);
+    EXPECT_EQ(a.goals[g].upper, b.goals[g].upper);
+  }
+  EXPECT_EQ(a.safe.lower, b.safe.lower);
+  EXPECT_EQ(a.safe.upper, b.safe.upper);
+  EXPECT_EQ(a.reward.kind, b.reward.kind);
+  EXPECT_EQ(a.reward.step, b.reward.step);
+  EXPECT_EQ(a.reward.goal, b.reward.goal);
+  EXPECT_EQ(a.reward.failure, b.reward.failure);
+  EXPECT_EQ(a.reward.state_weights, b.reward.state_weights);
+  EXPECT_EQ(a.reward.action_weights, b.reward.action_weights);
 }
 
 void ExpectSameModel(const LearnedModelOptions& a, const LearnedModelOptions& b) {
@@ -41,6 +57,8 @@ void ExpectSameModel(const LearnedModelOptions& a, const LearnedModelOptions& b)
   EXPECT_EQ(a.reject_outliers, b.reject_outliers);
   EXPECT_EQ(a.outlier_threshold, b.outlier_threshold);
   EXPECT_EQ(a.capacity, b.capacity);
+  EXPECT_EQ(a.learn_termination, b.learn_termination);
+  EXPECT_EQ(a.clamp_reward, b.clamp_reward);
 }
 
 void ExpectSameAgent(const AgentConfig& a, const AgentConfig& b) {
@@ -64,6 +82,8 @@ void ExpectSameAgent(const AgentConfig& a, const AgentConfig& b) {
   EXPECT_EQ(a.q.seed, b.q.seed);
   EXPECT_EQ(a.ps.queue_capacity, b.ps.queue_capacity);
   EXPECT_EQ(a.ps.min_priority, b.ps.min_priority);
+  EXPECT_EQ(a.dyna.start, b.dyna.start);
+  EXPECT_EQ(a.dyna.perturbation, b.dyna.perturbation);
   ExpectSameModel(a.model, b.model);
 }
 
@@ -137,6 +157,18 @@ TEST(OptionsTest, ConfigWithEveryValueChangedRoundTrips) {
   agent.q.init_high = 1.0;
   agent.ps.queue_capacity = 77;
   agent.ps.min_priority = 0.125;
+  agent.dyna.start = PlanningStart::kVisited;
+  agent.dyna.perturbation = 0.25;
+  config.task.goals = {StateBox{{0.5, -kInf}, {kInf, 1.0}}};
+  config.task.safe = StateBox{{-2.0, -kInf}, {2.0, kInf}};
+  config.task.reward.kind = RewardKind::kQuadratic;
+  config.task.reward.state_weights = {5.0, 0.1};
+  config.task.reward.action_weights = {1.0};
+  config.task.reward.failure = -100.0;
+  config.model.known_reward = true;
+  config.model.learn_termination = true;
+  config.model.clamp_reward = true;
+  agent.model = config.model;
   ExpectRoundTrip(config);
 }
 
@@ -192,6 +224,22 @@ v1::SessionOptions EveryFieldSet() {
   a->mutable_prioritized_sweeping()->set_queue_capacity(500);
   a->mutable_prioritized_sweeping()->set_min_priority(0.001);
   a->set_seed(42);
+  a->set_planning_start(v1::PLANNING_START_UNIFORM);
+  a->set_planning_perturbation(0.125);
+  m->set_learn_termination(false);
+  m->set_clamp_reward(false);
+  v1::Box* goal = options.add_goals();
+  goal->add_lower(1.0);
+  goal->add_lower(-kInf);
+  goal->add_upper(kInf);
+  goal->add_upper(0.0);
+  options.mutable_safe()->add_lower(-1.5);
+  options.mutable_safe()->add_lower(-kInf);
+  options.mutable_safe()->add_upper(1.5);
+  options.mutable_safe()->add_upper(kInf);
+  options.mutable_reward()->mutable_constant()->set_step(-1.0);
+  options.mutable_reward()->set_goal_reward(10.0);
+  options.mutable_reward()->set_failure_reward(-50.0);
   return options;
 }
 
@@ -236,6 +284,101 @@ TEST(OptionsTest, FromProtoNamesTheField) {
   options.mutable_state(1)->set_upper(-5.0);
   EXPECT_EQ(FromProto(options).status().message(),
             "options.state[1] needs finite lower < upper, got lower -2, upper -5");
+}
+
+// A robot's options with only its state space, actions and algorithm: 4 state dimensions and
+// one input per action.
+v1::SessionOptions Robot4d(v1::Algorithm algorithm) {
+  v1::SessionOptions options;
+  for (int d = 0; d < 4; ++d) {
+    options.add_state()->set_lower(-1.0);
+    options.mutable_state(d)->set_upper(1.0);
+  }
+  options.add_actions()->add_values(-10.0);
+  options.add_actions()->add_values(10.0);
+  options.mutable_agent()->set_algorithm(algorithm);
+  return options;
+}
+
+TEST(OptionsTest, UnsetFieldsTakeTheDefaultsSizedToTheSession) {
+  absl::StatusOr<SessionConfig> ps = FromProto(Robot4d(v1::ALGORITHM_PRIORITIZED_SWEEPING));
+  ASSERT_TRUE(ps.ok()) << ps.status();
+  EXPECT_EQ(ps->model.k, 12);  // 2 (4 + 1 + 1)
+  EXPECT_TRUE(ps->model.interval_limit.empty());
+  EXPECT_TRUE(ps->model.learn_termination);
+  EXPECT_TRUE(ps->model.clamp_reward);
+  EXPECT_FALSE(ps->model.known_reward);
+  EXPECT_EQ(ps->agent->td.alpha, kModelBasedAlpha);
+  EXPECT_EQ(ps->agent->q.tiles, (std::vector<int>{15, 15, 15, 15}));
+  EXPECT_EQ(ps->agent->dyna.start, PlanningStart::kVisited);
+  EXPECT_EQ(ps->agent->dyna.perturbation, kDefaultPlanningPerturbation);
+  ExpectSameModel(ps->model, ps->agent->model);
+  // Written out, they are what a stored session shows and reads back.
+  absl::StatusOr<v1::SessionOptions> stored = ToProto(*ps);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  EXPECT_EQ(stored->model().k(), 12u);
+  EXPECT_TRUE(stored->model().learn_termination());
+  EXPECT_EQ(stored->agent().alpha(), kModelBasedAlpha);
+  EXPECT_EQ(stored->agent().planning_start(), v1::PLANNING_START_VISITED);
+  ExpectRoundTrip(*ps);
+
+  absl::StatusOr<SessionConfig> sarsa = FromProto(Robot4d(v1::ALGORITHM_SARSA));
+  ASSERT_TRUE(sarsa.ok()) << sarsa.status();
+  EXPECT_EQ(sarsa->agent->td.alpha, 0.8);  // the thesis' step size for model-free agents
+}
+
+TEST(OptionsTest, BoxesAndDeclaredRewardsBecomeTheTasks) {
+  v1::SessionOptions options = Robot4d(v1::ALGORITHM_DYNA);
+  for (int d = 0; d < 4; ++d) {
+    options.mutable_safe()->add_lower(d % 2 == 0 ? -0.5 : -kInf);
+    options.mutable_safe()->add_upper(d % 2 == 0 ? 0.5 : kInf);
+  }
+  options.mutable_reward()->mutable_constant()->set_step(0.0);
+  options.mutable_reward()->set_failure_reward(-1.0);
+  absl::StatusOr<SessionConfig> config = FromProto(options);
+  ASSERT_TRUE(config.ok()) << config.status();
+  EXPECT_TRUE(config->model.known_reward);
+  const RemoteTask task(config->task);
+  const std::vector<double> inside = {0.4, 0.9, -0.4, -0.9}, outside = {0.6, 0.0, 0.0, 0.0};
+  EXPECT_FALSE(task.IsTerminal(inside));
+  EXPECT_TRUE(task.IsFailure(outside));
+  EXPECT_TRUE(task.IsTerminal(outside));
+  EXPECT_EQ(task.Reward(inside, 0, inside), 0.0);
+  EXPECT_EQ(task.Reward(inside, 0, outside), -1.0);
+}
+
+TEST(OptionsTest, NewFieldsAreRefusedByTheirPath) {
+  const auto field_of = [](const v1::SessionOptions& options) {
+    const absl::Status status = FromProto(options).status();
+    EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument);
+    return std::string(status.message().substr(0, status.message().find(' ')));
+  };
+  v1::SessionOptions options = Robot4d(v1::ALGORITHM_DYNA);
+  options.mutable_agent()->set_planning_perturbation(1.5);
+  EXPECT_EQ(field_of(options), "options.agent.planning_perturbation");
+
+  options = Robot4d(v1::ALGORITHM_DYNA);
+  options.add_goals()->add_lower(0.0);
+  EXPECT_EQ(field_of(options), "options.goals[0]");
+
+  options = Robot4d(v1::ALGORITHM_DYNA);
+  for (int d = 0; d < 4; ++d) {
+    options.mutable_safe()->add_lower(d == 2 ? std::nan("") : -1.0);
+    options.mutable_safe()->add_upper(1.0);
+  }
+  EXPECT_EQ(field_of(options), "options.safe");
+
+  options = Robot4d(v1::ALGORITHM_DYNA);
+  options.mutable_reward();
+  EXPECT_EQ(field_of(options), "options.reward");
+  options.mutable_reward()->mutable_quadratic()->add_state_weights(1.0);
+  EXPECT_EQ(field_of(options), "options.reward.quadratic.state_weights");
+  for (int d = 0; d < 3; ++d) options.mutable_reward()->mutable_quadratic()->add_state_weights(1.0);
+  options.mutable_reward()->mutable_quadratic()->add_action_weights(-1.0);
+  EXPECT_EQ(field_of(options), "options.reward.quadratic.action_weights[0]");
+  options.mutable_reward()->mutable_quadratic()->set_action_weights(0, 1.0);
+  options.mutable_reward()->set_failure_reward(kInf);
+  EXPECT_EQ(field_of(options), "options.reward.failure_reward");
 }
 
 Prediction TooWide() {
@@ -303,6 +446,41 @@ TEST(PredictionsTest, LeadInIsTheStateOfItsAction) {
   EXPECT_EQ(std::vector<double>(out.state_interval().begin(), out.state_interval().end()),
             (std::vector<double>{0.125, 4.0}));
   EXPECT_EQ(out.k(), 8u);
+}
+
+TEST(PredictionsTest, FullAnswersCarryThePlanningRewardAndTheTermination) {
+  ForwardAnswer forward;
+  forward.prediction = TooWide();
+  forward.reward = -1.0;  // the fit's -2 clamped
+  forward.termination_probability = 0.25;
+  v1::Prediction p;
+  ToProto(forward, std::vector<std::string>{"theta", "omega"}, &p);
+  EXPECT_EQ(p.reward(), -2.0);
+  EXPECT_EQ(p.planning_reward(), -1.0);
+  EXPECT_EQ(p.termination_probability(), 0.25);
+  forward.prediction = Prediction();  // no answer: no values
+  v1::Prediction none;
+  ToProto(forward, std::vector<std::string>{"theta", "omega"}, &none);
+  EXPECT_EQ(none.planning_reward(), 0.0);
+  EXPECT_EQ(none.termination_probability(), 0.0);
+
+  LeadInAnswer lead_in;
+  lead_in.action = 1;
+  lead_in.state = TooWide();
+  lead_in.state.mean.pop_back();
+  lead_in.state.interval.pop_back();
+  lead_in.reward_answered = true;
+  lead_in.reward = -0.5;
+  lead_in.reward_interval = 0.125;
+  lead_in.termination_probability = 0.75;
+  v1::LeadIn out;
+  ToProto(lead_in, std::vector<std::string>{"theta", "omega"}, &out);
+  EXPECT_EQ(out.action(), 1);
+  EXPECT_EQ(out.failed_output(), "omega");
+  EXPECT_TRUE(out.reward_answered());
+  EXPECT_EQ(out.reward(), -0.5);
+  EXPECT_EQ(out.reward_interval(), 0.125);
+  EXPECT_EQ(out.termination_probability(), 0.75);
 }
 
 }  // namespace

@@ -106,11 +106,11 @@ class SessionManagerTest : public ::testing::Test {
   void ExpectTheSameAnswersAfterARestart(std::shared_ptr<Session> session,
                                          const v1::PredictRequest& predict) {
     const auto answers = [&](Session& s) {
-      absl::StatusOr<std::vector<Prediction>> predictions = s.Predict(FromProto(predict));
+      absl::StatusOr<std::vector<ForwardAnswer>> predictions = s.Predict(FromProto(predict));
       EXPECT_TRUE(predictions.ok());
       v1::PredictResponse response;
-      for (const Prediction& p : predictions.value_or(std::vector<Prediction>())) {
-        dynamem::ToProto(p, /*is_forward=*/true, s.state_names(), response.add_predictions());
+      for (const ForwardAnswer& p : predictions.value_or(std::vector<ForwardAnswer>())) {
+        dynamem::ToProto(p, s.state_names(), response.add_predictions());
       }
       return response.SerializeAsString();
     };
