@@ -34,3 +34,8 @@ foreach(test remote_train_test remote_cli_test client_library_test)
     add_dependencies(${test} dynamemd)
   endif()
 endforeach()
+# Classic control (cart-pole, mountain car) learned through the real dynamemd with the defaults
+# of new sessions, by SARSA, Dyna and PS (DYNAMEM_LEARNING_LONG=1: 10 seeds instead of 2).
+dynamem_test(classic_control_daemon_test SOURCES classic_control_daemon_test.cc
+  LIBS dynamem_client dynamem_core)
+add_dependencies(classic_control_daemon_test dynamemd)

@@ -1,0 +1,233 @@
+// SARSA, Dyna and prioritized sweeping learn the cart-pole (4-D, trials end in failure) and the
+// mountain car (2-D, a sparse goal) through the real dynamemd, driven over the Control stream by
+// the client library's ControlLoop, with every option of the session left at its default: the
+// session declares only what the robot is (its state dimensions, its actions, the cart-pole's
+// safe box or the mountain car's goal box) and its seed. The robot sends the reward; the session
+// learns it. Every seeded run reaches its criterion, no update is refused, the session does not
+// report divergence, and every Q value an update left (Stats.q_min, q_max) and every Q value Act
+// answers over a grid of states lies within the range of possible returns widened by its width
+// on each side (tile coding carries an update to neighbouring states). The mean real episodes
+// to the criterion of the model-based agents against SARSA's are printed; the goal of at most
+// half is asserted on the mountain car (docs/results-learning.md: the cart-pole does not meet
+// it). DYNAMEM_LEARNING_LONG=1 runs 10 seeds; the default runs 2.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/lib/client.h"
+#include "client/lib/control_loop.h"
+#include "core/rl/box_task.h"
+#include "core/rl/environment.h"
+#include "core/sim/cart_pole.h"
+#include "core/sim/mountain_car.h"
+#include "gtest/gtest.h"
+#include "tests/testing/dynamemd.h"
+#include "tests/testing/test_dir.h"
+
+namespace dynamem {
+namespace {
+
+using ::dynamem::testing::Dynamemd;
+
+bool LongMode() {
+  const char* value = std::getenv("DYNAMEM_LEARNING_LONG");
+  return value != nullptr && std::string(value) == "1";
+}
+
+struct System {
+  std::string name;
+  const Dynamics* dynamics;
+  const BoxTask* task;
+  // The least and the largest possible return under the default gamma (0.98).
+  double lowest_return;
+  double highest_return;
+  int max_episodes;
+  // Whether a trial (its steps, whether it ended in the goal) meets the learning criterion.
+  std::function<bool(int steps, bool goal)> criterion;
+};
+
+// The session of a robot that knows its task's boxes and nothing of the method: `task`'s state
+// space and actions, its goal boxes and safe box, `algorithm` and `seed`; every other field
+// unset.
+v1::SessionOptions RobotOptions(const BoxTask& task, v1::Algorithm algorithm, uint64_t seed) {
+  v1::SessionOptions options;
+  const StateSpace& space = task.state_space();
+  for (int d = 0; d < space.dim(); ++d) {
+    v1::StateDimension* dim = options.add_state();
+    dim->set_lower(space.lower[d]);
+    dim->set_upper(space.upper[d]);
+  }
+  for (int a = 0; a < task.num_actions(); ++a) {
+    const absl::Span<const double> u = task.action(a);
+    options.add_actions()->mutable_values()->Add(u.begin(), u.end());
+  }
+  const auto write = [](const StateBox& box, v1::Box* out) {
+    out->mutable_lower()->Add(box.lower.begin(), box.lower.end());
+    out->mutable_upper()->Add(box.upper.begin(), box.upper.end());
+  };
+  for (const StateBox& goal : task.options().goals) write(goal, options.add_goals());
+  if (!task.options().safe.lower.empty()) write(task.options().safe, options.mutable_safe());
+  options.mutable_agent()->set_algorithm(algorithm);
+  options.mutable_agent()->set_seed(seed);
+  return options;
+}
+
+// One trial of `environment` with the session's agent behind `loop`: its steps and whether it
+// ended in a terminal state.
+absl::StatusOr<std::pair<int, bool>> RunTrial(Environment& environment, ControlLoop& loop,
+                                              std::mt19937_64& rng) {
+  if (absl::Status s = environment.Reset(rng); !s.ok()) return s;
+  absl::StatusOr<int> action = loop.Start(environment.state());
+  for (int steps = 1;; ++steps) {
+    if (!action.ok()) return action.status();
+    absl::StatusOr<StepOutcome> outcome = environment.Step(*action);
+    if (!outcome.ok()) return outcome.status();
+    if (outcome->ended()) {
+      if (absl::Status s = loop.End(outcome->reward, environment.state(), outcome->terminal);
+          !s.ok()) {
+        return s;
+      }
+      return std::make_pair(steps, outcome->terminal);
+    }
+    action = loop.Step(outcome->reward, environment.state());
+  }
+}
+
+class ClassicControlDaemonTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    absl::StatusOr<std::unique_ptr<Dynamemd>> daemon = Dynamemd::Start(Dir());
+    ASSERT_TRUE(daemon.ok()) << daemon.status();
+    daemon_ = *std::move(daemon);
+    ClientOptions options;
+    options.address = daemon_->address();
+    absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+    ASSERT_TRUE(client.ok()) << client.status();
+    client_ = *std::move(client);
+  }
+  void TearDown() override {
+    client_.reset();
+    if (daemon_ != nullptr) EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
+    if (!HasFailure()) std::filesystem::remove_all(Dir());
+  }
+  static std::string Dir() { return ::dynamem::testing::TestDir("classic_control_daemon_test"); }
+
+  // The real episodes of `algorithm` up to and including the first that meets the criterion
+  // (-1: none did), checking the session's values on the way out.
+  int Learn(const System& system, v1::Algorithm algorithm, int seed) {
+    const std::string name = absl::StrCat(v1::Algorithm_Name(algorithm), "-", seed);
+    const std::string run = absl::StrCat(system.name, " ", name);
+    absl::StatusOr<v1::Session> session =
+        client_->CreateSession(name, RobotOptions(*system.task, algorithm, seed));
+    EXPECT_TRUE(session.ok()) << run << ": " << session.status();
+    if (!session.ok()) return -1;
+    const v1::SessionRef ref = SessionName(name);
+    ControlLoopOptions loop_options;
+    loop_options.client_id = "robot";
+    absl::StatusOr<std::unique_ptr<ControlLoop>> loop = client_->OpenControl(ref, loop_options);
+    EXPECT_TRUE(loop.ok()) << run << ": " << loop.status();
+    if (!loop.ok()) return -1;
+    SimulatedEnvironment environment =
+        *SimulatedEnvironment::Create(*system.dynamics, *system.task);
+    std::mt19937_64 rng(seed);
+    int episodes = -1;
+    for (int episode = 1; episode <= system.max_episodes; ++episode) {
+      absl::StatusOr<std::pair<int, bool>> trial = RunTrial(environment, **loop, rng);
+      EXPECT_TRUE(trial.ok()) << run << ": " << trial.status();
+      if (!trial.ok()) break;
+      if (system.criterion(trial->first, trial->second)) {
+        episodes = episode;
+        break;
+      }
+    }
+    EXPECT_TRUE((*loop)->Close().ok()) << run;
+    ExpectValuesInRange(system, ref, run);
+    EXPECT_GT(episodes, 0) << run << ": no trial met the criterion";
+    return episodes;
+  }
+
+  void ExpectValuesInRange(const System& system, const v1::SessionRef& ref,
+                           const std::string& run) {
+    const double width = system.highest_return - system.lowest_return;
+    const double low = system.lowest_return - width, high = system.highest_return + width;
+    absl::StatusOr<v1::Stats> stats = client_->GetStats(ref);
+    ASSERT_TRUE(stats.ok()) << run << ": " << stats.status();
+    EXPECT_EQ(stats->refused_updates(), 0) << run;
+    EXPECT_FALSE(stats->diverged()) << run;
+    EXPECT_GE(stats->q_min(), low) << run;
+    EXPECT_LE(stats->q_max(), high) << run;
+    // Act over a grid of 5 points per dimension of the state space.
+    const StateSpace& space = system.task->state_space();
+    const int dim = space.dim();
+    std::vector<double> state(dim);
+    int points = 1;
+    for (int d = 0; d < dim; ++d) points *= 5;
+    for (int i = 0; i < points; ++i) {
+      for (int d = 0, rest = i; d < dim; ++d, rest /= 5) {
+        state[d] = space.lower[d] + (space.upper[d] - space.lower[d]) * (rest % 5) / 4.0;
+      }
+      absl::StatusOr<v1::ActResponse> act = client_->Act(ref, state, /*explore=*/false);
+      ASSERT_TRUE(act.ok()) << run << ": " << act.status();
+      for (double q : act->q_values()) {
+        ASSERT_TRUE(std::isfinite(q) && q >= low && q <= high) << run << ": Q " << q;
+      }
+    }
+  }
+
+  // Learns `system` with SARSA, Dyna and PS over the seeds; returns each one's mean real
+  // episodes to the criterion (over the runs that met it), in that order.
+  std::vector<double> LearnEach(const System& system) {
+    const int seeds = LongMode() ? 10 : 2;
+    std::printf("%s through dynamemd: real episodes to the criterion\n", system.name.c_str());
+    std::vector<double> means;
+    for (v1::Algorithm algorithm :
+         {v1::ALGORITHM_SARSA, v1::ALGORITHM_DYNA, v1::ALGORITHM_PRIORITIZED_SWEEPING}) {
+      std::string line = absl::StrCat("  ", v1::Algorithm_Name(algorithm), ":");
+      int total = 0, met = 0;
+      for (int seed = 1; seed <= seeds; ++seed) {
+        const int episodes = Learn(system, algorithm, seed);
+        absl::StrAppend(&line, " ", episodes);
+        if (episodes > 0) {
+          total += episodes;
+          ++met;
+        }
+      }
+      means.push_back(met > 0 ? static_cast<double>(total) / met : -1.0);
+      std::printf("%s  (mean %.1f over %d of %d; %.2f x SARSA's)\n", line.c_str(), means.back(),
+                  met, seeds, means.back() / means.front());
+      std::fflush(stdout);
+    }
+    return means;
+  }
+
+  std::unique_ptr<Dynamemd> daemon_;
+  std::unique_ptr<Client> client_;
+};
+
+TEST_F(ClassicControlDaemonTest, CartPole) {
+  const CartPoleDynamics dynamics = *CartPoleDynamics::Create();
+  const BoxTask task = *MakeCartPoleTask();
+  const int max_steps = task.max_steps();
+  LearnEach({"cart-pole (balance 500 steps)", &dynamics, &task, -1.0, 0.0, 1000,
+             [max_steps](int steps, bool goal) { return steps == max_steps; }});
+}
+
+TEST_F(ClassicControlDaemonTest, MountainCar) {
+  const MountainCarDynamics dynamics;
+  const BoxTask task = *MakeMountainCarTask();
+  const std::vector<double> means =
+      LearnEach({"mountain car (goal within 200 steps)", &dynamics, &task, -1.0 / (1 - 0.98), 0.0,
+                 500, [](int steps, bool goal) { return goal && steps <= 200; }});
+  EXPECT_LE(means[1], 0.5 * means[0]) << "Dyna against SARSA";
+  EXPECT_LE(means[2], 0.5 * means[0]) << "PS against SARSA";
+}
+
+}  // namespace
+}  // namespace dynamem
