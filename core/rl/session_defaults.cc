@@ -23,6 +23,7 @@ absl::StatusOr<TileCodedQOptions> DefaultTileCoding(int state_dim, int num_actio
                      " and ", num_actions));
   }
   TileCodedQOptions q;
+  q.init_low = q.init_high = kDefaultInitialValue;
   const int n = std::clamp(static_cast<int>(std::lround(60.0 / state_dim)), 6, 30);
   q.tiles.assign(state_dim, n);
   const uint64_t weights_in_budget = budget_bytes / sizeof(double);

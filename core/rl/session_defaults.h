@@ -25,7 +25,8 @@ int DefaultK(int state_dim, int action_dim);
 // The default byte budget of a value function's weights: 64 MiB.
 inline constexpr uint64_t kDefaultTileBudgetBytes = uint64_t{64} << 20;
 
-// Tiles per dimension n = round(60 / state_dim) within [6, 30]: the thesis' 30 x 30 in 2-D,
+// Initial weights kDefaultInitialValue. Tiles per dimension n = round(60 / state_dim) within
+// [6, 30]: the thesis' 30 x 30 in 2-D,
 // 15 per dimension in 4-D, 10 in 6-D, coarser as the dimension grows so that neighbouring states
 // share tiles and a run visits a useful share of them. 20 tilings at every dimension (the
 // thesis'), so a Q value moves alpha * delta per update whatever the dimension. Dense when
@@ -35,6 +36,13 @@ inline constexpr uint64_t kDefaultTileBudgetBytes = uint64_t{64} << 20;
 // or the budget holds fewer weights than one per tiling and action.
 absl::StatusOr<TileCodedQOptions> DefaultTileCoding(
     int state_dim, int num_actions, uint64_t budget_bytes = kDefaultTileBudgetBytes);
+
+// The initial value of every weight in new sessions, so every Q value starts at 0: optimistic
+// for the rewards of most robots (costs, failures: every return <= 0) without being far above
+// them. The thesis' uniform [0, 1] sits above every return of the cart-pole ([-1, 0]); through
+// the daemon, SARSA with it does not balance within 1000 episodes (2 of 2 seeds), so
+// widespread is the optimism over 16^4 tiles per tiling.
+inline constexpr double kDefaultInitialValue = 0.0;
 
 // The width of one tile per dimension of `space` under `q` (its `tiles`): the "tile" interval
 // limit of thesis Section 4-4 on any task (the pendulum's [0.2094, 2.0944] for 30 x 30).

@@ -535,6 +535,7 @@ absl::Status MakeTileCoding(const v1::TileCoding& t, int state_dim, int num_acti
     q->tiles = sized->tiles;
     if (t.hash_size() == 0 && !t.has_tilings()) q->hash_size = sized->hash_size;
   }
+  q->init_low = q->init_high = kDefaultInitialValue;
   if (t.has_init_low()) q->init_low = t.init_low();
   if (t.has_init_high()) q->init_high = t.init_high();
   if (!std::isfinite(q->init_low) || !std::isfinite(q->init_high) || q->init_low > q->init_high) {

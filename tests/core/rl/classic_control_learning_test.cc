@@ -57,8 +57,6 @@ AgentConfig ConfigFor(AgentKind kind, const System& system, int seed) {
   config.td.gamma = system.gamma;
   config.td.seed = 100 + seed;
   config.q.seed = 200 + seed;
-  // Q starts at the highest return: within the range of returns, and optimistic.
-  config.q.init_low = config.q.init_high = system.highest_return;
   return config;
 }
 
