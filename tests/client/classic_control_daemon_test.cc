@@ -18,6 +18,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -181,28 +182,38 @@ class ClassicControlDaemonTest : public ::testing::Test {
     }
   }
 
-  // Learns `system` with SARSA, Dyna and PS over the seeds; returns each one's mean real
-  // episodes to the criterion (over the runs that met it), in that order.
+  // Learns `system` with SARSA, Dyna and PS over the seeds, every run in a thread of its own (a
+  // session each, in one daemon); returns each agent's mean real episodes to the criterion
+  // (over the runs that met it), in that order.
   std::vector<double> LearnEach(const System& system) {
     const int seeds = LongMode() ? 10 : 2;
+    const std::vector<v1::Algorithm> algorithms = {v1::ALGORITHM_SARSA, v1::ALGORITHM_DYNA,
+                                                   v1::ALGORITHM_PRIORITIZED_SWEEPING};
+    std::vector<int> episodes(algorithms.size() * seeds, -1);
+    std::vector<std::thread> runs;
+    for (size_t a = 0; a < algorithms.size(); ++a) {
+      for (int seed = 1; seed <= seeds; ++seed) {
+        runs.emplace_back(
+            [&, a, seed] { episodes[a * seeds + seed - 1] = Learn(system, algorithms[a], seed); });
+      }
+    }
+    for (std::thread& run : runs) run.join();
     std::printf("%s through dynamemd: real episodes to the criterion\n", system.name.c_str());
     std::vector<double> means;
-    for (v1::Algorithm algorithm :
-         {v1::ALGORITHM_SARSA, v1::ALGORITHM_DYNA, v1::ALGORITHM_PRIORITIZED_SWEEPING}) {
-      std::string line = absl::StrCat("  ", v1::Algorithm_Name(algorithm), ":");
+    for (size_t a = 0; a < algorithms.size(); ++a) {
+      std::string line = absl::StrCat("  ", v1::Algorithm_Name(algorithms[a]), ":");
       int total = 0, met = 0;
-      for (int seed = 1; seed <= seeds; ++seed) {
-        const int episodes = Learn(system, algorithm, seed);
-        absl::StrAppend(&line, " ", episodes);
-        if (episodes > 0) {
-          total += episodes;
+      for (int s = 0; s < seeds; ++s) {
+        const int e = episodes[a * seeds + s];
+        absl::StrAppend(&line, " ", e);
+        if (e > 0) {
+          total += e;
           ++met;
         }
       }
       means.push_back(met > 0 ? static_cast<double>(total) / met : -1.0);
       std::printf("%s  (mean %.1f over %d of %d; %.2f x SARSA's)\n", line.c_str(), means.back(),
                   met, seeds, means.back() / means.front());
-      std::fflush(stdout);
     }
     return means;
   }
