@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "server/store/record_checksum.h"
 #include "server/store/row_checksum.h"
 
 namespace dynamem::server {
@@ -91,6 +92,98 @@ absl::Status FillChecksums(sqlite::Connection& connection, absl::string_view tab
   return absl::OkStatus();
 }
 
+// Sets the checksum column of every row of `table` to `checksum(row)`, where `select` reads the
+// rows with their key first: the integer column `key`, then the text column `text_key` if given.
+template <typename Checksum>
+absl::Status FillRecordChecksums(sqlite::Connection& connection, absl::string_view table,
+                                 absl::string_view select, absl::string_view key,
+                                 absl::string_view text_key, Checksum checksum) {
+  struct Row {
+    int64_t key;
+    std::string text_key;
+    int64_t checksum;
+  };
+  std::vector<Row> rows;
+  absl::StatusOr<sqlite3_stmt*> read = connection.Prepare(select);
+  if (!read.ok()) return read.status();
+  {
+    sqlite::Statement statement(*read);
+    while (true) {
+      absl::StatusOr<bool> row = statement.Step(absl::StrCat("reading ", table, " to checksum it"));
+      if (!row.ok()) return row.status();
+      if (!*row) break;
+      rows.push_back({statement.ColumnInt64(0), text_key.empty() ? "" : statement.ColumnString(1),
+                      checksum(statement)});
+    }
+  }
+  absl::StatusOr<sqlite3_stmt*> update = connection.Prepare(
+      absl::StrCat("UPDATE ", table, " SET checksum = ? WHERE ", key, " = ?",
+                   text_key.empty() ? "" : absl::StrCat(" AND ", text_key, " = ?")));
+  if (!update.ok()) return update.status();
+  for (const Row& r : rows) {
+    sqlite::Statement statement(*update);
+    statement.BindInt64(1, r.checksum);
+    statement.BindInt64(2, r.key);
+    if (!text_key.empty()) statement.BindText(3, r.text_key);
+    if (absl::Status s = statement.Run(absl::StrCat("checksumming ", table)); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+// Migration 2 -> 3: the checksums of every row other than the log's.
+absl::Status AddRecordChecksums(sqlite::Connection& connection) {
+  absl::Status status = connection.Exec(
+      "ALTER TABLE sessions ADD COLUMN checksum INTEGER;"
+      "ALTER TABLE checkpoints ADD COLUMN checksum INTEGER;"
+      "ALTER TABLE snapshots ADD COLUMN checksum INTEGER;"
+      "ALTER TABLE watermarks ADD COLUMN checksum INTEGER;"
+      "ALTER TABLE snapshot_watermarks ADD COLUMN checksum INTEGER;"
+      "CREATE TABLE generation (value INTEGER NOT NULL) STRICT;"
+      "INSERT INTO generation (value) VALUES (0);",
+      "adding the records' checksums and the generation");
+  if (!status.ok()) return status;
+  status = FillRecordChecksums(
+      connection, "sessions",
+      "SELECT id, name, options, created_unix_micros, log_size, coalesce(request_id, '') "
+      "FROM sessions",
+      "id", "", [](const sqlite::Statement& s) {
+        return SessionChecksum({s.ColumnInt64(0), s.ColumnString(1), s.ColumnString(2),
+                                s.ColumnInt64(3), s.ColumnInt64(4), s.ColumnString(5),
+                                absl::OkStatus()});
+      });
+  if (!status.ok()) return status;
+  status = FillRecordChecksums(
+      connection, "checkpoints",
+      "SELECT session, agent_state, log_size, created_unix_micros, steps, episodes, ingested "
+      "FROM checkpoints",
+      "session", "", [](const sqlite::Statement& s) {
+        return CheckpointChecksum(s.ColumnInt64(0),
+                                  {s.ColumnString(1), s.ColumnInt64(2), s.ColumnInt64(3),
+                                   s.ColumnInt64(4), s.ColumnInt64(5), s.ColumnInt64(6)});
+      });
+  if (!status.ok()) return status;
+  status = FillRecordChecksums(
+      connection, "snapshots",
+      "SELECT id, name, session_name, options, agent_state, log_size, created_unix_micros, "
+      "coalesce(request_id, '') FROM snapshots",
+      "id", "", [](const sqlite::Statement& s) {
+        return SnapshotChecksum({s.ColumnInt64(0), s.ColumnString(1), s.ColumnString(2),
+                                 s.ColumnString(3), s.ColumnString(4), s.ColumnInt64(5),
+                                 s.ColumnInt64(6), s.ColumnString(7)});
+      });
+  if (!status.ok()) return status;
+  for (const auto& [table, owner] : {std::pair<const char*, const char*>{"watermarks", "session"},
+                                     {"snapshot_watermarks", "snapshot"}}) {
+    status = FillRecordChecksums(connection, table,
+                                 absl::StrCat("SELECT ", owner, ", client_id, seq FROM ", table),
+                                 owner, "client_id", [](const sqlite::Statement& s) {
+                                   return WatermarkChecksum(s.ColumnBytes(1), s.ColumnInt64(2));
+                                 });
+    if (!status.ok()) return status;
+  }
+  return absl::OkStatus();
+}
+
 // Migration v -> v + 1 for v = 0, 1, ...: version 0 is the empty file.
 absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
   switch (from) {
@@ -151,6 +244,8 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           "  WHERE request_id IS NOT NULL;",
           "migrating to schema version 2");
     }
+    case 2:
+      return AddRecordChecksums(connection);
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

@@ -18,7 +18,10 @@ namespace dynamem::server {
 //   2: the session's counters in its checkpoint; snapshot_watermarks; the request_id of the
 //      call that created a session (or restored it) or a snapshot; a checksum per log row
 //      (row_checksum.h), filled in for the rows of a version-1 file.
-inline constexpr int64_t kSchemaVersion = 2;
+//   3: a checksum per session, checkpoint, snapshot and watermark row (record_checksum.h),
+//      filled in for the rows of a version-2 file; the table generation, one row counting the
+//      transactions committed (log_marks.h).
+inline constexpr int64_t kSchemaVersion = 3;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.
 inline constexpr int64_t kApplicationId = 0x64796e6d;

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <optional>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
@@ -12,6 +14,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "server/store/double_blob.h"
+#include "server/store/log_marks.h"
+#include "server/store/record_checksum.h"
 #include "server/store/row_checksum.h"
 #include "server/store/schema.h"
 #include "server/store/sqlite.h"
@@ -26,15 +30,12 @@ using sqlite::Statement;
 // the writers) before its statement fails with UNAVAILABLE.
 constexpr int kBusyTimeoutMs = 30000;
 
+// Each record's checksum last (record_checksum.h), read by the Check* functions below.
 constexpr char kSessionColumns[] =
-    "id, name, options, created_unix_micros, log_size, coalesce(request_id, '')";
+    "id, name, options, created_unix_micros, log_size, coalesce(request_id, ''), checksum";
 constexpr char kSnapshotColumns[] =
     "id, name, session_name, options, agent_state, log_size, created_unix_micros, "
-    "coalesce(request_id, '')";
-// ListSnapshots leaves the (possibly large) agent state out.
-constexpr char kSnapshotColumnsNoAgent[] =
-    "id, name, session_name, options, x'', log_size, created_unix_micros, "
-    "coalesce(request_id, '')";
+    "coalesce(request_id, ''), checksum";
 // The checksum last: copies between the two logs (INSERT ... SELECT) carry it along.
 constexpr char kLogColumns[] = "idx, state, action, reward, next_state, terminal, checksum";
 
@@ -85,18 +86,46 @@ absl::Status Run(Connection& connection, absl::string_view sql, absl::string_vie
   return statement.Run(what);
 }
 
+// Whether the integer in `column` of `row` is `checksum`.
+bool Matches(const Statement& row, int column, int64_t checksum) {
+  return row.ColumnType(column) == SQLITE_INTEGER && row.ColumnInt64(column) == checksum;
+}
+
+absl::Status Damaged(absl::string_view what) {
+  return absl::DataLossError(absl::StrCat(what, " does not match its checksum (damaged)"));
+}
+
+// The session of a row of kSessionColumns, its `damage` set when the row fails its checksum.
 SessionRecord SessionFromRow(const Statement& row) {
-  return SessionRecord{row.ColumnInt64(0), row.ColumnString(1), row.ColumnString(2),
-                       row.ColumnInt64(3), row.ColumnInt64(4),  row.ColumnString(5)};
+  SessionRecord r{row.ColumnInt64(0), row.ColumnString(1), row.ColumnString(2), row.ColumnInt64(3),
+                  row.ColumnInt64(4), row.ColumnString(5), absl::OkStatus()};
+  if (!Matches(row, 6, SessionChecksum(r))) {
+    r.damage = Damaged(absl::StrCat("session '", r.name, "' (id ", r.id, "): its sessions row"));
+  }
+  return r;
 }
 
-SnapshotRecord SnapshotFromRow(const Statement& row) {
-  return SnapshotRecord{row.ColumnInt64(0),  row.ColumnString(1), row.ColumnString(2),
-                        row.ColumnString(3), row.ColumnString(4), row.ColumnInt64(5),
-                        row.ColumnInt64(6),  row.ColumnString(7)};
+// Only the id and name of a snapshot row (to delete a damaged one or to name it).
+SnapshotRecord IdAndName(const Statement& row) {
+  SnapshotRecord r;
+  r.id = row.ColumnInt64(0);
+  r.name = row.ColumnString(1);
+  return r;
 }
 
-absl::StatusOr<SessionRecord> LoadSession(Connection& connection, int64_t id) {
+// The snapshot of a row of kSnapshotColumns; DATA_LOSS when the row fails its checksum.
+absl::StatusOr<SnapshotRecord> SnapshotFromRow(const Statement& row) {
+  SnapshotRecord r{row.ColumnInt64(0),  row.ColumnString(1), row.ColumnString(2),
+                   row.ColumnString(3), row.ColumnString(4), row.ColumnInt64(5),
+                   row.ColumnInt64(6),  row.ColumnString(7)};
+  if (!Matches(row, 8, SnapshotChecksum(r))) {
+    return Damaged(absl::StrCat("snapshot '", r.name, "' (id ", r.id, "): its snapshots row"));
+  }
+  return r;
+}
+
+// The session's row as it is, damaged or not: what deleting or replacing it needs.
+absl::StatusOr<SessionRecord> LoadSessionAsIs(Connection& connection, int64_t id) {
   absl::StatusOr<sqlite3_stmt*> stmt = connection.Prepare(SelectSessionSql());
   if (!stmt.ok()) return stmt.status();
   Statement statement(*stmt);
@@ -107,17 +136,25 @@ absl::StatusOr<SessionRecord> LoadSession(Connection& connection, int64_t id) {
   return SessionFromRow(statement);
 }
 
+// The session; DATA_LOSS when its row fails its checksum.
+absl::StatusOr<SessionRecord> LoadSession(Connection& connection, int64_t id) {
+  absl::StatusOr<SessionRecord> record = LoadSessionAsIs(connection, id);
+  if (record.ok() && !record->damage.ok()) return record->damage;
+  return record;
+}
+
+// The snapshot; DATA_LOSS when its row fails its checksum, unless `as_is` (to delete it).
 absl::StatusOr<SnapshotRecord> LoadSnapshot(Connection& connection, absl::string_view name,
-                                            bool with_agent_state) {
+                                            bool as_is = false) {
   absl::StatusOr<sqlite3_stmt*> stmt = connection.Prepare(
-      absl::StrCat("SELECT ", with_agent_state ? kSnapshotColumns : kSnapshotColumnsNoAgent,
-                   " FROM snapshots WHERE name = ?"));
+      absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots WHERE name = ?"));
   if (!stmt.ok()) return stmt.status();
   Statement statement(*stmt);
   statement.BindText(1, name);
   absl::StatusOr<bool> row = statement.Step("reading a snapshot");
   if (!row.ok()) return row.status();
   if (!*row) return NoSnapshot(name);
+  if (as_is) return IdAndName(statement);
   return SnapshotFromRow(statement);
 }
 
@@ -141,8 +178,8 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGen
                                                    statement.ColumnInt64(0), ")"));
     }
   }
-  SessionRecord record{0,           std::string(name), std::string(options),
-                       NowMicros(), log_size,          std::string(request_id)};
+  SessionRecord record{0,        std::string(name),       std::string(options), NowMicros(),
+                       log_size, std::string(request_id), absl::OkStatus()};
   absl::StatusOr<sqlite3_stmt*> taken = connection.Prepare("SELECT 1 FROM sessions WHERE id = ?");
   if (!taken.ok()) return taken.status();
   for (bool used = true; used;) {
@@ -153,17 +190,19 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGen
     if (!row.ok()) return row.status();
     used = *row;
   }
-  absl::Status status = Run(connection,
-                            "INSERT INTO sessions (id, name, options, created_unix_micros, "
-                            "log_size, request_id) VALUES (?, ?, ?, ?, ?, NULLIF(?, ''))",
-                            "inserting a session", [&](Statement& s) {
-                              s.BindInt64(1, record.id);
-                              s.BindText(2, record.name);
-                              s.BindBlob(3, record.options);
-                              s.BindInt64(4, record.created_unix_micros);
-                              s.BindInt64(5, record.log_size);
-                              s.BindText(6, record.request_id);
-                            });
+  absl::Status status =
+      Run(connection,
+          "INSERT INTO sessions (id, name, options, created_unix_micros, "
+          "log_size, request_id, checksum) VALUES (?, ?, ?, ?, ?, NULLIF(?, ''), ?)",
+          "inserting a session", [&](Statement& s) {
+            s.BindInt64(1, record.id);
+            s.BindText(2, record.name);
+            s.BindBlob(3, record.options);
+            s.BindInt64(4, record.created_unix_micros);
+            s.BindInt64(5, record.log_size);
+            s.BindText(6, record.request_id);
+            s.BindInt64(7, SessionChecksum(record));
+          });
   if (!status.ok()) return status;
   return record;
 }
@@ -180,6 +219,9 @@ absl::Status DeleteSessionContent(Connection& connection, int64_t id) {
   return absl::OkStatus();
 }
 
+absl::Status WriteCheckpoint(Connection& connection, int64_t session,
+                             const CheckpointRecord& checkpoint);
+
 // Copies the snapshot's log into the (empty) log of `session`, and its agent bytes into the
 // session's checkpoint.
 absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapshot,
@@ -194,38 +236,37 @@ absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapsh
           });
   if (!status.ok()) return status;
   status = Run(connection,
-               "INSERT INTO watermarks (session, client_id, seq) SELECT ?, client_id, seq FROM "
-               "snapshot_watermarks WHERE snapshot = ?",
+               "INSERT INTO watermarks (session, client_id, seq, checksum) SELECT ?, client_id, "
+               "seq, checksum FROM snapshot_watermarks WHERE snapshot = ?",
                "copying the snapshot's watermarks", [&](Statement& s) {
                  s.BindInt64(1, session);
                  s.BindInt64(2, snapshot.id);
                });
   if (!status.ok()) return status;
-  return Run(connection,
-             "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
-             "created_unix_micros) SELECT ?, agent_state, log_size, ? FROM snapshots WHERE id = ?",
-             "copying the snapshot's agent state", [&](Statement& s) {
-               s.BindInt64(1, session);
-               s.BindInt64(2, NowMicros());
-               s.BindInt64(3, snapshot.id);
-             });
+  CheckpointRecord checkpoint;
+  checkpoint.agent_state = snapshot.agent_state;
+  checkpoint.log_size = snapshot.log_size;
+  return WriteCheckpoint(connection, session, checkpoint);
 }
 
 // Writes (or replaces) the checkpoint row of `session`.
 absl::Status WriteCheckpoint(Connection& connection, int64_t session,
                              const CheckpointRecord& checkpoint) {
+  CheckpointRecord stored = checkpoint;
+  if (stored.created_unix_micros == 0) stored.created_unix_micros = NowMicros();
   return Run(connection,
              "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
-             "created_unix_micros, steps, episodes, ingested) VALUES (?, ?, ?, ?, ?, ?, ?)",
+             "created_unix_micros, steps, episodes, ingested, checksum) "
+             "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
              "writing a checkpoint", [&](Statement& s) {
                s.BindInt64(1, session);
-               s.BindBlob(2, checkpoint.agent_state);
-               s.BindInt64(3, checkpoint.log_size);
-               s.BindInt64(4, checkpoint.created_unix_micros != 0 ? checkpoint.created_unix_micros
-                                                                  : NowMicros());
-               s.BindInt64(5, checkpoint.steps);
-               s.BindInt64(6, checkpoint.episodes);
-               s.BindInt64(7, checkpoint.ingested);
+               s.BindBlob(2, stored.agent_state);
+               s.BindInt64(3, stored.log_size);
+               s.BindInt64(4, stored.created_unix_micros);
+               s.BindInt64(5, stored.steps);
+               s.BindInt64(6, stored.episodes);
+               s.BindInt64(7, stored.ingested);
+               s.BindInt64(8, CheckpointChecksum(session, stored));
              });
 }
 
@@ -236,11 +277,12 @@ absl::Status WriteWatermarks(Connection& connection, absl::string_view table,
   for (const std::pair<std::string, int64_t>& mark : watermarks) {
     absl::Status status = Run(connection,
                               absl::StrCat("INSERT INTO ", table, " (", owner_column,
-                                           ", client_id, seq) VALUES (?, ?, ?)"),
+                                           ", client_id, seq, checksum) VALUES (?, ?, ?, ?)"),
                               "writing watermarks", [&](Statement& s) {
                                 s.BindInt64(1, owner);
                                 s.BindText(2, mark.first);
                                 s.BindInt64(3, mark.second);
+                                s.BindInt64(4, WatermarkChecksum(mark.first, mark.second));
                               });
     if (!status.ok()) return status;
   }
@@ -268,6 +310,35 @@ absl::Status InsertTransition(sqlite3_stmt* insert, int64_t owner, int64_t idx,
   return statement.Run("inserting a transition");
 }
 
+// The transition of the current row of kLogColumns in `statement`; DATA_LOSS naming `owner` and
+// the index when the row fails its checksum.
+absl::Status DecodeRow(const Statement& statement, absl::string_view owner, Transition* t) {
+  const int64_t idx = statement.ColumnInt64(0);
+  auto decode = [&](int column, const char* name, std::vector<double>* out) {
+    const absl::string_view bytes = statement.ColumnBytes(column);
+    if (DecodeDoubles(bytes, out)) return absl::OkStatus();
+    return absl::DataLossError(absl::StrCat(owner, ", log index ", idx, ": the ", name,
+                                            " blob has ", bytes.size(),
+                                            " bytes, not a multiple of 8"));
+  };
+  if (absl::Status s = decode(1, "state", &t->state); !s.ok()) return s;
+  if (absl::Status s = decode(4, "next_state", &t->next_state); !s.ok()) return s;
+  const int64_t action = statement.ColumnInt64(2);
+  const double reward = statement.ColumnDouble(3);
+  const int64_t terminal = statement.ColumnInt64(5);
+  if (!Matches(statement, 6,
+               RowChecksum(idx, statement.ColumnBytes(1), action, reward, statement.ColumnBytes(4),
+                           terminal != 0)) ||
+      (terminal != 0 && terminal != 1) || action != static_cast<int32_t>(action)) {
+    return absl::DataLossError(absl::StrCat(owner, ", log index ", idx,
+                                            ": the row does not match its checksum (damaged)"));
+  }
+  t->action = static_cast<int32_t>(action);
+  t->reward = reward;
+  t->terminal = terminal != 0;
+  return absl::OkStatus();
+}
+
 // Reads rows of kLogColumns from `statement`, which must select indices [first, end) in order,
 // into fn. `owner` names the log in errors ("session 3").
 absl::Status ReadTransitions(Statement& statement, absl::string_view owner, int64_t first,
@@ -285,28 +356,7 @@ absl::Status ReadTransitions(Statement& statement, absl::string_view owner, int6
       return absl::DataLossError(
           absl::StrCat(owner, ": log index ", expected, " is missing (the next one is ", idx, ")"));
     }
-    auto decode = [&](int column, const char* name, std::vector<double>* out) {
-      const absl::string_view bytes = statement.ColumnBytes(column);
-      if (DecodeDoubles(bytes, out)) return absl::OkStatus();
-      return absl::DataLossError(absl::StrCat(owner, ", log index ", idx, ": the ", name,
-                                              " blob has ", bytes.size(),
-                                              " bytes, not a multiple of 8"));
-    };
-    if (absl::Status s = decode(1, "state", &t.state); !s.ok()) return s;
-    if (absl::Status s = decode(4, "next_state", &t.next_state); !s.ok()) return s;
-    const int64_t action = statement.ColumnInt64(2);
-    const double reward = statement.ColumnDouble(3);
-    const int64_t terminal = statement.ColumnInt64(5);
-    if (statement.ColumnType(6) != SQLITE_INTEGER ||
-        statement.ColumnInt64(6) != RowChecksum(idx, statement.ColumnBytes(1), action, reward,
-                                                statement.ColumnBytes(4), terminal != 0) ||
-        (terminal != 0 && terminal != 1) || action != static_cast<int32_t>(action)) {
-      return absl::DataLossError(absl::StrCat(owner, ", log index ", idx,
-                                              ": the row does not match its checksum (damaged)"));
-    }
-    t.action = static_cast<int32_t>(action);
-    t.reward = reward;
-    t.terminal = terminal != 0;
+    if (absl::Status s = DecodeRow(statement, owner, &t); !s.ok()) return s;
     absl::Status status = fn(idx, t);
     if (!status.ok()) return status;
   }
@@ -315,6 +365,34 @@ absl::Status ReadTransitions(Statement& statement, absl::string_view owner, int6
         absl::StrCat(owner, ": the log ends at index ", expected, ", its recorded size is ", end));
   }
   return absl::OkStatus();
+}
+
+// Sets the database's generation (schema.h) in the open write transaction.
+absl::Status WriteGeneration(Connection& connection, int64_t generation) {
+  return Run(connection, "UPDATE generation SET value = ?", "counting the commit",
+             [&](Statement& s) { s.BindInt64(1, generation); });
+}
+
+// What PRAGMA quick_check finds, one line each; none for a sound file.
+absl::StatusOr<std::vector<std::string>> QuickCheck(Connection& connection) {
+  absl::StatusOr<sqlite3_stmt*> stmt = connection.Prepare("PRAGMA quick_check");
+  if (!stmt.ok()) return stmt.status();
+  Statement statement(*stmt);
+  std::vector<std::string> findings;
+  for (;;) {
+    absl::StatusOr<bool> row = statement.Step("running PRAGMA quick_check");
+    if (!row.ok()) {
+      // A file SQLite cannot read far enough to check is a finding too.
+      if (absl::IsDataLoss(row.status())) {
+        findings.push_back(absl::StrCat("quick_check: ", row.status().message()));
+        return findings;
+      }
+      return row.status();
+    }
+    if (!*row) return findings;
+    std::string line = statement.ColumnString(0);
+    if (line != "ok") findings.push_back(absl::StrCat("quick_check: ", line));
+  }
 }
 
 absl::Status Configure(Connection& connection, Durability durability) {
@@ -363,12 +441,41 @@ absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) 
   if (!reader.ok()) return reader.status();
   status = Configure(**reader, options.durability);
   if (!status.ok()) return status;
-  return std::unique_ptr<Store>(new Store(options, std::move(*writer), std::move(*reader)));
+  std::vector<std::string> findings;
+  absl::StatusOr<std::vector<std::string>> quick = QuickCheck(**reader);
+  if (!quick.ok()) return quick.status();
+  findings = *std::move(quick);
+  absl::StatusOr<LogMarks> marks = LogMarks::Load(options.path);
+  if (!marks.ok()) {
+    findings.push_back(std::string(marks.status().message()));
+    marks = LogMarks::Empty(options.path);
+  }
+  absl::StatusOr<int64_t> generation =
+      (*reader)->QueryInt("SELECT value FROM generation", "reading the generation");
+  if (!generation.ok()) {
+    // A damaged page: the count is unknown, and is taken from the marks.
+    findings.push_back(std::string(generation.status().message()));
+    generation = marks->generation();
+  } else if (*generation < marks->generation()) {
+    findings.push_back(absl::StrCat(
+        "the database has ", *generation, " commits, ", marks->generation(), " were acknowledged (",
+        marks->path(),
+        "): it lost committed writes (a damaged or missing WAL); sessions whose logs lost rows "
+        "are quarantined, the others are served as of the last commit kept"));
+  }
+  return std::unique_ptr<Store>(new Store(options, std::move(*writer), std::move(*reader),
+                                          *std::move(marks), *generation, std::move(findings)));
 }
 
 Store::Store(const StoreOptions& options, std::unique_ptr<Connection> writer,
-             std::unique_ptr<Connection> reader)
-    : options_(options), writer_(std::move(writer)), reader_(std::move(reader)) {
+             std::unique_ptr<Connection> reader, LogMarks marks, int64_t generation,
+             std::vector<std::string> findings)
+    : options_(options),
+      open_findings_(std::move(findings)),
+      writer_(std::move(writer)),
+      reader_(std::move(reader)),
+      generation_(generation),
+      marks_(std::move(marks)) {
   writer_thread_ = std::thread(&Store::WriterLoop, this);
 }
 
@@ -479,6 +586,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
 
   struct Tail {
     bool exists = false;
+    SessionRecord record;   // its sessions row, as read at the group's start
     int64_t committed = 0;  // log size before this group
     int64_t size = 0;       // log size with this group's rows
     absl::Status failed;    // an append of the session failed earlier in the group
@@ -486,15 +594,15 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
   absl::flat_hash_map<int64_t, Tail> tails;
 
   auto body = [&]() -> absl::Status {
-    absl::StatusOr<sqlite3_stmt*> select =
-        writer_->Prepare("SELECT log_size FROM sessions WHERE id = ?");
+    absl::StatusOr<sqlite3_stmt*> select = writer_->Prepare(SelectSessionSql());
     if (!select.ok()) return select.status();
     absl::StatusOr<sqlite3_stmt*> insert = writer_->Prepare(absl::StrCat(
         "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
     if (!insert.ok()) return insert.status();
     absl::StatusOr<sqlite3_stmt*> watermark = writer_->Prepare(
-        "INSERT INTO watermarks (session, client_id, seq) VALUES (?, ?, ?) "
-        "ON CONFLICT (session, client_id) DO UPDATE SET seq = max(seq, excluded.seq)");
+        "INSERT INTO watermarks (session, client_id, seq, checksum) VALUES (?, ?, ?, ?) "
+        "ON CONFLICT (session, client_id) DO UPDATE SET seq = excluded.seq, "
+        "checksum = excluded.checksum WHERE excluded.seq > seq");
     if (!watermark.ok()) return watermark.status();
 
     for (size_t i = 0; i < group.size(); ++i) {
@@ -507,10 +615,18 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         absl::StatusOr<bool> row = statement.Step("reading a session's log size");
         if (!row.ok()) return row.status();
         tail->second.exists = *row;
-        if (*row) tail->second.committed = tail->second.size = statement.ColumnInt64(0);
+        if (*row) {
+          tail->second.record = SessionFromRow(statement);
+          tail->second.committed = tail->second.size = tail->second.record.log_size;
+        }
       }
       if (!tail->second.exists) {
         statuses[i] = Annotate(NoSession(append.session), "appending");
+        continue;
+      }
+      if (!tail->second.record.damage.ok()) {
+        // Rewriting a damaged row's checksum would make the damage look whole.
+        statuses[i] = tail->second.record.damage;
         continue;
       }
       if (!tail->second.failed.ok()) {
@@ -538,6 +654,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
         statement.BindInt64(1, append.session);
         statement.BindText(2, append.client_id);
         statement.BindInt64(3, append.client_seq);
+        statement.BindInt64(4, WatermarkChecksum(append.client_id, append.client_seq));
         absl::Status status = statement.Run("raising a watermark");
         if (!status.ok()) return status;
       }
@@ -547,20 +664,31 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
       const int64_t session = entry.first;
       const auto& tail = entry.second;
       if (tail.size == tail.committed) continue;
-      absl::Status status = Run(*writer_, "UPDATE sessions SET log_size = ? WHERE id = ?",
-                                "updating a log size", [&](Statement& s) {
-                                  s.BindInt64(1, tail.size);
-                                  s.BindInt64(2, session);
-                                });
+      SessionRecord grown = tail.record;
+      grown.log_size = tail.size;
+      absl::Status status =
+          Run(*writer_, "UPDATE sessions SET log_size = ?, checksum = ? WHERE id = ?",
+              "updating a log size", [&](Statement& s) {
+                s.BindInt64(1, tail.size);
+                s.BindInt64(2, SessionChecksum(grown));
+                s.BindInt64(3, session);
+              });
       if (!status.ok()) return status;
     }
-    return absl::OkStatus();
+    return WriteGeneration(*writer_, generation_ + 1);
   };
 
   absl::Status status;
   {
     absl::MutexLock write_lock(&write_mu_);
     status = writer_->Transaction(/*write=*/true, "committing", body);
+    if (status.ok()) {
+      std::vector<std::pair<int64_t, int64_t>> sizes;
+      for (const auto& [session, tail] : tails) {
+        if (tail.size != tail.committed) sizes.emplace_back(session, tail.size);
+      }
+      Acknowledge(sizes);
+    }
   }
   if (!status.ok()) {
     status = Annotate(status, absl::StrCat("group commit of ", group.size(), " appends (", rows,
@@ -574,10 +702,42 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
 
 // ---- Everything else, on the read connection ----
 
-absl::Status Store::WriteTransaction(absl::string_view what,
-                                     absl::FunctionRef<absl::Status()> body) {
+absl::Status Store::WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body,
+                                     const LogSizes* sizes) {
   absl::MutexLock write_lock(&write_mu_);
-  return reader_->Transaction(/*write=*/true, what, body);
+  absl::Status status = reader_->Transaction(/*write=*/true, what, [&]() -> absl::Status {
+    absl::Status s = body();
+    if (!s.ok()) return s;
+    return WriteGeneration(*reader_, generation_ + 1);
+  });
+  if (!status.ok()) return status;
+  Acknowledge(sizes != nullptr ? *sizes : LogSizes());
+  return status;
+}
+
+void Store::Acknowledge(const LogSizes& sizes) {
+  ++generation_;  // the commit just made wrote it
+  absl::MutexLock lock(&marks_mu_);
+  marks_.set_generation(generation_);
+  for (const auto& [session, size] : sizes) {
+    if (size < 0) {
+      marks_.Erase(session);
+    } else {
+      marks_.Set(session, size);
+    }
+  }
+  // Without the file nothing is checked at the next open; a stale one would raise a false alarm.
+  if (!marks_.Save().ok()) std::remove(marks_.path().c_str());
+}
+
+absl::Status Store::CheckAcknowledged(const SessionRecord& record) {
+  absl::MutexLock lock(&marks_mu_);
+  const std::optional<int64_t> acknowledged = marks_.Get(record.id);
+  if (!acknowledged.has_value() || *acknowledged <= record.log_size) return absl::OkStatus();
+  return absl::DataLossError(absl::StrCat("session '", record.name, "' (id ", record.id,
+                                          "): the log holds ", record.log_size, " transitions but ",
+                                          *acknowledged, " were acknowledged (", marks_.path(),
+                                          "): the database lost committed writes"));
 }
 
 absl::StatusOr<SessionRecord> Store::CreateSession(absl::string_view name,
@@ -625,8 +785,10 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
   if (absl::Status s = CheckRewards(rows, ""); !s.ok()) return s;
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
+  LogSizes sizes;
   absl::Status status = WriteTransaction(
-      absl::StrCat("creating session \"", name, "\" with its log"), [&]() -> absl::Status {
+      absl::StrCat("creating session \"", name, "\" with its log"),
+      [&]() -> absl::Status {
         record = InsertSession(*reader_, ids_, name, options, size, request_id);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> insert =
@@ -643,8 +805,10 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
             !s.ok()) {
           return s;
         }
+        sizes = {{record->id, size}};
         return WriteCheckpoint(*reader_, record->id, checkpoint);
-      });
+      },
+      &sizes);
   if (!status.ok()) return status;
   return record;
 }
@@ -657,14 +821,17 @@ absl::StatusOr<SessionRecord> Store::GetSession(int64_t id) {
 absl::Status Store::DeleteSession(int64_t id) {
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
-  const absl::Status status =
-      WriteTransaction(absl::StrCat("deleting session ", id), [&]() -> absl::Status {
-        absl::StatusOr<SessionRecord> session = LoadSession(*reader_, id);
+  const LogSizes gone = {{id, -1}};
+  const absl::Status status = WriteTransaction(
+      absl::StrCat("deleting session ", id),
+      [&]() -> absl::Status {
+        absl::StatusOr<SessionRecord> session = LoadSessionAsIs(*reader_, id);
         if (!session.ok()) return session.status();
         if (absl::Status s = DeleteSessionContent(*reader_, id); !s.ok()) return s;
         return Run(*reader_, "DELETE FROM sessions WHERE id = ?", "deleting a session",
                    [&](Statement& s) { s.BindInt64(1, id); });
-      });
+      },
+      &gone);
   if (status.ok()) AcceptAppends(id);
   return status;
 }
@@ -677,7 +844,8 @@ absl::StatusOr<ClientWatermarks> Store::Watermarks(int64_t session) {
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
-            "SELECT client_id, seq FROM watermarks WHERE session = ? ORDER BY client_id");
+            "SELECT client_id, seq, checksum FROM watermarks WHERE session = ? "
+            "ORDER BY client_id");
         if (!stmt.ok()) return stmt.status();
         Statement statement(*stmt);
         statement.BindInt64(1, session);
@@ -686,6 +854,12 @@ absl::StatusOr<ClientWatermarks> Store::Watermarks(int64_t session) {
           if (!row.ok()) return row.status();
           if (!*row) return absl::OkStatus();
           watermarks.emplace_back(statement.ColumnString(0), statement.ColumnInt64(1));
+          if (!Matches(statement, 2,
+                       WatermarkChecksum(watermarks.back().first, watermarks.back().second))) {
+            return Damaged(absl::StrCat("session '", record->name, "' (id ", session,
+                                        "): the watermark of client '", watermarks.back().first,
+                                        "'"));
+          }
         }
       });
   if (!status.ok()) return status;
@@ -702,6 +876,23 @@ absl::Status Store::ReadLog(int64_t session, int64_t first,
   return reader_->Transaction(/*write=*/false, "reading a log", [&]() -> absl::Status {
     absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
     if (!record.ok()) return record.status();
+    if (absl::Status s = CheckAcknowledged(*record); !s.ok()) return s;
+    {
+      // Rows past the recorded size: a size that shrank by damage would hide them.
+      absl::StatusOr<sqlite3_stmt*> beyond =
+          reader_->Prepare("SELECT idx FROM transitions WHERE session = ? AND idx >= ? LIMIT 1");
+      if (!beyond.ok()) return beyond.status();
+      Statement statement(*beyond);
+      statement.BindInt64(1, session);
+      statement.BindInt64(2, record->log_size);
+      absl::StatusOr<bool> row = statement.Step("reading the end of a log");
+      if (!row.ok()) return row.status();
+      if (*row) {
+        return absl::DataLossError(absl::StrCat("session '", record->name, "' (id ", session,
+                                                "): its log holds index ", statement.ColumnInt64(0),
+                                                " beyond its recorded size ", record->log_size));
+      }
+    }
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
         absl::StrCat("SELECT ", kLogColumns,
                      " FROM transitions WHERE session = ? AND idx >= ? AND idx < ? ORDER BY idx"));
@@ -739,8 +930,8 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
-            "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested "
-            "FROM checkpoints WHERE session = ?");
+            "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested, "
+            "checksum FROM checkpoints WHERE session = ?");
         if (!stmt.ok()) return stmt.status();
         Statement statement(*stmt);
         statement.BindInt64(1, session);
@@ -752,6 +943,10 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
         checkpoint = {statement.ColumnString(0), statement.ColumnInt64(1),
                       statement.ColumnInt64(2),  statement.ColumnInt64(3),
                       statement.ColumnInt64(4),  statement.ColumnInt64(5)};
+        if (!Matches(statement, 6, CheckpointChecksum(session, checkpoint))) {
+          return Damaged(
+              absl::StrCat("session '", record->name, "' (id ", session, "): its checkpoints row"));
+        }
         return absl::OkStatus();
       });
   if (!status.ok()) return status;
@@ -786,7 +981,7 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                                                     " is outside [0, ", record->log_size,
                                                     "], the durable log of session ", session));
         }
-        absl::StatusOr<SnapshotRecord> existing = LoadSnapshot(*reader_, name, false);
+        absl::StatusOr<SnapshotRecord> existing = LoadSnapshot(*reader_, name, /*as_is=*/true);
         if (existing.ok()) {
           return absl::AlreadyExistsError(absl::StrCat("snapshot \"", name, "\" already exists"));
         }
@@ -807,6 +1002,15 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                 });
         if (!inserted.ok()) return inserted;
         snapshot.id = sqlite3_last_insert_rowid(reader_->db());
+        if (absl::Status s = Run(*reader_, "UPDATE snapshots SET checksum = ? WHERE id = ?",
+                                 "checksumming a snapshot",
+                                 [&](Statement& s) {
+                                   s.BindInt64(1, SnapshotChecksum(snapshot));
+                                   s.BindInt64(2, snapshot.id);
+                                 });
+            !s.ok()) {
+          return s;
+        }
         if (absl::Status s = WriteWatermarks(*reader_, "snapshot_watermarks", "snapshot",
                                              snapshot.id, watermarks);
             !s.ok()) {
@@ -828,8 +1032,8 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
 
 absl::StatusOr<std::vector<SnapshotRecord>> Store::ListSnapshots() {
   absl::MutexLock lock(&reader_mu_);
-  absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
-      absl::StrCat("SELECT ", kSnapshotColumnsNoAgent, " FROM snapshots ORDER BY name"));
+  absl::StatusOr<sqlite3_stmt*> stmt =
+      reader_->Prepare(absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots ORDER BY name"));
   if (!stmt.ok()) return stmt.status();
   Statement statement(*stmt);
   std::vector<SnapshotRecord> snapshots;
@@ -837,21 +1041,24 @@ absl::StatusOr<std::vector<SnapshotRecord>> Store::ListSnapshots() {
     absl::StatusOr<bool> row = statement.Step("listing the snapshots");
     if (!row.ok()) return row.status();
     if (!*row) break;
-    snapshots.push_back(SnapshotFromRow(statement));
+    absl::StatusOr<SnapshotRecord> snapshot = SnapshotFromRow(statement);
+    if (!snapshot.ok()) return snapshot.status();
+    snapshot->agent_state.clear();
+    snapshots.push_back(*std::move(snapshot));
   }
   return snapshots;
 }
 
 absl::StatusOr<SnapshotRecord> Store::GetSnapshot(absl::string_view name) {
   absl::MutexLock lock(&reader_mu_);
-  return LoadSnapshot(*reader_, name, /*with_agent_state=*/true);
+  return LoadSnapshot(*reader_, name);
 }
 
 absl::Status Store::ReadSnapshotLog(
     absl::string_view name, const std::function<absl::Status(int64_t, const Transition&)>& fn) {
   absl::MutexLock lock(&reader_mu_);
   return reader_->Transaction(/*write=*/false, "reading a snapshot's log", [&]() -> absl::Status {
-    absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, false);
+    absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name);
     if (!snapshot.ok()) return snapshot.status();
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
         absl::StrCat("SELECT ", kLogColumns,
@@ -868,7 +1075,7 @@ absl::Status Store::ReadSnapshotLog(
 absl::Status Store::DeleteSnapshot(absl::string_view name) {
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction(absl::StrCat("deleting snapshot \"", name, "\""), [&]() -> absl::Status {
-    absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, false);
+    absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, /*as_is=*/true);
     if (!snapshot.ok()) return snapshot.status();
     for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
                             "DELETE FROM snapshot_watermarks WHERE snapshot = ?",
@@ -887,16 +1094,19 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
   if (new_name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> session;
+  LogSizes sizes;
   absl::Status status = WriteTransaction(
       absl::StrCat("restoring snapshot \"", snapshot, "\" into a new session \"", new_name, "\""),
       [&]() -> absl::Status {
-        absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
+        absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot);
         if (!source.ok()) return source.status();
         session =
             InsertSession(*reader_, ids_, new_name, source->options, source->log_size, request_id);
         if (!session.ok()) return session.status();
+        sizes = {{session->id, session->log_size}};
         return RestoreContent(*reader_, *source, session->id);
-      });
+      },
+      &sizes);
   if (!status.ok()) return status;
   return session;
 }
@@ -907,12 +1117,13 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
+  LogSizes sizes;
   absl::Status status = WriteTransaction(
       absl::StrCat("restoring snapshot \"", snapshot, "\" into session ", session),
       [&]() -> absl::Status {
-        absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
+        absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot);
         if (!source.ok()) return source.status();
-        record = LoadSession(*reader_, session);
+        record = LoadSessionAsIs(*reader_, session);
         if (!record.ok()) return record.status();
         absl::Status replaced = DeleteSessionContent(*reader_, session);
         if (!replaced.ok()) return replaced;
@@ -921,16 +1132,20 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
         record->options = source->options;
         record->log_size = source->log_size;
         record->request_id = std::string(request_id);
+        record->damage = absl::OkStatus();
+        sizes = {{session, record->log_size}};
         return Run(*reader_,
-                   "UPDATE sessions SET options = ?, log_size = ?, request_id = NULLIF(?, '') "
-                   "WHERE id = ?",
+                   "UPDATE sessions SET options = ?, log_size = ?, request_id = NULLIF(?, ''), "
+                   "checksum = ? WHERE id = ?",
                    "updating the session", [&](Statement& s) {
                      s.BindBlob(1, record->options);
                      s.BindInt64(2, record->log_size);
                      s.BindText(3, record->request_id);
-                     s.BindInt64(4, session);
+                     s.BindInt64(4, SessionChecksum(*record));
+                     s.BindInt64(5, session);
                    });
-      });
+      },
+      &sizes);
   if (!status.ok()) return status;
   AcceptAppends(session);
   return record;
@@ -953,6 +1168,198 @@ absl::Status Store::ProbeWrite() {
 void Store::AcceptAppends(int64_t session) {
   absl::MutexLock lock(&queue_mu_);
   failed_.erase(session);
+}
+
+// ---- Check ----
+
+std::string ToString(const Finding& finding) {
+  std::string line = finding.table;
+  if (!finding.owner.empty()) absl::StrAppend(&line, ", ", finding.owner);
+  if (finding.row >= 0) absl::StrAppend(&line, ", row ", finding.row);
+  absl::StrAppend(&line, ": ", finding.what);
+  return line;
+}
+
+namespace {
+
+// Runs `sql` (its `?` bound to `owner` if given) and calls fn for each row; its failure, or a
+// DATA_LOSS of SQLite's (a page it cannot read), becomes a finding of `table`.
+template <typename Fn>
+absl::Status EachRow(Connection& connection, absl::string_view sql, absl::string_view table,
+                     std::optional<int64_t> owner, std::vector<Finding>& findings, Fn fn) {
+  absl::StatusOr<sqlite3_stmt*> stmt = connection.Prepare(sql);
+  if (!stmt.ok()) return stmt.status();
+  Statement statement(*stmt);
+  if (owner.has_value()) statement.BindInt64(1, *owner);
+  for (;;) {
+    absl::StatusOr<bool> row = statement.Step(absl::StrCat("checking ", table));
+    if (!row.ok()) {
+      if (!absl::IsDataLoss(row.status())) return row.status();
+      findings.push_back({std::string(table), "", -1, std::string(row.status().message())});
+      return absl::OkStatus();
+    }
+    if (!*row) return absl::OkStatus();
+    fn(statement);
+  }
+}
+
+// Checks the log of one session or snapshot: every row's checksum, the indices [0, size).
+absl::Status CheckLog(Connection& connection, absl::string_view table,
+                      absl::string_view owner_column, int64_t id, const std::string& owner,
+                      int64_t size, std::vector<Finding>& findings) {
+  int64_t expected = 0;
+  Transition t;
+  absl::Status status = EachRow(
+      connection,
+      absl::StrCat("SELECT ", kLogColumns, " FROM ", table, " WHERE ", owner_column,
+                   " = ? ORDER BY idx"),
+      table, id, findings, [&](const Statement& row) {
+        const int64_t idx = row.ColumnInt64(0);
+        if (idx != expected) {
+          findings.push_back({std::string(table), owner, expected,
+                              absl::StrCat("missing (the next index is ", idx, ")")});
+        }
+        expected = idx + 1;
+        if (idx >= size) {
+          findings.push_back(
+              {std::string(table), owner, idx, absl::StrCat("beyond the recorded size ", size)});
+        }
+        if (absl::Status s = DecodeRow(row, owner, &t); !s.ok()) {
+          findings.push_back({std::string(table), owner, idx, "does not match its checksum"});
+        }
+      });
+  if (!status.ok()) return status;
+  if (expected < size) {
+    findings.push_back({std::string(table), owner, expected,
+                        absl::StrCat("the log ends here, its recorded size is ", size)});
+  }
+  return absl::OkStatus();
+}
+
+std::string SessionName(const SessionRecord& r) {
+  return absl::StrCat("session '", r.name, "' (id ", r.id, ")");
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<Finding>> Store::Check() {
+  DrainAppends();
+  absl::MutexLock lock(&reader_mu_);
+  std::vector<Finding> findings;
+  absl::Status status = reader_->Transaction(/*write=*/false, "checking", [&]() -> absl::Status {
+    absl::StatusOr<std::vector<std::string>> quick = QuickCheck(*reader_);
+    if (!quick.ok()) return quick.status();
+    for (std::string& line : *quick) findings.push_back({"file", "", -1, std::move(line)});
+
+    std::vector<SessionRecord> sessions;
+    absl::Status s = EachRow(*reader_, absl::StrCat("SELECT ", kSessionColumns, " FROM sessions"),
+                             "sessions", std::nullopt, findings, [&](const Statement& row) {
+                               sessions.push_back(SessionFromRow(row));
+                             });
+    if (!s.ok()) return s;
+    absl::flat_hash_map<int64_t, std::string> names;
+    for (const SessionRecord& r : sessions) {
+      names[r.id] = SessionName(r);
+      if (!r.damage.ok()) {
+        findings.push_back({"sessions", SessionName(r), -1, "does not match its checksum"});
+      }
+      if (absl::Status lost = CheckAcknowledged(r); !lost.ok()) {
+        findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message())});
+      }
+      s = CheckLog(*reader_, "transitions", "session", r.id, SessionName(r), r.log_size, findings);
+      if (!s.ok()) return s;
+    }
+    {
+      absl::MutexLock marks_lock(&marks_mu_);
+      for (const auto& [id, size] : marks_.sizes()) {
+        if (names.contains(id)) continue;
+        findings.push_back({"sessions", absl::StrCat("session id ", id), -1,
+                            absl::StrCat("missing, with ", size, " acknowledged transitions (",
+                                         marks_.path(), ")")});
+      }
+    }
+    auto owner_of = [&](int64_t id) {
+      const auto it = names.find(id);
+      return it != names.end() ? it->second : absl::StrCat("unknown session id ", id);
+    };
+    s = EachRow(*reader_,
+                "SELECT DISTINCT session FROM transitions WHERE session NOT IN "
+                "(SELECT id FROM sessions)",
+                "transitions", std::nullopt, findings, [&](const Statement& row) {
+                  findings.push_back(
+                      {"transitions", owner_of(row.ColumnInt64(0)), -1, "rows of no session"});
+                });
+    if (!s.ok()) return s;
+    s = EachRow(*reader_,
+                "SELECT session, agent_state, log_size, created_unix_micros, steps, episodes, "
+                "ingested, checksum FROM checkpoints",
+                "checkpoints", std::nullopt, findings, [&](const Statement& row) {
+                  const CheckpointRecord c{row.ColumnString(1), row.ColumnInt64(2),
+                                           row.ColumnInt64(3),  row.ColumnInt64(4),
+                                           row.ColumnInt64(5),  row.ColumnInt64(6)};
+                  if (!Matches(row, 7, CheckpointChecksum(row.ColumnInt64(0), c))) {
+                    findings.push_back({"checkpoints", owner_of(row.ColumnInt64(0)), -1,
+                                        "does not match its checksum"});
+                  }
+                });
+    if (!s.ok()) return s;
+    std::vector<std::pair<SnapshotRecord, bool>> snapshots;  // with whether the row is sound
+    s = EachRow(*reader_, absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots"), "snapshots",
+                std::nullopt, findings, [&](const Statement& row) {
+                  absl::StatusOr<SnapshotRecord> r = SnapshotFromRow(row);
+                  if (r.ok()) {
+                    snapshots.emplace_back(*std::move(r), true);
+                  } else {
+                    snapshots.emplace_back(IdAndName(row), false);
+                  }
+                });
+    if (!s.ok()) return s;
+    absl::flat_hash_map<int64_t, std::string> snapshot_names;
+    for (const auto& [r, sound] : snapshots) {
+      const std::string owner = absl::StrCat("snapshot '", r.name, "' (id ", r.id, ")");
+      snapshot_names[r.id] = owner;
+      if (!sound) {
+        findings.push_back({"snapshots", owner, -1, "does not match its checksum"});
+        continue;
+      }
+      s = CheckLog(*reader_, "snapshot_transitions", "snapshot", r.id, owner, r.log_size, findings);
+      if (!s.ok()) return s;
+    }
+    for (const auto& [table, owner_column] :
+         {std::pair<const char*, const char*>{"watermarks", "session"},
+          {"snapshot_watermarks", "snapshot"}}) {
+      const bool of_sessions = std::string(table) == "watermarks";
+      s = EachRow(
+          *reader_,
+          absl::StrCat("SELECT ", owner_column, ", client_id, seq, checksum FROM ", table), table,
+          std::nullopt, findings, [&](const Statement& row) {
+            if (Matches(row, 3, WatermarkChecksum(row.ColumnBytes(1), row.ColumnInt64(2)))) {
+              return;
+            }
+            const int64_t id = row.ColumnInt64(0);
+            const auto it = snapshot_names.find(id);
+            findings.push_back({table,
+                                of_sessions ? owner_of(id)
+                                            : (it != snapshot_names.end()
+                                                   ? it->second
+                                                   : absl::StrCat("unknown snapshot id ", id)),
+                                -1,
+                                absl::StrCat("the watermark of client '", row.ColumnString(1),
+                                             "' does not match its checksum")});
+          });
+      if (!s.ok()) return s;
+    }
+    return absl::OkStatus();
+  });
+  if (!status.ok()) {
+    // A file SQLite cannot read at all.
+    if (absl::IsDataLoss(status)) {
+      findings.push_back({"file", "", -1, std::string(status.message())});
+      return findings;
+    }
+    return status;
+  }
+  return findings;
 }
 
 }  // namespace dynamem::server

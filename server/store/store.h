@@ -33,6 +33,7 @@
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "server/store/log_marks.h"
 
 namespace dynamem::server {
 
@@ -88,7 +89,20 @@ struct SessionRecord {
   int64_t log_size = 0;  // durable transitions: the log is indices [0, log_size)
   // The request_id of the call that created (or last restored) the session; empty: none.
   std::string request_id;
+  // OK, or (from ListSessions only) DATA_LOSS naming what is wrong with the session's row: the
+  // other fields are then as damaged as the row.
+  absl::Status damage;
 };
+
+// One thing Store::Check found wrong.
+struct Finding {
+  std::string table;  // "sessions", "transitions", ...; "file" for what SQLite itself found
+  std::string owner;  // the session or snapshot the row belongs to ("session 'a' (id 3)"), if any
+  int64_t row = -1;   // the log index, when the row is one of a log's
+  std::string what;
+};
+// "table, owner, row N: what", for a line of output.
+std::string ToString(const Finding& finding);
 
 // The durable numbering of each client of a session, by client_id.
 using ClientWatermarks = std::vector<std::pair<std::string, int64_t>>;
@@ -117,13 +131,24 @@ struct SnapshotRecord {
 class Store {
  public:
   // Opens or creates the file, creates or migrates the schema (its version is PRAGMA
-  // user_version), and starts the writer thread. FAILED_PRECONDITION, naming the path, for a file
-  // that is not a dynamem database or whose schema is newer than this build's.
+  // user_version), runs PRAGMA quick_check, reads the acknowledged log sizes (log_marks.h) and
+  // starts the writer thread. FAILED_PRECONDITION, naming the path, for a file that is not a
+  // dynamem database or whose schema is newer than this build's. What quick_check finds, and a
+  // damaged marks file, do not stop the open: they are open_findings().
   static absl::StatusOr<std::unique_ptr<Store>> Open(const StoreOptions& options);
   // Commits everything appended (running every `done`), then stops the writer thread.
   ~Store();
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
+
+  // What the open found wrong with the file as a whole (quick_check, the marks file), one line
+  // each; empty for a sound file. Constant after Open.
+  const std::vector<std::string>& open_findings() const { return open_findings_; }
+  // Reads every row of every table and checks it: PRAGMA quick_check, each row's checksum, each
+  // log's indices against its recorded size, each recorded size against the acknowledged one.
+  // Changes nothing. The findings, in table order; empty when all is sound. Errors are those of
+  // reading (a file SQLite cannot read at all is a finding, not an error).
+  absl::StatusOr<std::vector<Finding>> Check();
 
   // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one
   // or on a request_id (non-empty) that a session has already. The same request_id argument of
@@ -139,8 +164,9 @@ class Store {
                                                      const CheckpointRecord& checkpoint,
                                                      const ClientWatermarks& watermarks = {},
                                                      absl::string_view request_id = "");
-  absl::StatusOr<std::vector<SessionRecord>> ListSessions();  // by name
-  absl::StatusOr<SessionRecord> GetSession(int64_t id);       // NOT_FOUND
+  // By name. A session whose row is damaged is listed with its `damage` set.
+  absl::StatusOr<std::vector<SessionRecord>> ListSessions();
+  absl::StatusOr<SessionRecord> GetSession(int64_t id);  // NOT_FOUND
   // Flushes, then deletes the session with its log, watermarks and checkpoint in one transaction;
   // its snapshots stay. An append of it still queued afterwards fails with NOT_FOUND. NOT_FOUND.
   absl::Status DeleteSession(int64_t id);
@@ -177,8 +203,10 @@ class Store {
   // Calls fn(index, transition) for the session's durable log from index `first` on (none when
   // `first` >= log_size), in order, in one read transaction; stops at the first non-OK from fn
   // and returns it. NOT_FOUND; INVALID_ARGUMENT on a negative `first`; DATA_LOSS, naming the
-  // session and the index, on a state or next_state blob whose length is not a multiple of 8, or
-  // on a gap in the log.
+  // session and the index, on a row that fails its checksum, a gap in the log, rows past its
+  // recorded size, or a recorded size below the acknowledged one (log_marks.h). Every method
+  // that reads a row checks its checksum likewise (DATA_LOSS naming the row); the methods that
+  // delete or replace a session or delete a snapshot accept a damaged one.
   absl::Status ReadLog(int64_t session, int64_t first,
                        const std::function<absl::Status(int64_t index, const Transition&)>& fn);
 
@@ -233,7 +261,8 @@ class Store {
   struct FlushWaiter;
 
   Store(const StoreOptions& options, std::unique_ptr<sqlite::Connection> writer,
-        std::unique_ptr<sqlite::Connection> reader);
+        std::unique_ptr<sqlite::Connection> reader, LogMarks marks, int64_t generation,
+        std::vector<std::string> findings);
   void WriterLoop();
   // Commits `group` on the writer connection; the status of each append, in order. An append
   // whose `refused` entry is not OK is not committed and gets that status.
@@ -242,11 +271,22 @@ class Store {
   // Flush for the methods that must follow every earlier append; their own transaction reports
   // what matters to them, and each append's failure went to its `done`.
   void DrainAppends();
-  // Runs `body` in a write transaction on the read connection, serialized with the writer.
-  absl::Status WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body)
+  // (session, log size) pairs; a size < 0: the session is gone.
+  using LogSizes = std::vector<std::pair<int64_t, int64_t>>;
+  // Runs `body` in a write transaction on the read connection, serialized with the writer, and
+  // acknowledges the commit with `sizes` (as `body` left them; null: none changed).
+  absl::Status WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body,
+                                const LogSizes* sizes = nullptr)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(reader_mu_);
+  // Counts a commit and records it with the log sizes it changed in the marks file. Called
+  // right after every commit, before anything else commits (write_mu_ held), so that the marks
+  // are never ahead of the database.
+  void Acknowledge(const LogSizes& sizes) ABSL_EXCLUSIVE_LOCKS_REQUIRED(write_mu_);
+  // DATA_LOSS when `record`'s log is shorter than the size last acknowledged for it.
+  absl::Status CheckAcknowledged(const SessionRecord& record);
 
   const StoreOptions options_;
+  const std::vector<std::string> open_findings_;
 
   // Writer thread state. The writer connection is used by the writer thread only.
   std::unique_ptr<sqlite::Connection> writer_;
@@ -270,7 +310,10 @@ class Store {
   absl::BitGen ids_ ABSL_GUARDED_BY(reader_mu_);  // session ids (InsertSession)
   // Held for every write transaction of either connection, so that they queue here instead of
   // polling SQLite's busy handler (busy_timeout remains for other processes).
-  absl::Mutex write_mu_;
+  absl::Mutex write_mu_ ABSL_ACQUIRED_BEFORE(marks_mu_);
+  int64_t generation_ ABSL_GUARDED_BY(write_mu_);  // the database's (schema.h)
+  absl::Mutex marks_mu_;
+  LogMarks marks_ ABSL_GUARDED_BY(marks_mu_);
 };
 
 }  // namespace dynamem::server

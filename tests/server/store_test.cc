@@ -24,6 +24,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_replace.h"
 #include "absl/synchronization/mutex.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -865,7 +866,10 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
         "ALTER TABLE checkpoints DROP COLUMN steps; ALTER TABLE checkpoints DROP COLUMN episodes;"
         "ALTER TABLE checkpoints DROP COLUMN ingested; DROP TABLE snapshot_watermarks;"
         "ALTER TABLE transitions DROP COLUMN checksum;"
-        "ALTER TABLE snapshot_transitions DROP COLUMN checksum; PRAGMA user_version = 1");
+        "ALTER TABLE snapshot_transitions DROP COLUMN checksum;"
+        "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
+        "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
+        "DROP TABLE generation; PRAGMA user_version = 1");
   }
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
@@ -1019,6 +1023,184 @@ TEST_F(StoreTest, AckedAppendsSurviveAProcessCrash) {
   ASSERT_TRUE(marks.ok());
   ASSERT_EQ(marks->size(), 1u);
   EXPECT_EQ((*marks)[0].second, static_cast<int64_t>(log->size() / kRowsPerBatch) - 1);
+}
+
+// ---- Integrity: record checksums, the marks, Check ----
+
+// Each kind of row changed behind the store's back (its checksum left as it was) reads as
+// DATA_LOSS naming it, is listed by Check with its table, and leaves the other session sound.
+TEST_F(StoreTest, AChangedRecordOfAnyKindIsDataLossAndAFinding) {
+  struct Damage {
+    const char* table;
+    const char* sql;  // %1 is the session id, %2 the snapshot's
+  };
+  const std::vector<Damage> damages = {
+      {"sessions", "UPDATE sessions SET options = x'0102' WHERE id = %1"},
+      {"checkpoints", "UPDATE checkpoints SET steps = steps + 1 WHERE session = %1"},
+      {"watermarks", "UPDATE watermarks SET seq = seq + 1 WHERE session = %1"},
+      {"snapshots", "UPDATE snapshots SET log_size = 2 WHERE id = %2"},
+  };
+  for (const Damage& damage : damages) {
+    SCOPED_TRACE(damage.table);
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    int64_t s = 0, other = 0, snapshot = 0;
+    {
+      std::unique_ptr<Store> store = Open();
+      ASSERT_NE(store, nullptr);
+      s = store->CreateSession("damaged", "opts")->id;
+      other = store->CreateSession("sound", "opts")->id;
+      ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 3)).ok());
+      ASSERT_TRUE(AppendNow(*store, other, "c", 1, Rows(10, 3)).ok());
+      CheckpointRecord checkpoint;
+      checkpoint.agent_state = "agent";
+      checkpoint.log_size = 3;
+      ASSERT_TRUE(store->PutCheckpoint(s, checkpoint).ok());
+      snapshot = store->CreateSnapshot("snap", s, "opts", "agent", 3)->id;
+    }
+    {
+      std::string sql = damage.sql;
+      sql = absl::StrReplaceAll(sql, {{"%1", absl::StrCat(s)}, {"%2", absl::StrCat(snapshot)}});
+      RawDb(options_.path).Exec(sql);
+    }
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    absl::Status read;
+    const std::string table = damage.table;
+    if (table == "sessions") {
+      absl::StatusOr<std::vector<SessionRecord>> list = store->ListSessions();
+      ASSERT_TRUE(list.ok()) << list.status();
+      ASSERT_EQ(list->size(), 2u);
+      EXPECT_TRUE((*list)[1].damage.ok());  // "sound"
+      read = (*list)[0].damage;
+    } else if (table == "checkpoints") {
+      read = store->GetCheckpoint(s).status();
+    } else if (table == "watermarks") {
+      read = store->Watermarks(s).status();
+    } else {
+      read = store->GetSnapshot("snap").status();
+    }
+    EXPECT_EQ(read.code(), absl::StatusCode::kDataLoss) << read;
+    EXPECT_THAT(read.message(), HasSubstr("checksum"));
+    EXPECT_TRUE(ReadAll(*store, other).ok());
+    absl::StatusOr<std::vector<Finding>> findings = store->Check();
+    ASSERT_TRUE(findings.ok()) << findings.status();
+    ASSERT_EQ(findings->size(), 1u);
+    EXPECT_EQ((*findings)[0].table, table);
+    EXPECT_THAT(ToString((*findings)[0]), HasSubstr(table == "snapshots" ? "snap" : "damaged"));
+  }
+}
+
+TEST_F(StoreTest, CheckNamesTheDamagedLogRowAndAMissingOne) {
+  int64_t s = 0;
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    s = store->CreateSession("log", "")->id;
+    ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 6)).ok());
+    absl::StatusOr<std::vector<Finding>> findings = store->Check();
+    ASSERT_TRUE(findings.ok()) << findings.status();
+    EXPECT_TRUE(findings->empty());
+  }
+  {
+    RawDb raw(options_.path);
+    raw.Exec(absl::StrCat("UPDATE transitions SET action = 2 WHERE session = ", s, " AND idx = 1"));
+    raw.Exec(absl::StrCat("DELETE FROM transitions WHERE session = ", s, " AND idx = 4"));
+  }
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  ASSERT_EQ(findings->size(), 2u);
+  EXPECT_EQ((*findings)[0].table, "transitions");
+  EXPECT_EQ((*findings)[0].row, 1);
+  EXPECT_THAT((*findings)[0].what, HasSubstr("checksum"));
+  EXPECT_EQ((*findings)[1].row, 4);
+  EXPECT_THAT((*findings)[1].what, HasSubstr("missing"));
+  EXPECT_THAT(ToString((*findings)[1]), HasSubstr("session 'log'"));
+}
+
+// A log whose last commits were lost (the database copied before them, as a damaged WAL frame
+// drops every later one) is DATA_LOSS at the next open, not a shorter log; the loss is an open
+// finding; restoring a snapshot into the session clears it.
+TEST_F(StoreTest, ALogShorterThanAcknowledgedIsDataLoss) {
+  int64_t s = 0;
+  const std::string copy = dir_ + "/earlier.db";
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    s = store->CreateSession("short", "")->id;
+    ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 4)).ok());
+    ASSERT_TRUE(store->CreateSnapshot("snap", s, "", "", 4).ok());
+  }
+  std::filesystem::copy_file(options_.path, copy);
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    ASSERT_TRUE(AppendNow(*store, s, "c", 2, Rows(4, 3)).ok());
+  }
+  std::filesystem::copy_file(copy, options_.path,
+                             std::filesystem::copy_options::overwrite_existing);
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  ASSERT_EQ(store->open_findings().size(), 1u);
+  EXPECT_THAT(store->open_findings()[0], HasSubstr("lost committed writes"));
+  absl::Status status = ReadAll(*store, s).status();
+  EXPECT_EQ(status.code(), absl::StatusCode::kDataLoss) << status;
+  EXPECT_THAT(status.message(), HasSubstr("holds 4 transitions but 7 were acknowledged"));
+  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  ASSERT_EQ(findings->size(), 1u);
+  EXPECT_EQ((*findings)[0].table, "sessions");
+
+  ASSERT_TRUE(store->ReplaceSessionFromSnapshot("snap", s).ok());
+  EXPECT_TRUE(ReadAll(*store, s).ok());
+  EXPECT_TRUE(store->Check()->empty());
+}
+
+TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
+  int64_t s = 0;
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    s = store->CreateSession("two", "opts", "req")->id;
+    ASSERT_TRUE(AppendNow(*store, s, "c", 3, Rows(0, 2)).ok());
+    CheckpointRecord checkpoint;
+    checkpoint.agent_state = "agent";
+    checkpoint.log_size = 2;
+    checkpoint.steps = 9;
+    ASSERT_TRUE(store->PutCheckpoint(s, checkpoint).ok());
+    ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "a", 2, {{"c", 3}}).ok());
+  }
+  {  // back to version 2: without what version 3 added
+    RawDb raw(options_.path);
+    raw.Exec(
+        "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
+        "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
+        "ALTER TABLE snapshot_watermarks DROP COLUMN checksum; DROP TABLE generation;"
+        "PRAGMA user_version = 2");
+  }
+  std::filesystem::remove(options_.path + ".marks");
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  EXPECT_TRUE(store->open_findings().empty());
+  EXPECT_EQ(RawDb(options_.path).Int("PRAGMA user_version"), kSchemaVersion);
+  absl::StatusOr<SessionRecord> record = store->GetSession(s);
+  ASSERT_TRUE(record.ok()) << record.status();
+  EXPECT_EQ(record->request_id, "req");
+  absl::StatusOr<CheckpointRecord> checkpoint = store->GetCheckpoint(s);
+  ASSERT_TRUE(checkpoint.ok()) << checkpoint.status();
+  EXPECT_EQ(checkpoint->steps, 9);
+  absl::StatusOr<ClientWatermarks> marks = store->Watermarks(s);
+  ASSERT_TRUE(marks.ok()) << marks.status();
+  EXPECT_EQ(*marks, (ClientWatermarks{{"c", 3}}));
+  EXPECT_TRUE(store->GetSnapshot("snap").ok());
+  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  EXPECT_TRUE(findings->empty());
+  // A restore copies the snapshot's watermark rows with their checksums.
+  ASSERT_TRUE(store->CreateSessionFromSnapshot("snap", "copy").ok());
+  EXPECT_TRUE(store->Check()->empty());
 }
 
 }  // namespace
