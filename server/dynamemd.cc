@@ -21,6 +21,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/health_check_service_interface.h"
@@ -63,6 +64,15 @@ ABSL_FLAG(std::string, tls_client_ca, "",
 ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
+
+// Integrity: the offline check and the background one (docs/reliability-detect.md).
+ABSL_FLAG(bool, check, false,
+          "check --db and exit instead of serving: PRAGMA quick_check, every row's checksum, "
+          "every log against its recorded and acknowledged size; prints each finding with its "
+          "table, session and row; exit 0 when clean, 1 with findings");
+ABSL_FLAG(int, check_interval_s, 3600,
+          "while serving, check the whole database as --check does every this many seconds and "
+          "print what is found; 0: never");
 
 namespace {
 
@@ -162,6 +172,48 @@ absl::StatusOr<dynamem::server::StoreOptions> StoreOptionsFromFlags() {
   return options;
 }
 
+// --check: the findings of the database at `options.path`, printed; 0 when there are none.
+int CheckDatabase(const dynamem::server::StoreOptions& options) {
+  absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
+      dynamem::server::Store::Open(options);
+  if (!store.ok()) return Fail(store.status());
+  absl::StatusOr<std::vector<dynamem::server::Finding>> findings = (*store)->Check();
+  if (!findings.ok()) return Fail(findings.status());
+  // The marks file's damage is an open finding only (Check reads the marks as loaded).
+  size_t count = findings->size();
+  for (const std::string& line : (*store)->open_findings()) {
+    if (line.rfind("quick_check: ", 0) == 0) continue;  // Check ran it again
+    std::cout << "dynamemd --check: " << line << "\n";
+    ++count;
+  }
+  for (const dynamem::server::Finding& f : *findings) {
+    std::cout << "dynamemd --check: " << dynamem::server::ToString(f) << "\n";
+  }
+  std::cout << "dynamemd --check: " << options.path << ": " << count
+            << (count == 1 ? " finding" : " findings") << std::endl;
+  return count == 0 ? 0 : 1;
+}
+
+// The background check: Store::Check every `interval` until `stop`, each finding printed.
+std::thread StartBackgroundCheck(dynamem::server::Store* store, absl::Duration interval,
+                                 absl::Notification* stop) {
+  return std::thread([=] {
+    while (!stop->WaitForNotificationWithTimeout(interval)) {
+      absl::StatusOr<std::vector<dynamem::server::Finding>> findings = store->Check();
+      if (!findings.ok()) {
+        std::cerr << "dynamemd: background check failed: " << findings.status().message()
+                  << std::endl;
+        continue;
+      }
+      for (const dynamem::server::Finding& f : *findings) {
+        std::cerr << "dynamemd: background check: " << dynamem::server::ToString(f) << "\n";
+      }
+      std::cerr << "dynamemd: background check: " << findings->size()
+                << (findings->size() == 1 ? " finding" : " findings") << std::endl;
+    }
+  });
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -198,6 +250,10 @@ int main(int argc, char** argv) {
 
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
+  if (absl::GetFlag(FLAGS_check)) return CheckDatabase(*store_options);
+  const int check_interval = absl::GetFlag(FLAGS_check_interval_s);
+  if (check_interval < 0)
+    return Refuse(absl::InvalidArgumentError("--check_interval_s must be >= 0"));
   dynamem::server::SessionManagerOptions manager_options;
   const int interval = absl::GetFlag(FLAGS_checkpoint_interval_s);
   if (interval < 1) return Fail(absl::InvalidArgumentError("--checkpoint_interval_s must be >= 1"));
@@ -214,6 +270,13 @@ int main(int argc, char** argv) {
   absl::StatusOr<std::unique_ptr<dynamem::server::SessionManager>> manager =
       dynamem::server::SessionManager::Open(store->get(), manager_options);
   if (!manager.ok()) return Fail(manager.status());
+  for (const std::string& line : (*store)->open_findings()) {
+    std::cerr << "dynamemd: " << store_options->path << ": " << line << "\n";
+  }
+  for (const dynamem::server::QuarantinedSession& q : (*manager)->Quarantined()) {
+    std::cerr << "dynamemd: session '" << q.name << "' is quarantined: " << q.finding.message()
+              << std::endl;
+  }
 
   auto service = std::make_unique<dynamem::server::DynamemService>(
       manager->get(), std::thread::hardware_concurrency(), authorizer.get());
@@ -244,7 +307,14 @@ int main(int argc, char** argv) {
                 : (*tls)->options().client_ca.empty() ? "TLS"
                                                       : "mutual TLS")
             << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
+            << ", " << (*manager)->Quarantined().size() << " quarantined"
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
+  absl::Notification stop_check;
+  std::thread background_check;
+  if (check_interval > 0) {
+    background_check =
+        StartBackgroundCheck(store->get(), absl::Seconds(check_interval), &stop_check);
+  }
 
   int signal_number = 0;
   while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
@@ -266,6 +336,8 @@ int main(int argc, char** argv) {
   server->Wait();
   server.reset();
   service.reset();  // the learning of the last answered steps runs here
+  stop_check.Notify();
+  if (background_check.joinable()) background_check.join();
   absl::Status checkpointed = (*manager)->CheckpointAll();
   absl::Status flushed = (*store)->Flush();
   manager->reset();

@@ -31,6 +31,8 @@ inline constexpr absl::string_view kSessionMetadataMismatch = "SESSION_METADATA_
 inline constexpr absl::string_view kClientTakenOver = "CLIENT_TAKEN_OVER";
 inline constexpr absl::string_view kSessionClosed = "SESSION_CLOSED";
 inline constexpr absl::string_view kSessionReloaded = "SESSION_RELOADED";
+// DATA_LOSS: the stored session is damaged; it is kept as it is until repaired or restored.
+inline constexpr absl::string_view kSessionQuarantined = "SESSION_QUARANTINED";
 inline constexpr absl::string_view kNoAgent = "NO_AGENT";
 inline constexpr absl::string_view kQuotaExceeded = "QUOTA_EXCEEDED";
 inline constexpr absl::string_view kStoreUnavailable = "STORE_UNAVAILABLE";

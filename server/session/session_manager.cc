@@ -21,6 +21,17 @@ absl::Status SnapshotError(absl::Status status) {
   return WithReason(Prefixed("snapshot: ", status), reason::kSnapshotNotFound);
 }
 
+// The answer of a call on a quarantined session; `field` names the reference.
+absl::Status QuarantineError(const QuarantinedSession& q, absl::string_view field) {
+  return WithReason(
+      absl::DataLossError(absl::StrCat(
+          field, ": session '", q.name, "' is quarantined, its stored content is damaged (",
+          q.finding.message(),
+          "); it is kept unchanged until a snapshot is restored into it (replace) or it is "
+          "deleted")),
+      reason::kSessionQuarantined);
+}
+
 v1::Snapshot ToProto(const SnapshotRecord& r) {
   v1::Snapshot s;
   s.set_id(static_cast<uint64_t>(r.id));
@@ -42,7 +53,13 @@ absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
   absl::StatusOr<std::vector<SessionRecord>> records = store->ListSessions();
   if (!records.ok()) return records.status();
   for (const SessionRecord& record : *records) {
-    absl::StatusOr<std::unique_ptr<Session>> session = manager->Load(record);
+    absl::StatusOr<std::unique_ptr<Session>> session =
+        record.damage.ok() ? manager->Load(record) : record.damage;
+    if (absl::IsDataLoss(session.status())) {
+      absl::MutexLock lock(&manager->mu_);
+      manager->quarantined_[record.name] = {record.id, record.name, session.status()};
+      continue;
+    }
     if (!session.ok()) return session.status();
     absl::MutexLock lock(&manager->mu_);
     manager->Register(*std::move(session));
@@ -141,7 +158,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
   }
   {
     absl::MutexLock lock(&mu_);
-    if (by_name_.contains(request.name())) {
+    if (by_name_.contains(request.name()) || quarantined_.contains(request.name())) {
       return WithReason(
           absl::AlreadyExistsError(absl::StrCat("name: session '", request.name(), "' exists")),
           reason::kSessionExists);
@@ -171,6 +188,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const v1::SessionRef& ref,
                                                               absl::string_view field) const {
   absl::MutexLock lock(&mu_);
+  if (std::optional<QuarantinedSession> q = FindQuarantined(ref); q.has_value()) {
+    return QuarantineError(*q, field);
+  }
   switch (ref.ref_case()) {
     case v1::SessionRef::kName: {
       auto it = by_name_.find(ref.name());
@@ -195,6 +215,27 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const v1::SessionR
   }
 }
 
+std::optional<QuarantinedSession> SessionManager::FindQuarantined(const v1::SessionRef& ref) const {
+  if (ref.ref_case() == v1::SessionRef::kName) {
+    const auto it = quarantined_.find(ref.name());
+    if (it != quarantined_.end()) return it->second;
+  } else if (ref.ref_case() == v1::SessionRef::kId) {
+    for (const auto& [name, q] : quarantined_) {
+      if (q.id == static_cast<int64_t>(ref.id())) return q;
+    }
+  }
+  return std::nullopt;
+}
+
+std::vector<QuarantinedSession> SessionManager::Quarantined() const {
+  absl::MutexLock lock(&mu_);
+  std::vector<QuarantinedSession> sessions;
+  for (const auto& [name, q] : quarantined_) sessions.push_back(q);
+  std::sort(sessions.begin(), sessions.end(),
+            [](const auto& a, const auto& b) { return a.name < b.name; });
+  return sessions;
+}
+
 std::vector<std::shared_ptr<Session>> SessionManager::List() const {
   absl::MutexLock lock(&mu_);
   std::vector<std::shared_ptr<Session>> sessions;
@@ -206,6 +247,17 @@ std::vector<std::shared_ptr<Session>> SessionManager::List() const {
 
 absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
   absl::MutexLock admin(&admin_mu_);
+  std::optional<QuarantinedSession> quarantined;
+  {
+    absl::MutexLock lock(&mu_);
+    quarantined = FindQuarantined(ref);
+  }
+  if (quarantined.has_value()) {
+    if (absl::Status s = store_->DeleteSession(quarantined->id); !s.ok()) return s;
+    absl::MutexLock lock(&mu_);
+    quarantined_.erase(quarantined->name);
+    return absl::OkStatus();
+  }
   absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
   if (!session.ok()) return session.status();
   // Closed first, so that nothing of it is appended after the store's drain; forgotten only once
@@ -217,6 +269,39 @@ absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
   by_name_.erase((*session)->name());
   by_id_.erase((*session)->id());
   return absl::OkStatus();
+}
+
+absl::StatusOr<SessionManager::Repaired> SessionManager::Repair(const v1::SessionRef& ref) {
+  absl::MutexLock admin(&admin_mu_);
+  std::optional<QuarantinedSession> quarantined;
+  {
+    absl::MutexLock lock(&mu_);
+    quarantined = FindQuarantined(ref);
+  }
+  if (!quarantined.has_value()) {
+    absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
+    if (!session.ok()) return session.status();
+    return absl::FailedPreconditionError(absl::StrCat(
+        "session: '", (*session)->name(), "' is not quarantined: there is nothing to repair"));
+  }
+  Repaired repaired;
+  repaired.finding = std::string(quarantined->finding.message());
+  absl::StatusOr<RepairReport> report = store_->RepairSession(quarantined->id);
+  if (!report.ok()) return Prefixed("session: ", report.status());
+  repaired.report = *report;
+  absl::StatusOr<SessionRecord> record = store_->GetSession(quarantined->id);
+  if (!record.ok()) return record.status();
+  absl::StatusOr<std::unique_ptr<Session>> session = Load(*record);
+  if (!session.ok()) {
+    absl::MutexLock lock(&mu_);
+    quarantined_[quarantined->name].finding = session.status();
+    return session.status();
+  }
+  repaired.session = *std::move(session);
+  absl::MutexLock lock(&mu_);
+  quarantined_.erase(quarantined->name);
+  Register(repaired.session);
+  return repaired;
 }
 
 absl::Status SessionManager::Checkpoint(Session& session) {
@@ -380,7 +465,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       if (!retried.ok() || *retried != nullptr) return retried;
       {
         absl::MutexLock lock(&mu_);
-        if (by_name_.contains(request.new_session())) {
+        if (by_name_.contains(request.new_session()) ||
+            quarantined_.contains(request.new_session())) {
           return WithReason(absl::AlreadyExistsError(absl::StrCat(
                                 "new_session: session '", request.new_session(), "' exists")),
                             reason::kSessionExists);
@@ -407,6 +493,12 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       return shared;
     }
     case v1::RestoreSnapshotRequest::kReplace: {
+      std::optional<QuarantinedSession> quarantined;
+      {
+        absl::MutexLock lock(&mu_);
+        quarantined = FindQuarantined(request.replace());
+      }
+      if (quarantined.has_value()) return ReplaceQuarantined(*quarantined, request, *snapshot);
       absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace(), "replace");
       if (!old.ok()) return old.status();
       absl::StatusOr<std::shared_ptr<Session>> retried =
@@ -443,6 +535,34 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
     default:
       return absl::InvalidArgumentError("target: give new_session or replace");
   }
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
+    const QuarantinedSession& quarantined, const v1::RestoreSnapshotRequest& request,
+    const SnapshotRecord& snapshot) {
+  SessionRecord record;
+  record.id = quarantined.id;
+  record.name = quarantined.name;
+  record.request_id = request.request_id();
+  absl::StatusOr<std::unique_ptr<Session>> session = Build(
+      record, snapshot.options,
+      [&](const auto& fn) { return store_->ReadSnapshotLog(request.snapshot(), fn); },
+      snapshot.agent_state);
+  if (!session.ok()) {
+    return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
+                                            "' is unusable (session '", record.name,
+                                            "' left quarantined): ", session.status().message()));
+  }
+  absl::StatusOr<SessionRecord> stored =
+      store_->ReplaceSessionFromSnapshot(request.snapshot(), record.id, request.request_id());
+  if (!stored.ok()) return stored.status();
+  (*session)->Adopt(*stored);
+  if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
+  std::shared_ptr<Session> shared = *std::move(session);
+  absl::MutexLock lock(&mu_);
+  quarantined_.erase(quarantined.name);
+  Register(shared);
+  return shared;
 }
 
 absl::Status SessionManager::DeleteSnapshot(const v1::DeleteSnapshotRequest& request) {
@@ -558,7 +678,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   }
   {
     absl::MutexLock lock(&mu_);
-    if (by_name_.contains(header.name())) {
+    if (by_name_.contains(header.name()) || quarantined_.contains(header.name())) {
       return WithReason(absl::AlreadyExistsError(
                             absl::StrCat("header.name: session '", header.name(), "' exists")),
                         reason::kSessionExists);

@@ -17,6 +17,7 @@
 
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -39,10 +40,19 @@ struct SessionManagerOptions {
   int max_sessions = 1000;
 };
 
+// A stored session that was found damaged and is not served.
+struct QuarantinedSession {
+  int64_t id = 0;
+  std::string name;
+  absl::Status finding;  // DATA_LOSS naming the table and row
+};
+
 class SessionManager {
  public:
-  // Loads every stored session and starts the checkpoint thread. A stored session that cannot be
-  // loaded (options from a newer version, a corrupt row) is an error naming it: the daemon does
+  // Loads every stored session and starts the checkpoint thread. A stored session found damaged
+  // (DATA_LOSS: a row failing its checksum, a log shorter than acknowledged, an agent state that
+  // does not decode) is quarantined: it is not served, and left in the store as it is. Any other
+  // failure to load one (options from a newer version) is an error naming it: the daemon does
   // not start rather than serve without it.
   static absl::StatusOr<std::unique_ptr<SessionManager>> Open(Store* store,
                                                               const SessionManagerOptions& options);
@@ -50,11 +60,24 @@ class SessionManager {
   ~SessionManager();
 
   absl::StatusOr<std::shared_ptr<Session>> Create(const v1::CreateSessionRequest& request);
-  // INVALID_ARGUMENT when `ref` names nothing; NOT_FOUND naming it when unknown.
+  // INVALID_ARGUMENT when `ref` names nothing; NOT_FOUND naming it when unknown; DATA_LOSS
+  // (SESSION_QUARANTINED) naming the finding for a quarantined session.
   absl::StatusOr<std::shared_ptr<Session>> Find(const v1::SessionRef& ref,
                                                 absl::string_view field = "session") const;
   std::vector<std::shared_ptr<Session>> List() const;
+  // The quarantined sessions, by name. Delete removes one from the store; RestoreSnapshot with
+  // `replace` naming it replaces its content and serves it again.
+  std::vector<QuarantinedSession> Quarantined() const;
   absl::Status Delete(const v1::SessionRef& ref);
+  // Repairs a quarantined session (Store::RepairSession) and serves it again: the repaired
+  // session with what was dropped. FAILED_PRECONDITION for a session that is not quarantined,
+  // and (from the store) for one whose own row is damaged.
+  struct Repaired {
+    std::shared_ptr<Session> session;
+    RepairReport report;
+    std::string finding;  // what the quarantine named
+  };
+  absl::StatusOr<Repaired> Repair(const v1::SessionRef& ref);
 
   // Checkpoints every session that learned since its last checkpoint.
   absl::Status CheckpointAll();
@@ -92,6 +115,10 @@ class SessionManager {
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
+  // RestoreSnapshot's replace of a quarantined session (admin_mu_ held).
+  absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(
+      const QuarantinedSession& quarantined, const v1::RestoreSnapshotRequest& request,
+      const SnapshotRecord& snapshot);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
   // session is not `name`: the request_id was used for another call. Checks the request_id's
@@ -102,6 +129,9 @@ class SessionManager {
   // Gives `session` the client numbering the store has for it.
   absl::Status SetWatermarks(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The quarantined session `ref` names, if one does.
+  std::optional<QuarantinedSession> FindQuarantined(const v1::SessionRef& ref) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   void CheckpointLoop();
 
   Store* const store_;
@@ -109,6 +139,7 @@ class SessionManager {
   mutable absl::Mutex mu_;
   absl::flat_hash_map<int64_t, std::shared_ptr<Session>> by_id_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int64_t> by_name_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_map<std::string, QuarantinedSession> quarantined_ ABSL_GUARDED_BY(mu_);
   // Serializes snapshot, restore, import, delete and checkpoints against each other.
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;

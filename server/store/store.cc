@@ -1244,15 +1244,20 @@ std::string SessionName(const SessionRecord& r) {
 
 absl::StatusOr<std::vector<Finding>> Store::Check() {
   DrainAppends();
-  absl::MutexLock lock(&reader_mu_);
+  // A connection of its own: the check may take long, and the store's reads and write
+  // transactions go on meanwhile (WAL: a reader blocks no writer).
+  absl::StatusOr<std::unique_ptr<Connection>> opened =
+      Connection::Open(options_.path, kBusyTimeoutMs);
+  if (!opened.ok()) return opened.status();
+  Connection& connection = **opened;
   std::vector<Finding> findings;
-  absl::Status status = reader_->Transaction(/*write=*/false, "checking", [&]() -> absl::Status {
-    absl::StatusOr<std::vector<std::string>> quick = QuickCheck(*reader_);
+  absl::Status status = connection.Transaction(/*write=*/false, "checking", [&]() -> absl::Status {
+    absl::StatusOr<std::vector<std::string>> quick = QuickCheck(connection);
     if (!quick.ok()) return quick.status();
     for (std::string& line : *quick) findings.push_back({"file", "", -1, std::move(line)});
 
     std::vector<SessionRecord> sessions;
-    absl::Status s = EachRow(*reader_, absl::StrCat("SELECT ", kSessionColumns, " FROM sessions"),
+    absl::Status s = EachRow(connection, absl::StrCat("SELECT ", kSessionColumns, " FROM sessions"),
                              "sessions", std::nullopt, findings, [&](const Statement& row) {
                                sessions.push_back(SessionFromRow(row));
                              });
@@ -1266,7 +1271,8 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
       if (absl::Status lost = CheckAcknowledged(r); !lost.ok()) {
         findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message())});
       }
-      s = CheckLog(*reader_, "transitions", "session", r.id, SessionName(r), r.log_size, findings);
+      s = CheckLog(connection, "transitions", "session", r.id, SessionName(r), r.log_size,
+                   findings);
       if (!s.ok()) return s;
     }
     {
@@ -1282,7 +1288,7 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
       const auto it = names.find(id);
       return it != names.end() ? it->second : absl::StrCat("unknown session id ", id);
     };
-    s = EachRow(*reader_,
+    s = EachRow(connection,
                 "SELECT DISTINCT session FROM transitions WHERE session NOT IN "
                 "(SELECT id FROM sessions)",
                 "transitions", std::nullopt, findings, [&](const Statement& row) {
@@ -1290,7 +1296,7 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                       {"transitions", owner_of(row.ColumnInt64(0)), -1, "rows of no session"});
                 });
     if (!s.ok()) return s;
-    s = EachRow(*reader_,
+    s = EachRow(connection,
                 "SELECT session, agent_state, log_size, created_unix_micros, steps, episodes, "
                 "ingested, checksum FROM checkpoints",
                 "checkpoints", std::nullopt, findings, [&](const Statement& row) {
@@ -1304,8 +1310,8 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                 });
     if (!s.ok()) return s;
     std::vector<std::pair<SnapshotRecord, bool>> snapshots;  // with whether the row is sound
-    s = EachRow(*reader_, absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots"), "snapshots",
-                std::nullopt, findings, [&](const Statement& row) {
+    s = EachRow(connection, absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots"),
+                "snapshots", std::nullopt, findings, [&](const Statement& row) {
                   absl::StatusOr<SnapshotRecord> r = SnapshotFromRow(row);
                   if (r.ok()) {
                     snapshots.emplace_back(*std::move(r), true);
@@ -1322,7 +1328,8 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
         findings.push_back({"snapshots", owner, -1, "does not match its checksum"});
         continue;
       }
-      s = CheckLog(*reader_, "snapshot_transitions", "snapshot", r.id, owner, r.log_size, findings);
+      s = CheckLog(connection, "snapshot_transitions", "snapshot", r.id, owner, r.log_size,
+                   findings);
       if (!s.ok()) return s;
     }
     for (const auto& [table, owner_column] :
@@ -1330,7 +1337,7 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
           {"snapshot_watermarks", "snapshot"}}) {
       const bool of_sessions = std::string(table) == "watermarks";
       s = EachRow(
-          *reader_,
+          connection,
           absl::StrCat("SELECT ", owner_column, ", client_id, seq, checksum FROM ", table), table,
           std::nullopt, findings, [&](const Statement& row) {
             if (Matches(row, 3, WatermarkChecksum(row.ColumnBytes(1), row.ColumnInt64(2)))) {
@@ -1360,6 +1367,122 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
     return status;
   }
   return findings;
+}
+
+absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
+  DrainAppends();
+  absl::MutexLock lock(&reader_mu_);
+  RepairReport report;
+  LogSizes sizes;
+  absl::Status status = WriteTransaction(
+      absl::StrCat("repairing session ", session),
+      [&]() -> absl::Status {
+        absl::StatusOr<SessionRecord> record = LoadSessionAsIs(*reader_, session);
+        if (!record.ok()) return record.status();
+        if (!record->damage.ok()) {
+          return absl::FailedPreconditionError(absl::StrCat(
+              record->damage.message(),
+              ": its options cannot be trusted; restore a snapshot into it or delete it"));
+        }
+        const std::string owner = SessionName(*record);
+        int64_t end = record->log_size;  // past the last row held, recorded or acknowledged
+        {
+          absl::MutexLock marks_lock(&marks_mu_);
+          end = std::max(end, marks_.Get(session).value_or(0));
+        }
+        int64_t kept = -1;  // the first index not kept, once found
+        Transition t;
+        absl::StatusOr<sqlite3_stmt*> scan = reader_->Prepare(absl::StrCat(
+            "SELECT ", kLogColumns, " FROM transitions WHERE session = ? ORDER BY idx"));
+        if (!scan.ok()) return scan.status();
+        {
+          Statement statement(*scan);
+          statement.BindInt64(1, session);
+          for (int64_t expected = 0;; ++expected) {
+            absl::StatusOr<bool> row = statement.Step("reading the log to repair it");
+            if (!row.ok()) return row.status();
+            if (!*row) {
+              if (kept < 0) kept = std::min(expected, record->log_size);
+              break;
+            }
+            const int64_t idx = statement.ColumnInt64(0);
+            end = std::max(end, idx + 1);
+            if (kept < 0 && (idx != expected || idx >= record->log_size ||
+                             !DecodeRow(statement, owner, &t).ok())) {
+              kept = std::min(expected, record->log_size);
+            }
+          }
+        }
+        report.kept_transitions = kept;
+        report.dropped_transitions = end - kept;
+        absl::Status s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx >= ?",
+                             "dropping the damaged log", [&](Statement& st) {
+                               st.BindInt64(1, session);
+                               st.BindInt64(2, kept);
+                             });
+        if (!s.ok()) return s;
+        {
+          absl::StatusOr<sqlite3_stmt*> checkpoint = reader_->Prepare(
+              "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested, "
+              "checksum FROM checkpoints WHERE session = ?");
+          if (!checkpoint.ok()) return checkpoint.status();
+          Statement statement(*checkpoint);
+          statement.BindInt64(1, session);
+          absl::StatusOr<bool> row = statement.Step("reading the checkpoint to repair it");
+          if (!row.ok()) return row.status();
+          if (*row) {
+            const CheckpointRecord c{statement.ColumnString(0), statement.ColumnInt64(1),
+                                     statement.ColumnInt64(2),  statement.ColumnInt64(3),
+                                     statement.ColumnInt64(4),  statement.ColumnInt64(5)};
+            report.dropped_checkpoint =
+                !Matches(statement, 6, CheckpointChecksum(session, c)) || c.log_size > kept;
+          }
+        }
+        if (report.dropped_checkpoint) {
+          s = Run(*reader_, "DELETE FROM checkpoints WHERE session = ?", "dropping the checkpoint",
+                  [&](Statement& st) { st.BindInt64(1, session); });
+          if (!s.ok()) return s;
+        }
+        std::vector<std::string> watermarks;  // client_ids to drop
+        absl::StatusOr<sqlite3_stmt*> marks =
+            reader_->Prepare("SELECT client_id, seq, checksum FROM watermarks WHERE session = ?");
+        if (!marks.ok()) return marks.status();
+        {
+          Statement statement(*marks);
+          statement.BindInt64(1, session);
+          for (;;) {
+            absl::StatusOr<bool> row = statement.Step("reading the watermarks to repair them");
+            if (!row.ok()) return row.status();
+            if (!*row) break;
+            if (report.dropped_transitions > 0 ||
+                !Matches(statement, 2,
+                         WatermarkChecksum(statement.ColumnBytes(0), statement.ColumnInt64(1)))) {
+              watermarks.push_back(statement.ColumnString(0));
+            }
+          }
+        }
+        for (const std::string& client : watermarks) {
+          s = Run(*reader_, "DELETE FROM watermarks WHERE session = ? AND client_id = ?",
+                  "dropping a watermark", [&](Statement& st) {
+                    st.BindInt64(1, session);
+                    st.BindText(2, client);
+                  });
+          if (!s.ok()) return s;
+        }
+        report.dropped_watermarks = static_cast<int64_t>(watermarks.size());
+        record->log_size = kept;
+        sizes = {{session, kept}};
+        return Run(*reader_, "UPDATE sessions SET log_size = ?, checksum = ? WHERE id = ?",
+                   "updating the session", [&](Statement& st) {
+                     st.BindInt64(1, kept);
+                     st.BindInt64(2, SessionChecksum(*record));
+                     st.BindInt64(3, session);
+                   });
+      },
+      &sizes);
+  if (!status.ok()) return status;
+  AcceptAppends(session);
+  return report;
 }
 
 }  // namespace dynamem::server

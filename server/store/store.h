@@ -104,6 +104,14 @@ struct Finding {
 // "table, owner, row N: what", for a line of output.
 std::string ToString(const Finding& finding);
 
+// What Store::RepairSession dropped.
+struct RepairReport {
+  int64_t kept_transitions = 0;     // the log's readable prefix, its new size
+  int64_t dropped_transitions = 0;  // held, recorded or acknowledged past it
+  bool dropped_checkpoint = false;  // damaged, or covering dropped rows
+  int64_t dropped_watermarks = 0;   // damaged ones; all of them when rows were dropped
+};
+
 // The durable numbering of each client of a session, by client_id.
 using ClientWatermarks = std::vector<std::pair<std::string, int64_t>>;
 
@@ -146,7 +154,8 @@ class Store {
   const std::vector<std::string>& open_findings() const { return open_findings_; }
   // Reads every row of every table and checks it: PRAGMA quick_check, each row's checksum, each
   // log's indices against its recorded size, each recorded size against the acknowledged one.
-  // Changes nothing. The findings, in table order; empty when all is sound. Errors are those of
+  // Changes nothing; reads in one transaction on a connection of its own, so the store serves
+  // meanwhile. The findings, in table order; empty when all is sound. Errors are those of
   // reading (a file SQLite cannot read at all is a finding, not an error).
   absl::StatusOr<std::vector<Finding>> Check();
 
@@ -209,6 +218,15 @@ class Store {
   // delete or replace a session or delete a snapshot accept a damaged one.
   absl::Status ReadLog(int64_t session, int64_t first,
                        const std::function<absl::Status(int64_t index, const Transition&)>& fn);
+
+  // Makes a damaged session readable again in one transaction, dropping what is not: its log
+  // from the first row that fails its checksum or is missing on (and any row past the recorded
+  // size), a damaged checkpoint or one covering dropped rows, damaged watermarks, and every
+  // watermark when rows were dropped (their clients' numbering no longer matches the log; their
+  // resent steps are learned again rather than taken as stored). Flushes first. NOT_FOUND;
+  // FAILED_PRECONDITION when the session's own row is damaged (its options cannot be trusted:
+  // restore a snapshot into it or delete it).
+  absl::StatusOr<RepairReport> RepairSession(int64_t session);
 
   // Checkpoints. PutCheckpoint flushes, then replaces the session's checkpoint; its log_size must
   // be within [0, the durable log size] (OUT_OF_RANGE). NOT_FOUND for an unknown session, and

@@ -4,20 +4,30 @@
 // checkpoint.
 #include "server/session/session_manager.h"
 
+#include <sqlite3.h>
+
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
 #include <memory>
+#include <random>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "proto/convert/predictions.h"
+#include "proto/convert/status_details.h"
 #include "server/service/session_proto.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
@@ -417,6 +427,316 @@ TEST_F(SessionManagerTest, AReportedPreviousStateOtherThanTheOneSentIsLearnedAsR
   }
   ExpectTheSameAnswersAfterARestart(std::move(session), predict);
   EXPECT_EQ(MemorySize("arm"), 302u);
+}
+
+// ---- Integrity: quarantine and the corruption test ----
+
+// Runs `sql` on the database at `path` with SQLite itself, behind the store's back.
+void ExecRaw(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  char* error = nullptr;
+  EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, &error), SQLITE_OK)
+      << sql << ": " << (error ? error : "");
+  sqlite3_free(error);
+  sqlite3_close(db);
+}
+
+// A damaged session does not stop the others: it answers DATA_LOSS naming what was found, keeps
+// its name, stays as it is in the store, and a restored snapshot serves it again.
+TEST_F(SessionManagerTest, ADamagedSessionIsQuarantinedAndTheOthersServe) {
+  std::shared_ptr<Session> damaged = Create("damaged"), sound = Create("sound");
+  ASSERT_TRUE(IngestBatch(*damaged, 1, 20).ok());
+  ASSERT_TRUE(IngestBatch(*sound, 1, 20).ok());
+  v1::CreateSnapshotRequest snapshot;
+  snapshot.set_name("good");
+  *snapshot.mutable_session() = Ref("damaged");
+  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ASSERT_TRUE(manager_->CheckpointAll().ok());
+  const int64_t id = damaged->id();
+  damaged.reset();
+  sound.reset();
+  Close();
+  ExecRaw(dir_ + "/dynamem.db",
+          absl::StrCat("UPDATE checkpoints SET agent_state = x'00' WHERE session = ", id));
+  Open();
+
+  absl::StatusOr<std::shared_ptr<Session>> found = manager_->Find(Ref("damaged"));
+  EXPECT_EQ(found.status().code(), absl::StatusCode::kDataLoss) << found.status();
+  EXPECT_EQ(ReasonOf(found.status()), reason::kSessionQuarantined);
+  EXPECT_THAT(found.status().message(), HasSubstr("checkpoints row"));
+  v1::SessionRef by_id;
+  by_id.set_id(static_cast<uint64_t>(id));
+  EXPECT_EQ(ReasonOf(manager_->Find(by_id).status()), reason::kSessionQuarantined);
+  ASSERT_EQ(manager_->Quarantined().size(), 1u);
+  EXPECT_EQ(manager_->Quarantined()[0].name, "damaged");
+  EXPECT_TRUE(manager_->Find(Ref("sound")).ok());
+  v1::CreateSessionRequest again;
+  again.set_name("damaged");
+  *again.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+  EXPECT_EQ(manager_->Create(again).status().code(), absl::StatusCode::kAlreadyExists);
+  // Nothing of it was changed by the start: the next one finds it as damaged.
+  Close();
+  Open();
+  EXPECT_EQ(manager_->Quarantined().size(), 1u);
+
+  v1::RestoreSnapshotRequest restore;
+  restore.set_snapshot("good");
+  *restore.mutable_replace() = Ref("damaged");
+  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ((*restored)->id(), id);
+  EXPECT_TRUE(manager_->Quarantined().empty());
+  EXPECT_TRUE(manager_->Find(Ref("damaged")).ok());
+  restored->reset();
+  Close();
+  Open();
+  EXPECT_TRUE(manager_->Quarantined().empty());
+  EXPECT_TRUE(manager_->Find(Ref("damaged")).ok());
+}
+
+TEST_F(SessionManagerTest, AQuarantinedSessionCanBeDeleted) {
+  std::shared_ptr<Session> session = Create("gone");
+  ASSERT_TRUE(IngestBatch(*session, 1, 5).ok());
+  const int64_t id = session->id();
+  session.reset();
+  Close();
+  ExecRaw(dir_ + "/dynamem.db", absl::StrCat("UPDATE sessions SET options = x'' WHERE id = ", id));
+  Open();
+  ASSERT_EQ(manager_->Quarantined().size(), 1u);
+  ASSERT_TRUE(manager_->Delete(Ref("gone")).ok());
+  EXPECT_TRUE(manager_->Quarantined().empty());
+  EXPECT_EQ(manager_->Find(Ref("gone")).status().code(), absl::StatusCode::kNotFound);
+  Close();
+  Open();
+  EXPECT_TRUE(manager_->Quarantined().empty());
+  EXPECT_TRUE(store_->Check()->empty());
+}
+
+// Repair keeps the log's readable prefix, drops the rest and the agent that learned from it, and
+// serves the session again, across a restart too.
+TEST_F(SessionManagerTest, RepairDropsWhatCannotBeReadAndServesTheSession) {
+  std::shared_ptr<Session> session = Create("arm");
+  ASSERT_TRUE(IngestBatch(*session, 1, 30).ok());
+  ASSERT_TRUE(manager_->CheckpointAll().ok());
+  const int64_t id = session->id();
+  session.reset();
+  EXPECT_EQ(manager_->Repair(Ref("arm")).status().code(), absl::StatusCode::kFailedPrecondition);
+  Close();
+  ExecRaw(
+      dir_ + "/dynamem.db",
+      absl::StrCat("UPDATE transitions SET reward = 7.5 WHERE session = ", id, " AND idx = 12"));
+  Open();
+  ASSERT_EQ(manager_->Quarantined().size(), 1u);
+  absl::StatusOr<SessionManager::Repaired> repaired = manager_->Repair(Ref("arm"));
+  ASSERT_TRUE(repaired.ok()) << repaired.status();
+  EXPECT_EQ(repaired->report.kept_transitions, 12);
+  EXPECT_EQ(repaired->report.dropped_transitions, 18);
+  EXPECT_TRUE(repaired->report.dropped_checkpoint);
+  EXPECT_EQ(repaired->report.dropped_watermarks, 1);
+  EXPECT_THAT(repaired->finding, HasSubstr("log index 12"));
+  EXPECT_TRUE(manager_->Quarantined().empty());
+  EXPECT_EQ(MemorySize("arm"), 12u);
+  ASSERT_TRUE(IngestBatch(*repaired->session, 2, 5).ok());  // it stores again
+  repaired->session.reset();
+  Close();
+  Open();
+  EXPECT_TRUE(manager_->Quarantined().empty());
+  EXPECT_EQ(MemorySize("arm"), 17u);
+  EXPECT_TRUE(store_->Check()->empty());
+}
+
+// What a store and its manager serve, every session and snapshot as bytes, by name; or how
+// the read failed.
+struct Served {
+  absl::Status open;  // of the store or the manager: a refusal to start
+  std::map<std::string, std::string> sessions, snapshots;
+  std::set<std::string> damaged;      // quarantined or DATA_LOSS when read
+  std::vector<std::string> findings;  // the open's and Check's
+  std::vector<std::string> others;    // any other error: as silent as a changed answer
+};
+
+Served ReadEverything(const std::string& path, const std::map<std::string, int64_t>& ids) {
+  Served served;
+  StoreOptions options;
+  options.path = path;
+  absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
+  if (!store.ok()) {
+    served.open = store.status();
+    return served;
+  }
+  served.findings = (*store)->open_findings();
+  absl::StatusOr<std::unique_ptr<SessionManager>> manager =
+      SessionManager::Open(store->get(), SessionManagerOptions());
+  if (!manager.ok()) {
+    served.open = manager.status();
+    return served;
+  }
+  std::set<int64_t> quarantined;
+  for (const QuarantinedSession& q : (*manager)->Quarantined()) quarantined.insert(q.id);
+  for (const auto& [name, id] : ids) {
+    std::string bytes;
+    const absl::Status exported = (*manager)->Export(Ref(name), [&](const v1::SessionChunk& chunk) {
+      bytes += chunk.SerializeAsString();
+      return absl::OkStatus();
+    });
+    if (exported.ok()) {
+      served.sessions[name] = bytes;
+    } else if (absl::IsDataLoss(exported) || quarantined.count(id) > 0) {
+      served.damaged.insert(name);
+    } else {
+      served.others.push_back(std::string(exported.message()));
+    }
+  }
+  for (const std::shared_ptr<Session>& s : (*manager)->List()) {
+    if (ids.count(s->name()) == 0) {
+      served.others.push_back("a session of another name: " + s->name());
+    }
+  }
+  absl::StatusOr<std::vector<SnapshotRecord>> snapshots = (*store)->ListSnapshots();
+  if (absl::IsDataLoss(snapshots.status())) {
+    served.damaged.insert("snapshots");
+  } else if (!snapshots.ok()) {
+    served.others.push_back(std::string(snapshots.status().message()));
+  } else {
+    for (const SnapshotRecord& listed : *snapshots) {
+      absl::StatusOr<SnapshotRecord> r = (*store)->GetSnapshot(listed.name);
+      std::string bytes;
+      absl::Status read = r.status();
+      if (r.ok()) {
+        bytes = absl::StrCat(r->name, "|", r->session_name, "|", r->options, "|", r->agent_state,
+                             "|", r->log_size, "|", r->created_unix_micros, "|");
+        read = (*store)->ReadSnapshotLog(listed.name, [&](int64_t i, const Transition& t) {
+          absl::StrAppend(&bytes, i, ":", t.action, ":", t.reward, ":", t.terminal, ":",
+                          absl::StrJoin(t.state, ","), ":", absl::StrJoin(t.next_state, ","), ";");
+          return absl::OkStatus();
+        });
+      }
+      if (read.ok()) {
+        served.snapshots[listed.name] = bytes;
+      } else if (absl::IsDataLoss(read)) {
+        served.damaged.insert("snapshot " + listed.name);
+      } else {
+        served.others.push_back(std::string(read.message()));
+      }
+    }
+  }
+  absl::StatusOr<std::vector<Finding>> findings = (*store)->Check();
+  if (findings.ok()) {
+    for (const Finding& f : *findings) served.findings.push_back(ToString(f));
+  } else {
+    served.others.push_back(std::string(findings.status().message()));
+  }
+  return served;
+}
+
+// At least 100 seeded single-bit flips in a database and its WAL (copied while the daemon's
+// store was open, as after a crash): each is harmless (everything reads as in the reference),
+// contained (the damaged session quarantined or DATA_LOSS, every other one served unchanged) or
+// at least reported (a start refused, or a finding of the open or of Check); none changes an
+// answer silently. DYNAMEM_FLIPS and DYNAMEM_FLIP_SEED run more or other flips.
+TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
+  std::map<std::string, int64_t> ids;
+  for (const char* name : {"arm", "cart", "pole"}) ids[name] = Create(name)->id();
+  for (const auto& [name, id] : ids) {
+    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(Ref(name));
+    ASSERT_TRUE(IngestBatch(**s, 1, 60).ok());
+  }
+  ASSERT_TRUE(manager_->CheckpointAll().ok());
+  v1::CreateSnapshotRequest snapshot;
+  snapshot.set_name("first");
+  *snapshot.mutable_session() = Ref("arm");
+  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  Close();  // the first part in the main file
+  Open();
+  for (const auto& [name, id] : ids) {
+    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(Ref(name));
+    ASSERT_TRUE(IngestBatch(**s, 2, 40).ok());
+  }
+  ASSERT_TRUE(manager_->CheckpointAll().ok());
+  snapshot.set_name("second");
+  *snapshot.mutable_session() = Ref("pole");
+  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ASSERT_TRUE(store_->Flush().ok());
+  // The image of a crash: the files as they are while the store is open, the rest in the WAL.
+  const std::string image = dir_ + "/image";
+  std::filesystem::create_directories(image);
+  for (const char* suffix : {"", "-wal", ".marks"}) {
+    std::filesystem::copy_file(dir_ + "/dynamem.db" + suffix, image + "/dynamem.db" + suffix);
+  }
+  ASSERT_GT(std::filesystem::file_size(image + "/dynamem.db-wal"), 0u);
+  Close();
+
+  const auto trial_copy = [&](const std::string& to) {
+    std::filesystem::remove_all(to);
+    std::filesystem::copy(image, to);
+    return to + "/dynamem.db";
+  };
+  const Served reference = ReadEverything(trial_copy(dir_ + "/reference"), ids);
+  ASSERT_TRUE(reference.open.ok()) << reference.open;
+  ASSERT_EQ(reference.sessions.size(), 3u);
+  ASSERT_EQ(reference.snapshots.size(), 2u);
+  ASSERT_TRUE(reference.findings.empty()) << reference.findings[0];
+  ASSERT_TRUE(reference.others.empty()) << reference.others[0];
+
+  const char* flips_env = std::getenv("DYNAMEM_FLIPS");
+  const char* seed_env = std::getenv("DYNAMEM_FLIP_SEED");
+  const int flips = flips_env != nullptr ? std::atoi(flips_env) : 120;
+  const uint64_t seed = seed_env != nullptr ? std::strtoull(seed_env, nullptr, 10) : 15;
+  std::mt19937_64 random(seed);
+  int harmless = 0, contained = 0, reported = 0, refused = 0, silent = 0;
+  for (int flip = 0; flip < flips; ++flip) {
+    const std::string db = trial_copy(dir_ + "/trial");
+    const std::string file = db + (flip % 2 == 0 ? "" : "-wal");
+    const uint64_t size = std::filesystem::file_size(file);
+    const uint64_t byte = std::uniform_int_distribution<uint64_t>(0, size - 1)(random);
+    const int bit = std::uniform_int_distribution<int>(0, 7)(random);
+    {
+      std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+      f.seekg(static_cast<std::streamoff>(byte));
+      char c = 0;
+      f.get(c);
+      c = static_cast<char>(c ^ (1 << bit));
+      f.seekp(static_cast<std::streamoff>(byte));
+      f.put(c);
+    }
+    const std::string where =
+        absl::StrCat("flip ", flip, " (seed ", seed, "): ", file, " byte ", byte, " bit ", bit);
+    const Served trial = ReadEverything(db, ids);
+    if (!trial.open.ok()) {
+      ++refused;
+      continue;
+    }
+    // Every session and snapshot reads as in the reference or is reported damaged.
+    bool changed = !trial.others.empty();
+    for (const auto& [name, bytes] : trial.sessions)
+      changed |= bytes != reference.sessions.at(name);
+    for (const auto& [name, bytes] : trial.snapshots) {
+      changed |= reference.snapshots.count(name) == 0 || bytes != reference.snapshots.at(name);
+    }
+    for (const auto& [name, bytes] : reference.snapshots) {
+      changed |= trial.snapshots.count(name) == 0 && trial.damaged.count("snapshot " + name) == 0 &&
+                 trial.damaged.count("snapshots") == 0;
+    }
+    if (changed && trial.findings.empty()) {
+      ++silent;
+      ADD_FAILURE() << where << ": an answer changed silently"
+                    << (trial.others.empty() ? "" : ": " + trial.others[0]);
+    } else if (changed) {
+      ++reported;
+    } else if (!trial.damaged.empty()) {
+      ++contained;
+    } else if (!trial.findings.empty()) {
+      ++reported;
+    } else {
+      ++harmless;
+    }
+  }
+  std::cout << "corruption: " << flips << " flips (seed " << seed << "): " << harmless
+            << " harmless, " << contained << " contained (quarantined or DATA_LOSS), " << reported
+            << " reported (a finding at open or by Check), " << refused << " refused at start, "
+            << silent << " silent" << std::endl;
+  EXPECT_EQ(silent, 0);
 }
 
 }  // namespace
