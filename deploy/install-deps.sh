@@ -15,12 +15,13 @@ packages=(
   libbenchmark-dev    # Google Benchmark for bench/
   libnanoflann-dev    # reference kd-tree, used only by bench/
   libsqlite3-dev      # dynamemd's store (server/store/): sessions, logs, snapshots
-  libxxhash-dev       # XXH3: the store's checksum of every log row
+  libxxhash-dev       # XXH3: the checksum of every stored row, export chunk and file
   libssl-dev openssl  # SHA-256 of the tokens, certificate checks; the tests' throw-away CA
   libcsv-dev          # the CLI's CSV reader and writer (RFC 4180 quoting)
   nlohmann-json3-dev  # the CLI's --json output (header-only)
   python3-matplotlib python3-numpy  # plots of the lab experiments (/usr/bin/python3)
   python3-grpcio python3-protobuf  # the Python client (client/python/), with python3-numpy
+  python3-xxhash      # XXH3 of the export file's chunks in the Python client
 )
 
 missing=()

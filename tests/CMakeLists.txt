@@ -23,6 +23,10 @@ dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
 # The service through its real API: starts build/bin/dynamemd.
 dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_test dynamemd)
+# --check, quarantine, RepairSession and the export chunks' checksums through dynamemd.
+dynamem_test(integrity_daemon_test SOURCES server/integrity_daemon_test.cc
+  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+add_dependencies(integrity_daemon_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server SQLite::SQLite3)

@@ -415,6 +415,34 @@ absl::Status RunLeadIn(const std::string& path, absl::Span<const std::string> ar
   return csv.Close();
 }
 
+absl::Status RunRepair(const std::string& path, absl::Span<const std::string> args) {
+  ServerFlags server;
+  std::string session;
+  FlagParser parser(
+      path, "--session NAME [--server HOST:PORT]",
+      absl::StrCat("Repairs a quarantined session (its stored content damaged: the daemon answers\n"
+                   "SESSION_QUARANTINED): drops its log from the first damaged row on, a\n"
+                   "damaged checkpoint and damaged client watermarks, says how much, and serves\n"
+                   "it again. Restoring a snapshot into it (snapshot restore --replace) keeps\n"
+                   "nothing of the damaged content instead.\n",
+                   kErrors));
+  server.Register(&parser);
+  parser.AddString("session", &session, "the quarantined session", /*required=*/true);
+  absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
+  if (!run.ok() || !*run) return run.status();
+  absl::StatusOr<std::unique_ptr<Client>> client = server.Connect();
+  if (!client.ok()) return client.status();
+  absl::StatusOr<v1::RepairSessionResponse> repaired =
+      (*client)->RepairSession(SessionName(session));
+  if (!repaired.ok()) return repaired.status();
+  std::cout << "repaired session " << session << " (" << repaired->finding() << "): kept "
+            << repaired->kept_transitions() << " transitions, dropped "
+            << repaired->dropped_transitions() << " transitions, "
+            << (repaired->dropped_agent_state() ? "the agent state" : "no agent state") << ", "
+            << repaired->dropped_client_watermarks() << " client watermarks\n";
+  return absl::OkStatus();
+}
+
 absl::Status RunExport(const std::string& path, absl::Span<const std::string> args) {
   ServerFlags server;
   std::string session, file;

@@ -20,6 +20,7 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
 absl::Status RunLeadIn(const std::string& path, absl::Span<const std::string> args);
 absl::Status RunExport(const std::string& path, absl::Span<const std::string> args);
 absl::Status RunImport(const std::string& path, absl::Span<const std::string> args);
+absl::Status RunRepair(const std::string& path, absl::Span<const std::string> args);
 // The `dynamem snapshot` group: create, list, restore, delete.
 std::vector<Command> SnapshotCommands();
 

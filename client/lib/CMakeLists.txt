@@ -9,3 +9,7 @@ add_library(dynamem_client STATIC
   session_file.cc)
 target_link_libraries(dynamem_client PUBLIC dynamem_proto dynamem_wire absl::status absl::statusor absl::time
   absl::strings absl::span)
+# XXH3 (Debian's libxxhash-dev): the export file's trailer (session_file.h).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
+target_link_libraries(dynamem_client PRIVATE PkgConfig::XXHASH)

@@ -14,6 +14,7 @@
 #include "client/lib/session_file.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/support/client_interceptor.h"
+#include "proto/convert/chunk_checksum.h"
 #include "proto/dynamem/v1/limits.h"
 
 namespace dynamem {
@@ -236,6 +237,15 @@ absl::Status Client::DeleteSession(const v1::SessionRef& session) const {
   return absl::OkStatus();
 }
 
+absl::StatusOr<v1::RepairSessionResponse> Client::RepairSession(
+    const v1::SessionRef& session) const {
+  v1::RepairSessionRequest request;
+  *request.mutable_session() = session;
+  v1::RepairSessionResponse response;
+  if (absl::Status s = Call(&Stub::RepairSession, request, &response); !s.ok()) return s;
+  return response;
+}
+
 absl::StatusOr<v1::ActResponse> Client::Act(const v1::SessionRef& session,
                                             absl::Span<const double> state, bool explore) const {
   v1::ActRequest request;
@@ -389,6 +399,7 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
   v1::SessionChunk header;
   *header.mutable_header() = (*file)->header();
   if (!new_name.empty()) header.mutable_header()->set_name(new_name);
+  SealChunk(&header);  // the file's transition chunks keep their own
   // Only the header carries strings; the transition chunks are numbers.
   if (absl::Status s = CheckStrings(header); !s.ok()) return s;
   v1::Session session;

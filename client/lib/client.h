@@ -87,6 +87,8 @@ class Client {
   absl::StatusOr<std::vector<v1::Session>> ListSessions() const;
   // Deletes the session, its memory and its checkpoint (its snapshots are kept).
   absl::Status DeleteSession(const v1::SessionRef& session) const;
+  // Repairs a quarantined session (admin): drops what of it cannot be read and serves it again.
+  absl::StatusOr<v1::RepairSessionResponse> RepairSession(const v1::SessionRef& session) const;
 
   // The agent's action for `state`: greedy, or epsilon-greedy when `explore`.
   absl::StatusOr<v1::ActResponse> Act(const v1::SessionRef& session, absl::Span<const double> state,

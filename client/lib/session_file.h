@@ -2,16 +2,21 @@
 // ExportSession stream stored as is. Layout:
 //
 //   bytes 0-7    magic "DYNAMEM\0"
-//   bytes 8-11   the file format's version, unsigned 32-bit little-endian: 1
+//   bytes 8-11   the file format's version, unsigned 32-bit little-endian: 2
 //   then         v1::SessionChunk messages, each preceded by its size as a varint (protobuf's
-//                length-delimited form): first a SessionHeader, then TransitionBatches holding
-//                header.logged_transitions transitions in all, in memory order; then the end of
-//                file.
+//                length-delimited form) and sealed with its checksum (chunk_checksum.h): first
+//                a SessionHeader, then TransitionBatches holding header.logged_transitions
+//                transitions in all, in memory order;
+//   then         the trailer: a byte 0 (an empty message, which no chunk is), the number of
+//                chunks and the XXH3-64 of their checksums in order (each 8 bytes
+//                little-endian), and the end of file.
+// Version 1 is the same without the checksums and the trailer; it is still read.
 //
-// SessionFileWriter writes "<path>.tmp" and renames it to `path` on Commit, so a failed export
-// leaves no partial file; SessionFileReader checks the magic, the version, that the header
-// comes first and only once, and that the transitions add up to header.logged_transitions. Errors
-// name the file (DATA_LOSS for a damaged or truncated one). One object per file; not thread-safe.
+// SessionFileWriter writes "<path>.tmp", fsyncs it and renames it to `path` on Commit, so a
+// failed export leaves no partial file; SessionFileReader checks the magic, the version, every
+// chunk's checksum, that the header comes first and only once, that the transitions add up to
+// header.logged_transitions, and the trailer. Errors name the file (DATA_LOSS for a damaged or
+// truncated one). One object per file; not thread-safe.
 #ifndef DYNAMEM_CLIENT_LIB_SESSION_FILE_H_
 #define DYNAMEM_CLIENT_LIB_SESSION_FILE_H_
 
@@ -27,7 +32,7 @@
 
 namespace dynamem {
 
-inline constexpr uint32_t kSessionFileVersion = 1;
+inline constexpr uint32_t kSessionFileVersion = 2;
 
 class SessionFileWriter {
  public:
@@ -50,6 +55,7 @@ class SessionFileWriter {
   bool has_header_ = false;
   uint64_t expected_ = 0;
   uint64_t transitions_ = 0;
+  std::string checksums_;  // of the chunks written, 8 bytes each (the trailer's)
   bool committed_ = false;
 };
 
@@ -60,18 +66,30 @@ class SessionFileReader {
   static absl::StatusOr<std::unique_ptr<SessionFileReader>> Open(const std::string& path);
 
   const v1::SessionHeader& header() const { return header_; }
-  // The next transition batch: true with *chunk filled, false at a clean end of file (the
-  // count checked). DATA_LOSS naming the file for a damaged or truncated one.
+  // The next transition batch: true with *chunk filled (its checksum kept), false at a clean
+  // end of file (the count and the trailer checked). DATA_LOSS naming the file for a damaged or
+  // truncated one.
   absl::StatusOr<bool> Next(v1::SessionChunk* chunk);
+  // The header's chunk checksum as the file holds it (0 in a version-1 file).
+  uint64_t header_checksum() const { return header_checksum_; }
 
  private:
   explicit SessionFileReader(std::string path);
 
+  // A chunk just parsed: its checksum (version 2), counted for the trailer.
+  absl::Status Verify(const v1::SessionChunk& chunk);
+  // At the empty message that opens the trailer (version 2): the trailer and the end of file.
+  absl::Status ReadTrailer();
+
   std::string path_;
   std::ifstream in_;
   std::unique_ptr<google::protobuf::io::IstreamInputStream> stream_;
+  uint32_t version_ = 0;
   v1::SessionHeader header_;
+  uint64_t header_checksum_ = 0;
   uint64_t transitions_ = 0;
+  uint64_t chunks_ = 0;
+  std::string checksums_;
 };
 
 }  // namespace dynamem

@@ -11,6 +11,7 @@
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "proto/convert/chunk_checksum.h"
 #include "proto/convert/options.h"
 #include "proto/convert/predictions.h"
 #include "proto/convert/session_metadata.h"
@@ -430,6 +431,7 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
     }
     absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
       chunks_.push_back(c);
+      SealChunk(&chunks_.back());
       return absl::OkStatus();
     });
     if (!s.ok()) {
@@ -472,6 +474,11 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
       if (chunks_.empty() != chunk_.has_header()) {
         return Finish(
             ToGrpcStatus(InvalidField("header", "must be in the first chunk, and only in it")));
+      }
+      if (absl::Status s =
+              CheckChunk(chunk_, absl::StrCat("chunks[", chunks_.size(), "].checksum"));
+          !s.ok()) {
+        return Finish(ToGrpcStatus(s));
       }
       if (chunk_.has_header()) {
         if (absl::StatusOr<Caller> c = service_->Authorize(
@@ -617,6 +624,26 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerCont
                                                         v1::DeleteSessionResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSession, {request->session()}, ""},
                [&](const Caller&) { return manager_->Delete(request->session()); });
+}
+
+grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerContext* context,
+                                                        const v1::RepairSessionRequest* request,
+                                                        v1::RepairSessionResponse* response) {
+  return Unary(
+      this, context, *request, {Method::kRepairSession, {request->session()}, ""},
+      [&](const Caller&) -> absl::Status {
+        absl::StatusOr<SessionManager::Repaired> repaired = manager_->Repair(request->session());
+        if (!repaired.ok()) return repaired.status();
+        *response->mutable_session() = ToProto(*repaired->session);
+        response->set_kept_transitions(static_cast<uint64_t>(repaired->report.kept_transitions));
+        response->set_dropped_transitions(
+            static_cast<uint64_t>(repaired->report.dropped_transitions));
+        response->set_dropped_agent_state(repaired->report.dropped_checkpoint);
+        response->set_dropped_client_watermarks(
+            static_cast<uint64_t>(repaired->report.dropped_watermarks));
+        response->set_finding(repaired->finding);
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* DynamemService::Control(

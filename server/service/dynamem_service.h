@@ -90,6 +90,9 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* context,
                                           const v1::DeleteSessionRequest* request,
                                           v1::DeleteSessionResponse* response) override;
+  grpc::ServerUnaryReactor* RepairSession(grpc::CallbackServerContext* context,
+                                          const v1::RepairSessionRequest* request,
+                                          v1::RepairSessionResponse* response) override;
   grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* Control(
       grpc::CallbackServerContext* context) override;
   grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>* Ingest(

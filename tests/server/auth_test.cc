@@ -241,6 +241,10 @@ const Rpc kRpcs[] = {
      }},
     {"DeleteSnapshot", [](const Client& c, const std::string& r,
                           const std::string&) { return CodeOf(c.DeleteSnapshot("snap-" + r)); }},
+    {"RepairSession",
+     [](const Client& c, const std::string& r, const std::string&) {
+       return CodeOf(c.RepairSession(SessionName("s-" + r)));
+     }},
     {"DeleteSession",
      [](const Client& c, const std::string& r, const std::string&) {
        return CodeOf(c.DeleteSession(SessionName("s-" + r)));
@@ -273,6 +277,8 @@ const Row kTable[] = {
     {"ImportSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"RestoreSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
+    // Admin passes the check: the session is sound, so there is nothing to repair.
+    {"RepairSession", kUnauth, kUnauth, kDenied, kDenied, absl::StatusCode::kFailedPrecondition},
     {"DeleteSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
 };
 

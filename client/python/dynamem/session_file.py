@@ -2,14 +2,20 @@
 between ``dynamem export`` / ``dynamem import`` and ``Client.export_session`` / ``import_session``:
 
     bytes 0-7    magic b"DYNAMEM\\0"
-    bytes 8-11   the format version, unsigned 32-bit little-endian: 1
+    bytes 8-11   the format version, unsigned 32-bit little-endian: 2
     then         dynamem.v1.SessionChunk messages, each preceded by its size as a varint
-                 (protobuf's length-delimited form): first a SessionHeader, then
-                 TransitionBatches holding header.logged_transitions transitions in all.
+                 (protobuf's length-delimited form) and sealed with its checksum (XXH3-64 of a
+                 byte 1 for a header or 2 for transitions, then that message serialized; 0 is
+                 taken as 1): first a SessionHeader, then TransitionBatches holding
+                 header.logged_transitions transitions in all;
+    then         the trailer: a byte 0, the number of chunks and the XXH3-64 of their
+                 checksums in order (each 8 bytes little-endian), and the end of file.
+Version 1 is the same without the checksums and the trailer; it is still read.
 
-SessionFileWriter writes "<path>.tmp" and renames it to `path` on commit, so a failed export
-leaves no partial file; SessionFileReader checks the magic, the version, that the header comes
-first and only once, and that the transitions add up to header.logged_transitions. Errors are
+SessionFileWriter writes "<path>.tmp", fsyncs it and renames it to `path` on commit, so a failed
+export leaves no partial file; SessionFileReader checks the magic, the version, every chunk's
+checksum, that the header comes first and only once, that the transitions add up to
+header.logged_transitions, and the trailer. Errors are
 dynamem.Error naming the file (DATA_LOSS for a damaged or truncated one). One object per file;
 not thread-safe.
 """
@@ -21,12 +27,26 @@ import struct
 from typing import BinaryIO, Iterator, Optional
 
 import grpc
+import xxhash
 
 from dynamem.errors import Error
 from dynamem.v1 import dynamem_pb2 as pb
 
 MAGIC = b"DYNAMEM\0"
-VERSION = 1
+VERSION = 2
+_TRAILER = struct.Struct("<QQ")
+
+
+def chunk_checksum(chunk: pb.SessionChunk) -> int:
+    """The checksum `chunk` should carry (proto/convert/chunk_checksum.h); never 0."""
+    kind = chunk.WhichOneof("chunk")
+    if kind == "header":
+        data = b"\1" + chunk.header.SerializeToString()
+    elif kind == "transitions":
+        data = b"\2" + chunk.transitions.SerializeToString()
+    else:
+        data = b"\0"
+    return xxhash.xxh3_64_intdigest(data) or 1
 
 
 def _data_loss(message: str) -> Error:
@@ -73,6 +93,7 @@ class SessionFileWriter:
                 grpc.StatusCode.PERMISSION_DENIED, f"{self._path}: cannot create {self._temp}: {e.strerror}"
             ) from None
         self._out.write(MAGIC + struct.pack("<I", VERSION))
+        self._checksums = bytearray()
         self._has_header = False
         self._expected = 0
         self.transitions = 0
@@ -91,7 +112,17 @@ class SessionFileWriter:
             self._expected = chunk.header.logged_transitions
         else:
             self.transitions += len(chunk.transitions.transitions)
-        data = chunk.SerializeToString()
+        expected = chunk_checksum(chunk)
+        if chunk.checksum not in (0, expected):
+            raise _data_loss(
+                f"{self._path}: the export stream's chunk {len(self._checksums) // 8}: checksum is "
+                f"{chunk.checksum:016x}, the chunk's content gives {expected:016x} (damaged)"
+            )
+        sealed = pb.SessionChunk()
+        sealed.CopyFrom(chunk)
+        sealed.checksum = expected
+        self._checksums += struct.pack("<Q", expected)
+        data = sealed.SerializeToString()
         try:
             self._out.write(_encode_varint(len(data)) + data)
         except OSError as e:
@@ -107,6 +138,11 @@ class SessionFileWriter:
                 f"its header announced {self._expected}"
             )
         try:
+            self._out.write(
+                b"\0" + _TRAILER.pack(len(self._checksums) // 8, xxhash.xxh3_64_intdigest(bytes(self._checksums)))
+            )
+            self._out.flush()
+            os.fsync(self._out.fileno())
             self._out.close()
         except OSError as e:
             raise _data_loss(f"{self._path}: cannot write {self._temp} (disk full?): {e.strerror}") from None
@@ -118,6 +154,12 @@ class SessionFileWriter:
                 f"{self._path}: cannot rename {self._temp} into place: {e.strerror}",
             ) from None
         self._committed = True
+        # The rename itself, so that a power loss keeps the file under its name.
+        folder = os.open(os.path.dirname(os.path.abspath(self._path)), os.O_RDONLY)
+        try:
+            os.fsync(folder)
+        finally:
+            os.close(folder)
 
     def close(self) -> None:
         """Removes the temporary file unless committed."""
@@ -146,6 +188,8 @@ class SessionFileReader:
         except OSError as e:
             raise Error(grpc.StatusCode.NOT_FOUND, f"{self._path}: cannot open: {e.strerror}") from None
         self.transitions = 0
+        self._version = 0
+        self._checksums = bytearray()
         try:
             self.header: pb.SessionHeader = self._read_header()
         except Error:
@@ -157,15 +201,48 @@ class SessionFileReader:
         if len(start) < len(MAGIC) + 4 or start[: len(MAGIC)] != MAGIC:
             raise _data_loss(f"{self._path}: not a dynamem export file (no DYNAMEM magic at its start)")
         (version,) = struct.unpack("<I", start[len(MAGIC):])
-        if version != VERSION:
-            raise _data_loss(f"{self._path}: export file version {version}, this client reads version {VERSION}")
+        if version not in (1, VERSION):
+            raise _data_loss(
+                f"{self._path}: export file version {version}, this client reads versions 1 to {VERSION}"
+            )
+        self._version = version
         try:
             first = self._next_chunk()
         except Error:
             first = None
         if first is None or first.WhichOneof("chunk") != "header":
             raise _data_loss(f"{self._path}: no session header after the magic")
+        self._verify(first)
         return first.header
+
+    def _verify(self, chunk: pb.SessionChunk) -> None:
+        """A chunk just read: its checksum (version 2), counted for the trailer."""
+        if self._version == 1:
+            return
+        index = len(self._checksums) // 8
+        if chunk.checksum == 0:
+            raise _data_loss(f"{self._path}: damaged: chunk {index} carries no checksum")
+        expected = chunk_checksum(chunk)
+        if chunk.checksum != expected:
+            raise _data_loss(
+                f"{self._path}: damaged: chunk {index}: checksum is {chunk.checksum:016x}, "
+                f"the chunk's content gives {expected:016x} (damaged)"
+            )
+        self._checksums += struct.pack("<Q", chunk.checksum)
+
+    def _read_trailer(self) -> None:
+        data = self._in.read(_TRAILER.size)
+        if len(data) != _TRAILER.size:
+            raise _data_loss(f"{self._path}: truncated in its trailer")
+        count, digest = _TRAILER.unpack(data)
+        chunks = len(self._checksums) // 8
+        if count != chunks or digest != xxhash.xxh3_64_intdigest(bytes(self._checksums)):
+            raise _data_loss(
+                f"{self._path}: damaged: its trailer announces {count} chunks and a checksum over "
+                f"them that the {chunks} chunks read do not give"
+            )
+        if self._in.read(1):
+            raise _data_loss(f"{self._path}: damaged: bytes after its trailer")
 
     def _next_chunk(self) -> Optional[pb.SessionChunk]:
         try:
@@ -189,7 +266,15 @@ class SessionFileReader:
         truncated one."""
         while True:
             chunk = self._next_chunk()
-            if chunk is None:
+            trailer = chunk is not None and self._version != 1 and chunk.ByteSize() == 0
+            if chunk is None or trailer:
+                if self._version != 1 and not trailer:
+                    raise _data_loss(
+                        f"{self._path}: truncated: it ends after {self.transitions} transitions "
+                        "without its trailer"
+                    )
+                if trailer:
+                    self._read_trailer()
                 if self.transitions != self.header.logged_transitions:
                     raise _data_loss(
                         f"{self._path}: truncated: {self.transitions} transitions, "
@@ -198,6 +283,7 @@ class SessionFileReader:
                 return
             if chunk.WhichOneof("chunk") != "transitions":
                 raise _data_loss(f"{self._path}: a second header after {self.transitions} transitions")
+            self._verify(chunk)
             self.transitions += len(chunk.transitions.transitions)
             if self.transitions > self.header.logged_transitions:
                 raise _data_loss(

@@ -39,7 +39,7 @@ class SessionFileTest(DaemonTest):
         self.assertEqual(self.client.export_session("lin", path), len(self.sent))
         self.assertFalse(os.path.exists(path + ".tmp"))
         with open(path, "rb") as f:
-            self.assertEqual(f.read(12), b"DYNAMEM\0" + struct.pack("<I", 1))
+            self.assertEqual(f.read(12), b"DYNAMEM\0" + struct.pack("<I", 2))
         with SessionFileReader(path) as file:
             self.assertEqual(file.header.name, "lin")
             self.assertEqual(file.header.logged_transitions, len(self.sent))
@@ -94,10 +94,13 @@ class SessionFileTest(DaemonTest):
         with open(self.export(), "rb") as f:
             data = f.read()
         cases = {
-            "truncated": (data[:-7], "damaged after"),
+            "truncated": (data[:-7], "truncated in its trailer"),
+            "no trailer": (data[:-17], "without its trailer"),
+            # In the last batch's last value, before the chunk's checksum field (9 bytes).
+            "flipped": (data[:-29] + bytes([data[-29] ^ 4]) + data[-28:], "damaged: chunk"),
             "short": (data[: len(data) // 2], ""),
             "magic": (b"NOTDYNAM" + data[8:], "not a dynamem export file"),
-            "version": (data[:8] + struct.pack("<I", 2) + data[12:], "export file version 2"),
+            "version": (data[:8] + struct.pack("<I", 3) + data[12:], "export file version 3"),
             "empty": (data[:12], "no session header"),
         }
         for name, (content, message) in cases.items():

@@ -1,0 +1,147 @@
+// The integrity features through the real dynamemd: `dynamemd --check` on a clean and on a
+// damaged database (its exit status and its lines), a damaged session quarantined at start while
+// the others serve, RepairSession, and the export stream's chunk checksums both ways.
+#include <fcntl.h>
+#include <spawn.h>
+#include <sqlite3.h>
+#include <sys/wait.h>
+
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "proto/convert/chunk_checksum.h"
+#include "proto/convert/status_details.h"
+#include "tests/testing/daemon_test.h"
+#include "tests/testing/files.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem {
+namespace {
+
+using ::testing::HasSubstr;
+
+class IntegrityDaemonTest : public testing::DaemonTest {
+ protected:
+  IntegrityDaemonTest() : DaemonTest("integrity_daemon_test") {}
+
+  void Create(const std::string& name) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(name);
+    *request.mutable_options() = testing::PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+    v1::Session session;
+    const grpc::Status status = stub_->CreateSession(&context, request, &session);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+  }
+  grpc::Status Get(const std::string& name, v1::Session* session) {
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    request.mutable_session()->set_name(name);
+    return stub_->GetSession(&context, request, session);
+  }
+  // `dynamemd --check --db` on the test's database: the exit status and the output.
+  int Check(std::string* output) {
+    const std::string binary = testing::BinaryDir() + "/dynamemd";
+    const std::string out = dir_ + "/check.out";
+    std::vector<std::string> args = {binary, "--check", "--db", daemon_->db()};
+    std::vector<char*> argv;
+    for (std::string& arg : args) argv.push_back(arg.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t files;
+    posix_spawn_file_actions_init(&files);
+    posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, out.c_str(),
+                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_adddup2(&files, STDOUT_FILENO, STDERR_FILENO);
+    pid_t pid = 0;
+    EXPECT_EQ(posix_spawn(&pid, binary.c_str(), &files, nullptr, argv.data(), environ), 0);
+    posix_spawn_file_actions_destroy(&files);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    *output = testing::Slurp(out);
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  void ExecRaw(const std::string& sql) {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(daemon_->db().c_str(), &db), SQLITE_OK);
+    EXPECT_EQ(sqlite3_exec(db, sql.c_str(), nullptr, nullptr, nullptr), SQLITE_OK) << sql;
+    sqlite3_close(db);
+  }
+};
+
+std::string Reason(const grpc::Status& status) {
+  return ReasonOf(DecodeDetails(static_cast<absl::StatusCode>(status.error_code()),
+                                status.error_message(), status.error_details()));
+}
+
+TEST_F(IntegrityDaemonTest, CheckQuarantineAndRepairThroughTheDaemon) {
+  Create("damaged");
+  Create("sound");
+  ASSERT_EQ(daemon_->Stop(), 0);
+  std::string output;
+  EXPECT_EQ(Check(&output), 0) << output;
+  EXPECT_THAT(output, HasSubstr(": 0 findings"));
+
+  ExecRaw("UPDATE sessions SET options = x'00' WHERE name = 'damaged'");
+  EXPECT_EQ(Check(&output), 1) << output;
+  EXPECT_THAT(output, HasSubstr("dynamemd --check: sessions, session 'damaged' (id "));
+  EXPECT_THAT(output, HasSubstr("does not match its checksum"));
+  EXPECT_THAT(output, HasSubstr(": 1 finding"));
+
+  Start();
+  EXPECT_THAT(daemon_->log(), HasSubstr("1 quarantined"));
+  EXPECT_THAT(daemon_->log(), HasSubstr("session 'damaged' is quarantined"));
+  v1::Session session;
+  const grpc::Status quarantined = Get("damaged", &session);
+  EXPECT_EQ(quarantined.error_code(), grpc::StatusCode::DATA_LOSS);
+  EXPECT_EQ(Reason(quarantined), reason::kSessionQuarantined);
+  EXPECT_THAT(quarantined.error_message(), HasSubstr("sessions row"));
+  EXPECT_TRUE(Get("sound", &session).ok());
+
+  // Its own row is damaged: nothing of it can be trusted to repair.
+  grpc::ClientContext context;
+  v1::RepairSessionRequest repair;
+  repair.mutable_session()->set_name("damaged");
+  v1::RepairSessionResponse repaired;
+  const grpc::Status refused = stub_->RepairSession(&context, repair, &repaired);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_THAT(refused.error_message(), HasSubstr("restore a snapshot into it or delete it"));
+  grpc::ClientContext delete_context;
+  v1::DeleteSessionRequest remove;
+  remove.mutable_session()->set_name("damaged");
+  v1::DeleteSessionResponse removed;
+  EXPECT_TRUE(stub_->DeleteSession(&delete_context, remove, &removed).ok());
+  ASSERT_EQ(daemon_->Stop(), 0);
+  EXPECT_EQ(Check(&output), 0) << output;
+}
+
+TEST_F(IntegrityDaemonTest, ExportedChunksAreSealedAndADamagedImportIsRefused) {
+  Create("source");
+  grpc::ClientContext context;
+  v1::ExportSessionRequest request;
+  request.mutable_session()->set_name("source");
+  auto reader = stub_->ExportSession(&context, request);
+  std::vector<v1::SessionChunk> chunks;
+  v1::SessionChunk chunk;
+  while (reader->Read(&chunk)) chunks.push_back(chunk);
+  ASSERT_TRUE(reader->Finish().ok());
+  ASSERT_FALSE(chunks.empty());
+  for (const v1::SessionChunk& c : chunks) EXPECT_EQ(c.checksum(), ChunkChecksum(c));
+
+  chunks[0].mutable_header()->set_name("copy");  // its checksum left as exported
+  grpc::ClientContext import_context;
+  v1::Session session;
+  auto writer = stub_->ImportSession(&import_context, &session);
+  for (const v1::SessionChunk& c : chunks) writer->Write(c);
+  writer->WritesDone();
+  const grpc::Status status = writer->Finish();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::DATA_LOSS);
+  EXPECT_THAT(status.error_message(), HasSubstr("chunks[0].checksum"));
+  EXPECT_EQ(Get("copy", &session).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+}  // namespace
+}  // namespace dynamem
