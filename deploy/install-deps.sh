@@ -15,7 +15,7 @@ packages=(
   libbenchmark-dev    # Google Benchmark for bench/
   libnanoflann-dev    # reference kd-tree, used only by bench/
   libsqlite3-dev      # dynamemd's store (server/store/): sessions, logs, snapshots
-  libxxhash-dev       # XXH3: the store's checksum of every log row
+  libxxhash-dev       # XXH3: the checksum of every stored row, export chunk and file
   libssl-dev openssl  # SHA-256 of the tokens, certificate checks; the tests' throw-away CA
   libcsv-dev          # the CLI's CSV reader and writer (RFC 4180 quoting)
   nlohmann-json3-dev  # the CLI's --json output (header-only)
@@ -24,6 +24,7 @@ packages=(
   libspdlog-dev       # dynamemd's event log (server/ops/), text or JSON lines
   libcpp-httplib-dev  # dynamemd's Prometheus endpoint, --metrics_address (server/ops/)
   prometheus          # promtool: the ops test checks the metrics' exposition with it
+  python3-xxhash      # XXH3 of the export file's chunks in the Python client
 )
 
 missing=()

@@ -44,6 +44,7 @@ constexpr MethodInfo kMethods[kMethodCount] = {
     {"ExportSession", Role::kAdmin},
     {"ImportSession", Role::kAdmin},
     {"GetServerInfo", Role::kRead},
+    {"RepairSession", Role::kAdmin},
 };
 
 TokenRules::Digest Sha256(absl::string_view text) {

@@ -47,8 +47,9 @@ enum class Method {
   kExportSession,
   kImportSession,
   kGetServerInfo,
+  kRepairSession,
 };
-inline constexpr int kMethodCount = 18;
+inline constexpr int kMethodCount = 19;
 absl::string_view MethodName(Method method);
 Role RequiredRole(Method method);
 
