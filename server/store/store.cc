@@ -1,8 +1,16 @@
 #include "server/store/store.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cassert>
+#include <cerrno>
 #include <cmath>
+#include <cstring>
+#include <filesystem>
 #include <limits>
 #include <utility>
 
@@ -323,6 +331,28 @@ absl::Status Configure(Connection& connection, Durability durability) {
       absl::StrCat("configuring ", connection.path()));
 }
 
+// The folder of `path` must be the daemon's own: a folder that another user owns, or that
+// anyone may write to, lets them replace the database or its WAL under the daemon.
+absl::Status CheckFolder(const std::string& path) {
+  std::string folder = std::filesystem::path(path).parent_path().string();
+  if (folder.empty()) folder = ".";
+  struct stat st;
+  if (stat(folder.c_str(), &st) != 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot open ", path, ": its folder: ", std::strerror(errno)));
+  }
+  if (st.st_uid != geteuid()) {
+    return absl::FailedPreconditionError(absl::StrCat("refusing ", path, ": its folder ", folder,
+                                                      " belongs to uid ", st.st_uid,
+                                                      ", not to this process's uid ", geteuid()));
+  }
+  if ((st.st_mode & S_IWOTH) != 0) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "refusing ", path, ": anyone may write to its folder ", folder, " (chmod o-w)"));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 struct Store::FlushWaiter {
@@ -348,9 +378,29 @@ absl::Status StoreOptions::Validate() const {
   return absl::OkStatus();
 }
 
+Store::FileLock::~FileLock() { close(fd); }
+
 absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) {
   absl::Status status = options.Validate();
   if (!status.ok()) return status;
+  if (status = CheckFolder(options.path); !status.ok()) return status;
+  // Created here, 0600 whatever the umask, so that SQLite (which copies the database's mode to
+  // its WAL and shared-memory files) never makes a file others may read.
+  const int fd = open(options.path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot open ", options.path, ": ", std::strerror(errno)));
+  }
+  auto lock = std::make_unique<FileLock>(fd);
+  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    if (errno == EWOULDBLOCK) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("another dynamemd has ", options.path,
+                       " open (it holds the file's exclusive lock): refusing to write beside it"));
+    }
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot lock ", options.path, ": ", std::strerror(errno)));
+  }
   absl::StatusOr<std::unique_ptr<Connection>> writer =
       Connection::Open(options.path, kBusyTimeoutMs);
   if (!writer.ok()) return writer.status();
@@ -363,12 +413,16 @@ absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) 
   if (!reader.ok()) return reader.status();
   status = Configure(**reader, options.durability);
   if (!status.ok()) return status;
-  return std::unique_ptr<Store>(new Store(options, std::move(*writer), std::move(*reader)));
+  return std::unique_ptr<Store>(
+      new Store(options, std::move(lock), std::move(*writer), std::move(*reader)));
 }
 
-Store::Store(const StoreOptions& options, std::unique_ptr<Connection> writer,
-             std::unique_ptr<Connection> reader)
-    : options_(options), writer_(std::move(writer)), reader_(std::move(reader)) {
+Store::Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
+             std::unique_ptr<Connection> writer, std::unique_ptr<Connection> reader)
+    : lock_(std::move(lock)),
+      options_(options),
+      writer_(std::move(writer)),
+      reader_(std::move(reader)) {
   writer_thread_ = std::thread(&Store::WriterLoop, this);
 }
 

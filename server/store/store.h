@@ -118,7 +118,10 @@ class Store {
  public:
   // Opens or creates the file, creates or migrates the schema (its version is PRAGMA
   // user_version), and starts the writer thread. FAILED_PRECONDITION, naming the path, for a file
-  // that is not a dynamem database or whose schema is newer than this build's.
+  // that is not a dynamem database or whose schema is newer than this build's, for a folder
+  // that another user owns or anyone may write to, and for a file another Store holds (in this
+  // process or another: an exclusive flock held until the destructor has closed the file). A
+  // new file is created 0600, and SQLite gives its WAL and shared-memory files the same mode.
   static absl::StatusOr<std::unique_ptr<Store>> Open(const StoreOptions& options);
   // Commits everything appended (running every `done`), then stops the writer thread.
   ~Store();
@@ -232,8 +235,19 @@ class Store {
   };
   struct FlushWaiter;
 
-  Store(const StoreOptions& options, std::unique_ptr<sqlite::Connection> writer,
-        std::unique_ptr<sqlite::Connection> reader);
+  // The database file's descriptor that holds its exclusive flock. Closed last (it is the first
+  // member), after the SQLite connections: closing a descriptor of the file drops every fcntl
+  // lock the process holds on it, which SQLite's own locks are.
+  struct FileLock {
+    explicit FileLock(int fd) : fd(fd) {}
+    FileLock(const FileLock&) = delete;
+    FileLock& operator=(const FileLock&) = delete;
+    ~FileLock();
+    const int fd;
+  };
+
+  Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
+        std::unique_ptr<sqlite::Connection> writer, std::unique_ptr<sqlite::Connection> reader);
   void WriterLoop();
   // Commits `group` on the writer connection; the status of each append, in order. An append
   // whose `refused` entry is not OK is not committed and gets that status.
@@ -246,6 +260,7 @@ class Store {
   absl::Status WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(reader_mu_);
 
+  const std::unique_ptr<FileLock> lock_;
   const StoreOptions options_;
 
   // Writer thread state. The writer connection is used by the writer thread only.

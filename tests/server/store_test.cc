@@ -5,6 +5,7 @@
 #include "server/store/store.h"
 
 #include <sqlite3.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -954,6 +955,44 @@ TEST_F(StoreTest, OpenReportsAMissingFolderWithThePath) {
   absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
   EXPECT_FALSE(store.ok());
   EXPECT_THAT(store.status().message(), HasSubstr(options_.path));
+}
+
+// Whatever the umask, the database, its WAL and its shared-memory file are the daemon's only.
+TEST_F(StoreTest, OpenCreatesTheFileAndItsWalForTheOwnerOnly) {
+  const mode_t umask_before = umask(0);
+  std::unique_ptr<Store> store = Open();
+  umask(umask_before);
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->CreateSession("robot", "").ok());
+  for (const std::string suffix : {"", "-wal", "-shm"}) {
+    struct stat st;
+    ASSERT_EQ(stat((options_.path + suffix).c_str(), &st), 0) << suffix;
+    EXPECT_EQ(st.st_mode & 0777, 0600) << options_.path << suffix;
+  }
+}
+
+TEST_F(StoreTest, OpenRefusesAFileAnotherStoreHolds) {
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::unique_ptr<Store>> second = Store::Open(options_);
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition) << second.status();
+  EXPECT_THAT(second.status().message(), HasSubstr(options_.path));
+  EXPECT_THAT(second.status().message(), HasSubstr("exclusive lock"));
+  // The first store still writes, and once it is closed the file opens again.
+  ASSERT_TRUE(store->CreateSession("robot", "").ok());
+  store.reset();
+  store = Open();
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->ListSessions()->size(), 1u);
+}
+
+TEST_F(StoreTest, OpenRefusesAFolderAnyoneMayWriteTo) {
+  ASSERT_EQ(chmod(dir_.c_str(), 0777), 0);
+  absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
+  ASSERT_EQ(chmod(dir_.c_str(), 0700), 0);
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+  EXPECT_THAT(store.status().message(), HasSubstr("anyone may write"));
+  EXPECT_FALSE(std::filesystem::exists(options_.path));
 }
 
 // ---- Crash ----
