@@ -375,6 +375,11 @@ absl::Status StoreOptions::Validate() const {
   if (max_group_rows < 1) {
     return absl::InvalidArgumentError("StoreOptions.max_group_rows must be >= 1, got 0");
   }
+  if (max_queued_rows < max_group_rows) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("StoreOptions.max_queued_rows must be >= max_group_rows (", max_group_rows,
+                     "), got ", max_queued_rows));
+  }
   return absl::OkStatus();
 }
 
@@ -439,9 +444,15 @@ Store::~Store() {
 
 void Store::Append(int64_t session, std::string client_id, int64_t client_seq,
                    std::vector<Transition> rows, std::function<void(absl::Status)> done) {
-  const absl::Time now = absl::Now();
   absl::MutexLock lock(&queue_mu_);
   assert(!stopping_ && "Append during ~Store");
+  if (std::this_thread::get_id() != writer_thread_.get_id()) {
+    const auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(queue_mu_) {
+      return queue_.empty() || queued_rows_ < options_.max_queued_rows;
+    };
+    queue_mu_.Await(absl::Condition(&room));
+  }
+  const absl::Time now = absl::Now();
   // The writer needs waking only to open a group or to close a full one: while it holds a group
   // open it wakes at the deadline anyway, and a wake-up per append (a Control step each) costs
   // a context switch for nothing.
@@ -916,6 +927,24 @@ absl::Status Store::ReadSnapshotLog(
     statement.BindInt64(2, snapshot->log_size);
     return ReadTransitions(statement, absl::StrCat("snapshot \"", name, "\""), 0,
                            snapshot->log_size, fn);
+  });
+}
+
+absl::Status Store::DeleteWatermarks(int64_t session, const std::vector<std::string>& clients) {
+  absl::MutexLock lock(&reader_mu_);
+  return WriteTransaction("forgetting expired clients", [&]() -> absl::Status {
+    absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
+    if (!record.ok()) return record.status();
+    for (const std::string& client : clients) {
+      absl::Status status =
+          Run(*reader_, "DELETE FROM watermarks WHERE session = ? AND client_id = ?",
+              "forgetting an expired client", [&](Statement& s) {
+                s.BindInt64(1, session);
+                s.BindText(2, client);
+              });
+      if (!status.ok()) return status;
+    }
+    return absl::OkStatus();
   });
 }
 

@@ -64,6 +64,11 @@ struct StoreOptions {
   // A group is committed at once when this many rows wait, and holds at most about this many
   // rows (a single larger append is committed alone). >= 1.
   size_t max_group_rows = 50000;
+  // Backpressure: an Append waits while this many rows wait for the writer (besides the group
+  // being committed), so that a slow disk slows the appending clients rather than growing the
+  // queue; an append into an empty queue is taken whatever its size. >= max_group_rows.
+  // Default 200000.
+  size_t max_queued_rows = 200000;
 
   // Checks every field; the message names the field and its allowed range.
   absl::Status Validate() const;
@@ -150,7 +155,8 @@ class Store {
 
   // Group commit: queues `rows` for the end of the session's log and, unless `client_id` is
   // empty, raises the watermark of (session, client_id) to `client_seq` (never lowers it), both
-  // in the same transaction. Never blocks on disk. Rows of one session keep their Append order
+  // in the same transaction. Blocks only while max_queued_rows rows wait for the writer (never
+  // when called from a `done`, on the writer's thread). Rows of one session keep their Append order
   // (the order of the calls). `done` runs once, on the writer thread, after the commit (OK) or
   // with the reason it failed: NOT_FOUND for an unknown session or INVALID_ARGUMENT for a NaN
   // reward (that append; the group's others commit), or the status of a failed commit, which
@@ -177,6 +183,9 @@ class Store {
   absl::Status ProbeWrite();
   // The durable watermarks of the session, by client_id. NOT_FOUND.
   absl::StatusOr<ClientWatermarks> Watermarks(int64_t session);
+  // Forgets the watermarks of `clients` of the session (client ids that expired), in one
+  // transaction; a client without one is skipped. NOT_FOUND for an unknown session.
+  absl::Status DeleteWatermarks(int64_t session, const std::vector<std::string>& clients);
   // Calls fn(index, transition) for the session's durable log from index `first` on (none when
   // `first` >= log_size), in order, in one read transaction; stops at the first non-OK from fn
   // and returns it. NOT_FOUND; INVALID_ARGUMENT on a negative `first`; DATA_LOSS, naming the

@@ -26,6 +26,8 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/store/schema.h"
@@ -189,6 +191,9 @@ TEST(StoreOptionsTest, ValidateNamesTheField) {
   options.commit_delay = absl::ZeroDuration();
   options.max_group_rows = 0;
   EXPECT_THAT(options.Validate().message(), HasSubstr("StoreOptions.max_group_rows"));
+  options.max_group_rows = 100;
+  options.max_queued_rows = 99;
+  EXPECT_THAT(options.Validate().message(), HasSubstr("StoreOptions.max_queued_rows"));
   EXPECT_EQ(Store::Open(options).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
@@ -955,6 +960,43 @@ TEST_F(StoreTest, OpenReportsAMissingFolderWithThePath) {
   absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
   EXPECT_FALSE(store.ok());
   EXPECT_THAT(store.status().message(), HasSubstr(options_.path));
+}
+
+// A writer held up (here by a `done` that waits, as a slow disk would) fills the queue to
+// max_queued_rows; the next Append waits for room instead of growing it, and goes on once the
+// writer does. A `done` may still append (on the writer's thread, it never waits).
+TEST_F(StoreTest, AFullQueueMakesAppendsWait) {
+  options_.max_group_rows = 10;
+  options_.max_queued_rows = 30;
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const int64_t s = store->CreateSession("slow", "")->id;
+  absl::Notification release;
+  absl::Notification held;
+  std::atomic<int> committed{0};
+  store->Append(s, "c", 1, Rows(0, 10), [&](absl::Status status) {
+    EXPECT_TRUE(status.ok()) << status;
+    held.Notify();
+    release.WaitForNotification();
+    store->Append(s, "d", 1, {}, nullptr);  // from the writer's thread: taken at once
+    ++committed;
+  });
+  held.WaitForNotification();
+  for (int i = 1; i <= 3; ++i) {
+    store->Append(s, "c", i + 1, Rows(10 * i, 10), [&](absl::Status) { ++committed; });
+  }
+  std::atomic<bool> returned{false};
+  std::thread blocked([&] {
+    store->Append(s, "c", 5, Rows(40, 10), [&](absl::Status) { ++committed; });
+    returned = true;
+  });
+  absl::SleepFor(absl::Milliseconds(300));
+  EXPECT_FALSE(returned.load()) << "an Append past max_queued_rows did not wait";
+  release.Notify();
+  blocked.join();
+  EXPECT_TRUE(store->Flush().ok());
+  EXPECT_EQ(committed.load(), 5);
+  EXPECT_EQ(store->GetSession(s)->log_size, 50);
 }
 
 // Whatever the umask, the database, its WAL and its shared-memory file are the daemon's only.
