@@ -3,13 +3,18 @@
 // SQLite file --db. --auth_tokens checks every call's bearer token; --tls_cert and --tls_key
 // serve TLS, --tls_client_ca requires client certificates (docs/security.md). An address beyond
 // loopback is refused without both, unless --insecure. SIGHUP re-reads the token file and
-// checks the certificate files. SIGINT and SIGTERM drain the streams, checkpoint every agent,
+// checks the certificate files. What clients may take (messages, streams, connections, sessions,
+// memory, planning time, client ids) is bounded by flags with safe defaults, each refusal naming
+// its flag (docs/security.md). SIGINT and SIGTERM drain the streams, checkpoint every agent,
 // commit the store and exit 0. Flags may also come from a file: --flagfile=PATH, one
 // --flag=value per line. A flag or file that is wrong is one line on stderr and exit status 2.
 #include <arpa/inet.h>
 #include <signal.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <climits>
+#include <cstdint>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -26,6 +31,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/impl/server_builder_option.h"
 #include "grpcpp/impl/server_builder_plugin.h"
+#include "grpcpp/resource_quota.h"
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server.h"
 #include "grpcpp/server_builder.h"
@@ -63,6 +69,47 @@ ABSL_FLAG(std::string, tls_client_ca, "",
 ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
+
+// Limits (docs/security.md): what one client, or all of them, can take of the daemon.
+ABSL_FLAG(int, max_receive_message_bytes, 16 << 20,
+          "the largest message the daemon accepts, bytes; a larger one ends its call "
+          "RESOURCE_EXHAUSTED");
+ABSL_FLAG(int, max_streams, 2048,
+          "Control and Ingest streams open at once, over every connection; the next one is "
+          "refused RESOURCE_EXHAUSTED (QUOTA_EXCEEDED)");
+ABSL_FLAG(int, max_streams_per_connection, 256,
+          "HTTP/2 streams open at once on one connection (calls beyond it wait for one to end)");
+ABSL_FLAG(int, keepalive_time_s, 30,
+          "the daemon pings a connection with calls open after this long without a frame, "
+          "seconds: a robot gone without a FIN is found out");
+ABSL_FLAG(int, keepalive_timeout_s, 10,
+          "a ping unanswered this long closes the connection and cancels its calls, seconds");
+ABSL_FLAG(int, min_ping_interval_s, 10,
+          "a client that pings more often than this (seconds) is sent GOAWAY; pings without a "
+          "call open are refused likewise");
+ABSL_FLAG(int, max_connection_idle_s, 900,
+          "a connection with no call open for this long is closed, seconds (0: never)");
+ABSL_FLAG(int, max_connection_age_s, 0,
+          "a connection is asked to go away after this long, seconds (0: never); its calls then "
+          "get --max_connection_age_grace_s to end, and the client library reconnects");
+ABSL_FLAG(int, max_connection_age_grace_s, 3600,
+          "how long a connection's calls may go on after its --max_connection_age, seconds (a "
+          "Control stream lasts as long as its robot runs)");
+ABSL_FLAG(int64_t, grpc_memory_bytes, int64_t{1} << 30,
+          "gRPC's resource quota: the memory its buffers may take, bytes; past it gRPC refuses "
+          "new streams and reads");
+ABSL_FLAG(int, grpc_max_threads, 256, "gRPC's resource quota: its threads at most");
+ABSL_FLAG(int64_t, memory_budget_bytes, 0,
+          "the most bytes every session's samples, trees and weights may take together, as "
+          "estimated (GetStats shows it); past it creates, and Ingest and Control that would "
+          "grow a memory not yet full, are refused RESOURCE_EXHAUSTED. 0: half of this "
+          "machine's physical memory");
+ABSL_FLAG(int, client_ttl_s, 7 * 86400,
+          "a client id not seen for this long, seconds (with no stream open and everything it "
+          "sent durable), is forgotten with its watermark: it then numbers from scratch");
+ABSL_FLAG(int64_t, max_planning_time_us, 1000000,
+          "the most a session's options.agent.planning.time_us may be, microseconds (planning "
+          "holds the session: its other calls wait for it)");
 
 namespace {
 
@@ -162,6 +209,61 @@ absl::StatusOr<dynamem::server::StoreOptions> StoreOptionsFromFlags() {
   return options;
 }
 
+// The gRPC server's limits of the flags above, each checked: one line naming the flag when out
+// of range.
+absl::Status ApplyGrpcLimits(grpc::ServerBuilder& builder) {
+  struct Bounded {
+    const char* flag;
+    int64_t value, min, max;
+  };
+  const Bounded flags[] = {
+      {"max_receive_message_bytes", absl::GetFlag(FLAGS_max_receive_message_bytes), 1 << 16,
+       dynamem::v1::kMaxMessageBytes},
+      {"max_streams", absl::GetFlag(FLAGS_max_streams), 1, 1 << 20},
+      {"max_streams_per_connection", absl::GetFlag(FLAGS_max_streams_per_connection), 1, 1 << 20},
+      {"keepalive_time_s", absl::GetFlag(FLAGS_keepalive_time_s), 1, 86400},
+      {"keepalive_timeout_s", absl::GetFlag(FLAGS_keepalive_timeout_s), 1, 3600},
+      {"min_ping_interval_s", absl::GetFlag(FLAGS_min_ping_interval_s), 1, 86400},
+      {"max_connection_idle_s", absl::GetFlag(FLAGS_max_connection_idle_s), 0, 1 << 30},
+      {"max_connection_age_s", absl::GetFlag(FLAGS_max_connection_age_s), 0, 1 << 30},
+      {"max_connection_age_grace_s", absl::GetFlag(FLAGS_max_connection_age_grace_s), 0, 1 << 30},
+      {"grpc_memory_bytes", absl::GetFlag(FLAGS_grpc_memory_bytes), 1 << 20, int64_t{1} << 40},
+      {"grpc_max_threads", absl::GetFlag(FLAGS_grpc_max_threads), 4, 1 << 16},
+  };
+  for (const Bounded& f : flags) {
+    if (f.value < f.min || f.value > f.max) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--", f.flag, " must be in [", f.min, ", ", f.max, "], got ", f.value));
+    }
+  }
+  // Milliseconds of a flag in seconds, as gRPC's int arguments take them (INT_MAX: never).
+  const auto ms = [](int seconds) {
+    return seconds == 0 ? INT_MAX : static_cast<int>(std::min<int64_t>(INT_MAX, seconds * 1000LL));
+  };
+  builder.SetMaxReceiveMessageSize(absl::GetFlag(FLAGS_max_receive_message_bytes));
+  builder.SetMaxSendMessageSize(dynamem::v1::kMaxMessageBytes);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS,
+                             absl::GetFlag(FLAGS_max_streams_per_connection));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, ms(absl::GetFlag(FLAGS_keepalive_time_s)));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS,
+                             ms(absl::GetFlag(FLAGS_keepalive_timeout_s)));
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 0);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                             ms(absl::GetFlag(FLAGS_min_ping_interval_s)));
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 2);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
+                             ms(absl::GetFlag(FLAGS_max_connection_idle_s)));
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
+                             ms(absl::GetFlag(FLAGS_max_connection_age_s)));
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
+                             ms(absl::GetFlag(FLAGS_max_connection_age_grace_s)));
+  grpc::ResourceQuota quota("dynamemd");
+  quota.Resize(static_cast<size_t>(absl::GetFlag(FLAGS_grpc_memory_bytes)));
+  quota.SetMaxThreads(absl::GetFlag(FLAGS_grpc_max_threads));
+  builder.SetResourceQuota(quota);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -196,6 +298,10 @@ int main(int argc, char** argv) {
         "anyway)")));
   }
 
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  if (absl::Status s = ApplyGrpcLimits(builder); !s.ok()) return Refuse(s);
+
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
   dynamem::server::SessionManagerOptions manager_options;
@@ -206,6 +312,26 @@ int main(int argc, char** argv) {
   if (manager_options.max_sessions < 1) {
     return Fail(absl::InvalidArgumentError("--max_sessions must be >= 1"));
   }
+  const int64_t max_planning_us = absl::GetFlag(FLAGS_max_planning_time_us);
+  if (max_planning_us < 1 || max_planning_us > 1000000000) {
+    return Refuse(absl::InvalidArgumentError(
+        absl::StrCat("--max_planning_time_us must be in [1, 1e9], got ", max_planning_us)));
+  }
+  manager_options.max_planning_time = absl::Microseconds(max_planning_us);
+  const int client_ttl = absl::GetFlag(FLAGS_client_ttl_s);
+  if (client_ttl < 1) {
+    return Refuse(
+        absl::InvalidArgumentError(absl::StrCat("--client_ttl_s must be >= 1, got ", client_ttl)));
+  }
+  manager_options.client_ttl = absl::Seconds(client_ttl);
+  const int64_t budget = absl::GetFlag(FLAGS_memory_budget_bytes);
+  if (budget < 0) {
+    return Refuse(absl::InvalidArgumentError(
+        absl::StrCat("--memory_budget_bytes must be >= 0, got ", budget)));
+  }
+  manager_options.memory_budget_bytes =
+      budget > 0 ? static_cast<uint64_t>(budget)
+                 : static_cast<uint64_t>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE) / 2;
 
   const absl::Time start = absl::Now();
   absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
@@ -215,10 +341,10 @@ int main(int argc, char** argv) {
       dynamem::server::SessionManager::Open(store->get(), manager_options);
   if (!manager.ok()) return Fail(manager.status());
 
+  dynamem::server::ServiceLimits service_limits;
+  service_limits.max_streams = absl::GetFlag(FLAGS_max_streams);
   auto service = std::make_unique<dynamem::server::DynamemService>(
-      manager->get(), std::thread::hardware_concurrency(), authorizer.get());
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
+      manager->get(), std::thread::hardware_concurrency(), authorizer.get(), service_limits);
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
@@ -230,8 +356,6 @@ int main(int argc, char** argv) {
   // connections, each with its own database. Refuse instead ("cannot listen").
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service.get());
-  builder.SetMaxReceiveMessageSize(dynamem::v1::kMaxMessageBytes);
-  builder.SetMaxSendMessageSize(dynamem::v1::kMaxMessageBytes);
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (server == nullptr || port == 0) {
     return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));

@@ -40,6 +40,16 @@ add_dependencies(auth_test dynamemd dynamem)
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
+# The daemon's limits (the database file, sessions, allocation failure, messages, streams,
+# planning time) through the real daemon.
+dynamem_test(limits_test SOURCES server/limits_test.cc LIBS dynamem_wire dynamem_proto)
+add_dependencies(limits_test dynamemd)
+# A bounded load through the real daemon: Control loops at 100 Hz, Ingest, Predict, snapshots,
+# idle streams and an abusive client; p50/p99 per RPC and the RSS printed. Short by default;
+# DYNAMEM_LOAD_CLIENTS / DYNAMEM_LOAD_IDLE_STREAMS / DYNAMEM_LOAD_SECONDS for the full size.
+dynamem_test(load_test SOURCES server/load_test.cc LIBS dynamem_core dynamem_wire dynamem_proto)
+add_dependencies(load_test dynamemd)
+
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
 # and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3.
 foreach(name client control_loop session_file errors pendulum auth)

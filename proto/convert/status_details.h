@@ -33,6 +33,10 @@ inline constexpr absl::string_view kSessionClosed = "SESSION_CLOSED";
 inline constexpr absl::string_view kSessionReloaded = "SESSION_RELOADED";
 inline constexpr absl::string_view kNoAgent = "NO_AGENT";
 inline constexpr absl::string_view kQuotaExceeded = "QUOTA_EXCEEDED";
+// RESOURCE_EXHAUSTED: the memory a session asked for could not be allocated; the sessions'
+// estimated bytes are at the daemon's --memory_budget_bytes.
+inline constexpr absl::string_view kOutOfMemory = "OUT_OF_MEMORY";
+inline constexpr absl::string_view kMemoryBudgetExceeded = "MEMORY_BUDGET_EXCEEDED";
 inline constexpr absl::string_view kStoreUnavailable = "STORE_UNAVAILABLE";
 inline constexpr absl::string_view kShuttingDown = "SHUTTING_DOWN";
 // UNAUTHENTICATED: the call carried no bearer token, or one the daemon does not know.

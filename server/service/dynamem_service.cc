@@ -138,6 +138,14 @@ bool RefusedAtShutdown(const DynamemService& service, Reactor* reactor) {
   return true;
 }
 
+// Finishes a stream that found no free StreamSlot before it reads anything; true if so.
+template <typename Reactor>
+bool RefusedOverLimit(const DynamemService::StreamSlot& slot, Reactor* reactor) {
+  if (slot.status().ok()) return false;
+  reactor->Finish(ToGrpcStatus(slot.status()));
+  return true;
+}
+
 // Finishes a stream whose caller `access` refuses (DynamemService::Authorize) before it reads
 // anything; true if so.
 template <typename Reactor>
@@ -180,9 +188,10 @@ class ControlReactor final
       : service_(service),
         context_(context),
         in_flight_(service),
+        slot_(service),
         stream_(service->NextStreamId()) {
     // A token that may not call Control anywhere is refused before the first message.
-    if (RefusedAtShutdown(*service_, this) ||
+    if (RefusedAtShutdown(*service_, this) || RefusedOverLimit(slot_, this) ||
         RefusedCaller(*service_, *context_, {Method::kControl, {}, ""}, this)) {
       return;
     }
@@ -215,6 +224,9 @@ class ControlReactor final
       session_ = *std::move(session);
       key_ = *std::move(key);
     }
+    if (absl::Status s = service_->manager().CheckMemoryBudget(*session_); !s.ok()) {
+      return End(ToGrpcStatus(s));
+    }
     ControlAnswer answer;
     if (absl::Status s = session_->Control(key_, FromProto(request_), &answer, stream_); !s.ok()) {
       return End(ToGrpcStatus(s));
@@ -245,6 +257,7 @@ class ControlReactor final
   DynamemService* const service_;
   grpc::CallbackServerContext* const context_;
   DynamemService::InFlight in_flight_;
+  const DynamemService::StreamSlot slot_;
   const uint64_t stream_;
   std::shared_ptr<Session> session_;
   std::string key_;  // of the client the stream drives, set with session_
@@ -261,8 +274,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       : service_(service),
         context_(context),
         in_flight_(service),
+        slot_(service),
         stream_(service->NextStreamId()) {
-    if (RefusedAtShutdown(*service_, this) ||
+    if (RefusedAtShutdown(*service_, this) || RefusedOverLimit(slot_, this) ||
         RefusedCaller(*service_, *context_, {Method::kIngest, {}, ""}, this)) {
       return;
     }
@@ -306,6 +320,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
           "client_id", absl::StrCat("must stay '", key_.substr(2),
                                     "', the stream's first (one stream feeds one client)")));
     }
+    if (absl::Status s = service_->manager().CheckMemoryBudget(*session_); !s.ok()) {
+      return StopReading(s);
+    }
     {
       absl::MutexLock lock(&mu_);
       ++pending_;
@@ -323,6 +340,15 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         --pending_;
       }
       return StopReading(Prefixed(absl::StrCat("batch ", sequence, ": "), s));
+    }
+    {
+      // Read-ahead bounded: past kReadAhead batches not yet committed, the next read waits for
+      // a commit (OnDurable), so a slow disk slows the client instead of filling memory.
+      absl::MutexLock lock(&mu_);
+      if (pending_ >= kReadAhead) {
+        read_paused_ = true;
+        return;
+      }
     }
     StartRead(&request_);
   }
@@ -351,9 +377,11 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
   void OnDurable(uint64_t sequence, absl::Status status, uint64_t stored) {
     std::optional<grpc::Status> done;
+    bool resume = false;
     {
       absl::MutexLock lock(&mu_);
       --pending_;
+      resume = std::exchange(read_paused_, false);
       if (!status.ok()) {
         if (error_.ok()) {
           error_ = Prefixed(absl::StrCat("batch ", sequence, " not committed: "), status);
@@ -366,6 +394,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       }
       done = Progress();
     }
+    // The read outstanding keeps the stream from finishing: done is empty while it waits.
+    if (resume) StartRead(&request_);
     if (done) End(*std::move(done));
   }
   void StopReading(absl::Status status) {
@@ -400,6 +430,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   DynamemService* const service_;
   grpc::CallbackServerContext* const context_;
   DynamemService::InFlight in_flight_;
+  const DynamemService::StreamSlot slot_;
   const uint64_t stream_;
   std::shared_ptr<Session> session_;  // set by the first batch, read thread only
   std::string key_;                   // the client the stream feeds, attached with its first batch
@@ -407,7 +438,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   absl::Mutex mu_;
   std::deque<v1::IngestResponse> queue_ ABSL_GUARDED_BY(mu_);
   v1::IngestResponse current_ ABSL_GUARDED_BY(mu_);
-  int pending_ ABSL_GUARDED_BY(mu_) = 0;  // batches learned, not yet committed
+  // Batches read ahead of their commit at most, per stream.
+  static constexpr int kReadAhead = 16;
+  int pending_ ABSL_GUARDED_BY(mu_) = 0;           // batches learned, not yet committed
+  bool read_paused_ ABSL_GUARDED_BY(mu_) = false;  // kReadAhead reached: OnDurable reads on
   bool writing_ ABSL_GUARDED_BY(mu_) = false;
   bool reads_done_ ABSL_GUARDED_BY(mu_) = false;
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
@@ -530,6 +564,18 @@ DynamemService::InFlight::~InFlight() {
   absl::MutexLock lock(&service_->calls_mu_);
   --service_->calls_;
 }
+
+DynamemService::StreamSlot::StreamSlot(DynamemService* service) : service_(service) {
+  if (service_->open_streams_.fetch_add(1) < service_->limits_.max_streams) return;
+  status_ = WithRetryDelay(
+      WithReason(absl::ResourceExhaustedError(
+                     absl::StrCat("the daemon holds its maximum of ", service_->limits_.max_streams,
+                                  " open Control and Ingest streams (--max_streams): retry later")),
+                 reason::kQuotaExceeded),
+      absl::Seconds(1));
+}
+
+DynamemService::StreamSlot::~StreamSlot() { service_->open_streams_.fetch_sub(1); }
 
 absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerContext& context,
                                                  const Access& access) {
@@ -697,6 +743,8 @@ grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* 
                                                    v1::Stats* response) {
   return UnaryOnSession(this, context, *request, Method::kGetStats, [&](Session& session) {
     ToProto(session.Stats(), response);
+    response->set_daemon_estimated_bytes(manager_->EstimatedBytes());
+    response->set_memory_budget_bytes(manager_->memory_budget_bytes());
     return absl::OkStatus();
   });
 }

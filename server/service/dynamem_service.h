@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
@@ -32,14 +33,21 @@
 
 namespace dynamem::server {
 
+// What the service takes of the daemon at most.
+struct ServiceLimits {
+  // Control and Ingest streams open at once, over every connection; the next one is refused
+  // RESOURCE_EXHAUSTED (QUOTA_EXCEEDED) before it reads anything. Default 10000. >= 1.
+  int max_streams = 10000;
+};
+
 class DynamemService final : public v1::Dynamem::CallbackService {
  public:
   // `learning_threads`: the Learner's threads (default: one per core). `authorizer`: null
   // checks no tokens.
   explicit DynamemService(SessionManager* manager,
                           int learning_threads = std::thread::hardware_concurrency(),
-                          const Authorizer* authorizer = nullptr)
-      : manager_(manager), authorizer_(authorizer), learner_(learning_threads) {}
+                          const Authorizer* authorizer = nullptr, ServiceLimits limits = {})
+      : manager_(manager), authorizer_(authorizer), limits_(limits), learner_(learning_threads) {}
 
   // New calls are refused and streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
@@ -76,6 +84,22 @@ class DynamemService final : public v1::Dynamem::CallbackService {
 
    private:
     DynamemService* const service_;
+  };
+
+  // Holds one of the ServiceLimits::max_streams for its lifetime, if one was free: a member of
+  // each Control and Ingest reactor, which finishes at once when it got none.
+  class StreamSlot {
+   public:
+    explicit StreamSlot(DynamemService* service);
+    ~StreamSlot();
+    StreamSlot(const StreamSlot&) = delete;
+    StreamSlot& operator=(const StreamSlot&) = delete;
+    // OK, or RESOURCE_EXHAUSTED naming the limit.
+    const absl::Status& status() const { return status_; }
+
+   private:
+    DynamemService* const service_;
+    absl::Status status_;
   };
 
   grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
@@ -128,6 +152,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
  private:
   SessionManager* const manager_;
   const Authorizer* const authorizer_;
+  const ServiceLimits limits_;
+  std::atomic<int> open_streams_{0};
   std::atomic<bool> shutting_down_{false};
   std::atomic<uint64_t> streams_{0};
   absl::Mutex calls_mu_;

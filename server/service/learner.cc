@@ -5,7 +5,7 @@
 
 namespace dynamem::server {
 
-Learner::Learner(int threads) {
+Learner::Learner(int threads, size_t max_queued) : max_queued_(std::max<size_t>(max_queued, 1)) {
   for (int i = 0; i < std::max(threads, 1); ++i) threads_.emplace_back([this] { Run(); });
 }
 
@@ -18,8 +18,14 @@ Learner::~Learner() {
 }
 
 void Learner::Post(absl::AnyInvocable<void() &&> work) {
-  absl::MutexLock lock(&mu_);
-  queue_.push_back(std::move(work));
+  {
+    absl::MutexLock lock(&mu_);
+    if (queue_.size() < max_queued_) {
+      queue_.push_back(std::move(work));
+      return;
+    }
+  }
+  std::move(work)();
 }
 
 void Learner::Run() {

@@ -7,11 +7,14 @@
 // reactions.
 //
 // A fixed number of threads take posted closures in order; the closures of one session are
-// serialised by the session itself. Owns its threads: the destructor runs what was posted, then
+// serialised by the session itself. The queue is bounded: past max_queued closures, Post runs
+// the closure on the caller's thread (the caller-runs policy), which slows the poster instead of
+// growing the queue. Owns its threads: the destructor runs what was posted, then
 // joins them. Thread-safe.
 #ifndef DYNAMEM_SERVER_SERVICE_LEARNER_H_
 #define DYNAMEM_SERVER_SERVICE_LEARNER_H_
 
+#include <cstddef>
 #include <deque>
 #include <thread>
 #include <vector>
@@ -24,8 +27,8 @@ namespace dynamem::server {
 
 class Learner {
  public:
-  // `threads` >= 1.
-  explicit Learner(int threads);
+  // `threads` >= 1, `max_queued` >= 1.
+  explicit Learner(int threads, size_t max_queued = 4096);
   Learner(const Learner&) = delete;
   Learner& operator=(const Learner&) = delete;
   ~Learner();
@@ -35,6 +38,7 @@ class Learner {
  private:
   void Run();
 
+  const size_t max_queued_;
   absl::Mutex mu_;
   std::deque<absl::AnyInvocable<void() &&>> queue_ ABSL_GUARDED_BY(mu_);
   bool stopping_ ABSL_GUARDED_BY(mu_) = false;

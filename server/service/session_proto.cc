@@ -60,6 +60,7 @@ void ToProto(const SessionStats& stats, v1::Stats* out) {
   out->set_mean_step_us(stats.mean_step_us);
   out->set_max_step_us(stats.max_step_us);
   out->set_last_checkpoint_unix_micros(stats.last_checkpoint_unix_micros);
+  out->set_estimated_bytes(stats.estimated_bytes);
 }
 
 v1::Session ToProto(const Session& session) {

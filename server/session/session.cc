@@ -9,6 +9,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "core/approx/linear_q_function.h"
 #include "core/rl/model_based_agent.h"
 #include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
@@ -89,6 +90,28 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
     model_ = &static_cast<LearnedModel&>(static_cast<ModelBasedAgent&>(*agent_).mutable_model());
   }
   values_.resize(task_->num_actions());
+  if (agent_ != nullptr) {
+    if (const auto* q = dynamic_cast<const LinearQFunction*>(&agent_->q_function())) {
+      weight_bytes_ = uint64_t{q->projector().num_features()} *
+                      static_cast<uint64_t>(q->num_actions()) * sizeof(double);
+    }
+  }
+  absl::ReaderMutexLock lock(&mu_);
+  Estimate();
+}
+
+void Session::Estimate() {
+  // A sample's values and id, and about as much again for its place in the store and the tree.
+  const auto bytes = [](const Memory& memory) {
+    const MemoryOptions& o = memory.options();
+    return memory.size() * (2 * (o.input_dim + o.output_dim + 1) * sizeof(double));
+  };
+  const TransitionModel& model = model_->transitions();
+  uint64_t estimate = weight_bytes_ + bytes(model.forward_memory());
+  if (model.has_lead_ins()) estimate += bytes(model.inverse_memory());
+  estimated_bytes_ = estimate;
+  const size_t capacity = model.forward_memory().options().capacity;
+  memory_full_ = capacity != 0 && model.forward_memory().size() >= capacity;
 }
 
 void Session::Adopt(const SessionRecord& record) {
@@ -149,7 +172,29 @@ absl::Status Session::CheckAction(int action, absl::string_view field) const {
 std::shared_ptr<Session::Client> Session::GetClient(absl::string_view key) {
   std::shared_ptr<Client>& client = clients_[key];
   if (client == nullptr) client = std::make_shared<Client>(key);
+  client->last_seen = absl::Now();
   return client;
+}
+
+absl::StatusOr<size_t> Session::ExpireClients(
+    absl::Time seen_before,
+    absl::FunctionRef<absl::Status(const std::vector<std::string>& keys)> forget) {
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  std::vector<std::string> keys;
+  {
+    absl::MutexLock streams_lock(&streams_mu_);
+    for (const auto& [key, client] : clients_) {
+      if (client->last_seen < seen_before && client != pending_ && !streams_.contains(key) &&
+          client->durable.load() >= client->last) {
+        keys.push_back(key);
+      }
+    }
+  }
+  if (keys.empty()) return 0;
+  if (absl::Status s = forget(keys); !s.ok()) return s;
+  for (const std::string& key : keys) clients_.erase(key);
+  return keys.size();
 }
 
 void Session::RestoreCounters(int64_t steps, int64_t episodes, int64_t ingested) {
@@ -185,6 +230,7 @@ absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
     return absl::OkStatus();
   });
   model_->IndexDeferred();
+  Estimate();
   if (!read.ok()) return read;
   return count;
 }
@@ -443,6 +489,7 @@ void Session::LearnPendingLocked() {
   if (!client->pending_rows.empty()) ++steps_;
   Append(client, client->key, client->pending_step, std::exchange(client->pending_rows, {}),
          nullptr);
+  Estimate();
 }
 
 void Session::LearnPending() {
@@ -529,6 +576,7 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
     if (!s.ok()) return s;  // unreachable after Ingest's checks; never half a batch silently
   }
   ingested_ += rows.size();
+  Estimate();
   client->last = sequence;
   const uint64_t n = rows.size();
   Append(client, client_key, sequence, std::move(rows),
@@ -618,6 +666,7 @@ SessionStats Session::Stats() {
   stats.mean_step_us = timed_steps_ > 0 ? step_us_sum_ / timed_steps_ : 0.0;
   stats.max_step_us = step_us_max_;
   stats.last_checkpoint_unix_micros = last_checkpoint_.load();
+  stats.estimated_bytes = estimated_bytes_.load();
   return stats;
 }
 

@@ -43,6 +43,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "absl/types/span.h"
 #include "core/model/llr_model.h"
 #include "core/rl/learned_model.h"
@@ -134,6 +135,11 @@ class Session {
   // The lead-in state of `target` under each action, by action index.
   absl::StatusOr<std::vector<Prediction>> LeadIn(absl::Span<const double> target);
   SessionStats Stats();
+  // The estimated bytes of the session's memory (its samples and their trees) and of its agent's
+  // weights, as of its latest learning, and whether its memory is full (at its capacity it
+  // grows no more): for the daemon's memory budget, read without the lock.
+  uint64_t estimated_bytes() const { return estimated_bytes_.load(); }
+  bool memory_full() const { return memory_full_.load(); }
   // The state dimensions' names ("" for one without), as the options give them.
   const std::vector<std::string>& state_names() const { return state_names_; }
   // A client's numbering: the highest step or batch accepted under `client_key`, and the
@@ -143,6 +149,14 @@ class Session {
     uint64_t durable = 0;
   };
   Numbering ClientNumbering(absl::string_view client_key);
+
+  // Forgets the clients last seen before `seen_before` that no stream holds and whose every
+  // step and batch is durable: `forget` (which deletes their watermarks from the store) runs
+  // first, with the session's calls held, and only if it succeeds are they forgotten here. A
+  // client that comes back afterwards numbers from scratch. Returns how many were forgotten.
+  absl::StatusOr<size_t> ExpireClients(
+      absl::Time seen_before,
+      absl::FunctionRef<absl::Status(const std::vector<std::string>& keys)> forget);
 
   // The agent's learned state (empty for a model-only session) and the number of transitions the
   // session had learned from when it was taken: a consistent cut of memory and agent, since the
@@ -204,6 +218,7 @@ class Session {
     uint64_t unreported_discarded = 0;
     // The error of a pending step's learning, for the client's next call.
     absl::Status error;
+    absl::Time last_seen;  // by a call of the client (GetClient), for ExpireClients
   };
 
   Session(const SessionRecord& record, const v1::SessionOptions& options,
@@ -228,6 +243,8 @@ class Session {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Makes the pending step's learning (the client's episode, the model, the log).
   void LearnPendingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Sets estimated_bytes_ and memory_full_ from the memory's size.
+  void Estimate() ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // Adds the agent's model updates and discarded answers since `before` to the client's.
   void Count(Client& client, const AgentCounters& before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A real transition not taken by the agent itself goes to the session's own model.
@@ -285,6 +302,9 @@ class Session {
   std::shared_ptr<StoreFault> fault_;
   std::atomic<bool> dirty_{false};
   std::atomic<int64_t> last_checkpoint_{0};
+  uint64_t weight_bytes_ = 0;  // of the agent's value function, set by the constructor
+  std::atomic<uint64_t> estimated_bytes_{0};
+  std::atomic<bool> memory_full_{false};
 };
 
 }  // namespace dynamem::server

@@ -56,6 +56,7 @@ struct SessionStats {
   double max_step_us = 0.0;
   double epsilon = 0.0;
   int64_t last_checkpoint_unix_micros = 0;
+  uint64_t estimated_bytes = 0;  // Session::estimated_bytes
 };
 
 }  // namespace dynamem::server

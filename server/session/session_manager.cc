@@ -1,6 +1,7 @@
 #include "server/session/session_manager.h"
 
 #include <algorithm>
+#include <new>
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
@@ -21,6 +22,17 @@ absl::Status SnapshotError(absl::Status status) {
   return WithReason(Prefixed("snapshot: ", status), reason::kSnapshotNotFound);
 }
 
+// INVALID_ARGUMENT naming `field` (options.agent.planning.time_us) past the daemon's bound.
+absl::Status CheckPlanningTime(const v1::SessionOptions& options, absl::Duration max,
+                               absl::string_view field) {
+  if (!options.agent().planning().has_time_us()) return absl::OkStatus();
+  const double max_us = absl::ToDoubleMicroseconds(max);
+  if (options.agent().planning().time_us() <= max_us) return absl::OkStatus();
+  return InvalidField(field, absl::StrCat("must be at most ", max_us,
+                                          " on this daemon (--max_planning_time_us), got ",
+                                          options.agent().planning().time_us()));
+}
+
 v1::Snapshot ToProto(const SnapshotRecord& r) {
   v1::Snapshot s;
   s.set_id(static_cast<uint64_t>(r.id));
@@ -37,6 +49,9 @@ absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
     Store* store, const SessionManagerOptions& options) {
   if (!(options.checkpoint_interval > absl::ZeroDuration())) {
     return absl::InvalidArgumentError("checkpoint interval must be > 0");
+  }
+  if (!(options.max_planning_time > absl::ZeroDuration())) {
+    return absl::InvalidArgumentError("max_planning_time must be > 0");
   }
   std::unique_ptr<SessionManager> manager(new SessionManager(store, options));
   absl::StatusOr<std::vector<SessionRecord>> records = store->ListSessions();
@@ -96,21 +111,98 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
   if (!options.ParseFromString(options_bytes)) {
     return absl::DataLossError("the stored options do not parse as dynamem.v1.SessionOptions");
   }
-  absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, options, store_);
-  if (!session.ok()) return session.status();
-  absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
-  if (!count.ok()) return count.status();
-  if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
-    return WithField(absl::DataLossError(absl::StrCat("agent_state is damaged: ", s.message())),
-                     "agent_state");
+  // The weights, the memory and its trees are allocated here, all before the session is
+  // shared or stored: an allocation that fails leaves nothing behind.
+  try {
+    absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, options, store_);
+    if (!session.ok()) return session.status();
+    absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
+    if (!count.ok()) return count.status();
+    if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
+      return WithField(absl::DataLossError(absl::StrCat("agent_state is damaged: ", s.message())),
+                       "agent_state");
+    }
+    (*session)->SetLogSize(*count);
+    return session;
+  } catch (const std::bad_alloc&) {
+    return WithField(WithReason(absl::ResourceExhaustedError(absl::StrCat(
+                                    "options: the memory of session '", record.name,
+                                    "' could not be allocated: ask for fewer weights or a "
+                                    "smaller capacity")),
+                                reason::kOutOfMemory),
+                     "options");
   }
-  (*session)->SetLogSize(*count);
-  return session;
 }
 
 void SessionManager::Register(std::shared_ptr<Session> session) {
   by_name_[session->name()] = session->id();
   by_id_[session->id()] = std::move(session);
+}
+
+absl::StatusOr<std::unique_ptr<SessionManager::Reservation>> SessionManager::Reserve(
+    const std::string& name, absl::string_view field) {
+  absl::MutexLock lock(&mu_);
+  if (by_name_.contains(name) || reserved_.contains(name)) {
+    return WithReason(
+        absl::AlreadyExistsError(absl::StrCat(field, ": session '", name, "' exists")),
+        reason::kSessionExists);
+  }
+  if (by_id_.size() + reserved_.size() >= static_cast<size_t>(options_.max_sessions)) {
+    return WithReason(absl::ResourceExhaustedError(absl::StrCat("the daemon holds its maximum of ",
+                                                                options_.max_sessions,
+                                                                " sessions (--max_sessions)")),
+                      reason::kQuotaExceeded);
+  }
+  reserved_.insert(name);
+  return std::unique_ptr<Reservation>(new Reservation(this, name));
+}
+
+uint64_t SessionManager::EstimatedBytes() const {
+  absl::MutexLock lock(&mu_);
+  uint64_t bytes = 0;
+  for (const auto& [id, session] : by_id_) bytes += session->estimated_bytes();
+  return bytes;
+}
+
+namespace {
+
+absl::Status OverBudget(uint64_t estimate, uint64_t budget, absl::string_view what) {
+  return WithReason(absl::ResourceExhaustedError(absl::StrCat(
+                        what, ": the sessions would hold an estimated ", estimate,
+                        " bytes, past the daemon's memory budget of ", budget,
+                        " (--memory_budget_bytes): delete sessions, or give them a capacity")),
+                    reason::kMemoryBudgetExceeded);
+}
+
+}  // namespace
+
+absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
+  if (options_.memory_budget_bytes == 0 || session.memory_full()) return absl::OkStatus();
+  const uint64_t estimate = EstimatedBytes();
+  if (estimate < options_.memory_budget_bytes) return absl::OkStatus();
+  return OverBudget(estimate, options_.memory_budget_bytes,
+                    absl::StrCat("session '", session.name(), "' learns no more"));
+}
+
+absl::Status SessionManager::CheckFits(const Session& built) const {
+  if (options_.memory_budget_bytes == 0) return absl::OkStatus();
+  const uint64_t estimate = EstimatedBytes() + built.estimated_bytes();
+  if (estimate <= options_.memory_budget_bytes) return absl::OkStatus();
+  return OverBudget(estimate, options_.memory_budget_bytes,
+                    absl::StrCat("session '", built.name(), "' is not made"));
+}
+
+void SessionManager::Reservation::Commit(std::shared_ptr<Session> session) {
+  absl::MutexLock lock(&manager_->mu_);
+  manager_->reserved_.erase(name_);
+  manager_->Register(std::move(session));
+  committed_ = true;
+}
+
+SessionManager::Reservation::~Reservation() {
+  if (committed_) return;
+  absl::MutexLock lock(&manager_->mu_);
+  manager_->reserved_.erase(name_);
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_view request_id,
@@ -135,36 +227,31 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
   absl::StatusOr<std::shared_ptr<Session>> retried =
       Retried(request.request_id(), request.name(), "request_id");
   if (!retried.ok() || *retried != nullptr) return retried;
-  // Check the options before anything is stored.
+  // Check the options before anything is reserved or stored.
   if (absl::StatusOr<SessionConfig> config = dynamem::FromProto(request.options()); !config.ok()) {
     return config.status();
   }
-  {
-    absl::MutexLock lock(&mu_);
-    if (by_name_.contains(request.name())) {
-      return WithReason(
-          absl::AlreadyExistsError(absl::StrCat("name: session '", request.name(), "' exists")),
-          reason::kSessionExists);
-    }
-    if (static_cast<int>(by_id_.size()) >= options_.max_sessions) {
-      return WithReason(
-          absl::ResourceExhaustedError(
-              absl::StrCat("the daemon holds its maximum of ", options_.max_sessions, " sessions")),
-          reason::kQuotaExceeded);
-    }
+  if (absl::Status s = CheckPlanningTime(request.options(), options_.max_planning_time,
+                                         "options.agent.planning.time_us");
+      !s.ok()) {
+    return s;
   }
-  absl::StatusOr<SessionRecord> record = store_->CreateSession(
-      request.name(), request.options().SerializeAsString(), request.request_id());
+  absl::StatusOr<std::unique_ptr<Reservation>> reservation = Reserve(request.name(), "name");
+  if (!reservation.ok()) return reservation.status();
+  // Built before its row is written, so that a session that cannot be built leaves no row.
+  SessionRecord probe;
+  probe.name = request.name();
+  const std::string options = request.options().SerializeAsString();
+  absl::StatusOr<std::unique_ptr<Session>> session = Build(
+      probe, options, [](const auto&) { return absl::OkStatus(); }, /*agent_state=*/"");
+  if (!session.ok()) return session.status();
+  if (absl::Status s = CheckFits(**session); !s.ok()) return s;
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSession(request.name(), options, request.request_id());
   if (!record.ok()) return record.status();
-  absl::StatusOr<std::unique_ptr<Session>> session =
-      Session::Create(*record, request.options(), store_);
-  if (!session.ok()) {
-    store_->DeleteSession(record->id).IgnoreError();  // checked above; cannot happen
-    return session.status();
-  }
+  (*session)->Adopt(*record);
   std::shared_ptr<Session> shared = *std::move(session);
-  absl::MutexLock lock(&mu_);
-  Register(shared);
+  (*reservation)->Commit(shared);
   return shared;
 }
 
@@ -301,6 +388,28 @@ absl::Status SessionManager::ReloadStopped() {
   return first;
 }
 
+absl::StatusOr<size_t> SessionManager::ExpireClients() {
+  if (options_.client_ttl == absl::InfiniteDuration()) return 0;
+  const absl::Time seen_before = absl::Now() - options_.client_ttl;
+  // Serialized with restores and deletes, which replace or drop the watermark rows.
+  absl::MutexLock admin(&admin_mu_);
+  size_t expired = 0;
+  absl::Status first;
+  for (const std::shared_ptr<Session>& session : List()) {
+    absl::StatusOr<size_t> n =
+        session->ExpireClients(seen_before, [&](const std::vector<std::string>& keys) {
+          return store_->DeleteWatermarks(session->id(), keys);
+        });
+    if (n.ok()) {
+      expired += *n;
+    } else if (first.ok() && !session->closed()) {
+      first = n.status();
+    }
+  }
+  if (!first.ok()) return first;
+  return expired;
+}
+
 void SessionManager::CheckpointLoop() {
   constexpr absl::Duration kReloadPoll = absl::Seconds(1);
   absl::MutexLock lock(&stop_mu_);
@@ -313,6 +422,7 @@ void SessionManager::CheckpointLoop() {
     // A failed reload is tried again at the next poll, a failed checkpoint at the next interval
     // (the previous checkpoint stays valid).
     ReloadStopped().IgnoreError();
+    ExpireClients().IgnoreError();  // tried again at the next poll
     if (absl::Now() >= next_checkpoint) {
       CheckpointAll().IgnoreError();
       next_checkpoint = absl::Now() + options_.checkpoint_interval;
@@ -378,32 +488,28 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       absl::StatusOr<std::shared_ptr<Session>> retried =
           Retried(request.request_id(), request.new_session(), "request_id");
       if (!retried.ok() || *retried != nullptr) return retried;
-      {
-        absl::MutexLock lock(&mu_);
-        if (by_name_.contains(request.new_session())) {
-          return WithReason(absl::AlreadyExistsError(absl::StrCat(
-                                "new_session: session '", request.new_session(), "' exists")),
-                            reason::kSessionExists);
-        }
-      }
+      absl::StatusOr<std::unique_ptr<Reservation>> reservation =
+          Reserve(request.new_session(), "new_session");
+      if (!reservation.ok()) return reservation.status();
       // Read and check the snapshot completely before anything is stored; the session built
       // then takes the record the store gives it.
       SessionRecord probe;
       probe.name = request.new_session();
       absl::StatusOr<std::unique_ptr<Session>> session =
           Build(probe, snapshot->options, read_snapshot, snapshot->agent_state);
+      if (absl::IsResourceExhausted(session.status())) return session.status();
       if (!session.ok()) {
         return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
                                                 "' is unusable: ", session.status().message()));
       }
+      if (absl::Status s = CheckFits(**session); !s.ok()) return s;
       absl::StatusOr<SessionRecord> record = store_->CreateSessionFromSnapshot(
           request.snapshot(), request.new_session(), request.request_id());
       if (!record.ok()) return record.status();
       (*session)->Adopt(*record);
       if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
       std::shared_ptr<Session> shared = *std::move(session);
-      absl::MutexLock lock(&mu_);
-      Register(shared);
+      (*reservation)->Commit(shared);
       return shared;
     }
     case v1::RestoreSnapshotRequest::kReplace: {
@@ -419,6 +525,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       record.request_id = request.request_id();
       absl::StatusOr<std::unique_ptr<Session>> session =
           Build(record, snapshot->options, read_snapshot, snapshot->agent_state);
+      if (absl::IsResourceExhausted(session.status())) return session.status();
       if (!session.ok()) {
         return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
                                                 "' is unusable (session '", record.name,
@@ -536,7 +643,14 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
         absl::StrCat("header.logged_transitions is ", header.logged_transitions(),
                      " but the stream holds ", rows.size(), " transitions"));
   }
+  if (absl::Status s = CheckPlanningTime(header.options(), options_.max_planning_time,
+                                         "header.options.agent.planning.time_us");
+      !s.ok()) {
+    return s;
+  }
   absl::MutexLock admin(&admin_mu_);
+  absl::StatusOr<std::unique_ptr<Reservation>> reservation = Reserve(header.name(), "header.name");
+  if (!reservation.ok()) return reservation.status();
   // Read and check everything before anything is stored.
   SessionRecord probe;
   probe.name = header.name();
@@ -556,14 +670,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
                                              FieldOf(s).value_or("agent_state"))
                                  : s);
   }
-  {
-    absl::MutexLock lock(&mu_);
-    if (by_name_.contains(header.name())) {
-      return WithReason(absl::AlreadyExistsError(
-                            absl::StrCat("header.name: session '", header.name(), "' exists")),
-                        reason::kSessionExists);
-    }
-  }
+  if (absl::Status s = CheckFits(**session); !s.ok()) return s;
   CheckpointRecord checkpoint;
   checkpoint.agent_state = header.agent_state();
   checkpoint.log_size = static_cast<int64_t>(rows.size());
@@ -576,8 +683,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);
   std::shared_ptr<Session> shared = *std::move(session);
-  absl::MutexLock lock(&mu_);
-  Register(shared);
+  (*reservation)->Commit(shared);
   return shared;
 }
 

@@ -23,6 +23,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
@@ -35,8 +36,21 @@ namespace dynamem::server {
 struct SessionManagerOptions {
   // How often agents that learned something are checkpointed. Default 30 s. > 0.
   absl::Duration checkpoint_interval = absl::Seconds(30);
-  // At most this many sessions. Default 1000.
+  // At most this many sessions, counted on every path that makes one (create, restore into a
+  // new session, import). Default 1000.
   int max_sessions = 1000;
+  // The most a create or an import may give options.agent.planning.time_us (planning runs
+  // under the session's lock: every call of the session waits for it). Default 1 s. > 0.
+  absl::Duration max_planning_time = absl::Seconds(1);
+  // The most bytes every session's memory and weights may take together, as Session estimates
+  // them: a create, restore or import whose session would pass it, and an Ingest or Control
+  // that would grow a memory not yet full once they are at it, are refused. 0 (the default):
+  // no budget.
+  uint64_t memory_budget_bytes = 0;
+  // Client ids of a session not seen for this long (and no stream holds them, everything they
+  // sent durable) are forgotten, in memory and on disk: their watermark is kept until then.
+  // Checked every second. Default infinite: never.
+  absl::Duration client_ttl = absl::InfiniteDuration();
 };
 
 class SessionManager {
@@ -56,8 +70,18 @@ class SessionManager {
   std::vector<std::shared_ptr<Session>> List() const;
   absl::Status Delete(const v1::SessionRef& ref);
 
+  // The estimated bytes of every session together (Session::estimated_bytes).
+  uint64_t EstimatedBytes() const;
+  uint64_t memory_budget_bytes() const { return options_.memory_budget_bytes; }
+  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when `session`'s memory can still grow and the
+  // sessions are at the memory budget: for Ingest and Control to ask before they learn.
+  absl::Status CheckMemoryBudget(const Session& session) const;
+
   // Checkpoints every session that learned since its last checkpoint.
   absl::Status CheckpointAll();
+  // Forgets every session's clients idle longer than client_ttl (Session::ExpireClients); the
+  // checkpoint thread calls it every second. Returns how many, or the first error.
+  absl::StatusOr<size_t> ExpireClients();
   // Reloads every session stopped by a failed append (Session::store_fault) from the store, as a
   // restart would: the log, the latest checkpoint, the clients' watermarks. Streams on the old
   // session end ABORTED (a break: the client library reconnects and resends). A session stays
@@ -102,6 +126,30 @@ class SessionManager {
   // Gives `session` the client numbering the store has for it.
   absl::Status SetWatermarks(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // A new session's name and its place under max_sessions, held from the first check of a
+  // create, restore or import to its Register (Commit) or its failure (the destructor): the
+  // limit holds on every path at once, and two calls cannot both take a name.
+  class Reservation {
+   public:
+    ~Reservation();
+    // Registers the session built for the reserved name.
+    void Commit(std::shared_ptr<Session> session);
+
+   private:
+    friend class SessionManager;
+    Reservation(SessionManager* manager, std::string name)
+        : manager_(manager), name_(std::move(name)) {}
+    SessionManager* const manager_;
+    const std::string name_;
+    bool committed_ = false;
+  };
+  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when `built`, a new session not yet
+  // registered, would take the sessions past the memory budget.
+  absl::Status CheckFits(const Session& built) const;
+  // ALREADY_EXISTS (SESSION_EXISTS) naming `field` when the name is taken or reserved;
+  // RESOURCE_EXHAUSTED (QUOTA_EXCEEDED) at max_sessions.
+  absl::StatusOr<std::unique_ptr<Reservation>> Reserve(const std::string& name,
+                                                       absl::string_view field);
   void CheckpointLoop();
 
   Store* const store_;
@@ -109,6 +157,7 @@ class SessionManager {
   mutable absl::Mutex mu_;
   absl::flat_hash_map<int64_t, std::shared_ptr<Session>> by_id_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int64_t> by_name_ ABSL_GUARDED_BY(mu_);
+  absl::flat_hash_set<std::string> reserved_ ABSL_GUARDED_BY(mu_);  // see Reservation
   // Serializes snapshot, restore, import, delete and checkpoints against each other.
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;

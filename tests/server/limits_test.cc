@@ -1,0 +1,342 @@
+// The daemon's limits through its real API (dynamemd on a free loopback port, raw stubs): the
+// database file's mode and exclusive lock, the sessions limit on every path that makes a session,
+// an allocation that fails leaving nothing behind, the memory budget, the receive limit, the
+// streams limit, the expiry of idle client ids and the bound on planning time. Each refusal is
+// checked for its code, its reason and its message.
+#include <sys/resource.h>
+#include <sys/stat.h>
+
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "proto/convert/status_details.h"
+#include "tests/testing/daemon_test.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem {
+namespace {
+
+using ::testing::HasSubstr;
+using testing::PendulumSession;
+using testing::PendulumStartRequest;
+using testing::PendulumTransitions;
+using ::testing::UnorderedElementsAre;
+
+v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef r;
+  r.set_name(name);
+  return r;
+}
+
+// The status as the client library sees it: code, message and dynamem's details.
+absl::Status Decoded(const grpc::Status& status) {
+  return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
+                       status.error_details());
+}
+
+class LimitsTest : public testing::DaemonTest {
+ protected:
+  LimitsTest() : DaemonTest("limits_test") {}
+
+  grpc::Status Create(const std::string& name, const v1::SessionOptions& options) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(name);
+    *request.mutable_options() = options;
+    v1::Session session;
+    return stub_->CreateSession(&context, request, &session);
+  }
+
+  grpc::Status Get(const std::string& name) {
+    grpc::ClientContext context;
+    v1::GetSessionRequest request;
+    *request.mutable_session() = Ref(name);
+    v1::Session session;
+    return stub_->GetSession(&context, request, &session);
+  }
+
+  // One batch on a stream of its own, as client "logger": the stream's status.
+  grpc::Status IngestBatch(const std::string& name, uint64_t sequence,
+                           const std::vector<v1::Transition>& transitions) {
+    grpc::ClientContext context;
+    auto stream = stub_->Ingest(&context);
+    v1::IngestRequest request;
+    *request.mutable_session() = Ref(name);
+    request.set_client_id("logger");
+    request.set_sequence(sequence);
+    for (const v1::Transition& t : transitions) *request.add_transitions() = t;
+    stream->Write(request);
+    stream->WritesDone();
+    for (v1::IngestResponse ack; stream->Read(&ack);) {
+    }
+    return stream->Finish();
+  }
+
+  v1::Stats Stats(const std::string& name) {
+    grpc::ClientContext context;
+    v1::GetStatsRequest request;
+    *request.mutable_session() = Ref(name);
+    v1::Stats stats;
+    EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
+    return stats;
+  }
+
+  std::vector<std::string> Names() {
+    grpc::ClientContext context;
+    v1::ListSessionsResponse response;
+    EXPECT_TRUE(stub_->ListSessions(&context, v1::ListSessionsRequest(), &response).ok());
+    std::vector<std::string> names;
+    for (const v1::Session& s : response.sessions()) names.push_back(s.name());
+    return names;
+  }
+};
+
+TEST_F(LimitsTest, TheDatabaseIsTheOwnersOnlyAndASecondDaemonIsRefused) {
+  ASSERT_TRUE(Create("p", PendulumSession(v1::ALGORITHM_SARSA)).ok());
+  for (const std::string suffix : {"", "-wal", "-shm"}) {
+    struct stat st;
+    ASSERT_EQ(stat((daemon_->db() + suffix).c_str(), &st), 0) << suffix;
+    EXPECT_EQ(st.st_mode & 0777, 0600) << daemon_->db() << suffix;
+  }
+  absl::StatusOr<std::unique_ptr<testing::Dynamemd>> second = testing::Dynamemd::Start(dir_);
+  ASSERT_FALSE(second.ok());
+  EXPECT_THAT(second.status().message(), HasSubstr("exited at start"));
+  EXPECT_THAT(daemon_->log(), HasSubstr("exclusive lock): refusing to write beside it\n"));
+  // The first one serves on, alone with its file.
+  ASSERT_TRUE(Create("q", PendulumSession(v1::ALGORITHM_NONE)).ok());
+  EXPECT_THAT(Names(), UnorderedElementsAre("p", "q"));
+}
+
+TEST_F(LimitsTest, TheSessionsLimitHoldsOnCreateRestoreAndImport) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--max_sessions=2"});
+  ASSERT_TRUE(Create("a", PendulumSession(v1::ALGORITHM_NONE)).ok());
+  ASSERT_TRUE(Create("b", PendulumSession(v1::ALGORITHM_NONE)).ok());
+  {
+    grpc::ClientContext context;
+    v1::CreateSnapshotRequest request;
+    *request.mutable_session() = Ref("a");
+    request.set_name("snap");
+    v1::Snapshot snapshot;
+    ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
+  }
+  const auto expect_quota = [](const grpc::Status& status) {
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
+    EXPECT_THAT(status.error_message(), HasSubstr("maximum of 2 sessions (--max_sessions)"));
+    EXPECT_EQ(ReasonOf(Decoded(status)), reason::kQuotaExceeded);
+  };
+  expect_quota(Create("c", PendulumSession(v1::ALGORITHM_NONE)));
+  {
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot("snap");
+    request.set_new_session("c");
+    v1::Session session;
+    expect_quota(stub_->RestoreSnapshot(&context, request, &session));
+  }
+  std::vector<v1::SessionChunk> chunks;
+  {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    *request.mutable_session() = Ref("a");
+    auto reader = stub_->ExportSession(&context, request);
+    for (v1::SessionChunk chunk; reader->Read(&chunk);) chunks.push_back(chunk);
+    ASSERT_TRUE(reader->Finish().ok());
+  }
+  ASSERT_FALSE(chunks.empty());
+  chunks[0].mutable_header()->set_name("c");
+  const auto import = [&] {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    for (const v1::SessionChunk& chunk : chunks) writer->Write(chunk);
+    writer->WritesDone();
+    return writer->Finish();
+  };
+  expect_quota(import());
+  EXPECT_THAT(Names(), UnorderedElementsAre("a", "b"));
+  // A place freed is taken by the next path that asks, and the limit holds after a restart.
+  {
+    grpc::ClientContext context;
+    v1::DeleteSessionRequest request;
+    *request.mutable_session() = Ref("b");
+    v1::DeleteSessionResponse response;
+    ASSERT_TRUE(stub_->DeleteSession(&context, request, &response).ok());
+  }
+  ASSERT_TRUE(import().ok());
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--max_sessions=2"});
+  EXPECT_THAT(Names(), UnorderedElementsAre("a", "c"));
+  expect_quota(Create("d", PendulumSession(v1::ALGORITHM_NONE)));
+}
+
+// Under an address-space limit set on the running daemon, a session whose weights cannot be
+// allocated is refused RESOURCE_EXHAUSTED, and leaves no row: its name is free at once and after
+// a restart.
+TEST_F(LimitsTest, AFailedAllocationLeavesNoSessionBehind) {
+  long vm_kib = 0;
+  {
+    std::ifstream status(absl::StrCat("/proc/", daemon_->pid(), "/status"));
+    for (std::string line; std::getline(status, line);) {
+      if (line.rfind("VmSize:", 0) == 0) vm_kib = std::stol(line.substr(7));
+    }
+  }
+  ASSERT_GT(vm_kib, 0);
+  // Room for the daemon's own growth (thread stacks among it), not for 512 MiB of weights.
+  const rlimit limited = {static_cast<rlim_t>(vm_kib + 400 * 1024) * 1024, RLIM_INFINITY};
+  ASSERT_EQ(prlimit(daemon_->pid(), RLIMIT_AS, &limited, nullptr), 0);
+  v1::SessionOptions big = PendulumSession(v1::ALGORITHM_SARSA);
+  big.mutable_agent()->mutable_tile_coding()->set_hash_size((1u << 26) / 3);  // 3 actions
+  const grpc::Status refused = Create("big", big);
+  const rlimit unlimited = {RLIM_INFINITY, RLIM_INFINITY};
+  ASSERT_EQ(prlimit(daemon_->pid(), RLIMIT_AS, &unlimited, nullptr), 0);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  EXPECT_THAT(refused.error_message(), HasSubstr("could not be allocated"));
+  EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kOutOfMemory);
+  EXPECT_EQ(Get("big").error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_TRUE(Names().empty());
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start();
+  EXPECT_TRUE(Names().empty());
+  EXPECT_TRUE(Create("big", PendulumSession(v1::ALGORITHM_SARSA)).ok());
+}
+
+// The budget against the sessions' estimates: a create that would pass it is refused, an Ingest
+// that would grow a memory once the sessions are at it too, but not one into a full memory.
+TEST_F(LimitsTest, TheMemoryBudgetRefusesWhatWouldGrowPastIt) {
+  constexpr uint64_t kBudget = 1 << 20;
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({absl::StrCat("--memory_budget_bytes=", kBudget)});
+  v1::SessionOptions capped = PendulumSession(v1::ALGORITHM_NONE);
+  capped.mutable_model()->set_capacity(100);
+  ASSERT_TRUE(Create("capped", capped).ok());
+  ASSERT_TRUE(IngestBatch("capped", 1, PendulumTransitions(200, 1)).ok());
+  EXPECT_EQ(Stats("capped").memory_samples(), 100u);
+  ASSERT_TRUE(Create("open", PendulumSession(v1::ALGORITHM_NONE)).ok());
+  grpc::Status refused;
+  uint64_t sequence = 0;
+  while (refused.ok() && sequence < 100) {
+    refused = IngestBatch("open", ++sequence, PendulumTransitions(1000, 10 + sequence));
+  }
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  EXPECT_THAT(refused.error_message(), HasSubstr("--memory_budget_bytes"));
+  EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kMemoryBudgetExceeded);
+  const v1::Stats stats = Stats("open");
+  EXPECT_EQ(stats.memory_budget_bytes(), kBudget);
+  EXPECT_GE(stats.daemon_estimated_bytes(), kBudget);
+  EXPECT_EQ(stats.daemon_estimated_bytes(),
+            stats.estimated_bytes() + Stats("capped").estimated_bytes());
+  // Nothing of the refused batch was learned; the full memory takes batches still.
+  EXPECT_EQ(stats.ingested(), 1000 * (sequence - 1));
+  EXPECT_TRUE(IngestBatch("capped", 2, PendulumTransitions(200, 2)).ok());
+  const grpc::Status create = Create("more", PendulumSession(v1::ALGORITHM_SARSA));
+  EXPECT_EQ(create.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << create.error_message();
+  EXPECT_EQ(ReasonOf(Decoded(create)), reason::kMemoryBudgetExceeded);
+  EXPECT_THAT(Names(), UnorderedElementsAre("capped", "open"));
+}
+
+TEST_F(LimitsTest, AMessagePastTheReceiveLimitIsRefused) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--max_receive_message_bytes=1048576"});
+  const grpc::Status status =
+      Create(std::string(2 << 20, 'n'), PendulumSession(v1::ALGORITHM_NONE));
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
+  EXPECT_TRUE(Create("p", PendulumSession(v1::ALGORITHM_NONE)).ok());
+  EXPECT_THAT(Names(), UnorderedElementsAre("p"));
+}
+
+TEST_F(LimitsTest, StreamsPastTheLimitAreRefusedUntilOneEnds) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--max_streams=2"});
+  ASSERT_TRUE(Create("p", PendulumSession(v1::ALGORITHM_SARSA)).ok());
+  const double state[2] = {3.0, 0.0};
+  using Stream = grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>;
+  const auto open = [&](grpc::ClientContext* context, const std::string& client,
+                        std::unique_ptr<Stream>* stream) {
+    *stream = stub_->Control(context);
+    v1::ControlResponse response;
+    return (*stream)->Write(PendulumStartRequest("p", client, 1, state)) &&
+           (*stream)->Read(&response);
+  };
+  grpc::ClientContext c1, c2, c3;
+  std::unique_ptr<Stream> s1, s2, s3;
+  ASSERT_TRUE(open(&c1, "r1", &s1));
+  ASSERT_TRUE(open(&c2, "r2", &s2));
+  EXPECT_FALSE(open(&c3, "r3", &s3));
+  const grpc::Status refused = s3->Finish();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
+  EXPECT_THAT(refused.error_message(), HasSubstr("2 open Control and Ingest streams"));
+  EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kQuotaExceeded);
+  s1->WritesDone();
+  ASSERT_TRUE(s1->Finish().ok());
+  // The place is free once the daemon has let the first stream go (just after its status).
+  std::unique_ptr<grpc::ClientContext> c4;
+  std::unique_ptr<Stream> s4;
+  bool opened = false;
+  for (int attempt = 0; attempt < 50 && !opened; ++attempt) {
+    c4 = std::make_unique<grpc::ClientContext>();
+    opened = open(c4.get(), "r3", &s4);
+    if (!opened) {
+      EXPECT_EQ(s4->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+      absl::SleepFor(absl::Milliseconds(20));
+    }
+  }
+  EXPECT_TRUE(opened);
+  s2->WritesDone();
+  s4->WritesDone();
+  EXPECT_TRUE(s2->Finish().ok());
+  EXPECT_TRUE(s4->Finish().ok());
+}
+
+// A client id idle past --client_ttl_s is forgotten with its watermark, in memory and on disk;
+// one whose stream is open is kept however long it idles.
+TEST_F(LimitsTest, IdleClientIdsExpire) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--client_ttl_s=1"});
+  ASSERT_TRUE(Create("p", PendulumSession(v1::ALGORITHM_SARSA)).ok());
+  const auto numbering = [&](const std::string& client) {
+    grpc::ClientContext context;
+    v1::GetClientRequest request;
+    *request.mutable_session() = Ref("p");
+    request.set_client_id(client);
+    v1::ClientState state;
+    EXPECT_TRUE(stub_->GetClient(&context, request, &state).ok());
+    return std::make_pair(state.ingest_durable_sequence(), state.control_durable_step());
+  };
+  ASSERT_TRUE(IngestBatch("p", 1, PendulumTransitions(10, 1)).ok());
+  EXPECT_EQ(numbering("logger").first, 1u);
+  grpc::ClientContext context;
+  auto robot = stub_->Control(&context);
+  const double state[2] = {3.0, 0.0};
+  v1::ControlResponse response;
+  ASSERT_TRUE(robot->Write(PendulumStartRequest("p", "robot", 1, state)) && robot->Read(&response));
+  absl::SleepFor(absl::Seconds(3.5));
+  EXPECT_EQ(numbering("logger").first, 0u);
+  EXPECT_EQ(numbering("robot").second, 1u);
+  robot->WritesDone();
+  ASSERT_TRUE(robot->Finish().ok());
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--client_ttl_s=1"});
+  EXPECT_EQ(numbering("logger").first, 0u);
+}
+
+TEST_F(LimitsTest, PlanningTimeIsBoundedByTheDaemon) {
+  v1::SessionOptions options = PendulumSession(v1::ALGORITHM_DYNA);
+  options.mutable_agent()->mutable_planning()->set_time_us(2e6);
+  const grpc::Status refused = Create("p", options);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << refused.error_message();
+  EXPECT_THAT(refused.error_message(), HasSubstr("--max_planning_time_us"));
+  EXPECT_EQ(FieldOf(Decoded(refused)), "options.agent.planning.time_us");
+  options.mutable_agent()->mutable_planning()->set_time_us(1e6);
+  EXPECT_TRUE(Create("p", options).ok());
+}
+
+}  // namespace
+}  // namespace dynamem

@@ -1,0 +1,336 @@
+// A bounded load on the real daemon over loopback: Control loops at 100 Hz each over 8 SARSA
+// pendulum sessions, beside an Ingest stream, a Predict caller and a snapshot taker, with idle
+// Control streams held open and an abusive client that runs into the limits (sessions, message
+// size, bad requests) all along. Every call of the well-behaved clients must succeed, the
+// abusive client must get exactly the refusals it asks for, and the daemon's RSS must stay
+// bounded. Prints p50 and p99 per RPC and the RSS.
+//
+// Short by default (16 loops, 100 idle streams, 5 s); DYNAMEM_LOAD_CLIENTS,
+// DYNAMEM_LOAD_IDLE_STREAMS and DYNAMEM_LOAD_SECONDS give the full size (64, 1000, 60).
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "core/sim/pendulum.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "grpcpp/create_channel.h"
+#include "gtest/gtest.h"
+#include "tests/testing/daemon_test.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using testing::PendulumSession;
+using testing::PendulumStartRequest;
+using testing::PendulumStepRequest;
+using testing::PendulumTransitions;
+
+constexpr int kSessions = 8;
+constexpr int kMaxSessions = 12;  // the abusive client fills the rest
+
+int EnvInt(const char* name, int fallback) {
+  const char* value = std::getenv(name);
+  return value != nullptr && *value != '\0' ? std::atoi(value) : fallback;
+}
+
+v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef r;
+  r.set_name(name);
+  return r;
+}
+
+// The daemon's resident set, bytes.
+int64_t RssBytes(pid_t pid) {
+  std::ifstream status(absl::StrCat("/proc/", pid, "/status"));
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+  }
+  return -1;
+}
+
+// Latencies per RPC, microseconds, and the calls that failed unexpectedly.
+class Record {
+ public:
+  void Add(const std::string& rpc, double us) {
+    absl::MutexLock lock(&mu_);
+    latencies_[rpc].push_back(us);
+  }
+  void Fail(const std::string& what) {
+    absl::MutexLock lock(&mu_);
+    if (failures_.size() < 20) failures_.push_back(what);
+    ++failed_;
+  }
+  int failed() {
+    absl::MutexLock lock(&mu_);
+    return failed_;
+  }
+  std::vector<std::string> failures() {
+    absl::MutexLock lock(&mu_);
+    return failures_;
+  }
+  // rpc -> (count, p50, p99).
+  std::map<std::string, std::vector<double>> Summary() {
+    absl::MutexLock lock(&mu_);
+    std::map<std::string, std::vector<double>> out;
+    for (auto& [rpc, v] : latencies_) {
+      std::sort(v.begin(), v.end());
+      const auto at = [&](double q) { return v[std::min(v.size() - 1, size_t(q * v.size()))]; };
+      out[rpc] = {double(v.size()), at(0.5), at(0.99)};
+    }
+    return out;
+  }
+
+ private:
+  absl::Mutex mu_;
+  std::map<std::string, std::vector<double>> latencies_ ABSL_GUARDED_BY(mu_);
+  std::vector<std::string> failures_ ABSL_GUARDED_BY(mu_);
+  int failed_ ABSL_GUARDED_BY(mu_) = 0;
+};
+
+double MicrosSince(Clock::time_point start) {
+  return std::chrono::duration<double, std::micro>(Clock::now() - start).count();
+}
+
+class LoadTest : public testing::DaemonTest {
+ protected:
+  LoadTest() : DaemonTest("load_test") {}
+};
+
+TEST_F(LoadTest, ManyClientsWithinTheLimits) {
+  const int clients = EnvInt("DYNAMEM_LOAD_CLIENTS", 16);
+  const int idle_streams = EnvInt("DYNAMEM_LOAD_IDLE_STREAMS", 100);
+  const int seconds = EnvInt("DYNAMEM_LOAD_SECONDS", 5);
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({absl::StrCat("--max_sessions=", kMaxSessions), "--max_receive_message_bytes=1048576"});
+  for (int s = 0; s < kSessions; ++s) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(absl::StrCat("s", s));
+    *request.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA, 7 + s);
+    v1::Session session;
+    ASSERT_TRUE(stub_->CreateSession(&context, request, &session).ok());
+  }
+  // Several channels (connections), as several machines would use.
+  std::vector<std::unique_ptr<v1::Dynamem::Stub>> stubs;
+  for (int c = 0; c < 8; ++c) {
+    grpc::ChannelArguments args;
+    args.SetInt("grpc.channel_id", c);  // a connection of its own
+    stubs.push_back(v1::Dynamem::NewStub(
+        grpc::CreateCustomChannel(daemon_->address(), grpc::InsecureChannelCredentials(), args)));
+  }
+  const int64_t rss_before = RssBytes(daemon_->pid());
+
+  // Idle streams: opened, then silent until the end.
+  std::vector<std::unique_ptr<grpc::ClientContext>> idle_contexts;
+  std::vector<std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>>>
+      idle;
+  for (int i = 0; i < idle_streams; ++i) {
+    idle_contexts.push_back(std::make_unique<grpc::ClientContext>());
+    idle.push_back(stubs[i % stubs.size()]->Control(idle_contexts.back().get()));
+  }
+
+  Record record;
+  std::atomic<bool> stop{false};
+  const Clock::time_point end = Clock::now() + std::chrono::seconds(seconds);
+  std::vector<std::thread> threads;
+  for (int c = 0; c < clients; ++c) {
+    threads.emplace_back([&, c] {
+      const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+      const std::string session = absl::StrCat("s", c % kSessions);
+      grpc::ClientContext context;
+      auto stream = stubs[c % stubs.size()]->Control(&context);
+      uint64_t step = 0;
+      Clock::time_point tick = Clock::now();
+      while (Clock::now() < end) {
+        double state[2] = {3.0, 0.0};
+        const std::string first = step == 0 ? session : "";  // the stream's first message
+        v1::ControlRequest request =
+            PendulumStartRequest(first, absl::StrCat("robot-", c), ++step, state);
+        for (int k = 0; k <= 200 && Clock::now() < end; ++k) {
+          tick += std::chrono::milliseconds(10);  // 100 Hz
+          std::this_thread::sleep_until(tick);
+          v1::ControlResponse response;
+          const Clock::time_point start = Clock::now();
+          if (!(stream->Write(request) && stream->Read(&response))) {
+            record.Fail(
+                absl::StrCat("Control of robot-", c, " broke: ", stream->Finish().error_message()));
+            return;
+          }
+          record.Add("Control", MicrosSince(start));
+          if (response.action() < 0) break;  // the episode ended
+          request = PendulumStepRequest(dynamics, ++step, response.action(), state);
+          request.set_truncated(k == 199);
+        }
+      }
+      stream->WritesDone();
+      if (grpc::Status s = stream->Finish(); !s.ok()) {
+        record.Fail(absl::StrCat("Control of robot-", c, ": ", s.error_message()));
+      }
+    });
+  }
+  // Ingest: batches of 50 every 100 ms, on one stream per session in turn.
+  threads.emplace_back([&] {
+    uint64_t sequence = 0;
+    while (Clock::now() < end) {
+      grpc::ClientContext context;
+      auto stream = stubs[0]->Ingest(&context);
+      v1::IngestRequest request;
+      *request.mutable_session() = Ref(absl::StrCat("s", sequence % kSessions));
+      request.set_client_id(absl::StrCat("logger-", sequence % kSessions));
+      request.set_sequence(sequence / kSessions + 1);
+      for (const v1::Transition& t : PendulumTransitions(50, sequence)) {
+        *request.add_transitions() = t;
+      }
+      ++sequence;
+      const Clock::time_point start = Clock::now();
+      v1::IngestResponse ack;
+      if (!(stream->Write(request) && stream->Read(&ack))) {
+        record.Fail(absl::StrCat("Ingest: ", stream->Finish().error_message()));
+        return;
+      }
+      record.Add("Ingest", MicrosSince(start));
+      stream->WritesDone();
+      if (grpc::Status s = stream->Finish(); !s.ok()) record.Fail("Ingest: " + s.error_message());
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  });
+  // Predict: 20 queries every 20 ms.
+  threads.emplace_back([&] {
+    for (int i = 0; Clock::now() < end; ++i) {
+      grpc::ClientContext context;
+      v1::PredictRequest request;
+      *request.mutable_session() = Ref(absl::StrCat("s", i % kSessions));
+      for (int q = 0; q < 20; ++q) {
+        v1::PredictQuery* query = request.add_queries();
+        query->add_state(-3 + 0.3 * q);
+        query->add_state(1.0);
+        query->set_action(q % 3);
+      }
+      v1::PredictResponse response;
+      const Clock::time_point start = Clock::now();
+      if (grpc::Status s = stubs[1]->Predict(&context, request, &response); !s.ok()) {
+        record.Fail("Predict: " + s.error_message());
+      } else {
+        record.Add("Predict", MicrosSince(start));
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  });
+  // Snapshots: one of a session every second, deleted again.
+  threads.emplace_back([&] {
+    for (int i = 0; Clock::now() < end; ++i) {
+      v1::CreateSnapshotRequest request;
+      *request.mutable_session() = Ref(absl::StrCat("s", i % kSessions));
+      request.set_name(absl::StrCat("snap-", i));
+      v1::Snapshot snapshot;
+      grpc::ClientContext context;
+      const Clock::time_point start = Clock::now();
+      if (grpc::Status s = stubs[2]->CreateSnapshot(&context, request, &snapshot); !s.ok()) {
+        record.Fail("CreateSnapshot: " + s.error_message());
+        continue;
+      }
+      record.Add("CreateSnapshot", MicrosSince(start));
+      grpc::ClientContext del;
+      v1::DeleteSnapshotRequest d;
+      d.set_snapshot(request.name());
+      v1::DeleteSnapshotResponse r;
+      if (grpc::Status s = stubs[2]->DeleteSnapshot(&del, d, &r); !s.ok()) {
+        record.Fail("DeleteSnapshot: " + s.error_message());
+      }
+      std::this_thread::sleep_for(std::chrono::seconds(1));
+    }
+  });
+  // The abusive client: sessions past the limit, messages past the receive limit, bad steps.
+  std::atomic<int> refused{0};
+  threads.emplace_back([&] {
+    const auto expect = [&](const grpc::Status& s, grpc::StatusCode code, const char* what) {
+      if (s.error_code() == code) {
+        ++refused;
+      } else {
+        record.Fail(
+            absl::StrCat("abusive ", what, ": got ", s.error_code(), " ", s.error_message()));
+      }
+    };
+    for (int i = 0; Clock::now() < end; ++i) {
+      for (int n = kSessions; n <= kMaxSessions; ++n) {
+        grpc::ClientContext context;
+        v1::CreateSessionRequest request;
+        request.set_name(absl::StrCat("abuse-", n));
+        *request.mutable_options() = PendulumSession(v1::ALGORITHM_NONE);
+        v1::Session session;
+        const grpc::Status s = stubs[3]->CreateSession(&context, request, &session);
+        if (n == kMaxSessions) expect(s, grpc::StatusCode::RESOURCE_EXHAUSTED, "session");
+      }
+      for (int n = kSessions; n < kMaxSessions; ++n) {
+        grpc::ClientContext context;
+        v1::DeleteSessionRequest request;
+        *request.mutable_session() = Ref(absl::StrCat("abuse-", n));
+        v1::DeleteSessionResponse response;
+        stubs[3]->DeleteSession(&context, request, &response);
+      }
+      {
+        grpc::ClientContext context;
+        v1::CreateSessionRequest request;
+        request.set_name(std::string(2 << 20, 'x'));
+        v1::Session session;
+        expect(stubs[3]->CreateSession(&context, request, &session),
+               grpc::StatusCode::RESOURCE_EXHAUSTED, "message");
+      }
+      {
+        grpc::ClientContext context;
+        auto stream = stubs[3]->Control(&context);
+        v1::ControlRequest request;
+        *request.mutable_session() = Ref("s0");
+        request.set_client_id(absl::StrCat("abuser-", i));
+        request.set_step(1);
+        request.set_episode_start(true);
+        request.add_state(NAN);
+        request.add_state(0);
+        v1::ControlResponse response;
+        stream->Write(request);
+        stream->Read(&response);
+        expect(stream->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "step");
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  });
+  for (std::thread& t : threads) t.join();
+  const int64_t rss_after = RssBytes(daemon_->pid());
+  for (size_t i = 0; i < idle.size(); ++i) idle_contexts[i]->TryCancel();
+  for (auto& stream : idle) stream->Finish();
+
+  std::cout << "load: " << clients << " Control loops at 100 Hz, " << idle_streams
+            << " idle streams, " << seconds << " s\n";
+  for (const auto& [rpc, s] : record.Summary()) {
+    std::cout << "  " << rpc << ": " << s[0] << " calls, p50 " << s[1] << " us, p99 " << s[2]
+              << " us\n";
+  }
+  std::cout << "  abusive client refused as expected " << refused.load() << " times\n";
+  std::cout << "  daemon RSS " << rss_before / (1 << 20) << " MiB before, " << rss_after / (1 << 20)
+            << " MiB after" << std::endl;
+  EXPECT_EQ(record.failed(), 0) << ::testing::PrintToString(record.failures());
+  EXPECT_GT(refused.load(), 0);
+  const auto summary = record.Summary();
+  ASSERT_TRUE(summary.count("Control"));
+  // No loop stalled: each made a tenth of its ticks at least, on a machine shared with builds.
+  EXPECT_GT(summary.at("Control")[0], 10.0 * clients * seconds);
+  // Bounded: the memories of 8 pendulum sessions and the streams, far below a GiB.
+  EXPECT_LT(rss_after, int64_t{1} << 30);
+  EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
+}
+
+}  // namespace
+}  // namespace dynamem
