@@ -40,6 +40,9 @@ add_dependencies(auth_test dynamemd dynamem)
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
+# The service's Learner: its order, and its bounded queue (the caller runs past it).
+dynamem_test(learner_test SOURCES server/learner_test.cc LIBS dynamem_server)
+
 # The daemon's limits (the database file, sessions, allocation failure, messages, streams,
 # planning time) through the real daemon.
 dynamem_test(limits_test SOURCES server/limits_test.cc LIBS dynamem_wire dynamem_proto)
