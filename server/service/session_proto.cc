@@ -64,6 +64,7 @@ void ToProto(const SessionStats& stats, v1::Stats* out) {
   out->set_q_min(stats.q_min);
   out->set_q_max(stats.q_max);
   out->set_diverged(stats.refused_updates > 0);
+  out->set_estimated_bytes(stats.estimated_bytes);
 }
 
 v1::Session ToProto(const Session& session) {

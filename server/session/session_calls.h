@@ -59,6 +59,7 @@ struct SessionStats {
   uint64_t refused_updates = 0;
   double q_min = 0.0;  // both 0 before the first update
   double q_max = 0.0;
+  uint64_t estimated_bytes = 0;  // Session::estimated_bytes
 };
 
 }  // namespace dynamem::server

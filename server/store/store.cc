@@ -1,9 +1,17 @@
 #include "server/store/store.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cassert>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <limits>
 #include <optional>
 #include <utility>
@@ -401,6 +409,28 @@ absl::Status Configure(Connection& connection, Durability durability) {
       absl::StrCat("configuring ", connection.path()));
 }
 
+// The folder of `path` must be the daemon's own: a folder that another user owns, or that
+// anyone may write to, lets them replace the database or its WAL under the daemon.
+absl::Status CheckFolder(const std::string& path) {
+  std::string folder = std::filesystem::path(path).parent_path().string();
+  if (folder.empty()) folder = ".";
+  struct stat st;
+  if (stat(folder.c_str(), &st) != 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot open ", path, ": its folder: ", std::strerror(errno)));
+  }
+  if (st.st_uid != geteuid()) {
+    return absl::FailedPreconditionError(absl::StrCat("refusing ", path, ": its folder ", folder,
+                                                      " belongs to uid ", st.st_uid,
+                                                      ", not to this process's uid ", geteuid()));
+  }
+  if ((st.st_mode & S_IWOTH) != 0) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "refusing ", path, ": anyone may write to its folder ", folder, " (chmod o-w)"));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 struct Store::FlushWaiter {
@@ -423,12 +453,37 @@ absl::Status StoreOptions::Validate() const {
   if (max_group_rows < 1) {
     return absl::InvalidArgumentError("StoreOptions.max_group_rows must be >= 1, got 0");
   }
+  if (max_queued_rows < max_group_rows) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("StoreOptions.max_queued_rows must be >= max_group_rows (", max_group_rows,
+                     "), got ", max_queued_rows));
+  }
   return absl::OkStatus();
 }
+
+Store::FileLock::~FileLock() { close(fd); }
 
 absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) {
   absl::Status status = options.Validate();
   if (!status.ok()) return status;
+  if (status = CheckFolder(options.path); !status.ok()) return status;
+  // Created here, 0600 whatever the umask, so that SQLite (which copies the database's mode to
+  // its WAL and shared-memory files) never makes a file others may read.
+  const int fd = open(options.path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot open ", options.path, ": ", std::strerror(errno)));
+  }
+  auto lock = std::make_unique<FileLock>(fd);
+  if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    if (errno == EWOULDBLOCK) {
+      return absl::FailedPreconditionError(
+          absl::StrCat("another dynamemd has ", options.path,
+                       " open (it holds the file's exclusive lock): refusing to write beside it"));
+    }
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot lock ", options.path, ": ", std::strerror(errno)));
+  }
   absl::StatusOr<std::unique_ptr<Connection>> writer =
       Connection::Open(options.path, kBusyTimeoutMs);
   if (!writer.ok()) return writer.status();
@@ -463,14 +518,16 @@ absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) 
         "): it lost committed writes (a damaged or missing WAL); sessions whose logs lost rows "
         "are quarantined, the others are served as of the last commit kept"));
   }
-  return std::unique_ptr<Store>(new Store(options, std::move(*writer), std::move(*reader),
-                                          *std::move(marks), *generation, std::move(findings)));
+  return std::unique_ptr<Store>(new Store(options, std::move(lock), std::move(*writer),
+                                          std::move(*reader), *std::move(marks), *generation,
+                                          std::move(findings)));
 }
 
-Store::Store(const StoreOptions& options, std::unique_ptr<Connection> writer,
-             std::unique_ptr<Connection> reader, LogMarks marks, int64_t generation,
-             std::vector<std::string> findings)
-    : options_(options),
+Store::Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
+             std::unique_ptr<Connection> writer, std::unique_ptr<Connection> reader,
+             LogMarks marks, int64_t generation, std::vector<std::string> findings)
+    : lock_(std::move(lock)),
+      options_(options),
       open_findings_(std::move(findings)),
       writer_(std::move(writer)),
       reader_(std::move(reader)),
@@ -492,9 +549,15 @@ Store::~Store() {
 
 void Store::Append(int64_t session, std::string client_id, int64_t client_seq,
                    std::vector<Transition> rows, std::function<void(absl::Status)> done) {
-  const absl::Time now = absl::Now();
   absl::MutexLock lock(&queue_mu_);
   assert(!stopping_ && "Append during ~Store");
+  if (std::this_thread::get_id() != writer_thread_.get_id()) {
+    const auto room = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(queue_mu_) {
+      return queue_.empty() || queued_rows_ < options_.max_queued_rows;
+    };
+    queue_mu_.Await(absl::Condition(&room));
+  }
+  const absl::Time now = absl::Now();
   // The writer needs waking only to open a group or to close a full one: while it holds a group
   // open it wakes at the deadline anyway, and a wake-up per append (a Control step each) costs
   // a context switch for nothing.
@@ -1075,6 +1138,24 @@ absl::Status Store::ReadSnapshotLog(
     statement.BindInt64(2, snapshot->log_size);
     return ReadTransitions(statement, absl::StrCat("snapshot \"", name, "\""), 0,
                            snapshot->log_size, fn);
+  });
+}
+
+absl::Status Store::DeleteWatermarks(int64_t session, const std::vector<std::string>& clients) {
+  absl::MutexLock lock(&reader_mu_);
+  return WriteTransaction("forgetting expired clients", [&]() -> absl::Status {
+    absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
+    if (!record.ok()) return record.status();
+    for (const std::string& client : clients) {
+      absl::Status status =
+          Run(*reader_, "DELETE FROM watermarks WHERE session = ? AND client_id = ?",
+              "forgetting an expired client", [&](Statement& s) {
+                s.BindInt64(1, session);
+                s.BindText(2, client);
+              });
+      if (!status.ok()) return status;
+    }
+    return absl::OkStatus();
   });
 }
 

@@ -68,6 +68,11 @@ struct StoreOptions {
   // Called on the writer thread after each group commit with how long the commit took and how
   // many rows it held (the daemon's metrics); quick, and it must not call the store. Default none.
   std::function<void(absl::Duration commit, size_t rows)> on_commit;
+  // Backpressure: an Append waits while this many rows wait for the writer (besides the group
+  // being committed), so that a slow disk slows the appending clients rather than growing the
+  // queue; an append into an empty queue is taken whatever its size. >= max_group_rows.
+  // Default 200000.
+  size_t max_queued_rows = 200000;
 
   // Checks every field; the message names the field and its allowed range.
   absl::Status Validate() const;
@@ -144,8 +149,11 @@ class Store {
   // Opens or creates the file, creates or migrates the schema (its version is PRAGMA
   // user_version), runs PRAGMA quick_check, reads the acknowledged log sizes (log_marks.h) and
   // starts the writer thread. FAILED_PRECONDITION, naming the path, for a file that is not a
-  // dynamem database or whose schema is newer than this build's. What quick_check finds, and a
-  // damaged marks file, do not stop the open: they are open_findings().
+  // dynamem database or whose schema is newer than this build's, for a folder that another user
+  // owns or anyone may write to, and for a file another Store holds (in this process or another:
+  // an exclusive flock held until the destructor has closed the file). A new file is created
+  // 0600, and SQLite gives its WAL and shared-memory files the same mode. What quick_check
+  // finds, and a damaged marks file, do not stop the open: they are open_findings().
   static absl::StatusOr<std::unique_ptr<Store>> Open(const StoreOptions& options);
   // Commits everything appended (running every `done`), then stops the writer thread.
   ~Store();
@@ -185,7 +193,8 @@ class Store {
 
   // Group commit: queues `rows` for the end of the session's log and, unless `client_id` is
   // empty, raises the watermark of (session, client_id) to `client_seq` (never lowers it), both
-  // in the same transaction. Never blocks on disk. Rows of one session keep their Append order
+  // in the same transaction. Blocks only while max_queued_rows rows wait for the writer (never
+  // when called from a `done`, on the writer's thread). Rows of one session keep their Append order
   // (the order of the calls). `done` runs once, on the writer thread, after the commit (OK) or
   // with the reason it failed: NOT_FOUND for an unknown session or INVALID_ARGUMENT for a NaN
   // reward (that append; the group's others commit), or the status of a failed commit, which
@@ -212,6 +221,9 @@ class Store {
   absl::Status ProbeWrite();
   // The durable watermarks of the session, by client_id. NOT_FOUND.
   absl::StatusOr<ClientWatermarks> Watermarks(int64_t session);
+  // Forgets the watermarks of `clients` of the session (client ids that expired), in one
+  // transaction; a client without one is skipped. NOT_FOUND for an unknown session.
+  absl::Status DeleteWatermarks(int64_t session, const std::vector<std::string>& clients);
   // Calls fn(index, transition) for the session's durable log from index `first` on (none when
   // `first` >= log_size), in order, in one read transaction; stops at the first non-OK from fn
   // and returns it. NOT_FOUND; INVALID_ARGUMENT on a negative `first`; DATA_LOSS, naming the
@@ -281,9 +293,20 @@ class Store {
   };
   struct FlushWaiter;
 
-  Store(const StoreOptions& options, std::unique_ptr<sqlite::Connection> writer,
-        std::unique_ptr<sqlite::Connection> reader, LogMarks marks, int64_t generation,
-        std::vector<std::string> findings);
+  // The database file's descriptor that holds its exclusive flock. Closed last (it is the first
+  // member), after the SQLite connections: closing a descriptor of the file drops every fcntl
+  // lock the process holds on it, which SQLite's own locks are.
+  struct FileLock {
+    explicit FileLock(int fd) : fd(fd) {}
+    FileLock(const FileLock&) = delete;
+    FileLock& operator=(const FileLock&) = delete;
+    ~FileLock();
+    const int fd;
+  };
+
+  Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
+        std::unique_ptr<sqlite::Connection> writer, std::unique_ptr<sqlite::Connection> reader,
+        LogMarks marks, int64_t generation, std::vector<std::string> findings);
   void WriterLoop();
   // Commits `group` on the writer connection; the status of each append, in order. An append
   // whose `refused` entry is not OK is not committed and gets that status.
@@ -306,6 +329,7 @@ class Store {
   // DATA_LOSS when `record`'s log is shorter than the size last acknowledged for it.
   absl::Status CheckAcknowledged(const SessionRecord& record);
 
+  const std::unique_ptr<FileLock> lock_;
   const StoreOptions options_;
   const std::vector<std::string> open_findings_;
 

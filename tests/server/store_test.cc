@@ -5,6 +5,7 @@
 #include "server/store/store.h"
 
 #include <sqlite3.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -26,6 +27,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
+#include "absl/time/clock.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/store/schema.h"
@@ -189,6 +192,9 @@ TEST(StoreOptionsTest, ValidateNamesTheField) {
   options.commit_delay = absl::ZeroDuration();
   options.max_group_rows = 0;
   EXPECT_THAT(options.Validate().message(), HasSubstr("StoreOptions.max_group_rows"));
+  options.max_group_rows = 100;
+  options.max_queued_rows = 99;
+  EXPECT_THAT(options.Validate().message(), HasSubstr("StoreOptions.max_queued_rows"));
   EXPECT_EQ(Store::Open(options).status().code(), absl::StatusCode::kInvalidArgument);
 }
 
@@ -958,6 +964,81 @@ TEST_F(StoreTest, OpenReportsAMissingFolderWithThePath) {
   absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
   EXPECT_FALSE(store.ok());
   EXPECT_THAT(store.status().message(), HasSubstr(options_.path));
+}
+
+// A writer held up (here by a `done` that waits, as a slow disk would) fills the queue to
+// max_queued_rows; the next Append waits for room instead of growing it, and goes on once the
+// writer does. A `done` may still append (on the writer's thread, it never waits).
+TEST_F(StoreTest, AFullQueueMakesAppendsWait) {
+  options_.max_group_rows = 10;
+  options_.max_queued_rows = 30;
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const int64_t s = store->CreateSession("slow", "")->id;
+  absl::Notification release;
+  absl::Notification held;
+  std::atomic<int> committed{0};
+  store->Append(s, "c", 1, Rows(0, 10), [&](absl::Status status) {
+    EXPECT_TRUE(status.ok()) << status;
+    held.Notify();
+    release.WaitForNotification();
+    store->Append(s, "d", 1, {}, nullptr);  // from the writer's thread: taken at once
+    ++committed;
+  });
+  held.WaitForNotification();
+  for (int i = 1; i <= 3; ++i) {
+    store->Append(s, "c", i + 1, Rows(10 * i, 10), [&](absl::Status) { ++committed; });
+  }
+  std::atomic<bool> returned{false};
+  std::thread blocked([&] {
+    store->Append(s, "c", 5, Rows(40, 10), [&](absl::Status) { ++committed; });
+    returned = true;
+  });
+  absl::SleepFor(absl::Milliseconds(300));
+  EXPECT_FALSE(returned.load()) << "an Append past max_queued_rows did not wait";
+  release.Notify();
+  blocked.join();
+  EXPECT_TRUE(store->Flush().ok());
+  EXPECT_EQ(committed.load(), 5);
+  EXPECT_EQ(store->GetSession(s)->log_size, 50);
+}
+
+// Whatever the umask, the database, its WAL and its shared-memory file are the daemon's only.
+TEST_F(StoreTest, OpenCreatesTheFileAndItsWalForTheOwnerOnly) {
+  const mode_t umask_before = umask(0);
+  std::unique_ptr<Store> store = Open();
+  umask(umask_before);
+  ASSERT_NE(store, nullptr);
+  ASSERT_TRUE(store->CreateSession("robot", "").ok());
+  for (const std::string suffix : {"", "-wal", "-shm"}) {
+    struct stat st;
+    ASSERT_EQ(stat((options_.path + suffix).c_str(), &st), 0) << suffix;
+    EXPECT_EQ(st.st_mode & 0777, 0600) << options_.path << suffix;
+  }
+}
+
+TEST_F(StoreTest, OpenRefusesAFileAnotherStoreHolds) {
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  absl::StatusOr<std::unique_ptr<Store>> second = Store::Open(options_);
+  EXPECT_EQ(second.status().code(), absl::StatusCode::kFailedPrecondition) << second.status();
+  EXPECT_THAT(second.status().message(), HasSubstr(options_.path));
+  EXPECT_THAT(second.status().message(), HasSubstr("exclusive lock"));
+  // The first store still writes, and once it is closed the file opens again.
+  ASSERT_TRUE(store->CreateSession("robot", "").ok());
+  store.reset();
+  store = Open();
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->ListSessions()->size(), 1u);
+}
+
+TEST_F(StoreTest, OpenRefusesAFolderAnyoneMayWriteTo) {
+  ASSERT_EQ(chmod(dir_.c_str(), 0777), 0);
+  absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
+  ASSERT_EQ(chmod(dir_.c_str(), 0700), 0);
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kFailedPrecondition) << store.status();
+  EXPECT_THAT(store.status().message(), HasSubstr("anyone may write"));
+  EXPECT_FALSE(std::filesystem::exists(options_.path));
 }
 
 // ---- Crash ----
