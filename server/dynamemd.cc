@@ -317,6 +317,8 @@ std::thread StartBackgroundCheck(dynamem::server::Store* store, absl::Duration i
                 << (findings->size() == 1 ? " finding" : " findings") << std::endl;
     }
   });
+}
+
 // The gRPC server's limits of the flags above, each checked: one line naming the flag when out
 // of range.
 absl::Status ApplyGrpcLimits(grpc::ServerBuilder& builder) {

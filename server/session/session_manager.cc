@@ -32,6 +32,7 @@ absl::Status QuarantineError(const QuarantinedSession& q, absl::string_view fiel
           "); it is kept unchanged until a snapshot is restored into it (replace) or it is "
           "deleted")),
       reason::kSessionQuarantined);
+}
 
 // INVALID_ARGUMENT naming `field` (options.agent.planning.time_us) past the daemon's bound.
 absl::Status CheckPlanningTime(const v1::SessionOptions& options, absl::Duration max,
