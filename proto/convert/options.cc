@@ -393,6 +393,9 @@ absl::Status MakeRule(const v1::AgentOptions& a, AgentKind kind, TdAgentOptions*
       return Invalid("options.agent.rule", "contradicts options.agent.algorithm (leave it unset)");
     }
   }
+  // The rule that MakeAgent gives sarsa and qlearning, so that ToProto writes it out.
+  if (kind == AgentKind::kSarsa) td->rule = TdRule::kSarsa;
+  if (kind == AgentKind::kQLearning) td->rule = TdRule::kQLearning;
   return absl::OkStatus();
 }
 

@@ -102,16 +102,25 @@ class Pendulum:
 
 def session_options(algorithm: str = "ps", seed: int = 1) -> dynamem.SessionOptions:
     """The pendulum's session as `dynamem train --env pendulum` describes it: the state space,
-    the voltages, the goal box, and the model's tile-sized interval limit (thesis Section
-    4-3-1); everything else the thesis' defaults."""
+    the voltages, the goal box, the model's tile-sized interval limit (thesis Section 4-3-1) and
+    the thesis' settings where a new session's defaults differ (K = 5, alpha 0.8, weights in
+    [0, 1], uniform planning states, neither learned termination nor the reward clamp); everything
+    else the defaults."""
     return (
         dynamem.SessionOptions()
         .state("theta", -math.pi, math.pi, periodic=True)
         .state("omega", -MAX_VELOCITY, MAX_VELOCITY)
         .actions(*Pendulum.VOLTAGES)
         .goal([-Pendulum.GOAL_THETA, -Pendulum.GOAL_OMEGA], [Pendulum.GOAL_THETA, Pendulum.GOAL_OMEGA])
-        .model(interval_limit=[0.2094, 2.0944])
-        .agent(algorithm, seed=seed)
+        .model(k=5, interval_limit=[0.2094, 2.0944], learn_termination=False, clamp_reward=False)
+        .agent(
+            algorithm,
+            seed=seed,
+            alpha=0.8,
+            tile_coding={"init_low": 0, "init_high": 1},
+            planning_start="uniform",
+            planning_perturbation=0,
+        )
     )
 
 

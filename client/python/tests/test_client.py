@@ -56,6 +56,8 @@ class SessionTest(DaemonTest):
                 reject_outliers=True,
                 outlier_threshold=2.5,
                 capacity=1000,
+                learn_termination=False,
+                clamp_reward=False,
             )
             .agent(
                 "ladyna",
@@ -68,6 +70,8 @@ class SessionTest(DaemonTest):
                              "init_low": -1, "init_high": 0},
                 planning={"model_steps": 5, "time_us": 250.0},
                 prioritized_sweeping={"queue_capacity": 50, "min_priority": 0.01},
+                planning_start="uniform",
+                planning_perturbation=0.25,
             )
         )
         self.client.create_session("full", options)
@@ -78,12 +82,14 @@ class SessionTest(DaemonTest):
         self.assertEqual(got.agent.tile_coding.displacement, dynamem.v1.TILE_DISPLACEMENT_UNIFORM)
         self.assertEqual(list(got.model.interval_limit), [0.3, math.inf])
 
-        # Unset optional fields stay unset: the daemon applies their documented defaults.
+        # Unset fields come back as the values the daemon chose for them; given ones as given.
         self.client.create_session("sparse", linear.options().model(k=9))
         sparse = self.client.get_session("sparse").options
-        self.assertTrue(sparse.model.HasField("k"))
-        self.assertFalse(sparse.model.HasField("confidence"))
-        self.assertFalse(sparse.agent.HasField("alpha"))
+        self.assertEqual(sparse.model.k, 9)
+        self.assertEqual(sparse.model.confidence, 0.95)
+        self.assertEqual(sparse.agent.alpha, 0.8)  # SARSA's
+        self.assertTrue(sparse.model.learn_termination)
+        self.assertEqual(sparse.agent.planning_start, dynamem.v1.PLANNING_START_VISITED)
 
     def test_builder_rejects_what_cannot_be_sent(self) -> None:
         cases = [
@@ -123,7 +129,7 @@ class ModelTest(DaemonTest):
         self.assertEqual(len(answer.reason), 6)
         self.assertTrue(answer.accepted.all(), answer.reason)
         self.assertTrue((answer.verdict == dynamem.v1.VERDICT_ACCEPTED).all())
-        self.assertTrue((answer.k == 5).all())
+        self.assertTrue((answer.k == 8).all())  # the default 2 (d + a + 1) for d = 2, a = 1
         truth = np.array([linear.next_state(s, a) for s, a in zip(states, actions)])
         np.testing.assert_allclose(answer.next_state, truth, atol=1e-9)
 
