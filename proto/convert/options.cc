@@ -135,8 +135,8 @@ absl::Status CheckGoal(const v1::Box& goal, int state_dim) {
   return absl::OkStatus();
 }
 
-// A closed box of `field` (bounds may be infinite, not NaN), or none when both sides are empty
-// and `optional`.
+// The closed box `box` of `field`: one bound per state dimension on each side, infinite allowed,
+// NaN not, lower <= upper.
 absl::StatusOr<StateBox> MakeClosedBox(const v1::Box& box, int state_dim, absl::string_view field) {
   StateBox out;
   if (box.lower_size() != state_dim || box.upper_size() != state_dim) {
