@@ -21,6 +21,8 @@ packages=(
   nlohmann-json3-dev  # the CLI's --json output (header-only)
   python3-matplotlib python3-numpy  # plots of the lab experiments (/usr/bin/python3)
   python3-grpcio python3-protobuf  # the Python client (client/python/), with python3-numpy
+  haproxy python3-yaml  # sharding: the proxy (deploy/haproxy) and the k8s manifests' test
+  zlib1g-dev          # CRC-32 of the replica mapping (proto/convert/replica.h)
 )
 
 missing=()

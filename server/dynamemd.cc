@@ -29,6 +29,7 @@
 #include "grpcpp/security/server_credentials.h"
 #include "grpcpp/server.h"
 #include "grpcpp/server_builder.h"
+#include "proto/convert/replica.h"
 #include "proto/dynamem/v1/limits.h"
 #include "server/service/auth.h"
 #include "server/service/dynamem_service.h"
@@ -63,6 +64,13 @@ ABSL_FLAG(std::string, tls_client_ca, "",
 ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
+
+// Sharding (docs/scaling.md).
+ABSL_FLAG(uint32_t, replicas, 1,
+          "the replicas of the fleet this daemon belongs to, in [1, 1024]: it creates, imports, "
+          "restores and serves only the sessions whose name's CRC-32 modulo --replicas is "
+          "--replica_index (FAILED_PRECONDITION, WRONG_REPLICA, for the others)");
+ABSL_FLAG(uint32_t, replica_index, 0, "this daemon's place in the fleet, in [0, --replicas)");
 
 namespace {
 
@@ -196,6 +204,13 @@ int main(int argc, char** argv) {
         "anyway)")));
   }
 
+  const dynamem::ReplicaPlace replica{absl::GetFlag(FLAGS_replicas),
+                                      absl::GetFlag(FLAGS_replica_index)};
+  if (absl::Status s = dynamem::CheckReplicaPlace(replica, "--replicas", "--replica_index");
+      !s.ok()) {
+    return Refuse(s);
+  }
+
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
   dynamem::server::SessionManagerOptions manager_options;
@@ -217,6 +232,7 @@ int main(int argc, char** argv) {
 
   auto service = std::make_unique<dynamem::server::DynamemService>(
       manager->get(), std::thread::hardware_concurrency(), authorizer.get());
+  service->SetReplica(replica);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   if (absl::GetFlag(FLAGS_reflection)) {
@@ -245,6 +261,9 @@ int main(int argc, char** argv) {
                                                       : "mutual TLS")
             << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
+  if (replica.count > 1) {
+    std::cout << "dynamemd: replica " << replica.index << " of " << replica.count << std::endl;
+  }
 
   int signal_number = 0;
   while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {

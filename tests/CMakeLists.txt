@@ -84,3 +84,6 @@ if(NOT DYNAMEM_SANITIZE)
             ${PROJECT_BINARY_DIR})
   set_tests_properties(install_test PROPERTIES LABELS e2e TIMEOUT 300)
 endif()
+
+# The replica mapping against a bitwise CRC-32 and HAProxy's values.
+dynamem_test(replica_test SOURCES proto/replica_test.cc LIBS dynamem_wire)

@@ -236,6 +236,24 @@ absl::Status Client::DeleteSession(const v1::SessionRef& session) const {
   return absl::OkStatus();
 }
 
+absl::StatusOr<v1::Replica> Client::GetReplica() const {
+  v1::Replica response;
+  if (absl::Status s = Call(&Stub::GetReplica, v1::GetReplicaRequest(), &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
+absl::StatusOr<v1::Replica> Client::SetReplica(const v1::Replica& replica) const {
+  v1::SetReplicaRequest request;
+  *request.mutable_replica() = replica;
+  v1::Replica response;
+  if (absl::Status s = Call(&Stub::SetReplica, request, &response); !s.ok()) {
+    return s;
+  }
+  return response;
+}
+
 absl::StatusOr<v1::ActResponse> Client::Act(const v1::SessionRef& session,
                                             absl::Span<const double> state, bool explore) const {
   v1::ActRequest request;

@@ -124,6 +124,11 @@ class Client {
   // the server creates no session from an incomplete stream.
   absl::StatusOr<v1::Session> Import(const std::string& path, const std::string& new_name) const;
 
+  // The daemon's place in its fleet of replicas (docs/scaling.md), and a move to another
+  // (admin): the step of a rebalance after which it stops serving the sessions it no longer owns.
+  absl::StatusOr<v1::Replica> GetReplica() const;
+  absl::StatusOr<v1::Replica> SetReplica(const v1::Replica& replica) const;
+
   // Opens the Control stream of `session` for a control loop (see ControlLoop).
   // INVALID_ARGUMENT for invalid options. With options.first_step 0 it first asks GetClient
   // where the client_id's steps go on (NOT_FOUND for an unknown session then); otherwise the

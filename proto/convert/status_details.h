@@ -40,6 +40,11 @@ inline constexpr absl::string_view kMissingToken = "MISSING_TOKEN";
 inline constexpr absl::string_view kUnknownToken = "UNKNOWN_TOKEN";
 // PERMISSION_DENIED: the token's role, or its session patterns, do not cover the call.
 inline constexpr absl::string_view kRoleRequired = "ROLE_REQUIRED";
+// Sharding (docs/scaling.md). FAILED_PRECONDITION: the session belongs to another replica of
+// the fleet (the message names its index). UNAVAILABLE: the session is here but belongs to
+// another replica, to which it is being moved; retry after RetryInfo.
+inline constexpr absl::string_view kWrongReplica = "WRONG_REPLICA";
+inline constexpr absl::string_view kSessionMoving = "SESSION_MOVING";
 }  // namespace reason
 
 inline constexpr absl::string_view kErrorDomain = "dynamem.v1";

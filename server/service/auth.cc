@@ -43,6 +43,8 @@ constexpr MethodInfo kMethods[kMethodCount] = {
     {"DeleteSnapshot", Role::kAdmin},
     {"ExportSession", Role::kAdmin},
     {"ImportSession", Role::kAdmin},
+    {"GetReplica", Role::kRead},
+    {"SetReplica", Role::kAdmin},
 };
 
 TokenRules::Digest Sha256(absl::string_view text) {

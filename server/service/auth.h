@@ -46,8 +46,10 @@ enum class Method {
   kDeleteSnapshot,
   kExportSession,
   kImportSession,
+  kGetReplica,
+  kSetReplica,
 };
-inline constexpr int kMethodCount = 17;
+inline constexpr int kMethodCount = 19;
 absl::string_view MethodName(Method method);
 Role RequiredRole(Method method);
 

@@ -54,7 +54,8 @@ absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::
 // begins after SIGTERM is refused: the server may cancel it any moment, even once it took
 // effect. (It is counted in flight before the check, so the drain waits for the calls that
 // passed it.) The caller is authorized for `access` first (DynamemService::Authorize) and
-// handed to `handler`; a call whose metadata names another session is refused (CheckRouted).
+// handed to `handler`; a call whose metadata names another session is refused (CheckRouted), and
+// so is one on a session that this replica does not serve (DynamemService::CheckServed).
 template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
                                 const Request& request, const DynamemService::Access& access,
@@ -64,6 +65,7 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
                                                            : service->Authorize(*context, access);
   absl::Status status =
       caller.ok() ? CheckRouted(*context, SessionNameOf(request)) : caller.status();
+  if (status.ok()) status = service->CheckServed(access.method, SessionNameOf(request));
   reactor->Finish(ToGrpcStatus(status.ok() ? handler(*caller) : status));
   return reactor;
 }
@@ -80,6 +82,10 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
                  absl::StatusOr<std::shared_ptr<Session>> session =
                      service->manager().Find(request.session());
                  if (!session.ok()) return session.status();
+                 // A session named by id has its name checked here.
+                 if (absl::Status s = service->CheckServed(method, (*session)->name()); !s.ok()) {
+                   return s;
+                 }
                  return handler(**session);
                });
 }
@@ -204,6 +210,10 @@ class ControlReactor final
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return End(ToGrpcStatus(s));
       }
+      if (absl::Status s = service_->CheckServed(Method::kControl, SessionNameOf(request_));
+          !s.ok()) {
+        return End(ToGrpcStatus(s));
+      }
       absl::StatusOr<std::shared_ptr<Session>> session =
           service_->manager().Find(request_.session());
       if (!session.ok()) return End(ToGrpcStatus(session.status()));
@@ -214,6 +224,11 @@ class ControlReactor final
       }
       session_ = *std::move(session);
       key_ = *std::move(key);
+    }
+    // On every step (a session named by id is checked here first): a session this replica
+    // stops owning is being moved (SetReplica).
+    if (absl::Status s = service_->CheckServed(Method::kControl, session_->name()); !s.ok()) {
+      return End(ToGrpcStatus(s));
     }
     ControlAnswer answer;
     if (absl::Status s = session_->Control(key_, FromProto(request_), &answer, stream_); !s.ok()) {
@@ -283,6 +298,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
         return StopReading(s);
       }
+      if (absl::Status s = service_->CheckServed(Method::kIngest, SessionNameOf(request_));
+          !s.ok()) {
+        return StopReading(s);
+      }
       absl::StatusOr<std::shared_ptr<Session>> session =
           service_->manager().Find(request_.session());
       if (!session.ok()) return StopReading(session.status());
@@ -305,6 +324,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       return StopReading(InvalidField(
           "client_id", absl::StrCat("must stay '", key_.substr(2),
                                     "', the stream's first (one stream feeds one client)")));
+    }
+    // On every batch, as for Control.
+    if (absl::Status s = service_->CheckServed(Method::kIngest, session_->name()); !s.ok()) {
+      return StopReading(s);
     }
     {
       absl::MutexLock lock(&mu_);
@@ -428,6 +451,11 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
       Finish(ToGrpcStatus(s));
       return;
     }
+    if (absl::Status s = service->CheckServed(Method::kExportSession, SessionNameOf(request));
+        !s.ok()) {
+      Finish(ToGrpcStatus(s));
+      return;
+    }
     absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
       chunks_.push_back(c);
       return absl::OkStatus();
@@ -480,6 +508,11 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
           return Finish(ToGrpcStatus(c.status()));
         }
         if (absl::Status s = CheckRouted(*context_, SessionNameOf(chunk_.header())); !s.ok()) {
+          return Finish(ToGrpcStatus(s));
+        }
+        if (absl::Status s =
+                service_->CheckServed(Method::kImportSession, SessionNameOf(chunk_.header()));
+            !s.ok()) {
           return Finish(ToGrpcStatus(s));
         }
       }
@@ -566,6 +599,44 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     }
   }
   return caller;
+}
+
+ReplicaPlace DynamemService::replica() const {
+  absl::MutexLock lock(&replica_mu_);
+  return replica_;
+}
+
+void DynamemService::SetReplica(const ReplicaPlace& place) {
+  absl::MutexLock lock(&replica_mu_);
+  replica_ = place;
+}
+
+absl::Status DynamemService::CheckServed(Method method, const std::string& name) {
+  const ReplicaPlace place = replica();
+  if (name.empty() || place.Owns(name)) return absl::OkStatus();
+  const uint32_t owner = OwnerOf(name, place.count);
+  if (manager_->Find(Named(name)).ok()) {
+    switch (method) {
+      case Method::kControl:
+      case Method::kIngest:
+      case Method::kCreateSnapshot:
+      case Method::kRestoreSnapshot:
+      case Method::kCreateSession:
+      case Method::kImportSession:
+        return WithRetryDelay(
+            WithReason(absl::UnavailableError(absl::StrCat(
+                           "session '", name, "' is being moved to replica ", owner, " of ",
+                           place.count, " (this is replica ", place.index, ")")),
+                       reason::kSessionMoving),
+            absl::Seconds(1));
+      default:
+        return absl::OkStatus();
+    }
+  }
+  return WithReason(absl::FailedPreconditionError(
+                        absl::StrCat("session '", name, "' belongs to replica ", owner, " of ",
+                                     place.count, ", not to this one (replica ", place.index, ")")),
+                    reason::kWrongReplica);
 }
 
 bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
@@ -759,6 +830,32 @@ grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
 grpc::ServerReadReactor<v1::SessionChunk>* DynamemService::ImportSession(
     grpc::CallbackServerContext* context, v1::Session* response) {
   return new ImportReactor(this, context, response);
+}
+
+grpc::ServerUnaryReactor* DynamemService::GetReplica(grpc::CallbackServerContext* context,
+                                                     const v1::GetReplicaRequest* request,
+                                                     v1::Replica* response) {
+  return Unary(this, context, *request, {Method::kGetReplica, {}, ""}, [&](const Caller&) {
+    const ReplicaPlace place = replica();
+    response->set_count(place.count);
+    response->set_index(place.index);
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::SetReplica(grpc::CallbackServerContext* context,
+                                                     const v1::SetReplicaRequest* request,
+                                                     v1::Replica* response) {
+  return Unary(
+      this, context, *request, {Method::kSetReplica, {}, ""}, [&](const Caller&) -> absl::Status {
+        const ReplicaPlace place{request->replica().count(), request->replica().index()};
+        if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index"); !s.ok()) {
+          return s;
+        }
+        SetReplica(place);
+        *response = request->replica();
+        return absl::OkStatus();
+      });
 }
 
 }  // namespace dynamem::server

@@ -26,6 +26,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
+#include "proto/convert/replica.h"
 #include "server/service/auth.h"
 #include "server/service/learner.h"
 #include "server/session/session_manager.h"
@@ -49,6 +50,17 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   // with a deadline waits it out whenever a client is connected, even an idle one).
   bool AwaitNoCalls(absl::Duration timeout);
   SessionManager& manager() { return *manager_; }
+
+  // The daemon's place in its fleet of replicas (docs/scaling.md; default: the only one), set
+  // by dynamemd's flags and by the SetReplica RPC. `place` must pass CheckReplicaPlace.
+  ReplicaPlace replica() const;
+  void SetReplica(const ReplicaPlace& place);
+  // Whether this replica serves `method` on the session `name` ("": no one session): OK if it
+  // owns the name; for a session it holds but another replica owns (one being moved there), OK
+  // for the calls that read, export or delete it and UNAVAILABLE (SESSION_MOVING, with a retry
+  // delay) for those that would change it; FAILED_PRECONDITION (WRONG_REPLICA, naming the
+  // owner) for any other name.
+  absl::Status CheckServed(Method method, const std::string& name);
   // A number for each stream, unique in the daemon's life (Session::Attach).
   uint64_t NextStreamId() { return ++streams_; }
   Learner& learner() { return learner_; }
@@ -124,6 +136,12 @@ class DynamemService final : public v1::Dynamem::CallbackService {
       grpc::CallbackServerContext* context, const v1::ExportSessionRequest* request) override;
   grpc::ServerReadReactor<v1::SessionChunk>* ImportSession(grpc::CallbackServerContext* context,
                                                            v1::Session* response) override;
+  grpc::ServerUnaryReactor* GetReplica(grpc::CallbackServerContext* context,
+                                       const v1::GetReplicaRequest* request,
+                                       v1::Replica* response) override;
+  grpc::ServerUnaryReactor* SetReplica(grpc::CallbackServerContext* context,
+                                       const v1::SetReplicaRequest* request,
+                                       v1::Replica* response) override;
 
  private:
   SessionManager* const manager_;
@@ -132,6 +150,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   std::atomic<uint64_t> streams_{0};
   absl::Mutex calls_mu_;
   int calls_ ABSL_GUARDED_BY(calls_mu_) = 0;
+  mutable absl::Mutex replica_mu_;
+  ReplicaPlace replica_ ABSL_GUARDED_BY(replica_mu_);
   Learner learner_;
 };
 

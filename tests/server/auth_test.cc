@@ -245,6 +245,14 @@ const Rpc kRpcs[] = {
      [](const Client& c, const std::string& r, const std::string&) {
        return CodeOf(c.DeleteSession(SessionName("s-" + r)));
      }},
+    {"GetReplica", [](const Client& c, const std::string&,
+                      const std::string&) { return CodeOf(c.GetReplica()); }},
+    {"SetReplica",
+     [](const Client& c, const std::string&, const std::string&) {
+       v1::Replica only;  // the place the daemon has: one replica of one
+       only.set_count(1);
+       return CodeOf(c.SetReplica(only));
+     }},
 };
 
 constexpr absl::StatusCode kOk = absl::StatusCode::kOk;
@@ -274,6 +282,8 @@ const Row kTable[] = {
     {"RestoreSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
+    {"GetReplica", kUnauth, kUnauth, kOk, kOk, kOk},
+    {"SetReplica", kUnauth, kUnauth, kDenied, kDenied, kOk},
 };
 
 TEST_F(AuthTest, EveryRpcForEveryRoleGivesTheCodeOfTheTable) {
