@@ -87,3 +87,14 @@ endif()
 
 # The replica mapping against a bitwise CRC-32 and HAProxy's values.
 dynamem_test(replica_test SOURCES proto/replica_test.cc LIBS dynamem_wire)
+# Sharding (docs/scaling.md): 3 then 4 real dynamemd replicas behind the real HAProxy
+# (deploy/haproxy), with `dynamem rebalance`; skipped when haproxy is not installed.
+add_executable(sharding_e2e_test sharding/sharding_e2e_test.cc)
+target_link_libraries(sharding_e2e_test PRIVATE dynamem_client dynamem_wire GTest::gtest
+  GTest::gtest_main)
+target_compile_definitions(sharding_e2e_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>"
+  DYNAMEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(sharding_e2e_test dynamemd dynamem)
+add_test(NAME sharding_e2e COMMAND sharding_e2e_test)
+set_tests_properties(sharding_e2e PROPERTIES LABELS e2e TIMEOUT 240
+  SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")

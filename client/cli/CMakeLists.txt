@@ -15,6 +15,7 @@ add_library(dynamem_commands STATIC
   predict_command.cc
   server_flags.cc
   session_commands.cc
+  shard_commands.cc
   train_command.cc)
 target_link_libraries(dynamem_commands PUBLIC dynamem_cli dynamem_lab dynamem_client dynamem_wire
   nlohmann_json::nlohmann_json)

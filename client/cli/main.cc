@@ -7,6 +7,7 @@
 #include "client/cli/command.h"
 #include "client/cli/predict_command.h"
 #include "client/cli/session_commands.h"
+#include "client/cli/shard_commands.h"
 #include "client/cli/train_command.h"
 #include "client/lab/lab_commands.h"
 
@@ -21,6 +22,8 @@ int main(int argc, char** argv) {
        dynamem::RunPredict},
       {"train", "learn a simulated pendulum or two-link arm through dynamemd", dynamem::RunTrain},
       {"sessions", "list the sessions of dynamemd", dynamem::RunSessions},
+      {"rebalance", "move the sessions whose replica changes under a new replica list",
+       dynamem::RunRebalance},
       {"stats", "print a session's counters (--json)", dynamem::RunStats},
       {"leadin", "print the lead-in states of a target state", dynamem::RunLeadIn},
       {"snapshot", "create, list, restore or delete snapshots of sessions",

@@ -13,6 +13,7 @@
 #include "client/cli/env_sessions.h"
 #include "client/cli/flag_parser.h"
 #include "client/cli/server_flags.h"
+#include "client/cli/shard_commands.h"
 #include "client/lib/client.h"
 #include "nlohmann/json.hpp"
 
@@ -246,14 +247,24 @@ absl::Status ImportCsv(const Client& client, const std::string& session, const s
 absl::Status RunSessions(const std::string& path, absl::Span<const std::string> args) {
   ServerFlags server;
   bool json = false;
-  FlagParser parser(path, "[--server HOST:PORT] [--json]",
+  std::string replicas;
+  FlagParser parser(path, "[--server HOST:PORT | --replicas A,B,C] [--json]",
                     absl::StrCat("Lists the sessions of dynamemd: name, id, algorithm, state "
-                                 "dimensions, number of actions, creation time (UTC).\n",
+                                 "dimensions, number of actions, creation time (UTC).\n"
+                                 "With --replicas, those of every replica of a fleet: name, id, "
+                                 "the replica holding it,\nits owner, and whether it is moving "
+                                 "there (docs/scaling.md).\n",
                                  kErrors));
   server.Register(&parser);
   parser.AddBool("json", &json, "print one JSON object {\"sessions\": [...]}");
+  parser.AddString("replicas", &replicas, "HOST:PORT of every replica, in replica order");
   absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
   if (!run.ok() || !*run) return run.status();
+  if (!replicas.empty()) {
+    absl::StatusOr<std::vector<std::string>> list = ParseReplicaList("replicas", replicas);
+    if (!list.ok()) return list.status();
+    return PrintReplicaSessions(server, *list, json);
+  }
   absl::StatusOr<std::unique_ptr<Client>> client = server.Connect();
   if (!client.ok()) return client.status();
   absl::StatusOr<std::vector<v1::Session>> sessions = (*client)->ListSessions();
