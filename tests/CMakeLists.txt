@@ -98,3 +98,8 @@ add_dependencies(sharding_e2e_test dynamemd dynamem)
 add_test(NAME sharding_e2e COMMAND sharding_e2e_test)
 set_tests_properties(sharding_e2e PROPERTIES LABELS e2e TIMEOUT 240
   SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+# deploy/k8s: every manifest parsed (python3-yaml), the fields that must agree checked, the
+# proxy's ConfigMap regenerated and validated by haproxy -c.
+add_test(NAME k8s_manifests
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/k8s_manifests_test.py)
+set_tests_properties(k8s_manifests PROPERTIES LABELS unit TIMEOUT 60)
