@@ -28,7 +28,8 @@ HAPROXY = "/usr/sbin/haproxy"
 
 
 def _frame(kind, flags, stream, payload):
-    return len(payload).to_bytes(3, "big") + bytes([kind, flags]) + stream.to_bytes(4, "big") + payload
+    header = len(payload).to_bytes(3, "big") + bytes([kind, flags]) + stream.to_bytes(4, "big")
+    return header + payload
 
 
 def _literal(name, value):
@@ -75,9 +76,9 @@ def config(listen, replicas, tls_cert="", backend_ca="", cluster_dns=False, hard
         "global",
         "  log stderr format raw local0 notice",
         "  maxconn 4096",
-        "  # After a reload (a new replica list), the old process keeps its connections, and routes",
-        "  # them by the old list, for at most this long; their clients then reconnect through the",
-        "  # new one. `dynamem rebalance --settle-seconds` waits longer than this.",
+        "  # After a reload (a new replica list), the old process keeps its connections, and",
+        "  # routes them by the old list, for at most this long; their clients then reconnect",
+        "  # through the new one. `dynamem rebalance --settle-seconds` waits longer than this.",
         f"  hard-stop-after {hard_stop_after}s",
         "",
         "defaults",

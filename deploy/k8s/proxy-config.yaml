@@ -12,8 +12,9 @@ data:
     global
       log stderr format raw local0 notice
       maxconn 4096
-      # After a reload (a new replica list), the old process lets its streams end for at most
-      # this long; their clients reconnect through the new one.
+      # After a reload (a new replica list), the old process keeps its connections, and
+      # routes them by the old list, for at most this long; their clients then reconnect
+      # through the new one. `dynamem rebalance --settle-seconds` waits longer than this.
       hard-stop-after 30s
 
     defaults
