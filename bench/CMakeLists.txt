@@ -33,3 +33,10 @@ add_dependencies(service_bench dynamemd)
 add_executable(auth_bench auth_bench.cc)
 target_link_libraries(auth_bench PRIVATE dynamem_commands dynamem_client)
 add_dependencies(auth_bench dynamemd)
+
+# A plain program: a Control step and Ingest through HAProxy in front of 3 real dynamemd
+# replicas beside the same calls direct, and 3 robots on 3 replicas beside 1 daemon.
+add_executable(sharding_bench sharding_bench.cc)
+target_link_libraries(sharding_bench PRIVATE dynamem_client dynamem_wire)
+target_compile_definitions(sharding_bench PRIVATE DYNAMEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(sharding_bench dynamemd)
