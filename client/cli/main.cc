@@ -22,8 +22,6 @@ int main(int argc, char** argv) {
        dynamem::RunPredict},
       {"train", "learn a simulated pendulum or two-link arm through dynamemd", dynamem::RunTrain},
       {"sessions", "list the sessions of dynamemd", dynamem::RunSessions},
-      {"rebalance", "move the sessions whose replica changes under a new replica list",
-       dynamem::RunRebalance},
       {"stats", "print a session's counters (--json)", dynamem::RunStats},
       {"leadin", "print the lead-in states of a target state", dynamem::RunLeadIn},
       {"snapshot", "create, list, restore or delete snapshots of sessions",
@@ -34,6 +32,8 @@ int main(int argc, char** argv) {
       {"export", "write a session to a file", dynamem::RunExport},
       {"import", "add a CSV of transitions to a session, or read an exported file",
        dynamem::RunImport},
+      {"rebalance", "move the sessions whose replica changes under a new replica list",
+       dynamem::RunRebalance},
   };
   const std::vector<std::string> args(argv + 1, argv + argc);
   const absl::Status status = dynamem::Dispatch("dynamem", commands, args);
