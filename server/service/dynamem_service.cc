@@ -50,12 +50,21 @@ absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::
       reason::kSessionMetadataMismatch);
 }
 
+// CheckRouted, then whether this replica serves `method` on the session `name`
+// (DynamemService::CheckServed): the checks of the session name a call gives.
+absl::Status CheckRoutedAndServed(DynamemService& service,
+                                  const grpc::CallbackServerContext& context, Method method,
+                                  const std::string& name) {
+  if (absl::Status s = CheckRouted(context, name); !s.ok()) return s;
+  return service.CheckServed(method, name);
+}
+
 // Runs `handler` on the callback thread and finishes the call with its status. A call that
 // begins after SIGTERM is refused: the server may cancel it any moment, even once it took
 // effect. (It is counted in flight before the check, so the drain waits for the calls that
 // passed it.) The caller is authorized for `access` first (DynamemService::Authorize) and
-// handed to `handler`; a call whose metadata names another session is refused (CheckRouted), and
-// so is one on a session that this replica does not serve (DynamemService::CheckServed).
+// handed to `handler`; a call whose metadata names another session, or a session this replica
+// does not serve, is refused (CheckRoutedAndServed).
 template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
                                 const Request& request, const DynamemService::Access& access,
@@ -63,9 +72,9 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
   absl::StatusOr<Caller> caller = service->shutting_down() ? absl::StatusOr<Caller>(ShuttingDown())
                                                            : service->Authorize(*context, access);
-  absl::Status status =
-      caller.ok() ? CheckRouted(*context, SessionNameOf(request)) : caller.status();
-  if (status.ok()) status = service->CheckServed(access.method, SessionNameOf(request));
+  const absl::Status status =
+      caller.ok() ? CheckRoutedAndServed(*service, *context, access.method, SessionNameOf(request))
+                  : caller.status();
   reactor->Finish(ToGrpcStatus(status.ok() ? handler(*caller) : status));
   return reactor;
 }
@@ -207,10 +216,8 @@ class ControlReactor final
           !c.ok()) {
         return End(ToGrpcStatus(c.status()));
       }
-      if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
-        return End(ToGrpcStatus(s));
-      }
-      if (absl::Status s = service_->CheckServed(Method::kControl, SessionNameOf(request_));
+      if (absl::Status s =
+              CheckRoutedAndServed(*service_, *context_, Method::kControl, SessionNameOf(request_));
           !s.ok()) {
         return End(ToGrpcStatus(s));
       }
@@ -295,10 +302,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
           !c.ok()) {
         return StopReading(c.status());
       }
-      if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
-        return StopReading(s);
-      }
-      if (absl::Status s = service_->CheckServed(Method::kIngest, SessionNameOf(request_));
+      if (absl::Status s =
+              CheckRoutedAndServed(*service_, *context_, Method::kIngest, SessionNameOf(request_));
           !s.ok()) {
         return StopReading(s);
       }
@@ -447,11 +452,8 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
                       this)) {
       return;
     }
-    if (absl::Status s = CheckRouted(*context, SessionNameOf(request)); !s.ok()) {
-      Finish(ToGrpcStatus(s));
-      return;
-    }
-    if (absl::Status s = service->CheckServed(Method::kExportSession, SessionNameOf(request));
+    if (absl::Status s = CheckRoutedAndServed(*service, *context, Method::kExportSession,
+                                              SessionNameOf(request));
         !s.ok()) {
       Finish(ToGrpcStatus(s));
       return;
@@ -507,11 +509,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
             !c.ok()) {
           return Finish(ToGrpcStatus(c.status()));
         }
-        if (absl::Status s = CheckRouted(*context_, SessionNameOf(chunk_.header())); !s.ok()) {
-          return Finish(ToGrpcStatus(s));
-        }
-        if (absl::Status s =
-                service_->CheckServed(Method::kImportSession, SessionNameOf(chunk_.header()));
+        if (absl::Status s = CheckRoutedAndServed(*service_, *context_, Method::kImportSession,
+                                                  SessionNameOf(chunk_.header()));
             !s.ok()) {
           return Finish(ToGrpcStatus(s));
         }
