@@ -25,6 +25,8 @@ packages=(
   libcpp-httplib-dev  # dynamemd's Prometheus endpoint, --metrics_address (server/ops/)
   prometheus          # promtool: the ops test checks the metrics' exposition with it
   python3-xxhash      # XXH3 of the export file's chunks in the Python client
+  haproxy python3-yaml  # sharding: the proxy (deploy/haproxy) and the k8s manifests' test
+  zlib1g-dev          # CRC-32 of the replica mapping (proto/convert/replica.h)
 )
 
 missing=()

@@ -41,6 +41,7 @@
 #include "grpcpp/server.h"
 #include "grpcpp/server_builder.h"
 #include "grpcpp/support/server_interceptor.h"
+#include "proto/convert/replica.h"
 #include "proto/dynamem/v1/limits.h"
 #include "server/ops/log.h"
 #include "server/ops/metrics.h"
@@ -139,6 +140,12 @@ ABSL_FLAG(int, client_ttl_s, 7 * 86400,
 ABSL_FLAG(int64_t, max_planning_time_us, 1000000,
           "the most a session's options.agent.planning.time_us may be, microseconds (planning "
           "holds the session: its other calls wait for it)");
+// Sharding (docs/scaling.md).
+ABSL_FLAG(uint32_t, replicas, 1,
+          "the replicas of the fleet this daemon belongs to, in [1, 1024]: it creates, imports, "
+          "restores and serves only the sessions whose name's CRC-32 modulo --replicas is "
+          "--replica_index (FAILED_PRECONDITION, WRONG_REPLICA, for the others)");
+ABSL_FLAG(uint32_t, replica_index, 0, "this daemon's place in the fleet, in [0, --replicas)");
 
 namespace {
 
@@ -414,6 +421,12 @@ int main(int argc, char** argv) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   if (absl::Status s = ApplyGrpcLimits(builder); !s.ok()) return Refuse(s);
+  const dynamem::ReplicaPlace replica{absl::GetFlag(FLAGS_replicas),
+                                      absl::GetFlag(FLAGS_replica_index)};
+  if (absl::Status s = dynamem::CheckReplicaPlace(replica, "--replicas", "--replica_index");
+      !s.ok()) {
+    return Refuse(s);
+  }
 
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
@@ -525,6 +538,7 @@ int main(int argc, char** argv) {
   if (absl::GetFlag(FLAGS_reflection)) features.push_back("reflection");
   if (*tls != nullptr) features.push_back("tls");
   service->SetServerInfo(std::move(features), start);
+  service->SetReplica(replica);
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
@@ -560,6 +574,9 @@ int main(int argc, char** argv) {
   if (check_interval > 0) {
     background_check =
         StartBackgroundCheck(store->get(), absl::Seconds(check_interval), &stop_check);
+  }
+  if (replica.count > 1) {
+    std::cout << "dynamemd: replica " << replica.index << " of " << replica.count << std::endl;
   }
 
   int signal_number = 0;

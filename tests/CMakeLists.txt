@@ -119,3 +119,21 @@ add_test(NAME docker_entrypoint_test
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/deploy/docker_entrypoint_test.sh ${PROJECT_SOURCE_DIR}
           $<TARGET_FILE:dynamemd>)
 set_tests_properties(docker_entrypoint_test PROPERTIES LABELS e2e TIMEOUT 90)
+# The replica mapping against a bitwise CRC-32 and HAProxy's values.
+dynamem_test(replica_test SOURCES proto/replica_test.cc LIBS dynamem_wire)
+# Sharding (docs/scaling.md): 3 then 4 real dynamemd replicas behind the real HAProxy
+# (deploy/haproxy), with `dynamem rebalance`; skipped when haproxy is not installed.
+add_executable(sharding_e2e_test sharding/sharding_e2e_test.cc)
+target_link_libraries(sharding_e2e_test PRIVATE dynamem_client dynamem_wire GTest::gtest
+  GTest::gtest_main)
+target_compile_definitions(sharding_e2e_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>"
+  DYNAMEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(sharding_e2e_test dynamemd dynamem)
+add_test(NAME sharding_e2e COMMAND sharding_e2e_test)
+set_tests_properties(sharding_e2e PROPERTIES LABELS e2e TIMEOUT 240
+  SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
+# deploy/k8s: every manifest parsed (python3-yaml), the fields that must agree checked, the
+# proxy's ConfigMap regenerated and validated by haproxy -c.
+add_test(NAME k8s_manifests
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/k8s_manifests_test.py)
+set_tests_properties(k8s_manifests PROPERTIES LABELS unit TIMEOUT 60)

@@ -7,6 +7,7 @@
 #include "client/cli/command.h"
 #include "client/cli/predict_command.h"
 #include "client/cli/session_commands.h"
+#include "client/cli/shard_commands.h"
 #include "client/cli/train_command.h"
 #include "client/lab/lab_commands.h"
 
@@ -35,6 +36,8 @@ int main(int argc, char** argv) {
        dynamem::RunImport},
       {"repair", "drop what of a quarantined (damaged) session cannot be read, and serve it",
        dynamem::RunRepair},
+      {"rebalance", "move the sessions whose replica changes under a new replica list",
+       dynamem::RunRebalance},
   };
   const std::vector<std::string> args(argv + 1, argv + argc);
   const absl::Status status = dynamem::Dispatch("dynamem", commands, args);

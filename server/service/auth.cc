@@ -45,6 +45,8 @@ constexpr MethodInfo kMethods[kMethodCount] = {
     {"ImportSession", Role::kAdmin},
     {"GetServerInfo", Role::kRead},
     {"RepairSession", Role::kAdmin},
+    {"GetReplica", Role::kRead},
+    {"SetReplica", Role::kAdmin},
 };
 
 TokenRules::Digest Sha256(absl::string_view text) {

@@ -48,8 +48,10 @@ enum class Method {
   kImportSession,
   kGetServerInfo,
   kRepairSession,
+  kGetReplica,
+  kSetReplica,
 };
-inline constexpr int kMethodCount = 19;
+inline constexpr int kMethodCount = 21;
 absl::string_view MethodName(Method method);
 Role RequiredRole(Method method);
 

@@ -53,11 +53,21 @@ absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::
       reason::kSessionMetadataMismatch);
 }
 
+// CheckRouted, then whether this replica serves `method` on the session `name`
+// (DynamemService::CheckServed): the checks of the session name a call gives.
+absl::Status CheckRoutedAndServed(DynamemService& service,
+                                  const grpc::CallbackServerContext& context, Method method,
+                                  const std::string& name) {
+  if (absl::Status s = CheckRouted(context, name); !s.ok()) return s;
+  return service.CheckServed(method, name);
+}
+
 // Runs `handler` on the callback thread and finishes the call with its status. A call that
 // begins after SIGTERM is refused: the server may cancel it any moment, even once it took
 // effect. (It is counted in flight before the check, so the drain waits for the calls that
 // passed it.) The caller is authorized for `access` first (DynamemService::Authorize) and
-// handed to `handler`; a call whose metadata names another session is refused (CheckRouted).
+// handed to `handler`; a call whose metadata names another session, or a session this replica
+// does not serve, is refused (CheckRoutedAndServed).
 template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
                                 const Request& request, const DynamemService::Access& access,
@@ -65,8 +75,9 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
   absl::StatusOr<Caller> caller = service->shutting_down() ? absl::StatusOr<Caller>(ShuttingDown())
                                                            : service->Authorize(*context, access);
-  absl::Status status =
-      caller.ok() ? CheckRouted(*context, SessionNameOf(request)) : caller.status();
+  const absl::Status status =
+      caller.ok() ? CheckRoutedAndServed(*service, *context, access.method, SessionNameOf(request))
+                  : caller.status();
   reactor->Finish(ToGrpcStatus(status.ok() ? handler(*caller) : status));
   return reactor;
 }
@@ -83,6 +94,10 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
                  absl::StatusOr<std::shared_ptr<Session>> session =
                      service->manager().Find(request.session());
                  if (!session.ok()) return session.status();
+                 // A session named by id has its name checked here.
+                 if (absl::Status s = service->CheckServed(method, (*session)->name()); !s.ok()) {
+                   return s;
+                 }
                  return handler(**session);
                });
 }
@@ -213,7 +228,9 @@ class ControlReactor final
           !c.ok()) {
         return End(ToGrpcStatus(c.status()));
       }
-      if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
+      if (absl::Status s =
+              CheckRoutedAndServed(*service_, *context_, Method::kControl, SessionNameOf(request_));
+          !s.ok()) {
         return End(ToGrpcStatus(s));
       }
       absl::StatusOr<std::shared_ptr<Session>> session =
@@ -228,6 +245,11 @@ class ControlReactor final
       key_ = *std::move(key);
     }
     if (absl::Status s = service_->manager().CheckMemoryBudget(*session_); !s.ok()) {
+      return End(ToGrpcStatus(s));
+    }
+    // On every step (a session named by id is checked here first): a session this replica
+    // stops owning is being moved (SetReplica).
+    if (absl::Status s = service_->CheckServed(Method::kControl, session_->name()); !s.ok()) {
       return End(ToGrpcStatus(s));
     }
     ControlAnswer answer;
@@ -297,7 +319,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
           !c.ok()) {
         return StopReading(c.status());
       }
-      if (absl::Status s = CheckRouted(*context_, SessionNameOf(request_)); !s.ok()) {
+      if (absl::Status s =
+              CheckRoutedAndServed(*service_, *context_, Method::kIngest, SessionNameOf(request_));
+          !s.ok()) {
         return StopReading(s);
       }
       absl::StatusOr<std::shared_ptr<Session>> session =
@@ -324,6 +348,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
                                     "', the stream's first (one stream feeds one client)")));
     }
     if (absl::Status s = service_->manager().CheckMemoryBudget(*session_); !s.ok()) {
+      return StopReading(s);
+    }
+    // On every batch, as for Control.
+    if (absl::Status s = service_->CheckServed(Method::kIngest, session_->name()); !s.ok()) {
       return StopReading(s);
     }
     {
@@ -461,7 +489,9 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
                       this)) {
       return;
     }
-    if (absl::Status s = CheckRouted(*context, SessionNameOf(request)); !s.ok()) {
+    if (absl::Status s = CheckRoutedAndServed(*service, *context, Method::kExportSession,
+                                              SessionNameOf(request));
+        !s.ok()) {
       Finish(ToGrpcStatus(s));
       return;
     }
@@ -522,7 +552,9 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
             !c.ok()) {
           return Finish(ToGrpcStatus(c.status()));
         }
-        if (absl::Status s = CheckRouted(*context_, SessionNameOf(chunk_.header())); !s.ok()) {
+        if (absl::Status s = CheckRoutedAndServed(*service_, *context_, Method::kImportSession,
+                                                  SessionNameOf(chunk_.header()));
+            !s.ok()) {
           return Finish(ToGrpcStatus(s));
         }
       }
@@ -621,6 +653,44 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     }
   }
   return caller;
+}
+
+ReplicaPlace DynamemService::replica() const {
+  absl::MutexLock lock(&replica_mu_);
+  return replica_;
+}
+
+void DynamemService::SetReplica(const ReplicaPlace& place) {
+  absl::MutexLock lock(&replica_mu_);
+  replica_ = place;
+}
+
+absl::Status DynamemService::CheckServed(Method method, const std::string& name) {
+  const ReplicaPlace place = replica();
+  if (name.empty() || place.Owns(name)) return absl::OkStatus();
+  const uint32_t owner = OwnerOf(name, place.count);
+  if (manager_->Find(Named(name)).ok()) {
+    switch (method) {
+      case Method::kControl:
+      case Method::kIngest:
+      case Method::kCreateSnapshot:
+      case Method::kRestoreSnapshot:
+      case Method::kCreateSession:
+      case Method::kImportSession:
+        return WithRetryDelay(
+            WithReason(absl::UnavailableError(absl::StrCat(
+                           "session '", name, "' is being moved to replica ", owner, " of ",
+                           place.count, " (this is replica ", place.index, ")")),
+                       reason::kSessionMoving),
+            absl::Seconds(1));
+      default:
+        return absl::OkStatus();
+    }
+  }
+  return WithReason(absl::FailedPreconditionError(
+                        absl::StrCat("session '", name, "' belongs to replica ", owner, " of ",
+                                     place.count, ", not to this one (replica ", place.index, ")")),
+                    reason::kWrongReplica);
 }
 
 bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
@@ -851,6 +921,32 @@ grpc::ServerUnaryReactor* DynamemService::GetServerInfo(grpc::CallbackServerCont
                  response->set_uptime_micros(absl::ToInt64Microseconds(now - started_));
                  return absl::OkStatus();
                });
+}
+
+grpc::ServerUnaryReactor* DynamemService::GetReplica(grpc::CallbackServerContext* context,
+                                                     const v1::GetReplicaRequest* request,
+                                                     v1::Replica* response) {
+  return Unary(this, context, *request, {Method::kGetReplica, {}, ""}, [&](const Caller&) {
+    const ReplicaPlace place = replica();
+    response->set_count(place.count);
+    response->set_index(place.index);
+    return absl::OkStatus();
+  });
+}
+
+grpc::ServerUnaryReactor* DynamemService::SetReplica(grpc::CallbackServerContext* context,
+                                                     const v1::SetReplicaRequest* request,
+                                                     v1::Replica* response) {
+  return Unary(
+      this, context, *request, {Method::kSetReplica, {}, ""}, [&](const Caller&) -> absl::Status {
+        const ReplicaPlace place{request->replica().count(), request->replica().index()};
+        if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index"); !s.ok()) {
+          return s;
+        }
+        SetReplica(place);
+        *response = request->replica();
+        return absl::OkStatus();
+      });
 }
 
 }  // namespace dynamem::server

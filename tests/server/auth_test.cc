@@ -251,6 +251,14 @@ const Rpc kRpcs[] = {
      }},
     {"GetServerInfo", [](const Client& c, const std::string&,
                          const std::string&) { return CodeOf(c.GetServerInfo()); }},
+    {"GetReplica", [](const Client& c, const std::string&,
+                      const std::string&) { return CodeOf(c.GetReplica()); }},
+    {"SetReplica",
+     [](const Client& c, const std::string&, const std::string&) {
+       v1::Replica only;  // the place the daemon has: one replica of one
+       only.set_count(1);
+       return CodeOf(c.SetReplica(only));
+     }},
 };
 
 constexpr absl::StatusCode kOk = absl::StatusCode::kOk;
@@ -283,6 +291,8 @@ const Row kTable[] = {
     {"RepairSession", kUnauth, kUnauth, kDenied, kDenied, absl::StatusCode::kFailedPrecondition},
     {"DeleteSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"GetServerInfo", kUnauth, kUnauth, kOk, kOk, kOk},
+    {"GetReplica", kUnauth, kUnauth, kOk, kOk, kOk},
+    {"SetReplica", kUnauth, kUnauth, kDenied, kDenied, kOk},
 };
 
 TEST_F(AuthTest, EveryRpcForEveryRoleGivesTheCodeOfTheTable) {
