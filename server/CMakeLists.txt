@@ -16,6 +16,8 @@ add_library(dynamem_server STATIC
 find_package(OpenSSL REQUIRED)
 target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store
   OpenSSL::Crypto)
+# XXH3 (Debian's libxxhash-dev): the checksum of a backup stream (BackupDatabase).
+target_link_libraries(dynamem_server PRIVATE xxhash)
 
 add_executable(dynamemd dynamemd.cc)
 target_link_libraries(dynamemd PRIVATE dynamem_server gRPC::grpc++_reflection

@@ -3,9 +3,10 @@
 // SQLite file --db. --auth_tokens checks every call's bearer token; --tls_cert and --tls_key
 // serve TLS, --tls_client_ca requires client certificates (docs/security.md). An address beyond
 // loopback is refused without both, unless --insecure. SIGHUP re-reads the token file and
-// checks the certificate files. SIGINT and SIGTERM drain the streams, checkpoint every agent,
-// commit the store and exit 0. Flags may also come from a file: --flagfile=PATH, one
-// --flag=value per line. A flag or file that is wrong is one line on stderr and exit status 2.
+// checks the certificate files. --restore_backup FILE installs a backup as --db and exits.
+// SIGINT and SIGTERM drain the streams, checkpoint every agent, commit the store and exit 0.
+// Flags may also come from a file: --flagfile=PATH, one --flag=value per line. A flag or file
+// that is wrong is one line on stderr and exit status 2.
 #include <arpa/inet.h>
 #include <signal.h>
 
@@ -34,6 +35,7 @@
 #include "server/service/dynamem_service.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
+#include "server/store/backup.h"
 #include "server/store/store.h"
 
 ABSL_FLAG(std::string, address, "127.0.0.1:50051", "HOST:PORT to listen on");
@@ -63,6 +65,11 @@ ABSL_FLAG(std::string, tls_client_ca, "",
 ABSL_FLAG(bool, insecure, false,
           "serve on an address beyond loopback without --auth_tokens and TLS");
 ABSL_FLAG(bool, reflection, false, "serve gRPC server reflection (open to any client)");
+
+// Backups.
+ABSL_FLAG(std::string, restore_backup, "",
+          "install this file (written by `dynamem backup`) as --db, then exit without serving: "
+          "it must pass PRAGMA quick_check, and --db must not be open in a running daemon");
 
 namespace {
 
@@ -169,6 +176,13 @@ int main(int argc, char** argv) {
       "dynamemd [--address HOST:PORT] [--db PATH] [--durability normal|full] ...: the dynamem "
       "daemon (see --helpfull for every flag)");
   absl::ParseCommandLine(argc, argv);
+
+  if (const std::string backup = absl::GetFlag(FLAGS_restore_backup); !backup.empty()) {
+    const std::string db = absl::GetFlag(FLAGS_db);
+    if (absl::Status s = dynamem::server::InstallBackup(backup, db); !s.ok()) return Fail(s);
+    std::cout << "dynamemd: " << backup << " restored as " << db << std::endl;
+    return 0;
+  }
 
   // The signals are taken by a thread of ours (sigwait), so every other thread blocks them.
   sigset_t signals;

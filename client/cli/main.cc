@@ -12,7 +12,9 @@
 
 int main(int argc, char** argv) {
   const std::vector<dynamem::Command> commands = {
-      {"lab", "reproduce the thesis' experiments (llr-1d, two-link, model-study, pendulum, pendulum-probe)",
+      {"lab",
+       "reproduce the thesis' experiments (llr-1d, two-link, model-study, pendulum, "
+       "pendulum-probe)",
        [](const std::string& path, absl::Span<const std::string> args) {
          return dynamem::Dispatch(path, dynamem::LabCommands(), args);
        },
@@ -31,6 +33,7 @@ int main(int argc, char** argv) {
       {"export", "write a session to a file", dynamem::RunExport},
       {"import", "add a CSV of transitions to a session, or read an exported file",
        dynamem::RunImport},
+      {"backup", "write a consistent copy of the daemon's database to a file", dynamem::RunBackup},
   };
   const std::vector<std::string> args(argv + 1, argv + argc);
   const absl::Status status = dynamem::Dispatch("dynamem", commands, args);

@@ -493,4 +493,29 @@ std::vector<Command> SnapshotCommands() {
   };
 }
 
+absl::Status RunBackup(const std::string& path, absl::Span<const std::string> args) {
+  ServerFlags server;
+  std::string file;
+  FlagParser parser(
+      path, "--out FILE [--server HOST:PORT]",
+      absl::StrCat("Writes a consistent copy of the daemon's whole database (every session,\n"
+                   "snapshot and checkpoint, as of the call) to FILE, taken by SQLite's online\n"
+                   "backup API while the daemon serves. FILE is checked against the checksum the\n"
+                   "daemon sends, written through FILE.tmp and fsynced: complete or untouched.\n"
+                   "`dynamemd --restore_backup FILE --db PATH` installs it. Needs the admin role\n"
+                   "on every session.\n",
+                   kErrors));
+  server.Register(&parser);
+  parser.AddString("out", &file, "the file to write", /*required=*/true);
+  absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
+  if (!run.ok() || !*run) return run.status();
+  absl::StatusOr<std::unique_ptr<Client>> client = server.Connect();
+  if (!client.ok()) return client.status();
+  absl::StatusOr<v1::BackupTrailer> trailer = (*client)->Backup(file);
+  if (!trailer.ok()) return trailer.status();
+  std::cout << "wrote " << file << ": " << trailer->size_bytes() << " bytes, xxh3 "
+            << absl::StrFormat("%016x", trailer->xxh3_64()) << "\n";
+  return absl::OkStatus();
+}
+
 }  // namespace dynamem

@@ -3,9 +3,13 @@
 add_library(dynamem_client STATIC
   client.cc
   control_loop.cc
+  durable_file.cc
   grpc_status.cc
   ingest_stream.cc
   request_check.cc
   session_file.cc)
 target_link_libraries(dynamem_client PUBLIC dynamem_proto dynamem_wire absl::status absl::statusor absl::time
   absl::strings absl::span)
+# XXH3 (Debian's libxxhash-dev): the checksum of a backup stream
+# (proto/dynamem/v1/backup_checksum.h).
+target_link_libraries(dynamem_client PRIVATE xxhash)

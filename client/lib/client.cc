@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <utility>
 
@@ -9,11 +10,13 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "client/lib/async_call.h"
+#include "client/lib/durable_file.h"
 #include "client/lib/grpc_status.h"
 #include "client/lib/request_check.h"
 #include "client/lib/session_file.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/support/client_interceptor.h"
+#include "proto/dynamem/v1/backup_checksum.h"
 #include "proto/dynamem/v1/limits.h"
 
 namespace dynamem {
@@ -23,6 +26,7 @@ using Stub = v1::Dynamem::Stub;
 
 using ExportCall = AsyncCall<grpc::ClientAsyncReaderInterface<v1::SessionChunk>>;
 using ImportCall = AsyncCall<grpc::ClientAsyncWriterInterface<v1::SessionChunk>>;
+using BackupCall = AsyncCall<grpc::ClientAsyncReaderInterface<v1::BackupDatabaseResponse>>;
 
 // Adds `authorization: Bearer TOKEN` to every call of the channel.
 class TokenInterceptor final : public grpc::experimental::Interceptor {
@@ -411,6 +415,45 @@ absl::StatusOr<v1::Session> Client::Import(const std::string& path,
   if (absl::Status s = call.WritesDone(); !s.ok()) return s;
   if (absl::Status s = call.Finish(); !s.ok()) return s;
   return session;
+}
+
+absl::StatusOr<v1::BackupTrailer> Client::Backup(const std::string& path) const {
+  absl::StatusOr<std::unique_ptr<DurableFile>> file = DurableFile::Create(path);
+  if (!file.ok()) return file.status();
+  BackupCall call(options_.address, "BackupDatabase", options_.timeout);
+  v1::BackupDatabaseRequest request;
+  if (absl::Status s =
+          call.Start(stub_->PrepareAsyncBackupDatabase(call.context(), request, call.queue()));
+      !s.ok()) {
+    return s;
+  }
+  v1::BackupChecksum checksum;
+  v1::BackupDatabaseResponse response;
+  std::optional<v1::BackupTrailer> trailer;
+  while (true) {
+    call.StartRead(&response);
+    absl::StatusOr<bool> read = call.AwaitRead();
+    if (!read.ok()) return read.status();
+    if (!*read) break;
+    if (trailer.has_value()) {
+      return absl::DataLossError(
+          absl::StrCat(path, ": the backup stream went on past its trailer"));
+    }
+    checksum.Update(response.data());
+    if (absl::Status s = (*file)->Append(response.data()); !s.ok()) return s;
+    if (response.has_trailer()) trailer = response.trailer();
+  }
+  if (absl::Status s = call.Finish(); !s.ok()) return s;
+  if (!trailer.has_value()) {
+    return absl::DataLossError(absl::StrCat(path, ": the backup stream ended without its trailer"));
+  }
+  if (trailer->size_bytes() != checksum.size() || trailer->xxh3_64() != checksum.digest()) {
+    return absl::DataLossError(absl::StrCat(
+        path, ": the backup received (", checksum.size(), " bytes) does not match its trailer (",
+        trailer->size_bytes(), " bytes, another checksum): not written"));
+  }
+  if (absl::Status s = (*file)->Commit(); !s.ok()) return s;
+  return *trailer;
 }
 
 absl::StatusOr<std::unique_ptr<ControlLoop>> Client::OpenControl(

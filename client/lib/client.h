@@ -124,6 +124,12 @@ class Client {
   // the server creates no session from an incomplete stream.
   absl::StatusOr<v1::Session> Import(const std::string& path, const std::string& new_name) const;
 
+  // Writes a consistent copy of the daemon's whole database (BackupDatabase) to the file `path`,
+  // checked against the stream's trailer (its size and XXH3-64: DATA_LOSS naming the file when
+  // they differ), and durable when it returns (DurableFile: `path` is the complete copy or
+  // untouched). Needs the admin role on every session. Returns the trailer.
+  absl::StatusOr<v1::BackupTrailer> Backup(const std::string& path) const;
+
   // Opens the Control stream of `session` for a control loop (see ControlLoop).
   // INVALID_ARGUMENT for invalid options. With options.first_step 0 it first asks GetClient
   // where the client_id's steps go on (NOT_FOUND for an unknown session then); otherwise the

@@ -43,6 +43,7 @@ constexpr MethodInfo kMethods[kMethodCount] = {
     {"DeleteSnapshot", Role::kAdmin},
     {"ExportSession", Role::kAdmin},
     {"ImportSession", Role::kAdmin},
+    {"BackupDatabase", Role::kAdmin},
 };
 
 TokenRules::Digest Sha256(absl::string_view text) {

@@ -46,8 +46,9 @@ enum class Method {
   kDeleteSnapshot,
   kExportSession,
   kImportSession,
+  kBackupDatabase,
 };
-inline constexpr int kMethodCount = 17;
+inline constexpr int kMethodCount = 18;
 absl::string_view MethodName(Method method);
 Role RequiredRole(Method method);
 

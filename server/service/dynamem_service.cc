@@ -1,6 +1,13 @@
 #include "server/service/dynamem_service.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 #include <deque>
 #include <iterator>
 #include <optional>
@@ -11,11 +18,14 @@
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "proto/convert/options.h"
 #include "proto/convert/predictions.h"
 #include "proto/convert/session_metadata.h"
+#include "proto/dynamem/v1/backup_checksum.h"
 #include "server/service/grpc_status.h"
 #include "server/service/session_proto.h"
+#include "server/store/backup.h"
 
 namespace dynamem::server {
 namespace {
@@ -519,6 +529,85 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   uint64_t received_ = 0;  // transitions in chunks_
 };
 
+// A consistent copy of the database (BackupDatabase in server/store/backup.h) into a file
+// beside it, unlinked once open: streamed from the open file in chunks of kBackupChunkBytes,
+// one read per write, then the trailer. The copy is taken before the first chunk goes out (on
+// the call's thread, as an export's chunks are); the stream holds one chunk in memory.
+class BackupReactor final : public grpc::ServerWriteReactor<v1::BackupDatabaseResponse> {
+ public:
+  BackupReactor(DynamemService* service, grpc::CallbackServerContext* context)
+      : in_flight_(service) {
+    if (RefusedAtShutdown(*service, this)) return;
+    // The copy holds every session: the admin role on every one of them.
+    absl::StatusOr<Caller> caller = service->Authorize(*context, {Method::kBackupDatabase, {}, ""});
+    if (caller.ok() && !caller->MayEverywhere(Role::kAdmin)) {
+      caller = WithReason(
+          absl::PermissionDeniedError("BackupDatabase needs the role 'admin' on every session"),
+          reason::kRoleRequired);
+    }
+    if (!caller.ok()) {
+      Finish(ToGrpcStatus(caller.status()));
+      return;
+    }
+    const std::string& db = service->manager().store().path();
+    static std::atomic<uint64_t> backups{0};
+    const std::string copy = absl::StrCat(db, ".backup-", getpid(), "-", ++backups);
+    absl::Status s = server::BackupDatabase(db, copy);
+    if (s.ok()) {
+      fd_ = open(copy.c_str(), O_RDONLY | O_CLOEXEC);
+      if (fd_ < 0) s = absl::InternalError(absl::StrCat("reopening the backup ", copy));
+    }
+    std::remove(copy.c_str());
+    if (!s.ok()) {
+      Finish(ToGrpcStatus(s));
+      return;
+    }
+    created_unix_micros_ = absl::ToUnixMicros(absl::Now());
+    Next();
+  }
+  ~BackupReactor() override {
+    if (fd_ >= 0) close(fd_);
+  }
+  void OnWriteDone(bool ok) override {
+    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    Next();
+  }
+  void OnDone() override { delete this; }
+
+ private:
+  void Next() {
+    if (trailer_sent_) return Finish(grpc::Status::OK);
+    response_.Clear();
+    std::string* data = response_.mutable_data();
+    data->resize(v1::kBackupChunkBytes);
+    ssize_t n;
+    do {
+      n = read(fd_, data->data(), data->size());
+    } while (n < 0 && errno == EINTR);
+    if (n < 0) {
+      return Finish(ToGrpcStatus(
+          absl::InternalError(absl::StrCat("reading the backup copy: ", std::strerror(errno)))));
+    }
+    data->resize(n);
+    checksum_.Update(*data);
+    if (n == 0) {
+      v1::BackupTrailer* trailer = response_.mutable_trailer();
+      trailer->set_size_bytes(checksum_.size());
+      trailer->set_xxh3_64(checksum_.digest());
+      trailer->set_created_unix_micros(created_unix_micros_);
+      trailer_sent_ = true;
+    }
+    StartWrite(&response_);
+  }
+
+  DynamemService::InFlight in_flight_;
+  int fd_ = -1;
+  int64_t created_unix_micros_ = 0;
+  v1::BackupChecksum checksum_;
+  v1::BackupDatabaseResponse response_;
+  bool trailer_sent_ = false;
+};
+
 }  // namespace
 
 DynamemService::InFlight::InFlight(DynamemService* service) : service_(service) {
@@ -759,6 +848,11 @@ grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
 grpc::ServerReadReactor<v1::SessionChunk>* DynamemService::ImportSession(
     grpc::CallbackServerContext* context, v1::Session* response) {
   return new ImportReactor(this, context, response);
+}
+
+grpc::ServerWriteReactor<v1::BackupDatabaseResponse>* DynamemService::BackupDatabase(
+    grpc::CallbackServerContext* context, const v1::BackupDatabaseRequest*) {
+  return new BackupReactor(this, context);
 }
 
 }  // namespace dynamem::server

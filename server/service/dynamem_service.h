@@ -124,6 +124,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
       grpc::CallbackServerContext* context, const v1::ExportSessionRequest* request) override;
   grpc::ServerReadReactor<v1::SessionChunk>* ImportSession(grpc::CallbackServerContext* context,
                                                            v1::Session* response) override;
+  grpc::ServerWriteReactor<v1::BackupDatabaseResponse>* BackupDatabase(
+      grpc::CallbackServerContext* context, const v1::BackupDatabaseRequest* request) override;
 
  private:
   SessionManager* const manager_;

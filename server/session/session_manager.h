@@ -77,6 +77,9 @@ class SessionManager {
   // A new session from an export stream's chunks (header first).
   absl::StatusOr<std::shared_ptr<Session>> Import(const std::vector<v1::SessionChunk>& chunks);
 
+  // The store it borrows (BackupDatabase copies its file).
+  Store& store() const { return *store_; }
+
   // The store's durable log of a session is read in chunks of this many transitions.
   static constexpr int kChunkTransitions = 4096;
 

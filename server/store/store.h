@@ -125,6 +125,9 @@ class Store {
   Store(const Store&) = delete;
   Store& operator=(const Store&) = delete;
 
+  // The database file (StoreOptions.path).
+  const std::string& path() const { return options_.path; }
+
   // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one
   // or on a request_id (non-empty) that a session has already. The same request_id argument of
   // the other methods that create or restore a session or a snapshot is stored with it likewise.

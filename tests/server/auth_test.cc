@@ -235,6 +235,10 @@ const Rpc kRpcs[] = {
      [](const Client& c, const std::string& r, const std::string& dir) {
        return CodeOf(c.Import(dir + "/in.dynamem", "imported-" + r));
      }},
+    {"BackupDatabase",
+     [](const Client& c, const std::string& r, const std::string& dir) {
+       return CodeOf(c.Backup(dir + "/backup-" + r + ".db"));
+     }},
     {"RestoreSnapshot",
      [](const Client& c, const std::string& r, const std::string&) {
        return CodeOf(c.RestoreSnapshot("snap-" + r, "restored-" + r));
@@ -271,6 +275,7 @@ const Row kTable[] = {
     {"CreateSnapshot", kUnauth, kUnauth, kDenied, kOk, kOk},
     {"ExportSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"ImportSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
+    {"BackupDatabase", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"RestoreSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
