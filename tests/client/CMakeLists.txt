@@ -25,6 +25,12 @@ target_link_libraries(crash_loop_test PRIVATE dynamem_client dynamem_wire GTest:
 add_dependencies(crash_loop_test dynamemd)
 add_test(NAME crash_loop_test COMMAND crash_loop_test)
 set_tests_properties(crash_loop_test PROPERTIES LABELS e2e TIMEOUT 600)
+# Backups (`dynamem backup`, `dynamemd --restore_backup`) and Litestream under the traffic of
+# acked_traffic.h, and a full tmpfs (as root): nothing acknowledged lost. Skips what this machine
+# cannot do (no litestream, no mount) with the reason.
+dynamem_test(reliability_test SOURCES reliability_test.cc LIBS dynamem_client dynamem_wire)
+target_compile_definitions(reliability_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(reliability_test dynamemd dynamem)
 # End-to-end against the real dynamemd, started from the build tree's bin/ next to the test.
 foreach(test remote_train_test remote_cli_test client_library_test)
   dynamem_test(${test} SOURCES ${test}.cc LIBS dynamem_commands)
