@@ -4,13 +4,14 @@
 // (CallbackGenericService) as the reference of the gRPC build. A plain program printing tables;
 // about two minutes.
 //
-//   service_bench [--dir=DIR] [--rounds=N] [--only=control|restart] [--echo_work_us=US]
-//                 [--pace_us=US]
+//   service_bench [--dir=DIR] [--rounds=N] [--only=control|restart|history]
+//                 [--echo_work_us=US] [--pace_us=US]
 //
-// --only=control runs section 1 alone, --only=restart section 4. Section 1 runs its rounds back
-// to back (the client's and the server's threads then compete for the 2 cores while the server
-// learns), then half as many paced: the clients wait --pace_us (default 500; 0 skips it) between
-// exchanges, as a robot does while it applies an action until its next sample.
+// --only=control runs section 1 alone, --only=restart section 4, --only=history section 5.
+// Section 1 runs its rounds back to back (the client's and the server's threads then compete for
+// the 2 cores while the server learns), then half as many paced: the clients wait --pace_us
+// (default 500; 0 skips it) between exchanges, as a robot does while it applies an action until its
+// next sample.
 //
 // 1. Control against ping-pong: a prioritized-sweeping session (N_m = 3, memory capacity 5e4)
 //    is filled to 5e4 pendulum transitions by Ingest; then N rounds (default 20) alternate 1000
@@ -29,6 +30,8 @@
 // 4. Restart with a session of 1e6 transitions: Store::Open + SessionManager::Open (every
 //    session loaded, kd-tree built) + a server answering GetStats, in process; and the real
 //    dynamemd (next to this binary) until it accepts connections; alternated, 3 runs each.
+// 5. A model-only session of capacity 2.5e5 after 1, 2 and 4 times that many transitions: the
+//    rows of its log on disk and its restart (Store::Open + SessionManager::Open), once each.
 //
 // DIR (default: a new folder under $TMPDIR or /tmp, removed at the end) must be on the disk to
 // measure.
@@ -837,10 +840,67 @@ void Restart(const std::string& dir) {
               static_cast<unsigned long long>(daemon_memory));
 }
 
+// 5. A session with a capacity: the log rows it keeps on disk and its restart time after one,
+// two and four times its capacity ingested. A bounded restart would keep both flat.
+constexpr int64_t kBoundedCapacity = 250000;
+
+void BoundedRestart(const std::string& dir) {
+  std::printf(
+      "\n5. Restart of a model-only session of capacity %lld after H transitions ingested "
+      "(Store::Open + SessionManager::Open, page cache warm)\n",
+      static_cast<long long>(kBoundedCapacity));
+  std::printf("  %12s %14s %10s %14s\n", "H", "rows on disk", "restart", "memory");
+  for (const int64_t multiple : {1, 2, 4}) {
+    const std::string path = absl::StrCat(dir, "/bounded-", multiple, ".db");
+    const int64_t rows = multiple * kBoundedCapacity;
+    {
+      StoreOptions options;
+      options.path = path;
+      std::unique_ptr<Store> store = *Store::Open(options);
+      int64_t id = 0;
+      {
+        std::unique_ptr<SessionManager> manager = *SessionManager::Open(store.get(), {});
+        v1::CreateSessionRequest request;
+        request.set_name("bounded");
+        *request.mutable_options() = PendulumSession(v1::ALGORITHM_NONE, 0);
+        request.mutable_options()->mutable_model()->set_capacity(kBoundedCapacity);
+        absl::StatusOr<std::shared_ptr<Session>> session = manager->Create(request);
+        Check(session.status(), "Create");
+        id = (*session)->id();
+      }
+      for (int64_t first = 0; first < rows; first += 10000) {
+        std::vector<Transition> batch;
+        for (const v1::Transition& t : PendulumTransitions(10000, 100 + first)) {
+          batch.push_back(FromProto(t));
+        }
+        store->Append(id, "", 0, std::move(batch), nullptr);
+      }
+      Check(store->Flush(), "Flush");
+    }
+    sqlite3* db = nullptr;
+    sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
+    sqlite3_stmt* count = nullptr;
+    sqlite3_prepare_v2(db, "SELECT count(*) FROM transitions", -1, &count, nullptr);
+    const int64_t on_disk = sqlite3_step(count) == SQLITE_ROW ? sqlite3_column_int64(count, 0) : -1;
+    sqlite3_finalize(count);
+    sqlite3_close(db);
+    const Clock::time_point start = Clock::now();
+    StoreOptions options;
+    options.path = path;
+    std::unique_ptr<Store> store = *Store::Open(options);
+    absl::StatusOr<std::unique_ptr<SessionManager>> manager = SessionManager::Open(store.get(), {});
+    Check(manager.status(), "SessionManager::Open");
+    const double seconds = Seconds(start);
+    const uint64_t memory = (*manager)->List().front()->Stats().memory_samples;
+    std::printf("  %12lld %14lld %9.3fs %14llu\n", static_cast<long long>(rows),
+                static_cast<long long>(on_disk), seconds, static_cast<unsigned long long>(memory));
+  }
+}
+
 int Run(int argc, char** argv) {
   std::string dir;
   int rounds = 20;
-  std::string only;  // "", "control" (section 1) or "restart" (section 4)
+  std::string only;  // "", "control" (section 1), "restart" (section 4) or "history" (5)
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg.rfind("--dir=", 0) == 0) {
@@ -851,12 +911,13 @@ int Run(int argc, char** argv) {
       echo_work_us = std::max(0.0, std::atof(arg.c_str() + 15));
     } else if (arg.rfind("--pace_us=", 0) == 0) {
       paced_us = std::max(0.0, std::atof(arg.c_str() + 10));
-    } else if (arg == "--only=restart" || arg == "--only=control") {
+    } else if (arg == "--only=restart" || arg == "--only=control" || arg == "--only=history") {
       only = arg.substr(7);
     } else {
-      Die(absl::StrCat("unknown argument ", arg,
-                       "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=control|restart] "
-                       "[--echo_work_us=US] [--pace_us=US]"));
+      Die(absl::StrCat(
+          "unknown argument ", arg,
+          "; usage: service_bench [--dir=DIR] [--rounds=N] [--only=control|restart|history] "
+          "[--echo_work_us=US] [--pace_us=US]"));
     }
   }
   bool remove_dir = false;
@@ -878,13 +939,14 @@ int Run(int argc, char** argv) {
       dir.c_str(), rounds, grpc::Version().c_str(), sqlite3_libversion(),
       std::thread::hardware_concurrency(), load[0], load[1], load[2]);
   const Clock::time_point start = Clock::now();
-  if (only != "restart") {
+  if (only.empty() || only == "control") {
     std::unique_ptr<Server> server = StartServer(dir + "/service.db", Durability::kNormal);
     ControlVersusPingPong(server.get(), rounds);
     if (only.empty()) SixteenClients(server.get());
   }
   if (only.empty()) IngestThroughput(dir);
-  if (only != "control") Restart(dir);
+  if (only.empty() || only == "restart") Restart(dir);
+  if (only.empty() || only == "history") BoundedRestart(dir);
   if (FILE* f = std::fopen("/proc/loadavg", "r")) {
     if (std::fscanf(f, "%lf %lf %lf", &load[0], &load[1], &load[2]) != 3) load[0] = -1;
     std::fclose(f);
