@@ -76,6 +76,8 @@ TEST(TokenRulesTest, MethodsNeedTheirRoles) {
   EXPECT_EQ(RequiredRole(Method::kExportSession), Role::kAdmin);
   EXPECT_EQ(RequiredRole(Method::kImportSession), Role::kAdmin);
   EXPECT_EQ(MethodName(Method::kImportSession), "ImportSession");
+  EXPECT_EQ(RequiredRole(Method::kBackupDatabase), Role::kAdmin);
+  EXPECT_EQ(MethodName(Method::kBackupDatabase), "BackupDatabase");
   EXPECT_EQ(MethodName(Method::kCreateSession), "CreateSession");
 }
 

@@ -46,6 +46,7 @@ constexpr char kWriter[] = "write-token-0123456789";
 constexpr char kReader[] = "read-token-0123456789";
 constexpr char kLab[] = "lab-token-0123456789";  // write on lab-*, read on shared
 constexpr char kUnknown[] = "unknown-token-0123456789";
+constexpr char kLabAdmin[] = "labadmin-token-0123456789";  // admin on lab-* only
 
 constexpr char kTokens[] =
     "# the test's tokens\n"
@@ -54,7 +55,8 @@ constexpr char kTokens[] =
     "write-token-0123456789 write\n"
     "read-token-0123456789  read\n"
     "lab-token-0123456789 write lab-*\n"
-    "lab-token-0123456789 read shared,sh?red2\n";
+    "lab-token-0123456789 read shared,sh?red2\n"
+    "labadmin-token-0123456789 admin lab-*\n";
 
 void Write(const std::string& path, const std::string& text) {
   std::ofstream file(path, std::ios::trunc);
@@ -316,6 +318,19 @@ TEST_F(AuthTest, EveryRpcForEveryRoleGivesTheCodeOfTheTable) {
   }
 }
 
+// A backup holds every session: the admin role on some of them is not enough.
+TEST_F(AuthTest, ABackupNeedsTheAdminRoleOnEverySession) {
+  Start();
+  const std::unique_ptr<Client> lab_admin = Connect(kLabAdmin);
+  ASSERT_NE(lab_admin, nullptr);
+  const absl::Status denied = lab_admin->Backup(dir_ + "/backup.db").status();
+  EXPECT_EQ(denied.code(), absl::StatusCode::kPermissionDenied) << denied;
+  EXPECT_EQ(ReasonOf(denied), reason::kRoleRequired);
+  EXPECT_THAT(std::string(denied.message()), HasSubstr("'admin' on every session"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/backup.db"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/backup.db.tmp"));
+}
+
 TEST_F(AuthTest, RefusalsSayWhyWithAReason) {
   Start();
   const std::unique_ptr<Client> none = Connect("");
@@ -397,7 +412,7 @@ TEST_F(AuthTest, SighupReloadsTheTokensAndABrokenFileKeepsTheOldOnes) {
   constexpr char kFresh[] = "fresh-token-0123456789";
   Write(tokens_, absl::StrCat(kTokens, kFresh, " read\n"));
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("SIGHUP: 5 tokens from")) << daemon_->log();
+  ASSERT_TRUE(LogSays("SIGHUP: 6 tokens from")) << daemon_->log();
   const std::unique_ptr<Client> fresh = Connect(kFresh);
   EXPECT_TRUE(fresh->ListSessions().ok());
 
