@@ -8,7 +8,7 @@
 // --log_format, --log_level and --metrics_address are the event log and the Prometheus endpoint.
 // What clients may take (messages, streams, connections, sessions, memory, planning time,
 // client ids) is bounded by flags with safe defaults, each refusal naming its flag
-// (docs/security.md). SIGINT and SIGTERM drain the streams, checkpoint every agent, commit the
+// (docs/security.md). --restore_backup FILE installs a backup as --db and exits. SIGINT and SIGTERM drain the streams, checkpoint every agent, commit the
 // store and exit 0. Flags may also come from a file: --flagfile=PATH, one --flag=value per line.
 // A flag or file that is wrong is one line on stderr and exit status 2.
 #include <arpa/inet.h>
@@ -52,6 +52,7 @@
 #include "server/service/rpc_metrics.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
+#include "server/store/backup.h"
 #include "server/store/store.h"
 
 ABSL_FLAG(std::string, address, "127.0.0.1:50051", "HOST:PORT to listen on");
@@ -146,6 +147,10 @@ ABSL_FLAG(uint32_t, replicas, 1,
           "restores and serves only the sessions whose name's CRC-32 modulo --replicas is "
           "--replica_index (FAILED_PRECONDITION, WRONG_REPLICA, for the others)");
 ABSL_FLAG(uint32_t, replica_index, 0, "this daemon's place in the fleet, in [0, --replicas)");
+// Backups.
+ABSL_FLAG(std::string, restore_backup, "",
+          "install this file (written by `dynamem backup`) as --db, then exit without serving: "
+          "it must pass PRAGMA quick_check, and --db must not be open in a running daemon");
 
 namespace {
 
@@ -391,6 +396,13 @@ int main(int argc, char** argv) {
   absl::StatusOr<dynamem::ops::LogOptions> log_options = LogOptionsFromFlags();
   if (!log_options.ok()) return Refuse(log_options.status());
   dynamem::ops::ConfigureLogging(*log_options);
+
+  if (const std::string backup = absl::GetFlag(FLAGS_restore_backup); !backup.empty()) {
+    const std::string db = absl::GetFlag(FLAGS_db);
+    if (absl::Status s = dynamem::server::InstallBackup(backup, db); !s.ok()) return Fail(s);
+    std::cout << "dynamemd: " << backup << " restored as " << db << std::endl;
+    return 0;
+  }
 
   // The signals are taken by a thread of ours (sigwait), so every other thread blocks them.
   sigset_t signals;

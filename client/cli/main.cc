@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
        dynamem::RunRepair},
       {"rebalance", "move the sessions whose replica changes under a new replica list",
        dynamem::RunRebalance},
+      {"backup", "write a consistent copy of the daemon's database to a file", dynamem::RunBackup},
   };
   const std::vector<std::string> args(argv + 1, argv + argc);
   const absl::Status status = dynamem::Dispatch("dynamem", commands, args);

@@ -143,6 +143,11 @@ class Client {
   // (admin): the step of a rebalance after which it stops serving the sessions it no longer owns.
   absl::StatusOr<v1::Replica> GetReplica() const;
   absl::StatusOr<v1::Replica> SetReplica(const v1::Replica& replica) const;
+  // Writes a consistent copy of the daemon's whole database (BackupDatabase) to the file `path`,
+  // checked against the stream's trailer (its size and XXH3-64: DATA_LOSS naming the file when
+  // they differ), and durable when it returns (DurableFile: `path` is the complete copy or
+  // untouched). Needs the admin role on every session. Returns the trailer.
+  absl::StatusOr<v1::BackupTrailer> Backup(const std::string& path) const;
 
   // Opens the Control stream of `session` for a control loop (see ControlLoop).
   // INVALID_ARGUMENT for invalid options. With options.first_step 0 it first asks GetClient

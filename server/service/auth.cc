@@ -47,6 +47,7 @@ constexpr MethodInfo kMethods[kMethodCount] = {
     {"RepairSession", Role::kAdmin},
     {"GetReplica", Role::kRead},
     {"SetReplica", Role::kAdmin},
+    {"BackupDatabase", Role::kAdmin},
 };
 
 TokenRules::Digest Sha256(absl::string_view text) {

@@ -50,8 +50,9 @@ enum class Method {
   kRepairSession,
   kGetReplica,
   kSetReplica,
+  kBackupDatabase,
 };
-inline constexpr int kMethodCount = 21;
+inline constexpr int kMethodCount = 22;
 absl::string_view MethodName(Method method);
 Role RequiredRole(Method method);
 

@@ -180,6 +180,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   grpc::ServerUnaryReactor* GetServerInfo(grpc::CallbackServerContext* context,
                                           const v1::GetServerInfoRequest* request,
                                           v1::ServerInfo* response) override;
+  grpc::ServerWriteReactor<v1::BackupDatabaseResponse>* BackupDatabase(
+      grpc::CallbackServerContext* context, const v1::BackupDatabaseRequest* request) override;
 
  private:
   SessionManager* const manager_;

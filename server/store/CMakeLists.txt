@@ -4,7 +4,7 @@
 # marks file (log_marks.h).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
-add_library(dynamem_store STATIC log_marks.cc schema.cc sqlite.cc store.cc)
+add_library(dynamem_store STATIC backup.cc log_marks.cc schema.cc sqlite.cc store.cc)
 target_link_libraries(dynamem_store
   PUBLIC absl::status absl::statusor absl::strings absl::synchronization absl::time
          absl::function_ref absl::random_random absl::btree

@@ -169,6 +169,8 @@ class Store {
   // meanwhile. The findings, in table order; empty when all is sound. Errors are those of
   // reading (a file SQLite cannot read at all is a finding, not an error).
   absl::StatusOr<std::vector<Finding>> Check();
+  // The database file (StoreOptions.path).
+  const std::string& path() const { return options_.path; }
 
   // Sessions. CreateSession: INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one
   // or on a request_id (non-empty) that a session has already. The same request_id argument of

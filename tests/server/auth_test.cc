@@ -46,6 +46,7 @@ constexpr char kWriter[] = "write-token-0123456789";
 constexpr char kReader[] = "read-token-0123456789";
 constexpr char kLab[] = "lab-token-0123456789";  // write on lab-*, read on shared
 constexpr char kUnknown[] = "unknown-token-0123456789";
+constexpr char kLabAdmin[] = "labadmin-token-0123456789";  // admin on lab-* only
 
 constexpr char kTokens[] =
     "# the test's tokens\n"
@@ -54,7 +55,8 @@ constexpr char kTokens[] =
     "write-token-0123456789 write\n"
     "read-token-0123456789  read\n"
     "lab-token-0123456789 write lab-*\n"
-    "lab-token-0123456789 read shared,sh?red2\n";
+    "lab-token-0123456789 read shared,sh?red2\n"
+    "labadmin-token-0123456789 admin lab-*\n";
 
 void Write(const std::string& path, const std::string& text) {
   std::ofstream file(path, std::ios::trunc);
@@ -235,6 +237,10 @@ const Rpc kRpcs[] = {
      [](const Client& c, const std::string& r, const std::string& dir) {
        return CodeOf(c.Import(dir + "/in.dynamem", "imported-" + r));
      }},
+    {"BackupDatabase",
+     [](const Client& c, const std::string& r, const std::string& dir) {
+       return CodeOf(c.Backup(dir + "/backup-" + r + ".db"));
+     }},
     {"RestoreSnapshot",
      [](const Client& c, const std::string& r, const std::string&) {
        return CodeOf(c.RestoreSnapshot("snap-" + r, "restored-" + r));
@@ -285,6 +291,7 @@ const Row kTable[] = {
     {"CreateSnapshot", kUnauth, kUnauth, kDenied, kOk, kOk},
     {"ExportSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"ImportSession", kUnauth, kUnauth, kDenied, kDenied, kOk},
+    {"BackupDatabase", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"RestoreSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     {"DeleteSnapshot", kUnauth, kUnauth, kDenied, kDenied, kOk},
     // Admin passes the check: the session is sound, so there is nothing to repair.
@@ -328,6 +335,19 @@ TEST_F(AuthTest, EveryRpcForEveryRoleGivesTheCodeOfTheTable) {
       EXPECT_EQ(kRpcs[i].call(*client, role, dir_), expected) << row.rpc << " as " << role;
     }
   }
+}
+
+// A backup holds every session: the admin role on some of them is not enough.
+TEST_F(AuthTest, ABackupNeedsTheAdminRoleOnEverySession) {
+  Start();
+  const std::unique_ptr<Client> lab_admin = Connect(kLabAdmin);
+  ASSERT_NE(lab_admin, nullptr);
+  const absl::Status denied = lab_admin->Backup(dir_ + "/backup.db").status();
+  EXPECT_EQ(denied.code(), absl::StatusCode::kPermissionDenied) << denied;
+  EXPECT_EQ(ReasonOf(denied), reason::kRoleRequired);
+  EXPECT_THAT(std::string(denied.message()), HasSubstr("'admin' on every session"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/backup.db"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/backup.db.tmp"));
 }
 
 TEST_F(AuthTest, RefusalsSayWhyWithAReason) {
