@@ -163,7 +163,9 @@ absl::Status InstallBackup(const std::string& backup, const std::string& db_path
     std::remove(staged.c_str());
     return s;
   }
-  for (const std::string& stale : {db_path + "-wal", db_path + "-shm"}) {
+  // The replaced database's acknowledged log sizes (log_marks.h) do not describe the backup:
+  // kept, they would read as commits the backup lost.
+  for (const std::string& stale : {db_path + "-wal", db_path + "-shm", db_path + ".marks"}) {
     if (std::remove(stale.c_str()) != 0 && errno != ENOENT) return ErrnoError("removing", stale);
   }
   if (std::rename(staged.c_str(), db_path.c_str()) != 0) {
