@@ -27,13 +27,9 @@ add_dependencies(service_test dynamemd)
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server SQLite::SQLite3)
 
-# Tokens, roles, session patterns and TLS: the token file's rules in process, then every RPC
-# against every kind of caller through the real daemon over TLS (certificates made with the
-# openssl command at test time).
+# Tokens, roles and session patterns: the token file's rules in process (every RPC through the
+# real daemon over TLS is tests/client/auth_test.cc).
 dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)
-dynamem_test(auth_test SOURCES server/auth_test.cc LIBS dynamem_commands dynamem_client)
-target_compile_definitions(auth_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
-add_dependencies(auth_test dynamemd dynamem)
 
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.

@@ -34,3 +34,9 @@ foreach(test remote_train_test remote_cli_test client_library_test)
     add_dependencies(${test} dynamemd)
   endif()
 endforeach()
+# Tokens, roles and TLS end to end: every RPC against every kind of caller through the client
+# library, the CLI and the real daemon over TLS (certificates made with the openssl command at
+# test time).
+dynamem_test(auth_test SOURCES auth_test.cc LIBS dynamem_commands dynamem_client)
+target_compile_definitions(auth_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(auth_test dynamemd dynamem)
