@@ -66,10 +66,11 @@
 #include "bench/sqlite_reference.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
+#include "proto/convert/admin.h"
+#include "proto/convert/session_calls.h"
+#include "proto/convert/transitions.h"
 #include "server/service/dynamem_service.h"
-#include "server/service/session_proto.h"
 #include "server/session/session_manager.h"
-#include "server/session/transition_proto.h"
 #include "server/store/store.h"
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/pendulum_sessions.h"
@@ -537,7 +538,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
   // The same steps without gRPC: straight into the session (the answer, then the learning and
   // the store's append, as the Control handler does), to tell the daemon's own cost from the
   // transport's.
-  absl::StatusOr<std::shared_ptr<Session>> session = server->manager->Find(Ref("ps"));
+  absl::StatusOr<std::shared_ptr<Session>> session = server->manager->Find(FromProto(Ref("ps")));
   Check(session.status(), "Find");
   PendulumLoop direct(
       [&](const v1::ControlRequest& request, v1::ControlResponse* response) {
@@ -763,7 +764,7 @@ void Restart(const std::string& dir) {
       v1::CreateSessionRequest request;
       request.set_name("big");
       *request.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING, 0);
-      absl::StatusOr<std::shared_ptr<Session>> session = manager->Create(request);
+      absl::StatusOr<std::shared_ptr<Session>> session = manager->Create(FromProto(request));
       Check(session.status(), "Create");
       id = (*session)->id();
     }

@@ -29,6 +29,7 @@ target_link_libraries(dynamem_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
 # dynamem_wire: the one translation between the API's messages and the domain types of core/
 # and of the daemon, used by server/ and client/. Links core and the generated messages only.
-add_library(dynamem_wire STATIC convert/options.cc convert/predictions.cc convert/status_details.cc)
+add_library(dynamem_wire STATIC convert/admin.cc convert/options.cc convert/predictions.cc
+  convert/session_calls.cc convert/status_details.cc convert/transitions.cc)
 target_link_libraries(dynamem_wire PUBLIC dynamem_core dynamem_proto absl::status absl::strings
   absl::time absl::flat_hash_set)

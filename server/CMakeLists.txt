@@ -9,7 +9,7 @@ add_library(dynamem_server STATIC
   service/auth.cc
   service/tls.cc
   service/dynamem_service.cc
-  service/session_proto.cc
+  service/session_stream.cc
   service/learner.cc)
 # libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of
 # the tokens (service/auth.cc), and the certificate checks of dynamemd's --tls_* flags.

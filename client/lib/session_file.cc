@@ -135,7 +135,7 @@ absl::StatusOr<bool> SessionFileReader::Next(v1::SessionChunk* chunk) {
     }
     return false;
   }
-  if (!chunk->has_transitions()) {
+  if (chunk->has_header()) {
     return absl::DataLossError(
         absl::StrCat(path_, ": a second header after ", transitions_, " transitions"));
   }

@@ -4,9 +4,10 @@
 //   bytes 0-7    magic "DYNAMEM\0"
 //   bytes 8-11   the file format's version, unsigned 32-bit little-endian: 1
 //   then         v1::SessionChunk messages, each preceded by its size as a varint (protobuf's
-//                length-delimited form): first a SessionHeader, then TransitionBatches holding
-//                header.logged_transitions transitions in all, in memory order; then the end of
-//                file.
+//                length-delimited form): first a SessionHeader, then the agent state's parts
+//                when the header announces them (agent_state_size), then TransitionBatches
+//                holding header.logged_transitions transitions in all, in memory order; then the
+//                end of file.
 //
 // SessionFileWriter writes "<path>.tmp" and renames it to `path` on Commit, so a failed export
 // leaves no partial file; SessionFileReader checks the magic, the version, that the header

@@ -588,6 +588,14 @@ absl::Status WriteAgent(const AgentConfig& config, v1::AgentOptions* agent) {
 
 }  // namespace
 
+absl::StatusOr<SessionConfig> ConfigFromStoredOptions(absl::string_view bytes) {
+  v1::SessionOptions options;
+  if (!options.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    return absl::DataLossError("the stored options do not parse as dynamem.v1.SessionOptions");
+  }
+  return FromProto(options);
+}
+
 absl::Status CheckName(absl::string_view name, absl::string_view field) {
   if (name.empty() || name.size() > kMaxNameBytes) {
     return Invalid(field,

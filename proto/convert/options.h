@@ -12,6 +12,7 @@
 #include "absl/strings/string_view.h"
 #include "core/rl/remote_task.h"
 #include "dynamem/v1/dynamem.pb.h"
+#include "proto/convert/stored_options.h"  // CheckName
 
 namespace dynamem {
 
@@ -25,10 +26,6 @@ absl::StatusOr<SessionConfig> FromProto(const v1::SessionOptions& options);
 // INVALID_ARGUMENT for what the API cannot express: a known-reward model, dyna-exact (the
 // server has no simulator), a negative planning budget, td.seed other than q.seed + 2.
 absl::StatusOr<v1::SessionOptions> ToProto(const SessionConfig& config);
-
-// A name (of a session, a snapshot, a client) or a request id: 1 to 128 bytes of printable ASCII
-// without spaces. INVALID_ARGUMENT naming `field` otherwise.
-absl::Status CheckName(absl::string_view name, absl::string_view field);
 
 }  // namespace dynamem
 

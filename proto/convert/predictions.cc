@@ -58,4 +58,63 @@ void ToProto(const Prediction& state, int action, absl::Span<const std::string> 
   out->set_k(p.k());
 }
 
+Verdict FromProto(v1::Verdict verdict) {
+  switch (verdict) {
+    case v1::VERDICT_ACCEPTED:
+      return Verdict::kAccepted;
+    case v1::VERDICT_INTERVAL_TOO_WIDE:
+      return Verdict::kIntervalTooWide;
+    default:
+      return Verdict::kNoAnswer;
+  }
+}
+
+namespace {
+
+// The output that ToProto names `name`: a state dimension, or the reward after them; -1: none.
+int OutputNamed(absl::string_view name, absl::Span<const std::string> state_names) {
+  if (name.empty()) return -1;
+  const int state_dim = static_cast<int>(state_names.size());
+  if (name == "reward") return state_dim;
+  for (int i = 0; i < state_dim; ++i) {
+    if (name == state_names[i] || name == absl::StrCat("state[", i, "]")) return i;
+  }
+  return -1;
+}
+
+}  // namespace
+
+Prediction FromProto(const v1::Prediction& in, bool is_forward,
+                     absl::Span<const std::string> state_names) {
+  Prediction p;
+  p.verdict = FromProto(in.verdict());
+  p.reason = in.reason();
+  p.failed_output = OutputNamed(in.failed_output(), state_names);
+  if (!in.next_state().empty()) {
+    p.mean.assign(in.next_state().begin(), in.next_state().end());
+    p.interval.assign(in.next_state_interval().begin(), in.next_state_interval().end());
+    if (is_forward) {
+      p.mean.push_back(in.reward());
+      p.interval.push_back(in.reward_interval());
+    }
+  }
+  p.k = static_cast<int>(in.k());
+  p.dof = static_cast<int>(in.dof());
+  p.outliers.assign(in.outliers(), SampleId{0});
+  return p;
+}
+
+Prediction FromProto(const v1::LeadIn& in, absl::Span<const std::string> state_names, int* action) {
+  v1::Prediction p;
+  p.set_verdict(in.verdict());
+  p.set_accepted(in.accepted());
+  p.set_reason(in.reason());
+  p.set_failed_output(in.failed_output());
+  *p.mutable_next_state() = in.state();
+  *p.mutable_next_state_interval() = in.state_interval();
+  p.set_k(in.k());
+  *action = in.action();
+  return FromProto(p, /*is_forward=*/false, state_names);
+}
+
 }  // namespace dynamem

@@ -1,5 +1,7 @@
-// A session model's answers as the API's messages: core's Prediction (a forward answer or a
-// lead-in state) as dynamem.v1.Prediction and dynamem.v1.LeadIn. Pure functions, thread-safe.
+// A session model's answers to and from the API's messages: core's Prediction (a forward answer
+// or a lead-in state) as dynamem.v1.Prediction and dynamem.v1.LeadIn. The API carries the number
+// of outliers, not their ids nor the neighbours': FromProto leaves `neighbors` empty and gives
+// `outliers` that many entries of id 0. Pure functions, thread-safe.
 #ifndef DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
 #define DYNAMEM_PROTO_CONVERT_PREDICTIONS_H_
 
@@ -22,6 +24,13 @@ void ToProto(const Prediction& state, int action, absl::Span<const std::string> 
              v1::LeadIn* out);
 
 v1::Verdict ToProto(Verdict verdict);
+
+// The inverses: `state_names` as for ToProto (a failed_output that names no output is -1).
+Prediction FromProto(const v1::Prediction& in, bool is_forward,
+                     absl::Span<const std::string> state_names);
+// The lead-in state, and its action in `*action`.
+Prediction FromProto(const v1::LeadIn& in, absl::Span<const std::string> state_names, int* action);
+Verdict FromProto(v1::Verdict verdict);
 
 }  // namespace dynamem
 

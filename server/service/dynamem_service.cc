@@ -11,11 +11,14 @@
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
-#include "proto/convert/options.h"
+#include "proto/convert/admin.h"
 #include "proto/convert/predictions.h"
+#include "proto/convert/session_calls.h"
 #include "proto/convert/session_metadata.h"
+#include "proto/convert/stored_options.h"
+#include "proto/convert/transitions.h"
 #include "server/service/grpc_status.h"
-#include "server/service/session_proto.h"
+#include "server/service/session_stream.h"
 
 namespace dynamem::server {
 namespace {
@@ -78,14 +81,14 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
   return Unary(service, context, request, {method, {request.session()}, ""},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session =
-                     service->manager().Find(request.session());
+                     service->manager().Find(FromProto(request.session()));
                  if (!session.ok()) return session.status();
                  return handler(**session);
                });
 }
 
 const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
-const std::string& Name(const v1::Snapshot& snapshot) { return snapshot.name(); }
+const std::string& Name(const SnapshotInfo& snapshot) { return snapshot.name; }
 
 // A page of `items` (sorted by name) after `page_token`: what a List call answers. The token is
 // the last name of the previous page, base64-encoded (opaque to clients).
@@ -205,7 +208,7 @@ class ControlReactor final
         return End(ToGrpcStatus(s));
       }
       absl::StatusOr<std::shared_ptr<Session>> session =
-          service_->manager().Find(request_.session());
+          service_->manager().Find(FromProto(request_.session()));
       if (!session.ok()) return End(ToGrpcStatus(session.status()));
       absl::StatusOr<std::string> key = ClientKey("c:", request_.client_id());
       if (!key.ok()) return End(ToGrpcStatus(key.status()));
@@ -284,12 +287,13 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         return StopReading(s);
       }
       absl::StatusOr<std::shared_ptr<Session>> session =
-          service_->manager().Find(request_.session());
+          service_->manager().Find(FromProto(request_.session()));
       if (!session.ok()) return StopReading(session.status());
       session_ = *std::move(session);
     } else if (!Names(request_.session(), *session_)) {
       // An unset or unknown ref fails as in a first batch; another session is a switch.
-      absl::StatusOr<std::shared_ptr<Session>> other = service_->manager().Find(request_.session());
+      absl::StatusOr<std::shared_ptr<Session>> other =
+          service_->manager().Find(FromProto(request_.session()));
       if (!other.ok()) return StopReading(other.status());
       return StopReading(absl::InvalidArgumentError(
           "session: a stream feeds the session of its first batch only"));
@@ -312,7 +316,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     }
     const uint64_t sequence = request_.sequence();
     absl::Status s = session_->Ingest(
-        *key, sequence, FromProto(request_),
+        *key, sequence, FromProto(request_.transitions()),
         [this, sequence](absl::Status status, uint64_t stored) {
           OnDurable(sequence, std::move(status), stored);
         },
@@ -414,6 +418,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   absl::Status error_ ABSL_GUARDED_BY(mu_);
 };
 
+// The session's chunks one write at a time (ExportStream): the log is read from the store a
+// batch at a time as the client takes them, so a slow client holds one batch.
 class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
  public:
   ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
@@ -428,14 +434,13 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
       Finish(ToGrpcStatus(s));
       return;
     }
-    absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
-      chunks_.push_back(c);
-      return absl::OkStatus();
-    });
-    if (!s.ok()) {
-      Finish(ToGrpcStatus(s));
+    absl::StatusOr<std::unique_ptr<ExportStream>> stream =
+        ExportStream::Begin(service->manager(), FromProto(request.session()));
+    if (!stream.ok()) {
+      Finish(ToGrpcStatus(stream.status()));
       return;
     }
+    stream_ = *std::move(stream);
     Next();
   }
   void OnWriteDone(bool ok) override {
@@ -446,19 +451,29 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
 
  private:
   void Next() {
-    if (next_ == chunks_.size()) return Finish(grpc::Status::OK);
-    StartWrite(&chunks_[next_++]);
+    chunk_.Clear();
+    absl::StatusOr<bool> more = stream_->Next(&chunk_);
+    if (!more.ok()) return Finish(ToGrpcStatus(more.status()));
+    if (!*more) return Finish(grpc::Status::OK);
+    StartWrite(&chunk_);
   }
   DynamemService::InFlight in_flight_;
-  std::vector<v1::SessionChunk> chunks_;
-  size_t next_ = 0;
+  std::unique_ptr<ExportStream> stream_;
+  v1::SessionChunk chunk_;
 };
 
+// Each chunk checked and taken as it comes (ImportStream); the session is made once the client
+// half-closes. A cancelled or refused import stores nothing, and what it held goes with the
+// reactor.
 class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
  public:
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
-      : service_(service), in_flight_(service), context_(context), response_(response) {
+      : service_(service),
+        in_flight_(service),
+        context_(context),
+        response_(response),
+        import_(&service->manager()) {
     if (RefusedAtShutdown(*service_, this) ||
         RefusedCaller(*service_, *context_, {Method::kImportSession, {}, ""}, this)) {
       return;
@@ -467,13 +482,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   }
   void OnReadDone(bool ok) override {
     if (ok) {
-      // The chunks are kept until the stream ends (the session is made of all of them at once):
-      // a stream longer than its header says is refused as soon as it is, not read on.
-      if (chunks_.empty() != chunk_.has_header()) {
-        return Finish(
-            ToGrpcStatus(InvalidField("header", "must be in the first chunk, and only in it")));
-      }
-      if (chunk_.has_header()) {
+      // A stream longer than its header says is refused as soon as it is, not read on.
+      if (chunk_.has_header() && !import_.has_header()) {
         if (absl::StatusOr<Caller> c = service_->Authorize(
                 *context_, {Method::kImportSession, {Named(chunk_.header().name())}, ""});
             !c.ok()) {
@@ -483,16 +493,9 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
           return Finish(ToGrpcStatus(s));
         }
       }
-      if (chunk_.has_transitions()) {
-        received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
-        if (received_ > chunks_[0].header().logged_transitions()) {
-          return Finish(ToGrpcStatus(
-              InvalidField("header.logged_transitions",
-                           absl::StrCat("is ", chunks_[0].header().logged_transitions(),
-                                        " but the stream holds more transitions"))));
-        }
+      if (absl::Status s = import_.Add(std::move(chunk_)); !s.ok()) {
+        return Finish(ToGrpcStatus(s));
       }
-      chunks_.push_back(std::move(chunk_));
       chunk_.Clear();
       StartRead(&chunk_);
       return;
@@ -502,10 +505,9 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
     if (context_->IsCancelled()) {
       return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the import was cancelled"));
     }
-    absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Import(chunks_);
+    absl::StatusOr<std::shared_ptr<Session>> session = import_.Finish();
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
-    *response_ = ToProto(**session);
-    Finish(grpc::Status::OK);
+    Finish(ToGrpcStatus(ToProto((*session)->info(), response_)));
   }
   void OnDone() override { delete this; }
 
@@ -515,8 +517,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   grpc::CallbackServerContext* const context_;
   v1::Session* const response_;
   v1::SessionChunk chunk_;
-  std::vector<v1::SessionChunk> chunks_;
-  uint64_t received_ = 0;  // transitions in chunks_
+  ImportStream import_;
 };
 
 }  // namespace
@@ -549,7 +550,7 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     if (ref.ref_case() == v1::SessionRef::kId) {
       // An id names no session to match: the session's own name does (NOT_FOUND says nothing
       // of any name).
-      absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(ref);
+      absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(FromProto(ref));
       if (!session.ok()) return session.status();
       name = (*session)->name();
     }
@@ -557,11 +558,11 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     if (!name.empty() && !caller->May(role, name)) return Denied(access.method, name);
   }
   if (!access.snapshot.empty()) {
-    absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+    absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
-    for (const v1::Snapshot& s : *snapshots) {
-      if (s.name() == access.snapshot && !caller->May(role, s.session_name())) {
-        return Denied(access.method, s.session_name());
+    for (const SnapshotInfo& s : *snapshots) {
+      if (s.name == access.snapshot && !caller->May(role, s.session_name)) {
+        return Denied(access.method, s.session_name);
       }
     }
   }
@@ -579,20 +580,18 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
                                                         v1::Session* response) {
   return Unary(this, context, *request, {Method::kCreateSession, {Named(request->name())}, ""},
                [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Create(FromProto(*request));
                  if (!session.ok()) return session.status();
-                 *response = ToProto(**session);
-                 return absl::OkStatus();
+                 return ToProto((*session)->info(), response);
                });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return UnaryOnSession(this, context, *request, Method::kGetSession, [&](Session& session) {
-    *response = ToProto(session);
-    return absl::OkStatus();
-  });
+  return UnaryOnSession(this, context, *request, Method::kGetSession,
+                        [&](Session& session) { return ToProto(session.info(), response); });
 }
 
 grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
@@ -604,11 +603,14 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                  for (std::shared_ptr<Session>& s : manager_->List()) {
                    if (caller.May(Role::kRead, s->name())) readable.push_back(std::move(s));
                  }
-                 return Page(readable, request->page_size(), request->page_token(),
-                             response->mutable_next_page_token(),
-                             [&](const std::shared_ptr<Session>& s) {
-                               *response->add_sessions() = ToProto(*s);
-                             });
+                 absl::Status converted;
+                 absl::Status paged = Page(
+                     readable, request->page_size(), request->page_token(),
+                     response->mutable_next_page_token(), [&](const std::shared_ptr<Session>& s) {
+                       absl::Status c = ToProto(s->info(), response->add_sessions());
+                       if (converted.ok()) converted = std::move(c);
+                     });
+                 return paged.ok() ? converted : paged;
                });
 }
 
@@ -616,7 +618,7 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerCont
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSession, {request->session()}, ""},
-               [&](const Caller&) { return manager_->Delete(request->session()); });
+               [&](const Caller&) { return manager_->Delete(FromProto(request->session())); });
 }
 
 grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>* DynamemService::Control(
@@ -646,16 +648,17 @@ grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* conte
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return UnaryOnSession(
-      this, context, *request, Method::kPredict, [&](Session& session) -> absl::Status {
-        absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(*request));
-        if (!predictions.ok()) return predictions.status();
-        for (const Prediction& p : *predictions) {
-          dynamem::ToProto(p, /*is_forward=*/true, session.state_names(),
-                           response->add_predictions());
-        }
-        return absl::OkStatus();
-      });
+  return UnaryOnSession(this, context, *request, Method::kPredict,
+                        [&](Session& session) -> absl::Status {
+                          absl::StatusOr<std::vector<Prediction>> predictions =
+                              session.Predict(FromProto(request->queries()));
+                          if (!predictions.ok()) return predictions.status();
+                          for (const Prediction& p : *predictions) {
+                            dynamem::ToProto(p, /*is_forward=*/true, session.state_names(),
+                                             response->add_predictions());
+                          }
+                          return absl::OkStatus();
+                        });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
@@ -706,9 +709,10 @@ grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerCon
                                                          v1::Snapshot* response) {
   return Unary(this, context, *request, {Method::kCreateSnapshot, {request->session()}, ""},
                [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
+                 absl::StatusOr<SnapshotInfo> snapshot =
+                     manager_->CreateSnapshot(FromProto(*request));
                  if (!snapshot.ok()) return snapshot.status();
-                 *response = *std::move(snapshot);
+                 ToProto(*snapshot, response);
                  return absl::OkStatus();
                });
 }
@@ -718,15 +722,15 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
                                                         v1::ListSnapshotsResponse* response) {
   return Unary(this, context, *request, {Method::kListSnapshots, {}, ""},
                [&](const Caller& caller) -> absl::Status {
-                 absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+                 absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager_->ListSnapshots();
                  if (!snapshots.ok()) return snapshots.status();
-                 std::vector<v1::Snapshot> readable;
-                 for (v1::Snapshot& s : *snapshots) {
-                   if (caller.May(Role::kRead, s.session_name())) readable.push_back(std::move(s));
+                 std::vector<SnapshotInfo> readable;
+                 for (SnapshotInfo& s : *snapshots) {
+                   if (caller.May(Role::kRead, s.session_name)) readable.push_back(std::move(s));
                  }
                  return Page(readable, request->page_size(), request->page_token(),
                              response->mutable_next_page_token(),
-                             [&](const v1::Snapshot& s) { *response->add_snapshots() = s; });
+                             [&](const SnapshotInfo& s) { ToProto(s, response->add_snapshots()); });
                });
 }
 
@@ -737,10 +741,9 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
                {Method::kRestoreSnapshot, {RestoreTarget(*request)}, request->snapshot()},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->RestoreSnapshot(*request);
+                     manager_->RestoreSnapshot(FromProto(*request));
                  if (!session.ok()) return session.status();
-                 *response = ToProto(**session);
-                 return absl::OkStatus();
+                 return ToProto((*session)->info(), response);
                });
 }
 
@@ -748,7 +751,7 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerCon
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSnapshot, {}, request->snapshot()},
-               [&](const Caller&) { return manager_->DeleteSnapshot(*request); });
+               [&](const Caller&) { return manager_->DeleteSnapshot(request->snapshot()); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(

@@ -10,8 +10,8 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/rl/model_based_agent.h"
-#include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
+#include "proto/convert/stored_options.h"
 
 namespace dynamem::server {
 namespace {
@@ -37,9 +37,8 @@ constexpr uint64_t kMaxNumber = uint64_t{std::numeric_limits<int64_t>::max()};
 }  // namespace
 
 absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& record,
-                                                         const v1::SessionOptions& options,
                                                          Store* store) {
-  absl::StatusOr<SessionConfig> config = dynamem::FromProto(options);
+  absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(record.options);
   if (!config.ok()) return config.status();
   auto task = std::make_unique<RemoteTask>(config->task);
   std::unique_ptr<TdAgent> agent;
@@ -60,20 +59,19 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& re
     }
     own_model = *std::move(model);
   }
-  return std::unique_ptr<Session>(new Session(record, options, std::move(config->task.names),
+  return std::unique_ptr<Session>(new Session(record, std::move(config->task.names),
                                               std::move(task), std::move(agent),
                                               std::move(own_model), store));
 }
 
-Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
-                 std::vector<std::string> state_names, std::unique_ptr<RemoteTask> task,
-                 std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model,
-                 Store* store)
+Session::Session(const SessionRecord& record, std::vector<std::string> state_names,
+                 std::unique_ptr<RemoteTask> task, std::unique_ptr<TdAgent> agent,
+                 std::unique_ptr<LearnedModel> own_model, Store* store)
     : id_(record.id),
       name_(record.name),
       created_unix_micros_(record.created_unix_micros),
       request_id_(record.request_id),
-      options_(options),
+      options_(record.options),
       state_names_(std::move(state_names)),
       task_(std::move(task)),
       store_(store),
@@ -89,6 +87,10 @@ Session::Session(const SessionRecord& record, const v1::SessionOptions& options,
     model_ = &static_cast<LearnedModel&>(static_cast<ModelBasedAgent&>(*agent_).mutable_model());
   }
   values_.resize(task_->num_actions());
+}
+
+SessionInfo Session::info() const {
+  return {static_cast<uint64_t>(id_), name_, options_, created_unix_micros_};
 }
 
 void Session::Adopt(const SessionRecord& record) {

@@ -48,7 +48,7 @@
 #include "core/rl/learned_model.h"
 #include "core/rl/remote_task.h"
 #include "core/rl/td_agent.h"
-#include "dynamem/v1/dynamem.pb.h"
+#include "server/session/manager_calls.h"
 #include "server/session/session_calls.h"
 #include "server/store/store.h"
 
@@ -56,10 +56,10 @@ namespace dynamem::server {
 
 class Session {
  public:
-  // INVALID_ARGUMENT (the field under "options.") when the options are invalid.
-  static absl::StatusOr<std::unique_ptr<Session>> Create(const SessionRecord& record,
-                                                         const v1::SessionOptions& options,
-                                                         Store* store);
+  // A session of `record`, its options being record.options (the serialized
+  // dynamem.v1.SessionOptions, decoded by proto/convert/stored_options.h): INVALID_ARGUMENT
+  // (the field under "options.") when they are invalid, DATA_LOSS when they do not parse.
+  static absl::StatusOr<std::unique_ptr<Session>> Create(const SessionRecord& record, Store* store);
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
 
@@ -72,8 +72,11 @@ class Session {
   const std::string& name() const { return name_; }
   // The request_id of the call that created or restored the session (empty: none).
   const std::string& request_id() const { return request_id_; }
-  const v1::SessionOptions& options() const { return options_; }
+  // The serialized dynamem.v1.SessionOptions it was made of.
+  const std::string& options() const { return options_; }
   int64_t created_unix_micros() const { return created_unix_micros_; }
+  // Its id, name, options and creation time, as the API shows a session.
+  SessionInfo info() const;
 
   // Rebuilding after a restart or from a snapshot: `read_log` calls its argument with every
   // stored transition in log order (as Store::ReadLog does), and the model stores each one (the
@@ -206,9 +209,9 @@ class Session {
     absl::Status error;
   };
 
-  Session(const SessionRecord& record, const v1::SessionOptions& options,
-          std::vector<std::string> state_names, std::unique_ptr<RemoteTask> task,
-          std::unique_ptr<TdAgent> agent, std::unique_ptr<LearnedModel> own_model, Store* store);
+  Session(const SessionRecord& record, std::vector<std::string> state_names,
+          std::unique_ptr<RemoteTask> task, std::unique_ptr<TdAgent> agent,
+          std::unique_ptr<LearnedModel> own_model, Store* store);
   absl::Status CheckOpen() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // CheckOpen, and no append of the session failed (see the file comment).
   absl::Status CheckWritable() const ABSL_SHARED_LOCKS_REQUIRED(mu_);
@@ -246,7 +249,7 @@ class Session {
   const std::string name_;
   int64_t created_unix_micros_;
   std::string request_id_;  // set once more by Adopt, like id_
-  const v1::SessionOptions options_;
+  const std::string options_;
   const std::vector<std::string> state_names_;
   const std::unique_ptr<const RemoteTask> task_;
   Store* const store_;

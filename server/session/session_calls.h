@@ -1,5 +1,5 @@
-// The arguments and answers of a Session's calls in the daemon's own terms; server/service/
-// converts them from and to the API's messages (session_proto.h there). Plain values.
+// The arguments and answers of a Session's calls in the daemon's own terms; dynamem_wire
+// converts them from and to the API's messages (proto/convert/session_calls.h). Plain values.
 #ifndef DYNAMEM_SERVER_SESSION_SESSION_CALLS_H_
 #define DYNAMEM_SERVER_SESSION_SESSION_CALLS_H_
 
@@ -19,6 +19,11 @@ struct ControlStep {
   double reward = 0.0;
   std::vector<double> previous_state;
   int previous_action = 0;
+  friend bool operator==(const ControlStep& a, const ControlStep& b) {
+    return a.step == b.step && a.state == b.state && a.episode_start == b.episode_start &&
+           a.terminal == b.terminal && a.truncated == b.truncated && a.reward == b.reward &&
+           a.previous_state == b.previous_state && a.previous_action == b.previous_action;
+  }
 };
 
 struct ControlAnswer {
@@ -28,17 +33,27 @@ struct ControlAnswer {
   uint32_t model_updates = 0;
   uint32_t model_discarded = 0;
   uint64_t durable_step = 0;  // the client's highest committed step
+  friend bool operator==(const ControlAnswer& a, const ControlAnswer& b) {
+    return a.step == b.step && a.action == b.action && a.model_updates == b.model_updates &&
+           a.model_discarded == b.model_discarded && a.durable_step == b.durable_step;
+  }
 };
 
 struct ActAnswer {
   int action = -1;
   std::vector<double> q_values;  // one per action
+  friend bool operator==(const ActAnswer& a, const ActAnswer& b) {
+    return a.action == b.action && a.q_values == b.q_values;
+  }
 };
 
 // A forward query of the session's model: the state and an index into its actions.
 struct PredictQuery {
   std::vector<double> state;
   int action = 0;
+  friend bool operator==(const PredictQuery& a, const PredictQuery& b) {
+    return a.state == b.state && a.action == b.action;
+  }
 };
 
 // The session's counters (dynamem.v1.Stats documents each); the agent's are 0 without one.
@@ -56,6 +71,15 @@ struct SessionStats {
   double max_step_us = 0.0;
   double epsilon = 0.0;
   int64_t last_checkpoint_unix_micros = 0;
+  friend bool operator==(const SessionStats& a, const SessionStats& b) {
+    return a.memory_samples == b.memory_samples && a.repeats == b.repeats &&
+           a.logged_transitions == b.logged_transitions && a.steps == b.steps &&
+           a.episodes == b.episodes && a.ingested == b.ingested &&
+           a.real_updates == b.real_updates && a.model_updates == b.model_updates &&
+           a.discarded == b.discarded && a.mean_step_us == b.mean_step_us &&
+           a.max_step_us == b.max_step_us && a.epsilon == b.epsilon &&
+           a.last_checkpoint_unix_micros == b.last_checkpoint_unix_micros;
+  }
 };
 
 }  // namespace dynamem::server

@@ -1,14 +1,16 @@
 #include "server/session/session_manager.h"
 
 #include <algorithm>
+#include <map>
+#include <string>
 #include <utility>
 
 #include "absl/container/flat_hash_set.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
-#include "proto/convert/options.h"
 #include "proto/convert/status_details.h"
-#include "server/session/transition_proto.h"
+#include "proto/convert/stored_options.h"
 
 namespace dynamem::server {
 namespace {
@@ -21,14 +23,37 @@ absl::Status SnapshotError(absl::Status status) {
   return WithReason(Prefixed("snapshot: ", status), reason::kSnapshotNotFound);
 }
 
-v1::Snapshot ToProto(const SnapshotRecord& r) {
-  v1::Snapshot s;
-  s.set_id(static_cast<uint64_t>(r.id));
-  s.set_name(r.name);
-  s.set_session_name(r.session_name);
-  s.set_logged_transitions(static_cast<uint64_t>(r.log_size));
-  s.set_created_unix_micros(r.created_unix_micros);
-  return s;
+SnapshotInfo InfoOf(const SnapshotRecord& r) {
+  return {static_cast<uint64_t>(r.id), r.name, r.session_name, static_cast<uint64_t>(r.log_size),
+          r.created_unix_micros};
+}
+
+// The store keys a client's numbering "c:" + client_id for its Control steps and "i:" +
+// client_id for its Ingest batches.
+std::vector<ClientMark> MarksOf(const ClientWatermarks& watermarks) {
+  std::map<std::string, ClientMark> by_client;
+  for (const auto& [key, seq] : watermarks) {
+    ClientMark& mark = by_client[key.substr(2)];
+    mark.client_id = key.substr(2);
+    if (absl::StartsWith(key, "c:")) mark.control_step = static_cast<uint64_t>(seq);
+    if (absl::StartsWith(key, "i:")) mark.ingest_sequence = static_cast<uint64_t>(seq);
+  }
+  std::vector<ClientMark> marks;
+  for (auto& [client, mark] : by_client) marks.push_back(std::move(mark));
+  return marks;
+}
+
+ClientWatermarks WatermarksOf(const std::vector<ClientMark>& marks) {
+  ClientWatermarks watermarks;
+  for (const ClientMark& mark : marks) {
+    if (mark.control_step > 0) {
+      watermarks.emplace_back("c:" + mark.client_id, static_cast<int64_t>(mark.control_step));
+    }
+    if (mark.ingest_sequence > 0) {
+      watermarks.emplace_back("i:" + mark.client_id, static_cast<int64_t>(mark.ingest_sequence));
+    }
+  }
+  return watermarks;
 }
 
 }  // namespace
@@ -67,7 +92,7 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Load(const SessionRecor
   if (absl::IsNotFound(checkpoint.status())) checkpoint = CheckpointRecord();
   if (!checkpoint.ok()) return checkpoint.status();
   absl::StatusOr<std::unique_ptr<Session>> session = Build(
-      record, record.options, [&](const auto& fn) { return store_->ReadLog(record.id, 0, fn); },
+      record, [&](const auto& fn) { return store_->ReadLog(record.id, 0, fn); },
       checkpoint->agent_state);
   if (!session.ok()) {
     return absl::Status(session.status().code(),
@@ -88,15 +113,11 @@ absl::Status SessionManager::SetWatermarks(Session& session) {
 }
 
 absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
-    const SessionRecord& record, const std::string& options_bytes,
+    const SessionRecord& record,
     const std::function<
         absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
     absl::string_view agent_state) {
-  v1::SessionOptions options;
-  if (!options.ParseFromString(options_bytes)) {
-    return absl::DataLossError("the stored options do not parse as dynamem.v1.SessionOptions");
-  }
-  absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, options, store_);
+  absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, store_);
   if (!session.ok()) return session.status();
   absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
   if (!count.ok()) return count.status();
@@ -129,21 +150,21 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_vi
   return nullptr;
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
-    const v1::CreateSessionRequest& request) {
-  if (absl::Status s = CheckName(request.name(), "name"); !s.ok()) return s;
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession& request) {
+  if (absl::Status s = CheckName(request.name, "name"); !s.ok()) return s;
   absl::StatusOr<std::shared_ptr<Session>> retried =
-      Retried(request.request_id(), request.name(), "request_id");
+      Retried(request.request_id, request.name, "request_id");
   if (!retried.ok() || *retried != nullptr) return retried;
   // Check the options before anything is stored.
-  if (absl::StatusOr<SessionConfig> config = dynamem::FromProto(request.options()); !config.ok()) {
+  if (absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(request.options);
+      !config.ok()) {
     return config.status();
   }
   {
     absl::MutexLock lock(&mu_);
-    if (by_name_.contains(request.name())) {
+    if (by_name_.contains(request.name)) {
       return WithReason(
-          absl::AlreadyExistsError(absl::StrCat("name: session '", request.name(), "' exists")),
+          absl::AlreadyExistsError(absl::StrCat("name: session '", request.name, "' exists")),
           reason::kSessionExists);
     }
     if (static_cast<int>(by_id_.size()) >= options_.max_sessions) {
@@ -153,11 +174,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
           reason::kQuotaExceeded);
     }
   }
-  absl::StatusOr<SessionRecord> record = store_->CreateSession(
-      request.name(), request.options().SerializeAsString(), request.request_id());
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSession(request.name, request.options, request.request_id);
   if (!record.ok()) return record.status();
-  absl::StatusOr<std::unique_ptr<Session>> session =
-      Session::Create(*record, request.options(), store_);
+  absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(*record, store_);
   if (!session.ok()) {
     store_->DeleteSession(record->id).IgnoreError();  // checked above; cannot happen
     return session.status();
@@ -168,31 +188,31 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(
   return shared;
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const v1::SessionRef& ref,
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const SessionRef& ref,
                                                               absl::string_view field) const {
   absl::MutexLock lock(&mu_);
-  switch (ref.ref_case()) {
-    case v1::SessionRef::kName: {
-      auto it = by_name_.find(ref.name());
+  switch (ref.by) {
+    case SessionRef::By::kName: {
+      auto it = by_name_.find(ref.name);
       if (it == by_name_.end()) {
         return WithReason(
-            absl::NotFoundError(absl::StrCat(field, ": no session named '", ref.name(), "'")),
+            absl::NotFoundError(absl::StrCat(field, ": no session named '", ref.name, "'")),
             reason::kSessionNotFound);
       }
       return by_id_.at(it->second);
     }
-    case v1::SessionRef::kId: {
-      auto it = by_id_.find(static_cast<int64_t>(ref.id()));
+    case SessionRef::By::kId: {
+      auto it = by_id_.find(static_cast<int64_t>(ref.id));
       if (it == by_id_.end()) {
-        return WithReason(
-            absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id())),
-            reason::kSessionNotFound);
+        return WithReason(absl::NotFoundError(absl::StrCat(field, ": no session with id ", ref.id)),
+                          reason::kSessionNotFound);
       }
       return it->second;
     }
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(field, " must give a session name or id"));
+    case SessionRef::By::kNothing:
+      break;
   }
+  return absl::InvalidArgumentError(absl::StrCat(field, " must give a session name or id"));
 }
 
 std::vector<std::shared_ptr<Session>> SessionManager::List() const {
@@ -204,7 +224,7 @@ std::vector<std::shared_ptr<Session>> SessionManager::List() const {
   return sessions;
 }
 
-absl::Status SessionManager::Delete(const v1::SessionRef& ref) {
+absl::Status SessionManager::Delete(const SessionRef& ref) {
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
   if (!session.ok()) return session.status();
@@ -321,83 +341,83 @@ void SessionManager::CheckpointLoop() {
   }
 }
 
-absl::StatusOr<v1::Snapshot> SessionManager::CreateSnapshot(
-    const v1::CreateSnapshotRequest& request) {
-  if (absl::Status s = CheckName(request.name(), "name"); !s.ok()) return s;
+absl::StatusOr<SnapshotInfo> SessionManager::CreateSnapshot(const NewSnapshot& request) {
+  if (absl::Status s = CheckName(request.name, "name"); !s.ok()) return s;
   absl::MutexLock admin(&admin_mu_);
-  if (!request.request_id().empty()) {
-    if (absl::Status s = CheckName(request.request_id(), "request_id"); !s.ok()) return s;
+  if (!request.request_id.empty()) {
+    if (absl::Status s = CheckName(request.request_id, "request_id"); !s.ok()) return s;
     absl::StatusOr<std::vector<SnapshotRecord>> snapshots = store_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
     for (const SnapshotRecord& r : *snapshots) {
-      if (r.request_id != request.request_id()) continue;
-      if (r.name == request.name()) return ToProto(r);
+      if (r.request_id != request.request_id) continue;
+      if (r.name == request.name) return InfoOf(r);
       return WithReason(
           InvalidField("request_id",
                        absl::StrCat("'", r.request_id, "' was used for snapshot '", r.name, "'")),
           reason::kRequestIdReused);
     }
   }
-  absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session());
+  absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session);
   if (!session.ok()) return session.status();
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
-  absl::StatusOr<SnapshotRecord> record = store_->CreateSnapshot(
-      request.name(), (*session)->id(), (*session)->options().SerializeAsString(), cut->agent_state,
-      cut->log_size, cut->watermarks, request.request_id());
+  absl::StatusOr<SnapshotRecord> record =
+      store_->CreateSnapshot(request.name, (*session)->id(), (*session)->options(),
+                             cut->agent_state, cut->log_size, cut->watermarks, request.request_id);
   if (absl::IsAlreadyExists(record.status())) {
     return WithReason(absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message())),
                       reason::kSnapshotExists);
   }
   if (!record.ok()) return record.status();
-  return ToProto(*record);
+  return InfoOf(*record);
 }
 
-absl::StatusOr<std::vector<v1::Snapshot>> SessionManager::ListSnapshots() {
+absl::StatusOr<std::vector<SnapshotInfo>> SessionManager::ListSnapshots() {
   absl::StatusOr<std::vector<SnapshotRecord>> records = store_->ListSnapshots();
   if (!records.ok()) return records.status();
-  std::vector<v1::Snapshot> snapshots;
-  for (const SnapshotRecord& r : *records) snapshots.push_back(ToProto(r));
+  std::vector<SnapshotInfo> snapshots;
+  for (const SnapshotRecord& r : *records) snapshots.push_back(InfoOf(r));
   return snapshots;
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
-    const v1::RestoreSnapshotRequest& request) {
-  if (request.snapshot().empty()) return InvalidField("snapshot", "must be given");
+    const SnapshotRestore& request) {
+  if (request.snapshot.empty()) return InvalidField("snapshot", "must be given");
   absl::MutexLock admin(&admin_mu_);
-  absl::StatusOr<SnapshotRecord> snapshot = store_->GetSnapshot(request.snapshot());
+  absl::StatusOr<SnapshotRecord> snapshot = store_->GetSnapshot(request.snapshot);
   if (!snapshot.ok()) return SnapshotError(snapshot.status());
   const auto read_snapshot = [&](const auto& fn) {
-    return store_->ReadSnapshotLog(request.snapshot(), fn);
+    return store_->ReadSnapshotLog(request.snapshot, fn);
   };
-  switch (request.target_case()) {
-    case v1::RestoreSnapshotRequest::kNewSession: {
-      if (absl::Status s = CheckName(request.new_session(), "new_session"); !s.ok()) {
+  switch (request.target) {
+    case SnapshotRestore::Target::kNewSession: {
+      if (absl::Status s = CheckName(request.new_session, "new_session"); !s.ok()) {
         return s;
       }
       absl::StatusOr<std::shared_ptr<Session>> retried =
-          Retried(request.request_id(), request.new_session(), "request_id");
+          Retried(request.request_id, request.new_session, "request_id");
       if (!retried.ok() || *retried != nullptr) return retried;
       {
         absl::MutexLock lock(&mu_);
-        if (by_name_.contains(request.new_session())) {
-          return WithReason(absl::AlreadyExistsError(absl::StrCat(
-                                "new_session: session '", request.new_session(), "' exists")),
+        if (by_name_.contains(request.new_session)) {
+          return WithReason(absl::AlreadyExistsError(absl::StrCat("new_session: session '",
+                                                                  request.new_session, "' exists")),
                             reason::kSessionExists);
         }
       }
       // Read and check the snapshot completely before anything is stored; the session built
       // then takes the record the store gives it.
       SessionRecord probe;
-      probe.name = request.new_session();
+      probe.name = request.new_session;
+      probe.options = snapshot->options;
       absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(probe, snapshot->options, read_snapshot, snapshot->agent_state);
+          Build(probe, read_snapshot, snapshot->agent_state);
       if (!session.ok()) {
-        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
+        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
                                                 "' is unusable: ", session.status().message()));
       }
       absl::StatusOr<SessionRecord> record = store_->CreateSessionFromSnapshot(
-          request.snapshot(), request.new_session(), request.request_id());
+          request.snapshot, request.new_session, request.request_id);
       if (!record.ok()) return record.status();
       (*session)->Adopt(*record);
       if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
@@ -406,21 +426,22 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       Register(shared);
       return shared;
     }
-    case v1::RestoreSnapshotRequest::kReplace: {
-      absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace(), "replace");
+    case SnapshotRestore::Target::kReplace: {
+      absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace, "replace");
       if (!old.ok()) return old.status();
       absl::StatusOr<std::shared_ptr<Session>> retried =
-          Retried(request.request_id(), (*old)->name(), "request_id");
+          Retried(request.request_id, (*old)->name(), "request_id");
       if (!retried.ok() || *retried != nullptr) return retried;
       SessionRecord record;
       record.id = (*old)->id();
       record.name = (*old)->name();
+      record.options = snapshot->options;
       record.created_unix_micros = (*old)->created_unix_micros();
-      record.request_id = request.request_id();
+      record.request_id = request.request_id;
       absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(record, snapshot->options, read_snapshot, snapshot->agent_state);
+          Build(record, read_snapshot, snapshot->agent_state);
       if (!session.ok()) {
-        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot(),
+        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
                                                 "' is unusable (session '", record.name,
                                                 "' left unchanged): ", session.status().message()));
       }
@@ -428,7 +449,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       // stored in between would land in the restored log but not in the new session.
       if (absl::Status s = (*old)->CloseReplacing([&] {
             return store_
-                ->ReplaceSessionFromSnapshot(request.snapshot(), record.id, request.request_id())
+                ->ReplaceSessionFromSnapshot(request.snapshot, record.id, request.request_id)
                 .status();
           });
           !s.ok()) {
@@ -440,114 +461,122 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       Register(shared);
       return shared;
     }
-    default:
-      return absl::InvalidArgumentError("target: give new_session or replace");
+    case SnapshotRestore::Target::kNothing:
+      break;
   }
+  return absl::InvalidArgumentError("target: give new_session or replace");
 }
 
-absl::Status SessionManager::DeleteSnapshot(const v1::DeleteSnapshotRequest& request) {
-  if (request.snapshot().empty()) return InvalidField("snapshot", "must be given");
+absl::Status SessionManager::DeleteSnapshot(absl::string_view snapshot) {
+  if (snapshot.empty()) return InvalidField("snapshot", "must be given");
   absl::MutexLock admin(&admin_mu_);
-  return SnapshotError(store_->DeleteSnapshot(request.snapshot()));
+  return SnapshotError(store_->DeleteSnapshot(snapshot));
 }
 
-absl::Status SessionManager::Export(
-    const v1::SessionRef& ref, const std::function<absl::Status(const v1::SessionChunk&)>& emit) {
+absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> SessionManager::BeginExport(
+    const SessionRef& ref) {
   absl::StatusOr<std::shared_ptr<Session>> session = Find(ref);
   if (!session.ok()) return session.status();
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
   if (absl::Status s = store_->Flush(); !s.ok()) return s;
-  v1::SessionChunk header;
-  header.mutable_header()->set_format_version(kExportFormatVersion);
-  header.mutable_header()->set_name((*session)->name());
-  *header.mutable_header()->mutable_options() = (*session)->options();
-  header.mutable_header()->set_agent_state(cut->agent_state);
-  header.mutable_header()->set_logged_transitions(static_cast<uint64_t>(cut->log_size));
-  ToProto(cut->watermarks, header.mutable_header()->mutable_clients());
-  if (absl::Status s = emit(header); !s.ok()) return s;
-  v1::SessionChunk chunk;
-  absl::Status read =
-      store_->ReadLog((*session)->id(), 0, [&](int64_t index, const Transition& t) -> absl::Status {
-        // Later transitions were learned after the cut.
-        if (index >= cut->log_size) return absl::CancelledError("cut");
-        ToProto(t, chunk.mutable_transitions()->add_transitions());
-        if (chunk.transitions().transitions_size() == kChunkTransitions) {
-          if (absl::Status s = emit(chunk); !s.ok()) return s;
-          chunk.Clear();
-        }
-        return absl::OkStatus();
-      });
-  if (!read.ok() && !(absl::IsCancelled(read) && read.message() == "cut")) return read;
-  // Not under admin_mu_ (a slow reader would hold up every checkpoint): a restore or delete
-  // that came between the cut and the read gave another log than the header's agent learned.
-  if ((*session)->closed()) {
-    return WithReason(
-        absl::AbortedError(absl::StrCat("session '", (*session)->name(),
-                                        "' was replaced or deleted during the export")),
-        reason::kSessionClosed);
-  }
-  if (chunk.transitions().transitions_size() > 0) return emit(chunk);
-  return absl::OkStatus();
+  std::unique_ptr<ExportCursor> cursor(new ExportCursor(store_, *session));
+  SessionHeader& header = cursor->header_;
+  header.format_version = kExportFormatVersion;
+  header.name = (*session)->name();
+  header.options = (*session)->options();
+  header.logged_transitions = static_cast<uint64_t>(cut->log_size);
+  header.clients = MarksOf(cut->watermarks);
+  cursor->agent_state_ = std::move(cut->agent_state);
+  cursor->end_ = cut->log_size;
+  return cursor;
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
-    const std::vector<v1::SessionChunk>& chunks) {
-  if (chunks.empty() || !chunks[0].has_header()) {
-    return absl::InvalidArgumentError("the first chunk must be the header");
+absl::Status SessionManager::ExportCursor::CheckOpen() const {
+  // Not under admin_mu_ (a slow reader would hold up every checkpoint): a restore or delete
+  // that came after the cut gives another log than the header's agent learned from. A restore
+  // replaces the log and closes the session under the session's lock, which closed() takes,
+  // so a batch read before closed() answers false is of the cut's log.
+  if (!session_->closed()) return absl::OkStatus();
+  return WithReason(absl::AbortedError(absl::StrCat("session '", session_->name(),
+                                                    "' was replaced or deleted during the export")),
+                    reason::kSessionClosed);
+}
+
+absl::StatusOr<std::vector<Transition>> SessionManager::ExportCursor::Next() {
+  std::vector<Transition> batch;
+  size_t bytes = 0;
+  if (next_ < end_) {
+    absl::Status read =
+        store_->ReadLog(session_->id(), next_, [&](int64_t index, const Transition& t) {
+          // Later transitions were learned after the cut.
+          if (index >= end_ || batch.size() == static_cast<size_t>(kChunkTransitions) ||
+              bytes >= kChunkBytes) {
+            return absl::CancelledError("batch");
+          }
+          bytes += (t.state.size() + t.next_state.size() + 2) * sizeof(double);
+          batch.push_back(t);
+          return absl::OkStatus();
+        });
+    if (!read.ok() && !(absl::IsCancelled(read) && read.message() == "batch")) {
+      if (absl::Status s = CheckOpen(); !s.ok()) return s;
+      return read;
+    }
   }
-  const v1::SessionHeader& header = chunks[0].header();
-  if (header.format_version() != kExportFormatVersion) {
-    return absl::InvalidArgumentError(absl::StrCat("header.format_version ",
-                                                   header.format_version(), " is not supported (",
-                                                   kExportFormatVersion, ")"));
+  if (absl::Status s = CheckOpen(); !s.ok()) return s;
+  if (batch.empty() && next_ < end_) {
+    return absl::DataLossError(absl::StrCat("the log of session '", session_->name(), "' ends at ",
+                                            next_, ", before the export's cut at ", end_));
   }
-  if (absl::Status s = CheckName(header.name(), "header.name"); !s.ok()) return s;
+  next_ += static_cast<int64_t>(batch.size());
+  return batch;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHeader& header,
+                                                                std::vector<Transition> rows) {
+  if (header.format_version != kExportFormatVersion) {
+    return absl::InvalidArgumentError(absl::StrCat("header.format_version ", header.format_version,
+                                                   " is not supported (", kExportFormatVersion,
+                                                   ")"));
+  }
+  if (absl::Status s = CheckName(header.name, "header.name"); !s.ok()) return s;
   {
     absl::StatusOr<std::shared_ptr<Session>> retried =
-        Retried(header.request_id(), header.name(), "header.request_id");
+        Retried(header.request_id, header.name, "header.request_id");
     if (!retried.ok() || *retried != nullptr) return retried;
   }
   absl::flat_hash_set<std::string> clients;
-  for (int i = 0; i < header.clients_size(); ++i) {
-    const v1::ClientWatermark& mark = header.clients(i);
+  for (size_t i = 0; i < header.clients.size(); ++i) {
+    const ClientMark& mark = header.clients[i];
     const std::string field = absl::StrCat("header.clients[", i, "]");
-    if (absl::Status s = CheckName(mark.client_id(), absl::StrCat(field, ".client_id")); !s.ok()) {
+    if (absl::Status s = CheckName(mark.client_id, absl::StrCat(field, ".client_id")); !s.ok()) {
       return s;
     }
-    if (!clients.insert(mark.client_id()).second) {
+    if (!clients.insert(mark.client_id).second) {
       return InvalidField(absl::StrCat(field, ".client_id"), "is listed twice");
     }
     constexpr uint64_t kMaxNumber = (uint64_t{1} << 63) - 1;
-    if (mark.control_step() > kMaxNumber || mark.ingest_sequence() > kMaxNumber) {
+    if (mark.control_step > kMaxNumber || mark.ingest_sequence > kMaxNumber) {
       return InvalidField(field, "numbers must be at most 2^63 - 1");
     }
   }
-  std::vector<Transition> rows;
-  for (size_t c = 1; c < chunks.size(); ++c) {
-    if (!chunks[c].has_transitions()) {
-      return absl::InvalidArgumentError(absl::StrCat("chunk ", c, " must hold transitions"));
-    }
-    for (const v1::Transition& t : chunks[c].transitions().transitions())
-      rows.push_back(FromProto(t));
-  }
-  if (rows.size() != header.logged_transitions()) {
+  if (rows.size() != header.logged_transitions) {
     return absl::InvalidArgumentError(
-        absl::StrCat("header.logged_transitions is ", header.logged_transitions(),
+        absl::StrCat("header.logged_transitions is ", header.logged_transitions,
                      " but the stream holds ", rows.size(), " transitions"));
   }
   absl::MutexLock admin(&admin_mu_);
   // Read and check everything before anything is stored.
   SessionRecord probe;
-  probe.name = header.name();
+  probe.name = header.name;
+  probe.options = header.options;
   const auto read_rows = [&](const auto& fn) -> absl::Status {
     for (size_t i = 0; i < rows.size(); ++i) {
       if (absl::Status s = fn(static_cast<int64_t>(i), rows[i]); !s.ok()) return s;
     }
     return absl::OkStatus();
   };
-  absl::StatusOr<std::unique_ptr<Session>> session =
-      Build(probe, header.options().SerializeAsString(), read_rows, header.agent_state());
+  absl::StatusOr<std::unique_ptr<Session>> session = Build(probe, read_rows, header.agent_state);
   if (!session.ok()) {
     // What the store would call damaged is, in an import, the client's request.
     const absl::Status& s = session.status();
@@ -558,20 +587,19 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(
   }
   {
     absl::MutexLock lock(&mu_);
-    if (by_name_.contains(header.name())) {
-      return WithReason(absl::AlreadyExistsError(
-                            absl::StrCat("header.name: session '", header.name(), "' exists")),
-                        reason::kSessionExists);
+    if (by_name_.contains(header.name)) {
+      return WithReason(
+          absl::AlreadyExistsError(absl::StrCat("header.name: session '", header.name, "' exists")),
+          reason::kSessionExists);
     }
   }
   CheckpointRecord checkpoint;
-  checkpoint.agent_state = header.agent_state();
+  checkpoint.agent_state = header.agent_state;
   checkpoint.log_size = static_cast<int64_t>(rows.size());
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
-  const ClientWatermarks watermarks = FromProto(header.clients());
-  absl::StatusOr<SessionRecord> record =
-      store_->CreateSessionWithLog(header.name(), header.options().SerializeAsString(), rows,
-                                   checkpoint, watermarks, header.request_id());
+  const ClientWatermarks watermarks = WatermarksOf(header.clients);
+  absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
+      header.name, header.options, rows, checkpoint, watermarks, header.request_id);
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);

@@ -15,10 +15,12 @@
 #ifndef DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
 #define DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
 
+#include <cstddef>
 #include <functional>
 #include <memory>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -26,7 +28,8 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "dynamem/v1/dynamem.pb.h"
+#include "core/rl/transition.h"
+#include "server/session/manager_calls.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 
@@ -49,12 +52,13 @@ class SessionManager {
   // Stops the checkpoint thread; call CheckpointAll first for a clean shutdown.
   ~SessionManager();
 
-  absl::StatusOr<std::shared_ptr<Session>> Create(const v1::CreateSessionRequest& request);
+  // Errors name the fields of the API's request (name, options..., request_id).
+  absl::StatusOr<std::shared_ptr<Session>> Create(const NewSession& request);
   // INVALID_ARGUMENT when `ref` names nothing; NOT_FOUND naming it when unknown.
-  absl::StatusOr<std::shared_ptr<Session>> Find(const v1::SessionRef& ref,
+  absl::StatusOr<std::shared_ptr<Session>> Find(const SessionRef& ref,
                                                 absl::string_view field = "session") const;
   std::vector<std::shared_ptr<Session>> List() const;
-  absl::Status Delete(const v1::SessionRef& ref);
+  absl::Status Delete(const SessionRef& ref);
 
   // Checkpoints every session that learned since its last checkpoint.
   absl::Status CheckpointAll();
@@ -65,27 +69,54 @@ class SessionManager {
   // reload fails. The checkpoint thread calls it every second; returns the first error.
   absl::Status ReloadStopped();
 
-  absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::CreateSnapshotRequest& request);
-  absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots();
-  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(
-      const v1::RestoreSnapshotRequest& request);
-  absl::Status DeleteSnapshot(const v1::DeleteSnapshotRequest& request);
+  absl::StatusOr<SnapshotInfo> CreateSnapshot(const NewSnapshot& request);
+  absl::StatusOr<std::vector<SnapshotInfo>> ListSnapshots();  // by name
+  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(const SnapshotRestore& request);
+  absl::Status DeleteSnapshot(absl::string_view snapshot);
 
-  // The session as a header chunk and transition chunks of at most `batch` transitions.
-  absl::Status Export(const v1::SessionRef& ref,
-                      const std::function<absl::Status(const v1::SessionChunk&)>& emit);
-  // A new session from an export stream's chunks (header first).
-  absl::StatusOr<std::shared_ptr<Session>> Import(const std::vector<v1::SessionChunk>& chunks);
+  // An export of a session as of a consistent cut: its header and agent state, then its log up
+  // to the cut, read from the store a batch at a time (at most kChunkTransitions transitions and
+  // about kChunkBytes), so that an export holds one batch of the log, never the whole. Borrows
+  // the manager's store (the manager must outlive it). Not thread-safe: one reader.
+  class ExportCursor {
+   public:
+    // The header without the agent state, which agent_state() holds.
+    const SessionHeader& header() const { return header_; }
+    const std::string& agent_state() const { return agent_state_; }
+    // The next batch in log order; empty once the log up to the cut is read. ABORTED
+    // (SESSION_CLOSED) when the session was replaced or deleted since the cut (the log would
+    // not be the one the header's agent learned from).
+    absl::StatusOr<std::vector<Transition>> Next();
 
-  // The store's durable log of a session is read in chunks of this many transitions.
+   private:
+    friend class SessionManager;
+    ExportCursor(Store* store, std::shared_ptr<Session> session)
+        : store_(store), session_(std::move(session)) {}
+    absl::Status CheckOpen() const;
+    Store* const store_;
+    const std::shared_ptr<Session> session_;
+    SessionHeader header_;
+    std::string agent_state_;
+    int64_t next_ = 0;  // the log index of the next batch
+    int64_t end_ = 0;   // the cut
+  };
+  absl::StatusOr<std::unique_ptr<ExportCursor>> BeginExport(const SessionRef& ref);
+  // A new session from an export's header and its log (errors name the header's fields).
+  absl::StatusOr<std::shared_ptr<Session>> Import(const SessionHeader& header,
+                                                  std::vector<Transition> rows);
+
+  // An export's batch of the log holds at most this many transitions, and stops growing once
+  // its values take this many bytes.
   static constexpr int kChunkTransitions = 4096;
+  static constexpr size_t kChunkBytes = size_t{1} << 20;
 
  private:
   SessionManager(Store* store, const SessionManagerOptions& options);
   // A session from a record, its memory replayed by `read_log` and its agent restored from
   // `agent_state`: the same path for start-up, restore and import.
+  // `record` holds the options.
   absl::StatusOr<std::unique_ptr<Session>> Build(
-      const SessionRecord& record, const std::string& options_bytes,
+      const SessionRecord& record,
       const std::function<
           absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
       absl::string_view agent_state);

@@ -33,6 +33,7 @@
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "core/rl/transition.h"
 
 namespace dynamem::server {
 
@@ -69,16 +70,10 @@ struct StoreOptions {
   absl::Status Validate() const;
 };
 
-// One real transition of a session's log. Non-finite numbers are the caller's to reject; the
-// store keeps whatever doubles it is given, except a NaN reward, which SQLite cannot store (the
-// append fails).
-struct Transition {
-  std::vector<double> state;
-  int32_t action = 0;
-  double reward = 0;
-  std::vector<double> next_state;
-  bool terminal = false;
-};
+// The log's rows are core's Transition (core/rl/transition.h). Non-finite numbers are the caller's
+// to reject; the store keeps whatever doubles it is given, except a NaN reward, which SQLite
+// cannot store (the append fails).
+using dynamem::Transition;
 
 struct SessionRecord {
   int64_t id = 0;  // assigned by the store at random in [1, 2^63), never reused

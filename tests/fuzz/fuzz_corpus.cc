@@ -15,7 +15,9 @@
 #include "client/lib/session_file.h"
 #include "core/rl/environment.h"
 #include "core/rl/runner.h"
-#include "server/service/session_proto.h"
+#include "proto/convert/admin.h"
+#include "proto/convert/transitions.h"
+#include "server/service/session_stream.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
 #include "tests/fuzz/fuzz_agents.h"
@@ -159,7 +161,7 @@ void Exports(const std::string& dir, const std::string& work) {
     v1::CreateSessionRequest create;
     create.set_name("exported");
     *create.mutable_options() = PresetOptions(variant == 0 ? 0 : 1, 0);
-    std::shared_ptr<server::Session> session = *manager->Create(create);
+    std::shared_ptr<server::Session> session = *manager->Create(FromProto(create));
     v1::IngestRequest ingest;
     ingest.set_client_id("logger");
     ingest.set_sequence(1);
@@ -173,7 +175,7 @@ void Exports(const std::string& dir, const std::string& work) {
       t->add_next_state(0.1 * i - 0.05);
     }
     if (!session
-             ->Ingest("i:logger", ingest.sequence(), server::FromProto(ingest),
+             ->Ingest("i:logger", ingest.sequence(), FromProto(ingest.transitions()),
                       [](absl::Status, uint64_t) {})
              .ok()) {
       std::exit(1);
@@ -182,10 +184,15 @@ void Exports(const std::string& dir, const std::string& work) {
     const std::string path = absl::StrCat(dir, "/export", variant);
     std::filesystem::create_directories(dir);
     std::unique_ptr<SessionFileWriter> writer = *SessionFileWriter::Create(path);
-    v1::SessionRef ref;
-    ref.set_name("exported");
-    absl::Status s =
-        manager->Export(ref, [&](const v1::SessionChunk& c) { return writer->Append(c); });
+    absl::StatusOr<std::unique_ptr<server::ExportStream>> stream =
+        server::ExportStream::Begin(*manager, server::SessionRef::Named("exported"));
+    absl::Status s = stream.status();
+    v1::SessionChunk chunk;
+    for (absl::StatusOr<bool> more = true; s.ok() && *more; chunk.Clear()) {
+      more = (*stream)->Next(&chunk);
+      s = more.status();
+      if (s.ok() && *more) s = writer->Append(chunk);
+    }
     if (!s.ok() || !writer->Commit().ok()) std::exit(1);
   }
   std::filesystem::remove_all(work);

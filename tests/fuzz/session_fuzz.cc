@@ -27,8 +27,11 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "google/protobuf/stubs/logging.h"
+#include "proto/convert/admin.h"
 #include "proto/convert/predictions.h"
-#include "server/service/session_proto.h"
+#include "proto/convert/session_calls.h"
+#include "proto/convert/transitions.h"
+#include "server/service/session_stream.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
 #include "tests/fuzz/fuzz_input.h"
@@ -38,11 +41,9 @@ namespace dynamem::fuzz {
 namespace {
 
 using server::ControlAnswer;
-using server::FromProto;
 using server::Session;
 using server::SessionManager;
 using server::SessionStats;
-using server::ToProto;
 
 constexpr int kMaxRecords = 200;
 
@@ -125,6 +126,7 @@ class SessionFuzzer {
   void Close() {
     control_ = {};
     ingest_ = {};
+    import_.reset();
     manager_.reset();
     store_.reset();
   }
@@ -140,7 +142,7 @@ class SessionFuzzer {
     return request->ParseFromArray(payload.data(), static_cast<int>(payload.size()));
   }
   absl::StatusOr<std::shared_ptr<Session>> Find(const v1::SessionRef& ref) {
-    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(ref);
+    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(FromProto(ref));
     CheckStatus(s.status(), "Find");
     return s;
   }
@@ -167,7 +169,8 @@ class SessionFuzzer {
     switch (op) {
       case SessionOp::kCreate: {
         v1::CreateSessionRequest request;
-        if (Parse(payload, &request)) CheckStatus(manager_->Create(request).status(), "Create");
+        if (Parse(payload, &request))
+          CheckStatus(manager_->Create(FromProto(request)).status(), "Create");
         break;
       }
       case SessionOp::kCreatePreset: {
@@ -175,12 +178,13 @@ class SessionFuzzer {
         v1::CreateSessionRequest request;
         *request.mutable_options() = PresetOptions(p.Byte(), p.Byte() % 32);
         request.set_name(PresetName(p.Byte()));
-        CheckStatus(manager_->Create(request).status(), "Create");
+        CheckStatus(manager_->Create(FromProto(request)).status(), "Create");
         break;
       }
       case SessionOp::kDelete: {
         v1::DeleteSessionRequest request;
-        if (Parse(payload, &request)) CheckStatus(manager_->Delete(request.session()), "Delete");
+        if (Parse(payload, &request))
+          CheckStatus(manager_->Delete(FromProto(request.session())), "Delete");
         break;
       }
       case SessionOp::kControl: {
@@ -206,7 +210,7 @@ class SessionFuzzer {
         SessionCall<v1::PredictRequest>(
             payload,
             [](Session& s, const v1::PredictRequest& r) {
-              return s.Predict(FromProto(r)).status();
+              return s.Predict(FromProto(r.queries())).status();
             },
             "Predict");
         break;
@@ -240,21 +244,21 @@ class SessionFuzzer {
       case SessionOp::kCreateSnapshot: {
         v1::CreateSnapshotRequest request;
         if (Parse(payload, &request)) {
-          CheckStatus(manager_->CreateSnapshot(request).status(), "CreateSnapshot");
+          CheckStatus(manager_->CreateSnapshot(FromProto(request)).status(), "CreateSnapshot");
         }
         break;
       }
       case SessionOp::kRestoreSnapshot: {
         v1::RestoreSnapshotRequest request;
         if (Parse(payload, &request)) {
-          CheckStatus(manager_->RestoreSnapshot(request).status(), "RestoreSnapshot");
+          CheckStatus(manager_->RestoreSnapshot(FromProto(request)).status(), "RestoreSnapshot");
         }
         break;
       }
       case SessionOp::kDeleteSnapshot: {
         v1::DeleteSnapshotRequest request;
         if (Parse(payload, &request)) {
-          CheckStatus(manager_->DeleteSnapshot(request), "DeleteSnapshot");
+          CheckStatus(manager_->DeleteSnapshot(request.snapshot()), "DeleteSnapshot");
         }
         break;
       }
@@ -270,15 +274,16 @@ class SessionFuzzer {
       case SessionOp::kImportChunk: {
         v1::SessionChunk chunk;
         if (!Parse(payload, &chunk)) break;
-        // As the ImportReactor: the header first and only first.
-        if (import_.empty() != chunk.has_header()) {
-          import_.clear();
+        // As the ImportReactor: a refused chunk ends the import.
+        if (import_ == nullptr) import_ = std::make_unique<server::ImportStream>(manager_.get());
+        if (absl::Status s = import_->Add(std::move(chunk)); !s.ok()) {
+          CheckStatus(s, "Import");
+          import_.reset();
           break;
         }
-        import_.push_back(std::move(chunk));
         if (flag) {
-          CheckStatus(manager_->Import(import_).status(), "Import");
-          import_.clear();
+          CheckStatus(import_->Finish().status(), "Import");
+          import_.reset();
         }
         break;
       }
@@ -353,7 +358,8 @@ class SessionFuzzer {
       return;
     }
     std::function<void(absl::Status, uint64_t)> done = OnIngested();
-    absl::Status s = ingest_.session->Ingest(*key, request.sequence(), FromProto(request), done);
+    absl::Status s =
+        ingest_.session->Ingest(*key, request.sequence(), FromProto(request.transitions()), done);
     CheckStatus(s, "Ingest");
     if (!s.ok()) {
       --callbacks_expected_;  // refused: nothing to commit
@@ -418,7 +424,8 @@ class SessionFuzzer {
   // Queries spread over the session's state box, one per action in turn.
   static v1::PredictRequest Grid(const Session& session) {
     v1::PredictRequest request;
-    const v1::SessionOptions& o = session.options();
+    v1::SessionOptions o;
+    o.ParseFromString(session.options());
     for (int q = 0; q < 6; ++q) {
       v1::PredictQuery* query = request.add_queries();
       for (const v1::StateDimension& d : o.state()) {
@@ -433,7 +440,8 @@ class SessionFuzzer {
     const SessionStats stats = session.Stats();
     p.log_size = stats.logged_transitions;
     p.memory_size = stats.memory_samples;
-    absl::StatusOr<std::vector<Prediction>> predictions = session.Predict(FromProto(Grid(session)));
+    absl::StatusOr<std::vector<Prediction>> predictions =
+        session.Predict(FromProto(Grid(session).queries()));
     v1::PredictResponse response;
     for (const Prediction& answer : predictions.value_or(std::vector<Prediction>())) {
       dynamem::ToProto(answer, /*is_forward=*/true, session.state_names(),
@@ -446,18 +454,29 @@ class SessionFuzzer {
   void ExportAndCopy(const v1::SessionRef& ref) {
     Drain();
     std::vector<v1::SessionChunk> chunks;
-    absl::Status s = manager_->Export(ref, [&](const v1::SessionChunk& c) {
-      chunks.push_back(c);
-      return absl::OkStatus();
-    });
+    absl::StatusOr<std::unique_ptr<server::ExportStream>> stream =
+        server::ExportStream::Begin(*manager_, FromProto(ref));
+    absl::Status s = stream.status();
+    for (absl::StatusOr<bool> more = true; s.ok() && *more;) {
+      more = (*stream)->Next(&chunks.emplace_back());
+      s = more.status();
+    }
     CheckStatus(s, "Export");
     if (!s.ok()) return;
+    chunks.pop_back();  // the one Next left untouched at the end
     absl::StatusOr<std::shared_ptr<Session>> original = Find(ref);
     if (!original.ok()) Fail("an exported session is gone");
     const std::string copy_name = (*original)->name().substr(0, 100) + "-copy";
-    if (manager_->Find(Ref(copy_name)).ok()) return;
+    if (manager_->Find(FromProto(Ref(copy_name))).ok()) return;
     chunks[0].mutable_header()->set_name(copy_name);
-    absl::StatusOr<std::shared_ptr<Session>> copy = manager_->Import(chunks);
+    server::ImportStream import(manager_.get());
+    for (v1::SessionChunk& chunk : chunks) {
+      if (absl::Status added = import.Add(std::move(chunk)); !added.ok()) {
+        std::fprintf(stderr, "%s\n", added.ToString().c_str());
+        Fail("an export does not import");
+      }
+    }
+    absl::StatusOr<std::shared_ptr<Session>> copy = import.Finish();
     if (!copy.ok()) {
       std::fprintf(stderr, "%s\n", copy.status().ToString().c_str());
       Fail("an export does not import");
@@ -514,7 +533,9 @@ class SessionFuzzer {
     for (const std::shared_ptr<Session>& s : manager_->List()) {
       v1::Stats stats;
       ToProto(s->Stats(), &stats);
-      const uint64_t capacity = s->options().model().capacity();
+      v1::SessionOptions options;
+      options.ParseFromString(s->options());
+      const uint64_t capacity = options.model().capacity();
       if (capacity == 0 && stats.memory_samples() + stats.repeats() != stats.logged_transitions()) {
         std::fprintf(stderr, "%s\n", stats.ShortDebugString().c_str());
         Fail("memory_samples + repeats != logged_transitions");
@@ -529,7 +550,8 @@ class SessionFuzzer {
   std::unique_ptr<server::Store> store_;
   std::unique_ptr<SessionManager> manager_;
   Stream control_, ingest_;
-  std::vector<v1::SessionChunk> import_;
+  // The import in progress: its header and the transitions of its chunks so far.
+  std::unique_ptr<server::ImportStream> import_;  // the import in progress (null: none)
   std::map<std::pair<std::string, int>, PresetClient> preset_clients_;
   std::map<std::pair<std::string, int>, uint64_t> preset_batches_;
   int callbacks_expected_ = 0;

@@ -1088,5 +1088,68 @@ TEST_F(ServiceTest, ReflectionListsTheService) {
   EXPECT_THAT(bytes, HasSubstr("grpc.health.v1.Health"));
 }
 
+// An agent state larger than a message may be (this test's channel keeps gRPC's default 4 MiB
+// receive limit) travels in parts of at most 1 MiB, both ways: the export's every message is
+// under 4 MiB, the import of those chunks answers as the original does, and an import that ends
+// before the state does creates nothing.
+TEST_F(ServiceTest, AnAgentStateLargerThanAMessageTravelsInParts) {
+  constexpr size_t kLimit = size_t{4} << 20;
+  v1::SessionOptions options = PendulumSession(v1::ALGORITHM_SARSA);
+  // 3 actions x 300000 hashed weights of 8 bytes: 7.2 MB of agent state.
+  options.mutable_agent()->mutable_tile_coding()->set_hash_size(300000);
+  Create("big", options);
+  Ingest("big", "logger", PendulumTransitions(600, 3), 100);
+  std::vector<v1::SessionChunk> chunks = Export("big");
+  ASSERT_FALSE(chunks.empty());
+  ASSERT_TRUE(chunks[0].has_header());
+  const v1::SessionHeader& header = chunks[0].header();
+  EXPECT_TRUE(header.agent_state().empty());
+  EXPECT_GT(header.agent_state_size(), kLimit);
+  EXPECT_EQ(header.logged_transitions(), 600u);
+  uint64_t state_bytes = 0, transitions = 0;
+  size_t parts = 0;
+  for (const v1::SessionChunk& chunk : chunks) {
+    EXPECT_LT(chunk.ByteSizeLong(), kLimit);
+    if (chunk.has_agent_state_part()) {
+      EXPECT_EQ(transitions, 0u) << "a part after the transitions";
+      EXPECT_LE(chunk.agent_state_part().size(), size_t{1} << 20);
+      state_bytes += chunk.agent_state_part().size();
+      ++parts;
+    }
+    transitions += static_cast<uint64_t>(chunk.transitions().transitions_size());
+  }
+  EXPECT_EQ(state_bytes, header.agent_state_size());
+  EXPECT_EQ(transitions, 600u);
+  EXPECT_GE(parts, 7u);
+
+  const auto import = [&](const std::vector<v1::SessionChunk>& stream) {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    for (const v1::SessionChunk& chunk : stream) {
+      if (!writer->Write(chunk)) break;
+    }
+    writer->WritesDone();
+    return writer->Finish();
+  };
+  chunks[0].mutable_header()->set_name("big-copy");
+  const grpc::Status imported = import(chunks);
+  ASSERT_TRUE(imported.ok()) << imported.error_message();
+  EXPECT_EQ(Actions("big-copy"), Actions("big"));
+  EXPECT_EQ(Predictions("big-copy"), Predictions("big"));
+
+  // The stream ends one part short of the state the header announced.
+  std::vector<v1::SessionChunk> short_of_state(chunks.begin(), chunks.begin() + parts);
+  short_of_state[0].mutable_header()->set_name("big-short");
+  const grpc::Status refused = import(short_of_state);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_THAT(refused.error_message(), HasSubstr("header.agent_state_size"));
+  grpc::ClientContext context;
+  v1::GetSessionRequest get;
+  *get.mutable_session() = Ref("big-short");
+  v1::Session session;
+  EXPECT_EQ(stub_->GetSession(&context, get, &session).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
 }  // namespace
 }  // namespace dynamem

@@ -17,8 +17,10 @@
 #include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "proto/convert/admin.h"
 #include "proto/convert/predictions.h"
-#include "server/service/session_proto.h"
+#include "proto/convert/session_calls.h"
+#include "proto/convert/transitions.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store_fault_vfs.h"
@@ -36,11 +38,7 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::Pair;
 
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
-}
+SessionRef Ref(const std::string& name) { return SessionRef::Named(name); }
 
 class SessionManagerTest : public ::testing::Test {
  protected:
@@ -73,7 +71,7 @@ class SessionManagerTest : public ::testing::Test {
     v1::CreateSessionRequest request;
     request.set_name(name);
     *request.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(request);
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(FromProto(request));
     EXPECT_TRUE(session.ok()) << session.status();
     return session.ok() ? *session : nullptr;
   }
@@ -81,7 +79,7 @@ class SessionManagerTest : public ::testing::Test {
   // its commit, with the number of transitions it stored.
   absl::Status IngestBatch(Session& session, uint64_t sequence, int n, uint64_t* stored = nullptr) {
     v1::IngestRequest request;
-    *request.mutable_session() = Ref(session.name());
+    ToProto(Ref(session.name()), request.mutable_session());
     request.set_client_id("logger");
     request.set_sequence(sequence);
     for (const v1::Transition& t : PendulumTransitions(n, sequence + 2)) {
@@ -90,8 +88,8 @@ class SessionManagerTest : public ::testing::Test {
     absl::Notification durable;
     absl::Status committed;
     uint64_t count = 0;
-    const absl::Status accepted =
-        session.Ingest("i:logger", sequence, FromProto(request), [&](absl::Status s, uint64_t c) {
+    const absl::Status accepted = session.Ingest(
+        "i:logger", sequence, FromProto(request.transitions()), [&](absl::Status s, uint64_t c) {
           committed = s;
           count = c;
           durable.Notify();
@@ -106,7 +104,7 @@ class SessionManagerTest : public ::testing::Test {
   void ExpectTheSameAnswersAfterARestart(std::shared_ptr<Session> session,
                                          const v1::PredictRequest& predict) {
     const auto answers = [&](Session& s) {
-      absl::StatusOr<std::vector<Prediction>> predictions = s.Predict(FromProto(predict));
+      absl::StatusOr<std::vector<Prediction>> predictions = s.Predict(FromProto(predict.queries()));
       EXPECT_TRUE(predictions.ok());
       v1::PredictResponse response;
       for (const Prediction& p : predictions.value_or(std::vector<Prediction>())) {
@@ -163,15 +161,13 @@ TEST_F(SessionManagerTest, AStepPendingWhenItsSessionIsReplacedIsNotStoredInTheR
   std::shared_ptr<Session> old = Create("arm");
   ASSERT_NE(old, nullptr);
   Ingest(*old, 200);
-  v1::CreateSnapshotRequest snapshot;
-  *snapshot.mutable_session() = Ref("arm");
-  snapshot.set_name("before");
-  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ASSERT_TRUE(manager_->CreateSnapshot({Ref("arm"), "before", ""}).ok());
 
   AnswerOneStep(*old);
-  v1::RestoreSnapshotRequest restore;
-  restore.set_snapshot("before");
-  *restore.mutable_replace() = Ref("arm");
+  SnapshotRestore restore;
+  restore.snapshot = "before";
+  restore.target = SnapshotRestore::Target::kReplace;
+  restore.replace = Ref("arm");
   ASSERT_TRUE(manager_->RestoreSnapshot(restore).ok());
   old->LearnPending();  // as the service's Learner would, after the answer was written
   old->Stats();         // a closed session still answers Stats; its calls answer NOT_FOUND
@@ -316,7 +312,7 @@ TEST_F(SessionManagerTest, AFailedDeleteCanBeRetried) {
   v1::CreateSessionRequest again;
   again.set_name("arm");
   *again.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
-  EXPECT_EQ(manager_->Create(again).status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(manager_->Create(FromProto(again)).status().code(), absl::StatusCode::kAlreadyExists);
   ASSERT_TRUE(manager_->Delete(Ref("arm")).ok());
   EXPECT_EQ(manager_->Find(Ref("arm")).status().code(), absl::StatusCode::kNotFound);
   session.reset();
@@ -334,7 +330,7 @@ TEST_F(SessionManagerTest, AResentStepIsAnsweredAsItWasAndEchoesAreLearnedAsMade
   create.set_name("arm");
   *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
   create.mutable_options()->mutable_agent()->mutable_exploration()->set_initial(1.0);
-  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(create);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
   ASSERT_TRUE(created.ok()) << created.status();
   std::shared_ptr<Session> session = *created;
   Ingest(*session, 300);
@@ -385,7 +381,7 @@ TEST_F(SessionManagerTest, AReportedPreviousStateOtherThanTheOneSentIsLearnedAsR
   v1::CreateSessionRequest create;
   create.set_name("arm");
   *create.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(create);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
   ASSERT_TRUE(created.ok()) << created.status();
   std::shared_ptr<Session> session = *created;
   Ingest(*session, 300);

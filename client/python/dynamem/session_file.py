@@ -4,7 +4,8 @@ between ``dynamem export`` / ``dynamem import`` and ``Client.export_session`` / 
     bytes 0-7    magic b"DYNAMEM\\0"
     bytes 8-11   the format version, unsigned 32-bit little-endian: 1
     then         dynamem.v1.SessionChunk messages, each preceded by its size as a varint
-                 (protobuf's length-delimited form): first a SessionHeader, then
+                 (protobuf's length-delimited form): first a SessionHeader, then the agent
+                 state's parts when the header announces them (agent_state_size), then
                  TransitionBatches holding header.logged_transitions transitions in all.
 
 SessionFileWriter writes "<path>.tmp" and renames it to `path` on commit, so a failed export
@@ -79,7 +80,8 @@ class SessionFileWriter:
         self._committed = False
 
     def append(self, chunk: pb.SessionChunk) -> None:
-        """Appends a chunk; the first must be the header, the others transition batches."""
+        """Appends a chunk; the first must be the header, the others agent state parts or
+        transition batches."""
         is_header = chunk.WhichOneof("chunk") == "header"
         if is_header == self._has_header:
             raise _data_loss(
@@ -185,8 +187,9 @@ class SessionFileReader:
             ) from None
 
     def batches(self) -> Iterator[pb.SessionChunk]:
-        """The transition chunks, each checked; DATA_LOSS naming the file for a damaged or
-        truncated one."""
+        """The chunks after the header (the agent state's parts when the header announces them,
+        then the transitions), each checked; DATA_LOSS naming the file for a damaged or truncated
+        one."""
         while True:
             chunk = self._next_chunk()
             if chunk is None:
@@ -196,7 +199,7 @@ class SessionFileReader:
                         f"its header announces {self.header.logged_transitions}"
                     )
                 return
-            if chunk.WhichOneof("chunk") != "transitions":
+            if chunk.WhichOneof("chunk") == "header":
                 raise _data_loss(f"{self._path}: a second header after {self.transitions} transitions")
             self.transitions += len(chunk.transitions.transitions)
             if self.transitions > self.header.logged_transitions:
