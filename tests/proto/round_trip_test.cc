@@ -74,8 +74,9 @@ void ExpectBothWays(const Value& value, const Message& message,
 
 // As ExpectBothWays, for a ToProto that can fail (one that parses serialized options).
 template <typename Message, typename Value>
-void ExpectBothWaysChecked(const Value& value, const Message& message) {
-  ExpectEveryFieldSet(message);
+void ExpectBothWaysChecked(const Value& value, const Message& message,
+                           const std::vector<std::string>& unset = {}) {
+  ExpectEveryFieldSet(message, unset);
   EXPECT_TRUE(FromProto(message) == value);
   Message out;
   ASSERT_TRUE(ToProto(value, &out).ok());
@@ -301,7 +302,8 @@ TEST(RoundTripTest, ExportHeaderWithItsClients) {
   logger->set_control_step(2);
   logger->set_ingest_sequence(40);
   m.set_request_id("r-5");
-  ExpectBothWaysChecked(header, m);
+  // An agent state in parts is the export stream's (server/service/session_stream.h).
+  ExpectBothWaysChecked(header, m, {"agent_state_size"});
 }
 
 bool SamePrediction(const Prediction& a, const Prediction& b) {
