@@ -57,6 +57,25 @@ class SessionFileTest(DaemonTest):
             self.client.import_session(path)
         self.assertEqual(taken.exception.code, grpc.StatusCode.ALREADY_EXISTS)
 
+    def test_an_agent_state_larger_than_a_message_travels_in_parts(self) -> None:
+        # Hashed tile weights, 300000 per action: MBs of agent state, over gRPC's default 4 MiB
+        # receive limit, which this client keeps.
+        options = linear.options("dyna").proto()
+        options.agent.tile_coding.hash_size = 300000
+        self.client.create_session("wide", dynamem.SessionOptions(options))
+        path = self.path("wide.dynamem")
+        self.client.export_session("wide", path)
+        with SessionFileReader(path) as file:
+            size = file.header.agent_state_size
+            self.assertEqual(file.header.agent_state, b"")
+            chunks = list(file.batches())
+        parts = [c.agent_state_part for c in chunks if c.WhichOneof("chunk") == "agent_state_part"]
+        self.assertGreater(size, 4 << 20)
+        self.assertEqual(sum(len(p) for p in parts), size)
+        self.assertTrue(all(len(p) <= 1 << 20 for p in parts))
+        self.client.import_session(path, "wide-copy")
+        self.assert_same_session("wide-copy", "wide")
+
     def test_files_move_between_the_cli_and_python(self) -> None:
         from_cli, from_python = self.path("cli.dynamem"), self.path("python.dynamem")
         self.cli("export", "--session", "lin", "--out", from_cli)
