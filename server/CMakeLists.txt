@@ -10,7 +10,7 @@ add_library(dynamem_server STATIC
   service/auth.cc
   service/tls.cc
   service/dynamem_service.cc
-  service/session_proto.cc
+  service/session_stream.cc
   service/learner.cc
   service/rpc_metrics.cc
   service/daemon_metrics.cc)

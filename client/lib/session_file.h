@@ -5,7 +5,8 @@
 //   bytes 8-11   the file format's version, unsigned 32-bit little-endian: 2
 //   then         v1::SessionChunk messages, each preceded by its size as a varint (protobuf's
 //                length-delimited form) and sealed with its checksum (chunk_checksum.h): first
-//                a SessionHeader, then TransitionBatches holding header.logged_transitions
+//                a SessionHeader, then the agent state's parts when the header announces them
+//                (agent_state_size), then TransitionBatches holding header.logged_transitions
 //                transitions in all, in memory order;
 //   then         the trailer: a byte 0 (an empty message, which no chunk is), the number of
 //                chunks and the XXH3-64 of their checksums in order (each 8 bytes

@@ -759,6 +759,22 @@ absl::Status WriteAgent(const AgentConfig& config, v1::AgentOptions* agent) {
 
 }  // namespace
 
+absl::StatusOr<SessionConfig> ConfigFromStoredOptions(absl::string_view bytes) {
+  v1::SessionOptions options;
+  if (!options.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    return absl::DataLossError("the stored options do not parse as dynamem.v1.SessionOptions");
+  }
+  return FromProto(options);
+}
+
+absl::StatusOr<ChosenOptions> ChooseStoredOptions(absl::string_view bytes) {
+  absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(bytes);
+  if (!config.ok()) return config.status();
+  absl::StatusOr<v1::SessionOptions> chosen = ToProto(*config);
+  if (!chosen.ok()) return absl::InternalError(chosen.status().message());
+  return ChosenOptions{chosen->SerializeAsString(), *std::move(config)};
+}
+
 absl::Status CheckName(absl::string_view name, absl::string_view field) {
   if (name.empty() || name.size() > kMaxNameBytes) {
     return Invalid(field,

@@ -20,13 +20,17 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "dynamem/v1/version.h"
+#include "proto/convert/admin.h"
 #include "proto/convert/chunk_checksum.h"
 #include "proto/convert/options.h"
 #include "proto/convert/predictions.h"
+#include "proto/convert/session_calls.h"
 #include "proto/convert/session_metadata.h"
+#include "proto/convert/stored_options.h"
+#include "proto/convert/transitions.h"
 #include "proto/dynamem/v1/backup_checksum.h"
 #include "server/service/grpc_status.h"
-#include "server/service/session_proto.h"
+#include "server/service/session_stream.h"
 #include "server/store/backup.h"
 
 namespace dynamem::server {
@@ -101,7 +105,7 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
   return Unary(service, context, request, {method, {request.session()}, ""},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session =
-                     service->manager().Find(request.session());
+                     service->manager().Find(FromProto(request.session()));
                  if (!session.ok()) return session.status();
                  // A session named by id has its name checked here.
                  if (absl::Status s = service->CheckServed(method, (*session)->name()); !s.ok()) {
@@ -112,7 +116,7 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
 }
 
 const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
-const std::string& Name(const v1::Snapshot& snapshot) { return snapshot.name(); }
+const std::string& Name(const SnapshotInfo& snapshot) { return snapshot.name; }
 
 // A page of `items` (sorted by name) after `page_token`: what a List call answers. The token is
 // the last name of the previous page, base64-encoded (opaque to clients).
@@ -243,7 +247,7 @@ class ControlReactor final
         return End(ToGrpcStatus(s));
       }
       absl::StatusOr<std::shared_ptr<Session>> session =
-          service_->manager().Find(request_.session());
+          service_->manager().Find(FromProto(request_.session()));
       if (!session.ok()) return End(ToGrpcStatus(session.status()));
       absl::StatusOr<std::string> key = ClientKey("c:", request_.client_id());
       if (!key.ok()) return End(ToGrpcStatus(key.status()));
@@ -334,12 +338,13 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         return StopReading(s);
       }
       absl::StatusOr<std::shared_ptr<Session>> session =
-          service_->manager().Find(request_.session());
+          service_->manager().Find(FromProto(request_.session()));
       if (!session.ok()) return StopReading(session.status());
       session_ = *std::move(session);
     } else if (!Names(request_.session(), *session_)) {
       // An unset or unknown ref fails as in a first batch; another session is a switch.
-      absl::StatusOr<std::shared_ptr<Session>> other = service_->manager().Find(request_.session());
+      absl::StatusOr<std::shared_ptr<Session>> other =
+          service_->manager().Find(FromProto(request_.session()));
       if (!other.ok()) return StopReading(other.status());
       return StopReading(absl::InvalidArgumentError(
           "session: a stream feeds the session of its first batch only"));
@@ -369,7 +374,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     }
     const uint64_t sequence = request_.sequence();
     absl::Status s = session_->Ingest(
-        *key, sequence, FromProto(request_),
+        *key, sequence, FromProto(request_.transitions()),
         [this, sequence](absl::Status status, uint64_t stored) {
           OnDurable(sequence, std::move(status), stored);
         },
@@ -488,6 +493,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   absl::Status error_ ABSL_GUARDED_BY(mu_);
 };
 
+// The session's chunks one write at a time (ExportStream): the log is read from the store a
+// batch at a time as the client takes them, so a slow client holds one batch.
 class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
  public:
   ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
@@ -504,15 +511,13 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
       Finish(ToGrpcStatus(s));
       return;
     }
-    absl::Status s = service->manager().Export(request.session(), [&](const v1::SessionChunk& c) {
-      chunks_.push_back(c);
-      SealChunk(&chunks_.back());
-      return absl::OkStatus();
-    });
-    if (!s.ok()) {
-      Finish(ToGrpcStatus(s));
+    absl::StatusOr<std::unique_ptr<ExportStream>> stream =
+        ExportStream::Begin(service->manager(), FromProto(request.session()));
+    if (!stream.ok()) {
+      Finish(ToGrpcStatus(stream.status()));
       return;
     }
+    stream_ = *std::move(stream);
     Next();
   }
   void OnWriteDone(bool ok) override {
@@ -523,19 +528,30 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
 
  private:
   void Next() {
-    if (next_ == chunks_.size()) return Finish(grpc::Status::OK);
-    StartWrite(&chunks_[next_++]);
+    chunk_.Clear();
+    absl::StatusOr<bool> more = stream_->Next(&chunk_);
+    if (!more.ok()) return Finish(ToGrpcStatus(more.status()));
+    if (!*more) return Finish(grpc::Status::OK);
+    SealChunk(&chunk_);
+    StartWrite(&chunk_);
   }
   DynamemService::InFlight in_flight_;
-  std::vector<v1::SessionChunk> chunks_;
-  size_t next_ = 0;
+  std::unique_ptr<ExportStream> stream_;
+  v1::SessionChunk chunk_;
 };
 
+// Each chunk checked and taken as it comes (ImportStream); the session is made once the client
+// half-closes. A cancelled or refused import stores nothing, and what it held goes with the
+// reactor.
 class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
  public:
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
-      : service_(service), in_flight_(service), context_(context), response_(response) {
+      : service_(service),
+        in_flight_(service),
+        context_(context),
+        response_(response),
+        import_(&service->manager()) {
     if (RefusedAtShutdown(*service_, this) ||
         RefusedCaller(*service_, *context_, {Method::kImportSession, {}, ""}, this)) {
       return;
@@ -544,18 +560,13 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   }
   void OnReadDone(bool ok) override {
     if (ok) {
-      // The chunks are kept until the stream ends (the session is made of all of them at once):
-      // a stream longer than its header says is refused as soon as it is, not read on.
-      if (chunks_.empty() != chunk_.has_header()) {
-        return Finish(
-            ToGrpcStatus(InvalidField("header", "must be in the first chunk, and only in it")));
-      }
-      if (absl::Status s =
-              CheckChunk(chunk_, absl::StrCat("chunks[", chunks_.size(), "].checksum"));
+      // A stream longer than its header says is refused as soon as it is, not read on.
+      if (absl::Status s = CheckChunk(chunk_, absl::StrCat("chunks[", chunks_read_, "].checksum"));
           !s.ok()) {
         return Finish(ToGrpcStatus(s));
       }
-      if (chunk_.has_header()) {
+      ++chunks_read_;
+      if (chunk_.has_header() && !import_.has_header()) {
         if (absl::StatusOr<Caller> c = service_->Authorize(
                 *context_, {Method::kImportSession, {Named(chunk_.header().name())}, ""});
             !c.ok()) {
@@ -567,16 +578,9 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
           return Finish(ToGrpcStatus(s));
         }
       }
-      if (chunk_.has_transitions()) {
-        received_ += static_cast<uint64_t>(chunk_.transitions().transitions_size());
-        if (received_ > chunks_[0].header().logged_transitions()) {
-          return Finish(ToGrpcStatus(
-              InvalidField("header.logged_transitions",
-                           absl::StrCat("is ", chunks_[0].header().logged_transitions(),
-                                        " but the stream holds more transitions"))));
-        }
+      if (absl::Status s = import_.Add(std::move(chunk_)); !s.ok()) {
+        return Finish(ToGrpcStatus(s));
       }
-      chunks_.push_back(std::move(chunk_));
       chunk_.Clear();
       StartRead(&chunk_);
       return;
@@ -586,10 +590,9 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
     if (context_->IsCancelled()) {
       return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the import was cancelled"));
     }
-    absl::StatusOr<std::shared_ptr<Session>> session = service_->manager().Import(chunks_);
+    absl::StatusOr<std::shared_ptr<Session>> session = import_.Finish();
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
-    *response_ = ToProto(**session);
-    Finish(grpc::Status::OK);
+    Finish(ToGrpcStatus(ToProto((*session)->info(), response_)));
   }
   void OnDone() override { delete this; }
 
@@ -599,8 +602,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   grpc::CallbackServerContext* const context_;
   v1::Session* const response_;
   v1::SessionChunk chunk_;
-  std::vector<v1::SessionChunk> chunks_;
-  uint64_t received_ = 0;  // transitions in chunks_
+  size_t chunks_read_ = 0;
+  ImportStream import_;
 };
 
 // A consistent copy of the database (BackupDatabase in server/store/backup.h) into a file
@@ -724,7 +727,7 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     if (ref.ref_case() == v1::SessionRef::kId) {
       // An id names no session to match: the session's own name does (NOT_FOUND says nothing
       // of any name).
-      absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(ref);
+      absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(FromProto(ref));
       if (!session.ok()) return session.status();
       name = (*session)->name();
     }
@@ -732,11 +735,11 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     if (!name.empty() && !caller->May(role, name)) return Denied(access.method, name);
   }
   if (!access.snapshot.empty()) {
-    absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+    absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
-    for (const v1::Snapshot& s : *snapshots) {
-      if (s.name() == access.snapshot && !caller->May(role, s.session_name())) {
-        return Denied(access.method, s.session_name());
+    for (const SnapshotInfo& s : *snapshots) {
+      if (s.name == access.snapshot && !caller->May(role, s.session_name)) {
+        return Denied(access.method, s.session_name);
       }
     }
   }
@@ -757,7 +760,7 @@ absl::Status DynamemService::CheckServed(Method method, const std::string& name)
   const ReplicaPlace place = replica();
   if (name.empty() || place.Owns(name)) return absl::OkStatus();
   const uint32_t owner = OwnerOf(name, place.count);
-  if (manager_->Find(Named(name)).ok()) {
+  if (manager_->Find(server::SessionRef::Named(name)).ok()) {
     switch (method) {
       case Method::kControl:
       case Method::kIngest:
@@ -792,20 +795,18 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
                                                         v1::Session* response) {
   return Unary(this, context, *request, {Method::kCreateSession, {Named(request->name())}, ""},
                [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(*request);
+                 absl::StatusOr<std::shared_ptr<Session>> session =
+                     manager_->Create(FromProto(*request));
                  if (!session.ok()) return session.status();
-                 *response = ToProto(**session);
-                 return absl::OkStatus();
+                 return ToProto((*session)->info(), response);
                });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
                                                      const v1::GetSessionRequest* request,
                                                      v1::Session* response) {
-  return UnaryOnSession(this, context, *request, Method::kGetSession, [&](Session& session) {
-    *response = ToProto(session);
-    return absl::OkStatus();
-  });
+  return UnaryOnSession(this, context, *request, Method::kGetSession,
+                        [&](Session& session) { return ToProto(session.info(), response); });
 }
 
 grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerContext* context,
@@ -817,11 +818,14 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                  for (std::shared_ptr<Session>& s : manager_->List()) {
                    if (caller.May(Role::kRead, s->name())) readable.push_back(std::move(s));
                  }
-                 return Page(readable, request->page_size(), request->page_token(),
-                             response->mutable_next_page_token(),
-                             [&](const std::shared_ptr<Session>& s) {
-                               *response->add_sessions() = ToProto(*s);
-                             });
+                 absl::Status converted;
+                 absl::Status paged = Page(
+                     readable, request->page_size(), request->page_token(),
+                     response->mutable_next_page_token(), [&](const std::shared_ptr<Session>& s) {
+                       absl::Status c = ToProto(s->info(), response->add_sessions());
+                       if (converted.ok()) converted = std::move(c);
+                     });
+                 return paged.ok() ? converted : paged;
                });
 }
 
@@ -829,7 +833,7 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerCont
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSession, {request->session()}, ""},
-               [&](const Caller&) { return manager_->Delete(request->session()); });
+               [&](const Caller&) { return manager_->Delete(FromProto(request->session())); });
 }
 
 grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerContext* context,
@@ -838,9 +842,12 @@ grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerCont
   return Unary(
       this, context, *request, {Method::kRepairSession, {request->session()}, ""},
       [&](const Caller&) -> absl::Status {
-        absl::StatusOr<SessionManager::Repaired> repaired = manager_->Repair(request->session());
+        absl::StatusOr<SessionManager::Repaired> repaired = manager_->Repair(FromProto(request->session()));
         if (!repaired.ok()) return repaired.status();
-        *response->mutable_session() = ToProto(*repaired->session);
+        if (absl::Status s = ToProto(repaired->session->info(), response->mutable_session());
+            !s.ok()) {
+          return s;
+        }
         response->set_kept_transitions(static_cast<uint64_t>(repaired->report.kept_transitions));
         response->set_dropped_transitions(
             static_cast<uint64_t>(repaired->report.dropped_transitions));
@@ -881,7 +888,7 @@ grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* c
                                                   v1::PredictResponse* response) {
   return UnaryOnSession(
       this, context, *request, Method::kPredict, [&](Session& session) -> absl::Status {
-        const auto predictions = session.Predict(FromProto(*request));
+        const auto predictions = session.Predict(FromProto(request->queries()));
         if (!predictions.ok()) return predictions.status();
         for (const ForwardAnswer& p : *predictions) {
           dynamem::ToProto(p, session.state_names(), response->add_predictions());
@@ -939,9 +946,10 @@ grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerCon
                                                          v1::Snapshot* response) {
   return Unary(this, context, *request, {Method::kCreateSnapshot, {request->session()}, ""},
                [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<v1::Snapshot> snapshot = manager_->CreateSnapshot(*request);
+                 absl::StatusOr<SnapshotInfo> snapshot =
+                     manager_->CreateSnapshot(FromProto(*request));
                  if (!snapshot.ok()) return snapshot.status();
-                 *response = *std::move(snapshot);
+                 ToProto(*snapshot, response);
                  return absl::OkStatus();
                });
 }
@@ -951,15 +959,15 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
                                                         v1::ListSnapshotsResponse* response) {
   return Unary(this, context, *request, {Method::kListSnapshots, {}, ""},
                [&](const Caller& caller) -> absl::Status {
-                 absl::StatusOr<std::vector<v1::Snapshot>> snapshots = manager_->ListSnapshots();
+                 absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager_->ListSnapshots();
                  if (!snapshots.ok()) return snapshots.status();
-                 std::vector<v1::Snapshot> readable;
-                 for (v1::Snapshot& s : *snapshots) {
-                   if (caller.May(Role::kRead, s.session_name())) readable.push_back(std::move(s));
+                 std::vector<SnapshotInfo> readable;
+                 for (SnapshotInfo& s : *snapshots) {
+                   if (caller.May(Role::kRead, s.session_name)) readable.push_back(std::move(s));
                  }
                  return Page(readable, request->page_size(), request->page_token(),
                              response->mutable_next_page_token(),
-                             [&](const v1::Snapshot& s) { *response->add_snapshots() = s; });
+                             [&](const SnapshotInfo& s) { ToProto(s, response->add_snapshots()); });
                });
 }
 
@@ -970,10 +978,9 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
                {Method::kRestoreSnapshot, {RestoreTarget(*request)}, request->snapshot()},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->RestoreSnapshot(*request);
+                     manager_->RestoreSnapshot(FromProto(*request));
                  if (!session.ok()) return session.status();
-                 *response = ToProto(**session);
-                 return absl::OkStatus();
+                 return ToProto((*session)->info(), response);
                });
 }
 
@@ -981,7 +988,7 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerCon
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSnapshot, {}, request->snapshot()},
-               [&](const Caller&) { return manager_->DeleteSnapshot(*request); });
+               [&](const Caller&) { return manager_->DeleteSnapshot(request->snapshot()); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(

@@ -15,11 +15,13 @@
 #ifndef DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
 #define DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
 
+#include <cstddef>
 #include <functional>
 #include <memory>
 #include <optional>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -28,8 +30,9 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "dynamem/v1/dynamem.pb.h"
+#include "core/rl/transition.h"
 #include "server/ops/metrics.h"
+#include "server/session/manager_calls.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 
@@ -74,16 +77,17 @@ class SessionManager {
   // Stops the checkpoint thread; call CheckpointAll first for a clean shutdown.
   ~SessionManager();
 
-  absl::StatusOr<std::shared_ptr<Session>> Create(const v1::CreateSessionRequest& request);
+  // Errors name the fields of the API's request (name, options..., request_id).
+  absl::StatusOr<std::shared_ptr<Session>> Create(const NewSession& request);
   // INVALID_ARGUMENT when `ref` names nothing; NOT_FOUND naming it when unknown; DATA_LOSS
   // (SESSION_QUARANTINED) naming the finding for a quarantined session.
-  absl::StatusOr<std::shared_ptr<Session>> Find(const v1::SessionRef& ref,
+  absl::StatusOr<std::shared_ptr<Session>> Find(const SessionRef& ref,
                                                 absl::string_view field = "session") const;
   std::vector<std::shared_ptr<Session>> List() const;
   // The quarantined sessions, by name. Delete removes one from the store; RestoreSnapshot with
   // `replace` naming it replaces its content and serves it again.
   std::vector<QuarantinedSession> Quarantined() const;
-  absl::Status Delete(const v1::SessionRef& ref);
+  absl::Status Delete(const SessionRef& ref);
   // Repairs a quarantined session (Store::RepairSession) and serves it again: the repaired
   // session with what was dropped. FAILED_PRECONDITION for a session that is not quarantined,
   // and (from the store) for one whose own row is damaged.
@@ -92,7 +96,7 @@ class SessionManager {
     RepairReport report;
     std::string finding;  // what the quarantine named
   };
-  absl::StatusOr<Repaired> Repair(const v1::SessionRef& ref);
+  absl::StatusOr<Repaired> Repair(const SessionRef& ref);
 
   // The estimated bytes of every session together (Session::estimated_bytes).
   uint64_t EstimatedBytes() const;
@@ -113,23 +117,49 @@ class SessionManager {
   // reload fails. The checkpoint thread calls it every second; returns the first error.
   absl::Status ReloadStopped();
 
-  absl::StatusOr<v1::Snapshot> CreateSnapshot(const v1::CreateSnapshotRequest& request);
-  absl::StatusOr<std::vector<v1::Snapshot>> ListSnapshots();
-  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(
-      const v1::RestoreSnapshotRequest& request);
-  absl::Status DeleteSnapshot(const v1::DeleteSnapshotRequest& request);
+  absl::StatusOr<SnapshotInfo> CreateSnapshot(const NewSnapshot& request);
+  absl::StatusOr<std::vector<SnapshotInfo>> ListSnapshots();  // by name
+  absl::StatusOr<std::shared_ptr<Session>> RestoreSnapshot(const SnapshotRestore& request);
+  absl::Status DeleteSnapshot(absl::string_view snapshot);
 
-  // The session as a header chunk and transition chunks of at most `batch` transitions.
-  absl::Status Export(const v1::SessionRef& ref,
-                      const std::function<absl::Status(const v1::SessionChunk&)>& emit);
-  // A new session from an export stream's chunks (header first).
-  absl::StatusOr<std::shared_ptr<Session>> Import(const std::vector<v1::SessionChunk>& chunks);
+  // An export of a session as of a consistent cut: its header and agent state, then its log up
+  // to the cut, read from the store a batch at a time (at most kChunkTransitions transitions and
+  // about kChunkBytes), so that an export holds one batch of the log, never the whole. Borrows
+  // the manager's store (the manager must outlive it). Not thread-safe: one reader.
+  class ExportCursor {
+   public:
+    // The header without the agent state, which agent_state() holds.
+    const SessionHeader& header() const { return header_; }
+    const std::string& agent_state() const { return agent_state_; }
+    // The next batch in log order; empty once the log up to the cut is read. ABORTED
+    // (SESSION_CLOSED) when the session was replaced or deleted since the cut (the log would
+    // not be the one the header's agent learned from).
+    absl::StatusOr<std::vector<Transition>> Next();
+
+   private:
+    friend class SessionManager;
+    ExportCursor(Store* store, std::shared_ptr<Session> session)
+        : store_(store), session_(std::move(session)) {}
+    absl::Status CheckOpen() const;
+    Store* const store_;
+    const std::shared_ptr<Session> session_;
+    SessionHeader header_;
+    std::string agent_state_;
+    int64_t next_ = 0;  // the log index of the next batch
+    int64_t end_ = 0;   // the cut
+  };
+  absl::StatusOr<std::unique_ptr<ExportCursor>> BeginExport(const SessionRef& ref);
+  // A new session from an export's header and its log (errors name the header's fields).
+  absl::StatusOr<std::shared_ptr<Session>> Import(const SessionHeader& header,
+                                                  std::vector<Transition> rows);
 
   // The store it borrows (BackupDatabase copies its file).
   Store& store() const { return *store_; }
 
-  // The store's durable log of a session is read in chunks of this many transitions.
+  // An export's batch of the log holds at most this many transitions, and stops growing once
+  // its values take this many bytes.
   static constexpr int kChunkTransitions = 4096;
+  static constexpr size_t kChunkBytes = size_t{1} << 20;
 
   // How long each successful checkpoint took, seconds (the daemon's metrics).
   const ops::Histogram& checkpoint_seconds() const { return checkpoint_seconds_; }
@@ -138,8 +168,9 @@ class SessionManager {
   SessionManager(Store* store, const SessionManagerOptions& options);
   // A session from a record, its memory replayed by `read_log` and its agent restored from
   // `agent_state`: the same path for start-up, restore and import.
+  // `record` holds the options.
   absl::StatusOr<std::unique_ptr<Session>> Build(
-      const SessionRecord& record, const std::string& options_bytes,
+      const SessionRecord& record,
       const std::function<
           absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
       absl::string_view agent_state);
@@ -148,7 +179,7 @@ class SessionManager {
   absl::Status Checkpoint(Session& session);
   // RestoreSnapshot's replace of a quarantined session (admin_mu_ held).
   absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(
-      const QuarantinedSession& quarantined, const v1::RestoreSnapshotRequest& request,
+      const QuarantinedSession& quarantined, const SnapshotRestore& request,
       const SnapshotRecord& snapshot);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
@@ -161,7 +192,7 @@ class SessionManager {
   absl::Status SetWatermarks(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The quarantined session `ref` names, if one does.
-  std::optional<QuarantinedSession> FindQuarantined(const v1::SessionRef& ref) const
+  std::optional<QuarantinedSession> FindQuarantined(const SessionRef& ref) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A new session's name and its place under max_sessions, held from the first check of a
   // create, restore or import to its Register (Commit) or its failure (the destructor): the

@@ -26,9 +26,11 @@
 #include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "proto/convert/admin.h"
 #include "proto/convert/predictions.h"
+#include "proto/convert/session_calls.h"
 #include "proto/convert/status_details.h"
-#include "server/service/session_proto.h"
+#include "proto/convert/transitions.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store_fault_vfs.h"
@@ -46,11 +48,7 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::Pair;
 
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
-}
+SessionRef Ref(const std::string& name) { return SessionRef::Named(name); }
 
 class SessionManagerTest : public ::testing::Test {
  protected:
@@ -83,7 +81,7 @@ class SessionManagerTest : public ::testing::Test {
     v1::CreateSessionRequest request;
     request.set_name(name);
     *request.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(request);
+    absl::StatusOr<std::shared_ptr<Session>> session = manager_->Create(FromProto(request));
     EXPECT_TRUE(session.ok()) << session.status();
     return session.ok() ? *session : nullptr;
   }
@@ -91,7 +89,7 @@ class SessionManagerTest : public ::testing::Test {
   // its commit, with the number of transitions it stored.
   absl::Status IngestBatch(Session& session, uint64_t sequence, int n, uint64_t* stored = nullptr) {
     v1::IngestRequest request;
-    *request.mutable_session() = Ref(session.name());
+    ToProto(Ref(session.name()), request.mutable_session());
     request.set_client_id("logger");
     request.set_sequence(sequence);
     for (const v1::Transition& t : PendulumTransitions(n, sequence + 2)) {
@@ -100,8 +98,8 @@ class SessionManagerTest : public ::testing::Test {
     absl::Notification durable;
     absl::Status committed;
     uint64_t count = 0;
-    const absl::Status accepted =
-        session.Ingest("i:logger", sequence, FromProto(request), [&](absl::Status s, uint64_t c) {
+    const absl::Status accepted = session.Ingest(
+        "i:logger", sequence, FromProto(request.transitions()), [&](absl::Status s, uint64_t c) {
           committed = s;
           count = c;
           durable.Notify();
@@ -116,7 +114,8 @@ class SessionManagerTest : public ::testing::Test {
   void ExpectTheSameAnswersAfterARestart(std::shared_ptr<Session> session,
                                          const v1::PredictRequest& predict) {
     const auto answers = [&](Session& s) {
-      absl::StatusOr<std::vector<ForwardAnswer>> predictions = s.Predict(FromProto(predict));
+      absl::StatusOr<std::vector<ForwardAnswer>> predictions =
+          s.Predict(FromProto(predict.queries()));
       EXPECT_TRUE(predictions.ok());
       v1::PredictResponse response;
       for (const ForwardAnswer& p : predictions.value_or(std::vector<ForwardAnswer>())) {
@@ -173,15 +172,13 @@ TEST_F(SessionManagerTest, AStepPendingWhenItsSessionIsReplacedIsNotStoredInTheR
   std::shared_ptr<Session> old = Create("arm");
   ASSERT_NE(old, nullptr);
   Ingest(*old, 200);
-  v1::CreateSnapshotRequest snapshot;
-  *snapshot.mutable_session() = Ref("arm");
-  snapshot.set_name("before");
-  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ASSERT_TRUE(manager_->CreateSnapshot({Ref("arm"), "before", ""}).ok());
 
   AnswerOneStep(*old);
-  v1::RestoreSnapshotRequest restore;
-  restore.set_snapshot("before");
-  *restore.mutable_replace() = Ref("arm");
+  SnapshotRestore restore;
+  restore.snapshot = "before";
+  restore.target = SnapshotRestore::Target::kReplace;
+  restore.replace = Ref("arm");
   ASSERT_TRUE(manager_->RestoreSnapshot(restore).ok());
   old->LearnPending();  // as the service's Learner would, after the answer was written
   old->Stats();         // a closed session still answers Stats; its calls answer NOT_FOUND
@@ -326,7 +323,7 @@ TEST_F(SessionManagerTest, AFailedDeleteCanBeRetried) {
   v1::CreateSessionRequest again;
   again.set_name("arm");
   *again.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA);
-  EXPECT_EQ(manager_->Create(again).status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(manager_->Create(FromProto(again)).status().code(), absl::StatusCode::kAlreadyExists);
   ASSERT_TRUE(manager_->Delete(Ref("arm")).ok());
   EXPECT_EQ(manager_->Find(Ref("arm")).status().code(), absl::StatusCode::kNotFound);
   session.reset();
@@ -344,7 +341,7 @@ TEST_F(SessionManagerTest, AResentStepIsAnsweredAsItWasAndEchoesAreLearnedAsMade
   create.set_name("arm");
   *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
   create.mutable_options()->mutable_agent()->mutable_exploration()->set_initial(1.0);
-  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(create);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
   ASSERT_TRUE(created.ok()) << created.status();
   std::shared_ptr<Session> session = *created;
   Ingest(*session, 300);
@@ -395,7 +392,7 @@ TEST_F(SessionManagerTest, AReportedPreviousStateOtherThanTheOneSentIsLearnedAsR
   v1::CreateSessionRequest create;
   create.set_name("arm");
   *create.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(create);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
   ASSERT_TRUE(created.ok()) << created.status();
   std::shared_ptr<Session> session = *created;
   Ingest(*session, 300);
@@ -450,8 +447,8 @@ TEST_F(SessionManagerTest, ADamagedSessionIsQuarantinedAndTheOthersServe) {
   ASSERT_TRUE(IngestBatch(*sound, 1, 20).ok());
   v1::CreateSnapshotRequest snapshot;
   snapshot.set_name("good");
-  *snapshot.mutable_session() = Ref("damaged");
-  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ToProto(Ref("damaged"), snapshot.mutable_session());
+  ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
   ASSERT_TRUE(manager_->CheckpointAll().ok());
   const int64_t id = damaged->id();
   damaged.reset();
@@ -465,16 +462,15 @@ TEST_F(SessionManagerTest, ADamagedSessionIsQuarantinedAndTheOthersServe) {
   EXPECT_EQ(found.status().code(), absl::StatusCode::kDataLoss) << found.status();
   EXPECT_EQ(ReasonOf(found.status()), reason::kSessionQuarantined);
   EXPECT_THAT(found.status().message(), HasSubstr("checkpoints row"));
-  v1::SessionRef by_id;
-  by_id.set_id(static_cast<uint64_t>(id));
-  EXPECT_EQ(ReasonOf(manager_->Find(by_id).status()), reason::kSessionQuarantined);
+  EXPECT_EQ(ReasonOf(manager_->Find(SessionRef::WithId(static_cast<uint64_t>(id))).status()),
+            reason::kSessionQuarantined);
   ASSERT_EQ(manager_->Quarantined().size(), 1u);
   EXPECT_EQ(manager_->Quarantined()[0].name, "damaged");
   EXPECT_TRUE(manager_->Find(Ref("sound")).ok());
   v1::CreateSessionRequest again;
   again.set_name("damaged");
   *again.mutable_options() = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-  EXPECT_EQ(manager_->Create(again).status().code(), absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(manager_->Create(FromProto(again)).status().code(), absl::StatusCode::kAlreadyExists);
   // Nothing of it was changed by the start: the next one finds it as damaged.
   Close();
   Open();
@@ -482,8 +478,8 @@ TEST_F(SessionManagerTest, ADamagedSessionIsQuarantinedAndTheOthersServe) {
 
   v1::RestoreSnapshotRequest restore;
   restore.set_snapshot("good");
-  *restore.mutable_replace() = Ref("damaged");
-  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+  ToProto(Ref("damaged"), restore.mutable_replace());
+  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(FromProto(restore));
   ASSERT_TRUE(restored.ok()) << restored.status();
   EXPECT_EQ((*restored)->id(), id);
   EXPECT_TRUE(manager_->Quarantined().empty());
@@ -576,10 +572,24 @@ Served ReadEverything(const std::string& path, const std::map<std::string, int64
   for (const QuarantinedSession& q : (*manager)->Quarantined()) quarantined.insert(q.id);
   for (const auto& [name, id] : ids) {
     std::string bytes;
-    const absl::Status exported = (*manager)->Export(Ref(name), [&](const v1::SessionChunk& chunk) {
-      bytes += chunk.SerializeAsString();
-      return absl::OkStatus();
-    });
+    const absl::Status exported = [&]() -> absl::Status {
+      absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
+          (*manager)->BeginExport(Ref(name));
+      if (!cursor.ok()) return cursor.status();
+      v1::SessionHeader header;
+      if (absl::Status s = ToProto((*cursor)->header(), &header); !s.ok()) return s;
+      bytes = header.SerializeAsString() + (*cursor)->agent_state();
+      for (;;) {
+        absl::StatusOr<std::vector<Transition>> batch = (*cursor)->Next();
+        if (!batch.ok()) return batch.status();
+        if (batch->empty()) return absl::OkStatus();
+        for (const Transition& t : *batch) {
+          v1::Transition row;
+          ToProto(t, &row);
+          bytes += row.SerializeAsString();
+        }
+      }
+    }();
     if (exported.ok()) {
       served.sessions[name] = bytes;
     } else if (absl::IsDataLoss(exported) || quarantined.count(id) > 0) {
@@ -645,8 +655,8 @@ TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
   ASSERT_TRUE(manager_->CheckpointAll().ok());
   v1::CreateSnapshotRequest snapshot;
   snapshot.set_name("first");
-  *snapshot.mutable_session() = Ref("arm");
-  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ToProto(Ref("arm"), snapshot.mutable_session());
+  ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
   Close();  // the first part in the main file
   Open();
   for (const auto& [name, id] : ids) {
@@ -655,8 +665,8 @@ TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
   }
   ASSERT_TRUE(manager_->CheckpointAll().ok());
   snapshot.set_name("second");
-  *snapshot.mutable_session() = Ref("pole");
-  ASSERT_TRUE(manager_->CreateSnapshot(snapshot).ok());
+  ToProto(Ref("pole"), snapshot.mutable_session());
+  ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
   ASSERT_TRUE(store_->Flush().ok());
   // The image of a crash: the files as they are while the store is open, the rest in the WAL.
   const std::string image = dir_ + "/image";

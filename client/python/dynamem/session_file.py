@@ -5,8 +5,9 @@ between ``dynamem export`` / ``dynamem import`` and ``Client.export_session`` / 
     bytes 8-11   the format version, unsigned 32-bit little-endian: 2
     then         dynamem.v1.SessionChunk messages, each preceded by its size as a varint
                  (protobuf's length-delimited form) and sealed with its checksum (XXH3-64 of a
-                 byte 1 for a header or 2 for transitions, then that message serialized; 0 is
-                 taken as 1): first a SessionHeader, then TransitionBatches holding
+                 byte 1 for a header, 2 for transitions or 3 for an agent state part, then that
+                 message serialized or the part's bytes; 0 is taken as 1): first a SessionHeader, then the agent state's parts when the
+                 header announces them (agent_state_size), then TransitionBatches holding
                  header.logged_transitions transitions in all;
     then         the trailer: a byte 0, the number of chunks and the XXH3-64 of their
                  checksums in order (each 8 bytes little-endian), and the end of file.
@@ -44,6 +45,8 @@ def chunk_checksum(chunk: pb.SessionChunk) -> int:
         data = b"\1" + chunk.header.SerializeToString()
     elif kind == "transitions":
         data = b"\2" + chunk.transitions.SerializeToString()
+    elif kind == "agent_state_part":
+        data = b"\3" + chunk.agent_state_part
     else:
         data = b"\0"
     return xxhash.xxh3_64_intdigest(data) or 1
@@ -100,7 +103,8 @@ class SessionFileWriter:
         self._committed = False
 
     def append(self, chunk: pb.SessionChunk) -> None:
-        """Appends a chunk; the first must be the header, the others transition batches."""
+        """Appends a chunk; the first must be the header, the others agent state parts or
+        transition batches."""
         is_header = chunk.WhichOneof("chunk") == "header"
         if is_header == self._has_header:
             raise _data_loss(
@@ -262,8 +266,9 @@ class SessionFileReader:
             ) from None
 
     def batches(self) -> Iterator[pb.SessionChunk]:
-        """The transition chunks, each checked; DATA_LOSS naming the file for a damaged or
-        truncated one."""
+        """The chunks after the header (the agent state's parts when the header announces them,
+        then the transitions), each checked; DATA_LOSS naming the file for a damaged or truncated
+        one."""
         while True:
             chunk = self._next_chunk()
             trailer = chunk is not None and self._version != 1 and chunk.ByteSize() == 0
@@ -281,7 +286,7 @@ class SessionFileReader:
                         f"its header announces {self.header.logged_transitions}"
                     )
                 return
-            if chunk.WhichOneof("chunk") != "transitions":
+            if chunk.WhichOneof("chunk") == "header":
                 raise _data_loss(f"{self._path}: a second header after {self.transitions} transitions")
             self._verify(chunk)
             self.transitions += len(chunk.transitions.transitions)
