@@ -12,7 +12,9 @@
 
 int main(int argc, char** argv) {
   const std::vector<dynamem::Command> commands = {
-      {"lab", "reproduce the thesis' experiments (llr-1d, two-link, model-study, pendulum, pendulum-probe)",
+      {"lab",
+       "reproduce the thesis' experiments (llr-1d, two-link, model-study, pendulum, "
+       "pendulum-probe)",
        [](const std::string& path, absl::Span<const std::string> args) {
          return dynamem::Dispatch(path, dynamem::LabCommands(), args);
        },

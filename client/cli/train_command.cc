@@ -304,8 +304,8 @@ absl::Status RunTrain(const std::string& path, absl::Span<const std::string> arg
   if (absl::Status s = out->WriteCsv(kCurveFile, kCurveHeader, curve, 17); !s.ok()) return s;
   if (no_plots) return absl::OkStatus();
   // dynamem_train_plot.py takes its style from dynamem_plot.py beside it.
-  return RunPlotScript(kPlotScript,
-                       {out->dir(), absl::StrCat(TrainEnvName(*env), " ", algo, ", session ", session_name)});
+  return RunPlotScript(kPlotScript, {out->dir(), absl::StrCat(TrainEnvName(*env), " ", algo,
+                                                              ", session ", session_name)});
 }
 
 }  // namespace dynamem

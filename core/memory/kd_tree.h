@@ -20,8 +20,8 @@
 //    divlow / divhigh), so the gap between them is pruned too, stored as floats rounded outward
 //    (cells stay supersets of their points, so pruning stays exact);
 //  - dynamic trees holding the samples inserted since the main tree was built; a full leaf
-//    (20 slots) is split at the median of its points (below depth 48; deeper or identical points chain
-//    leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
+//    (20 slots) is split at the median of its points (below depth 48; deeper or identical points
+//    chain leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
 //    the bounding box of its points, which prunes leaves that trajectories fill as thin slabs;
 //  - removal from the dynamic tree that takes inserts is in place: the sample's leaf is found by
 //    descending with its input, the chain's last slot takes its place, a leaf left empty goes

@@ -2,8 +2,9 @@
 // daemon keeps them in SQLite): fixed-width little-endian integers, doubles as their IEEE-754
 // bits (exact, no text formatting), and length-prefixed byte strings; plus the 64-bit checksum
 // that seals an agent's checkpoint, shared by the value function's weights
-// (QFunction::SaveWeights) and core/rl's agents and sweep queue. CheckpointWriter appends to a string it borrows; CheckpointReader borrows
-// the bytes it reads and never reads past them. Both are small values used by one thread.
+// (QFunction::SaveWeights) and core/rl's agents and sweep queue. CheckpointWriter appends to a
+// string it borrows; CheckpointReader borrows the bytes it reads and never reads past them. Both
+// are small values used by one thread.
 #ifndef DYNAMEM_CORE_UTIL_CHECKPOINT_CODEC_H_
 #define DYNAMEM_CORE_UTIL_CHECKPOINT_CODEC_H_
 

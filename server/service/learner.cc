@@ -28,9 +28,8 @@ void Learner::Run() {
     {
       absl::MutexLock lock(&mu_);
       mu_.Await(absl::Condition(
-          +[](Learner* l) ABSL_EXCLUSIVE_LOCKS_REQUIRED(l->mu_) {
-            return l->stopping_ || !l->queue_.empty();
-          },
+          +[](Learner* l)
+               ABSL_EXCLUSIVE_LOCKS_REQUIRED(l->mu_) { return l->stopping_ || !l->queue_.empty(); },
           this));
       if (queue_.empty()) return;  // stopping, and everything posted has run
       work = std::move(queue_.front());

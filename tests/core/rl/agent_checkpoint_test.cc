@@ -8,13 +8,13 @@
 #include <vector>
 
 #include "agent_run_testing.h"
-#include "core/util/checkpoint_codec.h"
 #include "core/rl/agent_factory.h"
 #include "core/rl/environment.h"
 #include "core/rl/learned_model.h"
 #include "core/rl/prioritized_sweeping_agent.h"
 #include "core/rl/runner.h"
 #include "core/sim/pendulum.h"
+#include "core/util/checkpoint_codec.h"
 #include "gtest/gtest.h"
 
 namespace dynamem {
