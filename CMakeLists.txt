@@ -18,14 +18,28 @@ option(DYNAMEM_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 # libFuzzer targets (tests/fuzz): the libraries are instrumented for coverage, ASan and UBSan,
 # and only the fuzz targets link libFuzzer. Clang only.
 option(DYNAMEM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
+# ThreadSanitizer (deploy/test.sh's clang pass); not together with DYNAMEM_SANITIZE or DYNAMEM_FUZZ.
+option(DYNAMEM_TSAN "Build with ThreadSanitizer" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
-if(DYNAMEM_NATIVE AND NOT DYNAMEM_SANITIZE AND NOT DYNAMEM_FUZZ)
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  # Clang checks the ABSL_GUARDED_BY / ABSL_EXCLUSIVE_LOCKS_REQUIRED annotations (GCC ignores
+  # them); a broken one fails the build. System headers (Abseil, gRPC) are not checked.
+  add_compile_options(-Wthread-safety -Werror=thread-safety)
+endif()
+if(DYNAMEM_NATIVE AND NOT DYNAMEM_SANITIZE AND NOT DYNAMEM_FUZZ AND NOT DYNAMEM_TSAN)
   add_compile_options(-march=native)
 endif()
 if(DYNAMEM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(DYNAMEM_TSAN)
+  if(DYNAMEM_SANITIZE OR DYNAMEM_FUZZ)
+    message(FATAL_ERROR "DYNAMEM_TSAN cannot be combined with DYNAMEM_SANITIZE or DYNAMEM_FUZZ")
+  endif()
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
 endif()
 if(DYNAMEM_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
@@ -45,6 +59,17 @@ find_package(SQLite3 REQUIRED)  # server/store: SQLite::SQLite3
 find_package(Protobuf 3.21 REQUIRED)  # the API's messages (proto/)
 find_package(gRPC CONFIG REQUIRED)    # the service (server/, client/)
 find_package(nlohmann_json 3.11 REQUIRED)  # the CLI's --json output (client/cli/)
+
+if(DYNAMEM_TSAN)
+  # Debian's Abseil is not instrumented: its locks are shown to ThreadSanitizer by a library
+  # that every target links ahead of Abseil (cmake/tsan_absl_sync.cc says how).
+  add_library(dynamem_tsan_absl_sync SHARED cmake/tsan_absl_sync.cc)
+  target_link_libraries(dynamem_tsan_absl_sync PRIVATE absl::synchronization ${CMAKE_DL_LIBS})
+  # It defines absl::Mutex's functions, which the lock annotations of their declarations
+  # describe but do not fit.
+  target_compile_options(dynamem_tsan_absl_sync PRIVATE -Wno-thread-safety)
+  link_libraries(dynamem_tsan_absl_sync)
+endif()
 
 # Include paths are from the repository root: #include "core/model/llr_model.h".
 include_directories(${PROJECT_SOURCE_DIR})

@@ -174,6 +174,8 @@ absl::Status Session::ObserveOwn(const Transition& t) {
 absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
   absl::MutexLock lock(&mu_);
   int64_t count = 0;
+  // Counted here and added to learned_ below, where the analysis sees mu_ held.
+  int64_t observed = 0;
   model_->DeferIndexing();
   absl::Status read = read_log([&](int64_t index, const Transition& t) -> absl::Status {
     ++count;
@@ -181,9 +183,10 @@ absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
         !s.ok()) {
       return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
     }
-    ++learned_;
+    ++observed;
     return absl::OkStatus();
   });
+  learned_ += observed;
   model_->IndexDeferred();
   if (!read.ok()) return read;
   return count;

@@ -587,6 +587,7 @@ absl::StatusOr<SessionRecord> Store::CreateSession(absl::string_view name,
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(absl::StrCat("creating session \"", name, "\""), [&] {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     record = InsertSession(*reader_, ids_, name, options, /*log_size=*/0, request_id);
     return record.status();
   });
@@ -627,6 +628,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(
       absl::StrCat("creating session \"", name, "\" with its log"), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         record = InsertSession(*reader_, ids_, name, options, size, request_id);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> insert =
@@ -659,6 +661,7 @@ absl::Status Store::DeleteSession(int64_t id) {
   absl::MutexLock lock(&reader_mu_);
   const absl::Status status =
       WriteTransaction(absl::StrCat("deleting session ", id), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> session = LoadSession(*reader_, id);
         if (!session.ok()) return session.status();
         if (absl::Status s = DeleteSessionContent(*reader_, id); !s.ok()) return s;
@@ -674,6 +677,7 @@ absl::StatusOr<ClientWatermarks> Store::Watermarks(int64_t session) {
   ClientWatermarks watermarks;
   absl::Status status = reader_->Transaction(
       /*write=*/false, "reading watermarks", [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -700,6 +704,7 @@ absl::Status Store::ReadLog(int64_t session, int64_t first,
   }
   absl::MutexLock lock(&reader_mu_);
   return reader_->Transaction(/*write=*/false, "reading a log", [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
     if (!record.ok()) return record.status();
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -720,6 +725,7 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction(
       absl::StrCat("putting the checkpoint of session ", session), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         if (checkpoint.log_size < 0 || checkpoint.log_size > record->log_size) {
@@ -736,6 +742,7 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
   CheckpointRecord checkpoint;
   absl::Status status = reader_->Transaction(
       /*write=*/false, "reading a checkpoint", [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -779,6 +786,7 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                           std::string(request_id)};
   absl::Status status = WriteTransaction(
       absl::StrCat("creating snapshot \"", name, "\" of session ", session), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         if (log_size < 0 || log_size > record->log_size) {
@@ -851,6 +859,7 @@ absl::Status Store::ReadSnapshotLog(
     absl::string_view name, const std::function<absl::Status(int64_t, const Transition&)>& fn) {
   absl::MutexLock lock(&reader_mu_);
   return reader_->Transaction(/*write=*/false, "reading a snapshot's log", [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, false);
     if (!snapshot.ok()) return snapshot.status();
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -868,6 +877,7 @@ absl::Status Store::ReadSnapshotLog(
 absl::Status Store::DeleteSnapshot(absl::string_view name) {
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction(absl::StrCat("deleting snapshot \"", name, "\""), [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, false);
     if (!snapshot.ok()) return snapshot.status();
     for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
@@ -890,6 +900,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
   absl::Status status = WriteTransaction(
       absl::StrCat("restoring snapshot \"", snapshot, "\" into a new session \"", new_name, "\""),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
         if (!source.ok()) return source.status();
         session =
@@ -910,6 +921,7 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
   absl::Status status = WriteTransaction(
       absl::StrCat("restoring snapshot \"", snapshot, "\" into session ", session),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot, false);
         if (!source.ok()) return source.status();
         record = LoadSession(*reader_, session);
@@ -939,6 +951,7 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
 absl::Status Store::ProbeWrite() {
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction("probing for a write", [&] {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     // A row put and taken away again in one transaction: its page is written at the commit (an
     // UPDATE to the same values writes nothing). Session 0 and client "" are nobody's.
     absl::Status s =
