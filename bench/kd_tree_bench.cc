@@ -286,7 +286,7 @@ BENCHMARK(BM_AutoRule)
 // times every insert with the thread's CPU clock too (a system call, kept out of the timed
 // pass): dm_max_insert_cpu_us is the most CPU any insert took, dm_slowest_insert_cpu_us the CPU
 // time of that pass's insert with the largest wall time, dm_*_insert_work the build work units
-// (KdIndexStats::last_mutation_work) likewise. dm_replay_query_us replays the stream's last 1e5
+// (KdTreeStats::last_mutation_work) likewise. dm_replay_query_us replays the stream's last 1e5
 // queries against the index the stream left, and dm_rebuilt_query_us and nf_static_query_us
 // against one static tree over all the points: what a query would cost if the index were always
 // fully built.

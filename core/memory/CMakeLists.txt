@@ -1,6 +1,9 @@
 set(DYNAMEM_MEMORY_SOURCES
   brute_force.cc
   kd_tree.cc
+  kd_tree_builder.cc
+  kd_tree_dynamic.cc
+  kd_tree_search.cc
   knn_kernel.cc
   memory.cc
   metric.cc

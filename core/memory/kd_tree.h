@@ -1,79 +1,14 @@
-// KdIndex: the kd-tree index of a Memory's inputs, exact K-NN under the L1 (default), L2 and
-// Linf norms with per-dimension scales and exactly handled periodic dimensions (a "circular"
-// kd-tree: each cell's lower bound in a periodic dimension is the distance the shorter way round).
-//
+// KdTree: the kd-tree index of a Memory's inputs, exact K-NN under the L1 (default), L2 and
+// Linf norms with per-dimension scales and exactly handled periodic dimensions. A static main
+// tree plus dynamic trees that take inserts and removals in place, rebuilt incrementally within
+// a bounded work per mutation; docs/architecture.md ("The kd-tree") gives the structure and the
+// rebuild rule. Answers equal BruteForceNearest's, ties by (distance, id) included.
 // Ownership: borrows the SampleStore and the CompiledMetric (both must outlive it); indexes
-// slots, never copies sample values. A removed slot leaves the dynamic tree that takes inserts
-// at once and goes back to the store (SampleStore::Release); one that the main tree or a build
-// in progress refers to stays tombstoned until no tree and no build refers to it.
-// Thread safety: thread-compatible. FindNearest is const and keeps all scratch on its own stack,
-// so concurrent queries are safe (the only state it writes is the search-order heuristic below,
-// relaxed atomics that affect which tree is searched first, never the answer);
+// slots, never copies sample values, and hands a removed slot back to the store
+// (SampleStore::Release) once no tree and no build refers to it.
+// Thread safety: thread-compatible. FindNearest is const and may run concurrently (its only
+// write is the search-order heuristic's relaxed atomics, which never change the answer);
 // Insert/Remove/Rebuild need exclusive access.
-//
-// Structure and rebuild rule (why: a 150 Hz robot loop must never stall on a rebuild):
-//  - a static main tree: balanced (median splits on the dimension of largest scaled spread;
-//    a build at once moves a median that repeats on both sides to the end of its run, so that
-//    a discrete input such as an action separates), bucketed (leaves of about 10 slots),
-//    complete and in preorder, each node keeping its split index, over a permutation of uint32
-//    slots; each node keeps the max of its left side and the min of its right side (nanoflann's
-//    divlow / divhigh), so the gap between them is pruned too, stored as floats rounded outward
-//    (cells stay supersets of their points, so pruning stays exact);
-//  - dynamic trees holding the samples inserted since the main tree was built; a full leaf
-//    (20 slots) is split at the median of its points (below depth 48; deeper or identical points
-//    chain leaves); an insert into a split's gap moves the nearer side's bound; every leaf keeps
-//    the bounding box of its points, which prunes leaves that trajectories fill as thin slabs;
-//  - removal from the dynamic tree that takes inserts is in place: the sample's leaf is found by
-//    descending with its input, the chain's last slot takes its place, a leaf left empty goes
-//    with its parent (the sibling takes the parent's place), and two sibling leaves that hold
-//    at most 18 slots together merge, so a FIFO memory's leaves stay filled; bounds and boxes
-//    are not narrowed (supersets of their points, so pruning stays exact). A FIFO memory that
-//    grew in one dynamic tree keeps it: its evictions never tombstone and never start a build;
-//  - removed samples of the main tree (and of a dynamic tree frozen while a build runs) are
-//    tombstoned (one bit per slot) and skipped by every search.
-//  Queries search the dynamic trees (newest first) and the main tree, each nearer child first
-//  with nanoflann's incremental bound, in the order that recent queries favour: the group
-//  searched first sets the K-th distance that prunes the other, and which group holds the
-//  neighbours depends on the queries. Online queries follow the trajectory being recorded and
-//  find them among the newest samples; a Dyna query at a random state finds them mostly in the
-//  main tree, which holds most samples (searched first, it cut the dynamic trees' share of the
-//  visited points about 4x on the agent benchmark's memory). The order flips when the group
-//  searched second supplied the nearest neighbour in 16 more queries than it did not (a
-//  counter that never goes below 0), so an order that is right for most queries stays.
-//  With periodic dimensions every tree also keeps its points' bounding box there, where the
-//  search starts, so that one split already gives a cell shorter than the period.
-//  Rebuild rule. A new main tree is built from every live sample when either
-//   - the tombstones exceed a quarter of the live samples (a FIFO memory at capacity that has
-//     a main tree, after a rebuild or a bulk load, starts a build every quarter capacity of
-//     inserts; with the removals during a build, the tombstones stay below about 3/8 of the live
-//     samples), or
-//   - more than 1/16 of the live samples sit in chained leaf records of the dynamic tree
-//     (leaves at depth 48 chain instead of splitting) and it holds at least half the live
-//     samples. An insert order that keeps growing one region (sorted along a dimension)
-//     chains most of its samples, and the rebuild flattens them; every chain record keeps its
-//     own box, so a query scans a long chain's boxes, not its points, until then. The half
-//     bounds the amortized build work to about twice a build's work per sample, as the size
-//     rule before it did. An unbounded random walk keeps exploring and chains too (a 3-d walk
-//     of 0.1 steps is rebuilt once by 4e4 samples); trajectories in a bounded state space
-//     (episodes, as a robot's and the benchmarks') are not rebuilt.
-//  So a memory that grows along such trajectories, and then evicts its oldest at capacity,
-//  keeps every sample in one dynamic tree and queries search one tree: a main tree plus a
-//  dynamic tree of half the density cost about twice one tree (both intersect the K-ball in as
-//  many leaves), and the dynamic tree's leaf boxes and one-sided splits of equal values (a
-//  discrete action dimension) prune better than the main tree.
-//  Below 1024 live samples the new tree is built at once (as by Rebuild: each median by
-//  std::nth_element over the node's gathered keys). Above, it is built incrementally: a
-//  resumable builder (snapshot copy, then per node a resumable quickselect and a scan of its
-//  left half for divlow) does a bounded amount of work on each Insert/Remove, sized so that it
-//  finishes within (live samples / 8) mutations; meanwhile new samples go to a second dynamic
-//  tree and queries search the main tree and both dynamic trees. At completion the new tree
-//  replaces the main tree and the first dynamic tree, and the slots that nothing refers to any
-//  more are released. (Rebuilding whenever the dynamic part reached 1/2, and 1/4 to 1/16, of
-//  the live samples was measured: see docs/benchmarks.md.)
-//
-// Tie rule: neighbours are ordered by (distance, id); a cell is pruned only when its lower bound
-// exceeds the current K-th distance by a relative 1e-12 (kPruneSlack), so equal-distance
-// candidates are always examined and the answer equals BruteForceNearest, ties included.
 #ifndef DYNAMEM_CORE_MEMORY_KD_TREE_H_
 #define DYNAMEM_CORE_MEMORY_KD_TREE_H_
 
@@ -88,8 +23,14 @@
 #include "core/memory/sample_store.h"
 
 namespace dynamem {
+namespace kd_tree_internal {
+class Bits;
+class Builder;
+class DynamicTree;
+struct StaticTree;
+}  // namespace kd_tree_internal
 
-struct KdIndexStats {
+struct KdTreeStats {
   uint64_t rebuilds = 0;              // main trees built, synchronous or incremental
   uint64_t incremental_rebuilds = 0;  // of which built across several mutations
   size_t main_size = 0;               // slots in the main tree (live and tombstoned)
@@ -108,12 +49,12 @@ struct KdIndexStats {
 // most cells (measured in bench/kd_tree_bench.cc).
 bool PreferScan(int dim, size_t size, int k);
 
-class KdIndex {
+class KdTree {
  public:
-  KdIndex(SampleStore* store, const CompiledMetric* metric);
-  ~KdIndex();
-  KdIndex(const KdIndex&) = delete;
-  KdIndex& operator=(const KdIndex&) = delete;
+  KdTree(SampleStore* store, const CompiledMetric* metric);
+  ~KdTree();
+  KdTree(const KdTree&) = delete;
+  KdTree& operator=(const KdTree&) = delete;
 
   // Indexes a slot just stored in the store.
   void Insert(Slot slot);
@@ -144,13 +85,13 @@ class KdIndex {
 
   // Bytes of the index structures (trees, bit sets, any build in progress).
   size_t IndexBytes() const;
-  KdIndexStats stats() const;
+  KdTreeStats stats() const;
 
  private:
-  struct StaticTree;
-  class DynamicTree;
-  class Builder;
-  class Bits;
+  using Bits = kd_tree_internal::Bits;
+  using Builder = kd_tree_internal::Builder;
+  using DynamicTree = kd_tree_internal::DynamicTree;
+  using StaticTree = kd_tree_internal::StaticTree;
   struct Search;
 
   // Puts a slot into the dynamic tree that takes inserts, without applying the rebuild rule.
@@ -181,7 +122,7 @@ class KdIndex {
   uint64_t rebuilds_ = 0;
   uint64_t incremental_rebuilds_ = 0;
   int64_t last_mutation_work_ = 0;
-  // The search-order heuristic (see the file comment): main tree first or dynamic trees first,
+  // The search-order heuristic (docs/architecture.md): main tree first or dynamic trees first,
   // and the count towards flipping it.
   mutable std::atomic<bool> main_first_{false};
   mutable std::atomic<int> order_votes_{0};

@@ -41,7 +41,7 @@ Memory::Memory(const MemoryOptions& options)
       metric_(options.metric, options.input_dim),
       store_(std::make_unique<SampleStore>(options.input_dim, options.output_dim)) {
   if (options.search != SearchStrategy::kScan) {
-    index_ = std::make_unique<KdIndex>(store_.get(), &metric_);
+    index_ = std::make_unique<KdTree>(store_.get(), &metric_);
   }
 }
 
@@ -142,8 +142,8 @@ void Memory::IndexDeferred() {
 
 bool Memory::indexing_deferred() const { return index_ != nullptr && index_->deferred(); }
 
-KdIndexStats Memory::index_stats() const {
-  return index_ != nullptr ? index_->stats() : KdIndexStats{};
+KdTreeStats Memory::index_stats() const {
+  return index_ != nullptr ? index_->stats() : KdTreeStats{};
 }
 
 }  // namespace dynamem

@@ -106,7 +106,7 @@ class Memory {
   void IndexDeferred();
   bool indexing_deferred() const;
   // Counters of the kd-tree (rebuilds, dynamic and tombstoned samples); zeros under kScan.
-  KdIndexStats index_stats() const;
+  KdTreeStats index_stats() const;
 
  private:
   explicit Memory(const MemoryOptions& options);
@@ -117,7 +117,7 @@ class Memory {
   CompiledMetric metric_;
   std::unique_ptr<SampleStore> store_;
   // Null under SearchStrategy::kScan, which needs no index.
-  std::unique_ptr<KdIndex> index_;
+  std::unique_ptr<KdTree> index_;
 };
 
 template <typename Fn>

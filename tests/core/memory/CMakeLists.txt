@@ -1,1 +1,4 @@
 dynamem_test(memory_test SOURCES memory_test.cc LIBS dynamem_core)
+# The kd-tree's parts directly (kd_tree_internal.h): the dynamic tree's merge and chains, the
+# rebuild rule.
+dynamem_test(kd_tree_test SOURCES kd_tree_test.cc LIBS dynamem_core)

@@ -341,7 +341,7 @@ TEST(MemoryTest, IncrementalRebuildsStayExact) {
       EXPECT_EQ(h.Check(q, 10), 0);
     }
   }
-  const KdIndexStats stats = h.tree().index_stats();
+  const KdTreeStats stats = h.tree().index_stats();
   EXPECT_GE(stats.incremental_rebuilds, 4u);
   EXPECT_GT(queries_while_building, 5);
   EXPECT_LE(stats.dynamic_size + stats.tombstones, h.size());
@@ -395,7 +395,7 @@ TEST(MemoryTest, DeferredIndexingStaysExact) {
   });
   h.tree().RebuildIndex();
   EXPECT_FALSE(h.tree().indexing_deferred());
-  const KdIndexStats stats = h.tree().index_stats();
+  const KdTreeStats stats = h.tree().index_stats();
   EXPECT_EQ(stats.rebuilds, rebuilds + 1);
   EXPECT_EQ(stats.main_size, h.size());
   EXPECT_EQ(stats.dynamic_size, 0u);
@@ -432,7 +432,7 @@ TEST(MemoryTest, IndexDeferredSuitsTheMemory) {
     }
     h.tree().IndexDeferred();
     EXPECT_FALSE(h.tree().indexing_deferred());
-    KdIndexStats s = h.tree().index_stats();
+    KdTreeStats s = h.tree().index_stats();
     EXPECT_EQ(s.main_size, capacity > 0 ? 0u : h.size());
     EXPECT_EQ(s.dynamic_size, capacity > 0 ? h.size() : 0u);
     EXPECT_EQ(s.tombstones, 0u);
@@ -508,7 +508,7 @@ TEST(MemoryTest, BulkLoadPlusOnlineAddsAnswersAsOneBulkLoad) {
 
 // Every live slot sits in exactly one tree (or is a tombstone of one): the index's own count.
 void ExpectEachSlotIndexedOnce(Harness& h) {
-  const KdIndexStats s = h.tree().index_stats();
+  const KdTreeStats s = h.tree().index_stats();
   EXPECT_EQ(s.main_size + s.dynamic_size, h.size() + s.tombstones)
       << "main " << s.main_size << " dynamic " << s.dynamic_size << " tombstones " << s.tombstones;
 }
@@ -687,7 +687,7 @@ uint64_t CheckBoundedBuildWork(size_t capacity, int n, int rebuild_at,
     next(i, &x);
     EXPECT_TRUE(m->Add(x, {0.0}).ok());
     if (i == rebuild_at) m->RebuildIndex();
-    const KdIndexStats s = m->index_stats();
+    const KdTreeStats s = m->index_stats();
     total_work += s.last_mutation_work;
     if (m->size() >= 1024) {
       EXPECT_LE(s.last_mutation_work, s.step_budget + 32 * 3) << i;
@@ -743,7 +743,7 @@ TEST(MemoryTest, GrowingMemoryKeepsOneTree) {
       EXPECT_EQ(h.Check(q, 5), 0);
     }
   }
-  const KdIndexStats s = h.tree().index_stats();
+  const KdTreeStats s = h.tree().index_stats();
   EXPECT_EQ(s.rebuilds, 0u);
   EXPECT_EQ(s.main_size, 0u);
   EXPECT_EQ(s.dynamic_size, h.size());
@@ -786,7 +786,7 @@ TEST(MemoryTest, FifoMemoryRemovesInPlaceAndKeepsOneTree) {
       max_bytes = std::max(max_bytes, double(h.tree().IndexBytes()) / h.tree().size());
     }
   }
-  const KdIndexStats s = h.tree().index_stats();
+  const KdTreeStats s = h.tree().index_stats();
   EXPECT_EQ(s.rebuilds, 0u);
   EXPECT_EQ(s.main_size, 0u);
   EXPECT_EQ(s.tombstones, 0u);
@@ -869,7 +869,7 @@ TEST(MemoryTest, SortedInsertOrdersStayExactAndGetFlattened) {
     }
     // Chains past depth 48 were flattened: the dynamic tree is at most half of the memory,
     // apart from what a build in progress (finishing within live / 8 inserts) let in.
-    const KdIndexStats s = h.tree().index_stats();
+    const KdTreeStats s = h.tree().index_stats();
     EXPECT_GE(s.rebuilds, 2u);
     EXPECT_LE(s.dynamic_size, h.size() * 2 / 3 + 32);
   }

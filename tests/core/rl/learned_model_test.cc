@@ -277,7 +277,7 @@ TEST(LearnedModelTest, DeferredIndexingAnswersAsObserve) {
         });
     EXPECT_EQ(bulk_ids, online_ids);
     // Without a capacity one main tree; at capacity the dynamic tree (Memory::IndexDeferred).
-    const KdIndexStats stats = bulk->transitions().forward_memory().index_stats();
+    const KdTreeStats stats = bulk->transitions().forward_memory().index_stats();
     EXPECT_EQ(capacity > 0 ? stats.dynamic_size : stats.main_size, bulk->size());
 
     std::vector<ModelLeadIn> got_in, want_in;
