@@ -190,25 +190,38 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
   failure_ = FitFailure::kNone;
   const int k = k_, dx = dx_, dy = dy_;
   std::copy(x_q.begin(), x_q.end(), Grow(&x_q_, dx));
-  int* column_of_input = Grow(&column_of_input_, dx);
-  int* input_of_column = Grow(&input_of_column_, dx);
+  Grow(&column_of_input_, dx);
+  Grow(&input_of_column_, dx);
   // The stride fits every column even when none is dropped, so it is known before the drop test.
   ld_ = RoundUpToBlock(dx + 1 + dy);
   a_offset_ = GrowAligned(&a_, static_cast<size_t>(k) * ld_);
-  double* a = a_.data() + a_offset_;
-  double* lo = Grow(&lo_, dx);
-  double* hi = Grow(&hi_, dx);
-  double* norm2 = Grow(&column_norm_, dx + 1);
+  Grow(&lo_, dx);
+  Grow(&hi_, dx);
+  Grow(&column_norm_, dx + 1);
   if (k == 0) {
     failure_ = FitFailure::kTooFewRows;
     p_ = dx + 1;
     return false;
   }
+  if (!CentreAndSelectInputs(x_rows)) return false;
+  Augment(y_rows);
+  if (!Factorize(x_rows)) return false;
+  Solve();
+  return true;
+}
 
+bool LinearFit::CentreAndSelectInputs(absl::Span<const double* const> x_rows) {
+  const int k = k_, dx = dx_;
+  double* a = a_.data() + a_offset_;
+  double* lo = lo_.data();
+  double* hi = hi_.data();
+  double* norm2 = column_norm_.data();
+  int* column_of_input = column_of_input_.data();
+  int* input_of_column = input_of_column_.data();
   // Pass 1, row by row: X - x_q into the first dx columns, with each input's range and squared
   // norm.
   for (int r = 0; r < k; ++r) {
-    CentreRow(x_rows[r], x_q.data(), dx, r == 0, a + static_cast<size_t>(r) * ld_, lo, hi, norm2);
+    CentreRow(x_rows[r], x_q_.data(), dx, r == 0, a + static_cast<size_t>(r) * ld_, lo, hi, norm2);
   }
   // Keep the inputs that vary over the rows.
   int kept = 0;
@@ -227,12 +240,18 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
     failure_ = FitFailure::kTooFewRows;
     return false;
   }
+  return true;
+}
 
+void LinearFit::Augment(absl::Span<const double* const> y_rows) {
   // Pass 2: the row-major augmented matrix [X - x_q (kept columns), 1 | Y | 0 padding] with the
   // row length a whole number of blocks.
-  const int p = p_;
+  const int k = k_, dx = dx_, dy = dy_, p = p_, kept = p_ - 1;
   const int ncols = p + dy;
   const int blocks = RoundUpToBlock(ncols) / kBlock;
+  double* a = a_.data() + a_offset_;
+  const int* input_of_column = input_of_column_.data();
+  double* norm2 = column_norm_.data();
   double* column_norm = norm2;  // compacted in place: input_of_column[c] >= c
   for (int c = 0; c < kept; ++c) column_norm[c] = std::sqrt(norm2[input_of_column[c]]);
   column_norm[kept] = std::sqrt(static_cast<double>(k));
@@ -245,7 +264,29 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
     std::copy(y_rows[r], y_rows[r] + dy, row + p);
     std::fill(row + ncols, row + blocks * kBlock, 0.0);
   }
+}
 
+bool LinearFit::MakeReflector(int c, const double* x, size_t s, int n,
+                              absl::Span<const double* const> x_rows, double* beta) {
+  const double x0 = x[0];
+  const double norm = std::sqrt(x0 * x0 + Dot(x + s, s, x + s, s, n - 1));
+  if (!(norm > kRankTolerance * column_norm_[c])) {
+    failure_ = FitFailure::kCollinear;
+    failed_column_ = c < p_ - 1 ? input_of_column_[c] : dx_;
+    distinct_rows_ = CountDistinctRows(x_rows, dx_);
+    return false;
+  }
+  *beta = x0 >= 0.0 ? -norm : norm;
+  tau_[c] = (*beta - x0) / *beta;
+  const double scale = 1.0 / (x0 - *beta);
+  double* v = v_.data() + static_cast<size_t>(c) * k_ + c;
+  if (c > 0) v[-1] = 0.0;  // so that v_c also spans row c - 1, for pairs
+  v[0] = 1.0;
+  for (int r = 1; r < n; ++r) v[r] = x[r * s] * scale;
+  return true;
+}
+
+bool LinearFit::Factorize(absl::Span<const double* const> x_rows) {
   // Householder QR (LAPACK convention: H_c = I - tau_c v_c v_c^T, with v_c 1 in row c and the
   // scaled part of column c below it). The reflectors are kept apart in v_ and R's sub-diagonal
   // is stored as exact zeros, so reflectors can be applied to whole blocks: columns before c are
@@ -253,34 +294,18 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
   // with their exact R part afterwards. On wide matrices the reflectors of columns c and c + 1
   // go together: H_c is first applied to column c + 1 alone to form v_{c+1}, then both to the
   // trailing blocks in one pass.
+  const int k = k_, p = p_;
+  const int blocks = RoundUpToBlock(p + dy_) / kBlock;
+  double* a = a_.data() + a_offset_;
   double* tau = Grow(&tau_, p);
   double* vs = Grow(&v_, static_cast<size_t>(p) * k);
   double* next = Grow(&next_column_, k);
   const size_t ld = ld_;
-  // v_c and tau_c from x (n values, stride s, starting at row c); false for a rank deficiency.
-  auto make_reflector = [&](int c, const double* x, size_t s, int n, double* beta) {
-    const double x0 = x[0];
-    const double norm = std::sqrt(x0 * x0 + Dot(x + s, s, x + s, s, n - 1));
-    if (!(norm > kRankTolerance * column_norm[c])) {
-      failure_ = FitFailure::kCollinear;
-      failed_column_ = c < kept ? input_of_column[c] : dx;
-      distinct_rows_ = CountDistinctRows(x_rows, dx);
-      return false;
-    }
-    *beta = x0 >= 0.0 ? -norm : norm;
-    tau[c] = (*beta - x0) / *beta;
-    const double scale = 1.0 / (x0 - *beta);
-    double* v = vs + static_cast<size_t>(c) * k + c;
-    if (c > 0) v[-1] = 0.0;  // so that v_c also spans row c - 1, for pairs
-    v[0] = 1.0;
-    for (int r = 1; r < n; ++r) v[r] = x[r * s] * scale;
-    return true;
-  };
   for (int c = 0; c < p;) {
     const int rows = k - c;
     double* corner = a + c * ld + c;  // A(c, c)
     double beta1 = 0.0, beta2 = 0.0;
-    if (!make_reflector(c, corner, ld, rows, &beta1)) return false;
+    if (!MakeReflector(c, corner, ld, rows, x_rows, &beta1)) return false;
     const double* v1 = vs + static_cast<size_t>(c) * k + c;
     Reflectors h{v1, tau[c], nullptr, 0.0, 0.0};
     const bool pair = c + 1 < p && blocks - (c + 2) / kBlock >= kMinPairBlocks;
@@ -288,7 +313,7 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
       // Column c + 1 after H_c, rows c..K-1.
       const double t = tau[c] * Dot(v1, 1, corner + 1, ld, rows);
       for (int r = 0; r < rows; ++r) next[r] = corner[r * ld + 1] - t * v1[r];
-      if (!make_reflector(c + 1, next + 1, 1, rows - 1, &beta2)) return false;
+      if (!MakeReflector(c + 1, next + 1, 1, rows - 1, x_rows, &beta2)) return false;
       h.v2 = v1 + k;  // v_{c+1} from row c, where it is 0
       h.tau2 = tau[c + 1];
       h.v2_dot_v1 = Dot(h.v2 + 1, 1, v1 + 1, 1, rows - 1);
@@ -304,7 +329,12 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
     }
     c += pair ? 2 : 1;
   }
+  return true;
+}
 
+void LinearFit::Solve() {
+  const int k = k_, p = p_, dy = dy_;
+  const double* a = a_.data() + a_offset_;
   const double* r_last_row = a + static_cast<size_t>(p - 1) * ld_;
   const double r_last = r_last_row[p - 1];
   query_leverage_ = 1.0 / (r_last * r_last);
@@ -319,7 +349,6 @@ bool LinearFit::Compute(absl::Span<const double* const> x_rows,
     const double* qty = a + static_cast<size_t>(r) * ld_ + p;
     for (int j = 0; j < dy; ++j) rss[j] += qty[j] * qty[j];
   }
-  return true;
 }
 
 std::string LinearFit::Reason() const {

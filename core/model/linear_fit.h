@@ -98,6 +98,20 @@ class LinearFit {
   double leverage(int i) const { return leverages_[i]; }
 
  private:
+  // Compute's steps, in order; the two that can fail set failure_ and return false.
+  // X - x_q into a_, each input's range and norm, and the inputs kept (those that vary).
+  bool CentreAndSelectInputs(absl::Span<const double* const> x_rows);
+  // The augmented matrix [X - x_q (kept columns), 1 | Y | padding] and the columns' norms.
+  void Augment(absl::Span<const double* const> y_rows);
+  // Householder QR of the augmented matrix in place.
+  bool Factorize(absl::Span<const double* const> x_rows);
+  // Reflector c (v_c, tau_c) from x (n values, stride s, from row c); false for a rank
+  // deficiency, diagnosed over x_rows.
+  bool MakeReflector(int c, const double* x, size_t s, int n,
+                     absl::Span<const double* const> x_rows, double* beta);
+  // The prediction, the query's leverage and the RSS from R and Q^T Y.
+  void Solve();
+
   FitFailure failure_ = FitFailure::kNone;
   int k_ = 0, dx_ = 0, dy_ = 0, p_ = 0;
   // Row stride of a_ and z_: d_x + 1 + d_y rounded up to a multiple of 8.

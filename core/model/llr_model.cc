@@ -280,8 +280,6 @@ void LlrModel::AnswerBaseline(absl::Span<const Neighbor> neighbors, Workspace& w
 void LlrModel::AnswerLinear(absl::Span<const double> query, absl::Span<const Neighbor> neighbors,
                             Workspace& ws, Prediction* out) const {
   const int n = static_cast<int>(neighbors.size());
-  const int dx = memory_->options().input_dim;
-  const int dy = memory_->options().output_dim;
   const bool local = options_.k_selection == KSelection::kLocal;
   const int k_lo = local ? options_.k_min : options_.k;
   if (n < k_lo) {
@@ -289,7 +287,25 @@ void LlrModel::AnswerLinear(absl::Span<const double> query, absl::Span<const Nei
     return;
   }
   const int k_hi = local ? std::min(options_.k_max, n) : k_lo;
+  PrepareRows(query, neighbors, k_hi, ws);
+  const int k = local ? ChooseK(query, k_lo, k_hi, ws, out) : k_lo;
+  if (k < 0) return;
+  for (int i = 0; i < k; ++i) out->neighbors.push_back(neighbors[i].id);
+  if (!FitRows(query, k, ws)) {
+    out->reason = ws.fit.Reason();
+    return;
+  }
+  if (options_.reject_outliers && ws.fit.dof() >= 2 &&
+      !RefitWithoutOutliers(query, neighbors, k, ws, out)) {
+    return;
+  }
+  FillFromFit(ws, out);
+}
 
+void LlrModel::PrepareRows(absl::Span<const double> query, absl::Span<const Neighbor> neighbors,
+                           int k_hi, Workspace& ws) const {
+  const int dx = memory_->options().input_dim;
+  const int dy = memory_->options().output_dim;
   // Rows as the fit sees them: straight from the memory, or rewritten so that periodic inputs lie
   // within half a period of the query and periodic outputs are offsets from their reference.
   ws.x_rows.resize(k_hi);
@@ -319,60 +335,63 @@ void LlrModel::AnswerLinear(absl::Span<const double> query, absl::Span<const Nei
       ws.y_rows[i] = row;
     }
   }
-  auto fit_prefix = [&](int k) {
-    return ws.fit.Compute(absl::MakeConstSpan(ws.x_rows.data(), k),
-                          absl::MakeConstSpan(ws.y_rows.data(), k), query, dy);
-  };
+}
 
-  int k = k_lo;
-  if (local) {
-    int best_k = -1;
-    double best_score = kInf;
-    for (int kk = k_lo; kk <= k_hi; ++kk) {
-      if (!fit_prefix(kk)) continue;
-      const double score = IntervalScore(ws);
-      if (best_k < 0 || score < best_score) {
-        best_k = kk;
-        best_score = score;
-      }
-    }
-    if (best_k < 0) {
-      out->reason = absl::StrCat("no K in [", k_lo, ", ", k_hi, "] gives a fit; at K = ", k_hi,
-                                 ": ", ws.fit.Reason());
-      return;
-    }
-    k = best_k;
-  }
-  for (int i = 0; i < k; ++i) out->neighbors.push_back(neighbors[i].id);
-  if (!fit_prefix(k)) {
-    out->reason = ws.fit.Reason();
-    return;
-  }
+bool LlrModel::FitRows(absl::Span<const double> query, int k, Workspace& ws) const {
+  return ws.fit.Compute(absl::MakeConstSpan(ws.x_rows.data(), k),
+                        absl::MakeConstSpan(ws.y_rows.data(), k), query,
+                        memory_->options().output_dim);
+}
 
-  if (options_.reject_outliers && ws.fit.dof() >= 2) {
-    LinearFit& fit = ws.fit;
-    fit.ComputeDiagnostics();
-    const double threshold = options_.outlier_rule == OutlierRule::kStudentT
-                                 ? outlier_table_.Quantile(fit.dof() - 1)
-                                 : options_.outlier_threshold;
-    FlagOutliers(fit, ws.y_rows, threshold, &ws.outlier_score, &ws.order, &ws.is_outlier);
-    ws.kept_x_rows.clear();
-    ws.kept_y_rows.clear();
-    for (int i = 0; i < k; ++i) {
-      if (ws.is_outlier[i]) {
-        out->outliers.push_back(neighbors[i].id);
-      } else {
-        ws.kept_x_rows.push_back(ws.x_rows[i]);
-        ws.kept_y_rows.push_back(ws.y_rows[i]);
-      }
-    }
-    if (!out->outliers.empty() && !fit.Compute(ws.kept_x_rows, ws.kept_y_rows, query, dy)) {
-      out->reason = absl::StrCat("after leaving out ", out->outliers.size(),
-                                 " PRESS outliers: ", fit.Reason());
-      return;
+int LlrModel::ChooseK(absl::Span<const double> query, int k_lo, int k_hi, Workspace& ws,
+                      Prediction* out) const {
+  int best_k = -1;
+  double best_score = kInf;
+  for (int kk = k_lo; kk <= k_hi; ++kk) {
+    if (!FitRows(query, kk, ws)) continue;
+    const double score = IntervalScore(ws);
+    if (best_k < 0 || score < best_score) {
+      best_k = kk;
+      best_score = score;
     }
   }
+  if (best_k < 0) {
+    out->reason = absl::StrCat("no K in [", k_lo, ", ", k_hi, "] gives a fit; at K = ", k_hi, ": ",
+                               ws.fit.Reason());
+  }
+  return best_k;
+}
 
+bool LlrModel::RefitWithoutOutliers(absl::Span<const double> query,
+                                    absl::Span<const Neighbor> neighbors, int k, Workspace& ws,
+                                    Prediction* out) const {
+  LinearFit& fit = ws.fit;
+  fit.ComputeDiagnostics();
+  const double threshold = options_.outlier_rule == OutlierRule::kStudentT
+                               ? outlier_table_.Quantile(fit.dof() - 1)
+                               : options_.outlier_threshold;
+  FlagOutliers(fit, ws.y_rows, threshold, &ws.outlier_score, &ws.order, &ws.is_outlier);
+  ws.kept_x_rows.clear();
+  ws.kept_y_rows.clear();
+  for (int i = 0; i < k; ++i) {
+    if (ws.is_outlier[i]) {
+      out->outliers.push_back(neighbors[i].id);
+    } else {
+      ws.kept_x_rows.push_back(ws.x_rows[i]);
+      ws.kept_y_rows.push_back(ws.y_rows[i]);
+    }
+  }
+  if (!out->outliers.empty() &&
+      !fit.Compute(ws.kept_x_rows, ws.kept_y_rows, query, memory_->options().output_dim)) {
+    out->reason =
+        absl::StrCat("after leaving out ", out->outliers.size(), " PRESS outliers: ", fit.Reason());
+    return false;
+  }
+  return true;
+}
+
+void LlrModel::FillFromFit(const Workspace& ws, Prediction* out) const {
+  const int dy = memory_->options().output_dim;
   const LinearFit& fit = ws.fit;
   const double t = t_table_.Quantile(fit.dof());
   const double widen = std::sqrt(1.0 + fit.query_leverage());

@@ -143,6 +143,20 @@ class LlrModel {
   void AnswerBaseline(absl::Span<const Neighbor> neighbors, Workspace& ws, Prediction* out) const;
   void AnswerLinear(absl::Span<const double> query, absl::Span<const Neighbor> neighbors,
                     Workspace& ws, Prediction* out) const;
+  // AnswerLinear's steps. The first k_hi neighbours as the fit's rows (ws.x_rows, ws.y_rows).
+  void PrepareRows(absl::Span<const double> query, absl::Span<const Neighbor> neighbors, int k_hi,
+                   Workspace& ws) const;
+  // The fit over the first k rows, in ws.fit.
+  bool FitRows(absl::Span<const double> query, int k, Workspace& ws) const;
+  // kLocal: the K in [k_lo, k_hi] of the best IntervalScore, or -1 with out->reason set.
+  int ChooseK(absl::Span<const double> query, int k_lo, int k_hi, Workspace& ws,
+              Prediction* out) const;
+  // Flags PRESS outliers among the k rows of ws.fit and fits the rest again; false with
+  // out->reason set when that fit fails.
+  bool RefitWithoutOutliers(absl::Span<const double> query, absl::Span<const Neighbor> neighbors,
+                            int k, Workspace& ws, Prediction* out) const;
+  // The answer's means and intervals from ws.fit.
+  void FillFromFit(const Workspace& ws, Prediction* out) const;
   // Score of a successful fit for kLocal (see KSelection::kLocal).
   double IntervalScore(const Workspace& ws) const;
   // Sets the verdict of an answer: kNoAnswer if a mean or a kLinear interval is not finite,
