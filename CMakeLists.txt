@@ -22,6 +22,11 @@ option(DYNAMEM_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
 option(DYNAMEM_TSAN "Build with ThreadSanitizer" OFF)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# What core/ and its tests are held to on top (errors there; system headers are exempt): no
+# shadowed names, virtual destructors where there are virtual functions, C++ casts, no hidden
+# overloads, annotated fallthrough, no cast dropping const, declared non-static functions.
+set(DYNAMEM_STRICT_WARNINGS -Werror -Wshadow -Wnon-virtual-dtor -Wold-style-cast
+    -Woverloaded-virtual -Wimplicit-fallthrough -Wcast-qual -Wmissing-declarations)
 if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   # Clang checks the ABSL_GUARDED_BY / ABSL_EXCLUSIVE_LOCKS_REQUIRED annotations (GCC ignores
   # them); a broken one fails the build. System headers (Abseil, gRPC) are not checked.
@@ -68,7 +73,7 @@ if(DYNAMEM_TSAN)
   # It defines absl::Mutex's functions, which the lock annotations of their declarations
   # describe but do not fit.
   target_compile_options(dynamem_tsan_absl_sync PRIVATE -Wno-thread-safety)
-  link_libraries(dynamem_tsan_absl_sync)
+  link_libraries($<BUILD_INTERFACE:dynamem_tsan_absl_sync>)
 endif()
 
 # Include paths are from the repository root: #include "core/model/llr_model.h".

@@ -5,6 +5,7 @@ target_link_libraries(dynamem_core PUBLIC
   Threads::Threads Eigen3::Eigen Boost::headers
   absl::status absl::statusor absl::strings absl::str_format absl::span absl::inlined_vector
   absl::flat_hash_map absl::random_random)
+target_compile_options(dynamem_core PRIVATE ${DYNAMEM_STRICT_WARNINGS})
 
 add_subdirectory(approx)
 add_subdirectory(memory)

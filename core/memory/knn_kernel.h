@@ -20,7 +20,7 @@ namespace dynamem {
 // A validated MetricOptions for one input dimension, with every default filled in so that the
 // kernels never branch on empty vectors.
 struct CompiledMetric {
-  CompiledMetric(const MetricOptions& options, int dim);
+  CompiledMetric(const MetricOptions& options, int dimension);
 
   Norm norm;
   int dim;
