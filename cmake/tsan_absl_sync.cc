@@ -42,9 +42,27 @@ constexpr unsigned kRead = __tsan_mutex_read_lock;
 constexpr unsigned kTry = __tsan_mutex_try_lock;
 constexpr unsigned kTryFailed = __tsan_mutex_try_lock | __tsan_mutex_try_lock_failed;
 
+// Abseil's functions call each other (AwaitWithTimeout calls AwaitWithDeadline, a Notification
+// locks its Mutex), through the interposed symbols too: only the outermost call on a thread, the
+// one dynamem or gRPC made, is annotated.
+thread_local int nesting = 0;
+class Call {
+ public:
+  Call() : outermost_(nesting++ == 0) {}
+  ~Call() { --nesting; }
+  Call(const Call&) = delete;
+  Call& operator=(const Call&) = delete;
+  bool outermost() const { return outermost_; }
+
+ private:
+  const bool outermost_;
+};
+
 // A call of `real` that returns with `mu` held, having waited for it.
-template <typename Call>
-auto Locking(void* mu, unsigned flags, Call real) {
+template <typename Fn>
+auto Locking(void* mu, unsigned flags, Fn real) {
+  const Call call;
+  if (!call.outermost()) return real();
   __tsan_mutex_pre_lock(mu, flags);
   auto result = real();
   __tsan_mutex_post_lock(mu, flags, 0);
@@ -53,11 +71,37 @@ auto Locking(void* mu, unsigned flags, Call real) {
 
 // A call of `real` that releases `mu` while it waits and holds it again on return (Await,
 // CondVar::Wait): to TSan an unlock, then a lock.
-template <typename Call>
-auto Waiting(void* mu, Call real) {
+template <typename Fn>
+auto Waiting(void* mu, Fn real) {
+  const Call call;
+  if (!call.outermost()) return real();
   __tsan_mutex_pre_unlock(mu, 0);
   __tsan_mutex_post_unlock(mu, 0);
-  return Locking(mu, 0, real);
+  __tsan_mutex_pre_lock(mu, 0);
+  auto result = real();
+  __tsan_mutex_post_lock(mu, 0, 0);
+  return result;
+}
+
+// A call of `real` that releases `mu` (flags: __tsan_mutex_read_lock for a reader).
+template <typename Fn>
+void Unlocking(void* mu, unsigned flags, Fn real) {
+  const Call call;
+  if (!call.outermost()) return real();
+  __tsan_mutex_pre_unlock(mu, flags);
+  real();
+  __tsan_mutex_post_unlock(mu, flags);
+}
+
+// A try-lock: `real` returns whether it took `mu`.
+template <typename Fn>
+bool TryLocking(void* mu, unsigned flags, Fn real) {
+  const Call call;
+  if (!call.outermost()) return real();
+  __tsan_mutex_pre_lock(mu, flags | kTry);
+  const bool locked = real();
+  __tsan_mutex_post_lock(mu, flags | (locked ? kTry : kTryFailed), 0);
+  return locked;
 }
 
 }  // namespace
@@ -83,32 +127,22 @@ void Mutex::ReaderLock() {
 
 bool Mutex::TryLock() {
   static const auto real = Real<bool (*)(Mutex*)>("_ZN", "5Mutex7TryLockEv");
-  __tsan_mutex_pre_lock(this, kTry);
-  const bool locked = real(this);
-  __tsan_mutex_post_lock(this, locked ? kTry : kTryFailed, 0);
-  return locked;
+  return TryLocking(this, 0, [&] { return real(this); });
 }
 
 bool Mutex::ReaderTryLock() {
   static const auto real = Real<bool (*)(Mutex*)>("_ZN", "5Mutex13ReaderTryLockEv");
-  __tsan_mutex_pre_lock(this, kRead | kTry);
-  const bool locked = real(this);
-  __tsan_mutex_post_lock(this, kRead | (locked ? kTry : kTryFailed), 0);
-  return locked;
+  return TryLocking(this, kRead, [&] { return real(this); });
 }
 
 void Mutex::Unlock() {
   static const auto real = Real<void (*)(Mutex*)>("_ZN", "5Mutex6UnlockEv");
-  __tsan_mutex_pre_unlock(this, 0);
-  real(this);
-  __tsan_mutex_post_unlock(this, 0);
+  Unlocking(this, 0, [&] { real(this); });
 }
 
 void Mutex::ReaderUnlock() {
   static const auto real = Real<void (*)(Mutex*)>("_ZN", "5Mutex12ReaderUnlockEv");
-  __tsan_mutex_pre_unlock(this, kRead);
-  real(this);
-  __tsan_mutex_post_unlock(this, kRead);
+  Unlocking(this, kRead, [&] { real(this); });
 }
 
 void Mutex::LockWhen(const Condition& cond) {
@@ -173,30 +207,34 @@ bool CondVar::WaitWithDeadline(Mutex* mu, Time deadline) {
 // A notification orders what happened before Notify before what follows a wait that saw it.
 void Notification::Notify() {
   static const auto real = Real<void (*)(Notification*)>("_ZN", "12Notification6NotifyEv");
-  __tsan_release(this);
+  const Call call;
+  if (call.outermost()) __tsan_release(this);
   real(this);
 }
 
 void Notification::WaitForNotification() const {
   static const auto real =
       Real<void (*)(const Notification*)>("_ZNK", "12Notification19WaitForNotificationEv");
+  const Call call;
   real(this);
-  __tsan_acquire(const_cast<Notification*>(this));
+  if (call.outermost()) __tsan_acquire(const_cast<Notification*>(this));
 }
 
 bool Notification::WaitForNotificationWithTimeout(Duration timeout) const {
   static const auto real = Real<bool (*)(const Notification*, Duration)>(
       "_ZNK", "12Notification30WaitForNotificationWithTimeoutENS0_8DurationE");
+  const Call call;
   const bool notified = real(this, timeout);
-  if (notified) __tsan_acquire(const_cast<Notification*>(this));
+  if (notified && call.outermost()) __tsan_acquire(const_cast<Notification*>(this));
   return notified;
 }
 
 bool Notification::WaitForNotificationWithDeadline(Time deadline) const {
   static const auto real = Real<bool (*)(const Notification*, Time)>(
       "_ZNK", "12Notification31WaitForNotificationWithDeadlineENS0_4TimeE");
+  const Call call;
   const bool notified = real(this, deadline);
-  if (notified) __tsan_acquire(const_cast<Notification*>(this));
+  if (notified && call.outermost()) __tsan_acquire(const_cast<Notification*>(this));
   return notified;
 }
 
