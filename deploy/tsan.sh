@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# deploy/tsan.sh: the clang pass. Builds with Debian's clang into build-tsan/, with the
+# ABSL_GUARDED_BY annotations checked (-Wthread-safety, as errors) and ThreadSanitizer, only the
+# targets of the tests of the server and of the client library (the daemon, the CLI, their
+# tests), and runs those tests. A data race, a lock-order inversion or a misused lock fails the
+# run, whether it happens in a test or in a dynamemd it started: every process writes its
+# reports into build-tsan/tsan-reports/, which must stay empty.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+command -v clang++ >/dev/null || bash deploy/install-deps.sh
+targets=(dynamemd dynamem convert_test store_test session_manager_test auth_rules_test service_test
+  service_storm_test auth_test api_contract_test client_library_test crash_loop_test)
+# -O1 with line tables: symbolized reports at a fraction of -O2 -g's compile time.
+cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" -DDYNAMEM_TSAN=ON \
+  -DDYNAMEM_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build build-tsan -j"$(nproc)" --target "${targets[@]}"
+reports="${PWD}/build-tsan/tsan-reports"
+rm -rf "${reports}"
+mkdir -p "${reports}"
+TSAN_OPTIONS="log_path=${reports}/report second_deadlock_stack=1"
+# A suppression (a verified false positive in a library, with its reason) goes there.
+if [ -f deploy/tsan.supp ]; then TSAN_OPTIONS+=" suppressions=${PWD}/deploy/tsan.supp"; fi
+export TSAN_OPTIONS
+# The targets above only: not the core tests (not built here), not the Python client's (Debian's
+# python3 is not instrumented), not buf's checks nor the install test.
+excluded='_NOT_BUILT$|^python_|^proto_|^install_test$'
+status=0
+ctest --test-dir build-tsan --output-on-failure -j"$(nproc)" --timeout 900 -E "${excluded}" ||
+  status=$?
+if compgen -G "${reports}/report.*" >/dev/null; then
+  cat "${reports}"/report.*
+  echo "deploy/tsan.sh: ThreadSanitizer reports above (${reports})" >&2
+  status=1
+fi
+exit "${status}"
