@@ -136,9 +136,10 @@ TEST(SweepQueueTest, RestoreRejectsQueuesThatDoNotFit) {
                                                : uint64_t{std::numeric_limits<int64_t>::max()});
     huge.replace(at, 8, max_bits);
     CheckpointReader huge_reader(huge);
-    const absl::Status s = SweepQueue::Restore(huge_reader, 4, 2, 3).status();
-    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << at;
-    EXPECT_NE(s.message().find(at == 0 ? "next_sequence" : "dropped"), std::string::npos) << s;
+    const absl::Status restored = SweepQueue::Restore(huge_reader, 4, 2, 3).status();
+    EXPECT_EQ(restored.code(), absl::StatusCode::kDataLoss) << at;
+    EXPECT_NE(restored.message().find(at == 0 ? "next_sequence" : "dropped"), std::string::npos)
+        << restored;
   }
 }
 
