@@ -816,6 +816,7 @@ absl::StatusOr<SessionRecord> Store::CreateSession(absl::string_view name,
   absl::MutexLock lock(&reader_mu_);
   absl::StatusOr<SessionRecord> record;
   absl::Status status = WriteTransaction(absl::StrCat("creating session \"", name, "\""), [&] {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     record = InsertSession(*reader_, ids_, name, options, /*log_size=*/0, request_id);
     return record.status();
   });
@@ -858,6 +859,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
   absl::Status status = WriteTransaction(
       absl::StrCat("creating session \"", name, "\" with its log"),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         record = InsertSession(*reader_, ids_, name, options, size, request_id);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> insert =
@@ -894,6 +896,7 @@ absl::Status Store::DeleteSession(int64_t id) {
   const absl::Status status = WriteTransaction(
       absl::StrCat("deleting session ", id),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> session = LoadSessionAsIs(*reader_, id);
         if (!session.ok()) return session.status();
         if (absl::Status s = DeleteSessionContent(*reader_, id); !s.ok()) return s;
@@ -910,6 +913,7 @@ absl::StatusOr<ClientWatermarks> Store::Watermarks(int64_t session) {
   ClientWatermarks watermarks;
   absl::Status status = reader_->Transaction(
       /*write=*/false, "reading watermarks", [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -943,6 +947,7 @@ absl::Status Store::ReadLog(int64_t session, int64_t first,
   }
   absl::MutexLock lock(&reader_mu_);
   return reader_->Transaction(/*write=*/false, "reading a log", [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
     if (!record.ok()) return record.status();
     if (absl::Status s = CheckAcknowledged(*record); !s.ok()) return s;
@@ -980,6 +985,7 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction(
       absl::StrCat("putting the checkpoint of session ", session), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         if (checkpoint.log_size < 0 || checkpoint.log_size > record->log_size) {
@@ -996,6 +1002,7 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
   CheckpointRecord checkpoint;
   absl::Status status = reader_->Transaction(
       /*write=*/false, "reading a checkpoint", [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -1043,6 +1050,7 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
                           std::string(request_id)};
   absl::Status status = WriteTransaction(
       absl::StrCat("creating snapshot \"", name, "\" of session ", session), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         if (log_size < 0 || log_size > record->log_size) {
@@ -1127,6 +1135,7 @@ absl::Status Store::ReadSnapshotLog(
     absl::string_view name, const std::function<absl::Status(int64_t, const Transition&)>& fn) {
   absl::MutexLock lock(&reader_mu_);
   return reader_->Transaction(/*write=*/false, "reading a snapshot's log", [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name);
     if (!snapshot.ok()) return snapshot.status();
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
@@ -1162,6 +1171,7 @@ absl::Status Store::DeleteWatermarks(int64_t session, const std::vector<std::str
 absl::Status Store::DeleteSnapshot(absl::string_view name) {
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction(absl::StrCat("deleting snapshot \"", name, "\""), [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, /*as_is=*/true);
     if (!snapshot.ok()) return snapshot.status();
     for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
@@ -1185,6 +1195,7 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
   absl::Status status = WriteTransaction(
       absl::StrCat("restoring snapshot \"", snapshot, "\" into a new session \"", new_name, "\""),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot);
         if (!source.ok()) return source.status();
         session =
@@ -1208,6 +1219,7 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
   absl::Status status = WriteTransaction(
       absl::StrCat("restoring snapshot \"", snapshot, "\" into session ", session),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SnapshotRecord> source = LoadSnapshot(*reader_, snapshot);
         if (!source.ok()) return source.status();
         record = LoadSessionAsIs(*reader_, session);
@@ -1241,6 +1253,7 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
 absl::Status Store::ProbeWrite() {
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction("probing for a write", [&] {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     // A row put and taken away again in one transaction: its page is written at the commit (an
     // UPDATE to the same values writes nothing). Session 0 and client "" are nobody's.
     absl::Status s =
