@@ -8,9 +8,10 @@
 // --log_format, --log_level and --metrics_address are the event log and the Prometheus endpoint.
 // What clients may take (messages, streams, connections, sessions, memory, planning time,
 // client ids) is bounded by flags with safe defaults, each refusal naming its flag
-// (docs/security.md). --restore_backup FILE installs a backup as --db and exits. SIGINT and SIGTERM drain the streams, checkpoint every agent, commit the
-// store and exit 0. Flags may also come from a file: --flagfile=PATH, one --flag=value per line.
-// A flag or file that is wrong is one line on stderr and exit status 2.
+// (docs/security.md). --restore_backup FILE installs a backup as --db and exits. SIGINT and SIGTERM
+// drain the streams, checkpoint every agent, commit the store and exit 0. Flags may also come from
+// a file: --flagfile=PATH, one --flag=value per line. A flag or file that is wrong is one line on
+// stderr and exit status 2.
 #include <arpa/inet.h>
 #include <signal.h>
 #include <unistd.h>

@@ -842,7 +842,8 @@ grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerCont
   return Unary(
       this, context, *request, {Method::kRepairSession, {request->session()}, ""},
       [&](const Caller&) -> absl::Status {
-        absl::StatusOr<SessionManager::Repaired> repaired = manager_->Repair(FromProto(request->session()));
+        absl::StatusOr<SessionManager::Repaired> repaired =
+            manager_->Repair(FromProto(request->session()));
         if (!repaired.ok()) return repaired.status();
         if (absl::Status s = ToProto(repaired->session->info(), response->mutable_session());
             !s.ok()) {
@@ -886,15 +887,15 @@ grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* conte
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return UnaryOnSession(
-      this, context, *request, Method::kPredict, [&](Session& session) -> absl::Status {
-        const auto predictions = session.Predict(FromProto(request->queries()));
-        if (!predictions.ok()) return predictions.status();
-        for (const ForwardAnswer& p : *predictions) {
-          dynamem::ToProto(p, session.state_names(), response->add_predictions());
-        }
-        return absl::OkStatus();
-      });
+  return UnaryOnSession(this, context, *request, Method::kPredict,
+                        [&](Session& session) -> absl::Status {
+                          const auto predictions = session.Predict(FromProto(request->queries()));
+                          if (!predictions.ok()) return predictions.status();
+                          for (const ForwardAnswer& p : *predictions) {
+                            dynamem::ToProto(p, session.state_names(), response->add_predictions());
+                          }
+                          return absl::OkStatus();
+                        });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,

@@ -43,9 +43,9 @@ absl::Status CheckPlanningTime(const SessionConfig& config, absl::Duration max,
   if (!config.agent.has_value()) return absl::OkStatus();
   const double seconds = config.agent->td.planning.max_seconds;
   if (!std::isfinite(seconds) || seconds <= absl::ToDoubleSeconds(max)) return absl::OkStatus();
-  return InvalidField(field, absl::StrCat("must be at most ", absl::ToDoubleMicroseconds(max),
-                                          " on this daemon (--max_planning_time_us), got ",
-                                          seconds * 1e6));
+  return InvalidField(
+      field, absl::StrCat("must be at most ", absl::ToDoubleMicroseconds(max),
+                          " on this daemon (--max_planning_time_us), got ", seconds * 1e6));
 }
 
 SnapshotInfo InfoOf(const SnapshotRecord& r) {
@@ -291,8 +291,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession
   SessionRecord probe;
   probe.name = request.name;
   probe.options = chosen->bytes;
-  absl::StatusOr<std::unique_ptr<Session>> session =
-      Build(probe, [](const auto&) { return absl::OkStatus(); }, /*agent_state=*/"");
+  absl::StatusOr<std::unique_ptr<Session>> session = Build(
+      probe, [](const auto&) { return absl::OkStatus(); }, /*agent_state=*/"");
   if (!session.ok()) return session.status();
   if (absl::Status s = CheckFits(**session); !s.ok()) return s;
   absl::StatusOr<SessionRecord> record =

@@ -178,9 +178,9 @@ class SessionManager {
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
   // RestoreSnapshot's replace of a quarantined session (admin_mu_ held).
-  absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(
-      const QuarantinedSession& quarantined, const SnapshotRestore& request,
-      const SnapshotRecord& snapshot);
+  absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(const QuarantinedSession& quarantined,
+                                                              const SnapshotRestore& request,
+                                                              const SnapshotRecord& snapshot);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
   // session is not `name`: the request_id was used for another call. Checks the request_id's

@@ -524,8 +524,8 @@ absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) 
 }
 
 Store::Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
-             std::unique_ptr<Connection> writer, std::unique_ptr<Connection> reader,
-             LogMarks marks, int64_t generation, std::vector<std::string> findings)
+             std::unique_ptr<Connection> writer, std::unique_ptr<Connection> reader, LogMarks marks,
+             int64_t generation, std::vector<std::string> findings)
     : lock_(std::move(lock)),
       options_(options),
       open_findings_(std::move(findings)),

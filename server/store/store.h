@@ -33,8 +33,8 @@
 #include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "server/store/log_marks.h"
 #include "core/rl/transition.h"
+#include "server/store/log_marks.h"
 
 namespace dynamem::server {
 
