@@ -136,4 +136,24 @@ Prediction FromProto(const v1::LeadIn& in, absl::Span<const std::string> state_n
   return FromProto(p, /*is_forward=*/false, state_names);
 }
 
+ForwardAnswer ForwardAnswerFromProto(const v1::Prediction& in,
+                                     absl::Span<const std::string> state_names) {
+  ForwardAnswer answer;
+  answer.prediction = FromProto(in, /*is_forward=*/true, state_names);
+  answer.reward = in.planning_reward();
+  answer.termination_probability = in.termination_probability();
+  return answer;
+}
+
+LeadInAnswer LeadInAnswerFromProto(const v1::LeadIn& in,
+                                   absl::Span<const std::string> state_names) {
+  LeadInAnswer answer;
+  answer.state = FromProto(in, state_names, &answer.action);
+  answer.reward_answered = in.reward_answered();
+  answer.reward = in.reward();
+  answer.reward_interval = in.reward_interval();
+  answer.termination_probability = in.termination_probability();
+  return answer;
+}
+
 }  // namespace dynamem

@@ -42,6 +42,10 @@ Prediction FromProto(const v1::Prediction& in, bool is_forward,
 // The lead-in state, and its action in `*action`.
 Prediction FromProto(const v1::LeadIn& in, absl::Span<const std::string> state_names, int* action);
 Verdict FromProto(v1::Verdict verdict);
+// The learned model's full answers back: a forward answer, and a lead-in with its action.
+ForwardAnswer ForwardAnswerFromProto(const v1::Prediction& in,
+                                     absl::Span<const std::string> state_names);
+LeadInAnswer LeadInAnswerFromProto(const v1::LeadIn& in, absl::Span<const std::string> state_names);
 
 }  // namespace dynamem
 

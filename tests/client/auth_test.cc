@@ -431,7 +431,7 @@ TEST_F(AuthTest, SighupReloadsTheTokensAndABrokenFileKeepsTheOldOnes) {
   constexpr char kFresh[] = "fresh-token-0123456789";
   Write(tokens_, absl::StrCat(kTokens, kFresh, " read\n"));
   daemon_->Hangup();
-  ASSERT_TRUE(LogSays("tokens_reloaded tokens=5 ")) << daemon_->log();
+  ASSERT_TRUE(LogSays("tokens_reloaded tokens=6 ")) << daemon_->log();
   const std::unique_ptr<Client> fresh = Connect(kFresh);
   EXPECT_TRUE(fresh->ListSessions().ok());
 

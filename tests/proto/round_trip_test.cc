@@ -167,7 +167,8 @@ TEST(RoundTripTest, ActAnswerAndPredictQuery) {
 }
 
 TEST(RoundTripTest, Stats) {
-  const server::SessionStats stats{1, 2, 3, 4, 5, 6, 7, 8, 9, 10.5, 11.5, 0.125, 13};
+  const server::SessionStats stats{1,    2,    3,     4,  5,  6,    7,   8,      9,
+                                   10.5, 11.5, 0.125, 13, 14, -2.5, 3.5, 1 << 20};
   v1::Stats m;
   m.set_memory_samples(1);
   m.set_repeats(2);
@@ -182,7 +183,13 @@ TEST(RoundTripTest, Stats) {
   m.set_max_step_us(11.5);
   m.set_epsilon(0.125);
   m.set_last_checkpoint_unix_micros(13);
-  ExpectBothWays(stats, m);
+  m.set_refused_updates(14);
+  m.set_q_min(-2.5);
+  m.set_q_max(3.5);
+  m.set_diverged(true);  // from refused_updates
+  m.set_estimated_bytes(1 << 20);
+  // The daemon's figures, which the service adds from the manager, not a session's.
+  ExpectBothWays(stats, m, {"daemon_estimated_bytes", "memory_budget_bytes"});
 }
 
 TEST(RoundTripTest, SessionRefByNameAndById) {
@@ -337,7 +344,8 @@ TEST(RoundTripTest, ForwardPrediction) {
   m.set_k(9);
   m.set_dof(6);
   m.set_outliers(2);
-  ExpectEveryFieldSet(m);
+  // Core's Prediction has no planning reward nor termination: the full answer below carries them.
+  ExpectEveryFieldSet(m, {"planning_reward", "termination_probability"});
   EXPECT_TRUE(SamePrediction(FromProto(m, /*is_forward=*/true, names), p));
   v1::Prediction out;
   ToProto(p, /*is_forward=*/true, names, &out);
@@ -345,6 +353,20 @@ TEST(RoundTripTest, ForwardPrediction) {
   v1::Prediction again;
   ToProto(FromProto(m, /*is_forward=*/true, names), /*is_forward=*/true, names, &again);
   ExpectSameMessage(again, m);
+
+  // The learned model's full answer: the reward as planning uses it, the termination probability.
+  const ForwardAnswer full{p, -1.25, 0.375};
+  v1::Prediction full_m = m;
+  full_m.set_planning_reward(-1.25);
+  full_m.set_termination_probability(0.375);
+  ExpectEveryFieldSet(full_m);
+  v1::Prediction full_out;
+  ToProto(full, names, &full_out);
+  ExpectSameMessage(full_out, full_m);
+  const ForwardAnswer back = ForwardAnswerFromProto(full_m, names);
+  EXPECT_TRUE(SamePrediction(back.prediction, p));
+  EXPECT_EQ(back.reward, -1.25);
+  EXPECT_EQ(back.termination_probability, 0.375);
 
   // A named dimension and the reward come back to their places.
   p.verdict = Verdict::kIntervalTooWide;
@@ -374,7 +396,9 @@ TEST(RoundTripTest, LeadIn) {
   m.add_state_interval(0.125);
   m.add_state_interval(9.0);
   m.set_k(5);
-  ExpectEveryFieldSet(m, {"accepted"});  // false: the verdict is not an acceptance
+  // false: the verdict is not an acceptance; the rest is the full answer's, below.
+  ExpectEveryFieldSet(
+      m, {"accepted", "reward_answered", "reward", "reward_interval", "termination_probability"});
   int action = -1;
   EXPECT_TRUE(SamePrediction(FromProto(m, names, &action), p));
   EXPECT_EQ(action, 2);
@@ -384,6 +408,25 @@ TEST(RoundTripTest, LeadIn) {
   v1::LeadIn again;
   ToProto(FromProto(m, names, &action), action, names, &again);
   ExpectSameMessage(again, m);
+
+  // The full answer: the lead-in transition's reward and termination probability.
+  const LeadInAnswer full{2, p, true, -0.5, 0.25, 0.125};
+  v1::LeadIn full_m = m;
+  full_m.set_reward_answered(true);
+  full_m.set_reward(-0.5);
+  full_m.set_reward_interval(0.25);
+  full_m.set_termination_probability(0.125);
+  ExpectEveryFieldSet(full_m, {"accepted"});
+  v1::LeadIn full_out;
+  ToProto(full, names, &full_out);
+  ExpectSameMessage(full_out, full_m);
+  const LeadInAnswer back = LeadInAnswerFromProto(full_m, names);
+  EXPECT_EQ(back.action, 2);
+  EXPECT_TRUE(SamePrediction(back.state, p));
+  EXPECT_TRUE(back.reward_answered);
+  EXPECT_EQ(back.reward, -0.5);
+  EXPECT_EQ(back.reward_interval, 0.25);
+  EXPECT_EQ(back.termination_probability, 0.125);
 }
 
 }  // namespace

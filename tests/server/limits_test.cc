@@ -152,6 +152,7 @@ TEST_F(LimitsTest, TheSessionsLimitHoldsOnCreateRestoreAndImport) {
   }
   ASSERT_FALSE(chunks.empty());
   chunks[0].mutable_header()->set_name("c");
+  chunks[0].clear_checksum();  // the header was edited
   const auto import = [&] {
     grpc::ClientContext context;
     v1::Session session;

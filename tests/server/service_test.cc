@@ -483,6 +483,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   ASSERT_TRUE(chunks[0].has_header());
   EXPECT_EQ(chunks[0].header().logged_transitions(), 1580u);
   chunks[0].mutable_header()->set_name("p-imported");
+  chunks[0].clear_checksum();  // the header was edited
   {
     grpc::ClientContext context;
     v1::Session session;
@@ -579,6 +580,7 @@ TEST_F(ServiceTest, CancelledImportCreatesNothing) {
   std::vector<v1::SessionChunk> chunks = Export("p");
   ASSERT_FALSE(chunks.empty());
   chunks[0].mutable_header()->set_name("imported");
+  chunks[0].clear_checksum();  // the header was edited
   {
     grpc::ClientContext context;
     v1::Session session;
@@ -1133,6 +1135,7 @@ TEST_F(ServiceTest, AnAgentStateLargerThanAMessageTravelsInParts) {
     return writer->Finish();
   };
   chunks[0].mutable_header()->set_name("big-copy");
+  chunks[0].clear_checksum();  // the header was edited
   const grpc::Status imported = import(chunks);
   ASSERT_TRUE(imported.ok()) << imported.error_message();
   EXPECT_EQ(Actions("big-copy"), Actions("big"));
@@ -1141,6 +1144,7 @@ TEST_F(ServiceTest, AnAgentStateLargerThanAMessageTravelsInParts) {
   // The stream ends one part short of the state the header announced.
   std::vector<v1::SessionChunk> short_of_state(chunks.begin(), chunks.begin() + parts);
   short_of_state[0].mutable_header()->set_name("big-short");
+  short_of_state[0].clear_checksum();
   const grpc::Status refused = import(short_of_state);
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_THAT(refused.error_message(), HasSubstr("header.agent_state_size"));
