@@ -475,7 +475,8 @@ Store::Store(const StoreOptions& options, std::unique_ptr<Connection> writer,
       writer_(std::move(writer)),
       reader_(std::move(reader)),
       generation_(generation),
-      marks_(std::move(marks)) {
+      marks_(std::move(marks)),
+      unconfirmed_(marks_.sizes().begin(), marks_.sizes().end()) {
   writer_thread_ = std::thread(&Store::WriterLoop, this);
 }
 
@@ -720,6 +721,7 @@ void Store::Acknowledge(const LogSizes& sizes) {
   absl::MutexLock lock(&marks_mu_);
   marks_.set_generation(generation_);
   for (const auto& [session, size] : sizes) {
+    unconfirmed_.erase(session);
     if (size < 0) {
       marks_.Erase(session);
     } else {
@@ -732,11 +734,14 @@ void Store::Acknowledge(const LogSizes& sizes) {
 
 absl::Status Store::CheckAcknowledged(const SessionRecord& record) {
   absl::MutexLock lock(&marks_mu_);
-  const std::optional<int64_t> acknowledged = marks_.Get(record.id);
-  if (!acknowledged.has_value() || *acknowledged <= record.log_size) return absl::OkStatus();
+  const auto unconfirmed = unconfirmed_.find(record.id);
+  if (unconfirmed == unconfirmed_.end() || unconfirmed->second <= record.log_size) {
+    return absl::OkStatus();
+  }
+  const int64_t acknowledged = unconfirmed->second;
   return absl::DataLossError(absl::StrCat("session '", record.name, "' (id ", record.id,
                                           "): the log holds ", record.log_size, " transitions but ",
-                                          *acknowledged, " were acknowledged (", marks_.path(),
+                                          acknowledged, " were acknowledged (", marks_.path(),
                                           "): the database lost committed writes"));
 }
 
@@ -1277,7 +1282,7 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
     }
     {
       absl::MutexLock marks_lock(&marks_mu_);
-      for (const auto& [id, size] : marks_.sizes()) {
+      for (const auto& [id, size] : unconfirmed_) {
         if (names.contains(id)) continue;
         findings.push_back({"sessions", absl::StrCat("session id ", id), -1,
                             absl::StrCat("missing, with ", size, " acknowledged transitions (",
@@ -1388,7 +1393,8 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
         int64_t end = record->log_size;  // past the last row held, recorded or acknowledged
         {
           absl::MutexLock marks_lock(&marks_mu_);
-          end = std::max(end, marks_.Get(session).value_or(0));
+          const auto unconfirmed = unconfirmed_.find(session);
+          if (unconfirmed != unconfirmed_.end()) end = std::max(end, unconfirmed->second);
         }
         int64_t kept = -1;  // the first index not kept, once found
         Transition t;

@@ -332,6 +332,10 @@ class Store {
   int64_t generation_ ABSL_GUARDED_BY(write_mu_);  // the database's (schema.h)
   absl::Mutex marks_mu_;
   LogMarks marks_ ABSL_GUARDED_BY(marks_mu_);
+  // The acknowledged log sizes read at open of the sessions no commit has changed since: what
+  // CheckAcknowledged holds a log to. The live marks are not, since a read transaction may
+  // predate a commit they already count.
+  absl::flat_hash_map<int64_t, int64_t> unconfirmed_ ABSL_GUARDED_BY(marks_mu_);
 };
 
 }  // namespace dynamem::server
