@@ -9,7 +9,8 @@ source_dir="$1"
 build_dir="$2"
 work="$(mktemp -d)"
 pid=""
-trap '[ -n "${pid}" ] && kill "${pid}" 2>/dev/null; rm -rf "${work}"' EXIT
+# The daemon is waited for: it writes beside its database until it exits.
+trap '[ -n "${pid}" ] && kill "${pid}" 2>/dev/null && wait "${pid}"; rm -rf "${work}"' EXIT
 
 cmake --install "${build_dir}" --prefix "${work}/prefix" >/dev/null
 cmake -S "${source_dir}/tests/deploy/outside_project" -B "${work}/build" \
