@@ -156,7 +156,6 @@ absl::StatusOr<std::unique_ptr<SessionFileReader>> SessionFileReader::Open(
     return absl::DataLossError(absl::StrCat(path, ": no session header after the magic"));
   }
   if (absl::Status s = reader->Verify(first); !s.ok()) return s;
-  reader->header_checksum_ = first.checksum();
   reader->header_ = std::move(*first.mutable_header());
   return reader;
 }

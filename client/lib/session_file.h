@@ -70,8 +70,6 @@ class SessionFileReader {
   // end of file (the count and the trailer checked). DATA_LOSS naming the file for a damaged or
   // truncated one.
   absl::StatusOr<bool> Next(v1::SessionChunk* chunk);
-  // The header's chunk checksum as the file holds it (0 in a version-1 file).
-  uint64_t header_checksum() const { return header_checksum_; }
 
  private:
   explicit SessionFileReader(std::string path);
@@ -86,7 +84,6 @@ class SessionFileReader {
   std::unique_ptr<google::protobuf::io::IstreamInputStream> stream_;
   uint32_t version_ = 0;
   v1::SessionHeader header_;
-  uint64_t header_checksum_ = 0;
   uint64_t transitions_ = 0;
   uint64_t chunks_ = 0;
   std::string checksums_;

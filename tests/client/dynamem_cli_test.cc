@@ -132,7 +132,7 @@ TEST(DynamemCliTest, PredictErrorsAreOneLineWithExitCode2) {
               "dynamem predict: missing required flag --memory");
   ExpectError(Dynamem("frobnicate"),
               "dynamem: unknown command 'frobnicate' (commands: lab, predict, train, "
-              "sessions, stats, leadin, snapshot, export, import)");
+              "sessions, stats, leadin, snapshot, export, import, repair)");
   ExpectError(Dynamem("lab frobnicate"),
               "dynamem lab: unknown command 'frobnicate' (commands: "
               "llr-1d, two-link, model-study, pendulum, pendulum-probe)");

@@ -74,7 +74,6 @@ TEST(ClientSessionFileTest, ReadsBackWhatWasWritten) {
   ASSERT_TRUE(reader.ok()) << reader.status();
   EXPECT_TRUE(
       google::protobuf::util::MessageDifferencer::Equals((*reader)->header(), Header(5).header()));
-  EXPECT_EQ((*reader)->header_checksum(), ChunkChecksum(Header(5)));
   v1::SessionChunk chunk;
   ASSERT_TRUE(*(*reader)->Next(&chunk));
   v1::SessionChunk expected = Transitions(3, 0);

@@ -1324,6 +1324,8 @@ class ServiceStormTest : public testing::DaemonTest {
 
   void StormImport(Rng& r) {
     std::vector<v1::SessionChunk> chunks = r.Chance(0.5) ? export_model_ : export_agent_;
+    // Edited below: the fields' checks are under test, not the checksums.
+    for (v1::SessionChunk& chunk : chunks) chunk.clear_checksum();
     std::string words;
     v1::SessionHeader* header = chunks[0].mutable_header();
     header->set_name(r.Chance(0.8) ? r.Pick(scratch_names_) : BadName(r));

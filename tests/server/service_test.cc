@@ -483,6 +483,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   ASSERT_TRUE(chunks[0].has_header());
   EXPECT_EQ(chunks[0].header().logged_transitions(), 1580u);
   chunks[0].mutable_header()->set_name("p-imported");
+  chunks[0].clear_checksum();  // the header was edited
   {
     grpc::ClientContext context;
     v1::Session session;
@@ -579,6 +580,7 @@ TEST_F(ServiceTest, CancelledImportCreatesNothing) {
   std::vector<v1::SessionChunk> chunks = Export("p");
   ASSERT_FALSE(chunks.empty());
   chunks[0].mutable_header()->set_name("imported");
+  chunks[0].clear_checksum();  // the header was edited
   {
     grpc::ClientContext context;
     v1::Session session;

@@ -138,9 +138,8 @@ class SessionFileWriter:
                 f"its header announced {self._expected}"
             )
         try:
-            self._out.write(
-                b"\0" + _TRAILER.pack(len(self._checksums) // 8, xxhash.xxh3_64_intdigest(bytes(self._checksums)))
-            )
+            digest = xxhash.xxh3_64_intdigest(bytes(self._checksums))
+            self._out.write(b"\0" + _TRAILER.pack(len(self._checksums) // 8, digest))
             self._out.flush()
             os.fsync(self._out.fileno())
             self._out.close()
@@ -203,7 +202,8 @@ class SessionFileReader:
         (version,) = struct.unpack("<I", start[len(MAGIC):])
         if version not in (1, VERSION):
             raise _data_loss(
-                f"{self._path}: export file version {version}, this client reads versions 1 to {VERSION}"
+                f"{self._path}: export file version {version}, "
+                f"this client reads versions 1 to {VERSION}"
             )
         self._version = version
         try:
