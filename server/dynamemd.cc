@@ -94,7 +94,7 @@ ABSL_FLAG(std::string, log_level, "info",
 ABSL_FLAG(std::string, metrics_address, "",
           "HOST:PORT to serve Prometheus metrics on, at /metrics over plain HTTP (port 0 picks "
           "one and logs it). Default: none");
-// Integrity: the offline check and the background one (docs/reliability-detect.md).
+// Integrity: the offline check and the background one (docs/reliability.md).
 ABSL_FLAG(bool, check, false,
           "check --db and exit instead of serving: PRAGMA quick_check, every row's checksum, "
           "every log against its recorded and acknowledged size; prints each finding with its "
