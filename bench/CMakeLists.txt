@@ -31,7 +31,7 @@ add_dependencies(service_bench dynamemd)
 # A plain program: a Control step through the client library against real dynamemd daemons
 # with tokens, TLS and mutual TLS, each beside the plaintext one in the same run.
 add_executable(auth_bench auth_bench.cc)
-target_link_libraries(auth_bench PRIVATE dynamem_commands dynamem_client)
+target_link_libraries(auth_bench PRIVATE dynamem_client)
 add_dependencies(auth_bench dynamemd)
 
 # A plain program: a Control step and Ingest through HAProxy in front of 3 real dynamemd
