@@ -36,6 +36,9 @@ constexpr SessionCounter kSessionCounters[] = {
     {"dynamem_session_discarded_answers_total", "counter",
      "Model answers discarded for an interval over its limit.",
      [](const SessionStats& s) { return static_cast<double>(s.discarded); }},
+    {"dynamem_session_refused_updates_total", "counter",
+     "Value updates refused because a weight would have left the finite doubles (divergence).",
+     [](const SessionStats& s) { return static_cast<double>(s.refused_updates); }},
 };
 
 std::vector<double> RowBuckets() {
@@ -61,6 +64,15 @@ void CollectSessions(SessionManager& manager, ops::Exposition& out) {
     out.Sample("dynamem_session_stopped", {{"session", session->name()}},
                session->store_fault().ok() ? 0 : 1);
   }
+  out.Family("dynamem_sessions_quarantined", "gauge",
+             "Sessions not served because their stored content is damaged (docs/reliability.md).");
+  out.Sample("dynamem_sessions_quarantined", {}, static_cast<double>(manager.Quarantined().size()));
+  out.Family("dynamem_memory_estimated_bytes", "gauge",
+             "The estimated bytes of every session's samples, trees and weights together.");
+  out.Sample("dynamem_memory_estimated_bytes", {}, static_cast<double>(manager.EstimatedBytes()));
+  out.Family("dynamem_memory_budget_bytes", "gauge",
+             "The daemon's memory budget (--memory_budget_bytes); 0: none.");
+  out.Sample("dynamem_memory_budget_bytes", {}, static_cast<double>(manager.memory_budget_bytes()));
 }
 
 }  // namespace

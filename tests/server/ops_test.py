@@ -100,6 +100,11 @@ class MetricsTest(unittest.TestCase):
         self.assertGreater(after[("dynamem_session_model_updates_total", session)], 0)
         self.assertIn(("dynamem_session_discarded_answers_total", session), after)
         self.assertEqual(after[("dynamem_session_stopped", session)], 0)
+        self.assertEqual(after[("dynamem_session_refused_updates_total", session)], 0)
+        self.assertEqual(after[("dynamem_sessions_quarantined", "")], 0)
+        self.assertGreater(after[("dynamem_memory_estimated_bytes", "")],
+                           before[("dynamem_memory_estimated_bytes", "")])
+        self.assertGreater(after[("dynamem_memory_budget_bytes", "")], 0)  # half the RAM by default
         method = 'method="dynamem.v1.Dynamem/{}"'
         self.assertEqual(after[("dynamem_rpc_total", "{" + method.format("CreateSession") + ',code="OK"}')], 1)
         self.assertEqual(after[("dynamem_rpc_total", "{" + method.format("Control") + ',code="OK"}')], 1)
