@@ -312,22 +312,24 @@ int CheckDatabase(const dynamem::server::StoreOptions& options) {
   return count == 0 ? 0 : 1;
 }
 
-// The background check: Store::Check every `interval` until `stop`, each finding printed.
+// The background check: Store::Check every `interval` until `stop`, each finding logged.
 std::thread StartBackgroundCheck(dynamem::server::Store* store, absl::Duration interval,
                                  absl::Notification* stop) {
   return std::thread([=] {
     while (!stop->WaitForNotificationWithTimeout(interval)) {
       absl::StatusOr<std::vector<dynamem::server::Finding>> findings = store->Check();
       if (!findings.ok()) {
-        std::cerr << "dynamemd: background check failed: " << findings.status().message()
-                  << std::endl;
+        dynamem::ops::Log(dynamem::ops::LogLevel::kError, "check_failed",
+                          {{"cause", dynamem::ops::StatusField(findings.status())}});
         continue;
       }
       for (const dynamem::server::Finding& f : *findings) {
-        std::cerr << "dynamemd: background check: " << dynamem::server::ToString(f) << "\n";
+        dynamem::ops::Log(dynamem::ops::LogLevel::kError, "check_finding",
+                          {{"finding", dynamem::server::ToString(f)}});
       }
-      std::cerr << "dynamemd: background check: " << findings->size()
-                << (findings->size() == 1 ? " finding" : " findings") << std::endl;
+      dynamem::ops::Log(
+          findings->empty() ? dynamem::ops::LogLevel::kInfo : dynamem::ops::LogLevel::kError,
+          "checked", {{"findings", absl::StrCat(findings->size())}});
     }
   });
 }
