@@ -475,6 +475,7 @@ absl::Status SessionManager::ReloadStopped() {
     // A stopped session's cause, then each new cause that keeps it stopped, is logged once:
     // the poll repeats every second while the disk stays full.
     const auto failed = [&](absl::Status s) {
+      admin_mu_.AssertHeld();  // called below, under admin (for -Wthread-safety)
       std::string& reported = stop_reported_[old->id()];
       if (reported.empty()) {
         reported = ops::StatusField(old->store_fault());

@@ -664,6 +664,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
   absl::flat_hash_map<int64_t, Tail> tails;
 
   auto body = [&]() -> absl::Status {
+    write_mu_.AssertHeld();  // run below, under write_lock (for -Wthread-safety)
     absl::StatusOr<sqlite3_stmt*> select = writer_->Prepare(SelectSessionSql());
     if (!select.ok()) return select.status();
     absl::StatusOr<sqlite3_stmt*> insert = writer_->Prepare(absl::StrCat(
@@ -776,6 +777,8 @@ absl::Status Store::WriteTransaction(absl::string_view what, absl::FunctionRef<a
                                      const LogSizes* sizes) {
   absl::MutexLock write_lock(&write_mu_);
   absl::Status status = reader_->Transaction(/*write=*/true, what, [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the callers hold it (for -Wthread-safety)
+    write_mu_.AssertHeld();
     absl::Status s = body();
     if (!s.ok()) return s;
     return WriteGeneration(*reader_, generation_ + 1);
@@ -1158,6 +1161,7 @@ absl::Status Store::ReadSnapshotLog(
 absl::Status Store::DeleteWatermarks(int64_t session, const std::vector<std::string>& clients) {
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction("forgetting expired clients", [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
     if (!record.ok()) return record.status();
     for (const std::string& client : clients) {
@@ -1437,9 +1441,12 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                    findings);
       if (!s.ok()) return s;
     }
-    for (const auto& [table, owner_column] :
+    for (const auto& table_and_owner :
          {std::pair<const char*, const char*>{"watermarks", "session"},
           {"snapshot_watermarks", "snapshot"}}) {
+      // Named, not a structured binding: the row callback below captures `table`.
+      const char* const table = table_and_owner.first;
+      const char* const owner_column = table_and_owner.second;
       const bool of_sessions = std::string(table) == "watermarks";
       s = EachRow(
           connection,
@@ -1482,6 +1489,7 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
   absl::Status status = WriteTransaction(
       absl::StrCat("repairing session ", session),
       [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSessionAsIs(*reader_, session);
         if (!record.ok()) return record.status();
         if (!record->damage.ok()) {
