@@ -221,6 +221,10 @@ absl::StatusOr<bool> SessionFileReader::Next(v1::SessionChunk* chunk) {
     return absl::DataLossError(
         absl::StrCat(path_, ": a second header after ", transitions_, " transitions"));
   }
+  if (!chunk->has_transitions()) {
+    return absl::DataLossError(
+        absl::StrCat(path_, ": a chunk after ", transitions_, " transitions holds no transitions"));
+  }
   if (absl::Status s = Verify(*chunk); !s.ok()) return s;
   transitions_ += chunk->transitions().transitions_size();
   if (transitions_ > header_.logged_transitions()) {

@@ -72,8 +72,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   absl::StatusOr<std::vector<v1::SessionChunk>> again = fuzz::ReadAll(copy);
   std::remove(copy.c_str());
   if (!again.ok() || again->size() != chunks->size()) fuzz::Fail("the copy does not read back");
+  // The checksums are the file's, not the content's (a file of format 1 has none, the writer
+  // seals every chunk, the reader joins an agent state's parts into the header): the chunks say
+  // the same besides.
   for (size_t i = 0; i < chunks->size(); ++i) {
-    if ((*again)[i].SerializeAsString() != (*chunks)[i].SerializeAsString()) {
+    v1::SessionChunk read = (*chunks)[i], copied = (*again)[i];
+    read.clear_checksum();
+    copied.clear_checksum();
+    if (copied.SerializeAsString() != read.SerializeAsString()) {
       fuzz::Fail("a chunk of the copy differs");
     }
   }
