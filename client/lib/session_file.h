@@ -67,9 +67,10 @@ class SessionFileReader {
   static absl::StatusOr<std::unique_ptr<SessionFileReader>> Open(const std::string& path);
 
   const v1::SessionHeader& header() const { return header_; }
-  // The next transition batch: true with *chunk filled (its checksum kept), false at a clean
-  // end of file (the count and the trailer checked). DATA_LOSS naming the file for a damaged or
-  // truncated one.
+  // The next chunk: the agent state's parts right after the header (when it announces them,
+  // agent_state_size), then the transition batches. True with *chunk filled (its checksum
+  // kept), false at a clean end of file (the count and the trailer checked). DATA_LOSS naming
+  // the file for a damaged or truncated one, or a chunk out of that order.
   absl::StatusOr<bool> Next(v1::SessionChunk* chunk);
 
  private:
@@ -86,6 +87,7 @@ class SessionFileReader {
   uint32_t version_ = 0;
   v1::SessionHeader header_;
   uint64_t transitions_ = 0;
+  bool in_transitions_ = false;  // a batch was read: no agent state part may follow
   uint64_t chunks_ = 0;
   std::string checksums_;
 };

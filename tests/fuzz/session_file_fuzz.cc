@@ -30,7 +30,9 @@ absl::StatusOr<std::vector<v1::SessionChunk>> ReadAll(const std::string& path) {
     absl::StatusOr<bool> next = (*reader)->Next(&chunk);
     if (!next.ok()) return next.status();
     if (!*next) break;
-    if (!chunk.has_transitions()) Fail("Next gave a chunk without transitions");
+    if (!chunk.has_transitions() && !chunk.has_agent_state_part()) {
+      Fail("Next gave a chunk that is neither an agent state part nor transitions");
+    }
     transitions += chunk.transitions().transitions_size();
     chunks.push_back(std::move(chunk));
   }
