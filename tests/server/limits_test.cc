@@ -182,6 +182,11 @@ TEST_F(LimitsTest, TheSessionsLimitHoldsOnCreateRestoreAndImport) {
 // allocated is refused RESOURCE_EXHAUSTED, and leaves no row: its name is free at once and after
 // a restart.
 TEST_F(LimitsTest, AFailedAllocationLeavesNoSessionBehind) {
+#if defined(__SANITIZE_ADDRESS__)
+  // AddressSanitizer's operator new reports an exhausted address space and aborts instead of
+  // throwing std::bad_alloc, so the refusal under test cannot happen in that build.
+  GTEST_SKIP() << "not under AddressSanitizer (its allocator aborts on exhaustion)";
+#endif
   long vm_kib = 0;
   {
     std::ifstream status(absl::StrCat("/proc/", daemon_->pid(), "/status"));
