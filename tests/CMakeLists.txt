@@ -36,6 +36,9 @@ dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/
 # real daemon over TLS is tests/client/auth_test.cc).
 dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)
 
+# The event log's rate limit on a fake clock (the daemon's refusals through it: the ops test).
+dynamem_test(log_limiter_test SOURCES server/log_limiter_test.cc LIBS dynamem_ops)
+
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_wire dynamem_proto)

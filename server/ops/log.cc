@@ -98,4 +98,26 @@ std::string StatusField(const absl::Status& status) {
   return absl::StrCat(absl::StatusCodeToString(status.code()), ": ", status.message());
 }
 
+LogLimiter::LogLimiter(Options options, std::function<absl::Time()> now)
+    : options_(options), now_(std::move(now)) {}
+
+bool LogLimiter::Allow(absl::string_view key, int64_t* dropped) {
+  const absl::Time now = now_();
+  absl::MutexLock lock(&mu_);
+  auto [it, inserted] = windows_.try_emplace(key);
+  Window& window = it->second;
+  if (inserted || now - window.start >= options_.interval) {
+    window.start = now;
+    window.logged = 0;
+  }
+  if (window.logged >= options_.burst) {
+    ++window.dropped;
+    return false;
+  }
+  ++window.logged;
+  *dropped = window.dropped;
+  window.dropped = 0;
+  return true;
+}
+
 }  // namespace dynamem::ops

@@ -30,23 +30,12 @@ class Interceptor final : public grpc::experimental::Interceptor {
     if (methods->QueryInterceptionHookPoint(InterceptionHookPoints::PRE_SEND_STATUS)) {
       const grpc::Status status = methods->GetSendStatus();
       metrics_->Record(method_, status, absl::Now() - start_);
-      if (!status.ok()) LogRefused(status);
+      if (!status.ok()) metrics_->LogRefused(method_, status);
     }
     methods->Proceed();
   }
 
  private:
-  void LogRefused(const grpc::Status& status) const {
-    const absl::Status decoded = DecodeDetails(static_cast<absl::StatusCode>(status.error_code()),
-                                               status.error_message(), status.error_details());
-    std::vector<ops::LogField> fields = {{"method", method_},
-                                         {"code", absl::StatusCodeToString(decoded.code())},
-                                         {"reason", ReasonOf(decoded)}};
-    if (std::optional<std::string> field = FieldOf(decoded)) fields.emplace_back("field", *field);
-    fields.emplace_back("message", std::string(decoded.message()));
-    ops::Log(ops::LogLevel::kWarning, "request_refused", fields);
-  }
-
   RpcMetrics* const metrics_;
   const std::string method_;
   const absl::Time start_ = absl::Now();
@@ -95,6 +84,20 @@ void RpcMetrics::Collect(ops::Exposition& out) const {
     out.Histogram("dynamem_rpc_duration_seconds", {{"method", method}},
                   durations_.at(method)->Read());
   }
+}
+
+void RpcMetrics::LogRefused(const std::string& method, const grpc::Status& status) {
+  int64_t dropped = 0;
+  if (!refusal_log_.Allow(absl::StrCat(method, " ", status.error_code()), &dropped)) return;
+  const absl::Status decoded = DecodeDetails(static_cast<absl::StatusCode>(status.error_code()),
+                                             status.error_message(), status.error_details());
+  std::vector<ops::LogField> fields = {{"method", method},
+                                       {"code", absl::StatusCodeToString(decoded.code())},
+                                       {"reason", ReasonOf(decoded)}};
+  if (std::optional<std::string> field = FieldOf(decoded)) fields.emplace_back("field", *field);
+  fields.emplace_back("message", std::string(decoded.message()));
+  if (dropped > 0) fields.emplace_back("dropped", absl::StrCat(dropped));
+  ops::Log(ops::LogLevel::kWarning, "request_refused", fields);
 }
 
 std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>

@@ -157,6 +157,21 @@ class MetricsTest(unittest.TestCase):
         refused = next(l for l in log.splitlines() if "request_refused" in l)
         self.assertRegex(refused, r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}Z warning ")
 
+    def test_a_repeated_refusal_is_logged_a_burst_at_a_time(self) -> None:
+        self.client.create_session("lin", linear.options())
+        for _ in range(50):
+            with self.assertRaises(dynamem.Error):
+                self.client.predict("lin", [[0.0]], 0)
+        with self.assertRaises(dynamem.Error):
+            self.client.get_session("absent")
+        self.assertEqual(self.daemon.stop(), 0)
+        lines = [l for l in self.daemon.log().splitlines() if "request_refused" in l]
+        predict = [l for l in lines if "Dynamem/Predict" in l]
+        # 20 in the 10 s window (the test takes far less); the other method keeps its own.
+        self.assertEqual(len(predict), 20, self.daemon.log())
+        self.assertEqual(len([l for l in lines if "Dynamem/GetSession" in l]), 1)
+        self.assertNotIn("dropped=", "\n".join(lines))
+
 
 def health(channel: grpc.Channel, service: str) -> str:
     """The health service's status of `service` ("" is the daemon's), or the call's error code."""
