@@ -139,26 +139,33 @@ absl::Status Figure36(const LabOutput& out, const Memory& memory, const Dataset&
   return absl::OkStatus();
 }
 
-absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
+// The sample nearest each location is moved there and given a spike of +/- 1.5 (15 noise
+// standard deviations: faulty data, a measurement error rather than noise; the thesis does not
+// give its values), alternating in sign so that the spikes do not tilt the fit one way.
+// `faulty` marks the moved samples.
+Dataset WithPlantedOutliers(const Dataset& clean, std::vector<bool>* faulty) {
   constexpr double kSpike = 1.5;
-  // The sample nearest each location is moved there and given a spike of +/- 1.5 (15 noise
-  // standard deviations: faulty data, a measurement error rather than noise; the thesis does not
-  // give its values), alternating in sign so that the spikes do not tilt the fit one way.
   Dataset data = clean;
   const double locations[] = {0.2, 0.4, 0.6, 0.8};
-  std::vector<bool> faulty(data.x.size(), false);
+  faulty->assign(data.x.size(), false);
   for (int f = 0; f < 4; ++f) {
     size_t nearest = 0;
     for (size_t i = 0; i < data.x.size(); ++i) {
-      if (!faulty[i] &&
+      if (!(*faulty)[i] &&
           std::fabs(data.x[i] - locations[f]) < std::fabs(data.x[nearest] - locations[f])) {
         nearest = i;
       }
     }
-    faulty[nearest] = true;
+    (*faulty)[nearest] = true;
     data.x[nearest] = locations[f];
     data.y[nearest] = ThesisTestFunction(locations[f]) + (f % 2 == 0 ? kSpike : -kSpike);
   }
+  return data;
+}
+
+absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
+  std::vector<bool> faulty;
+  const Dataset data = WithPlantedOutliers(clean, &faulty);
   absl::StatusOr<std::unique_ptr<Memory>> memory = MakeMemory(data);
   if (!memory.ok()) return memory.status();
   LlrOptions options;

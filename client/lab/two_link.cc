@@ -38,6 +38,60 @@ constexpr double kNoiseSd = 0.1;       // variance 0.01
 constexpr int kValidationSteps = 100;  // 5 s
 const std::vector<std::string> kStateNames = {"theta1", "theta2", "omega1", "omega2"};
 
+// What the arm did under the random held input: per time step the noisy measured state and the
+// input (the memory's input), the next measurement (its output) and the noise-free next state,
+// and all of it as one row of transitions.csv.
+struct ArmRecording {
+  std::vector<std::vector<double>> inputs, outputs, clean, transitions;
+};
+
+// `total` steps of the two-link arm from hanging down, seeded.
+absl::StatusOr<ArmRecording> RecordArm(uint64_t seed, int total) {
+  absl::StatusOr<TwoLinkArm> arm = TwoLinkArm::Create({});
+  if (!arm.ok()) return arm.status();
+  RandomHeldInputOptions input_options;
+  input_options.limit = {arm->options().max_u1, arm->options().max_u2};
+  absl::StatusOr<RandomHeldInput> input = RandomHeldInput::Create(input_options);
+  if (!input.ok()) return input.status();
+
+  // One measurement per time step: it is the output of transition t - 1 and the input of t.
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, kNoiseSd);
+  const auto measure = [&](const TwoLinkArm::State& x) {
+    std::vector<double> y(4);
+    for (int i = 0; i < 4; ++i) y[i] = x[i] + noise(rng);
+    y[0] = WrapAngle(y[0]);
+    y[1] = WrapAngle(y[1]);
+    return y;
+  };
+  TwoLinkArm::State x(-M_PI, 0.0, 0.0, 0.0);
+  std::vector<double> y = measure(x);
+  ArmRecording r;
+  for (int t = 0; t < total; ++t) {
+    const std::vector<double>& u = input->Next(rng);
+    x = arm->Step(x, TwoLinkArm::Input(u[0], u[1]));
+    std::vector<double> next = measure(x);
+    r.inputs.push_back({y[0], y[1], y[2], y[3], u[0], u[1]});
+    r.outputs.push_back(next);
+    r.clean.push_back({x[0], x[1], x[2], x[3]});
+    std::vector<double> row = r.inputs.back();
+    row.insert(row.end(), next.begin(), next.end());
+    row.insert(row.end(), r.clean.back().begin(), r.clean.back().end());
+    r.transitions.push_back(std::move(row));
+    y = std::move(next);
+  }
+  return r;
+}
+
+absl::Status WriteTransitions(const LabOutput& out, const ArmRecording& r) {
+  std::vector<std::string> header = kStateNames;
+  header.insert(header.end(), {"u1", "u2"});
+  for (const std::string& s : kStateNames) header.push_back("next_" + s);
+  for (const std::string& s : kStateNames) header.push_back("true_next_" + s);
+  // Full precision: model-study on this file reproduces the lab's numbers exactly.
+  return out.WriteCsv("transitions.csv", header, r.transitions, 17);
+}
+
 }  // namespace
 
 absl::Status RunLabTwoLink(const std::string& path, absl::Span<const std::string> args) {
@@ -58,49 +112,13 @@ absl::Status RunLabTwoLink(const std::string& path, absl::Span<const std::string
   absl::StatusOr<LabOutput> out = LabOutput::Create(out_dir);
   if (!out.ok()) return out.status();
 
-  absl::StatusOr<TwoLinkArm> arm = TwoLinkArm::Create({});
-  if (!arm.ok()) return arm.status();
-  RandomHeldInputOptions input_options;
-  input_options.limit = {arm->options().max_u1, arm->options().max_u2};
-  absl::StatusOr<RandomHeldInput> input = RandomHeldInput::Create(input_options);
-  if (!input.ok()) return input.status();
-
-  // One measurement per time step: it is the output of transition t - 1 and the input of t.
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> noise(0.0, kNoiseSd);
-  const auto measure = [&](const TwoLinkArm::State& x) {
-    std::vector<double> y(4);
-    for (int i = 0; i < 4; ++i) y[i] = x[i] + noise(rng);
-    y[0] = WrapAngle(y[0]);
-    y[1] = WrapAngle(y[1]);
-    return y;
-  };
   const int total = samples + kValidationSteps;
-  TwoLinkArm::State x(-M_PI, 0.0, 0.0, 0.0);
-  std::vector<double> y = measure(x);
-  std::vector<std::vector<double>> inputs, outputs, clean;
-  std::vector<std::vector<double>> transitions;
-  for (int t = 0; t < total; ++t) {
-    const std::vector<double>& u = input->Next(rng);
-    x = arm->Step(x, TwoLinkArm::Input(u[0], u[1]));
-    std::vector<double> next = measure(x);
-    inputs.push_back({y[0], y[1], y[2], y[3], u[0], u[1]});
-    outputs.push_back(next);
-    clean.push_back({x[0], x[1], x[2], x[3]});
-    std::vector<double> row = inputs.back();
-    row.insert(row.end(), next.begin(), next.end());
-    row.insert(row.end(), clean.back().begin(), clean.back().end());
-    transitions.push_back(std::move(row));
-    y = std::move(next);
-  }
-  std::vector<std::string> header = kStateNames;
-  header.insert(header.end(), {"u1", "u2"});
-  for (const std::string& s : kStateNames) header.push_back("next_" + s);
-  for (const std::string& s : kStateNames) header.push_back("true_next_" + s);
-  // Full precision: model-study on this file reproduces the lab's numbers exactly.
-  if (absl::Status s = out->WriteCsv("transitions.csv", header, transitions, 17); !s.ok()) {
-    return s;
-  }
+  absl::StatusOr<ArmRecording> recording = RecordArm(seed, total);
+  if (!recording.ok()) return recording.status();
+  if (absl::Status s = WriteTransitions(*out, *recording); !s.ok()) return s;
+  const std::vector<std::vector<double>>& inputs = recording->inputs;
+  const std::vector<std::vector<double>>& outputs = recording->outputs;
+  const std::vector<std::vector<double>>& clean = recording->clean;
 
   MemoryStudyOptions options;
   options.memory.input_dim = 6;
