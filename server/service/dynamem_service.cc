@@ -606,6 +606,15 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
   ImportStream import_;
 };
 
+// For a call that concerns every session at once: PERMISSION_DENIED unless `caller` is admin on
+// every one (a token limited to some sessions is refused even where it is their admin).
+absl::Status AdminEverywhere(const Caller& caller, absl::string_view method) {
+  if (caller.MayEverywhere(Role::kAdmin)) return absl::OkStatus();
+  return WithReason(
+      absl::PermissionDeniedError(absl::StrCat(method, " needs the role 'admin' on every session")),
+      reason::kRoleRequired);
+}
+
 // A consistent copy of the database (BackupDatabase in server/store/backup.h) into a file
 // beside it, unlinked once open: streamed from the open file in chunks of kBackupChunkBytes,
 // one read per write, then the trailer. The copy is taken before the first chunk goes out (on
@@ -617,13 +626,10 @@ class BackupReactor final : public grpc::ServerWriteReactor<v1::BackupDatabaseRe
     if (RefusedAtShutdown(*service, this)) return;
     // The copy holds every session: the admin role on every one of them.
     absl::StatusOr<Caller> caller = service->Authorize(*context, {Method::kBackupDatabase, {}, ""});
-    if (caller.ok() && !caller->MayEverywhere(Role::kAdmin)) {
-      caller = WithReason(
-          absl::PermissionDeniedError("BackupDatabase needs the role 'admin' on every session"),
-          reason::kRoleRequired);
-    }
-    if (!caller.ok()) {
-      Finish(ToGrpcStatus(caller.status()));
+    absl::Status allowed =
+        caller.ok() ? AdminEverywhere(*caller, "BackupDatabase") : caller.status();
+    if (!allowed.ok()) {
+      Finish(ToGrpcStatus(allowed));
       return;
     }
     const std::string& db = service->manager().store().path();
@@ -1033,16 +1039,19 @@ grpc::ServerUnaryReactor* DynamemService::GetReplica(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* DynamemService::SetReplica(grpc::CallbackServerContext* context,
                                                      const v1::SetReplicaRequest* request,
                                                      v1::Replica* response) {
-  return Unary(
-      this, context, *request, {Method::kSetReplica, {}, ""}, [&](const Caller&) -> absl::Status {
-        const ReplicaPlace place{request->replica().count(), request->replica().index()};
-        if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index"); !s.ok()) {
-          return s;
-        }
-        SetReplica(place);
-        *response = request->replica();
-        return absl::OkStatus();
-      });
+  return Unary(this, context, *request, {Method::kSetReplica, {}, ""},
+               [&](const Caller& caller) -> absl::Status {
+                 // The place decides which sessions this replica serves: every session's admin.
+                 if (absl::Status s = AdminEverywhere(caller, "SetReplica"); !s.ok()) return s;
+                 const ReplicaPlace place{request->replica().count(), request->replica().index()};
+                 if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index");
+                     !s.ok()) {
+                   return s;
+                 }
+                 SetReplica(place);
+                 *response = request->replica();
+                 return absl::OkStatus();
+               });
 }
 
 grpc::ServerWriteReactor<v1::BackupDatabaseResponse>* DynamemService::BackupDatabase(

@@ -350,6 +350,24 @@ TEST_F(AuthTest, ABackupNeedsTheAdminRoleOnEverySession) {
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/backup.db.tmp"));
 }
 
+// The replica's place decides which sessions it serves: a token that is admin on some sessions
+// cannot move the others away.
+TEST_F(AuthTest, SetReplicaNeedsTheAdminRoleOnEverySession) {
+  Start();
+  const std::unique_ptr<Client> lab_admin = Connect(kLabAdmin);
+  ASSERT_NE(lab_admin, nullptr);
+  v1::Replica half;
+  half.set_count(2);
+  half.set_index(1);
+  const absl::Status denied = lab_admin->SetReplica(half).status();
+  EXPECT_EQ(denied.code(), absl::StatusCode::kPermissionDenied) << denied;
+  EXPECT_EQ(ReasonOf(denied), reason::kRoleRequired);
+  EXPECT_THAT(std::string(denied.message()), HasSubstr("'admin' on every session"));
+  const absl::StatusOr<v1::Replica> place = lab_admin->GetReplica();
+  ASSERT_TRUE(place.ok()) << place.status();
+  EXPECT_EQ(place->count(), 1);  // unchanged
+}
+
 TEST_F(AuthTest, RefusalsSayWhyWithAReason) {
   Start();
   const std::unique_ptr<Client> none = Connect("");
