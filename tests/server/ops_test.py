@@ -10,6 +10,7 @@ import os
 import random
 import re
 import shutil
+import socket
 import subprocess
 import tempfile
 import time
@@ -124,6 +125,24 @@ class MetricsTest(unittest.TestCase):
             urllib.request.urlopen(self.url.replace("/metrics", "/other"), timeout=10)
         self.assertEqual(missing.exception.code, 404)
 
+    def test_clients_that_never_finish_their_request_do_not_hold_up_a_scrape(self) -> None:
+        host, port = self.url.split("/")[2].split(":")
+        slow = []
+        try:
+            for _ in range(100):  # each holds a worker for the read timeout (1 s)
+                connection = socket.create_connection((host, int(port)), timeout=10)
+                connection.sendall(b"GET /metrics HTTP/1.1\r\nHost: x\r\n")
+                slow.append(connection)
+            start = time.monotonic()
+            with urllib.request.urlopen(self.url, timeout=10) as answer:
+                self.assertIn(b"dynamem_rpc_total", answer.read())
+            # Served newest first: one read timeout of the workers' current clients at most (oldest
+            # first it would wait for all 100, 25 s with 4 workers).
+            self.assertLess(time.monotonic() - start, 5.0)
+        finally:
+            for connection in slow:
+                connection.close()
+
     def test_server_info_at_connect_matches_this_build(self) -> None:
         info = self.client.server_info
         self.assertEqual(info.version, dynamem.__version__)
@@ -223,7 +242,11 @@ class HealthTest(unittest.TestCase):
                     with self.assertRaises(grpc.RpcError) as loading:
                         channel.unary_unary("/dynamem.v1.Dynamem/GetServerInfo")(b"", timeout=1)
                     self.assertEqual(loading.exception.code(), grpc.StatusCode.UNAVAILABLE)
-                    self.assertEqual(loading.exception.details(), "dynamemd is loading its sessions")
+                    # Unless the call fell in the moment the API's server takes the address over
+                    # from the loading one (no listener, as in a restart).
+                    if "failed to connect" not in loading.exception.details():
+                        self.assertEqual(loading.exception.details(),
+                                         "dynamemd is loading its sessions")
             seen.add((alive, ready))
             if ready == "SERVING":
                 break
