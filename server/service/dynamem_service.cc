@@ -52,26 +52,30 @@ class UnaryReactor final : public grpc::ServerUnaryReactor {
 
 // A call whose dynamem-session metadata names another session than its request does (a proxy
 // routes on the metadata, so such a call may have reached the wrong daemon).
-absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::string& name) {
+absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::string& name,
+                         absl::string_view field) {
   if (name.empty()) return absl::OkStatus();
   const auto& metadata = context.client_metadata();
   const auto it = metadata.find(kSessionMetadataKey);
   if (it == metadata.end() || absl::string_view(it->second.data(), it->second.size()) == name) {
     return absl::OkStatus();
   }
-  return WithReason(
-      absl::InvalidArgumentError(absl::StrCat(
-          "the request concerns session '", name, "' but its metadata ", kSessionMetadataKey,
-          " names '", absl::string_view(it->second.data(), it->second.size()), "'")),
-      reason::kSessionMetadataMismatch);
+  return WithField(WithReason(absl::InvalidArgumentError(absl::StrCat(
+                                  "the request concerns session '", name, "' but its metadata ",
+                                  kSessionMetadataKey, " names '",
+                                  absl::string_view(it->second.data(), it->second.size()), "'")),
+                              reason::kSessionMetadataMismatch),
+                   field);
 }
 
-// CheckRouted, then whether this replica serves `method` on the session `name`
+// CheckRouted, then whether this replica serves `method` on the session `request` names
 // (DynamemService::CheckServed): the checks of the session name a call gives.
+template <typename Request>
 absl::Status CheckRoutedAndServed(DynamemService& service,
                                   const grpc::CallbackServerContext& context, Method method,
-                                  const std::string& name) {
-  if (absl::Status s = CheckRouted(context, name); !s.ok()) return s;
+                                  const Request& request) {
+  const std::string name = SessionNameOf(request);
+  if (absl::Status s = CheckRouted(context, name, SessionFieldOf(request)); !s.ok()) return s;
   return service.CheckServed(method, name);
 }
 
@@ -88,9 +92,9 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
   grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
   absl::StatusOr<Caller> caller = service->shutting_down() ? absl::StatusOr<Caller>(ShuttingDown())
                                                            : service->Authorize(*context, access);
-  const absl::Status status =
-      caller.ok() ? CheckRoutedAndServed(*service, *context, access.method, SessionNameOf(request))
-                  : caller.status();
+  const absl::Status status = caller.ok()
+                                  ? CheckRoutedAndServed(*service, *context, access.method, request)
+                                  : caller.status();
   reactor->Finish(ToGrpcStatus(status.ok() ? handler(*caller) : status));
   return reactor;
 }
@@ -241,8 +245,7 @@ class ControlReactor final
           !c.ok()) {
         return End(ToGrpcStatus(c.status()));
       }
-      if (absl::Status s =
-              CheckRoutedAndServed(*service_, *context_, Method::kControl, SessionNameOf(request_));
+      if (absl::Status s = CheckRoutedAndServed(*service_, *context_, Method::kControl, request_);
           !s.ok()) {
         return End(ToGrpcStatus(s));
       }
@@ -332,8 +335,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
           !c.ok()) {
         return StopReading(c.status());
       }
-      if (absl::Status s =
-              CheckRoutedAndServed(*service_, *context_, Method::kIngest, SessionNameOf(request_));
+      if (absl::Status s = CheckRoutedAndServed(*service_, *context_, Method::kIngest, request_);
           !s.ok()) {
         return StopReading(s);
       }
@@ -505,8 +507,7 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
                       this)) {
       return;
     }
-    if (absl::Status s = CheckRoutedAndServed(*service, *context, Method::kExportSession,
-                                              SessionNameOf(request));
+    if (absl::Status s = CheckRoutedAndServed(*service, *context, Method::kExportSession, request);
         !s.ok()) {
       Finish(ToGrpcStatus(s));
       return;
@@ -572,8 +573,8 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
             !c.ok()) {
           return Finish(ToGrpcStatus(c.status()));
         }
-        if (absl::Status s = CheckRoutedAndServed(*service_, *context_, Method::kImportSession,
-                                                  SessionNameOf(chunk_.header()));
+        if (absl::Status s =
+                CheckRoutedAndServed(*service_, *context_, Method::kImportSession, chunk_.header());
             !s.ok()) {
           return Finish(ToGrpcStatus(s));
         }

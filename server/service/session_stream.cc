@@ -107,7 +107,7 @@ absl::Status ImportStream::Add(v1::SessionChunk chunk) {
 }
 
 absl::StatusOr<std::shared_ptr<Session>> ImportStream::Finish() {
-  if (!has_header_) return absl::InvalidArgumentError("the first chunk must be the header");
+  if (!has_header_) return InvalidField("header", "must be the first chunk; the stream held none");
   if (header_.agent_state.size() < state_size_) {
     return InvalidField("header.agent_state_size",
                         absl::StrCat("is ", state_size_, " but the stream holds ",

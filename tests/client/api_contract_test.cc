@@ -219,6 +219,18 @@ TEST_F(ApiContractTest, MetadataThatNamesAnotherSessionIsRefused) {
   const absl::Status status = Decoded(stub_->GetStats(&misrouted, request, &stats));
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
   EXPECT_EQ(ReasonOf(status), reason::kSessionMetadataMismatch);
+  EXPECT_EQ(FieldOf(status), "session.name");  // the request's field, not the message's first word
+}
+
+TEST_F(ApiContractTest, AnImportWithoutChunksNamesTheHeader) {
+  grpc::ClientContext context;
+  v1::Session session;
+  std::unique_ptr<grpc::ClientWriter<v1::SessionChunk>> writer =
+      stub_->ImportSession(&context, &session);
+  writer->WritesDone();
+  const absl::Status status = Decoded(writer->Finish());
+  EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
+  EXPECT_EQ(FieldOf(status), "header");
 }
 
 TEST_F(ApiContractTest, ListsArePagedInNameOrder) {
