@@ -32,6 +32,7 @@
 #include "server/service/grpc_status.h"
 #include "server/service/session_stream.h"
 #include "server/store/backup.h"
+#include "xxhash.h"
 
 namespace dynamem::server {
 namespace {
@@ -122,24 +123,42 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
 const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
 const std::string& Name(const SnapshotInfo& snapshot) { return snapshot.name; }
 
-// A page of `items` (sorted by name) after `page_token`: what a List call answers. The token is
-// the last name of the previous page, base64-encoded (opaque to clients).
+// A page token: the last name of the previous page, then 8 bytes of XXH3 over the list's kind
+// and that name, in web-safe base64. Opaque to clients; it stays valid across restarts, and one
+// the daemon did not give (or gave for the other list) fails the tag.
+std::string PageToken(absl::string_view list, absl::string_view name) {
+  const uint64_t tag =
+      XXH3_64bits_withSeed(name.data(), name.size(), XXH3_64bits(list.data(), list.size()));
+  std::string raw(name);
+  for (int i = 0; i < 8; ++i) raw.push_back(static_cast<char>(tag >> (8 * i)));
+  return absl::WebSafeBase64Escape(raw);
+}
+
+// The name a page token of `list` holds ("" for the empty token, the first page).
+absl::StatusOr<std::string> PageTokenName(absl::string_view list, const std::string& token) {
+  if (token.empty()) return std::string();
+  std::string raw;
+  // A token holds a name (at most 128 bytes) and its tag in base64.
+  if (token.size() <= 256 && absl::WebSafeBase64Unescape(token, &raw) && raw.size() > 8) {
+    const std::string name = raw.substr(0, raw.size() - 8);
+    if (PageToken(list, name) == token) return name;
+  }
+  return InvalidField("page_token", "is not a token this daemon gave");
+}
+
+// A page of `items` (sorted by name) after `page_token`: what a List call of `list` answers.
 template <typename Item, typename Add>
-absl::Status Page(const std::vector<Item>& items, uint32_t page_size, const std::string& page_token,
-                  std::string* next_page_token, Add add) {
+absl::Status Page(absl::string_view list, const std::vector<Item>& items, uint32_t page_size,
+                  const std::string& page_token, std::string* next_page_token, Add add) {
   constexpr uint32_t kDefaultPageSize = 100, kMaxPageSize = 1000;
   const uint32_t size = page_size == 0 ? kDefaultPageSize : std::min(page_size, kMaxPageSize);
-  std::string after;
-  // A token holds a name (at most 128 bytes) in base64.
-  if (page_token.size() > 256 ||
-      (!page_token.empty() && !absl::WebSafeBase64Unescape(page_token, &after))) {
-    return InvalidField("page_token", "is not a token this daemon gave");
-  }
+  absl::StatusOr<std::string> after = PageTokenName(list, page_token);
+  if (!after.ok()) return after.status();
   auto it =
-      std::upper_bound(items.begin(), items.end(), after,
+      std::upper_bound(items.begin(), items.end(), *after,
                        [](const std::string& name, const Item& item) { return name < Name(item); });
   for (uint32_t n = 0; it != items.end() && n < size; ++it, ++n) add(*it);
-  if (it != items.end()) *next_page_token = absl::WebSafeBase64Escape(Name(*std::prev(it)));
+  if (it != items.end()) *next_page_token = PageToken(list, Name(*std::prev(it)));
   return absl::OkStatus();
 }
 
@@ -827,7 +846,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                  }
                  absl::Status converted;
                  absl::Status paged = Page(
-                     readable, request->page_size(), request->page_token(),
+                     "sessions", readable, request->page_size(), request->page_token(),
                      response->mutable_next_page_token(), [&](const std::shared_ptr<Session>& s) {
                        absl::Status c = ToProto(s->info(), response->add_sessions());
                        if (converted.ok()) converted = std::move(c);
@@ -973,7 +992,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
                  for (SnapshotInfo& s : *snapshots) {
                    if (caller.May(Role::kRead, s.session_name)) readable.push_back(std::move(s));
                  }
-                 return Page(readable, request->page_size(), request->page_token(),
+                 return Page("snapshots", readable, request->page_size(), request->page_token(),
                              response->mutable_next_page_token(),
                              [&](const SnapshotInfo& s) { ToProto(s, response->add_snapshots()); });
                });

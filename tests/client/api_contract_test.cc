@@ -253,10 +253,36 @@ TEST_F(ApiContractTest, ListsArePagedInNameOrder) {
   EXPECT_EQ(listed, (std::vector<std::string>{"a", "b", "c", "d", "e"}));
   EXPECT_EQ(pages, 3);
 
-  grpc::ClientContext context;
-  request.set_page_token("not a token");
-  v1::ListSessionsResponse response;
-  EXPECT_EQ(FieldOf(Decoded(stub_->ListSessions(&context, request, &response))), "page_token");
+  // Tokens the daemon did not give: not base64, a name without its tag ("b" in base64), a token
+  // of the other list.
+  std::string snapshots_token;
+  {
+    ASSERT_TRUE(Create("s", Robot(1, v1::ALGORITHM_NONE)).ok());
+    for (const char* name : {"x", "y"}) {
+      grpc::ClientContext context;
+      v1::CreateSnapshotRequest create;
+      *create.mutable_session() = Ref("s");
+      create.set_name(name);
+      v1::Snapshot snapshot;
+      ASSERT_TRUE(stub_->CreateSnapshot(&context, create, &snapshot).ok());
+    }
+    grpc::ClientContext context;
+    v1::ListSnapshotsRequest list;
+    list.set_page_size(1);
+    v1::ListSnapshotsResponse snapshots;
+    ASSERT_TRUE(stub_->ListSnapshots(&context, list, &snapshots).ok());
+    snapshots_token = snapshots.next_page_token();
+    ASSERT_FALSE(snapshots_token.empty());
+  }
+  for (const std::string& token :
+       {std::string("not a token"), std::string("Yg=="), std::string("AAAA"), snapshots_token}) {
+    grpc::ClientContext context;
+    request.set_page_token(token);
+    v1::ListSessionsResponse response;
+    const absl::Status refused = Decoded(stub_->ListSessions(&context, request, &response));
+    EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument) << token;
+    EXPECT_EQ(FieldOf(refused), "page_token") << token;
+  }
 
   // The client library reads every page.
   ClientOptions options;
@@ -270,7 +296,7 @@ TEST_F(ApiContractTest, ListsArePagedInNameOrder) {
   }
   absl::StatusOr<std::vector<v1::Session>> all = (*client)->ListSessions();
   ASSERT_TRUE(all.ok());
-  EXPECT_EQ(all->size(), 125u);
+  EXPECT_EQ(all->size(), 126u);
 }
 
 TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
