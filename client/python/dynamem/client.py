@@ -66,6 +66,11 @@ class Predictions:
     outliers: np.ndarray
     reason: List[str]  # why there was no answer ("" otherwise), per query
     failed_output: List[str]  # the first output over its limit ("" otherwise), per query
+    # The probability that the transition ends the episode (the neighbours', or 1 where the
+    # goal or safe boxes say so), and the reward planning uses (the declared one, or the learned
+    # one clamped to the rewards seen).
+    termination_probability: np.ndarray
+    planning_reward: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +86,12 @@ class LeadIns:
     k: np.ndarray
     reason: List[str]
     failed_output: List[str]
+    # The lead-in transition's reward, where the inverse model answers one (NaN otherwise), and
+    # its probability of ending the episode.
+    reward_answered: np.ndarray
+    reward: np.ndarray
+    reward_interval: np.ndarray
+    termination_probability: np.ndarray
 
 
 class Client:
@@ -263,6 +274,9 @@ class Client:
             outliers=np.array([p.outliers for p in answers], dtype=np.int64),
             reason=[p.reason for p in answers],
             failed_output=[p.failed_output for p in answers],
+            termination_probability=np.array(
+                [p.termination_probability if p.next_state else math.nan for p in answers]),
+            planning_reward=np.array([p.planning_reward if p.next_state else math.nan for p in answers]),
         )
         if not single:
             return result
@@ -283,6 +297,11 @@ class Client:
             k=np.array([a.k for a in answers], dtype=np.int64),
             reason=[a.reason for a in answers],
             failed_output=[a.failed_output for a in answers],
+            reward_answered=np.array([a.reward_answered for a in answers], dtype=bool),
+            reward=np.array([a.reward if a.reward_answered else math.nan for a in answers]),
+            reward_interval=np.array([a.reward_interval if a.reward_answered else math.nan for a in answers]),
+            termination_probability=np.array(
+                [a.termination_probability if a.state else math.nan for a in answers]),
         )
 
     def stats(self, session: str) -> pb.Stats:

@@ -8,6 +8,8 @@ expression::
                .state("omega", -10 * math.pi, 10 * math.pi)
                .actions([-3.0], [0.0], [3.0])
                .goal([-0.17, -0.3], [0.17, 0.3])
+               .safe([-math.inf, -8.0], [math.inf, 8.0])
+               .constant_reward(-1.0, goal=0.0)
                .model(interval_limit=[0.2094, 2.0944])
                .agent("ps", seed=1, planning={"model_steps": 3}))
 
@@ -74,6 +76,51 @@ class SessionOptions:
         self._proto.goal.upper.extend(float(v) for v in upper)
         return self
 
+    def add_goal(self, lower: Sequence[Number], upper: Sequence[Number]) -> "SessionOptions":
+        """Appends a goal box, closed (lower <= x <= upper, one entry per state dimension); a
+        bound may be -math.inf or math.inf, so ``add_goal([0.5, -math.inf], [math.inf,
+        math.inf])`` is position >= 0.5. A state in any goal box ends a model trial."""
+        self._proto.goals.append(_box("goals", len(self._proto.goals), lower, upper))
+        return self
+
+    def safe(self, lower: Sequence[Number], upper: Sequence[Number]) -> "SessionOptions":
+        """The safe box, closed, half-open allowed as for add_goal: leaving it is a failure,
+        which ends a model trial."""
+        self._proto.safe.CopyFrom(_box("safe", None, lower, upper))
+        return self
+
+    def constant_reward(self, step: Number, *, goal: Optional[Number] = None,
+                        failure: Optional[Number] = None) -> "SessionOptions":
+        """Declares the reward instead of learning it: `step` per transition, `goal` for a
+        transition into a goal box and `failure` for one out of the safe box (unset: `step`)."""
+        self._proto.reward.Clear()
+        self._proto.reward.constant.step = _finite("reward.constant.step", step)
+        self._declared_ends(goal, failure)
+        return self
+
+    def quadratic_cost(self, state_weights: Sequence[Number], action_weights: Sequence[Number], *,
+                       goal: Optional[Number] = None,
+                       failure: Optional[Number] = None) -> "SessionOptions":
+        """Declares the reward -(sum_i q_i s'_i^2 + sum_j r_j u_j^2) (the LQR form) with q =
+        `state_weights` (one per state dimension) and r = `action_weights` (one per action
+        value), each finite and >= 0; `goal` and `failure` as for constant_reward."""
+        self._proto.reward.Clear()
+        quadratic = self._proto.reward.quadratic
+        for field, weights in (("state_weights", state_weights), ("action_weights", action_weights)):
+            for i, w in enumerate(weights):
+                value = _finite(f"reward.quadratic.{field}[{i}]", w)
+                if value < 0:
+                    raise ValueError(f"reward.quadratic.{field}[{i}] must be >= 0, got {value}")
+                getattr(quadratic, field).append(value)
+        self._declared_ends(goal, failure)
+        return self
+
+    def _declared_ends(self, goal: Optional[Number], failure: Optional[Number]) -> None:
+        if goal is not None:
+            self._proto.reward.goal_reward = _finite("reward.goal_reward", goal)
+        if failure is not None:
+            self._proto.reward.failure_reward = _finite("reward.failure_reward", failure)
+
     def model(self, **fields: Any) -> "SessionOptions":
         """Sets ModelOptions fields: k, norm, state_scales, action_scales, confidence,
         interval_limit, reward_interval_limit, reject_outliers, outlier_threshold, capacity."""
@@ -100,6 +147,24 @@ class SessionOptions:
 
     def __repr__(self) -> str:
         return f"dynamem.SessionOptions({self._proto})"
+
+
+def _box(field: str, index: Optional[int], lower: Sequence[Number], upper: Sequence[Number]) -> pb.Box:
+    """A closed Box; its bounds may be infinite, never NaN, and lower <= upper."""
+    where = field if index is None else f"{field}[{index}]"
+    if len(lower) != len(upper):
+        raise ValueError(f"{where}: lower has {len(lower)} entries, upper {len(upper)}")
+    box = pb.Box()
+    for i, (lo, hi) in enumerate(zip(lower, upper)):
+        try:
+            lo, hi = float(lo), float(hi)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: bounds must be numbers, got {lower[i]!r} and {upper[i]!r}") from None
+        if math.isnan(lo) or math.isnan(hi) or lo > hi:
+            raise ValueError(f"{where}.lower[{i}] must be <= upper[{i}] (not NaN), got {lo} and {hi}")
+        box.lower.append(lo)
+        box.upper.append(hi)
+    return box
 
 
 def _finite(field: str, value: Number) -> float:

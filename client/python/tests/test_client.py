@@ -74,9 +74,19 @@ class SessionTest(DaemonTest):
                 planning_perturbation=0.25,
             )
         )
+        options.add_goal([0.05, -math.inf], [math.inf, math.inf]).add_goal([-1, -1], [-0.5, -0.5])
+        options.safe([-math.inf, -2], [math.inf, 3]).constant_reward(-1.0, goal=0.0, failure=-5.0)
         self.client.create_session("full", options)
         got = self.client.get_session("full").options
         self.assertEqual(got, options.proto())
+        self.assertEqual(len(got.goals), 2)
+        self.assertEqual(list(got.goals[0].upper), [math.inf, math.inf])
+        self.assertEqual(got.reward.constant.step, -1.0)
+        self.assertEqual((got.reward.goal_reward, got.reward.failure_reward), (0.0, -5.0))
+        quadratic = linear.options().quadratic_cost([1, 0.5], [0.25])
+        self.client.create_session("quadratic", quadratic)
+        self.assertEqual(self.client.get_session("quadratic").options.reward, quadratic.proto().reward)
+        self.assertFalse(self.client.get_session("quadratic").options.reward.HasField("goal_reward"))
         self.assertEqual(got.model.norm, dynamem.v1.NORM_L2)
         self.assertEqual(got.agent.algorithm, dynamem.v1.ALGORITHM_LOOK_AHEAD_DYNA)
         self.assertEqual(got.agent.tile_coding.displacement, dynamem.v1.TILE_DISPLACEMENT_UNIFORM)
@@ -104,6 +114,13 @@ class SessionTest(DaemonTest):
             (lambda o: o.state("x", 0, math.nan), "state.upper must be finite"),
             (lambda o: o.actions([]), "actions[0] must hold at least one value"),
             (lambda o: o.goal([0], [1, 2]), "goal: lower has 1 entries, upper 2"),
+            (lambda o: o.add_goal([0], [1, 2]), "goals[0]: lower has 1 entries, upper 2"),
+            (lambda o: o.add_goal([1, 0], [0, 1]), "goals[0].lower[0] must be <= upper[0]"),
+            (lambda o: o.safe([math.nan], [1]), "safe.lower[0] must be <= upper[0] (not NaN)"),
+            (lambda o: o.safe(["a"], [1]), "safe: bounds must be numbers"),
+            (lambda o: o.constant_reward(math.inf), "reward.constant.step must be finite"),
+            (lambda o: o.constant_reward(0, failure=math.nan), "reward.failure_reward must be finite"),
+            (lambda o: o.quadratic_cost([1, -1], [0]), "reward.quadratic.state_weights[1] must be >= 0"),
         ]
         for build, message in cases:
             with self.subTest(message=message), self.assertRaisesRegex(ValueError, re.escape(message)):
@@ -133,6 +150,14 @@ class ModelTest(DaemonTest):
         truth = np.array([linear.next_state(s, a) for s, a in zip(states, actions)])
         np.testing.assert_allclose(answer.next_state, truth, atol=1e-9)
 
+        # Nothing ends an episode of the linear system; the reward planning uses is the learned
+        # one, inside the range of the rewards seen.
+        self.assertEqual(answer.termination_probability.shape, (6,))
+        np.testing.assert_array_equal(answer.termination_probability, 0.0)
+        rewards = [r for _, _, r, _ in self.sent]
+        np.testing.assert_array_equal(answer.planning_reward,
+                                      np.clip(answer.reward, min(rewards), max(rewards)))
+
         one = self.client.predict("lin", states[0], int(actions[0]))
         self.assertEqual(one.next_state.shape, (2,))
         self.assertEqual(one.reward.shape, ())
@@ -147,6 +172,32 @@ class ModelTest(DaemonTest):
         self.assertTrue(lead.accepted.all(), lead.reason)
         for action, state in zip(lead.action, lead.state):
             np.testing.assert_allclose(linear.next_state(state, action), target, atol=1e-9)
+        # The lead-in transition's learned reward, clamped to the rewards seen.
+        self.assertTrue(lead.reward_answered.all())
+        rewards = [r for _, _, r, _ in self.sent]
+        self.assertTrue(((lead.reward >= min(rewards)) & (lead.reward <= max(rewards))).all())
+        self.assertEqual(lead.reward_interval.shape, (2,))
+        np.testing.assert_array_equal(lead.termination_probability, 0.0)
+
+    def test_a_declared_reward_is_what_planning_uses(self) -> None:
+        # -(1 x'^2 + 0.5 y'^2 + 2 u^2): the closed form on the predicted next state.
+        self.client.create_session("quad", linear.options("dyna").quadratic_cost([1, 0.5], [2]))
+        with self.client.control_loop("quad", "filler") as loop:
+            linear.drive(loop, episodes=30, steps=3, seed=9)
+        states = np.array([[1.0, 2.0], [-3.0, 0.5]])
+        actions = np.array([0, 1])
+        answer = self.client.predict("quad", states, actions)
+        self.assertTrue(answer.accepted.all(), answer.reason)
+        u = np.array([linear.ACTIONS[a] for a in actions])
+        expected = -(answer.next_state[:, 0] ** 2 + 0.5 * answer.next_state[:, 1] ** 2 + 2 * u ** 2)
+        np.testing.assert_allclose(answer.planning_reward, expected, rtol=1e-12)
+        # A lead-in's transition ends in the target: the cost of the target and the action.
+        target = np.array([0.5, -1.0])
+        lead = self.client.lead_in("quad", target)
+        self.assertTrue(lead.reward_answered.all())
+        u = np.array(linear.ACTIONS)
+        np.testing.assert_allclose(lead.reward, -(0.5 ** 2 + 0.5 * 1.0 + 2 * u ** 2), rtol=1e-12)
+        np.testing.assert_array_equal(lead.reward_interval, 0.0)
 
     def test_act_answers_one_q_value_per_action(self) -> None:
         result = self.client.act("lin", [0.5, -0.5])
