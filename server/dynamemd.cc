@@ -29,6 +29,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
@@ -168,6 +170,21 @@ int Fail(const absl::Status& status) {
 int Refuse(const absl::Status& status) {
   std::cerr << "dynamemd: " << status.message() << "\n";
   return 2;
+}
+
+// HOST:PORT with a port gRPC can bind (0: one the system picks), or unix:PATH. gRPC itself
+// takes a port above 65535 modulo 65536.
+absl::Status CheckAddress(const std::string& address) {
+  if (absl::StartsWith(address, "unix:")) return absl::OkStatus();
+  const size_t colon = address.rfind(':');
+  int port = -1;
+  if (colon == std::string::npos || colon == 0 ||
+      !absl::SimpleAtoi(absl::string_view(address).substr(colon + 1), &port) || port < 0 ||
+      port > 65535) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--address must be HOST:PORT with PORT in [0, 65535], or unix:PATH; got '", address, "'"));
+  }
+  return absl::OkStatus();
 }
 
 // Whether HOST:PORT (or a unix: socket) is reachable from this machine only.
@@ -354,6 +371,7 @@ absl::Status ApplyGrpcLimits(grpc::ServerBuilder& builder) {
       {"max_connection_age_grace_s", absl::GetFlag(FLAGS_max_connection_age_grace_s), 0, 1 << 30},
       {"grpc_memory_bytes", absl::GetFlag(FLAGS_grpc_memory_bytes), 1 << 20, int64_t{1} << 40},
       {"grpc_max_threads", absl::GetFlag(FLAGS_grpc_max_threads), 4, 1 << 16},
+      {"drain_timeout_s", absl::GetFlag(FLAGS_drain_timeout_s), 0, 3600},
   };
   for (const Bounded& f : flags) {
     if (f.value < f.min || f.value > f.max) {
@@ -416,6 +434,7 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   const std::string address = absl::GetFlag(FLAGS_address);
+  if (absl::Status s = CheckAddress(address); !s.ok()) return Refuse(s);
   absl::StatusOr<std::unique_ptr<dynamem::server::TlsFiles>> tls = TlsFromFlags();
   if (!tls.ok()) return Refuse(tls.status());
   std::unique_ptr<dynamem::server::Authorizer> authorizer;

@@ -315,6 +315,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Find(const SessionRef& 
     case SessionRef::By::kName: {
       auto it = by_name_.find(ref.name);
       if (it == by_name_.end()) {
+        // A name no session could have is the caller's mistake, not a missing session.
+        if (absl::Status s = CheckName(ref.name, absl::StrCat(field, ".name")); !s.ok()) return s;
         return WithReason(
             absl::NotFoundError(absl::StrCat(field, ": no session named '", ref.name, "'")),
             reason::kSessionNotFound);

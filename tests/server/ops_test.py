@@ -288,6 +288,8 @@ class LogFlagsTest(unittest.TestCase):
             (["--log_format", "xml"], "--log_format must be text or json, got 'xml'"),
             (["--log_level", "loud"], "--log_level must be debug, info, warning, error or off"),
             (["--metrics_address", "nowhere"], "--metrics_address must be HOST:PORT, got 'nowhere'"),
+            (["--address", "127.0.0.1:99999"], "--address must be HOST:PORT with PORT in [0, 65535]"),
+            (["--drain_timeout_s", "-5"], "--drain_timeout_s must be in [0, 3600], got -5"),
         ):
             run = subprocess.run(
                 [os.path.join(BIN, "dynamemd"), "--address", "127.0.0.1:0", "--db",

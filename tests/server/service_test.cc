@@ -736,13 +736,22 @@ TEST_F(ServiceTest, BadRequestsGetTheRightStatus) {
     v1::Session s;
     expect(stub_->GetSession(&context, request, &s), grpc::StatusCode::INVALID_ARGUMENT, "session");
   }
-  {  // A message that echoes a huge name is cut, not turned into RESOURCE_EXHAUSTED by gRPC.
+  {  // A name no session could have is refused as such, not looked up.
     grpc::ClientContext context;
     v1::GetSessionRequest request;
     *request.mutable_session() = Ref(std::string(20000, 'y'));
     v1::Session s;
     const grpc::Status status = stub_->GetSession(&context, request, &s);
-    expect(status, grpc::StatusCode::NOT_FOUND, "session: no session named 'yyy");
+    expect(status, grpc::StatusCode::INVALID_ARGUMENT, "session.name must be 1 to 128 bytes");
+  }
+  {  // A message that echoes a huge value is cut, not turned into RESOURCE_EXHAUSTED by gRPC.
+    grpc::ClientContext context;
+    context.AddMetadata("dynamem-session", std::string(6000, 'y'));  // within 8 KiB of metadata
+    v1::GetSessionRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::Session s;
+    const grpc::Status status = stub_->GetSession(&context, request, &s);
+    expect(status, grpc::StatusCode::INVALID_ARGUMENT, "its metadata dynamem-session names 'yyy");
     EXPECT_LT(status.error_message().size(), 1100u);
   }
   {
