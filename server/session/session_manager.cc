@@ -578,12 +578,22 @@ void SessionManager::CheckpointLoop() {
 absl::StatusOr<SnapshotInfo> SessionManager::CreateSnapshot(const NewSnapshot& request) {
   if (absl::Status s = CheckName(request.name, "name"); !s.ok()) return s;
   absl::MutexLock admin(&admin_mu_);
+  absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session);
+  if (!session.ok()) return session.status();
   if (!request.request_id.empty()) {
     if (absl::Status s = CheckName(request.request_id, "request_id"); !s.ok()) return s;
     absl::StatusOr<std::vector<SnapshotRecord>> snapshots = store_->ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
     for (const SnapshotRecord& r : *snapshots) {
       if (r.request_id != request.request_id) continue;
+      // A retry answers what the first call made; the same id on another session's snapshot
+      // is a reuse (and names no snapshot the caller may not see).
+      if (r.session_name != (*session)->name()) {
+        return WithReason(InvalidField("request_id", absl::StrCat("'", r.request_id,
+                                                                  "' was used for a snapshot of "
+                                                                  "another session")),
+                          reason::kRequestIdReused);
+      }
       if (r.name == request.name) return InfoOf(r);
       return WithReason(
           InvalidField("request_id",
@@ -591,8 +601,6 @@ absl::StatusOr<SnapshotInfo> SessionManager::CreateSnapshot(const NewSnapshot& r
           reason::kRequestIdReused);
     }
   }
-  absl::StatusOr<std::shared_ptr<Session>> session = Find(request.session);
-  if (!session.ok()) return session.status();
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
   absl::StatusOr<SnapshotRecord> record =

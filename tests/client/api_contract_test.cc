@@ -321,10 +321,11 @@ TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
   ASSERT_TRUE(create("x", "req-1", &retry).ok());
   EXPECT_EQ(retry.id(), first.id());
 
-  const auto snapshot = [&](const std::string& request_id, v1::Snapshot* out) {
+  const auto snapshot = [&](const std::string& request_id, v1::Snapshot* out,
+                            const std::string& of = "x") {
     grpc::ClientContext context;
     v1::CreateSnapshotRequest request;
-    *request.mutable_session() = Ref("x");
+    *request.mutable_session() = Ref(of);
     request.set_name("snap");
     request.set_request_id(request_id);
     return Decoded(stub_->CreateSnapshot(&context, request, out));
@@ -334,6 +335,11 @@ TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
   ASSERT_TRUE(snapshot("snap-1", &again).ok());
   EXPECT_EQ(again.id(), taken.id());
   EXPECT_EQ(ReasonOf(snapshot("snap-2", &again)), reason::kSnapshotExists);
+  // The same request of another session is no retry of this one: nothing was taken of it.
+  ASSERT_TRUE(Create("other", Robot(2, v1::ALGORITHM_NONE)).ok());
+  const absl::Status elsewhere = snapshot("snap-1", &again, "other");
+  EXPECT_EQ(ReasonOf(elsewhere), reason::kRequestIdReused) << elsewhere;
+  EXPECT_EQ(FieldOf(elsewhere), "request_id");
 
   // A restore over a session that goes on learning: its retry does not restore again.
   const auto restore = [&](const std::string& request_id, v1::Session* out) {
