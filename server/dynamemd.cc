@@ -140,8 +140,8 @@ ABSL_FLAG(int, client_ttl_s, 7 * 86400,
           "a client id not seen for this long, seconds (with no stream open and everything it "
           "sent durable), is forgotten with its watermark: it then numbers from scratch");
 ABSL_FLAG(int64_t, max_planning_time_us, 1000000,
-          "the most a session's options.agent.planning.time_us may be, microseconds (planning "
-          "holds the session: its other calls wait for it)");
+          "the most a session's options.agent.planning.time_us may be, microseconds (a plan "
+          "lets the session's reads in; the steps of its other clients wait for it)");
 // Sharding (docs/scaling.md).
 ABSL_FLAG(uint32_t, replicas, 1,
           "the replicas of the fleet this daemon belongs to, in [1, 1024]: it creates, imports, "
@@ -600,6 +600,8 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
+  // A plan in progress ends at its next model transition: the drain waits for no plan.
+  for (const auto& session : (*manager)->List()) session->StopPlanning();
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopping",
                     {{"signal", signal_number == SIGINT ? "SIGINT" : "SIGTERM"},
                      {"drain_timeout",

@@ -24,8 +24,11 @@ absl::Status PlanningBudgetOptions::Validate() const {
   return absl::OkStatus();
 }
 
-PlanningBudget::PlanningBudget(const PlanningBudgetOptions& options)
-    : max_transitions_(options.max_transitions), timed_(std::isfinite(options.max_seconds)) {
+PlanningBudget::PlanningBudget(const PlanningBudgetOptions& options,
+                               const std::function<bool()>* proceed)
+    : max_transitions_(options.max_transitions),
+      proceed_(proceed),
+      timed_(std::isfinite(options.max_seconds)) {
   if (!timed_) return;
   if (options.max_seconds > kNoTimeLimitAbove) {
     // duration_cast of such a limit overflows the clock's int64 ticks (undefined behaviour,
@@ -39,6 +42,7 @@ PlanningBudget::PlanningBudget(const PlanningBudgetOptions& options)
 
 bool PlanningBudget::Next() {
   if (max_transitions_ >= 0 && used_ >= max_transitions_) return false;
+  if (proceed_ != nullptr && !(*proceed_)()) return false;
   if (timed_ && Clock::now() >= deadline_) return false;
   ++used_;
   return true;

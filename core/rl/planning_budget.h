@@ -6,6 +6,7 @@
 #define DYNAMEM_CORE_RL_PLANNING_BUDGET_H_
 
 #include <chrono>
+#include <functional>
 #include <limits>
 
 #include "absl/status/status.h"
@@ -31,8 +32,12 @@ class PlanningBudget {
   // nanoseconds, ~292 years), so longer limits need not be converted at all.
   static constexpr double kNoTimeLimitAbove = 1e9;
 
-  // Starts the clock now.
-  explicit PlanningBudget(const PlanningBudgetOptions& options);
+  // Starts the clock now. `proceed`, when given, is asked before every model transition: false
+  // ends the budget there (a host stopping its planning, for a shutdown), and the call may wait
+  // while the host lets other work in between two transitions (the time it waits is spent from
+  // a time limit). Borrowed: it must outlive the budget.
+  explicit PlanningBudget(const PlanningBudgetOptions& options,
+                          const std::function<bool()>* proceed = nullptr);
 
   // True when one more model transition fits, and counts it as used.
   bool Next();
@@ -43,6 +48,7 @@ class PlanningBudget {
   using Clock = std::chrono::steady_clock;
 
   int max_transitions_;
+  const std::function<bool()>* proceed_;
   bool timed_;
   Clock::time_point deadline_;
   int used_ = 0;

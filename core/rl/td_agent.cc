@@ -183,7 +183,7 @@ absl::Status TdAgent::Learn(Episode& episode) {
 }
 
 absl::Status TdAgent::RunPlan(const PlanContext& context) {
-  PlanningBudget budget(options_.planning);
+  PlanningBudget budget(options_.planning, proceed_ ? &proceed_ : nullptr);
   return Plan(context, budget);
 }
 

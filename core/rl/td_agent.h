@@ -20,6 +20,7 @@
 #define DYNAMEM_CORE_RL_TD_AGENT_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -194,6 +195,11 @@ class TdAgent : public Agent {
   // another kind of agent). On error the agent is unchanged.
   absl::Status RestoreState(absl::string_view bytes);
 
+  // A host's say between two model transitions of planning, asked before each one (see
+  // PlanningBudget): it may wait there while the host lets readers of the agent in, and false
+  // ends the step's planning. Empty (the default): planning spends its whole budget.
+  void set_planning_proceed(std::function<bool()> proceed) { proceed_ = std::move(proceed); }
+
   const QFunction& q_function() const { return *q_; }
   const TdAgentOptions& options() const { return options_; }
   // The exploration rate of the latest trial started on any episode (before the first one: the
@@ -269,6 +275,7 @@ class TdAgent : public Agent {
   Features next_features_;     // encoding of the state reached (Target's scratch)
   Features plan_features_;     // scratch for model updates
   std::vector<double> values_;
+  std::function<bool()> proceed_;  // see set_planning_proceed
 };
 
 }  // namespace dynamem

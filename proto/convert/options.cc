@@ -715,7 +715,11 @@ void WriteTd(const TdAgentOptions& td, v1::AgentOptions* agent) {
   agent->mutable_exploration()->set_initial(td.epsilon.initial);
   agent->mutable_exploration()->set_decay(td.epsilon.decay);
   agent->mutable_exploration()->set_minimum(td.epsilon.minimum);
-  agent->mutable_planning()->set_model_steps(td.planning.max_transitions);
+  // A time budget alone is read as the most transitions an int counts: written back as time
+  // alone, as model_steps it would be out of range.
+  const bool time_alone = std::isfinite(td.planning.max_seconds) &&
+                          td.planning.max_transitions == std::numeric_limits<int>::max();
+  if (!time_alone) agent->mutable_planning()->set_model_steps(td.planning.max_transitions);
   if (std::isfinite(td.planning.max_seconds)) {
     agent->mutable_planning()->set_time_us(td.planning.max_seconds * 1e6);
   }

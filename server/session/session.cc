@@ -94,8 +94,30 @@ Session::Session(const SessionRecord& record, std::vector<std::string> state_nam
                       static_cast<uint64_t>(q->num_actions()) * sizeof(double);
     }
   }
-  absl::ReaderMutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_);
+  if (agent_ != nullptr) {
+    agent_->set_planning_proceed([this] {
+      mu_.AssertHeld();  // every call of the agent holds it
+      return BetweenPlans();
+    });
+  }
   Estimate();
+}
+
+bool Session::BetweenPlans() {
+  if (stop_planning_.load()) return false;
+  const uint64_t arrived = reads_arrived_.load();
+  if (reads_entered_.load() >= arrived) return true;
+  yielding_ = true;
+  mu_.Unlock();
+  // Back once the reads that had arrived are in (they count themselves in holding mu_, so the
+  // condition changes only under it), or planning is to stop.
+  const auto let_in = [this, arrived] {
+    return reads_entered_.load() >= arrived || stop_planning_.load();
+  };
+  mu_.LockWhen(absl::Condition(&let_in));
+  yielding_ = false;
+  return !stop_planning_.load();
 }
 
 void Session::Estimate() {
@@ -181,7 +203,7 @@ std::shared_ptr<Session::Client> Session::GetClient(absl::string_view key) {
 absl::StatusOr<size_t> Session::ExpireClients(
     absl::Time seen_before,
     absl::FunctionRef<absl::Status(const std::vector<std::string>& keys)> forget) {
-  absl::MutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   std::vector<std::string> keys;
   {
@@ -285,7 +307,7 @@ absl::StatusOr<std::shared_ptr<Session::Client>> Session::StreamClient(absl::str
 }
 
 absl::Status Session::Attach(absl::string_view client_key, uint64_t stream, bool take_over) {
-  absl::MutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   absl::MutexLock streams_lock(&streams_mu_);
   uint64_t& holder = streams_[client_key];
@@ -416,7 +438,7 @@ absl::StatusOr<int> Session::TakeStep(Client* client, const ControlStep& request
 absl::Status Session::Control(absl::string_view client_key, const ControlStep& request,
                               ControlAnswer* answer, uint64_t stream) {
   if (absl::Status s = CheckStep(request); !s.ok()) return s;
-  absl::MutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   if (absl::Status s = CheckWritable(); !s.ok()) return s;
   if (agent_ == nullptr) {
     return WithReason(
@@ -499,14 +521,14 @@ void Session::LearnPendingLocked() {
 
 void Session::LearnPending() {
   if (!has_pending_.load()) return;  // the common case for the readers: no lock taken
-  absl::MutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   LearnPendingLocked();
 }
 
 void Session::WhenDurable(absl::string_view client_key, std::function<void(absl::Status)> then) {
   absl::Status status;
   {
-    absl::MutexLock lock(&mu_);
+    absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
     status = CheckWritable();
     if (status.ok()) LearnPendingLocked();
     std::shared_ptr<Client> client = GetClient(client_key);
@@ -546,7 +568,7 @@ absl::Status Session::Ingest(absl::string_view client_key, uint64_t sequence,
   }
 
   {
-    absl::MutexLock lock(&mu_);
+    absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
     if (absl::Status s = CheckWritable(); !s.ok()) return s;
     LearnPendingLocked();
     absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
@@ -591,7 +613,9 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
 
 absl::StatusOr<ActAnswer> Session::Act(absl::Span<const double> state, bool explore) {
   if (absl::Status s = CheckState(state, "state"); !s.ok()) return s;
+  ArriveRead();
   absl::MutexLock lock(&mu_);
+  EnterRead();
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   if (agent_ == nullptr) {
     return WithReason(absl::FailedPreconditionError(
@@ -620,7 +644,9 @@ absl::StatusOr<std::vector<ForwardAnswer>> Session::Predict(
     }
   }
   LearnPending();
+  ArriveRead();
   absl::ReaderMutexLock lock(&mu_);
+  EnterRead();
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   std::vector<ForwardAnswer> predictions;
   predictions.reserve(queries.size());
@@ -635,14 +661,18 @@ absl::StatusOr<std::vector<ForwardAnswer>> Session::Predict(
 absl::StatusOr<std::vector<LeadInAnswer>> Session::LeadIn(absl::Span<const double> target) {
   if (absl::Status s = CheckState(target, "target"); !s.ok()) return s;
   LearnPending();
+  ArriveRead();
   absl::ReaderMutexLock lock(&mu_);
+  EnterRead();
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   return model_->DescribeLeadIns(target);
 }
 
 SessionStats Session::Stats() {
   LearnPending();
+  ArriveRead();
   absl::ReaderMutexLock lock(&mu_);
+  EnterRead();
   SessionStats stats;
   stats.memory_samples = model_->size();
   stats.repeats = static_cast<uint64_t>(model_->repeats());
@@ -671,14 +701,16 @@ SessionStats Session::Stats() {
 
 Session::Numbering Session::ClientNumbering(absl::string_view client_key) {
   LearnPending();
+  ArriveRead();
   absl::ReaderMutexLock lock(&mu_);
+  EnterRead();
   const auto it = clients_.find(client_key);
   if (it == clients_.end()) return {};
   return {it->second->last, it->second->durable.load()};
 }
 
 absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
-  absl::MutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   // A session ahead of its log must not checkpoint (or snapshot, or export) what it learned.
   if (absl::Status s = CheckWritable(); !s.ok()) return s;
   LearnPendingLocked();
@@ -700,12 +732,15 @@ absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
 }
 
 bool Session::closed() const {
+  ArriveRead();
   absl::ReaderMutexLock lock(&mu_);
+  EnterRead();
   return closed_;
 }
 
 void Session::Close() {
-  absl::MutexLock lock(&mu_);
+  stop_planning_ = true;  // a plan in progress ends at its next model transition
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   closed_ = true;
   pending_ = nullptr;
   has_pending_ = false;
@@ -713,7 +748,7 @@ void Session::Close() {
 
 absl::Status Session::CloseReplacing(absl::FunctionRef<absl::Status()> replace,
                                      absl::Status closed_as) {
-  absl::MutexLock lock(&mu_);
+  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   LearnPendingLocked();
   if (absl::Status s = replace(); !s.ok()) return s;

@@ -14,6 +14,13 @@
 // a step that was answered. The robot's latency is then the transport's plus the choice of an
 // action, while the learning overlaps the robot's own step.
 //
+// Planning lets reads in: between two model transitions of a step's planning, the planning call
+// gives the session's mutex up while reads that arrived take it (Predict, LeadIn, Act, GetStats,
+// GetClient answer within a model transition of a plan of any length), and calls that change the
+// session (every other client's steps and batches, checkpoints) wait for the plan to end, so that
+// the learning is that of a serial order still. Close and StopPlanning end a plan at its next
+// model transition.
+//
 // Durability: every real transition is appended, in the order it was learned, to the session's
 // log in the Store (group commit); a request is answered without waiting for the disk, and the
 // durable watermark of its client (the highest step or batch number committed) is tracked from
@@ -183,6 +190,10 @@ class Session {
   void set_dirty() { dirty_ = true; }
   void set_last_checkpoint(int64_t unix_micros) { last_checkpoint_ = unix_micros; }
 
+  // Ends the plan in progress at its next model transition, and every later step plans nothing:
+  // for the daemon's shutdown, which then waits no longer than a model transition for learning.
+  void StopPlanning() { stop_planning_ = true; }
+
   // After Close every call answers NOT_FOUND (the session was deleted or replaced), so that
   // streams still holding it stop. An answered step whose learning is still pending is dropped:
   // nothing is appended to the store for a closed session.
@@ -246,6 +257,16 @@ class Session {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Makes the pending step's learning (the client's episode, the model, the log).
   void LearnPendingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The agent's say between two model transitions (TdAgent::set_planning_proceed), with mu_ held
+  // by the call that plans: gives mu_ up while the reads that arrived take it (yielding_ keeps
+  // the calls that change the session out meanwhile); false once planning is to stop.
+  bool BetweenPlans() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The condition of the calls that change the session (they lock mu_ with it).
+  bool NotYielding() const ABSL_SHARED_LOCKS_REQUIRED(mu_) { return !yielding_; }
+  // A read announces itself before it locks mu_ and counts itself in once it holds it, with
+  // nothing that can wait or return in between.
+  void ArriveRead() const { reads_arrived_.fetch_add(1); }
+  void EnterRead() const { reads_entered_.fetch_add(1); }
   // Sets estimated_bytes_ and memory_full_ from the memory's size.
   void Estimate() ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // Adds the agent's model updates and discarded answers since `before` to the client's.
@@ -285,7 +306,11 @@ class Session {
   // holder may be waiting for.
   mutable absl::Mutex streams_mu_ ABSL_ACQUIRED_AFTER(mu_);
   absl::flat_hash_map<std::string, uint64_t> streams_ ABSL_GUARDED_BY(streams_mu_);
-  std::atomic<bool> has_pending_{false};             // pending_ != nullptr, read without the lock
+  std::atomic<bool> has_pending_{false};            // pending_ != nullptr, read without the lock
+  bool yielding_ ABSL_GUARDED_BY(mu_) = false;      // a plan gave mu_ up to reads (BetweenPlans)
+  mutable std::atomic<uint64_t> reads_arrived_{0};  // see ArriveRead
+  mutable std::atomic<uint64_t> reads_entered_{0};
+  std::atomic<bool> stop_planning_{false};
   std::vector<double> values_ ABSL_GUARDED_BY(mu_);  // Act's scratch
 
   uint64_t steps_ ABSL_GUARDED_BY(mu_) = 0;

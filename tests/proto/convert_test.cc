@@ -255,6 +255,19 @@ TEST(OptionsTest, EveryFieldSetRoundTrips) {
   EXPECT_TRUE(differencer.Compare(options, *back)) << diff;
 }
 
+// A planning budget of time alone plans as many model steps as fit: it comes back as time alone.
+TEST(OptionsTest, ATimeBudgetAloneRoundTrips) {
+  v1::SessionOptions options = EveryFieldSet();
+  options.mutable_agent()->mutable_planning()->clear_model_steps();
+  absl::StatusOr<SessionConfig> config = FromProto(options);
+  ASSERT_TRUE(config.ok()) << config.status();
+  absl::StatusOr<v1::SessionOptions> back = ToProto(*config);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_FALSE(back->agent().planning().has_model_steps());
+  EXPECT_EQ(back->agent().planning().time_us(), 1e6);
+  EXPECT_TRUE(FromProto(*back).ok());
+}
+
 TEST(OptionsTest, ModelOnlyOptionsRoundTrip) {
   v1::SessionOptions options = EveryFieldSet();
   options.clear_agent();

@@ -1,11 +1,12 @@
 // The daemon's limits through its real API (dynamemd on a free loopback port, raw stubs): the
 // database file's mode and exclusive lock, the sessions limit on every path that makes a session,
 // an allocation that fails leaving nothing behind, the memory budget, the receive limit, the
-// streams limit, the expiry of idle client ids and the bound on planning time. Each refusal is
-// checked for its code, its reason and its message.
+// streams limit, the expiry of idle client ids, the bound on planning time and the reads that
+// answer while a long plan runs. Each refusal is checked for its code, its reason and its message.
 #include <sys/resource.h>
 #include <sys/stat.h>
 
+#include <chrono>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -26,6 +27,7 @@ namespace {
 using ::testing::HasSubstr;
 using testing::PendulumSession;
 using testing::PendulumStartRequest;
+using testing::PendulumStepRequest;
 using testing::PendulumTransitions;
 using ::testing::UnorderedElementsAre;
 
@@ -342,6 +344,76 @@ TEST_F(LimitsTest, PlanningTimeIsBoundedByTheDaemon) {
   EXPECT_EQ(FieldOf(Decoded(refused)), "options.agent.planning.time_us");
   options.mutable_agent()->mutable_planning()->set_time_us(1e6);
   EXPECT_TRUE(Create("p", options).ok());
+}
+
+// A plan of 20 s per step gives the session up between its model transitions: GetStats, Predict
+// and Act of another client answer while it runs, and SIGTERM stops the daemon without waiting
+// the plan out.
+TEST_F(LimitsTest, ReadsAndShutdownDoNotWaitForALongPlan) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--max_planning_time_us=30000000"});
+  v1::SessionOptions options = PendulumSession(v1::ALGORITHM_DYNA);
+  options.mutable_agent()->mutable_planning()->clear_model_steps();  // as many as fit in 20 s
+  options.mutable_agent()->mutable_planning()->set_time_us(20e6);
+  const grpc::Status created = Create("p", options);
+  ASSERT_TRUE(created.ok()) << created.error_code() << created.error_message() << daemon_->log();
+  grpc::ClientContext robot_context;
+  auto robot = stub_->Control(&robot_context);
+  double state[2] = {3.0, 0.0};
+  v1::ControlResponse response;
+  ASSERT_TRUE(robot->Write(PendulumStartRequest("p", "robot", 1, state)) && robot->Read(&response));
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  // The answer comes before the step's learning, whose plan then runs for 20 s.
+  const auto sent = std::chrono::steady_clock::now();
+  ASSERT_TRUE(robot->Write(PendulumStepRequest(dynamics, 2, response.action(), state)) &&
+              robot->Read(&response));
+  absl::SleepFor(absl::Milliseconds(300));
+  const auto seconds_since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  };
+  const auto deadline = [] { return std::chrono::system_clock::now() + std::chrono::seconds(2); };
+  for (int i = 0; i < 3; ++i) {
+    grpc::ClientContext context;
+    context.set_deadline(deadline());
+    v1::GetStatsRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::Stats stats;
+    const grpc::Status status = stub_->GetStats(&context, request, &stats);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    // The plan is under way: the step's real update is made, its model updates are coming.
+    EXPECT_EQ(stats.real_updates(), 1u);
+    EXPECT_GT(stats.discarded() + stats.model_updates(), 0u);
+  }
+  {
+    grpc::ClientContext context;
+    context.set_deadline(deadline());
+    v1::PredictRequest request;
+    *request.mutable_session() = Ref("p");
+    v1::PredictQuery* query = request.add_queries();
+    query->add_state(3.0);
+    query->add_state(0.0);
+    query->set_action(1);
+    v1::PredictResponse predicted;
+    const grpc::Status status = stub_->Predict(&context, request, &predicted);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+  }
+  {
+    grpc::ClientContext context;
+    context.set_deadline(deadline());
+    v1::ActRequest request;
+    *request.mutable_session() = Ref("p");
+    request.add_state(3.0);
+    request.add_state(0.0);
+    v1::ActResponse act;
+    const grpc::Status status = stub_->Act(&context, request, &act);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+  }
+  EXPECT_LT(seconds_since(sent), 5.0) << "the reads waited for the plan";
+  robot_context.TryCancel();
+  robot->Finish().IgnoreError();
+  const auto stopping = std::chrono::steady_clock::now();
+  EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
+  EXPECT_LT(seconds_since(stopping), 5.0) << "SIGTERM waited for the plan";
 }
 
 }  // namespace
