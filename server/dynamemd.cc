@@ -51,6 +51,7 @@
 #include "server/service/daemon_metrics.h"
 #include "server/service/dynamem_service.h"
 #include "server/service/rpc_metrics.h"
+#include "server/service/session_stream.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
 #include "server/store/backup.h"
@@ -103,9 +104,14 @@ ABSL_FLAG(int, check_interval_s, 3600,
           "while serving, check the whole database as --check does every this many seconds and "
           "print what is found; 0: never");
 // Limits (docs/security.md): what one client, or all of them, can take of the daemon.
-ABSL_FLAG(int, max_receive_message_bytes, 16 << 20,
+// Export and import travel in chunks of about 1 MiB (an agent state part, a batch of
+// transitions, a header whose agent state is at most a part), so 4 MiB leaves them room.
+ABSL_FLAG(int, max_receive_message_bytes, 4 << 20,
           "the largest message the daemon accepts, bytes; a larger one ends its call "
           "RESOURCE_EXHAUSTED");
+static_assert(dynamem::server::kAgentStatePart <= (1 << 20) &&
+                  dynamem::server::SessionManager::kChunkBytes <= (1 << 20),
+              "an import's chunks must fit the default receive limit with room");
 ABSL_FLAG(int, max_streams, 2048,
           "Control and Ingest streams open at once, over every connection; the next one is "
           "refused RESOURCE_EXHAUSTED (QUOTA_EXCEEDED)");

@@ -260,6 +260,17 @@ TEST_F(LimitsTest, AMessagePastTheReceiveLimitIsRefused) {
   EXPECT_THAT(Names(), UnorderedElementsAre("p"));
 }
 
+// The default receive limit is 4 MiB: a 3 MiB name is read (and refused for its length), a
+// 5 MiB one is not read at all.
+TEST_F(LimitsTest, TheDefaultReceiveLimitIsFourMiB) {
+  const grpc::Status read = Create(std::string(3 << 20, 'n'), PendulumSession(v1::ALGORITHM_NONE));
+  EXPECT_EQ(read.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << read.error_message();
+  EXPECT_EQ(FieldOf(Decoded(read)), "name");
+  const grpc::Status unread =
+      Create(std::string(5 << 20, 'n'), PendulumSession(v1::ALGORITHM_NONE));
+  EXPECT_EQ(unread.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << unread.error_message();
+}
+
 TEST_F(LimitsTest, StreamsPastTheLimitAreRefusedUntilOneEnds) {
   ASSERT_EQ(daemon_->Stop(), 0);
   Start({"--max_streams=2"});
