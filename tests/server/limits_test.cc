@@ -1,15 +1,22 @@
 // The daemon's limits through its real API (dynamemd on a free loopback port, raw stubs): the
 // database file's mode and exclusive lock, the sessions limit on every path that makes a session,
 // an allocation that fails leaving nothing behind, the memory budget, the receive limit, the
-// streams limit, the expiry of idle client ids, the bound on planning time and the reads that
-// answer while a long plan runs. Each refusal is checked for its code, its reason and its message.
+// streams limit, a robot that vanishes without a FIN, the expiry of idle client ids, the bound
+// on planning time and the reads that answer while a long plan runs. Each refusal is checked for
+// its code, its reason and its message.
+#include <netinet/in.h>
+#include <poll.h>
 #include <sys/resource.h>
+#include <sys/socket.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <fstream>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -42,6 +49,78 @@ absl::Status Decoded(const grpc::Status& status) {
   return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
                        status.error_details());
 }
+
+// A loopback TCP relay to the daemon for one connection, which Blackhole turns into a robot that
+// vanished without a FIN: from then on nothing is forwarded either way, and nothing is closed,
+// until the relay is destroyed.
+class Relay {
+ public:
+  explicit Relay(int daemon_port) : daemon_port_(daemon_port) {
+    listener_ = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t length = sizeof(address);
+    if (bind(listener_, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0 ||
+        listen(listener_, 1) != 0 ||
+        getsockname(listener_, reinterpret_cast<sockaddr*>(&address), &length) != 0) {
+      std::abort();
+    }
+    port_ = ntohs(address.sin_port);
+    thread_ = std::thread([this] { Run(); });
+  }
+  ~Relay() {
+    stop_ = true;
+    thread_.join();
+    close(listener_);
+  }
+  std::string address() const { return absl::StrCat("127.0.0.1:", port_); }
+  void Blackhole() { blackhole_ = true; }
+
+ private:
+  void Run() {
+    pollfd accepting{listener_, POLLIN, 0};
+    while (!stop_ && poll(&accepting, 1, 50) == 0) {
+    }
+    if (stop_) return;
+    const int robot = accept(listener_, nullptr, nullptr);
+    const int daemon = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    address.sin_port = htons(static_cast<uint16_t>(daemon_port_));
+    if (robot < 0 || connect(daemon, reinterpret_cast<sockaddr*>(&address), sizeof(address)) != 0) {
+      std::abort();
+    }
+    pollfd ends[2] = {{robot, POLLIN, 0}, {daemon, POLLIN, 0}};
+    char buffer[1 << 14];
+    while (!stop_) {
+      if (blackhole_ || poll(ends, 2, 50) <= 0) {
+        if (blackhole_) absl::SleepFor(absl::Milliseconds(50));
+        continue;
+      }
+      for (int i = 0; i < 2; ++i) {
+        if ((ends[i].revents & (POLLIN | POLLHUP | POLLERR)) == 0) continue;
+        const ssize_t n = read(ends[i].fd, buffer, sizeof(buffer));
+        if (n <= 0) stop_ = true;
+        for (ssize_t sent = 0; sent < n;) {
+          const ssize_t w = write(ends[1 - i].fd, buffer + sent, static_cast<size_t>(n - sent));
+          if (w <= 0) break;
+          sent += w;
+        }
+      }
+    }
+    close(robot);
+    close(daemon);
+  }
+
+  const int daemon_port_;
+  int listener_ = -1;
+  int port_ = 0;
+  std::atomic<bool> stop_{false};
+  std::atomic<bool> blackhole_{false};
+  std::thread thread_;
+};
 
 class LimitsTest : public testing::DaemonTest {
  protected:
@@ -316,6 +395,50 @@ TEST_F(LimitsTest, StreamsPastTheLimitAreRefusedUntilOneEnds) {
 
 // A client id idle past --client_ttl_s is forgotten with its watermark, in memory and on disk;
 // one whose stream is open is kept however long it idles.
+// A robot whose connection goes silent without a FIN (a relay that stops forwarding) loses its
+// stream to the keepalive policy: its place under --max_streams and its client id are free again
+// within keepalive_time_s + keepalive_timeout_s (and gRPC's ping timer), not held forever.
+TEST_F(LimitsTest, ARobotThatVanishesWithoutAFinIsLetGo) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--keepalive_time_s=1", "--keepalive_timeout_s=1", "--max_streams=1"});
+  ASSERT_TRUE(Create("p", PendulumSession(v1::ALGORITHM_SARSA)).ok());
+  Relay relay(daemon_->port());
+  const auto via_relay = grpc::CreateChannel(relay.address(), grpc::InsecureChannelCredentials());
+  const auto robot_stub = v1::Dynamem::NewStub(via_relay);
+  grpc::ClientContext robot_context;
+  auto robot = robot_stub->Control(&robot_context);
+  const double state[2] = {3.0, 0.0};
+  v1::ControlResponse response;
+  ASSERT_TRUE(robot->Write(PendulumStartRequest("p", "robot", 1, state)) && robot->Read(&response));
+  relay.Blackhole();
+  const auto vanished = std::chrono::steady_clock::now();
+  // The robot comes back on a connection of its own, under the same client id.
+  const auto come_back = [&](uint64_t step) {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+    auto stream = stub_->Control(&context);
+    v1::ControlResponse answer;
+    if (stream->Write(PendulumStartRequest("p", "robot", step, state)) && stream->Read(&answer)) {
+      stream->WritesDone();
+    }
+    return stream->Finish();
+  };
+  const grpc::Status held = come_back(2);
+  EXPECT_EQ(held.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << held.error_message();
+  grpc::Status back = held;
+  for (uint64_t step = 3;
+       !back.ok() && std::chrono::steady_clock::now() - vanished < std::chrono::seconds(15);
+       ++step) {
+    absl::SleepFor(absl::Milliseconds(200));
+    back = come_back(step);
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - vanished).count();
+  EXPECT_TRUE(back.ok()) << back.error_message() << " after " << seconds << " s";
+  robot_context.TryCancel();
+  robot->Finish().IgnoreError();
+}
+
 TEST_F(LimitsTest, IdleClientIdsExpire) {
   ASSERT_EQ(daemon_->Stop(), 0);
   Start({"--client_ttl_s=1"});
