@@ -53,6 +53,7 @@
 #include "server/service/daemon_metrics.h"
 #include "server/service/dynamem_service.h"
 #include "server/service/rpc_metrics.h"
+#include "server/service/session_stream.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
 #include "server/store/backup.h"
@@ -105,9 +106,14 @@ ABSL_FLAG(int, check_interval_s, 3600,
           "while serving, check the whole database as --check does every this many seconds and "
           "print what is found; 0: never");
 // Limits (docs/security.md): what one client, or all of them, can take of the daemon.
-ABSL_FLAG(int, max_receive_message_bytes, 16 << 20,
+// Export and import travel in chunks of about 1 MiB (an agent state part, a batch of
+// transitions, a header whose agent state is at most a part), so 4 MiB leaves them room.
+ABSL_FLAG(int, max_receive_message_bytes, 4 << 20,
           "the largest message the daemon accepts, bytes; a larger one ends its call "
           "RESOURCE_EXHAUSTED");
+static_assert(dynamem::server::kAgentStatePart <= (1 << 20) &&
+                  dynamem::server::SessionManager::kChunkBytes <= (1 << 20),
+              "an import's chunks must fit the default receive limit with room");
 ABSL_FLAG(int, max_streams, 2048,
           "Control and Ingest streams open at once, over every connection; the next one is "
           "refused RESOURCE_EXHAUSTED (QUOTA_EXCEEDED)");
@@ -142,8 +148,8 @@ ABSL_FLAG(int, client_ttl_s, 7 * 86400,
           "a client id not seen for this long, seconds (with no stream open and everything it "
           "sent durable), is forgotten with its watermark: it then numbers from scratch");
 ABSL_FLAG(int64_t, max_planning_time_us, 1000000,
-          "the most a session's options.agent.planning.time_us may be, microseconds (planning "
-          "holds the session: its other calls wait for it)");
+          "the most a session's options.agent.planning.time_us may be, microseconds (a plan "
+          "lets the session's reads in; the steps of its other clients wait for it)");
 // Sharding (docs/scaling.md).
 ABSL_FLAG(uint32_t, replicas, 1,
           "the replicas of the fleet this daemon belongs to, in [1, 1024]: it creates, imports, "
@@ -619,6 +625,8 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
+  // A plan in progress ends at its next model transition: the drain waits for no plan.
+  for (const auto& session : (*manager)->List()) session->StopPlanning();
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopping",
                     {{"signal", signal_number == SIGINT ? "SIGINT" : "SIGTERM"},
                      {"drain_timeout",
