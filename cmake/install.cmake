@@ -9,13 +9,13 @@ include(GNUInstallDirs)
 set(DYNAMEM_INSTALL_INCLUDEDIR ${CMAKE_INSTALL_INCLUDEDIR}/dynamem)
 set(DYNAMEM_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/dynamem)
 
-foreach(target dynamem_core dynamem_proto dynamem_wire dynamem_client)
+foreach(target dynamem_core dynamem_proto dynamem_wire dynamem_durable_file dynamem_client)
   string(REPLACE "dynamem_" "" export_name ${target})
   set_target_properties(${target} PROPERTIES EXPORT_NAME ${export_name})
   target_include_directories(${target} INTERFACE
     $<INSTALL_INTERFACE:${DYNAMEM_INSTALL_INCLUDEDIR}>)
 endforeach()
-install(TARGETS dynamem_core dynamem_proto dynamem_wire dynamem_client
+install(TARGETS dynamem_core dynamem_proto dynamem_wire dynamem_durable_file dynamem_client
   EXPORT dynamemTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS dynamemd dynamem RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -12,6 +12,7 @@ add_library(dynamem_server STATIC
   service/dynamem_service.cc
   service/session_stream.cc
   service/learner.cc
+  service/replica_record.cc
   service/rpc_metrics.cc
   service/daemon_metrics.cc)
 # libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of
@@ -19,6 +20,8 @@ add_library(dynamem_server STATIC
 find_package(OpenSSL REQUIRED)
 target_link_libraries(dynamem_server PUBLIC dynamem_core dynamem_proto dynamem_wire dynamem_store
   dynamem_ops OpenSSL::Crypto)
+# The replica record's durable write (service/replica_record.h).
+target_link_libraries(dynamem_server PRIVATE dynamem_durable_file)
 # XXH3 (Debian's libxxhash-dev): the checksum of a backup stream (BackupDatabase).
 target_link_libraries(dynamem_server PRIVATE xxhash)
 

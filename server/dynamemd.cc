@@ -50,6 +50,7 @@
 #include "server/service/auth.h"
 #include "server/service/daemon_metrics.h"
 #include "server/service/dynamem_service.h"
+#include "server/service/replica_record.h"
 #include "server/service/rpc_metrics.h"
 #include "server/service/tls.h"
 #include "server/session/session_manager.h"
@@ -436,15 +437,20 @@ int main(int argc, char** argv) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   if (absl::Status s = ApplyGrpcLimits(builder); !s.ok()) return Refuse(s);
-  const dynamem::ReplicaPlace replica{absl::GetFlag(FLAGS_replicas),
-                                      absl::GetFlag(FLAGS_replica_index)};
-  if (absl::Status s = dynamem::CheckReplicaPlace(replica, "--replicas", "--replica_index");
+  const dynamem::ReplicaPlace replica_flags{absl::GetFlag(FLAGS_replicas),
+                                            absl::GetFlag(FLAGS_replica_index)};
+  if (absl::Status s = dynamem::CheckReplicaPlace(replica_flags, "--replicas", "--replica_index");
       !s.ok()) {
     return Refuse(s);
   }
 
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
+  // A place SetReplica recorded beside the database holds over unchanged flags.
+  absl::StatusOr<dynamem::ReplicaPlace> starting_place =
+      dynamem::server::StartingPlace(store_options->path, replica_flags);
+  if (!starting_place.ok()) return Fail(starting_place.status());
+  const dynamem::ReplicaPlace replica = *starting_place;
 
   // The metrics endpoint answers from the start; the collectors join it once the sessions are
   // loaded. Every call is counted (and an error logged) whether or not it is served.
@@ -554,6 +560,7 @@ int main(int argc, char** argv) {
   if (*tls != nullptr) features.push_back("tls");
   service->SetServerInfo(std::move(features), start);
   service->SetReplica(replica);
+  service->RecordReplicaAt(store_options->path, replica_flags);
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
@@ -590,8 +597,13 @@ int main(int argc, char** argv) {
     background_check =
         StartBackgroundCheck(store->get(), absl::Seconds(check_interval), &stop_check);
   }
-  if (replica.count > 1) {
-    std::cout << "dynamemd: replica " << replica.index << " of " << replica.count << std::endl;
+  if (replica.count > 1 || replica.index != replica_flags.index) {
+    std::cout << "dynamemd: replica " << replica.index << " of " << replica.count
+              << (replica.leaving() ? ", leaving" : "")
+              << (replica.count != replica_flags.count || replica.index != replica_flags.index
+                      ? " (the place SetReplica recorded, over the flags)"
+                      : "")
+              << std::endl;
   }
 
   int signal_number = 0;

@@ -118,8 +118,11 @@ add_test(NAME docker_entrypoint_test
 set_tests_properties(docker_entrypoint_test PROPERTIES LABELS e2e TIMEOUT 90)
 # The replica mapping against a bitwise CRC-32 and HAProxy's values.
 dynamem_test(replica_test SOURCES proto/replica_test.cc LIBS dynamem_wire)
+# The place SetReplica records beside the database, and the precedence against the flags.
+dynamem_test(replica_record_test SOURCES server/replica_record_test.cc LIBS dynamem_server)
 # Sharding (docs/scaling.md): 3 then 4 real dynamemd replicas behind the real HAProxy
-# (deploy/haproxy), with `dynamem rebalance`; skipped when haproxy is not installed.
+# (deploy/haproxy), with `dynamem rebalance`, and 3 shrunk to 2; a place set by SetReplica
+# across restarts. Skipped when haproxy is not installed.
 add_executable(sharding_e2e_test sharding/sharding_e2e_test.cc)
 target_link_libraries(sharding_e2e_test PRIVATE dynamem_client dynamem_wire GTest::gtest
   GTest::gtest_main)

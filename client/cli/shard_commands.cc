@@ -1,5 +1,6 @@
 #include "client/cli/shard_commands.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -70,37 +71,44 @@ std::vector<v1::PredictQuery> SampleQueries(const v1::Session& session, int samp
   return queries;
 }
 
-// The mover's steps; every one of them may run again after an interruption.
+// The mover's steps; every one of them may run again after an interruption. The replicas are
+// the new list's `count` followed by those leaving the fleet.
 class Rebalancer {
  public:
-  Rebalancer(std::vector<Replica> replicas, std::string work_dir, int samples)
-      : replicas_(std::move(replicas)), work_dir_(std::move(work_dir)), samples_(samples) {}
+  Rebalancer(std::vector<Replica> replicas, uint32_t count, std::string work_dir, int samples)
+      : replicas_(std::move(replicas)),
+        count_(count),
+        work_dir_(std::move(work_dir)),
+        samples_(samples) {}
 
-  // Every replica takes its place in the new list (SetReplica), from which on it refuses to
-  // change the sessions it no longer owns.
+  // Every replica takes its place in the new list (SetReplica), a leaving one the place that
+  // owns nothing (index = count); from then on each refuses to change the sessions it no
+  // longer owns.
   absl::Status Place() {
-    const uint32_t count = static_cast<uint32_t>(replicas_.size());
-    for (uint32_t i = 0; i < count; ++i) {
+    const uint32_t count = count_;
+    for (uint32_t i = 0; i < replicas_.size(); ++i) {
+      const uint32_t index = std::min(i, count);
       absl::StatusOr<v1::Replica> was = replicas_[i].client->GetReplica();
       if (!was.ok()) return AtReplica(i, was.status());
-      if (was->count() == count && was->index() == i) continue;
+      if (was->count() == count && was->index() == index) continue;
       v1::Replica place;
       place.set_count(count);
-      place.set_index(i);
+      place.set_index(index);
       if (absl::StatusOr<v1::Replica> s = replicas_[i].client->SetReplica(place); !s.ok()) {
         return AtReplica(i, s.status());
       }
       std::cout << "replica " << i << " (" << replicas_[i].address << "): was " << was->index()
-                << " of " << was->count() << ", now " << i << " of " << count << "\n";
+                << " of " << was->count() << ", now "
+                << (i < count ? absl::StrCat(i, " of ", count) : std::string("leaving")) << "\n";
     }
     return absl::OkStatus();
   }
 
-  // The sessions held by a replica that does not own them.
+  // The sessions held by a replica that does not own them (every one a leaving replica holds).
   absl::StatusOr<std::vector<Move>> Plan() {
     std::vector<Move> moves;
-    const uint32_t count = static_cast<uint32_t>(replicas_.size());
-    for (uint32_t i = 0; i < count; ++i) {
+    const uint32_t count = count_;
+    for (uint32_t i = 0; i < replicas_.size(); ++i) {
       absl::StatusOr<std::vector<v1::Session>> sessions = replicas_[i].client->ListSessions();
       if (!sessions.ok()) return AtReplica(i, sessions.status());
       for (const v1::Session& s : *sessions) {
@@ -165,6 +173,23 @@ class Rebalancer {
     return absl::OkStatus();
   }
 
+  // OK once every leaving replica holds no session; FAILED_PRECONDITION naming the first that
+  // still holds some.
+  absl::Status LeavingEmpty() {
+    for (uint32_t i = count_; i < replicas_.size(); ++i) {
+      absl::StatusOr<std::vector<v1::Session>> sessions = replicas_[i].client->ListSessions();
+      if (!sessions.ok()) return AtReplica(i, sessions.status());
+      if (!sessions->empty()) {
+        return AtReplica(i, absl::FailedPreconditionError(
+                                absl::StrCat("still holds ", sessions->size(), " sessions (first '",
+                                             sessions->front().name(), "'): run rebalance again")));
+      }
+      std::cout << "replica " << i << " (" << replicas_[i].address
+                << ") holds no session: it can be stopped\n";
+    }
+    return absl::OkStatus();
+  }
+
  private:
   const Client& From(const Move& move) const { return *replicas_[move.from].client; }
   const Client& To(const Move& move) const { return *replicas_[move.to].client; }
@@ -193,6 +218,7 @@ class Rebalancer {
   }
 
   std::vector<Replica> replicas_;
+  const uint32_t count_;  // the new list's; replicas_ beyond it are leaving
   const std::string work_dir_;
   const int samples_;
 };
@@ -258,29 +284,37 @@ absl::Status PrintReplicaSessions(const ServerFlags& server,
 
 absl::Status RunRebalance(const std::string& path, absl::Span<const std::string> args) {
   ServerFlags server;
-  std::string replica_list, switch_command;
+  std::string replica_list, leaving_list, switch_command;
   std::string work_dir = std::filesystem::temp_directory_path().string();
   int samples = 16;
   double settle_seconds = 35;
   FlagParser parser(
-      path, "--replicas A,B,C[,D] [--switch-command CMD] [--work-dir DIR] [--samples N]",
+      path,
+      "--replicas A,B,C[,D] [--leaving E,F] [--switch-command CMD] [--work-dir DIR] "
+      "[--samples N]",
       "Moves every session whose owner changes under the replica list --replicas (the\n"
-      "current list, with the new replicas appended; replica i owns the sessions whose\n"
-      "name's CRC-32 modulo the list's length is i, docs/scaling.md):\n"
-      "  1. every replica is told its place in the new list; from then on the sessions it\n"
-      "     holds but no longer owns answer UNAVAILABLE (SESSION_MOVING) to their clients;\n"
+      "current list, with the new replicas appended, or its first replicas when the fleet\n"
+      "shrinks, the others given as --leaving; replica i owns the sessions whose name's\n"
+      "CRC-32 modulo the list's length is i, docs/scaling.md):\n"
+      "  1. every replica is told its place in the new list (a leaving one owns nothing);\n"
+      "     from then on the sessions it holds but no longer owns answer UNAVAILABLE\n"
+      "     (SESSION_MOVING) to their clients;\n"
       "  2. each of them is exported, imported into its new owner and verified there (the\n"
       "     same logged transitions, the same predictions at --samples queries);\n"
       "  3. --switch-command runs (it points the proxy at the new list; it must exit 0);\n"
       "  4. after --settle-seconds, in which the proxy's old processes end (until then they\n"
       "     route by the old list, to the old copies, which answer SESSION_MOVING), the old\n"
-      "     copies are deleted.\n"
+      "     copies are deleted;\n"
+      "  5. each leaving replica is checked to hold no session: it can then be stopped.\n"
       "Interrupted, it can be run again with the same list: it goes on from where it stood.\n"
       "Any error prints one line on stderr and exits with status 2; nothing is deleted\n"
       "before its copy is verified.");
   server.Register(&parser);
   parser.AddString("replicas", &replica_list, "HOST:PORT of every replica, in replica order",
                    /*required=*/true);
+  parser.AddString("leaving", &leaving_list,
+                   "HOST:PORT of the replicas that leave the fleet, in replica order after "
+                   "--replicas (default: none)");
   parser.AddString("switch-command", &switch_command,
                    "shell command run after the copies, before the old ones are deleted "
                    "(default: none)");
@@ -295,10 +329,16 @@ absl::Status RunRebalance(const std::string& path, absl::Span<const std::string>
   if (!run.ok() || !*run) return run.status();
   absl::StatusOr<std::vector<std::string>> addresses = ParseReplicaList("replicas", replica_list);
   if (!addresses.ok()) return addresses.status();
+  const uint32_t count = static_cast<uint32_t>(addresses->size());
+  if (!leaving_list.empty()) {
+    absl::StatusOr<std::vector<std::string>> leaving = ParseReplicaList("leaving", leaving_list);
+    if (!leaving.ok()) return leaving.status();
+    addresses->insert(addresses->end(), leaving->begin(), leaving->end());
+  }
   absl::StatusOr<std::vector<Replica>> replicas = ConnectAll(server, *addresses);
   if (!replicas.ok()) return replicas.status();
 
-  Rebalancer rebalancer(*std::move(replicas), work_dir, samples);
+  Rebalancer rebalancer(*std::move(replicas), count, work_dir, samples);
   if (absl::Status s = rebalancer.Place(); !s.ok()) return s;
   absl::StatusOr<std::vector<Move>> moves = rebalancer.Plan();
   if (!moves.ok()) return moves.status();
@@ -323,7 +363,7 @@ absl::Status RunRebalance(const std::string& path, absl::Span<const std::string>
     if (absl::Status s = rebalancer.Finish(move); !s.ok()) return s;
     std::cout << "moved " << move.name << ": replica " << move.from << " -> " << move.to << "\n";
   }
-  return absl::OkStatus();
+  return rebalancer.LeavingEmpty();
 }
 
 }  // namespace dynamem

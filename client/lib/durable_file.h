@@ -1,7 +1,7 @@
 // DurableFile: a file written whole or not at all, and on disk once committed: the bytes go to
 // PATH.tmp, and Commit fsyncs it, renames it to PATH and fsyncs the folder, so that neither a
 // crash of the writer nor a power loss leaves PATH half-written (it is the new file or what it
-// was). Used for backups (Client::Backup).
+// was). Used for backups (Client::Backup) and dynamemd's replica record.
 //
 // Ownership: owns its file descriptor; an uncommitted temporary file is removed by the
 // destructor. Thread safety: thread-compatible.

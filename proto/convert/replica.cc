@@ -13,14 +13,15 @@ uint32_t Crc32Of(absl::string_view name) {
 }
 
 absl::Status CheckReplicaPlace(const ReplicaPlace& place, absl::string_view count_field,
-                               absl::string_view index_field) {
+                               absl::string_view index_field, bool allow_leaving) {
   if (place.count < 1 || place.count > kMaxReplicas) {
     return InvalidField(count_field,
                         absl::StrCat("must be in [1, ", kMaxReplicas, "], got ", place.count));
   }
-  if (place.index >= place.count) {
-    return InvalidField(index_field, absl::StrCat("must be below ", count_field, " (", place.count,
-                                                  "), got ", place.index));
+  if (place.index > place.count || (place.index == place.count && !allow_leaving)) {
+    return InvalidField(index_field, absl::StrCat("must be below ", count_field,
+                                                  allow_leaving ? " or equal to it" : "", " (",
+                                                  place.count, "), got ", place.index));
   }
   return absl::OkStatus();
 }

@@ -23,17 +23,20 @@ inline uint32_t OwnerOf(absl::string_view name, uint32_t replicas) {
   return Crc32Of(name) % replicas;
 }
 
-// A daemon's place in its fleet: replica `index` of `count` (default: the only one).
+// A daemon's place in its fleet: replica `index` of `count` (default: the only one). An index
+// equal to count is a replica leaving the fleet (`dynamem rebalance` to a shorter list), which
+// owns no session.
 struct ReplicaPlace {
   uint32_t count = 1;
   uint32_t index = 0;
   bool Owns(absl::string_view name) const { return OwnerOf(name, count) == index; }
+  bool leaving() const { return index == count; }
 };
 
-// OK if count is in [1, kMaxReplicas] and index below count; otherwise INVALID_ARGUMENT naming
-// `count_field` or `index_field`.
+// OK if count is in [1, kMaxReplicas] and index below count (or equal to it, a leaving replica,
+// with `allow_leaving`); otherwise INVALID_ARGUMENT naming `count_field` or `index_field`.
 absl::Status CheckReplicaPlace(const ReplicaPlace& place, absl::string_view count_field,
-                               absl::string_view index_field);
+                               absl::string_view index_field, bool allow_leaving = false);
 
 }  // namespace dynamem
 

@@ -30,6 +30,7 @@
 #include "proto/convert/transitions.h"
 #include "proto/dynamem/v1/backup_checksum.h"
 #include "server/service/grpc_status.h"
+#include "server/service/replica_record.h"
 #include "server/service/session_stream.h"
 #include "server/store/backup.h"
 
@@ -756,10 +757,18 @@ void DynamemService::SetReplica(const ReplicaPlace& place) {
   replica_ = place;
 }
 
+void DynamemService::RecordReplicaAt(std::string db_path, const ReplicaPlace& flags) {
+  absl::MutexLock lock(&replica_mu_);
+  replica_db_path_ = std::move(db_path);
+  replica_flags_ = flags;
+}
+
 absl::Status DynamemService::CheckServed(Method method, const std::string& name) {
   const ReplicaPlace place = replica();
   if (name.empty() || place.Owns(name)) return absl::OkStatus();
   const uint32_t owner = OwnerOf(name, place.count);
+  const std::string self = place.leaving() ? absl::StrCat("replica ", place.index, ", leaving")
+                                           : absl::StrCat("replica ", place.index);
   if (manager_->Find(server::SessionRef::Named(name)).ok()) {
     switch (method) {
       case Method::kControl:
@@ -768,19 +777,18 @@ absl::Status DynamemService::CheckServed(Method method, const std::string& name)
       case Method::kRestoreSnapshot:
       case Method::kCreateSession:
       case Method::kImportSession:
-        return WithRetryDelay(
-            WithReason(absl::UnavailableError(absl::StrCat(
-                           "session '", name, "' is being moved to replica ", owner, " of ",
-                           place.count, " (this is replica ", place.index, ")")),
-                       reason::kSessionMoving),
-            absl::Seconds(1));
+        return WithRetryDelay(WithReason(absl::UnavailableError(absl::StrCat(
+                                             "session '", name, "' is being moved to replica ",
+                                             owner, " of ", place.count, " (this is ", self, ")")),
+                                         reason::kSessionMoving),
+                              absl::Seconds(1));
       default:
         return absl::OkStatus();
     }
   }
   return WithReason(absl::FailedPreconditionError(
                         absl::StrCat("session '", name, "' belongs to replica ", owner, " of ",
-                                     place.count, ", not to this one (replica ", place.index, ")")),
+                                     place.count, ", not to this one (", self, ")")),
                     reason::kWrongReplica);
 }
 
@@ -1036,10 +1044,20 @@ grpc::ServerUnaryReactor* DynamemService::SetReplica(grpc::CallbackServerContext
   return Unary(
       this, context, *request, {Method::kSetReplica, {}, ""}, [&](const Caller&) -> absl::Status {
         const ReplicaPlace place{request->replica().count(), request->replica().index()};
-        if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index"); !s.ok()) {
+        if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index",
+                                               /*allow_leaving=*/true);
+            !s.ok()) {
           return s;
         }
-        SetReplica(place);
+        // Recorded before it holds, under the lock, so that the file is the place last set.
+        absl::MutexLock lock(&replica_mu_);
+        if (!replica_db_path_.empty()) {
+          if (absl::Status s = SaveReplicaRecord(replica_db_path_, {place, replica_flags_});
+              !s.ok()) {
+            return s;
+          }
+        }
+        replica_ = place;
         *response = request->replica();
         return absl::OkStatus();
       });

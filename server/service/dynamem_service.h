@@ -61,9 +61,13 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   SessionManager& manager() { return *manager_; }
 
   // The daemon's place in its fleet of replicas (docs/scaling.md; default: the only one), set
-  // by dynamemd's flags and by the SetReplica RPC. `place` must pass CheckReplicaPlace.
+  // by dynamemd's flags and by the SetReplica RPC. `place` must pass CheckReplicaPlace (a
+  // leaving place allowed).
   ReplicaPlace replica() const;
   void SetReplica(const ReplicaPlace& place);
+  // From then on the SetReplica RPC records each place it sets beside the database at
+  // `db_path`, with the daemon's `flags` (replica_record.h), before it answers.
+  void RecordReplicaAt(std::string db_path, const ReplicaPlace& flags);
   // Whether this replica serves `method` on the session `name` ("": no one session): OK if it
   // owns the name; for a session it holds but another replica owns (one being moved there), OK
   // for the calls that read, export or delete it and UNAVAILABLE (SESSION_MOVING, with a retry
@@ -194,6 +198,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   int calls_ ABSL_GUARDED_BY(calls_mu_) = 0;
   mutable absl::Mutex replica_mu_;
   ReplicaPlace replica_ ABSL_GUARDED_BY(replica_mu_);
+  std::string replica_db_path_ ABSL_GUARDED_BY(replica_mu_);  // "": SetReplica records nothing
+  ReplicaPlace replica_flags_ ABSL_GUARDED_BY(replica_mu_);
   Learner learner_;
   std::vector<std::string> features_;  // constant once serving
   absl::Time started_ = absl::Now();   // constant once serving

@@ -54,6 +54,15 @@ TEST(ReplicaTest, PlaceIsChecked) {
   const absl::Status beyond = CheckReplicaPlace({3, 3}, "replica.count", "replica.index");
   EXPECT_EQ(FieldOf(beyond), "replica.index");
   EXPECT_EQ(beyond.message(), "replica.index must be below replica.count (3), got 3");
+  // A leaving replica (index == count) is a place only where it is allowed, and owns nothing.
+  const absl::Status leaving = CheckReplicaPlace({2, 2}, "replica.count", "replica.index", true);
+  EXPECT_TRUE(leaving.ok()) << leaving;
+  EXPECT_EQ(CheckReplicaPlace({2, 3}, "replica.count", "replica.index", true).message(),
+            "replica.index must be below replica.count or equal to it (2), got 3");
+  EXPECT_TRUE((ReplicaPlace{2, 2}.leaving()));
+  for (const char* name : {"arm", "robot-1", "zz", "a.b_c-9"}) {
+    EXPECT_FALSE((ReplicaPlace{2, 2}.Owns(name))) << name;
+  }
   EXPECT_TRUE((ReplicaPlace{3, 1}.Owns("arm")));
   EXPECT_FALSE((ReplicaPlace{3, 0}.Owns("arm")));
 }

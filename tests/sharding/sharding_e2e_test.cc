@@ -4,7 +4,9 @@
 // leaves the others serving and its own sessions UNAVAILABLE, and is whole once back;
 // `dynamem rebalance` to 4 replicas moves exactly the sessions whose owner changes, with every
 // transition and the same predictions, while a ControlLoop on a moving session goes on through
-// the proxy without losing a step. Skipped when /usr/sbin/haproxy is not installed.
+// the proxy without losing a step; a rebalance from 3 replicas to 2 empties the one that leaves,
+// likewise; a place given by SetReplica outlives a restart under unchanged flags. Skipped when
+// /usr/sbin/haproxy is not installed.
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -12,6 +14,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <set>
@@ -99,6 +102,68 @@ bool SamePredictions(const std::vector<v1::Prediction>& a, const std::vector<v1:
   }
   return true;
 }
+
+// A robot driving one session through the proxy with a ControlLoop, on its own thread, until
+// Finish: across stream breaks it waits the retry delay the status gives and reconnects.
+class Robot {
+ public:
+  Robot(const Client& through, std::string name) : through_(through), name_(std::move(name)) {
+    thread_ = std::thread([this] { status_ = Run(); });
+  }
+  ~Robot() {
+    if (thread_.joinable()) Finish().IgnoreError();  // a failed ASSERT left it running
+  }
+  // Stops it after its next step; its status, with the errors it went through.
+  absl::Status Finish() {
+    stop_ = true;
+    thread_.join();
+    if (status_.ok()) return status_;
+    return absl::Status(status_.code(),
+                        absl::StrCat(status_.message(), "\nafter: ", absl::StrJoin(seen_, "\n")));
+  }
+  // After Finish: the transitions it logged, and how many times its stream broke.
+  uint64_t steps() const { return steps_; }
+  int breaks() const { return breaks_.load(); }
+
+ private:
+  absl::Status Run() {
+    absl::StatusOr<std::unique_ptr<ControlLoop>> loop =
+        through_.OpenControl(SessionName(name_), {"robot"});
+    if (!loop.ok()) return loop.status();
+    const std::vector<v1::Transition> states = testing::PendulumTransitions(2000, 7);
+    const auto state = [&](size_t i) { return absl::MakeConstSpan(states[i % 2000].state()); };
+    absl::StatusOr<int> action = (*loop)->Start(state(0));
+    for (size_t i = 1; !stop_.load() || !action.ok(); ++i) {
+      if (action.ok()) {
+        action = (*loop)->Step(-1.0, state(i));
+      } else if (IsStreamBreak(action.status())) {
+        ++breaks_;
+        if (seen_.empty() || seen_.back() != action.status().ToString()) {
+          seen_.push_back(action.status().ToString());
+        }
+        std::this_thread::sleep_for(
+            absl::ToChronoMilliseconds(RetryDelayOf(action.status()).value_or(absl::Seconds(1))));
+        action = (*loop)->Reconnect();
+        if (action.ok() && *action < 0) action = 0;  // nothing resent: go on stepping
+      } else {
+        return action.status();
+      }
+      if (i > 100000) return absl::DeadlineExceededError("the robot never got through");
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    steps_ = (*loop)->last_step() - 1;  // the episode's first step is no transition
+    return (*loop)->Close();
+  }
+
+  const Client& through_;
+  const std::string name_;
+  std::thread thread_;
+  std::atomic<bool> stop_{false};
+  std::atomic<int> breaks_{0};
+  std::vector<std::string> seen_;  // the errors, in order (robot thread until joined)
+  absl::Status status_;
+  uint64_t steps_ = 0;
+};
 
 class ShardingTest : public ::testing::Test {
  protected:
@@ -249,41 +314,7 @@ TEST_F(ShardingTest, RoutesByNameSurvivesALostReplicaAndRebalances) {
   }
   ASSERT_FALSE(should_move.empty());
   moving_robot = *should_move.begin();
-  std::atomic<bool> stop{false};
-  std::atomic<int> breaks{0};
-  std::vector<std::string> seen;  // the robot's errors, in order (robot thread until joined)
-  absl::Status robot_status;
-  uint64_t robot_steps = 0;
-  std::thread robot([&] {
-    robot_status = [&]() -> absl::Status {
-      absl::StatusOr<std::unique_ptr<ControlLoop>> loop =
-          through->OpenControl(SessionName(moving_robot), {"robot"});
-      if (!loop.ok()) return loop.status();
-      const std::vector<v1::Transition> states = testing::PendulumTransitions(2000, 7);
-      const auto state = [&](size_t i) { return absl::MakeConstSpan(states[i % 2000].state()); };
-      absl::StatusOr<int> action = (*loop)->Start(state(0));
-      for (size_t i = 1; !stop.load() || !action.ok(); ++i) {
-        if (action.ok()) {
-          action = (*loop)->Step(-1.0, state(i));
-        } else if (IsStreamBreak(action.status())) {
-          ++breaks;
-          if (seen.empty() || seen.back() != action.status().ToString()) {
-            seen.push_back(action.status().ToString());
-          }
-          std::this_thread::sleep_for(
-              absl::ToChronoMilliseconds(RetryDelayOf(action.status()).value_or(absl::Seconds(1))));
-          action = (*loop)->Reconnect();
-          if (action.ok() && *action < 0) action = 0;  // nothing resent: go on stepping
-        } else {
-          return action.status();
-        }
-        if (i > 100000) return absl::DeadlineExceededError("the robot never got through");
-        std::this_thread::sleep_for(std::chrono::milliseconds(5));
-      }
-      robot_steps = (*loop)->last_step() - 1;  // the episode's first step is no transition
-      return (*loop)->Close();
-    }();
-  });
+  Robot robot(*through, moving_robot);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
 
   const std::vector<std::string> four = Addresses();
@@ -316,10 +347,9 @@ TEST_F(ShardingTest, RoutesByNameSurvivesALostReplicaAndRebalances) {
 
   // The robot goes on through the switched proxy, then stops: no step lost or doubled.
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
-  stop = true;
-  robot.join();
-  ASSERT_TRUE(robot_status.ok()) << robot_status << "\nafter: " << absl::StrJoin(seen, "\n");
-  EXPECT_GT(breaks.load(), 0);
+  const absl::Status robot_status = robot.Finish();
+  ASSERT_TRUE(robot_status.ok()) << robot_status;
+  EXPECT_GT(robot.breaks(), 0);
 
   for (int i = 0; i < kSessions; ++i) {
     const std::string name = SessionNameAt(i);
@@ -327,7 +357,7 @@ TEST_F(ShardingTest, RoutesByNameSurvivesALostReplicaAndRebalances) {
     absl::StatusOr<v1::Stats> stats = owner->GetStats(SessionName(name));
     ASSERT_TRUE(stats.ok()) << name << stats.status();
     if (name == moving_robot) {
-      EXPECT_EQ(stats->logged_transitions(), logged[name] + robot_steps) << name;
+      EXPECT_EQ(stats->logged_transitions(), logged[name] + robot.steps()) << name;
       continue;
     }
     EXPECT_EQ(stats->logged_transitions(), logged[name]) << name;
@@ -342,6 +372,143 @@ TEST_F(ShardingTest, RoutesByNameSurvivesALostReplicaAndRebalances) {
   ASSERT_EQ(again.exit_code, 0) << again.err;
   EXPECT_NE(again.out.find("0 sessions to move"), std::string::npos) << again.out;
   EXPECT_EQ(Held(), Expected(4));
+}
+
+TEST_F(ShardingTest, ShrinksFromThreeReplicasToTwo) {
+  for (uint32_t i = 0; i < 3; ++i) ASSERT_NO_FATAL_FAILURE(StartReplica(i, 3));
+  Haproxy proxy(dir_, testing::FreeLoopbackPort(), DYNAMEM_SOURCE_DIR, /*hard_stop_after_s=*/2);
+  ASSERT_TRUE(proxy.Start(Addresses()).ok());
+  std::unique_ptr<Client> through;
+  ASSERT_TRUE(Eventually([&] {
+                through = ConnectTo(proxy.address());
+                return through == nullptr ? absl::UnavailableError("proxy")
+                                          : through->ListSessions().status();
+              }).ok());
+  std::map<std::string, std::vector<v1::Prediction>> predictions;
+  std::string leaving_robot;  // a session of the replica that leaves, driven while it moves
+  for (int i = 0; i < kSessions; ++i) {
+    const std::string name = SessionNameAt(i);
+    ASSERT_TRUE(through->CreateSession(name, testing::PendulumSession(v1::ALGORITHM_SARSA)).ok());
+    ASSERT_TRUE(Train(*through, name, 300 + i).ok()) << name;
+    absl::StatusOr<std::vector<v1::Prediction>> p = through->Predict(SessionName(name), Queries());
+    ASSERT_TRUE(p.ok()) << p.status();
+    predictions[name] = *p;
+    if (OwnerOf(name, 3) == 2 && leaving_robot.empty()) leaving_robot = name;
+  }
+  ASSERT_EQ(Held(), Expected(3));
+  ASSERT_FALSE(leaving_robot.empty());
+
+  Robot robot(*through, leaving_robot);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const std::vector<std::string> three = Addresses();
+  const std::vector<std::string> two(three.begin(), three.begin() + 2);
+  testing::RunResult done = testing::RunDynamem(
+      dir_, absl::StrCat("rebalance --replicas ", absl::StrJoin(two, ","), " --leaving ", three[2],
+                         " --work-dir ", dir_, " --settle-seconds 3 --switch-command '",
+                         proxy.ReloadCommand(two), "'"));
+  ASSERT_EQ(done.exit_code, 0) << done.out << done.err;
+  EXPECT_NE(done.out.find(absl::StrCat("replica 2 (", three[2],
+                                       ") holds no session: it can be "
+                                       "stopped")),
+            std::string::npos)
+      << done.out;
+  std::vector<std::set<std::string>> expected = Expected(2);
+  expected.emplace_back();  // the leaving replica's
+  EXPECT_EQ(Held(), expected);
+  // It creates nothing any more; the replica stops, and the fleet of two serves every session.
+  std::unique_ptr<Client> leaving = ConnectTo(three[2]);
+  EXPECT_EQ(
+      ReasonOf(leaving->CreateSession(leaving_robot, testing::PendulumSession(v1::ALGORITHM_SARSA))
+                   .status()),
+      reason::kWrongReplica);
+  ASSERT_EQ(replicas_[2]->Stop(), 0);
+
+  std::this_thread::sleep_for(std::chrono::milliseconds(1000));
+  const absl::Status robot_status = robot.Finish();
+  ASSERT_TRUE(robot_status.ok()) << robot_status;
+  EXPECT_GT(robot.breaks(), 0);
+  for (int i = 0; i < kSessions; ++i) {
+    const std::string name = SessionNameAt(i);
+    absl::StatusOr<v1::Stats> stats = through->GetStats(SessionName(name));
+    ASSERT_TRUE(stats.ok()) << name << stats.status();
+    if (name == leaving_robot) {
+      EXPECT_EQ(stats->logged_transitions(), kStepsEach + robot.steps()) << name;
+      continue;
+    }
+    EXPECT_EQ(stats->logged_transitions(), static_cast<uint64_t>(kStepsEach)) << name;
+    absl::StatusOr<std::vector<v1::Prediction>> p = through->Predict(SessionName(name), Queries());
+    ASSERT_TRUE(p.ok()) << name << p.status();
+    EXPECT_TRUE(SamePredictions(*p, predictions[name])) << name;
+  }
+}
+
+TEST_F(ShardingTest, SetReplicaOutlivesARestartUnderTheSameFlags) {
+  ASSERT_NO_FATAL_FAILURE(StartReplica(0, 1));
+  std::string elsewhere, fresh;  // names replica 1 of 2 owns: one held here, one not
+  {
+    std::unique_ptr<Client> client = ConnectTo(replicas_[0]->address());
+    for (int i = 0; i < kSessions; ++i) {
+      ASSERT_TRUE(
+          client->CreateSession(SessionNameAt(i), testing::PendulumSession(v1::ALGORITHM_SARSA))
+              .ok());
+    }
+    for (int i = 0; elsewhere.empty() || fresh.empty(); ++i) {
+      if (OwnerOf(SessionNameAt(i), 2) != 1) continue;
+      (i < kSessions ? elsewhere : fresh) = SessionNameAt(i);
+    }
+    v1::Replica place;
+    place.set_count(2);
+    place.set_index(0);
+    ASSERT_TRUE(client->SetReplica(place).ok());
+  }
+  const int port = replicas_[0]->port();
+  ASSERT_EQ(replicas_[0]->Stop(), 0);
+  // The same flags (1 of 1): the place SetReplica gave holds.
+  ASSERT_NO_FATAL_FAILURE(StartReplica(0, 1, port));
+  {
+    std::unique_ptr<Client> client = ConnectTo(replicas_[0]->address());
+    absl::StatusOr<v1::Replica> place = client->GetReplica();
+    ASSERT_TRUE(place.ok()) << place.status();
+    EXPECT_EQ(place->count(), 2u);
+    EXPECT_EQ(place->index(), 0u);
+    absl::StatusOr<v1::Snapshot> moving = client->CreateSnapshot(SessionName(elsewhere), "s");
+    EXPECT_EQ(moving.status().code(), absl::StatusCode::kUnavailable) << moving.status();
+    EXPECT_EQ(ReasonOf(moving.status()), reason::kSessionMoving);
+    absl::StatusOr<v1::Session> refused =
+        client->CreateSession(fresh, testing::PendulumSession(v1::ALGORITHM_SARSA));
+    EXPECT_EQ(ReasonOf(refused.status()), reason::kWrongReplica) << refused.status();
+    EXPECT_NE(refused.status().message().find("replica 1 of 2"), std::string::npos);
+    // A leaving place is kept too.
+    v1::Replica leaving;
+    leaving.set_count(2);
+    leaving.set_index(2);
+    ASSERT_TRUE(client->SetReplica(leaving).ok());
+    leaving.set_index(3);
+    EXPECT_EQ(FieldOf(client->SetReplica(leaving).status()), "replica.index");
+  }
+  ASSERT_EQ(replicas_[0]->Stop(), 0);
+  ASSERT_NO_FATAL_FAILURE(StartReplica(0, 1, port));
+  {
+    std::unique_ptr<Client> client = ConnectTo(replicas_[0]->address());
+    absl::StatusOr<v1::Replica> place = client->GetReplica();
+    ASSERT_TRUE(place.ok()) << place.status();
+    EXPECT_EQ(place->count(), 2u);
+    EXPECT_EQ(place->index(), 2u);
+    EXPECT_EQ(ReasonOf(client->CreateSnapshot(SessionName(SessionNameAt(0)), "s").status()),
+              reason::kSessionMoving);
+  }
+  // Flags changed since: they hold, and the recorded place is gone for good.
+  ASSERT_EQ(replicas_[0]->Stop(), 0);
+  ASSERT_NO_FATAL_FAILURE(StartReplica(0, 3, port));
+  ASSERT_EQ(replicas_[0]->Stop(), 0);
+  ASSERT_NO_FATAL_FAILURE(StartReplica(0, 1, port));
+  std::unique_ptr<Client> client = ConnectTo(replicas_[0]->address());
+  absl::StatusOr<v1::Replica> place = client->GetReplica();
+  ASSERT_TRUE(place.ok()) << place.status();
+  EXPECT_EQ(place->count(), 1u);
+  EXPECT_EQ(place->index(), 0u);
+  EXPECT_FALSE(std::filesystem::exists(absl::StrCat(dir_, "/replica0/dynamem.db.replica")));
+  EXPECT_TRUE(client->CreateSession(fresh, testing::PendulumSession(v1::ALGORITHM_SARSA)).ok());
 }
 
 }  // namespace
