@@ -60,6 +60,16 @@ spec:
               valueFrom:
                 fieldRef:
                   fieldPath: metadata.labels['apps.kubernetes.io/pod-index']
+            # The image's entrypoint sets --memory_budget_bytes to DYNAMEM_MEMORY_PERCENT of the
+            # container's memory limit (deploy/docker/entrypoint.sh): the daemon refuses to grow
+            # before the kernel would kill it, and the rest is SQLite's and gRPC's.
+            - name: DYNAMEM_MEMORY_LIMIT_BYTES
+              valueFrom:
+                resourceFieldRef:
+                  containerName: dynamemd
+                  resource: limits.memory
+                  divisor: "1"
+            - {name: DYNAMEM_MEMORY_PERCENT, value: "75"}
           ports:
             - {name: grpc, containerPort: 50051}
           # The gRPC health service: NOT_SERVING once SIGTERM drains.
@@ -78,7 +88,7 @@ spec:
             periodSeconds: 5
             failureThreshold: 60
           # The sessions' memories and agents live in RAM: the limit bounds what the daemon may
-          # hold (--max_sessions sessions of the sizes the proto bounds allow).
+          # hold, through its memory budget (DYNAMEM_MEMORY_LIMIT_BYTES above: 3Gi of 4Gi).
           resources:
             requests: {cpu: "1", memory: 2Gi}
             limits: {memory: 4Gi}

@@ -1,8 +1,11 @@
 #!/usr/bin/python3
 """Parses every manifest of deploy/k8s and checks the fields that must agree: names, ports,
-probes, volume mounts, Secrets and ConfigMaps referenced, the replica count of the StatefulSet,
-its daemons' --replicas and the proxy's backends, and that the proxy's ConfigMap is what
-deploy/k8s/proxy-config.sh generates (checked by haproxy -c when haproxy is installed)."""
+probes, volume mounts, Secrets and ConfigMaps referenced, the daemon's memory budget tied to its
+container's memory limit through the image's entrypoint, the replica count of the StatefulSet,
+its daemons' --replicas and the proxy's backends, that the proxy's ConfigMap is what
+deploy/k8s/proxy-config.sh generates (checked by haproxy -c when haproxy is installed), and the
+plan deploy/k8s/scale-down.sh prints in a dry run (its edit of the StatefulSet applied to a
+copy)."""
 
 import os
 import re
@@ -45,6 +48,15 @@ def flag(args, name):
     return values[0]
 
 
+def quantity(text):
+    """Bytes of a Kubernetes memory quantity ("4Gi", "512Mi", "1G", "1000")."""
+    units = {"Ki": 2**10, "Mi": 2**20, "Gi": 2**30, "Ti": 2**40, "k": 10**3, "M": 10**6,
+             "G": 10**9, "T": 10**12}
+    match = re.fullmatch(r"([0-9]+)([A-Za-z]*)", str(text))
+    assert match and (match.group(2) == "" or match.group(2) in units), text
+    return int(match.group(1)) * units.get(match.group(2), 1)
+
+
 class K8sManifestsTest(unittest.TestCase):
     def setUp(self):
         self.files = manifests()
@@ -77,6 +89,83 @@ class K8sManifestsTest(unittest.TestCase):
         policy = by_kind(self.docs, "NetworkPolicy", "dynamemd")
         self.assertEqual(policy["spec"]["podSelector"]["matchLabels"], labels)
         self.assertEqual(policy["spec"]["ingress"][0]["ports"][0]["port"], self.port)
+
+    def test_memory_budget_follows_the_memory_limit(self):
+        # The Downward API hands the container's own limit to the image's entrypoint, which sets
+        # --memory_budget_bytes to DYNAMEM_MEMORY_PERCENT of it; no flag overrides it.
+        env = {e["name"]: e for e in self.daemon["env"]}
+        ref = env["DYNAMEM_MEMORY_LIMIT_BYTES"]["valueFrom"]["resourceFieldRef"]
+        self.assertEqual(ref["containerName"], self.daemon["name"])
+        self.assertEqual(ref["resource"], "limits.memory")
+        self.assertEqual(str(ref.get("divisor", "1")), "1")
+        self.assertFalse([a for a in self.daemon["args"] if a.startswith("--memory_budget_bytes")])
+        self.assertNotIn("command", self.daemon)  # the image's entrypoint runs
+        with open(os.path.join(ROOT, "deploy", "docker", "Dockerfile")) as f:
+            dockerfile = f.read()
+        self.assertIn('ENTRYPOINT ["/usr/local/bin/dynamemd-entrypoint"]', dockerfile)
+        self.assertRegex(dockerfile, r"COPY .*deploy/docker/entrypoint\.sh "
+                                     r"/usr/local/bin/dynamemd-entrypoint")
+        with open(os.path.join(ROOT, "deploy", "docker", "entrypoint.sh")) as f:
+            entrypoint = f.read()
+        self.assertIn("DYNAMEM_MEMORY_LIMIT_BYTES", entrypoint)
+        percent = int(env["DYNAMEM_MEMORY_PERCENT"]["value"])
+        self.assertTrue(1 <= percent <= 100, percent)
+        resources = self.daemon["resources"]
+        limit = quantity(resources["limits"]["memory"])
+        budget = limit * percent // 100
+        # The budget leaves room below the limit and is no smaller than what the pod requests
+        # for the sessions it is scheduled with.
+        self.assertLess(budget, limit)
+        self.assertGreaterEqual(budget, quantity(resources["requests"]["memory"]))
+
+    def test_scale_down_dry_run_prints_the_plan_and_changes_nothing(self):
+        script = os.path.join(K8S, "scale-down.sh")
+        def contents():
+            out = {}
+            for f in self.files:
+                with open(os.path.join(K8S, f)) as text:
+                    out[f] = text.read()
+            return out
+
+        before = contents()
+        run = subprocess.run([script, "--dry-run", "--from", "3", "2", "--", "--token_file", "t"],
+                             capture_output=True, text=True, timeout=30,
+                             env=dict(os.environ, KUBECTL="/nonexistent/kubectl"))
+        self.assertEqual(run.returncode, 0, run.stderr)
+        steps = [line[2:] for line in run.stdout.splitlines() if line.startswith("+ ")]
+        for i in range(3):
+            self.assertIn(f"port-forward pod/dynamemd-{i} {15051 + i}:50051", steps[i])
+        self.assertRegex(steps[3], r"^dynamem rebalance --replicas 127\.0\.0\.1:15051,"
+                                   r"127\.0\.0\.1:15052 --leaving 127\.0\.0\.1:15053 ")
+        self.assertIn("proxy-config.sh 2 && ", steps[3])
+        self.assertIn("rollout restart deployment/dynamem-proxy", steps[3])
+        self.assertTrue(steps[3].endswith("--token_file t"), steps[3])
+        self.assertRegex(steps[4], r"^dynamem sessions --replicas 127\.0\.0\.1:15053 --json")
+        self.assertRegex(steps[5], r"scale statefulset dynamemd --replicas=2$")
+        self.assertTrue(steps[6].startswith("sed -i "), steps[6])
+        self.assertTrue(steps[7].endswith("apply -f " + os.path.join(
+            os.path.realpath(K8S), "dynamemd.yaml")), steps[7])
+        self.assertEqual(len(steps), 9, steps)
+        self.assertEqual(before, contents())
+        # Its edit, on a copy: the StatefulSet and its daemons' --replicas say 2.
+        match = re.fullmatch(r"sed -i -e (.+) -e (.+) (\S+)", steps[6])
+        self.assertIsNotNone(match, steps[6])
+        with tempfile.TemporaryDirectory() as tmp:
+            copy = os.path.join(tmp, "dynamemd.yaml")
+            shutil.copy(os.path.join(K8S, "dynamemd.yaml"), copy)
+            subprocess.run(["sed", "-i", "-e", match.group(1), "-e", match.group(2), copy],
+                           check=True)
+            sts = by_kind(load(copy), "StatefulSet", "dynamemd")
+            self.assertEqual(sts["spec"]["replicas"], 2)
+            self.assertEqual(flag(sts["spec"]["template"]["spec"]["containers"][0]["args"],
+                                  "replicas"), "2")
+        for args, message in [(["--from", "3", "3"], "must be below the current replica count"),
+                              (["--from", "3", "0"], "TARGET must be a positive integer"),
+                              (["--from", "x", "1"], "must be a positive integer, got 'x'")]:
+            refused = subprocess.run([script, "--dry-run"] + args, capture_output=True,
+                                     text=True, timeout=30)
+            self.assertEqual(refused.returncode, 2, args)
+            self.assertIn(message, refused.stderr)
 
     def test_volumes_and_secrets_agree(self):
         mounts = {m["name"]: m["mountPath"] for m in self.daemon["volumeMounts"]}
