@@ -1,7 +1,8 @@
 // The `dynamem` commands of a sharded fleet (docs/scaling.md): the sessions of every replica
 // listed together, and `rebalance`, which moves every session whose owner (proto/convert/
-// replica.h) changes under a new replica list. They talk to each replica directly, never
-// through the proxy. Stateless; errors are one line naming the replica and the session.
+// replica.h) changes under a new replica list, and empties the replicas that leave it. They
+// talk to each replica directly, never through the proxy. Stateless; errors are one line naming the
+// replica and the session.
 #ifndef DYNAMEM_CLIENT_CLI_SHARD_COMMANDS_H_
 #define DYNAMEM_CLIENT_CLI_SHARD_COMMANDS_H_
 
