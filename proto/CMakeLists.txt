@@ -41,6 +41,8 @@ add_library(dynamem_wire STATIC convert/admin.cc convert/chunk_checksum.cc conve
   convert/transitions.cc)
 target_link_libraries(dynamem_wire PUBLIC dynamem_core dynamem_proto absl::status absl::strings
   absl::time absl::flat_hash_set)
+# Held to the warnings of core/ (DYNAMEM_STRICT_WARNINGS, as errors); the generated code is not.
+target_compile_options(dynamem_wire PRIVATE ${DYNAMEM_STRICT_WARNINGS})
 # XXH3 (Debian's libxxhash-dev) for the export chunks' checksums (chunk_checksum.h).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)

@@ -1,4 +1,6 @@
 # dynamemd: the gRPC daemon. Each part adds its own targets.
+# Held to the warnings of core/ (DYNAMEM_STRICT_WARNINGS, as errors).
+add_compile_options(${DYNAMEM_STRICT_WARNINGS})
 add_subdirectory(store)
 add_subdirectory(ops)
 

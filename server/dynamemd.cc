@@ -505,14 +505,15 @@ int main(int argc, char** argv) {
   Loading refuse_while_loading;
   std::unique_ptr<grpc::Server> loading;
   {
-    grpc::ServerBuilder builder;
-    builder.RegisterCallbackGenericService(&refuse_while_loading);
-    builder.SetOption(std::make_unique<WithoutReflection>());
-    builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()), &port);
+    grpc::ServerBuilder loading_builder;
+    loading_builder.RegisterCallbackGenericService(&refuse_while_loading);
+    loading_builder.SetOption(std::make_unique<WithoutReflection>());
+    loading_builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()),
+                                     &port);
     // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
     // connections, each with its own database. Refuse instead ("cannot listen").
-    builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-    loading = builder.BuildAndStart();
+    loading_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+    loading = loading_builder.BuildAndStart();
   }
   if (loading == nullptr || port == 0) {
     return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));

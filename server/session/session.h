@@ -203,7 +203,7 @@ class Session {
 
  private:
   struct Client {
-    explicit Client(absl::string_view key) : key(key) {}
+    explicit Client(absl::string_view client_key) : key(client_key) {}
     const std::string key;
     uint64_t last = 0;                 // highest step / batch accepted
     int last_action = -1;              // answered for step `last` (-1: none, or it ended)

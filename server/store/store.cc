@@ -1089,9 +1089,9 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
         snapshot.id = sqlite3_last_insert_rowid(reader_->db());
         if (absl::Status s = Run(*reader_, "UPDATE snapshots SET checksum = ? WHERE id = ?",
                                  "checksumming a snapshot",
-                                 [&](Statement& s) {
-                                   s.BindInt64(1, SnapshotChecksum(snapshot));
-                                   s.BindInt64(2, snapshot.id);
+                                 [&](Statement& statement) {
+                                   statement.BindInt64(1, SnapshotChecksum(snapshot));
+                                   statement.BindInt64(2, snapshot.id);
                                  });
             !s.ok()) {
           return s;

@@ -294,7 +294,7 @@ class Store {
   // member), after the SQLite connections: closing a descriptor of the file drops every fcntl
   // lock the process holds on it, which SQLite's own locks are.
   struct FileLock {
-    explicit FileLock(int fd) : fd(fd) {}
+    explicit FileLock(int descriptor) : fd(descriptor) {}
     FileLock(const FileLock&) = delete;
     FileLock& operator=(const FileLock&) = delete;
     ~FileLock();
