@@ -13,7 +13,7 @@ add_library(dynamem_server STATIC
   service/tls.cc
   service/dynamem_service.cc
   service/session_stream.cc
-  service/learner.cc
+  service/learning_queue.cc
   service/rpc_metrics.cc
   service/daemon_metrics.cc)
 # libcrypto (Debian's libssl-dev, which gRPC links too): SHA-256 and constant-time compares of

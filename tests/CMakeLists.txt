@@ -41,8 +41,8 @@ dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_serv
 dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
-# The service's Learner: its order, and its bounded queue (the caller runs past it).
-dynamem_test(learner_test SOURCES server/learner_test.cc LIBS dynamem_server)
+# The service's LearningQueue: its order, and its bounded queue (the caller runs past it).
+dynamem_test(learning_queue_test SOURCES server/learning_queue_test.cc LIBS dynamem_server)
 
 # The daemon's limits (the database file, sessions, allocation failure, messages, streams,
 # planning time) through the real daemon.

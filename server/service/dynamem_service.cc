@@ -209,8 +209,8 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 
 // One observation in, one answer out, strictly alternating: the robot's loop. The answer goes
 // out before the step is learned (Session::Control); once it is written the learning goes to the
-// Learner, to run while the robot applies the action (a next observation that comes sooner has
-// the session make it first). When the client half-closes, the stream finishes once every step
+// LearningQueue, to run while the robot applies the action (a next observation that comes sooner
+// has the session make it first). When the client half-closes, the stream finishes once every step
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
 class ControlReactor final
     : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
@@ -276,7 +276,7 @@ class ControlReactor final
   void OnWriteDone(bool ok) override {
     // Learned whether or not the answer arrived: the step was taken. The closure holds the
     // session, not this reactor, which may be gone by the time it runs.
-    service_->learner().Post([session = session_] { session->LearnPending(); });
+    service_->learning_queue().Post([session = session_] { session->LearnPending(); });
     if (!ok) return End(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
     StartRead(&request_);
   }

@@ -2,7 +2,7 @@
 // API (the performance guide's advice for servers with many streams). Each handler works only on
 // the session it names, so a request never waits for the learning work of another session; a
 // Control stream answers each observation as soon as its action is chosen and has the step
-// learned on the Learner's threads meanwhile (Session's "answer first, learn after"), and an
+// learned on the LearningQueue's threads meanwhile (Session's "answer first, learn after"), and an
 // Ingest stream acknowledges each batch once the store has committed it, reading on meanwhile.
 //
 // With an Authorizer, every call is checked at its start against the bearer token it carries
@@ -10,10 +10,10 @@
 // first message), before it touches anything; ListSessions and ListSnapshots list only what
 // the token may read. Without one, anyone may call anything.
 //
-// Borrows the manager and the authorizer (they must outlive the gRPC server); owns the Learner (its
-// destructor runs the learning still posted, so destroy the service before the manager and the
-// store). Thread-safe; after BeginShutdown, new calls and new stream messages are answered
-// UNAVAILABLE so that the server can drain, and AwaitNoCalls tells when it has.
+// Borrows the manager and the authorizer (they must outlive the gRPC server); owns the
+// LearningQueue (its destructor runs the learning still posted, so destroy the service before the
+// manager and the store). Thread-safe; after BeginShutdown, new calls and new stream messages are
+// answered UNAVAILABLE so that the server can drain, and AwaitNoCalls tells when it has.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
@@ -30,7 +30,7 @@
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "proto/convert/replica.h"
 #include "server/service/auth.h"
-#include "server/service/learner.h"
+#include "server/service/learning_queue.h"
 #include "server/session/session_manager.h"
 
 namespace dynamem::server {
@@ -44,12 +44,15 @@ struct ServiceLimits {
 
 class DynamemService final : public v1::Dynamem::CallbackService {
  public:
-  // `learning_threads`: the Learner's threads (default: one per core). `authorizer`: null
+  // `learning_threads`: the LearningQueue's threads (default: one per core). `authorizer`: null
   // checks no tokens.
   explicit DynamemService(SessionManager* manager,
                           int learning_threads = std::thread::hardware_concurrency(),
                           const Authorizer* authorizer = nullptr, ServiceLimits limits = {})
-      : manager_(manager), authorizer_(authorizer), limits_(limits), learner_(learning_threads) {}
+      : manager_(manager),
+        authorizer_(authorizer),
+        limits_(limits),
+        learning_queue_(learning_threads) {}
 
   // New calls are refused and streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
@@ -72,7 +75,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   absl::Status CheckServed(Method method, const std::string& name);
   // A number for each stream, unique in the daemon's life (Session::Attach).
   uint64_t NextStreamId() { return ++streams_; }
-  Learner& learner() { return learner_; }
+  LearningQueue& learning_queue() { return learning_queue_; }
 
   // What a call touches, for Authorize: its method, the sessions it names, and the snapshot
   // whose session it reads or deletes ("" for none).
@@ -194,7 +197,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   int calls_ ABSL_GUARDED_BY(calls_mu_) = 0;
   mutable absl::Mutex replica_mu_;
   ReplicaPlace replica_ ABSL_GUARDED_BY(replica_mu_);
-  Learner learner_;
+  LearningQueue learning_queue_;
   std::vector<std::string> features_;  // constant once serving
   absl::Time started_ = absl::Now();   // constant once serving
 };

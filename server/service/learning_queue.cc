@@ -1,15 +1,16 @@
-#include "server/service/learner.h"
+#include "server/service/learning_queue.h"
 
 #include <algorithm>
 #include <utility>
 
 namespace dynamem::server {
 
-Learner::Learner(int threads, size_t max_queued) : max_queued_(std::max<size_t>(max_queued, 1)) {
+LearningQueue::LearningQueue(int threads, size_t max_queued)
+    : max_queued_(std::max<size_t>(max_queued, 1)) {
   for (int i = 0; i < std::max(threads, 1); ++i) threads_.emplace_back([this] { Run(); });
 }
 
-Learner::~Learner() {
+LearningQueue::~LearningQueue() {
   {
     absl::MutexLock lock(&mu_);
     stopping_ = true;
@@ -17,7 +18,7 @@ Learner::~Learner() {
   for (std::thread& t : threads_) t.join();
 }
 
-void Learner::Post(absl::AnyInvocable<void() &&> work) {
+void LearningQueue::Post(absl::AnyInvocable<void() &&> work) {
   {
     absl::MutexLock lock(&mu_);
     if (queue_.size() < max_queued_) {
@@ -28,13 +29,13 @@ void Learner::Post(absl::AnyInvocable<void() &&> work) {
   std::move(work)();
 }
 
-void Learner::Run() {
+void LearningQueue::Run() {
   for (;;) {
     absl::AnyInvocable<void() &&> work;
     {
       absl::MutexLock lock(&mu_);
       mu_.Await(absl::Condition(
-          +[](Learner* l)
+          +[](LearningQueue* l)
                ABSL_EXCLUSIVE_LOCKS_REQUIRED(l->mu_) { return l->stopping_ || !l->queue_.empty(); },
           this));
       if (queue_.empty()) return;  // stopping, and everything posted has run

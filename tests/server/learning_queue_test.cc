@@ -1,6 +1,6 @@
-// The service's Learner: closures run in the order posted, on its threads, and past max_queued
-// waiting closures Post runs the next one on the caller's thread instead of queueing it.
-#include "server/service/learner.h"
+// The service's LearningQueue: closures run in the order posted, on its threads, and past
+// max_queued waiting closures Post runs the next one on the caller's thread instead of queueing it.
+#include "server/service/learning_queue.h"
 
 #include <atomic>
 #include <thread>
@@ -24,16 +24,16 @@ TEST(LearnerTest, PastItsQueueTheCallerRunsTheWork) {
     threads.push_back(std::this_thread::get_id());
   };
   {
-    Learner learner(/*threads=*/1, /*max_queued=*/2);
-    learner.Post([&] {
+    LearningQueue queue(/*threads=*/1, /*max_queued=*/2);
+    queue.Post([&] {
       started.Notify();
       release.WaitForNotification();
       note(0);
     });
     started.WaitForNotification();  // the thread holds the first; the queue is empty
-    learner.Post([&] { note(1); });
-    learner.Post([&] { note(2); });
-    learner.Post([&] { note(3); });  // the queue is full: runs here, now
+    queue.Post([&] { note(1); });
+    queue.Post([&] { note(2); });
+    queue.Post([&] { note(3); });  // the queue is full: runs here, now
     {
       absl::MutexLock lock(&mu);
       ASSERT_EQ(order, std::vector<int>({3}));
