@@ -10,10 +10,10 @@
 #include "absl/strings/str_join.h"
 #include "absl/time/time.h"
 #include "client/cli/csv.h"
-#include "client/cli/env_sessions.h"
 #include "client/cli/flag_parser.h"
 #include "client/cli/server_flags.h"
 #include "client/cli/shard_commands.h"
+#include "client/cli/train_simulators.h"
 #include "client/lib/client.h"
 #include "nlohmann/json.hpp"
 

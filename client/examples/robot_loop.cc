@@ -11,8 +11,8 @@
 #include <random>
 #include <string>
 
-#include "client/cli/env_sessions.h"
 #include "client/cli/server_flags.h"
+#include "client/cli/train_simulators.h"
 #include "client/lib/client.h"
 
 namespace {

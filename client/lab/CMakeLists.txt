@@ -10,6 +10,6 @@ add_library(dynamem_lab STATIC
   pendulum_grid.cc
   pendulum_probe.cc
   two_link.cc)
-target_link_libraries(dynamem_lab PUBLIC dynamem_cli dynamem_core)
+target_link_libraries(dynamem_lab PUBLIC dynamem_cli_support dynamem_core)
 
 configure_file(dynamem_plot.py ${CMAKE_RUNTIME_OUTPUT_DIRECTORY}/dynamem_plot.py COPYONLY)

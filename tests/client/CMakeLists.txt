@@ -1,15 +1,15 @@
-dynamem_test(csv_test SOURCES csv_test.cc LIBS dynamem_cli)
-dynamem_test(flag_parser_test SOURCES flag_parser_test.cc LIBS dynamem_cli)
-dynamem_test(model_flags_test SOURCES model_flags_test.cc LIBS dynamem_cli)
+dynamem_test(csv_test SOURCES csv_test.cc LIBS dynamem_cli_support)
+dynamem_test(flag_parser_test SOURCES flag_parser_test.cc LIBS dynamem_cli_support)
+dynamem_test(model_flags_test SOURCES model_flags_test.cc LIBS dynamem_cli_support)
 # End-to-end: runs the real binary, whose path is compiled in.
-dynamem_test(dynamem_cli_test SOURCES dynamem_cli_test.cc LIBS dynamem_cli)
+dynamem_test(dynamem_cli_test SOURCES dynamem_cli_test.cc LIBS dynamem_cli_support)
 target_compile_definitions(dynamem_cli_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
 add_dependencies(dynamem_cli_test dynamem)
-dynamem_test(lab_pendulum_test SOURCES lab_pendulum_test.cc LIBS dynamem_cli)
+dynamem_test(lab_pendulum_test SOURCES lab_pendulum_test.cc LIBS dynamem_cli_support)
 target_compile_definitions(lab_pendulum_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
 add_dependencies(lab_pendulum_test dynamem)
 # The session commands' helpers, without a server.
-dynamem_test(server_flags_test SOURCES server_flags_test.cc LIBS dynamem_commands)
+dynamem_test(server_flags_test SOURCES server_flags_test.cc LIBS dynamem_cli_commands)
 # The client library's export file format, without a server.
 dynamem_test(session_file_test SOURCES session_file_test.cc LIBS dynamem_client)
 # The v1 contract (error details, defaults for any robot, client ids, request ids, pagination)
@@ -33,7 +33,7 @@ target_compile_definitions(reliability_test PRIVATE DYNAMEM_BINARY="$<TARGET_FIL
 add_dependencies(reliability_test dynamemd dynamem)
 # End-to-end against the real dynamemd, started from the build tree's bin/ next to the test.
 foreach(test remote_train_test remote_cli_test client_library_test)
-  dynamem_test(${test} SOURCES ${test}.cc LIBS dynamem_commands)
+  dynamem_test(${test} SOURCES ${test}.cc LIBS dynamem_cli_commands)
   target_compile_definitions(${test} PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
   add_dependencies(${test} dynamem)
   if(TARGET dynamemd)
@@ -48,6 +48,6 @@ add_dependencies(classic_control_daemon_test dynamemd)
 # Tokens, roles and TLS end to end: every RPC against every kind of caller through the client
 # library, the CLI and the real daemon over TLS (certificates made with the openssl command at
 # test time).
-dynamem_test(auth_test SOURCES auth_test.cc LIBS dynamem_commands dynamem_client)
+dynamem_test(auth_test SOURCES auth_test.cc LIBS dynamem_cli_commands dynamem_client)
 target_compile_definitions(auth_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
 add_dependencies(auth_test dynamemd dynamem)

@@ -10,7 +10,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
-#include "client/cli/env_sessions.h"
+#include "client/cli/train_simulators.h"
 #include "client/lib/client.h"
 #include "client/lib/request_check.h"
 #include "dynamem/v1/version.h"

@@ -1,4 +1,4 @@
-#include "client/cli/env_sessions.h"
+#include "client/cli/train_simulators.h"
 
 #include <cmath>
 #include <utility>

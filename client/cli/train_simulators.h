@@ -10,8 +10,8 @@
 // Seeds: the API's one AgentOptions.seed s stands for the lab's TileCodedQOptions.seed = s and
 // TdAgentOptions.seed = s + 2 (the value function uses s and s + 1). `train --seed S` uses the
 // lab's run 0 of --seed S: s = PendulumRunSeed(S, 0), the environment seeded with s.
-#ifndef DYNAMEM_CLIENT_CLI_ENV_SESSIONS_H_
-#define DYNAMEM_CLIENT_CLI_ENV_SESSIONS_H_
+#ifndef DYNAMEM_CLIENT_CLI_TRAIN_SIMULATORS_H_
+#define DYNAMEM_CLIENT_CLI_TRAIN_SIMULATORS_H_
 
 #include <cstdint>
 #include <memory>
@@ -91,4 +91,4 @@ absl::string_view AlgorithmName(v1::Algorithm algorithm);
 
 }  // namespace dynamem
 
-#endif  // DYNAMEM_CLIENT_CLI_ENV_SESSIONS_H_
+#endif  // DYNAMEM_CLIENT_CLI_TRAIN_SIMULATORS_H_
