@@ -1,9 +1,17 @@
-# dynamem_test(NAME SOURCES... [LIBS ...]): one GoogleTest binary in build/bin, registered with CTest.
+# Every test is labelled either `unit` (in process) or `e2e` (it starts dynamemd or another
+# program: the CLI, haproxy, litestream, a shell script), so that `ctest -L unit` and
+# `ctest -L e2e` split the suite; ctest_labels (below) fails on a test with neither or both.
+# dynamem_test(NAME [E2E] SOURCES... [LIBS ...]): one GoogleTest binary in build/bin, registered
+# with CTest, labelled e2e with E2E and unit otherwise.
 function(dynamem_test name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(ARG "E2E" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gmock GTest::gtest_main)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS unit)
+  set(label unit)
+  if(ARG_E2E)
+    set(label e2e)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${label})
 endfunction()
 
 add_subdirectory(core/approx)
@@ -22,10 +30,10 @@ dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
   LIBS dynamem_store SQLite::SQLite3)
 
 # The service through its real API: starts build/bin/dynamemd.
-dynamem_test(service_test SOURCES server/service_test.cc LIBS dynamem_wire dynamem_proto)
+dynamem_test(service_test E2E SOURCES server/service_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_test dynamemd)
 # --check, quarantine, RepairSession and the export chunks' checksums through dynamemd.
-dynamem_test(integrity_daemon_test SOURCES server/integrity_daemon_test.cc
+dynamem_test(integrity_daemon_test E2E SOURCES server/integrity_daemon_test.cc
   LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
 add_dependencies(integrity_daemon_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
@@ -38,7 +46,8 @@ dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_serv
 
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.
-dynamem_test(service_storm_test SOURCES server/service_storm_test.cc LIBS dynamem_wire dynamem_proto)
+dynamem_test(service_storm_test E2E SOURCES server/service_storm_test.cc
+  LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
 # The service's LearningQueue: its order, and its bounded queue (the caller runs past it).
@@ -46,12 +55,13 @@ dynamem_test(learning_queue_test SOURCES server/learning_queue_test.cc LIBS dyna
 
 # The daemon's limits (the database file, sessions, allocation failure, messages, streams,
 # planning time) through the real daemon.
-dynamem_test(limits_test SOURCES server/limits_test.cc LIBS dynamem_wire dynamem_proto)
+dynamem_test(limits_test E2E SOURCES server/limits_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(limits_test dynamemd)
 # A bounded load through the real daemon: Control loops at 100 Hz, Ingest, Predict, snapshots,
 # idle streams and an abusive client; p50/p99 per RPC and the RSS printed. Short by default;
 # DYNAMEM_LOAD_CLIENTS / DYNAMEM_LOAD_IDLE_STREAMS / DYNAMEM_LOAD_SECONDS for the full size.
-dynamem_test(load_test SOURCES server/load_test.cc LIBS dynamem_core dynamem_wire dynamem_proto)
+dynamem_test(load_test E2E SOURCES server/load_test.cc
+  LIBS dynamem_core dynamem_wire dynamem_proto)
 add_dependencies(load_test dynamemd)
 
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
@@ -62,7 +72,7 @@ foreach(name client control_loop session_file errors pendulum auth ingest)
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/client/python/tests)
   set_tests_properties(python_${name} PROPERTIES
     TIMEOUT 60
-    LABELS python
+    LABELS "e2e;python"
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/examples;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 endforeach()
 
@@ -107,7 +117,7 @@ add_test(NAME ops
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/server)
 set_tests_properties(ops PROPERTIES
   TIMEOUT 120
-  LABELS python
+  LABELS "e2e;python"
   ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/tests;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 
 # The container's entrypoint and health check (deploy/docker/) without a container: Docker does
@@ -133,4 +143,10 @@ set_tests_properties(sharding_e2e PROPERTIES LABELS e2e TIMEOUT 240
 # proxy's ConfigMap regenerated and validated by haproxy -c.
 add_test(NAME k8s_manifests
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/k8s_manifests_test.py)
-set_tests_properties(k8s_manifests PROPERTIES LABELS unit TIMEOUT 60)
+set_tests_properties(k8s_manifests PROPERTIES LABELS e2e TIMEOUT 60)
+
+# No test without its label: every test of `ctest -N` is labelled unit or e2e, not both.
+add_test(NAME ctest_labels
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/ctest_labels_test.py ${CMAKE_CTEST_COMMAND}
+          ${PROJECT_BINARY_DIR})
+set_tests_properties(ctest_labels PROPERTIES LABELS unit TIMEOUT 60)
