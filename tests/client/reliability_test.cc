@@ -9,7 +9,6 @@
 //   freed, nothing acknowledged lost, also across a restart.
 #include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/mount.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -36,8 +35,7 @@
 #include "tests/testing/files.h"
 #include "tests/testing/pendulum_sessions.h"
 #include "tests/testing/run_dynamem.h"
-
-extern char** environ;
+#include "tests/testing/spawn.h"
 
 namespace dynamem {
 namespace {
@@ -61,21 +59,9 @@ std::string DynamemdBinary() { return testing::BinaryDir() + "/dynamemd"; }
 class Background {
  public:
   Background(std::vector<std::string> args, const std::string& log) {
-    std::vector<char*> argv;
-    for (std::string& arg : args) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t files;
-    posix_spawn_file_actions_init(&files);
-    posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, log.c_str(),
-                                     O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&files, STDOUT_FILENO, STDERR_FILENO);
-    posix_spawnattr_t attributes;
-    posix_spawnattr_init(&attributes);
-    posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETPGROUP);
-    posix_spawnattr_setpgroup(&attributes, 0);
-    if (posix_spawnp(&pid_, argv[0], &files, &attributes, argv.data(), environ) != 0) pid_ = -1;
-    posix_spawn_file_actions_destroy(&files);
-    posix_spawnattr_destroy(&attributes);
+    absl::StatusOr<pid_t> pid =
+        testing::SpawnLogged(std::move(args), log, /*append=*/true, /*new_group=*/true);
+    if (pid.ok()) pid_ = *pid;
   }
   ~Background() { Kill(); }
   bool started() const { return pid_ > 0; }

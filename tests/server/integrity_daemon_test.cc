@@ -1,8 +1,6 @@
 // The integrity features through the real dynamemd: `dynamemd --check` on a clean and on a
 // damaged database (its exit status and its lines), a damaged session quarantined at start while
 // the others serve, RepairSession, and the export stream's chunk checksums both ways.
-#include <fcntl.h>
-#include <spawn.h>
 #include <sqlite3.h>
 #include <sys/wait.h>
 
@@ -18,6 +16,7 @@
 #include "tests/testing/daemon_test.h"
 #include "tests/testing/files.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/spawn.h"
 
 namespace dynamem {
 namespace {
@@ -47,20 +46,12 @@ class IntegrityDaemonTest : public testing::DaemonTest {
   int Check(std::string* output) {
     const std::string binary = testing::BinaryDir() + "/dynamemd";
     const std::string out = dir_ + "/check.out";
-    std::vector<std::string> args = {binary, "--check", "--db", daemon_->db()};
-    std::vector<char*> argv;
-    for (std::string& arg : args) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t files;
-    posix_spawn_file_actions_init(&files);
-    posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, out.c_str(),
-                                     O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_adddup2(&files, STDOUT_FILENO, STDERR_FILENO);
-    pid_t pid = 0;
-    EXPECT_EQ(posix_spawn(&pid, binary.c_str(), &files, nullptr, argv.data(), environ), 0);
-    posix_spawn_file_actions_destroy(&files);
+    absl::StatusOr<pid_t> pid = testing::SpawnLogged({binary, "--check", "--db", daemon_->db()},
+                                                     out, /*append=*/false, /*new_group=*/false);
+    EXPECT_TRUE(pid.ok()) << pid.status();
+    if (!pid.ok()) return -1;
     int status = 0;
-    waitpid(pid, &status, 0);
+    waitpid(*pid, &status, 0);
     *output = testing::Slurp(out);
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }

@@ -6,10 +6,8 @@
 #define DYNAMEM_TESTS_TESTING_DYNAMEMD_H_
 
 #include <arpa/inet.h>
-#include <fcntl.h>
 #include <netinet/in.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -27,8 +25,7 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "tests/testing/files.h"
-
-extern char** environ;
+#include "tests/testing/spawn.h"
 
 namespace dynamem::testing {
 
@@ -117,21 +114,11 @@ class Dynamemd {
     }
     std::vector<std::string> args = {binary, "--address", address(), "--db", db()};
     args.insert(args.end(), extra.begin(), extra.end());
-    std::vector<char*> argv;
-    for (std::string& arg : args) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t files;
-    posix_spawn_file_actions_init(&files);
-    posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, log_path().c_str(),
-                                     O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&files, STDOUT_FILENO, STDERR_FILENO);
     const size_t log_start = log().size();
-    const int error = posix_spawn(&pid_, binary.c_str(), &files, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&files);
-    if (error != 0) {
-      pid_ = -1;
-      return absl::InternalError(absl::StrCat("cannot start ", binary, ": ", strerror(error)));
-    }
+    absl::StatusOr<pid_t> pid =
+        SpawnLogged(std::move(args), log_path(), /*append=*/true, /*new_group=*/false);
+    if (!pid.ok()) return pid.status();
+    pid_ = *pid;
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
     while (std::chrono::steady_clock::now() < deadline) {
       int status = 0;

@@ -5,9 +5,7 @@
 #ifndef DYNAMEM_TESTS_TESTING_HAPROXY_H_
 #define DYNAMEM_TESTS_TESTING_HAPROXY_H_
 
-#include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -19,8 +17,7 @@
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
-
-extern char** environ;
+#include "tests/testing/spawn.h"
 
 namespace dynamem::testing {
 
@@ -63,18 +60,10 @@ class Haproxy {
           absl::StrCat("dynamem-haproxy.py failed: ", WriteCommand(replicas)));
     }
     const std::string log = dir_ + "/haproxy.log";
-    std::vector<std::string> args = {kHaproxy, "-W", "-db", "-f", config()};
-    std::vector<char*> argv;
-    for (std::string& arg : args) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t files;
-    posix_spawn_file_actions_init(&files);
-    posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, log.c_str(),
-                                     O_WRONLY | O_CREAT | O_APPEND, 0644);
-    posix_spawn_file_actions_adddup2(&files, STDOUT_FILENO, STDERR_FILENO);
-    const int error = posix_spawn(&pid_, kHaproxy, &files, nullptr, argv.data(), environ);
-    posix_spawn_file_actions_destroy(&files);
-    if (error != 0) return absl::InternalError(absl::StrCat("cannot start ", kHaproxy));
+    absl::StatusOr<pid_t> pid = SpawnLogged({kHaproxy, "-W", "-db", "-f", config()}, log,
+                                            /*append=*/true, /*new_group=*/false);
+    if (!pid.ok()) return pid.status();
+    pid_ = *pid;
     return absl::OkStatus();
   }
 
