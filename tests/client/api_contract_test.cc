@@ -15,11 +15,7 @@
 namespace dynamem {
 namespace {
 
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
-}
+using testing::Ref;
 
 // `dims` state dimensions in [-1, 1] and two actions of one value each; everything else unset.
 v1::SessionOptions Robot(int dims, v1::Algorithm algorithm) {

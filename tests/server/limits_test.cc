@@ -27,13 +27,8 @@ using ::testing::HasSubstr;
 using testing::PendulumSession;
 using testing::PendulumStartRequest;
 using testing::PendulumTransitions;
+using testing::Ref;
 using ::testing::UnorderedElementsAre;
-
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
-}
 
 // The status as the client library sees it: code, message and dynamem's details.
 absl::Status Decoded(const grpc::Status& status) {
@@ -77,15 +72,6 @@ class LimitsTest : public testing::DaemonTest {
     for (v1::IngestResponse ack; stream->Read(&ack);) {
     }
     return stream->Finish();
-  }
-
-  v1::Stats Stats(const std::string& name) {
-    grpc::ClientContext context;
-    v1::GetStatsRequest request;
-    *request.mutable_session() = Ref(name);
-    v1::Stats stats;
-    EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
-    return stats;
   }
 
   std::vector<std::string> Names() {

@@ -37,6 +37,7 @@ using testing::PendulumSession;
 using testing::PendulumStartRequest;
 using testing::PendulumStepRequest;
 using testing::PendulumTransitions;
+using testing::Ref;
 
 constexpr int kSessions = 8;
 constexpr int kMaxSessions = 12;  // the abusive client fills the rest
@@ -44,12 +45,6 @@ constexpr int kMaxSessions = 12;  // the abusive client fills the rest
 int EnvInt(const char* name, int fallback) {
   const char* value = std::getenv(name);
   return value != nullptr && *value != '\0' ? std::atoi(value) : fallback;
-}
-
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
 }
 
 // The daemon's resident set, bytes.

@@ -48,6 +48,7 @@ using testing::PendulumSession;
 using testing::PendulumStartRequest;
 using testing::PendulumStepRequest;
 using testing::PendulumTransitions;
+using testing::Ref;
 using Doubles = google::protobuf::RepeatedField<double>;
 
 constexpr uint64_t kDefaultSeed = 20261212;
@@ -62,12 +63,6 @@ uint64_t EnvOr(const char* name, uint64_t fallback) {
 
 std::string CodeName(grpc::StatusCode code) {
   return absl::StatusCodeToString(static_cast<absl::StatusCode>(code));
-}
-
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
 }
 
 class Rng {

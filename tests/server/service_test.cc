@@ -32,12 +32,7 @@ using testing::PendulumSession;
 using testing::PendulumStartRequest;
 using testing::PendulumStepRequest;
 using testing::PendulumTransitions;
-
-v1::SessionRef Ref(const std::string& name) {
-  v1::SessionRef r;
-  r.set_name(name);
-  return r;
-}
+using testing::Ref;
 
 class ServiceTest : public testing::DaemonTest {
  protected:
@@ -78,15 +73,6 @@ class ServiceTest : public testing::DaemonTest {
     const grpc::Status status = stream->Finish();
     EXPECT_TRUE(status.ok()) << status.error_message();
     return acks;
-  }
-
-  v1::Stats Stats(const std::string& name) {
-    grpc::ClientContext context;
-    v1::GetStatsRequest request;
-    *request.mutable_session() = Ref(name);
-    v1::Stats stats;
-    EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
-    return stats;
   }
 
   v1::Snapshot Snapshot(const std::string& session, const std::string& name) {

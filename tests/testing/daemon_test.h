@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "dynamem/v1/dynamem.grpc.pb.h"
+#include "grpcpp/client_context.h"
 #include "grpcpp/create_channel.h"
 #include "grpcpp/security/credentials.h"
 #include "gtest/gtest.h"
@@ -20,6 +21,13 @@
 #include "tests/testing/test_dir.h"
 
 namespace dynamem::testing {
+
+// The reference to session `name`, as requests carry it.
+inline v1::SessionRef Ref(const std::string& name) {
+  v1::SessionRef ref;
+  ref.set_name(name);
+  return ref;
+}
 
 class DaemonTest : public ::testing::Test {
  protected:
@@ -43,6 +51,15 @@ class DaemonTest : public ::testing::Test {
     daemon_ = *std::move(daemon);
     channel_ = grpc::CreateChannel(daemon_->address(), grpc::InsecureChannelCredentials());
     stub_ = v1::Dynamem::NewStub(channel_);
+  }
+  // GetStats of session `name`, expected to succeed.
+  v1::Stats Stats(const std::string& name) {
+    grpc::ClientContext context;
+    v1::GetStatsRequest request;
+    *request.mutable_session() = Ref(name);
+    v1::Stats stats;
+    EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
+    return stats;
   }
   // Stops dynamemd with SIGTERM, expects a clean exit, and starts it again on the same database.
   void Restart() {
