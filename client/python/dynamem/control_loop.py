@@ -27,27 +27,23 @@ from __future__ import annotations
 
 import collections
 import queue
-from typing import Deque, Iterator, List, Optional, Sequence
+from typing import Deque, List, Optional, Sequence
 
 import grpc
 
 from dynamem import _calls
+from dynamem._resending import ResendingStream, drain
 from dynamem.errors import Error, is_stream_break
 from dynamem.v1 import dynamem_pb2 as pb
 from dynamem.v1 import dynamem_pb2_grpc as pb_grpc
 
 
-def _drain(requests: "queue.SimpleQueue[Optional[pb.ControlRequest]]") -> Iterator[pb.ControlRequest]:
-    """The stream's requests as they are put; None half-closes it."""
-    while True:
-        request = requests.get()
-        if request is None:
-            return
-        yield request
-
-
-class ControlLoop:
+class ControlLoop(ResendingStream):
     """The Control stream of one session under one client_id (see the module's docstring)."""
+
+    _NAME = "ControlLoop"
+    _RPC = "Control"
+    _UNIT = "steps"
 
     def __init__(
         self,
@@ -128,11 +124,8 @@ class ControlLoop:
         answered for the newest of them (what to apply now, when the break interrupted start or
         step), or -1 when none was resent or the newest ended an episode. A daemon still away
         raises a stream break again (is_stream_break): call reconnect() again later."""
-        self._drop_stream()
-        self._reconnected = True
-        self._open(wait_for_ready=True)
         action = -1
-        for request in list(self._unacknowledged):  # each answer may move the watermark
+        for request in self._reopen():  # each answer may move the watermark
             self._exchange(request)
             action = self._response.action
         return action
@@ -142,13 +135,7 @@ class ControlLoop:
         sent is durable: on return no crash can lose any of them (durable_step is then
         last_step). After a break with steps not known durable: FAILED_PRECONDITION (reconnect
         first)."""
-        if self._call is None:
-            if self._unacknowledged:
-                raise Error(
-                    grpc.StatusCode.FAILED_PRECONDITION,
-                    f"Control: the stream broke with {len(self._unacknowledged)} steps not known to be "
-                    "durable; reconnect() to send them again before close()",
-                )
+        if self._closed_after_break():
             return
         self._requests.put(None)
         try:
@@ -159,23 +146,6 @@ class ControlLoop:
             raise Error(grpc.StatusCode.INTERNAL, f"Control: the daemon answered step {extra.step} after the last one")
         self._durable_step = self.last_step
         self._unacknowledged.clear()
-
-    def __del__(self) -> None:
-        # As the C++ destructor: a loop dropped without close() cancels its stream (and ends the
-        # thread feeding it) rather than leaving both open.
-        try:
-            self._drop_stream()
-        except Exception:
-            pass
-
-    def __enter__(self) -> "ControlLoop":
-        return self
-
-    def __exit__(self, exc_type: object, exc: object, traceback: object) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self._drop_stream()
 
     # What the loop knows.
 
@@ -215,7 +185,7 @@ class ControlLoop:
         at most the watchdog's timeout) instead of failing at once while it cannot."""
         self._requests: "queue.SimpleQueue[Optional[pb.ControlRequest]]" = queue.SimpleQueue()
         self._call = self._stub.Control(
-            _drain(self._requests), metadata=self._metadata, wait_for_ready=wait_for_ready
+            drain(self._requests), metadata=self._metadata, wait_for_ready=wait_for_ready
         )
         self._answers = _calls.TimedStream(self._call, self._timeout, "Control", self._address)
         self._first_on_stream = True
@@ -226,13 +196,6 @@ class ControlLoop:
         self._requests.put(None)  # ends the thread that feeds the stream
         self._answers.stop()
         self._call = None
-
-    def _check_open(self, method: str) -> None:
-        if self._call is None:
-            raise Error(
-                grpc.StatusCode.FAILED_PRECONDITION,
-                f"ControlLoop.{method}: the stream to {self._address} broke; call reconnect() first",
-            )
 
     def _send(self, request: pb.ControlRequest, in_episode_after: bool) -> int:
         """Completes `request` with the previous observation and its action, numbers it, keeps it

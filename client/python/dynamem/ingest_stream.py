@@ -24,11 +24,12 @@ import collections
 import queue
 import re
 import threading
-from typing import Deque, Iterable, Iterator, Optional, Sequence, Union
+from typing import Deque, Iterable, Optional, Sequence, Union
 
 import grpc
 
 from dynamem import _calls
+from dynamem._resending import ResendingStream, drain
 from dynamem.errors import Error, from_rpc_error, is_stream_break
 from dynamem.v1 import dynamem_pb2 as pb
 from dynamem.v1 import dynamem_pb2_grpc as pb_grpc
@@ -36,15 +37,6 @@ from dynamem.v1 import dynamem_pb2_grpc as pb_grpc
 TransitionLike = Union[pb.Transition, Sequence]
 # The daemon's refusal of one batch opens with its number.
 _REFUSED_BATCH = re.compile(r"batch (\d+): ")
-
-
-def _drain(requests: "queue.SimpleQueue[Optional[pb.IngestRequest]]") -> Iterator[pb.IngestRequest]:
-    """The stream's requests as they are put; None half-closes it."""
-    while True:
-        request = requests.get()
-        if request is None:
-            return
-        yield request
 
 
 class _End:
@@ -94,8 +86,12 @@ def transition(value: TransitionLike, field: str) -> pb.Transition:
     )
 
 
-class IngestStream:
+class IngestStream(ResendingStream):
     """The Ingest stream of one session under one client_id (see the module's docstring)."""
+
+    _NAME = "IngestStream"
+    _RPC = "Ingest"
+    _UNIT = "batches"
 
     def __init__(
         self,
@@ -175,10 +171,7 @@ class IngestStream:
         """Opens a new stream (taking the client_id over from a broken one the daemon may still
         hold) and sends every unacknowledged batch again, in order. A daemon still away raises a
         stream break again: call reconnect() again later."""
-        self._drop_stream()
-        self._reconnected = True
-        self._open(wait_for_ready=True)
-        for request in list(self._unacknowledged):
+        for request in self._reopen():
             self._write(request)
         self._take(block=False)
 
@@ -186,13 +179,7 @@ class IngestStream:
         """Half-closes the stream and waits for every acknowledgement and the daemon's status:
         on return every batch sent is durable. After a break with batches not acknowledged:
         FAILED_PRECONDITION (reconnect first)."""
-        if self._call is None:
-            if self._unacknowledged:
-                raise Error(
-                    grpc.StatusCode.FAILED_PRECONDITION,
-                    f"Ingest: the stream broke with {len(self._unacknowledged)} batches not known to be "
-                    "durable; reconnect() to send them again before close()",
-                )
+        if self._closed_after_break():
             return
         self._requests.put(None)
         while self._call is not None:
@@ -203,21 +190,6 @@ class IngestStream:
                 f"Ingest: the daemon ended the stream with batch {self._unacknowledged[0].sequence} "
                 "not acknowledged",
             )
-
-    def __del__(self) -> None:
-        try:
-            self._drop_stream()
-        except Exception:
-            pass
-
-    def __enter__(self) -> "IngestStream":
-        return self
-
-    def __exit__(self, exc_type: object, exc: object, traceback: object) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self._drop_stream()
 
     # What the stream knows.
 
@@ -250,7 +222,7 @@ class IngestStream:
     def _open(self, wait_for_ready: bool) -> None:
         self._requests: "queue.SimpleQueue[Optional[pb.IngestRequest]]" = queue.SimpleQueue()
         self._answers: "queue.SimpleQueue" = queue.SimpleQueue()
-        self._call = self._stub.Ingest(_drain(self._requests), metadata=self._metadata, wait_for_ready=wait_for_ready)
+        self._call = self._stub.Ingest(drain(self._requests), metadata=self._metadata, wait_for_ready=wait_for_ready)
         self._reader = threading.Thread(target=_read, args=(self._call, self._answers), daemon=True)
         self._reader.start()
         self._first_on_stream = True
@@ -270,13 +242,6 @@ class IngestStream:
         self._requests.put(None)
         self._call.cancel()
         self._call = None
-
-    def _check_open(self, method: str) -> None:
-        if self._call is None:
-            raise Error(
-                grpc.StatusCode.FAILED_PRECONDITION,
-                f"IngestStream.{method}: the stream to {self._address} broke; call reconnect() first",
-            )
 
     def _drop_refused(self, error: Error) -> None:
         """Forgets the batch the daemon refused ("batch N: ..."): the batches before it were
