@@ -3,21 +3,22 @@ session under one client_id that keeps every request it sent until the daemon sa
 durable, and after a break opens a new stream that takes the client_id over and sends them
 again, in order.
 
-A subclass sets _NAME (its class name), _RPC (its method: "Control", "Ingest"), _UNIT (what it
-sends: "steps", "batches") and the
-attributes _call (None after a break), _address, _reconnected and _unacknowledged (the requests
-kept for resending), and defines _open(wait_for_ready) and _drop_stream(). Thread safety: none,
-as its subclasses.
+A subclass sets _NAME (its class name), _RPC (its method: "Control", "Ingest") and _UNIT (what
+it sends: "steps", "batches"), calls ResendingStream.__init__ before it opens its first stream,
+and defines _open(wait_for_ready) and _drop_stream(). Thread safety: none, as its subclasses.
 """
 
 from __future__ import annotations
 
 import queue
-from typing import Iterator, List, Optional, TypeVar
+import collections
+from typing import Deque, Iterator, List, Optional, TypeVar
 
 import grpc
 
+from dynamem import _calls
 from dynamem.errors import Error
+from dynamem.v1 import dynamem_pb2_grpc as pb_grpc
 
 Request = TypeVar("Request")
 
@@ -35,6 +36,29 @@ class ResendingStream:
     _NAME = ""
     _RPC = ""
     _UNIT = ""
+
+    def __init__(
+        self,
+        channel: grpc.Channel,
+        address: str,
+        timeout: float,
+        metadata: _calls.Metadata,
+        session: str,
+        client_id: str,
+    ) -> None:
+        self._stub = pb_grpc.DynamemStub(channel)
+        self._address = address
+        self._timeout = timeout
+        self._metadata = _calls.session_metadata(metadata, session)
+        self._session = session
+        self._client_id = client_id
+        self._reconnected = False  # reconnect() was called: new streams take the client id over
+        self._unacknowledged: Deque = collections.deque()  # the requests kept for resending
+        self._call: Optional[grpc.Call] = None  # None after a break, until reconnect()
+
+    @property
+    def client_id(self) -> str:
+        return self._client_id
 
     def _reopen(self) -> List:
         """Drops the broken stream and opens one that takes the client_id over, waiting for the

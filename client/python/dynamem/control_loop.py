@@ -25,9 +25,8 @@ timeout), which must stay open. Thread safety: none; one thread drives a Control
 
 from __future__ import annotations
 
-import collections
 import queue
-from typing import Deque, List, Optional, Sequence
+from typing import List, Optional, Sequence
 
 import grpc
 
@@ -35,7 +34,6 @@ from dynamem import _calls
 from dynamem._resending import ResendingStream, drain
 from dynamem.errors import Error, is_stream_break
 from dynamem.v1 import dynamem_pb2 as pb
-from dynamem.v1 import dynamem_pb2_grpc as pb_grpc
 
 
 class ControlLoop(ResendingStream):
@@ -56,23 +54,15 @@ class ControlLoop(ResendingStream):
         first_step: int,
     ) -> None:
         """Use Client.control_loop, which finds `first_step` and validates the arguments."""
-        self._stub = pb_grpc.DynamemStub(channel)
-        self._address = address
-        self._timeout = timeout
-        self._metadata = _calls.session_metadata(metadata, session)
-        self._session = session
-        self._client_id = client_id
+        super().__init__(channel, address, timeout, metadata, session, client_id)
         self._next_step = first_step
-        self._reconnected = False  # reconnect() was called: new streams take the client id over
         self._durable_step = 0
-        self._unacknowledged: Deque[pb.ControlRequest] = collections.deque()
         self._response = pb.ControlResponse()
         self._in_episode = False
         # The last answered observation and the action answered for it: the start of the next
         # step's transition (ControlRequest.previous_state, previous_action).
         self._previous_state: List[float] = []
         self._previous_action = -1
-        self._call: Optional[grpc.Call] = None  # None after a break, until reconnect()
         self._open()
 
     # The episode.
@@ -173,10 +163,6 @@ class ControlLoop(ResendingStream):
     @property
     def in_episode(self) -> bool:
         return self._in_episode
-
-    @property
-    def client_id(self) -> str:
-        return self._client_id
 
     # Internals.
 

@@ -24,7 +24,7 @@ import collections
 import queue
 import re
 import threading
-from typing import Deque, Iterable, Optional, Sequence, Union
+from typing import Iterable, Optional, Sequence, Union
 
 import grpc
 
@@ -32,7 +32,6 @@ from dynamem import _calls
 from dynamem._resending import ResendingStream, drain
 from dynamem.errors import Error, from_rpc_error, is_stream_break
 from dynamem.v1 import dynamem_pb2 as pb
-from dynamem.v1 import dynamem_pb2_grpc as pb_grpc
 
 TransitionLike = Union[pb.Transition, Sequence]
 # The daemon's refusal of one batch opens with its number.
@@ -104,18 +103,10 @@ class IngestStream(ResendingStream):
         first_sequence: int,
     ) -> None:
         """Use Client.ingest_stream, which finds `first_sequence` and validates the arguments."""
-        self._stub = pb_grpc.DynamemStub(channel)
-        self._address = address
-        self._timeout = timeout
-        self._metadata = _calls.session_metadata(metadata, session)
-        self._session = session
-        self._client_id = client_id
+        super().__init__(channel, address, timeout, metadata, session, client_id)
         self._last_sequence = first_sequence - 1
         self._durable_sequence = 0
         self._stored = 0
-        self._reconnected = False
-        self._unacknowledged: Deque[pb.IngestRequest] = collections.deque()
-        self._call: Optional[grpc.Call] = None  # None after a break, until reconnect()
         self._open(wait_for_ready=False)
 
     # Batches.
@@ -212,10 +203,6 @@ class IngestStream(ResendingStream):
     def unacknowledged(self) -> int:
         """Batches kept for resending."""
         return len(self._unacknowledged)
-
-    @property
-    def client_id(self) -> str:
-        return self._client_id
 
     # Internals.
 
