@@ -15,7 +15,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -30,6 +29,7 @@
 #include "core/sim/cart_pole.h"
 #include "core/sim/mountain_car.h"
 #include "gtest/gtest.h"
+#include "tests/testing/classic_control.h"
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/test_dir.h"
 
@@ -38,22 +38,7 @@ namespace {
 
 using ::dynamem::testing::Dynamemd;
 
-bool LongMode() {
-  const char* value = std::getenv("DYNAMEM_LEARNING_LONG");
-  return value != nullptr && std::string(value) == "1";
-}
-
-struct System {
-  std::string name;
-  const Dynamics* dynamics;
-  const BoxTask* task;
-  // The least and the largest possible return under the default gamma (0.98).
-  double lowest_return;
-  double highest_return;
-  int max_episodes;
-  // Whether a trial (its steps, whether it ended in the goal) meets the learning criterion.
-  std::function<bool(int steps, bool goal)> criterion;
-};
+using System = ::dynamem::testing::ClassicControlSystem;
 
 // The session of a robot that knows its task's boxes and nothing of the method: `task`'s state
 // space and actions, its goal boxes and safe box, `algorithm` and `seed`; every other field
@@ -187,7 +172,7 @@ class ClassicControlDaemonTest : public ::testing::Test {
   // session each, in one daemon); returns each agent's mean real episodes to the criterion
   // (over the runs that met it), in that order.
   std::vector<double> LearnEach(const System& system) {
-    const int seeds = LongMode() ? 10 : 2;
+    const int seeds = ::dynamem::testing::LearningLong() ? 10 : 2;
     const std::vector<v1::Algorithm> algorithms = {v1::ALGORITHM_SARSA, v1::ALGORITHM_DYNA,
                                                    v1::ALGORITHM_PRIORITIZED_SWEEPING};
     std::vector<int> episodes(algorithms.size() * seeds, -1);

@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
-#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -24,27 +23,12 @@
 #include "core/sim/cart_pole.h"
 #include "core/sim/mountain_car.h"
 #include "gtest/gtest.h"
+#include "tests/testing/classic_control.h"
 
 namespace dynamem {
 namespace {
 
-bool LongMode() {
-  const char* value = std::getenv("DYNAMEM_LEARNING_LONG");
-  return value != nullptr && std::string(value) == "1";
-}
-
-struct System {
-  std::string name;
-  const Dynamics* dynamics;
-  const BoxTask* task;
-  double gamma;
-  // The least and the largest possible return.
-  double lowest_return;
-  double highest_return;
-  int max_episodes;
-  // Whether a trial meets the learning criterion.
-  std::function<bool(const TrialRecord&)> criterion;
-};
+using System = testing::ClassicControlSystem;
 
 struct RunResult {
   // Real episodes up to and including the first to meet the criterion; -1: none did.
@@ -68,7 +52,7 @@ RunResult Run(AgentKind kind, const System& system, int seed) {
   RunResult result;
   for (int episode = 1; episode <= system.max_episodes; ++episode) {
     const TrialRecord record = *RunTrial(env, *agent, rng);
-    if (system.criterion(record)) {
+    if (system.criterion(record.steps, record.reached_goal)) {
       result.episodes = episode;
       break;
     }
@@ -80,7 +64,7 @@ RunResult Run(AgentKind kind, const System& system, int seed) {
 // Runs every agent on `system` and returns the mean real episodes to the criterion per agent
 // (over the runs that met it), in the order sarsa, dyna, ps.
 std::vector<double> LearnEach(const System& system) {
-  const int seeds = LongMode() ? 10 : 3;
+  const int seeds = testing::LearningLong() ? 10 : 3;
   const double width = system.highest_return - system.lowest_return;
   std::printf("%s: real episodes to the criterion, Q range\n", system.name.c_str());
   std::vector<double> means;
@@ -114,17 +98,17 @@ TEST(ClassicControlLearningTest, CartPole) {
   const CartPoleDynamics dynamics = *CartPoleDynamics::Create();
   const BoxTask task = *MakeCartPoleTask();
   const int max_steps = task.max_steps();
-  LearnEach({"cart-pole (balance 500 steps)", &dynamics, &task, 0.98, -1.0, 0.0, 1000,
-             [max_steps](const TrialRecord& r) { return r.steps == max_steps; }});
+  LearnEach({"cart-pole (balance 500 steps)", &dynamics, &task, -1.0, 0.0, 1000,
+             [max_steps](int steps, bool goal) { return steps == max_steps; }, 0.98});
 }
 
 TEST(ClassicControlLearningTest, MountainCar) {
   const MountainCarDynamics dynamics;
   const BoxTask task = *MakeMountainCarTask();
   const double gamma = 0.99;
-  const std::vector<double> means = LearnEach(
-      {"mountain car (goal within 200 steps)", &dynamics, &task, gamma, -1.0 / (1 - gamma), 0.0,
-       500, [](const TrialRecord& r) { return r.reached_goal && r.steps <= 200; }});
+  const std::vector<double> means =
+      LearnEach({"mountain car (goal within 200 steps)", &dynamics, &task, -1.0 / (1 - gamma), 0.0,
+                 500, [](int steps, bool goal) { return goal && steps <= 200; }, gamma});
   EXPECT_LE(means[1], 0.5 * means[0]) << "Dyna against SARSA";
   EXPECT_LE(means[2], 0.5 * means[0]) << "PS against SARSA";
 }
