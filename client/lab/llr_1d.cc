@@ -139,12 +139,12 @@ absl::Status Figure36(const LabOutput& out, const Memory& memory, const Dataset&
   return absl::OkStatus();
 }
 
-absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
+// Fig. 3-7's four planted outliers: the sample nearest each location is moved there and given a
+// spike of +/- 1.5 (15 noise standard deviations: faulty data, a measurement error rather than
+// noise; the thesis does not give its values), alternating in sign so that the spikes do not
+// tilt the fit one way. Returns which samples were planted.
+std::vector<bool> PlantOutliers(Dataset& data) {
   constexpr double kSpike = 1.5;
-  // The sample nearest each location is moved there and given a spike of +/- 1.5 (15 noise
-  // standard deviations: faulty data, a measurement error rather than noise; the thesis does not
-  // give its values), alternating in sign so that the spikes do not tilt the fit one way.
-  Dataset data = clean;
   const double locations[] = {0.2, 0.4, 0.6, 0.8};
   std::vector<bool> faulty(data.x.size(), false);
   for (int f = 0; f < 4; ++f) {
@@ -159,6 +159,12 @@ absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
     data.x[nearest] = locations[f];
     data.y[nearest] = ThesisTestFunction(locations[f]) + (f % 2 == 0 ? kSpike : -kSpike);
   }
+  return faulty;
+}
+
+absl::Status Figure37(const LabOutput& out, const Dataset& clean) {
+  Dataset data = clean;
+  const std::vector<bool> faulty = PlantOutliers(data);
   absl::StatusOr<std::unique_ptr<Memory>> memory = MakeMemory(data);
   if (!memory.ok()) return memory.status();
   LlrOptions options;

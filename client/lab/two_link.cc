@@ -38,6 +38,54 @@ constexpr double kNoiseSd = 0.1;       // variance 0.01
 constexpr int kValidationSteps = 100;  // 5 s
 const std::vector<std::string> kStateNames = {"theta1", "theta2", "omega1", "omega2"};
 
+// What DriveArm recorded, one row per transition t: the measured state and the input (x_t,
+// u_t), the measured next state, the noise-free next state, and all three in one row.
+struct ArmRecord {
+  std::vector<std::vector<double>> inputs, outputs, clean, transitions;
+};
+
+// Drives `arm` from hanging at rest for `total` steps of `input`, measuring every state with
+// white noise; `seed` seeds the input and the noise (one generator, in the order of the steps).
+ArmRecord DriveArm(const TwoLinkArm& arm, RandomHeldInput& input, uint64_t seed, int total) {
+  // One measurement per time step: it is the output of transition t - 1 and the input of t.
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, kNoiseSd);
+  const auto measure = [&](const TwoLinkArm::State& x) {
+    std::vector<double> y(4);
+    for (int i = 0; i < 4; ++i) y[i] = x[i] + noise(rng);
+    y[0] = WrapAngle(y[0]);
+    y[1] = WrapAngle(y[1]);
+    return y;
+  };
+  ArmRecord record;
+  TwoLinkArm::State x(-M_PI, 0.0, 0.0, 0.0);
+  std::vector<double> y = measure(x);
+  for (int t = 0; t < total; ++t) {
+    const std::vector<double>& u = input.Next(rng);
+    x = arm.Step(x, TwoLinkArm::Input(u[0], u[1]));
+    std::vector<double> next = measure(x);
+    record.inputs.push_back({y[0], y[1], y[2], y[3], u[0], u[1]});
+    record.outputs.push_back(next);
+    record.clean.push_back({x[0], x[1], x[2], x[3]});
+    std::vector<double> row = record.inputs.back();
+    row.insert(row.end(), next.begin(), next.end());
+    row.insert(row.end(), record.clean.back().begin(), record.clean.back().end());
+    record.transitions.push_back(std::move(row));
+    y = std::move(next);
+  }
+  return record;
+}
+
+// transitions.csv: every transition at full precision, so that model-study on the file
+// reproduces the lab's numbers exactly.
+absl::Status WriteTransitions(const LabOutput& out, const ArmRecord& record) {
+  std::vector<std::string> header = kStateNames;
+  header.insert(header.end(), {"u1", "u2"});
+  for (const std::string& s : kStateNames) header.push_back("next_" + s);
+  for (const std::string& s : kStateNames) header.push_back("true_next_" + s);
+  return out.WriteCsv("transitions.csv", header, record.transitions, 17);
+}
+
 }  // namespace
 
 absl::Status RunLabTwoLink(const std::string& path, absl::Span<const std::string> args) {
@@ -65,42 +113,11 @@ absl::Status RunLabTwoLink(const std::string& path, absl::Span<const std::string
   absl::StatusOr<RandomHeldInput> input = RandomHeldInput::Create(input_options);
   if (!input.ok()) return input.status();
 
-  // One measurement per time step: it is the output of transition t - 1 and the input of t.
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> noise(0.0, kNoiseSd);
-  const auto measure = [&](const TwoLinkArm::State& x) {
-    std::vector<double> y(4);
-    for (int i = 0; i < 4; ++i) y[i] = x[i] + noise(rng);
-    y[0] = WrapAngle(y[0]);
-    y[1] = WrapAngle(y[1]);
-    return y;
-  };
   const int total = samples + kValidationSteps;
-  TwoLinkArm::State x(-M_PI, 0.0, 0.0, 0.0);
-  std::vector<double> y = measure(x);
-  std::vector<std::vector<double>> inputs, outputs, clean;
-  std::vector<std::vector<double>> transitions;
-  for (int t = 0; t < total; ++t) {
-    const std::vector<double>& u = input->Next(rng);
-    x = arm->Step(x, TwoLinkArm::Input(u[0], u[1]));
-    std::vector<double> next = measure(x);
-    inputs.push_back({y[0], y[1], y[2], y[3], u[0], u[1]});
-    outputs.push_back(next);
-    clean.push_back({x[0], x[1], x[2], x[3]});
-    std::vector<double> row = inputs.back();
-    row.insert(row.end(), next.begin(), next.end());
-    row.insert(row.end(), clean.back().begin(), clean.back().end());
-    transitions.push_back(std::move(row));
-    y = std::move(next);
-  }
-  std::vector<std::string> header = kStateNames;
-  header.insert(header.end(), {"u1", "u2"});
-  for (const std::string& s : kStateNames) header.push_back("next_" + s);
-  for (const std::string& s : kStateNames) header.push_back("true_next_" + s);
-  // Full precision: model-study on this file reproduces the lab's numbers exactly.
-  if (absl::Status s = out->WriteCsv("transitions.csv", header, transitions, 17); !s.ok()) {
-    return s;
-  }
+  const ArmRecord record = DriveArm(*arm, *input, seed, total);
+  if (absl::Status s = WriteTransitions(*out, record); !s.ok()) return s;
+  const std::vector<std::vector<double>>& outputs = record.outputs;
+  const std::vector<std::vector<double>>& clean = record.clean;
 
   MemoryStudyOptions options;
   options.memory.input_dim = 6;
@@ -110,7 +127,7 @@ absl::Status RunLabTwoLink(const std::string& path, absl::Span<const std::string
   options.llr.periodic_outputs = {{0, 2 * M_PI, 0}, {1, 2 * M_PI, 1}};
   options.output_periods = {2 * M_PI, 2 * M_PI, 0, 0};
   options.memory_rows = samples;
-  absl::StatusOr<std::vector<RowPrediction>> rows = RunMemoryStudy(inputs, outputs, options);
+  absl::StatusOr<std::vector<RowPrediction>> rows = RunMemoryStudy(record.inputs, outputs, options);
   if (!rows.ok()) return rows.status();
   std::vector<std::string> names;
   for (const std::string& s : kStateNames) names.push_back("next_" + s);
