@@ -554,7 +554,7 @@ int main(int argc, char** argv) {
   if (absl::GetFlag(FLAGS_reflection)) features.push_back("reflection");
   if (*tls != nullptr) features.push_back("tls");
   service->SetServerInfo(std::move(features), start);
-  service->SetReplica(replica);
+  service->set_replica(replica);
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {

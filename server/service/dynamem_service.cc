@@ -751,7 +751,7 @@ ReplicaPlace DynamemService::replica() const {
   return replica_;
 }
 
-void DynamemService::SetReplica(const ReplicaPlace& place) {
+void DynamemService::set_replica(const ReplicaPlace& place) {
   absl::MutexLock lock(&replica_mu_);
   replica_ = place;
 }
@@ -1039,7 +1039,7 @@ grpc::ServerUnaryReactor* DynamemService::SetReplica(grpc::CallbackServerContext
         if (absl::Status s = CheckReplicaPlace(place, "replica.count", "replica.index"); !s.ok()) {
           return s;
         }
-        SetReplica(place);
+        set_replica(place);
         *response = request->replica();
         return absl::OkStatus();
       });

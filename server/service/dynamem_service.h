@@ -66,7 +66,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   // The daemon's place in its fleet of replicas (docs/scaling.md; default: the only one), set
   // by dynamemd's flags and by the SetReplica RPC. `place` must pass CheckReplicaPlace.
   ReplicaPlace replica() const;
-  void SetReplica(const ReplicaPlace& place);
+  void set_replica(const ReplicaPlace& place);
   // Whether this replica serves `method` on the session `name` ("": no one session): OK if it
   // owns the name; for a session it holds but another replica owns (one being moved there), OK
   // for the calls that read, export or delete it and UNAVAILABLE (SESSION_MOVING, with a retry
