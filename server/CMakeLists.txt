@@ -1,4 +1,6 @@
 # dynamemd: the gRPC daemon. Each part adds its own targets.
+# Held to the warnings of core/ (DYNAMEM_STRICT_WARNINGS, as errors).
+add_compile_options(${DYNAMEM_STRICT_WARNINGS})
 add_subdirectory(store)
 add_subdirectory(ops)
 
@@ -11,7 +13,7 @@ add_library(dynamem_server STATIC
   service/tls.cc
   service/dynamem_service.cc
   service/session_stream.cc
-  service/learner.cc
+  service/learning_queue.cc
   service/replica_record.cc
   service/rpc_metrics.cc
   service/daemon_metrics.cc)
