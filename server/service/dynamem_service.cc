@@ -70,14 +70,32 @@ absl::Status CheckRouted(const grpc::CallbackServerContext& context, const std::
                    field);
 }
 
-// CheckRouted, then whether this replica serves `method` on the session `request` names
-// (DynamemService::CheckServed): the checks of the session name a call gives.
+// CheckRouted, then whether this replica serves `method` on the session `request` names, by
+// name or by id (DynamemService::CheckServed): the checks of the session a call gives.
+template <typename Request>
+auto IdRefOf(const Request& request)
+    -> decltype(request.session(), static_cast<const v1::SessionRef*>(nullptr)) {
+  return request.session().ref_case() == v1::SessionRef::kId ? &request.session() : nullptr;
+}
+const v1::SessionRef* IdRefOf(const v1::RestoreSnapshotRequest& request) {
+  return request.has_replace() && request.replace().ref_case() == v1::SessionRef::kId
+             ? &request.replace()
+             : nullptr;
+}
+const v1::SessionRef* IdRefOf(const google::protobuf::Message&) { return nullptr; }
+
 template <typename Request>
 absl::Status CheckRoutedAndServed(DynamemService& service,
                                   const grpc::CallbackServerContext& context, Method method,
                                   const Request& request) {
   const std::string name = SessionNameOf(request);
   if (absl::Status s = CheckRouted(context, name, SessionFieldOf(request)); !s.ok()) return s;
+  if (const v1::SessionRef* id = IdRefOf(request); id != nullptr) {
+    // A session named by id is checked by its name (an unknown id is the handler's NOT_FOUND),
+    // so that a session being moved cannot be changed by naming its id instead.
+    absl::StatusOr<std::shared_ptr<Session>> session = service.manager().Find(FromProto(*id));
+    return session.ok() ? service.CheckServed(method, (*session)->name()) : absl::OkStatus();
+  }
   return service.CheckServed(method, name);
 }
 
@@ -113,10 +131,6 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
                  absl::StatusOr<std::shared_ptr<Session>> session =
                      service->manager().Find(FromProto(request.session()));
                  if (!session.ok()) return session.status();
-                 // A session named by id has its name checked here.
-                 if (absl::Status s = service->CheckServed(method, (*session)->name()); !s.ok()) {
-                   return s;
-                 }
                  return handler(**session);
                });
 }

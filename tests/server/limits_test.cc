@@ -296,7 +296,8 @@ TEST_F(LimitsTest, TheMemoryBudgetRefusesWhatWouldGrowPastIt) {
   grpc::Status refused;
   uint64_t sequence = 0;
   while (refused.ok() && sequence < 100) {
-    refused = IngestBatch("open", ++sequence, PendulumTransitions(1000, 10 + sequence));
+    ++sequence;
+    refused = IngestBatch("open", sequence, PendulumTransitions(1000, 10 + sequence));
   }
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("--memory_budget_bytes"));

@@ -474,6 +474,11 @@ TEST_F(ShardingTest, SetReplicaOutlivesARestartUnderTheSameFlags) {
     absl::StatusOr<v1::Snapshot> moving = client->CreateSnapshot(SessionName(elsewhere), "s");
     EXPECT_EQ(moving.status().code(), absl::StatusCode::kUnavailable) << moving.status();
     EXPECT_EQ(ReasonOf(moving.status()), reason::kSessionMoving);
+    // Named by its id, the session is as much on its way.
+    absl::StatusOr<v1::Session> held = client->GetSession(SessionName(elsewhere));
+    ASSERT_TRUE(held.ok()) << held.status();
+    EXPECT_EQ(ReasonOf(client->CreateSnapshot(SessionId(held->id()), "by-id").status()),
+              reason::kSessionMoving);
     absl::StatusOr<v1::Session> refused =
         client->CreateSession(fresh, testing::PendulumSession(v1::ALGORITHM_SARSA));
     EXPECT_EQ(ReasonOf(refused.status()), reason::kWrongReplica) << refused.status();
