@@ -13,6 +13,7 @@
 #ifndef DYNAMEM_CORE_RL_LEARNED_MODEL_H_
 #define DYNAMEM_CORE_RL_LEARNED_MODEL_H_
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -122,6 +123,14 @@ class LearnedModel final : public Model {
   // alone. Predict and LeadIns in between are exact but scan the memories linearly.
   void DeferIndexing() { transitions_->DeferIndexing(); }
   void IndexDeferred() { transitions_->IndexDeferred(); }
+  // Bulk loading from a log whose older part is gone (the server's compaction): counts
+  // `repeats` observed transitions as repeats and widens the observed reward range to
+  // [reward_min, reward_max], as observing the transitions no longer replayed did. Stores nothing.
+  void RestoreObserved(int64_t repeats, double reward_min, double reward_max) {
+    repeats_ += repeats;
+    reward_min_ = std::min(reward_min_, reward_min);
+    reward_max_ = std::max(reward_max_, reward_max);
+  }
   // accepted = false while fewer than K transitions are stored, when the fit is degenerate, or when
   // an interval exceeds its limit.
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,

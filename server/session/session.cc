@@ -218,26 +218,56 @@ absl::Status Session::ObserveOwn(const Transition& t) {
   return own_model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
 }
 
-absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
+absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log, const LogStart& start) {
   absl::MutexLock lock(&mu_);
-  int64_t count = 0;
-  // Counted here and added to learned_ below, where the analysis sees mu_ held.
-  int64_t observed = 0;
+  int64_t end = start.index;
+  size_t next_repeated = 0;  // into start.repeated
   model_->DeferIndexing();
+  model_->RestoreObserved(start.repeats, start.reward_min, start.reward_max);
   absl::Status read = read_log([&](int64_t index, const Transition& t) -> absl::Status {
-    ++count;
-    if (absl::Status s = model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
-        !s.ok()) {
-      return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
+    mu_.AssertHeld();  // held above (for -Wthread-safety)
+    while (next_repeated < start.repeated.size() && start.repeated[next_repeated] < index) {
+      ++next_repeated;
     }
-    ++observed;
+    if (next_repeated < start.repeated.size() && start.repeated[next_repeated] == index) {
+      // A repeat when it was learned, of a transition that may be gone from the log.
+      model_->RestoreObserved(1, t.reward, t.reward);
+      Track(index, 1, model_->repeats() - 1);
+    } else {
+      const int64_t repeats_before = model_->repeats();
+      if (absl::Status s = model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
+          !s.ok()) {
+        return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
+      }
+      Track(index, 1, repeats_before);
+    }
+    end = index + 1;
     return absl::OkStatus();
   });
-  learned_ += observed;
+  learned_ = end;
   model_->IndexDeferred();
   Estimate();
   if (!read.ok()) return read;
-  return count;
+  return end;
+}
+
+void Session::Track(int64_t first, size_t n, int64_t repeats_before) {
+  if (!tracked_) return;
+  if (model_->transitions().forward_memory().options().capacity == 0) {
+    tracked_ = false;  // every row stays: nothing to track
+    return;
+  }
+  const int64_t repeats = model_->repeats() - repeats_before;
+  if (repeats != 0 && repeats != static_cast<int64_t>(n)) {
+    tracked_ = false;
+    stored_at_.clear();
+    repeated_.clear();
+    return;
+  }
+  for (size_t i = 0; i < n; ++i) {
+    (repeats == 0 ? stored_at_ : repeated_).push_back(first + static_cast<int64_t>(i));
+  }
+  while (stored_at_.size() > model_->size()) stored_at_.pop_front();
 }
 
 absl::Status Session::RestoreAgent(absl::string_view agent_state) {
@@ -473,6 +503,7 @@ void Session::LearnPendingLocked() {
   pending_ = nullptr;
   has_pending_ = false;
   const AgentCounters before = agent_->counters();
+  const int64_t repeats_before = model_->repeats();
   const auto start = std::chrono::steady_clock::now();
   absl::Status s = agent_->Learn(client->episode);
   for (const Transition& t : client->pending_rows) {
@@ -492,6 +523,7 @@ void Session::LearnPendingLocked() {
   step_us_max_ = std::max(step_us_max_, us);
   ++timed_steps_;
   if (!client->pending_rows.empty()) ++steps_;
+  Track(learned_, client->pending_rows.size(), repeats_before);
   Append(client, client->key, client->pending_step, std::exchange(client->pending_rows, {}),
          nullptr);
   Estimate();
@@ -573,12 +605,15 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
                                  absl::string_view client_key, uint64_t sequence,
                                  std::vector<Transition> rows,
                                  std::function<void(absl::Status, uint64_t)> on_durable) {
-  for (const Transition& t : rows) {
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const Transition& t = rows[i];
+    const int64_t repeats_before = model_->repeats();
     absl::Status s = agent_ != nullptr ? agent_->LearnTransition(t.state, t.action, t.reward,
                                                                  t.next_state, t.terminal)
                                        : absl::OkStatus();
     if (s.ok()) s = ObserveOwn(t);
     if (!s.ok()) return s;  // unreachable after Ingest's checks; never half a batch silently
+    Track(learned_ + static_cast<int64_t>(i), 1, repeats_before);
   }
   ingested_ += rows.size();
   Estimate();
@@ -669,6 +704,18 @@ SessionStats Session::Stats() {
   return stats;
 }
 
+std::vector<std::pair<std::vector<double>, std::vector<double>>> Session::MemorySamples() {
+  LearnPending();
+  absl::ReaderMutexLock lock(&mu_);
+  std::vector<std::pair<std::vector<double>, std::vector<double>>> samples;
+  model_->transitions().forward_memory().ForEach(
+      [&](SampleId, absl::Span<const double> input, absl::Span<const double> output) {
+        samples.emplace_back(std::vector<double>(input.begin(), input.end()),
+                             std::vector<double>(output.begin(), output.end()));
+      });
+  return samples;
+}
+
 Session::Numbering Session::ClientNumbering(absl::string_view client_key) {
   LearnPending();
   absl::ReaderMutexLock lock(&mu_);
@@ -694,6 +741,18 @@ absl::StatusOr<Session::Cut> Session::TakeCut(bool for_checkpoint) {
   std::sort(cut.watermarks.begin(), cut.watermarks.end());
   if (agent_ != nullptr) {
     if (absl::Status s = agent_->SaveState(&cut.agent_state); !s.ok()) return s;
+  }
+  if (for_checkpoint && tracked_) {
+    // The memory holds the rows from its oldest sample's on; a repeat before it is counted in
+    // `repeats`, and one after it listed (replayed as a repeat).
+    LogStart trim;
+    trim.index = stored_at_.empty() ? learned_ : stored_at_.front();
+    while (!repeated_.empty() && repeated_.front() < trim.index) repeated_.pop_front();
+    trim.repeated.assign(repeated_.begin(), repeated_.end());
+    trim.repeats = model_->repeats() - static_cast<int64_t>(trim.repeated.size());
+    trim.reward_min = model_->reward_min();
+    trim.reward_max = model_->reward_max();
+    cut.trim = std::move(trim);
   }
   if (for_checkpoint) dirty_ = false;
   return cut;

@@ -32,9 +32,12 @@
 
 #include <atomic>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
@@ -82,12 +85,15 @@ class Session {
   // Rebuilding after a restart or from a snapshot: `read_log` calls its argument with every
   // stored transition in log order (as Store::ReadLog does), and the model stores each one (the
   // agent does not learn from them), streaming: nothing is buffered, and the kd-trees are built
-  // once at the end (LearnedModel::DeferIndexing). Returns the number of transitions read;
-  // DATA_LOSS naming the log index for a transition the model refuses, or read_log's error.
-  // Then RestoreAgent puts back the agent's learned state.
+  // once at the end (LearnedModel::DeferIndexing). A compacted log is read from `start` on, with
+  // what the rows gone left in the model (LogStart), so that the memory, its repeats and its
+  // reward range come out as a replay of the whole log would leave them. Returns the log's end
+  // (the index after the last transition read; start.index when none); DATA_LOSS naming the log
+  // index for a transition the model refuses, or read_log's error. Then RestoreAgent puts back
+  // the agent's learned state.
   using LogReader = std::function<absl::Status(
       const std::function<absl::Status(int64_t index, const Transition&)>&)>;
-  absl::StatusOr<int64_t> Replay(const LogReader& read_log);
+  absl::StatusOr<int64_t> Replay(const LogReader& read_log, const LogStart& start = LogStart());
   absl::Status RestoreAgent(absl::string_view agent_state);
   // The durable watermarks of the session's clients, as the store has them.
   void SetWatermark(absl::string_view client_key, int64_t durable);
@@ -138,6 +144,9 @@ class Session {
   // The lead-in state of `target` under each action, by action index.
   absl::StatusOr<std::vector<LeadInAnswer>> LeadIn(absl::Span<const double> target);
   SessionStats Stats();
+  // What the memory holds, oldest first: each stored transition's [state, action's input] and
+  // [next_state, reward] as its forward memory keeps them (to compare two memories).
+  std::vector<std::pair<std::vector<double>, std::vector<double>>> MemorySamples();
   // The estimated bytes of the session's memory (its samples and their trees) and of its agent's
   // weights, as of its latest learning, and whether its memory is full (at its capacity it
   // grows no more): for the daemon's memory budget, read without the lock.
@@ -173,6 +182,10 @@ class Session {
     int64_t episodes = 0;
     int64_t ingested = 0;
     ClientWatermarks watermarks;
+    // For a checkpoint of a session whose memory has a capacity: the log's start that keeps
+    // every row the memory holds (Store::PutCheckpoint's trim); none when the whole log is
+    // needed (no capacity, or a learning whose repeats could not be told apart).
+    std::optional<LogStart> trim;
   };
   // `for_checkpoint`: the cut goes to the session's checkpoint, which is then no longer due.
   // A snapshot's or an export's cut leaves it due (they copy the agent elsewhere).
@@ -250,6 +263,9 @@ class Session {
   void Estimate() ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // Adds the agent's model updates and discarded answers since `before` to the client's.
   void Count(Client& client, const AgentCounters& before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Compaction's bookkeeping after `n` transitions from log index `first` were learned, the
+  // model having counted `repeats_before` repeats before them (see stored_at_).
+  void Track(int64_t first, size_t n, int64_t repeats_before) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // A real transition not taken by the agent itself goes to the session's own model.
   absl::Status ObserveOwn(const Transition& t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Appends rows under the client's number; the watermark and log size follow the commit.
@@ -292,6 +308,13 @@ class Session {
   uint64_t episodes_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t ingested_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t learned_ ABSL_GUARDED_BY(mu_) = 0;  // transitions learned = appended to the log
+  // Compaction's bookkeeping, for a memory with a capacity: the log index of each transition
+  // the memory holds, oldest first, and the ascending log indices of the transitions that were
+  // exact repeats (not stored), from the log's start on. `tracked_` turns false for good when a
+  // learning of several transitions counted some of them as repeats (which ones is unknown).
+  std::deque<int64_t> stored_at_ ABSL_GUARDED_BY(mu_);
+  std::deque<int64_t> repeated_ ABSL_GUARDED_BY(mu_);
+  bool tracked_ ABSL_GUARDED_BY(mu_) = true;
   double step_us_sum_ ABSL_GUARDED_BY(mu_) = 0;
   double step_us_max_ ABSL_GUARDED_BY(mu_) = 0;
   uint64_t timed_steps_ ABSL_GUARDED_BY(mu_) = 0;

@@ -134,9 +134,11 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Load(const SessionRecor
   absl::StatusOr<CheckpointRecord> checkpoint = store_->GetCheckpoint(record.id);
   if (absl::IsNotFound(checkpoint.status())) checkpoint = CheckpointRecord();
   if (!checkpoint.ok()) return checkpoint.status();
+  absl::StatusOr<LogStart> start = store_->GetLogStart(record.id);
+  if (!start.ok()) return start.status();
   absl::StatusOr<std::unique_ptr<Session>> session = Build(
       record, [&](const auto& fn) { return store_->ReadLog(record.id, 0, fn); },
-      checkpoint->agent_state);
+      checkpoint->agent_state, *start);
   if (!session.ok()) {
     return absl::Status(session.status().code(),
                         absl::StrCat("loading session '", record.name, "' (id ", record.id,
@@ -159,19 +161,19 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
     const SessionRecord& record,
     const std::function<
         absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
-    absl::string_view agent_state) {
+    absl::string_view agent_state, const LogStart& start) {
   // The weights, the memory and its trees are allocated here, all before the session is
   // shared or stored: an allocation that fails leaves nothing behind.
   try {
     absl::StatusOr<std::unique_ptr<Session>> session = Session::Create(record, store_);
     if (!session.ok()) return session.status();
-    absl::StatusOr<int64_t> count = (*session)->Replay(read_log);
-    if (!count.ok()) return count.status();
+    absl::StatusOr<int64_t> end = (*session)->Replay(read_log, start);
+    if (!end.ok()) return end.status();
     if (absl::Status s = (*session)->RestoreAgent(agent_state); !s.ok()) {
       return WithField(absl::DataLossError(absl::StrCat("agent_state is damaged: ", s.message())),
                        "agent_state");
     }
-    (*session)->SetLogSize(*count);
+    (*session)->SetLogSize(*end);
     return session;
   } catch (const std::bad_alloc&) {
     return WithField(WithReason(absl::ResourceExhaustedError(absl::StrCat(
@@ -439,7 +441,14 @@ absl::Status SessionManager::Checkpoint(Session& session) {
   record.steps = cut->steps;
   record.episodes = cut->episodes;
   record.ingested = cut->ingested;
-  if (absl::Status s = store_->PutCheckpoint(session.id(), record);
+  // No compaction while an export reads the log (it would lose the rows it has yet to read).
+  bool exported;
+  {
+    absl::MutexLock lock(&mu_);
+    exported = exports_.contains(session.id());
+  }
+  const LogStart* trim = cut->trim.has_value() && !exported ? &*cut->trim : nullptr;
+  if (absl::Status s = store_->PutCheckpoint(session.id(), record, trim);
       !s.ok() && !absl::IsNotFound(s)) {
     session.set_dirty();  // retried at the next round, even if the agent learns nothing more
     return s;
@@ -618,6 +627,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<SnapshotRecord> snapshot = store_->GetSnapshot(request.snapshot);
   if (!snapshot.ok()) return SnapshotError(snapshot.status());
+  absl::StatusOr<LogStart> start = store_->GetSnapshotLogStart(request.snapshot);
+  if (!start.ok()) return SnapshotError(start.status());
   const auto read_snapshot = [&](const auto& fn) {
     return store_->ReadSnapshotLog(request.snapshot, fn);
   };
@@ -638,7 +649,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       probe.name = request.new_session;
       probe.options = snapshot->options;
       absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(probe, read_snapshot, snapshot->agent_state);
+          Build(probe, read_snapshot, snapshot->agent_state, *start);
       if (absl::IsResourceExhausted(session.status())) return session.status();
       if (!session.ok()) {
         return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
@@ -662,7 +673,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
         absl::MutexLock lock(&mu_);
         quarantined = FindQuarantined(request.replace);
       }
-      if (quarantined.has_value()) return ReplaceQuarantined(*quarantined, request, *snapshot);
+      if (quarantined.has_value()) {
+        return ReplaceQuarantined(*quarantined, request, *snapshot, *start);
+      }
       absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace, "replace");
       if (!old.ok()) return old.status();
       absl::StatusOr<std::shared_ptr<Session>> retried =
@@ -675,7 +688,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       record.created_unix_micros = (*old)->created_unix_micros();
       record.request_id = request.request_id;
       absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(record, read_snapshot, snapshot->agent_state);
+          Build(record, read_snapshot, snapshot->agent_state, *start);
       if (absl::IsResourceExhausted(session.status())) return session.status();
       if (!session.ok()) {
         return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
@@ -708,7 +721,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
     const QuarantinedSession& quarantined, const SnapshotRestore& request,
-    const SnapshotRecord& snapshot) {
+    const SnapshotRecord& snapshot, const LogStart& start) {
   SessionRecord record;
   record.id = quarantined.id;
   record.name = quarantined.name;
@@ -716,7 +729,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
   record.options = snapshot.options;
   absl::StatusOr<std::unique_ptr<Session>> session = Build(
       record, [&](const auto& fn) { return store_->ReadSnapshotLog(request.snapshot, fn); },
-      snapshot.agent_state);
+      snapshot.agent_state, start);
   if (!session.ok()) {
     return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
                                             "' is unusable (session '", record.name,
@@ -747,16 +760,36 @@ absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> SessionManager::Be
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
   if (absl::Status s = store_->Flush(); !s.ok()) return s;
-  std::unique_ptr<ExportCursor> cursor(new ExportCursor(store_, *session));
+  // Pinned, and its start read, between two checkpoints (which hold admin_mu_): no compaction
+  // moves the start from here on.
+  absl::MutexLock admin(&admin_mu_);
+  std::unique_ptr<ExportCursor> cursor(new ExportCursor(this, *session));
+  absl::StatusOr<LogStart> start = store_->GetLogStart((*session)->id());
+  if (!start.ok()) return start.status();
+  cursor->next_ = start->index;
   SessionHeader& header = cursor->header_;
   header.format_version = kExportFormatVersion;
   header.name = (*session)->name();
   header.options = (*session)->options();
-  header.logged_transitions = static_cast<uint64_t>(cut->log_size);
+  // A compacted log exports the rows it holds, numbered from 0 by the import.
+  header.logged_transitions = static_cast<uint64_t>(cut->log_size - start->index);
   header.clients = MarksOf(cut->watermarks);
   cursor->agent_state_ = std::move(cut->agent_state);
   cursor->end_ = cut->log_size;
   return cursor;
+}
+
+SessionManager::ExportCursor::ExportCursor(SessionManager* manager,
+                                           std::shared_ptr<Session> session)
+    : manager_(manager), store_(manager->store_), session_(std::move(session)) {
+  absl::MutexLock lock(&manager_->mu_);
+  ++manager_->exports_[session_->id()];
+}
+
+SessionManager::ExportCursor::~ExportCursor() {
+  absl::MutexLock lock(&manager_->mu_);
+  const auto it = manager_->exports_.find(session_->id());
+  if (--it->second == 0) manager_->exports_.erase(it);
 }
 
 absl::Status SessionManager::ExportCursor::CheckOpen() const {

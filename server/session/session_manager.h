@@ -123,11 +123,15 @@ class SessionManager {
   absl::Status DeleteSnapshot(absl::string_view snapshot);
 
   // An export of a session as of a consistent cut: its header and agent state, then its log up
-  // to the cut, read from the store a batch at a time (at most kChunkTransitions transitions and
-  // about kChunkBytes), so that an export holds one batch of the log, never the whole. Borrows
-  // the manager's store (the manager must outlive it). Not thread-safe: one reader.
+  // to the cut (from its start, for a compacted log), read from the store a batch at a time (at
+  // most kChunkTransitions transitions and about kChunkBytes), so that an export holds one batch
+  // of the log, never the whole; the session's log is not compacted while a cursor is open.
+  // Borrows the manager and its store (the manager must outlive it). Not thread-safe: one reader.
   class ExportCursor {
    public:
+    ~ExportCursor();
+    ExportCursor(const ExportCursor&) = delete;
+    ExportCursor& operator=(const ExportCursor&) = delete;
     // The header without the agent state, which agent_state() holds.
     const SessionHeader& header() const { return header_; }
     const std::string& agent_state() const { return agent_state_; }
@@ -138,14 +142,14 @@ class SessionManager {
 
    private:
     friend class SessionManager;
-    ExportCursor(Store* store, std::shared_ptr<Session> session)
-        : store_(store), session_(std::move(session)) {}
+    ExportCursor(SessionManager* manager, std::shared_ptr<Session> session);
     absl::Status CheckOpen() const;
+    SessionManager* const manager_;
     Store* const store_;
     const std::shared_ptr<Session> session_;
     SessionHeader header_;
     std::string agent_state_;
-    int64_t next_ = 0;  // the log index of the next batch
+    int64_t next_ = 0;  // the log index of the next batch (from the log's start)
     int64_t end_ = 0;   // the cut
   };
   absl::StatusOr<std::unique_ptr<ExportCursor>> BeginExport(const SessionRef& ref);
@@ -169,18 +173,20 @@ class SessionManager {
   // A session from a record, its memory replayed by `read_log` and its agent restored from
   // `agent_state`: the same path for start-up, restore and import.
   // `record` holds the options.
+  // `start`: where the log read starts (Session::Replay).
   absl::StatusOr<std::unique_ptr<Session>> Build(
       const SessionRecord& record,
       const std::function<
           absl::Status(const std::function<absl::Status(int64_t, const Transition&)>&)>& read_log,
-      absl::string_view agent_state);
+      absl::string_view agent_state, const LogStart& start = LogStart());
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
   // RestoreSnapshot's replace of a quarantined session (admin_mu_ held).
   absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(const QuarantinedSession& quarantined,
                                                               const SnapshotRestore& request,
-                                                              const SnapshotRecord& snapshot);
+                                                              const SnapshotRecord& snapshot,
+                                                              const LogStart& start);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
   // session is not `name`: the request_id was used for another call. Checks the request_id's
@@ -227,6 +233,8 @@ class SessionManager {
   absl::flat_hash_map<std::string, int64_t> by_name_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, QuarantinedSession> quarantined_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_set<std::string> reserved_ ABSL_GUARDED_BY(mu_);  // see Reservation
+  // The open ExportCursors of each session, by id: its log is not compacted meanwhile.
+  absl::flat_hash_map<int64_t, int> exports_ ABSL_GUARDED_BY(mu_);
   // Serializes snapshot, restore, import, delete and checkpoints against each other.
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;

@@ -1,8 +1,8 @@
 // The checksum of a stored record other than a log row (row_checksum.h has those): a session,
-// checkpoint, snapshot or watermark row, XXH3-64 over its fields in a fixed order, each integer
-// as 8 bytes little-endian and each string or blob preceded by its length, so that a changed
-// bit, or bytes moved from one field to the next, reads as damaged. Stored as the row's column
-// `checksum` (the 64 bits as a signed SQLite integer). Thread-compatible value type.
+// checkpoint, snapshot, watermark or log start row, XXH3-64 over its fields in a fixed order,
+// each integer as 8 bytes little-endian and each string or blob preceded by its length, so that a
+// changed bit, or bytes moved from one field to the next, reads as damaged. Stored as the row's
+// column `checksum` (the 64 bits as a signed SQLite integer). Thread-compatible value type.
 #ifndef DYNAMEM_SERVER_STORE_RECORD_CHECKSUM_H_
 #define DYNAMEM_SERVER_STORE_RECORD_CHECKSUM_H_
 
@@ -80,6 +80,10 @@ inline int64_t SnapshotChecksum(const SnapshotRecord& s) {
       .Add(s.created_unix_micros)
       .Add(s.request_id)
       .Value();
+}
+// A log start's leaves its owner out, like a watermark's, so that snapshot and restore copy it.
+inline int64_t LogStartChecksum(int64_t start, absl::string_view prelude) {
+  return RecordChecksum().Add(start).Add(prelude).Value();
 }
 inline int64_t WatermarkChecksum(absl::string_view client_id, int64_t seq) {
   return RecordChecksum().Add(client_id).Add(seq).Value();

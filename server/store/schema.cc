@@ -246,6 +246,20 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
     }
     case 2:
       return AddRecordChecksums(connection);
+    case 3:
+      // `prelude` holds the rest of a LogStart (store.cc encodes it).
+      return connection.Exec(
+          "CREATE TABLE log_starts ("
+          "  session INTEGER PRIMARY KEY,"
+          "  start INTEGER NOT NULL,"
+          "  prelude BLOB NOT NULL,"
+          "  checksum INTEGER NOT NULL) STRICT;"
+          "CREATE TABLE snapshot_log_starts ("
+          "  snapshot INTEGER PRIMARY KEY,"
+          "  start INTEGER NOT NULL,"
+          "  prelude BLOB NOT NULL,"
+          "  checksum INTEGER NOT NULL) STRICT;",
+          "adding the log starts");
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

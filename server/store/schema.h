@@ -21,7 +21,9 @@ namespace dynamem::server {
 //   3: a checksum per session, checkpoint, snapshot and watermark row (record_checksum.h),
 //      filled in for the rows of a version-2 file; the table generation, one row counting the
 //      transactions committed (log_marks.h).
-inline constexpr int64_t kSchemaVersion = 3;
+//   4: log_starts and snapshot_log_starts, the start of a compacted log (Store::PutCheckpoint's
+//      trim), one checksummed row per log that has one.
+inline constexpr int64_t kSchemaVersion = 4;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.
 inline constexpr int64_t kApplicationId = 0x64796e6d;

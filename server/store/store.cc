@@ -113,6 +113,10 @@ SessionRecord SessionFromRow(const Statement& row) {
   return r;
 }
 
+std::string SessionName(const SessionRecord& r) {
+  return absl::StrCat("session '", r.name, "' (id ", r.id, ")");
+}
+
 // Only the id and name of a snapshot row (to delete a damaged one or to name it).
 SnapshotRecord IdAndName(const Statement& row) {
   SnapshotRecord r;
@@ -219,7 +223,7 @@ absl::StatusOr<SessionRecord> InsertSession(Connection& connection, absl::BitGen
 absl::Status DeleteSessionContent(Connection& connection, int64_t id) {
   for (const char* sql :
        {"DELETE FROM transitions WHERE session = ?", "DELETE FROM watermarks WHERE session = ?",
-        "DELETE FROM checkpoints WHERE session = ?"}) {
+        "DELETE FROM checkpoints WHERE session = ?", "DELETE FROM log_starts WHERE session = ?"}) {
     absl::Status status = Run(connection, sql, absl::StrCat("deleting the content of session ", id),
                               [&](Statement& s) { s.BindInt64(1, id); });
     if (!status.ok()) return status;
@@ -247,6 +251,14 @@ absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapsh
                "INSERT INTO watermarks (session, client_id, seq, checksum) SELECT ?, client_id, "
                "seq, checksum FROM snapshot_watermarks WHERE snapshot = ?",
                "copying the snapshot's watermarks", [&](Statement& s) {
+                 s.BindInt64(1, session);
+                 s.BindInt64(2, snapshot.id);
+               });
+  if (!status.ok()) return status;
+  status = Run(connection,
+               "INSERT INTO log_starts (session, start, prelude, checksum) SELECT ?, start, "
+               "prelude, checksum FROM snapshot_log_starts WHERE snapshot = ?",
+               "copying the snapshot's log start", [&](Statement& s) {
                  s.BindInt64(1, session);
                  s.BindInt64(2, snapshot.id);
                });
@@ -295,6 +307,103 @@ absl::Status WriteWatermarks(Connection& connection, absl::string_view table,
     if (!status.ok()) return status;
   }
   return absl::OkStatus();
+}
+
+// The fields of a LogStart after its index, as the prelude blob: 8-byte little-endian integers,
+// the repeats, the bits of the two rewards, then each repeated index.
+std::string EncodePrelude(const LogStart& start) {
+  std::vector<int64_t> values = {start.repeats, 0, 0};
+  std::memcpy(&values[1], &start.reward_min, 8);
+  std::memcpy(&values[2], &start.reward_max, 8);
+  values.insert(values.end(), start.repeated.begin(), start.repeated.end());
+  std::string bytes(values.size() * 8, '\0');
+  for (size_t i = 0; i < values.size(); ++i) {
+    for (int b = 0; b < 8; ++b) {
+      bytes[8 * i + b] = static_cast<char>(static_cast<uint64_t>(values[i]) >> (8 * b));
+    }
+  }
+  return bytes;
+}
+
+bool DecodePrelude(absl::string_view bytes, LogStart* start) {
+  if (bytes.size() % 8 != 0 || bytes.size() < 24) return false;
+  std::vector<int64_t> values(bytes.size() / 8);
+  for (size_t i = 0; i < values.size(); ++i) {
+    uint64_t v = 0;
+    for (int b = 0; b < 8; ++b)
+      v |= uint64_t{static_cast<unsigned char>(bytes[8 * i + b])} << (8 * b);
+    values[i] = static_cast<int64_t>(v);
+  }
+  start->repeats = values[0];
+  std::memcpy(&start->reward_min, &values[1], 8);
+  std::memcpy(&start->reward_max, &values[2], 8);
+  start->repeated.assign(values.begin() + 3, values.end());
+  return true;
+}
+
+// The start of the log of `owner` (table log_starts or snapshot_log_starts, keyed by
+// `owner_column`): index 0 and nothing else when it has no row; DATA_LOSS naming `what` when
+// its row fails its checksum.
+absl::StatusOr<LogStart> ReadStart(Connection& connection, absl::string_view table,
+                                   absl::string_view owner_column, int64_t owner,
+                                   absl::string_view what) {
+  absl::StatusOr<sqlite3_stmt*> stmt = connection.Prepare(absl::StrCat(
+      "SELECT start, prelude, checksum FROM ", table, " WHERE ", owner_column, " = ?"));
+  if (!stmt.ok()) return stmt.status();
+  Statement statement(*stmt);
+  statement.BindInt64(1, owner);
+  absl::StatusOr<bool> row = statement.Step("reading a log start");
+  if (!row.ok()) return row.status();
+  LogStart start;
+  if (!*row) return start;
+  start.index = statement.ColumnInt64(0);
+  if (!Matches(statement, 2, LogStartChecksum(start.index, statement.ColumnBytes(1))) ||
+      !DecodePrelude(statement.ColumnBytes(1), &start) || start.index < 0) {
+    return Damaged(absl::StrCat(what, ": its ", table, " row"));
+  }
+  return start;
+}
+
+// Writes (or replaces) the start of the log of `owner` in `table`.
+absl::Status WriteStart(Connection& connection, absl::string_view table,
+                        absl::string_view owner_column, int64_t owner, const LogStart& start) {
+  const std::string prelude = EncodePrelude(start);
+  return Run(connection,
+             absl::StrCat("INSERT OR REPLACE INTO ", table, " (", owner_column,
+                          ", start, prelude, checksum) VALUES (?, ?, ?, ?)"),
+             "writing a log start", [&](Statement& s) {
+               s.BindInt64(1, owner);
+               s.BindInt64(2, start.index);
+               s.BindBlob(3, prelude);
+               s.BindInt64(4, LogStartChecksum(start.index, prelude));
+             });
+}
+
+// Compaction (Store::PutCheckpoint): deletes the rows of `record`'s log before trim.index and
+// records `trim` as the log's start. OUT_OF_RANGE unless trim.index is within [the current
+// start, `covered`]; INVALID_ARGUMENT unless trim.repeated ascends from trim.index on.
+absl::Status TrimLog(Connection& connection, const SessionRecord& record, int64_t covered,
+                     const LogStart& trim) {
+  absl::StatusOr<LogStart> current =
+      ReadStart(connection, "log_starts", "session", record.id, SessionName(record));
+  if (!current.ok()) return current.status();
+  if (trim.index < current->index || trim.index > covered) {
+    return absl::OutOfRangeError(absl::StrCat("log start ", trim.index, " is outside [",
+                                              current->index, ", ", covered, "] for ",
+                                              SessionName(record)));
+  }
+  if (!std::is_sorted(trim.repeated.begin(), trim.repeated.end()) ||
+      (!trim.repeated.empty() && trim.repeated.front() < trim.index)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("the repeated indices of log start ", trim.index, " must ascend from it on"));
+  }
+  absl::Status status = Run(connection, "DELETE FROM transitions WHERE session = ? AND idx < ?",
+                            "compacting the log", [&](Statement& s) {
+                              s.BindInt64(1, record.id);
+                              s.BindInt64(2, trim.index);
+                            });
+  if (!status.ok()) return status;
+  return WriteStart(connection, "log_starts", "session", record.id, trim);
 }
 
 // Binds and inserts one transition with `insert` (owner, idx, then the kLogColumns).
@@ -975,20 +1084,25 @@ absl::Status Store::ReadLog(int64_t session, int64_t first,
                                                 " beyond its recorded size ", record->log_size));
       }
     }
+    absl::StatusOr<LogStart> start =
+        ReadStart(*reader_, "log_starts", "session", session, SessionName(*record));
+    if (!start.ok()) return start.status();
+    const int64_t from = std::max(first, start->index);
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
         absl::StrCat("SELECT ", kLogColumns,
                      " FROM transitions WHERE session = ? AND idx >= ? AND idx < ? ORDER BY idx"));
     if (!stmt.ok()) return stmt.status();
     Statement statement(*stmt);
     statement.BindInt64(1, session);
-    statement.BindInt64(2, first);
+    statement.BindInt64(2, from);
     statement.BindInt64(3, record->log_size);
-    return ReadTransitions(statement, absl::StrCat("session ", session), first, record->log_size,
+    return ReadTransitions(statement, absl::StrCat("session ", session), from, record->log_size,
                            fn);
   });
 }
 
-absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint) {
+absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint,
+                                  const LogStart* trim) {
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
   return WriteTransaction(
@@ -1001,8 +1115,27 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
                                                     " is outside [0, ", record->log_size,
                                                     "], the durable log of session ", session));
         }
+        if (trim != nullptr) {
+          absl::Status s = TrimLog(*reader_, *record, checkpoint.log_size, *trim);
+          if (!s.ok()) return s;
+        }
         return WriteCheckpoint(*reader_, session, checkpoint);
       });
+}
+
+absl::StatusOr<LogStart> Store::GetLogStart(int64_t session) {
+  absl::MutexLock lock(&reader_mu_);
+  absl::StatusOr<LogStart> start;
+  absl::Status status =
+      reader_->Transaction(/*write=*/false, "reading a log start", [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+        absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
+        if (!record.ok()) return record.status();
+        start = ReadStart(*reader_, "log_starts", "session", session, SessionName(*record));
+        return start.status();
+      });
+  if (!status.ok()) return status;
+  return start;
 }
 
 absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
@@ -1101,6 +1234,21 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
             !s.ok()) {
           return s;
         }
+        absl::StatusOr<LogStart> start =
+            ReadStart(*reader_, "log_starts", "session", session, SessionName(*record));
+        if (!start.ok()) return start.status();
+        if (log_size < start->index) {
+          return absl::OutOfRangeError(absl::StrCat("snapshot log_size ", log_size,
+                                                    " is before the start ", start->index,
+                                                    " of the compacted log of session ", session));
+        }
+        if (start->index > 0) {
+          if (absl::Status s =
+                  WriteStart(*reader_, "snapshot_log_starts", "snapshot", snapshot.id, *start);
+              !s.ok()) {
+            return s;
+          }
+        }
         return Run(*reader_,
                    absl::StrCat("INSERT INTO snapshot_transitions (snapshot, ", kLogColumns,
                                 ") SELECT ?, ", kLogColumns,
@@ -1146,6 +1294,10 @@ absl::Status Store::ReadSnapshotLog(
     reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
     absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name);
     if (!snapshot.ok()) return snapshot.status();
+    const std::string owner = absl::StrCat("snapshot \"", name, "\"");
+    absl::StatusOr<LogStart> start =
+        ReadStart(*reader_, "snapshot_log_starts", "snapshot", snapshot->id, owner);
+    if (!start.ok()) return start.status();
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
         absl::StrCat("SELECT ", kLogColumns,
                      " FROM snapshot_transitions WHERE snapshot = ? AND idx < ? ORDER BY idx"));
@@ -1153,9 +1305,24 @@ absl::Status Store::ReadSnapshotLog(
     Statement statement(*stmt);
     statement.BindInt64(1, snapshot->id);
     statement.BindInt64(2, snapshot->log_size);
-    return ReadTransitions(statement, absl::StrCat("snapshot \"", name, "\""), 0,
-                           snapshot->log_size, fn);
+    return ReadTransitions(statement, owner, start->index, snapshot->log_size, fn);
   });
+}
+
+absl::StatusOr<LogStart> Store::GetSnapshotLogStart(absl::string_view name) {
+  absl::MutexLock lock(&reader_mu_);
+  absl::StatusOr<LogStart> start;
+  absl::Status status = reader_->Transaction(
+      /*write=*/false, "reading a snapshot's log start", [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+        absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name);
+        if (!snapshot.ok()) return snapshot.status();
+        start = ReadStart(*reader_, "snapshot_log_starts", "snapshot", snapshot->id,
+                          absl::StrCat("snapshot \"", name, "\""));
+        return start.status();
+      });
+  if (!status.ok()) return status;
+  return start;
 }
 
 absl::Status Store::DeleteWatermarks(int64_t session, const std::vector<std::string>& clients) {
@@ -1185,6 +1352,7 @@ absl::Status Store::DeleteSnapshot(absl::string_view name) {
     if (!snapshot.ok()) return snapshot.status();
     for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
                             "DELETE FROM snapshot_watermarks WHERE snapshot = ?",
+                            "DELETE FROM snapshot_log_starts WHERE snapshot = ?",
                             "DELETE FROM snapshots WHERE id = ?"}) {
       absl::Status status = Run(*reader_, sql, "deleting a snapshot",
                                 [&](Statement& s) { s.BindInt64(1, snapshot->id); });
@@ -1312,11 +1480,12 @@ absl::Status EachRow(Connection& connection, absl::string_view sql, absl::string
   }
 }
 
-// Checks the log of one session or snapshot: every row's checksum, the indices [0, size).
+// Checks the log of one session or snapshot: every row's checksum, the indices [first, size)
+// (first: the log's start).
 absl::Status CheckLog(Connection& connection, absl::string_view table,
                       absl::string_view owner_column, int64_t id, const std::string& owner,
-                      int64_t size, std::vector<Finding>& findings) {
-  int64_t expected = 0;
+                      int64_t first, int64_t size, std::vector<Finding>& findings) {
+  int64_t expected = first;
   Transition t;
   absl::Status status = EachRow(
       connection,
@@ -1324,6 +1493,11 @@ absl::Status CheckLog(Connection& connection, absl::string_view table,
                    " = ? ORDER BY idx"),
       table, id, findings, [&](const Statement& row) {
         const int64_t idx = row.ColumnInt64(0);
+        if (idx < first) {
+          findings.push_back(
+              {std::string(table), owner, idx, absl::StrCat("before the log's start ", first)});
+          return;
+        }
         if (idx != expected) {
           findings.push_back({std::string(table), owner, expected,
                               absl::StrCat("missing (the next index is ", idx, ")")});
@@ -1345,8 +1519,16 @@ absl::Status CheckLog(Connection& connection, absl::string_view table,
   return absl::OkStatus();
 }
 
-std::string SessionName(const SessionRecord& r) {
-  return absl::StrCat("session '", r.name, "' (id ", r.id, ")");
+// The start of a log as Check reads it: a damaged record is a finding (and the log is checked
+// from 0, so that its rows show).
+absl::StatusOr<int64_t> CheckedStart(Connection& connection, absl::string_view table,
+                                     absl::string_view owner_column, int64_t id,
+                                     const std::string& owner, std::vector<Finding>& findings) {
+  absl::StatusOr<LogStart> start = ReadStart(connection, table, owner_column, id, owner);
+  if (start.ok()) return start->index;
+  if (!absl::IsDataLoss(start.status())) return start.status();
+  findings.push_back({std::string(table), owner, -1, "does not match its checksum"});
+  return 0;
 }
 
 }  // namespace
@@ -1380,7 +1562,10 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
       if (absl::Status lost = CheckAcknowledged(r); !lost.ok()) {
         findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message())});
       }
-      s = CheckLog(connection, "transitions", "session", r.id, SessionName(r), r.log_size,
+      absl::StatusOr<int64_t> first =
+          CheckedStart(connection, "log_starts", "session", r.id, SessionName(r), findings);
+      if (!first.ok()) return first.status();
+      s = CheckLog(connection, "transitions", "session", r.id, SessionName(r), *first, r.log_size,
                    findings);
       if (!s.ok()) return s;
     }
@@ -1437,7 +1622,10 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
         findings.push_back({"snapshots", owner, -1, "does not match its checksum"});
         continue;
       }
-      s = CheckLog(connection, "snapshot_transitions", "snapshot", r.id, owner, r.log_size,
+      absl::StatusOr<int64_t> first =
+          CheckedStart(connection, "snapshot_log_starts", "snapshot", r.id, owner, findings);
+      if (!first.ok()) return first.status();
+      s = CheckLog(connection, "snapshot_transitions", "snapshot", r.id, owner, *first, r.log_size,
                    findings);
       if (!s.ok()) return s;
     }
@@ -1498,6 +1686,14 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
               ": its options cannot be trusted; restore a snapshot into it or delete it"));
         }
         const std::string owner = SessionName(*record);
+        absl::StatusOr<LogStart> start =
+            ReadStart(*reader_, "log_starts", "session", session, owner);
+        if (!start.ok()) {
+          return absl::FailedPreconditionError(
+              absl::StrCat(start.status().message(),
+                           ": where its compacted log starts is unknown; restore a snapshot "
+                           "into it or delete it"));
+        }
         int64_t end = record->log_size;  // past the last row held, recorded or acknowledged
         {
           absl::MutexLock marks_lock(&marks_mu_);
@@ -1506,13 +1702,20 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
         }
         int64_t kept = -1;  // the first index not kept, once found
         Transition t;
+        // Rows before the start are none of the log's (a compaction deleted them).
+        absl::Status s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx < ?",
+                             "dropping rows before the log's start", [&](Statement& st) {
+                               st.BindInt64(1, session);
+                               st.BindInt64(2, start->index);
+                             });
+        if (!s.ok()) return s;
         absl::StatusOr<sqlite3_stmt*> scan = reader_->Prepare(absl::StrCat(
             "SELECT ", kLogColumns, " FROM transitions WHERE session = ? ORDER BY idx"));
         if (!scan.ok()) return scan.status();
         {
           Statement statement(*scan);
           statement.BindInt64(1, session);
-          for (int64_t expected = 0;; ++expected) {
+          for (int64_t expected = start->index;; ++expected) {
             absl::StatusOr<bool> row = statement.Step("reading the log to repair it");
             if (!row.ok()) return row.status();
             if (!*row) {
@@ -1527,13 +1730,13 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
             }
           }
         }
-        report.kept_transitions = kept;
+        report.kept_transitions = kept - start->index;
         report.dropped_transitions = end - kept;
-        absl::Status s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx >= ?",
-                             "dropping the damaged log", [&](Statement& st) {
-                               st.BindInt64(1, session);
-                               st.BindInt64(2, kept);
-                             });
+        s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx >= ?",
+                "dropping the damaged log", [&](Statement& st) {
+                  st.BindInt64(1, session);
+                  st.BindInt64(2, kept);
+                });
         if (!s.ok()) return s;
         {
           absl::StatusOr<sqlite3_stmt*> checkpoint = reader_->Prepare(

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <thread>
@@ -89,7 +90,9 @@ struct SessionRecord {
   std::string name;
   std::string options;
   int64_t created_unix_micros = 0;
-  int64_t log_size = 0;  // durable transitions: the log is indices [0, log_size)
+  // Durable transitions: the log is indices [0, log_size), of which a compacted log holds
+  // [its start, log_size) (LogStart).
+  int64_t log_size = 0;
   // The request_id of the call that created (or last restored) the session; empty: none.
   std::string request_id;
   // OK, or (from ListSessions only) DATA_LOSS naming what is wrong with the session's row: the
@@ -109,7 +112,7 @@ std::string ToString(const Finding& finding);
 
 // What Store::RepairSession dropped.
 struct RepairReport {
-  int64_t kept_transitions = 0;     // the log's readable prefix, its new size
+  int64_t kept_transitions = 0;     // the log's readable part from its start, up to its new size
   int64_t dropped_transitions = 0;  // held, recorded or acknowledged past it
   bool dropped_checkpoint = false;  // damaged, or covering dropped rows
   int64_t dropped_watermarks = 0;   // damaged ones; all of them when rows were dropped
@@ -126,6 +129,22 @@ struct CheckpointRecord {
   int64_t steps = 0;
   int64_t episodes = 0;
   int64_t ingested = 0;
+};
+
+// Where a compacted log starts, and what a replay from there needs to rebuild the memory that
+// replaying the whole log would (PutCheckpoint's trim; Session::Replay). A log never compacted
+// starts at 0 with nothing else. A snapshot of a compacted session keeps its log start.
+struct LogStart {
+  int64_t index = 0;  // the first log index held: the rows before it are gone
+  // What the transitions before `index` left in a memory: how many were exact repeats of a
+  // stored one (not stored again), and the least and largest reward among them.
+  int64_t repeats = 0;
+  double reward_min = std::numeric_limits<double>::infinity();
+  double reward_max = -std::numeric_limits<double>::infinity();
+  // Ascending log indices >= index of transitions that were exact repeats when they were
+  // learned: a replay counts them as repeats without storing them, since the transition they
+  // repeated may be among the rows gone.
+  std::vector<int64_t> repeated;
 };
 
 struct SnapshotRecord {
@@ -221,8 +240,9 @@ class Store {
   // Forgets the watermarks of `clients` of the session (client ids that expired), in one
   // transaction; a client without one is skipped. NOT_FOUND for an unknown session.
   absl::Status DeleteWatermarks(int64_t session, const std::vector<std::string>& clients);
-  // Calls fn(index, transition) for the session's durable log from index `first` on (none when
-  // `first` >= log_size), in order, in one read transaction; stops at the first non-OK from fn
+  // Calls fn(index, transition) for the session's durable log from index `first` on (from the
+  // log's start when `first` is before it; none when `first` >= log_size), in order, in one read
+  // transaction; stops at the first non-OK from fn
   // and returns it. NOT_FOUND; INVALID_ARGUMENT on a negative `first`; DATA_LOSS, naming the
   // session and the index, on a row that fails its checksum, a gap in the log, rows past its
   // recorded size, or a recorded size below the acknowledged one (log_marks.h). Every method
@@ -243,8 +263,19 @@ class Store {
   // Checkpoints. PutCheckpoint flushes, then replaces the session's checkpoint; its log_size must
   // be within [0, the durable log size] (OUT_OF_RANGE). NOT_FOUND for an unknown session, and
   // from GetCheckpoint when the session has none.
-  absl::Status PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint);
+  //
+  // Compaction: with `trim`, the same transaction deletes the session's log rows before
+  // trim->index and records `trim` as the log's start (GetLogStart), so that a session whose
+  // memory has a capacity keeps on disk only the rows its memory still holds. trim->index must
+  // be within [the log's current start, checkpoint.log_size] (OUT_OF_RANGE): every row the
+  // checkpoint's agent has not learned from stays, and a crash leaves either the old checkpoint
+  // with the whole log or the new one with its start.
+  absl::Status PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint,
+                             const LogStart* trim = nullptr);
   absl::StatusOr<CheckpointRecord> GetCheckpoint(int64_t session);
+  // The start of the session's log (index 0 and nothing else when it was never compacted).
+  // NOT_FOUND; DATA_LOSS when its record fails its checksum.
+  absl::StatusOr<LogStart> GetLogStart(int64_t session);
 
   // Snapshots. CreateSnapshot flushes, then in one transaction copies the session's log
   // [0, log_size) (OUT_OF_RANGE past the durable log) with the given options, agent bytes and
@@ -259,9 +290,11 @@ class Store {
   // By name; agent_state is left empty (it can be large: GetSnapshot has it).
   absl::StatusOr<std::vector<SnapshotRecord>> ListSnapshots();
   absl::StatusOr<SnapshotRecord> GetSnapshot(absl::string_view name);
-  // As ReadLog, over the snapshot's whole log.
+  // As ReadLog, over the snapshot's whole log (from its start: GetSnapshotLogStart).
   absl::Status ReadSnapshotLog(absl::string_view name,
                                const std::function<absl::Status(int64_t, const Transition&)>& fn);
+  // As GetLogStart, of the snapshot's log.
+  absl::StatusOr<LogStart> GetSnapshotLogStart(absl::string_view name);
   absl::Status DeleteSnapshot(absl::string_view name);
 
   // Restore, each in one transaction. CreateSessionFromSnapshot: a new session `new_name` with

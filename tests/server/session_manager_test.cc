@@ -6,8 +6,10 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -747,6 +749,150 @@ TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
             << " reported (a finding at open or by Check), " << refused << " refused at start, "
             << silent << " silent" << std::endl;
   EXPECT_EQ(silent, 0);
+}
+
+// ---- Compaction ----
+
+// The one integer `sql` selects from the database at `path`, read with SQLite itself.
+int64_t QueryRaw(const std::string& path, const std::string& sql) {
+  sqlite3* db = nullptr;
+  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
+  sqlite3_stmt* stmt = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
+  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
+  const int64_t value = sqlite3_column_int64(stmt, 0);
+  sqlite3_finalize(stmt);
+  sqlite3_close(db);
+  return value;
+}
+
+// 20,000 transitions into a memory of capacity 1000, checkpointed every 2,000: the disk keeps
+// the live window (and what one interval adds), and a restart, a snapshot's restore and the
+// brute-force FIFO (exact repeats not stored again) all hold the same memory. A tenth of the
+// transitions repeat one learned 500 back (in the memory), 990 back (in it when repeated, gone
+// from the memory and the disk soon after) or 1500 back (gone: stored again).
+TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMemory) {
+  constexpr int kCapacity = 1000, kTotal = 20000, kBatch = 500, kInterval = 2000;
+  v1::CreateSessionRequest create;
+  create.set_name("capped");
+  *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
+  create.mutable_options()->mutable_model()->set_capacity(kCapacity);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
+  ASSERT_TRUE(created.ok()) << created.status();
+  std::shared_ptr<Session> session = *created;
+
+  std::vector<Transition> all = FromProto([] {
+    google::protobuf::RepeatedPtrField<v1::Transition> rows;
+    for (v1::Transition& t : PendulumTransitions(kTotal, 11)) *rows.Add() = std::move(t);
+    return rows;
+  }());
+  for (int i = 1600; i < kTotal; ++i) {
+    if (i % 10 == 3) all[i] = all[i - 500];
+    if (i % 10 == 6) all[i] = all[i - 990];
+    if (i % 10 == 9) all[i] = all[i - 1500];
+  }
+  // The brute-force memory: a FIFO of the stored transitions, a transition identical to one it
+  // holds not stored again.
+  std::deque<Transition> fifo;
+  int64_t repeats = 0;
+  const auto same = [](const Transition& a, const Transition& b) {
+    return a.state == b.state && a.action == b.action && a.reward == b.reward &&
+           a.next_state == b.next_state;
+  };
+  for (const Transition& t : all) {
+    if (std::any_of(fifo.begin(), fifo.end(), [&](const Transition& f) { return same(f, t); })) {
+      ++repeats;
+      continue;
+    }
+    fifo.push_back(t);
+    if (fifo.size() > kCapacity) fifo.pop_front();
+  }
+  ASSERT_GT(repeats, 1000);
+
+  const std::string db = dir_ + "/dynamem.db";
+  const std::string rows_held =
+      absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", session->id());
+  int64_t most_held = 0;
+  for (int first = 0; first < kTotal; first += kBatch) {
+    std::vector<Transition> batch(all.begin() + first, all.begin() + first + kBatch);
+    absl::Notification durable;
+    absl::Status committed;
+    ASSERT_TRUE(session
+                    ->Ingest("i:logger", first / kBatch + 1, std::move(batch),
+                             [&](absl::Status s, uint64_t) {
+                               committed = s;
+                               durable.Notify();
+                             })
+                    .ok());
+    durable.WaitForNotification();
+    ASSERT_TRUE(committed.ok()) << committed;
+    if ((first + kBatch) % kInterval == 0) {
+      most_held = std::max(most_held, QueryRaw(db, rows_held));
+      ASSERT_TRUE(manager_->CheckpointAll().ok());
+      // The memory's window: its 1000 transitions and the repeats among them.
+      EXPECT_LE(QueryRaw(db, rows_held), kCapacity * 3 / 2) << "after " << first + kBatch;
+    }
+  }
+  // Before a checkpoint, what one interval added besides.
+  EXPECT_LE(most_held, kCapacity * 3 / 2 + kInterval);
+  const int64_t held = QueryRaw(db, rows_held);
+  EXPECT_GE(held, kCapacity);
+
+  const auto expect_memory = [&](Session& s, absl::string_view what) {
+    SCOPED_TRACE(what);
+    const auto samples = s.MemorySamples();
+    ASSERT_EQ(samples.size(), fifo.size());
+    for (size_t i = 0; i < samples.size(); ++i) {
+      const Transition& t = fifo[i];
+      const std::vector<double> input = {t.state[0], t.state[1], -3.0 + 3.0 * t.action};
+      const std::vector<double> output = {t.next_state[0], t.next_state[1], t.reward};
+      ASSERT_EQ(samples[i].first, input) << "sample " << i;
+      ASSERT_EQ(samples[i].second, output) << "sample " << i;
+    }
+    const SessionStats stats = s.Stats();
+    EXPECT_EQ(stats.repeats, static_cast<uint64_t>(repeats));
+    EXPECT_EQ(stats.logged_transitions, static_cast<uint64_t>(kTotal));
+  };
+  expect_memory(*session, "live");
+  ASSERT_TRUE(manager_->CreateSnapshot({Ref("capped"), "window", ""}).ok());
+
+  session.reset();
+  Close();
+  Open();
+  absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("capped"));
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  expect_memory(**reloaded, "restarted");
+  absl::StatusOr<std::vector<Finding>> findings = store_->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  EXPECT_TRUE(findings->empty()) << ToString(findings->front());
+
+  SnapshotRestore restore;
+  restore.snapshot = "window";
+  restore.target = SnapshotRestore::Target::kNewSession;
+  restore.new_session = "restored";
+  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  expect_memory(**restored, "restored");
+  EXPECT_EQ(QueryRaw(db, absl::StrCat("SELECT count(*) FROM transitions WHERE session = ",
+                                      (*restored)->id())),
+            held);
+
+  // An export holds the rows on disk, numbered from 0.
+  absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
+      manager_->BeginExport(Ref("capped"));
+  ASSERT_TRUE(cursor.ok()) << cursor.status();
+  EXPECT_EQ((*cursor)->header().logged_transitions, static_cast<uint64_t>(held));
+  size_t exported = 0;
+  for (;;) {
+    absl::StatusOr<std::vector<Transition>> batch = (*cursor)->Next();
+    ASSERT_TRUE(batch.ok()) << batch.status();
+    if (batch->empty()) break;
+    for (const Transition& t : *batch) {
+      EXPECT_TRUE(same(t, all[kTotal - held + exported])) << "exported row " << exported;
+      ++exported;
+    }
+  }
+  EXPECT_EQ(exported, static_cast<size_t>(held));
 }
 
 }  // namespace

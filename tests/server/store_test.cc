@@ -864,7 +864,7 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
     ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 5)).ok());
     ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "", 5).ok());
   }
-  {  // back to version 1: without what version 2 added
+  {  // back to version 1: without what versions 2 to 4 added
     RawDb raw(options_.path);
     raw.Exec(
         "DROP INDEX sessions_by_request_id; DROP INDEX snapshots_by_request_id;"
@@ -875,7 +875,8 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
         "ALTER TABLE snapshot_transitions DROP COLUMN checksum;"
         "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
         "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
-        "DROP TABLE generation; PRAGMA user_version = 1");
+        "DROP TABLE generation; DROP TABLE log_starts; DROP TABLE snapshot_log_starts;"
+        "PRAGMA user_version = 1");
   }
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
@@ -1253,13 +1254,13 @@ TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
     ASSERT_TRUE(store->PutCheckpoint(s, checkpoint).ok());
     ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "a", 2, {{"c", 3}}).ok());
   }
-  {  // back to version 2: without what version 3 added
+  {  // back to version 2: without what versions 3 and 4 added
     RawDb raw(options_.path);
     raw.Exec(
         "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
         "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
         "ALTER TABLE snapshot_watermarks DROP COLUMN checksum; DROP TABLE generation;"
-        "PRAGMA user_version = 2");
+        "DROP TABLE log_starts; DROP TABLE snapshot_log_starts; PRAGMA user_version = 2");
   }
   std::filesystem::remove(options_.path + ".marks");
   std::unique_ptr<Store> store = Open();
@@ -1282,6 +1283,115 @@ TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
   // A restore copies the snapshot's watermark rows with their checksums.
   ASSERT_TRUE(store->CreateSessionFromSnapshot("snap", "copy").ok());
   EXPECT_TRUE(store->Check()->empty());
+}
+
+// ---- Compaction ----
+
+// A checkpoint's trim deletes the rows before the new start in the checkpoint's transaction;
+// reads, snapshots, restores and Check follow the start; a trim out of range or on a full disk
+// changes nothing; a damaged start is DATA_LOSS, a finding, and not repaired blindly.
+TEST_F(StoreTest, ACheckpointsTrimKeepsTheLogFromItsStart) {
+  FaultVfs& vfs = FaultVfs::Install();
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const int64_t s = store->CreateSession("capped", "opts")->id;
+  ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 100)).ok());
+  const std::string held = absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", s);
+  const std::string lowest = absl::StrCat("SELECT min(idx) FROM transitions WHERE session = ", s);
+  LogStart trim;
+  trim.index = 60;
+  trim.repeats = 3;
+  trim.reward_min = -2.5;
+  trim.reward_max = 0.0;
+  trim.repeated = {61, 70};
+
+  LogStart beyond = trim;
+  beyond.index = 81;  // past what the checkpoint covers
+  EXPECT_EQ(store->PutCheckpoint(s, {"agent", 80, 0}, &beyond).code(),
+            absl::StatusCode::kOutOfRange);
+  {
+    ScopedDiskFull full(vfs);
+    EXPECT_EQ(store->PutCheckpoint(s, {"agent", 80, 0}, &trim).code(),
+              absl::StatusCode::kResourceExhausted);
+  }
+  EXPECT_EQ(RawDb(options_.path).Int(held), 100);
+  EXPECT_EQ(store->GetLogStart(s)->index, 0);
+
+  ASSERT_TRUE(store->PutCheckpoint(s, {"agent", 80, 0}, &trim).ok());
+  EXPECT_EQ(RawDb(options_.path).Int(held), 40);
+  EXPECT_EQ(RawDb(options_.path).Int(lowest), 60);
+  LogStart earlier = trim;
+  earlier.index = 50;  // before the start: those rows are gone
+  EXPECT_EQ(store->PutCheckpoint(s, {"agent", 80, 0}, &earlier).code(),
+            absl::StatusCode::kOutOfRange);
+  ASSERT_TRUE(AppendNow(*store, s, "c", 2, Rows(100, 10)).ok());
+
+  auto expect_compacted = [&](Store& st) {
+    absl::StatusOr<LogStart> start = st.GetLogStart(s);
+    ASSERT_TRUE(start.ok()) << start.status();
+    EXPECT_EQ(start->index, 60);
+    EXPECT_EQ(start->repeats, 3);
+    EXPECT_EQ(start->reward_min, -2.5);
+    EXPECT_EQ(start->reward_max, 0.0);
+    EXPECT_THAT(start->repeated, ElementsAre(61, 70));
+    EXPECT_EQ(st.GetSession(s)->log_size, 110);
+    absl::StatusOr<std::vector<Transition>> log = ReadAll(st, s, 60);
+    ASSERT_TRUE(log.ok()) << log.status();
+    ExpectSameRows(*log, Rows(60, 50));
+    int64_t first = -1;  // a read from 0 starts at the start
+    ASSERT_TRUE(st.ReadLog(s, 0, [&](int64_t index, const Transition&) {
+                    if (first < 0) first = index;
+                    return absl::OkStatus();
+                  }).ok());
+    EXPECT_EQ(first, 60);
+    absl::StatusOr<std::vector<Finding>> findings = st.Check();
+    ASSERT_TRUE(findings.ok()) << findings.status();
+    EXPECT_TRUE(findings->empty()) << ToString(findings->front());
+  };
+  expect_compacted(*store);
+  store.reset();
+  store = Open();
+  ASSERT_NE(store, nullptr);
+  expect_compacted(*store);
+
+  // A snapshot keeps the start; a restore gives it back.
+  ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "a", 105).ok());
+  EXPECT_EQ(store->GetSnapshotLogStart("snap")->index, 60);
+  std::vector<int64_t> indices;
+  ASSERT_TRUE(store
+                  ->ReadSnapshotLog("snap",
+                                    [&](int64_t index, const Transition&) {
+                                      indices.push_back(index);
+                                      return absl::OkStatus();
+                                    })
+                  .ok());
+  ASSERT_EQ(indices.size(), 45u);
+  EXPECT_EQ(indices.front(), 60);
+  absl::StatusOr<SessionRecord> copy = store->CreateSessionFromSnapshot("snap", "copy");
+  ASSERT_TRUE(copy.ok()) << copy.status();
+  EXPECT_THAT(store->GetLogStart(copy->id)->repeated, ElementsAre(61, 70));
+  ASSERT_TRUE(ReadAll(*store, copy->id, 60).ok());
+  ASSERT_TRUE(store->DeleteSnapshot("snap").ok());
+  EXPECT_EQ(RawDb(options_.path).Int("SELECT count(*) FROM snapshot_log_starts"), 0);
+
+  // A changed start would hide rows or invent a gap: DATA_LOSS, a finding, no blind repair.
+  store.reset();
+  RawDb(options_.path).Exec(absl::StrCat("UPDATE log_starts SET start = 59 WHERE session = ", s));
+  store = Open();
+  ASSERT_NE(store, nullptr);
+  EXPECT_EQ(store->GetLogStart(s).status().code(), absl::StatusCode::kDataLoss);
+  const absl::Status read = ReadAll(*store, s).status();
+  EXPECT_EQ(read.code(), absl::StatusCode::kDataLoss) << read;
+  EXPECT_THAT(read.message(), HasSubstr("log_starts"));
+  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  ASSERT_FALSE(findings->empty());
+  EXPECT_EQ(findings->front().table, "log_starts");
+  EXPECT_EQ(store->RepairSession(s).status().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(store->DeleteSession(s).ok());
+  EXPECT_EQ(
+      RawDb(options_.path).Int(absl::StrCat("SELECT count(*) FROM log_starts WHERE session = ", s)),
+      0);
 }
 
 }  // namespace
