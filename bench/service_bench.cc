@@ -30,8 +30,11 @@
 // 4. Restart with a session of 1e6 transitions: Store::Open + SessionManager::Open (every
 //    session loaded, kd-tree built) + a server answering GetStats, in process; and the real
 //    dynamemd (next to this binary) until it accepts connections; alternated, 3 runs each.
-// 5. A model-only session of capacity 2.5e5 after 1, 2 and 4 times that many transitions: the
-//    rows of its log on disk and its restart (Store::Open + SessionManager::Open), once each.
+// 5. A model-only session of capacity 2.5e5 after 1, 2 and 4 times that many transitions
+//    ingested through the session, checkpointed (which compacts the log) every 5e4 of them and
+//    at shutdown: the rows of its log on disk, the file's size, and its restart (Store::Open +
+//    SessionManager::Open) beside the restart of the live data alone (H = the capacity), once
+//    each.
 //
 // DIR (default: a new folder under $TMPDIR or /tmp, removed at the end) must be on the disk to
 // measure.
@@ -842,15 +845,19 @@ void Restart(const std::string& dir) {
 }
 
 // 5. A session with a capacity: the log rows it keeps on disk and its restart time after one,
-// two and four times its capacity ingested. A bounded restart would keep both flat.
+// two and four times its capacity ingested. A bounded restart keeps both flat: the ratio to the
+// restart of the live data alone (H = the capacity) stays about 1.
 constexpr int64_t kBoundedCapacity = 250000;
+constexpr int64_t kBoundedCheckpointRows = 50000;
 
 void BoundedRestart(const std::string& dir) {
   std::printf(
-      "\n5. Restart of a model-only session of capacity %lld after H transitions ingested "
-      "(Store::Open + SessionManager::Open, page cache warm)\n",
-      static_cast<long long>(kBoundedCapacity));
-  std::printf("  %12s %14s %10s %14s\n", "H", "rows on disk", "restart", "memory");
+      "\n5. Restart of a model-only session of capacity %lld after H transitions ingested, "
+      "checkpointed every %lld (Store::Open + SessionManager::Open, page cache warm)\n",
+      static_cast<long long>(kBoundedCapacity), static_cast<long long>(kBoundedCheckpointRows));
+  std::printf("  %12s %14s %12s %10s %14s %18s\n", "H", "rows on disk", "file MiB", "restart",
+              "memory", "restart / live's");
+  double live_seconds = 0;
   for (const int64_t multiple : {1, 2, 4}) {
     const std::string path = absl::StrCat(dir, "/bounded-", multiple, ".db");
     const int64_t rows = multiple * kBoundedCapacity;
@@ -858,25 +865,28 @@ void BoundedRestart(const std::string& dir) {
       StoreOptions options;
       options.path = path;
       std::unique_ptr<Store> store = *Store::Open(options);
-      int64_t id = 0;
-      {
-        std::unique_ptr<SessionManager> manager = *SessionManager::Open(store.get(), {});
-        v1::CreateSessionRequest request;
-        request.set_name("bounded");
-        *request.mutable_options() = PendulumSession(v1::ALGORITHM_NONE, 0);
-        request.mutable_options()->mutable_model()->set_capacity(kBoundedCapacity);
-        absl::StatusOr<std::shared_ptr<Session>> session = manager->Create(FromProto(request));
-        Check(session.status(), "Create");
-        id = (*session)->id();
-      }
+      std::unique_ptr<SessionManager> manager = *SessionManager::Open(store.get(), {});
+      v1::CreateSessionRequest request;
+      request.set_name("bounded");
+      *request.mutable_options() = PendulumSession(v1::ALGORITHM_NONE, 0);
+      request.mutable_options()->mutable_model()->set_capacity(kBoundedCapacity);
+      absl::StatusOr<std::shared_ptr<Session>> session = manager->Create(FromProto(request));
+      Check(session.status(), "Create");
       for (int64_t first = 0; first < rows; first += 10000) {
         std::vector<Transition> batch;
         for (const v1::Transition& t : PendulumTransitions(10000, 100 + first)) {
           batch.push_back(FromProto(t));
         }
-        store->Append(id, "", 0, std::move(batch), nullptr);
+        Check((*session)->Ingest("i:bench", first / 10000 + 1, std::move(batch),
+                                 [](absl::Status s, uint64_t) { Check(s, "Ingest"); }),
+              "Ingest");
+        // The daemon's checkpoint interval, in transitions of this ingest's rate.
+        if ((first + 10000) % kBoundedCheckpointRows == 0) {
+          Check(manager->CheckpointAll(), "CheckpointAll");
+        }
       }
       Check(store->Flush(), "Flush");
+      Check(manager->CheckpointAll(), "CheckpointAll");  // as dynamemd does at shutdown
     }
     sqlite3* db = nullptr;
     sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr);
@@ -892,9 +902,13 @@ void BoundedRestart(const std::string& dir) {
     absl::StatusOr<std::unique_ptr<SessionManager>> manager = SessionManager::Open(store.get(), {});
     Check(manager.status(), "SessionManager::Open");
     const double seconds = Seconds(start);
+    if (multiple == 1) live_seconds = seconds;
     const uint64_t memory = (*manager)->List().front()->Stats().memory_samples;
-    std::printf("  %12lld %14lld %9.3fs %14llu\n", static_cast<long long>(rows),
-                static_cast<long long>(on_disk), seconds, static_cast<unsigned long long>(memory));
+    std::error_code error;
+    const double mib = static_cast<double>(std::filesystem::file_size(path, error)) / (1 << 20);
+    std::printf("  %12lld %14lld %12.1f %9.3fs %14llu %18.2f\n", static_cast<long long>(rows),
+                static_cast<long long>(on_disk), mib, seconds,
+                static_cast<unsigned long long>(memory), seconds / live_seconds);
   }
 }
 

@@ -245,6 +245,9 @@ absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log, const LogStar
     return absl::OkStatus();
   });
   learned_ = end;
+  // A log holding rows before what the memory holds (not compacted yet): the next checkpoint
+  // compacts it.
+  if (tracked_ && !stored_at_.empty() && stored_at_.front() > start.index) dirty_ = true;
   model_->IndexDeferred();
   Estimate();
   if (!read.ok()) return read;
