@@ -312,12 +312,13 @@ int CheckDatabase(const dynamem::server::StoreOptions& options) {
   return count == 0 ? 0 : 1;
 }
 
-// The background check: Store::Check every `interval` until `stop`, each finding logged.
-std::thread StartBackgroundCheck(dynamem::server::Store* store, absl::Duration interval,
+// The background check every `interval` until `stop`: SessionManager::CheckStore (which
+// quarantines the sessions a finding names), each finding logged.
+std::thread StartBackgroundCheck(dynamem::server::SessionManager* manager, absl::Duration interval,
                                  absl::Notification* stop) {
   return std::thread([=] {
     while (!stop->WaitForNotificationWithTimeout(interval)) {
-      absl::StatusOr<std::vector<dynamem::server::Finding>> findings = store->Check();
+      absl::StatusOr<std::vector<dynamem::server::Finding>> findings = manager->CheckStore();
       if (!findings.ok()) {
         dynamem::ops::Log(dynamem::ops::LogLevel::kError, "check_failed",
                           {{"cause", dynamem::ops::StatusField(findings.status())}});
@@ -588,7 +589,7 @@ int main(int argc, char** argv) {
   std::thread background_check;
   if (check_interval > 0) {
     background_check =
-        StartBackgroundCheck(store->get(), absl::Seconds(check_interval), &stop_check);
+        StartBackgroundCheck(manager->get(), absl::Seconds(check_interval), &stop_check);
   }
   if (replica.count > 1) {
     std::cout << "dynamemd: replica " << replica.index << " of " << replica.count << std::endl;

@@ -67,6 +67,16 @@ void CollectSessions(SessionManager& manager, ops::Exposition& out) {
   out.Family("dynamem_sessions_quarantined", "gauge",
              "Sessions not served because their stored content is damaged (docs/reliability.md).");
   out.Sample("dynamem_sessions_quarantined", {}, static_cast<double>(manager.Quarantined().size()));
+  const SessionManager::CheckCounters checks = manager.check_counters();
+  out.Family("dynamem_checks_total", "counter",
+             "Background checks of the database completed (--check_interval_s).");
+  out.Sample("dynamem_checks_total", {}, static_cast<double>(checks.checks));
+  out.Family("dynamem_check_findings_total", "counter",
+             "Findings of the background checks, summed (each is logged as check_finding).");
+  out.Sample("dynamem_check_findings_total", {}, static_cast<double>(checks.findings));
+  out.Family("dynamem_check_quarantined_total", "counter",
+             "Served sessions the background checks quarantined.");
+  out.Sample("dynamem_check_quarantined_total", {}, static_cast<double>(checks.quarantined));
   out.Family("dynamem_memory_estimated_bytes", "gauge",
              "The estimated bytes of every session's samples, trees and weights together.");
   out.Sample("dynamem_memory_estimated_bytes", {}, static_cast<double>(manager.EstimatedBytes()));

@@ -427,6 +427,61 @@ absl::StatusOr<SessionManager::Repaired> SessionManager::Repair(const SessionRef
   return repaired;
 }
 
+absl::StatusOr<std::vector<Finding>> SessionManager::CheckStore() {
+  // The sessions as they were when the check began: one replaced or repaired meanwhile (a new
+  // Session object under the same id) is not the content the check read.
+  absl::flat_hash_map<int64_t, std::shared_ptr<Session>> checked;
+  for (std::shared_ptr<Session>& session : List()) checked[session->id()] = std::move(session);
+  absl::StatusOr<std::vector<Finding>> findings = store_->Check();
+  if (!findings.ok()) return findings.status();
+  // The first finding of each session names its quarantine.
+  std::map<int64_t, const Finding*> named;
+  for (const Finding& f : *findings) {
+    if (f.session != 0) named.try_emplace(f.session, &f);
+  }
+  uint64_t quarantined = 0;
+  {
+    // Serialized with restores, deletes and checkpoints, which replace or drop sessions.
+    absl::MutexLock admin(&admin_mu_);
+    for (const auto& [id, finding] : named) {
+      std::shared_ptr<Session> session;
+      {
+        absl::MutexLock lock(&mu_);
+        const auto it = by_id_.find(id);
+        const auto before = checked.find(id);
+        // Quarantined already, gone, or not the session the check read.
+        if (it == by_id_.end() || before == checked.end() || before->second != it->second) {
+          continue;
+        }
+        session = it->second;
+      }
+      const QuarantinedSession q{id, session->name(), absl::DataLossError(ToString(*finding))};
+      // Quiet while it closes: no call of it runs on, and every later one answers DATA_LOSS.
+      if (!session->CloseReplacing([] { return absl::OkStatus(); }, QuarantineError(q, "session"))
+               .ok()) {
+        continue;  // closed meanwhile (deleted or replaced)
+      }
+      LogSession(ops::LogLevel::kError, "session_quarantined", *session,
+                 {{"finding", ToString(*finding)}});
+      absl::MutexLock lock(&mu_);
+      by_name_.erase(q.name);
+      by_id_.erase(id);
+      quarantined_[q.name] = q;
+      ++quarantined;
+    }
+  }
+  absl::MutexLock lock(&mu_);
+  ++check_counters_.checks;
+  check_counters_.findings += findings->size();
+  check_counters_.quarantined += quarantined;
+  return findings;
+}
+
+SessionManager::CheckCounters SessionManager::check_counters() const {
+  absl::MutexLock lock(&mu_);
+  return check_counters_;
+}
+
 absl::Status SessionManager::Checkpoint(Session& session) {
   // The cut and its put in one piece: a restore between them would be overwritten by the agent
   // it replaced, and of two checkpoints of a session the later cut must land last.

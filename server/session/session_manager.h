@@ -98,6 +98,19 @@ class SessionManager {
   };
   absl::StatusOr<Repaired> Repair(const SessionRef& ref);
 
+  // The background check: Store::Check, then every served session that a finding names (its
+  // row, log, checkpoint, watermarks or log start) is quarantined as Open quarantines one found
+  // damaged at start: its open streams and its calls answer DATA_LOSS (SESSION_QUARANTINED)
+  // naming the finding, and the store keeps it as it is. Returns the findings; counted in
+  // check_counters(). Findings of the file as a whole or of snapshots quarantine nothing.
+  absl::StatusOr<std::vector<Finding>> CheckStore();
+  struct CheckCounters {
+    uint64_t checks = 0;       // completed CheckStore runs
+    uint64_t findings = 0;     // what they found, summed
+    uint64_t quarantined = 0;  // sessions they quarantined
+  };
+  CheckCounters check_counters() const;
+
   // The estimated bytes of every session together (Session::estimated_bytes).
   uint64_t EstimatedBytes() const;
   uint64_t memory_budget_bytes() const { return options_.memory_budget_bytes; }
@@ -235,6 +248,7 @@ class SessionManager {
   absl::flat_hash_set<std::string> reserved_ ABSL_GUARDED_BY(mu_);  // see Reservation
   // The open ExportCursors of each session, by id: its log is not compacted meanwhile.
   absl::flat_hash_map<int64_t, int> exports_ ABSL_GUARDED_BY(mu_);
+  CheckCounters check_counters_ ABSL_GUARDED_BY(mu_);
   // Serializes snapshot, restore, import, delete and checkpoints against each other.
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;

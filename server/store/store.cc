@@ -1485,6 +1485,7 @@ absl::Status EachRow(Connection& connection, absl::string_view sql, absl::string
 absl::Status CheckLog(Connection& connection, absl::string_view table,
                       absl::string_view owner_column, int64_t id, const std::string& owner,
                       int64_t first, int64_t size, std::vector<Finding>& findings) {
+  const size_t found_before = findings.size();
   int64_t expected = first;
   Transition t;
   absl::Status status = EachRow(
@@ -1516,6 +1517,9 @@ absl::Status CheckLog(Connection& connection, absl::string_view table,
     findings.push_back({std::string(table), owner, expected,
                         absl::StrCat("the log ends here, its recorded size is ", size)});
   }
+  if (std::string(owner_column) == "session") {
+    for (size_t i = found_before; i < findings.size(); ++i) findings[i].session = id;
+  }
   return absl::OkStatus();
 }
 
@@ -1527,7 +1531,8 @@ absl::StatusOr<int64_t> CheckedStart(Connection& connection, absl::string_view t
   absl::StatusOr<LogStart> start = ReadStart(connection, table, owner_column, id, owner);
   if (start.ok()) return start->index;
   if (!absl::IsDataLoss(start.status())) return start.status();
-  findings.push_back({std::string(table), owner, -1, "does not match its checksum"});
+  findings.push_back({std::string(table), owner, -1, "does not match its checksum",
+                      std::string(owner_column) == "session" ? id : 0});
   return 0;
 }
 
@@ -1557,10 +1562,10 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
     for (const SessionRecord& r : sessions) {
       names[r.id] = SessionName(r);
       if (!r.damage.ok()) {
-        findings.push_back({"sessions", SessionName(r), -1, "does not match its checksum"});
+        findings.push_back({"sessions", SessionName(r), -1, "does not match its checksum", r.id});
       }
       if (absl::Status lost = CheckAcknowledged(r); !lost.ok()) {
-        findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message())});
+        findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message()), r.id});
       }
       absl::StatusOr<int64_t> first =
           CheckedStart(connection, "log_starts", "session", r.id, SessionName(r), findings);
@@ -1599,7 +1604,7 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                                            row.ColumnInt64(5),  row.ColumnInt64(6)};
                   if (!Matches(row, 7, CheckpointChecksum(row.ColumnInt64(0), c))) {
                     findings.push_back({"checkpoints", owner_of(row.ColumnInt64(0)), -1,
-                                        "does not match its checksum"});
+                                        "does not match its checksum", row.ColumnInt64(0)});
                   }
                 });
     if (!s.ok()) return s;
@@ -1652,7 +1657,8 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                                                    : absl::StrCat("unknown snapshot id ", id)),
                                 -1,
                                 absl::StrCat("the watermark of client '", row.ColumnString(1),
-                                             "' does not match its checksum")});
+                                             "' does not match its checksum"),
+                                of_sessions ? id : 0});
           });
       if (!s.ok()) return s;
     }

@@ -106,6 +106,7 @@ struct Finding {
   std::string owner;  // the session or snapshot the row belongs to ("session 'a' (id 3)"), if any
   int64_t row = -1;   // the log index, when the row is one of a log's
   std::string what;
+  int64_t session = 0;  // the id of the session the row is of (its log, checkpoint...); 0: none
 };
 // "table, owner, row N: what", for a line of output.
 std::string ToString(const Finding& finding);

@@ -1,15 +1,19 @@
 // The integrity features through the real dynamemd: `dynamemd --check` on a clean and on a
 // damaged database (its exit status and its lines), a damaged session quarantined at start while
-// the others serve, RepairSession, and the export stream's chunk checksums both ways.
+// the others serve, a bit flipped under a running daemon quarantined by its background check,
+// RepairSession, and the export stream's chunk checksums both ways.
 #include <fcntl.h>
 #include <spawn.h>
 #include <sqlite3.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
+#include <cstring>
 #include <string>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -141,6 +145,60 @@ TEST_F(IntegrityDaemonTest, ExportedChunksAreSealedAndADamagedImportIsRefused) {
   EXPECT_EQ(status.error_code(), grpc::StatusCode::DATA_LOSS);
   EXPECT_THAT(status.error_message(), HasSubstr("chunks[0].checksum"));
   EXPECT_EQ(Get("copy", &session).error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+// One bit of a stored state flipped in the database file while the daemon serves: the
+// background check finds the row, quarantines its session (its calls answer DATA_LOSS naming
+// the row) and the other session serves on.
+TEST_F(IntegrityDaemonTest, TheBackgroundCheckQuarantinesASessionDamagedWhileServing) {
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({"--check_interval_s=1"});
+  Create("damaged");
+  Create("sound");
+  constexpr double kMarker = 0.000123456789012345678;  // a state found once in the file
+  std::vector<v1::Transition> rows = testing::PendulumTransitions(50, 3);
+  rows[10].set_state(0, kMarker);
+  {
+    grpc::ClientContext context;
+    auto stream = stub_->Ingest(&context);
+    v1::IngestRequest request;
+    request.mutable_session()->set_name("damaged");
+    request.set_client_id("logger");
+    request.set_sequence(1);
+    for (const v1::Transition& t : rows) *request.add_transitions() = t;
+    ASSERT_TRUE(stream->Write(request));
+    stream->WritesDone();
+    v1::IngestResponse ack;
+    ASSERT_TRUE(stream->Read(&ack));
+    ASSERT_TRUE(stream->Finish().ok());
+  }
+  // The WAL copied into the database file, then the marker's lowest bit flipped there.
+  ExecRaw("PRAGMA wal_checkpoint(FULL)");
+  const std::string file = testing::Slurp(daemon_->db());
+  char marker[8];
+  std::memcpy(marker, &kMarker, 8);
+  const size_t at = file.find(std::string(marker, 8));
+  ASSERT_NE(at, std::string::npos);
+  ASSERT_EQ(file.find(std::string(marker, 8), at + 1), std::string::npos);
+  const int fd = open(daemon_->db().c_str(), O_WRONLY);
+  ASSERT_GE(fd, 0);
+  const char flipped = static_cast<char>(file[at] ^ 1);
+  ASSERT_EQ(pwrite(fd, &flipped, 1, static_cast<off_t>(at)), 1);
+  close(fd);
+
+  const absl::Time deadline = absl::Now() + absl::Seconds(30);
+  while (daemon_->log().find("session_quarantined") == std::string::npos &&
+         absl::Now() < deadline) {
+    absl::SleepFor(absl::Milliseconds(100));
+  }
+  EXPECT_THAT(daemon_->log(), HasSubstr("session_quarantined session=damaged"));
+  v1::Session session;
+  const grpc::Status quarantined = Get("damaged", &session);
+  EXPECT_EQ(quarantined.error_code(), grpc::StatusCode::DATA_LOSS);
+  EXPECT_EQ(Reason(quarantined), reason::kSessionQuarantined);
+  EXPECT_THAT(quarantined.error_message(), HasSubstr("transitions, session 'damaged'"));
+  EXPECT_THAT(quarantined.error_message(), HasSubstr("row 10: does not match its checksum"));
+  EXPECT_TRUE(Get("sound", &session).ok());
 }
 
 }  // namespace
