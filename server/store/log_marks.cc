@@ -19,7 +19,8 @@
 namespace dynamem::server {
 namespace {
 
-constexpr char kFirstLine[] = "dynamem-marks 1";
+constexpr char kFirstLine[] = "dynamem-marks 2";
+constexpr char kVersion1Line[] = "dynamem-marks 1";
 
 std::string MarksPath(const std::string& db_path) { return absl::StrCat(db_path, ".marks"); }
 
@@ -55,7 +56,9 @@ absl::StatusOr<LogMarks> LogMarks::Load(const std::string& db_path) {
     return Damaged(marks.path_, "its checksum does not match");
   }
   std::vector<absl::string_view> lines = absl::StrSplit(body, '\n', absl::SkipEmpty());
-  if (lines.empty() || lines[0] != kFirstLine) return Damaged(marks.path_, "unknown first line");
+  if (lines.empty() || (lines[0] != kFirstLine && lines[0] != kVersion1Line)) {
+    return Damaged(marks.path_, "unknown first line");
+  }
   if (lines.size() < 2 || !absl::ConsumePrefix(&lines[1], "generation ") ||
       !absl::SimpleAtoi(lines[1], &marks.generation_) || marks.generation_ < 0) {
     return Damaged(marks.path_, "line 2");
@@ -63,6 +66,13 @@ absl::StatusOr<LogMarks> LogMarks::Load(const std::string& db_path) {
   for (size_t i = 2; i < lines.size(); ++i) {
     std::vector<absl::string_view> fields = absl::StrSplit(lines[i], ' ');
     int64_t session = 0, size = 0;
+    if (fields.size() == 3 && fields[0] == "checkpoint") {
+      if (!absl::SimpleAtoi(fields[1], &session) || !absl::SimpleAtoi(fields[2], &size)) {
+        return Damaged(marks.path_, absl::StrCat("line ", i + 1));
+      }
+      marks.checkpoints_[session] = size;
+      continue;
+    }
     if (fields.size() != 2 || !absl::SimpleAtoi(fields[0], &session) ||
         !absl::SimpleAtoi(fields[1], &size) || size < 0) {
       return Damaged(marks.path_, absl::StrCat("line ", i + 1));
@@ -70,6 +80,12 @@ absl::StatusOr<LogMarks> LogMarks::Load(const std::string& db_path) {
     marks.sizes_[session] = size;
   }
   return marks;
+}
+
+std::optional<int64_t> LogMarks::GetCheckpoint(int64_t session) const {
+  const auto it = checkpoints_.find(session);
+  if (it == checkpoints_.end()) return std::nullopt;
+  return it->second;
 }
 
 std::optional<int64_t> LogMarks::Get(int64_t session) const {
@@ -81,6 +97,9 @@ std::optional<int64_t> LogMarks::Get(int64_t session) const {
 absl::Status LogMarks::Save() const {
   std::string text = absl::StrCat(kFirstLine, "\ngeneration ", generation_, "\n");
   for (const auto& [session, size] : sizes_) absl::StrAppend(&text, session, " ", size, "\n");
+  for (const auto& [session, checksum] : checkpoints_) {
+    absl::StrAppend(&text, "checkpoint ", session, " ", checksum, "\n");
+  }
   absl::StrAppend(&text, "xxh3 ", Digest(text), "\n");
   const std::string tmp = absl::StrCat(path_, ".tmp");
   const auto fail = [&](absl::string_view what) {

@@ -232,12 +232,12 @@ absl::Status DeleteSessionContent(Connection& connection, int64_t id) {
 }
 
 absl::Status WriteCheckpoint(Connection& connection, int64_t session,
-                             const CheckpointRecord& checkpoint);
+                             const CheckpointRecord& checkpoint, int64_t* checksum);
 
 // Copies the snapshot's log into the (empty) log of `session`, and its agent bytes into the
-// session's checkpoint.
-absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapshot,
-                            int64_t session) {
+// session's checkpoint, whose checksum goes to `*checkpoint_checksum`.
+absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapshot, int64_t session,
+                            int64_t* checkpoint_checksum) {
   absl::Status status =
       Run(connection,
           absl::StrCat("INSERT INTO transitions (session, ", kLogColumns, ") SELECT ?, ",
@@ -266,14 +266,15 @@ absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapsh
   CheckpointRecord checkpoint;
   checkpoint.agent_state = snapshot.agent_state;
   checkpoint.log_size = snapshot.log_size;
-  return WriteCheckpoint(connection, session, checkpoint);
+  return WriteCheckpoint(connection, session, checkpoint, checkpoint_checksum);
 }
 
-// Writes (or replaces) the checkpoint row of `session`.
+// Writes (or replaces) the checkpoint row of `session`; its checksum goes to `*checksum`.
 absl::Status WriteCheckpoint(Connection& connection, int64_t session,
-                             const CheckpointRecord& checkpoint) {
+                             const CheckpointRecord& checkpoint, int64_t* checksum) {
   CheckpointRecord stored = checkpoint;
   if (stored.created_unix_micros == 0) stored.created_unix_micros = NowMicros();
+  *checksum = CheckpointChecksum(session, stored);
   return Run(connection,
              "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
              "created_unix_micros, steps, episodes, ingested, checksum) "
@@ -286,7 +287,7 @@ absl::Status WriteCheckpoint(Connection& connection, int64_t session,
                s.BindInt64(5, stored.steps);
                s.BindInt64(6, stored.episodes);
                s.BindInt64(7, stored.ingested);
-               s.BindInt64(8, CheckpointChecksum(session, stored));
+               s.BindInt64(8, *checksum);
              });
 }
 
@@ -642,7 +643,8 @@ Store::Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
       reader_(std::move(reader)),
       generation_(generation),
       marks_(std::move(marks)),
-      unconfirmed_(marks_.sizes().begin(), marks_.sizes().end()) {
+      unconfirmed_(marks_.sizes().begin(), marks_.sizes().end()),
+      unconfirmed_checkpoints_(marks_.checkpoints().begin(), marks_.checkpoints().end()) {
   writer_thread_ = std::thread(&Store::WriterLoop, this);
 }
 
@@ -885,6 +887,7 @@ std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& gr
 absl::Status Store::WriteTransaction(absl::string_view what, absl::FunctionRef<absl::Status()> body,
                                      const LogSizes* sizes) {
   absl::MutexLock write_lock(&write_mu_);
+  checkpoint_marks_.clear();
   absl::Status status = reader_->Transaction(/*write=*/true, what, [&]() -> absl::Status {
     reader_mu_.AssertHeld();  // the callers hold it (for -Wthread-safety)
     write_mu_.AssertHeld();
@@ -892,7 +895,10 @@ absl::Status Store::WriteTransaction(absl::string_view what, absl::FunctionRef<a
     if (!s.ok()) return s;
     return WriteGeneration(*reader_, generation_ + 1);
   });
-  if (!status.ok()) return status;
+  if (!status.ok()) {
+    checkpoint_marks_.clear();
+    return status;
+  }
   Acknowledge(sizes != nullptr ? *sizes : LogSizes());
   return status;
 }
@@ -904,13 +910,39 @@ void Store::Acknowledge(const LogSizes& sizes) {
   for (const auto& [session, size] : sizes) {
     unconfirmed_.erase(session);
     if (size < 0) {
+      unconfirmed_checkpoints_.erase(session);
       marks_.Erase(session);
     } else {
       marks_.Set(session, size);
     }
   }
+  for (const auto& [session, checksum] : checkpoint_marks_) {
+    unconfirmed_checkpoints_.erase(session);
+    if (checksum.has_value()) {
+      marks_.SetCheckpoint(session, *checksum);
+    } else {
+      marks_.EraseCheckpoint(session);
+    }
+  }
+  checkpoint_marks_.clear();
   // Without the file nothing is checked at the next open; a stale one would raise a false alarm.
   if (!marks_.Save().ok()) std::remove(marks_.path().c_str());
+}
+
+absl::Status Store::CheckCheckpointAcknowledged(const SessionRecord& record,
+                                                std::optional<int64_t> checksum) {
+  absl::MutexLock lock(&marks_mu_);
+  const auto unconfirmed = unconfirmed_checkpoints_.find(record.id);
+  if (unconfirmed == unconfirmed_checkpoints_.end() || unconfirmed->second == checksum) {
+    return absl::OkStatus();
+  }
+  return absl::DataLossError(absl::StrCat(
+      "session '", record.name, "' (id ", record.id, "): ",
+      checksum.has_value() ? "its checkpoint is not the one acknowledged last"
+                           : "it has no checkpoint, one was acknowledged",
+      " (", marks_.path(),
+      "): the database lost the commit that held it (a damaged or missing WAL); repair the "
+      "session to serve it with what is kept"));
 }
 
 absl::Status Store::CheckAcknowledged(const SessionRecord& record) {
@@ -994,7 +1026,14 @@ absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name
           return s;
         }
         sizes = {{record->id, size}};
-        return WriteCheckpoint(*reader_, record->id, checkpoint);
+        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
+        int64_t checksum = 0;
+        if (absl::Status s = WriteCheckpoint(*reader_, record->id, checkpoint, &checksum);
+            !s.ok()) {
+          return s;
+        }
+        checkpoint_marks_.emplace_back(record->id, checksum);
+        return absl::OkStatus();
       },
       &sizes);
   if (!status.ok()) return status;
@@ -1119,7 +1158,13 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
           absl::Status s = TrimLog(*reader_, *record, checkpoint.log_size, *trim);
           if (!s.ok()) return s;
         }
-        return WriteCheckpoint(*reader_, session, checkpoint);
+        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
+        int64_t checksum = 0;
+        if (absl::Status s = WriteCheckpoint(*reader_, session, checkpoint, &checksum); !s.ok()) {
+          return s;
+        }
+        checkpoint_marks_.emplace_back(session, checksum);
+        return absl::OkStatus();
       });
 }
 
@@ -1155,6 +1200,9 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
         absl::StatusOr<bool> row = statement.Step("reading a checkpoint");
         if (!row.ok()) return row.status();
         if (!*row) {
+          if (absl::Status s = CheckCheckpointAcknowledged(*record, std::nullopt); !s.ok()) {
+            return s;
+          }
           return absl::NotFoundError(absl::StrCat("session ", session, " has no checkpoint"));
         }
         checkpoint = {statement.ColumnString(0), statement.ColumnInt64(1),
@@ -1164,7 +1212,7 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
           return Damaged(
               absl::StrCat("session '", record->name, "' (id ", session, "): its checkpoints row"));
         }
-        return absl::OkStatus();
+        return CheckCheckpointAcknowledged(*record, statement.ColumnInt64(6));
       });
   if (!status.ok()) return status;
   return checkpoint;
@@ -1379,7 +1427,13 @@ absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view
             InsertSession(*reader_, ids_, new_name, source->options, source->log_size, request_id);
         if (!session.ok()) return session.status();
         sizes = {{session->id, session->log_size}};
-        return RestoreContent(*reader_, *source, session->id);
+        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
+        int64_t checksum = 0;
+        if (absl::Status s = RestoreContent(*reader_, *source, session->id, &checksum); !s.ok()) {
+          return s;
+        }
+        checkpoint_marks_.emplace_back(session->id, checksum);
+        return absl::OkStatus();
       },
       &sizes);
   if (!status.ok()) return status;
@@ -1403,8 +1457,11 @@ absl::StatusOr<SessionRecord> Store::ReplaceSessionFromSnapshot(absl::string_vie
         if (!record.ok()) return record.status();
         absl::Status replaced = DeleteSessionContent(*reader_, session);
         if (!replaced.ok()) return replaced;
-        replaced = RestoreContent(*reader_, *source, session);
+        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
+        int64_t checksum = 0;
+        replaced = RestoreContent(*reader_, *source, session, &checksum);
         if (!replaced.ok()) return replaced;
+        checkpoint_marks_.emplace_back(session, checksum);
         record->options = source->options;
         record->log_size = source->log_size;
         record->request_id = std::string(request_id);
@@ -1595,6 +1652,7 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                       {"transitions", owner_of(row.ColumnInt64(0)), -1, "rows of no session"});
                 });
     if (!s.ok()) return s;
+    absl::flat_hash_map<int64_t, int64_t> checkpoint_checksums;  // by session
     s = EachRow(connection,
                 "SELECT session, agent_state, log_size, created_unix_micros, steps, episodes, "
                 "ingested, checksum FROM checkpoints",
@@ -1602,12 +1660,21 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
                   const CheckpointRecord c{row.ColumnString(1), row.ColumnInt64(2),
                                            row.ColumnInt64(3),  row.ColumnInt64(4),
                                            row.ColumnInt64(5),  row.ColumnInt64(6)};
+                  checkpoint_checksums[row.ColumnInt64(0)] = row.ColumnInt64(7);
                   if (!Matches(row, 7, CheckpointChecksum(row.ColumnInt64(0), c))) {
                     findings.push_back({"checkpoints", owner_of(row.ColumnInt64(0)), -1,
                                         "does not match its checksum", row.ColumnInt64(0)});
                   }
                 });
     if (!s.ok()) return s;
+    for (const SessionRecord& r : sessions) {
+      const auto it = checkpoint_checksums.find(r.id);
+      if (absl::Status lost = CheckCheckpointAcknowledged(
+              r, it == checkpoint_checksums.end() ? std::nullopt : std::optional(it->second));
+          !lost.ok()) {
+        findings.push_back({"checkpoints", SessionName(r), -1, std::string(lost.message()), r.id});
+      }
+    }
     std::vector<std::pair<SnapshotRecord, bool>> snapshots;  // with whether the row is sound
     s = EachRow(connection, absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots"),
                 "snapshots", std::nullopt, findings, [&](const Statement& row) {
@@ -1793,6 +1860,10 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
           if (!s.ok()) return s;
         }
         report.dropped_watermarks = static_cast<int64_t>(watermarks.size());
+        // The checkpoint kept (if any) is the session's from now on, even one older than the
+        // checkpoint acknowledged last.
+        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
+        checkpoint_marks_.emplace_back(session, std::nullopt);
         record->log_size = kept;
         sizes = {{session, kept}};
         return Run(*reader_, "UPDATE sessions SET log_size = ?, checksum = ? WHERE id = ?",

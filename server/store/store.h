@@ -20,6 +20,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <thread>
 #include <utility>
@@ -263,7 +264,9 @@ class Store {
 
   // Checkpoints. PutCheckpoint flushes, then replaces the session's checkpoint; its log_size must
   // be within [0, the durable log size] (OUT_OF_RANGE). NOT_FOUND for an unknown session, and
-  // from GetCheckpoint when the session has none.
+  // from GetCheckpoint when the session has none. The checksum of each checkpoint committed is
+  // kept in the marks (log_marks.h): GetCheckpoint (and Check) give DATA_LOSS for a checkpoint
+  // that is not the one acknowledged last, until a new one is put or RepairSession accepts it.
   //
   // Compaction: with `trim`, the same transaction deletes the session's log rows before
   // trim->index and records `trim` as the log's start (GetLogStart), so that a session whose
@@ -359,6 +362,10 @@ class Store {
   void Acknowledge(const LogSizes& sizes) ABSL_EXCLUSIVE_LOCKS_REQUIRED(write_mu_);
   // DATA_LOSS when `record`'s log is shorter than the size last acknowledged for it.
   absl::Status CheckAcknowledged(const SessionRecord& record);
+  // DATA_LOSS when the checksum of `record`'s checkpoint (none: no checkpoint) is not the one
+  // acknowledged last for it, as the marks read at open have it (the commit was lost).
+  absl::Status CheckCheckpointAcknowledged(const SessionRecord& record,
+                                           std::optional<int64_t> checksum);
 
   const std::unique_ptr<FileLock> lock_;
   const StoreOptions options_;
@@ -388,12 +395,18 @@ class Store {
   // polling SQLite's busy handler (busy_timeout remains for other processes).
   absl::Mutex write_mu_ ABSL_ACQUIRED_BEFORE(marks_mu_);
   int64_t generation_ ABSL_GUARDED_BY(write_mu_);  // the database's (schema.h)
+  // The checkpoints the open write transaction writes (a checksum) or accepts as they are
+  // (none), for Acknowledge to record in the marks.
+  std::vector<std::pair<int64_t, std::optional<int64_t>>> checkpoint_marks_
+      ABSL_GUARDED_BY(write_mu_);
   absl::Mutex marks_mu_;
   LogMarks marks_ ABSL_GUARDED_BY(marks_mu_);
   // The acknowledged log sizes read at open of the sessions no commit has changed since: what
   // CheckAcknowledged holds a log to. The live marks are not, since a read transaction may
   // predate a commit they already count.
   absl::flat_hash_map<int64_t, int64_t> unconfirmed_ ABSL_GUARDED_BY(marks_mu_);
+  // Likewise the checkpoint checksums read at open (LogMarks::GetCheckpoint).
+  absl::flat_hash_map<int64_t, int64_t> unconfirmed_checkpoints_ ABSL_GUARDED_BY(marks_mu_);
 };
 
 }  // namespace dynamem::server

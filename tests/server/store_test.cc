@@ -1394,5 +1394,51 @@ TEST_F(StoreTest, ACheckpointsTrimKeepsTheLogFromItsStart) {
       0);
 }
 
+// The commit that held the last checkpoint lost (the database file as of the one before, the
+// marks as of it): the older checkpoint is DATA_LOSS and a finding, not the session's silently,
+// until a repair accepts it.
+TEST_F(StoreTest, ALostCheckpointCommitIsDataLossUntilARepairAcceptsTheOneKept) {
+  int64_t s = 0;
+  const std::string saved = dir_ + "/saved.db";
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    s = store->CreateSession("a", "")->id;
+    ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 10)).ok());
+    ASSERT_TRUE(store->PutCheckpoint(s, {"older", 5, 0}).ok());
+  }
+  std::filesystem::copy_file(options_.path, saved);  // closed: the WAL is in the file
+  {
+    std::unique_ptr<Store> store = Open();
+    ASSERT_NE(store, nullptr);
+    ASSERT_TRUE(store->PutCheckpoint(s, {"newer", 10, 0}).ok());
+  }
+  std::filesystem::copy_file(saved, options_.path,
+                             std::filesystem::copy_options::overwrite_existing);
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  EXPECT_FALSE(store->open_findings().empty());  // the generation is behind the marks
+  const absl::Status lost = store->GetCheckpoint(s).status();
+  EXPECT_EQ(lost.code(), absl::StatusCode::kDataLoss) << lost;
+  EXPECT_THAT(lost.message(), HasSubstr("not the one acknowledged last"));
+  ASSERT_TRUE(ReadAll(*store, s).ok());  // the log itself is whole
+  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  ASSERT_EQ(findings->size(), 1u);
+  EXPECT_EQ(findings->front().table, "checkpoints");
+  EXPECT_EQ(findings->front().session, s);
+
+  absl::StatusOr<RepairReport> report = store->RepairSession(s);
+  ASSERT_TRUE(report.ok()) << report.status();
+  EXPECT_EQ(report->kept_transitions, 10);
+  EXPECT_FALSE(report->dropped_checkpoint);
+  EXPECT_EQ(store->GetCheckpoint(s)->agent_state, "older");
+  store.reset();
+  store = Open();
+  ASSERT_NE(store, nullptr);
+  EXPECT_TRUE(store->open_findings().empty());
+  EXPECT_EQ(store->GetCheckpoint(s)->agent_state, "older");
+}
+
 }  // namespace
 }  // namespace dynamem::server
