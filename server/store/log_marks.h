@@ -5,7 +5,8 @@
 // generation table) live in the WAL with the rows: a damaged WAL frame drops every commit after
 // it, rows and sizes together, and the shorter log reads as whole. The marks outlive that, so a
 // log shorter than what was acknowledged, a checkpoint older than the one acknowledged, or a
-// database behind its generation, is found at open instead of served.
+// database behind its generation, is found at open instead of served (a checkpoint is compared
+// only when the generation shows commits lost: marks written late lag the database).
 //
 // The file: a line "dynamem-marks 2", a line "generation N", a line "SESSION SIZE" per session,
 // a line "checkpoint SESSION CHECKSUM" per session with a checkpoint mark, and a line

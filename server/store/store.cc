@@ -644,7 +644,10 @@ Store::Store(const StoreOptions& options, std::unique_ptr<FileLock> lock,
       generation_(generation),
       marks_(std::move(marks)),
       unconfirmed_(marks_.sizes().begin(), marks_.sizes().end()),
-      unconfirmed_checkpoints_(marks_.checkpoints().begin(), marks_.checkpoints().end()) {
+      unconfirmed_checkpoints_(generation < marks_.generation()
+                                   ? absl::flat_hash_map<int64_t, int64_t>(
+                                         marks_.checkpoints().begin(), marks_.checkpoints().end())
+                                   : absl::flat_hash_map<int64_t, int64_t>()) {
   writer_thread_ = std::thread(&Store::WriterLoop, this);
 }
 

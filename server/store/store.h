@@ -405,7 +405,9 @@ class Store {
   // CheckAcknowledged holds a log to. The live marks are not, since a read transaction may
   // predate a commit they already count.
   absl::flat_hash_map<int64_t, int64_t> unconfirmed_ ABSL_GUARDED_BY(marks_mu_);
-  // Likewise the checkpoint checksums read at open (LogMarks::GetCheckpoint).
+  // Likewise the checkpoint checksums read at open (LogMarks::GetCheckpoint), of a database
+  // behind the marks' generation only (it lost commits): otherwise a mark that differs is behind
+  // the database (the process died between a commit and the marks' rewrite), not ahead of it.
   absl::flat_hash_map<int64_t, int64_t> unconfirmed_checkpoints_ ABSL_GUARDED_BY(marks_mu_);
 };
 
