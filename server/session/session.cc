@@ -584,8 +584,11 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
   Estimate();
   client->last = sequence;
   const uint64_t n = rows.size();
-  Append(client, client_key, sequence, std::move(rows),
-         [on_durable, n](absl::Status s) { on_durable(std::move(s), s.ok() ? n : 0); });
+  Append(client, client_key, sequence, std::move(rows), [on_durable, n](absl::Status s) {
+    // Counted before s moves: the order of a call's arguments is the compiler's.
+    const uint64_t stored = s.ok() ? n : 0;
+    on_durable(std::move(s), stored);
+  });
   return absl::OkStatus();
 }
 
