@@ -572,7 +572,8 @@ Served ReadEverything(const std::string& path, const std::map<std::string, int64
   for (const QuarantinedSession& q : (*manager)->Quarantined()) quarantined.insert(q.id);
   for (const auto& [name, id] : ids) {
     std::string bytes;
-    const absl::Status exported = [&]() -> absl::Status {
+    // C++17 lambdas capture no structured binding (clang refuses it): name by an init-capture.
+    const absl::Status exported = [&, &name = name]() -> absl::Status {
       absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
           (*manager)->BeginExport(Ref(name));
       if (!cursor.ok()) return cursor.status();
