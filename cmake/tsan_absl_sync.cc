@@ -12,6 +12,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 
 #include "absl/base/options.h"
@@ -104,14 +105,28 @@ bool TryLocking(void* mu, unsigned flags, Fn real) {
   return locked;
 }
 
+// Whether `code` lies in one of gRPC's libraries (libgrpc, libgrpc++, libgpr).
+bool InGrpc(void* code) {
+  Dl_info info;
+  if (dladdr(code, &info) == 0 || info.dli_fname == nullptr) return false;
+  const char* slash = std::strrchr(info.dli_fname, '/');
+  const char* file = slash == nullptr ? info.dli_fname : slash + 1;
+  return std::strncmp(file, "libgrpc", 7) == 0 || std::strncmp(file, "libgpr.", 7) == 0;
+}
+
 }  // namespace
 
 namespace absl {
 ABSL_NAMESPACE_BEGIN
 
+// TSan takes a mutex's destruction for a write, to catch a destruction that races with a last
+// Unlock. gRPC destroys its mutexes once a reference count kept in its own, uninstrumented code
+// drops to zero, which orders that Unlock before the destruction where TSan cannot see it: for a
+// caller in gRPC's libraries the destruction is not announced (the mutex's state goes with its
+// memory, when that is freed).
 Mutex::~Mutex() {
   static const auto real = Real<void (*)(Mutex*)>("_ZN", "5MutexD1Ev");
-  __tsan_mutex_destroy(this, 0);
+  if (!InGrpc(__builtin_return_address(0))) __tsan_mutex_destroy(this, 0);
   real(this);
 }
 
