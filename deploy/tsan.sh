@@ -11,9 +11,12 @@ command -v clang++ >/dev/null || bash deploy/install-deps.sh
 targets=(dynamemd dynamem convert_test store_test session_manager_test auth_rules_test service_test
   service_storm_test auth_test api_contract_test client_library_test crash_loop_test)
 # -O1 with line tables: symbolized reports at a fraction of -O2 -g's compile time.
+# ccache, when there is one, makes a rerun rebuild only what changed.
+launcher=()
+if command -v ccache >/dev/null; then launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache); fi
 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -gline-tables-only" -DDYNAMEM_TSAN=ON \
-  -DDYNAMEM_BUILD_BENCHMARKS=OFF >/dev/null
+  -DDYNAMEM_BUILD_BENCHMARKS=OFF "${launcher[@]}" >/dev/null
 cmake --build build-tsan -j"$(nproc)" --target "${targets[@]}"
 reports="${PWD}/build-tsan/tsan-reports"
 rm -rf "${reports}"
@@ -22,9 +25,13 @@ TSAN_OPTIONS="log_path=${reports}/report second_deadlock_stack=1"
 # A suppression (a verified false positive in a library, with its reason) goes there.
 if [ -f deploy/tsan.supp ]; then TSAN_OPTIONS+=" suppressions=${PWD}/deploy/tsan.supp"; fi
 export TSAN_OPTIONS
-# The targets above only: not the core tests (not built here), not the Python client's (Debian's
-# python3 is not instrumented), not buf's checks nor the install test.
-excluded='_NOT_BUILT$|^python_|^proto_|^install_test$'
+# The crash loop kills and restarts the daemon DYNAMEM_CRASH_CYCLES times (50 in the Release
+# pass); each cycle checks the same, and under TSan's slowdown 50 would not fit the test's bound.
+export DYNAMEM_CRASH_CYCLES="${DYNAMEM_CRASH_CYCLES:-6}"
+# The targets above only: not the core tests (not built here), not the Python tests (Debian's
+# python3 is not instrumented), not buf's checks, the install test nor the sharding test (HAProxy
+# in front of several daemons, not built here).
+excluded='_NOT_BUILT$|^python_|^proto_|^install_test$|^ops$|^sharding_e2e$'
 status=0
 ctest --test-dir build-tsan --output-on-failure -j"$(nproc)" --timeout 900 -E "${excluded}" ||
   status=$?
