@@ -158,6 +158,13 @@ void SetAlgorithm(v1::SessionOptions* o, v1::Algorithm algorithm) {
   o->mutable_agent()->clear_rule();
 }
 
+// Dimension i of the options' state, added (unbounded, unnamed) when an earlier mutation of the
+// same request cleared it.
+v1::StateDimension* Dimension(v1::SessionOptions* o, int i) {
+  while (o->state_size() <= i) o->add_state();
+  return o->mutable_state(i);
+}
+
 std::vector<OptionMutation> OptionMutations() {
   using O = v1::SessionOptions;
   std::vector<OptionMutation> m = {
@@ -170,16 +177,16 @@ std::vector<OptionMutation> OptionMutations() {
          }
        },
        "options.state"},
-      {[](Rng& r, O* o) { o->mutable_state(1)->set_lower(NonFinite(r)); }, "options.state[1]"},
-      {[](Rng&, O* o) { o->mutable_state(0)->set_upper(o->state(0).lower()); }, "options.state[0]"},
+      {[](Rng& r, O* o) { Dimension(o, 1)->set_lower(NonFinite(r)); }, "options.state[1]"},
+      {[](Rng&, O* o) { Dimension(o, 0)->set_upper(o->state(0).lower()); }, "options.state[0]"},
       {[](Rng&, O* o) {
-         o->mutable_state(1)->set_lower(-1e308);
-         o->mutable_state(1)->set_upper(1e308);
+         Dimension(o, 1)->set_lower(-1e308);
+         Dimension(o, 1)->set_upper(1e308);
        },
        "options.state[1]"},
       {[](Rng&, O* o) {
-         o->mutable_state(0)->set_name("x");
-         o->mutable_state(1)->set_name("x");
+         Dimension(o, 0)->set_name("x");
+         Dimension(o, 1)->set_name("x");
        },
        "options.state[1].name"},
       {[](Rng&, O* o) { o->clear_actions(); }, "options.actions"},
