@@ -20,7 +20,8 @@ if [ "${DYNAMEM_SKIP_SANITIZE:-0}" != 1 ]; then
 fi
 # DYNAMEM_TSAN=1: then Debian's clang, -Wthread-safety as errors (the ABSL_GUARDED_BY
 # annotations) and ThreadSanitizer over the server's and the clients' tests (deploy/tsan.sh). Not
-# run by default: its reports where gRPC hands a message between threads are not resolved yet.
+# run by default: it still reports a reactor's state handed from one of its callbacks to the next
+# when gRPC runs them on different threads (the ordering is inside uninstrumented libgrpc).
 if [ "${DYNAMEM_TSAN:-0}" = 1 ]; then
   bash deploy/tsan.sh
 fi
