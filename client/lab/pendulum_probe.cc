@@ -105,14 +105,14 @@ class ProbeModel final : public Model {
   const Tallies& tallies() const { return tallies_; }
 
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
-                       absl::Span<const double> next_state, bool terminal) override {
+                       absl::Span<const double> next_state, Termination termination) override {
     ++step_;
     last_state_ = {state[0], state[1]};
     last_next_state_ = {next_state[0], next_state[1]};
     queued_at_[last_state_] = step_;
     visited_[grid_.CellOf(state[0], state[1])] = true;
     visited_[grid_.CellOf(next_state[0], next_state[1])] = true;
-    return inner_->Observe(state, action, reward, next_state, terminal);
+    return inner_->Observe(state, action, reward, next_state, termination);
   }
 
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
@@ -226,8 +226,8 @@ class ExactLeadInModel final : public Model {
       : llr_(std::move(llr)), exact_(std::move(exact)), where_llr_(where_llr) {}
 
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
-                       absl::Span<const double> next_state, bool terminal) override {
-    return llr_->Observe(state, action, reward, next_state, terminal);
+                       absl::Span<const double> next_state, Termination termination) override {
+    return llr_->Observe(state, action, reward, next_state, termination);
   }
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
                                       absl::Span<double> next_state) const override {

@@ -172,6 +172,19 @@ double ChargeKnownReward(const KnownReward& reward, const StateSpace& space,
   return -cost;
 }
 
+std::optional<double> DeclaredEndingReward(const KnownReward& reward, Ending ending) {
+  if (reward.kind == RewardKind::kLearned) return std::nullopt;
+  switch (ending) {
+    case Ending::kGoal:
+      return reward.goal;
+    case Ending::kFailure:
+      return reward.failure;
+    case Ending::kUnsaid:
+      break;
+  }
+  return std::nullopt;
+}
+
 double BoxTask::Reward(absl::Span<const double> state, int action,
                        absl::Span<const double> next_state) const {
   if (options_.reward.kind == RewardKind::kLearned) return 0.0;

@@ -65,6 +65,10 @@ double ChargeKnownReward(const KnownReward& reward, const StateSpace& space,
                          absl::Span<const double> u, absl::Span<const double> next_state,
                          bool in_goal, bool failure);
 
+// `reward`'s goal reward for Ending::kGoal, its failure reward for kFailure, when declared (what
+// BoxTask and RemoteTask give as Task::EndingReward); nullopt otherwise and for kLearned.
+std::optional<double> DeclaredEndingReward(const KnownReward& reward, Ending ending);
+
 struct BoxTaskOptions {
   StateSpace space;  // required (StateSpace::Validate)
   // The discrete actions, one input vector each: required, >= 1, all of one length >= 1, finite.
@@ -94,6 +98,9 @@ class BoxTask final : public Task {
                 absl::Span<const double> next_state) const override;
   // In a goal box or outside the safe box.
   bool IsTerminal(absl::Span<const double> state) const override;
+  std::optional<double> EndingReward(Ending ending) const override {
+    return DeclaredEndingReward(options_.reward, ending);
+  }
   bool InGoal(absl::Span<const double> state) const;
   bool IsFailure(absl::Span<const double> state) const;
   // True unless the reward is RewardKind::kLearned: a model of this task should use Reward

@@ -24,7 +24,7 @@ absl::Status ExactModel::CheckAction(int action) const {
 }
 
 absl::Status ExactModel::Observe(absl::Span<const double> state, int action, double reward,
-                                 absl::Span<const double> next_state, bool terminal) {
+                                 absl::Span<const double> next_state, Termination termination) {
   if (absl::Status s = CheckFiniteVector(state, task_->state_dim(), "ExactModel::Observe state");
       !s.ok()) {
     return s;

@@ -27,7 +27,7 @@ class ExactModel final : public Model {
 
   // Checks the arguments; nothing to learn.
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
-                       absl::Span<const double> next_state, bool terminal) override;
+                       absl::Span<const double> next_state, Termination termination) override;
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
                                       absl::Span<double> next_state) const override;
   // UNIMPLEMENTED when the dynamics has no StepBackward.

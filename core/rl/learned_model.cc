@@ -48,6 +48,11 @@ absl::StatusOr<std::unique_ptr<LearnedModel>> LearnedModel::Create(
                                                      options.interval_limit[i]));
     }
   }
+  if (!(options.termination_interval_limit >= 0.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("LearnedModelOptions.termination_interval_limit: must be >= 0, got ",
+                     options.termination_interval_limit));
+  }
   if (!(options.reward_interval_limit >= 0.0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("LearnedModelOptions.reward_interval_limit: must be >= 0, got ",
@@ -97,7 +102,8 @@ LearnedModel::LearnedModel(const Task& task, const LearnedModelOptions& options,
     : task_(&task),
       options_(options),
       transitions_(std::move(transitions)),
-      stored_(0, KeyHash{this}, KeyEq{this}) {}
+      stored_(0, KeyHash{this}, KeyEq{this}),
+      termination_t_(options.confidence, std::max(1, options.k)) {}
 
 struct LearnedModel::Candidate {
   uint64_t hash;
@@ -143,7 +149,7 @@ void LearnedModel::Query(absl::Span<const double> state, int action,
 }
 
 absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, double reward,
-                                   absl::Span<const double> next_state, bool terminal) {
+                                   absl::Span<const double> next_state, Termination termination) {
   if (absl::Status s = CheckAction(action); !s.ok()) return s;
   const size_t d = static_cast<size_t>(task_->state_dim());
   if (std::isfinite(reward)) {
@@ -170,7 +176,8 @@ absl::Status LearnedModel::Observe(absl::Span<const double> state, int action, d
     ++first_stored_id_;
   }
   assert(*id == first_stored_id_ + stored_keys_.size());
-  stored_keys_.push_back({hash, action, terminal});
+  stored_keys_.push_back({hash, action, termination.terminal,
+                          termination.terminal ? termination.ending : Ending::kUnsaid});
   stored_.insert(*id);
   return absl::OkStatus();
 }
@@ -200,9 +207,13 @@ absl::StatusOr<ModelAnswer> LearnedModel::Predict(absl::Span<const double> state
     return answer;
   }
   std::copy(mean.begin(), mean.begin() + d, next_state.begin());
-  answer.accepted = true;
   const bool task_terminal = task_->IsTerminal(next_state);
   const double share = task_terminal ? 0.0 : TerminationShare(scratch.prediction.neighbors);
+  if (TerminationInterval(share, scratch.prediction.neighbors.size()) >
+      options_.termination_interval_limit) {
+    return answer;
+  }
+  answer.accepted = true;
   answer.termination_probability = task_terminal ? 1.0 : share;
   answer.terminal = task_terminal || share > 0.5;
   answer.reward = options_.known_reward
@@ -223,8 +234,9 @@ double LearnedModel::KnownReward(absl::Span<const double> state, int action,
   double sum = 0.0;
   int terminal = 0;
   for (SampleId id : neighbors) {
-    if (!stored_key(id).terminal) continue;
-    sum += forward.output(id)[d];
+    const StoredKey& key = stored_key(id);
+    if (!key.terminal) continue;
+    sum += task_->EndingReward(key.ending).value_or(forward.output(id)[d]);
     ++terminal;
   }
   return (1.0 - share) * known + share * (sum / terminal);
@@ -240,6 +252,32 @@ double LearnedModel::TerminationShare(absl::Span<const SampleId> neighbors) cons
   int terminal = 0;
   for (SampleId id : neighbors) terminal += stored_key(id).terminal ? 1 : 0;
   return static_cast<double>(terminal) / static_cast<double>(neighbors.size());
+}
+
+void LearnedModel::LimitTermination(double interval, Prediction* prediction) const {
+  if (prediction->verdict != Verdict::kAccepted ||
+      interval <= options_.termination_interval_limit) {
+    return;
+  }
+  prediction->verdict = Verdict::kIntervalTooWide;
+  prediction->failed_output = TerminationOutput(task_->state_dim());
+}
+
+double LearnedModel::TerminationInterval(double share, size_t n) const {
+  if (!(share > 0.0 && share < 1.0) || n < 2) return 0.0;
+  const int dof = static_cast<int>(n) - 1;
+  return termination_t_.Quantile(std::min(dof, termination_t_.max_dof())) *
+         std::sqrt(share * (1.0 - share) / dof);
+}
+
+double LearnedModel::EndingShare(absl::Span<const SampleId> neighbors, Ending ending) const {
+  if (!options_.learn_termination || neighbors.empty()) return 0.0;
+  int count = 0;
+  for (SampleId id : neighbors) {
+    const StoredKey& key = stored_key(id);
+    count += key.terminal && key.ending == ending ? 1 : 0;
+  }
+  return static_cast<double>(count) / static_cast<double>(neighbors.size());
 }
 
 bool LearnedModel::SampleVisitedState(std::mt19937_64& rng, absl::Span<double> state) const {
@@ -304,6 +342,10 @@ absl::Status LearnedModel::LeadIns(absl::Span<const double> target,
     }
     lead_in.state.assign(scratch.prediction.mean.begin(), scratch.prediction.mean.end());
     lead_in.termination_probability = TerminationShare(scratch.prediction.neighbors);
+    if (TerminationInterval(lead_in.termination_probability, scratch.prediction.neighbors.size()) >
+        options_.termination_interval_limit) {
+      continue;
+    }
     if (options_.known_reward) {
       lead_in.reward = KnownReward(lead_in.state, a, target, scratch.prediction.neighbors,
                                    lead_in.termination_probability);
@@ -338,6 +380,10 @@ absl::StatusOr<ForwardAnswer> LearnedModel::Describe(absl::Span<const double> st
   const bool task_terminal = task_->IsTerminal(next_state);
   const double share = task_terminal ? 0.0 : TerminationShare(p.neighbors);
   answer.termination_probability = task_terminal ? 1.0 : share;
+  answer.termination_interval = TerminationInterval(share, p.neighbors.size());
+  LimitTermination(answer.termination_interval, &answer.prediction);
+  answer.goal_share = EndingShare(p.neighbors, Ending::kGoal);
+  answer.failure_share = EndingShare(p.neighbors, Ending::kFailure);
   answer.reward = options_.known_reward ? KnownReward(state, action, next_state, p.neighbors, share)
                                         : Clamped(p.mean[d]);
   return answer;
@@ -366,6 +412,10 @@ absl::StatusOr<std::vector<LeadInAnswer>> LearnedModel::DescribeLeadIns(
     const bool task_terminal = task_->IsTerminal(target);
     const double share = task_terminal ? 0.0 : TerminationShare(answer.state.neighbors);
     answer.termination_probability = task_terminal ? 1.0 : share;
+    answer.termination_interval = TerminationInterval(share, answer.state.neighbors.size());
+    LimitTermination(answer.termination_interval, &answer.state);
+    answer.goal_share = EndingShare(answer.state.neighbors, Ending::kGoal);
+    answer.failure_share = EndingShare(answer.state.neighbors, Ending::kFailure);
     if (options_.known_reward) {
       answer.reward = KnownReward(answer.state.mean, a, target, answer.state.neighbors, share);
       answer.reward_answered = true;

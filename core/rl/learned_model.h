@@ -26,6 +26,7 @@
 #include "absl/types/span.h"
 #include "core/memory/memory.h"
 #include "core/memory/metric.h"
+#include "core/model/student_t.h"
 #include "core/model/transition_model.h"
 #include "core/rl/model.h"
 #include "core/rl/task.h"
@@ -44,6 +45,9 @@ struct LearnedModelOptions {
   // Interval limit of the predicted reward. Default infinity: the thesis limits states only.
   // >= 0.
   double reward_interval_limit = std::numeric_limits<double>::infinity();
+  // Interval limit of the termination probability (learn_termination): an answer or a lead-in
+  // whose TerminationInterval exceeds it is discarded. Default infinity. >= 0.
+  double termination_interval_limit = std::numeric_limits<double>::infinity();
   // False (default): the reward of a model transition is the model's prediction. True: the task's
   // reward function of (s, a, predicted s'), with learn_termination blended with the rewards of
   // the neighbours that ended their trial (see KnownReward).
@@ -86,6 +90,11 @@ struct ForwardAnswer {
   Prediction prediction;
   double reward = 0.0;
   double termination_probability = 0.0;
+  double termination_interval = 0.0;  // TerminationInterval of termination_probability
+  // The shares of the K neighbours whose transition ended in a goal / by a failure, as their
+  // robot said (Ending; 0 without learn_termination). Unsaid endings count in neither.
+  double goal_share = 0.0;
+  double failure_share = 0.0;
 };
 
 // A lead-in in full, for a host's queries: the lead-in state's LLR prediction and the reward of
@@ -98,7 +107,14 @@ struct LeadInAnswer {
   double reward = 0.0;
   double reward_interval = 0.0;
   double termination_probability = 0.0;
+  double termination_interval = 0.0;
+  double goal_share = 0.0;  // as ForwardAnswer's
+  double failure_share = 0.0;
 };
+
+// The failed_output index that names the termination probability in a described answer (one
+// past the forward model's [s', r] outputs).
+constexpr int TerminationOutput(int state_dim) { return state_dim + 1; }
 
 class LearnedModel final : public Model {
  public:
@@ -106,15 +122,16 @@ class LearnedModel final : public Model {
   static absl::StatusOr<std::unique_ptr<LearnedModel>> Create(const Task& task,
                                                               const LearnedModelOptions& options);
 
-  // Stores the real transition with its `terminal` flag (read only with learn_termination),
-  // unless the identical transition is stored already (its flag is then not compared). A converged
+  // Stores the real transition with its termination (whether it ended the episode and how; read
+  // only with learn_termination), unless the identical transition is stored already (its
+  // termination is then not compared). A converged
   // policy on a deterministic system with a fixed start repeats its trajectory exactly, and K
   // copies of one sample leave the LLR fit without a slope (core/model/linear_fit.h: identical or
   // too few distinct inputs are degenerate): without this rule LA Dyna lost about 90% of its
   // look-aheads along the learned trajectory. An exact repeat carries no information about a
   // deterministic system.
   absl::Status Observe(absl::Span<const double> state, int action, double reward,
-                       absl::Span<const double> next_state, bool terminal) override;
+                       absl::Span<const double> next_state, Termination termination) override;
   // Bulk loading (a host replaying its stored transitions): Observe calls between DeferIndexing
   // and IndexDeferred store, number, evict and skip repeats exactly as always, but the kd-trees
   // are built once at IndexDeferred instead of growing with every transition
@@ -162,12 +179,23 @@ class LearnedModel final : public Model {
   double Clamped(double reward) const;
   // With known_reward: the task's reward of state --action--> next_state for the part 1 - share
   // of the transition that goes on, the mean reward of the terminal `neighbors` for the `share`
-  // the model predicts to end the trial (the task's reward is that of a step that goes on).
+  // the model predicts to end the trial (the task's reward is that of a step that goes on): each
+  // terminal neighbour's Task::EndingReward for its ending when the task declares one, else its
+  // own observed reward.
   double KnownReward(absl::Span<const double> state, int action,
                      absl::Span<const double> next_state, absl::Span<const SampleId> neighbors,
                      double share) const;
   // The share of `neighbors` whose transition ended the trial (0 without learn_termination).
   double TerminationShare(absl::Span<const SampleId> neighbors) const;
+  // The half-width of the interval of a termination share p over n neighbours, the mean of n
+  // 0/1 values, at options().confidence: t_{n-1} sqrt(p (1 - p) / (n - 1)) (its sample
+  // standard deviation over sqrt(n)); 0 when p is 0 or 1 or n < 2.
+  double TerminationInterval(double share, size_t n) const;
+  // An accepted `prediction` whose termination interval exceeds its limit becomes
+  // kIntervalTooWide with failed_output kTerminationOutput.
+  void LimitTermination(double interval, Prediction* prediction) const;
+  // The share of `neighbors` whose transition ended with `ending` (0 without learn_termination).
+  double EndingShare(absl::Span<const SampleId> neighbors, Ending ending) const;
   // The forward reward fit at (lead_in, action) over the transitions whose ids are `neighbors`
   // (those the lead-in was regressed from) into *reward and *interval; false when it has no
   // answer. Saves the second search of a lead-in.
@@ -186,6 +214,7 @@ class LearnedModel final : public Model {
     uint64_t hash;
     int action;
     bool terminal;
+    Ending ending;  // kUnsaid unless terminal
   };
   struct KeyHash {
     using is_transparent = void;
@@ -216,6 +245,7 @@ class LearnedModel final : public Model {
   int64_t repeats_ = 0;
   double reward_min_ = std::numeric_limits<double>::infinity();
   double reward_max_ = -std::numeric_limits<double>::infinity();
+  StudentTTable termination_t_;  // t quantiles for TerminationInterval, dof [1, k]
 };
 
 }  // namespace dynamem

@@ -15,6 +15,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "core/rl/transition.h"
 
 namespace dynamem {
 
@@ -54,11 +55,11 @@ class Model {
  public:
   virtual ~Model() = default;
 
-  // Learns the real transition (state, action) -> (reward, next_state); a learned model stores
-  // it, an exact model ignores it. INVALID_ARGUMENT (naming the field) on wrong sizes or
-  // non-finite values.
+  // Learns the real transition (state, action) -> (reward, next_state) and how it ended the
+  // episode, if it did; a learned model stores it, an exact model ignores it. INVALID_ARGUMENT
+  // (naming the field) on wrong sizes or non-finite values.
   virtual absl::Status Observe(absl::Span<const double> state, int action, double reward,
-                               absl::Span<const double> next_state, bool terminal) = 0;
+                               absl::Span<const double> next_state, Termination termination) = 0;
 
   // The forward answer for (state, action); writes the predicted next state into `next_state`
   // (state_dim entries). Errors are for invalid arguments only: a model that cannot answer says

@@ -25,7 +25,7 @@ absl::Status ModelBasedAgent::CheckModelArguments(const TdAgentOptions& options,
 absl::Status ModelBasedAgent::Plan(const PlanContext& context, PlanningBudget& budget) {
   if (context.has_transition) {
     if (absl::Status s = model_->Observe(context.state, context.action, context.reward,
-                                         context.next_state, context.terminal);
+                                         context.next_state, context.termination);
         !s.ok()) {
       return s;
     }
@@ -37,8 +37,8 @@ absl::Status ModelBasedAgent::Plan(const PlanContext& context, PlanningBudget& b
 
 absl::Status ModelBasedAgent::ObserveTransition(absl::Span<const double> state, int action,
                                                 double reward, absl::Span<const double> next_state,
-                                                bool terminal) {
-  return model_->Observe(state, action, reward, next_state, terminal);
+                                                Termination termination) {
+  return model_->Observe(state, action, reward, next_state, termination);
 }
 
 }  // namespace dynamem

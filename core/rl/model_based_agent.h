@@ -59,7 +59,8 @@ class ModelBasedAgent : public TdAgent {
   absl::Status Plan(const PlanContext& context, PlanningBudget& budget) final;
   // Gives LearnTransition's transition to the model.
   absl::Status ObserveTransition(absl::Span<const double> state, int action, double reward,
-                                 absl::Span<const double> next_state, bool terminal) final;
+                                 absl::Span<const double> next_state,
+                                 Termination termination) final;
 
   std::unique_ptr<Model> model_;
   const Task* task_;  // borrowed

@@ -51,6 +51,9 @@ class RemoteTask final : public Task {
   // In a goal box or outside the safe box, periodic dimensions wrapped into [lower, upper)
   // first.
   bool IsTerminal(absl::Span<const double> state) const override;
+  std::optional<double> EndingReward(Ending ending) const override {
+    return DeclaredEndingReward(reward_, ending);
+  }
   bool InGoal(absl::Span<const double> state) const;
   bool IsFailure(absl::Span<const double> state) const;
   // True unless the reward is learned (LearnedModelOptions::known_reward).

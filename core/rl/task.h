@@ -5,11 +5,13 @@
 #ifndef DYNAMEM_CORE_RL_TASK_H_
 #define DYNAMEM_CORE_RL_TASK_H_
 
+#include <optional>
 #include <random>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/types/span.h"
+#include "core/rl/transition.h"
 
 namespace dynamem {
 
@@ -47,6 +49,10 @@ class Task {
                         absl::Span<const double> next_state) const = 0;
   // True when `state` lies in the goal: a trial ends on entering it, without bootstrapping.
   virtual bool IsTerminal(absl::Span<const double> state) const = 0;
+  // The reward the task declares for a transition that ended its episode in a goal
+  // (Ending::kGoal) or by a failure (kFailure), as a robot reports them; nullopt (default)
+  // when it declares none, or for Ending::kUnsaid: the transition's own reward stands.
+  virtual std::optional<double> EndingReward(Ending ending) const { return std::nullopt; }
 
   const StateSpace& state_space() const { return state_space_; }
   int state_dim() const { return state_space_.dim(); }

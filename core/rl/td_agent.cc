@@ -109,7 +109,8 @@ double TdAgent::Target(double reward, absl::Span<const double> next_state, bool 
 }
 
 int TdAgent::Decide(Episode& episode, double reward, absl::Span<const double> next_state,
-                    bool terminal, bool trial_continues) {
+                    Termination termination, bool trial_continues) {
+  const bool terminal = termination.terminal;
   call_epsilon_ = episode.epsilon_;
   int next_action = -1;
   episode.pending_target_ = Target(reward, next_state, terminal, &next_action);
@@ -117,7 +118,7 @@ int TdAgent::Decide(Episode& episode, double reward, absl::Span<const double> ne
   episode.pending_next_state_.assign(next_state.begin(), next_state.end());
   if (!terminal) std::swap(episode.pending_features_, next_features_);
   episode.pending_action_ = next_action;
-  episode.pending_terminal_ = terminal;
+  episode.pending_termination_ = termination;
   episode.pending_continues_ = trial_continues;
   episode.pending_ = Episode::Pending::kStep;
   return next_action;
@@ -137,13 +138,13 @@ absl::StatusOr<int> TdAgent::Step(Episode& episode, double reward,
 }
 
 absl::Status TdAgent::End(Episode& episode, double reward, absl::Span<const double> next_state,
-                          bool terminal) {
+                          Termination termination) {
   if (absl::Status s = Learn(episode); !s.ok()) return s;  // a step deferred before
   if (absl::Status s = CheckInTrial(episode, "TdAgent::End"); !s.ok()) return s;
   if (absl::Status s = CheckState(next_state, "TdAgent::End next_state"); !s.ok()) return s;
   episode.in_trial_ = false;
   // After truncation SARSA bootstraps with the action the policy would take next.
-  Decide(episode, reward, next_state, terminal, /*trial_continues=*/false);
+  Decide(episode, reward, next_state, termination, /*trial_continues=*/false);
   return Learn(episode);
 }
 
@@ -169,7 +170,7 @@ absl::Status TdAgent::Learn(Episode& episode) {
   context.action = episode.action_;
   context.reward = episode.pending_reward_;
   context.next_state = episode.pending_next_state_;
-  context.terminal = episode.pending_terminal_;
+  context.termination = episode.pending_termination_;
   context.delta = delta;
   context.current_state = episode.pending_next_state_;
   context.current_action = episode.pending_continues_ ? episode.pending_action_ : -1;
@@ -192,7 +193,8 @@ absl::Status TdAgent::Plan(const PlanContext& context, PlanningBudget& budget) {
 }
 
 absl::Status TdAgent::LearnTransition(absl::Span<const double> state, int action, double reward,
-                                      absl::Span<const double> next_state, bool terminal) {
+                                      absl::Span<const double> next_state,
+                                      Termination termination) {
   if (absl::Status s = CheckState(state, "TdAgent::LearnTransition state"); !s.ok()) return s;
   if (action < 0 || action >= q_->num_actions()) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -205,18 +207,20 @@ absl::Status TdAgent::LearnTransition(absl::Span<const double> state, int action
   if (absl::Status s = CheckState(next_state, "TdAgent::LearnTransition next_state"); !s.ok()) {
     return s;
   }
-  if (absl::Status s = ObserveTransition(state, action, reward, next_state, terminal); !s.ok()) {
+  if (absl::Status s = ObserveTransition(state, action, reward, next_state, termination); !s.ok()) {
     return s;
   }
   call_epsilon_ = epsilon();
-  const double target = terminal ? reward : reward + options_.gamma * BootstrapValue(next_state);
+  const double target =
+      termination.terminal ? reward : reward + options_.gamma * BootstrapValue(next_state);
   ++counters_.real_updates;
   UpdateTowards(state, action, target);
   return absl::OkStatus();
 }
 
 absl::Status TdAgent::ObserveTransition(absl::Span<const double> state, int action, double reward,
-                                        absl::Span<const double> next_state, bool terminal) {
+                                        absl::Span<const double> next_state,
+                                        Termination termination) {
   return absl::OkStatus();
 }
 

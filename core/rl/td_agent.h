@@ -34,6 +34,7 @@
 #include "core/rl/agent.h"
 #include "core/rl/epsilon_greedy.h"
 #include "core/rl/planning_budget.h"
+#include "core/rl/transition.h"
 
 namespace dynamem {
 
@@ -71,7 +72,7 @@ struct PlanContext {
   int action = -1;
   double reward = 0.0;
   absl::Span<const double> next_state;
-  bool terminal = false;
+  Termination termination = false;
   double delta = 0.0;  // its TD error before the update
   // The state the system is in now and the action the agent applies there; -1 when the trial
   // has ended.
@@ -114,7 +115,7 @@ class TdAgent : public Agent {
     std::vector<double> pending_next_state_;
     Features pending_features_;
     int pending_action_ = -1;
-    bool pending_terminal_ = false;
+    Termination pending_termination_ = false;
     bool pending_continues_ = false;
   };
 
@@ -153,7 +154,7 @@ class TdAgent : public Agent {
   absl::StatusOr<int> Step(Episode& episode, double reward, absl::Span<const double> next_state,
                            Learning learning = Learning::kNow);
   absl::Status End(Episode& episode, double reward, absl::Span<const double> next_state,
-                   bool terminal);
+                   Termination termination);
   // Makes the learning a kDeferred Start or Step left in `episode`: the real update and the
   // planning (OK and nothing when none is pending). The episode advances to the step's state
   // and action even when planning fails (the action was given out); the error is returned.
@@ -164,13 +165,14 @@ class TdAgent : public Agent {
 
   // One real update from a transition outside this agent's trials: Q(state, action) towards
   // reward, plus gamma times the bootstrap value of next_state (the rule's, as for a model
-  // transition, at epsilon()) unless `terminal`. Counted in counters().real_updates; no
-  // planning follows (and prioritized sweeping does not queue the pair). A model-based agent
-  // gives the transition to its model first. INVALID_ARGUMENT naming the argument on states of
-  // the wrong size or with non-finite values, a non-finite reward or an action outside
-  // [0, num_actions); the model's error if it rejects the transition (nothing learned then).
+  // transition, at epsilon()) unless the transition ended its episode. Counted in
+  // counters().real_updates; no planning follows (and prioritized sweeping does not queue the
+  // pair). A model-based agent gives the transition to its model first. INVALID_ARGUMENT naming the
+  // argument on states of the wrong size or with non-finite values, a non-finite reward or an
+  // action outside [0, num_actions); the model's error if it rejects the transition (nothing
+  // learned then).
   absl::Status LearnTransition(absl::Span<const double> state, int action, double reward,
-                               absl::Span<const double> next_state, bool terminal);
+                               absl::Span<const double> next_state, Termination termination);
 
   // Q(state, a) for every action into `values` (num_actions entries), and the greedy action
   // (ties to the smallest index, as EpsilonGreedyAction breaks them) or, with `explore`, the
@@ -211,7 +213,8 @@ class TdAgent : public Agent {
   // Called by LearnTransition with its (validated) transition before the update; the default
   // keeps nothing. An error cancels the update.
   virtual absl::Status ObserveTransition(absl::Span<const double> state, int action, double reward,
-                                         absl::Span<const double> next_state, bool terminal);
+                                         absl::Span<const double> next_state,
+                                         Termination termination);
   // Checkpoints of a subclass' own learned state beyond the value function (prioritized
   // sweeping's queue); the default has none. SavePlanningState appends it to `out`.
   // ParsePlanningState checks what SavePlanningState wrote, changing nothing, and returns the
@@ -251,8 +254,8 @@ class TdAgent : public Agent {
                 int* next_action);
   // Decides the step of the episode's transition (state, action) -> (reward, next_state): its
   // target and next action, kept in the episode as pending learning (its next action returned).
-  int Decide(Episode& episode, double reward, absl::Span<const double> next_state, bool terminal,
-             bool trial_continues);
+  int Decide(Episode& episode, double reward, absl::Span<const double> next_state,
+             Termination termination, bool trial_continues);
   absl::Status RunPlan(const PlanContext& context);
   // Q(state, action) towards `target` (encodes `state`); returns delta. Counts no update.
   double UpdateTowards(absl::Span<const double> state, int action, double target);

@@ -285,6 +285,14 @@ absl::Status MakeIntervalLimits(const v1::ModelOptions& m, int state_dim,
     }
     model->reward_interval_limit = m.reward_interval_limit();
   }
+  if (m.has_termination_interval_limit()) {
+    if (std::isnan(m.termination_interval_limit()) || m.termination_interval_limit() < 0) {
+      return Invalid(
+          "options.model.termination_interval_limit",
+          absl::StrCat("must be >= 0 (inf allowed), got ", m.termination_interval_limit()));
+    }
+    model->termination_interval_limit = m.termination_interval_limit();
+  }
   return absl::OkStatus();
 }
 
@@ -705,6 +713,7 @@ absl::Status WriteModel(const LearnedModelOptions& model, bool reward_declared,
   m->set_capacity(model.capacity);
   m->set_learn_termination(model.learn_termination);
   m->set_clamp_reward(model.clamp_reward);
+  m->set_termination_interval_limit(model.termination_interval_limit);
   return absl::OkStatus();
 }
 

@@ -26,7 +26,9 @@ void ToProto(const Prediction& p, bool is_forward, absl::Span<const std::string>
   out->set_accepted(p.accepted());
   out->set_reason(p.reason);
   if (p.failed_output >= 0) {
-    out->set_failed_output(p.failed_output < state_dim ? state_names[p.failed_output] : "reward");
+    out->set_failed_output(p.failed_output < state_dim    ? state_names[p.failed_output]
+                           : p.failed_output == state_dim ? "reward"
+                                                          : "termination");
     if (out->failed_output().empty()) {
       out->set_failed_output(absl::StrCat("state[", p.failed_output, "]"));
     }
@@ -64,6 +66,9 @@ void ToProto(const ForwardAnswer& answer, absl::Span<const std::string> state_na
   if (answer.prediction.verdict == Verdict::kNoAnswer) return;
   out->set_planning_reward(answer.reward);
   out->set_termination_probability(answer.termination_probability);
+  out->set_termination_interval(answer.termination_interval);
+  out->set_goal_share(answer.goal_share);
+  out->set_failure_share(answer.failure_share);
 }
 
 void ToProto(const LeadInAnswer& answer, absl::Span<const std::string> state_names,
@@ -75,6 +80,9 @@ void ToProto(const LeadInAnswer& answer, absl::Span<const std::string> state_nam
     out->set_reward_interval(answer.reward_interval);
   }
   out->set_termination_probability(answer.termination_probability);
+  out->set_termination_interval(answer.termination_interval);
+  out->set_goal_share(answer.goal_share);
+  out->set_failure_share(answer.failure_share);
 }
 
 Verdict FromProto(v1::Verdict verdict) {
@@ -90,11 +98,13 @@ Verdict FromProto(v1::Verdict verdict) {
 
 namespace {
 
-// The output that ToProto names `name`: a state dimension, or the reward after them; -1: none.
+// The output that ToProto names `name`: a state dimension, the reward after them, or the
+// termination probability; -1: none.
 int OutputNamed(absl::string_view name, absl::Span<const std::string> state_names) {
   if (name.empty()) return -1;
   const int state_dim = static_cast<int>(state_names.size());
   if (name == "reward") return state_dim;
+  if (name == "termination") return TerminationOutput(state_dim);
   for (int i = 0; i < state_dim; ++i) {
     if (name == state_names[i] || name == absl::StrCat("state[", i, "]")) return i;
   }
@@ -142,6 +152,9 @@ ForwardAnswer ForwardAnswerFromProto(const v1::Prediction& in,
   answer.prediction = FromProto(in, /*is_forward=*/true, state_names);
   answer.reward = in.planning_reward();
   answer.termination_probability = in.termination_probability();
+  answer.termination_interval = in.termination_interval();
+  answer.goal_share = in.goal_share();
+  answer.failure_share = in.failure_share();
   return answer;
 }
 
@@ -153,6 +166,9 @@ LeadInAnswer LeadInAnswerFromProto(const v1::LeadIn& in,
   answer.reward = in.reward();
   answer.reward_interval = in.reward_interval();
   answer.termination_probability = in.termination_probability();
+  answer.termination_interval = in.termination_interval();
+  answer.goal_share = in.goal_share();
+  answer.failure_share = in.failure_share();
   return answer;
 }
 

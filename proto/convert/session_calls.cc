@@ -1,5 +1,7 @@
 #include "proto/convert/session_calls.h"
 
+#include "proto/convert/transitions.h"
+
 namespace dynamem {
 
 server::ControlStep FromProto(const v1::ControlRequest& in) {
@@ -8,6 +10,7 @@ server::ControlStep FromProto(const v1::ControlRequest& in) {
   step.state.assign(in.state().begin(), in.state().end());
   step.episode_start = in.episode_start();
   step.terminal = in.terminal();
+  step.ending = FromProto(in.ending());
   step.truncated = in.truncated();
   step.reward = in.reward();
   step.previous_state.assign(in.previous_state().begin(), in.previous_state().end());
@@ -20,6 +23,7 @@ void ToProto(const server::ControlStep& step, v1::ControlRequest* out) {
   out->mutable_state()->Assign(step.state.begin(), step.state.end());
   out->set_episode_start(step.episode_start);
   out->set_terminal(step.terminal);
+  out->set_ending(ToProto(step.ending));
   out->set_truncated(step.truncated);
   out->set_reward(step.reward);
   out->mutable_previous_state()->Assign(step.previous_state.begin(), step.previous_state.end());

@@ -11,6 +11,9 @@
 
 namespace dynamem {
 
+// A value this build does not know reads as Ending::kUnsaid (an older server, a newer client).
+Ending FromProto(v1::Ending in);
+v1::Ending ToProto(Ending ending);
 Transition FromProto(const v1::Transition& in);
 void ToProto(const Transition& t, v1::Transition* out);
 std::vector<Transition> FromProto(const google::protobuf::RepeatedPtrField<v1::Transition>& in);

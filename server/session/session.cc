@@ -215,7 +215,7 @@ void Session::SetWatermark(absl::string_view client_key, int64_t durable) {
 
 absl::Status Session::ObserveOwn(const Transition& t) {
   if (own_model_ == nullptr) return absl::OkStatus();
-  return own_model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
+  return own_model_->Observe(t.state, t.action, t.reward, t.next_state, t.termination());
 }
 
 absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
@@ -226,7 +226,8 @@ absl::StatusOr<int64_t> Session::Replay(const LogReader& read_log) {
   model_->DeferIndexing();
   absl::Status read = read_log([&](int64_t index, const Transition& t) -> absl::Status {
     ++count;
-    if (absl::Status s = model_->Observe(t.state, t.action, t.reward, t.next_state, t.terminal);
+    if (absl::Status s =
+            model_->Observe(t.state, t.action, t.reward, t.next_state, t.termination());
         !s.ok()) {
       return absl::DataLossError(absl::StrCat("transition ", index, ": ", s.message()));
     }
@@ -322,6 +323,9 @@ absl::Status Session::CheckStep(const ControlStep& request) const {
   if (request.terminal && request.truncated) {
     return absl::InvalidArgumentError("terminal and truncated are exclusive");
   }
+  if (request.ending != Ending::kUnsaid && !request.terminal) {
+    return absl::InvalidArgumentError("ending says how a terminal step ended: set terminal too");
+  }
   if (!request.episode_start) {
     if (!std::isfinite(request.reward)) {
       return absl::InvalidArgumentError(
@@ -373,6 +377,7 @@ absl::StatusOr<int> Session::TakeStep(Client* client, const ControlStep& request
     t.reward = request.reward;
     t.next_state.assign(state.begin(), state.end());
     t.terminal = request.terminal;
+    t.ending = request.ending;
     // The agent's own pending (state, action) is the one a client that applied the answer
     // echoes: it learns from it. A client that reports another (it applied another action, an
     // override, or re-estimated the state it was in) made another transition: it is learned as
@@ -384,7 +389,8 @@ absl::StatusOr<int> Session::TakeStep(Client* client, const ControlStep& request
     }
     if (client->in_episode) {
       if (ends) {
-        if (absl::Status s = agent_->End(client->episode, t.reward, state, t.terminal); !s.ok()) {
+        if (absl::Status s = agent_->End(client->episode, t.reward, state, t.termination());
+            !s.ok()) {
           return s;
         }
         client->in_episode = false;
@@ -396,7 +402,8 @@ absl::StatusOr<int> Session::TakeStep(Client* client, const ControlStep& request
     } else {
       // No episode here for this client (the daemon restarted, or the session was restored): the
       // transition is learned as it stands and, if the episode goes on, a new one begins.
-      if (absl::Status s = agent_->LearnTransition(t.state, t.action, t.reward, state, t.terminal);
+      if (absl::Status s =
+              agent_->LearnTransition(t.state, t.action, t.reward, state, t.termination());
           !s.ok()) {
         return s;
       }
@@ -543,6 +550,10 @@ absl::Status Session::Ingest(absl::string_view client_key, uint64_t sequence,
       return absl::InvalidArgumentError(
           absl::StrCat(field, ".reward must be finite, got ", in.reward));
     }
+    if (in.ending != Ending::kUnsaid && !in.terminal) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".ending says how a terminal transition ended: set terminal too"));
+    }
   }
 
   {
@@ -575,7 +586,7 @@ absl::Status Session::LearnBatch(const std::shared_ptr<Client>& client,
                                  std::function<void(absl::Status, uint64_t)> on_durable) {
   for (const Transition& t : rows) {
     absl::Status s = agent_ != nullptr ? agent_->LearnTransition(t.state, t.action, t.reward,
-                                                                 t.next_state, t.terminal)
+                                                                 t.next_state, t.termination())
                                        : absl::OkStatus();
     if (s.ok()) s = ObserveOwn(t);
     if (!s.ok()) return s;  // unreachable after Ingest's checks; never half a batch silently

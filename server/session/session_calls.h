@@ -6,6 +6,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "core/rl/transition.h"
+
 namespace dynamem::server {
 
 // One observation of a control loop (dynamem.v1.ControlRequest without its stream fields).
@@ -19,10 +21,12 @@ struct ControlStep {
   double reward = 0.0;
   std::vector<double> previous_state;
   int previous_action = 0;
+  Ending ending = Ending::kUnsaid;  // when terminal: in a goal or by a failure
   friend bool operator==(const ControlStep& a, const ControlStep& b) {
     return a.step == b.step && a.state == b.state && a.episode_start == b.episode_start &&
-           a.terminal == b.terminal && a.truncated == b.truncated && a.reward == b.reward &&
-           a.previous_state == b.previous_state && a.previous_action == b.previous_action;
+           a.terminal == b.terminal && a.ending == b.ending && a.truncated == b.truncated &&
+           a.reward == b.reward && a.previous_state == b.previous_state &&
+           a.previous_action == b.previous_action;
   }
 };
 

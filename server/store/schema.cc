@@ -76,7 +76,7 @@ absl::Status FillChecksums(sqlite::Connection& connection, absl::string_view tab
       rows.push_back({statement.ColumnInt64(0), idx,
                       RowChecksum(idx, statement.ColumnBytes(2), statement.ColumnInt64(3),
                                   statement.ColumnDouble(4), statement.ColumnBytes(5),
-                                  statement.ColumnInt64(6) != 0)});
+                                  statement.ColumnInt64(6) != 0 ? 1 : 0)});
     }
   }
   absl::StatusOr<sqlite3_stmt*> update = connection.Prepare(

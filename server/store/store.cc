@@ -308,13 +308,14 @@ absl::Status InsertTransition(sqlite3_stmt* insert, int64_t owner, int64_t idx,
   statement.BindInt64(4, t.action);
   statement.BindDouble(5, t.reward);
   statement.BindBlob(6, next_state.data(), next_state.size());
-  statement.BindInt64(7, t.terminal ? 1 : 0);
+  const int64_t terminal = TerminalCode(t.termination());
+  statement.BindInt64(7, terminal);
   statement.BindInt64(
       8,
       RowChecksum(idx, absl::string_view(static_cast<const char*>(state.data()), state.size()),
                   t.action, t.reward,
                   absl::string_view(static_cast<const char*>(next_state.data()), next_state.size()),
-                  t.terminal));
+                  terminal));
   return statement.Run("inserting a transition");
 }
 
@@ -336,14 +337,15 @@ absl::Status DecodeRow(const Statement& statement, absl::string_view owner, Tran
   const int64_t terminal = statement.ColumnInt64(5);
   if (!Matches(statement, 6,
                RowChecksum(idx, statement.ColumnBytes(1), action, reward, statement.ColumnBytes(4),
-                           terminal != 0)) ||
-      (terminal != 0 && terminal != 1) || action != static_cast<int32_t>(action)) {
+                           terminal)) ||
+      terminal < 0 || terminal > 3 || action != static_cast<int32_t>(action)) {
     return absl::DataLossError(absl::StrCat(owner, ", log index ", idx,
                                             ": the row does not match its checksum (damaged)"));
   }
   t->action = static_cast<int32_t>(action);
   t->reward = reward;
   t->terminal = terminal != 0;
+  t->ending = terminal >= 2 ? static_cast<Ending>(terminal - 1) : Ending::kUnsaid;
   return absl::OkStatus();
 }
 

@@ -103,7 +103,7 @@ v1::SessionOptions SomeOptions() {
 }
 
 TEST(RoundTripTest, Transition) {
-  const Transition t{{0.5, -1.25}, 2, -0.75, {0.625, -1.0}, true};
+  Transition t{{0.5, -1.25}, 2, -0.75, {0.625, -1.0}, true, Ending::kFailure};
   v1::Transition m;
   m.add_state(0.5);
   m.add_state(-1.25);
@@ -112,7 +112,15 @@ TEST(RoundTripTest, Transition) {
   m.add_next_state(0.625);
   m.add_next_state(-1.0);
   m.set_terminal(true);
+  m.set_ending(v1::ENDING_FAILURE);
   ExpectBothWays(t, m);
+  t.ending = Ending::kGoal;
+  m.set_ending(v1::ENDING_GOAL);
+  ExpectBothWays(t, m);
+  // An ending this build does not know reads as not said.
+  m.set_ending(static_cast<v1::Ending>(7));
+  EXPECT_EQ(FromProto(m).ending, Ending::kUnsaid);
+  m.set_ending(v1::ENDING_GOAL);
 
   google::protobuf::RepeatedPtrField<v1::Transition> batch;
   *batch.Add() = m;
@@ -121,7 +129,8 @@ TEST(RoundTripTest, Transition) {
 }
 
 TEST(RoundTripTest, ControlStepAndItsAnswer) {
-  const server::ControlStep step{9, {0.25, 0.5}, true, true, true, -2.5, {0.125, 0.375}, 1};
+  const server::ControlStep step{9,    {0.25, 0.5},    true, true,         true,
+                                 -2.5, {0.125, 0.375}, 1,    Ending::kGoal};
   v1::ControlRequest request;
   request.set_step(9);
   request.add_state(0.25);
@@ -133,6 +142,7 @@ TEST(RoundTripTest, ControlStepAndItsAnswer) {
   request.add_previous_state(0.125);
   request.add_previous_state(0.375);
   request.set_previous_action(1);
+  request.set_ending(v1::ENDING_GOAL);
   // The stream's fields are the service's, not the step's.
   ExpectBothWays(step, request, {"session", "client_id", "take_over"});
 
@@ -345,7 +355,8 @@ TEST(RoundTripTest, ForwardPrediction) {
   m.set_dof(6);
   m.set_outliers(2);
   // Core's Prediction has no planning reward nor termination: the full answer below carries them.
-  ExpectEveryFieldSet(m, {"planning_reward", "termination_probability"});
+  ExpectEveryFieldSet(m, {"planning_reward", "termination_probability", "termination_interval",
+                          "goal_share", "failure_share"});
   EXPECT_TRUE(SamePrediction(FromProto(m, /*is_forward=*/true, names), p));
   v1::Prediction out;
   ToProto(p, /*is_forward=*/true, names, &out);
@@ -354,11 +365,15 @@ TEST(RoundTripTest, ForwardPrediction) {
   ToProto(FromProto(m, /*is_forward=*/true, names), /*is_forward=*/true, names, &again);
   ExpectSameMessage(again, m);
 
-  // The learned model's full answer: the reward as planning uses it, the termination probability.
-  const ForwardAnswer full{p, -1.25, 0.375};
+  // The learned model's full answer: the reward as planning uses it, the termination probability
+  // with its interval, the goal and failure shares.
+  const ForwardAnswer full{p, -1.25, 0.375, 0.5, 0.125, 0.25};
   v1::Prediction full_m = m;
   full_m.set_planning_reward(-1.25);
   full_m.set_termination_probability(0.375);
+  full_m.set_termination_interval(0.5);
+  full_m.set_goal_share(0.125);
+  full_m.set_failure_share(0.25);
   ExpectEveryFieldSet(full_m);
   v1::Prediction full_out;
   ToProto(full, names, &full_out);
@@ -367,10 +382,16 @@ TEST(RoundTripTest, ForwardPrediction) {
   EXPECT_TRUE(SamePrediction(back.prediction, p));
   EXPECT_EQ(back.reward, -1.25);
   EXPECT_EQ(back.termination_probability, 0.375);
+  EXPECT_EQ(back.termination_interval, 0.5);
+  EXPECT_EQ(back.goal_share, 0.125);
+  EXPECT_EQ(back.failure_share, 0.25);
 
-  // A named dimension and the reward come back to their places.
+  // A named dimension, the reward and the termination come back to their places.
   p.verdict = Verdict::kIntervalTooWide;
-  for (int output : {0, 2}) {
+  p.failed_output = TerminationOutput(2);
+  ToProto(p, /*is_forward=*/true, names, &out);
+  EXPECT_EQ(out.failed_output(), "termination");
+  for (int output : {0, 2, 3}) {
     p.failed_output = output;
     ToProto(p, /*is_forward=*/true, names, &out);
     EXPECT_TRUE(SamePrediction(FromProto(out, /*is_forward=*/true, names), p)) << output;
@@ -398,7 +419,8 @@ TEST(RoundTripTest, LeadIn) {
   m.set_k(5);
   // false: the verdict is not an acceptance; the rest is the full answer's, below.
   ExpectEveryFieldSet(
-      m, {"accepted", "reward_answered", "reward", "reward_interval", "termination_probability"});
+      m, {"accepted", "reward_answered", "reward", "reward_interval", "termination_probability",
+          "termination_interval", "goal_share", "failure_share"});
   int action = -1;
   EXPECT_TRUE(SamePrediction(FromProto(m, names, &action), p));
   EXPECT_EQ(action, 2);
@@ -410,12 +432,15 @@ TEST(RoundTripTest, LeadIn) {
   ExpectSameMessage(again, m);
 
   // The full answer: the lead-in transition's reward and termination probability.
-  const LeadInAnswer full{2, p, true, -0.5, 0.25, 0.125};
+  const LeadInAnswer full{2, p, true, -0.5, 0.25, 0.125, 0.75, 0.0625, 0.03125};
   v1::LeadIn full_m = m;
   full_m.set_reward_answered(true);
   full_m.set_reward(-0.5);
   full_m.set_reward_interval(0.25);
   full_m.set_termination_probability(0.125);
+  full_m.set_termination_interval(0.75);
+  full_m.set_goal_share(0.0625);
+  full_m.set_failure_share(0.03125);
   ExpectEveryFieldSet(full_m, {"accepted"});
   v1::LeadIn full_out;
   ToProto(full, names, &full_out);
@@ -427,6 +452,9 @@ TEST(RoundTripTest, LeadIn) {
   EXPECT_EQ(back.reward, -0.5);
   EXPECT_EQ(back.reward_interval, 0.25);
   EXPECT_EQ(back.termination_probability, 0.125);
+  EXPECT_EQ(back.termination_interval, 0.75);
+  EXPECT_EQ(back.goal_share, 0.0625);
+  EXPECT_EQ(back.failure_share, 0.03125);
 }
 
 }  // namespace

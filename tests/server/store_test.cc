@@ -54,7 +54,7 @@ bool SameBits(const std::vector<double>& a, const std::vector<double>& b) {
 
 bool SameTransition(const Transition& a, const Transition& b) {
   return SameBits(a.state, b.state) && a.action == b.action && SameBits(a.reward, b.reward) &&
-         SameBits(a.next_state, b.next_state) && a.terminal == b.terminal;
+         SameBits(a.next_state, b.next_state) && a.terminal == b.terminal && a.ending == b.ending;
 }
 
 // A transition that encodes `tag` (and is different for every tag).
@@ -1282,6 +1282,34 @@ TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
   // A restore copies the snapshot's watermark rows with their checksums.
   ASSERT_TRUE(store->CreateSessionFromSnapshot("snap", "copy").ok());
   EXPECT_TRUE(store->Check()->empty());
+}
+
+// How a terminal transition ended goes into the same column as `terminal` (0 goes on, 1 ended
+// unsaid, 2 goal, 3 failure): a row written without an ending reads and checks as before.
+TEST_F(StoreTest, TheEndingOfATransitionIsStoredInItsTerminalColumn) {
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const int64_t s = store->CreateSession("endings", "")->id;
+  std::vector<Transition> rows = Rows(1, 4);
+  rows[0].terminal = false;
+  rows[1].terminal = true;
+  rows[2].terminal = true;
+  rows[2].ending = Ending::kGoal;
+  rows[3].terminal = true;
+  rows[3].ending = Ending::kFailure;
+  ASSERT_TRUE(AppendNow(*store, s, "c", 1, rows).ok());
+  absl::StatusOr<std::vector<Transition>> read = ReadAll(*store, s);
+  ASSERT_TRUE(read.ok()) << read.status();
+  ExpectSameRows(*read, rows);
+  RawDb raw(options_.path);
+  for (int64_t idx = 0; idx < 4; ++idx) {
+    EXPECT_EQ(raw.Int(absl::StrCat("SELECT terminal FROM transitions WHERE session = ", s,
+                                   " AND idx = ", idx)),
+              idx);
+  }
+  // A code outside 0..3 is damage.
+  raw.Exec(absl::StrCat("UPDATE transitions SET terminal = 4 WHERE session = ", s, " AND idx = 3"));
+  EXPECT_EQ(ReadAll(*store, s).status().code(), absl::StatusCode::kDataLoss);
 }
 
 }  // namespace

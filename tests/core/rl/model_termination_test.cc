@@ -10,6 +10,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/model/student_t.h"
 #include "core/rl/box_task.h"
 #include "core/rl/dyna_agent.h"
 #include "core/rl/environment.h"
@@ -179,6 +180,142 @@ TEST(ModelTerminationTest, DescribeLeadInsAgreesWithLeadIns) {
   no_lead_ins.lead_ins = false;
   EXPECT_EQ((*LearnedModel::Create(task, no_lead_ins))->DescribeLeadIns({0.0, 0.0}).status().code(),
             absl::StatusCode::kFailedPrecondition);
+}
+
+// The k nearest stored transitions of (s, action) by the model's 1-norm over [s, u].
+std::vector<const Stored*> Nearest(const std::vector<Stored>& stored, const BoxTask& task,
+                                   absl::Span<const double> s, int action, int k) {
+  std::vector<std::pair<double, const Stored*>> by_distance;
+  for (const Stored& t : stored) {
+    by_distance.push_back({std::fabs(t.state[0] - s[0]) + std::fabs(t.state[1] - s[1]) +
+                               std::fabs(task.action(t.action)[0] - task.action(action)[0]),
+                           &t});
+  }
+  std::sort(by_distance.begin(), by_distance.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<const Stored*> nearest;
+  for (int i = 0; i < k; ++i) nearest.push_back(by_distance[i].second);
+  return nearest;
+}
+
+TEST(ModelTerminationTest, TheTerminationIntervalIsTheMeansAndItsLimitDiscards) {
+  const BoxTask task = DriftTask();
+  BoxTaskOptions blind = task.options();
+  blind.safe = {};
+  const BoxTask blind_task = *BoxTask::Create(blind);
+  LearnedModelOptions options;
+  options.k = 8;
+  options.learn_termination = true;
+  std::unique_ptr<LearnedModel> free = *LearnedModel::Create(blind_task, options);
+  options.termination_interval_limit = 0.4;
+  std::unique_ptr<LearnedModel> limited = *LearnedModel::Create(blind_task, options);
+  const std::vector<Stored> stored = Fill(*free, task, 400, 0.3);
+  Fill(*limited, task, 400, 0.3);
+  // The share p of K 0/1 values has the mean's interval t_{K-1} s / sqrt(K), s^2 = K p (1-p) /
+  // (K - 1): t_{K-1} sqrt(p (1 - p) / (K - 1)).
+  const double t = StudentTQuantile(1.0 - options.confidence, options.k - 1);
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(0.0, 0.6);
+  int discarded = 0, kept = 0;
+  std::vector<double> next(2);
+  std::vector<ModelLeadIn> lead_ins;
+  for (int i = 0; i < 200; ++i) {
+    const std::vector<double> s = {u(rng), u(rng) - 0.3};
+    const int action = i % 2;
+    const double p = BruteForceShare(stored, task, s, action, options.k);
+    const double expected = t * std::sqrt(p * (1.0 - p) / (options.k - 1));
+    const ForwardAnswer described = *free->Describe(s, action);
+    EXPECT_NEAR(described.termination_interval, expected, 1e-12);
+    EXPECT_TRUE(described.prediction.accepted());
+    ASSERT_TRUE(free->Predict(s, action, absl::MakeSpan(next))->accepted);
+    const bool over = expected > options.termination_interval_limit;
+    EXPECT_EQ(limited->Predict(s, action, absl::MakeSpan(next))->accepted, !over);
+    const ForwardAnswer limited_described = *limited->Describe(s, action);
+    EXPECT_EQ(limited_described.prediction.verdict,
+              over ? Verdict::kIntervalTooWide : Verdict::kAccepted);
+    if (over) {
+      EXPECT_EQ(limited_described.prediction.failed_output, TerminationOutput(2));
+    }
+    (over ? discarded : kept) += 1;
+    // A lead-in over the limit is discarded too.
+    ASSERT_TRUE(limited->LeadIns(s, &lead_ins).ok());
+    const std::vector<LeadInAnswer> answers = *limited->DescribeLeadIns(s);
+    for (size_t a = 0; a < lead_ins.size(); ++a) {
+      const double q = answers[a].termination_probability;
+      EXPECT_NEAR(answers[a].termination_interval, t * std::sqrt(q * (1.0 - q) / (options.k - 1)),
+                  1e-12);
+      if (answers[a].termination_interval > options.termination_interval_limit) {
+        EXPECT_FALSE(lead_ins[a].accepted);
+        EXPECT_EQ(answers[a].state.verdict, Verdict::kIntervalTooWide);
+      }
+    }
+  }
+  EXPECT_GT(discarded, 0);  // the limit was probed on both sides
+  EXPECT_GT(kept, 0);
+}
+
+TEST(ModelTerminationTest, GoalAndFailureRewardsFollowTheStoredEndings) {
+  // A task that knows neither box but declares the rewards: step 0, goal +1, failure -1. The
+  // model tells goal from failure by what each stored transition said.
+  BoxTaskOptions declared = DriftTask().options();
+  declared.safe = {};
+  declared.reward.kind = RewardKind::kConstant;
+  declared.reward.goal = 1.0;
+  declared.reward.failure = -1.0;
+  const BoxTask task = *BoxTask::Create(declared);
+  LearnedModelOptions options;
+  options.k = 8;
+  options.learn_termination = true;
+  options.known_reward = true;
+  std::unique_ptr<LearnedModel> model = *LearnedModel::Create(task, options);
+  // Ending beyond s0 = 0.5: a goal where s1 > 0, a failure elsewhere, not said for every fifth;
+  // the observed reward of every ending is -5 (what an unsaid ending keeps).
+  const DriftDynamics dynamics;
+  std::mt19937_64 fill(9);
+  std::uniform_real_distribution<double> u(-0.3, 0.3);
+  std::vector<Stored> stored;
+  std::vector<Ending> endings;
+  for (int i = 0; i < 400; ++i) {
+    Stored t{{u(fill) + 0.3, u(fill)}, i % 2, std::vector<double>(2), false, 0.0};
+    ASSERT_TRUE(dynamics.Step(t.state, task.action(t.action), absl::MakeSpan(t.next)).ok());
+    t.terminal = t.next[0] > 0.5;
+    t.reward = t.terminal ? -5.0 : 0.0;
+    const Ending ending = !t.terminal || i % 5 == 0 ? Ending::kUnsaid
+                          : t.next[1] > 0.0         ? Ending::kGoal
+                                                    : Ending::kFailure;
+    ASSERT_TRUE(model
+                    ->Observe(t.state, t.action, t.reward, t.next,
+                              t.terminal ? Termination(ending) : Termination(false))
+                    .ok());
+    stored.push_back(std::move(t));
+    endings.push_back(ending);
+  }
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> q(0.0, 0.6);
+  std::vector<double> next(2);
+  int mixed = 0;
+  for (int i = 0; i < 200; ++i) {
+    const std::vector<double> s = {q(rng), q(rng) - 0.3};
+    const int action = i % 2;
+    double sum = 0.0;
+    int goals = 0, failures = 0;
+    for (const Stored* t : Nearest(stored, task, s, action, options.k)) {
+      const Ending ending = endings[t - stored.data()];
+      if (!t->terminal) continue;
+      sum += ending == Ending::kGoal ? 1.0 : ending == Ending::kFailure ? -1.0 : -5.0;
+      goals += ending == Ending::kGoal;
+      failures += ending == Ending::kFailure;
+    }
+    const ModelAnswer answer = *model->Predict(s, action, absl::MakeSpan(next));
+    ASSERT_TRUE(answer.accepted);
+    // (1 - p) step + p mean(ending rewards) = sum / K with step 0.
+    EXPECT_NEAR(answer.reward, sum / options.k, 1e-12);
+    const ForwardAnswer described = *model->Describe(s, action);
+    EXPECT_DOUBLE_EQ(described.goal_share, static_cast<double>(goals) / options.k);
+    EXPECT_DOUBLE_EQ(described.failure_share, static_cast<double>(failures) / options.k);
+    if (goals > 0 && failures > 0) ++mixed;
+  }
+  EXPECT_GT(mixed, 0);  // goal and failure neighbours met in one fit
 }
 
 // Dyna's planning states: with kVisited every one is a stored start state; uniform ones are not.

@@ -209,7 +209,7 @@ class DecliningModel final : public Model {
  public:
   explicit DecliningModel(const Model& inner) : inner_(&inner) {}
   absl::Status Observe(absl::Span<const double>, int, double, absl::Span<const double>,
-                       bool) override {
+                       Termination) override {
     return absl::OkStatus();
   }
   absl::StatusOr<ModelAnswer> Predict(absl::Span<const double> state, int action,
