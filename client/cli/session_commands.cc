@@ -248,13 +248,15 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
   ServerFlags server;
   bool json = false;
   std::string replicas;
-  FlagParser parser(path, "[--server HOST:PORT | --replicas A,B,C] [--json]",
-                    absl::StrCat("Lists the sessions of dynamemd: name, id, algorithm, state "
-                                 "dimensions, number of actions, creation time (UTC).\n"
-                                 "With --replicas, those of every replica of a fleet: name, id, "
-                                 "the replica holding it,\nits owner, and whether it is moving "
-                                 "there (docs/scaling.md).\n",
-                                 kErrors));
+  FlagParser parser(
+      path, "[--server HOST:PORT | --replicas A,B,C] [--json]",
+      absl::StrCat("Lists the sessions of dynamemd: name, id, algorithm, state "
+                   "dimensions, number of actions, the model's k (as chosen), creation\n"
+                   "time (UTC).\n"
+                   "With --replicas, those of every replica of a fleet: name, id, "
+                   "the replica holding it,\nits owner, and whether it is moving "
+                   "there (docs/scaling.md).\n",
+                   kErrors));
   server.Register(&parser);
   parser.AddBool("json", &json, "print one JSON object {\"sessions\": [...]}");
   parser.AddString("replicas", &replicas, "HOST:PORT of every replica, in replica order");
@@ -277,18 +279,19 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
                       {"algorithm", AlgorithmName(s.options().agent().algorithm())},
                       {"state", StateNames(s.options())},
                       {"actions", s.options().actions_size()},
+                      {"k", s.options().model().k()},
                       {"created_unix_micros", s.created_unix_micros()}});
     }
     PrintJson({{"sessions", std::move(rows)}});
     return absl::OkStatus();
   }
-  std::cout << absl::StrFormat("%-24s %19s  %-10s %-28s %7s  %s\n", "name", "id", "algorithm",
-                               "state", "actions", "created");
+  std::cout << absl::StrFormat("%-24s %19s  %-10s %-28s %7s %5s  %s\n", "name", "id", "algorithm",
+                               "state", "actions", "k", "created");
   for (const v1::Session& s : *sessions) {
-    std::cout << absl::StrFormat("%-24s %19d  %-10s %-28s %7d  %s\n", s.name(), s.id(),
-                                 AlgorithmName(s.options().agent().algorithm()),
-                                 absl::StrJoin(StateNames(s.options()), ","),
-                                 s.options().actions_size(), FormatTime(s.created_unix_micros()));
+    std::cout << absl::StrFormat(
+        "%-24s %19d  %-10s %-28s %7d %5d  %s\n", s.name(), s.id(),
+        AlgorithmName(s.options().agent().algorithm()), absl::StrJoin(StateNames(s.options()), ","),
+        s.options().actions_size(), s.options().model().k(), FormatTime(s.created_unix_micros()));
   }
   return absl::OkStatus();
 }
@@ -302,8 +305,10 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
       absl::StrCat("Prints the counters of a session, one `name value` per line (see Stats in\n"
                    "proto/dynamem/v1/dynamem.proto): memory_samples, repeats, logged_transitions, "
                    "steps, episodes,\n"
-                   "ingested, real_updates, model_updates, discarded, mean_step_us, max_step_us,\n"
-                   "epsilon, last_checkpoint_unix_micros. With --client-id, also that client's\n"
+                   "ingested, real_updates, model_updates, discarded, refused_updates,\n"
+                   "estimated_bytes, daemon_estimated_bytes, memory_budget_bytes, mean_step_us,\n"
+                   "max_step_us, epsilon, q_min, q_max, diverged (0 or 1; true in --json),\n"
+                   "last_checkpoint_unix_micros. With --client-id, also that client's\n"
                    "numbering (GetClient): control_last_step, control_durable_step,\n"
                    "ingest_last_sequence, ingest_durable_sequence. --json prints one object.\n",
                    kErrors));
@@ -326,7 +331,11 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
       {"ingested", stats->ingested()},
       {"real_updates", stats->real_updates()},
       {"model_updates", stats->model_updates()},
-      {"discarded", stats->discarded()}};
+      {"discarded", stats->discarded()},
+      {"refused_updates", stats->refused_updates()},
+      {"estimated_bytes", stats->estimated_bytes()},
+      {"daemon_estimated_bytes", stats->daemon_estimated_bytes()},
+      {"memory_budget_bytes", stats->memory_budget_bytes()}};
   if (!client_id.empty()) {
     absl::StatusOr<v1::ClientState> numbering =
         (*client)->GetClient(SessionName(session), client_id);
@@ -339,17 +348,21 @@ absl::Status RunStats(const std::string& path, absl::Span<const std::string> arg
   }
   const std::pair<const char*, double> values[] = {{"mean_step_us", stats->mean_step_us()},
                                                    {"max_step_us", stats->max_step_us()},
-                                                   {"epsilon", stats->epsilon()}};
+                                                   {"epsilon", stats->epsilon()},
+                                                   {"q_min", stats->q_min()},
+                                                   {"q_max", stats->q_max()}};
   if (json) {
     nlohmann::ordered_json out = {{"session", session}};
     for (const auto& [name, value] : counts) out[name] = value;
     for (const auto& [name, value] : values) out[name] = value;
+    out["diverged"] = stats->diverged();
     out["last_checkpoint_unix_micros"] = stats->last_checkpoint_unix_micros();
     PrintJson(out);
     return absl::OkStatus();
   }
   for (const auto& [name, value] : counts) std::cout << name << " " << value << "\n";
   for (const auto& [name, value] : values) std::cout << name << " " << value << "\n";
+  std::cout << "diverged " << (stats->diverged() ? 1 : 0) << "\n";
   std::cout << "last_checkpoint_unix_micros " << stats->last_checkpoint_unix_micros() << "\n";
   return absl::OkStatus();
 }

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "client/lib/client.h"
 #include "core/rl/environment.h"
 #include "core/sim/pendulum.h"
 #include "gmock/gmock.h"
@@ -72,6 +73,40 @@ TEST_F(ClientCliTest, StatsJsonHasTheCounters) {
   EXPECT_THAT(text.out, HasSubstr(absl::StrCat("steps ", steps, "\n")));
 }
 
+// The divergence and memory fields, in JSON and as text, are GetStats' own.
+TEST_F(ClientCliTest, StatsPrintsTheDivergenceAndMemoryFieldsOfGetStats) {
+  ASSERT_NO_FATAL_FAILURE(Train("watched", "dyna", 3, Dir() + "/dyna"));
+  ClientOptions options;
+  options.address = daemon_->address();
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(options);
+  ASSERT_TRUE(client.ok()) << client.status();
+  const absl::StatusOr<v1::Stats> stats = (*client)->GetStats(SessionName("watched"));
+  ASSERT_TRUE(stats.ok()) << stats.status();
+  ASSERT_GT(stats->estimated_bytes(), 0u);
+  ASSERT_LT(stats->q_min(), stats->q_max());  // three trials moved the values
+  const RunResult run = Remote("stats --session watched --json");
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_EQ(JsonNumber(run.out, "refused_updates"), stats->refused_updates());
+  EXPECT_EQ(JsonNumber(run.out, "q_min"), stats->q_min());
+  EXPECT_EQ(JsonNumber(run.out, "q_max"), stats->q_max());
+  EXPECT_EQ(JsonNumber(run.out, "estimated_bytes"), stats->estimated_bytes());
+  EXPECT_EQ(JsonNumber(run.out, "daemon_estimated_bytes"), stats->daemon_estimated_bytes());
+  EXPECT_EQ(JsonNumber(run.out, "memory_budget_bytes"), stats->memory_budget_bytes());
+  EXPECT_THAT(run.out, HasSubstr(stats->diverged() ? "\"diverged\":true" : "\"diverged\":false"));
+  const RunResult text = Remote("stats --session watched");
+  ASSERT_EQ(text.exit_code, 0) << text.err;
+  for (const auto& [name, value] : std::vector<std::pair<std::string, uint64_t>>{
+           {"refused_updates", stats->refused_updates()},
+           {"estimated_bytes", stats->estimated_bytes()},
+           {"daemon_estimated_bytes", stats->daemon_estimated_bytes()},
+           {"memory_budget_bytes", stats->memory_budget_bytes()},
+           {"diverged", stats->diverged() ? 1 : 0}}) {
+    EXPECT_THAT(text.out, HasSubstr(absl::StrCat("\n", name, " ", value, "\n"))) << text.out;
+  }
+  EXPECT_THAT(text.out, HasSubstr("\nq_min "));
+  EXPECT_THAT(text.out, HasSubstr("\nq_max "));
+}
+
 // Doubles print in their shortest round-trip form: the first trial's epsilon is 0.1, not
 // 0.10000000000000001.
 TEST_F(ClientCliTest, StatsJsonPrintsShortestRoundTripDoubles) {
@@ -94,6 +129,8 @@ TEST_F(ClientCliTest, SessionsListsTheSessions) {
   ASSERT_EQ(json.exit_code, 0) << json.err;
   EXPECT_THAT(json.out, HasSubstr("\"name\":\"first\""));
   EXPECT_THAT(json.out, HasSubstr("\"algorithm\":\"dyna\""));
+  // The k each session runs with, as stored: the thesis' 5 for `dynamem train --env pendulum`.
+  EXPECT_THAT(json.out, HasSubstr("\"k\":5,"));
 }
 
 TEST_F(ClientCliTest, PredictAndLeadInAnswerFromTheSessionsModel) {
