@@ -127,6 +127,15 @@ absl::StatusOr<int> ControlLoop::Step(double reward, absl::Span<const double> st
 }
 
 absl::Status ControlLoop::End(double reward, absl::Span<const double> state, bool terminal) {
+  return End(reward, state, terminal, v1::ENDING_UNSPECIFIED);
+}
+
+absl::Status ControlLoop::End(double reward, absl::Span<const double> state, v1::Ending ending) {
+  return End(reward, state, /*terminal=*/true, ending);
+}
+
+absl::Status ControlLoop::End(double reward, absl::Span<const double> state, bool terminal,
+                              v1::Ending ending) {
   if (!in_episode_) {
     return absl::FailedPreconditionError("ControlLoop.End: no episode is running; Start one");
   }
@@ -136,6 +145,7 @@ absl::Status ControlLoop::End(double reward, absl::Span<const double> state, boo
   request.set_reward(reward);
   request.set_terminal(terminal);
   request.set_truncated(!terminal);
+  request.set_ending(ending);
   return Send(std::move(request), /*in_episode_after=*/false).status();
 }
 

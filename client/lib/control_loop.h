@@ -73,6 +73,9 @@ class ControlLoop {
   // The episode's last transition: `terminal` when `state` is a goal state, false when a step
   // limit cut the episode short. FAILED_PRECONDITION outside an episode.
   absl::Status End(double reward, absl::Span<const double> state, bool terminal);
+  // The same for an episode that ended in `state` (terminal), saying how: v1::ENDING_GOAL or
+  // v1::ENDING_FAILURE (ControlRequest.ending).
+  absl::Status End(double reward, absl::Span<const double> state, v1::Ending ending);
   // Each of the three fails with the stream's error when the stream breaks (IsStreamBreak:
   // UNAVAILABLE, DEADLINE_EXCEEDED, CANCELLED, ABORTED): the step stands (numbered, the episode
   // advanced) and Reconnect() sends it again with the others above the watermark; until then the
@@ -117,6 +120,8 @@ class ControlLoop {
   // resending and exchanges it; the episode is then running or not as `in_episode_after`
   // says, unless the server refused the step.
   absl::StatusOr<int> Send(v1::ControlRequest request, bool in_episode_after);
+  // End of both kinds: the ending goes with a terminal step.
+  absl::Status End(double reward, absl::Span<const double> state, bool terminal, v1::Ending ending);
   // Writes `request` and waits for its answer into response_; advances the previous
   // observation and the watermark.
   absl::Status Exchange(v1::ControlRequest request);
