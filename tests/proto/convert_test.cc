@@ -53,6 +53,7 @@ void ExpectSameModel(const LearnedModelOptions& a, const LearnedModelOptions& b)
   EXPECT_EQ(a.confidence, b.confidence);
   EXPECT_EQ(a.interval_limit, b.interval_limit);
   EXPECT_EQ(a.reward_interval_limit, b.reward_interval_limit);
+  EXPECT_EQ(a.termination_interval_limit, b.termination_interval_limit);
   EXPECT_EQ(a.known_reward, b.known_reward);
   EXPECT_EQ(a.reject_outliers, b.reject_outliers);
   EXPECT_EQ(a.outlier_threshold, b.outlier_threshold);
@@ -136,6 +137,7 @@ TEST(OptionsTest, ConfigWithEveryValueChangedRoundTrips) {
   config.model.action_scales = {0.5};
   config.model.confidence = 0.9;
   config.model.reward_interval_limit = 4.0;
+  config.model.termination_interval_limit = 0.25;
   config.model.reject_outliers = true;
   config.model.outlier_threshold = 2.5;
   config.model.capacity = 5000;
@@ -228,6 +230,7 @@ v1::SessionOptions EveryFieldSet() {
   a->set_planning_perturbation(0.125);
   m->set_learn_termination(false);
   m->set_clamp_reward(false);
+  m->set_termination_interval_limit(0.3);
   v1::Box* goal = options.add_goals();
   goal->add_lower(1.0);
   goal->add_lower(-kInf);
@@ -284,6 +287,10 @@ TEST(OptionsTest, FromProtoNamesTheField) {
   options.mutable_state(1)->set_upper(-5.0);
   EXPECT_EQ(FromProto(options).status().message(),
             "options.state[1] needs finite lower < upper, got lower -2, upper -5");
+  options = EveryFieldSet();
+  options.mutable_model()->set_termination_interval_limit(-0.5);
+  EXPECT_EQ(FromProto(options).status().message(),
+            "options.model.termination_interval_limit must be >= 0 (inf allowed), got -0.5");
 }
 
 // A robot's options with only its state space, actions and algorithm: 4 state dimensions and
