@@ -82,9 +82,10 @@ v1::SessionOptions RobotOptions(const BoxTask& task, v1::Algorithm algorithm, ui
 }
 
 // One trial of `environment` with the session's agent behind `loop`: its steps and whether it
-// ended in a terminal state.
-absl::StatusOr<std::pair<int, bool>> RunTrial(Environment& environment, ControlLoop& loop,
-                                              std::mt19937_64& rng) {
+// ended in a terminal state. The robot says how an episode of `task` ended: in its goal or by
+// leaving its safe box.
+absl::StatusOr<std::pair<int, bool>> RunTrial(Environment& environment, const BoxTask& task,
+                                              ControlLoop& loop, std::mt19937_64& rng) {
   if (absl::Status s = environment.Reset(rng); !s.ok()) return s;
   absl::StatusOr<int> action = loop.Start(environment.state());
   for (int steps = 1;; ++steps) {
@@ -92,10 +93,12 @@ absl::StatusOr<std::pair<int, bool>> RunTrial(Environment& environment, ControlL
     absl::StatusOr<StepOutcome> outcome = environment.Step(*action);
     if (!outcome.ok()) return outcome.status();
     if (outcome->ended()) {
-      if (absl::Status s = loop.End(outcome->reward, environment.state(), outcome->terminal);
-          !s.ok()) {
-        return s;
-      }
+      const absl::Status s =
+          !outcome->terminal ? loop.End(outcome->reward, environment.state(), false)
+          : task.InGoal(environment.state())
+              ? loop.End(outcome->reward, environment.state(), v1::ENDING_GOAL)
+              : loop.End(outcome->reward, environment.state(), v1::ENDING_FAILURE);
+      if (!s.ok()) return s;
       return std::make_pair(steps, outcome->terminal);
     }
     action = loop.Step(outcome->reward, environment.state());
@@ -141,7 +144,7 @@ class ClassicControlDaemonTest : public ::testing::Test {
     std::mt19937_64 rng(seed);
     int episodes = -1;
     for (int episode = 1; episode <= system.max_episodes; ++episode) {
-      absl::StatusOr<std::pair<int, bool>> trial = RunTrial(environment, **loop, rng);
+      absl::StatusOr<std::pair<int, bool>> trial = RunTrial(environment, *system.task, **loop, rng);
       EXPECT_TRUE(trial.ok()) << run << ": " << trial.status();
       if (!trial.ok()) break;
       if (system.criterion(trial->first, trial->second)) {
