@@ -14,20 +14,13 @@
 #include "core/rl/agent.h"
 #include "core/rl/agent_factory.h"
 #include "core/rl/td_agent.h"
+#include "core/rl/transition.h"
 
 namespace dynamem {
 
 inline constexpr AgentKind kEveryAgentKind[] = {AgentKind::kSarsa,  AgentKind::kQLearning,
                                                 AgentKind::kDyna,   AgentKind::kPs,
                                                 AgentKind::kLaDyna, AgentKind::kDynaExact};
-
-struct Transition {
-  std::vector<double> state;
-  int action = -1;
-  double reward = 0.0;
-  std::vector<double> next_state;
-  bool terminal = false;
-};
 
 // Forwards to a TdAgent's Agent interface and records every action it returns and every real
 // transition it learns from, in order (the order its model observed them).
