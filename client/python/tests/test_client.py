@@ -58,6 +58,7 @@ class SessionTest(DaemonTest):
                 capacity=1000,
                 learn_termination=False,
                 clamp_reward=False,
+                termination_interval_limit=0.25,
             )
             .agent(
                 "ladyna",
