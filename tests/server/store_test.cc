@@ -1438,6 +1438,8 @@ TEST_F(StoreTest, ALostCheckpointCommitIsDataLossUntilARepairAcceptsTheOneKept) 
   ASSERT_NE(store, nullptr);
   EXPECT_TRUE(store->open_findings().empty());
   EXPECT_EQ(store->GetCheckpoint(s)->agent_state, "older");
+}
+
 // How a terminal transition ended goes into the same column as `terminal` (0 goes on, 1 ended
 // unsaid, 2 goal, 3 failure): a row written without an ending reads and checks as before.
 TEST_F(StoreTest, TheEndingOfATransitionIsStoredInItsTerminalColumn) {
