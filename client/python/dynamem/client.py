@@ -71,6 +71,11 @@ class Predictions:
     # one clamped to the rewards seen).
     termination_probability: np.ndarray
     planning_reward: np.ndarray
+    # Of the terminal neighbours, the shares that ended by a goal and by a failure (as the
+    # robots said), and termination_probability's interval half-width.
+    goal_share: np.ndarray
+    failure_share: np.ndarray
+    termination_interval: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,6 +97,9 @@ class LeadIns:
     reward: np.ndarray
     reward_interval: np.ndarray
     termination_probability: np.ndarray
+    goal_share: np.ndarray
+    failure_share: np.ndarray
+    termination_interval: np.ndarray
 
 
 class Client:
@@ -277,6 +285,10 @@ class Client:
             termination_probability=np.array(
                 [p.termination_probability if p.next_state else math.nan for p in answers]),
             planning_reward=np.array([p.planning_reward if p.next_state else math.nan for p in answers]),
+            goal_share=np.array([p.goal_share if p.next_state else math.nan for p in answers]),
+            failure_share=np.array([p.failure_share if p.next_state else math.nan for p in answers]),
+            termination_interval=np.array(
+                [p.termination_interval if p.next_state else math.nan for p in answers]),
         )
         if not single:
             return result
@@ -302,6 +314,9 @@ class Client:
             reward_interval=np.array([a.reward_interval if a.reward_answered else math.nan for a in answers]),
             termination_probability=np.array(
                 [a.termination_probability if a.state else math.nan for a in answers]),
+            goal_share=np.array([a.goal_share if a.state else math.nan for a in answers]),
+            failure_share=np.array([a.failure_share if a.state else math.nan for a in answers]),
+            termination_interval=np.array([a.termination_interval if a.state else math.nan for a in answers]),
         )
 
     def stats(self, session: str) -> pb.Stats:

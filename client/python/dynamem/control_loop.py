@@ -36,6 +36,9 @@ from dynamem.errors import Error, is_stream_break
 from dynamem.v1 import dynamem_pb2 as pb
 
 
+_ENDINGS = {"goal": pb.ENDING_GOAL, "failure": pb.ENDING_FAILURE}
+
+
 class ControlLoop(ResendingStream):
     """The Control stream of one session under one client_id (see the module's docstring)."""
 
@@ -76,10 +79,12 @@ class ControlLoop(ResendingStream):
         request = pb.ControlRequest(state=_calls.as_float_list("state", state), episode_start=True)
         return self._send(request, in_episode_after=True)
 
-    def step(self, state: Sequence[float], reward: float, terminal: bool = False, truncated: bool = False) -> int:
+    def step(self, state: Sequence[float], reward: float, terminal: bool = False, truncated: bool = False,
+             ending: Optional[str] = None) -> int:
         """The state the last action led to and its reward; returns the next action. With
-        `terminal` (`state` is a goal state) or `truncated` (a step limit cut the episode
-        short) the episode ends and -1 is returned. FAILED_PRECONDITION outside an episode.
+        `terminal` (the episode ended in `state`) or `truncated` (a step limit cut the episode
+        short) the episode ends and -1 is returned; `ending` ("goal" or "failure", with
+        `terminal`) says how, which the model keeps. FAILED_PRECONDITION outside an episode.
 
         On a broken stream this raises the stream's dynamem.Error (is_stream_break): the step
         stands (numbered, the episode advanced) and reconnect() sends it again. A step the
@@ -88,6 +93,8 @@ class ControlLoop(ResendingStream):
         """
         if terminal and truncated:
             raise ValueError("ControlLoop.step: an episode ends either terminal or truncated, not both")
+        if ending is not None and (ending not in _ENDINGS or not terminal):
+            raise ValueError(f"ControlLoop.step: ending must be 'goal' or 'failure' with terminal, got {ending!r}")
         if not self._in_episode:
             raise Error(grpc.StatusCode.FAILED_PRECONDITION, "ControlLoop.step: no episode is running; start one")
         self._check_open("step")
@@ -97,14 +104,15 @@ class ControlLoop(ResendingStream):
             reward=_reward(reward),
             terminal=bool(terminal),
             truncated=bool(truncated),
+            ending=_ENDINGS.get(ending, pb.ENDING_UNSPECIFIED),
         )
         action = self._send(request, in_episode_after=not ends)
         return -1 if ends else action
 
-    def end(self, state: Sequence[float], reward: float, terminal: bool) -> None:
-        """The episode's last transition: `terminal` when `state` is a goal state, False when a
-        step limit cut the episode short."""
-        self.step(state, reward, terminal=terminal, truncated=not terminal)
+    def end(self, state: Sequence[float], reward: float, terminal: bool, ending: Optional[str] = None) -> None:
+        """The episode's last transition: `terminal` when it ended in `state` ("goal" or
+        "failure" as `ending`, optional), False when a step limit cut the episode short."""
+        self.step(state, reward, terminal=terminal, truncated=not terminal, ending=ending)
 
     # The stream.
 

@@ -53,6 +53,22 @@ class NumberingTest(DaemonTest):
         self.assertEqual(self.client.get_client("lin", "robot").control_last_step, 10)
         self.assertEqual(self.client.stats("lin").steps, 6 + 1 + 1)
 
+    def test_the_model_keeps_how_each_episode_ended(self) -> None:
+        # One-step episodes from x in [-2, 2]: those that start left of 0 fail, the others reach
+        # a goal. Far from 0 every neighbour ended the same way.
+        with self.client.control_loop("lin", "robot") as loop:
+            for x in np.linspace(-2, 2, 41):
+                state = np.array([x, 0.0])
+                action = loop.start(state)
+                following = linear.next_state(state, action)
+                loop.end(following, linear.reward(following), terminal=True,
+                         ending="failure" if x < 0 else "goal")
+        answer = self.client.predict("lin", [[-1.8, 0.0], [1.8, 0.0]], [0, 1])
+        self.assertTrue(answer.accepted.all(), answer.reason)
+        np.testing.assert_allclose(answer.termination_probability, [1.0, 1.0])
+        np.testing.assert_allclose(answer.failure_share, [1.0, 0.0])
+        np.testing.assert_allclose(answer.goal_share, [0.0, 1.0])
+
     def test_misuse_is_refused_before_anything_is_sent(self) -> None:
         with self.client.control_loop("lin", "robot") as loop:
             with self.assertRaises(dynamem.Error) as outside:
@@ -68,6 +84,10 @@ class NumberingTest(DaemonTest):
                 loop.step([[0.0, 0.0]], 1.0)
             with self.assertRaisesRegex(ValueError, "reward must be a number"):
                 loop.step([0.0, 0.0], "high")
+            with self.assertRaisesRegex(ValueError, "ending must be 'goal' or 'failure' with terminal"):
+                loop.step([0.0, 0.0], 1.0, truncated=True, ending="failure")
+            with self.assertRaisesRegex(ValueError, "ending must be 'goal' or 'failure'"):
+                loop.step([0.0, 0.0], 1.0, terminal=True, ending="crash")
             self.assertEqual(loop.last_step, 1)
             loop.end([0.5, 0.0], -0.25, terminal=True)
         with self.assertRaisesRegex(ValueError, "client_id must be non-empty"):
