@@ -4,8 +4,9 @@
 
 namespace dynamem {
 
-absl::StatusOr<std::unique_ptr<LinearQFunction>> MakeTileCodedQ(const Task& task,
-                                                                const TileCodedQOptions& options) {
+namespace {
+
+TileCoderOptions CoderOptions(const Task& task, const TileCodedQOptions& options) {
   const StateSpace& space = task.state_space();
   TileCoderOptions coder;
   coder.lower = space.lower;
@@ -16,7 +17,22 @@ absl::StatusOr<std::unique_ptr<LinearQFunction>> MakeTileCodedQ(const Task& task
   coder.displacement = options.displacement;
   coder.hash_size = options.hash_size;
   coder.seed = options.seed;
-  absl::StatusOr<std::unique_ptr<TileCoder>> projector = TileCoder::Create(coder);
+  return coder;
+}
+
+}  // namespace
+
+absl::StatusOr<uint64_t> TileCodedQWeights(const Task& task, const TileCodedQOptions& options) {
+  absl::StatusOr<std::unique_ptr<TileCoder>> projector =
+      TileCoder::Create(CoderOptions(task, options));
+  if (!projector.ok()) return projector.status();
+  return uint64_t{(*projector)->num_features()} * static_cast<uint64_t>(task.num_actions());
+}
+
+absl::StatusOr<std::unique_ptr<LinearQFunction>> MakeTileCodedQ(const Task& task,
+                                                                const TileCodedQOptions& options) {
+  absl::StatusOr<std::unique_ptr<TileCoder>> projector =
+      TileCoder::Create(CoderOptions(task, options));
   if (!projector.ok()) return projector.status();
   LinearQOptions q;
   q.num_actions = task.num_actions();

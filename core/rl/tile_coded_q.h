@@ -1,6 +1,7 @@
 // MakeTileCodedQ: the value function of thesis Section 4-2-3 for a task: a TileCoder over the
 // task's state space (its bounds and periodic dimensions) feeding a LinearQFunction with one
-// weight set per discrete action. A factory; the returned function is the caller's.
+// weight set per discrete action. A factory; the returned function is the caller's. Stateless
+// and thread-safe.
 #ifndef DYNAMEM_CORE_RL_TILE_CODED_Q_H_
 #define DYNAMEM_CORE_RL_TILE_CODED_Q_H_
 
@@ -34,6 +35,11 @@ struct TileCodedQOptions {
 // INVALID_ARGUMENT (naming the field) when the options do not fit the task.
 absl::StatusOr<std::unique_ptr<LinearQFunction>> MakeTileCodedQ(const Task& task,
                                                                 const TileCodedQOptions& options);
+
+// The number of weights MakeTileCodedQ(task, options) allocates (features x actions), found
+// without allocating them (the tile coder alone is built), so that a caller can refuse a value
+// function too large for its memory before it exists. The same errors as MakeTileCodedQ.
+absl::StatusOr<uint64_t> TileCodedQWeights(const Task& task, const TileCodedQOptions& options);
 
 }  // namespace dynamem
 

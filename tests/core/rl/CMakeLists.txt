@@ -14,3 +14,4 @@ dynamem_test(classic_control_learning_test SOURCES classic_control_learning_test
 dynamem_test(session_defaults_test SOURCES session_defaults_test.cc LIBS dynamem_core)
 dynamem_test(box_task_test SOURCES box_task_test.cc LIBS dynamem_core)
 dynamem_test(model_termination_test SOURCES model_termination_test.cc LIBS dynamem_core)
+dynamem_test(tile_coded_q_test SOURCES tile_coded_q_test.cc LIBS dynamem_core)
