@@ -26,6 +26,8 @@ inline constexpr absl::string_view kSnapshotNotFound = "SNAPSHOT_NOT_FOUND";
 inline constexpr absl::string_view kSessionExists = "SESSION_EXISTS";
 inline constexpr absl::string_view kSnapshotExists = "SNAPSHOT_EXISTS";
 inline constexpr absl::string_view kRequestIdReused = "REQUEST_ID_REUSED";
+// ABORTED: a call with the same request_id is still running; retry after RetryInfo for its answer.
+inline constexpr absl::string_view kRequestInProgress = "REQUEST_IN_PROGRESS";
 inline constexpr absl::string_view kClientIdInUse = "CLIENT_ID_IN_USE";
 inline constexpr absl::string_view kSessionMetadataMismatch = "SESSION_METADATA_MISMATCH";
 inline constexpr absl::string_view kClientTakenOver = "CLIENT_TAKEN_OVER";

@@ -10,7 +10,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/approx/linear_q_function.h"
+#include "core/rl/agent_factory.h"
 #include "core/rl/model_based_agent.h"
+#include "core/rl/tile_coded_q.h"
 #include "proto/convert/status_details.h"
 #include "proto/convert/stored_options.h"
 
@@ -63,6 +65,41 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& re
   return std::unique_ptr<Session>(new Session(record, std::move(config->task.names),
                                               std::move(task), std::move(agent),
                                               std::move(own_model), store));
+}
+
+namespace {
+
+// What Session estimates a sample of a memory of these dimensions takes: its values and id, and
+// about as much again for its place in the store and the tree.
+uint64_t SampleBytes(int input_dim, int output_dim) {
+  return 2 * static_cast<uint64_t>(input_dim + output_dim + 1) * sizeof(double);
+}
+
+}  // namespace
+
+absl::StatusOr<uint64_t> Session::PlannedBytes(absl::string_view options, uint64_t samples) {
+  absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(options);
+  if (!config.ok()) return config.status();
+  const RemoteTask task(config->task);
+  uint64_t bytes = 0;
+  const LearnedModelOptions* model = &config->model;
+  if (config->agent.has_value()) {
+    absl::StatusOr<uint64_t> weights = TileCodedQWeights(task, config->agent->q);
+    if (!weights.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("options.agent: ", weights.status().message()));
+    }
+    bytes += *weights * sizeof(double);
+    // A model-learning agent's own model holds the transitions (Create).
+    if (UsesLearnedModel(config->agent->kind)) model = &config->agent->model;
+  }
+  const uint64_t held =
+      model->capacity == 0 ? samples : std::min<uint64_t>(samples, model->capacity);
+  const int d = task.state_dim();
+  const int a = task.action_dim();
+  uint64_t per_sample = SampleBytes(d + a, d + 1);
+  if (model->lead_ins) per_sample += SampleBytes(d + a, d);
+  return bytes + held * per_sample;
 }
 
 Session::Session(const SessionRecord& record, std::vector<std::string> state_names,
@@ -121,10 +158,9 @@ bool Session::BetweenPlans() {
 }
 
 void Session::Estimate() {
-  // A sample's values and id, and about as much again for its place in the store and the tree.
   const auto bytes = [](const Memory& memory) {
     const MemoryOptions& o = memory.options();
-    return memory.size() * (2 * (o.input_dim + o.output_dim + 1) * sizeof(double));
+    return memory.size() * SampleBytes(o.input_dim, o.output_dim);
   };
   const TransitionModel& model = model_->transitions();
   uint64_t estimate = weight_bytes_ + bytes(model.forward_memory());

@@ -68,6 +68,10 @@ class Session {
   // dynamem.v1.SessionOptions, decoded by proto/convert/stored_options.h): INVALID_ARGUMENT
   // (the field under "options.") when they are invalid, DATA_LOSS when they do not parse.
   static absl::StatusOr<std::unique_ptr<Session>> Create(const SessionRecord& record, Store* store);
+  // The estimated_bytes() a session of `options` (as in a record) will have once `samples`
+  // transitions are replayed into it, found from the options alone, before anything is
+  // allocated: for the daemon's memory budget. The errors of Create.
+  static absl::StatusOr<uint64_t> PlannedBytes(absl::string_view options, uint64_t samples);
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
 

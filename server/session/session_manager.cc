@@ -81,6 +81,13 @@ ClientWatermarks WatermarksOf(const std::vector<ClientMark>& marks) {
   return watermarks;
 }
 
+// A restore's answer when the snapshot's content does not make a session.
+absl::Status SnapshotUnusable(absl::string_view snapshot, const absl::Status& status) {
+  if (absl::IsResourceExhausted(status)) return status;
+  return absl::DataLossError(
+      absl::StrCat("snapshot '", snapshot, "' is unusable: ", status.message()));
+}
+
 // One line of the event log about `session`: its name and id, then `more`.
 void LogSession(ops::LogLevel level, absl::string_view event, const Session& session,
                 std::initializer_list<ops::LogField> more = {}) {
@@ -188,25 +195,6 @@ void SessionManager::Register(std::shared_ptr<Session> session) {
   by_id_[session->id()] = std::move(session);
 }
 
-absl::StatusOr<std::unique_ptr<SessionManager::Reservation>> SessionManager::Reserve(
-    const std::string& name, absl::string_view field) {
-  absl::MutexLock lock(&mu_);
-  if (by_name_.contains(name) || reserved_.contains(name) || quarantined_.contains(name)) {
-    return WithReason(
-        absl::AlreadyExistsError(absl::StrCat(field, ": session '", name, "' exists")),
-        reason::kSessionExists);
-  }
-  if (by_id_.size() + quarantined_.size() + reserved_.size() >=
-      static_cast<size_t>(options_.max_sessions)) {
-    return WithReason(absl::ResourceExhaustedError(absl::StrCat("the daemon holds its maximum of ",
-                                                                options_.max_sessions,
-                                                                " sessions (--max_sessions)")),
-                      reason::kQuotaExceeded);
-  }
-  reserved_.insert(name);
-  return std::unique_ptr<Reservation>(new Reservation(this, name));
-}
-
 uint64_t SessionManager::EstimatedBytes() const {
   absl::MutexLock lock(&mu_);
   uint64_t bytes = 0;
@@ -226,20 +214,70 @@ absl::Status OverBudget(uint64_t estimate, uint64_t budget, absl::string_view wh
 
 }  // namespace
 
+uint64_t SessionManager::CommittedBytesLocked() const {
+  uint64_t bytes = 0;
+  for (const auto& [id, session] : by_id_) bytes += session->estimated_bytes();
+  for (const auto& [name, in_flight] : reserved_) bytes += in_flight.bytes;
+  return bytes;
+}
+
 absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
   if (options_.memory_budget_bytes == 0 || session.memory_full()) return absl::OkStatus();
-  const uint64_t estimate = EstimatedBytes();
+  uint64_t estimate = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    estimate = CommittedBytesLocked();
+  }
   if (estimate < options_.memory_budget_bytes) return absl::OkStatus();
   return OverBudget(estimate, options_.memory_budget_bytes,
                     absl::StrCat("session '", session.name(), "' learns no more"));
 }
 
-absl::Status SessionManager::CheckFits(const Session& built) const {
+absl::Status SessionManager::CheckReplaceFits(absl::string_view name, uint64_t planned,
+                                              uint64_t replaced) const {
   if (options_.memory_budget_bytes == 0) return absl::OkStatus();
-  const uint64_t estimate = EstimatedBytes() + built.estimated_bytes();
+  uint64_t estimate = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    estimate = CommittedBytesLocked();
+  }
+  estimate = estimate - std::min(estimate, replaced) + planned;
   if (estimate <= options_.memory_budget_bytes) return absl::OkStatus();
   return OverBudget(estimate, options_.memory_budget_bytes,
-                    absl::StrCat("session '", built.name(), "' is not made"));
+                    absl::StrCat("session '", name, "' is not replaced"));
+}
+
+absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& claim) {
+  if (!claim.request_id.empty()) {
+    if (absl::Status s = CheckName(claim.request_id, claim.request_field); !s.ok()) return s;
+  }
+  absl::MutexLock lock(&mu_);
+  absl::StatusOr<std::shared_ptr<Session>> retried =
+      RetriedLocked(claim.request_id, claim.name, claim.request_field);
+  if (!retried.ok()) return retried.status();
+  if (*retried != nullptr) return Reserved{nullptr, *std::move(retried)};
+  const std::string& name = claim.name;
+  if (by_name_.contains(name) || reserved_.contains(name) || quarantined_.contains(name)) {
+    return WithReason(
+        absl::AlreadyExistsError(absl::StrCat(claim.field, ": session '", name, "' exists")),
+        reason::kSessionExists);
+  }
+  if (by_id_.size() + quarantined_.size() + reserved_.size() >=
+      static_cast<size_t>(options_.max_sessions)) {
+    return WithReason(absl::ResourceExhaustedError(absl::StrCat("the daemon holds its maximum of ",
+                                                                options_.max_sessions,
+                                                                " sessions (--max_sessions)")),
+                      reason::kQuotaExceeded);
+  }
+  if (options_.memory_budget_bytes != 0) {
+    const uint64_t estimate = CommittedBytesLocked() + claim.bytes;
+    if (estimate > options_.memory_budget_bytes) {
+      return OverBudget(estimate, options_.memory_budget_bytes,
+                        absl::StrCat("session '", name, "' is not made"));
+    }
+  }
+  reserved_[name] = {claim.request_id, claim.bytes};
+  return Reserved{std::unique_ptr<Reservation>(new Reservation(this, name)), nullptr};
 }
 
 void SessionManager::Reservation::Commit(std::shared_ptr<Session> session) {
@@ -261,21 +299,38 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_vi
   if (request_id.empty()) return nullptr;
   if (absl::Status s = CheckName(request_id, field); !s.ok()) return s;
   absl::MutexLock lock(&mu_);
+  return RetriedLocked(request_id, name, field);
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::RetriedLocked(
+    absl::string_view request_id, absl::string_view name, absl::string_view field) const {
+  if (request_id.empty()) return nullptr;
+  const auto reused = [&](absl::string_view other) {
+    return WithReason(
+        InvalidField(field, absl::StrCat("'", request_id, "' was used for session '", other, "'")),
+        reason::kRequestIdReused);
+  };
   for (const auto& [id, session] : by_id_) {
     if (session->request_id() != request_id) continue;
     if (session->name() == name) return session;
-    return WithReason(InvalidField(field, absl::StrCat("'", request_id, "' was used for session '",
-                                                       session->name(), "'")),
-                      reason::kRequestIdReused);
+    return reused(session->name());
+  }
+  for (const auto& [reserved, in_flight] : reserved_) {
+    if (in_flight.request_id != request_id) continue;
+    if (reserved != name) return reused(reserved);
+    // The first call's answer is not known yet; its retry asks again once it is.
+    return WithRetryDelay(
+        WithReason(absl::AbortedError(absl::StrCat(field, ": the call with '", request_id,
+                                                   "' making session '", name,
+                                                   "' is still running; retry it for its answer")),
+                   reason::kRequestInProgress),
+        absl::Milliseconds(100));
   }
   return nullptr;
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession& request) {
   if (absl::Status s = CheckName(request.name, "name"); !s.ok()) return s;
-  absl::StatusOr<std::shared_ptr<Session>> retried =
-      Retried(request.request_id, request.name, "request_id");
-  if (!retried.ok() || *retried != nullptr) return retried;
   // Check the options before anything is reserved or stored, and store them with every default
   // chosen written out, so that GetSession shows what runs.
   absl::StatusOr<ChosenOptions> chosen = ChooseStoredOptions(request.options);
@@ -285,8 +340,12 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession
       !s.ok()) {
     return s;
   }
-  absl::StatusOr<std::unique_ptr<Reservation>> reservation = Reserve(request.name, "name");
-  if (!reservation.ok()) return reservation.status();
+  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(chosen->bytes, /*samples=*/0);
+  if (!planned.ok()) return planned.status();
+  absl::StatusOr<Reserved> reserved =
+      Reserve({request.name, "name", request.request_id, "request_id", *planned});
+  if (!reserved.ok()) return reserved.status();
+  if (reserved->retried != nullptr) return reserved->retried;
   // Built before its row is written, so that a session that cannot be built leaves no row.
   SessionRecord probe;
   probe.name = request.name;
@@ -294,14 +353,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession
   absl::StatusOr<std::unique_ptr<Session>> session = Build(
       probe, [](const auto&) { return absl::OkStatus(); }, /*agent_state=*/"");
   if (!session.ok()) return session.status();
-  if (absl::Status s = CheckFits(**session); !s.ok()) return s;
   absl::StatusOr<SessionRecord> record =
       store_->CreateSession(request.name, chosen->bytes, request.request_id);
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   std::shared_ptr<Session> shared = *std::move(session);
   LogSession(ops::LogLevel::kInfo, "session_created", *shared);
-  (*reservation)->Commit(shared);
+  reserved->reservation->Commit(shared);
   return shared;
 }
 
@@ -636,12 +694,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       if (absl::Status s = CheckName(request.new_session, "new_session"); !s.ok()) {
         return s;
       }
-      absl::StatusOr<std::shared_ptr<Session>> retried =
-          Retried(request.request_id, request.new_session, "request_id");
-      if (!retried.ok() || *retried != nullptr) return retried;
-      absl::StatusOr<std::unique_ptr<Reservation>> reservation =
-          Reserve(request.new_session, "new_session");
-      if (!reservation.ok()) return reservation.status();
+      absl::StatusOr<uint64_t> planned =
+          Session::PlannedBytes(snapshot->options, static_cast<uint64_t>(snapshot->log_size));
+      if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
+      absl::StatusOr<Reserved> reserved =
+          Reserve({request.new_session, "new_session", request.request_id, "request_id", *planned});
+      if (!reserved.ok()) return reserved.status();
+      if (reserved->retried != nullptr) return reserved->retried;
       // Read and check the snapshot completely before anything is stored; the session built
       // then takes the record the store gives it.
       SessionRecord probe;
@@ -649,12 +708,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       probe.options = snapshot->options;
       absl::StatusOr<std::unique_ptr<Session>> session =
           Build(probe, read_snapshot, snapshot->agent_state);
-      if (absl::IsResourceExhausted(session.status())) return session.status();
-      if (!session.ok()) {
-        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
-                                                "' is unusable: ", session.status().message()));
-      }
-      if (absl::Status s = CheckFits(**session); !s.ok()) return s;
+      if (!session.ok()) return SnapshotUnusable(request.snapshot, session.status());
       absl::StatusOr<SessionRecord> record = store_->CreateSessionFromSnapshot(
           request.snapshot, request.new_session, request.request_id);
       if (!record.ok()) return record.status();
@@ -663,7 +717,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       std::shared_ptr<Session> shared = *std::move(session);
       LogSession(ops::LogLevel::kInfo, "session_restored", *shared,
                  {{"snapshot", request.snapshot}});
-      (*reservation)->Commit(shared);
+      reserved->reservation->Commit(shared);
       return shared;
     }
     case SnapshotRestore::Target::kReplace: {
@@ -678,6 +732,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       absl::StatusOr<std::shared_ptr<Session>> retried =
           Retried(request.request_id, (*old)->name(), "request_id");
       if (!retried.ok() || *retried != nullptr) return retried;
+      absl::StatusOr<uint64_t> planned =
+          Session::PlannedBytes(snapshot->options, static_cast<uint64_t>(snapshot->log_size));
+      if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
+      if (absl::Status s = CheckReplaceFits((*old)->name(), *planned, (*old)->estimated_bytes());
+          !s.ok()) {
+        return s;
+      }
       SessionRecord record;
       record.id = (*old)->id();
       record.name = (*old)->name();
@@ -724,6 +785,11 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
   record.name = quarantined.name;
   record.request_id = request.request_id;
   record.options = snapshot.options;
+  // A quarantined session holds no memory.
+  absl::StatusOr<uint64_t> planned =
+      Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
+  if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
+  if (absl::Status s = CheckReplaceFits(record.name, *planned, /*replaced=*/0); !s.ok()) return s;
   absl::StatusOr<std::unique_ptr<Session>> session = Build(
       record, [&](const auto& fn) { return store_->ReadSnapshotLog(request.snapshot, fn); },
       snapshot.agent_state);
@@ -817,11 +883,6 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
                                                    ")"));
   }
   if (absl::Status s = CheckName(header.name, "header.name"); !s.ok()) return s;
-  {
-    absl::StatusOr<std::shared_ptr<Session>> retried =
-        Retried(header.request_id, header.name, "header.request_id");
-    if (!retried.ok() || *retried != nullptr) return retried;
-  }
   absl::flat_hash_set<std::string> clients;
   for (size_t i = 0; i < header.clients.size(); ++i) {
     const ClientMark& mark = header.clients[i];
@@ -842,7 +903,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
         absl::StrCat("header.logged_transitions is ", header.logged_transitions,
                      " but the stream holds ", rows.size(), " transitions"));
   }
-  // Options that do not convert are refused by Build below, naming their field.
+  // Options that do not convert are refused by Session::PlannedBytes below, naming their field.
   if (absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(header.options); config.ok()) {
     if (absl::Status s = CheckPlanningTime(*config, options_.max_planning_time,
                                            "header.options.agent.planning.time_us");
@@ -850,9 +911,13 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
       return s;
     }
   }
+  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(header.options, rows.size());
+  if (!planned.ok()) return InField("header", planned.status());
   absl::MutexLock admin(&admin_mu_);
-  absl::StatusOr<std::unique_ptr<Reservation>> reservation = Reserve(header.name, "header.name");
-  if (!reservation.ok()) return reservation.status();
+  absl::StatusOr<Reserved> reserved =
+      Reserve({header.name, "header.name", header.request_id, "header.request_id", *planned});
+  if (!reserved.ok()) return reserved.status();
+  if (reserved->retried != nullptr) return reserved->retried;
   // Read and check everything before anything is stored.
   SessionRecord probe;
   probe.name = header.name;
@@ -872,7 +937,6 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
                                              FieldOf(s).value_or("agent_state"))
                                  : s);
   }
-  if (absl::Status s = CheckFits(**session); !s.ok()) return s;
   CheckpointRecord checkpoint;
   checkpoint.agent_state = header.agent_state;
   checkpoint.log_size = static_cast<int64_t>(rows.size());
@@ -886,7 +950,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
   std::shared_ptr<Session> shared = *std::move(session);
   LogSession(ops::LogLevel::kInfo, "session_imported", *shared,
              {{"transitions", absl::StrCat(rows.size())}});
-  (*reservation)->Commit(shared);
+  reserved->reservation->Commit(shared);
   return shared;
 }
 

@@ -183,20 +183,27 @@ class SessionManager {
                                                               const SnapshotRecord& snapshot);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
-  // session is not `name`: the request_id was used for another call. Checks the request_id's
-  // form (`field`).
+  // session, or the one a call still in flight with it is making (Reservation), is not `name`:
+  // the request_id was used for another call; ABORTED (REQUEST_IN_PROGRESS, with a retry delay)
+  // when a call with it for `name` is still in flight. Checks the request_id's form (`field`).
   absl::StatusOr<std::shared_ptr<Session>> Retried(absl::string_view request_id,
                                                    absl::string_view name,
                                                    absl::string_view field) const;
+  absl::StatusOr<std::shared_ptr<Session>> RetriedLocked(absl::string_view request_id,
+                                                         absl::string_view name,
+                                                         absl::string_view field) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Gives `session` the client numbering the store has for it.
   absl::Status SetWatermarks(Session& session);
   void Register(std::shared_ptr<Session> session) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The quarantined session `ref` names, if one does.
   std::optional<QuarantinedSession> FindQuarantined(const SessionRef& ref) const
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // A new session's name and its place under max_sessions, held from the first check of a
-  // create, restore or import to its Register (Commit) or its failure (the destructor): the
-  // limit holds on every path at once, and two calls cannot both take a name.
+  // A new session's name, its request_id, its place under max_sessions and its planned bytes
+  // under the memory budget, held from the first check of a create, restore or import to its
+  // Register (Commit) or its failure (the destructor): the limits hold on every path at once,
+  // two calls cannot both take a name or a request_id, and concurrent calls cannot each pass the
+  // budget alone.
   class Reservation {
    public:
     ~Reservation();
@@ -211,13 +218,30 @@ class SessionManager {
     const std::string name_;
     bool committed_ = false;
   };
-  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when `built`, a new session not yet
-  // registered, would take the sessions past the memory budget.
-  absl::Status CheckFits(const Session& built) const;
-  // ALREADY_EXISTS (SESSION_EXISTS) naming `field` when the name is taken or reserved;
-  // RESOURCE_EXHAUSTED (QUOTA_EXCEEDED) at max_sessions.
-  absl::StatusOr<std::unique_ptr<Reservation>> Reserve(const std::string& name,
-                                                       absl::string_view field);
+  // What a create, restore into a new session or import asks Reserve for.
+  struct Claim {
+    std::string name;
+    absl::string_view field;  // the name's field
+    std::string request_id;   // empty: none
+    absl::string_view request_field;
+    uint64_t bytes = 0;  // Session::PlannedBytes of the session to be made
+  };
+  // A reservation, or (reservation null) the session that a finished call with the claim's
+  // request_id made: the answer to its retry.
+  struct Reserved {
+    std::unique_ptr<Reservation> reservation;
+    std::shared_ptr<Session> retried;
+  };
+  // Checks, in one step: the request_id as Retried does, then ALREADY_EXISTS (SESSION_EXISTS)
+  // naming `field` when the name is taken or reserved; RESOURCE_EXHAUSTED (QUOTA_EXCEEDED) at
+  // max_sessions; RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when the sessions, the
+  // reservations in flight and claim.bytes together pass the memory budget.
+  absl::StatusOr<Reserved> Reserve(const Claim& claim);
+  // The estimated bytes of the sessions and of the reservations in flight.
+  uint64_t CommittedBytesLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes replacing one
+  // of `replaced` bytes would take the sessions past the memory budget.
+  absl::Status CheckReplaceFits(absl::string_view name, uint64_t planned, uint64_t replaced) const;
   void CheckpointLoop();
 
   Store* const store_;
@@ -226,7 +250,12 @@ class SessionManager {
   absl::flat_hash_map<int64_t, std::shared_ptr<Session>> by_id_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, int64_t> by_name_ ABSL_GUARDED_BY(mu_);
   absl::flat_hash_map<std::string, QuarantinedSession> quarantined_ ABSL_GUARDED_BY(mu_);
-  absl::flat_hash_set<std::string> reserved_ ABSL_GUARDED_BY(mu_);  // see Reservation
+  // By name, see Reservation.
+  struct InFlight {
+    std::string request_id;
+    uint64_t bytes = 0;
+  };
+  absl::flat_hash_map<std::string, InFlight> reserved_ ABSL_GUARDED_BY(mu_);
   // Serializes snapshot, restore, import, delete and checkpoints against each other.
   absl::Mutex admin_mu_;
   absl::Mutex stop_mu_;

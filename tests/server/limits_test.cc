@@ -14,6 +14,7 @@
 #include <atomic>
 #include <chrono>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <thread>
@@ -327,6 +328,50 @@ TEST_F(LimitsTest, TheMemoryBudgetRefusesWhatWouldGrowPastIt) {
   EXPECT_EQ(create.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << create.error_message();
   EXPECT_EQ(ReasonOf(Decoded(create)), reason::kMemoryBudgetExceeded);
   EXPECT_THAT(Names(), UnorderedElementsAre("capped", "open"));
+}
+
+// The daemon's peak resident set, KiB (VmHWM).
+long PeakResidentKib(int pid) {
+  std::ifstream status(absl::StrCat("/proc/", pid, "/status"));
+  for (std::string line; std::getline(status, line);) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
+  }
+  return 0;
+}
+
+// Creates of sessions whose weights alone pass the budget are refused from their options, before
+// anything is allocated: eight at once leave the daemon's peak resident set where it was, and
+// each refusal names the planned estimate (closed form: hash_size x 3 actions x 8 bytes).
+TEST_F(LimitsTest, ACreatePastTheBudgetIsRefusedBeforeItsWeightsAreAllocated) {
+  constexpr uint64_t kBudget = 64 << 20;
+  ASSERT_EQ(daemon_->Stop(), 0);
+  Start({absl::StrCat("--memory_budget_bytes=", kBudget)});
+  v1::SessionOptions big = PendulumSession(v1::ALGORITHM_SARSA);
+  constexpr uint32_t kHash = (1u << 26) / 3;  // 512 MiB of weights over 3 actions
+  big.mutable_agent()->mutable_tile_coding()->set_hash_size(kHash);
+  ASSERT_TRUE(Create("warm", PendulumSession(v1::ALGORITHM_NONE)).ok());
+  const long peak_before = PeakResidentKib(daemon_->pid());
+  ASSERT_GT(peak_before, 0);
+  constexpr int kCalls = 8;
+  std::vector<grpc::Status> answers(kCalls);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kCalls; ++i) {
+    threads.emplace_back([&, i] { answers[i] = Create(absl::StrCat("big", i), big); });
+  }
+  for (std::thread& t : threads) t.join();
+  const long grown_kib = PeakResidentKib(daemon_->pid()) - peak_before;
+  std::cout << "peak resident set grown by " << grown_kib << " KiB over " << kCalls
+            << " refused creates\n";
+  EXPECT_LT(grown_kib, 32 * 1024);
+  const uint64_t planned = uint64_t{kHash} * 3 * sizeof(double);
+  for (const grpc::Status& refused : answers) {
+    EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << refused.error_message();
+    EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kMemoryBudgetExceeded);
+    EXPECT_THAT(refused.error_message(), HasSubstr(absl::StrCat(" ", planned, " bytes")))
+        << "the 'warm' session holds no samples and no weights";
+  }
+  EXPECT_THAT(Names(), UnorderedElementsAre("warm"));
 }
 
 TEST_F(LimitsTest, AMessagePastTheReceiveLimitIsRefused) {

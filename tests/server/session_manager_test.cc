@@ -16,6 +16,7 @@
 #include <random>
 #include <set>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -30,6 +31,7 @@
 #include "proto/convert/predictions.h"
 #include "proto/convert/session_calls.h"
 #include "proto/convert/status_details.h"
+#include "proto/convert/stored_options.h"
 #include "proto/convert/transitions.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
@@ -68,7 +70,7 @@ class SessionManagerTest : public ::testing::Test {
     ASSERT_TRUE(store.ok()) << store.status();
     store_ = *std::move(store);
     absl::StatusOr<std::unique_ptr<SessionManager>> manager =
-        SessionManager::Open(store_.get(), SessionManagerOptions());
+        SessionManager::Open(store_.get(), manager_options_);
     ASSERT_TRUE(manager.ok()) << manager.status();
     manager_ = *std::move(manager);
   }
@@ -160,6 +162,7 @@ class SessionManagerTest : public ::testing::Test {
   }
 
   std::string dir_;
+  SessionManagerOptions manager_options_;  // what Open gives the manager
   testing::FaultVfs* vfs_ = nullptr;
   std::unique_ptr<Store> store_;
   std::unique_ptr<SessionManager> manager_;
@@ -747,6 +750,164 @@ TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
             << " reported (a finding at open or by Check), " << refused << " refused at start, "
             << silent << " silent" << std::endl;
   EXPECT_EQ(silent, 0);
+}
+
+}  // namespace
+}  // namespace dynamem::server
+
+namespace dynamem::server {
+namespace {
+
+NewSession NewPendulum(const std::string& name, v1::Algorithm algorithm, uint64_t capacity = 0,
+                       const std::string& request_id = "") {
+  v1::SessionOptions options = PendulumSession(algorithm);
+  options.mutable_model()->set_capacity(capacity);
+  return {name, options.SerializeAsString(), request_id};
+}
+
+// Session::PlannedBytes against the estimate of the session built and filled: with and without
+// an agent, lead-ins and a capacity, made empty and restored with a log.
+TEST_F(SessionManagerTest, ThePlannedBytesAreWhatTheBuiltSessionEstimates) {
+  int made = 0;
+  for (const v1::Algorithm algorithm : {v1::ALGORITHM_NONE, v1::ALGORITHM_SARSA,
+                                        v1::ALGORITHM_PRIORITIZED_SWEEPING, v1::ALGORITHM_DYNA}) {
+    for (const uint64_t capacity : {uint64_t{0}, uint64_t{150}}) {
+      const std::string name = absl::StrCat("s", made++);
+      absl::StatusOr<std::shared_ptr<Session>> session =
+          manager_->Create(NewPendulum(name, algorithm, capacity));
+      ASSERT_TRUE(session.ok()) << session.status();
+      EXPECT_EQ(*Session::PlannedBytes((*session)->options(), 0), (*session)->estimated_bytes());
+      Ingest(**session, 400);
+      ASSERT_TRUE(manager_->CreateSnapshot({Ref(name), name + "-snap", ""}).ok());
+      SnapshotRestore restore;
+      restore.snapshot = name + "-snap";
+      restore.target = SnapshotRestore::Target::kNewSession;
+      restore.new_session = name + "-restored";
+      absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+      ASSERT_TRUE(restored.ok()) << restored.status();
+      EXPECT_GT((*restored)->estimated_bytes(), *Session::PlannedBytes((*session)->options(), 0));
+      EXPECT_EQ(*Session::PlannedBytes((*restored)->options(), 400), (*restored)->estimated_bytes())
+          << name;
+      EXPECT_EQ((*restored)->estimated_bytes(), (*session)->estimated_bytes()) << name;
+    }
+  }
+}
+
+// Creates racing for a budget that holds two of them: no more than two are made, every other
+// is refused for the budget, and the sessions made stay within it.
+TEST_F(SessionManagerTest, ConcurrentCreatesCannotEachPassTheBudgetAlone) {
+  const uint64_t one =
+      *Session::PlannedBytes(NewPendulum("x", v1::ALGORITHM_SARSA).options, /*samples=*/0);
+  Close();
+  manager_options_.memory_budget_bytes = 2 * one + one / 2;
+  Open();
+  constexpr int kCalls = 8;
+  std::vector<absl::Status> answers(kCalls);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kCalls; ++i) {
+    threads.emplace_back([&, i] {
+      answers[i] =
+          manager_->Create(NewPendulum(absl::StrCat("s", i), v1::ALGORITHM_SARSA)).status();
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  int made = 0;
+  for (const absl::Status& answer : answers) {
+    if (answer.ok()) {
+      ++made;
+      continue;
+    }
+    EXPECT_TRUE(absl::IsResourceExhausted(answer)) << answer;
+    EXPECT_EQ(ReasonOf(answer), reason::kMemoryBudgetExceeded) << answer;
+  }
+  EXPECT_EQ(made, 2);
+  EXPECT_EQ(manager_->List().size(), 2u);
+  EXPECT_LE(manager_->EstimatedBytes(), manager_options_.memory_budget_bytes);
+}
+
+// A restore over a session counts the snapshot's session in place of the one it replaces: a
+// larger one past the budget is refused and the session left as it was; one of the same size
+// is restored at the budget.
+TEST_F(SessionManagerTest, ARestoreThatReplacesIsHeldToTheMemoryBudget) {
+  ASSERT_TRUE(manager_->Create(NewPendulum("small", v1::ALGORITHM_NONE)).ok());
+  absl::StatusOr<std::shared_ptr<Session>> large =
+      manager_->Create(NewPendulum("large", v1::ALGORITHM_SARSA));
+  ASSERT_TRUE(large.ok()) << large.status();
+  Ingest(**large, 50);
+  ASSERT_TRUE(manager_->CreateSnapshot({Ref("large"), "large-snap", ""}).ok());
+  large->reset();
+  Close();
+  Open();
+  const uint64_t held = manager_->EstimatedBytes();
+  Close();
+  manager_options_.memory_budget_bytes = held;
+  Open();
+  SnapshotRestore restore;
+  restore.snapshot = "large-snap";
+  restore.target = SnapshotRestore::Target::kReplace;
+  restore.replace = Ref("small");
+  const absl::Status refused = manager_->RestoreSnapshot(restore).status();
+  EXPECT_TRUE(absl::IsResourceExhausted(refused)) << refused;
+  EXPECT_EQ(ReasonOf(refused), reason::kMemoryBudgetExceeded);
+  EXPECT_THAT(refused.message(), HasSubstr("'small' is not replaced"));
+  absl::StatusOr<std::shared_ptr<Session>> small = manager_->Find(Ref("small"));
+  ASSERT_TRUE(small.ok()) << small.status();
+  EXPECT_EQ((*small)->options(),
+            ChooseStoredOptions(NewPendulum("small", v1::ALGORITHM_NONE).options)->bytes);
+  EXPECT_EQ(manager_->EstimatedBytes(), held);
+  restore.replace = Ref("large");
+  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ(manager_->EstimatedBytes(), held);
+}
+
+// One request_id in creates racing with other names: one is made, every other answer is
+// REQUEST_ID_REUSED (never the store's own constraint). With the same name: every answer is the
+// session made, or ABORTED (REQUEST_IN_PROGRESS) with a retry delay while it is being made.
+TEST_F(SessionManagerTest, ConcurrentCreatesWithOneRequestIdGetOneSessionAndTheRightAnswers) {
+  constexpr int kCalls = 8;
+  for (const bool same_name : {false, true}) {
+    const std::string request_id = same_name ? "same-name" : "other-names";
+    std::vector<absl::StatusOr<std::shared_ptr<Session>>> answers(kCalls);
+    std::vector<std::thread> threads;
+    for (int i = 0; i < kCalls; ++i) {
+      const std::string name = same_name ? "one" : absl::StrCat("n", i);
+      threads.emplace_back([&, i, name] {
+        answers[i] =
+            manager_->Create(NewPendulum(name, v1::ALGORITHM_PRIORITIZED_SWEEPING, 0, request_id));
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    std::set<int64_t> made;
+    for (const auto& answer : answers) {
+      if (answer.ok()) {
+        made.insert((*answer)->id());
+        continue;
+      }
+      const absl::Status& s = answer.status();
+      EXPECT_THAT(s.message(), ::testing::Not(HasSubstr("sqlite"))) << s;
+      if (same_name) {
+        EXPECT_TRUE(absl::IsAborted(s)) << s;
+        EXPECT_EQ(ReasonOf(s), reason::kRequestInProgress) << s;
+        EXPECT_TRUE(RetryDelayOf(s).has_value()) << s;
+      } else {
+        EXPECT_TRUE(absl::IsInvalidArgument(s)) << s;
+        EXPECT_EQ(ReasonOf(s), reason::kRequestIdReused) << s;
+        EXPECT_EQ(FieldOf(s), "request_id") << s;
+      }
+    }
+    EXPECT_EQ(made.size(), 1u);
+    // Once made, a retry is answered with it.
+    absl::StatusOr<std::shared_ptr<Session>> retry = manager_->Create(NewPendulum(
+        same_name ? "one" : "n-late", v1::ALGORITHM_PRIORITIZED_SWEEPING, 0, request_id));
+    if (same_name) {
+      ASSERT_TRUE(retry.ok()) << retry.status();
+      EXPECT_EQ((*retry)->id(), *made.begin());
+    } else {
+      EXPECT_EQ(ReasonOf(retry.status()), reason::kRequestIdReused) << retry.status();
+    }
+  }
+  EXPECT_EQ(manager_->List().size(), 2u);
 }
 
 }  // namespace
