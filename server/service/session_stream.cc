@@ -1,11 +1,14 @@
 #include "server/service/session_stream.h"
 
 #include <algorithm>
+#include <iterator>
+#include <memory>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "proto/convert/admin.h"
 #include "proto/convert/status_details.h"
+#include "proto/convert/stored_options.h"
 #include "proto/convert/transitions.h"
 
 namespace dynamem::server {
@@ -66,6 +69,9 @@ absl::Status ImportStream::Add(v1::SessionChunk chunk) {
                             absl::StrCat("must be at most 2^30, got ", header.agent_state_size()));
       }
       header_ = FromProto(header);
+      absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(header_.options);
+      if (!config.ok()) return InField("header", config.status());
+      task_ = std::make_unique<RemoteTask>(config->task);
       state_size_ = header.agent_state_size();
       has_header_ = true;
       return absl::OkStatus();
@@ -96,7 +102,20 @@ absl::Status ImportStream::Add(v1::SessionChunk chunk) {
                             absl::StrCat("is ", header_.logged_transitions,
                                          " but the stream holds more transitions"));
       }
-      for (const v1::Transition& t : transitions) rows_.push_back(FromProto(t));
+      std::vector<Transition> batch;
+      batch.reserve(static_cast<size_t>(transitions.size()));
+      for (const v1::Transition& t : transitions) batch.push_back(FromProto(t));
+      if (absl::Status s = Session::CheckTransitions(*task_, batch); !s.ok()) {
+        return Prefixed(absl::StrCat("chunk ", chunks_ - 1, ": "),
+                        WithField(s, FieldOf(s).value_or("transitions")));
+      }
+      if (absl::Status s =
+              manager_->CheckImportFits(header_.name, header_.options, rows_.size() + batch.size());
+          !s.ok()) {
+        return s;
+      }
+      rows_.insert(rows_.end(), std::make_move_iterator(batch.begin()),
+                   std::make_move_iterator(batch.end()));
       return absl::OkStatus();
     }
     case v1::SessionChunk::CHUNK_NOT_SET:

@@ -6,10 +6,11 @@
 //
 // ExportStream reads the log from the store a batch at a time (SessionManager::ExportCursor),
 // so that an export holds the agent state and one batch. ImportStream checks each chunk as it
-// comes (the order, the sizes the header announces) and keeps the transitions as the daemon's
-// own, not as messages; Finish makes the session (SessionManager::Import), and an import that
-// is dropped before stores nothing and frees what it held. Neither is thread-safe: one stream
-// each.
+// comes (the order, the sizes the header announces, each transition as Ingest checks it, and
+// the memory budget for the transitions so far, so that an import past the budget is refused
+// before it is all held) and keeps the transitions as the daemon's own, not as messages; Finish
+// makes the session (SessionManager::Import), and an import that is dropped before stores nothing
+// and frees what it held. Neither is thread-safe: one stream each.
 #ifndef DYNAMEM_SERVER_SERVICE_SESSION_STREAM_H_
 #define DYNAMEM_SERVER_SERVICE_SESSION_STREAM_H_
 
@@ -22,6 +23,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "core/rl/remote_task.h"
 #include "core/rl/transition.h"
 #include "dynamem/v1/dynamem.pb.h"
 #include "server/session/manager_calls.h"
@@ -68,8 +70,9 @@ class ImportStream {
  private:
   SessionManager* const manager_;
   bool has_header_ = false;
-  SessionHeader header_;     // its agent_state gathers the parts
-  uint64_t state_size_ = 0;  // announced in parts; 0: inline
+  std::unique_ptr<RemoteTask> task_;  // of the header's options: checks each batch
+  SessionHeader header_;              // its agent_state gathers the parts
+  uint64_t state_size_ = 0;           // announced in parts; 0: inline
   std::vector<Transition> rows_;
   size_t chunks_ = 0;  // added so far
 };

@@ -205,8 +205,9 @@ absl::Status Session::CheckWritable() const {
       absl::Seconds(1));
 }
 
-absl::Status Session::CheckState(absl::Span<const double> state, absl::string_view field) const {
-  const int dim = task_->state_dim();
+namespace {
+
+absl::Status CheckStateOf(int dim, absl::Span<const double> state, absl::string_view field) {
   if (state.size() != static_cast<size_t>(dim)) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, " has ", state.size(), " values; the session's state has ", dim));
@@ -220,11 +221,45 @@ absl::Status Session::CheckState(absl::Span<const double> state, absl::string_vi
   return absl::OkStatus();
 }
 
-absl::Status Session::CheckAction(int action, absl::string_view field) const {
-  const int n = task_->num_actions();
+absl::Status CheckActionOf(int n, int action, absl::string_view field) {
   if (action < 0 || action >= n) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, " must be an action index in [0, ", n, "), got ", action));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status Session::CheckState(absl::Span<const double> state, absl::string_view field) const {
+  return CheckStateOf(task_->state_dim(), state, field);
+}
+
+absl::Status Session::CheckAction(int action, absl::string_view field) const {
+  return CheckActionOf(task_->num_actions(), action, field);
+}
+
+absl::Status Session::CheckTransitions(const Task& task, absl::Span<const Transition> transitions) {
+  for (size_t i = 0; i < transitions.size(); ++i) {
+    const Transition& in = transitions[i];
+    const std::string field = absl::StrCat("transitions[", i, "]");
+    const int dim = task.state_dim();
+    if (absl::Status s = CheckStateOf(dim, in.state, absl::StrCat(field, ".state")); !s.ok()) {
+      return s;
+    }
+    if (absl::Status s = CheckStateOf(dim, in.next_state, absl::StrCat(field, ".next_state"));
+        !s.ok()) {
+      return s;
+    }
+    if (absl::Status s =
+            CheckActionOf(task.num_actions(), in.action, absl::StrCat(field, ".action"));
+        !s.ok()) {
+      return s;
+    }
+    if (!std::isfinite(in.reward)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".reward must be finite, got ", in.reward));
+    }
   }
   return absl::OkStatus();
 }
@@ -587,21 +622,7 @@ absl::Status Session::Ingest(absl::string_view client_key, uint64_t sequence,
     return absl::InvalidArgumentError(absl::StrCat(
         "sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ", sequence));
   }
-  for (size_t i = 0; i < transitions.size(); ++i) {
-    const Transition& in = transitions[i];
-    const std::string field = absl::StrCat("transitions[", i, "]");
-    if (absl::Status s = CheckState(in.state, absl::StrCat(field, ".state")); !s.ok()) return s;
-    if (absl::Status s = CheckState(in.next_state, absl::StrCat(field, ".next_state")); !s.ok()) {
-      return s;
-    }
-    if (absl::Status s = CheckAction(in.action, absl::StrCat(field, ".action")); !s.ok()) {
-      return s;
-    }
-    if (!std::isfinite(in.reward)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".reward must be finite, got ", in.reward));
-    }
-  }
+  if (absl::Status s = CheckTransitions(*task_, transitions); !s.ok()) return s;
 
   {
     absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));

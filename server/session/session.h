@@ -72,6 +72,10 @@ class Session {
   // transitions are replayed into it, found from the options alone, before anything is
   // allocated: for the daemon's memory budget. The errors of Create.
   static absl::StatusOr<uint64_t> PlannedBytes(absl::string_view options, uint64_t samples);
+  // The checks of an Ingest batch against a session of `task` (every size, every value finite,
+  // the actions in range), for batches checked before their session exists (an import): errors
+  // name the transition's field ("transitions[3].state").
+  static absl::Status CheckTransitions(const Task& task, absl::Span<const Transition> transitions);
   Session(const Session&) = delete;
   Session& operator=(const Session&) = delete;
 

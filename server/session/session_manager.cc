@@ -247,6 +247,21 @@ absl::Status SessionManager::CheckReplaceFits(absl::string_view name, uint64_t p
                     absl::StrCat("session '", name, "' is not replaced"));
 }
 
+absl::Status SessionManager::CheckImportFits(absl::string_view name, absl::string_view options,
+                                             uint64_t rows) const {
+  if (options_.memory_budget_bytes == 0) return absl::OkStatus();
+  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(options, rows);
+  if (!planned.ok()) return InField("header", planned.status());
+  uint64_t estimate = 0;
+  {
+    absl::MutexLock lock(&mu_);
+    estimate = CommittedBytesLocked() + *planned;
+  }
+  if (estimate <= options_.memory_budget_bytes) return absl::OkStatus();
+  return OverBudget(estimate, options_.memory_budget_bytes,
+                    absl::StrCat("session '", name, "' is not imported"));
+}
+
 absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& claim) {
   if (!claim.request_id.empty()) {
     if (absl::Status s = CheckName(claim.request_id, claim.request_field); !s.ok()) return s;
@@ -903,15 +918,20 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
         absl::StrCat("header.logged_transitions is ", header.logged_transitions,
                      " but the stream holds ", rows.size(), " transitions"));
   }
-  // Options that do not convert are refused by Session::PlannedBytes below, naming their field.
-  if (absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(header.options); config.ok()) {
-    if (absl::Status s = CheckPlanningTime(*config, options_.max_planning_time,
-                                           "header.options.agent.planning.time_us");
-        !s.ok()) {
-      return s;
-    }
+  // Stored as Create stores options: every default chosen written out.
+  absl::StatusOr<ChosenOptions> chosen = ChooseStoredOptions(header.options);
+  if (!chosen.ok()) return InField("header", chosen.status());
+  if (absl::Status s = CheckPlanningTime(chosen->config, options_.max_planning_time,
+                                         "header.options.agent.planning.time_us");
+      !s.ok()) {
+    return s;
   }
-  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(header.options, rows.size());
+  // The transitions as Ingest checks them, so that one that could not be learned is named as
+  // the request's, not found damaged in the replay below.
+  if (absl::Status s = Session::CheckTransitions(RemoteTask(chosen->config.task), rows); !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(chosen->bytes, rows.size());
   if (!planned.ok()) return InField("header", planned.status());
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<Reserved> reserved =
@@ -921,7 +941,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
   // Read and check everything before anything is stored.
   SessionRecord probe;
   probe.name = header.name;
-  probe.options = header.options;
+  probe.options = chosen->bytes;
   const auto read_rows = [&](const auto& fn) -> absl::Status {
     for (size_t i = 0; i < rows.size(); ++i) {
       if (absl::Status s = fn(static_cast<int64_t>(i), rows[i]); !s.ok()) return s;
@@ -943,7 +963,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
   const ClientWatermarks watermarks = WatermarksOf(header.clients);
   absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
-      header.name, header.options, rows, checkpoint, watermarks, header.request_id);
+      header.name, chosen->bytes, rows, checkpoint, watermarks, header.request_id);
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);

@@ -149,9 +149,15 @@ class SessionManager {
     int64_t end_ = 0;   // the cut
   };
   absl::StatusOr<std::unique_ptr<ExportCursor>> BeginExport(const SessionRef& ref);
-  // A new session from an export's header and its log (errors name the header's fields).
+  // A new session from an export's header and its log (errors name the header's fields),
+  // stored with header.options' defaults written out as Create stores them.
   absl::StatusOr<std::shared_ptr<Session>> Import(const SessionHeader& header,
                                                   std::vector<Transition> rows);
+  // For an import as its transitions arrive: RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a
+  // session of `options` holding `rows` transitions would take the sessions past the memory
+  // budget; the errors of Session::PlannedBytes (naming header.options).
+  absl::Status CheckImportFits(absl::string_view name, absl::string_view options,
+                               uint64_t rows) const;
 
   // The store it borrows (BackupDatabase copies its file).
   Store& store() const { return *store_; }

@@ -33,6 +33,7 @@
 #include "proto/convert/status_details.h"
 #include "proto/convert/stored_options.h"
 #include "proto/convert/transitions.h"
+#include "server/service/session_stream.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store_fault_vfs.h"
@@ -908,6 +909,99 @@ TEST_F(SessionManagerTest, ConcurrentCreatesWithOneRequestIdGetOneSessionAndTheR
     }
   }
   EXPECT_EQ(manager_->List().size(), 2u);
+}
+
+// The first chunk of an import of `n` transitions of a session of `options` (not yet chosen).
+v1::SessionChunk ImportHeader(const std::string& name, const v1::SessionOptions& options,
+                              uint64_t n) {
+  v1::SessionChunk chunk;
+  v1::SessionHeader* header = chunk.mutable_header();
+  header->set_format_version(1);
+  header->set_name(name);
+  *header->mutable_options() = options;
+  header->set_logged_transitions(n);
+  return chunk;
+}
+
+v1::SessionChunk TransitionsChunk(const std::vector<v1::Transition>& transitions) {
+  v1::SessionChunk chunk;
+  for (const v1::Transition& t : transitions) *chunk.mutable_transitions()->add_transitions() = t;
+  return chunk;
+}
+
+// A transition that Ingest would refuse is refused as its chunk arrives, naming the chunk and
+// the transition's field, not the agent state.
+TEST_F(SessionManagerTest, AnImportNamesTheChunkAndTheFieldOfABadTransition) {
+  const v1::SessionOptions options = PendulumSession(v1::ALGORITHM_SARSA);
+  ImportStream stream(manager_.get());
+  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 20)).ok());
+  ASSERT_TRUE(stream.Add(TransitionsChunk(PendulumTransitions(10, 3))).ok());
+  std::vector<v1::Transition> bad = PendulumTransitions(10, 4);
+  bad[3].set_action(7);
+  const absl::Status refused = stream.Add(TransitionsChunk(bad));
+  EXPECT_TRUE(absl::IsInvalidArgument(refused)) << refused;
+  EXPECT_THAT(refused.message(), HasSubstr("chunk 2: transitions[3].action must be an action"));
+  EXPECT_EQ(FieldOf(refused), "transitions[3].action");
+  bad = PendulumTransitions(10, 4);
+  bad[5].mutable_state()->Set(1, std::nan(""));
+  const absl::Status not_finite = stream.Add(TransitionsChunk(bad));
+  EXPECT_THAT(not_finite.message(), HasSubstr("chunk 3: transitions[5].state[1] must be finite"));
+  EXPECT_EQ(FieldOf(not_finite), "transitions[5].state[1]");
+  // The manager's own check of the whole log names the transition in it.
+  SessionHeader header = FromProto(ImportHeader("imported", options, 4).header());
+  std::vector<Transition> rows =
+      FromProto(TransitionsChunk(PendulumTransitions(4, 5)).transitions().transitions());
+  rows[2].next_state.pop_back();
+  const absl::Status direct = manager_->Import(header, rows).status();
+  EXPECT_EQ(FieldOf(direct), "transitions[2].next_state") << direct;
+  EXPECT_TRUE(manager_->List().empty());
+}
+
+// An import is stored as a create would store its options: every default chosen written out,
+// which its export then carries.
+TEST_F(SessionManagerTest, AnImportStoresItsOptionsWithTheDefaultsChosen) {
+  v1::SessionOptions options = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+  options.mutable_agent()->clear_tile_coding();  // the daemon chooses the tiles
+  const std::string chosen = ChooseStoredOptions(options.SerializeAsString())->bytes;
+  ASSERT_NE(chosen, options.SerializeAsString()) << "the options leave nothing to choose";
+  ImportStream stream(manager_.get());
+  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 30)).ok());
+  ASSERT_TRUE(stream.Add(TransitionsChunk(PendulumTransitions(30, 3))).ok());
+  absl::StatusOr<std::shared_ptr<Session>> imported = stream.Finish();
+  ASSERT_TRUE(imported.ok()) << imported.status();
+  EXPECT_EQ((*imported)->options(), chosen);
+  absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> exported =
+      manager_->BeginExport(Ref("imported"));
+  ASSERT_TRUE(exported.ok()) << exported.status();
+  EXPECT_EQ((*exported)->header().options, chosen);
+  Close();
+  Open();
+  EXPECT_EQ((*manager_->Find(Ref("imported")))->options(), chosen);
+}
+
+// An import whose transitions pass the memory budget is refused at the chunk that takes it
+// past, before the rest is sent and held; nothing of it is stored.
+TEST_F(SessionManagerTest, AnImportPastTheBudgetIsRefusedAsItsTransitionsArrive) {
+  const v1::SessionOptions options = PendulumSession(v1::ALGORITHM_NONE);
+  const std::string stored = options.SerializeAsString();
+  // Room for 250 transitions: the refusal comes with the third chunk of 100.
+  const uint64_t per_row = *Session::PlannedBytes(stored, 1);
+  Close();
+  manager_options_.memory_budget_bytes = *Session::PlannedBytes(stored, 250) + per_row / 2;
+  Open();
+  ImportStream stream(manager_.get());
+  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 100000)).ok());
+  int accepted = 0;
+  absl::Status refused;
+  while (refused.ok() && accepted < 1000) {
+    refused = stream.Add(TransitionsChunk(PendulumTransitions(100, 10 + accepted)));
+    if (refused.ok()) ++accepted;
+  }
+  EXPECT_EQ(accepted, 2);
+  EXPECT_TRUE(absl::IsResourceExhausted(refused)) << refused;
+  EXPECT_EQ(ReasonOf(refused), reason::kMemoryBudgetExceeded);
+  EXPECT_THAT(refused.message(), HasSubstr("'imported' is not imported"));
+  EXPECT_TRUE(manager_->List().empty());
 }
 
 }  // namespace
