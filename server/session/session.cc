@@ -10,7 +10,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "core/approx/linear_q_function.h"
+#include "core/rl/agent_factory.h"
 #include "core/rl/model_based_agent.h"
+#include "core/rl/tile_coded_q.h"
 #include "proto/convert/status_details.h"
 #include "proto/convert/stored_options.h"
 
@@ -63,6 +65,41 @@ absl::StatusOr<std::unique_ptr<Session>> Session::Create(const SessionRecord& re
   return std::unique_ptr<Session>(new Session(record, std::move(config->task.names),
                                               std::move(task), std::move(agent),
                                               std::move(own_model), store));
+}
+
+namespace {
+
+// What Session estimates a sample of a memory of these dimensions takes: its values and id, and
+// about as much again for its place in the store and the tree.
+uint64_t SampleBytes(int input_dim, int output_dim) {
+  return 2 * static_cast<uint64_t>(input_dim + output_dim + 1) * sizeof(double);
+}
+
+}  // namespace
+
+absl::StatusOr<uint64_t> Session::PlannedBytes(absl::string_view options, uint64_t samples) {
+  absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(options);
+  if (!config.ok()) return config.status();
+  const RemoteTask task(config->task);
+  uint64_t bytes = 0;
+  const LearnedModelOptions* model = &config->model;
+  if (config->agent.has_value()) {
+    absl::StatusOr<uint64_t> weights = TileCodedQWeights(task, config->agent->q);
+    if (!weights.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("options.agent: ", weights.status().message()));
+    }
+    bytes += *weights * sizeof(double);
+    // A model-learning agent's own model holds the transitions (Create).
+    if (UsesLearnedModel(config->agent->kind)) model = &config->agent->model;
+  }
+  const uint64_t held =
+      model->capacity == 0 ? samples : std::min<uint64_t>(samples, model->capacity);
+  const int d = task.state_dim();
+  const int a = task.action_dim();
+  uint64_t per_sample = SampleBytes(d + a, d + 1);
+  if (model->lead_ins) per_sample += SampleBytes(d + a, d);
+  return bytes + held * per_sample;
 }
 
 Session::Session(const SessionRecord& record, std::vector<std::string> state_names,
@@ -121,10 +158,9 @@ bool Session::BetweenPlans() {
 }
 
 void Session::Estimate() {
-  // A sample's values and id, and about as much again for its place in the store and the tree.
   const auto bytes = [](const Memory& memory) {
     const MemoryOptions& o = memory.options();
-    return memory.size() * (2 * (o.input_dim + o.output_dim + 1) * sizeof(double));
+    return memory.size() * SampleBytes(o.input_dim, o.output_dim);
   };
   const TransitionModel& model = model_->transitions();
   uint64_t estimate = weight_bytes_ + bytes(model.forward_memory());
@@ -169,8 +205,9 @@ absl::Status Session::CheckWritable() const {
       absl::Seconds(1));
 }
 
-absl::Status Session::CheckState(absl::Span<const double> state, absl::string_view field) const {
-  const int dim = task_->state_dim();
+namespace {
+
+absl::Status CheckStateOf(int dim, absl::Span<const double> state, absl::string_view field) {
   if (state.size() != static_cast<size_t>(dim)) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, " has ", state.size(), " values; the session's state has ", dim));
@@ -184,11 +221,49 @@ absl::Status Session::CheckState(absl::Span<const double> state, absl::string_vi
   return absl::OkStatus();
 }
 
-absl::Status Session::CheckAction(int action, absl::string_view field) const {
-  const int n = task_->num_actions();
+absl::Status CheckActionOf(int n, int action, absl::string_view field) {
   if (action < 0 || action >= n) {
     return absl::InvalidArgumentError(
         absl::StrCat(field, " must be an action index in [0, ", n, "), got ", action));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status Session::CheckState(absl::Span<const double> state, absl::string_view field) const {
+  return CheckStateOf(task_->state_dim(), state, field);
+}
+
+absl::Status Session::CheckAction(int action, absl::string_view field) const {
+  return CheckActionOf(task_->num_actions(), action, field);
+}
+
+absl::Status Session::CheckTransitions(const Task& task, absl::Span<const Transition> transitions) {
+  for (size_t i = 0; i < transitions.size(); ++i) {
+    const Transition& in = transitions[i];
+    const std::string field = absl::StrCat("transitions[", i, "]");
+    const int dim = task.state_dim();
+    if (absl::Status s = CheckStateOf(dim, in.state, absl::StrCat(field, ".state")); !s.ok()) {
+      return s;
+    }
+    if (absl::Status s = CheckStateOf(dim, in.next_state, absl::StrCat(field, ".next_state"));
+        !s.ok()) {
+      return s;
+    }
+    if (absl::Status s =
+            CheckActionOf(task.num_actions(), in.action, absl::StrCat(field, ".action"));
+        !s.ok()) {
+      return s;
+    }
+    if (!std::isfinite(in.reward)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".reward must be finite, got ", in.reward));
+    }
+    if (in.ending != Ending::kUnsaid && !in.terminal) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".ending says how a terminal transition ended: set terminal too"));
+    }
   }
   return absl::OkStatus();
 }
@@ -593,25 +668,7 @@ absl::Status Session::Ingest(absl::string_view client_key, uint64_t sequence,
     return absl::InvalidArgumentError(absl::StrCat(
         "sequence must be in [1, 2^63 - 1] (batches are numbered from 1), got ", sequence));
   }
-  for (size_t i = 0; i < transitions.size(); ++i) {
-    const Transition& in = transitions[i];
-    const std::string field = absl::StrCat("transitions[", i, "]");
-    if (absl::Status s = CheckState(in.state, absl::StrCat(field, ".state")); !s.ok()) return s;
-    if (absl::Status s = CheckState(in.next_state, absl::StrCat(field, ".next_state")); !s.ok()) {
-      return s;
-    }
-    if (absl::Status s = CheckAction(in.action, absl::StrCat(field, ".action")); !s.ok()) {
-      return s;
-    }
-    if (!std::isfinite(in.reward)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".reward must be finite, got ", in.reward));
-    }
-    if (in.ending != Ending::kUnsaid && !in.terminal) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".ending says how a terminal transition ended: set terminal too"));
-    }
-  }
+  if (absl::Status s = CheckTransitions(*task_, transitions); !s.ok()) return s;
 
   {
     absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));

@@ -18,6 +18,7 @@
 #include <random>
 #include <set>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -32,7 +33,9 @@
 #include "proto/convert/predictions.h"
 #include "proto/convert/session_calls.h"
 #include "proto/convert/status_details.h"
+#include "proto/convert/stored_options.h"
 #include "proto/convert/transitions.h"
+#include "server/service/session_stream.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store_fault_vfs.h"
@@ -70,7 +73,7 @@ class SessionManagerTest : public ::testing::Test {
     ASSERT_TRUE(store.ok()) << store.status();
     store_ = *std::move(store);
     absl::StatusOr<std::unique_ptr<SessionManager>> manager =
-        SessionManager::Open(store_.get(), SessionManagerOptions());
+        SessionManager::Open(store_.get(), manager_options_);
     ASSERT_TRUE(manager.ok()) << manager.status();
     manager_ = *std::move(manager);
   }
@@ -162,6 +165,7 @@ class SessionManagerTest : public ::testing::Test {
   }
 
   std::string dir_;
+  SessionManagerOptions manager_options_;  // what Open gives the manager
   testing::FaultVfs* vfs_ = nullptr;
   std::unique_ptr<Store> store_;
   std::unique_ptr<SessionManager> manager_;
@@ -894,6 +898,257 @@ TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMe
     }
   }
   EXPECT_EQ(exported, static_cast<size_t>(held));
+}
+
+}  // namespace
+}  // namespace dynamem::server
+
+namespace dynamem::server {
+namespace {
+
+NewSession NewPendulum(const std::string& name, v1::Algorithm algorithm, uint64_t capacity = 0,
+                       const std::string& request_id = "") {
+  v1::SessionOptions options = PendulumSession(algorithm);
+  options.mutable_model()->set_capacity(capacity);
+  return {name, options.SerializeAsString(), request_id};
+}
+
+// Session::PlannedBytes against the estimate of the session built and filled: with and without
+// an agent, lead-ins and a capacity, made empty and restored with a log.
+TEST_F(SessionManagerTest, ThePlannedBytesAreWhatTheBuiltSessionEstimates) {
+  int made = 0;
+  for (const v1::Algorithm algorithm : {v1::ALGORITHM_NONE, v1::ALGORITHM_SARSA,
+                                        v1::ALGORITHM_PRIORITIZED_SWEEPING, v1::ALGORITHM_DYNA}) {
+    for (const uint64_t capacity : {uint64_t{0}, uint64_t{150}}) {
+      const std::string name = absl::StrCat("s", made++);
+      absl::StatusOr<std::shared_ptr<Session>> session =
+          manager_->Create(NewPendulum(name, algorithm, capacity));
+      ASSERT_TRUE(session.ok()) << session.status();
+      EXPECT_EQ(*Session::PlannedBytes((*session)->options(), 0), (*session)->estimated_bytes());
+      Ingest(**session, 400);
+      ASSERT_TRUE(manager_->CreateSnapshot({Ref(name), name + "-snap", ""}).ok());
+      SnapshotRestore restore;
+      restore.snapshot = name + "-snap";
+      restore.target = SnapshotRestore::Target::kNewSession;
+      restore.new_session = name + "-restored";
+      absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+      ASSERT_TRUE(restored.ok()) << restored.status();
+      EXPECT_GT((*restored)->estimated_bytes(), *Session::PlannedBytes((*session)->options(), 0));
+      EXPECT_EQ(*Session::PlannedBytes((*restored)->options(), 400), (*restored)->estimated_bytes())
+          << name;
+      EXPECT_EQ((*restored)->estimated_bytes(), (*session)->estimated_bytes()) << name;
+    }
+  }
+}
+
+// Creates racing for a budget that holds two of them: no more than two are made, every other
+// is refused for the budget, and the sessions made stay within it.
+TEST_F(SessionManagerTest, ConcurrentCreatesCannotEachPassTheBudgetAlone) {
+  const uint64_t one =
+      *Session::PlannedBytes(NewPendulum("x", v1::ALGORITHM_SARSA).options, /*samples=*/0);
+  Close();
+  manager_options_.memory_budget_bytes = 2 * one + one / 2;
+  Open();
+  constexpr int kCalls = 8;
+  std::vector<absl::Status> answers(kCalls);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kCalls; ++i) {
+    threads.emplace_back([&, i] {
+      answers[i] =
+          manager_->Create(NewPendulum(absl::StrCat("s", i), v1::ALGORITHM_SARSA)).status();
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  int made = 0;
+  for (const absl::Status& answer : answers) {
+    if (answer.ok()) {
+      ++made;
+      continue;
+    }
+    EXPECT_TRUE(absl::IsResourceExhausted(answer)) << answer;
+    EXPECT_EQ(ReasonOf(answer), reason::kMemoryBudgetExceeded) << answer;
+  }
+  EXPECT_EQ(made, 2);
+  EXPECT_EQ(manager_->List().size(), 2u);
+  EXPECT_LE(manager_->EstimatedBytes(), manager_options_.memory_budget_bytes);
+}
+
+// A restore over a session counts the snapshot's session in place of the one it replaces: a
+// larger one past the budget is refused and the session left as it was; one of the same size
+// is restored at the budget.
+TEST_F(SessionManagerTest, ARestoreThatReplacesIsHeldToTheMemoryBudget) {
+  ASSERT_TRUE(manager_->Create(NewPendulum("small", v1::ALGORITHM_NONE)).ok());
+  absl::StatusOr<std::shared_ptr<Session>> large =
+      manager_->Create(NewPendulum("large", v1::ALGORITHM_SARSA));
+  ASSERT_TRUE(large.ok()) << large.status();
+  Ingest(**large, 50);
+  ASSERT_TRUE(manager_->CreateSnapshot({Ref("large"), "large-snap", ""}).ok());
+  large->reset();
+  Close();
+  Open();
+  const uint64_t held = manager_->EstimatedBytes();
+  Close();
+  manager_options_.memory_budget_bytes = held;
+  Open();
+  SnapshotRestore restore;
+  restore.snapshot = "large-snap";
+  restore.target = SnapshotRestore::Target::kReplace;
+  restore.replace = Ref("small");
+  const absl::Status refused = manager_->RestoreSnapshot(restore).status();
+  EXPECT_TRUE(absl::IsResourceExhausted(refused)) << refused;
+  EXPECT_EQ(ReasonOf(refused), reason::kMemoryBudgetExceeded);
+  EXPECT_THAT(refused.message(), HasSubstr("'small' is not replaced"));
+  absl::StatusOr<std::shared_ptr<Session>> small = manager_->Find(Ref("small"));
+  ASSERT_TRUE(small.ok()) << small.status();
+  EXPECT_EQ((*small)->options(),
+            ChooseStoredOptions(NewPendulum("small", v1::ALGORITHM_NONE).options)->bytes);
+  EXPECT_EQ(manager_->EstimatedBytes(), held);
+  restore.replace = Ref("large");
+  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
+  ASSERT_TRUE(restored.ok()) << restored.status();
+  EXPECT_EQ(manager_->EstimatedBytes(), held);
+}
+
+// One request_id in creates racing with other names: one is made, every other answer is
+// REQUEST_ID_REUSED (never the store's own constraint). With the same name: every answer is the
+// session made, or ABORTED (REQUEST_IN_PROGRESS) with a retry delay while it is being made.
+TEST_F(SessionManagerTest, ConcurrentCreatesWithOneRequestIdGetOneSessionAndTheRightAnswers) {
+  constexpr int kCalls = 8;
+  for (const bool same_name : {false, true}) {
+    const std::string request_id = same_name ? "same-name" : "other-names";
+    std::vector<absl::StatusOr<std::shared_ptr<Session>>> answers(kCalls);
+    std::vector<std::thread> threads;
+    for (int i = 0; i < kCalls; ++i) {
+      const std::string name = same_name ? "one" : absl::StrCat("n", i);
+      threads.emplace_back([&, i, name] {
+        answers[i] =
+            manager_->Create(NewPendulum(name, v1::ALGORITHM_PRIORITIZED_SWEEPING, 0, request_id));
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    std::set<int64_t> made;
+    for (const auto& answer : answers) {
+      if (answer.ok()) {
+        made.insert((*answer)->id());
+        continue;
+      }
+      const absl::Status& s = answer.status();
+      EXPECT_THAT(s.message(), ::testing::Not(HasSubstr("sqlite"))) << s;
+      if (same_name) {
+        EXPECT_TRUE(absl::IsAborted(s)) << s;
+        EXPECT_EQ(ReasonOf(s), reason::kRequestInProgress) << s;
+        EXPECT_TRUE(RetryDelayOf(s).has_value()) << s;
+      } else {
+        EXPECT_TRUE(absl::IsInvalidArgument(s)) << s;
+        EXPECT_EQ(ReasonOf(s), reason::kRequestIdReused) << s;
+        EXPECT_EQ(FieldOf(s), "request_id") << s;
+      }
+    }
+    EXPECT_EQ(made.size(), 1u);
+    // Once made, a retry is answered with it.
+    absl::StatusOr<std::shared_ptr<Session>> retry = manager_->Create(NewPendulum(
+        same_name ? "one" : "n-late", v1::ALGORITHM_PRIORITIZED_SWEEPING, 0, request_id));
+    if (same_name) {
+      ASSERT_TRUE(retry.ok()) << retry.status();
+      EXPECT_EQ((*retry)->id(), *made.begin());
+    } else {
+      EXPECT_EQ(ReasonOf(retry.status()), reason::kRequestIdReused) << retry.status();
+    }
+  }
+  EXPECT_EQ(manager_->List().size(), 2u);
+}
+
+// The first chunk of an import of `n` transitions of a session of `options` (not yet chosen).
+v1::SessionChunk ImportHeader(const std::string& name, const v1::SessionOptions& options,
+                              uint64_t n) {
+  v1::SessionChunk chunk;
+  v1::SessionHeader* header = chunk.mutable_header();
+  header->set_format_version(1);
+  header->set_name(name);
+  *header->mutable_options() = options;
+  header->set_logged_transitions(n);
+  return chunk;
+}
+
+v1::SessionChunk TransitionsChunk(const std::vector<v1::Transition>& transitions) {
+  v1::SessionChunk chunk;
+  for (const v1::Transition& t : transitions) *chunk.mutable_transitions()->add_transitions() = t;
+  return chunk;
+}
+
+// A transition that Ingest would refuse is refused as its chunk arrives, naming the chunk and
+// the transition's field, not the agent state.
+TEST_F(SessionManagerTest, AnImportNamesTheChunkAndTheFieldOfABadTransition) {
+  const v1::SessionOptions options = PendulumSession(v1::ALGORITHM_SARSA);
+  ImportStream stream(manager_.get());
+  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 20)).ok());
+  ASSERT_TRUE(stream.Add(TransitionsChunk(PendulumTransitions(10, 3))).ok());
+  std::vector<v1::Transition> bad = PendulumTransitions(10, 4);
+  bad[3].set_action(7);
+  const absl::Status refused = stream.Add(TransitionsChunk(bad));
+  EXPECT_TRUE(absl::IsInvalidArgument(refused)) << refused;
+  EXPECT_THAT(refused.message(), HasSubstr("chunk 2: transitions[3].action must be an action"));
+  EXPECT_EQ(FieldOf(refused), "transitions[3].action");
+  bad = PendulumTransitions(10, 4);
+  bad[5].mutable_state()->Set(1, std::nan(""));
+  const absl::Status not_finite = stream.Add(TransitionsChunk(bad));
+  EXPECT_THAT(not_finite.message(), HasSubstr("chunk 3: transitions[5].state[1] must be finite"));
+  EXPECT_EQ(FieldOf(not_finite), "transitions[5].state[1]");
+  // The manager's own check of the whole log names the transition in it.
+  SessionHeader header = FromProto(ImportHeader("imported", options, 4).header());
+  std::vector<Transition> rows =
+      FromProto(TransitionsChunk(PendulumTransitions(4, 5)).transitions().transitions());
+  rows[2].next_state.pop_back();
+  const absl::Status direct = manager_->Import(header, rows).status();
+  EXPECT_EQ(FieldOf(direct), "transitions[2].next_state") << direct;
+  EXPECT_TRUE(manager_->List().empty());
+}
+
+// An import is stored as a create would store its options: every default chosen written out,
+// which its export then carries.
+TEST_F(SessionManagerTest, AnImportStoresItsOptionsWithTheDefaultsChosen) {
+  v1::SessionOptions options = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
+  options.mutable_agent()->clear_tile_coding();  // the daemon chooses the tiles
+  const std::string chosen = ChooseStoredOptions(options.SerializeAsString())->bytes;
+  ASSERT_NE(chosen, options.SerializeAsString()) << "the options leave nothing to choose";
+  ImportStream stream(manager_.get());
+  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 30)).ok());
+  ASSERT_TRUE(stream.Add(TransitionsChunk(PendulumTransitions(30, 3))).ok());
+  absl::StatusOr<std::shared_ptr<Session>> imported = stream.Finish();
+  ASSERT_TRUE(imported.ok()) << imported.status();
+  EXPECT_EQ((*imported)->options(), chosen);
+  absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> exported =
+      manager_->BeginExport(Ref("imported"));
+  ASSERT_TRUE(exported.ok()) << exported.status();
+  EXPECT_EQ((*exported)->header().options, chosen);
+  Close();
+  Open();
+  EXPECT_EQ((*manager_->Find(Ref("imported")))->options(), chosen);
+}
+
+// An import whose transitions pass the memory budget is refused at the chunk that takes it
+// past, before the rest is sent and held; nothing of it is stored.
+TEST_F(SessionManagerTest, AnImportPastTheBudgetIsRefusedAsItsTransitionsArrive) {
+  const v1::SessionOptions options = PendulumSession(v1::ALGORITHM_NONE);
+  const std::string stored = options.SerializeAsString();
+  // Room for 250 transitions: the refusal comes with the third chunk of 100.
+  const uint64_t per_row = *Session::PlannedBytes(stored, 1);
+  Close();
+  manager_options_.memory_budget_bytes = *Session::PlannedBytes(stored, 250) + per_row / 2;
+  Open();
+  ImportStream stream(manager_.get());
+  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 100000)).ok());
+  int accepted = 0;
+  absl::Status refused;
+  while (refused.ok() && accepted < 1000) {
+    refused = stream.Add(TransitionsChunk(PendulumTransitions(100, 10 + accepted)));
+    if (refused.ok()) ++accepted;
+  }
+  EXPECT_EQ(accepted, 2);
+  EXPECT_TRUE(absl::IsResourceExhausted(refused)) << refused;
+  EXPECT_EQ(ReasonOf(refused), reason::kMemoryBudgetExceeded);
+  EXPECT_THAT(refused.message(), HasSubstr("'imported' is not imported"));
+  EXPECT_TRUE(manager_->List().empty());
 }
 
 }  // namespace
