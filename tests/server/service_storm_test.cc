@@ -365,16 +365,27 @@ std::vector<OptionMutation> OptionMutations() {
   return m;
 }
 
-// The transitions of an export (and the memory size and options its header states), as bytes.
-std::string ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
-  std::string out;
+// An export's options (as its header states them) and its transitions, each as bytes.
+struct ExportedLog {
+  std::string options;
+  std::vector<std::string> rows;
+};
+ExportedLog ExportedMemory(const std::vector<v1::SessionChunk>& chunks) {
+  ExportedLog out;
   for (const v1::SessionChunk& chunk : chunks) {
-    out += chunk.has_header()
-               ? absl::StrCat("size ", chunk.header().logged_transitions(), " options ",
-                              chunk.header().options().ShortDebugString(), ";")
-               : chunk.transitions().SerializeAsString();
+    if (chunk.has_header()) out.options = chunk.header().options().ShortDebugString();
+    for (const v1::Transition& t : chunk.transitions().transitions()) {
+      out.rows.push_back(t.SerializeAsString());
+    }
   }
   return out;
+}
+
+// Whether `after` is `before` or, for a session whose log a checkpoint compacted, its end.
+bool SameLogOrItsEnd(const ExportedLog& before, const ExportedLog& after) {
+  return before.options == after.options && after.rows.size() <= before.rows.size() &&
+         std::equal(after.rows.begin(), after.rows.end(),
+                    before.rows.end() - static_cast<std::ptrdiff_t>(after.rows.size()));
 }
 
 // The i-th query of ServiceStormTest::Predictions: a grid across the pendulum's states.
@@ -1562,7 +1573,8 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
   // The frozen sessions answer as before; every session answers.
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/false);
   struct Reads {
-    std::string counters, memory, predictions;
+    std::string counters, predictions;
+    ExportedLog memory;
   };
   std::map<std::string, Reads> before;
   for (const v1::Session& s : List()) {
@@ -1589,9 +1601,15 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
     const Reads& was = it->second;
     EXPECT_EQ(LearnedCounters(Stats(s.name()), false), was.counters)
         << s.name() << ": the counters changed across the restart";
-    // The log (what Export streams), transition by transition, as it was.
-    EXPECT_TRUE(ExportedMemory(Export(s.name())) == was.memory)
+    // The log (what Export streams), transition by transition, as it was; the shutdown's
+    // checkpoint compacts a capacity-bounded one to what its memory still holds.
+    const ExportedLog now = ExportedMemory(Export(s.name()));
+    EXPECT_TRUE(SameLogOrItsEnd(was.memory, now))
         << s.name() << ": the exported memory changed across the restart";
+    EXPECT_GE(now.rows.size(), Stats(s.name()).memory_samples()) << s.name();
+    if (s.options().model().capacity() == 0) {
+      EXPECT_EQ(now.rows.size(), was.memory.rows.size()) << s.name() << ": an unbounded log shrank";
+    }
     const std::string predictions = Predictions(s.name());
     EXPECT_TRUE(predictions == was.predictions)
         << s.name() << ": a prediction changed across the restart, "

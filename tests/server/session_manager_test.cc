@@ -1117,10 +1117,12 @@ TEST_F(SessionManagerTest, AnImportStoresItsOptionsWithTheDefaultsChosen) {
   absl::StatusOr<std::shared_ptr<Session>> imported = stream.Finish();
   ASSERT_TRUE(imported.ok()) << imported.status();
   EXPECT_EQ((*imported)->options(), chosen);
-  absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> exported =
-      manager_->BeginExport(Ref("imported"));
-  ASSERT_TRUE(exported.ok()) << exported.status();
-  EXPECT_EQ((*exported)->header().options, chosen);
+  {  // a cursor holds the session's log against compaction: it ends before the manager does
+    absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> exported =
+        manager_->BeginExport(Ref("imported"));
+    ASSERT_TRUE(exported.ok()) << exported.status();
+    EXPECT_EQ((*exported)->header().options, chosen);
+  }
   Close();
   Open();
   EXPECT_EQ((*manager_->Find(Ref("imported")))->options(), chosen);
