@@ -4,9 +4,10 @@
 
 namespace dynamem::v1 {
 
-// The largest gRPC message dynamemd and its clients send or receive: an export's header (and an
-// import's) carries the whole agent state, up to 2^26 weights (512 MiB), and Predict batches and
-// export chunks of high-dimensional sessions exceed gRPC's 4 MiB default too.
+// The largest gRPC message dynamemd and its clients send or receive, and the most the daemon's
+// --max_receive_message_bytes can be raised to: export and import travel in chunks of about
+// 1 MiB, but a Predict batch of a high-dimensional session or an export header holding many
+// clients' watermarks can pass gRPC's 4 MiB default.
 inline constexpr int kMaxMessageBytes = 1 << 30;
 
 }  // namespace dynamem::v1
