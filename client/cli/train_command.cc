@@ -178,94 +178,83 @@ double MeanReward(const std::vector<TrialRow>& rows, size_t begin, size_t end) {
   return sum / (end - begin);
 }
 
-}  // namespace
-
-absl::Status RunTrain(const std::string& path, absl::Span<const std::string> args) {
+// What `dynamem train`'s flags say.
+struct TrainFlags {
   std::string env_name = "pendulum", algo, limit_name, session_name, out_dir, client_id;
   int trials = 100, planning = 3;
   uint64_t seed = 1;
   bool no_plots = false;
   ServerFlags server;
+};
+
+// Parses `args` into `flags`; false: --help was answered.
+absl::StatusOr<bool> ParseTrainFlags(const std::string& path, absl::Span<const std::string> args,
+                                     TrainFlags* flags) {
   FlagParser parser(path,
                     "--algo sarsa|qlearning|dyna|ps|ladyna --session NAME [--env "
                     "pendulum|two-link] [--limit tight|resolution|tile|none] [--trials N] "
                     "[--seed S] [--server HOST:PORT] [--out DIR]",
                     kDescription);
-  parser.AddString("env", &env_name, "the simulated system: pendulum or two-link");
-  parser.AddString("algo", &algo, "the agent: sarsa, qlearning, dyna, ps or ladyna",
+  parser.AddString("env", &flags->env_name, "the simulated system: pendulum or two-link");
+  parser.AddString("algo", &flags->algo, "the agent: sarsa, qlearning, dyna, ps or ladyna",
                    /*required=*/true);
-  parser.AddString("limit", &limit_name,
+  parser.AddString("limit", &flags->limit_name,
                    "the model's interval limit: tight, resolution, tile, none (pendulum); empty: "
                    "tile for the pendulum, none for the two-link arm");
-  parser.AddString("session", &session_name, "the session to create or continue",
+  parser.AddString("session", &flags->session_name, "the session to create or continue",
                    /*required=*/true);
-  parser.AddInt("trials", &trials, "trials to run now", NumericRange::AtLeast(1));
-  parser.AddUint64("seed", &seed, "seed of a new session (the lab's run 0 of this --seed)");
-  parser.AddInt("planning", &planning,
+  parser.AddInt("trials", &flags->trials, "trials to run now", NumericRange::AtLeast(1));
+  parser.AddUint64("seed", &flags->seed, "seed of a new session (the lab's run 0 of this --seed)");
+  parser.AddInt("planning", &flags->planning,
                 "model transitions per real step of dyna, ps and ladyna (N_m)",
                 NumericRange::AtLeast(0));
-  server.Register(&parser);
-  parser.AddString("out", &out_dir, "folder for curve.csv and curve.png; empty: no files");
-  parser.AddBool("no-plots", &no_plots, "write curve.csv only");
-  parser.AddString("client-id", &client_id,
+  flags->server.Register(&parser);
+  parser.AddString("out", &flags->out_dir, "folder for curve.csv and curve.png; empty: no files");
+  parser.AddBool("no-plots", &flags->no_plots, "write curve.csv only");
+  parser.AddString("client-id", &flags->client_id,
                    "names this run's Control stream; empty: one unique to the run");
-  absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
-  if (!run.ok() || !*run) return run.status();
+  return parser.ParseOrHelp(args, std::cout);
+}
 
-  absl::StatusOr<TrainEnv> env = ParseTrainEnv(env_name);
-  if (!env.ok()) return absl::InvalidArgumentError(absl::StrCat("--env: ", env.status().message()));
+// The agent the flags name, with the lab's seed of run 0.
+absl::StatusOr<TrainAgent> AgentOfFlags(const TrainFlags& flags) {
   TrainAgent agent;
-  absl::StatusOr<AgentKind> kind = ParseAgentKind(algo);
-  if (!kind.ok())
+  absl::StatusOr<AgentKind> kind = ParseAgentKind(flags.algo);
+  if (!kind.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("--algo: ", kind.status().message()));
+  }
   agent.kind = *kind;
-  if (!limit_name.empty()) {
-    absl::StatusOr<IntervalLimit> limit = ParseIntervalLimit(limit_name);
+  if (!flags.limit_name.empty()) {
+    absl::StatusOr<IntervalLimit> limit = ParseIntervalLimit(flags.limit_name);
     if (!limit.ok()) {
       return absl::InvalidArgumentError(absl::StrCat("--limit: ", limit.status().message()));
     }
     agent.limit = *limit;
   }
-  agent.seed = PendulumRunSeed(seed, 0);
-  agent.planning = planning;
-  absl::StatusOr<std::unique_ptr<TrainSimulator>> simulator = TrainSimulator::Create(*env);
-  if (!simulator.ok()) return simulator.status();
-  absl::StatusOr<v1::SessionOptions> options = (*simulator)->SessionOptions(agent);
-  if (!options.ok()) return options.status();
-  std::optional<LabOutput> out;
-  if (!out_dir.empty()) {
-    absl::StatusOr<LabOutput> created = LabOutput::Create(out_dir);
-    if (!created.ok()) return created.status();
-    out.emplace(*std::move(created));
-  }
+  agent.seed = PendulumRunSeed(flags.seed, 0);
+  agent.planning = flags.planning;
+  return agent;
+}
 
-  absl::StatusOr<std::unique_ptr<Client>> client = server.Connect();
-  if (!client.ok()) return client.status();
-  const v1::SessionRef ref = SessionName(session_name);
-  absl::StatusOr<v1::Session> session = (*client)->GetSession(ref);
-  if (absl::IsNotFound(session.status())) {
-    session = (*client)->CreateSession(session_name, *options);
-  } else if (session.ok()) {
-    if (absl::Status s = CheckSameOptions(session_name, *options, session->options()); !s.ok()) {
-      return s;
-    }
-  }
+// The session `name`: created with `options` when it does not exist, else checked to have them.
+absl::StatusOr<v1::Session> OpenSession(Client& client, const std::string& name,
+                                        const v1::SessionOptions& options) {
+  absl::StatusOr<v1::Session> session = client.GetSession(SessionName(name));
+  if (absl::IsNotFound(session.status())) return client.CreateSession(name, options);
   if (!session.ok()) return session.status();
-  absl::StatusOr<v1::Stats> stats = (*client)->GetStats(ref);
-  if (!stats.ok()) return stats.status();
-  const int64_t first_trial = static_cast<int64_t>(stats->episodes());
+  if (absl::Status s = CheckSameOptions(name, options, session->options()); !s.ok()) return s;
+  return session;
+}
 
-  ControlLoopOptions loop_options;
-  loop_options.client_id = client_id.empty() ? UniqueClientId("dynamem-train") : client_id;
-  absl::StatusOr<std::unique_ptr<ControlLoop>> loop = (*client)->OpenControl(ref, loop_options);
-  if (!loop.ok()) return loop.status();
-  // The lab seeds each run's environment like its agent (the pendulum's fixed start draws
-  // nothing from it).
-  std::mt19937_64 rng(agent.seed);
+// `trials` trials of `environment` through `loop`, numbered from `first_trial` in progress and
+// errors.
+absl::StatusOr<std::vector<TrialRow>> RunTrials(Environment& environment, ControlLoop& loop,
+                                                std::mt19937_64& rng, int trials,
+                                                int64_t first_trial) {
   Progress progress(std::cerr, isatty(STDERR_FILENO) != 0, trials, first_trial);
   std::vector<TrialRow> rows;
   for (int t = 0; t < trials; ++t) {
-    absl::StatusOr<TrialRow> row = RunRemoteTrial((*simulator)->environment(), **loop, rng);
+    absl::StatusOr<TrialRow> row = RunRemoteTrial(environment, loop, rng);
     if (!row.ok()) {
       progress.Finish();
       return absl::Status(row.status().code(), absl::StrCat("session trial ", first_trial + t, ": ",
@@ -275,8 +264,12 @@ absl::Status RunTrain(const std::string& path, absl::Span<const std::string> arg
     progress.Update(t + 1, *row);
   }
   progress.Finish();
-  if (absl::Status s = (*loop)->Close(); !s.ok()) return s;
+  return rows;
+}
 
+// The run's line: its trials, steps, model updates, goals and mean rewards.
+void PrintSummary(const TrainFlags& flags, TrainEnv env, const v1::Session& session,
+                  int64_t first_trial, const std::vector<TrialRow>& rows) {
   int64_t steps = 0, model_updates = 0, discarded = 0, goals = 0;
   for (const TrialRow& row : rows) {
     steps += row.steps;
@@ -288,12 +281,15 @@ absl::Status RunTrain(const std::string& path, absl::Span<const std::string> arg
   std::cout << absl::StrFormat(
       "session %s (%s %s): trials %d-%d, %d steps, %d model updates, %d discarded, goal reached "
       "in %d trials; mean reward %.1f over the first %d trials, %.1f over the last %d\n",
-      session_name, TrainEnvName(*env), AlgorithmName(session->options().agent().algorithm()),
-      first_trial, first_trial + trials - 1, steps, model_updates, discarded, goals,
+      flags.session_name, TrainEnvName(env), AlgorithmName(session.options().agent().algorithm()),
+      first_trial, first_trial + flags.trials - 1, steps, model_updates, discarded, goals,
       MeanReward(rows, 0, tenth), tenth, MeanReward(rows, rows.size() - tenth, rows.size()), tenth);
-  if (!out) return absl::OkStatus();
+}
 
-  std::vector<std::vector<double>> curve = EarlierRows(out->PathOf(kCurveFile), first_trial);
+// curve.csv, the rows of this session's earlier runs first, and its plot unless --no-plots.
+absl::Status WriteCurve(const TrainFlags& flags, TrainEnv env, const LabOutput& out,
+                        int64_t first_trial, const std::vector<TrialRow>& rows) {
+  std::vector<std::vector<double>> curve = EarlierRows(out.PathOf(kCurveFile), first_trial);
   for (size_t t = 0; t < rows.size(); ++t) {
     const TrialRow& row = rows[t];
     curve.push_back({static_cast<double>(first_trial + static_cast<int64_t>(t)), row.reward,
@@ -301,11 +297,58 @@ absl::Status RunTrain(const std::string& path, absl::Span<const std::string> arg
                      static_cast<double>(row.discarded), row.reached_goal ? 1.0 : 0.0});
   }
   // 17 digits: the rewards read back equal the in-process ones bit for bit.
-  if (absl::Status s = out->WriteCsv(kCurveFile, kCurveHeader, curve, 17); !s.ok()) return s;
-  if (no_plots) return absl::OkStatus();
+  if (absl::Status s = out.WriteCsv(kCurveFile, kCurveHeader, curve, 17); !s.ok()) return s;
+  if (flags.no_plots) return absl::OkStatus();
   // dynamem_train_plot.py takes its style from dynamem_plot.py beside it.
-  return RunPlotScript(kPlotScript, {out->dir(), absl::StrCat(TrainEnvName(*env), " ", algo,
-                                                              ", session ", session_name)});
+  return RunPlotScript(kPlotScript, {out.dir(), absl::StrCat(TrainEnvName(env), " ", flags.algo,
+                                                             ", session ", flags.session_name)});
+}
+
+}  // namespace
+
+absl::Status RunTrain(const std::string& path, absl::Span<const std::string> args) {
+  TrainFlags flags;
+  absl::StatusOr<bool> run = ParseTrainFlags(path, args, &flags);
+  if (!run.ok() || !*run) return run.status();
+  absl::StatusOr<TrainEnv> env = ParseTrainEnv(flags.env_name);
+  if (!env.ok()) return absl::InvalidArgumentError(absl::StrCat("--env: ", env.status().message()));
+  absl::StatusOr<TrainAgent> agent = AgentOfFlags(flags);
+  if (!agent.ok()) return agent.status();
+  absl::StatusOr<std::unique_ptr<TrainSimulator>> simulator = TrainSimulator::Create(*env);
+  if (!simulator.ok()) return simulator.status();
+  absl::StatusOr<v1::SessionOptions> options = (*simulator)->SessionOptions(*agent);
+  if (!options.ok()) return options.status();
+  std::optional<LabOutput> out;
+  if (!flags.out_dir.empty()) {
+    absl::StatusOr<LabOutput> created = LabOutput::Create(flags.out_dir);
+    if (!created.ok()) return created.status();
+    out.emplace(*std::move(created));
+  }
+
+  absl::StatusOr<std::unique_ptr<Client>> client = flags.server.Connect();
+  if (!client.ok()) return client.status();
+  absl::StatusOr<v1::Session> session = OpenSession(**client, flags.session_name, *options);
+  if (!session.ok()) return session.status();
+  const v1::SessionRef ref = SessionName(flags.session_name);
+  absl::StatusOr<v1::Stats> stats = (*client)->GetStats(ref);
+  if (!stats.ok()) return stats.status();
+  const int64_t first_trial = static_cast<int64_t>(stats->episodes());
+
+  ControlLoopOptions loop_options;
+  loop_options.client_id =
+      flags.client_id.empty() ? UniqueClientId("dynamem-train") : flags.client_id;
+  absl::StatusOr<std::unique_ptr<ControlLoop>> loop = (*client)->OpenControl(ref, loop_options);
+  if (!loop.ok()) return loop.status();
+  // The lab seeds each run's environment like its agent (the pendulum's fixed start draws
+  // nothing from it).
+  std::mt19937_64 rng(agent->seed);
+  absl::StatusOr<std::vector<TrialRow>> rows =
+      RunTrials((*simulator)->environment(), **loop, rng, flags.trials, first_trial);
+  if (!rows.ok()) return rows.status();
+  if (absl::Status s = (*loop)->Close(); !s.ok()) return s;
+  PrintSummary(flags, *env, *session, first_trial, *rows);
+  if (!out) return absl::OkStatus();
+  return WriteCurve(flags, *env, *out, first_trial, *rows);
 }
 
 }  // namespace dynamem
