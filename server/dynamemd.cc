@@ -415,6 +415,89 @@ absl::Status ApplyGrpcLimits(grpc::ServerBuilder& builder) {
   return absl::OkStatus();
 }
 
+// The session manager's options from their flags; INVALID_ARGUMENT naming the flag.
+absl::StatusOr<dynamem::server::SessionManagerOptions> ManagerOptionsFromFlags() {
+  dynamem::server::SessionManagerOptions options;
+  const int interval = absl::GetFlag(FLAGS_checkpoint_interval_s);
+  if (interval < 1) return absl::InvalidArgumentError("--checkpoint_interval_s must be >= 1");
+  options.checkpoint_interval = absl::Seconds(interval);
+  options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
+  if (options.max_sessions < 1) return absl::InvalidArgumentError("--max_sessions must be >= 1");
+  const int64_t max_planning_us = absl::GetFlag(FLAGS_max_planning_time_us);
+  if (max_planning_us < 1 || max_planning_us > 1000000000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--max_planning_time_us must be in [1, 1e9], got ", max_planning_us));
+  }
+  options.max_planning_time = absl::Microseconds(max_planning_us);
+  const int client_ttl = absl::GetFlag(FLAGS_client_ttl_s);
+  if (client_ttl < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--client_ttl_s must be >= 1, got ", client_ttl));
+  }
+  options.client_ttl = absl::Seconds(client_ttl);
+  const int64_t budget = absl::GetFlag(FLAGS_memory_budget_bytes);
+  if (budget < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--memory_budget_bytes must be >= 0, got ", budget));
+  }
+  options.memory_budget_bytes =
+      budget > 0 ? static_cast<uint64_t>(budget)
+                 : static_cast<uint64_t>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE) / 2;
+  return options;
+}
+
+// What the loading phase opened: the store, its sessions, and the address they are served on
+// (with the port the system chose for port 0).
+struct Loaded {
+  std::unique_ptr<dynamem::server::Store> store;
+  std::unique_ptr<dynamem::server::SessionManager> manager;
+  std::string listening;
+};
+
+// Listens on `address` at once with the health service only (the daemon SERVING, its API
+// NOT_SERVING) and refuses every other call while it opens the store and loads every session;
+// then stops listening, for the API's server to take the address.
+absl::StatusOr<Loaded> LoadSessions(const std::string& address, dynamem::server::TlsFiles* tls,
+                                    const dynamem::server::StoreOptions& store_options,
+                                    const dynamem::server::SessionManagerOptions& manager_options) {
+  // Alive at once, ready once every session is loaded: until then only the health service
+  // answers on the address, the daemon SERVING and its API (kReadiness) NOT_SERVING.
+  grpc::EnableDefaultHealthCheckService(true);
+  int port = 0;
+  Loading refuse_while_loading;
+  std::unique_ptr<grpc::Server> loading;
+  {
+    grpc::ServerBuilder loading_builder;
+    loading_builder.RegisterCallbackGenericService(&refuse_while_loading);
+    loading_builder.SetOption(std::make_unique<WithoutReflection>());
+    loading_builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls), &port);
+    // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
+    // connections, each with its own database. Refuse instead ("cannot listen").
+    loading_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+    loading = loading_builder.BuildAndStart();
+  }
+  if (loading == nullptr || port == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", address));
+  }
+  loading->GetHealthCheckService()->SetServingStatus(kReadiness, false);
+  // With port 0 the system chose one: the address clients can use, and the API's server binds.
+  const std::string listening =
+      address.rfind("unix:", 0) == 0
+          ? address
+          : absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "loading",
+                    {{"address", listening}, {"db", store_options.path}});
+  absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
+      dynamem::server::Store::Open(store_options);
+  if (!store.ok()) return store.status();
+  absl::StatusOr<std::unique_ptr<dynamem::server::SessionManager>> manager =
+      dynamem::server::SessionManager::Open(store->get(), manager_options);
+  if (!manager.ok()) return manager.status();
+  loading->Shutdown(std::chrono::system_clock::now());
+  loading->Wait();
+  return Loaded{*std::move(store), *std::move(manager), listening};
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -500,77 +583,22 @@ int main(int argc, char** argv) {
   const int check_interval = absl::GetFlag(FLAGS_check_interval_s);
   if (check_interval < 0)
     return Refuse(absl::InvalidArgumentError("--check_interval_s must be >= 0"));
-  dynamem::server::SessionManagerOptions manager_options;
-  const int interval = absl::GetFlag(FLAGS_checkpoint_interval_s);
-  if (interval < 1) return Fail(absl::InvalidArgumentError("--checkpoint_interval_s must be >= 1"));
-  manager_options.checkpoint_interval = absl::Seconds(interval);
-  manager_options.max_sessions = absl::GetFlag(FLAGS_max_sessions);
-  if (manager_options.max_sessions < 1) {
-    return Fail(absl::InvalidArgumentError("--max_sessions must be >= 1"));
-  }
-  const int64_t max_planning_us = absl::GetFlag(FLAGS_max_planning_time_us);
-  if (max_planning_us < 1 || max_planning_us > 1000000000) {
-    return Refuse(absl::InvalidArgumentError(
-        absl::StrCat("--max_planning_time_us must be in [1, 1e9], got ", max_planning_us)));
-  }
-  manager_options.max_planning_time = absl::Microseconds(max_planning_us);
-  const int client_ttl = absl::GetFlag(FLAGS_client_ttl_s);
-  if (client_ttl < 1) {
-    return Refuse(
-        absl::InvalidArgumentError(absl::StrCat("--client_ttl_s must be >= 1, got ", client_ttl)));
-  }
-  manager_options.client_ttl = absl::Seconds(client_ttl);
-  const int64_t budget = absl::GetFlag(FLAGS_memory_budget_bytes);
-  if (budget < 0) {
-    return Refuse(absl::InvalidArgumentError(
-        absl::StrCat("--memory_budget_bytes must be >= 0, got ", budget)));
-  }
-  manager_options.memory_budget_bytes =
-      budget > 0 ? static_cast<uint64_t>(budget)
-                 : static_cast<uint64_t>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGE_SIZE) / 2;
+  absl::StatusOr<dynamem::server::SessionManagerOptions> manager_options =
+      ManagerOptionsFromFlags();
+  if (!manager_options.ok()) return Refuse(manager_options.status());
 
   const absl::Time start = absl::Now();
-  // Alive at once, ready once every session is loaded: until then only the health service
-  // answers on the address, the daemon SERVING and its API (kReadiness) NOT_SERVING.
-  grpc::EnableDefaultHealthCheckService(true);
+  absl::StatusOr<Loaded> loaded =
+      LoadSessions(address, tls->get(), *store_options, *manager_options);
+  if (!loaded.ok()) return Fail(loaded.status());
+  std::unique_ptr<dynamem::server::Store> store = std::move(loaded->store);
+  std::unique_ptr<dynamem::server::SessionManager> manager = std::move(loaded->manager);
+  const std::string listening = loaded->listening;
   int port = 0;
-  Loading refuse_while_loading;
-  std::unique_ptr<grpc::Server> loading;
-  {
-    grpc::ServerBuilder loading_builder;
-    loading_builder.RegisterCallbackGenericService(&refuse_while_loading);
-    loading_builder.SetOption(std::make_unique<WithoutReflection>());
-    loading_builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls->get()),
-                                     &port);
-    // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
-    // connections, each with its own database. Refuse instead ("cannot listen").
-    loading_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-    loading = loading_builder.BuildAndStart();
-  }
-  if (loading == nullptr || port == 0) {
-    return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
-  }
-  loading->GetHealthCheckService()->SetServingStatus(kReadiness, false);
-  // With port 0 the system chose one: the address clients can use, and the API's server binds.
-  const std::string listening =
-      address.rfind("unix:", 0) == 0
-          ? address
-          : absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
-  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "loading",
-                    {{"address", listening}, {"db", store_options->path}});
-  absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
-      dynamem::server::Store::Open(*store_options);
-  if (!store.ok()) return Fail(store.status());
-  absl::StatusOr<std::unique_ptr<dynamem::server::SessionManager>> manager =
-      dynamem::server::SessionManager::Open(store->get(), manager_options);
-  if (!manager.ok()) return Fail(manager.status());
-  loading->Shutdown(std::chrono::system_clock::now());
-  loading->Wait();
-  loading.reset();
-  for (const std::string& line : (*store)->open_findings()) {
+  for (const std::string& line : store->open_findings()) {
     std::cerr << "dynamemd: " << store_options->path << ": " << line << "\n";
   }
-  for (const dynamem::server::QuarantinedSession& q : (*manager)->Quarantined()) {
+  for (const dynamem::server::QuarantinedSession& q : manager->Quarantined()) {
     std::cerr << "dynamemd: session '" << q.name << "' is quarantined: " << q.finding.message()
               << std::endl;
   }
@@ -578,7 +606,7 @@ int main(int argc, char** argv) {
   dynamem::server::ServiceLimits service_limits;
   service_limits.max_streams = absl::GetFlag(FLAGS_max_streams);
   auto service = std::make_unique<dynamem::server::DynamemService>(
-      manager->get(), std::thread::hardware_concurrency(), authorizer.get(), service_limits);
+      manager.get(), std::thread::hardware_concurrency(), authorizer.get(), service_limits);
   std::vector<std::string> features;
   if (authorizer != nullptr) features.push_back("auth");
   if (metrics_server != nullptr) features.push_back("metrics");
@@ -604,25 +632,25 @@ int main(int argc, char** argv) {
     return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
   }
   server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
-  daemon_metrics.Register(metrics, manager->get(), &rpc_metrics);
+  daemon_metrics.Register(metrics, manager.get(), &rpc_metrics);
   std::cout << "dynamemd: serving on " << listening << " (db " << store_options->path << ", "
-            << (*manager)->List().size() << " sessions, "
+            << manager->List().size() << " sessions, "
             << (*tls == nullptr                       ? "plaintext"
                 : (*tls)->options().client_ca.empty() ? "TLS"
                                                       : "mutual TLS")
             << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
-            << ", " << (*manager)->Quarantined().size() << " quarantined"
+            << ", " << manager->Quarantined().size() << " quarantined"
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "started",
                     {{"address", listening},
                      {"db", store_options->path},
-                     {"sessions", absl::StrCat((*manager)->List().size())},
+                     {"sessions", absl::StrCat(manager->List().size())},
                      {"ready_in", absl::FormatDuration(absl::Now() - start)}});
   absl::Notification stop_check;
   std::thread background_check;
   if (check_interval > 0) {
     background_check =
-        StartBackgroundCheck(manager->get(), absl::Seconds(check_interval), &stop_check);
+        StartBackgroundCheck(manager.get(), absl::Seconds(check_interval), &stop_check);
   }
   if (replica.count > 1 || replica.index != replica_flags.index) {
     std::cout << "dynamemd: replica " << replica.index << " of " << replica.count
@@ -640,7 +668,7 @@ int main(int argc, char** argv) {
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
   // A plan in progress ends at its next model transition: the drain waits for no plan.
-  for (const auto& session : (*manager)->List()) session->StopPlanning();
+  for (const auto& session : manager->List()) session->StopPlanning();
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopping",
                     {{"signal", signal_number == SIGINT ? "SIGINT" : "SIGTERM"},
                      {"drain_timeout",
@@ -660,10 +688,10 @@ int main(int argc, char** argv) {
   metrics_server.reset();
   stop_check.Notify();
   if (background_check.joinable()) background_check.join();
-  absl::Status checkpointed = (*manager)->CheckpointAll();
-  absl::Status flushed = (*store)->Flush();
-  manager->reset();
-  store->reset();
+  absl::Status checkpointed = manager->CheckpointAll();
+  absl::Status flushed = store->Flush();
+  manager.reset();
+  store.reset();
   if (!checkpointed.ok()) return Fail(checkpointed);
   if (!flushed.ok()) return Fail(flushed);
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopped",

@@ -612,6 +612,10 @@ void Session::LearnPendingLocked() {
   const AgentCounters before = agent_->counters();
   const int64_t repeats_before = model_->repeats();
   const auto start = std::chrono::steady_clock::now();
+  // Counted before the learning, whose planning lets reads in between model transitions: they
+  // see the step that was answered as learned (its real update precedes the planning).
+  const bool counts = !client->pending_rows.empty();
+  if (counts) ++steps_;
   absl::Status s = agent_->Learn(client->episode);
   for (const Transition& t : client->pending_rows) {
     if (s.ok()) s = ObserveOwn(t);
@@ -619,6 +623,7 @@ void Session::LearnPendingLocked() {
   Count(*client, before);
   if (!s.ok()) {
     // Not stored either: a transition in the log that the model refused would fail the replay.
+    if (counts) --steps_;
     client->error = std::move(s);
     client->pending_rows.clear();
     return;
@@ -629,7 +634,6 @@ void Session::LearnPendingLocked() {
   step_us_sum_ += us;
   step_us_max_ = std::max(step_us_max_, us);
   ++timed_steps_;
-  if (!client->pending_rows.empty()) ++steps_;
   Track(learned_, client->pending_rows.size(), repeats_before);
   Append(client, client->key, client->pending_step, std::exchange(client->pending_rows, {}),
          nullptr);
