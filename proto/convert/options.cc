@@ -136,7 +136,7 @@ absl::Status CheckGoal(const v1::Box& goal, int state_dim) {
 }
 
 // The closed box `box` of `field`: one bound per state dimension on each side, infinite allowed,
-// NaN not, lower <= upper.
+// NaN not, lower <= upper, and a finite state able to lie in it (lower < +inf, upper > -inf).
 absl::StatusOr<StateBox> MakeClosedBox(const v1::Box& box, int state_dim, absl::string_view field) {
   StateBox out;
   if (box.lower_size() != state_dim || box.upper_size() != state_dim) {
@@ -149,6 +149,12 @@ absl::StatusOr<StateBox> MakeClosedBox(const v1::Box& box, int state_dim, absl::
       return Invalid(field,
                      absl::StrCat("needs lower[", d, "] <= upper[", d, "] (inf allowed), got ",
                                   box.lower(d), " and ", box.upper(d)));
+    }
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    if (box.lower(d) == kInf || box.upper(d) == -kInf) {
+      return Invalid(field,
+                     absl::StrCat("holds no state: lower[", d, "] ", box.lower(d), " and upper[", d,
+                                  "] ", box.upper(d), " leave no finite value between them"));
     }
   }
   out.lower.assign(box.lower().begin(), box.lower().end());

@@ -388,6 +388,17 @@ TEST(OptionsTest, NewFieldsAreRefusedByTheirPath) {
   }
   EXPECT_EQ(field_of(options), "options.safe");
 
+  // A closed box no finite state can lie in: a goal never reached, a safe box always left.
+  for (const double bound : {kInf, -kInf}) {
+    options = Robot4d(v1::ALGORITHM_DYNA);
+    v1::Box* goal = options.add_goals();
+    for (int d = 0; d < 4; ++d) {
+      goal->add_lower(d == 1 ? bound : -1.0);
+      goal->add_upper(d == 1 ? bound : 1.0);
+    }
+    EXPECT_EQ(field_of(options), "options.goals[0]") << bound;
+  }
+
   options = Robot4d(v1::ALGORITHM_DYNA);
   options.mutable_reward();
   EXPECT_EQ(field_of(options), "options.reward");
