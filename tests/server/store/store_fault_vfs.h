@@ -2,8 +2,8 @@
 // process's default that forwards everything to the real default VFS, except that while it is
 // armed every write to a file fails with SQLITE_FULL (a full disk). Connections opened after
 // Install() go through it. Process-wide; Arm/Disarm/writes_failed are thread-safe.
-#ifndef DYNAMEM_TESTS_SERVER_STORE_FAULT_VFS_H_
-#define DYNAMEM_TESTS_SERVER_STORE_FAULT_VFS_H_
+#ifndef DYNAMEM_TESTS_SERVER_STORE_STORE_FAULT_VFS_H_
+#define DYNAMEM_TESTS_SERVER_STORE_STORE_FAULT_VFS_H_
 
 namespace dynamem::server::testing {
 
@@ -35,4 +35,4 @@ class ScopedDiskFull {
 
 }  // namespace dynamem::server::testing
 
-#endif  // DYNAMEM_TESTS_SERVER_STORE_FAULT_VFS_H_
+#endif  // DYNAMEM_TESTS_SERVER_STORE_STORE_FAULT_VFS_H_

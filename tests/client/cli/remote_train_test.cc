@@ -15,7 +15,7 @@
 #include "core/sim/two_link_task.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tests/client/remote_testing.h"
+#include "tests/testing/remote_testing.h"
 
 namespace dynamem {
 namespace {

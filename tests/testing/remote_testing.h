@@ -2,8 +2,8 @@
 // (tests/testing/dynamemd.h) on a free loopback port with a fresh database, and runs the real
 // `dynamem` binary against it; TearDown stops the daemon with SIGTERM and expects exit 0, so
 // every test also checks that nothing it did brought the daemon down.
-#ifndef DYNAMEM_TESTS_CLIENT_REMOTE_TESTING_H_
-#define DYNAMEM_TESTS_CLIENT_REMOTE_TESTING_H_
+#ifndef DYNAMEM_TESTS_TESTING_REMOTE_TESTING_H_
+#define DYNAMEM_TESTS_TESTING_REMOTE_TESTING_H_
 
 #include <filesystem>
 #include <memory>
@@ -80,4 +80,4 @@ inline CsvTable ReadTable(const std::string& path) {
 
 }  // namespace dynamem::testing
 
-#endif  // DYNAMEM_TESTS_CLIENT_REMOTE_TESTING_H_
+#endif  // DYNAMEM_TESTS_TESTING_REMOTE_TESTING_H_

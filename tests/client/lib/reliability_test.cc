@@ -30,7 +30,7 @@
 #include "absl/time/time.h"
 #include "client/lib/client.h"
 #include "gtest/gtest.h"
-#include "tests/client/acked_traffic.h"
+#include "tests/client/lib/acked_traffic.h"
 #include "tests/testing/dynamemd.h"
 #include "tests/testing/files.h"
 #include "tests/testing/pendulum_sessions.h"

@@ -32,7 +32,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "server/store/schema.h"
-#include "tests/server/store_fault_vfs.h"
+#include "tests/server/store/store_fault_vfs.h"
 
 namespace dynamem::server {
 namespace {

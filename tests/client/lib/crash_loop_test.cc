@@ -27,7 +27,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/lib/client.h"
 #include "gtest/gtest.h"
-#include "tests/client/acked_traffic.h"
+#include "tests/client/lib/acked_traffic.h"
 #include "tests/testing/pendulum_sessions.h"
 
 namespace dynamem {

@@ -4,8 +4,8 @@
 // client library's contracts say and record what the daemon acknowledged as durable; and the
 // check that a daemon's exports hold each acknowledged transition. A fixture for
 // crash_loop_test and reliability_test; each test owns one daemon (restartable on its port).
-#ifndef DYNAMEM_TESTS_CLIENT_ACKED_TRAFFIC_H_
-#define DYNAMEM_TESTS_CLIENT_ACKED_TRAFFIC_H_
+#ifndef DYNAMEM_TESTS_CLIENT_LIB_ACKED_TRAFFIC_H_
+#define DYNAMEM_TESTS_CLIENT_LIB_ACKED_TRAFFIC_H_
 
 #include <algorithm>
 #include <atomic>
@@ -344,4 +344,4 @@ class AckedTrafficTest : public ::testing::Test {
 
 }  // namespace dynamem::testing
 
-#endif  // DYNAMEM_TESTS_CLIENT_ACKED_TRAFFIC_H_
+#endif  // DYNAMEM_TESTS_CLIENT_LIB_ACKED_TRAFFIC_H_

@@ -16,7 +16,7 @@
 #include "dynamem/v1/version.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tests/client/remote_testing.h"
+#include "tests/testing/remote_testing.h"
 
 namespace dynamem {
 namespace {

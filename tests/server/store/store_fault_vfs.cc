@@ -1,4 +1,4 @@
-#include "tests/server/store_fault_vfs.h"
+#include "tests/server/store/store_fault_vfs.h"
 
 #include <sqlite3.h>
 

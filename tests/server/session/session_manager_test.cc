@@ -38,7 +38,7 @@
 #include "server/service/session_stream.h"
 #include "server/session/session.h"
 #include "server/store/store.h"
-#include "tests/server/store_fault_vfs.h"
+#include "tests/server/store/store_fault_vfs.h"
 #include "tests/testing/pendulum_sessions.h"
 #include "tests/testing/test_dir.h"
 

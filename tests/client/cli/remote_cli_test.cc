@@ -13,7 +13,7 @@
 #include "core/sim/pendulum.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tests/client/remote_testing.h"
+#include "tests/testing/remote_testing.h"
 
 namespace dynamem {
 namespace {

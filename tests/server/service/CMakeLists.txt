@@ -1,0 +1,19 @@
+# The service through its real API: starts build/bin/dynamemd.
+dynamem_test(service_test E2E SOURCES service_test.cc LIBS dynamem_wire dynamem_proto)
+add_dependencies(service_test dynamemd)
+
+# Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
+# wrong status, no lost data.
+dynamem_test(service_storm_test E2E SOURCES service_storm_test.cc
+  LIBS dynamem_wire dynamem_proto)
+add_dependencies(service_storm_test dynamemd)
+
+# Tokens, roles and session patterns: the token file's rules in process (every RPC through the
+# real daemon over TLS is tests/client/lib/auth_test.cc).
+dynamem_test(auth_rules_test SOURCES auth_rules_test.cc LIBS dynamem_server)
+
+# The service's LearningQueue: its order, and its bounded queue (the caller runs past it).
+dynamem_test(learning_queue_test SOURCES learning_queue_test.cc LIBS dynamem_server)
+
+# The place SetReplica records beside the database, and the precedence against the flags.
+dynamem_test(replica_record_test SOURCES replica_record_test.cc LIBS dynamem_server)
