@@ -1,4 +1,6 @@
 # Google Benchmark programs; each prints ratios against references measured in the same run.
+# Held to the warnings of the code they measure (DYNAMEM_STRICT_WARNINGS, as errors).
+add_compile_options(${DYNAMEM_STRICT_WARNINGS})
 # nanoflann (Debian libnanoflann-dev, header-only) is a benchmark reference only, never a
 # dependency of dynamem_core.
 find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)

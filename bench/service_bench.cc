@@ -561,7 +561,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
   echo.Run(1000, &scratch);
   // Back to back, then paced as a robot's loop is (the learning of a step then overlaps the
   // client's wait, as it overlaps the robot's own step).
-  const auto measure = [&](double pace, int rounds) {
+  const auto measure = [&](double pace, int round_count) {
     pace_us = pace;
     echo_us.clear();
     control_us.clear();
@@ -570,7 +570,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
     std::vector<double> round_ratio;
     double echo_cpu = 0, control_cpu = 0, echo_switches = 0, control_switches = 0;
     const Clock::time_point start = Clock::now();
-    for (int r = 0; r < rounds; ++r) {
+    for (int r = 0; r < round_count; ++r) {
       std::vector<double> e_us, c_us;
       double cpu = ProcessCpu(), switches = ProcessSwitches();
       echo.Run(1000, &e_us);
@@ -596,7 +596,7 @@ void ControlVersusPingPong(Server* server, int rounds) {
     std::printf(
         "\n  %s: %d rounds alternating 1000 echo exchanges (%zu bytes each way, the echo "
         "working %.1f us on each) with 10 episodes of %d steps; %.1f s\n",
-        how.c_str(), rounds, bytes, echo_work_us, kEpisodeSteps, seconds);
+        how.c_str(), round_count, bytes, echo_work_us, kEpisodeSteps, seconds);
     std::printf("  %-34s %8s  %8s  %8s  %8s  %9s   (us per exchange)\n", "", "n", "p50", "p90",
                 "p99", "max");
     PrintLatency("echo ping-pong", e);

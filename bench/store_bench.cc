@@ -132,7 +132,7 @@ std::string Name(const Config& c) {
 
 // The batches of one client that wait for their done.
 struct Flight {
-  explicit Flight(int window) : window(window) {}
+  explicit Flight(int batches_in_flight) : window(batches_in_flight) {}
   bool HasRoom() const { return in_flight < window; }
   bool Idle() const { return in_flight == 0; }
 

@@ -1,3 +1,6 @@
+# The tests are held to the warnings of the code they test (DYNAMEM_STRICT_WARNINGS, as errors).
+add_compile_options(${DYNAMEM_STRICT_WARNINGS})
+
 # Every test is labelled either `unit` (in process) or `e2e` (it starts dynamemd or another
 # program: the CLI, haproxy, litestream, a shell script), so that `ctest -L unit` and
 # `ctest -L e2e` split the suite; ctest_labels (below) fails on a test with neither or both.

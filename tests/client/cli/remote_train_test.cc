@@ -85,8 +85,8 @@ TEST_P(ClientTrainTest, RemoteEqualsLocal) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Pendulum, ClientTrainTest, ::testing::Values("ps", "dyna", "sarsa"),
-                         [](const ::testing::TestParamInfo<const char*>& info) {
-                           return std::string(info.param);
+                         [](const ::testing::TestParamInfo<const char*>& param_info) {
+                           return std::string(param_info.param);
                          });
 
 class ClientTrainContinueTest : public ::dynamem::testing::RemoteTest {};

@@ -104,7 +104,9 @@ class ClassicControlDaemonTest : public ::testing::Test {
   }
   void TearDown() override {
     client_.reset();
-    if (daemon_ != nullptr) EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
+    if (daemon_ != nullptr) {
+      EXPECT_EQ(daemon_->Stop(), 0) << daemon_->log();
+    }
     if (!HasFailure()) std::filesystem::remove_all(Dir());
   }
   static std::string Dir() { return ::dynamem::testing::TestDir("classic_control_daemon_test"); }

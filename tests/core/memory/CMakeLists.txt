@@ -1,5 +1,3 @@
-# Held to the warnings of core/ (DYNAMEM_STRICT_WARNINGS, as errors).
-add_compile_options(${DYNAMEM_STRICT_WARNINGS})
 dynamem_test(memory_test SOURCES memory_test.cc LIBS dynamem_core)
 # The kd-tree's parts directly (kd_tree_internal.h): the dynamic tree's merge and chains, the
 # rebuild rule.

@@ -1,5 +1,3 @@
-# Held to the warnings of core/ (DYNAMEM_STRICT_WARNINGS, as errors).
-add_compile_options(${DYNAMEM_STRICT_WARNINGS})
 dynamem_test(environment_test SOURCES environment_test.cc LIBS dynamem_core)
 dynamem_test(epsilon_greedy_test SOURCES epsilon_greedy_test.cc LIBS dynamem_core)
 dynamem_test(exact_model_test SOURCES exact_model_test.cc LIBS dynamem_core)

@@ -1514,7 +1514,7 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
   for (Frozen& f : frozen_) f.before = Capture(f);
   ASSERT_FALSE(HasFailure());
 
-  Rng r(seed);
+  Rng storm(seed);
   const std::vector<std::pair<const char*, std::function<void(Rng&)>>> ops = {
       {"GetSession", [this](Rng& r) { StormGetSession(r); }},
       {"ListSessions", [this](Rng& r) { StormListSessions(r); }},
@@ -1537,9 +1537,9 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
       {"NonUtf8", [this](Rng& r) { StormNonUtf8(r); }},
   };
   for (uint64_t i = 0; i < iterations && !HasFailure(); ++i) {
-    const auto [name, op] = r.Pick(ops);
+    const auto [name, op] = storm.Pick(ops);
     SCOPED_TRACE(absl::StrCat("iteration ", i, ": ", name));
-    op(r);
+    op(storm);
   }
   // Races: streams, queries and imports while another thread deletes, recreates and replaces
   // the scratch sessions (the frozen ones still get only requests that must fail).
