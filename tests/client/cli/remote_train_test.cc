@@ -15,7 +15,7 @@
 #include "core/sim/two_link_task.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "tests/client/remote_testing.h"
+#include "tests/testing/remote_testing.h"
 
 namespace dynamem {
 namespace {
@@ -85,8 +85,8 @@ TEST_P(ClientTrainTest, RemoteEqualsLocal) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Pendulum, ClientTrainTest, ::testing::Values("ps", "dyna", "sarsa"),
-                         [](const ::testing::TestParamInfo<const char*>& info) {
-                           return std::string(info.param);
+                         [](const ::testing::TestParamInfo<const char*>& param_info) {
+                           return std::string(param_info.param);
                          });
 
 class ClientTrainContinueTest : public ::dynamem::testing::RemoteTest {};
