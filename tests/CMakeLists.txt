@@ -14,7 +14,10 @@ function(dynamem_test name)
   if(ARG_E2E)
     set(label e2e)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${label})
+  # NO_PRETTY_VALUES: a case is named by its index or its name generator, not by GoogleTest's
+  # print of its parameter, which for a struct is its bytes (padding included) and changes from
+  # build to build.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 NO_PRETTY_VALUES PROPERTIES LABELS ${label})
 endfunction()
 
 add_subdirectory(core/approx)
