@@ -498,160 +498,149 @@ absl::StatusOr<Loaded> LoadSessions(const std::string& address, dynamem::server:
   return Loaded{*std::move(store), *std::move(manager), listening};
 }
 
-}  // namespace
+// --restore_backup: installs `backup` as --db; 0 once it is.
+int RestoreBackup(const std::string& backup) {
+  const std::string db = absl::GetFlag(FLAGS_db);
+  if (absl::Status s = dynamem::server::InstallBackup(backup, db); !s.ok()) return Fail(s);
+  std::cout << "dynamemd: " << backup << " restored as " << db << std::endl;
+  return 0;
+}
 
-int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage(
-      "dynamemd [--address HOST:PORT] [--db PATH] [--durability normal|full] ...: the dynamem "
-      "daemon (see --helpfull for every flag)");
-  absl::ParseCommandLine(argc, argv);
-  absl::StatusOr<dynamem::ops::LogOptions> log_options = LogOptionsFromFlags();
-  if (!log_options.ok()) return Refuse(log_options.status());
-  dynamem::ops::ConfigureLogging(*log_options);
-
-  if (const std::string backup = absl::GetFlag(FLAGS_restore_backup); !backup.empty()) {
-    const std::string db = absl::GetFlag(FLAGS_db);
-    if (absl::Status s = dynamem::server::InstallBackup(backup, db); !s.ok()) return Fail(s);
-    std::cout << "dynamemd: " << backup << " restored as " << db << std::endl;
-    return 0;
-  }
-
-  // The signals are taken by a thread of ours (sigwait), so every other thread blocks them.
+// The signals that stop the daemon or reload it, blocked in every thread started from here on:
+// the main thread takes them with sigwait.
+sigset_t BlockDaemonSignals() {
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGINT);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGHUP);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  return signals;
+}
 
-  const std::string address = absl::GetFlag(FLAGS_address);
-  if (absl::Status s = CheckAddress(address); !s.ok()) return Refuse(s);
-  absl::StatusOr<std::unique_ptr<dynamem::server::TlsFiles>> tls = TlsFromFlags();
-  if (!tls.ok()) return Refuse(tls.status());
+// Who may call, from the flags: the address, its TLS files and its tokens (null: none).
+struct Access {
+  std::string address;
+  std::unique_ptr<dynamem::server::TlsFiles> tls;
   std::unique_ptr<dynamem::server::Authorizer> authorizer;
+};
+
+// --address, the TLS flags and --auth_tokens, checked; FAILED_PRECONDITION for an address
+// beyond loopback served without both tokens and TLS (unless --insecure).
+absl::StatusOr<Access> AccessFromFlags() {
+  Access access;
+  access.address = absl::GetFlag(FLAGS_address);
+  if (absl::Status s = CheckAddress(access.address); !s.ok()) return s;
+  absl::StatusOr<std::unique_ptr<dynamem::server::TlsFiles>> tls = TlsFromFlags();
+  if (!tls.ok()) return tls.status();
+  access.tls = *std::move(tls);
   if (const std::string path = absl::GetFlag(FLAGS_auth_tokens); !path.empty()) {
     absl::StatusOr<std::unique_ptr<dynamem::server::Authorizer>> loaded =
         dynamem::server::Authorizer::Load(path);
-    if (!loaded.ok()) return Refuse(loaded.status());
-    authorizer = *std::move(loaded);
+    if (!loaded.ok()) return loaded.status();
+    access.authorizer = *std::move(loaded);
   }
-  if (!IsLoopback(address) && (authorizer == nullptr || *tls == nullptr) &&
+  if (!IsLoopback(access.address) && (access.authorizer == nullptr || access.tls == nullptr) &&
       !absl::GetFlag(FLAGS_insecure)) {
-    return Refuse(absl::FailedPreconditionError(absl::StrCat(
-        "refusing to serve ", address,
+    return absl::FailedPreconditionError(absl::StrCat(
+        "refusing to serve ", access.address,
         " beyond loopback without --auth_tokens and --tls_cert/--tls_key (--insecure to do it "
-        "anyway)")));
+        "anyway)"));
   }
+  return access;
+}
 
-  grpc::EnableDefaultHealthCheckService(true);
-  grpc::ServerBuilder builder;
-  if (absl::Status s = ApplyGrpcLimits(builder); !s.ok()) return Refuse(s);
-  const dynamem::ReplicaPlace replica_flags{absl::GetFlag(FLAGS_replicas),
-                                            absl::GetFlag(FLAGS_replica_index)};
-  if (absl::Status s = dynamem::CheckReplicaPlace(replica_flags, "--replicas", "--replica_index");
-      !s.ok()) {
-    return Refuse(s);
+// The metrics endpoint of --metrics_address, started (null without the flag).
+absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> StartMetrics(
+    dynamem::ops::MetricsRegistry* metrics) {
+  const std::string at = absl::GetFlag(FLAGS_metrics_address);
+  if (at.empty()) return nullptr;
+  absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> started =
+      dynamem::ops::MetricsServer::Start(at, "--metrics_address", metrics);
+  if (!started.ok()) return started.status();
+  dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "metrics_serving",
+                    {{"address", (*started)->address()}, {"path", "/metrics"}});
+  return started;
+}
+
+// What the open found wrong with the database and the sessions it quarantined, on stderr.
+void ReportDamage(const Loaded& loaded, const std::string& path) {
+  for (const std::string& line : loaded.store->open_findings()) {
+    std::cerr << "dynamemd: " << path << ": " << line << "\n";
   }
-
-  absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
-  if (!store_options.ok()) return Fail(store_options.status());
-  // A place SetReplica recorded beside the database holds over unchanged flags.
-  absl::StatusOr<dynamem::ReplicaPlace> starting_place =
-      dynamem::server::StartingPlace(store_options->path, replica_flags);
-  if (!starting_place.ok()) return Fail(starting_place.status());
-  const dynamem::ReplicaPlace replica = *starting_place;
-
-  // The metrics endpoint answers from the start; the collectors join it once the sessions are
-  // loaded. Every call is counted (and an error logged) whether or not it is served.
-  dynamem::server::RpcMetrics rpc_metrics;
-  dynamem::server::DaemonMetrics daemon_metrics;
-  store_options->on_commit = [&daemon_metrics](absl::Duration commit, size_t rows) {
-    daemon_metrics.OnCommit(commit, rows);
-  };
-  dynamem::ops::MetricsRegistry metrics;
-  std::unique_ptr<dynamem::ops::MetricsServer> metrics_server;
-  if (const std::string at = absl::GetFlag(FLAGS_metrics_address); !at.empty()) {
-    absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> started =
-        dynamem::ops::MetricsServer::Start(at, "--metrics_address", &metrics);
-    if (absl::IsInvalidArgument(started.status())) return Refuse(started.status());
-    if (!started.ok()) return Fail(started.status());
-    metrics_server = *std::move(started);
-    dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "metrics_serving",
-                      {{"address", metrics_server->address()}, {"path", "/metrics"}});
-  }
-  if (absl::GetFlag(FLAGS_check)) return CheckDatabase(*store_options);
-  const int check_interval = absl::GetFlag(FLAGS_check_interval_s);
-  if (check_interval < 0)
-    return Refuse(absl::InvalidArgumentError("--check_interval_s must be >= 0"));
-  absl::StatusOr<dynamem::server::SessionManagerOptions> manager_options =
-      ManagerOptionsFromFlags();
-  if (!manager_options.ok()) return Refuse(manager_options.status());
-
-  const absl::Time start = absl::Now();
-  absl::StatusOr<Loaded> loaded =
-      LoadSessions(address, tls->get(), *store_options, *manager_options);
-  if (!loaded.ok()) return Fail(loaded.status());
-  std::unique_ptr<dynamem::server::Store> store = std::move(loaded->store);
-  std::unique_ptr<dynamem::server::SessionManager> manager = std::move(loaded->manager);
-  const std::string listening = loaded->listening;
-  int port = 0;
-  for (const std::string& line : store->open_findings()) {
-    std::cerr << "dynamemd: " << store_options->path << ": " << line << "\n";
-  }
-  for (const dynamem::server::QuarantinedSession& q : manager->Quarantined()) {
+  for (const dynamem::server::QuarantinedSession& q : loaded.manager->Quarantined()) {
     std::cerr << "dynamemd: session '" << q.name << "' is quarantined: " << q.finding.message()
               << std::endl;
   }
+}
 
+// The API's service over `manager`, with the features and the replica place it reports.
+std::unique_ptr<dynamem::server::DynamemService> MakeService(
+    dynamem::server::SessionManager* manager, const Access& access, bool metrics, absl::Time start,
+    const dynamem::ReplicaPlace& replica, const dynamem::ReplicaPlace& replica_flags,
+    const std::string& db) {
   dynamem::server::ServiceLimits service_limits;
   service_limits.max_streams = absl::GetFlag(FLAGS_max_streams);
   auto service = std::make_unique<dynamem::server::DynamemService>(
-      manager.get(), std::thread::hardware_concurrency(), authorizer.get(), service_limits);
+      manager, std::thread::hardware_concurrency(), access.authorizer.get(), service_limits);
   std::vector<std::string> features;
-  if (authorizer != nullptr) features.push_back("auth");
-  if (metrics_server != nullptr) features.push_back("metrics");
-  if (*tls != nullptr && !(*tls)->options().client_ca.empty()) features.push_back("mutual_tls");
+  if (access.authorizer != nullptr) features.push_back("auth");
+  if (metrics) features.push_back("metrics");
+  if (access.tls != nullptr && !access.tls->options().client_ca.empty()) {
+    features.push_back("mutual_tls");
+  }
   if (absl::GetFlag(FLAGS_reflection)) features.push_back("reflection");
-  if (*tls != nullptr) features.push_back("tls");
+  if (access.tls != nullptr) features.push_back("tls");
   service->SetServerInfo(std::move(features), start);
   service->set_replica(replica);
-  service->RecordReplicaAt(store_options->path, replica_flags);
+  service->RecordReplicaAt(db, replica_flags);
+  return service;
+}
+
+// The API's server on `listening` (the address the loading phase bound), serving `service`
+// with every call counted by `rpc_metrics`; null when it cannot listen.
+std::unique_ptr<grpc::Server> StartServer(grpc::ServerBuilder& builder,
+                                          const std::string& listening, const Access& access,
+                                          dynamem::server::DynamemService* service,
+                                          dynamem::server::RpcMetrics* rpc_metrics) {
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
     builder.SetOption(std::make_unique<WithoutReflection>());
   }
-  builder.AddListeningPort(listening, dynamem::server::ServerCredentials(tls->get()), &port);
+  int port = 0;
+  builder.AddListeningPort(listening, dynamem::server::ServerCredentials(access.tls.get()), &port);
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  builder.RegisterService(service.get());
+  builder.RegisterService(service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
-  interceptors.push_back(rpc_metrics.InterceptorFactory());
+  interceptors.push_back(rpc_metrics->InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (server == nullptr || port == 0) {
-    return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", address)));
-  }
-  server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
-  daemon_metrics.Register(metrics, manager.get(), &rpc_metrics);
-  std::cout << "dynamemd: serving on " << listening << " (db " << store_options->path << ", "
-            << manager->List().size() << " sessions, "
-            << (*tls == nullptr                       ? "plaintext"
-                : (*tls)->options().client_ca.empty() ? "TLS"
-                                                      : "mutual TLS")
-            << ", " << (authorizer ? absl::StrCat(authorizer->tokens(), " tokens") : "no tokens")
-            << ", " << manager->Quarantined().size() << " quarantined"
+  if (port == 0) return nullptr;
+  return server;
+}
+
+// The line on stdout and the event that say the daemon serves, and its replica place when it
+// is one of several or SetReplica's record overrides the flags.
+void AnnounceServing(const Loaded& loaded, const Access& access, const std::string& db,
+                     absl::Time start, const dynamem::ReplicaPlace& replica,
+                     const dynamem::ReplicaPlace& replica_flags) {
+  const dynamem::server::SessionManager& manager = *loaded.manager;
+  std::cout << "dynamemd: serving on " << loaded.listening << " (db " << db << ", "
+            << manager.List().size() << " sessions, "
+            << (access.tls == nullptr                     ? "plaintext"
+                : access.tls->options().client_ca.empty() ? "TLS"
+                                                          : "mutual TLS")
+            << ", "
+            << (access.authorizer ? absl::StrCat(access.authorizer->tokens(), " tokens")
+                                  : "no tokens")
+            << ", " << manager.Quarantined().size() << " quarantined"
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "started",
-                    {{"address", listening},
-                     {"db", store_options->path},
-                     {"sessions", absl::StrCat(manager->List().size())},
+                    {{"address", loaded.listening},
+                     {"db", db},
+                     {"sessions", absl::StrCat(manager.List().size())},
                      {"ready_in", absl::FormatDuration(absl::Now() - start)}});
-  absl::Notification stop_check;
-  std::thread background_check;
-  if (check_interval > 0) {
-    background_check =
-        StartBackgroundCheck(manager.get(), absl::Seconds(check_interval), &stop_check);
-  }
   if (replica.count > 1 || replica.index != replica_flags.index) {
     std::cout << "dynamemd: replica " << replica.index << " of " << replica.count
               << (replica.leaving() ? ", leaving" : "")
@@ -660,11 +649,12 @@ int main(int argc, char** argv) {
                       : "")
               << std::endl;
   }
+}
 
-  int signal_number = 0;
-  while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
-    Reload(authorizer.get(), tls->get());
-  }
+// SIGINT or SIGTERM (`signal_number`): readiness NOT_SERVING, every plan stopped, the streams
+// given --drain_timeout_s to end, then the server stopped, cancelling what is left.
+void Drain(grpc::Server* server, dynamem::server::DynamemService* service,
+           dynamem::server::SessionManager* manager, int signal_number) {
   server->GetHealthCheckService()->SetServingStatus(false);
   service->BeginShutdown();
   // A plan in progress ends at its next model transition: the drain waits for no plan.
@@ -683,18 +673,108 @@ int main(int argc, char** argv) {
   }
   server->Shutdown(std::chrono::system_clock::now());
   server->Wait();
-  server.reset();
-  service.reset();  // the learning of the last answered steps runs here
-  metrics_server.reset();
-  stop_check.Notify();
-  if (background_check.joinable()) background_check.join();
-  absl::Status checkpointed = manager->CheckpointAll();
-  absl::Status flushed = store->Flush();
-  manager.reset();
-  store.reset();
+}
+
+// Once nothing is served: every agent checkpointed and the store committed and closed; the
+// exit status.
+int CheckpointAndClose(Loaded loaded) {
+  absl::Status checkpointed = loaded.manager->CheckpointAll();
+  absl::Status flushed = loaded.store->Flush();
+  loaded.manager.reset();
+  loaded.store.reset();
   if (!checkpointed.ok()) return Fail(checkpointed);
   if (!flushed.ok()) return Fail(flushed);
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "stopped",
                     {{"checkpointed", "every session"}, {"committed", "the store"}});
   return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "dynamemd [--address HOST:PORT] [--db PATH] [--durability normal|full] ...: the dynamem "
+      "daemon (see --helpfull for every flag)");
+  absl::ParseCommandLine(argc, argv);
+  absl::StatusOr<dynamem::ops::LogOptions> log_options = LogOptionsFromFlags();
+  if (!log_options.ok()) return Refuse(log_options.status());
+  dynamem::ops::ConfigureLogging(*log_options);
+  if (const std::string backup = absl::GetFlag(FLAGS_restore_backup); !backup.empty()) {
+    return RestoreBackup(backup);
+  }
+  const sigset_t signals = BlockDaemonSignals();
+  absl::StatusOr<Access> access = AccessFromFlags();
+  if (!access.ok()) return Refuse(access.status());
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::ServerBuilder builder;
+  if (absl::Status s = ApplyGrpcLimits(builder); !s.ok()) return Refuse(s);
+  const dynamem::ReplicaPlace replica_flags{absl::GetFlag(FLAGS_replicas),
+                                            absl::GetFlag(FLAGS_replica_index)};
+  if (absl::Status s = dynamem::CheckReplicaPlace(replica_flags, "--replicas", "--replica_index");
+      !s.ok()) {
+    return Refuse(s);
+  }
+  absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
+  if (!store_options.ok()) return Fail(store_options.status());
+  // A place SetReplica recorded beside the database holds over unchanged flags.
+  absl::StatusOr<dynamem::ReplicaPlace> starting_place =
+      dynamem::server::StartingPlace(store_options->path, replica_flags);
+  if (!starting_place.ok()) return Fail(starting_place.status());
+  const dynamem::ReplicaPlace replica = *starting_place;
+
+  // The metrics endpoint answers from the start; the collectors join it once the sessions are
+  // loaded. Every call is counted (and an error logged) whether or not it is served.
+  dynamem::server::RpcMetrics rpc_metrics;
+  dynamem::server::DaemonMetrics daemon_metrics;
+  store_options->on_commit = [&daemon_metrics](absl::Duration commit, size_t rows) {
+    daemon_metrics.OnCommit(commit, rows);
+  };
+  dynamem::ops::MetricsRegistry metrics;
+  absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> metrics_server =
+      StartMetrics(&metrics);
+  if (absl::IsInvalidArgument(metrics_server.status())) return Refuse(metrics_server.status());
+  if (!metrics_server.ok()) return Fail(metrics_server.status());
+  if (absl::GetFlag(FLAGS_check)) return CheckDatabase(*store_options);
+  const int check_interval = absl::GetFlag(FLAGS_check_interval_s);
+  if (check_interval < 0)
+    return Refuse(absl::InvalidArgumentError("--check_interval_s must be >= 0"));
+  absl::StatusOr<dynamem::server::SessionManagerOptions> manager_options =
+      ManagerOptionsFromFlags();
+  if (!manager_options.ok()) return Refuse(manager_options.status());
+
+  const absl::Time start = absl::Now();
+  absl::StatusOr<Loaded> loaded =
+      LoadSessions(access->address, access->tls.get(), *store_options, *manager_options);
+  if (!loaded.ok()) return Fail(loaded.status());
+  ReportDamage(*loaded, store_options->path);
+  std::unique_ptr<dynamem::server::DynamemService> service =
+      MakeService(loaded->manager.get(), *access, *metrics_server != nullptr, start, replica,
+                  replica_flags, store_options->path);
+  std::unique_ptr<grpc::Server> server =
+      StartServer(builder, loaded->listening, *access, service.get(), &rpc_metrics);
+  if (server == nullptr) {
+    return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", access->address)));
+  }
+  server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
+  daemon_metrics.Register(metrics, loaded->manager.get(), &rpc_metrics);
+  AnnounceServing(*loaded, *access, store_options->path, start, replica, replica_flags);
+  absl::Notification stop_check;
+  std::thread background_check;
+  if (check_interval > 0) {
+    background_check =
+        StartBackgroundCheck(loaded->manager.get(), absl::Seconds(check_interval), &stop_check);
+  }
+
+  int signal_number = 0;
+  while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
+    Reload(access->authorizer.get(), access->tls.get());
+  }
+  Drain(server.get(), service.get(), loaded->manager.get(), signal_number);
+  server.reset();
+  service.reset();  // the learning of the last answered steps runs here
+  metrics_server->reset();
+  stop_check.Notify();
+  if (background_check.joinable()) background_check.join();
+  return CheckpointAndClose(*std::move(loaded));
 }

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <optional>
 #include <random>
 #include <thread>
 #include <utility>
@@ -282,12 +283,24 @@ absl::Status PrintReplicaSessions(const ServerFlags& server,
   return absl::OkStatus();
 }
 
-absl::Status RunRebalance(const std::string& path, absl::Span<const std::string> args) {
+namespace {
+
+// What `dynamem rebalance` was asked to do, from its flags.
+struct RebalanceFlags {
   ServerFlags server;
-  std::string replica_list, leaving_list, switch_command;
+  std::vector<std::string> addresses;  // the new list, then the leaving replicas
+  uint32_t count = 0;                  // the new list's length
+  std::string switch_command;
   std::string work_dir = std::filesystem::temp_directory_path().string();
   int samples = 16;
   double settle_seconds = 35;
+};
+
+// The flags of `dynamem rebalance`; nullopt for --help (printed).
+absl::StatusOr<std::optional<RebalanceFlags>> ParseRebalanceFlags(
+    const std::string& path, absl::Span<const std::string> args) {
+  RebalanceFlags flags;
+  std::string replica_list, leaving_list;
   FlagParser parser(
       path,
       "--replicas A,B,C[,D] [--leaving E,F] [--switch-command CMD] [--work-dir DIR] "
@@ -309,36 +322,47 @@ absl::Status RunRebalance(const std::string& path, absl::Span<const std::string>
       "Interrupted, it can be run again with the same list: it goes on from where it stood.\n"
       "Any error prints one line on stderr and exits with status 2; nothing is deleted\n"
       "before its copy is verified.");
-  server.Register(&parser);
+  flags.server.Register(&parser);
   parser.AddString("replicas", &replica_list, "HOST:PORT of every replica, in replica order",
                    /*required=*/true);
   parser.AddString("leaving", &leaving_list,
                    "HOST:PORT of the replicas that leave the fleet, in replica order after "
                    "--replicas (default: none)");
-  parser.AddString("switch-command", &switch_command,
+  parser.AddString("switch-command", &flags.switch_command,
                    "shell command run after the copies, before the old ones are deleted "
                    "(default: none)");
-  parser.AddString("work-dir", &work_dir, "folder for the export files while they move");
-  parser.AddDouble("settle-seconds", &settle_seconds,
+  parser.AddString("work-dir", &flags.work_dir, "folder for the export files while they move");
+  parser.AddDouble("settle-seconds", &flags.settle_seconds,
                    "seconds between the switch and the deletions: longer than the proxy's "
                    "hard-stop-after (deploy/haproxy: 30)",
                    NumericRange{0.0, 3600.0});
-  parser.AddInt("samples", &samples, "predictions compared per moved session",
+  parser.AddInt("samples", &flags.samples, "predictions compared per moved session",
                 NumericRange{0.0, 10000.0});
   absl::StatusOr<bool> run = parser.ParseOrHelp(args, std::cout);
-  if (!run.ok() || !*run) return run.status();
+  if (!run.ok()) return run.status();
+  if (!*run) return std::nullopt;
   absl::StatusOr<std::vector<std::string>> addresses = ParseReplicaList("replicas", replica_list);
   if (!addresses.ok()) return addresses.status();
-  const uint32_t count = static_cast<uint32_t>(addresses->size());
+  flags.count = static_cast<uint32_t>(addresses->size());
   if (!leaving_list.empty()) {
     absl::StatusOr<std::vector<std::string>> leaving = ParseReplicaList("leaving", leaving_list);
     if (!leaving.ok()) return leaving.status();
     addresses->insert(addresses->end(), leaving->begin(), leaving->end());
   }
-  absl::StatusOr<std::vector<Replica>> replicas = ConnectAll(server, *addresses);
+  flags.addresses = *std::move(addresses);
+  return flags;
+}
+
+}  // namespace
+
+absl::Status RunRebalance(const std::string& path, absl::Span<const std::string> args) {
+  absl::StatusOr<std::optional<RebalanceFlags>> flags = ParseRebalanceFlags(path, args);
+  if (!flags.ok() || !flags->has_value()) return flags.status();
+  const RebalanceFlags& f = **flags;
+  absl::StatusOr<std::vector<Replica>> replicas = ConnectAll(f.server, f.addresses);
   if (!replicas.ok()) return replicas.status();
 
-  Rebalancer rebalancer(*std::move(replicas), count, work_dir, samples);
+  Rebalancer rebalancer(*std::move(replicas), f.count, f.work_dir, f.samples);
   if (absl::Status s = rebalancer.Place(); !s.ok()) return s;
   absl::StatusOr<std::vector<Move>> moves = rebalancer.Plan();
   if (!moves.ok()) return moves.status();
@@ -347,17 +371,17 @@ absl::Status RunRebalance(const std::string& path, absl::Span<const std::string>
     if (absl::Status s = rebalancer.Copy(move); !s.ok()) return s;
     std::cout << "copied " << move.name << ": replica " << move.from << " -> " << move.to << "\n";
   }
-  if (!switch_command.empty()) {
+  if (!f.switch_command.empty()) {
     std::cout << std::flush;
-    if (const int status = std::system(switch_command.c_str()); status != 0) {
+    if (const int status = std::system(f.switch_command.c_str()); status != 0) {
       return absl::FailedPreconditionError(absl::StrCat(
           "--switch-command exited with status ", status,
           "; the copies are made, the old ones kept: run rebalance again once it works"));
     }
   }
   if (!moves->empty()) {
-    std::cout << "waiting " << settle_seconds << " s for the proxy's old processes" << std::endl;
-    std::this_thread::sleep_for(std::chrono::duration<double>(settle_seconds));
+    std::cout << "waiting " << f.settle_seconds << " s for the proxy's old processes" << std::endl;
+    std::this_thread::sleep_for(std::chrono::duration<double>(f.settle_seconds));
   }
   for (const Move& move : *moves) {
     if (absl::Status s = rebalancer.Finish(move); !s.ok()) return s;

@@ -764,104 +764,139 @@ void Store::WriterLoop() {
   }
 }
 
+namespace {
+
+// A session's log as a group commit finds and grows it.
+struct GroupTail {
+  bool exists = false;
+  SessionRecord record;   // its sessions row, as read at the group's start
+  int64_t committed = 0;  // log size before this group
+  int64_t size = 0;       // log size with this group's rows
+  absl::Status failed;    // an append of the session failed earlier in the group
+};
+
+// The statements a group commit runs for its appends, prepared (and cached) on its connection.
+struct GroupStatements {
+  sqlite3_stmt* select;     // a session's row
+  sqlite3_stmt* insert;     // a transition
+  sqlite3_stmt* watermark;  // a client's watermark, raised
+};
+
+absl::StatusOr<GroupStatements> PrepareGroupStatements(Connection& connection) {
+  absl::StatusOr<sqlite3_stmt*> select = connection.Prepare(SelectSessionSql());
+  if (!select.ok()) return select.status();
+  absl::StatusOr<sqlite3_stmt*> insert = connection.Prepare(absl::StrCat(
+      "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
+  if (!insert.ok()) return insert.status();
+  absl::StatusOr<sqlite3_stmt*> watermark = connection.Prepare(
+      "INSERT INTO watermarks (session, client_id, seq, checksum) VALUES (?, ?, ?, ?) "
+      "ON CONFLICT (session, client_id) DO UPDATE SET seq = excluded.seq, "
+      "checksum = excluded.checksum WHERE excluded.seq > seq");
+  if (!watermark.ok()) return watermark.status();
+  return GroupStatements{*select, *insert, *watermark};
+}
+
+// Reads `session`'s row into `tail` with `select` (exists false: there is none).
+absl::Status ReadTail(sqlite3_stmt* select, int64_t session, GroupTail& tail) {
+  Statement statement(select);
+  statement.BindInt64(1, session);
+  absl::StatusOr<bool> row = statement.Step("reading a session's log size");
+  if (!row.ok()) return row.status();
+  tail.exists = *row;
+  if (*row) {
+    tail.record = SessionFromRow(statement);
+    tail.committed = tail.size = tail.record.log_size;
+  }
+  return absl::OkStatus();
+}
+
+// Why `rows` are not appended to `tail`, the log of `session`, in this group (OK: they are).
+// A NaN reward refuses the session's later appends of the group too.
+absl::Status RefusalOf(int64_t session, const std::vector<Transition>& rows, GroupTail& tail) {
+  if (!tail.exists) return Annotate(NoSession(session), "appending");
+  // Rewriting a damaged row's checksum would make the damage look whole.
+  if (!tail.record.damage.ok()) return tail.record.damage;
+  if (!tail.failed.ok()) return RefusedAfter(session, tail.failed);
+  // Checked here: inserted, a NaN would fail the whole group.
+  if (absl::Status s = CheckRewards(rows, absl::StrCat("appending to session ", session, ": "));
+      !s.ok()) {
+    tail.failed = s;
+    return s;
+  }
+  return absl::OkStatus();
+}
+
+// Inserts `rows` at the end of `tail`, the log of `session`, and raises the watermark of
+// `client_id` (empty: none) to `client_seq`. An error rolls the whole group back.
+absl::Status AppendToTail(const GroupStatements& statements, int64_t session,
+                          const std::vector<Transition>& rows, const std::string& client_id,
+                          int64_t client_seq, GroupTail& tail) {
+  for (const Transition& t : rows) {
+    absl::Status status = InsertTransition(statements.insert, session, tail.size, t);
+    if (!status.ok()) {
+      return Annotate(status, absl::StrCat("session ", session, ", log index ", tail.size));
+    }
+    ++tail.size;
+  }
+  if (client_id.empty()) return absl::OkStatus();
+  Statement statement(statements.watermark);
+  statement.BindInt64(1, session);
+  statement.BindText(2, client_id);
+  statement.BindInt64(3, client_seq);
+  statement.BindInt64(4, WatermarkChecksum(client_id, client_seq));
+  return statement.Run("raising a watermark");
+}
+
+// The new log size (and the row's checksum) of each session of `tails` that the group grew.
+absl::Status WriteLogSizes(Connection& connection,
+                           const absl::flat_hash_map<int64_t, GroupTail>& tails) {
+  for (const auto& [session, tail] : tails) {
+    if (tail.size == tail.committed) continue;
+    SessionRecord grown = tail.record;
+    grown.log_size = tail.size;
+    absl::Status status =
+        Run(connection, "UPDATE sessions SET log_size = ?, checksum = ? WHERE id = ?",
+            "updating a log size", [&, id = session](Statement& s) {
+              s.BindInt64(1, grown.log_size);
+              s.BindInt64(2, SessionChecksum(grown));
+              s.BindInt64(3, id);
+            });
+    if (!status.ok()) return status;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 std::vector<absl::Status> Store::CommitGroup(const std::deque<PendingAppend>& group,
                                              const std::vector<absl::Status>& refused) {
   std::vector<absl::Status> statuses = refused;
   size_t rows = 0;
   for (const PendingAppend& append : group) rows += append.rows.size();
-
-  struct Tail {
-    bool exists = false;
-    SessionRecord record;   // its sessions row, as read at the group's start
-    int64_t committed = 0;  // log size before this group
-    int64_t size = 0;       // log size with this group's rows
-    absl::Status failed;    // an append of the session failed earlier in the group
-  };
-  absl::flat_hash_map<int64_t, Tail> tails;
+  absl::flat_hash_map<int64_t, GroupTail> tails;
 
   auto body = [&]() -> absl::Status {
     write_mu_.AssertHeld();  // run below, under write_lock (for -Wthread-safety)
-    absl::StatusOr<sqlite3_stmt*> select = writer_->Prepare(SelectSessionSql());
-    if (!select.ok()) return select.status();
-    absl::StatusOr<sqlite3_stmt*> insert = writer_->Prepare(absl::StrCat(
-        "INSERT INTO transitions (session, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
-    if (!insert.ok()) return insert.status();
-    absl::StatusOr<sqlite3_stmt*> watermark = writer_->Prepare(
-        "INSERT INTO watermarks (session, client_id, seq, checksum) VALUES (?, ?, ?, ?) "
-        "ON CONFLICT (session, client_id) DO UPDATE SET seq = excluded.seq, "
-        "checksum = excluded.checksum WHERE excluded.seq > seq");
-    if (!watermark.ok()) return watermark.status();
-
+    absl::StatusOr<GroupStatements> statements = PrepareGroupStatements(*writer_);
+    if (!statements.ok()) return statements.status();
     for (size_t i = 0; i < group.size(); ++i) {
       const PendingAppend& append = group[i];
       if (!statuses[i].ok()) continue;  // refused
       auto [tail, inserted] = tails.try_emplace(append.session);
       if (inserted) {
-        Statement statement(*select);
-        statement.BindInt64(1, append.session);
-        absl::StatusOr<bool> row = statement.Step("reading a session's log size");
-        if (!row.ok()) return row.status();
-        tail->second.exists = *row;
-        if (*row) {
-          tail->second.record = SessionFromRow(statement);
-          tail->second.committed = tail->second.size = tail->second.record.log_size;
+        if (absl::Status s = ReadTail(statements->select, append.session, tail->second); !s.ok()) {
+          return s;
         }
       }
-      if (!tail->second.exists) {
-        statuses[i] = Annotate(NoSession(append.session), "appending");
-        continue;
-      }
-      if (!tail->second.record.damage.ok()) {
-        // Rewriting a damaged row's checksum would make the damage look whole.
-        statuses[i] = tail->second.record.damage;
-        continue;
-      }
-      if (!tail->second.failed.ok()) {
-        statuses[i] = RefusedAfter(append.session, tail->second.failed);
-        continue;
-      }
-      // Checked here: inserted, a NaN would fail the whole group.
-      if (absl::Status s = CheckRewards(
-              append.rows, absl::StrCat("appending to session ", append.session, ": "));
+      statuses[i] = RefusalOf(append.session, append.rows, tail->second);
+      if (!statuses[i].ok()) continue;
+      if (absl::Status s = AppendToTail(*statements, append.session, append.rows, append.client_id,
+                                        append.client_seq, tail->second);
           !s.ok()) {
-        statuses[i] = s;
-        tail->second.failed = std::move(s);
-        continue;
-      }
-      for (const Transition& t : append.rows) {
-        absl::Status status = InsertTransition(*insert, append.session, tail->second.size, t);
-        if (!status.ok()) {
-          return Annotate(
-              status, absl::StrCat("session ", append.session, ", log index ", tail->second.size));
-        }
-        ++tail->second.size;
-      }
-      if (!append.client_id.empty()) {
-        Statement statement(*watermark);
-        statement.BindInt64(1, append.session);
-        statement.BindText(2, append.client_id);
-        statement.BindInt64(3, append.client_seq);
-        statement.BindInt64(4, WatermarkChecksum(append.client_id, append.client_seq));
-        absl::Status status = statement.Run("raising a watermark");
-        if (!status.ok()) return status;
+        return s;
       }
     }
-    for (const auto& entry : tails) {
-      // Not a structured binding: C++17 lambdas cannot capture one (clang refuses).
-      const int64_t session = entry.first;
-      const auto& tail = entry.second;
-      if (tail.size == tail.committed) continue;
-      SessionRecord grown = tail.record;
-      grown.log_size = tail.size;
-      absl::Status status =
-          Run(*writer_, "UPDATE sessions SET log_size = ?, checksum = ? WHERE id = ?",
-              "updating a log size", [&](Statement& s) {
-                s.BindInt64(1, tail.size);
-                s.BindInt64(2, SessionChecksum(grown));
-                s.BindInt64(3, session);
-              });
-      if (!status.ok()) return status;
-    }
+    if (absl::Status s = WriteLogSizes(*writer_, tails); !s.ok()) return s;
     return WriteGeneration(*writer_, generation_ + 1);
   };
 
@@ -1598,6 +1633,151 @@ absl::StatusOr<int64_t> CheckedStart(Connection& connection, absl::string_view t
   return 0;
 }
 
+// The names Check gives the owners of rows, by session id.
+class SessionNames {
+ public:
+  void Add(const SessionRecord& r) { names_[r.id] = SessionName(r); }
+  bool Contains(int64_t id) const { return names_.contains(id); }
+  std::string Of(int64_t id) const {
+    const auto it = names_.find(id);
+    return it != names_.end() ? it->second : absl::StrCat("unknown session id ", id);
+  }
+
+ private:
+  absl::flat_hash_map<int64_t, std::string> names_;
+};
+
+// Every sessions row that can be read, its checksum's damage in each record.
+absl::StatusOr<std::vector<SessionRecord>> ReadSessionsToCheck(Connection& connection,
+                                                               std::vector<Finding>& findings) {
+  std::vector<SessionRecord> sessions;
+  absl::Status s = EachRow(connection, absl::StrCat("SELECT ", kSessionColumns, " FROM sessions"),
+                           "sessions", std::nullopt, findings,
+                           [&](const Statement& row) { sessions.push_back(SessionFromRow(row)); });
+  if (!s.ok()) return s;
+  return sessions;
+}
+
+// Each session's row, its log held to `acknowledged` (a finding when not OK), its log's start
+// and its log.
+absl::Status CheckSessions(Connection& connection, const std::vector<SessionRecord>& sessions,
+                           absl::FunctionRef<absl::Status(const SessionRecord&)> acknowledged,
+                           std::vector<Finding>& findings) {
+  for (const SessionRecord& r : sessions) {
+    if (!r.damage.ok()) {
+      findings.push_back({"sessions", SessionName(r), -1, "does not match its checksum", r.id});
+    }
+    if (absl::Status lost = acknowledged(r); !lost.ok()) {
+      findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message()), r.id});
+    }
+    absl::StatusOr<int64_t> first =
+        CheckedStart(connection, "log_starts", "session", r.id, SessionName(r), findings);
+    if (!first.ok()) return first.status();
+    absl::Status s = CheckLog(connection, "transitions", "session", r.id, SessionName(r), *first,
+                              r.log_size, findings);
+    if (!s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+// Log rows whose session is gone.
+absl::Status CheckOrphanRows(Connection& connection, const SessionNames& names,
+                             std::vector<Finding>& findings) {
+  return EachRow(
+      connection,
+      "SELECT DISTINCT session FROM transitions WHERE session NOT IN "
+      "(SELECT id FROM sessions)",
+      "transitions", std::nullopt, findings, [&](const Statement& row) {
+        findings.push_back({"transitions", names.Of(row.ColumnInt64(0)), -1, "rows of no session"});
+      });
+}
+
+// Each checkpoint's checksum; the checksums stored, by session.
+absl::StatusOr<absl::flat_hash_map<int64_t, int64_t>> CheckCheckpoints(
+    Connection& connection, const SessionNames& names, std::vector<Finding>& findings) {
+  absl::flat_hash_map<int64_t, int64_t> checksums;
+  absl::Status s = EachRow(
+      connection,
+      "SELECT session, agent_state, log_size, created_unix_micros, steps, episodes, "
+      "ingested, checksum FROM checkpoints",
+      "checkpoints", std::nullopt, findings, [&](const Statement& row) {
+        const CheckpointRecord c{row.ColumnString(1), row.ColumnInt64(2), row.ColumnInt64(3),
+                                 row.ColumnInt64(4),  row.ColumnInt64(5), row.ColumnInt64(6)};
+        checksums[row.ColumnInt64(0)] = row.ColumnInt64(7);
+        if (!Matches(row, 7, CheckpointChecksum(row.ColumnInt64(0), c))) {
+          findings.push_back({"checkpoints", names.Of(row.ColumnInt64(0)), -1,
+                              "does not match its checksum", row.ColumnInt64(0)});
+        }
+      });
+  if (!s.ok()) return s;
+  return checksums;
+}
+
+// Each snapshot's row, its log's start and its log; the snapshots' names as findings give
+// them, by id.
+absl::StatusOr<absl::flat_hash_map<int64_t, std::string>> CheckSnapshots(
+    Connection& connection, std::vector<Finding>& findings) {
+  std::vector<std::pair<SnapshotRecord, bool>> snapshots;  // with whether the row is sound
+  absl::Status s = EachRow(connection, absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots"),
+                           "snapshots", std::nullopt, findings, [&](const Statement& row) {
+                             absl::StatusOr<SnapshotRecord> r = SnapshotFromRow(row);
+                             if (r.ok()) {
+                               snapshots.emplace_back(*std::move(r), true);
+                             } else {
+                               snapshots.emplace_back(IdAndName(row), false);
+                             }
+                           });
+  if (!s.ok()) return s;
+  absl::flat_hash_map<int64_t, std::string> snapshot_names;
+  for (const auto& [r, sound] : snapshots) {
+    const std::string owner = absl::StrCat("snapshot '", r.name, "' (id ", r.id, ")");
+    snapshot_names[r.id] = owner;
+    if (!sound) {
+      findings.push_back({"snapshots", owner, -1, "does not match its checksum"});
+      continue;
+    }
+    absl::StatusOr<int64_t> first =
+        CheckedStart(connection, "snapshot_log_starts", "snapshot", r.id, owner, findings);
+    if (!first.ok()) return first.status();
+    s = CheckLog(connection, "snapshot_transitions", "snapshot", r.id, owner, *first, r.log_size,
+                 findings);
+    if (!s.ok()) return s;
+  }
+  return snapshot_names;
+}
+
+// Each watermark's checksum, of the sessions and of the snapshots.
+absl::Status CheckWatermarks(Connection& connection, const SessionNames& names,
+                             const absl::flat_hash_map<int64_t, std::string>& snapshot_names,
+                             std::vector<Finding>& findings) {
+  for (const auto& table_and_owner : {std::pair<const char*, const char*>{"watermarks", "session"},
+                                      {"snapshot_watermarks", "snapshot"}}) {
+    // Named, not a structured binding: the row callback below captures `table`.
+    const char* const table = table_and_owner.first;
+    const char* const owner_column = table_and_owner.second;
+    const bool of_sessions = std::string(table) == "watermarks";
+    absl::Status s = EachRow(
+        connection,
+        absl::StrCat("SELECT ", owner_column, ", client_id, seq, checksum FROM ", table), table,
+        std::nullopt, findings, [&](const Statement& row) {
+          if (Matches(row, 3, WatermarkChecksum(row.ColumnBytes(1), row.ColumnInt64(2)))) return;
+          const int64_t id = row.ColumnInt64(0);
+          const auto it = snapshot_names.find(id);
+          findings.push_back({table,
+                              of_sessions ? names.Of(id)
+                                          : (it != snapshot_names.end()
+                                                 ? it->second
+                                                 : absl::StrCat("unknown snapshot id ", id)),
+                              -1,
+                              absl::StrCat("the watermark of client '", row.ColumnString(1),
+                                           "' does not match its checksum"),
+                              of_sessions ? id : 0});
+        });
+    if (!s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<std::vector<Finding>> Store::Check() {
@@ -1613,128 +1793,39 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
     absl::StatusOr<std::vector<std::string>> quick = QuickCheck(connection);
     if (!quick.ok()) return quick.status();
     for (std::string& line : *quick) findings.push_back({"file", "", -1, std::move(line)});
-
-    std::vector<SessionRecord> sessions;
-    absl::Status s = EachRow(connection, absl::StrCat("SELECT ", kSessionColumns, " FROM sessions"),
-                             "sessions", std::nullopt, findings, [&](const Statement& row) {
-                               sessions.push_back(SessionFromRow(row));
-                             });
+    absl::StatusOr<std::vector<SessionRecord>> sessions = ReadSessionsToCheck(connection, findings);
+    if (!sessions.ok()) return sessions.status();
+    SessionNames names;
+    for (const SessionRecord& r : *sessions) names.Add(r);
+    absl::Status s = CheckSessions(
+        connection, *sessions, [&](const SessionRecord& r) { return CheckAcknowledged(r); },
+        findings);
     if (!s.ok()) return s;
-    absl::flat_hash_map<int64_t, std::string> names;
-    for (const SessionRecord& r : sessions) {
-      names[r.id] = SessionName(r);
-      if (!r.damage.ok()) {
-        findings.push_back({"sessions", SessionName(r), -1, "does not match its checksum", r.id});
-      }
-      if (absl::Status lost = CheckAcknowledged(r); !lost.ok()) {
-        findings.push_back({"sessions", SessionName(r), -1, std::string(lost.message()), r.id});
-      }
-      absl::StatusOr<int64_t> first =
-          CheckedStart(connection, "log_starts", "session", r.id, SessionName(r), findings);
-      if (!first.ok()) return first.status();
-      s = CheckLog(connection, "transitions", "session", r.id, SessionName(r), *first, r.log_size,
-                   findings);
-      if (!s.ok()) return s;
-    }
     {
       absl::MutexLock marks_lock(&marks_mu_);
       for (const auto& [id, size] : unconfirmed_) {
-        if (names.contains(id)) continue;
+        if (names.Contains(id)) continue;
         findings.push_back({"sessions", absl::StrCat("session id ", id), -1,
                             absl::StrCat("missing, with ", size, " acknowledged transitions (",
                                          marks_.path(), ")")});
       }
     }
-    auto owner_of = [&](int64_t id) {
-      const auto it = names.find(id);
-      return it != names.end() ? it->second : absl::StrCat("unknown session id ", id);
-    };
-    s = EachRow(connection,
-                "SELECT DISTINCT session FROM transitions WHERE session NOT IN "
-                "(SELECT id FROM sessions)",
-                "transitions", std::nullopt, findings, [&](const Statement& row) {
-                  findings.push_back(
-                      {"transitions", owner_of(row.ColumnInt64(0)), -1, "rows of no session"});
-                });
-    if (!s.ok()) return s;
-    absl::flat_hash_map<int64_t, int64_t> checkpoint_checksums;  // by session
-    s = EachRow(connection,
-                "SELECT session, agent_state, log_size, created_unix_micros, steps, episodes, "
-                "ingested, checksum FROM checkpoints",
-                "checkpoints", std::nullopt, findings, [&](const Statement& row) {
-                  const CheckpointRecord c{row.ColumnString(1), row.ColumnInt64(2),
-                                           row.ColumnInt64(3),  row.ColumnInt64(4),
-                                           row.ColumnInt64(5),  row.ColumnInt64(6)};
-                  checkpoint_checksums[row.ColumnInt64(0)] = row.ColumnInt64(7);
-                  if (!Matches(row, 7, CheckpointChecksum(row.ColumnInt64(0), c))) {
-                    findings.push_back({"checkpoints", owner_of(row.ColumnInt64(0)), -1,
-                                        "does not match its checksum", row.ColumnInt64(0)});
-                  }
-                });
-    if (!s.ok()) return s;
-    for (const SessionRecord& r : sessions) {
-      const auto it = checkpoint_checksums.find(r.id);
+    if (s = CheckOrphanRows(connection, names, findings); !s.ok()) return s;
+    absl::StatusOr<absl::flat_hash_map<int64_t, int64_t>> checkpoint_checksums =
+        CheckCheckpoints(connection, names, findings);
+    if (!checkpoint_checksums.ok()) return checkpoint_checksums.status();
+    for (const SessionRecord& r : *sessions) {
+      const auto it = checkpoint_checksums->find(r.id);
       if (absl::Status lost = CheckCheckpointAcknowledged(
-              r, it == checkpoint_checksums.end() ? std::nullopt : std::optional(it->second));
+              r, it == checkpoint_checksums->end() ? std::nullopt : std::optional(it->second));
           !lost.ok()) {
         findings.push_back({"checkpoints", SessionName(r), -1, std::string(lost.message()), r.id});
       }
     }
-    std::vector<std::pair<SnapshotRecord, bool>> snapshots;  // with whether the row is sound
-    s = EachRow(connection, absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots"),
-                "snapshots", std::nullopt, findings, [&](const Statement& row) {
-                  absl::StatusOr<SnapshotRecord> r = SnapshotFromRow(row);
-                  if (r.ok()) {
-                    snapshots.emplace_back(*std::move(r), true);
-                  } else {
-                    snapshots.emplace_back(IdAndName(row), false);
-                  }
-                });
-    if (!s.ok()) return s;
-    absl::flat_hash_map<int64_t, std::string> snapshot_names;
-    for (const auto& [r, sound] : snapshots) {
-      const std::string owner = absl::StrCat("snapshot '", r.name, "' (id ", r.id, ")");
-      snapshot_names[r.id] = owner;
-      if (!sound) {
-        findings.push_back({"snapshots", owner, -1, "does not match its checksum"});
-        continue;
-      }
-      absl::StatusOr<int64_t> first =
-          CheckedStart(connection, "snapshot_log_starts", "snapshot", r.id, owner, findings);
-      if (!first.ok()) return first.status();
-      s = CheckLog(connection, "snapshot_transitions", "snapshot", r.id, owner, *first, r.log_size,
-                   findings);
-      if (!s.ok()) return s;
-    }
-    for (const auto& table_and_owner :
-         {std::pair<const char*, const char*>{"watermarks", "session"},
-          {"snapshot_watermarks", "snapshot"}}) {
-      // Named, not a structured binding: the row callback below captures `table`.
-      const char* const table = table_and_owner.first;
-      const char* const owner_column = table_and_owner.second;
-      const bool of_sessions = std::string(table) == "watermarks";
-      s = EachRow(
-          connection,
-          absl::StrCat("SELECT ", owner_column, ", client_id, seq, checksum FROM ", table), table,
-          std::nullopt, findings, [&](const Statement& row) {
-            if (Matches(row, 3, WatermarkChecksum(row.ColumnBytes(1), row.ColumnInt64(2)))) {
-              return;
-            }
-            const int64_t id = row.ColumnInt64(0);
-            const auto it = snapshot_names.find(id);
-            findings.push_back({table,
-                                of_sessions ? owner_of(id)
-                                            : (it != snapshot_names.end()
-                                                   ? it->second
-                                                   : absl::StrCat("unknown snapshot id ", id)),
-                                -1,
-                                absl::StrCat("the watermark of client '", row.ColumnString(1),
-                                             "' does not match its checksum"),
-                                of_sessions ? id : 0});
-          });
-      if (!s.ok()) return s;
-    }
-    return absl::OkStatus();
+    absl::StatusOr<absl::flat_hash_map<int64_t, std::string>> snapshot_names =
+        CheckSnapshots(connection, findings);
+    if (!snapshot_names.ok()) return snapshot_names.status();
+    return CheckWatermarks(connection, names, *snapshot_names, findings);
   });
   if (!status.ok()) {
     // A file SQLite cannot read at all.
@@ -1746,6 +1837,103 @@ absl::StatusOr<std::vector<Finding>> Store::Check() {
   }
   return findings;
 }
+
+namespace {
+
+// What a repair's scan of a log found.
+struct RepairScan {
+  int64_t kept = -1;  // the first index not kept
+  int64_t end = 0;    // past the last row held, recorded or acknowledged
+};
+
+// Scans the log of `session` (`owner` in messages) from `start` for the first row that is
+// missing, past `log_size` or fails its checksum; the rows before `start` are deleted first
+// (a compaction deleted them: they are none of the log's). `end`: past the last row
+// acknowledged.
+absl::StatusOr<RepairScan> ScanLogToRepair(Connection& connection, int64_t session,
+                                           const std::string& owner, int64_t start,
+                                           int64_t log_size, int64_t end) {
+  absl::Status s = Run(connection, "DELETE FROM transitions WHERE session = ? AND idx < ?",
+                       "dropping rows before the log's start", [&](Statement& st) {
+                         st.BindInt64(1, session);
+                         st.BindInt64(2, start);
+                       });
+  if (!s.ok()) return s;
+  absl::StatusOr<sqlite3_stmt*> scan = connection.Prepare(
+      absl::StrCat("SELECT ", kLogColumns, " FROM transitions WHERE session = ? ORDER BY idx"));
+  if (!scan.ok()) return scan.status();
+  RepairScan found{-1, end};
+  Transition t;
+  Statement statement(*scan);
+  statement.BindInt64(1, session);
+  for (int64_t expected = start;; ++expected) {
+    absl::StatusOr<bool> row = statement.Step("reading the log to repair it");
+    if (!row.ok()) return row.status();
+    if (!*row) {
+      if (found.kept < 0) found.kept = std::min(expected, log_size);
+      return found;
+    }
+    const int64_t idx = statement.ColumnInt64(0);
+    found.end = std::max(found.end, idx + 1);
+    if (found.kept < 0 &&
+        (idx != expected || idx >= log_size || !DecodeRow(statement, owner, &t).ok())) {
+      found.kept = std::min(expected, log_size);
+    }
+  }
+}
+
+// Whether the checkpoint of `session` (if any) is to be dropped: damaged, or covering rows
+// from `kept` on.
+absl::StatusOr<bool> CheckpointToDrop(Connection& connection, int64_t session, int64_t kept) {
+  absl::StatusOr<sqlite3_stmt*> checkpoint = connection.Prepare(
+      "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested, "
+      "checksum FROM checkpoints WHERE session = ?");
+  if (!checkpoint.ok()) return checkpoint.status();
+  Statement statement(*checkpoint);
+  statement.BindInt64(1, session);
+  absl::StatusOr<bool> row = statement.Step("reading the checkpoint to repair it");
+  if (!row.ok()) return row.status();
+  if (!*row) return false;
+  const CheckpointRecord c{statement.ColumnString(0), statement.ColumnInt64(1),
+                           statement.ColumnInt64(2),  statement.ColumnInt64(3),
+                           statement.ColumnInt64(4),  statement.ColumnInt64(5)};
+  return !Matches(statement, 6, CheckpointChecksum(session, c)) || c.log_size > kept;
+}
+
+// Drops the watermarks of `session` that fail their checksum, or all of them with
+// `rows_dropped`; how many were dropped.
+absl::StatusOr<int64_t> DropWatermarksToRepair(Connection& connection, int64_t session,
+                                               bool rows_dropped) {
+  std::vector<std::string> watermarks;  // client_ids to drop
+  absl::StatusOr<sqlite3_stmt*> marks =
+      connection.Prepare("SELECT client_id, seq, checksum FROM watermarks WHERE session = ?");
+  if (!marks.ok()) return marks.status();
+  {
+    Statement statement(*marks);
+    statement.BindInt64(1, session);
+    for (;;) {
+      absl::StatusOr<bool> row = statement.Step("reading the watermarks to repair them");
+      if (!row.ok()) return row.status();
+      if (!*row) break;
+      if (rows_dropped ||
+          !Matches(statement, 2,
+                   WatermarkChecksum(statement.ColumnBytes(0), statement.ColumnInt64(1)))) {
+        watermarks.push_back(statement.ColumnString(0));
+      }
+    }
+  }
+  for (const std::string& client : watermarks) {
+    absl::Status s = Run(connection, "DELETE FROM watermarks WHERE session = ? AND client_id = ?",
+                         "dropping a watermark", [&](Statement& st) {
+                           st.BindInt64(1, session);
+                           st.BindText(2, client);
+                         });
+    if (!s.ok()) return s;
+  }
+  return static_cast<int64_t>(watermarks.size());
+}
+
+}  // namespace
 
 absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
   DrainAppends();
@@ -1778,93 +1966,30 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
           const auto unconfirmed = unconfirmed_.find(session);
           if (unconfirmed != unconfirmed_.end()) end = std::max(end, unconfirmed->second);
         }
-        int64_t kept = -1;  // the first index not kept, once found
-        Transition t;
-        // Rows before the start are none of the log's (a compaction deleted them).
-        absl::Status s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx < ?",
-                             "dropping rows before the log's start", [&](Statement& st) {
+        absl::StatusOr<RepairScan> scan =
+            ScanLogToRepair(*reader_, session, owner, start->index, record->log_size, end);
+        if (!scan.ok()) return scan.status();
+        const int64_t kept = scan->kept;
+        report.kept_transitions = kept - start->index;
+        report.dropped_transitions = scan->end - kept;
+        absl::Status s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx >= ?",
+                             "dropping the damaged log", [&](Statement& st) {
                                st.BindInt64(1, session);
-                               st.BindInt64(2, start->index);
+                               st.BindInt64(2, kept);
                              });
         if (!s.ok()) return s;
-        absl::StatusOr<sqlite3_stmt*> scan = reader_->Prepare(absl::StrCat(
-            "SELECT ", kLogColumns, " FROM transitions WHERE session = ? ORDER BY idx"));
-        if (!scan.ok()) return scan.status();
-        {
-          Statement statement(*scan);
-          statement.BindInt64(1, session);
-          for (int64_t expected = start->index;; ++expected) {
-            absl::StatusOr<bool> row = statement.Step("reading the log to repair it");
-            if (!row.ok()) return row.status();
-            if (!*row) {
-              if (kept < 0) kept = std::min(expected, record->log_size);
-              break;
-            }
-            const int64_t idx = statement.ColumnInt64(0);
-            end = std::max(end, idx + 1);
-            if (kept < 0 && (idx != expected || idx >= record->log_size ||
-                             !DecodeRow(statement, owner, &t).ok())) {
-              kept = std::min(expected, record->log_size);
-            }
-          }
-        }
-        report.kept_transitions = kept - start->index;
-        report.dropped_transitions = end - kept;
-        s = Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx >= ?",
-                "dropping the damaged log", [&](Statement& st) {
-                  st.BindInt64(1, session);
-                  st.BindInt64(2, kept);
-                });
-        if (!s.ok()) return s;
-        {
-          absl::StatusOr<sqlite3_stmt*> checkpoint = reader_->Prepare(
-              "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested, "
-              "checksum FROM checkpoints WHERE session = ?");
-          if (!checkpoint.ok()) return checkpoint.status();
-          Statement statement(*checkpoint);
-          statement.BindInt64(1, session);
-          absl::StatusOr<bool> row = statement.Step("reading the checkpoint to repair it");
-          if (!row.ok()) return row.status();
-          if (*row) {
-            const CheckpointRecord c{statement.ColumnString(0), statement.ColumnInt64(1),
-                                     statement.ColumnInt64(2),  statement.ColumnInt64(3),
-                                     statement.ColumnInt64(4),  statement.ColumnInt64(5)};
-            report.dropped_checkpoint =
-                !Matches(statement, 6, CheckpointChecksum(session, c)) || c.log_size > kept;
-          }
-        }
+        absl::StatusOr<bool> drop_checkpoint = CheckpointToDrop(*reader_, session, kept);
+        if (!drop_checkpoint.ok()) return drop_checkpoint.status();
+        report.dropped_checkpoint = *drop_checkpoint;
         if (report.dropped_checkpoint) {
           s = Run(*reader_, "DELETE FROM checkpoints WHERE session = ?", "dropping the checkpoint",
                   [&](Statement& st) { st.BindInt64(1, session); });
           if (!s.ok()) return s;
         }
-        std::vector<std::string> watermarks;  // client_ids to drop
-        absl::StatusOr<sqlite3_stmt*> marks =
-            reader_->Prepare("SELECT client_id, seq, checksum FROM watermarks WHERE session = ?");
-        if (!marks.ok()) return marks.status();
-        {
-          Statement statement(*marks);
-          statement.BindInt64(1, session);
-          for (;;) {
-            absl::StatusOr<bool> row = statement.Step("reading the watermarks to repair them");
-            if (!row.ok()) return row.status();
-            if (!*row) break;
-            if (report.dropped_transitions > 0 ||
-                !Matches(statement, 2,
-                         WatermarkChecksum(statement.ColumnBytes(0), statement.ColumnInt64(1)))) {
-              watermarks.push_back(statement.ColumnString(0));
-            }
-          }
-        }
-        for (const std::string& client : watermarks) {
-          s = Run(*reader_, "DELETE FROM watermarks WHERE session = ? AND client_id = ?",
-                  "dropping a watermark", [&](Statement& st) {
-                    st.BindInt64(1, session);
-                    st.BindText(2, client);
-                  });
-          if (!s.ok()) return s;
-        }
-        report.dropped_watermarks = static_cast<int64_t>(watermarks.size());
+        absl::StatusOr<int64_t> watermarks =
+            DropWatermarksToRepair(*reader_, session, report.dropped_transitions > 0);
+        if (!watermarks.ok()) return watermarks.status();
+        report.dropped_watermarks = *watermarks;
         // The checkpoint kept (if any) is the session's from now on, even one older than the
         // checkpoint acknowledged last.
         write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
