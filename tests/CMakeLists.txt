@@ -28,6 +28,9 @@ dynamem_test(round_trip_test SOURCES proto/round_trip_test.cc LIBS dynamem_wire)
 # and damage the file).
 dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc
   LIBS dynamem_store SQLite::SQLite3)
+# The store gives freed pages back: the file shrinks after a delete or a compaction.
+dynamem_test(store_vacuum_test SOURCES server/store_vacuum_test.cc
+  LIBS dynamem_store SQLite::SQLite3)
 
 # The service through its real API: starts build/bin/dynamemd.
 dynamem_test(service_test E2E SOURCES server/service_test.cc LIBS dynamem_wire dynamem_proto)

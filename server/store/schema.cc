@@ -184,6 +184,9 @@ absl::Status AddRecordChecksums(sqlite::Connection& connection) {
   return absl::OkStatus();
 }
 
+// PRAGMA auto_vacuum's value for INCREMENTAL.
+constexpr int64_t kIncrementalVacuum = 2;
+
 // Migration v -> v + 1 for v = 0, 1, ...: version 0 is the empty file.
 absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
   switch (from) {
@@ -265,6 +268,17 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
   }
 }
 
+// Makes a file of auto_vacuum NONE (made without it) one of auto_vacuum INCREMENTAL, so that
+// the store can give its free pages back (Store::ReclaimFreePages). Only a VACUUM changes the
+// mode of a file that has tables: it writes the whole file again, through the WAL, once.
+absl::Status IncrementalVacuum(sqlite::Connection& connection) {
+  absl::StatusOr<int64_t> mode = connection.QueryInt("PRAGMA auto_vacuum", "reading auto_vacuum");
+  if (!mode.ok()) return mode.status();
+  if (*mode == kIncrementalVacuum) return absl::OkStatus();
+  return connection.Exec("PRAGMA auto_vacuum=INCREMENTAL; VACUUM",
+                         "rewriting the file with auto_vacuum=INCREMENTAL");
+}
+
 absl::Status InPath(absl::Status status, const std::string& path) {
   if (status.ok()) return status;
   // A file that SQLite cannot read as a database at all.
@@ -297,6 +311,11 @@ absl::Status CheckAndMigrate(sqlite::Connection& connection) {
   if (!header.ok()) return InPath(header.status(), path);
   absl::Status status = CheckHeader(*header, path);
   if (!status.ok()) return status;
+  // Before the first table, or it takes a VACUUM (IncrementalVacuum).
+  if (IsEmpty(*header)) {
+    status = connection.Exec("PRAGMA auto_vacuum=INCREMENTAL", "setting auto_vacuum");
+    if (!status.ok()) return InPath(status, path);
+  }
   status = connection.Exec("PRAGMA journal_mode=WAL", "switching to WAL");
   if (!status.ok()) return InPath(status, path);
 
@@ -316,6 +335,7 @@ absl::Status CheckAndMigrate(sqlite::Connection& connection) {
                                .c_str(),
                            "setting the schema version");
   });
+  if (status.ok()) status = IncrementalVacuum(connection);
   return status.code() == absl::StatusCode::kFailedPrecondition ? status : InPath(status, path);
 }
 

@@ -36,6 +36,9 @@ std::string LogTableSql(absl::string_view table, absl::string_view owner_column)
 
 // Makes the database of `connection` a dynamem database of kSchemaVersion in one transaction:
 // creates the schema in an empty file, migrates an older version, leaves a current one alone.
+// A file is made with auto_vacuum=INCREMENTAL; one made without it is rewritten with it once, by
+// a VACUUM after the migration (it takes the time of writing the whole file twice and,
+// meanwhile, a temporary copy and a WAL each as large as the file).
 // FAILED_PRECONDITION, naming the path, for a file that is not a dynamem database (not SQLite, or
 // another application's tables) or whose schema is newer than this build's.
 absl::Status CheckAndMigrate(sqlite::Connection& connection);

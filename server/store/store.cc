@@ -37,6 +37,9 @@ using sqlite::Statement;
 // How long a connection waits for another process's lock (within the process, write_mu_ orders
 // the writers) before its statement fails with UNAVAILABLE.
 constexpr int kBusyTimeoutMs = 30000;
+// The free pages one step of Store::ReclaimFreePages gives back: 1 MiB of 4 KiB pages, about
+// 10 ms of writing, the longest a group commit waits for it (docs/benchmarks.md).
+constexpr int kVacuumStepPages = 256;
 
 // Each record's checksum last (record_checksum.h), read by the Check* functions below.
 constexpr char kSessionColumns[] =
@@ -1087,7 +1090,7 @@ absl::StatusOr<SessionRecord> Store::GetSession(int64_t id) {
 
 absl::Status Store::DeleteSession(int64_t id) {
   DrainAppends();
-  absl::MutexLock lock(&reader_mu_);
+  absl::ReleasableMutexLock lock(&reader_mu_);
   const LogSizes gone = {{id, -1}};
   const absl::Status status = WriteTransaction(
       absl::StrCat("deleting session ", id),
@@ -1100,7 +1103,10 @@ absl::Status Store::DeleteSession(int64_t id) {
                    [&](Statement& s) { s.BindInt64(1, id); });
       },
       &gone);
-  if (status.ok()) AcceptAppends(id);
+  lock.Release();
+  if (!status.ok()) return status;
+  AcceptAppends(id);
+  ReclaimFreePages().IgnoreError();  // the delete stands; pages not given back stay free
   return status;
 }
 
@@ -1183,8 +1189,8 @@ absl::Status Store::ReadLog(int64_t session, int64_t first,
 absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint,
                                   const LogStart* trim) {
   DrainAppends();
-  absl::MutexLock lock(&reader_mu_);
-  return WriteTransaction(
+  absl::ReleasableMutexLock lock(&reader_mu_);
+  const absl::Status status = WriteTransaction(
       absl::StrCat("putting the checkpoint of session ", session), [&]() -> absl::Status {
         reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
@@ -1206,6 +1212,10 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
         checkpoint_marks_.emplace_back(session, checksum);
         return absl::OkStatus();
       });
+  lock.Release();
+  // The checkpoint stands; pages not given back stay free.
+  if (status.ok() && trim != nullptr) ReclaimFreePages().IgnoreError();
+  return status;
 }
 
 absl::StatusOr<LogStart> Store::GetLogStart(int64_t session) {
@@ -1433,21 +1443,25 @@ absl::Status Store::DeleteWatermarks(int64_t session, const std::vector<std::str
 }
 
 absl::Status Store::DeleteSnapshot(absl::string_view name) {
-  absl::MutexLock lock(&reader_mu_);
-  return WriteTransaction(absl::StrCat("deleting snapshot \"", name, "\""), [&]() -> absl::Status {
-    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
-    absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, /*as_is=*/true);
-    if (!snapshot.ok()) return snapshot.status();
-    for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
-                            "DELETE FROM snapshot_watermarks WHERE snapshot = ?",
-                            "DELETE FROM snapshot_log_starts WHERE snapshot = ?",
-                            "DELETE FROM snapshots WHERE id = ?"}) {
-      absl::Status status = Run(*reader_, sql, "deleting a snapshot",
-                                [&](Statement& s) { s.BindInt64(1, snapshot->id); });
-      if (!status.ok()) return status;
-    }
-    return absl::OkStatus();
-  });
+  absl::ReleasableMutexLock lock(&reader_mu_);
+  const absl::Status deleted =
+      WriteTransaction(absl::StrCat("deleting snapshot \"", name, "\""), [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+        absl::StatusOr<SnapshotRecord> snapshot = LoadSnapshot(*reader_, name, /*as_is=*/true);
+        if (!snapshot.ok()) return snapshot.status();
+        for (const char* sql : {"DELETE FROM snapshot_transitions WHERE snapshot = ?",
+                                "DELETE FROM snapshot_watermarks WHERE snapshot = ?",
+                                "DELETE FROM snapshot_log_starts WHERE snapshot = ?",
+                                "DELETE FROM snapshots WHERE id = ?"}) {
+          absl::Status status = Run(*reader_, sql, "deleting a snapshot",
+                                    [&](Statement& s) { s.BindInt64(1, snapshot->id); });
+          if (!status.ok()) return status;
+        }
+        return absl::OkStatus();
+      });
+  lock.Release();
+  if (deleted.ok()) ReclaimFreePages().IgnoreError();  // the delete stands
+  return deleted;
 }
 
 absl::StatusOr<SessionRecord> Store::CreateSessionFromSnapshot(absl::string_view snapshot,
@@ -1537,6 +1551,22 @@ absl::Status Store::ProbeWrite() {
     return Run(*reader_, "DELETE FROM watermarks WHERE session = 0 AND client_id = ''",
                "probing for a write", [](Statement&) {});
   });
+}
+
+absl::Status Store::ReclaimFreePages() {
+  for (int64_t before = std::numeric_limits<int64_t>::max();;) {
+    absl::MutexLock lock(&reader_mu_);
+    absl::MutexLock write_lock(&write_mu_);
+    absl::StatusOr<int64_t> free =
+        reader_->QueryInt("PRAGMA freelist_count", "counting the free pages");
+    if (!free.ok()) return free.status();
+    // None left, or none given back (a file whose auto_vacuum is not INCREMENTAL).
+    if (*free == 0 || *free >= before) return absl::OkStatus();
+    before = *free;
+    // Committed on its own: it changes no row, so the generation (log_marks.h) stays.
+    const std::string step = absl::StrCat("PRAGMA incremental_vacuum(", kVacuumStepPages, ")");
+    if (absl::Status s = reader_->Exec(step.c_str(), "giving free pages back"); !s.ok()) return s;
+  }
 }
 
 void Store::AcceptAppends(int64_t session) {

@@ -360,6 +360,11 @@ class Store {
   // right after every commit, before anything else commits (write_mu_ held), so that the marks
   // are never ahead of the database.
   void Acknowledge(const LogSizes& sizes) ABSL_EXCLUSIVE_LOCKS_REQUIRED(write_mu_);
+  // Gives the file's free pages back to the file system (PRAGMA incremental_vacuum), in steps of
+  // a bounded number of pages, each its own transaction: group commits and reads go on between
+  // them, so that a delete or a compaction shrinks the file without one long stall. Pages it
+  // fails to give back stay free for later writes and for the next reclaim.
+  absl::Status ReclaimFreePages() ABSL_LOCKS_EXCLUDED(reader_mu_, write_mu_);
   // DATA_LOSS when `record`'s log is shorter than the size last acknowledged for it.
   absl::Status CheckAcknowledged(const SessionRecord& record);
   // DATA_LOSS when the checksum of `record`'s checkpoint (none: no checkpoint) is not the one
