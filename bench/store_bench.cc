@@ -1,9 +1,10 @@
 // store_bench: how fast the Store makes pendulum-sized transitions (state and next state of 2
 // doubles) durable, against a plain batched SQLite insert of the same rows into the same table
 // measured in the same run, and how fast it reads a log of 1e6 transitions back (the daemon's
-// restart path). A plain program; about a minute.
+// restart path), and the stall a checkpoint's trim (its log compaction) gives the group commits
+// beside checkpoints without one. A plain program; about a minute.
 //
-//   store_bench [--dir=DIR] [--rows=N]
+//   store_bench [--dir=DIR] [--rows=N] [--only=trim]
 //
 // DIR (default: a new folder under $TMPDIR or /tmp, removed at the end) must be on the disk to
 // measure. Appends come in batches of 100 rows from 1 or 4 client threads, each either waiting
@@ -12,7 +13,9 @@
 // acked or 3 s have passed, and reports acked rows per second. The reference inserts N rows in
 // transactions of 1000 with one prepared statement (synchronous=NORMAL, WAL) into the store's
 // own log table; it runs before and after the store configurations, and the ratios use the mean
-// of the two. The same reference on a rowid table shows what WITHOUT ROWID buys.
+// of the two. The same reference on a rowid table shows what WITHOUT ROWID buys. --only=trim
+// runs the trim's measurement alone: append latencies p50, p99 and max with no checkpoints (the
+// reference), with checkpoints, and with checkpoints that trim the log to a window.
 #include <sqlite3.h>
 #include <unistd.h>
 
@@ -31,6 +34,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
 #include "absl/time/time.h"
 #include "bench/sqlite_reference.h"
 #include "server/store/double_blob.h"
@@ -200,17 +204,151 @@ double RunStore(const std::string& path, const Config& config, const std::vector
   return acked.load() / seconds;
 }
 
+// ---- The checkpoint's trim: the stall it gives group commits ----
+
+enum class Checkpoints { kNone, kPlain, kTrim };
+
+const char* Name(Checkpoints mode) {
+  switch (mode) {
+    case Checkpoints::kNone:
+      return "no checkpoints          ";
+    case Checkpoints::kPlain:
+      return "checkpoints, no trim    ";
+    case Checkpoints::kTrim:
+      return "checkpoints with a trim ";
+  }
+  return "";
+}
+
+constexpr int64_t kWindowRows = 100000;  // what a capacity-bounded memory holds
+constexpr size_t kAgentBytes = 256 << 10;
+constexpr absl::Duration kCheckpointEvery = absl::Milliseconds(500);
+constexpr double kTrimSeconds = 3.0;
+constexpr int kTrimRounds = 3;
+
+struct TrimRun {
+  std::vector<double> append_ms;      // each append, Append to its done
+  std::vector<double> checkpoint_ms;  // each PutCheckpoint
+};
+
+// One client appends 100-row batches, each as soon as the one before is acked, for kTrimSeconds
+// to a session whose log holds kWindowRows plus a backlog, while the main thread puts a
+// checkpoint every kCheckpointEvery; with kTrim each checkpoint compacts `trim_rows` rows of the
+// backlog away (as a checkpoint does after an interval in which as many were ingested).
+void RunTrim(const std::string& path, Checkpoints mode, int64_t trim_rows,
+             const std::vector<Transition>& pool, TrimRun& run) {
+  std::filesystem::remove(path);
+  std::filesystem::remove(path + "-wal");
+  std::filesystem::remove(path + "-shm");
+  StoreOptions options;
+  options.path = path;
+  options.commit_delay = absl::ZeroDuration();
+  absl::StatusOr<std::unique_ptr<Store>> opened = Store::Open(options);
+  Check(opened.status(), "Store::Open");
+  Store& store = **opened;
+  const int64_t session = store.CreateSession("capped", "")->id;
+  const int64_t checkpoints =
+      static_cast<int64_t>(kTrimSeconds / absl::ToDoubleSeconds(kCheckpointEvery));
+  const int64_t prefill = kWindowRows + trim_rows * (checkpoints + 1);
+  for (int64_t first = 0; first < prefill; first += 10000) {
+    std::vector<Transition> batch;
+    for (int64_t i = first; i < first + 10000; ++i) batch.push_back(pool[i % pool.size()]);
+    store.Append(session, "", 0, std::move(batch), nullptr);
+  }
+  Check(store.Flush(), "Flush");
+
+  std::atomic<int64_t> durable{(prefill + 9999) / 10000 * 10000};
+  std::atomic<bool> stop{false};
+  std::thread client([&] {
+    for (int64_t b = 0; !stop; ++b) {
+      const size_t first = static_cast<size_t>(b * kBatchRows) % (pool.size() - kBatchRows);
+      absl::Notification acked;
+      const Clock::time_point sent = Clock::now();
+      store.Append(session, "client", b,
+                   std::vector<Transition>(pool.begin() + first, pool.begin() + first + kBatchRows),
+                   [&](absl::Status s) {
+                     Check(s, "Append");
+                     acked.Notify();
+                   });
+      acked.WaitForNotification();
+      run.append_ms.push_back(Seconds(sent) * 1e3);
+      durable += kBatchRows;
+    }
+  });
+  const std::string agent(kAgentBytes, 'a');
+  LogStart trim;
+  for (int64_t c = 0; c < checkpoints; ++c) {
+    std::this_thread::sleep_for(absl::ToChronoNanoseconds(kCheckpointEvery));
+    if (mode == Checkpoints::kNone) continue;
+    const int64_t size = durable;
+    trim.index = std::min(size - kWindowRows, trim.index + trim_rows);
+    const Clock::time_point put = Clock::now();
+    Check(store.PutCheckpoint(session, {agent, size, 0},
+                              mode == Checkpoints::kTrim ? &trim : nullptr),
+          "PutCheckpoint");
+    run.checkpoint_ms.push_back(Seconds(put) * 1e3);
+  }
+  stop = true;
+  client.join();
+}
+
+// The q-quantile of `values` (sorted in place).
+double Quantile(std::vector<double>& values, double q) {
+  if (values.empty()) return 0;
+  std::sort(values.begin(), values.end());
+  return values[std::min(values.size() - 1, static_cast<size_t>(q * values.size()))];
+}
+
+void RunTrimStall(const std::string& dir, const std::vector<Transition>& pool) {
+  for (int64_t trim_rows : {int64_t{10000}, int64_t{100000}}) {
+    std::printf(
+        "\nthe checkpoint's trim: 1 client appending %d-row batches back to back (NORMAL, "
+        "commit delay 0) to a session of %lld rows and a backlog, a %zu KiB checkpoint every %s "
+        "trimming %lld rows; %d rounds of %.0f s per row, interleaved\n",
+        kBatchRows, static_cast<long long>(kWindowRows), kAgentBytes >> 10,
+        absl::FormatDuration(kCheckpointEvery).c_str(), static_cast<long long>(trim_rows),
+        kTrimRounds, kTrimSeconds);
+    std::printf("  %-24s %8s %8s %8s %8s  %s\n", "", "appends", "p50 ms", "p99 ms", "max ms",
+                "(ratios to no checkpoints)  checkpoints: n, p50 ms, max ms");
+    TrimRun runs[3];
+    const Checkpoints modes[] = {Checkpoints::kNone, Checkpoints::kPlain, Checkpoints::kTrim};
+    for (int round = 0; round < kTrimRounds; ++round) {
+      for (int m = 0; m < 3; ++m) RunTrim(dir + "/trim.db", modes[m], trim_rows, pool, runs[m]);
+    }
+    double base[3] = {0, 0, 0};
+    for (int m = 0; m < 3; ++m) {
+      TrimRun& run = runs[m];
+      const double figures[3] = {Quantile(run.append_ms, 0.5), Quantile(run.append_ms, 0.99),
+                                 Quantile(run.append_ms, 1.0)};
+      if (m == 0) std::copy(figures, figures + 3, base);
+      std::printf("  %s %8zu %8.3f %8.3f %8.2f  (%.2fx %.2fx %.2fx)", Name(modes[m]),
+                  run.append_ms.size(), figures[0], figures[1], figures[2], figures[0] / base[0],
+                  figures[1] / base[1], figures[2] / base[2]);
+      if (!run.checkpoint_ms.empty()) {
+        std::printf("  %zu, %.1f, %.1f", run.checkpoint_ms.size(), Quantile(run.checkpoint_ms, 0.5),
+                    Quantile(run.checkpoint_ms, 1.0));
+      }
+      std::printf("\n");
+    }
+    std::fflush(stdout);
+  }
+}
+
 int Run(int argc, char** argv) {
   std::string dir;
   int64_t rows = 200000;
+  bool trim_only = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg.rfind("--dir=", 0) == 0) {
       dir = arg.substr(6);
     } else if (arg.rfind("--rows=", 0) == 0) {
       rows = std::max<int64_t>(1000, std::atoll(arg.c_str() + 7));
+    } else if (arg == "--only=trim") {
+      trim_only = true;
     } else {
-      Die(absl::StrCat("unknown argument ", arg, "; usage: store_bench [--dir=DIR] [--rows=N]"));
+      Die(absl::StrCat("unknown argument ", arg,
+                       "; usage: store_bench [--dir=DIR] [--rows=N] [--only=trim]"));
     }
   }
   bool remove_dir = false;
@@ -226,6 +364,11 @@ int Run(int argc, char** argv) {
               std::thread::hardware_concurrency());
 
   const std::vector<Transition> pool = MakeRows(std::max<int64_t>(rows, 100000), 1);
+  if (trim_only) {
+    RunTrimStall(dir, pool);
+    if (remove_dir) std::filesystem::remove_all(dir);
+    return 0;
+  }
   const std::string ref_path = dir + "/reference.db";
   const std::vector<Transition> ref_rows(pool.begin(), pool.begin() + rows);
   const double ref_before = ReferenceInsert(ref_path, ref_rows, /*rowid=*/false);
@@ -305,6 +448,7 @@ int Run(int argc, char** argv) {
       "plain SQLite scan of the same table %.3f s (ReadLog / plain: %.2fx)\n",
       static_cast<long long>(kReadLogRows), open_seconds, read_seconds, kReadLogRows / read_seconds,
       raw_seconds, read_seconds / raw_seconds);
+  RunTrimStall(dir, pool);
   if (remove_dir) std::filesystem::remove_all(dir);
   return 0;
 }

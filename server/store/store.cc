@@ -40,6 +40,9 @@ constexpr int kBusyTimeoutMs = 30000;
 // The free pages one step of Store::ReclaimFreePages gives back: 1 MiB of 4 KiB pages, about
 // 10 ms of writing, the longest a group commit waits for it (docs/benchmarks.md).
 constexpr int kVacuumStepPages = 256;
+// The log rows one transaction of a compaction deletes (Store::DeleteBeforeStart): about 10 ms,
+// the longest a group commit waits for it (docs/benchmarks.md).
+constexpr int64_t kTrimBatchRows = 5000;
 
 // Each record's checksum last (record_checksum.h), read by the Check* functions below.
 constexpr char kSessionColumns[] =
@@ -383,9 +386,10 @@ absl::Status WriteStart(Connection& connection, absl::string_view table,
              });
 }
 
-// Compaction (Store::PutCheckpoint): deletes the rows of `record`'s log before trim.index and
-// records `trim` as the log's start. OUT_OF_RANGE unless trim.index is within [the current
-// start, `covered`]; INVALID_ARGUMENT unless trim.repeated ascends from trim.index on.
+// Compaction (Store::PutCheckpoint): records `trim` as the log's start of `record`; the rows
+// before it are nobody's from the commit on, and Store::DeleteBeforeStart deletes them after it.
+// OUT_OF_RANGE unless trim.index is within [the current start, `covered`]; INVALID_ARGUMENT
+// unless trim.repeated ascends from trim.index on.
 absl::Status TrimLog(Connection& connection, const SessionRecord& record, int64_t covered,
                      const LogStart& trim) {
   absl::StatusOr<LogStart> current =
@@ -401,12 +405,6 @@ absl::Status TrimLog(Connection& connection, const SessionRecord& record, int64_
     return absl::InvalidArgumentError(
         absl::StrCat("the repeated indices of log start ", trim.index, " must ascend from it on"));
   }
-  absl::Status status = Run(connection, "DELETE FROM transitions WHERE session = ? AND idx < ?",
-                            "compacting the log", [&](Statement& s) {
-                              s.BindInt64(1, record.id);
-                              s.BindInt64(2, trim.index);
-                            });
-  if (!status.ok()) return status;
   return WriteStart(connection, "log_starts", "session", record.id, trim);
 }
 
@@ -1213,9 +1211,36 @@ absl::Status Store::PutCheckpoint(int64_t session, const CheckpointRecord& check
         return absl::OkStatus();
       });
   lock.Release();
-  // The checkpoint stands; pages not given back stay free.
-  if (status.ok() && trim != nullptr) ReclaimFreePages().IgnoreError();
+  if (!status.ok() || trim == nullptr) return status;
+  // The checkpoint stands: rows left before the start are deleted by the next compaction, and
+  // pages not given back stay free.
+  if (DeleteBeforeStart(session, trim->index).ok()) ReclaimFreePages().IgnoreError();
   return status;
+}
+
+absl::Status Store::DeleteBeforeStart(int64_t session, int64_t start) {
+  const std::string lowest = absl::StrCat("SELECT coalesce(min(idx), -1) FROM transitions WHERE ",
+                                          "session = ", session, " AND idx < ", start);
+  for (;;) {
+    // The appends queued meanwhile are committed first: a mutex released and taken again at
+    // once would let the writer thread wait out several batches.
+    DrainAppends();
+    absl::MutexLock lock(&reader_mu_);
+    absl::StatusOr<int64_t> first = reader_->QueryInt(lowest.c_str(), "finding rows to compact");
+    if (!first.ok()) return first.status();
+    if (*first < 0) return absl::OkStatus();
+    absl::Status status = WriteTransaction(
+        absl::StrCat("compacting the log of session ", session), [&]() -> absl::Status {
+          reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+          return Run(*reader_, "DELETE FROM transitions WHERE session = ? AND idx >= ? AND idx < ?",
+                     "compacting the log", [&](Statement& s) {
+                       s.BindInt64(1, session);
+                       s.BindInt64(2, *first);
+                       s.BindInt64(3, std::min(start, *first + kTrimBatchRows));
+                     });
+        });
+    if (!status.ok()) return status;
+  }
 }
 
 absl::StatusOr<LogStart> Store::GetLogStart(int64_t session) {
@@ -1398,11 +1423,13 @@ absl::Status Store::ReadSnapshotLog(
     if (!start.ok()) return start.status();
     absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
         absl::StrCat("SELECT ", kLogColumns,
-                     " FROM snapshot_transitions WHERE snapshot = ? AND idx < ? ORDER BY idx"));
+                     " FROM snapshot_transitions WHERE snapshot = ? AND idx >= ? AND idx < ? "
+                     "ORDER BY idx"));
     if (!stmt.ok()) return stmt.status();
     Statement statement(*stmt);
     statement.BindInt64(1, snapshot->id);
-    statement.BindInt64(2, snapshot->log_size);
+    statement.BindInt64(2, start->index);
+    statement.BindInt64(3, snapshot->log_size);
     return ReadTransitions(statement, owner, start->index, snapshot->log_size, fn);
   });
 }
@@ -1555,6 +1582,7 @@ absl::Status Store::ProbeWrite() {
 
 absl::Status Store::ReclaimFreePages() {
   for (int64_t before = std::numeric_limits<int64_t>::max();;) {
+    DrainAppends();  // as DeleteBeforeStart: the appends queued meanwhile go first
     absl::MutexLock lock(&reader_mu_);
     absl::MutexLock write_lock(&write_mu_);
     absl::StatusOr<int64_t> free =
@@ -1621,11 +1649,8 @@ absl::Status CheckLog(Connection& connection, absl::string_view table,
                    " = ? ORDER BY idx"),
       table, id, findings, [&](const Statement& row) {
         const int64_t idx = row.ColumnInt64(0);
-        if (idx < first) {
-          findings.push_back(
-              {std::string(table), owner, idx, absl::StrCat("before the log's start ", first)});
-          return;
-        }
+        // A compaction's rows not deleted yet (Store::DeleteBeforeStart): nobody's.
+        if (idx < first) return;
         if (idx != expected) {
           findings.push_back({std::string(table), owner, expected,
                               absl::StrCat("missing (the next index is ", idx, ")")});

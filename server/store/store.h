@@ -268,12 +268,15 @@ class Store {
   // kept in the marks (log_marks.h): GetCheckpoint (and Check) give DATA_LOSS for a checkpoint
   // that is not the one acknowledged last, until a new one is put or RepairSession accepts it.
   //
-  // Compaction: with `trim`, the same transaction deletes the session's log rows before
-  // trim->index and records `trim` as the log's start (GetLogStart), so that a session whose
+  // Compaction: with `trim`, the same transaction records `trim` as the log's start
+  // (GetLogStart), and the session's log rows before trim->index are deleted after it, in
+  // transactions of a bounded number of rows (group commits go on between them), before
+  // PutCheckpoint returns; then the freed pages go back to the file system. So a session whose
   // memory has a capacity keeps on disk only the rows its memory still holds. trim->index must
   // be within [the log's current start, checkpoint.log_size] (OUT_OF_RANGE): every row the
   // checkpoint's agent has not learned from stays, and a crash leaves either the old checkpoint
-  // with the whole log or the new one with its start.
+  // with the whole log or the new one with its start (and rows before it, which no read returns
+  // and the next compaction deletes).
   absl::Status PutCheckpoint(int64_t session, const CheckpointRecord& checkpoint,
                              const LogStart* trim = nullptr);
   absl::StatusOr<CheckpointRecord> GetCheckpoint(int64_t session);
@@ -360,6 +363,10 @@ class Store {
   // right after every commit, before anything else commits (write_mu_ held), so that the marks
   // are never ahead of the database.
   void Acknowledge(const LogSizes& sizes) ABSL_EXCLUSIVE_LOCKS_REQUIRED(write_mu_);
+  // Deletes the rows of `session`'s log before `start` (its log's start: the rows are nobody's)
+  // in transactions of a bounded number of rows, so that group commits go on between them.
+  absl::Status DeleteBeforeStart(int64_t session, int64_t start)
+      ABSL_LOCKS_EXCLUDED(reader_mu_, write_mu_);
   // Gives the file's free pages back to the file system (PRAGMA incremental_vacuum), in steps of
   // a bounded number of pages, each its own transaction: group commits and reads go on between
   // them, so that a delete or a compaction shrinks the file without one long stall. Pages it
