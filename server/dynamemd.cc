@@ -336,10 +336,12 @@ int CheckDatabase(const dynamem::server::StoreOptions& options) {
   return count == 0 ? 0 : 1;
 }
 
-// The background check every `interval` until `stop`: SessionManager::CheckStore (which
-// quarantines the sessions a finding names), each finding logged.
-std::thread StartBackgroundCheck(dynamem::server::SessionManager* manager, absl::Duration interval,
+// The background check every `interval_s` seconds until `stop`: SessionManager::CheckStore
+// (which quarantines the sessions a finding names), each finding logged. No thread for 0.
+std::thread StartBackgroundCheck(dynamem::server::SessionManager* manager, int interval_s,
                                  absl::Notification* stop) {
+  if (interval_s == 0) return std::thread();
+  const absl::Duration interval = absl::Seconds(interval_s);
   return std::thread([=] {
     while (!stop->WaitForNotificationWithTimeout(interval)) {
       absl::StatusOr<std::vector<dynamem::server::Finding>> findings = manager->CheckStore();
@@ -550,6 +552,27 @@ absl::StatusOr<Access> AccessFromFlags() {
   return access;
 }
 
+// --replicas and --replica_index, checked.
+absl::StatusOr<dynamem::ReplicaPlace> ReplicaFromFlags() {
+  const dynamem::ReplicaPlace place{absl::GetFlag(FLAGS_replicas),
+                                    absl::GetFlag(FLAGS_replica_index)};
+  if (absl::Status s = dynamem::CheckReplicaPlace(place, "--replicas", "--replica_index");
+      !s.ok()) {
+    return s;
+  }
+  return place;
+}
+
+// Serves until SIGINT or SIGTERM, reloading the tokens and certificates on each SIGHUP; the
+// signal that stopped it.
+int AwaitStop(const sigset_t& signals, const Access& access) {
+  int signal_number = 0;
+  while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
+    Reload(access.authorizer.get(), access.tls.get());
+  }
+  return signal_number;
+}
+
 // The metrics endpoint of --metrics_address, started (null without the flag).
 absl::StatusOr<std::unique_ptr<dynamem::ops::MetricsServer>> StartMetrics(
     dynamem::ops::MetricsRegistry* metrics) {
@@ -709,17 +732,13 @@ int main(int argc, char** argv) {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::ServerBuilder builder;
   if (absl::Status s = ApplyGrpcLimits(builder); !s.ok()) return Refuse(s);
-  const dynamem::ReplicaPlace replica_flags{absl::GetFlag(FLAGS_replicas),
-                                            absl::GetFlag(FLAGS_replica_index)};
-  if (absl::Status s = dynamem::CheckReplicaPlace(replica_flags, "--replicas", "--replica_index");
-      !s.ok()) {
-    return Refuse(s);
-  }
+  absl::StatusOr<dynamem::ReplicaPlace> replica_flags = ReplicaFromFlags();
+  if (!replica_flags.ok()) return Refuse(replica_flags.status());
   absl::StatusOr<dynamem::server::StoreOptions> store_options = StoreOptionsFromFlags();
   if (!store_options.ok()) return Fail(store_options.status());
   // A place SetReplica recorded beside the database holds over unchanged flags.
   absl::StatusOr<dynamem::ReplicaPlace> starting_place =
-      dynamem::server::StartingPlace(store_options->path, replica_flags);
+      dynamem::server::StartingPlace(store_options->path, *replica_flags);
   if (!starting_place.ok()) return Fail(starting_place.status());
   const dynamem::ReplicaPlace replica = *starting_place;
 
@@ -750,7 +769,7 @@ int main(int argc, char** argv) {
   ReportDamage(*loaded, store_options->path);
   std::unique_ptr<dynamem::server::DynamemService> service =
       MakeService(loaded->manager.get(), *access, *metrics_server != nullptr, start, replica,
-                  replica_flags, store_options->path);
+                  *replica_flags, store_options->path);
   std::unique_ptr<grpc::Server> server =
       StartServer(builder, loaded->listening, *access, service.get(), &rpc_metrics);
   if (server == nullptr) {
@@ -758,18 +777,11 @@ int main(int argc, char** argv) {
   }
   server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
   daemon_metrics.Register(metrics, loaded->manager.get(), &rpc_metrics);
-  AnnounceServing(*loaded, *access, store_options->path, start, replica, replica_flags);
+  AnnounceServing(*loaded, *access, store_options->path, start, replica, *replica_flags);
   absl::Notification stop_check;
-  std::thread background_check;
-  if (check_interval > 0) {
-    background_check =
-        StartBackgroundCheck(loaded->manager.get(), absl::Seconds(check_interval), &stop_check);
-  }
-
-  int signal_number = 0;
-  while (sigwait(&signals, &signal_number) == 0 && signal_number == SIGHUP) {
-    Reload(access->authorizer.get(), access->tls.get());
-  }
+  std::thread background_check =
+      StartBackgroundCheck(loaded->manager.get(), check_interval, &stop_check);
+  const int signal_number = AwaitStop(signals, *access);
   Drain(server.get(), service.get(), loaded->manager.get(), signal_number);
   server.reset();
   service.reset();  // the learning of the last answered steps runs here

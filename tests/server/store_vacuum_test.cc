@@ -1,6 +1,7 @@
 // The store gives freed pages back to the file system: the file shrinks after a session is
 // deleted or its log compacted, measured in bytes on disk against the file's peak, and a file
-// made without auto_vacuum=INCREMENTAL is rewritten with it at open, its rows unchanged.
+// made without auto_vacuum=INCREMENTAL is rewritten with it at open, its rows unchanged. Rows a
+// compaction left before the log's start (a crash between its batches) are nobody's.
 #include <sqlite3.h>
 
 #include <cstdint>
@@ -27,17 +28,21 @@ Transition Row(int64_t tag, int dimension) {
   return t;
 }
 
-// PRAGMA `name`'s value in the file at `path`, read on a connection of its own.
-int64_t Pragma(const std::string& path, const std::string& name) {
+// The integer `sql` answers in the file at `path`, read on a connection of its own.
+int64_t Int(const std::string& path, const std::string& sql) {
   sqlite3* db = nullptr;
   EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
   sqlite3_stmt* stmt = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, ("PRAGMA " + name).c_str(), -1, &stmt, nullptr), SQLITE_OK);
-  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW);
+  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
+  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
   const int64_t value = sqlite3_column_int64(stmt, 0);
   sqlite3_finalize(stmt);
   sqlite3_close(db);
   return value;
+}
+
+int64_t Pragma(const std::string& path, const std::string& name) {
+  return Int(path, "PRAGMA " + name);
 }
 
 void Exec(const std::string& path, const std::string& sql) {
@@ -52,7 +57,11 @@ class StoreVacuumTest : public ::testing::Test {
   static constexpr int kDimension = 8;
   static constexpr int64_t kRows = 40000;  // about 6 MB of log
 
-  void SetUp() override { options_.path = dynamem::testing::TestDir("store_vacuum") + "/db"; }
+  void SetUp() override {
+    dir_ = dynamem::testing::TestDir("store_vacuum");
+    options_.path = dir_ + "/db";
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
 
   std::unique_ptr<Store> Open() {
     absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options_);
@@ -90,6 +99,7 @@ class StoreVacuumTest : public ::testing::Test {
   // The bytes of the database file once every connection is closed (its WAL checkpointed).
   uintmax_t FileBytes() const { return std::filesystem::file_size(options_.path); }
 
+  std::string dir_;
   StoreOptions options_;
 };
 
@@ -172,6 +182,30 @@ TEST_F(StoreVacuumTest, AFileMadeWithoutIncrementalVacuumIsRewrittenWithItAtOpen
   }
   EXPECT_EQ(Pragma(options_.path, "auto_vacuum"), 2);
   EXPECT_LT(FileBytes(), peak / 10);
+}
+
+TEST_F(StoreVacuumTest, RowsLeftBeforeTheStartAreNobodysAndTheNextCompactionDeletesThem) {
+  std::unique_ptr<Store> store = Open();
+  ASSERT_NE(store, nullptr);
+  const int64_t session = store->CreateSession("capped", "")->id;
+  Append(*store, session, 0, 20000);
+  LogStart trim;
+  trim.index = 12000;
+  ASSERT_TRUE(store->PutCheckpoint(session, {"agent", 20000, 0}, &trim).ok());
+  // As a crash between the batches that delete them leaves them: a row below the start.
+  Exec(options_.path, absl::StrCat("INSERT INTO transitions SELECT session, idx - 7000, state, "
+                                   "action, reward, next_state, terminal, checksum FROM ",
+                                   "transitions WHERE session = ", session, " AND idx = 12000"));
+  ExpectRows(*store, session, trim.index, 8000);
+  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  ASSERT_TRUE(findings.ok()) << findings.status();
+  EXPECT_TRUE(findings->empty()) << ToString(findings->front());
+  trim.index = 13000;
+  ASSERT_TRUE(store->PutCheckpoint(session, {"agent", 20000, 0}, &trim).ok());
+  EXPECT_EQ(Int(options_.path, absl::StrCat("SELECT count(*) FROM transitions WHERE session = ",
+                                            session, " AND idx < ", trim.index)),
+            0);
+  ExpectRows(*store, session, trim.index, 7000);
 }
 
 }  // namespace
