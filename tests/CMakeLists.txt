@@ -36,6 +36,11 @@ add_dependencies(service_test dynamemd)
 dynamem_test(integrity_daemon_test E2E SOURCES server/integrity_daemon_test.cc
   LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
 add_dependencies(integrity_daemon_test dynamemd)
+# Seeded bit flips in dynamemd's database, WAL and export files, each served by the real daemon
+# and compared with the undamaged copy: harmless or detected, never silent (DYNAMEM_FLIPS).
+dynamem_test(corruption_daemon_test E2E SOURCES server/corruption_daemon_test.cc
+  LIBS dynamem_client dynamem_wire)
+add_dependencies(corruption_daemon_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server SQLite::SQLite3)
