@@ -41,6 +41,11 @@ add_dependencies(integrity_daemon_test dynamemd)
 dynamem_test(corruption_daemon_test E2E SOURCES server/corruption_daemon_test.cc
   LIBS dynamem_client dynamem_wire)
 add_dependencies(corruption_daemon_test dynamemd)
+# Quarantined sessions in ListSessions and `dynamem sessions`, through dynamemd.
+dynamem_test(quarantine_listing_test E2E SOURCES server/quarantine_listing_test.cc
+  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+target_compile_definitions(quarantine_listing_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(quarantine_listing_test dynamemd dynamem)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server SQLite::SQLite3)

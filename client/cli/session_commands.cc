@@ -252,10 +252,11 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
       path, "[--server HOST:PORT | --replicas A,B,C] [--json]",
       absl::StrCat("Lists the sessions of dynamemd: name, id, algorithm, state "
                    "dimensions, number of actions, the model's k (as chosen), creation\n"
-                   "time (UTC).\n"
+                   "time (UTC); of a quarantined session (found damaged: its calls answer\n"
+                   "DATA_LOSS until `dynamem repair`), its name, id and what was found.\n"
                    "With --replicas, those of every replica of a fleet: name, id, "
                    "the replica holding it,\nits owner, and whether it is moving "
-                   "there (docs/scaling.md).\n",
+                   "there or quarantined (docs/scaling.md).\n",
                    kErrors));
   server.Register(&parser);
   parser.AddBool("json", &json, "print one JSON object {\"sessions\": [...]}");
@@ -274,6 +275,11 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
   if (json) {
     nlohmann::ordered_json rows = nlohmann::ordered_json::array();
     for (const v1::Session& s : *sessions) {
+      if (s.has_quarantine()) {
+        rows.push_back(
+            {{"name", s.name()}, {"id", s.id()}, {"quarantined", s.quarantine().finding()}});
+        continue;
+      }
       rows.push_back({{"name", s.name()},
                       {"id", s.id()},
                       {"algorithm", AlgorithmName(s.options().agent().algorithm())},
@@ -288,6 +294,11 @@ absl::Status RunSessions(const std::string& path, absl::Span<const std::string> 
   std::cout << absl::StrFormat("%-24s %19s  %-10s %-28s %7s %5s  %s\n", "name", "id", "algorithm",
                                "state", "actions", "k", "created");
   for (const v1::Session& s : *sessions) {
+    if (s.has_quarantine()) {
+      std::cout << absl::StrFormat("%-24s %19d  quarantined: %s\n", s.name(), s.id(),
+                                   s.quarantine().finding());
+      continue;
+    }
     std::cout << absl::StrFormat(
         "%-24s %19d  %-10s %-28s %7d %5d  %s\n", s.name(), s.id(),
         AlgorithmName(s.options().agent().algorithm()), absl::StrJoin(StateNames(s.options()), ","),

@@ -260,7 +260,7 @@ absl::Status PrintReplicaSessions(const ServerFlags& server,
     }
     for (const v1::Session& s : *sessions) {
       const uint32_t owner = OwnerOf(s.name(), count);
-      const char* state = owner == i ? "owned" : "moving";
+      const char* state = s.has_quarantine() ? "quarantined" : owner == i ? "owned" : "moving";
       if (json) {
         rows.push_back({{"name", s.name()},
                         {"id", s.id()},

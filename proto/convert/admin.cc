@@ -48,6 +48,12 @@ absl::Status ToProto(const server::SessionInfo& session, v1::Session* out) {
   return ParseOptions(session.options, out->mutable_options());
 }
 
+void ToProto(const server::QuarantinedSession& session, v1::Session* out) {
+  out->set_id(static_cast<uint64_t>(session.id));
+  out->set_name(session.name);
+  out->mutable_quarantine()->set_finding(std::string(session.finding.message()));
+}
+
 server::NewSession FromProto(const v1::CreateSessionRequest& in) {
   return {in.name(), in.options().SerializeAsString(), in.request_id()};
 }

@@ -20,6 +20,8 @@ void ToProto(const server::SessionRef& ref, v1::SessionRef* out);
 
 server::SessionInfo FromProto(const v1::Session& in);
 absl::Status ToProto(const server::SessionInfo& session, v1::Session* out);
+// Its id, its name and the finding; no options (they may be what is damaged).
+void ToProto(const server::QuarantinedSession& session, v1::Session* out);
 
 server::NewSession FromProto(const v1::CreateSessionRequest& in);
 absl::Status ToProto(const server::NewSession& session, v1::CreateSessionRequest* out);

@@ -135,8 +135,35 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
                });
 }
 
-const std::string& Name(const std::shared_ptr<Session>& session) { return session->name(); }
 const std::string& Name(const SnapshotInfo& snapshot) { return snapshot.name; }
+
+// An entry of ListSessions: a served session, or (session null) a quarantined one, listed so
+// that an operator sees it.
+struct ListedSession {
+  std::shared_ptr<Session> session;
+  QuarantinedSession quarantined;
+};
+const std::string& Name(const ListedSession& s) {
+  return s.session != nullptr ? s.session->name() : s.quarantined.name;
+}
+absl::Status ListingToProto(const ListedSession& s, v1::Session* out) {
+  if (s.session != nullptr) return ToProto(s.session->info(), out);
+  ToProto(s.quarantined, out);
+  return absl::OkStatus();
+}
+// The sessions, served and quarantined, that `caller` may read, in name order.
+std::vector<ListedSession> Readable(const Caller& caller, const SessionManager& manager) {
+  std::vector<ListedSession> readable;
+  for (std::shared_ptr<Session>& s : manager.List()) {
+    if (caller.May(Role::kRead, s->name())) readable.push_back({std::move(s), {}});
+  }
+  for (QuarantinedSession& q : manager.Quarantined()) {
+    if (caller.May(Role::kRead, q.name)) readable.push_back({nullptr, std::move(q)});
+  }
+  std::sort(readable.begin(), readable.end(),
+            [](const ListedSession& a, const ListedSession& b) { return Name(a) < Name(b); });
+  return readable;
+}
 
 // A page token: the last name of the previous page, then 8 bytes of XXH3 over the list's kind
 // and that name, in web-safe base64. Opaque to clients; it stays valid across restarts, and one
@@ -862,17 +889,14 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                                                        v1::ListSessionsResponse* response) {
   return Unary(this, context, *request, {Method::kListSessions, {}, ""},
                [&](const Caller& caller) -> absl::Status {
-                 std::vector<std::shared_ptr<Session>> readable;
-                 for (std::shared_ptr<Session>& s : manager_->List()) {
-                   if (caller.May(Role::kRead, s->name())) readable.push_back(std::move(s));
-                 }
+                 const std::vector<ListedSession> readable = Readable(caller, *manager_);
                  absl::Status converted;
-                 absl::Status paged = Page(
-                     "sessions", readable, request->page_size(), request->page_token(),
-                     response->mutable_next_page_token(), [&](const std::shared_ptr<Session>& s) {
-                       absl::Status c = ToProto(s->info(), response->add_sessions());
-                       if (converted.ok()) converted = std::move(c);
-                     });
+                 absl::Status paged =
+                     Page("sessions", readable, request->page_size(), request->page_token(),
+                          response->mutable_next_page_token(), [&](const ListedSession& s) {
+                            absl::Status c = ListingToProto(s, response->add_sessions());
+                            if (converted.ok()) converted = std::move(c);
+                          });
                  return paged.ok() ? converted : paged;
                });
 }

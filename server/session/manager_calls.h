@@ -11,6 +11,8 @@
 #include <utility>
 #include <vector>
 
+#include "absl/status/status.h"
+
 namespace dynamem::server {
 
 // A session named by its id or by its name (dynamem.v1.SessionRef).
@@ -37,6 +39,14 @@ struct SessionInfo {
     return a.id == b.id && a.name == b.name && a.options == b.options &&
            a.created_unix_micros == b.created_unix_micros;
   }
+};
+
+// A stored session that was found damaged and is not served (dynamem.v1.Session with its
+// quarantine).
+struct QuarantinedSession {
+  int64_t id = 0;
+  std::string name;
+  absl::Status finding;  // DATA_LOSS naming the table and row
 };
 
 // What a new session is made of (dynamem.v1.CreateSessionRequest).

@@ -58,13 +58,6 @@ struct SessionManagerOptions {
   absl::Duration client_ttl = absl::InfiniteDuration();
 };
 
-// A stored session that was found damaged and is not served.
-struct QuarantinedSession {
-  int64_t id = 0;
-  std::string name;
-  absl::Status finding;  // DATA_LOSS naming the table and row
-};
-
 class SessionManager {
  public:
   // Loads every stored session and starts the checkpoint thread. A stored session found damaged
