@@ -41,10 +41,11 @@ const char* const kSessions[] = {"robot", "capped", "model"};
 constexpr char kImported[] = "imported";
 
 // What the daemon answers about one session or snapshot: every call's answer serialized, or
-// the status of the first call that failed.
+// the status of the first call that failed; and whether ListSessions lists it quarantined.
 struct Answer {
   absl::Status status;
   std::string bytes;
+  bool quarantined = false;
   bool operator==(const Answer& other) const {
     return status.code() == other.status.code() && bytes == other.bytes;
   }
@@ -99,8 +100,14 @@ Answer ReadSession(const Client& client, const std::string& name, const std::str
 Answers ReadEverything(const Client& client, const std::vector<std::string>& snapshots,
                        const std::string& scratch) {
   Answers answers;
+  absl::StatusOr<std::vector<v1::Session>> sessions = client.ListSessions();
+  EXPECT_TRUE(sessions.ok()) << sessions.status();
   for (const char* name : kSessions) {
-    answers["session " + std::string(name)] = ReadSession(client, name, scratch, false);
+    Answer& answer = answers["session " + std::string(name)];
+    answer = ReadSession(client, name, scratch, false);
+    for (const v1::Session& s : sessions.ok() ? *sessions : std::vector<v1::Session>()) {
+      if (s.name() == name && s.has_quarantine()) answer.quarantined = true;
+    }
   }
   absl::StatusOr<std::vector<v1::Snapshot>> listed = client.ListSnapshots();
   for (const std::string& name : snapshots) {
@@ -140,6 +147,7 @@ void FlipBit(const std::string& file, uint64_t byte, int bit) {
 // The tally of the flips of one kind of file.
 struct Tally {
   int flips = 0, harmless = 0, detected = 0, refused = 0, silent = 0;
+  int quarantined = 0;  // of the detected: a session listed quarantined
 };
 
 class CorruptionDaemonTest : public ::testing::Test {
@@ -347,8 +355,13 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
       continue;
     }
     const bool lost_commits = trial_log.find("lost committed writes") != std::string::npos;
-    bool detected = false, silent = false;
+    bool detected = false, silent = false, quarantined = false;
     for (const auto& [what, answer] : *answers) {
+      quarantined |= answer.quarantined;
+      // Listed quarantined, a session answers every call DATA_LOSS.
+      if (answer.quarantined) {
+        EXPECT_EQ(answer.status.code(), absl::StatusCode::kDataLoss) << where;
+      }
       if (answer == reference->at(what)) continue;
       if (answer.status.code() == absl::StatusCode::kDataLoss ||
           (lost_commits && what.rfind("snapshot ", 0) == 0 &&
@@ -364,6 +377,7 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
       ++tally.silent;
     } else if (detected || lost_commits) {
       ++tally.detected;
+      tally.quarantined += quarantined ? 1 : 0;
     } else {
       ++tally.harmless;
     }
@@ -371,17 +385,20 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
   Tally all;
   for (const auto& [kind, t] : tallies) {
     std::cout << "corruption through dynamemd: " << kind << ": " << t.flips << " flips, "
-              << t.harmless << " harmless, " << t.detected << " detected, " << t.refused
-              << " refused at start, " << t.silent << " silent" << std::endl;
+              << t.harmless << " harmless, " << t.detected << " detected (" << t.quarantined
+              << " with a session listed quarantined), " << t.refused << " refused at start, "
+              << t.silent << " silent" << std::endl;
     all.flips += t.flips;
     all.harmless += t.harmless;
     all.detected += t.detected;
+    all.quarantined += t.quarantined;
     all.refused += t.refused;
     all.silent += t.silent;
   }
   std::cout << "corruption through dynamemd: " << all.flips << " flips (seed " << seed
-            << "): " << all.harmless << " harmless, " << all.detected << " detected, "
-            << all.refused << " refused at start, " << all.silent << " silent" << std::endl;
+            << "): " << all.harmless << " harmless, " << all.detected << " detected ("
+            << all.quarantined << " with a session listed quarantined), " << all.refused
+            << " refused at start, " << all.silent << " silent" << std::endl;
   EXPECT_EQ(all.silent, 0);
 }
 
