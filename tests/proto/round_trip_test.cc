@@ -223,7 +223,14 @@ TEST(RoundTripTest, SessionAndItsCreation) {
   m.set_name("arm");
   *m.mutable_options() = SomeOptions();
   m.set_created_unix_micros(1234567);
-  ExpectBothWaysChecked(server::SessionInfo{77, "arm", options, 1234567}, m);
+  // A served session has no quarantine; a quarantined one only its id, name and finding.
+  ExpectBothWaysChecked(server::SessionInfo{77, "arm", options, 1234567}, m, {"quarantine"});
+  v1::Session quarantined;
+  ToProto(server::QuarantinedSession{78, "hurt", absl::DataLossError("row 3")}, &quarantined);
+  EXPECT_EQ(quarantined.id(), 78u);
+  EXPECT_EQ(quarantined.name(), "hurt");
+  EXPECT_EQ(quarantined.quarantine().finding(), "row 3");
+  ExpectEveryFieldSet(quarantined, {"options", "created_unix_micros"});
 
   v1::CreateSessionRequest create;
   create.set_name("arm");
