@@ -36,3 +36,8 @@ add_dependencies(reliability_test dynamemd dynamem)
 dynamem_test(classic_control_daemon_test E2E SOURCES classic_control_daemon_test.cc
   LIBS dynamem_client dynamem_core)
 add_dependencies(classic_control_daemon_test dynamemd)
+# Seeded bit flips in dynamemd's database, WAL and export files, each served by the real daemon
+# and compared with the undamaged copy: harmless or detected, never silent (DYNAMEM_FLIPS).
+dynamem_test(corruption_daemon_test E2E SOURCES corruption_daemon_test.cc
+  LIBS dynamem_client dynamem_wire)
+add_dependencies(corruption_daemon_test dynamemd)

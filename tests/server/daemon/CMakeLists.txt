@@ -14,3 +14,9 @@ add_dependencies(limits_test dynamemd)
 dynamem_test(load_test E2E SOURCES load_test.cc
   LIBS dynamem_core dynamem_wire dynamem_proto)
 add_dependencies(load_test dynamemd)
+
+# Quarantined sessions in ListSessions and `dynamem sessions`, through dynamemd.
+dynamem_test(quarantine_listing_test E2E SOURCES quarantine_listing_test.cc
+  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+target_compile_definitions(quarantine_listing_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(quarantine_listing_test dynamemd dynamem)
