@@ -32,6 +32,7 @@
 #include "server/service/grpc_status.h"
 #include "server/service/replica_record.h"
 #include "server/service/session_stream.h"
+#include "server/service/tsan_handoff.h"
 #include "server/store/backup.h"
 #include "xxhash.h"
 
@@ -43,10 +44,13 @@ absl::Status ShuttingDown() {
 }
 
 // A unary call, counted in flight until gRPC is done with it.
-class UnaryReactor final : public grpc::ServerUnaryReactor {
+class UnaryReactor final : public TsanHandOff<grpc::ServerUnaryReactor> {
  public:
   explicit UnaryReactor(DynamemService* service) : in_flight_(service) {}
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    JoinReactions();
+    delete this;
+  }
 
  private:
   DynamemService::InFlight in_flight_;
@@ -109,7 +113,7 @@ template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
                                 const Request& request, const DynamemService::Access& access,
                                 absl::FunctionRef<absl::Status(const Caller&)> handler) {
-  grpc::ServerUnaryReactor* reactor = new UnaryReactor(service);
+  UnaryReactor* reactor = new UnaryReactor(service);
   absl::StatusOr<Caller> caller = service->shutting_down() ? absl::StatusOr<Caller>(ShuttingDown())
                                                            : service->Authorize(*context, access);
   const absl::Status status = caller.ok()
@@ -251,7 +255,7 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 // has the session make it first). When the client half-closes, the stream finishes once every step
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
 class ControlReactor final
-    : public grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse> {
+    : public TsanHandOff<grpc::ServerBidiReactor<v1::ControlRequest, v1::ControlResponse>> {
  public:
   ControlReactor(DynamemService* service, grpc::CallbackServerContext* context)
       : service_(service),
@@ -268,6 +272,7 @@ class ControlReactor final
   }
 
   void OnReadDone(bool ok) override {
+    const Reaction reaction(this, Channel::kRead);
     if (!ok) {  // the client closed its side
       if (session_ == nullptr) return End(grpc::Status::OK);
       return session_->WhenDurable(key_, [this](absl::Status s) { End(ToGrpcStatus(s)); });
@@ -311,6 +316,7 @@ class ControlReactor final
     StartWrite(&response_);
   }
   void OnWriteDone(bool ok) override {
+    const Reaction reaction(this, Channel::kWrite);
     // Learned whether or not the answer arrived: the step was taken. The closure holds the
     // session, not this reactor, which may be gone by the time it runs.
     service_->learning_queue().Post([session = session_] { session->LearnPending(); });
@@ -318,6 +324,7 @@ class ControlReactor final
     StartRead(&request_);
   }
   void OnDone() override {
+    JoinReactions();
     if (session_ != nullptr) session_->Detach(key_, stream_);  // a cancelled stream
     delete this;
   }
@@ -343,7 +350,8 @@ class ControlReactor final
 // Batches are read on while earlier ones commit; each is acknowledged from the store's commit
 // callback. The stream finishes once the client is done and every batch is acknowledged, so no
 // callback can outlive the reactor.
-class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse> {
+class IngestReactor final
+    : public TsanHandOff<grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestResponse>> {
  public:
   IngestReactor(DynamemService* service, grpc::CallbackServerContext* context)
       : service_(service),
@@ -359,6 +367,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
 
   void OnReadDone(bool ok) override {
+    const Reaction reaction(this, Channel::kRead);
     if (!ok) return StopReading(absl::OkStatus());
     if (service_->shutting_down()) {
       return StopReading(ShuttingDown());
@@ -435,6 +444,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
 
   void OnWriteDone(bool ok) override {
+    const Reaction reaction(this, Channel::kWrite);
     std::optional<grpc::Status> done;
     {
       absl::MutexLock lock(&mu_);
@@ -446,6 +456,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     if (done) End(*std::move(done));
   }
   void OnDone() override {
+    JoinReactions();
     if (!key_.empty()) session_->Detach(key_, stream_);  // a cancelled stream
     delete this;
   }
@@ -531,7 +542,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
 
 // The session's chunks one write at a time (ExportStream): the log is read from the store a
 // batch at a time as the client takes them, so a slow client holds one batch.
-class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
+class ExportReactor final : public TsanHandOff<grpc::ServerWriteReactor<v1::SessionChunk>> {
  public:
   ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 const v1::ExportSessionRequest& request)
@@ -556,10 +567,14 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
     Next();
   }
   void OnWriteDone(bool ok) override {
+    const Reaction reaction(this, Channel::kWrite);
     if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
     Next();
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    JoinReactions();
+    delete this;
+  }
 
  private:
   void Next() {
@@ -578,7 +593,7 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
 // Each chunk checked and taken as it comes (ImportStream); the session is made once the client
 // half-closes. A cancelled or refused import stores nothing, and what it held goes with the
 // reactor.
-class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
+class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::SessionChunk>> {
  public:
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
@@ -594,6 +609,7 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {
+    const Reaction reaction(this, Channel::kRead);
     if (ok) {
       // A stream longer than its header says is refused as soon as it is, not read on.
       if (absl::Status s = CheckChunk(chunk_, absl::StrCat("chunks[", chunks_read_, "].checksum"));
@@ -629,7 +645,10 @@ class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
     Finish(ToGrpcStatus(ToProto((*session)->info(), response_)));
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    JoinReactions();
+    delete this;
+  }
 
  private:
   DynamemService* const service_;
@@ -654,7 +673,8 @@ absl::Status AdminEverywhere(const Caller& caller, absl::string_view method) {
 // beside it, unlinked once open: streamed from the open file in chunks of kBackupChunkBytes,
 // one read per write, then the trailer. The copy is taken before the first chunk goes out (on
 // the call's thread, as an export's chunks are); the stream holds one chunk in memory.
-class BackupReactor final : public grpc::ServerWriteReactor<v1::BackupDatabaseResponse> {
+class BackupReactor final
+    : public TsanHandOff<grpc::ServerWriteReactor<v1::BackupDatabaseResponse>> {
  public:
   BackupReactor(DynamemService* service, grpc::CallbackServerContext* context)
       : in_flight_(service) {
@@ -687,10 +707,14 @@ class BackupReactor final : public grpc::ServerWriteReactor<v1::BackupDatabaseRe
     if (fd_ >= 0) close(fd_);
   }
   void OnWriteDone(bool ok) override {
+    const Reaction reaction(this, Channel::kWrite);
     if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
     Next();
   }
-  void OnDone() override { delete this; }
+  void OnDone() override {
+    JoinReactions();
+    delete this;
+  }
 
  private:
   void Next() {
