@@ -3,7 +3,7 @@
 # builds and runs it once more with AddressSanitizer and UndefinedBehaviorSanitizer (build-asan/),
 # so that a memory error or undefined behaviour fails the run even where the tests' assertions
 # pass. DYNAMEM_SKIP_SANITIZE=1 skips the second pass. Before them, the layout of every C++ file
-# (deploy/format.sh --check); after them, the fuzz targets, and with DYNAMEM_TSAN=1 the clang pass.
+# (deploy/format.sh --check); after them, the clang pass and the fuzz targets.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash deploy/install-deps.sh
@@ -18,11 +18,10 @@ if [ "${DYNAMEM_SKIP_SANITIZE:-0}" != 1 ]; then
   cmake --build build-asan -j"$(nproc)"
   ctest --test-dir build-asan --output-on-failure -j"$(nproc)" --timeout 900
 fi
-# DYNAMEM_TSAN=1: then Debian's clang, -Wthread-safety as errors (the ABSL_GUARDED_BY
-# annotations) and ThreadSanitizer over the server's and the clients' tests (deploy/tsan.sh). Not
-# run by default: it still reports a reactor's state handed from one of its callbacks to the next
-# when gRPC runs them on different threads (the ordering is inside uninstrumented libgrpc).
-if [ "${DYNAMEM_TSAN:-0}" = 1 ]; then
+# Then Debian's clang, -Wthread-safety as errors (the ABSL_GUARDED_BY annotations) and
+# ThreadSanitizer over the tests that run the server's and the clients' threads (deploy/tsan.sh);
+# DYNAMEM_SKIP_TSAN=1 skips it.
+if [ "${DYNAMEM_SKIP_TSAN:-0}" != 1 ]; then
   bash deploy/tsan.sh
 fi
 # Then the libFuzzer targets, each for a bounded time (deploy/fuzz.sh); DYNAMEM_SKIP_FUZZ=1 skips it.

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # deploy/tsan.sh: the clang pass. Builds with Debian's clang into build-tsan/, with the
 # ABSL_GUARDED_BY annotations checked (-Wthread-safety, as errors) and ThreadSanitizer, only the
-# targets of the tests of the server and of the client library (the daemon, the CLI, their
-# tests), and runs those tests. A data race, a lock-order inversion or a misused lock fails the
+# targets of the tests whose threads meet (the daemon, the CLI, the store's commit thread, the
+# session manager's background work, the learning queue, the service and its storm, the crash
+# loop, the client library against the daemon), and runs those tests. A data race, a lock-order inversion or a misused lock fails the
 # run, whether it happens in a test or in a dynamemd it started: every process writes its
 # reports into build-tsan/tsan-reports/, which must stay empty.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v clang++ >/dev/null || bash deploy/install-deps.sh
-targets=(dynamemd dynamem convert_test store_test session_manager_test auth_rules_test service_test
+targets=(dynamemd dynamem store_test session_manager_test learning_queue_test service_test
   service_storm_test auth_test api_contract_test client_library_test crash_loop_test)
 # -O1 with line tables: symbolized reports at a fraction of -O2 -g's compile time.
 # ccache, when there is one, makes a rerun rebuild only what changed.
@@ -29,9 +30,11 @@ export TSAN_OPTIONS
 # pass); each cycle checks the same, and under TSan's slowdown 50 would not fit the test's bound.
 export DYNAMEM_CRASH_CYCLES="${DYNAMEM_CRASH_CYCLES:-6}"
 # The targets above only: not the core tests (not built here), not the Python tests (Debian's
-# python3 is not instrumented), not buf's checks, the install test nor the sharding test (HAProxy
-# in front of several daemons, not built here).
+# python3 is not instrumented), not buf's checks, the install test, the sharding test (HAProxy
+# in front of several daemons, not built here), the checks of the deploy files nor the label
+# check (the tests not built here have no labels).
 excluded='_NOT_BUILT$|^python_|^proto_|^install_test$|^ops$|^sharding_e2e$'
+excluded+='|^systemd_unit_test$|^docker_entrypoint_test$|^k8s_manifests$|^ctest_labels$'
 status=0
 ctest --test-dir build-tsan --output-on-failure -j"$(nproc)" --timeout 900 -E "${excluded}" ||
   status=$?
