@@ -160,6 +160,15 @@ v1::StateDimension* Dimension(v1::SessionOptions* o, int i) {
   return o->mutable_state(i);
 }
 
+// Action i of the options with a value at least, added (or given one) when an earlier mutation
+// of the same request cleared the actions or that action's values.
+v1::Action* ActionAt(v1::SessionOptions* o, int i) {
+  while (o->actions_size() <= i) o->add_actions();
+  v1::Action* action = o->mutable_actions(i);
+  if (action->values_size() == 0) action->add_values(0);
+  return action;
+}
+
 std::vector<OptionMutation> OptionMutations() {
   using O = v1::SessionOptions;
   std::vector<OptionMutation> m = {
@@ -189,9 +198,9 @@ std::vector<OptionMutation> OptionMutations() {
          for (int i = 0; i < 1025; ++i) o->add_actions()->add_values(i);
        },
        "options.actions"},
-      {[](Rng&, O* o) { o->mutable_actions(2)->clear_values(); }, "options.actions[2].values"},
-      {[](Rng&, O* o) { o->mutable_actions(1)->add_values(1); }, "options.actions[1].values"},
-      {[](Rng& r, O* o) { o->mutable_actions(1)->set_values(0, NonFinite(r)); },
+      {[](Rng&, O* o) { ActionAt(o, 2)->clear_values(); }, "options.actions[2].values"},
+      {[](Rng&, O* o) { ActionAt(o, 1)->add_values(1); }, "options.actions[1].values"},
+      {[](Rng& r, O* o) { ActionAt(o, 1)->set_values(0, NonFinite(r)); },
        "options.actions[1].values[0]"},
       {[](Rng&, O* o) { o->mutable_goal()->add_lower(0); }, "options.goal"},
       {[](Rng&, O* o) {
