@@ -3,9 +3,9 @@
 # ABSL_GUARDED_BY annotations checked (-Wthread-safety, as errors) and ThreadSanitizer, only the
 # targets of the tests whose threads meet (the daemon, the CLI, the store's commit thread, the
 # session manager's background work, the learning queue, the service and its storm, the crash
-# loop, the client library against the daemon), and runs those tests. A data race, a lock-order inversion or a misused lock fails the
-# run, whether it happens in a test or in a dynamemd it started: every process writes its
-# reports into build-tsan/tsan-reports/, which must stay empty.
+# loop, the client library against the daemon), and runs those tests. A data race, a lock-order
+# inversion or a misused lock fails the run, whether it happens in a test or in a dynamemd it
+# started: every process writes its reports into build-tsan/tsan-reports/, which must stay empty.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v clang++ >/dev/null || bash deploy/install-deps.sh
