@@ -99,12 +99,17 @@ double LinearQFunction::Update(const Features& features, int action, double targ
 }
 
 void LinearQFunction::SaveWeights(std::string* out) const {
+  out->reserve(out->size() + SavedWeightsSize());
   CheckpointWriter writer(out);
   writer.PutBytes(kWeightsKind);
   writer.PutU64(projector_->num_features());
   writer.PutU32(static_cast<uint32_t>(num_actions_));
   writer.PutU32(static_cast<uint32_t>(projector_->num_active()));
-  for (double w : weights_) writer.PutDouble(w);
+  writer.PutDoubles(weights_);
+}
+
+size_t LinearQFunction::SavedWeightsSize() const {
+  return 8 + kWeightsKind.size() + 8 + 4 + 4 + weights_.size() * sizeof(double);
 }
 
 absl::Status LinearQFunction::RestoreWeights(absl::string_view bytes) {

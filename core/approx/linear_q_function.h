@@ -67,6 +67,7 @@ class LinearQFunction final : public QFunction {
   // and that every weight is finite (DATA_LOSS otherwise); the tile layout itself (bounds,
   // displacements) is not in the bytes, so restore into a function built from the same options.
   void SaveWeights(std::string* out) const override;
+  size_t SavedWeightsSize() const override;
   absl::Status RestoreWeights(absl::string_view bytes) override;
 
   // The weight of (feature, action).

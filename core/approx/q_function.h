@@ -8,6 +8,7 @@
 #ifndef DYNAMEM_CORE_APPROX_Q_FUNCTION_H_
 #define DYNAMEM_CORE_APPROX_Q_FUNCTION_H_
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -46,6 +47,9 @@ class QFunction {
   // core/util/checkpoint_codec.h. The structure (the projector, the action set) is not saved:
   // it is the constructor's.
   virtual void SaveWeights(std::string* out) const = 0;
+  // How many bytes SaveWeights appends (a host reserves them, so that the weights are encoded
+  // once, without the doubling of a growing string).
+  virtual size_t SavedWeightsSize() const = 0;
   // Replaces the weights with those SaveWeights wrote. INVALID_ARGUMENT when they were saved by
   // a function of another kind or other sizes, DATA_LOSS when the bytes are truncated or
   // malformed; on error the function is unchanged.

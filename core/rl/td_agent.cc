@@ -1,6 +1,7 @@
 #include "core/rl/td_agent.h"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <locale>
 #include <sstream>
@@ -321,26 +322,29 @@ absl::Status ParseRng(absl::string_view text, std::mt19937_64* rng) {
 
 absl::Status TdAgent::SaveState(std::string* out) const {
   if (out == nullptr) return absl::InvalidArgumentError("TdAgent::SaveState: out must not be null");
-  std::string bytes(kCheckpointMagic);
+  // The size is known before anything is written, so that the weights are encoded once into a
+  // string of its final size: the checkpoint then takes the weights' bytes once more, no more.
+  const std::string rng = RngText(rng_);
+  std::string planning;
+  SavePlanningState(&planning);
+  const size_t size = kCheckpointHeader + 4 * 8 + (8 + rng.size()) + (8 + q_->SavedWeightsSize()) +
+                      (8 + planning.size()) + kChecksumSize;
+  std::string bytes;
+  bytes.reserve(size);
+  bytes.append(kCheckpointMagic.data(), kCheckpointMagic.size());
   CheckpointWriter writer(&bytes);
   writer.PutU32(kCheckpointVersion);
-  const size_t size_at = bytes.size();
-  writer.PutU64(0);  // the total size, known at the end
+  writer.PutU64(size);
   for (int64_t counter : {counters_.trials, counters_.real_updates, counters_.model_updates,
                           counters_.model_discarded}) {
     writer.PutI64(counter);
   }
-  writer.PutBytes(RngText(rng_));
-  std::string section;
-  q_->SaveWeights(&section);
-  writer.PutBytes(section);
-  section.clear();
-  SavePlanningState(&section);
-  writer.PutBytes(section);
-  std::string size;
-  CheckpointWriter(&size).PutU64(bytes.size() + kChecksumSize);
-  bytes.replace(size_at, size.size(), size);
+  writer.PutBytes(rng);
+  writer.PutU64(q_->SavedWeightsSize());  // PutBytes' length, the bytes written in place
+  q_->SaveWeights(&bytes);
+  writer.PutBytes(planning);
   writer.PutU64(Fingerprint64(bytes));
+  assert(bytes.size() == size);
   *out = std::move(bytes);
   return absl::OkStatus();
 }

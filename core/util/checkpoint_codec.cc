@@ -32,6 +32,17 @@ void CheckpointWriter::PutDouble(double value) {
   PutU64(bits);
 }
 
+void CheckpointWriter::PutDoubles(absl::Span<const double> values) {
+  const size_t at = out_->size();
+  out_->resize(at + values.size() * sizeof(uint64_t));
+  char* bytes = out_->data() + at;
+  for (double value : values) {
+    uint64_t bits;
+    std::memcpy(&bits, &value, sizeof bits);
+    for (int i = 0; i < 8; ++i) *bytes++ = static_cast<char>((bits >> (8 * i)) & 0xff);
+  }
+}
+
 void CheckpointWriter::PutBytes(absl::string_view bytes) {
   PutU64(bytes.size());
   out_->append(bytes.data(), bytes.size());

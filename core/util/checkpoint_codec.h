@@ -14,6 +14,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 
 namespace dynamem {
 
@@ -27,6 +28,8 @@ class CheckpointWriter {
   void PutI64(int64_t value) { PutU64(static_cast<uint64_t>(value)); }
   // The 64 bits of `value` as they are (NaN payloads, -0 and subnormals included).
   void PutDouble(double value);
+  // PutDouble of each value, the string grown once.
+  void PutDoubles(absl::Span<const double> values);
   // A u64 length, then the bytes.
   void PutBytes(absl::string_view bytes);
 

@@ -740,9 +740,9 @@ absl::StatusOr<SnapshotInfo> SessionManager::CreateSnapshot(const NewSnapshot& r
   }
   absl::StatusOr<Session::Cut> cut = (*session)->TakeCut(/*for_checkpoint=*/false);
   if (!cut.ok()) return cut.status();
-  absl::StatusOr<SnapshotRecord> record =
-      store_->CreateSnapshot(request.name, (*session)->id(), (*session)->options(),
-                             cut->agent_state, cut->log_size, cut->watermarks, request.request_id);
+  absl::StatusOr<SnapshotRecord> record = store_->CreateSnapshot(
+      request.name, (*session)->id(), (*session)->options(), cut->agent_state, cut->log_size,
+      cut->watermarks, request.request_id, {cut->steps, cut->episodes, cut->ingested});
   if (absl::IsAlreadyExists(record.status())) {
     return WithReason(absl::AlreadyExistsError(absl::StrCat("name: ", record.status().message())),
                       reason::kSnapshotExists);

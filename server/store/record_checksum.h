@@ -58,10 +58,13 @@ inline int64_t SessionChecksum(const SessionRecord& r) {
       .Add(r.request_id)
       .Value();
 }
-inline int64_t CheckpointChecksum(int64_t session, const CheckpointRecord& c) {
+// The forms taking `agent_state` checksum those bytes in place of the record's own (left empty
+// by the store, which writes and reads large agent states a chunk at a time).
+inline int64_t CheckpointChecksum(int64_t session, const CheckpointRecord& c,
+                                  absl::string_view agent_state) {
   return RecordChecksum()
       .Add(session)
-      .Add(c.agent_state)
+      .Add(agent_state)
       .Add(c.log_size)
       .Add(c.created_unix_micros)
       .Add(c.steps)
@@ -69,17 +72,29 @@ inline int64_t CheckpointChecksum(int64_t session, const CheckpointRecord& c) {
       .Add(c.ingested)
       .Value();
 }
-inline int64_t SnapshotChecksum(const SnapshotRecord& s) {
-  return RecordChecksum()
-      .Add(s.id)
+inline int64_t CheckpointChecksum(int64_t session, const CheckpointRecord& c) {
+  return CheckpointChecksum(session, c, c.agent_state);
+}
+// A snapshot's counters are covered when any is not zero, so that the rows written before they
+// existed (all zero) keep their checksums.
+inline int64_t SnapshotChecksum(const SnapshotRecord& s, absl::string_view agent_state) {
+  RecordChecksum checksum;
+  checksum.Add(s.id)
       .Add(s.name)
       .Add(s.session_name)
       .Add(s.options)
-      .Add(s.agent_state)
+      .Add(agent_state)
       .Add(s.log_size)
       .Add(s.created_unix_micros)
-      .Add(s.request_id)
-      .Value();
+      .Add(s.request_id);
+  const SessionCounters& c = s.counters;
+  if (c.steps != 0 || c.episodes != 0 || c.ingested != 0) {
+    checksum.Add(c.steps).Add(c.episodes).Add(c.ingested);
+  }
+  return checksum.Value();
+}
+inline int64_t SnapshotChecksum(const SnapshotRecord& s) {
+  return SnapshotChecksum(s, s.agent_state);
 }
 // A log start's leaves its owner out, like a watermark's, so that snapshot and restore copy it.
 inline int64_t LogStartChecksum(int64_t start, absl::string_view prelude) {

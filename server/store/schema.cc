@@ -169,7 +169,7 @@ absl::Status AddRecordChecksums(sqlite::Connection& connection) {
       "id", "", [](const sqlite::Statement& s) {
         return SnapshotChecksum({s.ColumnInt64(0), s.ColumnString(1), s.ColumnString(2),
                                  s.ColumnString(3), s.ColumnString(4), s.ColumnInt64(5),
-                                 s.ColumnInt64(6), s.ColumnString(7)});
+                                 s.ColumnInt64(6), s.ColumnString(7), SessionCounters()});
       });
   if (!status.ok()) return status;
   for (const auto& [table, owner] : {std::pair<const char*, const char*>{"watermarks", "session"},
@@ -260,6 +260,21 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           "  prelude BLOB NOT NULL,"
           "  checksum INTEGER NOT NULL) STRICT;",
           "adding the log starts");
+    case 4:
+      // The counters first, so that the agent state, moved to the end, stays the last column.
+      return connection.Exec(
+          "ALTER TABLE snapshots ADD COLUMN steps INTEGER NOT NULL DEFAULT 0;"
+          "ALTER TABLE snapshots ADD COLUMN episodes INTEGER NOT NULL DEFAULT 0;"
+          "ALTER TABLE snapshots ADD COLUMN ingested INTEGER NOT NULL DEFAULT 0;"
+          "ALTER TABLE checkpoints ADD COLUMN agent_state_last BLOB NOT NULL DEFAULT x'';"
+          "UPDATE checkpoints SET agent_state_last = agent_state;"
+          "ALTER TABLE checkpoints DROP COLUMN agent_state;"
+          "ALTER TABLE checkpoints RENAME COLUMN agent_state_last TO agent_state;"
+          "ALTER TABLE snapshots ADD COLUMN agent_state_last BLOB NOT NULL DEFAULT x'';"
+          "UPDATE snapshots SET agent_state_last = agent_state;"
+          "ALTER TABLE snapshots DROP COLUMN agent_state;"
+          "ALTER TABLE snapshots RENAME COLUMN agent_state_last TO agent_state;",
+          "moving the agent states last, adding the snapshots' counters");
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

@@ -23,7 +23,11 @@ namespace dynamem::server {
 //      transactions committed (log_marks.h).
 //   4: log_starts and snapshot_log_starts, the start of a compacted log (Store::PutCheckpoint's
 //      trim), one checksummed row per log that has one.
-inline constexpr int64_t kSchemaVersion = 4;
+//   5: the session's counters in its snapshots (0 in a snapshot of a version-4 file); the agent
+//      state the last column of checkpoints and snapshots, so that SQLite stores a zero-filled
+//      one of its size without building the row in memory and the store then writes it in
+//      place (Connection::WriteBlob): a large agent state is not copied on its way to the disk.
+inline constexpr int64_t kSchemaVersion = 5;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.
 inline constexpr int64_t kApplicationId = 0x64796e6d;

@@ -1,5 +1,7 @@
 #include "server/store/sqlite.h"
 
+#include <algorithm>
+#include <string>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -80,6 +82,52 @@ absl::StatusOr<int64_t> Connection::QueryInt(const char* sql, absl::string_view 
   sqlite3_finalize(stmt);
   if (!status.ok()) return status;
   return value;
+}
+
+namespace {
+
+// A blob handle closed when it goes out of scope.
+struct BlobHandle {
+  ~BlobHandle() { sqlite3_blob_close(blob); }
+  sqlite3_blob* blob = nullptr;
+};
+
+}  // namespace
+
+absl::Status Connection::WriteBlob(const char* table, const char* column, int64_t rowid,
+                                   absl::string_view bytes) {
+  const std::string what = absl::StrCat("writing ", table, ".", column, " of row ", rowid);
+  BlobHandle handle;
+  int rc = sqlite3_blob_open(db_, "main", table, column, rowid, /*flags=*/1, &handle.blob);
+  if (rc != SQLITE_OK) return Error(rc, what);
+  if (static_cast<size_t>(sqlite3_blob_bytes(handle.blob)) != bytes.size()) {
+    return absl::InternalError(absl::StrCat(
+        what, ": the blob holds ", sqlite3_blob_bytes(handle.blob), " bytes, not ", bytes.size()));
+  }
+  for (size_t at = 0; at < bytes.size(); at += kBlobChunk) {
+    const size_t n = std::min(kBlobChunk, bytes.size() - at);
+    rc = sqlite3_blob_write(handle.blob, bytes.data() + at, static_cast<int>(n),
+                            static_cast<int>(at));
+    if (rc != SQLITE_OK) return Error(rc, what);
+  }
+  return absl::OkStatus();
+}
+
+absl::Status Connection::ReadBlob(const char* table, const char* column, int64_t rowid,
+                                  absl::FunctionRef<void(absl::string_view chunk)> chunk) {
+  const std::string what = absl::StrCat("reading ", table, ".", column, " of row ", rowid);
+  BlobHandle handle;
+  int rc = sqlite3_blob_open(db_, "main", table, column, rowid, /*flags=*/0, &handle.blob);
+  if (rc != SQLITE_OK) return Error(rc, what);
+  const size_t size = static_cast<size_t>(sqlite3_blob_bytes(handle.blob));
+  std::string buffer(std::min(kBlobChunk, size), '\0');
+  for (size_t at = 0; at < size; at += kBlobChunk) {
+    const size_t n = std::min(kBlobChunk, size - at);
+    rc = sqlite3_blob_read(handle.blob, buffer.data(), static_cast<int>(n), static_cast<int>(at));
+    if (rc != SQLITE_OK) return Error(rc, what);
+    chunk(absl::string_view(buffer.data(), n));
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<sqlite3_stmt*> Connection::Prepare(absl::string_view sql) {

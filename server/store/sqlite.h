@@ -58,6 +58,16 @@ class Connection {
 
   absl::Status Error(int rc, absl::string_view what) const { return sqlite::Error(db_, rc, what); }
 
+  // Incremental blob I/O on the blob `column` of the row `rowid` of `table` (a rowid table), a
+  // chunk of at most kBlobChunk bytes at a time, so that neither SQLite nor the caller holds a
+  // second copy of a large value: WriteBlob writes `bytes` into a blob of exactly their size
+  // (inserted as Statement::BindZeroBlob), ReadBlob gives the blob's bytes to `chunk` in order.
+  static constexpr size_t kBlobChunk = size_t{1} << 20;
+  absl::Status WriteBlob(const char* table, const char* column, int64_t rowid,
+                         absl::string_view bytes);
+  absl::Status ReadBlob(const char* table, const char* column, int64_t rowid,
+                        absl::FunctionRef<void(absl::string_view chunk)> chunk);
+
  private:
   Connection(sqlite3* db, std::string path) : db_(db), path_(std::move(path)) {}
 
@@ -91,6 +101,9 @@ class Statement {
     Check(sqlite3_bind_blob64(stmt_, i, NonNull(data), size, SQLITE_STATIC));
   }
   void BindBlob(int i, absl::string_view v) { BindBlob(i, v.data(), v.size()); }
+  // A blob of `size` zero bytes, which SQLite stores without building it in memory: the room
+  // that Connection::WriteBlob then fills.
+  void BindZeroBlob(int i, uint64_t size) { Check(sqlite3_bind_zeroblob64(stmt_, i, size)); }
 
   // true: a row is ready to read; false: the statement is done. `what` goes into the error.
   absl::StatusOr<bool> Step(absl::string_view what);

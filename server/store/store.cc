@@ -43,7 +43,7 @@ constexpr char kSessionColumns[] =
     "id, name, options, created_unix_micros, log_size, coalesce(request_id, ''), checksum";
 constexpr char kSnapshotColumns[] =
     "id, name, session_name, options, agent_state, log_size, created_unix_micros, "
-    "coalesce(request_id, ''), checksum";
+    "coalesce(request_id, ''), checksum, steps, episodes, ingested";
 // The checksum last: copies between the two logs (INSERT ... SELECT) carry it along.
 constexpr char kLogColumns[] = "idx, state, action, reward, next_state, terminal, checksum";
 
@@ -125,12 +125,19 @@ SnapshotRecord IdAndName(const Statement& row) {
   return r;
 }
 
-// The snapshot of a row of kSnapshotColumns; DATA_LOSS when the row fails its checksum.
+// The snapshot of a row of kSnapshotColumns, its agent_state left empty (it can be large: the
+// checksum reads it in place); DATA_LOSS when the row fails its checksum.
 absl::StatusOr<SnapshotRecord> SnapshotFromRow(const Statement& row) {
-  SnapshotRecord r{row.ColumnInt64(0),  row.ColumnString(1), row.ColumnString(2),
-                   row.ColumnString(3), row.ColumnString(4), row.ColumnInt64(5),
-                   row.ColumnInt64(6),  row.ColumnString(7)};
-  if (!Matches(row, 8, SnapshotChecksum(r))) {
+  SnapshotRecord r{row.ColumnInt64(0),
+                   row.ColumnString(1),
+                   row.ColumnString(2),
+                   row.ColumnString(3),
+                   "",
+                   row.ColumnInt64(5),
+                   row.ColumnInt64(6),
+                   row.ColumnString(7),
+                   {row.ColumnInt64(9), row.ColumnInt64(10), row.ColumnInt64(11)}};
+  if (!Matches(row, 8, SnapshotChecksum(r, row.ColumnBytes(4)))) {
     return Damaged(absl::StrCat("snapshot '", r.name, "' (id ", r.id, "): its snapshots row"));
   }
   return r;
@@ -155,11 +162,15 @@ absl::StatusOr<SessionRecord> LoadSession(Connection& connection, int64_t id) {
   return record;
 }
 
-// The snapshot; DATA_LOSS when its row fails its checksum, unless `as_is` (to delete it).
+// The snapshot with its agent state, read with incremental blob I/O into the record's string
+// (one copy: no SQLite value of the whole blob beside it); DATA_LOSS when its row fails its
+// checksum, unless `as_is` (to delete it: only its id and name are read).
 absl::StatusOr<SnapshotRecord> LoadSnapshot(Connection& connection, absl::string_view name,
                                             bool as_is = false) {
   absl::StatusOr<sqlite3_stmt*> stmt = connection.Prepare(
-      absl::StrCat("SELECT ", kSnapshotColumns, " FROM snapshots WHERE name = ?"));
+      "SELECT id, name, session_name, options, length(agent_state), log_size, "
+      "created_unix_micros, coalesce(request_id, ''), checksum, steps, "
+      "episodes, ingested FROM snapshots WHERE name = ?");
   if (!stmt.ok()) return stmt.status();
   Statement statement(*stmt);
   statement.BindText(1, name);
@@ -167,7 +178,27 @@ absl::StatusOr<SnapshotRecord> LoadSnapshot(Connection& connection, absl::string
   if (!row.ok()) return row.status();
   if (!*row) return NoSnapshot(name);
   if (as_is) return IdAndName(statement);
-  return SnapshotFromRow(statement);
+  SnapshotRecord r{
+      statement.ColumnInt64(0),
+      statement.ColumnString(1),
+      statement.ColumnString(2),
+      statement.ColumnString(3),
+      "",
+      statement.ColumnInt64(5),
+      statement.ColumnInt64(6),
+      statement.ColumnString(7),
+      {statement.ColumnInt64(9), statement.ColumnInt64(10), statement.ColumnInt64(11)}};
+  r.agent_state.reserve(static_cast<size_t>(statement.ColumnInt64(4)));
+  if (absl::Status s = connection.ReadBlob(
+          "snapshots", "agent_state", r.id,
+          [&](absl::string_view chunk) { r.agent_state.append(chunk.data(), chunk.size()); });
+      !s.ok()) {
+    return s;
+  }
+  if (!Matches(statement, 8, SnapshotChecksum(r))) {
+    return Damaged(absl::StrCat("snapshot '", r.name, "' (id ", r.id, "): its snapshots row"));
+  }
+  return r;
 }
 
 // Inserts a session row (ALREADY_EXISTS on a taken name) and returns it.
@@ -234,9 +265,9 @@ absl::Status DeleteSessionContent(Connection& connection, int64_t id) {
 absl::Status WriteCheckpoint(Connection& connection, int64_t session,
                              const CheckpointRecord& checkpoint, int64_t* checksum);
 
-// Copies the snapshot's log into the (empty) log of `session`, and its agent bytes into the
-// session's checkpoint, whose checksum goes to `*checkpoint_checksum`.
-absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapshot, int64_t session,
+// Copies the snapshot's log into the (empty) log of `session`, and its agent bytes (moved out of
+// `snapshot`) into the session's checkpoint, whose checksum goes to `*checkpoint_checksum`.
+absl::Status RestoreContent(Connection& connection, SnapshotRecord& snapshot, int64_t session,
                             int64_t* checkpoint_checksum) {
   absl::Status status =
       Run(connection,
@@ -264,31 +295,43 @@ absl::Status RestoreContent(Connection& connection, const SnapshotRecord& snapsh
                });
   if (!status.ok()) return status;
   CheckpointRecord checkpoint;
-  checkpoint.agent_state = snapshot.agent_state;
+  checkpoint.agent_state = std::move(snapshot.agent_state);
   checkpoint.log_size = snapshot.log_size;
+  checkpoint.steps = snapshot.counters.steps;
+  checkpoint.episodes = snapshot.counters.episodes;
+  checkpoint.ingested = snapshot.counters.ingested;
   return WriteCheckpoint(connection, session, checkpoint, checkpoint_checksum);
 }
 
-// Writes (or replaces) the checkpoint row of `session`; its checksum goes to `*checksum`.
+// Writes (or replaces) the checkpoint row of `session`; its checksum goes to `*checksum`. The
+// agent state goes in with incremental blob I/O (Connection::WriteBlob), not copied.
 absl::Status WriteCheckpoint(Connection& connection, int64_t session,
                              const CheckpointRecord& checkpoint, int64_t* checksum) {
-  CheckpointRecord stored = checkpoint;
-  if (stored.created_unix_micros == 0) stored.created_unix_micros = NowMicros();
-  *checksum = CheckpointChecksum(session, stored);
-  return Run(connection,
-             "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
-             "created_unix_micros, steps, episodes, ingested, checksum) "
-             "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-             "writing a checkpoint", [&](Statement& s) {
-               s.BindInt64(1, session);
-               s.BindBlob(2, stored.agent_state);
-               s.BindInt64(3, stored.log_size);
-               s.BindInt64(4, stored.created_unix_micros);
-               s.BindInt64(5, stored.steps);
-               s.BindInt64(6, stored.episodes);
-               s.BindInt64(7, stored.ingested);
-               s.BindInt64(8, *checksum);
-             });
+  const int64_t created =
+      checkpoint.created_unix_micros != 0 ? checkpoint.created_unix_micros : NowMicros();
+  CheckpointRecord fields;  // the record's own fields but its agent state
+  fields.log_size = checkpoint.log_size;
+  fields.created_unix_micros = created;
+  fields.steps = checkpoint.steps;
+  fields.episodes = checkpoint.episodes;
+  fields.ingested = checkpoint.ingested;
+  *checksum = CheckpointChecksum(session, fields, checkpoint.agent_state);
+  absl::Status status = Run(connection,
+                            "INSERT OR REPLACE INTO checkpoints (session, agent_state, log_size, "
+                            "created_unix_micros, steps, episodes, ingested, checksum) "
+                            "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                            "writing a checkpoint", [&](Statement& s) {
+                              s.BindInt64(1, session);
+                              s.BindZeroBlob(2, checkpoint.agent_state.size());
+                              s.BindInt64(3, fields.log_size);
+                              s.BindInt64(4, fields.created_unix_micros);
+                              s.BindInt64(5, fields.steps);
+                              s.BindInt64(6, fields.episodes);
+                              s.BindInt64(7, fields.ingested);
+                              s.BindInt64(8, *checksum);
+                            });
+  if (!status.ok()) return status;
+  return connection.WriteBlob("checkpoints", "agent_state", session, checkpoint.agent_state);
 }
 
 // Inserts `watermarks` as the rows of `table` whose owner is `owner`.
@@ -1197,8 +1240,8 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
         absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
         if (!record.ok()) return record.status();
         absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
-            "SELECT agent_state, log_size, created_unix_micros, steps, episodes, ingested, "
-            "checksum FROM checkpoints WHERE session = ?");
+            "SELECT length(agent_state), log_size, created_unix_micros, steps, episodes, "
+            "ingested, checksum FROM checkpoints WHERE session = ?");
         if (!stmt.ok()) return stmt.status();
         Statement statement(*stmt);
         statement.BindInt64(1, session);
@@ -1210,9 +1253,22 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
           }
           return absl::NotFoundError(absl::StrCat("session ", session, " has no checkpoint"));
         }
-        checkpoint = {statement.ColumnString(0), statement.ColumnInt64(1),
-                      statement.ColumnInt64(2),  statement.ColumnInt64(3),
-                      statement.ColumnInt64(4),  statement.ColumnInt64(5)};
+        checkpoint = {"",
+                      statement.ColumnInt64(1),
+                      statement.ColumnInt64(2),
+                      statement.ColumnInt64(3),
+                      statement.ColumnInt64(4),
+                      statement.ColumnInt64(5)};
+        // Read into its string in place (no SQLite value of the whole blob beside it).
+        checkpoint.agent_state.reserve(static_cast<size_t>(statement.ColumnInt64(0)));
+        if (absl::Status s = reader_->ReadBlob("checkpoints", "agent_state", session,
+                                               [&](absl::string_view chunk) {
+                                                 checkpoint.agent_state.append(chunk.data(),
+                                                                               chunk.size());
+                                               });
+            !s.ok()) {
+          return s;
+        }
         if (!Matches(statement, 6, CheckpointChecksum(session, checkpoint))) {
           return Damaged(
               absl::StrCat("session '", record->name, "' (id ", session, "): its checkpoints row"));
@@ -1225,61 +1281,109 @@ absl::StatusOr<CheckpointRecord> Store::GetCheckpoint(int64_t session) {
 
 // ---- Snapshots ----
 
-absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int64_t session,
-                                                     absl::string_view options,
-                                                     absl::string_view agent_state,
-                                                     int64_t log_size,
-                                                     const ClientWatermarks& watermarks,
-                                                     absl::string_view request_id) {
+namespace {
+
+// The session a snapshot of `log_size` rows named `name` is taken of: NOT_FOUND, OUT_OF_RANGE
+// past its durable log, ALREADY_EXISTS when the name is taken.
+absl::StatusOr<SessionRecord> SnapshotSource(Connection& connection, int64_t session,
+                                             absl::string_view name, int64_t log_size) {
+  absl::StatusOr<SessionRecord> record = LoadSession(connection, session);
+  if (!record.ok()) return record.status();
+  if (log_size < 0 || log_size > record->log_size) {
+    return absl::OutOfRangeError(absl::StrCat("snapshot log_size ", log_size, " is outside [0, ",
+                                              record->log_size, "], the durable log of session ",
+                                              session));
+  }
+  absl::StatusOr<SnapshotRecord> existing = LoadSnapshot(connection, name, /*as_is=*/true);
+  if (existing.ok()) {
+    return absl::AlreadyExistsError(absl::StrCat("snapshot \"", name, "\" already exists"));
+  }
+  if (existing.status().code() != absl::StatusCode::kNotFound) return existing.status();
+  return record;
+}
+
+// Inserts the row of `*snapshot` (its id chosen here, as AUTOINCREMENT would, so that the row is
+// written once with its checksum), then `agent_state` into it with incremental blob I/O: neither
+// a copy of the agent state nor an UPDATE that would read the whole row back.
+absl::Status InsertSnapshotRow(Connection& connection, absl::string_view agent_state,
+                               SnapshotRecord* snapshot) {
+  absl::StatusOr<int64_t> last = connection.QueryInt(
+      "SELECT max(coalesce((SELECT seq FROM sqlite_sequence WHERE name = 'snapshots'), 0), "
+      "coalesce((SELECT max(id) FROM snapshots), 0))",
+      "numbering a snapshot");
+  if (!last.ok()) return last.status();
+  snapshot->id = *last + 1;
+  absl::Status inserted =
+      Run(connection,
+          "INSERT INTO snapshots (id, name, session_name, options, agent_state, log_size, "
+          "created_unix_micros, request_id, checksum, steps, episodes, ingested) "
+          "VALUES (?, ?, ?, ?, ?, ?, ?, NULLIF(?, ''), ?, ?, ?, ?)",
+          "inserting a snapshot", [&](Statement& s) {
+            s.BindInt64(1, snapshot->id);
+            s.BindText(2, snapshot->name);
+            s.BindText(3, snapshot->session_name);
+            s.BindBlob(4, snapshot->options);
+            s.BindZeroBlob(5, agent_state.size());
+            s.BindInt64(6, snapshot->log_size);
+            s.BindInt64(7, snapshot->created_unix_micros);
+            s.BindText(8, snapshot->request_id);
+            s.BindInt64(9, SnapshotChecksum(*snapshot, agent_state));
+            s.BindInt64(10, snapshot->counters.steps);
+            s.BindInt64(11, snapshot->counters.episodes);
+            s.BindInt64(12, snapshot->counters.ingested);
+          });
+  if (!inserted.ok()) return inserted;
+  return connection.WriteBlob("snapshots", "agent_state", snapshot->id, agent_state);
+}
+
+// Copies the log of `record` up to the snapshot's log_size, and its start, to the snapshot's.
+absl::Status CopyLogToSnapshot(Connection& connection, const SessionRecord& record,
+                               const SnapshotRecord& snapshot) {
+  absl::StatusOr<LogStart> start =
+      ReadStart(connection, "log_starts", "session", record.id, SessionName(record));
+  if (!start.ok()) return start.status();
+  if (snapshot.log_size < start->index) {
+    return absl::OutOfRangeError(absl::StrCat("snapshot log_size ", snapshot.log_size,
+                                              " is before the start ", start->index,
+                                              " of the compacted log of session ", record.id));
+  }
+  if (start->index > 0) {
+    if (absl::Status s =
+            WriteStart(connection, "snapshot_log_starts", "snapshot", snapshot.id, *start);
+        !s.ok()) {
+      return s;
+    }
+  }
+  return Run(
+      connection,
+      absl::StrCat("INSERT INTO snapshot_transitions (snapshot, ", kLogColumns, ") SELECT ?, ",
+                   kLogColumns, " FROM transitions WHERE session = ? AND idx < ?"),
+      "copying the log", [&](Statement& s) {
+        s.BindInt64(1, snapshot.id);
+        s.BindInt64(2, record.id);
+        s.BindInt64(3, snapshot.log_size);
+      });
+}
+
+}  // namespace
+
+absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(
+    absl::string_view name, int64_t session, absl::string_view options,
+    absl::string_view agent_state, int64_t log_size, const ClientWatermarks& watermarks,
+    absl::string_view request_id, const SessionCounters& counters) {
   if (name.empty()) return absl::InvalidArgumentError("a snapshot name must not be empty");
   DrainAppends();
   absl::MutexLock lock(&reader_mu_);
-  SnapshotRecord snapshot{0,
-                          std::string(name),
-                          "",
-                          std::string(options),
-                          std::string(agent_state),
-                          log_size,
-                          NowMicros(),
-                          std::string(request_id)};
+  SnapshotRecord snapshot{0,       std::string(name), "",          std::string(options),
+                          "",      log_size,          NowMicros(), std::string(request_id),
+                          counters};
   absl::Status status = WriteTransaction(
       absl::StrCat("creating snapshot \"", name, "\" of session ", session), [&]() -> absl::Status {
         reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
-        absl::StatusOr<SessionRecord> record = LoadSession(*reader_, session);
+        absl::StatusOr<SessionRecord> record = SnapshotSource(*reader_, session, name, log_size);
         if (!record.ok()) return record.status();
-        if (log_size < 0 || log_size > record->log_size) {
-          return absl::OutOfRangeError(absl::StrCat("snapshot log_size ", log_size,
-                                                    " is outside [0, ", record->log_size,
-                                                    "], the durable log of session ", session));
-        }
-        absl::StatusOr<SnapshotRecord> existing = LoadSnapshot(*reader_, name, /*as_is=*/true);
-        if (existing.ok()) {
-          return absl::AlreadyExistsError(absl::StrCat("snapshot \"", name, "\" already exists"));
-        }
-        if (existing.status().code() != absl::StatusCode::kNotFound) return existing.status();
         snapshot.session_name = record->name;
-        absl::Status inserted =
-            Run(*reader_,
-                "INSERT INTO snapshots (name, session_name, options, agent_state, log_size, "
-                "created_unix_micros, request_id) VALUES (?, ?, ?, ?, ?, ?, NULLIF(?, ''))",
-                "inserting a snapshot", [&](Statement& s) {
-                  s.BindText(1, snapshot.name);
-                  s.BindText(2, snapshot.session_name);
-                  s.BindBlob(3, snapshot.options);
-                  s.BindBlob(4, snapshot.agent_state);
-                  s.BindInt64(5, snapshot.log_size);
-                  s.BindInt64(6, snapshot.created_unix_micros);
-                  s.BindText(7, snapshot.request_id);
-                });
-        if (!inserted.ok()) return inserted;
-        snapshot.id = sqlite3_last_insert_rowid(reader_->db());
-        if (absl::Status s = Run(*reader_, "UPDATE snapshots SET checksum = ? WHERE id = ?",
-                                 "checksumming a snapshot",
-                                 [&](Statement& statement) {
-                                   statement.BindInt64(1, SnapshotChecksum(snapshot));
-                                   statement.BindInt64(2, snapshot.id);
-                                 });
-            !s.ok()) {
+        if (absl::Status s = InsertSnapshotRow(*reader_, agent_state, &snapshot); !s.ok()) {
           return s;
         }
         if (absl::Status s = WriteWatermarks(*reader_, "snapshot_watermarks", "snapshot",
@@ -1287,30 +1391,7 @@ absl::StatusOr<SnapshotRecord> Store::CreateSnapshot(absl::string_view name, int
             !s.ok()) {
           return s;
         }
-        absl::StatusOr<LogStart> start =
-            ReadStart(*reader_, "log_starts", "session", session, SessionName(*record));
-        if (!start.ok()) return start.status();
-        if (log_size < start->index) {
-          return absl::OutOfRangeError(absl::StrCat("snapshot log_size ", log_size,
-                                                    " is before the start ", start->index,
-                                                    " of the compacted log of session ", session));
-        }
-        if (start->index > 0) {
-          if (absl::Status s =
-                  WriteStart(*reader_, "snapshot_log_starts", "snapshot", snapshot.id, *start);
-              !s.ok()) {
-            return s;
-          }
-        }
-        return Run(*reader_,
-                   absl::StrCat("INSERT INTO snapshot_transitions (snapshot, ", kLogColumns,
-                                ") SELECT ?, ", kLogColumns,
-                                " FROM transitions WHERE session = ? AND idx < ?"),
-                   "copying the log", [&](Statement& s) {
-                     s.BindInt64(1, snapshot.id);
-                     s.BindInt64(2, session);
-                     s.BindInt64(3, log_size);
-                   });
+        return CopyLogToSnapshot(*reader_, *record, snapshot);
       });
   if (!status.ok()) return status;
   return snapshot;

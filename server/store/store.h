@@ -149,6 +149,13 @@ struct LogStart {
   std::vector<int64_t> repeated;
 };
 
+// Stats' steps, episodes and ingested of a session, as a snapshot keeps them.
+struct SessionCounters {
+  int64_t steps = 0;
+  int64_t episodes = 0;
+  int64_t ingested = 0;
+};
+
 struct SnapshotRecord {
   int64_t id = 0;  // assigned by the store, never reused
   std::string name;
@@ -157,7 +164,8 @@ struct SnapshotRecord {
   std::string agent_state;  // left empty by ListSnapshots
   int64_t log_size = 0;
   int64_t created_unix_micros = 0;
-  std::string request_id;  // of the call that created it; empty: none
+  std::string request_id;    // of the call that created it; empty: none
+  SessionCounters counters;  // as of its cut; zero in a snapshot of a schema-4 file
 };
 
 class Store {
@@ -283,14 +291,17 @@ class Store {
 
   // Snapshots. CreateSnapshot flushes, then in one transaction copies the session's log
   // [0, log_size) (OUT_OF_RANGE past the durable log) with the given options, agent bytes and
-  // client watermarks (those of the cut: the store's may be ahead of log_size).
-  // INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one, NOT_FOUND for an unknown
-  // session. The other methods give NOT_FOUND for an unknown snapshot name.
+  // client watermarks (those of the cut: the store's may be ahead of log_size). The agent bytes
+  // are written in place, a chunk at a time (the store keeps no copy of them); the record
+  // returned leaves them out. INVALID_ARGUMENT on an empty name, ALREADY_EXISTS on a taken one,
+  // NOT_FOUND for an unknown session. The other methods give NOT_FOUND for an unknown snapshot
+  // name.
   absl::StatusOr<SnapshotRecord> CreateSnapshot(absl::string_view name, int64_t session,
                                                 absl::string_view options,
                                                 absl::string_view agent_state, int64_t log_size,
                                                 const ClientWatermarks& watermarks = {},
-                                                absl::string_view request_id = "");
+                                                absl::string_view request_id = "",
+                                                const SessionCounters& counters = {});
   // By name; agent_state is left empty (it can be large: GetSnapshot has it).
   absl::StatusOr<std::vector<SnapshotRecord>> ListSnapshots();
   absl::StatusOr<SnapshotRecord> GetSnapshot(absl::string_view name);
@@ -302,12 +313,12 @@ class Store {
   absl::Status DeleteSnapshot(absl::string_view name);
 
   // Restore, each in one transaction. CreateSessionFromSnapshot: a new session `new_name` with
-  // the snapshot's options, log and watermarks, and its agent bytes as the checkpoint (covering
-  // the whole log). ReplaceSessionFromSnapshot flushes, then gives the existing session the
-  // snapshot's options, log, checkpoint and watermarks (its own are dropped); the session keeps
-  // its id, name and creation time, and its old content is gone only if the whole transaction
-  // commits. An append racing with the replace lands either
-  // before it (and is replaced) or after it (at the end of the snapshot's log).
+  // the snapshot's options, log and watermarks, and its agent bytes and counters as the
+  // checkpoint (covering the whole log). ReplaceSessionFromSnapshot flushes, then gives the
+  // existing session the snapshot's options, log, checkpoint and watermarks (its own are dropped);
+  // the session keeps its id, name and creation time, and its old content is gone only if the whole
+  // transaction commits. An append racing with the replace lands either before it (and is replaced)
+  // or after it (at the end of the snapshot's log).
   absl::StatusOr<SessionRecord> CreateSessionFromSnapshot(absl::string_view snapshot,
                                                           absl::string_view new_name,
                                                           absl::string_view request_id = "");

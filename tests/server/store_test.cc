@@ -864,7 +864,7 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
     ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 5)).ok());
     ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "", 5).ok());
   }
-  {  // back to version 1: without what versions 2 to 4 added
+  {  // back to version 1: without what versions 2 to 5 added
     RawDb raw(options_.path);
     raw.Exec(
         "DROP INDEX sessions_by_request_id; DROP INDEX snapshots_by_request_id;"
@@ -876,7 +876,8 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
         "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
         "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
         "DROP TABLE generation; DROP TABLE log_starts; DROP TABLE snapshot_log_starts;"
-        "PRAGMA user_version = 1");
+        "ALTER TABLE snapshots DROP COLUMN steps; ALTER TABLE snapshots DROP COLUMN episodes;"
+        "ALTER TABLE snapshots DROP COLUMN ingested; PRAGMA user_version = 1");
   }
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
@@ -1254,13 +1255,15 @@ TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
     ASSERT_TRUE(store->PutCheckpoint(s, checkpoint).ok());
     ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "a", 2, {{"c", 3}}).ok());
   }
-  {  // back to version 2: without what versions 3 and 4 added
+  {  // back to version 2: without what versions 3 to 5 added
     RawDb raw(options_.path);
     raw.Exec(
         "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
         "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
         "ALTER TABLE snapshot_watermarks DROP COLUMN checksum; DROP TABLE generation;"
-        "DROP TABLE log_starts; DROP TABLE snapshot_log_starts; PRAGMA user_version = 2");
+        "DROP TABLE log_starts; DROP TABLE snapshot_log_starts;"
+        "ALTER TABLE snapshots DROP COLUMN steps; ALTER TABLE snapshots DROP COLUMN episodes;"
+        "ALTER TABLE snapshots DROP COLUMN ingested; PRAGMA user_version = 2");
   }
   std::filesystem::remove(options_.path + ".marks");
   std::unique_ptr<Store> store = Open();
