@@ -40,6 +40,10 @@ add_dependencies(integrity_daemon_test dynamemd)
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server SQLite::SQLite3)
 
+# Snapshots and restores over a real Store, in process: the budget, the counters, old files.
+dynamem_test(snapshot_restore_test SOURCES server/snapshot_restore_test.cc
+  LIBS dynamem_server SQLite::SQLite3)
+
 # Tokens, roles and session patterns: the token file's rules in process (every RPC through the
 # real daemon over TLS is tests/client/auth_test.cc).
 dynamem_test(auth_rules_test SOURCES server/auth_rules_test.cc LIBS dynamem_server)

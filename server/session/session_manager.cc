@@ -1,6 +1,7 @@
 #include "server/session/session_manager.h"
 
 #include <algorithm>
+#include <cassert>
 #include <cmath>
 #include <map>
 #include <new>
@@ -235,18 +236,28 @@ absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
                     absl::StrCat("session '", session.name(), "' learns no more"));
 }
 
-absl::Status SessionManager::CheckReplaceFits(absl::string_view name, uint64_t planned,
-                                              uint64_t replaced) const {
-  if (options_.memory_budget_bytes == 0) return absl::OkStatus();
-  uint64_t estimate = 0;
-  {
-    absl::MutexLock lock(&mu_);
-    estimate = CommittedBytesLocked();
+absl::StatusOr<SessionManager::Reserved> SessionManager::ReserveReplace(
+    absl::string_view name, absl::string_view request_id, uint64_t planned, uint64_t replaced) {
+  if (!request_id.empty()) {
+    if (absl::Status s = CheckName(request_id, "request_id"); !s.ok()) return s;
   }
-  estimate = estimate - std::min(estimate, replaced) + planned;
-  if (estimate <= options_.memory_budget_bytes) return absl::OkStatus();
-  return OverBudget(estimate, options_.memory_budget_bytes,
-                    absl::StrCat("session '", name, "' is not replaced"));
+  absl::MutexLock lock(&mu_);
+  absl::StatusOr<std::shared_ptr<Session>> retried = RetriedLocked(request_id, name, "request_id");
+  if (!retried.ok()) return retried.status();
+  if (*retried != nullptr) return Reserved{nullptr, *std::move(retried)};
+  // Restores are serialized (admin_mu_), and a create or import never reserves a taken name.
+  assert(!reserved_.contains(name));
+  if (options_.memory_budget_bytes != 0) {
+    uint64_t estimate = CommittedBytesLocked();
+    estimate = estimate - std::min(estimate, replaced) + planned;
+    if (estimate > options_.memory_budget_bytes) {
+      return OverBudget(estimate, options_.memory_budget_bytes,
+                        absl::StrCat("session '", name, "' is not replaced"));
+    }
+  }
+  reserved_[name] = {std::string(request_id), planned - std::min(planned, replaced),
+                     /*replaces=*/true};
+  return Reserved{std::unique_ptr<Reservation>(new Reservation(this, std::string(name))), nullptr};
 }
 
 absl::Status SessionManager::CheckImportFits(absl::string_view name, absl::string_view options,
@@ -279,7 +290,9 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
         absl::AlreadyExistsError(absl::StrCat(claim.field, ": session '", name, "' exists")),
         reason::kSessionExists);
   }
-  if (by_id_.size() + quarantined_.size() + reserved_.size() >=
+  const auto making = std::count_if(reserved_.begin(), reserved_.end(),
+                                    [](const auto& r) { return !r.second.replaces; });
+  if (by_id_.size() + quarantined_.size() + static_cast<size_t>(making) >=
       static_cast<size_t>(options_.max_sessions)) {
     return WithReason(absl::ResourceExhaustedError(absl::StrCat("the daemon holds its maximum of ",
                                                                 options_.max_sessions,
@@ -300,6 +313,7 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
 void SessionManager::Reservation::Commit(std::shared_ptr<Session> session) {
   absl::MutexLock lock(&manager_->mu_);
   manager_->reserved_.erase(name_);
+  manager_->quarantined_.erase(name_);  // a restore over a quarantined session serves it again
   manager_->Register(std::move(session));
   committed_ = true;
 }
@@ -767,40 +781,9 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
   if (!snapshot.ok()) return SnapshotError(snapshot.status());
   absl::StatusOr<LogStart> start = store_->GetSnapshotLogStart(request.snapshot);
   if (!start.ok()) return SnapshotError(start.status());
-  const auto read_snapshot = [&](const auto& fn) {
-    return store_->ReadSnapshotLog(request.snapshot, fn);
-  };
   switch (request.target) {
-    case SnapshotRestore::Target::kNewSession: {
-      if (absl::Status s = CheckName(request.new_session, "new_session"); !s.ok()) {
-        return s;
-      }
-      absl::StatusOr<uint64_t> planned =
-          Session::PlannedBytes(snapshot->options, static_cast<uint64_t>(snapshot->log_size));
-      if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
-      absl::StatusOr<Reserved> reserved =
-          Reserve({request.new_session, "new_session", request.request_id, "request_id", *planned});
-      if (!reserved.ok()) return reserved.status();
-      if (reserved->retried != nullptr) return reserved->retried;
-      // Read and check the snapshot completely before anything is stored; the session built
-      // then takes the record the store gives it.
-      SessionRecord probe;
-      probe.name = request.new_session;
-      probe.options = snapshot->options;
-      absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(probe, read_snapshot, snapshot->agent_state, *start);
-      if (!session.ok()) return SnapshotUnusable(request.snapshot, session.status());
-      absl::StatusOr<SessionRecord> record = store_->CreateSessionFromSnapshot(
-          request.snapshot, request.new_session, request.request_id);
-      if (!record.ok()) return record.status();
-      (*session)->Adopt(*record);
-      if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
-      std::shared_ptr<Session> shared = *std::move(session);
-      LogSession(ops::LogLevel::kInfo, "session_restored", *shared,
-                 {{"snapshot", request.snapshot}});
-      reserved->reservation->Commit(shared);
-      return shared;
-    }
+    case SnapshotRestore::Target::kNewSession:
+      return RestoreIntoNew(request, *snapshot, *start);
     case SnapshotRestore::Target::kReplace: {
       std::optional<QuarantinedSession> quarantined;
       {
@@ -810,49 +793,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
       if (quarantined.has_value()) {
         return ReplaceQuarantined(*quarantined, request, *snapshot, *start);
       }
-      absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace, "replace");
-      if (!old.ok()) return old.status();
-      absl::StatusOr<std::shared_ptr<Session>> retried =
-          Retried(request.request_id, (*old)->name(), "request_id");
-      if (!retried.ok() || *retried != nullptr) return retried;
-      absl::StatusOr<uint64_t> planned =
-          Session::PlannedBytes(snapshot->options, static_cast<uint64_t>(snapshot->log_size));
-      if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
-      if (absl::Status s = CheckReplaceFits((*old)->name(), *planned, (*old)->estimated_bytes());
-          !s.ok()) {
-        return s;
-      }
-      SessionRecord record;
-      record.id = (*old)->id();
-      record.name = (*old)->name();
-      record.options = snapshot->options;
-      record.created_unix_micros = (*old)->created_unix_micros();
-      record.request_id = request.request_id;
-      absl::StatusOr<std::unique_ptr<Session>> session =
-          Build(record, read_snapshot, snapshot->agent_state, *start);
-      if (absl::IsResourceExhausted(session.status())) return session.status();
-      if (!session.ok()) {
-        return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
-                                                "' is unusable (session '", record.name,
-                                                "' left unchanged): ", session.status().message()));
-      }
-      // With the old session quiet from before the store's drain until it is closed: a step it
-      // stored in between would land in the restored log but not in the new session.
-      if (absl::Status s = (*old)->CloseReplacing([&] {
-            return store_
-                ->ReplaceSessionFromSnapshot(request.snapshot, record.id, request.request_id)
-                .status();
-          });
-          !s.ok()) {
-        return s;
-      }
-      if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
-      std::shared_ptr<Session> shared = *std::move(session);
-      LogSession(ops::LogLevel::kInfo, "session_restored", *shared,
-                 {{"snapshot", request.snapshot}});
-      absl::MutexLock lock(&mu_);
-      Register(shared);
-      return shared;
+      return ReplaceServed(request, *snapshot, *start);
     }
     case SnapshotRestore::Target::kNothing:
       break;
@@ -860,22 +801,104 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreSnapshot(
   return absl::InvalidArgumentError("target: give new_session or replace");
 }
 
+absl::StatusOr<std::unique_ptr<Session>> SessionManager::BuildFromSnapshot(
+    const SessionRecord& record, SnapshotRecord& snapshot, const LogStart& start) {
+  absl::StatusOr<std::unique_ptr<Session>> session = Build(
+      record, [&](const auto& fn) { return store_->ReadSnapshotLog(snapshot.name, fn); },
+      snapshot.agent_state, start);
+  // The agent holds it now: no second copy lives on through the store's restore.
+  std::string().swap(snapshot.agent_state);
+  if (!session.ok()) return session;
+  const SessionCounters& c = snapshot.counters;
+  (*session)->RestoreCounters(c.steps, c.episodes, c.ingested);
+  return session;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreIntoNew(
+    const SnapshotRestore& request, SnapshotRecord& snapshot, const LogStart& start) {
+  if (absl::Status s = CheckName(request.new_session, "new_session"); !s.ok()) return s;
+  absl::StatusOr<uint64_t> planned =
+      Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
+  if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
+  absl::StatusOr<Reserved> reserved =
+      Reserve({request.new_session, "new_session", request.request_id, "request_id", *planned});
+  if (!reserved.ok()) return reserved.status();
+  if (reserved->retried != nullptr) return reserved->retried;
+  // Read and check the snapshot completely before anything is stored; the session built then
+  // takes the record the store gives it.
+  SessionRecord probe;
+  probe.name = request.new_session;
+  probe.options = snapshot.options;
+  absl::StatusOr<std::unique_ptr<Session>> session = BuildFromSnapshot(probe, snapshot, start);
+  if (!session.ok()) return SnapshotUnusable(request.snapshot, session.status());
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSessionFromSnapshot(request.snapshot, request.new_session, request.request_id);
+  if (!record.ok()) return record.status();
+  (*session)->Adopt(*record);
+  if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
+  std::shared_ptr<Session> shared = *std::move(session);
+  LogSession(ops::LogLevel::kInfo, "session_restored", *shared, {{"snapshot", request.snapshot}});
+  reserved->reservation->Commit(shared);
+  return shared;
+}
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceServed(
+    const SnapshotRestore& request, SnapshotRecord& snapshot, const LogStart& start) {
+  absl::StatusOr<std::shared_ptr<Session>> old = Find(request.replace, "replace");
+  if (!old.ok()) return old.status();
+  absl::StatusOr<uint64_t> planned =
+      Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
+  if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
+  absl::StatusOr<Reserved> reserved =
+      ReserveReplace((*old)->name(), request.request_id, *planned, (*old)->estimated_bytes());
+  if (!reserved.ok()) return reserved.status();
+  if (reserved->retried != nullptr) return reserved->retried;
+  SessionRecord record;
+  record.id = (*old)->id();
+  record.name = (*old)->name();
+  record.options = snapshot.options;
+  record.created_unix_micros = (*old)->created_unix_micros();
+  record.request_id = request.request_id;
+  absl::StatusOr<std::unique_ptr<Session>> session = BuildFromSnapshot(record, snapshot, start);
+  if (absl::IsResourceExhausted(session.status())) return session.status();
+  if (!session.ok()) {
+    return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
+                                            "' is unusable (session '", record.name,
+                                            "' left unchanged): ", session.status().message()));
+  }
+  // With the old session quiet from before the store's drain until it is closed: a step it
+  // stored in between would land in the restored log but not in the new session.
+  if (absl::Status s = (*old)->CloseReplacing([&] {
+        return store_->ReplaceSessionFromSnapshot(request.snapshot, record.id, request.request_id)
+            .status();
+      });
+      !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
+  std::shared_ptr<Session> shared = *std::move(session);
+  LogSession(ops::LogLevel::kInfo, "session_restored", *shared, {{"snapshot", request.snapshot}});
+  reserved->reservation->Commit(shared);
+  return shared;
+}
+
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
-    const QuarantinedSession& quarantined, const SnapshotRestore& request,
-    const SnapshotRecord& snapshot, const LogStart& start) {
+    const QuarantinedSession& quarantined, const SnapshotRestore& request, SnapshotRecord& snapshot,
+    const LogStart& start) {
   SessionRecord record;
   record.id = quarantined.id;
   record.name = quarantined.name;
   record.request_id = request.request_id;
   record.options = snapshot.options;
-  // A quarantined session holds no memory.
   absl::StatusOr<uint64_t> planned =
       Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
   if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
-  if (absl::Status s = CheckReplaceFits(record.name, *planned, /*replaced=*/0); !s.ok()) return s;
-  absl::StatusOr<std::unique_ptr<Session>> session = Build(
-      record, [&](const auto& fn) { return store_->ReadSnapshotLog(request.snapshot, fn); },
-      snapshot.agent_state, start);
+  // A quarantined session holds no memory.
+  absl::StatusOr<Reserved> reserved =
+      ReserveReplace(record.name, request.request_id, *planned, /*replaced=*/0);
+  if (!reserved.ok()) return reserved.status();
+  if (reserved->retried != nullptr) return reserved->retried;
+  absl::StatusOr<std::unique_ptr<Session>> session = BuildFromSnapshot(record, snapshot, start);
   if (!session.ok()) {
     return absl::DataLossError(absl::StrCat("snapshot '", request.snapshot,
                                             "' is unusable (session '", record.name,
@@ -887,9 +910,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
   (*session)->Adopt(*stored);
   if (absl::Status s = SetWatermarks(**session); !s.ok()) return s;
   std::shared_ptr<Session> shared = *std::move(session);
-  absl::MutexLock lock(&mu_);
-  quarantined_.erase(quarantined.name);
-  Register(shared);
+  reserved->reservation->Commit(shared);  // and out of quarantine
   return shared;
 }
 

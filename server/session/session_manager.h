@@ -201,11 +201,23 @@ class SessionManager {
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
-  // RestoreSnapshot's replace of a quarantined session (admin_mu_ held).
+  // RestoreSnapshot's paths, admin_mu_ held: into a new session, over a served one, over a
+  // quarantined one. `snapshot` is GetSnapshot's, `start` its log's.
+  absl::StatusOr<std::shared_ptr<Session>> RestoreIntoNew(const SnapshotRestore& request,
+                                                          SnapshotRecord& snapshot,
+                                                          const LogStart& start);
+  absl::StatusOr<std::shared_ptr<Session>> ReplaceServed(const SnapshotRestore& request,
+                                                         SnapshotRecord& snapshot,
+                                                         const LogStart& start);
   absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(const QuarantinedSession& quarantined,
                                                               const SnapshotRestore& request,
-                                                              const SnapshotRecord& snapshot,
+                                                              SnapshotRecord& snapshot,
                                                               const LogStart& start);
+  // Build of `record` over the snapshot's log and agent state, with its counters. The agent
+  // state is released from `snapshot` once the agent holds it.
+  absl::StatusOr<std::unique_ptr<Session>> BuildFromSnapshot(const SessionRecord& record,
+                                                             SnapshotRecord& snapshot,
+                                                             const LogStart& start);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
   // session, or the one a call still in flight with it is making (Reservation), is not `name`:
@@ -264,9 +276,14 @@ class SessionManager {
   absl::StatusOr<Reserved> Reserve(const Claim& claim);
   // The estimated bytes of the sessions and of the reservations in flight.
   uint64_t CommittedBytesLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes replacing one
-  // of `replaced` bytes would take the sessions past the memory budget.
-  absl::Status CheckReplaceFits(absl::string_view name, uint64_t planned, uint64_t replaced) const;
+  // Reserve for a restore over the session `name`: the request_id as Retried checks it, then
+  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes in place of
+  // the `replaced` bytes of the old one would take the sessions, with the reservations in
+  // flight, past the memory budget. Reserves what it adds, held until the new session is
+  // registered (Commit, which also takes a quarantined one out of quarantine) or the restore
+  // fails; it does not count against max_sessions.
+  absl::StatusOr<Reserved> ReserveReplace(absl::string_view name, absl::string_view request_id,
+                                          uint64_t planned, uint64_t replaced);
   void CheckpointLoop();
 
   Store* const store_;
@@ -279,6 +296,7 @@ class SessionManager {
   struct InFlight {
     std::string request_id;
     uint64_t bytes = 0;
+    bool replaces = false;  // a restore over an existing session (ReserveReplace)
   };
   absl::flat_hash_map<std::string, InFlight> reserved_ ABSL_GUARDED_BY(mu_);
   // The open ExportCursors of each session, by id: its log is not compacted meanwhile.
