@@ -77,21 +77,27 @@ uint64_t SampleBytes(int input_dim, int output_dim) {
 
 }  // namespace
 
+absl::StatusOr<uint64_t> Session::PlannedWeightBytes(absl::string_view options) {
+  absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(options);
+  if (!config.ok()) return config.status();
+  if (!config->agent.has_value()) return 0;
+  absl::StatusOr<uint64_t> weights = TileCodedQWeights(RemoteTask(config->task), config->agent->q);
+  if (!weights.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("options.agent: ", weights.status().message()));
+  }
+  return *weights * sizeof(double);
+}
+
 absl::StatusOr<uint64_t> Session::PlannedBytes(absl::string_view options, uint64_t samples) {
+  absl::StatusOr<uint64_t> bytes = PlannedWeightBytes(options);
+  if (!bytes.ok()) return bytes.status();
   absl::StatusOr<SessionConfig> config = ConfigFromStoredOptions(options);
   if (!config.ok()) return config.status();
   const RemoteTask task(config->task);
-  uint64_t bytes = 0;
   const LearnedModelOptions* model = &config->model;
-  if (config->agent.has_value()) {
-    absl::StatusOr<uint64_t> weights = TileCodedQWeights(task, config->agent->q);
-    if (!weights.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("options.agent: ", weights.status().message()));
-    }
-    bytes += *weights * sizeof(double);
-    // A model-learning agent's own model holds the transitions (Create).
-    if (UsesLearnedModel(config->agent->kind)) model = &config->agent->model;
+  // A model-learning agent's own model holds the transitions (Create).
+  if (config->agent.has_value() && UsesLearnedModel(config->agent->kind)) {
+    model = &config->agent->model;
   }
   const uint64_t held =
       model->capacity == 0 ? samples : std::min<uint64_t>(samples, model->capacity);
@@ -99,7 +105,7 @@ absl::StatusOr<uint64_t> Session::PlannedBytes(absl::string_view options, uint64
   const int a = task.action_dim();
   uint64_t per_sample = SampleBytes(d + a, d + 1);
   if (model->lead_ins) per_sample += SampleBytes(d + a, d);
-  return bytes + held * per_sample;
+  return *bytes + held * per_sample;
 }
 
 Session::Session(const SessionRecord& record, std::vector<std::string> state_names,

@@ -75,6 +75,9 @@ class Session {
   // transitions are replayed into it, found from the options alone, before anything is
   // allocated: for the daemon's memory budget. The errors of Create.
   static absl::StatusOr<uint64_t> PlannedBytes(absl::string_view options, uint64_t samples);
+  // The weight_bytes() of a session of `options`, the part of PlannedBytes a checkpoint or a
+  // snapshot encodes once more while it runs. The errors of Create.
+  static absl::StatusOr<uint64_t> PlannedWeightBytes(absl::string_view options);
   // The checks of an Ingest batch against a session of `task` (every size, every value finite,
   // the actions in range), for batches checked before their session exists (an import): errors
   // name the transition's field ("transitions[3].state").
@@ -167,6 +170,9 @@ class Session {
   // grows no more): for the daemon's memory budget, read without the lock.
   uint64_t estimated_bytes() const { return estimated_bytes_.load(); }
   bool memory_full() const { return memory_full_.load(); }
+  // The bytes of the agent's weights (0 without an agent), which TakeCut encodes into a string
+  // of about their size: what a checkpoint or snapshot of the session holds besides it.
+  uint64_t weight_bytes() const { return weight_bytes_; }
   // The state dimensions' names ("" for one without), as the options give them.
   const std::vector<std::string>& state_names() const { return state_names_; }
   // A client's numbering: the highest step or batch accepted under `client_key`, and the

@@ -219,9 +219,16 @@ absl::Status OverBudget(uint64_t estimate, uint64_t budget, absl::string_view wh
 
 uint64_t SessionManager::CommittedBytesLocked() const {
   uint64_t bytes = 0;
-  for (const auto& [id, session] : by_id_) bytes += session->estimated_bytes();
-  for (const auto& [name, in_flight] : reserved_) bytes += in_flight.bytes;
-  return bytes;
+  uint64_t largest_weights = 0;
+  for (const auto& [id, session] : by_id_) {
+    bytes += session->estimated_bytes();
+    largest_weights = std::max(largest_weights, session->weight_bytes());
+  }
+  for (const auto& [name, in_flight] : reserved_) {
+    bytes += in_flight.bytes;
+    largest_weights = std::max(largest_weights, in_flight.weight_bytes);
+  }
+  return bytes + largest_weights;
 }
 
 absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
@@ -237,7 +244,8 @@ absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
 }
 
 absl::StatusOr<SessionManager::Reserved> SessionManager::ReserveReplace(
-    absl::string_view name, absl::string_view request_id, uint64_t planned, uint64_t replaced) {
+    absl::string_view name, absl::string_view request_id, uint64_t planned, uint64_t weight_bytes,
+    uint64_t replaced) {
   if (!request_id.empty()) {
     if (absl::Status s = CheckName(request_id, "request_id"); !s.ok()) return s;
   }
@@ -247,16 +255,15 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::ReserveReplace(
   if (*retried != nullptr) return Reserved{nullptr, *std::move(retried)};
   // Restores are serialized (admin_mu_), and a create or import never reserves a taken name.
   assert(!reserved_.contains(name));
-  if (options_.memory_budget_bytes != 0) {
-    uint64_t estimate = CommittedBytesLocked();
-    estimate = estimate - std::min(estimate, replaced) + planned;
-    if (estimate > options_.memory_budget_bytes) {
-      return OverBudget(estimate, options_.memory_budget_bytes,
-                        absl::StrCat("session '", name, "' is not replaced"));
-    }
-  }
-  reserved_[name] = {std::string(request_id), planned - std::min(planned, replaced),
+  // Counted as what it adds to the old session until it replaces it.
+  reserved_[name] = {std::string(request_id), planned - std::min(planned, replaced), weight_bytes,
                      /*replaces=*/true};
+  if (const uint64_t estimate = CommittedBytesLocked();
+      options_.memory_budget_bytes != 0 && estimate > options_.memory_budget_bytes) {
+    reserved_.erase(name);
+    return OverBudget(estimate, options_.memory_budget_bytes,
+                      absl::StrCat("session '", name, "' is not replaced"));
+  }
   return Reserved{std::unique_ptr<Reservation>(new Reservation(this, std::string(name))), nullptr};
 }
 
@@ -299,14 +306,13 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
                                                                 " sessions (--max_sessions)")),
                       reason::kQuotaExceeded);
   }
-  if (options_.memory_budget_bytes != 0) {
-    const uint64_t estimate = CommittedBytesLocked() + claim.bytes;
-    if (estimate > options_.memory_budget_bytes) {
-      return OverBudget(estimate, options_.memory_budget_bytes,
-                        absl::StrCat("session '", name, "' is not made"));
-    }
+  reserved_[name] = {claim.request_id, claim.bytes, claim.weight_bytes};
+  if (const uint64_t estimate = CommittedBytesLocked();
+      options_.memory_budget_bytes != 0 && estimate > options_.memory_budget_bytes) {
+    reserved_.erase(name);
+    return OverBudget(estimate, options_.memory_budget_bytes,
+                      absl::StrCat("session '", name, "' is not made"));
   }
-  reserved_[name] = {claim.request_id, claim.bytes};
   return Reserved{std::unique_ptr<Reservation>(new Reservation(this, name)), nullptr};
 }
 
@@ -373,8 +379,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession
   }
   absl::StatusOr<uint64_t> planned = Session::PlannedBytes(chosen->bytes, /*samples=*/0);
   if (!planned.ok()) return planned.status();
+  absl::StatusOr<uint64_t> weights = Session::PlannedWeightBytes(chosen->bytes);
+  if (!weights.ok()) return weights.status();
   absl::StatusOr<Reserved> reserved =
-      Reserve({request.name, "name", request.request_id, "request_id", *planned});
+      Reserve({request.name, "name", request.request_id, "request_id", *planned, *weights});
   if (!reserved.ok()) return reserved.status();
   if (reserved->retried != nullptr) return reserved->retried;
   // Built before its row is written, so that a session that cannot be built leaves no row.
@@ -820,8 +828,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::RestoreIntoNew(
   absl::StatusOr<uint64_t> planned =
       Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
   if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
-  absl::StatusOr<Reserved> reserved =
-      Reserve({request.new_session, "new_session", request.request_id, "request_id", *planned});
+  absl::StatusOr<uint64_t> weights = Session::PlannedWeightBytes(snapshot.options);
+  if (!weights.ok()) return SnapshotUnusable(request.snapshot, weights.status());
+  absl::StatusOr<Reserved> reserved = Reserve(
+      {request.new_session, "new_session", request.request_id, "request_id", *planned, *weights});
   if (!reserved.ok()) return reserved.status();
   if (reserved->retried != nullptr) return reserved->retried;
   // Read and check the snapshot completely before anything is stored; the session built then
@@ -849,8 +859,10 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceServed(
   absl::StatusOr<uint64_t> planned =
       Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
   if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
-  absl::StatusOr<Reserved> reserved =
-      ReserveReplace((*old)->name(), request.request_id, *planned, (*old)->estimated_bytes());
+  absl::StatusOr<uint64_t> weights = Session::PlannedWeightBytes(snapshot.options);
+  if (!weights.ok()) return SnapshotUnusable(request.snapshot, weights.status());
+  absl::StatusOr<Reserved> reserved = ReserveReplace((*old)->name(), request.request_id, *planned,
+                                                     *weights, (*old)->estimated_bytes());
   if (!reserved.ok()) return reserved.status();
   if (reserved->retried != nullptr) return reserved->retried;
   SessionRecord record;
@@ -893,9 +905,11 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::ReplaceQuarantined(
   absl::StatusOr<uint64_t> planned =
       Session::PlannedBytes(snapshot.options, static_cast<uint64_t>(snapshot.log_size));
   if (!planned.ok()) return SnapshotUnusable(request.snapshot, planned.status());
+  absl::StatusOr<uint64_t> weights = Session::PlannedWeightBytes(snapshot.options);
+  if (!weights.ok()) return SnapshotUnusable(request.snapshot, weights.status());
   // A quarantined session holds no memory.
   absl::StatusOr<Reserved> reserved =
-      ReserveReplace(record.name, request.request_id, *planned, /*replaced=*/0);
+      ReserveReplace(record.name, request.request_id, *planned, *weights, /*replaced=*/0);
   if (!reserved.ok()) return reserved.status();
   if (reserved->retried != nullptr) return reserved->retried;
   absl::StatusOr<std::unique_ptr<Session>> session = BuildFromSnapshot(record, snapshot, start);

@@ -48,7 +48,8 @@ struct SessionManagerOptions {
   // under the session's lock: every call of the session waits for it). Default 1 s. > 0.
   absl::Duration max_planning_time = absl::Seconds(1);
   // The most bytes every session's memory and weights may take together, as Session estimates
-  // them: a create, restore or import whose session would pass it, and an Ingest or Control
+  // them, with the largest agent's weights counted once more (the state a checkpoint, snapshot
+  // or restore encodes while it runs, one at a time): a create, restore or import whose session would pass it, and an Ingest or Control
   // that would grow a memory not yet full once they are at it, are refused. 0 (the default):
   // no budget.
   uint64_t memory_budget_bytes = 0;
@@ -261,7 +262,8 @@ class SessionManager {
     absl::string_view field;  // the name's field
     std::string request_id;   // empty: none
     absl::string_view request_field;
-    uint64_t bytes = 0;  // Session::PlannedBytes of the session to be made
+    uint64_t bytes = 0;         // Session::PlannedBytes of the session to be made
+    uint64_t weight_bytes = 0;  // its Session::PlannedWeightBytes
   };
   // A reservation, or (reservation null) the session that a finished call with the claim's
   // request_id made: the answer to its retry.
@@ -274,7 +276,9 @@ class SessionManager {
   // max_sessions; RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when the sessions, the
   // reservations in flight and claim.bytes together pass the memory budget.
   absl::StatusOr<Reserved> Reserve(const Claim& claim);
-  // The estimated bytes of the sessions and of the reservations in flight.
+  // The estimated bytes of the sessions and of the reservations in flight, and once more the
+  // largest weights among them: checkpoints, snapshots and restores run one at a time
+  // (admin_mu_), and each holds one agent's state encoded besides the sessions.
   uint64_t CommittedBytesLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Reserve for a restore over the session `name`: the request_id as Retried checks it, then
   // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes in place of
@@ -283,7 +287,8 @@ class SessionManager {
   // registered (Commit, which also takes a quarantined one out of quarantine) or the restore
   // fails; it does not count against max_sessions.
   absl::StatusOr<Reserved> ReserveReplace(absl::string_view name, absl::string_view request_id,
-                                          uint64_t planned, uint64_t replaced);
+                                          uint64_t planned, uint64_t weight_bytes,
+                                          uint64_t replaced);
   void CheckpointLoop();
 
   Store* const store_;
@@ -296,6 +301,7 @@ class SessionManager {
   struct InFlight {
     std::string request_id;
     uint64_t bytes = 0;
+    uint64_t weight_bytes = 0;
     bool replaces = false;  // a restore over an existing session (ReserveReplace)
   };
   absl::flat_hash_map<std::string, InFlight> reserved_ ABSL_GUARDED_BY(mu_);

@@ -328,7 +328,8 @@ long PeakResidentKib(int pid) {
 
 // Creates of sessions whose weights alone pass the budget are refused from their options, before
 // anything is allocated: eight at once leave the daemon's peak resident set where it was, and
-// each refusal names the planned estimate (closed form: hash_size x 3 actions x 8 bytes).
+// each refusal names the planned estimate (closed form: hash_size x 3 actions x 8 bytes, twice:
+// the weights, and once more what a checkpoint of them encodes).
 TEST_F(LimitsTest, ACreatePastTheBudgetIsRefusedBeforeItsWeightsAreAllocated) {
   constexpr uint64_t kBudget = 64 << 20;
   ASSERT_EQ(daemon_->Stop(), 0);
@@ -350,7 +351,7 @@ TEST_F(LimitsTest, ACreatePastTheBudgetIsRefusedBeforeItsWeightsAreAllocated) {
   std::cout << "peak resident set grown by " << grown_kib << " KiB over " << kCalls
             << " refused creates\n";
   EXPECT_LT(grown_kib, 32 * 1024);
-  const uint64_t planned = uint64_t{kHash} * 3 * sizeof(double);
+  const uint64_t planned = 2 * uint64_t{kHash} * 3 * sizeof(double);
   for (const grpc::Status& refused : answers) {
     EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
         << refused.error_message();

@@ -941,13 +941,16 @@ TEST_F(SessionManagerTest, ThePlannedBytesAreWhatTheBuiltSessionEstimates) {
   }
 }
 
-// Creates racing for a budget that holds two of them: no more than two are made, every other
-// is refused for the budget, and the sessions made stay within it.
+// Creates racing for a budget that holds two of them (and the weights of one once more, for a
+// checkpoint): no more than two are made, every other is refused for the budget, and the
+// sessions made stay within it.
 TEST_F(SessionManagerTest, ConcurrentCreatesCannotEachPassTheBudgetAlone) {
   const uint64_t one =
       *Session::PlannedBytes(NewPendulum("x", v1::ALGORITHM_SARSA).options, /*samples=*/0);
+  const uint64_t weights =
+      *Session::PlannedWeightBytes(NewPendulum("x", v1::ALGORITHM_SARSA).options);
   Close();
-  manager_options_.memory_budget_bytes = 2 * one + one / 2;
+  manager_options_.memory_budget_bytes = 2 * one + weights + one / 2;
   Open();
   constexpr int kCalls = 8;
   std::vector<absl::Status> answers(kCalls);
@@ -986,9 +989,11 @@ TEST_F(SessionManagerTest, ARestoreThatReplacesIsHeldToTheMemoryBudget) {
   large->reset();
   Close();
   Open();
+  // The sessions and the weights of the larger once more (for a checkpoint).
   const uint64_t held = manager_->EstimatedBytes();
+  const uint64_t budget = held + (*manager_->Find(Ref("large")))->weight_bytes();
   Close();
-  manager_options_.memory_budget_bytes = held;
+  manager_options_.memory_budget_bytes = budget;
   Open();
   SnapshotRestore restore;
   restore.snapshot = "large-snap";

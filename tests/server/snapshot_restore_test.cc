@@ -91,13 +91,15 @@ class SnapshotRestoreTest : public ::testing::Test {
 };
 
 // Two restores of an agent's snapshot over model-only sessions and two creates of such agents,
-// all at once, for a budget with room for one agent more: one call wins, the others are refused
+// all at once, for a budget with room for one agent more (and its weights once more, for its
+// checkpoint): one call wins, the others are refused
 // for the budget naming its flag, the sessions stay within it, and nothing of the losers is left
 // (the replaced sessions as they were, no session made, the same after a restart).
 TEST_F(SnapshotRestoreTest, ReplacingRestoresAndCreatesCannotEachPassTheBudgetAlone) {
   const uint64_t agent =
       *Session::PlannedBytes(Pendulum("x", v1::ALGORITHM_SARSA).options, /*samples=*/0);
-  manager_options_.memory_budget_bytes = agent + agent / 2;
+  const uint64_t weights = *Session::PlannedWeightBytes(Pendulum("x", v1::ALGORITHM_SARSA).options);
+  manager_options_.memory_budget_bytes = agent + weights + agent / 2;
   Open();
   ASSERT_TRUE(manager_->Create(Pendulum("source", v1::ALGORITHM_SARSA)).ok());
   ASSERT_TRUE(manager_->CreateSnapshot({SessionRef::Named("source"), "agent", ""}).ok());
@@ -107,7 +109,7 @@ TEST_F(SnapshotRestoreTest, ReplacingRestoresAndCreatesCannotEachPassTheBudgetAl
   }
   const std::string model_only = (*manager_->Find(SessionRef::Named("a")))->options();
   const uint64_t before = manager_->EstimatedBytes();
-  ASSERT_LT(before + agent, manager_options_.memory_budget_bytes);
+  ASSERT_LT(before + agent + weights, manager_options_.memory_budget_bytes);
 
   std::vector<absl::Status> answers(4);
   std::vector<std::thread> calls;
