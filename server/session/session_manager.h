@@ -49,9 +49,9 @@ struct SessionManagerOptions {
   absl::Duration max_planning_time = absl::Seconds(1);
   // The most bytes every session's memory and weights may take together, as Session estimates
   // them, with the largest agent's weights counted once more (the state a checkpoint, snapshot
-  // or restore encodes while it runs, one at a time): a create, restore or import whose session would pass it, and an Ingest or Control
-  // that would grow a memory not yet full once they are at it, are refused. 0 (the default):
-  // no budget.
+  // or restore encodes while it runs, one at a time): a create, restore or import whose
+  // session would pass it, and an Ingest or Control that would grow a memory not yet full once
+  // they are at it, are refused. 0 (the default): no budget.
   uint64_t memory_budget_bytes = 0;
   // Client ids of a session not seen for this long (and no stream holds them, everything they
   // sent durable) are forgotten, in memory and on disk: their watermark is kept until then.
