@@ -48,9 +48,10 @@ struct SessionManagerOptions {
   // under the session's lock: every call of the session waits for it). Default 1 s. > 0.
   absl::Duration max_planning_time = absl::Seconds(1);
   // The most bytes every session's memory and weights may take together, as Session estimates
-  // them: a create, restore or import whose session would pass it, and an Ingest or Control
-  // that would grow a memory not yet full once they are at it, are refused. 0 (the default):
-  // no budget.
+  // them, with the largest agent's weights counted once more (the state a checkpoint, snapshot
+  // or restore encodes while it runs, one at a time): a create, restore or import whose
+  // session would pass it, and an Ingest or Control that would grow a memory not yet full once
+  // they are at it, are refused. 0 (the default): no budget.
   uint64_t memory_budget_bytes = 0;
   // Client ids of a session not seen for this long (and no stream holds them, everything they
   // sent durable) are forgotten, in memory and on disk: their watermark is kept until then.
@@ -194,11 +195,23 @@ class SessionManager {
   // A stored session as Open loads it: Build over its log and checkpoint, then its watermarks.
   absl::StatusOr<std::unique_ptr<Session>> Load(const SessionRecord& record);
   absl::Status Checkpoint(Session& session);
-  // RestoreSnapshot's replace of a quarantined session (admin_mu_ held).
+  // RestoreSnapshot's paths, admin_mu_ held: into a new session, over a served one, over a
+  // quarantined one. `snapshot` is GetSnapshot's, `start` its log's.
+  absl::StatusOr<std::shared_ptr<Session>> RestoreIntoNew(const SnapshotRestore& request,
+                                                          SnapshotRecord& snapshot,
+                                                          const LogStart& start);
+  absl::StatusOr<std::shared_ptr<Session>> ReplaceServed(const SnapshotRestore& request,
+                                                         SnapshotRecord& snapshot,
+                                                         const LogStart& start);
   absl::StatusOr<std::shared_ptr<Session>> ReplaceQuarantined(const QuarantinedSession& quarantined,
                                                               const SnapshotRestore& request,
-                                                              const SnapshotRecord& snapshot,
+                                                              SnapshotRecord& snapshot,
                                                               const LogStart& start);
+  // Build of `record` over the snapshot's log and agent state, with its counters. The agent
+  // state is released from `snapshot` once the agent holds it.
+  absl::StatusOr<std::unique_ptr<Session>> BuildFromSnapshot(const SessionRecord& record,
+                                                             SnapshotRecord& snapshot,
+                                                             const LogStart& start);
   // The session that the call with `request_id` created or restored, for its retry (null when
   // none has it; an empty request_id is none). INVALID_ARGUMENT (REQUEST_ID_REUSED) when that
   // session, or the one a call still in flight with it is making (Reservation), is not `name`:
@@ -242,7 +255,8 @@ class SessionManager {
     absl::string_view field;  // the name's field
     std::string request_id;   // empty: none
     absl::string_view request_field;
-    uint64_t bytes = 0;  // Session::PlannedBytes of the session to be made
+    uint64_t bytes = 0;         // Session::PlannedBytes of the session to be made
+    uint64_t weight_bytes = 0;  // its Session::PlannedWeightBytes
   };
   // A reservation, or (reservation null) the session that a finished call with the claim's
   // request_id made: the answer to its retry.
@@ -255,11 +269,19 @@ class SessionManager {
   // max_sessions; RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when the sessions, the
   // reservations in flight and claim.bytes together pass the memory budget.
   absl::StatusOr<Reserved> Reserve(const Claim& claim);
-  // The estimated bytes of the sessions and of the reservations in flight.
+  // The estimated bytes of the sessions and of the reservations in flight, and once more the
+  // largest weights among them: checkpoints, snapshots and restores run one at a time
+  // (admin_mu_), and each holds one agent's state encoded besides the sessions.
   uint64_t CommittedBytesLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes replacing one
-  // of `replaced` bytes would take the sessions past the memory budget.
-  absl::Status CheckReplaceFits(absl::string_view name, uint64_t planned, uint64_t replaced) const;
+  // Reserve for a restore over the session `name`: the request_id as Retried checks it, then
+  // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes in place of
+  // the `replaced` bytes of the old one would take the sessions, with the reservations in
+  // flight, past the memory budget. Reserves what it adds, held until the new session is
+  // registered (Commit, which also takes a quarantined one out of quarantine) or the restore
+  // fails; it does not count against max_sessions.
+  absl::StatusOr<Reserved> ReserveReplace(absl::string_view name, absl::string_view request_id,
+                                          uint64_t planned, uint64_t weight_bytes,
+                                          uint64_t replaced);
   void CheckpointLoop();
 
   Store* const store_;
@@ -272,6 +294,8 @@ class SessionManager {
   struct InFlight {
     std::string request_id;
     uint64_t bytes = 0;
+    uint64_t weight_bytes = 0;
+    bool replaces = false;  // a restore over an existing session (ReserveReplace)
   };
   absl::flat_hash_map<std::string, InFlight> reserved_ ABSL_GUARDED_BY(mu_);
   // The open ExportCursors of each session, by id: its log is not compacted meanwhile.
