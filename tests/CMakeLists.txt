@@ -36,9 +36,15 @@ add_dependencies(service_test dynamemd)
 dynamem_test(integrity_daemon_test E2E SOURCES server/integrity_daemon_test.cc
   LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
 add_dependencies(integrity_daemon_test dynamemd)
+# An import SIGKILLed or cancelled mid-stream through dynamemd: no session, no staged rows.
+dynamem_test(import_daemon_test E2E SOURCES server/import_daemon_test.cc
+  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+add_dependencies(import_daemon_test dynamemd)
 # Sessions over a real Store, in process (what the service tests cannot time).
 dynamem_test(session_manager_test SOURCES server/session_manager_test.cc server/store_fault_vfs.cc
   LIBS dynamem_server SQLite::SQLite3)
+# ImportSession's stream in process: staging, the clients' chunks, a compacted export's import.
+dynamem_test(import_test SOURCES server/import_test.cc LIBS dynamem_server SQLite::SQLite3)
 
 # Tokens, roles and session patterns: the token file's rules in process (every RPC through the
 # real daemon over TLS is tests/client/auth_test.cc).

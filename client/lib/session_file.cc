@@ -221,11 +221,12 @@ absl::StatusOr<bool> SessionFileReader::Next(v1::SessionChunk* chunk) {
     return absl::DataLossError(
         absl::StrCat(path_, ": a second header after ", transitions_, " transitions"));
   }
-  // The agent state's parts come right after the header, then the transitions.
-  if (!chunk->has_transitions() && !(chunk->has_agent_state_part() && !in_transitions_)) {
+  // The agent state's parts and the clients come right after the header, then the transitions.
+  if (!chunk->has_transitions() &&
+      !((chunk->has_agent_state_part() || chunk->has_clients()) && !in_transitions_)) {
     return absl::DataLossError(absl::StrCat(path_, ": a chunk after ", transitions_,
                                             " transitions is neither transitions nor a part of "
-                                            "the agent state before them"));
+                                            "the agent state or the clients before them"));
   }
   in_transitions_ = in_transitions_ || chunk->has_transitions();
   if (absl::Status s = Verify(*chunk); !s.ok()) return s;

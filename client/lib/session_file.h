@@ -6,7 +6,8 @@
 //   then         v1::SessionChunk messages, each preceded by its size as a varint (protobuf's
 //                length-delimited form) and sealed with its checksum (chunk_checksum.h): first
 //                a SessionHeader, then the agent state's parts when the header announces them
-//                (agent_state_size), then TransitionBatches holding header.logged_transitions
+//                (agent_state_size), then ClientWatermarkBatches when it announces them
+//                (client_count), then TransitionBatches holding header.logged_transitions
 //                transitions in all, in memory order;
 //   then         the trailer: a byte 0 (an empty message, which no chunk is), the number of
 //                chunks and the XXH3-64 of their checksums in order (each 8 bytes
@@ -67,10 +68,11 @@ class SessionFileReader {
   static absl::StatusOr<std::unique_ptr<SessionFileReader>> Open(const std::string& path);
 
   const v1::SessionHeader& header() const { return header_; }
-  // The next chunk: the agent state's parts right after the header (when it announces them,
-  // agent_state_size), then the transition batches. True with *chunk filled (its checksum
-  // kept), false at a clean end of file (the count and the trailer checked). DATA_LOSS naming
-  // the file for a damaged or truncated one, or a chunk out of that order.
+  // The next chunk: the agent state's parts and the clients right after the header (when it
+  // announces them, agent_state_size and client_count), then the transition batches. True with
+  // *chunk filled (its checksum kept), false at a clean end of file (the count and the trailer
+  // checked). DATA_LOSS naming the file for a damaged or truncated one, or a chunk out of that
+  // order.
   absl::StatusOr<bool> Next(v1::SessionChunk* chunk);
 
  private:
@@ -87,7 +89,7 @@ class SessionFileReader {
   uint32_t version_ = 0;
   v1::SessionHeader header_;
   uint64_t transitions_ = 0;
-  bool in_transitions_ = false;  // a batch was read: no agent state part may follow
+  bool in_transitions_ = false;  // a batch was read: no agent state part or clients may follow
   uint64_t chunks_ = 0;
   std::string checksums_;
 };

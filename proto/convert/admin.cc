@@ -145,6 +145,11 @@ server::SessionHeader FromProto(const v1::SessionHeader& in) {
   header.logged_transitions = in.logged_transitions();
   header.clients = FromProto(in.clients());
   header.request_id = in.request_id();
+  header.compacted_repeats = in.compacted_repeats();
+  if (in.has_compacted_reward_min()) header.compacted_reward_min = in.compacted_reward_min();
+  if (in.has_compacted_reward_max()) header.compacted_reward_max = in.compacted_reward_max();
+  header.repeated_transitions.assign(in.repeated_transitions().begin(),
+                                     in.repeated_transitions().end());
   return header;
 }
 
@@ -155,6 +160,13 @@ absl::Status ToProto(const server::SessionHeader& header, v1::SessionHeader* out
   out->set_logged_transitions(header.logged_transitions);
   ToProto(header.clients, out->mutable_clients());
   out->set_request_id(header.request_id);
+  out->set_compacted_repeats(header.compacted_repeats);
+  if (header.compacted_reward_min <= header.compacted_reward_max) {
+    out->set_compacted_reward_min(header.compacted_reward_min);
+    out->set_compacted_reward_max(header.compacted_reward_max);
+  }
+  out->mutable_repeated_transitions()->Assign(header.repeated_transitions.begin(),
+                                              header.repeated_transitions.end());
   return ParseOptions(header.options, out->mutable_options());
 }
 

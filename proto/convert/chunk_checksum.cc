@@ -19,6 +19,9 @@ uint64_t ChunkChecksum(const v1::SessionChunk& chunk) {
   } else if (chunk.has_agent_state_part()) {
     bytes[0] = 3;
     bytes += chunk.agent_state_part();
+  } else if (chunk.has_clients()) {
+    bytes[0] = 4;
+    chunk.clients().AppendToString(&bytes);
   }
   const uint64_t digest = XXH3_64bits(bytes.data(), bytes.size());
   return digest == 0 ? 1 : digest;

@@ -1,5 +1,6 @@
 // The checksum of an export stream's chunk (v1::SessionChunk.checksum): XXH3-64 over a byte
-// naming the chunk's kind (1 header, 2 transitions) and the serialized message of that kind.
+// naming the chunk's kind (1 header, 2 transitions, 3 an agent state part, 4 clients) and its
+// content.
 // The daemon seals every chunk it exports and checks every chunk it imports; the export file
 // (client/lib/session_file.h) holds sealed chunks. Pure functions, thread-safe.
 #ifndef DYNAMEM_PROTO_CONVERT_CHUNK_CHECKSUM_H_

@@ -4,13 +4,17 @@
 // when it is larger than that (SessionHeader.agent_state_size), then the log in batches of at
 // most SessionManager::kChunkTransitions transitions and about kChunkBytes.
 //
+// The clients' watermarks follow the agent state in chunks of at most kClientsPart when there
+// are more than that (SessionHeader.client_count).
+//
 // ExportStream reads the log from the store a batch at a time (SessionManager::ExportCursor),
 // so that an export holds the agent state and one batch. ImportStream checks each chunk as it
 // comes (the order, the sizes the header announces, each transition as Ingest checks it, and
 // the memory budget for the transitions so far, so that an import past the budget is refused
-// before it is all held) and keeps the transitions as the daemon's own, not as messages; Finish
-// makes the session (SessionManager::Import), and an import that is dropped before stores nothing
-// and frees what it held. Neither is thread-safe: one stream each.
+// before it is all sent) and stages the transitions in the store as they come (Store::Stage),
+// so that it holds one batch, never the whole log; Finish makes the session of them
+// (SessionManager::Import), and an import that fails or is dropped before drops what it staged.
+// Neither is thread-safe: one stream each.
 #ifndef DYNAMEM_SERVER_SERVICE_SESSION_STREAM_H_
 #define DYNAMEM_SERVER_SERVICE_SESSION_STREAM_H_
 
@@ -35,6 +39,10 @@ namespace dynamem::server {
 inline constexpr size_t kAgentStatePart = size_t{1} << 20;
 // The largest agent state an import takes (SessionHeader.agent_state_size).
 inline constexpr uint64_t kMaxAgentStateBytes = uint64_t{1} << 30;
+// The most client watermarks in one chunk; an export with more sends them in chunks.
+inline constexpr size_t kClientsPart = 4096;
+// The most clients an import takes (SessionHeader.client_count).
+inline constexpr uint64_t kMaxImportClients = uint64_t{1} << 20;
 
 class ExportStream {
  public:
@@ -50,13 +58,18 @@ class ExportStream {
       : cursor_(std::move(cursor)) {}
   std::unique_ptr<SessionManager::ExportCursor> cursor_;
   bool header_sent_ = false;
-  size_t state_sent_ = 0;  // bytes of the agent state sent in parts
+  size_t state_sent_ = 0;    // bytes of the agent state sent in parts
+  size_t clients_sent_ = 0;  // client watermarks sent in chunks
   bool done_ = false;
 };
 
 class ImportStream {
  public:
   explicit ImportStream(SessionManager* manager) : manager_(manager) {}
+  // Drops what the stream staged, unless Finish made a session of it.
+  ~ImportStream();
+  ImportStream(const ImportStream&) = delete;
+  ImportStream& operator=(const ImportStream&) = delete;
   // Takes the next chunk of the stream; INVALID_ARGUMENT naming the field when it is out of
   // order or over what the header announces (the import is then over).
   absl::Status Add(v1::SessionChunk chunk);
@@ -68,13 +81,21 @@ class ImportStream {
   absl::StatusOr<std::shared_ptr<Session>> Finish();
 
  private:
+  absl::Status AddHeader(const v1::SessionHeader& header);
+  absl::Status AddStatePart(const std::string& part);
+  absl::Status AddClients(const v1::ClientWatermarkBatch& batch);
+  absl::Status AddTransitions(const v1::TransitionBatch& batch);
+
   SessionManager* const manager_;
   bool has_header_ = false;
   std::unique_ptr<RemoteTask> task_;  // of the header's options: checks each batch
   SessionHeader header_;              // its agent_state gathers the parts
   uint64_t state_size_ = 0;           // announced in parts; 0: inline
-  std::vector<Transition> rows_;
-  size_t chunks_ = 0;  // added so far
+  uint64_t client_count_ = 0;         // announced in chunks; 0: in the header
+  uint64_t clients_added_ = 0;        // of them, in the chunks so far
+  int64_t staging_ = 0;               // the store's staging area; 0: none yet
+  uint64_t staged_ = 0;               // transitions staged so far
+  size_t chunks_ = 0;                 // added so far
 };
 
 }  // namespace dynamem::server

@@ -7,6 +7,7 @@
 #define DYNAMEM_SERVER_SESSION_MANAGER_CALLS_H_
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <utility>
 #include <vector>
@@ -99,10 +100,22 @@ struct SessionHeader {
   uint64_t logged_transitions = 0;
   std::vector<ClientMark> clients;
   std::string request_id;  // of an import; empty: none
+  // What the transitions compacted away before the log's start left in the memory (the
+  // store's LogStart): how many were exact repeats and their least and largest reward
+  // (infinities for none); and the indices into the transitions that follow of those that were
+  // repeats when learned.
+  uint64_t compacted_repeats = 0;
+  double compacted_reward_min = std::numeric_limits<double>::infinity();
+  double compacted_reward_max = -std::numeric_limits<double>::infinity();
+  std::vector<uint64_t> repeated_transitions;
   friend bool operator==(const SessionHeader& a, const SessionHeader& b) {
     return a.format_version == b.format_version && a.name == b.name && a.options == b.options &&
            a.agent_state == b.agent_state && a.logged_transitions == b.logged_transitions &&
-           a.clients == b.clients && a.request_id == b.request_id;
+           a.clients == b.clients && a.request_id == b.request_id &&
+           a.compacted_repeats == b.compacted_repeats &&
+           a.compacted_reward_min == b.compacted_reward_min &&
+           a.compacted_reward_max == b.compacted_reward_max &&
+           a.repeated_transitions == b.repeated_transitions;
   }
 };
 

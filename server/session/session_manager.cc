@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <new>
 #include <string>
@@ -920,6 +921,12 @@ absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> SessionManager::Be
   // A compacted log exports the rows it holds, numbered from 0 by the import.
   header.logged_transitions = static_cast<uint64_t>(cut->log_size - start->index);
   header.clients = MarksOf(cut->watermarks);
+  header.compacted_repeats = static_cast<uint64_t>(start->repeats);
+  header.compacted_reward_min = start->reward_min;
+  header.compacted_reward_max = start->reward_max;
+  for (const int64_t index : start->repeated) {
+    if (index < cut->log_size) header.repeated_transitions.push_back(index - start->index);
+  }
   cursor->agent_state_ = std::move(cut->agent_state);
   cursor->end_ = cut->log_size;
   return cursor;
@@ -978,15 +985,19 @@ absl::StatusOr<std::vector<Transition>> SessionManager::ExportCursor::Next() {
   return batch;
 }
 
-absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHeader& header,
-                                                                std::vector<Transition> rows) {
+namespace {
+
+// The checks of an import's header that need nothing else: its format, name and clients, and
+// what the compacted rows left (SessionHeader's compacted_* and repeated_transitions), against
+// the `staged` rows the stream held.
+absl::Status CheckImportHeader(const SessionHeader& header, uint64_t staged) {
   if (header.format_version != kExportFormatVersion) {
     return absl::InvalidArgumentError(absl::StrCat("header.format_version ", header.format_version,
                                                    " is not supported (", kExportFormatVersion,
                                                    ")"));
   }
   if (absl::Status s = CheckName(header.name, "header.name"); !s.ok()) return s;
-  absl::flat_hash_set<std::string> clients;
+  absl::flat_hash_set<absl::string_view> clients;
   for (size_t i = 0; i < header.clients.size(); ++i) {
     const ClientMark& mark = header.clients[i];
     const std::string field = absl::StrCat("header.clients[", i, "]");
@@ -1001,11 +1012,47 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
       return InvalidField(field, "numbers must be at most 2^63 - 1");
     }
   }
-  if (rows.size() != header.logged_transitions) {
+  if (staged != header.logged_transitions) {
     return absl::InvalidArgumentError(
         absl::StrCat("header.logged_transitions is ", header.logged_transitions,
-                     " but the stream holds ", rows.size(), " transitions"));
+                     " but the stream holds ", staged, " transitions"));
   }
+  const double low = header.compacted_reward_min, high = header.compacted_reward_max;
+  const bool none = low == std::numeric_limits<double>::infinity() &&
+                    high == -std::numeric_limits<double>::infinity();
+  if (!none && !(std::isfinite(low) && std::isfinite(high) && low <= high)) {
+    return InvalidField("header.compacted_reward_min",
+                        "and compacted_reward_max must both be set, finite, the least first");
+  }
+  if (none && header.compacted_repeats > 0) {
+    return InvalidField("header.compacted_repeats",
+                        "must be 0 without compacted_reward_min and compacted_reward_max");
+  }
+  for (size_t i = 0; i < header.repeated_transitions.size(); ++i) {
+    const uint64_t index = header.repeated_transitions[i];
+    if (index >= staged || (i > 0 && index <= header.repeated_transitions[i - 1])) {
+      return InvalidField(absl::StrCat("header.repeated_transitions[", i, "]"),
+                          "must ascend and be below header.logged_transitions");
+    }
+  }
+  return absl::OkStatus();
+}
+
+// What the compacted rows left in the memory of the header's session, as its log's start.
+LogStart ImportedStart(const SessionHeader& header) {
+  LogStart start;
+  start.repeats = static_cast<int64_t>(header.compacted_repeats);
+  start.reward_min = header.compacted_reward_min;
+  start.reward_max = header.compacted_reward_max;
+  start.repeated.assign(header.repeated_transitions.begin(), header.repeated_transitions.end());
+  return start;
+}
+
+}  // namespace
+
+absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHeader& header,
+                                                                int64_t staging, uint64_t staged) {
+  if (absl::Status s = CheckImportHeader(header, staged); !s.ok()) return s;
   // Stored as Create stores options: every default chosen written out.
   absl::StatusOr<ChosenOptions> chosen = ChooseStoredOptions(header.options);
   if (!chosen.ok()) return InField("header", chosen.status());
@@ -1014,29 +1061,25 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
       !s.ok()) {
     return s;
   }
-  // The transitions as Ingest checks them, so that one that could not be learned is named as
-  // the request's, not found damaged in the replay below.
-  if (absl::Status s = Session::CheckTransitions(RemoteTask(chosen->config.task), rows); !s.ok()) {
-    return s;
-  }
-  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(chosen->bytes, rows.size());
+  absl::StatusOr<uint64_t> planned = Session::PlannedBytes(chosen->bytes, staged);
   if (!planned.ok()) return InField("header", planned.status());
   absl::MutexLock admin(&admin_mu_);
   absl::StatusOr<Reserved> reserved =
       Reserve({header.name, "header.name", header.request_id, "header.request_id", *planned});
   if (!reserved.ok()) return reserved.status();
   if (reserved->retried != nullptr) return reserved->retried;
-  // Read and check everything before anything is stored.
+  // Built from the staged rows and checked before the session is stored.
+  const StagedSession stored{staging,           static_cast<int64_t>(staged),
+                             header.name,       chosen->bytes,
+                             header.request_id, ImportedStart(header)};
   SessionRecord probe;
   probe.name = header.name;
   probe.options = chosen->bytes;
-  const auto read_rows = [&](const auto& fn) -> absl::Status {
-    for (size_t i = 0; i < rows.size(); ++i) {
-      if (absl::Status s = fn(static_cast<int64_t>(i), rows[i]); !s.ok()) return s;
-    }
-    return absl::OkStatus();
+  const auto read_rows = [&](const std::function<absl::Status(int64_t, const Transition&)>& fn) {
+    return store_->ReadStaged(staging, stored.size, fn);
   };
-  absl::StatusOr<std::unique_ptr<Session>> session = Build(probe, read_rows, header.agent_state);
+  absl::StatusOr<std::unique_ptr<Session>> session =
+      Build(probe, read_rows, header.agent_state, stored.start);
   if (!session.ok()) {
     // What the store would call damaged is, in an import, the client's request.
     const absl::Status& s = session.status();
@@ -1047,17 +1090,17 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
   }
   CheckpointRecord checkpoint;
   checkpoint.agent_state = header.agent_state;
-  checkpoint.log_size = static_cast<int64_t>(rows.size());
+  checkpoint.log_size = stored.size;
   checkpoint.created_unix_micros = absl::ToUnixMicros(absl::Now());
   const ClientWatermarks watermarks = WatermarksOf(header.clients);
-  absl::StatusOr<SessionRecord> record = store_->CreateSessionWithLog(
-      header.name, chosen->bytes, rows, checkpoint, watermarks, header.request_id);
+  absl::StatusOr<SessionRecord> record =
+      store_->CreateSessionFromStaging(stored, checkpoint, watermarks);
   if (!record.ok()) return record.status();
   (*session)->Adopt(*record);
   for (const auto& [client, seq] : watermarks) (*session)->SetWatermark(client, seq);
   std::shared_ptr<Session> shared = *std::move(session);
   LogSession(ops::LogLevel::kInfo, "session_imported", *shared,
-             {{"transitions", absl::StrCat(rows.size())}});
+             {{"transitions", absl::StrCat(staged)}});
   reserved->reservation->Commit(shared);
   return shared;
 }

@@ -166,10 +166,12 @@ class SessionManager {
     int64_t end_ = 0;   // the cut
   };
   absl::StatusOr<std::unique_ptr<ExportCursor>> BeginExport(const SessionRef& ref);
-  // A new session from an export's header and its log (errors name the header's fields),
-  // stored with header.options' defaults written out as Create stores them.
-  absl::StatusOr<std::shared_ptr<Session>> Import(const SessionHeader& header,
-                                                  std::vector<Transition> rows);
+  // A new session from an export's header and its log, the `staged` transitions that the
+  // import stream checked as Ingest does and staged in the store's `staging` area
+  // (Store::Stage), errors naming the header's fields; stored with header.options' defaults
+  // written out as Create stores them. The caller drops the staging area on failure.
+  absl::StatusOr<std::shared_ptr<Session>> Import(const SessionHeader& header, int64_t staging,
+                                                  uint64_t staged);
   // For an import as its transitions arrive: RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a
   // session of `options` holding `rows` transitions would take the sessions past the memory
   // budget; the errors of Session::PlannedBytes (naming header.options).

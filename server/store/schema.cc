@@ -260,6 +260,12 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           "  prelude BLOB NOT NULL,"
           "  checksum INTEGER NOT NULL) STRICT;",
           "adding the log starts");
+    case 4: {
+      const std::string sql = absl::StrCat(LogTableSql("import_staging", "import"),
+                                           "; ALTER TABLE import_staging ADD COLUMN checksum "
+                                           "INTEGER;");
+      return connection.Exec(sql.c_str(), "adding the import staging table");
+    }
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

@@ -23,7 +23,9 @@ namespace dynamem::server {
 //      transactions committed (log_marks.h).
 //   4: log_starts and snapshot_log_starts, the start of a compacted log (Store::PutCheckpoint's
 //      trim), one checksummed row per log that has one.
-inline constexpr int64_t kSchemaVersion = 4;
+//   5: import_staging, an import's rows as they arrive (Store::Stage), the log table's layout
+//      keyed by the import.
+inline constexpr int64_t kSchemaVersion = 5;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.
 inline constexpr int64_t kApplicationId = 0x64796e6d;

@@ -603,6 +603,9 @@ absl::StatusOr<std::unique_ptr<Store>> Store::Open(const StoreOptions& options) 
   if (!status.ok()) return status;
   status = Configure(**writer, options.durability);
   if (!status.ok()) return status;
+  // What an import that died with its process staged (Store::Stage) belongs to no session.
+  status = (*writer)->Exec("DELETE FROM import_staging", "dropping the rows of unfinished imports");
+  if (!status.ok()) return status;
   absl::StatusOr<std::unique_ptr<Connection>> reader =
       Connection::Open(options.path, kBusyTimeoutMs);
   if (!reader.ok()) return reader.status();
@@ -992,57 +995,6 @@ absl::StatusOr<std::vector<SessionRecord>> Store::ListSessions() {
     sessions.push_back(SessionFromRow(statement));
   }
   return sessions;
-}
-
-absl::StatusOr<SessionRecord> Store::CreateSessionWithLog(absl::string_view name,
-                                                          absl::string_view options,
-                                                          const std::vector<Transition>& rows,
-                                                          const CheckpointRecord& checkpoint,
-                                                          const ClientWatermarks& watermarks,
-                                                          absl::string_view request_id) {
-  if (name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
-  const int64_t size = static_cast<int64_t>(rows.size());
-  if (checkpoint.log_size < 0 || checkpoint.log_size > size) {
-    return absl::OutOfRangeError(absl::StrCat("checkpoint log_size ", checkpoint.log_size,
-                                              " is outside [0, ", size, "], the log given"));
-  }
-  if (absl::Status s = CheckRewards(rows, ""); !s.ok()) return s;
-  absl::MutexLock lock(&reader_mu_);
-  absl::StatusOr<SessionRecord> record;
-  LogSizes sizes;
-  absl::Status status = WriteTransaction(
-      absl::StrCat("creating session \"", name, "\" with its log"),
-      [&]() -> absl::Status {
-        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
-        record = InsertSession(*reader_, ids_, name, options, size, request_id);
-        if (!record.ok()) return record.status();
-        absl::StatusOr<sqlite3_stmt*> insert =
-            reader_->Prepare(absl::StrCat("INSERT INTO transitions (session, ", kLogColumns,
-                                          ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
-        if (!insert.ok()) return insert.status();
-        for (int64_t i = 0; i < size; ++i) {
-          if (absl::Status s = InsertTransition(*insert, record->id, i, rows[i]); !s.ok()) {
-            return s;
-          }
-        }
-        if (absl::Status s =
-                WriteWatermarks(*reader_, "watermarks", "session", record->id, watermarks);
-            !s.ok()) {
-          return s;
-        }
-        sizes = {{record->id, size}};
-        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
-        int64_t checksum = 0;
-        if (absl::Status s = WriteCheckpoint(*reader_, record->id, checkpoint, &checksum);
-            !s.ok()) {
-          return s;
-        }
-        checkpoint_marks_.emplace_back(record->id, checksum);
-        return absl::OkStatus();
-      },
-      &sizes);
-  if (!status.ok()) return status;
-  return record;
 }
 
 absl::StatusOr<SessionRecord> Store::GetSession(int64_t id) {
@@ -1882,6 +1834,126 @@ absl::StatusOr<RepairReport> Store::RepairSession(int64_t session) {
   if (!status.ok()) return status;
   AcceptAppends(session);
   return report;
+}
+
+// ---- Import staging ----
+
+int64_t Store::BeginStaging() { return next_staging_.fetch_add(1) + 1; }
+
+absl::Status Store::Stage(int64_t staging, int64_t first, const std::vector<Transition>& rows) {
+  if (absl::Status s = CheckRewards(rows, ""); !s.ok()) return s;
+  absl::MutexLock lock(&reader_mu_);
+  return WriteTransaction(absl::StrCat("staging rows of import ", staging), [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+    absl::StatusOr<sqlite3_stmt*> insert = reader_->Prepare(absl::StrCat(
+        "INSERT INTO import_staging (import, ", kLogColumns, ") VALUES (?, ?, ?, ?, ?, ?, ?, ?)"));
+    if (!insert.ok()) return insert.status();
+    for (size_t i = 0; i < rows.size(); ++i) {
+      if (absl::Status s =
+              InsertTransition(*insert, staging, first + static_cast<int64_t>(i), rows[i]);
+          !s.ok()) {
+        return s;
+      }
+    }
+    return absl::OkStatus();
+  });
+}
+
+absl::Status Store::ReadStaged(int64_t staging, int64_t size,
+                               const std::function<absl::Status(int64_t, const Transition&)>& fn) {
+  absl::MutexLock lock(&reader_mu_);
+  return reader_->Transaction(/*write=*/false, "reading staged rows", [&]() -> absl::Status {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+    absl::StatusOr<sqlite3_stmt*> stmt = reader_->Prepare(
+        absl::StrCat("SELECT ", kLogColumns, " FROM import_staging WHERE import = ? ORDER BY idx"));
+    if (!stmt.ok()) return stmt.status();
+    Statement statement(*stmt);
+    statement.BindInt64(1, staging);
+    return ReadTransitions(statement, absl::StrCat("import ", staging), 0, size, fn);
+  });
+}
+
+absl::Status Store::DropStaging(int64_t staging) {
+  absl::MutexLock lock(&reader_mu_);
+  return WriteTransaction(absl::StrCat("dropping the rows of import ", staging), [&] {
+    reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+    return Run(*reader_, "DELETE FROM import_staging WHERE import = ?", "dropping staged rows",
+               [&](Statement& s) { s.BindInt64(1, staging); });
+  });
+}
+
+absl::StatusOr<SessionRecord> Store::CreateSessionFromStaging(const StagedSession& staged,
+                                                              const CheckpointRecord& checkpoint,
+                                                              const ClientWatermarks& watermarks) {
+  if (staged.name.empty()) return absl::InvalidArgumentError("a session name must not be empty");
+  if (checkpoint.log_size < 0 || checkpoint.log_size > staged.size) {
+    return absl::OutOfRangeError(absl::StrCat("checkpoint log_size ", checkpoint.log_size,
+                                              " is outside [0, ", staged.size, "], the log given"));
+  }
+  if (staged.start.index != 0) {
+    return absl::OutOfRangeError(
+        absl::StrCat("an imported log starts at index 0, not ", staged.start.index));
+  }
+  absl::MutexLock lock(&reader_mu_);
+  absl::StatusOr<SessionRecord> record;
+  LogSizes sizes;
+  absl::Status status = WriteTransaction(
+      absl::StrCat("creating session \"", staged.name, "\" from import ", staged.staging),
+      [&]() -> absl::Status {
+        reader_mu_.AssertHeld();  // the caller holds it (for -Wthread-safety)
+        // Every staged row, and only those, in [0, size): (import, idx) is the key.
+        const std::string count = absl::StrCat(
+            "SELECT count(*) * (coalesce(min(idx), 0) >= 0 AND coalesce(max(idx), -1) < ",
+            staged.size, ") FROM import_staging WHERE import = ", staged.staging);
+        absl::StatusOr<int64_t> held = reader_->QueryInt(count.c_str(), "counting staged rows");
+        if (!held.ok()) return held.status();
+        if (*held != staged.size) {
+          return absl::OutOfRangeError(absl::StrCat(
+              "import ", staged.staging, " does not hold the rows [0, ", staged.size, ") alone"));
+        }
+        record = InsertSession(*reader_, ids_, staged.name, staged.options, staged.size,
+                               staged.request_id);
+        if (!record.ok()) return record.status();
+        // The checksums do not cover the owner: the rows move as they are.
+        absl::Status moved =
+            Run(*reader_,
+                absl::StrCat("INSERT INTO transitions (session, ", kLogColumns, ") SELECT ?, ",
+                             kLogColumns, " FROM import_staging WHERE import = ? AND idx < ?"),
+                "moving the staged rows into the log", [&](Statement& s) {
+                  s.BindInt64(1, record->id);
+                  s.BindInt64(2, staged.staging);
+                  s.BindInt64(3, staged.size);
+                });
+        if (!moved.ok()) return moved;
+        moved = Run(*reader_, "DELETE FROM import_staging WHERE import = ?", "dropping staged rows",
+                    [&](Statement& s) { s.BindInt64(1, staged.staging); });
+        if (!moved.ok()) return moved;
+        if (absl::Status s =
+                WriteWatermarks(*reader_, "watermarks", "session", record->id, watermarks);
+            !s.ok()) {
+          return s;
+        }
+        if (staged.start.repeats != 0 || !staged.start.repeated.empty() ||
+            staged.start.reward_min <= staged.start.reward_max) {
+          if (absl::Status s =
+                  WriteStart(*reader_, "log_starts", "session", record->id, staged.start);
+              !s.ok()) {
+            return s;
+          }
+        }
+        sizes = {{record->id, staged.size}};
+        write_mu_.AssertHeld();  // WriteTransaction holds it (for -Wthread-safety)
+        int64_t checksum = 0;
+        if (absl::Status s = WriteCheckpoint(*reader_, record->id, checkpoint, &checksum);
+            !s.ok()) {
+          return s;
+        }
+        checkpoint_marks_.emplace_back(record->id, checksum);
+        return absl::OkStatus();
+      },
+      &sizes);
+  if (!status.ok()) return status;
+  return record;
 }
 
 }  // namespace dynamem::server

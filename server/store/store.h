@@ -14,6 +14,7 @@
 #ifndef DYNAMEM_SERVER_STORE_STORE_H_
 #define DYNAMEM_SERVER_STORE_STORE_H_
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <deque>
@@ -149,6 +150,17 @@ struct LogStart {
   std::vector<int64_t> repeated;
 };
 
+// A session to be made of an import's staged rows (Store::CreateSessionFromStaging).
+struct StagedSession {
+  int64_t staging = 0;  // Store::BeginStaging's id
+  int64_t size = 0;     // the staged rows, indices [0, size): the new session's log
+  std::string name;
+  std::string options;
+  std::string request_id;  // empty: none
+  // What rows before the log left in the memory (start.index must be 0); none by default.
+  LogStart start;
+};
+
 struct SnapshotRecord {
   int64_t id = 0;  // assigned by the store, never reused
   std::string name;
@@ -193,15 +205,6 @@ class Store {
   // the other methods that create or restore a session or a snapshot is stored with it likewise.
   absl::StatusOr<SessionRecord> CreateSession(absl::string_view name, absl::string_view options,
                                               absl::string_view request_id = "");
-  // A new session with `rows` as its whole log and `checkpoint` (log_size <= rows.size(), else
-  // OUT_OF_RANGE) as its agent's, in one transaction: after a crash it exists entirely or not
-  // at all (an import). ALREADY_EXISTS on a taken name; INVALID_ARGUMENT for a NaN reward.
-  absl::StatusOr<SessionRecord> CreateSessionWithLog(absl::string_view name,
-                                                     absl::string_view options,
-                                                     const std::vector<Transition>& rows,
-                                                     const CheckpointRecord& checkpoint,
-                                                     const ClientWatermarks& watermarks = {},
-                                                     absl::string_view request_id = "");
   // By name. A session whose row is damaged is listed with its `damage` set.
   absl::StatusOr<std::vector<SessionRecord>> ListSessions();
   absl::StatusOr<SessionRecord> GetSession(int64_t id);  // NOT_FOUND
@@ -315,6 +318,28 @@ class Store {
                                                            int64_t session,
                                                            absl::string_view request_id = "");
 
+  // Imports. An import's log is staged in the database as it arrives, one bounded transaction
+  // per batch, so that the daemon never holds all of it; the session is then made of the staged
+  // rows in one transaction. Staged rows belong to no session and are never read as a log: they
+  // go with CreateSessionFromStaging or DropStaging, and at Open (an import that died with its
+  // process). BeginStaging: a new staging area's id, never reused while the store is open.
+  int64_t BeginStaging();
+  // Stages `rows` as indices [first, first + rows.size()) of `staging`, in one transaction.
+  // INVALID_ARGUMENT for a NaN reward; an error naming the constraint for an index staged already.
+  absl::Status Stage(int64_t staging, int64_t first, const std::vector<Transition>& rows);
+  // As ReadLog, over the rows [0, size) staged in `staging` (DATA_LOSS for a missing one).
+  absl::Status ReadStaged(int64_t staging, int64_t size,
+                          const std::function<absl::Status(int64_t, const Transition&)>& fn);
+  // Drops every row staged in `staging` (none: nothing to do).
+  absl::Status DropStaging(int64_t staging);
+  // A new session of the rows staged in staged.staging as its whole log (OUT_OF_RANGE unless
+  // they are [0, staged.size)), `checkpoint` (log_size <= staged.size, else OUT_OF_RANGE) as its
+  // agent's, `watermarks` and staged.start, in one transaction that also drops the staged rows:
+  // after a crash the session exists entirely or not at all. ALREADY_EXISTS on a taken name.
+  absl::StatusOr<SessionRecord> CreateSessionFromStaging(const StagedSession& staged,
+                                                         const CheckpointRecord& checkpoint,
+                                                         const ClientWatermarks& watermarks = {});
+
  private:
   struct PendingAppend {
     int64_t session;
@@ -386,6 +411,7 @@ class Store {
   // Append). Cleared when the session is deleted or replaced.
   absl::flat_hash_map<int64_t, absl::Status> failed_ ABSL_GUARDED_BY(queue_mu_);
   std::thread writer_thread_;
+  std::atomic<int64_t> next_staging_{0};  // BeginStaging's last id
 
   // The read connection, which also runs every write transaction other than a group commit.
   absl::Mutex reader_mu_ ABSL_ACQUIRED_BEFORE(write_mu_);

@@ -1094,13 +1094,6 @@ TEST_F(SessionManagerTest, AnImportNamesTheChunkAndTheFieldOfABadTransition) {
   const absl::Status not_finite = stream.Add(TransitionsChunk(bad));
   EXPECT_THAT(not_finite.message(), HasSubstr("chunk 3: transitions[5].state[1] must be finite"));
   EXPECT_EQ(FieldOf(not_finite), "transitions[5].state[1]");
-  // The manager's own check of the whole log names the transition in it.
-  SessionHeader header = FromProto(ImportHeader("imported", options, 4).header());
-  std::vector<Transition> rows =
-      FromProto(TransitionsChunk(PendulumTransitions(4, 5)).transitions().transitions());
-  rows[2].next_state.pop_back();
-  const absl::Status direct = manager_->Import(header, rows).status();
-  EXPECT_EQ(FieldOf(direct), "transitions[2].next_state") << direct;
   EXPECT_TRUE(manager_->List().empty());
 }
 

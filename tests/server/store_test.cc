@@ -786,27 +786,40 @@ TEST_F(StoreTest, AppendsRefusedAfterAFailureResumeWhenTheSessionIsReplaced) {
   ExpectSameRows(*log, Rows(0, 15));
 }
 
-// An import's session is created with its log and checkpoint in one transaction: a disk that
-// fills up part way leaves no session at all (not a partial one that a restart would load).
+// An import's session is created of its staged log with its checkpoint in one transaction: a
+// disk that fills up part way leaves no session at all (not a partial one that a restart would
+// load), and the rows stay staged for another try.
 TEST_F(StoreTest, ASessionCreatedWithItsLogExistsWhollyOrNotAtAll) {
   FaultVfs& vfs = FaultVfs::Install();
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
   const CheckpointRecord checkpoint{"agent", 300, 0};
+  const int64_t staging = store->BeginStaging();
+  ASSERT_TRUE(store->Stage(staging, 0, Rows(0, 200)).ok());
+  ASSERT_TRUE(store->Stage(staging, 200, Rows(200, 100)).ok());
+  const StagedSession staged{staging, 300, "imported", "opts", "", LogStart()};
   {
     ScopedDiskFull full(vfs);
-    EXPECT_EQ(
-        store->CreateSessionWithLog("imported", "opts", Rows(0, 300), checkpoint).status().code(),
-        absl::StatusCode::kResourceExhausted);
+    EXPECT_EQ(store->CreateSessionFromStaging(staged, checkpoint).status().code(),
+              absl::StatusCode::kResourceExhausted);
   }
   EXPECT_TRUE(store->ListSessions()->empty());
-  absl::StatusOr<SessionRecord> record =
-      store->CreateSessionWithLog("imported", "opts", Rows(0, 300), checkpoint);
+  for (const int64_t size : {299, 301}) {
+    StagedSession other = staged;
+    other.size = size;
+    EXPECT_EQ(store->CreateSessionFromStaging(other, {"", 0, 0}).status().code(),
+              absl::StatusCode::kOutOfRange);
+  }
+  absl::StatusOr<SessionRecord> record = store->CreateSessionFromStaging(staged, checkpoint);
   ASSERT_TRUE(record.ok()) << record.status();
   EXPECT_EQ(record->log_size, 300);
-  EXPECT_EQ(store->CreateSessionWithLog("imported", "opts", {}, {"", 0, 0}).status().code(),
+  StagedSession empty = staged;
+  empty.staging = store->BeginStaging();
+  empty.size = 0;
+  EXPECT_EQ(store->CreateSessionFromStaging(empty, {"", 0, 0}).status().code(),
             absl::StatusCode::kAlreadyExists);
-  EXPECT_EQ(store->CreateSessionWithLog("other", "opts", Rows(0, 3), {"", 4, 0}).status().code(),
+  empty.name = "other";
+  EXPECT_EQ(store->CreateSessionFromStaging(empty, {"", 4, 0}).status().code(),
             absl::StatusCode::kOutOfRange);
   store.reset();
   store = Open();
@@ -864,7 +877,7 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
     ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 5)).ok());
     ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "", 5).ok());
   }
-  {  // back to version 1: without what versions 2 to 4 added
+  {  // back to version 1: without what versions 2 to 5 added
     RawDb raw(options_.path);
     raw.Exec(
         "DROP INDEX sessions_by_request_id; DROP INDEX snapshots_by_request_id;"
@@ -876,7 +889,7 @@ TEST_F(StoreTest, AVersion1FileGetsChecksumsForItsRows) {
         "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
         "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
         "DROP TABLE generation; DROP TABLE log_starts; DROP TABLE snapshot_log_starts;"
-        "PRAGMA user_version = 1");
+        "DROP TABLE import_staging; PRAGMA user_version = 1");
   }
   std::unique_ptr<Store> store = Open();
   ASSERT_NE(store, nullptr);
@@ -1254,13 +1267,14 @@ TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
     ASSERT_TRUE(store->PutCheckpoint(s, checkpoint).ok());
     ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "a", 2, {{"c", 3}}).ok());
   }
-  {  // back to version 2: without what versions 3 and 4 added
+  {  // back to version 2: without what versions 3 to 5 added
     RawDb raw(options_.path);
     raw.Exec(
         "ALTER TABLE sessions DROP COLUMN checksum; ALTER TABLE checkpoints DROP COLUMN checksum;"
         "ALTER TABLE snapshots DROP COLUMN checksum; ALTER TABLE watermarks DROP COLUMN checksum;"
         "ALTER TABLE snapshot_watermarks DROP COLUMN checksum; DROP TABLE generation;"
-        "DROP TABLE log_starts; DROP TABLE snapshot_log_starts; PRAGMA user_version = 2");
+        "DROP TABLE log_starts; DROP TABLE snapshot_log_starts; DROP TABLE import_staging;"
+        "PRAGMA user_version = 2");
   }
   std::filesystem::remove(options_.path + ".marks");
   std::unique_ptr<Store> store = Open();

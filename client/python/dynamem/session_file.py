@@ -5,10 +5,12 @@ between ``dynamem export`` / ``dynamem import`` and ``Client.export_session`` / 
     bytes 8-11   the format version, unsigned 32-bit little-endian: 2
     then         dynamem.v1.SessionChunk messages, each preceded by its size as a varint
                  (protobuf's length-delimited form) and sealed with its checksum (XXH3-64 of a
-                 byte 1 for a header, 2 for transitions or 3 for an agent state part, then that
-                 message serialized or the part's bytes; 0 is taken as 1): first a SessionHeader, then the agent state's parts when the
-                 header announces them (agent_state_size), then TransitionBatches holding
-                 header.logged_transitions transitions in all;
+                 byte 1 for a header, 2 for transitions, 3 for an agent state part or 4 for
+                 clients, then that message serialized or the part's bytes; 0 is taken as 1):
+                 first a SessionHeader, then the agent state's parts when the header announces
+                 them (agent_state_size), then ClientWatermarkBatches when it announces them
+                 (client_count), then TransitionBatches holding header.logged_transitions
+                 transitions in all;
     then         the trailer: a byte 0, the number of chunks and the XXH3-64 of their
                  checksums in order (each 8 bytes little-endian), and the end of file.
 Version 1 is the same without the checksums and the trailer; it is still read.
@@ -47,6 +49,8 @@ def chunk_checksum(chunk: pb.SessionChunk) -> int:
         data = b"\2" + chunk.transitions.SerializeToString()
     elif kind == "agent_state_part":
         data = b"\3" + chunk.agent_state_part
+    elif kind == "clients":
+        data = b"\4" + chunk.clients.SerializeToString()
     else:
         data = b"\0"
     return xxhash.xxh3_64_intdigest(data) or 1
