@@ -270,9 +270,9 @@ class SessionFileReader:
             ) from None
 
     def batches(self) -> Iterator[pb.SessionChunk]:
-        """The chunks after the header (the agent state's parts when the header announces them,
-        then the transitions), each checked; DATA_LOSS naming the file for a damaged or truncated
-        one."""
+        """The chunks after the header (the agent state's parts and the clients when the header
+        announces them, then the transitions), each checked; DATA_LOSS naming the file for a
+        damaged or truncated one."""
         while True:
             chunk = self._next_chunk()
             trailer = chunk is not None and self._version != 1 and chunk.ByteSize() == 0
