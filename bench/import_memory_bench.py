@@ -9,7 +9,7 @@ transitions in the database as they arrive, so the peak should not grow with N b
 session's memory holds.
 
     cmake --build build -j2 --target dynamemd dynamem_python
-    PYTHONPATH=build/python /usr/bin/python3 bench/import_memory_bench.py [--transitions 100000 1000000]
+    PYTHONPATH=build/python /usr/bin/python3 bench/import_memory_bench.py [--transitions N ...]
 """
 
 from __future__ import annotations
@@ -82,7 +82,8 @@ def measure(binary: str, n: int, capacity: int) -> str:
                 seconds = time.monotonic() - start
                 stats = stub.GetStats(pb.GetStatsRequest(session=pb.SessionRef(name="imported")))
                 return (f"N={n}: RSS {before} MiB before, peak {status_mib(daemon.pid, 'VmHWM')} "
-                        f"MiB, {status_mib(daemon.pid, 'VmRSS')} MiB after; import {seconds:.1f} s; "
+                        f"MiB, {status_mib(daemon.pid, 'VmRSS')} MiB after; "
+                        f"import {seconds:.1f} s; "
                         f"{stats.logged_transitions} logged, {stats.memory_samples} in memory; "
                         f"database {os.path.getsize(db) >> 20} MiB")
         finally:
@@ -92,7 +93,8 @@ def measure(binary: str, n: int, capacity: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--bin", default=os.path.join(ROOT, "build", "bin"), help="the build's bin/")
+    parser.add_argument("--bin", default=os.path.join(ROOT, "build", "bin"),
+                        help="the build's bin/")
     parser.add_argument("--transitions", type=int, nargs="+", default=[100000, 1000000])
     parser.add_argument("--capacity", type=int, default=100)
     args = parser.parse_args()

@@ -575,9 +575,9 @@ class ExportReactor final : public grpc::ServerWriteReactor<v1::SessionChunk> {
   v1::SessionChunk chunk_;
 };
 
-// Each chunk checked and taken as it comes (ImportStream); the session is made once the client
-// half-closes. A cancelled or refused import stores nothing, and what it held goes with the
-// reactor.
+// Each chunk checked and taken as it comes (ImportStream: the transitions staged in the store);
+// the session is made once the client half-closes. A cancelled or refused import makes no
+// session, and what it staged is dropped with the reactor.
 class ImportReactor final : public grpc::ServerReadReactor<v1::SessionChunk> {
  public:
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
