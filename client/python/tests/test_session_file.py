@@ -104,6 +104,35 @@ class SessionFileTest(DaemonTest):
         self.cli("import", "--file", path)
         self.assert_same_session("handmade")
 
+    def test_many_clients_travel_in_chunks_of_their_own(self) -> None:
+        # 5000 clients, past the 4096 a header lists: in chunks both ways, the same after a trip.
+        path, again = self.path("fleet.dynamem"), self.path("fleet-again.dynamem")
+        with SessionFileReader(self.export()) as source, SessionFileWriter(path) as out:
+            header = dynamem.v1.SessionChunk(header=source.header)
+            header.header.name = "fleet"
+            del header.header.clients[:]
+            header.header.client_count = 5000
+            out.append(header)
+            for first in (0, 4096):
+                chunk = dynamem.v1.SessionChunk()
+                for i in range(first, min(first + 4096, 5000)):
+                    chunk.clients.clients.add(client_id=f"robot-{i}", ingest_sequence=i + 1)
+                out.append(chunk)
+            for chunk in source.batches():
+                out.append(chunk)
+            out.commit()
+        self.client.import_session(path)
+        self.assert_same_session("fleet")
+        self.client.export_session("fleet", again)
+        with SessionFileReader(again) as file:
+            self.assertEqual(file.header.client_count, 5000)
+            self.assertEqual(len(file.header.clients), 0)
+            kinds = [c.WhichOneof("chunk") for c in file.batches()]
+        self.assertEqual(kinds[:2], ["clients", "clients"])
+        self.assertNotIn("clients", kinds[2:])
+        self.cli("import", "--file", again, "--session", "fleet-from-cli")
+        self.assert_same_session("fleet-from-cli")
+
     def export(self) -> str:
         path = self.path("export.dynamem")
         self.client.export_session("lin", path)
