@@ -304,6 +304,10 @@ TEST(RoundTripTest, ExportHeaderWithItsClients) {
   header.logged_transitions = 4096;
   header.clients = {{"robot", 17, 3}, {"logger", 2, 40}};
   header.request_id = "r-5";
+  header.compacted_repeats = 12;
+  header.compacted_reward_min = -7.5;
+  header.compacted_reward_max = 0.25;
+  header.repeated_transitions = {3, 90};
   v1::SessionHeader m;
   m.set_format_version(1);
   m.set_name("arm");
@@ -319,8 +323,14 @@ TEST(RoundTripTest, ExportHeaderWithItsClients) {
   logger->set_control_step(2);
   logger->set_ingest_sequence(40);
   m.set_request_id("r-5");
-  // An agent state in parts is the export stream's (server/service/session_stream.h).
-  ExpectBothWaysChecked(header, m, {"agent_state_size"});
+  m.set_compacted_repeats(12);
+  m.set_compacted_reward_min(-7.5);
+  m.set_compacted_reward_max(0.25);
+  m.add_repeated_transitions(3);
+  m.add_repeated_transitions(90);
+  // An agent state and clients in chunks are the export stream's
+  // (server/service/session_stream.h).
+  ExpectBothWaysChecked(header, m, {"agent_state_size", "client_count"});
 }
 
 bool SamePrediction(const Prediction& a, const Prediction& b) {
