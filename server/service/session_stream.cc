@@ -196,12 +196,16 @@ absl::StatusOr<std::shared_ptr<Session>> ImportStream::Finish() {
         absl::StrCat("is ", client_count_, " but the stream holds ", clients_added_, " clients"));
   }
   if (staging_ == 0) staging_ = manager_->store().BeginStaging();
-  return manager_->Import(header_, staging_, staged_);
+  absl::StatusOr<std::shared_ptr<Session>> session = manager_->Import(header_, staging_, staged_);
+  // A new session took the staged rows; a failed or retried import's go now.
+  manager_->store().DropStaging(staging_).IgnoreError();
+  staging_ = 0;
+  return session;
 }
 
 ImportStream::~ImportStream() {
-  // A new session took the staged rows; what a failed, cancelled or retried import staged is
-  // dropped here, or at the next start when this cannot write (a full disk).
+  // What an import that never finished staged is dropped here, or at the next start when this
+  // cannot write (a full disk).
   if (staging_ != 0) manager_->store().DropStaging(staging_).IgnoreError();
 }
 
