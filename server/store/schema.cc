@@ -278,6 +278,12 @@ absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
           "ALTER TABLE snapshots DROP COLUMN agent_state;"
           "ALTER TABLE snapshots RENAME COLUMN agent_state_last TO agent_state;",
           "moving the agent states last, adding the snapshots' counters");
+    case 5: {
+      const std::string sql = absl::StrCat(LogTableSql("import_staging", "import"),
+                                           "; ALTER TABLE import_staging ADD COLUMN checksum "
+                                           "INTEGER;");
+      return connection.Exec(sql.c_str(), "adding the import staging table");
+    }
     default:
       return absl::InternalError(absl::StrCat("no migration from schema version ", from));
   }

@@ -27,7 +27,9 @@ namespace dynamem::server {
 //      state the last column of checkpoints and snapshots, so that SQLite stores a zero-filled
 //      one of its size without building the row in memory and the store then writes it in
 //      place (Connection::WriteBlob): a large agent state is not copied on its way to the disk.
-inline constexpr int64_t kSchemaVersion = 5;
+//   6: import_staging, an import's rows as they arrive (Store::Stage), the log table's layout
+//      keyed by the import.
+inline constexpr int64_t kSchemaVersion = 6;
 // PRAGMA application_id of every dynamem database ("dynm"): how a dynamem file is told from
 // another application's SQLite file.
 inline constexpr int64_t kApplicationId = 0x64796e6d;

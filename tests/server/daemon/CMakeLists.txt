@@ -20,3 +20,8 @@ dynamem_test(quarantine_listing_test E2E SOURCES quarantine_listing_test.cc
   LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
 target_compile_definitions(quarantine_listing_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
 add_dependencies(quarantine_listing_test dynamemd dynamem)
+
+# An import SIGKILLed or cancelled mid-stream through dynamemd: no session, no staged rows.
+dynamem_test(import_daemon_test E2E SOURCES import_daemon_test.cc
+  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+add_dependencies(import_daemon_test dynamemd)

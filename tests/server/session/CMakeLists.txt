@@ -5,3 +5,6 @@ dynamem_test(session_manager_test SOURCES session_manager_test.cc
 # Snapshots and restores over a real Store, in process: the budget, the counters, old files.
 dynamem_test(snapshot_restore_test SOURCES snapshot_restore_test.cc
   LIBS dynamem_server SQLite::SQLite3)
+
+# ImportSession's stream in process: staging, the clients' chunks, a compacted export's import.
+dynamem_test(import_test SOURCES import_test.cc LIBS dynamem_server SQLite::SQLite3)

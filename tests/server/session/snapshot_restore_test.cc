@@ -206,7 +206,8 @@ TEST_F(SnapshotRestoreTest, ASnapshotOfASchema4FileStillLoads) {
     ASSERT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
     const char* sql =
         "ALTER TABLE snapshots DROP COLUMN steps; ALTER TABLE snapshots DROP COLUMN episodes;"
-        "ALTER TABLE snapshots DROP COLUMN ingested; PRAGMA user_version = 4;";
+        "ALTER TABLE snapshots DROP COLUMN ingested; DROP TABLE import_staging;"
+        "PRAGMA user_version = 4;";
     ASSERT_EQ(sqlite3_exec(db, sql, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
     sqlite3_close(db);
   }
