@@ -139,7 +139,7 @@ absl::Status SnapshotDelete(const std::string& path, absl::Span<const std::strin
 // ---------------------------------------------------------------------------------------------
 // import --csv
 
-// The header a transitions CSV must have for `options`.
+// The header a transitions CSV must have for `options`; an `ending` column may follow it.
 std::vector<std::string> TransitionHeader(const v1::SessionOptions& options) {
   const std::vector<std::string> names = StateNames(options);
   std::vector<std::string> header = names;
@@ -150,7 +150,8 @@ std::vector<std::string> TransitionHeader(const v1::SessionOptions& options) {
   return header;
 }
 
-// One CSV row as a Transition; INVALID_ARGUMENT naming file, line and column.
+// One CSV row as a Transition (its ending from the column after terminal when the file has
+// one); INVALID_ARGUMENT naming file, line and column.
 absl::StatusOr<v1::Transition> ParseTransition(const CsvTable& csv, size_t r, int dims,
                                                int num_actions) {
   const std::vector<double>& row = csv.rows[r];
@@ -171,6 +172,16 @@ absl::StatusOr<v1::Transition> ParseTransition(const CsvTable& csv, size_t r, in
   const double terminal = row[2 * dims + 2];
   if (terminal != 0.0 && terminal != 1.0) return cell_error(2 * dims + 2, "is not 0 or 1");
   t.set_terminal(terminal == 1.0);
+  if (static_cast<int>(row.size()) == 2 * dims + 4) {
+    const double ending = row[2 * dims + 3];
+    if (ending != 0.0 && ending != v1::ENDING_GOAL && ending != v1::ENDING_FAILURE) {
+      return cell_error(2 * dims + 3, "is not 0 (not said), 1 (goal) or 2 (failure)");
+    }
+    if (ending != 0.0 && !t.terminal()) {
+      return cell_error(2 * dims + 3, "says how an episode ended, but terminal is 0");
+    }
+    t.set_ending(static_cast<v1::Ending>(ending));
+  }
   return t;
 }
 
@@ -189,10 +200,12 @@ absl::Status ImportCsv(const Client& client, const std::string& session, const s
           absl::StrJoin(header, ","), ")"));
     }
   }
-  if (csv->header.size() != header.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(file, ": line 1 has ", csv->header.size(),
-                                                   " columns, expected ", header.size(), " (",
-                                                   absl::StrJoin(header, ","), ")"));
+  const bool with_ending =
+      csv->header.size() == header.size() + 1 && csv->header.back() == "ending";
+  if (csv->header.size() != header.size() && !with_ending) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": line 1 has ", csv->header.size(), " columns, expected ", header.size(), " (",
+        absl::StrJoin(header, ","), ") or ", header.size() + 1, " with ending last"));
   }
   const int dims = info->options().state_size();
   std::vector<v1::Transition> transitions;
@@ -500,7 +513,9 @@ absl::Status RunImport(const std::string& path, absl::Span<const std::string> ar
           "--csv: adds the transitions of a CSV file to the existing session NAME over the\n"
           "Ingest stream. Its header names the session's state dimensions S..., then action,\n"
           "reward, next_S... and terminal (e.g. theta,omega,action,reward,next_theta,next_omega,\n"
-          "terminal); action is an index into the session's actions, terminal 0 or 1. Batches\n"
+          "terminal); action is an index into the session's actions, terminal 0 or 1. A last\n"
+          "column ending may say how an episode ended: 0 not said, 1 in a goal, 2 by a failure\n"
+          "(nonzero only where terminal is 1); without it no ending is said. Batches\n"
           "are numbered by row under --client-id: importing the file again under the same id\n"
           "(with any --batch) goes on after the rows the session has taken, so an interrupted\n"
           "import can simply be repeated.\n"

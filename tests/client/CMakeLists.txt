@@ -40,6 +40,10 @@ foreach(test remote_train_test remote_cli_test client_library_test)
     add_dependencies(${test} dynamemd)
   endif()
 endforeach()
+# `dynamem import --csv` with and without its ending column, through the real dynamemd.
+dynamem_test(import_csv_ending_test E2E SOURCES import_csv_ending_test.cc LIBS dynamem_client)
+target_compile_definitions(import_csv_ending_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(import_csv_ending_test dynamem dynamemd)
 # Classic control (cart-pole, mountain car) learned through the real dynamemd with the defaults
 # of new sessions, by SARSA, Dyna and PS (DYNAMEM_LEARNING_LONG=1: 10 seeds instead of 2).
 dynamem_test(classic_control_daemon_test E2E SOURCES classic_control_daemon_test.cc
