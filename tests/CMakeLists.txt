@@ -24,6 +24,8 @@ add_subdirectory(client)
 # proto/convert: dynamem_wire's conversions, both ways.
 dynamem_test(convert_test SOURCES proto/convert_test.cc LIBS dynamem_wire)
 dynamem_test(round_trip_test SOURCES proto/round_trip_test.cc LIBS dynamem_wire)
+# The daemon's defaults for a robot's unset options against core's NewSessionAgentConfig.
+dynamem_test(new_session_defaults_test SOURCES proto/new_session_defaults_test.cc LIBS dynamem_wire)
 # server/store: the SQLite store, with a fault-injecting VFS (links SQLite itself to inspect
 # and damage the file).
 dynamem_test(store_test SOURCES server/store_test.cc server/store_fault_vfs.cc

@@ -42,15 +42,6 @@ absl::StatusOr<TileCodedQOptions> DefaultTileCoding(int state_dim, int num_actio
   return q;
 }
 
-std::vector<double> TileWidths(const StateSpace& space, const TileCodedQOptions& q) {
-  std::vector<double> widths(space.dim());
-  for (int d = 0; d < space.dim(); ++d) {
-    const int tiles = q.tiles.empty() ? 30 : q.tiles[d];
-    widths[d] = (space.upper[d] - space.lower[d]) / tiles;
-  }
-  return widths;
-}
-
 absl::StatusOr<AgentConfig> NewSessionAgentConfig(AgentKind kind, const Task& task,
                                                   uint64_t budget_bytes) {
   absl::StatusOr<TileCodedQOptions> q =
@@ -60,7 +51,7 @@ absl::StatusOr<AgentConfig> NewSessionAgentConfig(AgentKind kind, const Task& ta
   config.kind = kind;
   config.q = *q;
   config.model.k = DefaultK(task.state_dim(), task.action_dim());
-  config.model.interval_limit = TileWidths(task.state_space(), config.q);
+  config.limit = IntervalLimit::kNone;
   config.model.learn_termination = true;
   config.model.clamp_reward = true;
   config.dyna.start = PlanningStart::kVisited;

@@ -5,7 +5,6 @@
 #define DYNAMEM_CORE_RL_SESSION_DEFAULTS_H_
 
 #include <cstdint>
-#include <vector>
 
 #include "absl/status/statusor.h"
 #include "core/rl/agent_factory.h"
@@ -44,10 +43,6 @@ absl::StatusOr<TileCodedQOptions> DefaultTileCoding(
 // widespread is the optimism over 16^4 tiles per tiling.
 inline constexpr double kDefaultInitialValue = 0.0;
 
-// The width of one tile per dimension of `space` under `q` (its `tiles`): the "tile" interval
-// limit of thesis Section 4-4 on any task (the pendulum's [0.2094, 2.0944] for 30 x 30).
-std::vector<double> TileWidths(const StateSpace& space, const TileCodedQOptions& q);
-
 // The step size of model-based agents in new sessions: 0.4. A Q value moves alpha * delta per
 // update (LinearQFunction: every active weight moves alpha * delta, undivided; alpha / 20 in
 // Sutton's sum convention). At the thesis' 0.8, prioritized sweeping's values run away on the
@@ -61,14 +56,14 @@ inline constexpr double kModelBasedAlpha = 0.4;
 // balances in 9 of 10 runs, and 10% learned slower at alpha 0.2.
 inline constexpr double kDefaultPlanningPerturbation = 0.05;
 
-// The configuration of `kind` on `task` for a new session: AgentConfig{} (the thesis') with
-// DefaultTileCoding, K = DefaultK, the tile interval limit (TileWidths), termination learned,
-// predicted rewards clamped to the observed range, Dyna planning from visited states perturbed
-// by kDefaultPlanningPerturbation (uniform planning is 3 times slower on the cart-pole) and,
-// for dyna,
-// ps and ladyna, alpha = kModelBasedAlpha. The caller sets the seeds, and model.known_reward
-// when the task's reward is known (BoxTask::reward_known). INVALID_ARGUMENT as
-// DefaultTileCoding.
+// The configuration of `kind` on `task` that the daemon gives a new session whose options
+// leave every field unset (proto/convert/options.h's FromProto; a test holds the two equal):
+// AgentConfig{} (the thesis') with DefaultTileCoding, K = DefaultK, no interval limit,
+// termination learned, predicted rewards clamped to the observed range, Dyna planning from
+// visited states perturbed by kDefaultPlanningPerturbation (uniform planning is 3 times slower
+// on the cart-pole) and, for dyna, ps and ladyna, alpha = kModelBasedAlpha. The caller sets the
+// seeds, and model.known_reward when the task's reward is known (BoxTask::reward_known).
+// INVALID_ARGUMENT as DefaultTileCoding.
 absl::StatusOr<AgentConfig> NewSessionAgentConfig(AgentKind kind, const Task& task,
                                                   uint64_t budget_bytes = kDefaultTileBudgetBytes);
 

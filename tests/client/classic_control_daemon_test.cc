@@ -31,40 +31,16 @@
 #include "gtest/gtest.h"
 #include "tests/testing/classic_control.h"
 #include "tests/testing/dynamemd.h"
+#include "tests/testing/robot_options.h"
 #include "tests/testing/test_dir.h"
 
 namespace dynamem {
 namespace {
 
 using ::dynamem::testing::Dynamemd;
+using ::dynamem::testing::RobotOptions;
 
 using System = ::dynamem::testing::ClassicControlSystem;
-
-// The session of a robot that knows its task's boxes and nothing of the method: `task`'s state
-// space and actions, its goal boxes and safe box, `algorithm` and `seed`; every other field
-// unset.
-v1::SessionOptions RobotOptions(const BoxTask& task, v1::Algorithm algorithm, uint64_t seed) {
-  v1::SessionOptions options;
-  const StateSpace& space = task.state_space();
-  for (int d = 0; d < space.dim(); ++d) {
-    v1::StateDimension* dim = options.add_state();
-    dim->set_lower(space.lower[d]);
-    dim->set_upper(space.upper[d]);
-  }
-  for (int a = 0; a < task.num_actions(); ++a) {
-    const absl::Span<const double> u = task.action(a);
-    options.add_actions()->mutable_values()->Add(u.begin(), u.end());
-  }
-  const auto write = [](const StateBox& box, v1::Box* out) {
-    out->mutable_lower()->Add(box.lower.begin(), box.lower.end());
-    out->mutable_upper()->Add(box.upper.begin(), box.upper.end());
-  };
-  for (const StateBox& goal : task.options().goals) write(goal, options.add_goals());
-  if (!task.options().safe.lower.empty()) write(task.options().safe, options.mutable_safe());
-  options.mutable_agent()->set_algorithm(algorithm);
-  options.mutable_agent()->set_seed(seed);
-  return options;
-}
 
 // One trial of `environment` with the session's agent behind `loop`: its steps and whether it
 // ended in a terminal state. The robot says how an episode of `task` ended: in its goal or by

@@ -31,8 +31,6 @@ struct ClassicControlSystem {
   int max_episodes;
   // Whether a trial (its steps, whether it ended in the goal) meets the learning criterion.
   std::function<bool(int steps, bool goal)> criterion;
-  // The discount; 0.98 is the default of new sessions.
-  double gamma = 0.98;
 };
 
 }  // namespace dynamem::testing

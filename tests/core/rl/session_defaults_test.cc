@@ -9,7 +9,6 @@
 #include "core/model/linear_fit.h"
 #include "core/rl/tile_coded_q.h"
 #include "core/sim/cart_pole.h"
-#include "core/sim/pendulum.h"
 #include "gtest/gtest.h"
 
 namespace dynamem {
@@ -90,18 +89,13 @@ TEST(NewSessionAgentConfigTest, SizedToTheTask) {
   const AgentConfig ps = *NewSessionAgentConfig(AgentKind::kPs, task);
   EXPECT_EQ(ps.model.k, 12);
   EXPECT_EQ(ps.q.tiles, (std::vector<int>{15, 15, 15, 15}));
-  ASSERT_EQ(ps.model.interval_limit.size(), 4u);
-  EXPECT_DOUBLE_EQ(ps.model.interval_limit[0], 4.8 / 15);
+  EXPECT_EQ(ps.limit, IntervalLimit::kNone);
+  EXPECT_TRUE(ps.model.interval_limit.empty());
   EXPECT_TRUE(ps.model.learn_termination);
   EXPECT_TRUE(ps.model.clamp_reward);
   EXPECT_EQ(ps.td.alpha, kModelBasedAlpha);
   EXPECT_EQ(ps.dyna.start, PlanningStart::kVisited);
   EXPECT_EQ(NewSessionAgentConfig(AgentKind::kSarsa, task)->td.alpha, TdAgentOptions().alpha);
-  // On the pendulum the tile limit is the thesis' [0.2094, 2.0944].
-  const PendulumTask pendulum = *PendulumTask::Create();
-  const AgentConfig dyna = *NewSessionAgentConfig(AgentKind::kDyna, pendulum);
-  EXPECT_NEAR(dyna.model.interval_limit[0], 0.2094, 1e-4);
-  EXPECT_NEAR(dyna.model.interval_limit[1], 2.0944, 1e-4);
 }
 
 }  // namespace
