@@ -14,3 +14,7 @@ foreach(test remote_train_test remote_cli_test)
   target_compile_definitions(${test} PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
   add_dependencies(${test} dynamem dynamemd)
 endforeach()
+# `dynamem import --csv` with and without its ending column, through the real dynamemd.
+dynamem_test(import_csv_ending_test E2E SOURCES import_csv_ending_test.cc LIBS dynamem_client)
+target_compile_definitions(import_csv_ending_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
+add_dependencies(import_csv_ending_test dynamem dynamemd)
