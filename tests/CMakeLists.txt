@@ -31,13 +31,15 @@ add_subdirectory(proto/convert)
 add_subdirectory(server)
 
 # The Python client (client/python/tests/test_NAME.py as python_NAME) against the real dynamemd
-# and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3.
+# and `dynamem` CLI, with the package of build/python on Debian's /usr/bin/python3. The longest
+# (python_pendulum, a trained swing-up) takes about 15 s alone; the bound leaves room for a
+# machine busy with other builds.
 foreach(name client control_loop session_file errors pendulum auth ingest)
   add_test(NAME python_${name}
     COMMAND /usr/bin/python3 -m unittest -v test_${name}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/client/python/tests)
   set_tests_properties(python_${name} PROPERTIES
-    TIMEOUT 60
+    TIMEOUT 300
     LABELS "e2e;python"
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python:${PROJECT_SOURCE_DIR}/client/python/examples;DYNAMEM_BIN=${PROJECT_BINARY_DIR}/bin")
 endforeach()
