@@ -187,66 +187,75 @@ absl::Status AddRecordChecksums(sqlite::Connection& connection) {
 // PRAGMA auto_vacuum's value for INCREMENTAL.
 constexpr int64_t kIncrementalVacuum = 2;
 
+// Version 1: the sessions, their logs, watermarks and checkpoints, the snapshots and theirs.
+absl::Status CreateVersion1(sqlite::Connection& connection) {
+  // AUTOINCREMENT: ids are never reused, so an append still queued for a deleted session can
+  // never land in a newer one.
+  const std::string sql = absl::StrCat(
+      "CREATE TABLE sessions ("
+      "  id INTEGER PRIMARY KEY AUTOINCREMENT,"
+      "  name TEXT NOT NULL UNIQUE,"
+      "  options BLOB NOT NULL,"
+      "  created_unix_micros INTEGER NOT NULL,"
+      "  log_size INTEGER NOT NULL) STRICT;",
+      LogTableSql("transitions", "session"), ";",
+      "CREATE TABLE watermarks ("
+      "  session INTEGER NOT NULL,"
+      "  client_id TEXT NOT NULL,"
+      "  seq INTEGER NOT NULL,"
+      "  PRIMARY KEY (session, client_id)) STRICT, WITHOUT ROWID;"
+      "CREATE TABLE checkpoints ("
+      "  session INTEGER PRIMARY KEY,"
+      "  agent_state BLOB NOT NULL,"
+      "  log_size INTEGER NOT NULL,"
+      "  created_unix_micros INTEGER NOT NULL) STRICT;"
+      "CREATE TABLE snapshots ("
+      "  id INTEGER PRIMARY KEY AUTOINCREMENT,"
+      "  name TEXT NOT NULL UNIQUE,"
+      "  session_name TEXT NOT NULL,"
+      "  options BLOB NOT NULL,"
+      "  agent_state BLOB NOT NULL,"
+      "  log_size INTEGER NOT NULL,"
+      "  created_unix_micros INTEGER NOT NULL) STRICT;",
+      LogTableSql("snapshot_transitions", "snapshot"), ";");
+  return connection.Exec(sql.c_str(), "creating schema version 1");
+}
+
+// Version 2: a checksum per log row (filled in), the checkpoints' counters, the snapshots'
+// watermarks, and the request ids of sessions and snapshots.
+absl::Status MigrateToVersion2(sqlite::Connection& connection) {
+  absl::Status status = connection.Exec(
+      "ALTER TABLE transitions ADD COLUMN checksum INTEGER;"
+      "ALTER TABLE snapshot_transitions ADD COLUMN checksum INTEGER;",
+      "adding the log's checksums");
+  if (status.ok()) status = FillChecksums(connection, "transitions", "session");
+  if (status.ok()) status = FillChecksums(connection, "snapshot_transitions", "snapshot");
+  if (!status.ok()) return status;
+  return connection.Exec(
+      "ALTER TABLE checkpoints ADD COLUMN steps INTEGER NOT NULL DEFAULT 0;"
+      "ALTER TABLE checkpoints ADD COLUMN episodes INTEGER NOT NULL DEFAULT 0;"
+      "ALTER TABLE checkpoints ADD COLUMN ingested INTEGER NOT NULL DEFAULT 0;"
+      "CREATE TABLE snapshot_watermarks ("
+      "  snapshot INTEGER NOT NULL,"
+      "  client_id TEXT NOT NULL,"
+      "  seq INTEGER NOT NULL,"
+      "  PRIMARY KEY (snapshot, client_id)) STRICT, WITHOUT ROWID;"
+      "ALTER TABLE sessions ADD COLUMN request_id TEXT;"
+      "CREATE UNIQUE INDEX sessions_by_request_id ON sessions (request_id) "
+      "  WHERE request_id IS NOT NULL;"
+      "ALTER TABLE snapshots ADD COLUMN request_id TEXT;"
+      "CREATE UNIQUE INDEX snapshots_by_request_id ON snapshots (request_id) "
+      "  WHERE request_id IS NOT NULL;",
+      "migrating to schema version 2");
+}
+
 // Migration v -> v + 1 for v = 0, 1, ...: version 0 is the empty file.
 absl::Status Migrate(sqlite::Connection& connection, int64_t from) {
   switch (from) {
-    case 0: {
-      // AUTOINCREMENT: ids are never reused, so an append still queued for a deleted session can
-      // never land in a newer one.
-      const std::string sql = absl::StrCat(
-          "CREATE TABLE sessions ("
-          "  id INTEGER PRIMARY KEY AUTOINCREMENT,"
-          "  name TEXT NOT NULL UNIQUE,"
-          "  options BLOB NOT NULL,"
-          "  created_unix_micros INTEGER NOT NULL,"
-          "  log_size INTEGER NOT NULL) STRICT;",
-          LogTableSql("transitions", "session"), ";",
-          "CREATE TABLE watermarks ("
-          "  session INTEGER NOT NULL,"
-          "  client_id TEXT NOT NULL,"
-          "  seq INTEGER NOT NULL,"
-          "  PRIMARY KEY (session, client_id)) STRICT, WITHOUT ROWID;"
-          "CREATE TABLE checkpoints ("
-          "  session INTEGER PRIMARY KEY,"
-          "  agent_state BLOB NOT NULL,"
-          "  log_size INTEGER NOT NULL,"
-          "  created_unix_micros INTEGER NOT NULL) STRICT;"
-          "CREATE TABLE snapshots ("
-          "  id INTEGER PRIMARY KEY AUTOINCREMENT,"
-          "  name TEXT NOT NULL UNIQUE,"
-          "  session_name TEXT NOT NULL,"
-          "  options BLOB NOT NULL,"
-          "  agent_state BLOB NOT NULL,"
-          "  log_size INTEGER NOT NULL,"
-          "  created_unix_micros INTEGER NOT NULL) STRICT;",
-          LogTableSql("snapshot_transitions", "snapshot"), ";");
-      return connection.Exec(sql.c_str(), "creating schema version 1");
-    }
-    case 1: {
-      absl::Status status = connection.Exec(
-          "ALTER TABLE transitions ADD COLUMN checksum INTEGER;"
-          "ALTER TABLE snapshot_transitions ADD COLUMN checksum INTEGER;",
-          "adding the log's checksums");
-      if (status.ok()) status = FillChecksums(connection, "transitions", "session");
-      if (status.ok()) status = FillChecksums(connection, "snapshot_transitions", "snapshot");
-      if (!status.ok()) return status;
-      return connection.Exec(
-          "ALTER TABLE checkpoints ADD COLUMN steps INTEGER NOT NULL DEFAULT 0;"
-          "ALTER TABLE checkpoints ADD COLUMN episodes INTEGER NOT NULL DEFAULT 0;"
-          "ALTER TABLE checkpoints ADD COLUMN ingested INTEGER NOT NULL DEFAULT 0;"
-          "CREATE TABLE snapshot_watermarks ("
-          "  snapshot INTEGER NOT NULL,"
-          "  client_id TEXT NOT NULL,"
-          "  seq INTEGER NOT NULL,"
-          "  PRIMARY KEY (snapshot, client_id)) STRICT, WITHOUT ROWID;"
-          "ALTER TABLE sessions ADD COLUMN request_id TEXT;"
-          "CREATE UNIQUE INDEX sessions_by_request_id ON sessions (request_id) "
-          "  WHERE request_id IS NOT NULL;"
-          "ALTER TABLE snapshots ADD COLUMN request_id TEXT;"
-          "CREATE UNIQUE INDEX snapshots_by_request_id ON snapshots (request_id) "
-          "  WHERE request_id IS NOT NULL;",
-          "migrating to schema version 2");
-    }
+    case 0:
+      return CreateVersion1(connection);
+    case 1:
+      return MigrateToVersion2(connection);
     case 2:
       return AddRecordChecksums(connection);
     case 3:
