@@ -45,6 +45,7 @@
 #include "grpcpp/server_builder.h"
 #include "grpcpp/support/server_interceptor.h"
 #include "proto/convert/replica.h"
+#include "proto/convert/stored_options.h"
 #include "proto/dynamem/v1/limits.h"
 #include "server/ops/log.h"
 #include "server/ops/metrics.h"
@@ -151,6 +152,13 @@ ABSL_FLAG(int, client_ttl_s, 7 * 86400,
 ABSL_FLAG(int64_t, max_planning_time_us, 1000000,
           "the most a session's options.agent.planning.time_us may be, microseconds (a plan "
           "lets the session's reads in; the steps of its other clients wait for it)");
+// Capacity (docs/api.md): a new session's memory is bounded unless it says otherwise.
+ABSL_FLAG(uint64_t, default_capacity, dynamem::CapacityLimits().default_capacity,
+          "the capacity (stored transitions, the oldest replaced first) of a new session whose "
+          "options.model.capacity is 0; in [4096, --max_capacity]");
+ABSL_FLAG(uint64_t, max_capacity, dynamem::CapacityLimits().max_capacity,
+          "the most options.model.capacity a create or an import may give, at most 2^31; 0: no "
+          "maximum, and options.model.unbounded_capacity is allowed");
 // Sharding (docs/scaling.md).
 ABSL_FLAG(uint32_t, replicas, 1,
           "the replicas of the fleet this daemon belongs to, in [1, 1024]: it creates, imports, "
@@ -415,6 +423,17 @@ absl::Status ApplyGrpcLimits(grpc::ServerBuilder& builder) {
   return absl::OkStatus();
 }
 
+// --default_capacity and --max_capacity; INVALID_ARGUMENT naming the flag.
+absl::StatusOr<dynamem::CapacityLimits> CapacityFromFlags() {
+  dynamem::CapacityLimits limits;
+  limits.default_capacity = absl::GetFlag(FLAGS_default_capacity);
+  limits.max_capacity = absl::GetFlag(FLAGS_max_capacity);
+  if (absl::Status s = limits.Validate(); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("--", s.message()));
+  }
+  return limits;
+}
+
 // The session manager's options from their flags; INVALID_ARGUMENT naming the flag.
 absl::StatusOr<dynamem::server::SessionManagerOptions> ManagerOptionsFromFlags() {
   dynamem::server::SessionManagerOptions options;
@@ -435,6 +454,11 @@ absl::StatusOr<dynamem::server::SessionManagerOptions> ManagerOptionsFromFlags()
         absl::StrCat("--client_ttl_s must be >= 1, got ", client_ttl));
   }
   options.client_ttl = absl::Seconds(client_ttl);
+  if (absl::StatusOr<dynamem::CapacityLimits> capacity = CapacityFromFlags(); capacity.ok()) {
+    options.capacity = *capacity;
+  } else {
+    return capacity.status();
+  }
   const int64_t budget = absl::GetFlag(FLAGS_memory_budget_bytes);
   if (budget < 0) {
     return absl::InvalidArgumentError(

@@ -183,6 +183,9 @@ struct TrainFlags {
   std::string env_name = "pendulum", algo, limit_name, session_name, out_dir, client_id;
   int trials = 100, planning = 3;
   uint64_t seed = 1;
+  // The lab's runs keep every transition; a train session matches them while it holds them all
+  // (100 pendulum trials store at most 10,000).
+  uint64_t capacity = 1000000;
   bool no_plots = false;
   ServerFlags server;
 };
@@ -193,7 +196,7 @@ absl::StatusOr<bool> ParseTrainFlags(const std::string& path, absl::Span<const s
   FlagParser parser(path,
                     "--algo sarsa|qlearning|dyna|ps|ladyna --session NAME [--env "
                     "pendulum|two-link] [--limit tight|resolution|tile|none] [--trials N] "
-                    "[--seed S] [--server HOST:PORT] [--out DIR]",
+                    "[--seed S] [--capacity N] [--server HOST:PORT] [--out DIR]",
                     kDescription);
   parser.AddString("env", &flags->env_name, "the simulated system: pendulum or two-link");
   parser.AddString("algo", &flags->algo, "the agent: sarsa, qlearning, dyna, ps or ladyna",
@@ -208,6 +211,9 @@ absl::StatusOr<bool> ParseTrainFlags(const std::string& path, absl::Span<const s
   parser.AddInt("planning", &flags->planning,
                 "model transitions per real step of dyna, ps and ladyna (N_m)",
                 NumericRange::AtLeast(0));
+  parser.AddUint64("capacity", &flags->capacity,
+                   "transitions a new session holds, the oldest replaced first; 0: every one (on "
+                   "a daemon started with --max_capacity=0)");
   flags->server.Register(&parser);
   parser.AddString("out", &flags->out_dir, "folder for curve.csv and curve.png; empty: no files");
   parser.AddBool("no-plots", &flags->no_plots, "write curve.csv only");
@@ -318,6 +324,8 @@ absl::Status RunTrain(const std::string& path, absl::Span<const std::string> arg
   if (!simulator.ok()) return simulator.status();
   absl::StatusOr<v1::SessionOptions> options = (*simulator)->SessionOptions(*agent);
   if (!options.ok()) return options.status();
+  options->mutable_model()->set_capacity(flags.capacity);
+  options->mutable_model()->set_unbounded_capacity(flags.capacity == 0);
   std::optional<LabOutput> out;
   if (!flags.out_dir.empty()) {
     absl::StatusOr<LabOutput> created = LabOutput::Create(flags.out_dir);

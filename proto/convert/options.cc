@@ -356,6 +356,10 @@ absl::StatusOr<LearnedModelOptions> MakeModelOptions(const v1::ModelOptions& m, 
         "options.model.capacity",
         absl::StrCat("must be 0 (unbounded) or in [k = ", model.k, ", 2^31], got ", m.capacity()));
   }
+  if (m.unbounded_capacity() && m.capacity() != 0) {
+    return Invalid("options.model.capacity",
+                   absl::StrCat("must be 0 with unbounded_capacity, got ", m.capacity()));
+  }
   model.capacity = m.capacity();
   return model;
 }
@@ -785,7 +789,64 @@ absl::StatusOr<ChosenOptions> ChooseStoredOptions(absl::string_view bytes) {
   if (!config.ok()) return config.status();
   absl::StatusOr<v1::SessionOptions> chosen = ToProto(*config);
   if (!chosen.ok()) return absl::InternalError(chosen.status().message());
+  // Stored, a capacity of 0 is unbounded with or without the flag; written, it says so.
+  chosen->mutable_model()->set_unbounded_capacity(config->model.capacity == 0);
   return ChosenOptions{chosen->SerializeAsString(), *std::move(config)};
+}
+
+absl::Status CapacityLimits::Validate() const {
+  if (max_capacity > kMaxCapacity) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_capacity must be 0 (no maximum) or at most 2^31, got ", max_capacity));
+  }
+  const uint64_t high = max_capacity == 0 ? kMaxCapacity : max_capacity;
+  if (default_capacity < kMinDefaultCapacity || default_capacity > high) {
+    return absl::InvalidArgumentError(absl::StrCat("default_capacity must be in [",
+                                                   kMinDefaultCapacity, ", ", high,
+                                                   "] (max_capacity), got ", default_capacity));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckCapacity(const SessionConfig& config, const CapacityLimits& limits,
+                           absl::string_view field) {
+  const uint64_t capacity = config.model.capacity;
+  if (limits.max_capacity == 0 || (capacity != 0 && capacity <= limits.max_capacity)) {
+    return absl::OkStatus();
+  }
+  if (capacity == 0) {
+    return Invalid(field, absl::StrCat("must be at most ", limits.max_capacity,
+                                       " on this daemon (--max_capacity): an unbounded memory "
+                                       "needs a daemon without a maximum (--max_capacity=0)"));
+  }
+  return Invalid(field, absl::StrCat("must be at most ", limits.max_capacity,
+                                     " on this daemon (--max_capacity), got ", capacity));
+}
+
+absl::StatusOr<ChosenOptions> ChooseNewOptions(absl::string_view bytes,
+                                               const CapacityLimits& limits, uint64_t samples) {
+  v1::SessionOptions options;
+  if (!options.ParseFromArray(bytes.data(), static_cast<int>(bytes.size()))) {
+    return Invalid("options", "do not parse as dynamem.v1.SessionOptions");
+  }
+  v1::ModelOptions* model = options.mutable_model();
+  if (model->capacity() == 0 && !model->unbounded_capacity()) {
+    if (samples > limits.default_capacity) {
+      return Invalid(
+          "options.model.capacity",
+          absl::StrCat("is unset, but the session comes with ", samples,
+                       " transitions, more than the default capacity ", limits.default_capacity,
+                       " (--default_capacity) would keep: give a capacity, or "
+                       "unbounded_capacity on a daemon with --max_capacity=0"));
+    }
+    model->set_capacity(limits.default_capacity);
+  }
+  absl::StatusOr<ChosenOptions> chosen = ChooseStoredOptions(options.SerializeAsString());
+  if (!chosen.ok()) return chosen.status();
+  if (absl::Status s = CheckCapacity(chosen->config, limits, "options.model.capacity"); !s.ok()) {
+    return s;
+  }
+  return chosen;
 }
 
 absl::Status CheckName(absl::string_view name, absl::string_view field) {

@@ -107,6 +107,7 @@ absl::StatusOr<std::unique_ptr<SessionManager>> SessionManager::Open(
   if (!(options.max_planning_time > absl::ZeroDuration())) {
     return absl::InvalidArgumentError("max_planning_time must be > 0");
   }
+  if (absl::Status s = options.capacity.Validate(); !s.ok()) return s;
   std::unique_ptr<SessionManager> manager(new SessionManager(store, options));
   absl::StatusOr<std::vector<SessionRecord>> records = store->ListSessions();
   if (!records.ok()) return records.status();
@@ -350,7 +351,7 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Create(const NewSession
   if (absl::Status s = CheckName(request.name, "name"); !s.ok()) return s;
   // Check the options before anything is reserved or stored, and store them with every default
   // chosen written out, so that GetSession shows what runs.
-  absl::StatusOr<ChosenOptions> chosen = ChooseStoredOptions(request.options);
+  absl::StatusOr<ChosenOptions> chosen = ChooseNewOptions(request.options, options_.capacity);
   if (!chosen.ok()) return chosen.status();
   if (absl::Status s = CheckPlanningTime(chosen->config, options_.max_planning_time,
                                          "options.agent.planning.time_us");
@@ -1007,7 +1008,8 @@ absl::StatusOr<std::shared_ptr<Session>> SessionManager::Import(const SessionHea
                      " but the stream holds ", rows.size(), " transitions"));
   }
   // Stored as Create stores options: every default chosen written out.
-  absl::StatusOr<ChosenOptions> chosen = ChooseStoredOptions(header.options);
+  absl::StatusOr<ChosenOptions> chosen =
+      ChooseNewOptions(header.options, options_.capacity, header.logged_transitions);
   if (!chosen.ok()) return InField("header", chosen.status());
   if (absl::Status s = CheckPlanningTime(chosen->config, options_.max_planning_time,
                                          "header.options.agent.planning.time_us");

@@ -31,6 +31,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "core/rl/transition.h"
+#include "proto/convert/stored_options.h"
 #include "server/ops/metrics.h"
 #include "server/session/manager_calls.h"
 #include "server/session/session.h"
@@ -47,6 +48,9 @@ struct SessionManagerOptions {
   // The most a create or an import may give options.agent.planning.time_us (planning runs
   // under the session's lock: every call of the session waits for it). Default 1 s. > 0.
   absl::Duration max_planning_time = absl::Seconds(1);
+  // A create's capacity when its options give none, and the most a create or an import may
+  // give options.model.capacity (CapacityLimits' defaults: 100000 and 10^7).
+  CapacityLimits capacity;
   // The most bytes every session's memory and weights may take together, as Session estimates
   // them: a create, restore or import whose session would pass it, and an Ingest or Control
   // that would grow a memory not yet full once they are at it, are refused. 0 (the default):

@@ -1001,7 +1001,7 @@ TEST_F(SessionManagerTest, ARestoreThatReplacesIsHeldToTheMemoryBudget) {
   absl::StatusOr<std::shared_ptr<Session>> small = manager_->Find(Ref("small"));
   ASSERT_TRUE(small.ok()) << small.status();
   EXPECT_EQ((*small)->options(),
-            ChooseStoredOptions(NewPendulum("small", v1::ALGORITHM_NONE).options)->bytes);
+            ChooseNewOptions(NewPendulum("small", v1::ALGORITHM_NONE).options, {})->bytes);
   EXPECT_EQ(manager_->EstimatedBytes(), held);
   restore.replace = Ref("large");
   absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
@@ -1109,7 +1109,7 @@ TEST_F(SessionManagerTest, AnImportNamesTheChunkAndTheFieldOfABadTransition) {
 TEST_F(SessionManagerTest, AnImportStoresItsOptionsWithTheDefaultsChosen) {
   v1::SessionOptions options = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
   options.mutable_agent()->clear_tile_coding();  // the daemon chooses the tiles
-  const std::string chosen = ChooseStoredOptions(options.SerializeAsString())->bytes;
+  const std::string chosen = ChooseNewOptions(options.SerializeAsString(), {})->bytes;
   ASSERT_NE(chosen, options.SerializeAsString()) << "the options leave nothing to choose";
   ImportStream stream(manager_.get());
   ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 30)).ok());

@@ -123,7 +123,8 @@ class SessionOptions:
 
     def model(self, **fields: Any) -> "SessionOptions":
         """Sets ModelOptions fields: k, norm, state_scales, action_scales, confidence,
-        interval_limit, reward_interval_limit, reject_outliers, outlier_threshold, capacity."""
+        interval_limit, reward_interval_limit, reject_outliers, outlier_threshold, capacity (0: the
+        daemon's default), unbounded_capacity."""
         _set_fields(self._proto.model, fields, "model")
         return self
 

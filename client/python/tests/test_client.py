@@ -98,6 +98,7 @@ class SessionTest(DaemonTest):
         sparse = self.client.get_session("sparse").options
         self.assertEqual(sparse.model.k, 9)
         self.assertEqual(sparse.model.confidence, 0.95)
+        self.assertEqual(sparse.model.capacity, 100000)  # dynamemd --default_capacity
         self.assertEqual(sparse.agent.alpha, 0.8)  # SARSA's
         self.assertTrue(sparse.model.learn_termination)
         self.assertEqual(sparse.agent.planning_start, dynamem.v1.PLANNING_START_VISITED)
