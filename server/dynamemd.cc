@@ -151,7 +151,7 @@ ABSL_FLAG(int, client_ttl_s, 7 * 86400,
           "sent durable), is forgotten with its watermark: it then numbers from scratch");
 ABSL_FLAG(int64_t, max_planning_time_us, 1000000,
           "the most a session's options.agent.planning.time_us may be, microseconds (a plan "
-          "lets the session's reads in; the steps of its other clients wait for it)");
+          "lets the session's reads in, and another client's step or batch ends it)");
 // Capacity (docs/api.md): a new session's memory is bounded unless it says otherwise.
 ABSL_FLAG(uint64_t, default_capacity, dynamem::CapacityLimits().default_capacity,
           "the capacity (stored transitions, the oldest replaced first) of a new session whose "

@@ -60,9 +60,12 @@ dynamem_test(learning_queue_test SOURCES server/learning_queue_test.cc LIBS dyna
 # planning time) through the real daemon.
 dynamem_test(limits_test E2E SOURCES server/limits_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(limits_test dynamemd)
-# A session's default and maximum capacity through the real daemon.
+# A session's default and maximum capacity, and another client's steps and batches cutting a
+# long plan, through the real daemon.
 dynamem_test(capacity_test E2E SOURCES server/capacity_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(capacity_test dynamemd)
+dynamem_test(plan_cut_test E2E SOURCES server/plan_cut_test.cc LIBS dynamem_wire dynamem_proto)
+add_dependencies(plan_cut_test dynamemd)
 # A bounded load through the real daemon: Control loops at 100 Hz, Ingest, Predict, snapshots,
 # idle streams and an abusive client; p50/p99 per RPC and the RSS printed. Short by default;
 # DYNAMEM_LOAD_CLIENTS / DYNAMEM_LOAD_IDLE_STREAMS / DYNAMEM_LOAD_SECONDS for the full size.

@@ -142,7 +142,7 @@ Session::Session(const SessionRecord& record, std::vector<std::string> state_nam
 }
 
 bool Session::BetweenPlans() {
-  if (stop_planning_.load()) return false;
+  if (stop_planning_.load() || PlanCut()) return false;
   const uint64_t arrived = reads_arrived_.load();
   if (reads_entered_.load() >= arrived) return true;
   yielding_ = true;
@@ -154,7 +154,30 @@ bool Session::BetweenPlans() {
   };
   mu_.LockWhen(absl::Condition(&let_in));
   yielding_ = false;
-  return !stop_planning_.load();
+  return !stop_planning_.load() && !PlanCut();
+}
+
+void Session::ArriveWrite(absl::string_view key) {
+  absl::MutexLock lock(&writers_mu_);
+  ++waiting_writers_[key];
+  writers_waiting_.fetch_add(1);
+}
+
+void Session::EnterWrite(absl::string_view key) {
+  absl::MutexLock lock(&writers_mu_);
+  const auto it = waiting_writers_.find(key);
+  if (--it->second == 0) waiting_writers_.erase(it);
+  writers_waiting_.fetch_sub(1);
+}
+
+bool Session::PlanCut() const {
+  if (plan_cut_) return true;
+  if (writers_waiting_.load() == 0) return false;
+  absl::MutexLock lock(&writers_mu_);
+  for (const auto& [key, n] : waiting_writers_) {
+    if (key != planning_for_) return true;
+  }
+  return false;
 }
 
 void Session::Estimate() {
@@ -416,7 +439,10 @@ absl::StatusOr<std::shared_ptr<Session::Client>> Session::StreamClient(absl::str
 }
 
 absl::Status Session::Attach(absl::string_view client_key, uint64_t stream, bool take_over) {
-  absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
+  // A read of the session's state (streams_ has a lock of its own): a plan lets it in.
+  ArriveRead();
+  absl::MutexLock lock(&mu_);
+  EnterRead();
   if (absl::Status s = CheckOpen(); !s.ok()) return s;
   absl::MutexLock streams_lock(&streams_mu_);
   uint64_t& holder = streams_[client_key];
@@ -553,7 +579,9 @@ absl::StatusOr<int> Session::TakeStep(Client* client, const ControlStep& request
 absl::Status Session::Control(absl::string_view client_key, const ControlStep& request,
                               ControlAnswer* answer, uint64_t stream) {
   if (absl::Status s = CheckStep(request); !s.ok()) return s;
+  ArriveWrite(client_key);
   absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
+  EnterWrite(client_key);
   if (absl::Status s = CheckWritable(); !s.ok()) return s;
   if (agent_ == nullptr) {
     return WithReason(
@@ -561,7 +589,7 @@ absl::Status Session::Control(absl::string_view client_key, const ControlStep& r
             "session '", name_, "' has no agent (ALGORITHM_NONE): use Ingest, Predict and LeadIn")),
         reason::kNoAgent);
   }
-  LearnPendingLocked();
+  LearnPendingLocked(client_key);
   absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
   if (!held.ok()) return held.status();
   std::shared_ptr<Client> client = *std::move(held);
@@ -604,7 +632,7 @@ void Session::Count(Client& client, const AgentCounters& before) {
       static_cast<uint64_t>(after.model_discarded - before.model_discarded);
 }
 
-void Session::LearnPendingLocked() {
+void Session::LearnPendingLocked(absl::string_view caller) {
   if (pending_ == nullptr || closed_) return;  // Close drops it; see there
   const std::shared_ptr<Client> client = std::move(pending_);
   pending_ = nullptr;
@@ -616,7 +644,10 @@ void Session::LearnPendingLocked() {
   // see the step that was answered as learned (its real update precedes the planning).
   const bool counts = !client->pending_rows.empty();
   if (counts) ++steps_;
+  planning_for_ = client->key;
+  plan_cut_ = !caller.empty() && caller != client->key;
   absl::Status s = agent_->Learn(client->episode);
+  plan_cut_ = false;
   for (const Transition& t : client->pending_rows) {
     if (s.ok()) s = ObserveOwn(t);
   }
@@ -675,9 +706,11 @@ absl::Status Session::Ingest(absl::string_view client_key, uint64_t sequence,
   if (absl::Status s = CheckTransitions(*task_, transitions); !s.ok()) return s;
 
   {
+    ArriveWrite(client_key);
     absl::MutexLock lock(&mu_, absl::Condition(this, &Session::NotYielding));
+    EnterWrite(client_key);
     if (absl::Status s = CheckWritable(); !s.ok()) return s;
-    LearnPendingLocked();
+    LearnPendingLocked(client_key);
     absl::StatusOr<std::shared_ptr<Client>> held = StreamClient(client_key, stream);
     if (!held.ok()) return held.status();
     std::shared_ptr<Client> client = *std::move(held);

@@ -16,10 +16,14 @@
 //
 // Planning lets reads in: between two model transitions of a step's planning, the planning call
 // gives the session's mutex up while reads that arrived take it (Predict, LeadIn, Act, GetStats,
-// GetClient answer within a model transition of a plan of any length), and calls that change the
-// session (every other client's steps and batches, checkpoints) wait for the plan to end, so that
-// the learning is that of a serial order still. Close and StopPlanning end a plan at its next
-// model transition.
+// GetClient answer within a model transition of a plan of any length). Another client's step or
+// batch ends the plan instead: a plan is cut at its next model transition once a Control or
+// Ingest of another client waits for the session, and a step's learning made on another client's
+// call plans nothing, so that every robot's answer waits for at most one model transition of a
+// plan that is not its own, and the learning is that of a serial order still. The client's own
+// next step waits for its plan, so a session driven by one client learns as if in process. Other
+// calls that change the session (checkpoints) wait for the plan to end. Close and StopPlanning
+// end a plan at its next model transition.
 //
 // Durability: every real transition is appended, in the order it was learned, to the session's
 // log in the Store (group commit); a request is answered without waiting for the disk, and the
@@ -276,8 +280,9 @@ class Session {
   // The client of a call on `stream` (see Attach): ABORTED if another stream took it over.
   absl::StatusOr<std::shared_ptr<Client>> StreamClient(absl::string_view key, uint64_t stream)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Makes the pending step's learning (the client's episode, the model, the log).
-  void LearnPendingLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Makes the pending step's learning (the client's episode, the model, the log); without its
+  // planning when `caller` (the client key of the Control or Ingest that makes it) is another.
+  void LearnPendingLocked(absl::string_view caller = {}) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The agent's say between two model transitions (TdAgent::set_planning_proceed), with mu_ held
   // by the call that plans: gives mu_ up while the reads that arrived take it (yielding_ keeps
   // the calls that change the session out meanwhile); false once planning is to stop.
@@ -288,6 +293,13 @@ class Session {
   // nothing that can wait or return in between.
   void ArriveRead() const { reads_arrived_.fetch_add(1); }
   void EnterRead() const { reads_entered_.fetch_add(1); }
+  // A Control or Ingest announces its client key likewise, so that another client's plan ends
+  // (see the top); EnterWrite holds mu_.
+  void ArriveWrite(absl::string_view key) ABSL_LOCKS_EXCLUDED(mu_, writers_mu_);
+  void EnterWrite(absl::string_view key) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_)
+      ABSL_LOCKS_EXCLUDED(writers_mu_);
+  // Whether the plan for planning_for_ is to end for another client's step or batch.
+  bool PlanCut() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) ABSL_LOCKS_EXCLUDED(writers_mu_);
   // Sets estimated_bytes_ and memory_full_ from the memory's size.
   void Estimate() ABSL_SHARED_LOCKS_REQUIRED(mu_);
   // Adds the agent's model updates and discarded answers since `before` to the client's.
@@ -334,6 +346,13 @@ class Session {
   bool yielding_ ABSL_GUARDED_BY(mu_) = false;      // a plan gave mu_ up to reads (BetweenPlans)
   mutable std::atomic<uint64_t> reads_arrived_{0};  // see ArriveRead
   mutable std::atomic<uint64_t> reads_entered_{0};
+  // The client keys of the Control and Ingest calls waiting for mu_ (see ArriveWrite), counted
+  // also in writers_waiting_ to be read without the lock. After mu_, never held while waiting.
+  mutable absl::Mutex writers_mu_ ABSL_ACQUIRED_AFTER(mu_);
+  absl::flat_hash_map<std::string, int> waiting_writers_ ABSL_GUARDED_BY(writers_mu_);
+  std::atomic<int> writers_waiting_{0};
+  std::string planning_for_ ABSL_GUARDED_BY(mu_);  // the client key whose learning plans now
+  bool plan_cut_ ABSL_GUARDED_BY(mu_) = false;     // that learning runs on another's call
   std::atomic<bool> stop_planning_{false};
   std::vector<double> values_ ABSL_GUARDED_BY(mu_);  // Act's scratch
 

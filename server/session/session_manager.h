@@ -45,8 +45,8 @@ struct SessionManagerOptions {
   // At most this many sessions, counted on every path that makes one (create, restore into a
   // new session, import). Default 1000.
   int max_sessions = 1000;
-  // The most a create or an import may give options.agent.planning.time_us (planning runs
-  // under the session's lock: every call of the session waits for it). Default 1 s. > 0.
+  // The most a create or an import may give options.agent.planning.time_us (a plan holds the
+  // session's learning for its own client's next step). Default 1 s. > 0.
   absl::Duration max_planning_time = absl::Seconds(1);
   // A create's capacity when its options give none, and the most a create or an import may
   // give options.model.capacity (CapacityLimits' defaults: 100000 and 10^7).
