@@ -56,6 +56,14 @@ int64_t RssBytes(pid_t pid) {
   return -1;
 }
 
+// The machine's load averages over 1, 5 and 15 minutes, as /proc/loadavg gives them.
+std::string LoadAverage() {
+  std::ifstream loadavg("/proc/loadavg");
+  std::string one, five, fifteen;
+  loadavg >> one >> five >> fifteen;
+  return absl::StrCat(one, " ", five, " ", fifteen);
+}
+
 // Latencies per RPC, microseconds, and the calls that failed unexpectedly.
 class Record {
  public:
@@ -308,7 +316,8 @@ TEST_F(LoadTest, ManyClientsWithinTheLimits) {
   for (auto& stream : idle) stream->Finish();
 
   std::cout << "load: " << clients << " Control loops at 100 Hz, " << idle_streams
-            << " idle streams, " << seconds << " s\n";
+            << " idle streams, " << seconds << " s; load average at the end " << LoadAverage()
+            << "\n";
   for (const auto& [rpc, s] : record.Summary()) {
     std::cout << "  " << rpc << ": " << s[0] << " calls, p50 " << s[1] << " us, p99 " << s[2]
               << " us\n";
