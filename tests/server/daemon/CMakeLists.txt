@@ -25,3 +25,8 @@ add_dependencies(quarantine_listing_test dynamemd dynamem)
 dynamem_test(import_daemon_test E2E SOURCES import_daemon_test.cc
   LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
 add_dependencies(import_daemon_test dynamemd)
+
+# A session's default and maximum capacity through the real daemon (--default_capacity,
+# --max_capacity).
+dynamem_test(capacity_test E2E SOURCES capacity_test.cc LIBS dynamem_wire dynamem_proto)
+add_dependencies(capacity_test dynamemd)

@@ -17,3 +17,7 @@ dynamem_test(learning_queue_test SOURCES learning_queue_test.cc LIBS dynamem_ser
 
 # The place SetReplica records beside the database, and the precedence against the flags.
 dynamem_test(replica_record_test SOURCES replica_record_test.cc LIBS dynamem_server)
+
+# Another client's steps and batches cutting a long plan, through the real daemon.
+dynamem_test(plan_cut_test E2E SOURCES plan_cut_test.cc LIBS dynamem_wire dynamem_proto)
+add_dependencies(plan_cut_test dynamemd)
