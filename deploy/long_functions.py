@@ -2,7 +2,9 @@
 """Lists the functions of the project's C++ files longer than a limit, longest first: for the
 rule that shipped code keeps its functions within about 80 lines (CONTRIBUTING.md).
 
-Usage: deploy/long_functions.py [--max N] [DIR...]   (default: 80 lines; server/ client/)
+Usage: deploy/long_functions.py [--max N] [--check] [DIR...]
+(default: 80 lines; the shipped code: core/ proto/ server/ client/). With --check it exits 1 when
+it lists a function: the CTest `long_functions` runs it so.
 Run from the repository's root. A function is a brace block opened at namespace or class
 level by a line with a parameter list; lambdas and local classes count towards the function
 that holds them. Reads the files as text (no parser): a guide for review, not a proof.
@@ -76,7 +78,8 @@ def functions(path):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--max", type=int, default=80, help="the most lines a function may have")
-    parser.add_argument("dirs", nargs="*", default=["server", "client"])
+    parser.add_argument("--check", action="store_true", help="exit 1 if a function is listed")
+    parser.add_argument("dirs", nargs="*", default=["core", "proto", "server", "client"])
     args = parser.parse_args()
     rows = []
     for top in args.dirs:
@@ -91,7 +94,7 @@ def main():
     for count, where, signature in sorted(rows, reverse=True):
         print(f"{count:5d}  {where}  {signature}")
     print(f"{len(rows)} functions over {args.max} lines", file=sys.stderr)
-    return 0
+    return 1 if args.check and rows else 0
 
 
 if __name__ == "__main__":

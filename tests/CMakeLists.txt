@@ -106,3 +106,10 @@ add_test(NAME ctest_labels
   COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/ctest_labels_test.py ${CMAKE_CTEST_COMMAND}
           ${PROJECT_BINARY_DIR})
 set_tests_properties(ctest_labels PROPERTIES LABELS unit TIMEOUT 60)
+
+# No function of the shipped code over 80 lines (CONTRIBUTING.md): deploy/long_functions.py lists
+# any that is, and fails.
+add_test(NAME long_functions
+  COMMAND /usr/bin/python3 deploy/long_functions.py --check
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(long_functions PROPERTIES LABELS unit TIMEOUT 60)

@@ -451,12 +451,10 @@ void LlrModel::Judge(Prediction* out) const {
   }
 }
 
-absl::StatusOr<GlobalKResult> SelectGlobalK(const Memory& memory, const LlrOptions& base, int k_min,
-                                            int k_max, absl::Span<const LabeledSample> validation) {
-  if (absl::Status s = CheckRange("k_min", k_min, 1, kMaxK); !s.ok()) return s;
-  if (absl::Status s = CheckRange("k_max", k_max, k_min, kMaxK); !s.ok()) return s;
-  const int dx = memory.options().input_dim;
-  const int dy = memory.options().output_dim;
+namespace {
+
+// Every validation point finite and of the memory's dimensions, named validation[i].
+absl::Status CheckValidation(absl::Span<const LabeledSample> validation, int dx, int dy) {
   for (size_t i = 0; i < validation.size(); ++i) {
     const std::string field = absl::StrCat("validation[", i, "]");
     if (absl::Status s = CheckFiniteVector(validation[i].input, dx, field + ".input"); !s.ok())
@@ -465,6 +463,12 @@ absl::StatusOr<GlobalKResult> SelectGlobalK(const Memory& memory, const LlrOptio
       return s;
     }
   }
+  return absl::OkStatus();
+}
+
+// One model of fixed K for each K in [k_min, k_max], on `base`'s other options.
+absl::StatusOr<std::vector<LlrModel>> ModelPerK(const Memory& memory, const LlrOptions& base,
+                                                int k_min, int k_max) {
   std::vector<LlrModel> models;
   for (int k = k_min; k <= k_max; ++k) {
     LlrOptions options = base;
@@ -474,6 +478,22 @@ absl::StatusOr<GlobalKResult> SelectGlobalK(const Memory& memory, const LlrOptio
     if (!model.ok()) return model.status();
     models.push_back(*std::move(model));
   }
+  return models;
+}
+
+}  // namespace
+
+absl::StatusOr<GlobalKResult> SelectGlobalK(const Memory& memory, const LlrOptions& base, int k_min,
+                                            int k_max, absl::Span<const LabeledSample> validation) {
+  if (absl::Status s = CheckRange("k_min", k_min, 1, kMaxK); !s.ok()) return s;
+  if (absl::Status s = CheckRange("k_max", k_max, k_min, kMaxK); !s.ok()) return s;
+  const int dy = memory.options().output_dim;
+  if (absl::Status s = CheckValidation(validation, memory.options().input_dim, dy); !s.ok()) {
+    return s;
+  }
+  absl::StatusOr<std::vector<LlrModel>> models_or = ModelPerK(memory, base, k_min, k_max);
+  if (!models_or.ok()) return models_or.status();
+  std::vector<LlrModel>& models = *models_or;
   std::vector<double> periods(dy, 0.0);
   for (const PeriodicOutput& p : base.periodic_outputs) periods[p.output] = p.period;
 
