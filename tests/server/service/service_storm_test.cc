@@ -448,6 +448,11 @@ struct Frozen {
   uint64_t id = 0;
   uint64_t robot_last = 0;   // Control steps of client "robot"
   uint64_t logger_last = 0;  // Ingest batches of client "logger"
+  // The last stream of "robot" / "logger" was cancelled by the client, which sees its end
+  // before the daemon does: the next stream takes the client id over, as a reconnecting robot
+  // does, instead of finding it still driven.
+  bool robot_cancelled = false;
+  bool logger_cancelled = false;
   Record before;
 };
 
@@ -1026,6 +1031,7 @@ class ServiceStormTest : public testing::DaemonTest {
       if (m == 0) {
         *request.mutable_session() = first_ref;
         request.set_client_id(client);
+        if (to_frozen && client == "robot" && f->robot_cancelled) request.set_take_over(true);
       } else if (r.Chance(0.2)) {
         *request.mutable_session() = AnyRef(r, true);  // ignored after the first message
         request.set_client_id(r.Chance(0.5) ? "other" : "");
@@ -1054,6 +1060,7 @@ class ServiceStormTest : public testing::DaemonTest {
     }
     if (!ended && !cancelled) stream->WritesDone();
     const grpc::Status status = stream->Finish();
+    if (to_frozen && client == "robot" && messages > 0) f->robot_cancelled = cancelled;
     const std::string call =
         absl::StrCat("Control to ", to_frozen ? f->name : scratch, " (messages ", messages,
                      ", cancel_at ", cancel_at, ", delete_at ", delete_at, "):", transcript);
@@ -1103,6 +1110,7 @@ class ServiceStormTest : public testing::DaemonTest {
       v1::IngestRequest request;
       *request.mutable_session() = Ref(target);
       request.set_client_id("logger");
+      if (b == 0 && to_frozen && f->logger_cancelled) request.set_take_over(true);
       const int n = r.Pick<int>({0, 1, 3, 20});
       for (int i = 0; i < n; ++i) *request.add_transitions() = ValidTransition(r);
       if (to_frozen) {
@@ -1168,6 +1176,7 @@ class ServiceStormTest : public testing::DaemonTest {
       }
     }
     const grpc::Status status = stream->Finish();
+    if (to_frozen && batches > 0) f->logger_cancelled = cancelled;
     const std::string call =
         absl::StrCat("Ingest to ", target, " (batches ", batches, ", bad_at ", bad_at, " '", words,
                      "', cancel_at ", cancel_at, ", delete_at ", delete_at, "):", transcript);
