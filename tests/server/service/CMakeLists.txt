@@ -2,6 +2,15 @@
 dynamem_test(service_test E2E SOURCES service_test.cc LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_test dynamemd)
 
+# Each RPC's status for a bad request, through one real daemon for the suite: one CTest test
+# for the whole binary, so that its cases share that daemon rather than start one each.
+add_executable(bad_request_test bad_request_test.cc)
+target_link_libraries(bad_request_test PRIVATE dynamem_wire dynamem_proto GTest::gtest
+  GTest::gmock GTest::gtest_main)
+add_dependencies(bad_request_test dynamemd)
+add_test(NAME bad_request_test COMMAND bad_request_test)
+set_tests_properties(bad_request_test PROPERTIES LABELS e2e TIMEOUT 60)
+
 # Bad requests of every kind against the real daemon, seeded (DYNAMEM_STORM_SEED): no crash, no
 # wrong status, no lost data.
 dynamem_test(service_storm_test E2E SOURCES service_storm_test.cc
