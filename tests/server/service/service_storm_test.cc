@@ -169,9 +169,10 @@ v1::Action* ActionAt(v1::SessionOptions* o, int i) {
   return action;
 }
 
-std::vector<OptionMutation> OptionMutations() {
+// The state dimensions: none, too many, non-finite or empty bounds, repeated names.
+std::vector<OptionMutation> StateMutations() {
   using O = v1::SessionOptions;
-  std::vector<OptionMutation> m = {
+  return {
       {[](Rng&, O* o) { o->clear_state(); }, "options.state"},
       {[](Rng&, O* o) {
          for (int i = 0; i < 70; ++i) {
@@ -193,6 +194,13 @@ std::vector<OptionMutation> OptionMutations() {
          Dimension(o, 1)->set_name("x");
        },
        "options.state[1].name"},
+  };
+}
+
+// The actions (none, too many, values missing, of the wrong length or non-finite) and the goal.
+std::vector<OptionMutation> ActionAndGoalMutations() {
+  using O = v1::SessionOptions;
+  return {
       {[](Rng&, O* o) { o->clear_actions(); }, "options.actions"},
       {[](Rng&, O* o) {
          for (int i = 0; i < 1025; ++i) o->add_actions()->add_values(i);
@@ -211,6 +219,13 @@ std::vector<OptionMutation> OptionMutations() {
          o->mutable_goal()->add_upper(1);
        },
        "options.goal"},
+  };
+}
+
+// The model's options, each out of its range.
+std::vector<OptionMutation> ModelMutations() {
+  using O = v1::SessionOptions;
+  return {
       {[](Rng& r, O* o) {
          o->mutable_model()->set_k(r.Pick<uint32_t>({0, 1, 2, 4097, UINT32_MAX}));
        },
@@ -256,6 +271,13 @@ std::vector<OptionMutation> OptionMutations() {
          o->mutable_model()->set_capacity(r.Pick<uint64_t>({(uint64_t{1} << 31) + 1, UINT64_MAX}));
        },
        "options.model.capacity"},
+  };
+}
+
+// The agent's algorithm, TD rule, step sizes and exploration.
+std::vector<OptionMutation> AgentMutations() {
+  using O = v1::SessionOptions;
+  return {
       {[](Rng& r, O* o) {
          o->mutable_agent()->set_algorithm(
              static_cast<v1::Algorithm>(r.Pick<int>({0, 7, -3, 1 << 20})));
@@ -292,6 +314,13 @@ std::vector<OptionMutation> OptionMutations() {
          o->mutable_agent()->mutable_exploration()->set_minimum(r.Pick<double>({0.5, -1, NAN}));
        },
        "options.agent"},
+  };
+}
+
+// The agent's tile coding: tiles, tilings, displacement, hash size, initial weights.
+std::vector<OptionMutation> TileCodingMutations() {
+  using O = v1::SessionOptions;
+  return {
       {[](Rng&, O* o) {
          SetAlgorithm(o, v1::ALGORITHM_SARSA);
          o->mutable_agent()->mutable_tile_coding()->add_tiles(5);
@@ -329,6 +358,13 @@ std::vector<OptionMutation> OptionMutations() {
              r.Pick<double>({2, NAN, -INFINITY}));
        },
        "options.agent.tile_coding"},
+  };
+}
+
+// The planning budgets of Dyna and LA Dyna and the prioritized-sweeping queue.
+std::vector<OptionMutation> PlanningMutations() {
+  using O = v1::SessionOptions;
+  return {
       {[](Rng&, O* o) {
          SetAlgorithm(o, v1::ALGORITHM_DYNA);
          o->mutable_agent()->mutable_planning()->set_model_steps(100001);
@@ -351,14 +387,27 @@ std::vector<OptionMutation> OptionMutations() {
              r.Pick<double>({-1, NAN, INFINITY}));
        },
        "options.agent.prioritized_sweeping.min_priority"},
-      {[](Rng& r, O* o) {  // a weight table no machine holds: 2^28 weights for each action
+  };
+}
+
+// A weight table no machine holds: 2^28 weights for each of 1024 actions.
+std::vector<OptionMutation> WeightTableMutations() {
+  using O = v1::SessionOptions;
+  return {
+      {[](Rng& r, O* o) {
          SetAlgorithm(o, v1::ALGORITHM_SARSA);
          o->clear_actions();
          for (int i = 0; i < 1024; ++i) o->add_actions()->add_values(i);
          o->mutable_agent()->mutable_tile_coding()->set_hash_size(1u << 28);
        },
        "options.agent.tile_coding"},
-      // Harmless ones: the options may stay valid.
+  };
+}
+
+// Harmless ones: the options may stay valid.
+std::vector<OptionMutation> HarmlessMutations() {
+  using O = v1::SessionOptions;
+  return {
       {[](Rng& r, O* o) { o->mutable_model()->set_capacity(r.Int(5, 50)); }, ""},
       {[](Rng& r, O* o) {
          o->mutable_model()->set_norm(r.Chance(0.5) ? v1::NORM_L2 : v1::NORM_LINF);
@@ -371,7 +420,17 @@ std::vector<OptionMutation> OptionMutations() {
        ""},
       {[](Rng&, O* o) { SetAlgorithm(o, v1::ALGORITHM_NONE); }, ""},
   };
-  return m;
+}
+
+// Every mutation, in a fixed order (a seed picks the same ones on every run).
+std::vector<OptionMutation> OptionMutations() {
+  std::vector<OptionMutation> all;
+  for (const std::vector<OptionMutation>& group :
+       {StateMutations(), ActionAndGoalMutations(), ModelMutations(), AgentMutations(),
+        TileCodingMutations(), PlanningMutations(), WeightTableMutations(), HarmlessMutations()}) {
+    all.insert(all.end(), group.begin(), group.end());
+  }
+  return all;
 }
 
 // An export's options (as its header states them) and its transitions, each as bytes.
@@ -1465,6 +1524,163 @@ class ServiceStormTest : public testing::DaemonTest {
     }
   }
 
+  // The frozen sessions: every algorithm, with and without agent, FIFO capacity, no limits;
+  // each gets valid data (seeded from `seed`), then its record is captured. A snapshot of f-ps
+  // and exports of f-model and f-q are kept for the storm to use.
+  void CreateFrozenSessions(uint64_t seed) {
+    v1::SessionOptions no_limits = PendulumSession(v1::ALGORITHM_DYNA);
+    no_limits.mutable_model()->clear_interval_limit();
+    no_limits.mutable_model()->clear_reward_interval_limit();
+    v1::SessionOptions fifo = PendulumSession(v1::ALGORITHM_LOOK_AHEAD_DYNA);
+    fifo.mutable_model()->set_capacity(150);
+    const std::vector<std::pair<std::string, v1::SessionOptions>> sessions = {
+        {"f-sarsa", PendulumSession(v1::ALGORITHM_SARSA)},
+        {"f-q", PendulumSession(v1::ALGORITHM_Q_LEARNING)},
+        {"f-ps", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING)},
+        {"f-model", PendulumSession(v1::ALGORITHM_NONE)},
+        {"f-fifo", fifo},
+        {"f-nolimit", no_limits},
+    };
+    uint64_t data_seed = seed;
+    for (const auto& [name, options] : sessions) {
+      Frozen f;
+      f.name = name;
+      f.algorithm = options.agent().algorithm();
+      f.id = Create(name, options).id();
+      IngestValid(name, PendulumTransitions(300, ++data_seed), 50, &f.logger_last);
+      if (f.algorithm != v1::ALGORITHM_NONE) ControlValid(name, 2, 25, &f.robot_last);
+      frozen_.push_back(std::move(f));
+    }
+    ASSERT_FALSE(HasFailure());
+    EXPECT_EQ(Stats("f-fifo").memory_samples(), 150u);
+    {
+      grpc::ClientContext context;
+      v1::CreateSnapshotRequest request;
+      *request.mutable_session() = Ref("f-ps");
+      request.set_name("keep");
+      v1::Snapshot snapshot;
+      ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
+      snapshots_.insert("keep");
+    }
+    export_model_ = Export("f-model");
+    export_agent_ = Export("f-q");
+    ASSERT_GE(export_model_.size(), 2u);
+    ASSERT_GE(export_agent_.size(), 2u);
+    for (Frozen& f : frozen_) f.before = Capture(f);
+  }
+
+  // `iterations` requests of every kind, one after another, drawn from `seed`; stops at the
+  // first failure.
+  void RunStorm(uint64_t seed, uint64_t iterations) {
+    Rng storm(seed);
+    const std::vector<std::pair<const char*, std::function<void(Rng&)>>> ops = {
+        {"GetSession", [this](Rng& r) { StormGetSession(r); }},
+        {"ListSessions", [this](Rng& r) { StormListSessions(r); }},
+        {"DeleteSession", [this](Rng& r) { StormDeleteSession(r); }},
+        {"CreateSession", [this](Rng& r) { StormCreateSession(r); }},
+        {"CreateSession", [this](Rng& r) { StormCreateSession(r); }},
+        {"Query", [this](Rng& r) { StormQuery(r); }},
+        {"Query", [this](Rng& r) { StormQuery(r); }},
+        {"Query", [this](Rng& r) { StormQuery(r); }},
+        {"Control", [this](Rng& r) { StormControl(r); }},
+        {"Control", [this](Rng& r) { StormControl(r); }},
+        {"Control", [this](Rng& r) { StormControl(r); }},
+        {"Ingest", [this](Rng& r) { StormIngest(r); }},
+        {"Ingest", [this](Rng& r) { StormIngest(r); }},
+        {"Ingest", [this](Rng& r) { StormIngest(r); }},
+        {"Snapshots", [this](Rng& r) { StormSnapshots(r); }},
+        {"Snapshots", [this](Rng& r) { StormSnapshots(r); }},
+        {"Export", [this](Rng& r) { StormExport(r); }},
+        {"Import", [this](Rng& r) { StormImport(r); }},
+        {"NonUtf8", [this](Rng& r) { StormNonUtf8(r); }},
+    };
+    for (uint64_t i = 0; i < iterations && !HasFailure(); ++i) {
+      const auto [name, op] = storm.Pick(ops);
+      SCOPED_TRACE(absl::StrCat("iteration ", i, ": ", name));
+      op(storm);
+    }
+  }
+
+  // Races: streams, queries and imports while another thread deletes, recreates and replaces
+  // the scratch sessions (the frozen ones still get only requests that must fail); a tenth of
+  // `iterations` rounds a thread, 20 at least.
+  void RunRaces(uint64_t seed, uint64_t iterations) {
+    const uint64_t rounds = std::max<uint64_t>(iterations / 10, 20);
+    const std::vector<std::function<void(Rng&)>> kinds = {
+        [this](Rng& r) { StormControl(r); }, [this](Rng& r) { StormIngest(r); },
+        [this](Rng& r) { StormQuery(r); }, [this](Rng& r) { RaceAdmin(r); }};
+    racing_ = true;
+    std::vector<std::thread> threads;
+    for (size_t t = 0; t < kinds.size(); ++t) {
+      threads.emplace_back([&, t] {
+        SCOPED_TRACE(absl::StrCat("race thread ", t));
+        Rng rng(seed * 1000003 + t);
+        for (uint64_t i = 0; i < rounds && !HasFailure(); ++i) kinds[t](rng);
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    racing_ = false;
+  }
+
+  // The calls, errors and codes of the storm, with the first message of each code.
+  void PrintCounts() {
+    absl::MutexLock lock(&counts_mu_);
+    std::cout << "storm: " << calls_ << " calls, " << errors_ << " errors:";
+    for (const auto& [code, n] : codes_) std::cout << " " << code << " " << n;
+    std::cout << std::endl;
+    for (const auto& [code, message] : examples_)
+      std::cout << "  " << code << ": " << message << "\n";
+  }
+
+  // What a session answers, to compare across a restart.
+  struct Reads {
+    std::string counters, predictions;
+    ExportedLog memory;
+  };
+  // The reads of every listed session, by name.
+  std::map<std::string, Reads> ReadEverySession() {
+    std::map<std::string, Reads> reads;
+    for (const v1::Session& s : List()) {
+      Reads& r = reads[s.name()];
+      r.counters = LearnedCounters(Stats(s.name()), false);
+      r.memory = ExportedMemory(Export(s.name()));
+      // Over samples of any size too: the model a restart replays from the log is the live one.
+      r.predictions = Predictions(s.name());
+    }
+    return reads;
+  }
+
+  // Every listed session answers as `before` holds it, and none is missing or new.
+  void ExpectEverySessionAsRead(const std::map<std::string, Reads>& before) {
+    size_t listed = 0;
+    for (const v1::Session& s : List()) {
+      const auto it = before.find(s.name());
+      if (it == before.end()) {
+        ADD_FAILURE() << s.name() << " appeared across the restart";
+        continue;
+      }
+      ++listed;
+      const Reads& was = it->second;
+      EXPECT_EQ(LearnedCounters(Stats(s.name()), false), was.counters)
+          << s.name() << ": the counters changed across the restart";
+      // The log (what Export streams), transition by transition, as it was; the shutdown's
+      // checkpoint compacts a capacity-bounded one to what its memory still holds.
+      const ExportedLog now = ExportedMemory(Export(s.name()));
+      EXPECT_TRUE(SameLogOrItsEnd(was.memory, now))
+          << s.name() << ": the exported memory changed across the restart";
+      EXPECT_GE(now.rows.size(), Stats(s.name()).memory_samples()) << s.name();
+      if (s.options().model().capacity() == 0) {
+        EXPECT_EQ(now.rows.size(), was.memory.rows.size())
+            << s.name() << ": an unbounded log shrank";
+      }
+      const std::string predictions = Predictions(s.name());
+      EXPECT_TRUE(predictions == was.predictions)
+          << s.name() << ": a prediction changed across the restart, "
+          << FirstDifference(was.predictions, predictions);
+    }
+    EXPECT_EQ(listed, before.size()) << "sessions lost across the restart";
+  }
+
   std::vector<Frozen> frozen_;
   const std::vector<std::string> scratch_names_ = {"s-0", "s-1", "s-2", "s-3"};
   const std::vector<OptionMutation> option_mutations_ = OptionMutations();
@@ -1490,150 +1706,23 @@ TEST_F(ServiceStormTest, BadRequestsNeitherCrashNorLoseData) {
   std::cout << "storm seed " << seed << ", " << iterations << " iterations" << std::endl;
   const auto start = std::chrono::steady_clock::now();
 
-  // The frozen sessions: every algorithm, with and without agent, FIFO capacity, no limits.
-  v1::SessionOptions no_limits = PendulumSession(v1::ALGORITHM_DYNA);
-  no_limits.mutable_model()->clear_interval_limit();
-  no_limits.mutable_model()->clear_reward_interval_limit();
-  v1::SessionOptions fifo = PendulumSession(v1::ALGORITHM_LOOK_AHEAD_DYNA);
-  fifo.mutable_model()->set_capacity(150);
-  const std::vector<std::pair<std::string, v1::SessionOptions>> sessions = {
-      {"f-sarsa", PendulumSession(v1::ALGORITHM_SARSA)},
-      {"f-q", PendulumSession(v1::ALGORITHM_Q_LEARNING)},
-      {"f-ps", PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING)},
-      {"f-model", PendulumSession(v1::ALGORITHM_NONE)},
-      {"f-fifo", fifo},
-      {"f-nolimit", no_limits},
-  };
-  uint64_t data_seed = seed;
-  for (const auto& [name, options] : sessions) {
-    Frozen f;
-    f.name = name;
-    f.algorithm = options.agent().algorithm();
-    f.id = Create(name, options).id();
-    IngestValid(name, PendulumTransitions(300, ++data_seed), 50, &f.logger_last);
-    if (f.algorithm != v1::ALGORITHM_NONE) ControlValid(name, 2, 25, &f.robot_last);
-    frozen_.push_back(std::move(f));
-  }
+  CreateFrozenSessions(seed);
   ASSERT_FALSE(HasFailure());
-  EXPECT_EQ(Stats("f-fifo").memory_samples(), 150u);
-  {
-    grpc::ClientContext context;
-    v1::CreateSnapshotRequest request;
-    *request.mutable_session() = Ref("f-ps");
-    request.set_name("keep");
-    v1::Snapshot snapshot;
-    ASSERT_TRUE(stub_->CreateSnapshot(&context, request, &snapshot).ok());
-    snapshots_.insert("keep");
-  }
-  export_model_ = Export("f-model");
-  export_agent_ = Export("f-q");
-  ASSERT_GE(export_model_.size(), 2u);
-  ASSERT_GE(export_agent_.size(), 2u);
-  for (Frozen& f : frozen_) f.before = Capture(f);
-  ASSERT_FALSE(HasFailure());
-
-  Rng storm(seed);
-  const std::vector<std::pair<const char*, std::function<void(Rng&)>>> ops = {
-      {"GetSession", [this](Rng& r) { StormGetSession(r); }},
-      {"ListSessions", [this](Rng& r) { StormListSessions(r); }},
-      {"DeleteSession", [this](Rng& r) { StormDeleteSession(r); }},
-      {"CreateSession", [this](Rng& r) { StormCreateSession(r); }},
-      {"CreateSession", [this](Rng& r) { StormCreateSession(r); }},
-      {"Query", [this](Rng& r) { StormQuery(r); }},
-      {"Query", [this](Rng& r) { StormQuery(r); }},
-      {"Query", [this](Rng& r) { StormQuery(r); }},
-      {"Control", [this](Rng& r) { StormControl(r); }},
-      {"Control", [this](Rng& r) { StormControl(r); }},
-      {"Control", [this](Rng& r) { StormControl(r); }},
-      {"Ingest", [this](Rng& r) { StormIngest(r); }},
-      {"Ingest", [this](Rng& r) { StormIngest(r); }},
-      {"Ingest", [this](Rng& r) { StormIngest(r); }},
-      {"Snapshots", [this](Rng& r) { StormSnapshots(r); }},
-      {"Snapshots", [this](Rng& r) { StormSnapshots(r); }},
-      {"Export", [this](Rng& r) { StormExport(r); }},
-      {"Import", [this](Rng& r) { StormImport(r); }},
-      {"NonUtf8", [this](Rng& r) { StormNonUtf8(r); }},
-  };
-  for (uint64_t i = 0; i < iterations && !HasFailure(); ++i) {
-    const auto [name, op] = storm.Pick(ops);
-    SCOPED_TRACE(absl::StrCat("iteration ", i, ": ", name));
-    op(storm);
-  }
-  // Races: streams, queries and imports while another thread deletes, recreates and replaces
-  // the scratch sessions (the frozen ones still get only requests that must fail).
-  {
-    const uint64_t rounds = std::max<uint64_t>(iterations / 10, 20);
-    const std::vector<std::function<void(Rng&)>> kinds = {
-        [this](Rng& r) { StormControl(r); }, [this](Rng& r) { StormIngest(r); },
-        [this](Rng& r) { StormQuery(r); }, [this](Rng& r) { RaceAdmin(r); }};
-    racing_ = true;
-    std::vector<std::thread> threads;
-    for (size_t t = 0; t < kinds.size(); ++t) {
-      threads.emplace_back([&, t] {
-        SCOPED_TRACE(absl::StrCat("race thread ", t));
-        Rng rng(seed * 1000003 + t);
-        for (uint64_t i = 0; i < rounds && !HasFailure(); ++i) kinds[t](rng);
-      });
-    }
-    for (std::thread& t : threads) t.join();
-    racing_ = false;
-  }
-  {
-    absl::MutexLock lock(&counts_mu_);
-    std::cout << "storm: " << calls_ << " calls, " << errors_ << " errors:";
-    for (const auto& [code, n] : codes_) std::cout << " " << code << " " << n;
-    std::cout << std::endl;
-    for (const auto& [code, message] : examples_)
-      std::cout << "  " << code << ": " << message << "\n";
-  }
+  RunStorm(seed, iterations);
+  RunRaces(seed, iterations);
+  PrintCounts();
   ASSERT_FALSE(HasFailure());
 
   // The frozen sessions answer as before; every session answers.
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/false);
-  struct Reads {
-    std::string counters, predictions;
-    ExportedLog memory;
-  };
-  std::map<std::string, Reads> before;
-  for (const v1::Session& s : List()) {
-    Reads& reads = before[s.name()];
-    reads.counters = LearnedCounters(Stats(s.name()), false);
-    reads.memory = ExportedMemory(Export(s.name()));
-    // Over samples of any size too: the model a restart replays from the log is the live one.
-    reads.predictions = Predictions(s.name());
-  }
+  const std::map<std::string, Reads> before = ReadEverySession();
   EXPECT_GE(before.size(), frozen_.size());
 
   // A restart reloads everything as it was.
   ASSERT_EQ(daemon_->Stop(), 0) << LogTail();
   Start();
   for (const Frozen& f : frozen_) ExpectSameRecord(f, Capture(f), /*restarted=*/true);
-  size_t listed = 0;
-  for (const v1::Session& s : List()) {
-    const auto it = before.find(s.name());
-    if (it == before.end()) {
-      ADD_FAILURE() << s.name() << " appeared across the restart";
-      continue;
-    }
-    ++listed;
-    const Reads& was = it->second;
-    EXPECT_EQ(LearnedCounters(Stats(s.name()), false), was.counters)
-        << s.name() << ": the counters changed across the restart";
-    // The log (what Export streams), transition by transition, as it was; the shutdown's
-    // checkpoint compacts a capacity-bounded one to what its memory still holds.
-    const ExportedLog now = ExportedMemory(Export(s.name()));
-    EXPECT_TRUE(SameLogOrItsEnd(was.memory, now))
-        << s.name() << ": the exported memory changed across the restart";
-    EXPECT_GE(now.rows.size(), Stats(s.name()).memory_samples()) << s.name();
-    if (s.options().model().capacity() == 0) {
-      EXPECT_EQ(now.rows.size(), was.memory.rows.size()) << s.name() << ": an unbounded log shrank";
-    }
-    const std::string predictions = Predictions(s.name());
-    EXPECT_TRUE(predictions == was.predictions)
-        << s.name() << ": a prediction changed across the restart, "
-        << FirstDifference(was.predictions, predictions);
-  }
-  EXPECT_EQ(listed, before.size()) << "sessions lost across the restart";
+  ExpectEverySessionAsRead(before);
   std::cout << "storm took "
             << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count()
             << " s" << std::endl;
