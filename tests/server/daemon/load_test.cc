@@ -110,86 +110,87 @@ double MicrosSince(Clock::time_point start) {
 class LoadTest : public testing::DaemonTest {
  protected:
   LoadTest() : DaemonTest("load_test") {}
-};
 
-TEST_F(LoadTest, ManyClientsWithinTheLimits) {
-  const int clients = EnvInt("DYNAMEM_LOAD_CLIENTS", 16);
-  const int idle_streams = EnvInt("DYNAMEM_LOAD_IDLE_STREAMS", 100);
-  const int seconds = EnvInt("DYNAMEM_LOAD_SECONDS", 5);
-  ASSERT_EQ(daemon_->Stop(), 0);
-  Start({absl::StrCat("--max_sessions=", kMaxSessions), "--max_receive_message_bytes=1048576"});
-  for (int s = 0; s < kSessions; ++s) {
-    grpc::ClientContext context;
-    v1::CreateSessionRequest request;
-    request.set_name(absl::StrCat("s", s));
-    *request.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA, 7 + s);
-    v1::Session session;
-    ASSERT_TRUE(stub_->CreateSession(&context, request, &session).ok());
+  using ControlStream = grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>;
+
+  // Restarts dynamemd with the limits the abusive client runs into and creates the SARSA
+  // sessions s0... of the well-behaved clients.
+  void StartWithSessions() {
+    ASSERT_EQ(daemon_->Stop(), 0);
+    Start({absl::StrCat("--max_sessions=", kMaxSessions), "--max_receive_message_bytes=1048576"});
+    for (int s = 0; s < kSessions; ++s) {
+      grpc::ClientContext context;
+      v1::CreateSessionRequest request;
+      request.set_name(absl::StrCat("s", s));
+      *request.mutable_options() = PendulumSession(v1::ALGORITHM_SARSA, 7 + s);
+      v1::Session session;
+      ASSERT_TRUE(stub_->CreateSession(&context, request, &session).ok());
+    }
   }
+
   // Several channels (connections), as several machines would use.
-  std::vector<std::unique_ptr<v1::Dynamem::Stub>> stubs;
-  for (int c = 0; c < 8; ++c) {
-    grpc::ChannelArguments args;
-    args.SetInt("grpc.channel_id", c);  // a connection of its own
-    stubs.push_back(v1::Dynamem::NewStub(
-        grpc::CreateCustomChannel(daemon_->address(), grpc::InsecureChannelCredentials(), args)));
-  }
-  const int64_t rss_before = RssBytes(daemon_->pid());
-
-  // Idle streams: opened, then silent until the end.
-  std::vector<std::unique_ptr<grpc::ClientContext>> idle_contexts;
-  std::vector<std::unique_ptr<grpc::ClientReaderWriter<v1::ControlRequest, v1::ControlResponse>>>
-      idle;
-  for (int i = 0; i < idle_streams; ++i) {
-    idle_contexts.push_back(std::make_unique<grpc::ClientContext>());
-    idle.push_back(stubs[i % stubs.size()]->Control(idle_contexts.back().get()));
+  void ConnectChannels() {
+    for (int c = 0; c < 8; ++c) {
+      grpc::ChannelArguments args;
+      args.SetInt("grpc.channel_id", c);  // a connection of its own
+      stubs_.push_back(v1::Dynamem::NewStub(
+          grpc::CreateCustomChannel(daemon_->address(), grpc::InsecureChannelCredentials(), args)));
+    }
   }
 
-  Record record;
-  std::atomic<bool> stop{false};
-  const Clock::time_point end = Clock::now() + std::chrono::seconds(seconds);
-  std::vector<std::thread> threads;
-  for (int c = 0; c < clients; ++c) {
-    threads.emplace_back([&, c] {
-      const PendulumDynamics dynamics = *PendulumDynamics::Create({});
-      const std::string session = absl::StrCat("s", c % kSessions);
-      grpc::ClientContext context;
-      auto stream = stubs[c % stubs.size()]->Control(&context);
-      uint64_t step = 0;
-      Clock::time_point tick = Clock::now();
-      while (Clock::now() < end) {
-        double state[2] = {3.0, 0.0};
-        const std::string first = step == 0 ? session : "";  // the stream's first message
-        v1::ControlRequest request =
-            PendulumStartRequest(first, absl::StrCat("robot-", c), ++step, state);
-        for (int k = 0; k <= 200 && Clock::now() < end; ++k) {
-          tick += std::chrono::milliseconds(10);  // 100 Hz
-          std::this_thread::sleep_until(tick);
-          v1::ControlResponse response;
-          const Clock::time_point start = Clock::now();
-          if (!(stream->Write(request) && stream->Read(&response))) {
-            record.Fail(
-                absl::StrCat("Control of robot-", c, " broke: ", stream->Finish().error_message()));
-            return;
-          }
-          record.Add("Control", MicrosSince(start));
-          if (response.action() < 0) break;  // the episode ended
-          request = PendulumStepRequest(dynamics, ++step, response.action(), state);
-          request.set_truncated(k == 199);
+  // Idle streams: opened, then silent until CloseIdleStreams.
+  void OpenIdleStreams(int n) {
+    for (int i = 0; i < n; ++i) {
+      idle_contexts_.push_back(std::make_unique<grpc::ClientContext>());
+      idle_.push_back(stubs_[i % stubs_.size()]->Control(idle_contexts_.back().get()));
+    }
+  }
+  void CloseIdleStreams() {
+    for (size_t i = 0; i < idle_.size(); ++i) idle_contexts_[i]->TryCancel();
+    for (auto& stream : idle_) stream->Finish();
+  }
+
+  // Client `c`'s Control loop at 100 Hz until end_: episodes of 200 steps on one stream.
+  void ControlLoop(int c) {
+    const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+    const std::string session = absl::StrCat("s", c % kSessions);
+    grpc::ClientContext context;
+    auto stream = stubs_[c % stubs_.size()]->Control(&context);
+    uint64_t step = 0;
+    Clock::time_point tick = Clock::now();
+    while (Clock::now() < end_) {
+      double state[2] = {3.0, 0.0};
+      const std::string first = step == 0 ? session : "";  // the stream's first message
+      v1::ControlRequest request =
+          PendulumStartRequest(first, absl::StrCat("robot-", c), ++step, state);
+      for (int k = 0; k <= 200 && Clock::now() < end_; ++k) {
+        tick += std::chrono::milliseconds(10);  // 100 Hz
+        std::this_thread::sleep_until(tick);
+        v1::ControlResponse response;
+        const Clock::time_point start = Clock::now();
+        if (!(stream->Write(request) && stream->Read(&response))) {
+          record_.Fail(
+              absl::StrCat("Control of robot-", c, " broke: ", stream->Finish().error_message()));
+          return;
         }
+        record_.Add("Control", MicrosSince(start));
+        if (response.action() < 0) break;  // the episode ended
+        request = PendulumStepRequest(dynamics, ++step, response.action(), state);
+        request.set_truncated(k == 199);
       }
-      stream->WritesDone();
-      if (grpc::Status s = stream->Finish(); !s.ok()) {
-        record.Fail(absl::StrCat("Control of robot-", c, ": ", s.error_message()));
-      }
-    });
+    }
+    stream->WritesDone();
+    if (grpc::Status s = stream->Finish(); !s.ok()) {
+      record_.Fail(absl::StrCat("Control of robot-", c, ": ", s.error_message()));
+    }
   }
+
   // Ingest: batches of 50 every 100 ms, on one stream per session in turn.
-  threads.emplace_back([&] {
+  void IngestLoop() {
     uint64_t sequence = 0;
-    while (Clock::now() < end) {
+    while (Clock::now() < end_) {
       grpc::ClientContext context;
-      auto stream = stubs[0]->Ingest(&context);
+      auto stream = stubs_[0]->Ingest(&context);
       v1::IngestRequest request;
       *request.mutable_session() = Ref(absl::StrCat("s", sequence % kSessions));
       request.set_client_id(absl::StrCat("logger-", sequence % kSessions));
@@ -201,18 +202,19 @@ TEST_F(LoadTest, ManyClientsWithinTheLimits) {
       const Clock::time_point start = Clock::now();
       v1::IngestResponse ack;
       if (!(stream->Write(request) && stream->Read(&ack))) {
-        record.Fail(absl::StrCat("Ingest: ", stream->Finish().error_message()));
+        record_.Fail(absl::StrCat("Ingest: ", stream->Finish().error_message()));
         return;
       }
-      record.Add("Ingest", MicrosSince(start));
+      record_.Add("Ingest", MicrosSince(start));
       stream->WritesDone();
-      if (grpc::Status s = stream->Finish(); !s.ok()) record.Fail("Ingest: " + s.error_message());
+      if (grpc::Status s = stream->Finish(); !s.ok()) record_.Fail("Ingest: " + s.error_message());
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
-  });
+  }
+
   // Predict: 20 queries every 20 ms.
-  threads.emplace_back([&] {
-    for (int i = 0; Clock::now() < end; ++i) {
+  void PredictLoop() {
+    for (int i = 0; Clock::now() < end_; ++i) {
       grpc::ClientContext context;
       v1::PredictRequest request;
       *request.mutable_session() = Ref(absl::StrCat("s", i % kSessions));
@@ -224,110 +226,155 @@ TEST_F(LoadTest, ManyClientsWithinTheLimits) {
       }
       v1::PredictResponse response;
       const Clock::time_point start = Clock::now();
-      if (grpc::Status s = stubs[1]->Predict(&context, request, &response); !s.ok()) {
-        record.Fail("Predict: " + s.error_message());
+      if (grpc::Status s = stubs_[1]->Predict(&context, request, &response); !s.ok()) {
+        record_.Fail("Predict: " + s.error_message());
       } else {
-        record.Add("Predict", MicrosSince(start));
+        record_.Add("Predict", MicrosSince(start));
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
-  });
+  }
+
   // Snapshots: one of a session every second, deleted again.
-  threads.emplace_back([&] {
-    for (int i = 0; Clock::now() < end; ++i) {
+  void SnapshotLoop() {
+    for (int i = 0; Clock::now() < end_; ++i) {
       v1::CreateSnapshotRequest request;
       *request.mutable_session() = Ref(absl::StrCat("s", i % kSessions));
       request.set_name(absl::StrCat("snap-", i));
       v1::Snapshot snapshot;
       grpc::ClientContext context;
       const Clock::time_point start = Clock::now();
-      if (grpc::Status s = stubs[2]->CreateSnapshot(&context, request, &snapshot); !s.ok()) {
-        record.Fail("CreateSnapshot: " + s.error_message());
+      if (grpc::Status s = stubs_[2]->CreateSnapshot(&context, request, &snapshot); !s.ok()) {
+        record_.Fail("CreateSnapshot: " + s.error_message());
         continue;
       }
-      record.Add("CreateSnapshot", MicrosSince(start));
+      record_.Add("CreateSnapshot", MicrosSince(start));
       grpc::ClientContext del;
       v1::DeleteSnapshotRequest d;
       d.set_snapshot(request.name());
       v1::DeleteSnapshotResponse r;
-      if (grpc::Status s = stubs[2]->DeleteSnapshot(&del, d, &r); !s.ok()) {
-        record.Fail("DeleteSnapshot: " + s.error_message());
+      if (grpc::Status s = stubs_[2]->DeleteSnapshot(&del, d, &r); !s.ok()) {
+        record_.Fail("DeleteSnapshot: " + s.error_message());
       }
       std::this_thread::sleep_for(std::chrono::seconds(1));
     }
-  });
-  // The abusive client: sessions past the limit, messages past the receive limit, bad steps.
-  std::atomic<int> refused{0};
-  threads.emplace_back([&] {
-    const auto expect = [&](const grpc::Status& s, grpc::StatusCode code, const char* what) {
-      if (s.error_code() == code) {
-        ++refused;
-      } else {
-        record.Fail(
-            absl::StrCat("abusive ", what, ": got ", s.error_code(), " ", s.error_message()));
-      }
-    };
-    for (int i = 0; Clock::now() < end; ++i) {
-      for (int n = kSessions; n <= kMaxSessions; ++n) {
-        grpc::ClientContext context;
-        v1::CreateSessionRequest request;
-        request.set_name(absl::StrCat("abuse-", n));
-        *request.mutable_options() = PendulumSession(v1::ALGORITHM_NONE);
-        v1::Session session;
-        const grpc::Status s = stubs[3]->CreateSession(&context, request, &session);
-        if (n == kMaxSessions) expect(s, grpc::StatusCode::RESOURCE_EXHAUSTED, "session");
-      }
-      for (int n = kSessions; n < kMaxSessions; ++n) {
-        grpc::ClientContext context;
-        v1::DeleteSessionRequest request;
-        *request.mutable_session() = Ref(absl::StrCat("abuse-", n));
-        v1::DeleteSessionResponse response;
-        stubs[3]->DeleteSession(&context, request, &response);
-      }
-      {
-        grpc::ClientContext context;
-        v1::CreateSessionRequest request;
-        request.set_name(std::string(2 << 20, 'x'));
-        v1::Session session;
-        expect(stubs[3]->CreateSession(&context, request, &session),
-               grpc::StatusCode::RESOURCE_EXHAUSTED, "message");
-      }
-      {
-        grpc::ClientContext context;
-        auto stream = stubs[3]->Control(&context);
-        v1::ControlRequest request;
-        *request.mutable_session() = Ref("s0");
-        request.set_client_id(absl::StrCat("abuser-", i));
-        request.set_step(1);
-        request.set_episode_start(true);
-        request.add_state(NAN);
-        request.add_state(0);
-        v1::ControlResponse response;
-        stream->Write(request);
-        stream->Read(&response);
-        expect(stream->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "step");
-      }
+  }
+
+  // The abusive client: sessions past the limit, messages past the receive limit, bad steps,
+  // every 50 ms until end_.
+  void AbusiveClient() {
+    for (int i = 0; Clock::now() < end_; ++i) {
+      SessionsPastTheLimit();
+      AMessagePastTheReceiveLimit();
+      ABadStep(i);
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
-  });
-  for (std::thread& t : threads) t.join();
-  const int64_t rss_after = RssBytes(daemon_->pid());
-  for (size_t i = 0; i < idle.size(); ++i) idle_contexts[i]->TryCancel();
-  for (auto& stream : idle) stream->Finish();
-
-  std::cout << "load: " << clients << " Control loops at 100 Hz, " << idle_streams
-            << " idle streams, " << seconds << " s; load average at the end " << LoadAverage()
-            << "\n";
-  for (const auto& [rpc, s] : record.Summary()) {
-    std::cout << "  " << rpc << ": " << s[0] << " calls, p50 " << s[1] << " us, p99 " << s[2]
-              << " us\n";
   }
-  std::cout << "  abusive client refused as expected " << refused.load() << " times\n";
-  std::cout << "  daemon RSS " << rss_before / (1 << 20) << " MiB before, " << rss_after / (1 << 20)
-            << " MiB after" << std::endl;
-  EXPECT_EQ(record.failed(), 0) << ::testing::PrintToString(record.failures());
-  EXPECT_GT(refused.load(), 0);
-  const auto summary = record.Summary();
+  // Counts a refusal of `code`, or records the status as a failure of the abusive client.
+  void ExpectRefused(const grpc::Status& s, grpc::StatusCode code, const char* what) {
+    if (s.error_code() == code) {
+      ++refused_;
+    } else {
+      record_.Fail(
+          absl::StrCat("abusive ", what, ": got ", s.error_code(), " ", s.error_message()));
+    }
+  }
+  // Creates sessions up to the limit and one past it, which is refused; deletes them again.
+  void SessionsPastTheLimit() {
+    for (int n = kSessions; n <= kMaxSessions; ++n) {
+      grpc::ClientContext context;
+      v1::CreateSessionRequest request;
+      request.set_name(absl::StrCat("abuse-", n));
+      *request.mutable_options() = PendulumSession(v1::ALGORITHM_NONE);
+      v1::Session session;
+      const grpc::Status s = stubs_[3]->CreateSession(&context, request, &session);
+      if (n == kMaxSessions) ExpectRefused(s, grpc::StatusCode::RESOURCE_EXHAUSTED, "session");
+    }
+    for (int n = kSessions; n < kMaxSessions; ++n) {
+      grpc::ClientContext context;
+      v1::DeleteSessionRequest request;
+      *request.mutable_session() = Ref(absl::StrCat("abuse-", n));
+      v1::DeleteSessionResponse response;
+      stubs_[3]->DeleteSession(&context, request, &response);
+    }
+  }
+  void AMessagePastTheReceiveLimit() {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(std::string(2 << 20, 'x'));
+    v1::Session session;
+    ExpectRefused(stubs_[3]->CreateSession(&context, request, &session),
+                  grpc::StatusCode::RESOURCE_EXHAUSTED, "message");
+  }
+  // A Control stream of client abuser-`i` whose first step has a NaN state.
+  void ABadStep(int i) {
+    grpc::ClientContext context;
+    auto stream = stubs_[3]->Control(&context);
+    v1::ControlRequest request;
+    *request.mutable_session() = Ref("s0");
+    request.set_client_id(absl::StrCat("abuser-", i));
+    request.set_step(1);
+    request.set_episode_start(true);
+    request.add_state(NAN);
+    request.add_state(0);
+    v1::ControlResponse response;
+    stream->Write(request);
+    stream->Read(&response);
+    ExpectRefused(stream->Finish(), grpc::StatusCode::INVALID_ARGUMENT, "step");
+  }
+
+  // Runs `clients` Control loops and the other clients for `seconds`, each on a thread.
+  void RunClients(int clients, int seconds) {
+    end_ = Clock::now() + std::chrono::seconds(seconds);
+    std::vector<std::thread> threads;
+    for (int c = 0; c < clients; ++c) threads.emplace_back([this, c] { ControlLoop(c); });
+    threads.emplace_back([this] { IngestLoop(); });
+    threads.emplace_back([this] { PredictLoop(); });
+    threads.emplace_back([this] { SnapshotLoop(); });
+    threads.emplace_back([this] { AbusiveClient(); });
+    for (std::thread& t : threads) t.join();
+  }
+
+  // p50 and p99 per RPC, the refusals and the daemon's RSS.
+  void PrintReport(int clients, int idle_streams, int seconds, int64_t rss_before,
+                   int64_t rss_after) {
+    std::cout << "load: " << clients << " Control loops at 100 Hz, " << idle_streams
+              << " idle streams, " << seconds << " s; load average at the end " << LoadAverage()
+              << "\n";
+    for (const auto& [rpc, s] : record_.Summary()) {
+      std::cout << "  " << rpc << ": " << s[0] << " calls, p50 " << s[1] << " us, p99 " << s[2]
+                << " us\n";
+    }
+    std::cout << "  abusive client refused as expected " << refused_.load() << " times\n";
+    std::cout << "  daemon RSS " << rss_before / (1 << 20) << " MiB before, "
+              << rss_after / (1 << 20) << " MiB after" << std::endl;
+  }
+
+  std::vector<std::unique_ptr<v1::Dynamem::Stub>> stubs_;
+  std::vector<std::unique_ptr<grpc::ClientContext>> idle_contexts_;
+  std::vector<std::unique_ptr<ControlStream>> idle_;
+  Record record_;
+  std::atomic<int> refused_{0};
+  Clock::time_point end_;
+};
+
+TEST_F(LoadTest, ManyClientsWithinTheLimits) {
+  const int clients = EnvInt("DYNAMEM_LOAD_CLIENTS", 16);
+  const int idle_streams = EnvInt("DYNAMEM_LOAD_IDLE_STREAMS", 100);
+  const int seconds = EnvInt("DYNAMEM_LOAD_SECONDS", 5);
+  StartWithSessions();
+  ASSERT_FALSE(HasFailure());
+  ConnectChannels();
+  const int64_t rss_before = RssBytes(daemon_->pid());
+  OpenIdleStreams(idle_streams);
+  RunClients(clients, seconds);
+  const int64_t rss_after = RssBytes(daemon_->pid());
+  CloseIdleStreams();
+  PrintReport(clients, idle_streams, seconds, rss_before, rss_after);
+
+  EXPECT_EQ(record_.failed(), 0) << ::testing::PrintToString(record_.failures());
+  EXPECT_GT(refused_.load(), 0);
+  const auto summary = record_.Summary();
   ASSERT_TRUE(summary.count("Control"));
   // No loop stalled: each made a tenth of its ticks at least, on a machine shared with builds.
   EXPECT_GT(summary.at("Control")[0], 10.0 * clients * seconds);
