@@ -216,174 +216,217 @@ class ShardingTest : public ::testing::Test {
     return expected;
   }
 
+  // Starts `proxy` in front of the replicas and connects `through` to it once it serves.
+  void ConnectThrough(Haproxy& proxy, std::unique_ptr<Client>* through) {
+    ASSERT_TRUE(proxy.Start(Addresses()).ok());
+    ASSERT_TRUE(Eventually([&] {
+                  *through = ConnectTo(proxy.address());
+                  return *through == nullptr ? absl::UnavailableError("proxy")
+                                             : (*through)->ListSessions().status();
+                }).ok());
+  }
+
+  // Created and trained through the proxy: each session on its owner only, of 3, which counts
+  // its steps; another replica refuses it (reads and creates), naming the owner. Keeps the
+  // predictions through the proxy.
+  void ExpectEachSessionOnItsOwnerOnly(const Client& through) {
+    for (int i = 0; i < kSessions; ++i) {
+      ASSERT_TRUE(
+          through.CreateSession(SessionNameAt(i), testing::PendulumSession(v1::ALGORITHM_SARSA))
+              .ok());
+      ASSERT_TRUE(Train(through, SessionNameAt(i), 100 + i).ok()) << SessionNameAt(i);
+    }
+    ASSERT_EQ(Held(), Expected(3));
+    for (int i = 0; i < kSessions; ++i) {
+      const std::string name = SessionNameAt(i);
+      const uint32_t owner = OwnerOf(name, 3);
+      std::unique_ptr<Client> direct = ConnectTo(replicas_[owner]->address());
+      absl::StatusOr<v1::Stats> stats = direct->GetStats(SessionName(name));
+      ASSERT_TRUE(stats.ok()) << stats.status();
+      EXPECT_EQ(stats->steps(), static_cast<uint64_t>(kStepsEach)) << name;
+      EXPECT_EQ(stats->logged_transitions(), static_cast<uint64_t>(kStepsEach)) << name;
+      absl::StatusOr<std::vector<v1::Prediction>> p = through.Predict(SessionName(name), Queries());
+      ASSERT_TRUE(p.ok()) << p.status();
+      predictions_[name] = *p;
+      // Another replica refuses it, naming the owner.
+      std::unique_ptr<Client> other = ConnectTo(replicas_[(owner + 1) % 3]->address());
+      absl::StatusOr<v1::Stats> refused = other->GetStats(SessionName(name));
+      EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition) << name;
+      EXPECT_EQ(ReasonOf(refused.status()), reason::kWrongReplica);
+      EXPECT_NE(refused.status().message().find(absl::StrCat("replica ", owner, " of 3")),
+                std::string::npos)
+          << refused.status();
+      absl::StatusOr<v1::Session> forked =
+          other->CreateSession(name, testing::PendulumSession(v1::ALGORITHM_SARSA));
+      EXPECT_EQ(ReasonOf(forked.status()), reason::kWrongReplica);
+    }
+  }
+
+  // Replica 1 stops: its sessions are UNAVAILABLE through the proxy, the others serve (and are
+  // trained once more). Its port, to start it again where it listened.
+  int ExpectALostReplicaToLeaveTheOthersServing(const Client& through) {
+    const int port1 = replicas_[1]->port();
+    EXPECT_EQ(replicas_[1]->Stop(), 0);
+    for (int i = 0; i < kSessions; ++i) {
+      const std::string name = SessionNameAt(i);
+      absl::StatusOr<v1::Stats> stats = through.GetStats(SessionName(name));
+      if (OwnerOf(name, 3) == 1) {
+        EXPECT_EQ(stats.status().code(), absl::StatusCode::kUnavailable) << name << stats.status();
+      } else {
+        EXPECT_TRUE(stats.ok()) << name << stats.status();
+        EXPECT_TRUE(Train(through, name, 200 + i).ok()) << name;
+      }
+    }
+    return port1;
+  }
+
+  // Back on its volume (on `port1`), replica 1 is whole: every session has its transitions, the
+  // ones it held their predictions. Keeps the transitions logged and the new predictions.
+  void ExpectTheReplicaBackWhole(const Client& through, int port1) {
+    ASSERT_NO_FATAL_FAILURE(StartReplica(1, 3, port1));
+    for (int i = 0; i < kSessions; ++i) {
+      const std::string name = SessionNameAt(i);
+      absl::StatusOr<v1::Stats> stats;
+      ASSERT_TRUE(
+          Eventually([&] { return (stats = through.GetStats(SessionName(name))).status(); }).ok())
+          << name << stats.status();
+      const uint64_t trained = OwnerOf(name, 3) == 1 ? 1 : 2;
+      EXPECT_EQ(stats->logged_transitions(), trained * kStepsEach) << name;
+      logged_[name] = stats->logged_transitions();
+      absl::StatusOr<std::vector<v1::Prediction>> p = through.Predict(SessionName(name), Queries());
+      ASSERT_TRUE(p.ok());
+      if (trained == 1) {
+        EXPECT_TRUE(SamePredictions(*p, predictions_[name])) << name;
+      } else {
+        predictions_[name] = *p;
+      }
+    }
+    ASSERT_EQ(Held(), Expected(3));
+  }
+
+  // The sessions whose owner of 3 is not their owner of 4.
+  static std::set<std::string> MovingToFour() {
+    std::set<std::string> moving;
+    for (int i = 0; i < kSessions; ++i) {
+      if (OwnerOf(SessionNameAt(i), 3) != OwnerOf(SessionNameAt(i), 4)) {
+        moving.insert(SessionNameAt(i));
+      }
+    }
+    return moving;
+  }
+
+  // A rebalance to `replicas_flag` whose switch of the proxy fails: the copies of `should_move`
+  // are made, the old ones stay, and `dynamem sessions` lists them as moving.
+  void ExpectAFailedSwitchToKeepTheOldCopies(const std::string& replicas_flag,
+                                             const std::set<std::string>& should_move) {
+    testing::RunResult failed = testing::RunDynamem(
+        dir_,
+        absl::StrCat("rebalance ", replicas_flag, " --work-dir ", dir_, " --switch-command false"));
+    EXPECT_EQ(failed.exit_code, 2) << failed.out << failed.err;
+    EXPECT_NE(failed.err.find("run rebalance again"), std::string::npos) << failed.err;
+    testing::RunResult listing =
+        testing::RunDynamem(dir_, absl::StrCat("sessions ", replicas_flag, " --json"));
+    ASSERT_EQ(listing.exit_code, 0) << listing.err;
+    for (const std::string& name : should_move) {
+      EXPECT_NE(listing.out.find(absl::StrCat("\"name\":\"", name, "\"")), std::string::npos);
+    }
+    EXPECT_NE(listing.out.find("\"state\":\"moving\""), std::string::npos) << listing.out;
+  }
+
+  // Run again: it goes on, the proxy is switched to `four` and the old copies deleted; exactly
+  // `should_move` moved.
+  void ExpectTheRebalanceToMoveThem(const Haproxy& proxy, const std::vector<std::string>& four,
+                                    const std::set<std::string>& should_move) {
+    const std::string replicas_flag = absl::StrCat("--replicas ", absl::StrJoin(four, ","));
+    testing::RunResult done =
+        testing::RunDynamem(dir_, absl::StrCat("rebalance ", replicas_flag, " --work-dir ", dir_,
+                                               " --settle-seconds 3 --switch-command '",
+                                               proxy.ReloadCommand(four), "'"));
+    ASSERT_EQ(done.exit_code, 0) << done.out << done.err;
+    std::set<std::string> moved;
+    for (const std::string& name : should_move) {
+      if (done.out.find(absl::StrCat("moved ", name, ":")) != std::string::npos) {
+        moved.insert(name);
+      }
+    }
+    EXPECT_EQ(moved, should_move) << done.out;
+    EXPECT_EQ(Held(), Expected(4));
+  }
+
+  // On its owner of `four`, every session has the transitions it had (the robot's `robot_steps`
+  // more on `moving_robot`), and the others their predictions.
+  void ExpectEveryTransitionAfterTheMove(const Client& through,
+                                         const std::vector<std::string>& four,
+                                         const std::string& moving_robot, uint64_t robot_steps) {
+    for (int i = 0; i < kSessions; ++i) {
+      const std::string name = SessionNameAt(i);
+      std::unique_ptr<Client> owner = ConnectTo(four[OwnerOf(name, 4)]);
+      absl::StatusOr<v1::Stats> stats = owner->GetStats(SessionName(name));
+      ASSERT_TRUE(stats.ok()) << name << stats.status();
+      if (name == moving_robot) {
+        EXPECT_EQ(stats->logged_transitions(), logged_[name] + robot_steps) << name;
+        continue;
+      }
+      EXPECT_EQ(stats->logged_transitions(), logged_[name]) << name;
+      absl::StatusOr<std::vector<v1::Prediction>> p = through.Predict(SessionName(name), Queries());
+      ASSERT_TRUE(p.ok()) << name << p.status();
+      EXPECT_TRUE(SamePredictions(*p, predictions_[name])) << name;
+    }
+  }
+
+  // Safe to run twice: nothing left to move.
+  void ExpectASecondRunToMoveNothing(const std::string& replicas_flag) {
+    testing::RunResult again =
+        testing::RunDynamem(dir_, absl::StrCat("rebalance ", replicas_flag, " --work-dir ", dir_));
+    ASSERT_EQ(again.exit_code, 0) << again.err;
+    EXPECT_NE(again.out.find("0 sessions to move"), std::string::npos) << again.out;
+    EXPECT_EQ(Held(), Expected(4));
+  }
+
   std::string dir_;
   std::vector<std::unique_ptr<Dynamemd>> replicas_;
+  // Through the proxy, by session name: the predictions and transitions logged last seen.
+  std::map<std::string, std::vector<v1::Prediction>> predictions_;
+  std::map<std::string, uint64_t> logged_;
 };
 
 TEST_F(ShardingTest, RoutesByNameSurvivesALostReplicaAndRebalances) {
   for (uint32_t i = 0; i < 3; ++i) ASSERT_NO_FATAL_FAILURE(StartReplica(i, 3));
   Haproxy proxy(dir_, testing::FreeLoopbackPort(), DYNAMEM_SOURCE_DIR, /*hard_stop_after_s=*/2);
-  ASSERT_TRUE(proxy.Start(Addresses()).ok());
   std::unique_ptr<Client> through;
-  ASSERT_TRUE(Eventually([&] {
-                through = ConnectTo(proxy.address());
-                return through == nullptr ? absl::UnavailableError("proxy")
-                                          : through->ListSessions().status();
-              }).ok());
-
-  // Created and trained through the proxy: each session on its owner only.
-  for (int i = 0; i < kSessions; ++i) {
-    ASSERT_TRUE(
-        through->CreateSession(SessionNameAt(i), testing::PendulumSession(v1::ALGORITHM_SARSA))
-            .ok());
-    ASSERT_TRUE(Train(*through, SessionNameAt(i), 100 + i).ok()) << SessionNameAt(i);
-  }
-  ASSERT_EQ(Held(), Expected(3));
-  std::map<std::string, std::vector<v1::Prediction>> predictions;
-  for (int i = 0; i < kSessions; ++i) {
-    const std::string name = SessionNameAt(i);
-    const uint32_t owner = OwnerOf(name, 3);
-    std::unique_ptr<Client> direct = ConnectTo(replicas_[owner]->address());
-    absl::StatusOr<v1::Stats> stats = direct->GetStats(SessionName(name));
-    ASSERT_TRUE(stats.ok()) << stats.status();
-    EXPECT_EQ(stats->steps(), static_cast<uint64_t>(kStepsEach)) << name;
-    EXPECT_EQ(stats->logged_transitions(), static_cast<uint64_t>(kStepsEach)) << name;
-    absl::StatusOr<std::vector<v1::Prediction>> p = through->Predict(SessionName(name), Queries());
-    ASSERT_TRUE(p.ok()) << p.status();
-    predictions[name] = *p;
-    // Another replica refuses it, naming the owner.
-    std::unique_ptr<Client> other = ConnectTo(replicas_[(owner + 1) % 3]->address());
-    absl::StatusOr<v1::Stats> refused = other->GetStats(SessionName(name));
-    EXPECT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition) << name;
-    EXPECT_EQ(ReasonOf(refused.status()), reason::kWrongReplica);
-    EXPECT_NE(refused.status().message().find(absl::StrCat("replica ", owner, " of 3")),
-              std::string::npos)
-        << refused.status();
-    absl::StatusOr<v1::Session> forked =
-        other->CreateSession(name, testing::PendulumSession(v1::ALGORITHM_SARSA));
-    EXPECT_EQ(ReasonOf(forked.status()), reason::kWrongReplica);
-  }
-
-  // Replica 1 stops: its sessions are UNAVAILABLE through the proxy, the others serve.
-  const int port1 = replicas_[1]->port();
-  ASSERT_EQ(replicas_[1]->Stop(), 0);
-  for (int i = 0; i < kSessions; ++i) {
-    const std::string name = SessionNameAt(i);
-    absl::StatusOr<v1::Stats> stats = through->GetStats(SessionName(name));
-    if (OwnerOf(name, 3) == 1) {
-      EXPECT_EQ(stats.status().code(), absl::StatusCode::kUnavailable) << name << stats.status();
-    } else {
-      EXPECT_TRUE(stats.ok()) << name << stats.status();
-      EXPECT_TRUE(Train(*through, name, 200 + i).ok()) << name;
-    }
-  }
-  // Back on its volume, it is whole.
-  ASSERT_NO_FATAL_FAILURE(StartReplica(1, 3, port1));
-  std::map<std::string, uint64_t> logged;
-  for (int i = 0; i < kSessions; ++i) {
-    const std::string name = SessionNameAt(i);
-    absl::StatusOr<v1::Stats> stats;
-    ASSERT_TRUE(
-        Eventually([&] { return (stats = through->GetStats(SessionName(name))).status(); }).ok())
-        << name << stats.status();
-    const uint64_t trained = OwnerOf(name, 3) == 1 ? 1 : 2;
-    EXPECT_EQ(stats->logged_transitions(), trained * kStepsEach) << name;
-    logged[name] = stats->logged_transitions();
-    if (trained == 1) {
-      absl::StatusOr<std::vector<v1::Prediction>> p =
-          through->Predict(SessionName(name), Queries());
-      ASSERT_TRUE(p.ok());
-      EXPECT_TRUE(SamePredictions(*p, predictions[name])) << name;
-    } else {
-      absl::StatusOr<std::vector<v1::Prediction>> p =
-          through->Predict(SessionName(name), Queries());
-      ASSERT_TRUE(p.ok());
-      predictions[name] = *p;
-    }
-  }
-  ASSERT_EQ(Held(), Expected(3));
+  ASSERT_NO_FATAL_FAILURE(ConnectThrough(proxy, &through));
+  ASSERT_NO_FATAL_FAILURE(ExpectEachSessionOnItsOwnerOnly(*through));
+  const int port1 = ExpectALostReplicaToLeaveTheOthersServing(*through);
+  ASSERT_FALSE(HasFailure());
+  ASSERT_NO_FATAL_FAILURE(ExpectTheReplicaBackWhole(*through, port1));
 
   // Rebalance to 4 replicas while a robot drives a session that moves, through the proxy.
   ASSERT_NO_FATAL_FAILURE(StartReplica(3, 4));
-  std::string moving_robot;
-  std::set<std::string> should_move;
-  for (int i = 0; i < kSessions; ++i) {
-    if (OwnerOf(SessionNameAt(i), 3) != OwnerOf(SessionNameAt(i), 4)) {
-      should_move.insert(SessionNameAt(i));
-    }
-  }
+  const std::set<std::string> should_move = MovingToFour();
   ASSERT_FALSE(should_move.empty());
-  moving_robot = *should_move.begin();
+  const std::string moving_robot = *should_move.begin();
   Robot robot(*through, moving_robot);
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-
   const std::vector<std::string> four = Addresses();
-  // A first run whose switch of the proxy fails: the copies are made, the old ones stay.
   const std::string replicas_flag = absl::StrCat("--replicas ", absl::StrJoin(four, ","));
-  testing::RunResult failed = testing::RunDynamem(
-      dir_,
-      absl::StrCat("rebalance ", replicas_flag, " --work-dir ", dir_, " --switch-command false"));
-  EXPECT_EQ(failed.exit_code, 2) << failed.out << failed.err;
-  EXPECT_NE(failed.err.find("run rebalance again"), std::string::npos) << failed.err;
-  testing::RunResult listing =
-      testing::RunDynamem(dir_, absl::StrCat("sessions ", replicas_flag, " --json"));
-  ASSERT_EQ(listing.exit_code, 0) << listing.err;
-  for (const std::string& name : should_move) {
-    EXPECT_NE(listing.out.find(absl::StrCat("\"name\":\"", name, "\"")), std::string::npos);
-  }
-  EXPECT_NE(listing.out.find("\"state\":\"moving\""), std::string::npos) << listing.out;
-
-  // Run again: it goes on, the proxy is switched and the old copies deleted.
-  testing::RunResult done = testing::RunDynamem(
-      dir_, absl::StrCat("rebalance ", replicas_flag, " --work-dir ", dir_,
-                         " --settle-seconds 3 --switch-command '", proxy.ReloadCommand(four), "'"));
-  ASSERT_EQ(done.exit_code, 0) << done.out << done.err;
-  std::set<std::string> moved;
-  for (const std::string& name : should_move) {
-    if (done.out.find(absl::StrCat("moved ", name, ":")) != std::string::npos) moved.insert(name);
-  }
-  EXPECT_EQ(moved, should_move) << done.out;
-  EXPECT_EQ(Held(), Expected(4));
+  ExpectAFailedSwitchToKeepTheOldCopies(replicas_flag, should_move);
+  ASSERT_NO_FATAL_FAILURE(ExpectTheRebalanceToMoveThem(proxy, four, should_move));
 
   // The robot goes on through the switched proxy, then stops: no step lost or doubled.
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   const absl::Status robot_status = robot.Finish();
   ASSERT_TRUE(robot_status.ok()) << robot_status;
   EXPECT_GT(robot.breaks(), 0);
-
-  for (int i = 0; i < kSessions; ++i) {
-    const std::string name = SessionNameAt(i);
-    std::unique_ptr<Client> owner = ConnectTo(four[OwnerOf(name, 4)]);
-    absl::StatusOr<v1::Stats> stats = owner->GetStats(SessionName(name));
-    ASSERT_TRUE(stats.ok()) << name << stats.status();
-    if (name == moving_robot) {
-      EXPECT_EQ(stats->logged_transitions(), logged[name] + robot.steps()) << name;
-      continue;
-    }
-    EXPECT_EQ(stats->logged_transitions(), logged[name]) << name;
-    absl::StatusOr<std::vector<v1::Prediction>> p = through->Predict(SessionName(name), Queries());
-    ASSERT_TRUE(p.ok()) << name << p.status();
-    EXPECT_TRUE(SamePredictions(*p, predictions[name])) << name;
-  }
-
-  // Safe to run twice: nothing left to move.
-  testing::RunResult again =
-      testing::RunDynamem(dir_, absl::StrCat("rebalance ", replicas_flag, " --work-dir ", dir_));
-  ASSERT_EQ(again.exit_code, 0) << again.err;
-  EXPECT_NE(again.out.find("0 sessions to move"), std::string::npos) << again.out;
-  EXPECT_EQ(Held(), Expected(4));
+  ASSERT_NO_FATAL_FAILURE(
+      ExpectEveryTransitionAfterTheMove(*through, four, moving_robot, robot.steps()));
+  ExpectASecondRunToMoveNothing(replicas_flag);
 }
 
 TEST_F(ShardingTest, ShrinksFromThreeReplicasToTwo) {
   for (uint32_t i = 0; i < 3; ++i) ASSERT_NO_FATAL_FAILURE(StartReplica(i, 3));
   Haproxy proxy(dir_, testing::FreeLoopbackPort(), DYNAMEM_SOURCE_DIR, /*hard_stop_after_s=*/2);
-  ASSERT_TRUE(proxy.Start(Addresses()).ok());
   std::unique_ptr<Client> through;
-  ASSERT_TRUE(Eventually([&] {
-                through = ConnectTo(proxy.address());
-                return through == nullptr ? absl::UnavailableError("proxy")
-                                          : through->ListSessions().status();
-              }).ok());
+  ASSERT_NO_FATAL_FAILURE(ConnectThrough(proxy, &through));
   std::map<std::string, std::vector<v1::Prediction>> predictions;
   std::string leaving_robot;  // a session of the replica that leaves, driven while it moves
   for (int i = 0; i < kSessions; ++i) {
