@@ -558,6 +558,89 @@ struct Served {
   std::vector<std::string> others;    // any other error: as silent as a changed answer
 };
 
+// Session `name` as its export streams it (header, agent state, transitions), as bytes.
+absl::StatusOr<std::string> ExportedBytes(SessionManager& manager, const std::string& name) {
+  absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
+      manager.BeginExport(Ref(name));
+  if (!cursor.ok()) return cursor.status();
+  v1::SessionHeader header;
+  if (absl::Status s = ToProto((*cursor)->header(), &header); !s.ok()) return s;
+  std::string bytes = header.SerializeAsString() + (*cursor)->agent_state();
+  for (;;) {
+    absl::StatusOr<std::vector<Transition>> batch = (*cursor)->Next();
+    if (!batch.ok()) return batch.status();
+    if (batch->empty()) return bytes;
+    for (const Transition& t : *batch) {
+      v1::Transition row;
+      ToProto(t, &row);
+      bytes += row.SerializeAsString();
+    }
+  }
+}
+
+// Snapshot `name` of `store`, its record and its log, as bytes.
+absl::StatusOr<std::string> SnapshotBytes(Store& store, const std::string& name) {
+  absl::StatusOr<SnapshotRecord> r = store.GetSnapshot(name);
+  if (!r.ok()) return r.status();
+  std::string bytes =
+      absl::StrCat(r->name, "|", r->session_name, "|", r->options, "|", r->agent_state, "|",
+                   r->log_size, "|", r->created_unix_micros, "|");
+  const absl::Status read = store.ReadSnapshotLog(name, [&](int64_t i, const Transition& t) {
+    absl::StrAppend(&bytes, i, ":", t.action, ":", t.reward, ":", t.terminal, ":",
+                    absl::StrJoin(t.state, ","), ":", absl::StrJoin(t.next_state, ","), ";");
+    return absl::OkStatus();
+  });
+  if (!read.ok()) return read;
+  return bytes;
+}
+
+// The sessions `ids` names, into `served`: served, damaged (DATA_LOSS or quarantined) or
+// another error, and any session of another name.
+void ReadSessions(SessionManager& manager, const std::map<std::string, int64_t>& ids,
+                  Served* served) {
+  std::set<int64_t> quarantined;
+  for (const QuarantinedSession& q : manager.Quarantined()) quarantined.insert(q.id);
+  for (const auto& [name, id] : ids) {
+    const absl::StatusOr<std::string> bytes = ExportedBytes(manager, name);
+    if (bytes.ok()) {
+      served->sessions[name] = *bytes;
+    } else if (absl::IsDataLoss(bytes.status()) || quarantined.count(id) > 0) {
+      served->damaged.insert(name);
+    } else {
+      served->others.push_back(std::string(bytes.status().message()));
+    }
+  }
+  for (const std::shared_ptr<Session>& s : manager.List()) {
+    if (ids.count(s->name()) == 0) {
+      served->others.push_back("a session of another name: " + s->name());
+    }
+  }
+}
+
+// Every snapshot `store` lists, into `served`: served, damaged (DATA_LOSS, of the list or of
+// the snapshot) or another error.
+void ReadSnapshots(Store& store, Served* served) {
+  absl::StatusOr<std::vector<SnapshotRecord>> snapshots = store.ListSnapshots();
+  if (absl::IsDataLoss(snapshots.status())) {
+    served->damaged.insert("snapshots");
+    return;
+  }
+  if (!snapshots.ok()) {
+    served->others.push_back(std::string(snapshots.status().message()));
+    return;
+  }
+  for (const SnapshotRecord& listed : *snapshots) {
+    const absl::StatusOr<std::string> bytes = SnapshotBytes(store, listed.name);
+    if (bytes.ok()) {
+      served->snapshots[listed.name] = *bytes;
+    } else if (absl::IsDataLoss(bytes.status())) {
+      served->damaged.insert("snapshot " + listed.name);
+    } else {
+      served->others.push_back(std::string(bytes.status().message()));
+    }
+  }
+}
+
 Served ReadEverything(const std::string& path, const std::map<std::string, int64_t>& ids) {
   Served served;
   StoreOptions options;
@@ -574,70 +657,8 @@ Served ReadEverything(const std::string& path, const std::map<std::string, int64
     served.open = manager.status();
     return served;
   }
-  std::set<int64_t> quarantined;
-  for (const QuarantinedSession& q : (*manager)->Quarantined()) quarantined.insert(q.id);
-  for (const auto& [name, id] : ids) {
-    std::string bytes;
-    // C++17 lambdas capture no structured binding (clang refuses it): name by an init-capture.
-    const absl::Status exported = [&, &name = name]() -> absl::Status {
-      absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
-          (*manager)->BeginExport(Ref(name));
-      if (!cursor.ok()) return cursor.status();
-      v1::SessionHeader header;
-      if (absl::Status s = ToProto((*cursor)->header(), &header); !s.ok()) return s;
-      bytes = header.SerializeAsString() + (*cursor)->agent_state();
-      for (;;) {
-        absl::StatusOr<std::vector<Transition>> batch = (*cursor)->Next();
-        if (!batch.ok()) return batch.status();
-        if (batch->empty()) return absl::OkStatus();
-        for (const Transition& t : *batch) {
-          v1::Transition row;
-          ToProto(t, &row);
-          bytes += row.SerializeAsString();
-        }
-      }
-    }();
-    if (exported.ok()) {
-      served.sessions[name] = bytes;
-    } else if (absl::IsDataLoss(exported) || quarantined.count(id) > 0) {
-      served.damaged.insert(name);
-    } else {
-      served.others.push_back(std::string(exported.message()));
-    }
-  }
-  for (const std::shared_ptr<Session>& s : (*manager)->List()) {
-    if (ids.count(s->name()) == 0) {
-      served.others.push_back("a session of another name: " + s->name());
-    }
-  }
-  absl::StatusOr<std::vector<SnapshotRecord>> snapshots = (*store)->ListSnapshots();
-  if (absl::IsDataLoss(snapshots.status())) {
-    served.damaged.insert("snapshots");
-  } else if (!snapshots.ok()) {
-    served.others.push_back(std::string(snapshots.status().message()));
-  } else {
-    for (const SnapshotRecord& listed : *snapshots) {
-      absl::StatusOr<SnapshotRecord> r = (*store)->GetSnapshot(listed.name);
-      std::string bytes;
-      absl::Status read = r.status();
-      if (r.ok()) {
-        bytes = absl::StrCat(r->name, "|", r->session_name, "|", r->options, "|", r->agent_state,
-                             "|", r->log_size, "|", r->created_unix_micros, "|");
-        read = (*store)->ReadSnapshotLog(listed.name, [&](int64_t i, const Transition& t) {
-          absl::StrAppend(&bytes, i, ":", t.action, ":", t.reward, ":", t.terminal, ":",
-                          absl::StrJoin(t.state, ","), ":", absl::StrJoin(t.next_state, ","), ";");
-          return absl::OkStatus();
-        });
-      }
-      if (read.ok()) {
-        served.snapshots[listed.name] = bytes;
-      } else if (absl::IsDataLoss(read)) {
-        served.damaged.insert("snapshot " + listed.name);
-      } else {
-        served.others.push_back(std::string(read.message()));
-      }
-    }
-  }
+  ReadSessions(**manager, ids, &served);
+  ReadSnapshots(**store, &served);
   absl::StatusOr<std::vector<Finding>> findings = (*store)->Check();
   if (findings.ok()) {
     for (const Finding& f : *findings) served.findings.push_back(ToString(f));
@@ -647,49 +668,127 @@ Served ReadEverything(const std::string& path, const std::map<std::string, int64
   return served;
 }
 
+// Flips bit `bit` of byte `byte` of `file`, in place.
+void FlipBit(const std::string& file, uint64_t byte, int bit) {
+  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekg(static_cast<std::streamoff>(byte));
+  char c = 0;
+  f.get(c);
+  c = static_cast<char>(c ^ (1 << bit));
+  f.seekp(static_cast<std::streamoff>(byte));
+  f.put(c);
+}
+
+// Whether `trial` answers other than `reference` where it reports no damage: a session or
+// snapshot that reads differently, one gone unreported, or any other error.
+bool Changed(const Served& trial, const Served& reference) {
+  bool changed = !trial.others.empty();
+  for (const auto& [name, bytes] : trial.sessions) changed |= bytes != reference.sessions.at(name);
+  for (const auto& [name, bytes] : trial.snapshots) {
+    changed |= reference.snapshots.count(name) == 0 || bytes != reference.snapshots.at(name);
+  }
+  for (const auto& [name, bytes] : reference.snapshots) {
+    changed |= trial.snapshots.count(name) == 0 && trial.damaged.count("snapshot " + name) == 0 &&
+               trial.damaged.count("snapshots") == 0;
+  }
+  return changed;
+}
+
+// What the flips did, counted.
+struct FlipOutcomes {
+  int harmless = 0, contained = 0, reported = 0, refused = 0, silent = 0;
+};
+
+class BitFlipTest : public SessionManagerTest {
+ protected:
+  // Sessions arm, cart and pole with two checkpointed parts (the first in the main file) and a
+  // snapshot after each; the files copied to image_ as they are while the store is open (as
+  // after a crash: the rest in the WAL). The sessions' ids by name into `ids`.
+  void WriteACrashImage(std::map<std::string, int64_t>* ids) {
+    for (const char* name : {"arm", "cart", "pole"}) (*ids)[name] = Create(name)->id();
+    for (const auto& [name, id] : *ids) {
+      absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(Ref(name));
+      ASSERT_TRUE(IngestBatch(**s, 1, 60).ok());
+    }
+    ASSERT_TRUE(manager_->CheckpointAll().ok());
+    v1::CreateSnapshotRequest snapshot;
+    snapshot.set_name("first");
+    ToProto(Ref("arm"), snapshot.mutable_session());
+    ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
+    Close();  // the first part in the main file
+    Open();
+    for (const auto& [name, id] : *ids) {
+      absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(Ref(name));
+      ASSERT_TRUE(IngestBatch(**s, 2, 40).ok());
+    }
+    ASSERT_TRUE(manager_->CheckpointAll().ok());
+    snapshot.set_name("second");
+    ToProto(Ref("pole"), snapshot.mutable_session());
+    ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
+    ASSERT_TRUE(store_->Flush().ok());
+    image_ = dir_ + "/image";
+    std::filesystem::create_directories(image_);
+    for (const char* suffix : {"", "-wal", ".marks"}) {
+      std::filesystem::copy_file(dir_ + "/dynamem.db" + suffix, image_ + "/dynamem.db" + suffix);
+    }
+    ASSERT_GT(std::filesystem::file_size(image_ + "/dynamem.db-wal"), 0u);
+    Close();
+  }
+
+  // A fresh copy of the image in `to`: its database's path.
+  std::string TrialCopy(const std::string& to) {
+    std::filesystem::remove_all(to);
+    std::filesystem::copy(image_, to);
+    return to + "/dynamem.db";
+  }
+
+  // Flip `flip` (drawn from `random`, of `seed`): one bit of a copy of the database (even
+  // flips) or of its WAL (odd ones); reads everything and counts what it did into `outcomes`,
+  // a failure when an answer changed silently.
+  void Trial(int flip, uint64_t seed, std::mt19937_64& random, const Served& reference,
+             const std::map<std::string, int64_t>& ids, FlipOutcomes* outcomes) {
+    const std::string db = TrialCopy(dir_ + "/trial");
+    const std::string file = db + (flip % 2 == 0 ? "" : "-wal");
+    const uint64_t size = std::filesystem::file_size(file);
+    const uint64_t byte = std::uniform_int_distribution<uint64_t>(0, size - 1)(random);
+    const int bit = std::uniform_int_distribution<int>(0, 7)(random);
+    FlipBit(file, byte, bit);
+    const std::string where =
+        absl::StrCat("flip ", flip, " (seed ", seed, "): ", file, " byte ", byte, " bit ", bit);
+    const Served trial = ReadEverything(db, ids);
+    if (!trial.open.ok()) {
+      ++outcomes->refused;
+      return;
+    }
+    // Every session and snapshot reads as in the reference or is reported damaged.
+    const bool changed = Changed(trial, reference);
+    if (changed && trial.findings.empty()) {
+      ++outcomes->silent;
+      ADD_FAILURE() << where << ": an answer changed silently"
+                    << (trial.others.empty() ? "" : ": " + trial.others[0]);
+    } else if (changed) {
+      ++outcomes->reported;
+    } else if (!trial.damaged.empty()) {
+      ++outcomes->contained;
+    } else if (!trial.findings.empty()) {
+      ++outcomes->reported;
+    } else {
+      ++outcomes->harmless;
+    }
+  }
+
+  std::string image_;
+};
+
 // At least 100 seeded single-bit flips in a database and its WAL (copied while the daemon's
 // store was open, as after a crash): each is harmless (everything reads as in the reference),
 // contained (the damaged session quarantined or DATA_LOSS, every other one served unchanged) or
 // at least reported (a start refused, or a finding of the open or of Check); none changes an
 // answer silently. DYNAMEM_FLIPS and DYNAMEM_FLIP_SEED run more or other flips.
-TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
+TEST_F(BitFlipTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
   std::map<std::string, int64_t> ids;
-  for (const char* name : {"arm", "cart", "pole"}) ids[name] = Create(name)->id();
-  for (const auto& [name, id] : ids) {
-    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(Ref(name));
-    ASSERT_TRUE(IngestBatch(**s, 1, 60).ok());
-  }
-  ASSERT_TRUE(manager_->CheckpointAll().ok());
-  v1::CreateSnapshotRequest snapshot;
-  snapshot.set_name("first");
-  ToProto(Ref("arm"), snapshot.mutable_session());
-  ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
-  Close();  // the first part in the main file
-  Open();
-  for (const auto& [name, id] : ids) {
-    absl::StatusOr<std::shared_ptr<Session>> s = manager_->Find(Ref(name));
-    ASSERT_TRUE(IngestBatch(**s, 2, 40).ok());
-  }
-  ASSERT_TRUE(manager_->CheckpointAll().ok());
-  snapshot.set_name("second");
-  ToProto(Ref("pole"), snapshot.mutable_session());
-  ASSERT_TRUE(manager_->CreateSnapshot(FromProto(snapshot)).ok());
-  ASSERT_TRUE(store_->Flush().ok());
-  // The image of a crash: the files as they are while the store is open, the rest in the WAL.
-  const std::string image = dir_ + "/image";
-  std::filesystem::create_directories(image);
-  for (const char* suffix : {"", "-wal", ".marks"}) {
-    std::filesystem::copy_file(dir_ + "/dynamem.db" + suffix, image + "/dynamem.db" + suffix);
-  }
-  ASSERT_GT(std::filesystem::file_size(image + "/dynamem.db-wal"), 0u);
-  Close();
-
-  const auto trial_copy = [&](const std::string& to) {
-    std::filesystem::remove_all(to);
-    std::filesystem::copy(image, to);
-    return to + "/dynamem.db";
-  };
-  const Served reference = ReadEverything(trial_copy(dir_ + "/reference"), ids);
+  ASSERT_NO_FATAL_FAILURE(WriteACrashImage(&ids));
+  const Served reference = ReadEverything(TrialCopy(dir_ + "/reference"), ids);
   ASSERT_TRUE(reference.open.ok()) << reference.open;
   ASSERT_EQ(reference.sessions.size(), 3u);
   ASSERT_EQ(reference.snapshots.size(), 2u);
@@ -701,59 +800,13 @@ TEST_F(SessionManagerTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
   const int flips = flips_env != nullptr ? std::atoi(flips_env) : 120;
   const uint64_t seed = seed_env != nullptr ? std::strtoull(seed_env, nullptr, 10) : 15;
   std::mt19937_64 random(seed);
-  int harmless = 0, contained = 0, reported = 0, refused = 0, silent = 0;
-  for (int flip = 0; flip < flips; ++flip) {
-    const std::string db = trial_copy(dir_ + "/trial");
-    const std::string file = db + (flip % 2 == 0 ? "" : "-wal");
-    const uint64_t size = std::filesystem::file_size(file);
-    const uint64_t byte = std::uniform_int_distribution<uint64_t>(0, size - 1)(random);
-    const int bit = std::uniform_int_distribution<int>(0, 7)(random);
-    {
-      std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
-      f.seekg(static_cast<std::streamoff>(byte));
-      char c = 0;
-      f.get(c);
-      c = static_cast<char>(c ^ (1 << bit));
-      f.seekp(static_cast<std::streamoff>(byte));
-      f.put(c);
-    }
-    const std::string where =
-        absl::StrCat("flip ", flip, " (seed ", seed, "): ", file, " byte ", byte, " bit ", bit);
-    const Served trial = ReadEverything(db, ids);
-    if (!trial.open.ok()) {
-      ++refused;
-      continue;
-    }
-    // Every session and snapshot reads as in the reference or is reported damaged.
-    bool changed = !trial.others.empty();
-    for (const auto& [name, bytes] : trial.sessions)
-      changed |= bytes != reference.sessions.at(name);
-    for (const auto& [name, bytes] : trial.snapshots) {
-      changed |= reference.snapshots.count(name) == 0 || bytes != reference.snapshots.at(name);
-    }
-    for (const auto& [name, bytes] : reference.snapshots) {
-      changed |= trial.snapshots.count(name) == 0 && trial.damaged.count("snapshot " + name) == 0 &&
-                 trial.damaged.count("snapshots") == 0;
-    }
-    if (changed && trial.findings.empty()) {
-      ++silent;
-      ADD_FAILURE() << where << ": an answer changed silently"
-                    << (trial.others.empty() ? "" : ": " + trial.others[0]);
-    } else if (changed) {
-      ++reported;
-    } else if (!trial.damaged.empty()) {
-      ++contained;
-    } else if (!trial.findings.empty()) {
-      ++reported;
-    } else {
-      ++harmless;
-    }
-  }
-  std::cout << "corruption: " << flips << " flips (seed " << seed << "): " << harmless
-            << " harmless, " << contained << " contained (quarantined or DATA_LOSS), " << reported
-            << " reported (a finding at open or by Check), " << refused << " refused at start, "
-            << silent << " silent" << std::endl;
-  EXPECT_EQ(silent, 0);
+  FlipOutcomes o;
+  for (int flip = 0; flip < flips; ++flip) Trial(flip, seed, random, reference, ids, &o);
+  std::cout << "corruption: " << flips << " flips (seed " << seed << "): " << o.harmless
+            << " harmless, " << o.contained << " contained (quarantined or DATA_LOSS), "
+            << o.reported << " reported (a finding at open or by Check), " << o.refused
+            << " refused at start, " << o.silent << " silent" << std::endl;
+  EXPECT_EQ(o.silent, 0);
 }
 
 // ---- Compaction ----
@@ -771,21 +824,17 @@ int64_t QueryRaw(const std::string& path, const std::string& sql) {
   return value;
 }
 
-// 20,000 transitions into a memory of capacity 1000, checkpointed every 2,000: the disk keeps
-// the live window (and what one interval adds), and a restart, a snapshot's restore and the
-// brute-force FIFO (exact repeats not stored again) all hold the same memory. A tenth of the
-// transitions repeat one learned 500 back (in the memory), 990 back (in it when repeated, gone
-// from the memory and the disk soon after) or 1500 back (gone: stored again).
-TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMemory) {
-  constexpr int kCapacity = 1000, kTotal = 20000, kBatch = 500, kInterval = 2000;
-  v1::CreateSessionRequest create;
-  create.set_name("capped");
-  *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
-  create.mutable_options()->mutable_model()->set_capacity(kCapacity);
-  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
-  ASSERT_TRUE(created.ok()) << created.status();
-  std::shared_ptr<Session> session = *created;
+constexpr int kCapacity = 1000, kTotal = 20000, kBatch = 500, kInterval = 2000;
 
+// Whether two transitions are the same sample (the memory stores such a repeat once).
+bool SameSample(const Transition& a, const Transition& b) {
+  return a.state == b.state && a.action == b.action && a.reward == b.reward &&
+         a.next_state == b.next_state;
+}
+
+// kTotal seeded pendulum transitions; from 1600 on, a tenth repeat one 500 back, a tenth one
+// 990 back and a tenth one 1500 back.
+std::vector<Transition> TransitionsWithRepeats() {
   std::vector<Transition> all = FromProto([] {
     google::protobuf::RepeatedPtrField<v1::Transition> rows;
     for (v1::Transition& t : PendulumTransitions(kTotal, 11)) *rows.Add() = std::move(t);
@@ -796,54 +845,65 @@ TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMe
     if (i % 10 == 6) all[i] = all[i - 990];
     if (i % 10 == 9) all[i] = all[i - 1500];
   }
-  // The brute-force memory: a FIFO of the stored transitions, a transition identical to one it
-  // holds not stored again.
+  return all;
+}
+
+// The brute-force memory: a FIFO of kCapacity of the stored transitions, a transition identical
+// to one it holds not stored again (counted into `repeats`).
+std::deque<Transition> BruteForceMemory(const std::vector<Transition>& all, int64_t* repeats) {
   std::deque<Transition> fifo;
-  int64_t repeats = 0;
-  const auto same = [](const Transition& a, const Transition& b) {
-    return a.state == b.state && a.action == b.action && a.reward == b.reward &&
-           a.next_state == b.next_state;
-  };
   for (const Transition& t : all) {
-    if (std::any_of(fifo.begin(), fifo.end(), [&](const Transition& f) { return same(f, t); })) {
-      ++repeats;
+    if (std::any_of(fifo.begin(), fifo.end(),
+                    [&](const Transition& f) { return SameSample(f, t); })) {
+      ++*repeats;
       continue;
     }
     fifo.push_back(t);
     if (fifo.size() > kCapacity) fifo.pop_front();
   }
-  ASSERT_GT(repeats, 1000);
+  return fifo;
+}
 
-  const std::string db = dir_ + "/dynamem.db";
-  const std::string rows_held =
-      absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", session->id());
-  int64_t most_held = 0;
-  for (int first = 0; first < kTotal; first += kBatch) {
-    std::vector<Transition> batch(all.begin() + first, all.begin() + first + kBatch);
-    absl::Notification durable;
-    absl::Status committed;
-    ASSERT_TRUE(session
-                    ->Ingest("i:logger", first / kBatch + 1, std::move(batch),
-                             [&](absl::Status s, uint64_t) {
-                               committed = s;
-                               durable.Notify();
-                             })
-                    .ok());
-    durable.WaitForNotification();
-    ASSERT_TRUE(committed.ok()) << committed;
-    if ((first + kBatch) % kInterval == 0) {
-      most_held = std::max(most_held, QueryRaw(db, rows_held));
-      ASSERT_TRUE(manager_->CheckpointAll().ok());
-      // The memory's window: its 1000 transitions and the repeats among them.
-      EXPECT_LE(QueryRaw(db, rows_held), kCapacity * 3 / 2) << "after " << first + kBatch;
+class CompactionTest : public SessionManagerTest {
+ protected:
+  // Ingests `all` into `session` in batches of kBatch, checkpointing every kInterval: after
+  // each checkpoint the disk holds the memory's window (its transitions and the repeats among
+  // them). The most rows held before a checkpoint into `most_held`.
+  void IngestCheckpointing(Session& session, const std::vector<Transition>& all,
+                           int64_t* most_held) {
+    const std::string rows_held =
+        absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", session.id());
+    for (int first = 0; first < kTotal; first += kBatch) {
+      std::vector<Transition> batch(all.begin() + first, all.begin() + first + kBatch);
+      absl::Notification durable;
+      absl::Status committed;
+      ASSERT_TRUE(session
+                      .Ingest("i:logger", first / kBatch + 1, std::move(batch),
+                              [&](absl::Status s, uint64_t) {
+                                committed = s;
+                                durable.Notify();
+                              })
+                      .ok());
+      durable.WaitForNotification();
+      ASSERT_TRUE(committed.ok()) << committed;
+      if ((first + kBatch) % kInterval == 0) {
+        *most_held = std::max(*most_held, QueryRaw(db(), rows_held));
+        ASSERT_TRUE(manager_->CheckpointAll().ok());
+        // The memory's window: its 1000 transitions and the repeats among them.
+        EXPECT_LE(QueryRaw(db(), rows_held), kCapacity * 3 / 2) << "after " << first + kBatch;
+      }
     }
   }
-  // Before a checkpoint, what one interval added besides.
-  EXPECT_LE(most_held, kCapacity * 3 / 2 + kInterval);
-  const int64_t held = QueryRaw(db, rows_held);
-  EXPECT_GE(held, kCapacity);
 
-  const auto expect_memory = [&](Session& s, absl::string_view what) {
+  // The rows of session `id` on disk.
+  int64_t RowsHeld(int64_t id) {
+    return QueryRaw(db(), absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", id));
+  }
+
+  // `s` holds the brute-force memory `fifo`, sample by sample, with its `repeats`, and has
+  // logged every transition.
+  static void ExpectMemory(Session& s, const std::deque<Transition>& fifo, int64_t repeats,
+                           absl::string_view what) {
     SCOPED_TRACE(what);
     const auto samples = s.MemorySamples();
     ASSERT_EQ(samples.size(), fifo.size());
@@ -857,8 +917,57 @@ TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMe
     const SessionStats stats = s.Stats();
     EXPECT_EQ(stats.repeats, static_cast<uint64_t>(repeats));
     EXPECT_EQ(stats.logged_transitions, static_cast<uint64_t>(kTotal));
-  };
-  expect_memory(*session, "live");
+  }
+
+  // An export of session `name` holds the `held` rows on disk, the last of `all`, numbered
+  // from 0.
+  void ExpectTheExportToHoldTheRowsOnDisk(const std::string& name,
+                                          const std::vector<Transition>& all, int64_t held) {
+    absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
+        manager_->BeginExport(Ref(name));
+    ASSERT_TRUE(cursor.ok()) << cursor.status();
+    EXPECT_EQ((*cursor)->header().logged_transitions, static_cast<uint64_t>(held));
+    size_t exported = 0;
+    for (;;) {
+      absl::StatusOr<std::vector<Transition>> batch = (*cursor)->Next();
+      ASSERT_TRUE(batch.ok()) << batch.status();
+      if (batch->empty()) break;
+      for (const Transition& t : *batch) {
+        EXPECT_TRUE(SameSample(t, all[kTotal - held + exported])) << "exported row " << exported;
+        ++exported;
+      }
+    }
+    EXPECT_EQ(exported, static_cast<size_t>(held));
+  }
+
+  std::string db() const { return dir_ + "/dynamem.db"; }
+};
+
+// 20,000 transitions into a memory of capacity 1000, checkpointed every 2,000: the disk keeps
+// the live window (and what one interval adds), and a restart, a snapshot's restore and the
+// brute-force FIFO (exact repeats not stored again) all hold the same memory. A tenth of the
+// transitions repeat one learned 500 back (in the memory), 990 back (in it when repeated, gone
+// from the memory and the disk soon after) or 1500 back (gone: stored again).
+TEST_F(CompactionTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMemory) {
+  v1::CreateSessionRequest create;
+  create.set_name("capped");
+  *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
+  create.mutable_options()->mutable_model()->set_capacity(kCapacity);
+  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
+  ASSERT_TRUE(created.ok()) << created.status();
+  std::shared_ptr<Session> session = *created;
+  const std::vector<Transition> all = TransitionsWithRepeats();
+  int64_t repeats = 0;
+  const std::deque<Transition> fifo = BruteForceMemory(all, &repeats);
+  ASSERT_GT(repeats, 1000);
+
+  int64_t most_held = 0;
+  ASSERT_NO_FATAL_FAILURE(IngestCheckpointing(*session, all, &most_held));
+  // Before a checkpoint, what one interval added besides.
+  EXPECT_LE(most_held, kCapacity * 3 / 2 + kInterval);
+  const int64_t held = RowsHeld(session->id());
+  EXPECT_GE(held, kCapacity);
+  ExpectMemory(*session, fifo, repeats, "live");
   ASSERT_TRUE(manager_->CreateSnapshot({Ref("capped"), "window", ""}).ok());
 
   session.reset();
@@ -866,7 +975,7 @@ TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMe
   Open();
   absl::StatusOr<std::shared_ptr<Session>> reloaded = manager_->Find(Ref("capped"));
   ASSERT_TRUE(reloaded.ok()) << reloaded.status();
-  expect_memory(**reloaded, "restarted");
+  ExpectMemory(**reloaded, fifo, repeats, "restarted");
   absl::StatusOr<std::vector<Finding>> findings = store_->Check();
   ASSERT_TRUE(findings.ok()) << findings.status();
   EXPECT_TRUE(findings->empty()) << ToString(findings->front());
@@ -877,278 +986,9 @@ TEST_F(SessionManagerTest, ACompactedLogKeepsTheLiveWindowAndRestartsToTheSameMe
   restore.new_session = "restored";
   absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
   ASSERT_TRUE(restored.ok()) << restored.status();
-  expect_memory(**restored, "restored");
-  EXPECT_EQ(QueryRaw(db, absl::StrCat("SELECT count(*) FROM transitions WHERE session = ",
-                                      (*restored)->id())),
-            held);
-
-  // An export holds the rows on disk, numbered from 0.
-  absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> cursor =
-      manager_->BeginExport(Ref("capped"));
-  ASSERT_TRUE(cursor.ok()) << cursor.status();
-  EXPECT_EQ((*cursor)->header().logged_transitions, static_cast<uint64_t>(held));
-  size_t exported = 0;
-  for (;;) {
-    absl::StatusOr<std::vector<Transition>> batch = (*cursor)->Next();
-    ASSERT_TRUE(batch.ok()) << batch.status();
-    if (batch->empty()) break;
-    for (const Transition& t : *batch) {
-      EXPECT_TRUE(same(t, all[kTotal - held + exported])) << "exported row " << exported;
-      ++exported;
-    }
-  }
-  EXPECT_EQ(exported, static_cast<size_t>(held));
-}
-
-}  // namespace
-}  // namespace dynamem::server
-
-namespace dynamem::server {
-namespace {
-
-NewSession NewPendulum(const std::string& name, v1::Algorithm algorithm, uint64_t capacity = 0,
-                       const std::string& request_id = "") {
-  v1::SessionOptions options = PendulumSession(algorithm);
-  options.mutable_model()->set_capacity(capacity);
-  return {name, options.SerializeAsString(), request_id};
-}
-
-// Session::PlannedBytes against the estimate of the session built and filled: with and without
-// an agent, lead-ins and a capacity, made empty and restored with a log.
-TEST_F(SessionManagerTest, ThePlannedBytesAreWhatTheBuiltSessionEstimates) {
-  int made = 0;
-  for (const v1::Algorithm algorithm : {v1::ALGORITHM_NONE, v1::ALGORITHM_SARSA,
-                                        v1::ALGORITHM_PRIORITIZED_SWEEPING, v1::ALGORITHM_DYNA}) {
-    for (const uint64_t capacity : {uint64_t{0}, uint64_t{150}}) {
-      const std::string name = absl::StrCat("s", made++);
-      absl::StatusOr<std::shared_ptr<Session>> session =
-          manager_->Create(NewPendulum(name, algorithm, capacity));
-      ASSERT_TRUE(session.ok()) << session.status();
-      EXPECT_EQ(*Session::PlannedBytes((*session)->options(), 0), (*session)->estimated_bytes());
-      Ingest(**session, 400);
-      ASSERT_TRUE(manager_->CreateSnapshot({Ref(name), name + "-snap", ""}).ok());
-      SnapshotRestore restore;
-      restore.snapshot = name + "-snap";
-      restore.target = SnapshotRestore::Target::kNewSession;
-      restore.new_session = name + "-restored";
-      absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
-      ASSERT_TRUE(restored.ok()) << restored.status();
-      EXPECT_GT((*restored)->estimated_bytes(), *Session::PlannedBytes((*session)->options(), 0));
-      EXPECT_EQ(*Session::PlannedBytes((*restored)->options(), 400), (*restored)->estimated_bytes())
-          << name;
-      EXPECT_EQ((*restored)->estimated_bytes(), (*session)->estimated_bytes()) << name;
-    }
-  }
-}
-
-// Creates racing for a budget that holds two of them (and the weights of one once more, for a
-// checkpoint): no more than two are made, every other is refused for the budget, and the
-// sessions made stay within it.
-TEST_F(SessionManagerTest, ConcurrentCreatesCannotEachPassTheBudgetAlone) {
-  const uint64_t one =
-      *Session::PlannedBytes(NewPendulum("x", v1::ALGORITHM_SARSA).options, /*samples=*/0);
-  const uint64_t weights =
-      *Session::PlannedWeightBytes(NewPendulum("x", v1::ALGORITHM_SARSA).options);
-  Close();
-  manager_options_.memory_budget_bytes = 2 * one + weights + one / 2;
-  Open();
-  constexpr int kCalls = 8;
-  std::vector<absl::Status> answers(kCalls);
-  std::vector<std::thread> threads;
-  for (int i = 0; i < kCalls; ++i) {
-    threads.emplace_back([&, i] {
-      answers[i] =
-          manager_->Create(NewPendulum(absl::StrCat("s", i), v1::ALGORITHM_SARSA)).status();
-    });
-  }
-  for (std::thread& t : threads) t.join();
-  int made = 0;
-  for (const absl::Status& answer : answers) {
-    if (answer.ok()) {
-      ++made;
-      continue;
-    }
-    EXPECT_TRUE(absl::IsResourceExhausted(answer)) << answer;
-    EXPECT_EQ(ReasonOf(answer), reason::kMemoryBudgetExceeded) << answer;
-  }
-  EXPECT_EQ(made, 2);
-  EXPECT_EQ(manager_->List().size(), 2u);
-  EXPECT_LE(manager_->EstimatedBytes(), manager_options_.memory_budget_bytes);
-}
-
-// A restore over a session counts the snapshot's session in place of the one it replaces: a
-// larger one past the budget is refused and the session left as it was; one of the same size
-// is restored at the budget.
-TEST_F(SessionManagerTest, ARestoreThatReplacesIsHeldToTheMemoryBudget) {
-  ASSERT_TRUE(manager_->Create(NewPendulum("small", v1::ALGORITHM_NONE)).ok());
-  absl::StatusOr<std::shared_ptr<Session>> large =
-      manager_->Create(NewPendulum("large", v1::ALGORITHM_SARSA));
-  ASSERT_TRUE(large.ok()) << large.status();
-  Ingest(**large, 50);
-  ASSERT_TRUE(manager_->CreateSnapshot({Ref("large"), "large-snap", ""}).ok());
-  large->reset();
-  Close();
-  Open();
-  // The sessions and the weights of the larger once more (for a checkpoint).
-  const uint64_t held = manager_->EstimatedBytes();
-  const uint64_t budget = held + (*manager_->Find(Ref("large")))->weight_bytes();
-  Close();
-  manager_options_.memory_budget_bytes = budget;
-  Open();
-  SnapshotRestore restore;
-  restore.snapshot = "large-snap";
-  restore.target = SnapshotRestore::Target::kReplace;
-  restore.replace = Ref("small");
-  const absl::Status refused = manager_->RestoreSnapshot(restore).status();
-  EXPECT_TRUE(absl::IsResourceExhausted(refused)) << refused;
-  EXPECT_EQ(ReasonOf(refused), reason::kMemoryBudgetExceeded);
-  EXPECT_THAT(refused.message(), HasSubstr("'small' is not replaced"));
-  absl::StatusOr<std::shared_ptr<Session>> small = manager_->Find(Ref("small"));
-  ASSERT_TRUE(small.ok()) << small.status();
-  EXPECT_EQ((*small)->options(),
-            ChooseNewOptions(NewPendulum("small", v1::ALGORITHM_NONE).options, {})->bytes);
-  EXPECT_EQ(manager_->EstimatedBytes(), held);
-  restore.replace = Ref("large");
-  absl::StatusOr<std::shared_ptr<Session>> restored = manager_->RestoreSnapshot(restore);
-  ASSERT_TRUE(restored.ok()) << restored.status();
-  EXPECT_EQ(manager_->EstimatedBytes(), held);
-}
-
-// One request_id in creates racing with other names: one is made, every other answer is
-// REQUEST_ID_REUSED (never the store's own constraint). With the same name: every answer is the
-// session made, or ABORTED (REQUEST_IN_PROGRESS) with a retry delay while it is being made.
-TEST_F(SessionManagerTest, ConcurrentCreatesWithOneRequestIdGetOneSessionAndTheRightAnswers) {
-  constexpr int kCalls = 8;
-  for (const bool same_name : {false, true}) {
-    const std::string request_id = same_name ? "same-name" : "other-names";
-    std::vector<absl::StatusOr<std::shared_ptr<Session>>> answers(kCalls);
-    std::vector<std::thread> threads;
-    for (int i = 0; i < kCalls; ++i) {
-      const std::string name = same_name ? "one" : absl::StrCat("n", i);
-      threads.emplace_back([&, i, name] {
-        answers[i] =
-            manager_->Create(NewPendulum(name, v1::ALGORITHM_PRIORITIZED_SWEEPING, 0, request_id));
-      });
-    }
-    for (std::thread& t : threads) t.join();
-    std::set<int64_t> made;
-    for (const auto& answer : answers) {
-      if (answer.ok()) {
-        made.insert((*answer)->id());
-        continue;
-      }
-      const absl::Status& s = answer.status();
-      EXPECT_THAT(s.message(), ::testing::Not(HasSubstr("sqlite"))) << s;
-      if (same_name) {
-        EXPECT_TRUE(absl::IsAborted(s)) << s;
-        EXPECT_EQ(ReasonOf(s), reason::kRequestInProgress) << s;
-        EXPECT_TRUE(RetryDelayOf(s).has_value()) << s;
-      } else {
-        EXPECT_TRUE(absl::IsInvalidArgument(s)) << s;
-        EXPECT_EQ(ReasonOf(s), reason::kRequestIdReused) << s;
-        EXPECT_EQ(FieldOf(s), "request_id") << s;
-      }
-    }
-    EXPECT_EQ(made.size(), 1u);
-    // Once made, a retry is answered with it.
-    absl::StatusOr<std::shared_ptr<Session>> retry = manager_->Create(NewPendulum(
-        same_name ? "one" : "n-late", v1::ALGORITHM_PRIORITIZED_SWEEPING, 0, request_id));
-    if (same_name) {
-      ASSERT_TRUE(retry.ok()) << retry.status();
-      EXPECT_EQ((*retry)->id(), *made.begin());
-    } else {
-      EXPECT_EQ(ReasonOf(retry.status()), reason::kRequestIdReused) << retry.status();
-    }
-  }
-  EXPECT_EQ(manager_->List().size(), 2u);
-}
-
-// The first chunk of an import of `n` transitions of a session of `options` (not yet chosen).
-v1::SessionChunk ImportHeader(const std::string& name, const v1::SessionOptions& options,
-                              uint64_t n) {
-  v1::SessionChunk chunk;
-  v1::SessionHeader* header = chunk.mutable_header();
-  header->set_format_version(1);
-  header->set_name(name);
-  *header->mutable_options() = options;
-  header->set_logged_transitions(n);
-  return chunk;
-}
-
-v1::SessionChunk TransitionsChunk(const std::vector<v1::Transition>& transitions) {
-  v1::SessionChunk chunk;
-  for (const v1::Transition& t : transitions) *chunk.mutable_transitions()->add_transitions() = t;
-  return chunk;
-}
-
-// A transition that Ingest would refuse is refused as its chunk arrives, naming the chunk and
-// the transition's field, not the agent state.
-TEST_F(SessionManagerTest, AnImportNamesTheChunkAndTheFieldOfABadTransition) {
-  const v1::SessionOptions options = PendulumSession(v1::ALGORITHM_SARSA);
-  ImportStream stream(manager_.get());
-  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 20)).ok());
-  ASSERT_TRUE(stream.Add(TransitionsChunk(PendulumTransitions(10, 3))).ok());
-  std::vector<v1::Transition> bad = PendulumTransitions(10, 4);
-  bad[3].set_action(7);
-  const absl::Status refused = stream.Add(TransitionsChunk(bad));
-  EXPECT_TRUE(absl::IsInvalidArgument(refused)) << refused;
-  EXPECT_THAT(refused.message(), HasSubstr("chunk 2: transitions[3].action must be an action"));
-  EXPECT_EQ(FieldOf(refused), "transitions[3].action");
-  bad = PendulumTransitions(10, 4);
-  bad[5].mutable_state()->Set(1, std::nan(""));
-  const absl::Status not_finite = stream.Add(TransitionsChunk(bad));
-  EXPECT_THAT(not_finite.message(), HasSubstr("chunk 3: transitions[5].state[1] must be finite"));
-  EXPECT_EQ(FieldOf(not_finite), "transitions[5].state[1]");
-  EXPECT_TRUE(manager_->List().empty());
-}
-
-// An import is stored as a create would store its options: every default chosen written out,
-// which its export then carries.
-TEST_F(SessionManagerTest, AnImportStoresItsOptionsWithTheDefaultsChosen) {
-  v1::SessionOptions options = PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-  options.mutable_agent()->clear_tile_coding();  // the daemon chooses the tiles
-  const std::string chosen = ChooseNewOptions(options.SerializeAsString(), {})->bytes;
-  ASSERT_NE(chosen, options.SerializeAsString()) << "the options leave nothing to choose";
-  ImportStream stream(manager_.get());
-  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 30)).ok());
-  ASSERT_TRUE(stream.Add(TransitionsChunk(PendulumTransitions(30, 3))).ok());
-  absl::StatusOr<std::shared_ptr<Session>> imported = stream.Finish();
-  ASSERT_TRUE(imported.ok()) << imported.status();
-  EXPECT_EQ((*imported)->options(), chosen);
-  {  // a cursor holds the session's log against compaction: it ends before the manager does
-    absl::StatusOr<std::unique_ptr<SessionManager::ExportCursor>> exported =
-        manager_->BeginExport(Ref("imported"));
-    ASSERT_TRUE(exported.ok()) << exported.status();
-    EXPECT_EQ((*exported)->header().options, chosen);
-  }
-  Close();
-  Open();
-  EXPECT_EQ((*manager_->Find(Ref("imported")))->options(), chosen);
-}
-
-// An import whose transitions pass the memory budget is refused at the chunk that takes it
-// past, before the rest is sent and held; nothing of it is stored.
-TEST_F(SessionManagerTest, AnImportPastTheBudgetIsRefusedAsItsTransitionsArrive) {
-  const v1::SessionOptions options = PendulumSession(v1::ALGORITHM_NONE);
-  const std::string stored = options.SerializeAsString();
-  // Room for 250 transitions: the refusal comes with the third chunk of 100.
-  const uint64_t per_row = *Session::PlannedBytes(stored, 1);
-  Close();
-  manager_options_.memory_budget_bytes = *Session::PlannedBytes(stored, 250) + per_row / 2;
-  Open();
-  ImportStream stream(manager_.get());
-  ASSERT_TRUE(stream.Add(ImportHeader("imported", options, 100000)).ok());
-  int accepted = 0;
-  absl::Status refused;
-  while (refused.ok() && accepted < 1000) {
-    refused = stream.Add(TransitionsChunk(PendulumTransitions(100, 10 + accepted)));
-    if (refused.ok()) ++accepted;
-  }
-  EXPECT_EQ(accepted, 2);
-  EXPECT_TRUE(absl::IsResourceExhausted(refused)) << refused;
-  EXPECT_EQ(ReasonOf(refused), reason::kMemoryBudgetExceeded);
-  EXPECT_THAT(refused.message(), HasSubstr("'imported' is not imported"));
-  EXPECT_TRUE(manager_->List().empty());
+  ExpectMemory(**restored, fifo, repeats, "restored");
+  EXPECT_EQ(RowsHeld((*restored)->id()), held);
+  ExpectTheExportToHoldTheRowsOnDisk("capped", all, held);
 }
 
 }  // namespace
