@@ -1305,59 +1305,57 @@ TEST_F(StoreTest, AVersion2FileGetsChecksumsForItsRecords) {
 
 // ---- Compaction ----
 
-// A checkpoint's trim deletes the rows before the new start in the checkpoint's transaction;
-// reads, snapshots, restores and Check follow the start; a trim out of range or on a full disk
-// changes nothing; a damaged start is DATA_LOSS, a finding, and not repaired blindly.
-TEST_F(StoreTest, ACheckpointsTrimKeepsTheLogFromItsStart) {
-  FaultVfs& vfs = FaultVfs::Install();
-  std::unique_ptr<Store> store = Open();
-  ASSERT_NE(store, nullptr);
-  const int64_t s = store->CreateSession("capped", "opts")->id;
-  ASSERT_TRUE(AppendNow(*store, s, "c", 1, Rows(0, 100)).ok());
-  const std::string held = absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", s);
-  const std::string lowest = absl::StrCat("SELECT min(idx) FROM transitions WHERE session = ", s);
-  LogStart trim;
-  trim.index = 60;
-  trim.repeats = 3;
-  trim.reward_min = -2.5;
-  trim.reward_max = 0.0;
-  trim.repeated = {61, 70};
-
-  LogStart beyond = trim;
-  beyond.index = 81;  // past what the checkpoint covers
-  EXPECT_EQ(store->PutCheckpoint(s, {"agent", 80, 0}, &beyond).code(),
-            absl::StatusCode::kOutOfRange);
-  {
-    ScopedDiskFull full(vfs);
-    EXPECT_EQ(store->PutCheckpoint(s, {"agent", 80, 0}, &trim).code(),
-              absl::StatusCode::kResourceExhausted);
+// A session "capped" of 100 rows, and the start a checkpoint at step 80 gives its log: row 60,
+// 3 repeats, rewards in [-2.5, 0], rows 61 and 70 repeated. A checkpoint's trim deletes the rows
+// before the new start in the checkpoint's transaction.
+class LogStartTest : public StoreTest {
+ protected:
+  void SetUp() override {
+    StoreTest::SetUp();
+    vfs_ = &FaultVfs::Install();
+    store_ = Open();
+    ASSERT_NE(store_, nullptr);
+    s_ = store_->CreateSession("capped", "opts")->id;
+    ASSERT_TRUE(AppendNow(*store_, s_, "c", 1, Rows(0, 100)).ok());
+    held_ = absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", s_);
+    lowest_ = absl::StrCat("SELECT min(idx) FROM transitions WHERE session = ", s_);
+    trim_.index = 60;
+    trim_.repeats = 3;
+    trim_.reward_min = -2.5;
+    trim_.reward_max = 0.0;
+    trim_.repeated = {61, 70};
   }
-  EXPECT_EQ(RawDb(options_.path).Int(held), 100);
-  EXPECT_EQ(store->GetLogStart(s)->index, 0);
+  void TearDown() override {
+    store_.reset();
+    StoreTest::TearDown();
+  }
 
-  ASSERT_TRUE(store->PutCheckpoint(s, {"agent", 80, 0}, &trim).ok());
-  EXPECT_EQ(RawDb(options_.path).Int(held), 40);
-  EXPECT_EQ(RawDb(options_.path).Int(lowest), 60);
-  LogStart earlier = trim;
-  earlier.index = 50;  // before the start: those rows are gone
-  EXPECT_EQ(store->PutCheckpoint(s, {"agent", 80, 0}, &earlier).code(),
-            absl::StatusCode::kOutOfRange);
-  ASSERT_TRUE(AppendNow(*store, s, "c", 2, Rows(100, 10)).ok());
+  // The checkpoint trims the log to trim_; rows 100 to 109 follow.
+  void Trim() {
+    ASSERT_TRUE(store_->PutCheckpoint(s_, {"agent", 80, 0}, &trim_).ok());
+    ASSERT_TRUE(AppendNow(*store_, s_, "c", 2, Rows(100, 10)).ok());
+  }
+  void Reopen() {
+    store_.reset();
+    store_ = Open();
+    ASSERT_NE(store_, nullptr);
+  }
 
-  auto expect_compacted = [&](Store& st) {
-    absl::StatusOr<LogStart> start = st.GetLogStart(s);
+  // After Trim: the start as trim_ gave it; reads (from it, and from 0) and Check follow it.
+  void ExpectCompacted(Store& st) {
+    absl::StatusOr<LogStart> start = st.GetLogStart(s_);
     ASSERT_TRUE(start.ok()) << start.status();
     EXPECT_EQ(start->index, 60);
     EXPECT_EQ(start->repeats, 3);
     EXPECT_EQ(start->reward_min, -2.5);
     EXPECT_EQ(start->reward_max, 0.0);
     EXPECT_THAT(start->repeated, ElementsAre(61, 70));
-    EXPECT_EQ(st.GetSession(s)->log_size, 110);
-    absl::StatusOr<std::vector<Transition>> log = ReadAll(st, s, 60);
+    EXPECT_EQ(st.GetSession(s_)->log_size, 110);
+    absl::StatusOr<std::vector<Transition>> log = ReadAll(st, s_, 60);
     ASSERT_TRUE(log.ok()) << log.status();
     ExpectSameRows(*log, Rows(60, 50));
     int64_t first = -1;  // a read from 0 starts at the start
-    ASSERT_TRUE(st.ReadLog(s, 0, [&](int64_t index, const Transition&) {
+    ASSERT_TRUE(st.ReadLog(s_, 0, [&](int64_t index, const Transition&) {
                     if (first < 0) first = index;
                     return absl::OkStatus();
                   }).ok());
@@ -1365,18 +1363,52 @@ TEST_F(StoreTest, ACheckpointsTrimKeepsTheLogFromItsStart) {
     absl::StatusOr<std::vector<Finding>> findings = st.Check();
     ASSERT_TRUE(findings.ok()) << findings.status();
     EXPECT_TRUE(findings->empty()) << ToString(findings->front());
-  };
-  expect_compacted(*store);
-  store.reset();
-  store = Open();
-  ASSERT_NE(store, nullptr);
-  expect_compacted(*store);
+  }
 
-  // A snapshot keeps the start; a restore gives it back.
-  ASSERT_TRUE(store->CreateSnapshot("snap", s, "o", "a", 105).ok());
-  EXPECT_EQ(store->GetSnapshotLogStart("snap")->index, 60);
+  FaultVfs* vfs_ = nullptr;
+  std::unique_ptr<Store> store_;
+  int64_t s_ = 0;
+  std::string held_, lowest_;  // SQL: the session's rows on disk, and its lowest index
+  LogStart trim_;
+};
+
+TEST_F(LogStartTest, ATrimPastTheCheckpointOrOnAFullDiskChangesNothing) {
+  LogStart beyond = trim_;
+  beyond.index = 81;  // past what the checkpoint covers
+  EXPECT_EQ(store_->PutCheckpoint(s_, {"agent", 80, 0}, &beyond).code(),
+            absl::StatusCode::kOutOfRange);
+  {
+    ScopedDiskFull full(*vfs_);
+    EXPECT_EQ(store_->PutCheckpoint(s_, {"agent", 80, 0}, &trim_).code(),
+              absl::StatusCode::kResourceExhausted);
+  }
+  EXPECT_EQ(RawDb(options_.path).Int(held_), 100);
+  EXPECT_EQ(store_->GetLogStart(s_)->index, 0);
+}
+
+TEST_F(LogStartTest, ACheckpointsTrimDeletesTheRowsBeforeItsStart) {
+  ASSERT_TRUE(store_->PutCheckpoint(s_, {"agent", 80, 0}, &trim_).ok());
+  EXPECT_EQ(RawDb(options_.path).Int(held_), 40);
+  EXPECT_EQ(RawDb(options_.path).Int(lowest_), 60);
+  LogStart earlier = trim_;
+  earlier.index = 50;  // before the start: those rows are gone
+  EXPECT_EQ(store_->PutCheckpoint(s_, {"agent", 80, 0}, &earlier).code(),
+            absl::StatusCode::kOutOfRange);
+}
+
+TEST_F(LogStartTest, ReadsAndCheckFollowTheStartAcrossAReopen) {
+  ASSERT_NO_FATAL_FAILURE(Trim());
+  ExpectCompacted(*store_);
+  ASSERT_NO_FATAL_FAILURE(Reopen());
+  ExpectCompacted(*store_);
+}
+
+TEST_F(LogStartTest, ASnapshotKeepsTheStartAndARestoreGivesItBack) {
+  ASSERT_NO_FATAL_FAILURE(Trim());
+  ASSERT_TRUE(store_->CreateSnapshot("snap", s_, "o", "a", 105).ok());
+  EXPECT_EQ(store_->GetSnapshotLogStart("snap")->index, 60);
   std::vector<int64_t> indices;
-  ASSERT_TRUE(store
+  ASSERT_TRUE(store_
                   ->ReadSnapshotLog("snap",
                                     [&](int64_t index, const Transition&) {
                                       indices.push_back(index);
@@ -1385,31 +1417,33 @@ TEST_F(StoreTest, ACheckpointsTrimKeepsTheLogFromItsStart) {
                   .ok());
   ASSERT_EQ(indices.size(), 45u);
   EXPECT_EQ(indices.front(), 60);
-  absl::StatusOr<SessionRecord> copy = store->CreateSessionFromSnapshot("snap", "copy");
+  absl::StatusOr<SessionRecord> copy = store_->CreateSessionFromSnapshot("snap", "copy");
   ASSERT_TRUE(copy.ok()) << copy.status();
-  EXPECT_THAT(store->GetLogStart(copy->id)->repeated, ElementsAre(61, 70));
-  ASSERT_TRUE(ReadAll(*store, copy->id, 60).ok());
-  ASSERT_TRUE(store->DeleteSnapshot("snap").ok());
+  EXPECT_THAT(store_->GetLogStart(copy->id)->repeated, ElementsAre(61, 70));
+  ASSERT_TRUE(ReadAll(*store_, copy->id, 60).ok());
+  ASSERT_TRUE(store_->DeleteSnapshot("snap").ok());
   EXPECT_EQ(RawDb(options_.path).Int("SELECT count(*) FROM snapshot_log_starts"), 0);
+}
 
-  // A changed start would hide rows or invent a gap: DATA_LOSS, a finding, no blind repair.
-  store.reset();
-  RawDb(options_.path).Exec(absl::StrCat("UPDATE log_starts SET start = 59 WHERE session = ", s));
-  store = Open();
-  ASSERT_NE(store, nullptr);
-  EXPECT_EQ(store->GetLogStart(s).status().code(), absl::StatusCode::kDataLoss);
-  const absl::Status read = ReadAll(*store, s).status();
+// A changed start would hide rows or invent a gap.
+TEST_F(LogStartTest, AChangedStartIsDataLossAFindingAndNotRepairedBlindly) {
+  ASSERT_NO_FATAL_FAILURE(Trim());
+  store_.reset();
+  RawDb(options_.path).Exec(absl::StrCat("UPDATE log_starts SET start = 59 WHERE session = ", s_));
+  ASSERT_NO_FATAL_FAILURE(Reopen());
+  EXPECT_EQ(store_->GetLogStart(s_).status().code(), absl::StatusCode::kDataLoss);
+  const absl::Status read = ReadAll(*store_, s_).status();
   EXPECT_EQ(read.code(), absl::StatusCode::kDataLoss) << read;
   EXPECT_THAT(read.message(), HasSubstr("log_starts"));
-  absl::StatusOr<std::vector<Finding>> findings = store->Check();
+  absl::StatusOr<std::vector<Finding>> findings = store_->Check();
   ASSERT_TRUE(findings.ok()) << findings.status();
   ASSERT_FALSE(findings->empty());
   EXPECT_EQ(findings->front().table, "log_starts");
-  EXPECT_EQ(store->RepairSession(s).status().code(), absl::StatusCode::kFailedPrecondition);
-  ASSERT_TRUE(store->DeleteSession(s).ok());
-  EXPECT_EQ(
-      RawDb(options_.path).Int(absl::StrCat("SELECT count(*) FROM log_starts WHERE session = ", s)),
-      0);
+  EXPECT_EQ(store_->RepairSession(s_).status().code(), absl::StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(store_->DeleteSession(s_).ok());
+  EXPECT_EQ(RawDb(options_.path)
+                .Int(absl::StrCat("SELECT count(*) FROM log_starts WHERE session = ", s_)),
+            0);
 }
 
 // The commit that held the last checkpoint lost (the database file as of the one before, the
