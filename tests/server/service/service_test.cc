@@ -86,6 +86,32 @@ class ServiceTest : public testing::DaemonTest {
     return snapshot;
   }
 
+  // RestoreSnapshot of `snapshot` into a new session `session`, or replacing it.
+  grpc::Status Restore(const std::string& snapshot, const std::string& session, bool replace) {
+    grpc::ClientContext context;
+    v1::RestoreSnapshotRequest request;
+    request.set_snapshot(snapshot);
+    if (replace) {
+      *request.mutable_replace() = Ref(session);
+    } else {
+      request.set_new_session(session);
+    }
+    v1::Session restored;
+    return stub_->RestoreSnapshot(&context, request, &restored);
+  }
+
+  // Imports `chunks` on one stream, expected to create session `name`.
+  void ImportExpecting(const std::vector<v1::SessionChunk>& chunks, const std::string& name) {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    for (const v1::SessionChunk& chunk : chunks) ASSERT_TRUE(writer->Write(chunk));
+    writer->WritesDone();
+    const grpc::Status status = writer->Finish();
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    EXPECT_EQ(session.name(), name);
+  }
+
   // The session's export stream, header first.
   std::vector<v1::SessionChunk> Export(const std::string& session) {
     grpc::ClientContext context;
@@ -431,38 +457,21 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   Ingest("p", "logger", PendulumTransitions(500, 4), 100, /*first_seq=*/100);
   RunControl("p", "robot2", 2, 40);
   EXPECT_NE(Predictions("p"), predictions);
-  {  // ...into a new session, the snapshot's state.
-    grpc::ClientContext context;
-    v1::RestoreSnapshotRequest request;
-    request.set_snapshot("first");
-    request.set_new_session("p-copy");
-    v1::Session session;
-    ASSERT_TRUE(stub_->RestoreSnapshot(&context, request, &session).ok());
-    EXPECT_EQ(Predictions("p-copy"), predictions);
-    EXPECT_EQ(Actions("p-copy"), actions);
-  }
+  // ...into a new session, the snapshot's state.
+  ASSERT_TRUE(Restore("first", "p-copy", /*replace=*/false).ok());
+  EXPECT_EQ(Predictions("p-copy"), predictions);
+  EXPECT_EQ(Actions("p-copy"), actions);
   {  // A restore from an unknown snapshot leaves the session as it was.
     const std::string now = Predictions("p");
-    grpc::ClientContext context;
-    v1::RestoreSnapshotRequest request;
-    request.set_snapshot("nope");
-    *request.mutable_replace() = Ref("p");
-    v1::Session session;
-    const grpc::Status status = stub_->RestoreSnapshot(&context, request, &session);
+    const grpc::Status status = Restore("nope", "p", /*replace=*/true);
     EXPECT_EQ(status.error_code(), grpc::StatusCode::NOT_FOUND);
     EXPECT_THAT(status.error_message(), HasSubstr("nope"));
     EXPECT_EQ(Predictions("p"), now);
   }
-  {  // Replacing the session puts it back.
-    grpc::ClientContext context;
-    v1::RestoreSnapshotRequest request;
-    request.set_snapshot("first");
-    *request.mutable_replace() = Ref("p");
-    v1::Session session;
-    ASSERT_TRUE(stub_->RestoreSnapshot(&context, request, &session).ok());
-    EXPECT_EQ(Predictions("p"), predictions);
-    EXPECT_EQ(Actions("p"), actions);
-  }
+  // Replacing the session puts it back.
+  ASSERT_TRUE(Restore("first", "p", /*replace=*/true).ok());
+  EXPECT_EQ(Predictions("p"), predictions);
+  EXPECT_EQ(Actions("p"), actions);
   // Export and import.
   std::vector<v1::SessionChunk> chunks = Export("p");
   ASSERT_GE(chunks.size(), 2u);
@@ -470,16 +479,7 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
   EXPECT_EQ(chunks[0].header().logged_transitions(), 1580u);
   chunks[0].mutable_header()->set_name("p-imported");
   chunks[0].clear_checksum();  // the header was edited
-  {
-    grpc::ClientContext context;
-    v1::Session session;
-    auto writer = stub_->ImportSession(&context, &session);
-    for (const v1::SessionChunk& chunk : chunks) ASSERT_TRUE(writer->Write(chunk));
-    writer->WritesDone();
-    const grpc::Status status = writer->Finish();
-    ASSERT_TRUE(status.ok()) << status.error_message();
-    EXPECT_EQ(session.name(), "p-imported");
-  }
+  ASSERT_NO_FATAL_FAILURE(ImportExpecting(chunks, "p-imported"));
   EXPECT_EQ(Predictions("p-imported"), predictions);
   EXPECT_EQ(Actions("p-imported"), actions);
   // All of it survives a restart.
@@ -494,13 +494,11 @@ TEST_F(ServiceTest, SnapshotRestoreAndExportImportRoundTrips) {
     ASSERT_EQ(list.snapshots_size(), 1);
     EXPECT_EQ(list.snapshots(0).name(), "first");
   }
-  {
-    grpc::ClientContext context;
-    v1::DeleteSnapshotRequest request;
-    request.set_snapshot("first");
-    v1::DeleteSnapshotResponse response;
-    ASSERT_TRUE(stub_->DeleteSnapshot(&context, request, &response).ok());
-  }
+  grpc::ClientContext context;
+  v1::DeleteSnapshotRequest request;
+  request.set_snapshot("first");
+  v1::DeleteSnapshotResponse response;
+  ASSERT_TRUE(stub_->DeleteSnapshot(&context, request, &response).ok());
 }
 
 // A snapshot or an export copies the agent, and the session's own checkpoint is still due: a
