@@ -150,6 +150,28 @@ struct Tally {
   int quarantined = 0;  // of the detected: a session listed quarantined
 };
 
+// Prints each kind's tally and the sum of them (of flips seeded with `seed`); the sum.
+Tally PrintTallies(const std::map<std::string, Tally>& tallies, uint64_t seed) {
+  Tally all;
+  for (const auto& [kind, t] : tallies) {
+    std::cout << "corruption through dynamemd: " << kind << ": " << t.flips << " flips, "
+              << t.harmless << " harmless, " << t.detected << " detected (" << t.quarantined
+              << " with a session listed quarantined), " << t.refused << " refused at start, "
+              << t.silent << " silent" << std::endl;
+    all.flips += t.flips;
+    all.harmless += t.harmless;
+    all.detected += t.detected;
+    all.quarantined += t.quarantined;
+    all.refused += t.refused;
+    all.silent += t.silent;
+  }
+  std::cout << "corruption through dynamemd: " << all.flips << " flips (seed " << seed
+            << "): " << all.harmless << " harmless, " << all.detected << " detected ("
+            << all.quarantined << " with a session listed quarantined), " << all.refused
+            << " refused at start, " << all.silent << " silent" << std::endl;
+  return all;
+}
+
 class CorruptionDaemonTest : public ::testing::Test {
  protected:
   void SetUp() override { dir_ = testing::TestDir("corruption_daemon_test"); }
@@ -266,6 +288,75 @@ class CorruptionDaemonTest : public ::testing::Test {
     return answers;
   }
 
+  // Each undamaged export imported into the daemon of `client` as kImported, read, and deleted
+  // again: the answers, in the order of exports_.
+  void ReadTheImportedExports(const Client& client, std::vector<Answer>* imported) {
+    for (const std::string& file : exports_) {
+      ASSERT_TRUE(client.Import(file, kImported).ok());
+      imported->push_back(ReadSession(client, kImported, dir_, true));
+      ASSERT_TRUE(imported->back().status.ok()) << imported->back().status;
+      ASSERT_TRUE(client.DeleteSession(SessionName(kImported)).ok());
+    }
+  }
+
+  // A flipped copy of export `export_index` imported through `client`: DATA_LOSS (detected),
+  // read as `undamaged` (harmless) or anything else (silent, a failure at `where`).
+  void TryAFlippedExport(const Client& client, const std::string& file, const Answer& undamaged,
+                         const std::string& where, Tally* tally) {
+    const absl::StatusOr<v1::Session> s = client.Import(file, kImported);
+    if (s.status().code() == absl::StatusCode::kDataLoss) {
+      ++tally->detected;
+    } else if (s.ok() && ReadSession(client, kImported, dir_, true) == undamaged) {
+      ++tally->harmless;
+    } else {
+      ++tally->silent;
+      ADD_FAILURE() << where << ": imported as " << s.status();
+    }
+    if (s.ok()) {
+      EXPECT_TRUE(client.DeleteSession(SessionName(kImported)).ok());
+    }
+  }
+
+  // dynamemd on the flipped copy "trial": refused at start, or every answer as in `reference`
+  // (harmless) or DATA_LOSS (detected; a snapshot the start's lost commits took may be gone),
+  // a quarantined session answering DATA_LOSS; anything else is silent, a failure at `where`.
+  void TryAFlippedDatabase(const Answers& reference, const std::string& where, Tally* tally) {
+    std::string trial_log;
+    const absl::StatusOr<Answers> answers = Serve("trial", &trial_log);
+    if (!answers.ok()) {
+      ++tally->refused;
+      std::cout << where << ": refused at start: " << trial_log.substr(0, 400) << std::endl;
+      return;
+    }
+    const bool lost_commits = trial_log.find("lost committed writes") != std::string::npos;
+    bool detected = false, silent = false, quarantined = false;
+    for (const auto& [what, answer] : *answers) {
+      quarantined |= answer.quarantined;
+      // Listed quarantined, a session answers every call DATA_LOSS.
+      if (answer.quarantined) {
+        EXPECT_EQ(answer.status.code(), absl::StatusCode::kDataLoss) << where;
+      }
+      if (answer == reference.at(what)) continue;
+      if (answer.status.code() == absl::StatusCode::kDataLoss ||
+          (lost_commits && what.rfind("snapshot ", 0) == 0 &&
+           answer.status.code() == absl::StatusCode::kNotFound)) {
+        detected = true;
+        continue;
+      }
+      silent = true;
+      ADD_FAILURE() << where << ": " << what << " changed silently"
+                    << (answer.status.ok() ? "" : ": " + answer.status.ToString());
+    }
+    if (silent) {
+      ++tally->silent;
+    } else if (detected || lost_commits) {
+      ++tally->detected;
+      tally->quarantined += quarantined ? 1 : 0;
+    } else {
+      ++tally->harmless;
+    }
+  }
+
   std::string image_db() const { return dir_ + "/image/dynamem.db"; }
 
   std::string dir_;
@@ -297,12 +388,7 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
   std::unique_ptr<Client> client = Connect((*daemon)->address());
   ASSERT_NE(client, nullptr);
   std::vector<Answer> imported;
-  for (const std::string& file : exports_) {
-    ASSERT_TRUE(client->Import(file, kImported).ok());
-    imported.push_back(ReadSession(*client, kImported, dir_, true));
-    ASSERT_TRUE(imported.back().status.ok()) << imported.back().status;
-    ASSERT_TRUE(client->DeleteSession(SessionName(kImported)).ok());
-  }
+  ASSERT_NO_FATAL_FAILURE(ReadTheImportedExports(*client, &imported));
 
   const char* flips_env = std::getenv("DYNAMEM_FLIPS");
   const char* seed_env = std::getenv("DYNAMEM_FLIP_SEED");
@@ -311,7 +397,7 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
   std::mt19937_64 random(seed);
   std::map<std::string, Tally> tallies;  // by kind of file
   for (int flip = 0; flip < flips; ++flip) {
-    const int kind = flip % 3;
+    const int kind = flip % 3;  // the database, its WAL, an export file
     const size_t export_index =
         std::uniform_int_distribution<size_t>(0, exports_.size() - 1)(random);
     std::string file;
@@ -331,75 +417,13 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
                                            " byte ", byte, " bit ", bit);
     Tally& tally = tallies[kind == 0 ? "database" : kind == 1 ? "WAL" : "export file"];
     ++tally.flips;
-
     if (kind == 2) {
-      const absl::StatusOr<v1::Session> s = client->Import(file, kImported);
-      if (s.status().code() == absl::StatusCode::kDataLoss) {
-        ++tally.detected;
-      } else if (s.ok() && ReadSession(*client, kImported, dir_, true) == imported[export_index]) {
-        ++tally.harmless;
-      } else {
-        ++tally.silent;
-        ADD_FAILURE() << where << ": imported as " << s.status();
-      }
-      if (s.ok()) {
-        EXPECT_TRUE(client->DeleteSession(SessionName(kImported)).ok());
-      }
-      continue;
-    }
-    std::string trial_log;
-    const absl::StatusOr<Answers> answers = Serve("trial", &trial_log);
-    if (!answers.ok()) {
-      ++tally.refused;
-      std::cout << where << ": refused at start: " << trial_log.substr(0, 400) << std::endl;
-      continue;
-    }
-    const bool lost_commits = trial_log.find("lost committed writes") != std::string::npos;
-    bool detected = false, silent = false, quarantined = false;
-    for (const auto& [what, answer] : *answers) {
-      quarantined |= answer.quarantined;
-      // Listed quarantined, a session answers every call DATA_LOSS.
-      if (answer.quarantined) {
-        EXPECT_EQ(answer.status.code(), absl::StatusCode::kDataLoss) << where;
-      }
-      if (answer == reference->at(what)) continue;
-      if (answer.status.code() == absl::StatusCode::kDataLoss ||
-          (lost_commits && what.rfind("snapshot ", 0) == 0 &&
-           answer.status.code() == absl::StatusCode::kNotFound)) {
-        detected = true;
-        continue;
-      }
-      silent = true;
-      ADD_FAILURE() << where << ": " << what << " changed silently"
-                    << (answer.status.ok() ? "" : ": " + answer.status.ToString());
-    }
-    if (silent) {
-      ++tally.silent;
-    } else if (detected || lost_commits) {
-      ++tally.detected;
-      tally.quarantined += quarantined ? 1 : 0;
+      TryAFlippedExport(*client, file, imported[export_index], where, &tally);
     } else {
-      ++tally.harmless;
+      TryAFlippedDatabase(*reference, where, &tally);
     }
   }
-  Tally all;
-  for (const auto& [kind, t] : tallies) {
-    std::cout << "corruption through dynamemd: " << kind << ": " << t.flips << " flips, "
-              << t.harmless << " harmless, " << t.detected << " detected (" << t.quarantined
-              << " with a session listed quarantined), " << t.refused << " refused at start, "
-              << t.silent << " silent" << std::endl;
-    all.flips += t.flips;
-    all.harmless += t.harmless;
-    all.detected += t.detected;
-    all.quarantined += t.quarantined;
-    all.refused += t.refused;
-    all.silent += t.silent;
-  }
-  std::cout << "corruption through dynamemd: " << all.flips << " flips (seed " << seed
-            << "): " << all.harmless << " harmless, " << all.detected << " detected ("
-            << all.quarantined << " with a session listed quarantined), " << all.refused
-            << " refused at start, " << all.silent << " silent" << std::endl;
-  EXPECT_EQ(all.silent, 0);
+  EXPECT_EQ(PrintTallies(tallies, seed).silent, 0);
 }
 
 }  // namespace
