@@ -851,6 +851,117 @@ class ServiceStormTest : public testing::DaemonTest {
     }
   }
 
+  // Act on a state broken (or far away, or valid) at `ref`: INVALID_ARGUMENT naming the
+  // field when the session is `known`; an answer is an action and its Q values.
+  void QueryAct(Rng& r, const v1::SessionRef& ref, bool known, grpc::ClientContext* context) {
+    v1::ActRequest request;
+    *request.mutable_session() = ref;
+    FillValid(r, request.mutable_state());
+    request.set_explore(r.Chance(0.5));
+    std::string words;
+    if (r.Chance(0.7)) {
+      words = BreakState(r, request.mutable_state(), "state");
+    } else if (r.Chance(0.5)) {
+      request.set_state(r.Int(0, kDim - 1), Huge(r));  // finite: a valid state far away
+    }
+    v1::ActResponse response;
+    const grpc::Status status = stub_->Act(context, request, &response);
+    ExpectSane(status, "Act " + words);
+    if (known && !words.empty()) {
+      ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, "Act");
+    }
+    if (status.ok()) {
+      EXPECT_GE(response.action(), 0);
+      EXPECT_LT(response.action(), kActions);
+      EXPECT_EQ(response.q_values_size(), kActions);
+    }
+  }
+
+  // Predict of 0 to 50 queries, one broken (or far away), or more queries than allowed, at
+  // `ref`: INVALID_ARGUMENT naming the field when the session is `known`; one prediction a query.
+  void QueryPredict(Rng& r, const v1::SessionRef& ref, bool known, grpc::ClientContext* context) {
+    v1::PredictRequest request;
+    *request.mutable_session() = ref;
+    const int n = r.Pick<int>({0, 1, 5, 50});
+    for (int i = 0; i < n; ++i) {
+      v1::PredictQuery* q = request.add_queries();
+      FillValid(r, q->mutable_state());
+      q->set_action(r.Int(0, kActions - 1));
+    }
+    std::string words;
+    if (n > 0 && r.Chance(0.7)) {
+      const int i = r.Int(0, n - 1);
+      v1::PredictQuery* q = request.mutable_queries(i);
+      const std::string field = absl::StrCat("queries[", i, "]");
+      if (r.Chance(0.6)) {
+        words = BreakState(r, q->mutable_state(), field + ".state");
+      } else {
+        q->set_action(BadAction(r));
+        words = field + ".action";
+      }
+    } else if (n > 0 && r.Chance(0.5)) {
+      request.mutable_queries(0)->set_state(1, Huge(r));
+    } else if (r.Chance(0.1)) {
+      for (int i = 0; i < 10001; ++i) *request.add_queries() = v1::PredictQuery();
+      words = "queries";
+    }
+    v1::PredictResponse response;
+    const grpc::Status status = stub_->Predict(context, request, &response);
+    ExpectSane(status, "Predict " + words);
+    if (known && !words.empty()) {
+      ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, "Predict");
+    }
+    if (status.ok()) {
+      EXPECT_EQ(response.predictions_size(), request.queries_size());
+    }
+  }
+
+  // LeadIn to a target broken (or far away, or valid) at `ref`: INVALID_ARGUMENT naming the
+  // field when the session is `known`; an answer has a lead-in for each action.
+  void QueryLeadIn(Rng& r, const v1::SessionRef& ref, bool known, grpc::ClientContext* context) {
+    v1::LeadInRequest request;
+    *request.mutable_session() = ref;
+    FillValid(r, request.mutable_target());
+    std::string words;
+    if (r.Chance(0.7)) {
+      words = BreakState(r, request.mutable_target(), "target");
+    } else if (r.Chance(0.5)) {
+      request.set_target(0, Huge(r));
+    }
+    v1::LeadInResponse response;
+    const grpc::Status status = stub_->LeadIn(context, request, &response);
+    ExpectSane(status, "LeadIn " + words);
+    if (known && !words.empty()) {
+      ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, "LeadIn");
+    }
+    if (status.ok()) {
+      EXPECT_EQ(response.lead_ins_size(), kActions);
+    }
+  }
+
+  // GetStats of any reference, sane.
+  void QueryStats(Rng& r, grpc::ClientContext* context) {
+    v1::GetStatsRequest request;
+    *request.mutable_session() = AnyRef(r, true);
+    v1::Stats response;
+    ExpectSane(stub_->GetStats(context, request, &response), "GetStats");
+  }
+
+  // GetClient at `ref` of a client id good or bad: INVALID_ARGUMENT naming client_id for a
+  // bad one when the session is `known`.
+  void QueryClient(Rng& r, const v1::SessionRef& ref, bool known, grpc::ClientContext* context) {
+    v1::GetClientRequest request;
+    *request.mutable_session() = ref;
+    request.set_client_id(r.Pick<std::string>(
+        {"robot", "logger", "", std::string(129, 'c'), std::string(128, 'c'), "caf\xc3\xa9"}));
+    v1::ClientState response;
+    const grpc::Status status = stub_->GetClient(context, request, &response);
+    ExpectSane(status, "GetClient");
+    if (known && (request.client_id().empty() || request.client_id().size() > 128)) {
+      ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, "client_id", "GetClient");
+    }
+  }
+
   // Act, Predict, LeadIn, GetStats, GetClient: reads, of any session, with broken fields.
   void StormQuery(Rng& r) {
     v1::SessionRef ref = r.Chance(0.85)
@@ -862,108 +973,16 @@ class ServiceStormTest : public testing::DaemonTest {
     grpc::ClientContext context;
     Prepare(&context);
     switch (r.Int(0, 4)) {
-      case 0: {
-        v1::ActRequest request;
-        *request.mutable_session() = ref;
-        FillValid(r, request.mutable_state());
-        request.set_explore(r.Chance(0.5));
-        std::string words;
-        if (r.Chance(0.7)) {
-          words = BreakState(r, request.mutable_state(), "state");
-        } else if (r.Chance(0.5)) {
-          request.set_state(r.Int(0, kDim - 1), Huge(r));  // finite: a valid state far away
-        }
-        v1::ActResponse response;
-        const grpc::Status status = stub_->Act(&context, request, &response);
-        ExpectSane(status, "Act " + words);
-        if (known && !words.empty()) {
-          ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, "Act");
-        }
-        if (status.ok()) {
-          EXPECT_GE(response.action(), 0);
-          EXPECT_LT(response.action(), kActions);
-          EXPECT_EQ(response.q_values_size(), kActions);
-        }
-        return;
-      }
-      case 1: {
-        v1::PredictRequest request;
-        *request.mutable_session() = ref;
-        const int n = r.Pick<int>({0, 1, 5, 50});
-        for (int i = 0; i < n; ++i) {
-          v1::PredictQuery* q = request.add_queries();
-          FillValid(r, q->mutable_state());
-          q->set_action(r.Int(0, kActions - 1));
-        }
-        std::string words;
-        if (n > 0 && r.Chance(0.7)) {
-          const int i = r.Int(0, n - 1);
-          v1::PredictQuery* q = request.mutable_queries(i);
-          const std::string field = absl::StrCat("queries[", i, "]");
-          if (r.Chance(0.6)) {
-            words = BreakState(r, q->mutable_state(), field + ".state");
-          } else {
-            q->set_action(BadAction(r));
-            words = field + ".action";
-          }
-        } else if (n > 0 && r.Chance(0.5)) {
-          request.mutable_queries(0)->set_state(1, Huge(r));
-        } else if (r.Chance(0.1)) {
-          for (int i = 0; i < 10001; ++i) *request.add_queries() = v1::PredictQuery();
-          words = "queries";
-        }
-        v1::PredictResponse response;
-        const grpc::Status status = stub_->Predict(&context, request, &response);
-        ExpectSane(status, "Predict " + words);
-        if (known && !words.empty()) {
-          ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, "Predict");
-        }
-        if (status.ok()) {
-          EXPECT_EQ(response.predictions_size(), request.queries_size());
-        }
-        return;
-      }
-      case 2: {
-        v1::LeadInRequest request;
-        *request.mutable_session() = ref;
-        FillValid(r, request.mutable_target());
-        std::string words;
-        if (r.Chance(0.7)) {
-          words = BreakState(r, request.mutable_target(), "target");
-        } else if (r.Chance(0.5)) {
-          request.set_target(0, Huge(r));
-        }
-        v1::LeadInResponse response;
-        const grpc::Status status = stub_->LeadIn(&context, request, &response);
-        ExpectSane(status, "LeadIn " + words);
-        if (known && !words.empty()) {
-          ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, words, "LeadIn");
-        }
-        if (status.ok()) {
-          EXPECT_EQ(response.lead_ins_size(), kActions);
-        }
-        return;
-      }
-      case 3: {
-        v1::GetStatsRequest request;
-        *request.mutable_session() = AnyRef(r, true);
-        v1::Stats response;
-        ExpectSane(stub_->GetStats(&context, request, &response), "GetStats");
-        return;
-      }
-      default: {
-        v1::GetClientRequest request;
-        *request.mutable_session() = ref;
-        request.set_client_id(r.Pick<std::string>(
-            {"robot", "logger", "", std::string(129, 'c'), std::string(128, 'c'), "caf\xc3\xa9"}));
-        v1::ClientState response;
-        const grpc::Status status = stub_->GetClient(&context, request, &response);
-        ExpectSane(status, "GetClient");
-        if (known && (request.client_id().empty() || request.client_id().size() > 128)) {
-          ExpectError(status, grpc::StatusCode::INVALID_ARGUMENT, "client_id", "GetClient");
-        }
-        return;
-      }
+      case 0:
+        return QueryAct(r, ref, known, &context);
+      case 1:
+        return QueryPredict(r, ref, known, &context);
+      case 2:
+        return QueryLeadIn(r, ref, known, &context);
+      case 3:
+        return QueryStats(r, &context);
+      default:
+        return QueryClient(r, ref, known, &context);
     }
   }
 
@@ -1412,38 +1431,31 @@ class ServiceStormTest : public testing::DaemonTest {
     ExpectSane(reader->Finish(), "ExportSession", cancel, /*may_abort=*/racing_);
   }
 
-  void StormImport(Rng& r) {
-    std::vector<v1::SessionChunk> chunks = r.Chance(0.5) ? export_model_ : export_agent_;
-    // Edited below: the fields' checks are under test, not the checksums.
-    for (v1::SessionChunk& chunk : chunks) chunk.clear_checksum();
-    std::string words;
-    v1::SessionHeader* header = chunks[0].mutable_header();
-    header->set_name(r.Chance(0.8) ? r.Pick(scratch_names_) : BadName(r));
-    const int kind = r.Int(0, 11);
+  // Breaks the chunks of an export in the way `kind` (0 to 11) says: the header missing,
+  // repeated or wrong, a transition broken, the options mutated, the agent's state cut, flipped
+  // or padded with junk, nothing at all, or (10, 11) nothing changed. The words the error must
+  // name, "" when the import may succeed.
+  std::string BreakImport(Rng& r, int kind, std::vector<v1::SessionChunk>* chunks) {
+    v1::SessionHeader* header = (*chunks)[0].mutable_header();
     switch (kind) {
       case 0:
-        chunks.erase(chunks.begin());
-        words = "header";
-        break;
+        chunks->erase(chunks->begin());
+        return "header";
       case 1:
-        chunks.insert(chunks.begin() + 1, chunks[0]);
-        words = "chunk 1";
-        break;
+        chunks->insert(chunks->begin() + 1, (*chunks)[0]);
+        return "chunk 1";
       case 2:
         header->set_format_version(r.Pick<uint32_t>({0, 2, UINT32_MAX}));
-        words = "format_version";
-        break;
+        return "format_version";
       case 3:
         header->set_logged_transitions(header->logged_transitions() +
                                        r.Pick<uint64_t>({1, UINT64_MAX}));
-        words = "logged_transitions";
-        break;
+        return "logged_transitions";
       case 4: {
-        v1::TransitionBatch* batch = chunks[1].mutable_transitions();
+        v1::TransitionBatch* batch = (*chunks)[1].mutable_transitions();
         const int i = r.Int(0, batch->transitions_size() - 1);
         BreakTransition(r, batch->mutable_transitions(i), "t");
-        words = "import";
-        break;
+        return "import";
       }
       case 5: {
         const OptionMutation& m = r.Pick(option_mutations_);
@@ -1470,12 +1482,21 @@ class ServiceStormTest : public testing::DaemonTest {
         break;
       }
       case 9:
-        chunks.clear();
-        words = "header";
-        break;
+        chunks->clear();
+        return "header";
       default:
         break;  // as exported, under another name: may be OK
     }
+    return "";
+  }
+
+  void StormImport(Rng& r) {
+    std::vector<v1::SessionChunk> chunks = r.Chance(0.5) ? export_model_ : export_agent_;
+    // Edited below: the fields' checks are under test, not the checksums.
+    for (v1::SessionChunk& chunk : chunks) chunk.clear_checksum();
+    chunks[0].mutable_header()->set_name(r.Chance(0.8) ? r.Pick(scratch_names_) : BadName(r));
+    const int kind = r.Int(0, 11);
+    const std::string words = BreakImport(r, kind, &chunks);
     const bool cancel = r.Chance(0.1);
     const std::string import_name =
         !chunks.empty() && chunks[0].has_header() ? chunks[0].header().name() : "";
