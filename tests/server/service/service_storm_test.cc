@@ -1047,6 +1047,66 @@ class ServiceStormTest : public testing::DaemonTest {
     }
   }
 
+  // A message of client "robot" to frozen session `f`: a resend of one of its steps (`resend`
+  // set) or a message that must fail, whose error names `words`.
+  v1::ControlRequest FrozenControlMessage(Rng& r, const Frozen& f, bool* resend,
+                                          std::string* words) {
+    if (f.robot_last > 0 && f.algorithm != v1::ALGORITHM_NONE && r.Chance(0.6)) {
+      *resend = true;
+      return ValidControl(r, static_cast<uint64_t>(r.Int(1, static_cast<int>(f.robot_last))));
+    }
+    v1::ControlRequest request = ValidControl(r, r.Int(1, 100000));
+    *words = BreakControl(r, &request);
+    return request;
+  }
+
+  // A message to a scratch session, step `*next_step` on: mostly the next step, or a step
+  // back (a resend), one far away in its values, or a broken one.
+  v1::ControlRequest ScratchControlMessage(Rng& r, uint64_t* next_step) {
+    const int kind = r.Int(0, 9);
+    if (kind <= 4) return ValidControl(r, (*next_step)++);
+    if (kind == 5) {
+      return ValidControl(r, *next_step > 3 ? *next_step - 3 : 1);  // backwards: a resend
+    }
+    if (kind == 6) {
+      v1::ControlRequest request = ValidControl(r, (*next_step)++);
+      request.set_state(r.Int(0, kDim - 1), Huge(r));
+      if (!request.episode_start()) request.set_previous_state(0, Huge(r));
+      if (r.Chance(0.5)) request.set_reward(r.Pick<double>({DBL_MAX, -DBL_MAX, -1e300}));
+      return request;
+    }
+    v1::ControlRequest request = ValidControl(r, *next_step);
+    BreakControl(r, &request);
+    return request;
+  }
+
+  // Frozen session `f` answered `request`: only a resend may be answered (`may_answer`), as it
+  // was, with the session's durable step unchanged. `words`: what the message broke.
+  void ExpectAFrozenAnswer(const Frozen& f, const v1::ControlRequest& request,
+                           const v1::ControlResponse& response, bool may_answer,
+                           const std::string& words) {
+    EXPECT_TRUE(may_answer) << "Control to frozen " << f.name
+                            << " answered a message that must fail (" << words
+                            << "): " << request.ShortDebugString().substr(0, 300);
+    EXPECT_EQ(response.step(), request.step());
+    EXPECT_GE(response.action(), -1);
+    EXPECT_LT(response.action(), kActions);
+    EXPECT_EQ(response.durable_step(), f.robot_last);
+  }
+
+  // A Control stream to a frozen session, not cancelled, finished with `status`: ended by the
+  // server (`ended`), the message that must fail did, naming `words`; otherwise OK.
+  void ExpectAFrozenStreamEnd(const grpc::Status& status, const std::string& call, bool ended,
+                              const std::string& words) {
+    if (ended) {
+      EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
+          << call << ": " << status.error_message();
+      EXPECT_THAT(status.error_message(), HasSubstr(words)) << call;
+    } else {
+      EXPECT_TRUE(status.ok()) << call << ": " << status.error_message();
+    }
+  }
+
   // A Control stream. To a frozen session (as its client "robot") every message is a resend or
   // must fail, and the answers are checked exactly; to the others, anything goes.
   void StormControl(Rng& r) {
@@ -1079,33 +1139,9 @@ class ServiceStormTest : public testing::DaemonTest {
       }
       if (m == delete_at) deleted = DeleteScratch(scratch) || deleted;
       std::string words;
-      v1::ControlRequest request;
       bool resend = false;
-      if (to_frozen) {
-        if (f->robot_last > 0 && f->algorithm != v1::ALGORITHM_NONE && r.Chance(0.6)) {
-          request =
-              ValidControl(r, static_cast<uint64_t>(r.Int(1, static_cast<int>(f->robot_last))));
-          resend = true;
-        } else {
-          request = ValidControl(r, r.Int(1, 100000));
-          words = BreakControl(r, &request);
-        }
-      } else {
-        const int kind = r.Int(0, 9);
-        if (kind <= 4) {
-          request = ValidControl(r, next_step++);
-        } else if (kind == 5) {
-          request = ValidControl(r, next_step > 3 ? next_step - 3 : 1);  // backwards: a resend
-        } else if (kind == 6) {
-          request = ValidControl(r, next_step++);
-          request.set_state(r.Int(0, kDim - 1), Huge(r));
-          if (!request.episode_start()) request.set_previous_state(0, Huge(r));
-          if (r.Chance(0.5)) request.set_reward(r.Pick<double>({DBL_MAX, -DBL_MAX, -1e300}));
-        } else {
-          request = ValidControl(r, next_step);
-          BreakControl(r, &request);
-        }
-      }
+      v1::ControlRequest request = to_frozen ? FrozenControlMessage(r, *f, &resend, &words)
+                                             : ScratchControlMessage(r, &next_step);
       if (m == 0) {
         *request.mutable_session() = first_ref;
         request.set_client_id(client);
@@ -1123,13 +1159,7 @@ class ServiceStormTest : public testing::DaemonTest {
         break;
       }
       if (to_frozen && !cancelled) {
-        EXPECT_TRUE(resend && expected_first_error.empty())
-            << "Control to frozen " << f->name << " answered a message that must fail (" << words
-            << "): " << request.ShortDebugString().substr(0, 300);
-        EXPECT_EQ(response.step(), request.step());
-        EXPECT_GE(response.action(), -1);
-        EXPECT_LT(response.action(), kActions);
-        EXPECT_EQ(response.durable_step(), f->robot_last);
+        ExpectAFrozenAnswer(*f, request, response, resend && expected_first_error.empty(), words);
       }
       if (!to_frozen && deleted && !cancelled) {
         ADD_FAILURE() << "Control answered step " << request.step() << " of deleted " << scratch;
@@ -1143,16 +1173,9 @@ class ServiceStormTest : public testing::DaemonTest {
         absl::StrCat("Control to ", to_frozen ? f->name : scratch, " (messages ", messages,
                      ", cancel_at ", cancel_at, ", delete_at ", delete_at, "):", transcript);
     ExpectSane(status, call, cancelled);
-    if (to_frozen && !cancelled && ended) {
-      // Ended by the server: the message that must fail did.
-      EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT)
-          << call << ": " << status.error_message();
-      EXPECT_THAT(status.error_message(),
-                  HasSubstr(expected_first_error.empty() ? last_words : expected_first_error))
-          << call;
-    }
-    if (to_frozen && !cancelled && !ended) {
-      EXPECT_TRUE(status.ok()) << call << ": " << status.error_message();
+    if (to_frozen && !cancelled) {
+      ExpectAFrozenStreamEnd(status, call, ended,
+                             expected_first_error.empty() ? last_words : expected_first_error);
     }
     if (!to_frozen && deleted && !cancelled && messages > 0) {
       // A stream on a deleted session ends NOT_FOUND (INVALID_ARGUMENT if its message was bad
@@ -1161,6 +1184,58 @@ class ServiceStormTest : public testing::DaemonTest {
                   status.error_code() == grpc::StatusCode::INVALID_ARGUMENT)
           << call << ": " << CodeName(status.error_code()) << ": " << status.error_message();
     }
+  }
+
+  // Breaks batch `b` of a stream to frozen session `f` so that it must fail: a transition, the
+  // sequence, the client id, or the session (missing on the first batch, another one after).
+  // The words its error must name.
+  std::string BreakFrozenBatch(Rng& r, const Frozen& f, int b, v1::IngestRequest* request) {
+    const int kind = r.Int(0, 5);
+    request->set_sequence(r.Int(1, 100000));
+    if (kind <= 2) {
+      if (request->transitions_size() == 0) *request->add_transitions() = ValidTransition(r);
+      const int i = r.Int(0, request->transitions_size() - 1);
+      return BreakTransition(r, request->mutable_transitions(i),
+                             absl::StrCat("transitions[", i, "]"));
+    }
+    if (kind == 3) {
+      request->set_sequence(0);
+      return "sequence";
+    }
+    if (kind == 4) {
+      request->set_client_id(r.Pick<std::string>({"", std::string(129, 'l')}));
+      return "client_id";
+    }
+    if (b == 0) {
+      request->clear_session();
+    } else {  // switching session mid-stream
+      *request->mutable_session() = Ref(frozen_[(&f - frozen_.data() + 1) % frozen_.size()].name);
+    }
+    return "session";
+  }
+
+  // Numbers a batch to a scratch session `*next_seq` and varies it: a sequence back (a resend),
+  // values far away, a broken transition, another session (true: the stream switched) or a
+  // client id good or bad; mostly nothing.
+  bool VaryScratchBatch(Rng& r, uint64_t* next_seq, v1::IngestRequest* request) {
+    const int kind = r.Int(0, 9);
+    request->set_sequence((*next_seq)++);
+    if (kind == 0) {
+      request->set_sequence(*next_seq > 3 ? *next_seq - 3 : 1);
+    } else if (kind == 1 && request->transitions_size() > 0) {
+      request->mutable_transitions(0)->set_state(0, Huge(r));
+      request->mutable_transitions(0)->set_next_state(1, Huge(r));
+      request->mutable_transitions(0)->set_reward(r.Pick<double>({DBL_MAX, -1e300, 4.9e-324}));
+    } else if (kind == 2) {
+      if (request->transitions_size() == 0) *request->add_transitions() = ValidTransition(r);
+      BreakTransition(r, request->mutable_transitions(0), "transitions[0]");
+    } else if (kind == 3) {
+      *request->mutable_session() = AnyRef(r, /*frozen_allowed=*/false);
+      return true;
+    } else if (kind == 4) {
+      request->set_client_id(r.Pick<std::string>({"", "l2", std::string(129, 'l')}));
+    }
+    return false;
   }
 
   // An Ingest stream; to a frozen session (as "logger") every batch is a resend or must fail.
@@ -1197,48 +1272,10 @@ class ServiceStormTest : public testing::DaemonTest {
           ++resends;
         } else {
           bad_at = b;
-          const int kind = r.Int(0, 5);
-          request.set_sequence(r.Int(1, 100000));
-          if (kind <= 2) {
-            if (request.transitions_size() == 0) *request.add_transitions() = ValidTransition(r);
-            const int i = r.Int(0, request.transitions_size() - 1);
-            words = BreakTransition(r, request.mutable_transitions(i),
-                                    absl::StrCat("transitions[", i, "]"));
-          } else if (kind == 3) {
-            request.set_sequence(0);
-            words = "sequence";
-          } else if (kind == 4) {
-            request.set_client_id(r.Pick<std::string>({"", std::string(129, 'l')}));
-            words = "client_id";
-          } else {
-            if (b == 0) {
-              request.clear_session();
-              words = "session";
-            } else {  // switching session mid-stream
-              *request.mutable_session() =
-                  Ref(frozen_[(f - frozen_.data() + 1) % frozen_.size()].name);
-              words = "session";
-            }
-          }
+          words = BreakFrozenBatch(r, *f, b, &request);
         }
       } else {
-        const int kind = r.Int(0, 9);
-        request.set_sequence(next_seq++);
-        if (kind == 0) {
-          request.set_sequence(next_seq > 3 ? next_seq - 3 : 1);
-        } else if (kind == 1 && n > 0) {
-          request.mutable_transitions(0)->set_state(0, Huge(r));
-          request.mutable_transitions(0)->set_next_state(1, Huge(r));
-          request.mutable_transitions(0)->set_reward(r.Pick<double>({DBL_MAX, -1e300, 4.9e-324}));
-        } else if (kind == 2) {
-          if (request.transitions_size() == 0) *request.add_transitions() = ValidTransition(r);
-          BreakTransition(r, request.mutable_transitions(0), "transitions[0]");
-        } else if (kind == 3) {
-          *request.mutable_session() = AnyRef(r, /*frozen_allowed=*/false);
-          switched = true;
-        } else if (kind == 4) {
-          request.set_client_id(r.Pick<std::string>({"", "l2", std::string(129, 'l')}));
-        }
+        switched = VaryScratchBatch(r, &next_seq, &request) || switched;
       }
       absl::StrAppend(&transcript, "\n  ", request.ShortDebugString().substr(0, 400));
       if (!stream->Write(request)) write_failed = true;
