@@ -278,8 +278,7 @@ TEST_F(ClientCliTest, ImportCsvIngestsTransitionsOnce) {
                               "file's 130: it imported another file"));
 }
 
-TEST_F(ClientCliTest, BadInputIsOneLineWithExitCode2) {
-  ASSERT_NO_FATAL_FAILURE(Train("target", "sarsa", 1, Dir() + "/target"));
+TEST_F(ClientCliTest, BadTrainFlagsAreOneLineWithExitCode2) {
   ExpectCliError(Remote("train --env pendulum --algo ps --session x --frobnicate"),
                  "dynamem train: unknown flag --frobnicate (see dynamem train --help)");
   ExpectCliError(Remote("train --env cartpole --algo ps --session x"),
@@ -294,6 +293,9 @@ TEST_F(ClientCliTest, BadInputIsOneLineWithExitCode2) {
                  "dynamem train: --limit: interval limit must be one of tight, resolution, "
                  "tile, none; got 'loose'");
   ExpectCliError(Remote("train --algo ps"), "dynamem train: missing required flag --session");
+}
+
+TEST_F(ClientCliTest, ADaemonThatCannotBeReachedIsOneLineWithExitCode2) {
   const int closed = FreeLoopbackPort();
   ExpectCliError(
       Dynamem(absl::StrCat("stats --session target --timeout 0.5 --server 127.0.0.1:", closed)),
@@ -304,13 +306,19 @@ TEST_F(ClientCliTest, BadInputIsOneLineWithExitCode2) {
                                       closed)),
                  absl::StrCat("dynamem train: cannot connect to dynamemd at 127.0.0.1:", closed,
                               " within 500ms"));
+}
 
+TEST_F(ClientCliTest, AnUnknownSessionIsOneLineWithExitCode2) {
   const RunResult unknown = Remote("stats --session nosuch");
   EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_THAT(unknown.err, StartsWith("dynamem stats: "));
   EXPECT_THAT(unknown.err, HasSubstr("nosuch"));
   EXPECT_EQ(std::count(unknown.err.begin(), unknown.err.end(), '\n'), 1) << unknown.err;
+}
 
+// A file or a state the session cannot take names the line and column, or the dimensions.
+TEST_F(ClientCliTest, BadCsvRowsAndStatesAreOneLineWithExitCode2) {
+  ASSERT_NO_FATAL_FAILURE(Train("target", "sarsa", 1, Dir() + "/target"));
   const std::string bad_action = WriteFile(
       "bad_action.csv",
       "theta,omega,action,reward,next_theta,next_omega,terminal\n0,0,1,-1,0,0,0\n0,0,7,-1,0,0,0\n");
@@ -343,6 +351,11 @@ TEST_F(ClientCliTest, BadInputIsOneLineWithExitCode2) {
                  "(theta, omega)");
   ExpectCliError(Remote("predict --session target --state 1,2"),
                  "dynamem predict: --state needs --action");
+  // The daemon took all of it: it still answers.
+  EXPECT_EQ(Remote("stats --session target").exit_code, 0);
+}
+
+TEST_F(ClientCliTest, FlagsMissingOrInConflictAreOneLineWithExitCode2) {
   ExpectCliError(Remote("predict --session target --memory m.csv --state 1,2 --action 0"),
                  "dynamem predict: --memory is for a local --memory; with --session the "
                  "session's model answers");
@@ -359,8 +372,6 @@ TEST_F(ClientCliTest, BadInputIsOneLineWithExitCode2) {
   ExpectCliError(Dynamem("snapshot frobnicate"),
                  "dynamem snapshot: unknown command 'frobnicate' (commands: create, list, "
                  "restore, delete)");
-  // The daemon took all of it: it still answers.
-  EXPECT_EQ(Remote("stats --session target").exit_code, 0);
 }
 
 TEST_F(ClientCliTest, EveryRemoteCommandHasHelp) {
