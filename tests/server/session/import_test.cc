@@ -250,76 +250,115 @@ TEST_F(ImportTest, ManyClientsTravelInChunksOfTheirOwn) {
   EXPECT_EQ(few.size(), 1u);
 }
 
-// 3,000 transitions into a memory of capacity 100, checkpointed (compacted) every 500, a tenth
-// repeating one learned 40 back and the first two with rewards no later one has: the export
-// holds the live window only, and its import counts the repeats and keeps the reward range of
-// the rows compacted away, as the exported session and its restart do.
-TEST_F(ImportTest, AnImportOfACompactedExportKeepsItsRepeatsAndRewardRange) {
-  v1::CreateSessionRequest create;
-  create.set_name("capped");
-  *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
-  create.mutable_options()->mutable_model()->set_capacity(100);
-  absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
-  ASSERT_TRUE(created.ok()) << created.status();
-  std::vector<v1::Transition> all = PendulumTransitions(3000, 11);
-  all[0].set_reward(-1000);
-  all[1].set_reward(500);
-  for (int i = 40; i < 3000; ++i) {
-    if (i % 10 == 3) all[i] = all[i - 40];
+// Session "capped": 3,000 transitions into a memory of capacity 100, checkpointed (compacted)
+// every 500, a tenth repeating one learned 40 back and the first two with rewards no later one
+// has; chunks_ is its export.
+class CompactedExportTest : public ImportTest {
+ protected:
+  void SetUp() override {
+    ImportTest::SetUp();
+    if (HasFatalFailure()) return;
+    v1::CreateSessionRequest create;
+    create.set_name("capped");
+    *create.mutable_options() = PendulumSession(v1::ALGORITHM_DYNA);
+    create.mutable_options()->mutable_model()->set_capacity(100);
+    absl::StatusOr<std::shared_ptr<Session>> created = manager_->Create(FromProto(create));
+    ASSERT_TRUE(created.ok()) << created.status();
+    capped_ = *created;
+    std::vector<v1::Transition> all = PendulumTransitions(3000, 11);
+    all[0].set_reward(-1000);
+    all[1].set_reward(500);
+    for (int i = 40; i < 3000; ++i) {
+      if (i % 10 == 3) all[i] = all[i - 40];
+    }
+    for (int first = 0; first < 3000; first += 500) {
+      std::vector<Transition> batch;
+      for (int i = first; i < first + 500; ++i) batch.push_back(FromProto(all[i]));
+      absl::Notification durable;
+      absl::Status committed;
+      ASSERT_TRUE(capped_
+                      ->Ingest("i:logger", first / 500 + 1, std::move(batch),
+                               [&](absl::Status s, uint64_t) {
+                                 committed = s;
+                                 durable.Notify();
+                               })
+                      .ok());
+      durable.WaitForNotification();
+      ASSERT_TRUE(committed.ok()) << committed;
+      ASSERT_TRUE(manager_->CheckpointAll().ok());
+    }
+    absl::StatusOr<LogStart> start = store_->GetLogStart(capped_->id());
+    ASSERT_TRUE(start.ok()) << start.status();
+    ASSERT_GT(start->index, 2000) << "the log was not compacted";
+    start_ = *start;
+    repeats_ = capped_->Stats().repeats;
+    ASSERT_GT(repeats_, 150u);
+    chunks_ = Export("capped");
   }
-  for (int first = 0; first < 3000; first += 500) {
-    std::vector<Transition> batch;
-    for (int i = first; i < first + 500; ++i) batch.push_back(FromProto(all[i]));
-    absl::Notification durable;
-    absl::Status committed;
-    ASSERT_TRUE((*created)
-                    ->Ingest("i:logger", first / 500 + 1, std::move(batch),
-                             [&](absl::Status s, uint64_t) {
-                               committed = s;
-                               durable.Notify();
-                             })
-                    .ok());
-    durable.WaitForNotification();
-    ASSERT_TRUE(committed.ok()) << committed;
-    ASSERT_TRUE(manager_->CheckpointAll().ok());
+  void TearDown() override {
+    capped_.reset();
+    ImportTest::TearDown();
   }
-  absl::StatusOr<LogStart> start = store_->GetLogStart((*created)->id());
-  ASSERT_TRUE(start.ok()) << start.status();
-  ASSERT_GT(start->index, 2000) << "the log was not compacted";
-  const SessionStats stats = (*created)->Stats();
-  ASSERT_GT(stats.repeats, 150u);
 
-  std::vector<v1::SessionChunk> chunks = Export("capped");
-  const v1::SessionHeader& header = chunks[0].header();
-  EXPECT_EQ(header.logged_transitions(), static_cast<uint64_t>(3000 - start->index));
-  EXPECT_EQ(header.compacted_reward_min(), -1000);
-  EXPECT_EQ(header.compacted_reward_max(), 500);
-  EXPECT_EQ(header.compacted_repeats(), static_cast<uint64_t>(start->repeats));
-
-  const auto expect_as_exported = [&](Session& copy) {
-    EXPECT_EQ(copy.Stats().repeats, stats.repeats);
-    EXPECT_EQ(copy.MemorySamples(), (*created)->MemorySamples());
+  // `copy` counts the repeats of "capped", holds its memory, and keeps its log start's repeats
+  // and reward range with its log from 0.
+  void ExpectAsExported(Session& copy) {
+    EXPECT_EQ(copy.Stats().repeats, repeats_);
+    EXPECT_EQ(copy.MemorySamples(), capped_->MemorySamples());
     absl::StatusOr<LogStart> copied = store_->GetLogStart(copy.id());
     ASSERT_TRUE(copied.ok()) << copied.status();
     EXPECT_EQ(copied->index, 0);
-    EXPECT_EQ(copied->repeats, start->repeats);
+    EXPECT_EQ(copied->repeats, start_.repeats);
     EXPECT_EQ(copied->reward_min, -1000);
     EXPECT_EQ(copied->reward_max, 500);
-    ASSERT_EQ(copied->repeated.size(), start->repeated.size());
+    ASSERT_EQ(copied->repeated.size(), start_.repeated.size());
     for (size_t i = 0; i < copied->repeated.size(); ++i) {
-      EXPECT_EQ(copied->repeated[i], start->repeated[i] - start->index);
+      EXPECT_EQ(copied->repeated[i], start_.repeated[i] - start_.index);
     }
-  };
-  absl::StatusOr<std::shared_ptr<Session>> copy = Import(chunks, "copy");
+  }
+
+  std::shared_ptr<Session> capped_;
+  LogStart start_;
+  uint64_t repeats_ = 0;
+  std::vector<v1::SessionChunk> chunks_;
+};
+
+// The export holds the live window only, and its header what the compaction took away.
+TEST_F(CompactedExportTest, ItsHeaderHoldsTheRepeatsAndRewardRangeCompactedAway) {
+  const v1::SessionHeader& header = chunks_[0].header();
+  EXPECT_EQ(header.logged_transitions(), static_cast<uint64_t>(3000 - start_.index));
+  EXPECT_EQ(header.compacted_reward_min(), -1000);
+  EXPECT_EQ(header.compacted_reward_max(), 500);
+  EXPECT_EQ(header.compacted_repeats(), static_cast<uint64_t>(start_.repeats));
+}
+
+// Its import counts the repeats and keeps the reward range of the rows compacted away, as the
+// exported session and its restart do.
+TEST_F(CompactedExportTest, AnImportOfItKeepsItsRepeatsAndRewardRange) {
+  const v1::SessionHeader& header = chunks_[0].header();
+  absl::StatusOr<std::shared_ptr<Session>> copy = Import(chunks_, "copy");
   ASSERT_TRUE(copy.ok()) << copy.status();
-  expect_as_exported(**copy);
+  ExpectAsExported(**copy);
   const std::vector<v1::SessionChunk> again = Export("copy");
   EXPECT_EQ(again[0].header().compacted_repeats(), header.compacted_repeats());
   EXPECT_EQ(again[0].header().compacted_reward_min(), -1000);
   EXPECT_EQ(again[0].header().repeated_transitions_size(), header.repeated_transitions_size());
 
-  // The reference that the fields matter: without them the repeats of the rows gone are lost.
-  std::vector<v1::SessionChunk> stripped = chunks;
+  copy->reset();
+  capped_.reset();
+  Close();
+  Open();
+  absl::StatusOr<std::shared_ptr<Session>> restarted = manager_->Find(SessionRef::Named("copy"));
+  ASSERT_TRUE(restarted.ok()) << restarted.status();
+  absl::StatusOr<std::shared_ptr<Session>> capped = manager_->Find(SessionRef::Named("capped"));
+  ASSERT_TRUE(capped.ok()) << capped.status();
+  capped_ = *capped;
+  ExpectAsExported(**restarted);
+}
+
+// The reference that the fields matter: without them the repeats of the rows gone are lost.
+TEST_F(CompactedExportTest, AnImportWithoutTheCompactedFieldsLosesTheRepeats) {
+  std::vector<v1::SessionChunk> stripped = chunks_;
   v1::SessionHeader* bare = stripped[0].mutable_header();
   bare->clear_compacted_repeats();
   bare->clear_compacted_reward_min();
@@ -327,20 +366,12 @@ TEST_F(ImportTest, AnImportOfACompactedExportKeepsItsRepeatsAndRewardRange) {
   bare->clear_repeated_transitions();
   absl::StatusOr<std::shared_ptr<Session>> lost = Import(stripped, "lost");
   ASSERT_TRUE(lost.ok()) << lost.status();
-  EXPECT_LT((*lost)->Stats().repeats, stats.repeats);
+  EXPECT_LT((*lost)->Stats().repeats, repeats_);
+}
 
-  // A range the wrong way round is refused, naming the field.
-  v1::SessionHeader* wrong = chunks[0].mutable_header();
-  wrong->set_compacted_reward_min(600);
-  EXPECT_EQ(FieldOf(Import(chunks, "wrong").status()), "header.compacted_reward_min");
-
-  Close();
-  Open();
-  absl::StatusOr<std::shared_ptr<Session>> restarted = manager_->Find(SessionRef::Named("copy"));
-  ASSERT_TRUE(restarted.ok()) << restarted.status();
-  created = manager_->Find(SessionRef::Named("capped"));
-  ASSERT_TRUE(created.ok()) << created.status();
-  expect_as_exported(**restarted);
+TEST_F(CompactedExportTest, ACompactedRewardRangeTheWrongWayRoundIsRefusedNamingTheField) {
+  chunks_[0].mutable_header()->set_compacted_reward_min(600);
+  EXPECT_EQ(FieldOf(Import(chunks_, "wrong").status()), "header.compacted_reward_min");
 }
 
 }  // namespace
