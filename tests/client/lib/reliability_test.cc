@@ -242,6 +242,60 @@ class BatchSender {
   std::vector<std::string> acked_;
 };
 
+// Writes `filler` until the file system it is on is full.
+void FillTheFileSystem(const std::string& filler) {
+  const int fd = open(filler.c_str(), O_WRONLY | O_CREAT, 0600);
+  ASSERT_GE(fd, 0);
+  const std::string block(1 << 16, 'x');
+  while (write(fd, block.data(), block.size()) > 0) {
+  }
+  EXPECT_EQ(errno, ENOSPC);
+  close(fd);
+}
+
+// Batches keep coming without waiting for their acknowledgements, as a logger sends them: the
+// stream ends with the failed commit's status at the next batch (a client that waits for the
+// failed batch's acknowledgement instead waits until its timeout). That status, OK if 10000
+// batches were taken.
+absl::Status SendUntilRefused(BatchSender& logger) {
+  absl::Status full;
+  for (int i = 0; i < 10000 && full.ok(); ++i) {
+    full = logger.Next(/*wait=*/false);
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  return full;
+}
+
+// The next batch, retried every 100 ms for up to 20 s: its last status.
+absl::Status ResumeWithin20s(BatchSender& logger) {
+  absl::Status resumed = absl::UnknownError("not tried");
+  for (const absl::Time deadline = absl::Now() + absl::Seconds(20);
+       !resumed.ok() && absl::Now() < deadline;) {
+    resumed = logger.Next();
+    if (!resumed.ok()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return resumed;
+}
+
+// On a full disk, reads serve: the sessions listed, session "logs" with `acked` transitions at
+// least and predicting; a write is refused with a status, never a crash.
+void ExpectReadsServedAndWritesRefused(const Client& client, BatchSender& logger, size_t acked,
+                                       testing::Dynamemd& daemon) {
+  EXPECT_TRUE(client.ListSessions().ok());
+  absl::StatusOr<v1::Stats> stats = client.GetStats(SessionName("logs"));
+  ASSERT_TRUE(stats.ok()) << stats.status();
+  EXPECT_GE(stats->logged_transitions(), acked);
+  v1::PredictQuery query;
+  query.add_state(0.1);
+  query.add_state(-0.5);
+  query.set_action(1);
+  EXPECT_TRUE(client.Predict(SessionName("logs"), {query}).ok());
+  const absl::Status refused = logger.Next();
+  EXPECT_FALSE(refused.ok());
+  EXPECT_TRUE(absl::IsUnavailable(refused) || absl::IsResourceExhausted(refused)) << refused;
+  EXPECT_TRUE(daemon.Running());
+}
+
 TEST_F(ReliabilityTest, AFullFileSystemAnswersClearlyKeepsServingReadsAndResumes) {
   const std::string dir = testing::TestDir("reliability_test");
   const std::string fs = dir + "/fs";
@@ -263,51 +317,18 @@ TEST_F(ReliabilityTest, AFullFileSystemAnswersClearlyKeepsServingReadsAndResumes
 
   // Fill the file system, then write until the daemon cannot.
   const std::string filler = fs + "/filler";
-  {
-    const int fd = open(filler.c_str(), O_WRONLY | O_CREAT, 0600);
-    ASSERT_GE(fd, 0);
-    const std::string block(1 << 16, 'x');
-    while (write(fd, block.data(), block.size()) > 0) {
-    }
-    EXPECT_EQ(errno, ENOSPC);
-    close(fd);
-  }
-  // Batches keep coming without waiting for their acknowledgements, as a logger sends them: the
-  // stream ends with the failed commit's status at the next batch (a client that waits for the
-  // failed batch's acknowledgement instead waits until its timeout).
-  absl::Status full;
-  for (int i = 0; i < 10000 && full.ok(); ++i) {
-    full = logger.Next(/*wait=*/false);
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  }
+  ASSERT_NO_FATAL_FAILURE(FillTheFileSystem(filler));
+  const absl::Status full = SendUntilRefused(logger);
   ASSERT_FALSE(full.ok()) << "the daemon took 10000 batches on a full file system";
   EXPECT_EQ(full.code(), absl::StatusCode::kResourceExhausted) << full << daemon_->log();
   EXPECT_TRUE(absl::StrContains(full.message(), "full")) << full;
   const size_t acked_while_full = logger.acked().size();
-
-  // Reads serve meanwhile; writes are refused with a status, never a crash.
-  EXPECT_TRUE(client->ListSessions().ok());
-  absl::StatusOr<v1::Stats> stats = client->GetStats(SessionName("logs"));
-  ASSERT_TRUE(stats.ok()) << stats.status();
-  EXPECT_GE(stats->logged_transitions(), acked_while_full);
-  v1::PredictQuery query;
-  query.add_state(0.1);
-  query.add_state(-0.5);
-  query.set_action(1);
-  EXPECT_TRUE(client->Predict(SessionName("logs"), {query}).ok());
-  const absl::Status refused = logger.Next();
-  EXPECT_FALSE(refused.ok());
-  EXPECT_TRUE(absl::IsUnavailable(refused) || absl::IsResourceExhausted(refused)) << refused;
-  EXPECT_TRUE(daemon_->Running());
+  ASSERT_NO_FATAL_FAILURE(
+      ExpectReadsServedAndWritesRefused(*client, logger, acked_while_full, *daemon_));
 
   // Space again: the session is reloaded within a second or so, the resent batches are stored.
   std::filesystem::remove(filler);
-  absl::Status resumed = absl::UnknownError("not tried");
-  for (const absl::Time deadline = absl::Now() + absl::Seconds(20);
-       !resumed.ok() && absl::Now() < deadline;) {
-    resumed = logger.Next();
-    if (!resumed.ok()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  }
+  const absl::Status resumed = ResumeWithin20s(logger);
   ASSERT_TRUE(resumed.ok()) << resumed;
   for (int i = 0; i < 20; ++i) ASSERT_TRUE(logger.Next().ok());
 
