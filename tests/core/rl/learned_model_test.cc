@@ -228,6 +228,89 @@ PendulumTransitionsWithRepeats(const PendulumTask& task, int n) {
   return out;
 }
 
+// While `bulk` defers its indexing, its answers (by scans) are those of `online` already.
+void ExpectTheAnswersOfADeferredModel(const PendulumTask& task, LearnedModel& online,
+                                      LearnedModel& bulk, std::mt19937_64& rng) {
+  std::vector<double> got(2), want(2), q(2);
+  for (int i = 0; i < 20; ++i) {
+    SampleUniformState(task.state_space(), rng, absl::MakeSpan(q));
+    const ModelAnswer w = *online.Predict(q, i % 3, absl::MakeSpan(want));
+    const ModelAnswer g = *bulk.Predict(q, i % 3, absl::MakeSpan(got));
+    EXPECT_EQ(g.accepted, w.accepted);
+    if (w.accepted) {
+      EXPECT_TRUE(SameBits(got, want));
+    }
+  }
+}
+
+// Indexed, `bulk` holds the memory of `online` (of `observed` transitions, `capacity` at most):
+// the same repeats skipped, the same ids and values, in the tree the capacity calls for.
+void ExpectTheSameMemory(LearnedModel& online, LearnedModel& bulk, size_t capacity,
+                         size_t observed) {
+  EXPECT_GT(online.repeats(), 500);
+  EXPECT_EQ(bulk.repeats(), online.repeats());
+  ASSERT_EQ(bulk.size(), online.size());
+  EXPECT_EQ(online.size(), capacity > 0 ? capacity : observed - online.repeats());
+  std::vector<SampleId> online_ids, bulk_ids;
+  online.transitions().forward_memory().ForEach(
+      [&](SampleId id, absl::Span<const double>, absl::Span<const double>) {
+        online_ids.push_back(id);
+      });
+  bulk.transitions().forward_memory().ForEach(
+      [&](SampleId id, absl::Span<const double> x, absl::Span<const double> y) {
+        bulk_ids.push_back(id);
+        EXPECT_TRUE(SameBits(x, online.transitions().forward_memory().input(id)));
+        EXPECT_TRUE(SameBits(y, online.transitions().forward_memory().output(id)));
+      });
+  EXPECT_EQ(bulk_ids, online_ids);
+  // Without a capacity one main tree; at capacity the dynamic tree (Memory::IndexDeferred).
+  const KdTreeStats stats = bulk.transitions().forward_memory().index_stats();
+  EXPECT_EQ(capacity > 0 ? stats.dynamic_size : stats.main_size, bulk.size());
+}
+
+// 3000 queries (a third at stored states, where distances tie on the grid; a third near the
+// angle's seam): `bulk` answers them and their lead-ins bit for bit as `online`, over 300
+// accepted answers of each kind.
+template <typename Transitions>
+void ExpectTheSameAnswersAndLeadIns(const PendulumTask& task, LearnedModel& online,
+                                    LearnedModel& bulk, const Transitions& transitions,
+                                    std::mt19937_64& rng) {
+  std::vector<double> got(2), want(2), q(2);
+  std::vector<ModelLeadIn> got_in, want_in;
+  int accepted = 0, lead_ins = 0;
+  for (int i = 0; i < 3000; ++i) {
+    if (i % 3 == 0) {  // a stored state: exact distance ties on the grid
+      const auto& t = transitions[rng() % transitions.size()];
+      q = std::get<0>(t);
+    } else {
+      SampleUniformState(task.state_space(), rng, absl::MakeSpan(q));
+      if (i % 3 == 1) q[0] = WrapAngle(M_PI + 0.2 * (q[0] / M_PI));  // near the seam
+    }
+    const int a = i % 3;
+    const ModelAnswer w = *online.Predict(q, a, absl::MakeSpan(want));
+    const ModelAnswer g = *bulk.Predict(q, a, absl::MakeSpan(got));
+    ASSERT_EQ(g.accepted, w.accepted) << "query " << i;
+    if (w.accepted) {
+      ++accepted;
+      EXPECT_TRUE(SameBits(got, want)) << "query " << i;
+      EXPECT_TRUE(SameBits(g.reward, w.reward)) << "query " << i;
+      EXPECT_EQ(g.terminal, w.terminal);
+    }
+    ASSERT_TRUE(online.LeadIns(q, &want_in).ok());
+    ASSERT_TRUE(bulk.LeadIns(q, &got_in).ok());
+    ASSERT_EQ(got_in.size(), want_in.size());
+    for (size_t j = 0; j < want_in.size(); ++j) {
+      EXPECT_EQ(got_in[j].action, want_in[j].action);
+      ASSERT_EQ(got_in[j].accepted, want_in[j].accepted) << "query " << i << " action " << j;
+      lead_ins += want_in[j].accepted;
+      EXPECT_TRUE(SameBits(got_in[j].reward, want_in[j].reward));
+      EXPECT_TRUE(SameBits(got_in[j].state, want_in[j].state));
+    }
+  }
+  EXPECT_GT(accepted, 300);  // the comparison covered accepted answers of both kinds
+  EXPECT_GT(lead_ins, 300);
+}
+
 // The bulk path (DeferIndexing, Observe each, IndexDeferred) gives the model that Observe alone
 // gives: the same ids and values, the same repeats skipped, and bit for bit the same forward
 // answers and lead-ins, across the periodic angle's seam, with and without a capacity.
@@ -246,73 +329,11 @@ TEST(LearnedModelTest, DeferredIndexingAnswersAsObserve) {
       ASSERT_TRUE(online->Observe(s, a, r, next, false).ok());
       ASSERT_TRUE(bulk->Observe(s, a, r, next, false).ok());
     }
-    std::vector<double> got(2), want(2);
     std::mt19937_64 rng(capacity + 3);
-    std::vector<double> q(2);
-    // While deferred the answers (by scans) are the same already.
-    for (int i = 0; i < 20; ++i) {
-      SampleUniformState(task.state_space(), rng, absl::MakeSpan(q));
-      const ModelAnswer w = *online->Predict(q, i % 3, absl::MakeSpan(want));
-      const ModelAnswer g = *bulk->Predict(q, i % 3, absl::MakeSpan(got));
-      EXPECT_EQ(g.accepted, w.accepted);
-      if (w.accepted) {
-        EXPECT_TRUE(SameBits(got, want));
-      }
-    }
+    ExpectTheAnswersOfADeferredModel(task, *online, *bulk, rng);
     bulk->IndexDeferred();
-    EXPECT_GT(online->repeats(), 500);
-    EXPECT_EQ(bulk->repeats(), online->repeats());
-    ASSERT_EQ(bulk->size(), online->size());
-    EXPECT_EQ(online->size(), capacity > 0 ? capacity : transitions.size() - online->repeats());
-    std::vector<SampleId> online_ids, bulk_ids;
-    online->transitions().forward_memory().ForEach(
-        [&](SampleId id, absl::Span<const double>, absl::Span<const double>) {
-          online_ids.push_back(id);
-        });
-    bulk->transitions().forward_memory().ForEach(
-        [&](SampleId id, absl::Span<const double> x, absl::Span<const double> y) {
-          bulk_ids.push_back(id);
-          EXPECT_TRUE(SameBits(x, online->transitions().forward_memory().input(id)));
-          EXPECT_TRUE(SameBits(y, online->transitions().forward_memory().output(id)));
-        });
-    EXPECT_EQ(bulk_ids, online_ids);
-    // Without a capacity one main tree; at capacity the dynamic tree (Memory::IndexDeferred).
-    const KdTreeStats stats = bulk->transitions().forward_memory().index_stats();
-    EXPECT_EQ(capacity > 0 ? stats.dynamic_size : stats.main_size, bulk->size());
-
-    std::vector<ModelLeadIn> got_in, want_in;
-    int accepted = 0, lead_ins = 0;
-    for (int i = 0; i < 3000; ++i) {
-      if (i % 3 == 0) {  // a stored state: exact distance ties on the grid
-        const auto& t = transitions[rng() % transitions.size()];
-        q = std::get<0>(t);
-      } else {
-        SampleUniformState(task.state_space(), rng, absl::MakeSpan(q));
-        if (i % 3 == 1) q[0] = WrapAngle(M_PI + 0.2 * (q[0] / M_PI));  // near the seam
-      }
-      const int a = i % 3;
-      const ModelAnswer w = *online->Predict(q, a, absl::MakeSpan(want));
-      const ModelAnswer g = *bulk->Predict(q, a, absl::MakeSpan(got));
-      ASSERT_EQ(g.accepted, w.accepted) << "query " << i;
-      if (w.accepted) {
-        ++accepted;
-        EXPECT_TRUE(SameBits(got, want)) << "query " << i;
-        EXPECT_TRUE(SameBits(g.reward, w.reward)) << "query " << i;
-        EXPECT_EQ(g.terminal, w.terminal);
-      }
-      ASSERT_TRUE(online->LeadIns(q, &want_in).ok());
-      ASSERT_TRUE(bulk->LeadIns(q, &got_in).ok());
-      ASSERT_EQ(got_in.size(), want_in.size());
-      for (size_t j = 0; j < want_in.size(); ++j) {
-        EXPECT_EQ(got_in[j].action, want_in[j].action);
-        ASSERT_EQ(got_in[j].accepted, want_in[j].accepted) << "query " << i << " action " << j;
-        lead_ins += want_in[j].accepted;
-        EXPECT_TRUE(SameBits(got_in[j].reward, want_in[j].reward));
-        EXPECT_TRUE(SameBits(got_in[j].state, want_in[j].state));
-      }
-    }
-    EXPECT_GT(accepted, 300);  // the comparison covered accepted answers of both kinds
-    EXPECT_GT(lead_ins, 300);
+    ASSERT_NO_FATAL_FAILURE(ExpectTheSameMemory(*online, *bulk, capacity, transitions.size()));
+    ExpectTheSameAnswersAndLeadIns(task, *online, *bulk, transitions, rng);
   }
 }
 
