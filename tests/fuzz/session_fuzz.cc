@@ -165,6 +165,111 @@ class SessionFuzzer {
     };
   }
 
+  // A session of the preset options and names the payload's bytes choose.
+  void CreatePreset(absl::string_view payload) {
+    FuzzInput p(reinterpret_cast<const uint8_t*>(payload.data()), payload.size());
+    v1::CreateSessionRequest request;
+    *request.mutable_options() = PresetOptions(p.Byte(), p.Byte() % 32);
+    request.set_name(PresetName(p.Byte()));
+    CheckStatus(manager_->Create(FromProto(request)).status(), "Create");
+  }
+
+  // Act, Predict, LeadIn or GetStats (`op`) of the session the payload's request names.
+  void Query(SessionOp op, absl::string_view payload) {
+    switch (op) {
+      case SessionOp::kAct:
+        return SessionCall<v1::ActRequest>(
+            payload,
+            [](Session& s, const v1::ActRequest& r) {
+              return s.Act(absl::MakeConstSpan(r.state().data(), r.state().size()), r.explore())
+                  .status();
+            },
+            "Act");
+      case SessionOp::kPredict:
+        return SessionCall<v1::PredictRequest>(
+            payload,
+            [](Session& s, const v1::PredictRequest& r) {
+              return s.Predict(FromProto(r.queries())).status();
+            },
+            "Predict");
+      case SessionOp::kLeadIn:
+        return SessionCall<v1::LeadInRequest>(
+            payload,
+            [](Session& s, const v1::LeadInRequest& r) {
+              return s.LeadIn(absl::MakeConstSpan(r.target().data(), r.target().size())).status();
+            },
+            "LeadIn");
+      default: {
+        v1::GetStatsRequest request;
+        if (!Parse(payload, &request)) return;
+        if (auto s = Find(request.session()); s.ok()) (*s)->Stats();
+      }
+    }
+  }
+
+  // The numbering of the payload's client, as a Control and as an Ingest client: never durable
+  // past what was accepted.
+  void CheckClientNumbering(absl::string_view payload) {
+    v1::GetClientRequest request;
+    if (!Parse(payload, &request)) return;
+    auto s = Find(request.session());
+    if (!s.ok()) return;
+    for (const char* prefix : {"c:", "i:"}) {
+      absl::StatusOr<std::string> key = ClientKey(prefix, request.client_id());
+      if (!key.ok()) break;
+      const Session::Numbering n = (*s)->ClientNumbering(*key);
+      if (n.durable > n.last) Fail("a durable number above the accepted one");
+    }
+  }
+
+  // CreateSnapshot, RestoreSnapshot or DeleteSnapshot (`op`) as the payload's request asks.
+  void SnapshotCall(SessionOp op, absl::string_view payload) {
+    if (op == SessionOp::kCreateSnapshot) {
+      v1::CreateSnapshotRequest request;
+      if (Parse(payload, &request)) {
+        CheckStatus(manager_->CreateSnapshot(FromProto(request)).status(), "CreateSnapshot");
+      }
+    } else if (op == SessionOp::kRestoreSnapshot) {
+      v1::RestoreSnapshotRequest request;
+      if (Parse(payload, &request)) {
+        CheckStatus(manager_->RestoreSnapshot(FromProto(request)).status(), "RestoreSnapshot");
+      }
+    } else {
+      v1::DeleteSnapshotRequest request;
+      if (Parse(payload, &request)) {
+        CheckStatus(manager_->DeleteSnapshot(request.snapshot()), "DeleteSnapshot");
+      }
+    }
+  }
+
+  // The payload's chunk into the import under way (a new one if none is), which `finish` ends.
+  void ImportChunk(absl::string_view payload, bool finish) {
+    v1::SessionChunk chunk;
+    if (!Parse(payload, &chunk)) return;
+    // As the ImportReactor: a refused chunk ends the import.
+    if (import_ == nullptr) import_ = std::make_unique<server::ImportStream>(manager_.get());
+    if (absl::Status s = import_->Add(std::move(chunk)); !s.ok()) {
+      CheckStatus(s, "Import");
+      import_.reset();
+      return;
+    }
+    if (finish) {
+      CheckStatus(import_->Finish().status(), "Import");
+      import_.reset();
+    }
+  }
+
+  // The open Control stream half-closes: its steps' durability is awaited, as the reactor does.
+  void HalfClose() {
+    if (control_.session == nullptr) return;
+    ++callbacks_expected_;
+    control_.session->WhenDurable(control_.key, [this](absl::Status s) {
+      CheckStatus(s, "WhenDurable");
+      ++callbacks_run_;
+    });
+    control_ = {};
+  }
+
   void Do(SessionOp op, absl::string_view payload, bool flag) {
     switch (op) {
       case SessionOp::kCreate: {
@@ -173,14 +278,9 @@ class SessionFuzzer {
           CheckStatus(manager_->Create(FromProto(request)).status(), "Create");
         break;
       }
-      case SessionOp::kCreatePreset: {
-        FuzzInput p(reinterpret_cast<const uint8_t*>(payload.data()), payload.size());
-        v1::CreateSessionRequest request;
-        *request.mutable_options() = PresetOptions(p.Byte(), p.Byte() % 32);
-        request.set_name(PresetName(p.Byte()));
-        CheckStatus(manager_->Create(FromProto(request)).status(), "Create");
+      case SessionOp::kCreatePreset:
+        CreatePreset(payload);
         break;
-      }
       case SessionOp::kDelete: {
         v1::DeleteSessionRequest request;
         if (Parse(payload, &request))
@@ -198,70 +298,19 @@ class SessionFuzzer {
         break;
       }
       case SessionOp::kAct:
-        SessionCall<v1::ActRequest>(
-            payload,
-            [](Session& s, const v1::ActRequest& r) {
-              return s.Act(absl::MakeConstSpan(r.state().data(), r.state().size()), r.explore())
-                  .status();
-            },
-            "Act");
-        break;
       case SessionOp::kPredict:
-        SessionCall<v1::PredictRequest>(
-            payload,
-            [](Session& s, const v1::PredictRequest& r) {
-              return s.Predict(FromProto(r.queries())).status();
-            },
-            "Predict");
-        break;
       case SessionOp::kLeadIn:
-        SessionCall<v1::LeadInRequest>(
-            payload,
-            [](Session& s, const v1::LeadInRequest& r) {
-              return s.LeadIn(absl::MakeConstSpan(r.target().data(), r.target().size())).status();
-            },
-            "LeadIn");
+      case SessionOp::kStats:
+        Query(op, payload);
         break;
-      case SessionOp::kStats: {
-        v1::GetStatsRequest request;
-        if (!Parse(payload, &request)) break;
-        if (auto s = Find(request.session()); s.ok()) (*s)->Stats();
+      case SessionOp::kClient:
+        CheckClientNumbering(payload);
         break;
-      }
-      case SessionOp::kClient: {
-        v1::GetClientRequest request;
-        if (!Parse(payload, &request)) break;
-        auto s = Find(request.session());
-        if (!s.ok()) break;
-        for (const char* prefix : {"c:", "i:"}) {
-          absl::StatusOr<std::string> key = ClientKey(prefix, request.client_id());
-          if (!key.ok()) break;
-          const Session::Numbering n = (*s)->ClientNumbering(*key);
-          if (n.durable > n.last) Fail("a durable number above the accepted one");
-        }
+      case SessionOp::kCreateSnapshot:
+      case SessionOp::kRestoreSnapshot:
+      case SessionOp::kDeleteSnapshot:
+        SnapshotCall(op, payload);
         break;
-      }
-      case SessionOp::kCreateSnapshot: {
-        v1::CreateSnapshotRequest request;
-        if (Parse(payload, &request)) {
-          CheckStatus(manager_->CreateSnapshot(FromProto(request)).status(), "CreateSnapshot");
-        }
-        break;
-      }
-      case SessionOp::kRestoreSnapshot: {
-        v1::RestoreSnapshotRequest request;
-        if (Parse(payload, &request)) {
-          CheckStatus(manager_->RestoreSnapshot(FromProto(request)).status(), "RestoreSnapshot");
-        }
-        break;
-      }
-      case SessionOp::kDeleteSnapshot: {
-        v1::DeleteSnapshotRequest request;
-        if (Parse(payload, &request)) {
-          CheckStatus(manager_->DeleteSnapshot(request.snapshot()), "DeleteSnapshot");
-        }
-        break;
-      }
       case SessionOp::kList:
         manager_->List();
         CheckStatus(manager_->ListSnapshots().status(), "ListSnapshots");
@@ -271,22 +320,9 @@ class SessionFuzzer {
         if (Parse(payload, &request)) ExportAndCopy(request.session());
         break;
       }
-      case SessionOp::kImportChunk: {
-        v1::SessionChunk chunk;
-        if (!Parse(payload, &chunk)) break;
-        // As the ImportReactor: a refused chunk ends the import.
-        if (import_ == nullptr) import_ = std::make_unique<server::ImportStream>(manager_.get());
-        if (absl::Status s = import_->Add(std::move(chunk)); !s.ok()) {
-          CheckStatus(s, "Import");
-          import_.reset();
-          break;
-        }
-        if (flag) {
-          CheckStatus(import_->Finish().status(), "Import");
-          import_.reset();
-        }
+      case SessionOp::kImportChunk:
+        ImportChunk(payload, flag);
         break;
-      }
       case SessionOp::kCheckpoint:
         CheckStatus(manager_->CheckpointAll(), "CheckpointAll");
         break;
@@ -294,14 +330,7 @@ class SessionFuzzer {
         Restart();
         break;
       case SessionOp::kHalfClose:
-        if (control_.session != nullptr) {
-          ++callbacks_expected_;
-          control_.session->WhenDurable(control_.key, [this](absl::Status s) {
-            CheckStatus(s, "WhenDurable");
-            ++callbacks_run_;
-          });
-          control_ = {};
-        }
+        HalfClose();
         break;
       case SessionOp::kPresetStep:
         PresetStep(payload, flag);
