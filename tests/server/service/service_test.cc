@@ -557,7 +557,7 @@ TEST_F(ServiceTest, HugeFiniteValuesLeaveTheDaemonRestartable) {
 }
 
 // A client that cancels an import (instead of half-closing its stream) gets CANCELLED, and the
-// session is not created (a failed read used to end the stream like a half-close).
+// session is not created: a failed read is not taken for the end of the stream.
 TEST_F(ServiceTest, CancelledImportCreatesNothing) {
   Create("p", PendulumSession(v1::ALGORITHM_NONE));
   Ingest("p", "logger", PendulumTransitions(100, 3), 50);
@@ -619,9 +619,9 @@ TEST_F(ServiceTest, SeveralClientsOnOneSession) {
 }
 
 // An Ingest stream that fails while a batch is committing finishes from the store's commit
-// callback. It used to call Finish with its mutex held, and gRPC could run OnDone (which deletes
-// the reactor) on another thread before the lock was released: dynamemd aborted with "Mutex
-// unlocked when destroyed". A race, so many streams; it fails only now and then without the fix.
+// callback, which must call Finish with the reactor's mutex released: gRPC may run OnDone (which
+// deletes the reactor) on another thread at once, and dynamemd would abort with "Mutex unlocked
+// when destroyed". A race, so many streams: a Finish under the lock fails it only now and then.
 TEST_F(ServiceTest, IngestStreamsFailingWhileBatchesCommit) {
   Create("p", PendulumSession(v1::ALGORITHM_NONE));
   const std::vector<v1::Transition> transitions = PendulumTransitions(4, 9);
