@@ -215,9 +215,9 @@ class LearnedModel final : public Model {
   // The exact-repeat check: the stored transitions' ids in a hash set, found by a hash of the
   // transition [s, action index, r, s'] and told apart by comparing its values with those the
   // forward memory holds ([s, u] -> [s', r]) and its action index, so that no copy of a
-  // transition is kept. Values compare with ==, element by element, as vectors of doubles do (0.0 equals
-  // -0.0, so both hash alike). A transition with wrong lengths is never a repeat (AddTransition
-  // rejects it).
+  // transition is kept. Values compare with ==, element by element, as vectors of doubles do (0.0
+  // equals -0.0, so both hash alike). A transition with wrong lengths is never a repeat
+  // (AddTransition rejects it).
   struct Candidate;   // an observed transition and its hash, looked up in stored_
   struct StoredKey {  // what the forward memory does not hold of a stored transition
     uint64_t hash;
