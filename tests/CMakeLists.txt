@@ -107,9 +107,9 @@ add_test(NAME ctest_labels
           ${PROJECT_BINARY_DIR})
 set_tests_properties(ctest_labels PROPERTIES LABELS unit TIMEOUT 60)
 
-# No function of the shipped code over 80 lines (CONTRIBUTING.md): deploy/long_functions.py lists
-# any that is, and fails.
+# No function of the shipped code or of its tests over 80 lines (CONTRIBUTING.md):
+# deploy/long_functions.py lists any that is, and fails.
 add_test(NAME long_functions
-  COMMAND /usr/bin/python3 deploy/long_functions.py --check
+  COMMAND /usr/bin/python3 deploy/long_functions.py --check core proto server client tests
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(long_functions PROPERTIES LABELS unit TIMEOUT 60)
