@@ -13,7 +13,9 @@ cmake --build build -j"$(nproc)"
 out=${DYNAMEM_OUT:-out}/pendulum-ps
 mkdir -p "$out"
 db="$out/dynamem.db"
-rm -f "$db" "$db-wal" "$db-shm"
+# A fresh database: with its WAL, and the files dynamemd keeps beside it (the commits it
+# acknowledged, its replica place), which would otherwise hold the deleted database's commits lost.
+rm -f "$db" "$db-wal" "$db-shm" "$db.marks" "$db.replica"
 log="$out/dynamemd.log"
 
 # Port 0: the daemon picks a free port and prints it on its "serving on" line.
