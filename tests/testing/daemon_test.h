@@ -61,6 +61,15 @@ class DaemonTest : public ::testing::Test {
     EXPECT_TRUE(stub_->GetStats(&context, request, &stats).ok());
     return stats;
   }
+  // CreateSession of `name` with `options`: its status.
+  grpc::Status Create(const std::string& name, const v1::SessionOptions& options) {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name(name);
+    *request.mutable_options() = options;
+    v1::Session session;
+    return stub_->CreateSession(&context, request, &session);
+  }
   // Stops dynamemd with SIGTERM, expects a clean exit, and starts it again on the same database.
   void Restart() {
     ASSERT_EQ(daemon_->Stop(), 0) << daemon_->log();

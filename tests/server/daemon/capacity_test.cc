@@ -31,15 +31,6 @@ class CapacityTest : public testing::DaemonTest {
  protected:
   CapacityTest() : DaemonTest("capacity_test") {}
 
-  grpc::Status Create(const std::string& name, const v1::SessionOptions& options) {
-    grpc::ClientContext context;
-    v1::CreateSessionRequest request;
-    request.set_name(name);
-    *request.mutable_options() = options;
-    v1::Session session;
-    return stub_->CreateSession(&context, request, &session);
-  }
-
   v1::ModelOptions StoredModel(const std::string& name) {
     grpc::ClientContext context;
     v1::GetSessionRequest request;

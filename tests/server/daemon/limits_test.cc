@@ -122,15 +122,6 @@ class LimitsTest : public testing::DaemonTest {
  protected:
   LimitsTest() : DaemonTest("limits_test") {}
 
-  grpc::Status Create(const std::string& name, const v1::SessionOptions& options) {
-    grpc::ClientContext context;
-    v1::CreateSessionRequest request;
-    request.set_name(name);
-    *request.mutable_options() = options;
-    v1::Session session;
-    return stub_->CreateSession(&context, request, &session);
-  }
-
   grpc::Status Get(const std::string& name) {
     grpc::ClientContext context;
     v1::GetSessionRequest request;

@@ -24,6 +24,7 @@
 #include "server/session/session.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
+#include "tests/testing/manager_test.h"
 #include "tests/testing/pendulum_sessions.h"
 #include "tests/testing/test_dir.h"
 
@@ -34,32 +35,10 @@ using ::dynamem::testing::PendulumSession;
 using ::dynamem::testing::PendulumTransitions;
 using ::testing::HasSubstr;
 
-class ImportTest : public ::testing::Test {
+class ImportTest : public dynamem::testing::ManagerTest {
  protected:
-  void SetUp() override {
-    dir_ = dynamem::testing::TestDir("import_test");
-    Open();
-  }
-  void TearDown() override {
-    Close();
-    if (!HasFailure()) std::filesystem::remove_all(dir_);
-  }
-  void Open() {
-    StoreOptions options;
-    options.path = db();
-    absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
-    ASSERT_TRUE(store.ok()) << store.status();
-    store_ = *std::move(store);
-    absl::StatusOr<std::unique_ptr<SessionManager>> manager =
-        SessionManager::Open(store_.get(), SessionManagerOptions());
-    ASSERT_TRUE(manager.ok()) << manager.status();
-    manager_ = *std::move(manager);
-  }
-  void Close() {
-    manager_.reset();
-    store_.reset();
-  }
-  std::string db() const { return dir_ + "/dynamem.db"; }
+  ImportTest() : ManagerTest("import_test") {}
+  void SetUp() override { Open(); }
 
   // The one integer `sql` selects, read with SQLite itself.
   int64_t QueryRaw(const std::string& sql) {
@@ -101,10 +80,6 @@ class ImportTest : public ::testing::Test {
     }
     return stream.Finish();
   }
-
-  std::string dir_;
-  std::unique_ptr<Store> store_;
-  std::unique_ptr<SessionManager> manager_;
 };
 
 v1::SessionChunk HeaderChunk(const std::string& name, uint64_t transitions,

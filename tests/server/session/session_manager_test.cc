@@ -39,6 +39,7 @@
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store/store_fault_vfs.h"
+#include "tests/testing/manager_test.h"
 #include "tests/testing/pendulum_sessions.h"
 #include "tests/testing/test_dir.h"
 
@@ -55,31 +56,12 @@ using ::testing::Pair;
 
 SessionRef Ref(const std::string& name) { return SessionRef::Named(name); }
 
-class SessionManagerTest : public ::testing::Test {
+class SessionManagerTest : public dynamem::testing::ManagerTest {
  protected:
+  SessionManagerTest() : ManagerTest("session_manager_test") {}
   void SetUp() override {
-    dir_ = dynamem::testing::TestDir("session_manager_test");
     vfs_ = &testing::FaultVfs::Install();  // disarmed: a plain disk until a test arms it
     Open();
-  }
-  void TearDown() override {
-    Close();
-    std::filesystem::remove_all(dir_);
-  }
-  void Open() {
-    StoreOptions options;
-    options.path = dir_ + "/dynamem.db";
-    absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
-    ASSERT_TRUE(store.ok()) << store.status();
-    store_ = *std::move(store);
-    absl::StatusOr<std::unique_ptr<SessionManager>> manager =
-        SessionManager::Open(store_.get(), manager_options_);
-    ASSERT_TRUE(manager.ok()) << manager.status();
-    manager_ = *std::move(manager);
-  }
-  void Close() {
-    manager_.reset();
-    store_.reset();
   }
 
   std::shared_ptr<Session> Create(const std::string& name) {
@@ -164,11 +146,7 @@ class SessionManagerTest : public ::testing::Test {
     return (*session)->Stats().memory_samples;
   }
 
-  std::string dir_;
-  SessionManagerOptions manager_options_;  // what Open gives the manager
   testing::FaultVfs* vfs_ = nullptr;
-  std::unique_ptr<Store> store_;
-  std::unique_ptr<SessionManager> manager_;
 };
 
 // The old session's answered step is learned before the store replaces the log, so it is in

@@ -18,6 +18,7 @@
 #include "server/session/session.h"
 #include "server/session/session_manager.h"
 #include "server/store/store.h"
+#include "tests/testing/manager_test.h"
 #include "tests/testing/pendulum_sessions.h"
 #include "tests/testing/test_dir.h"
 
@@ -41,28 +42,9 @@ SnapshotRestore Replace(const std::string& snapshot, const std::string& session)
   return restore;
 }
 
-class SnapshotRestoreTest : public ::testing::Test {
+class SnapshotRestoreTest : public dynamem::testing::ManagerTest {
  protected:
-  void SetUp() override { dir_ = dynamem::testing::TestDir("snapshot_restore_test"); }
-  void TearDown() override {
-    Close();
-    std::filesystem::remove_all(dir_);
-  }
-  void Open() {
-    StoreOptions options;
-    options.path = dir_ + "/dynamem.db";
-    absl::StatusOr<std::unique_ptr<Store>> store = Store::Open(options);
-    ASSERT_TRUE(store.ok()) << store.status();
-    store_ = *std::move(store);
-    absl::StatusOr<std::unique_ptr<SessionManager>> manager =
-        SessionManager::Open(store_.get(), manager_options_);
-    ASSERT_TRUE(manager.ok()) << manager.status();
-    manager_ = *std::move(manager);
-  }
-  void Close() {
-    manager_.reset();
-    store_.reset();
-  }
+  SnapshotRestoreTest() : ManagerTest("snapshot_restore_test") {}
   std::vector<std::string> Names() const {
     std::vector<std::string> names;
     for (const auto& session : manager_->List()) names.push_back(session->name());
@@ -83,11 +65,6 @@ class SnapshotRestoreTest : public ::testing::Test {
     durable.WaitForNotification();
     ASSERT_TRUE(committed.ok()) << committed;
   }
-
-  std::string dir_;
-  SessionManagerOptions manager_options_;
-  std::unique_ptr<Store> store_;
-  std::unique_ptr<SessionManager> manager_;
 };
 
 // Two restores of an agent's snapshot over model-only sessions and two creates of such agents,
