@@ -242,22 +242,6 @@ class WithoutReflection final : public grpc::ServerBuilderOption {
   }
 };
 
-// While the sessions load, every call but the health service's is UNAVAILABLE: retried by
-// the clients once the API's server has taken the address over.
-class Loading final : public grpc::CallbackGenericService {
- public:
-  grpc::ServerGenericBidiReactor* CreateReactor(grpc::GenericCallbackServerContext*) override {
-    class Refused final : public grpc::ServerGenericBidiReactor {
-     public:
-      Refused() {
-        Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "dynamemd is loading its sessions"));
-      }
-      void OnDone() override { delete this; }
-    };
-    return new Refused;
-  }
-};
-
 // SIGHUP: the token file again (a broken one keeps the rules in force) and a check of the
 // certificate files, which gRPC re-reads on its own. One event each.
 void Reload(dynamem::server::Authorizer* authorizer, dynamem::server::TlsFiles* tls) {
@@ -472,56 +456,25 @@ absl::StatusOr<dynamem::server::SessionManagerOptions> ManagerOptionsFromFlags()
   return options;
 }
 
-// What the loading phase opened: the store, its sessions, and the address they are served on
-// (with the port the system chose for port 0).
+// What the loading phase opened: the store and its sessions.
 struct Loaded {
   std::unique_ptr<dynamem::server::Store> store;
   std::unique_ptr<dynamem::server::SessionManager> manager;
-  std::string listening;
 };
 
-// Listens on `address` at once with the health service only (the daemon SERVING, its API
-// NOT_SERVING) and refuses every other call while it opens the store and loads every session;
-// then stops listening, for the API's server to take the address.
-absl::StatusOr<Loaded> LoadSessions(const std::string& address, dynamem::server::TlsFiles* tls,
+// Opens the store and loads every session, for the server listening on `address`.
+absl::StatusOr<Loaded> LoadSessions(const std::string& address,
                                     const dynamem::server::StoreOptions& store_options,
                                     const dynamem::server::SessionManagerOptions& manager_options) {
-  // Alive at once, ready once every session is loaded: until then only the health service
-  // answers on the address, the daemon SERVING and its API (kReadiness) NOT_SERVING.
-  grpc::EnableDefaultHealthCheckService(true);
-  int port = 0;
-  Loading refuse_while_loading;
-  std::unique_ptr<grpc::Server> loading;
-  {
-    grpc::ServerBuilder loading_builder;
-    loading_builder.RegisterCallbackGenericService(&refuse_while_loading);
-    loading_builder.SetOption(std::make_unique<WithoutReflection>());
-    loading_builder.AddListeningPort(address, dynamem::server::ServerCredentials(tls), &port);
-    // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
-    // connections, each with its own database. Refuse instead ("cannot listen").
-    loading_builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-    loading = loading_builder.BuildAndStart();
-  }
-  if (loading == nullptr || port == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", address));
-  }
-  loading->GetHealthCheckService()->SetServingStatus(kReadiness, false);
-  // With port 0 the system chose one: the address clients can use, and the API's server binds.
-  const std::string listening =
-      address.rfind("unix:", 0) == 0
-          ? address
-          : absl::StrCat(address.substr(0, address.rfind(':')), ":", port);
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "loading",
-                    {{"address", listening}, {"db", store_options.path}});
+                    {{"address", address}, {"db", store_options.path}});
   absl::StatusOr<std::unique_ptr<dynamem::server::Store>> store =
       dynamem::server::Store::Open(store_options);
   if (!store.ok()) return store.status();
   absl::StatusOr<std::unique_ptr<dynamem::server::SessionManager>> manager =
       dynamem::server::SessionManager::Open(store->get(), manager_options);
   if (!manager.ok()) return manager.status();
-  loading->Shutdown(std::chrono::system_clock::now());
-  loading->Wait();
-  return Loaded{*std::move(store), *std::move(manager), listening};
+  return Loaded{*std::move(store), *std::move(manager)};
 }
 
 // --restore_backup: installs `backup` as --db; 0 once it is.
@@ -621,15 +574,15 @@ void ReportDamage(const Loaded& loaded, const std::string& path) {
   }
 }
 
-// The API's service over `manager`, with the features and the replica place it reports.
+// The API's service, with the features and the replica place it reports; it serves once it is
+// handed the loaded sessions.
 std::unique_ptr<dynamem::server::DynamemService> MakeService(
-    dynamem::server::SessionManager* manager, const Access& access, bool metrics, absl::Time start,
-    const dynamem::ReplicaPlace& replica, const dynamem::ReplicaPlace& replica_flags,
-    const std::string& db) {
+    const Access& access, bool metrics, absl::Time start, const dynamem::ReplicaPlace& replica,
+    const dynamem::ReplicaPlace& replica_flags, const std::string& db) {
   dynamem::server::ServiceLimits service_limits;
   service_limits.max_streams = absl::GetFlag(FLAGS_max_streams);
   auto service = std::make_unique<dynamem::server::DynamemService>(
-      manager, std::thread::hardware_concurrency(), access.authorizer.get(), service_limits);
+      nullptr, std::thread::hardware_concurrency(), access.authorizer.get(), service_limits);
   std::vector<std::string> features;
   if (access.authorizer != nullptr) features.push_back("auth");
   if (metrics) features.push_back("metrics");
@@ -644,36 +597,52 @@ std::unique_ptr<dynamem::server::DynamemService> MakeService(
   return service;
 }
 
-// The API's server on `listening` (the address the loading phase bound), serving `service`
-// with every call counted by `rpc_metrics`; null when it cannot listen.
-std::unique_ptr<grpc::Server> StartServer(grpc::ServerBuilder& builder,
-                                          const std::string& listening, const Access& access,
-                                          dynamem::server::DynamemService* service,
-                                          dynamem::server::RpcMetrics* rpc_metrics) {
+// The API's server and the address it listens on (with the port the system chose for port 0).
+struct Listening {
+  std::unique_ptr<grpc::Server> server;
+  std::string address;
+};
+
+// The API's server on `address`, serving `service` with every call counted by `rpc_metrics`,
+// alive (the health service's "" SERVING) and not ready (kReadiness NOT_SERVING) until the
+// sessions are loaded; UNAVAILABLE when it cannot listen. One server from the start: a server
+// stopped to hand the address over would cancel the calls it had taken and not yet answered.
+absl::StatusOr<Listening> StartServer(grpc::ServerBuilder& builder, const std::string& address,
+                                      const Access& access,
+                                      dynamem::server::DynamemService* service,
+                                      dynamem::server::RpcMetrics* rpc_metrics) {
   if (absl::GetFlag(FLAGS_reflection)) {
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   } else {
     builder.SetOption(std::make_unique<WithoutReflection>());
   }
   int port = 0;
-  builder.AddListeningPort(listening, dynamem::server::ServerCredentials(access.tls.get()), &port);
+  builder.AddListeningPort(address, dynamem::server::ServerCredentials(access.tls.get()), &port);
+  // gRPC sets SO_REUSEPORT by default: a second daemon on the same port would then share the
+  // connections, each with its own database. Refuse instead ("cannot listen").
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service);
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(rpc_metrics->InterceptorFactory());
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
-  if (port == 0) return nullptr;
-  return server;
+  if (server == nullptr || port == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", address));
+  }
+  server->GetHealthCheckService()->SetServingStatus(kReadiness, false);
+  return Listening{std::move(server),
+                   address.rfind("unix:", 0) == 0
+                       ? address
+                       : absl::StrCat(address.substr(0, address.rfind(':')), ":", port)};
 }
 
 // The line on stdout and the event that say the daemon serves, and its replica place when it
 // is one of several or SetReplica's record overrides the flags.
-void AnnounceServing(const Loaded& loaded, const Access& access, const std::string& db,
-                     absl::Time start, const dynamem::ReplicaPlace& replica,
+void AnnounceServing(const Loaded& loaded, const std::string& listening, const Access& access,
+                     const std::string& db, absl::Time start, const dynamem::ReplicaPlace& replica,
                      const dynamem::ReplicaPlace& replica_flags) {
   const dynamem::server::SessionManager& manager = *loaded.manager;
-  std::cout << "dynamemd: serving on " << loaded.listening << " (db " << db << ", "
+  std::cout << "dynamemd: serving on " << listening << " (db " << db << ", "
             << manager.List().size() << " sessions, "
             << (access.tls == nullptr                     ? "plaintext"
                 : access.tls->options().client_ca.empty() ? "TLS"
@@ -684,7 +653,7 @@ void AnnounceServing(const Loaded& loaded, const Access& access, const std::stri
             << ", " << manager.Quarantined().size() << " quarantined"
             << ", ready in " << absl::FormatDuration(absl::Now() - start) << ")" << std::endl;
   dynamem::ops::Log(dynamem::ops::LogLevel::kInfo, "started",
-                    {{"address", loaded.listening},
+                    {{"address", listening},
                      {"db", db},
                      {"sessions", absl::StrCat(manager.List().size())},
                      {"ready_in", absl::FormatDuration(absl::Now() - start)}});
@@ -787,27 +756,30 @@ int main(int argc, char** argv) {
   if (!manager_options.ok()) return Refuse(manager_options.status());
 
   const absl::Time start = absl::Now();
+  std::unique_ptr<dynamem::server::DynamemService> service = MakeService(
+      *access, *metrics_server != nullptr, start, replica, *replica_flags, store_options->path);
+  absl::StatusOr<Listening> listening =
+      StartServer(builder, access->address, *access, service.get(), &rpc_metrics);
+  if (!listening.ok()) return Fail(listening.status());
+  grpc::Server* const server = listening->server.get();
   absl::StatusOr<Loaded> loaded =
-      LoadSessions(access->address, access->tls.get(), *store_options, *manager_options);
-  if (!loaded.ok()) return Fail(loaded.status());
-  ReportDamage(*loaded, store_options->path);
-  std::unique_ptr<dynamem::server::DynamemService> service =
-      MakeService(loaded->manager.get(), *access, *metrics_server != nullptr, start, replica,
-                  *replica_flags, store_options->path);
-  std::unique_ptr<grpc::Server> server =
-      StartServer(builder, loaded->listening, *access, service.get(), &rpc_metrics);
-  if (server == nullptr) {
-    return Fail(absl::UnavailableError(absl::StrCat("cannot listen on ", access->address)));
+      LoadSessions(listening->address, *store_options, *manager_options);
+  if (!loaded.ok()) {
+    server->Shutdown(std::chrono::system_clock::now());
+    return Fail(loaded.status());
   }
+  ReportDamage(*loaded, store_options->path);
+  service->Serve(loaded->manager.get());
   server->GetHealthCheckService()->SetServingStatus(kReadiness, true);
   daemon_metrics.Register(metrics, loaded->manager.get(), &rpc_metrics);
-  AnnounceServing(*loaded, *access, store_options->path, start, replica, *replica_flags);
+  AnnounceServing(*loaded, listening->address, *access, store_options->path, start, replica,
+                  *replica_flags);
   absl::Notification stop_check;
   std::thread background_check =
       StartBackgroundCheck(loaded->manager.get(), check_interval, &stop_check);
   const int signal_number = AwaitStop(signals, *access);
-  Drain(server.get(), service.get(), loaded->manager.get(), signal_number);
-  server.reset();
+  Drain(server, service.get(), loaded->manager.get(), signal_number);
+  listening->server.reset();
   service.reset();  // the learning of the last answered steps runs here
   metrics_server->reset();
   stop_check.Notify();

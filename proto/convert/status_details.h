@@ -43,6 +43,8 @@ inline constexpr absl::string_view kOutOfMemory = "OUT_OF_MEMORY";
 inline constexpr absl::string_view kMemoryBudgetExceeded = "MEMORY_BUDGET_EXCEEDED";
 inline constexpr absl::string_view kStoreUnavailable = "STORE_UNAVAILABLE";
 inline constexpr absl::string_view kShuttingDown = "SHUTTING_DOWN";
+// UNAVAILABLE: the daemon listens but is still loading its sessions at start.
+inline constexpr absl::string_view kLoading = "LOADING";
 // UNAUTHENTICATED: the call carried no bearer token, or one the daemon does not know.
 inline constexpr absl::string_view kMissingToken = "MISSING_TOKEN";
 inline constexpr absl::string_view kUnknownToken = "UNKNOWN_TOKEN";

@@ -39,10 +39,6 @@
 namespace dynamem::server {
 namespace {
 
-absl::Status ShuttingDown() {
-  return WithReason(absl::UnavailableError("dynamemd is shutting down"), reason::kShuttingDown);
-}
-
 // A unary call, counted in flight until gRPC is done with it.
 class UnaryReactor final : public TsanHandOff<grpc::ServerUnaryReactor> {
  public:
@@ -114,8 +110,9 @@ grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerCon
                                 const Request& request, const DynamemService::Access& access,
                                 absl::FunctionRef<absl::Status(const Caller&)> handler) {
   UnaryReactor* reactor = new UnaryReactor(service);
-  absl::StatusOr<Caller> caller = service->shutting_down() ? absl::StatusOr<Caller>(ShuttingDown())
-                                                           : service->Authorize(*context, access);
+  const absl::Status available = service->Availability();
+  absl::StatusOr<Caller> caller =
+      available.ok() ? service->Authorize(*context, access) : absl::StatusOr<Caller>(available);
   const absl::Status status = caller.ok()
                                   ? CheckRoutedAndServed(*service, *context, access.method, request)
                                   : caller.status();
@@ -230,11 +227,13 @@ absl::Status Denied(Method method, absl::string_view session) {
                     reason::kRoleRequired);
 }
 
-// Finishes a stream that begins after SIGTERM before it does anything (see Unary); true if so.
+// Finishes a stream that begins while the sessions load or after SIGTERM before it does
+// anything (see Unary); true if so.
 template <typename Reactor>
-bool RefusedAtShutdown(const DynamemService& service, Reactor* reactor) {
-  if (!service.shutting_down()) return false;
-  reactor->Finish(ToGrpcStatus(ShuttingDown()));
+bool RefusedUnavailable(const DynamemService& service, Reactor* reactor) {
+  absl::Status available = service.Availability();
+  if (available.ok()) return false;
+  reactor->Finish(ToGrpcStatus(available));
   return true;
 }
 
@@ -291,7 +290,7 @@ class ControlReactor final
         slot_(service),
         stream_(service->NextStreamId()) {
     // A token that may not call Control anywhere is refused before the first message.
-    if (RefusedAtShutdown(*service_, this) || RefusedOverLimit(slot_, this) ||
+    if (RefusedUnavailable(*service_, this) || RefusedOverLimit(slot_, this) ||
         RefusedCaller(*service_, *context_, {Method::kControl, {}, ""}, this)) {
       return;
     }
@@ -304,7 +303,7 @@ class ControlReactor final
       if (session_ == nullptr) return End(grpc::Status::OK);
       return session_->WhenDurable(key_, [this](absl::Status s) { End(ToGrpcStatus(s)); });
     }
-    if (service_->shutting_down()) return End(ToGrpcStatus(ShuttingDown()));
+    if (absl::Status s = service_->Availability(); !s.ok()) return End(ToGrpcStatus(s));
     if (session_ == nullptr) {
       if (absl::StatusOr<Caller> c =
               service_->Authorize(*context_, {Method::kControl, {request_.session()}, ""});
@@ -386,7 +385,7 @@ class IngestReactor final
         in_flight_(service),
         slot_(service),
         stream_(service->NextStreamId()) {
-    if (RefusedAtShutdown(*service_, this) || RefusedOverLimit(slot_, this) ||
+    if (RefusedUnavailable(*service_, this) || RefusedOverLimit(slot_, this) ||
         RefusedCaller(*service_, *context_, {Method::kIngest, {}, ""}, this)) {
       return;
     }
@@ -396,9 +395,7 @@ class IngestReactor final
   void OnReadDone(bool ok) override {
     const Reaction reaction(this, Channel::kRead);
     if (!ok) return StopReading(absl::OkStatus());
-    if (service_->shutting_down()) {
-      return StopReading(ShuttingDown());
-    }
+    if (absl::Status s = service_->Availability(); !s.ok()) return StopReading(s);
     if (session_ == nullptr) {
       if (absl::StatusOr<Caller> c =
               service_->Authorize(*context_, {Method::kIngest, {request_.session()}, ""});
@@ -574,7 +571,7 @@ class ExportReactor final : public TsanHandOff<grpc::ServerWriteReactor<v1::Sess
   ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 const v1::ExportSessionRequest& request)
       : in_flight_(service) {
-    if (RefusedAtShutdown(*service, this) ||
+    if (RefusedUnavailable(*service, this) ||
         RefusedCaller(*service, *context, {Method::kExportSession, {request.session()}, ""},
                       this)) {
       return;
@@ -624,15 +621,12 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
  public:
   ImportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 v1::Session* response)
-      : service_(service),
-        in_flight_(service),
-        context_(context),
-        response_(response),
-        import_(&service->manager()) {
-    if (RefusedAtShutdown(*service_, this) ||
+      : service_(service), in_flight_(service), context_(context), response_(response) {
+    if (RefusedUnavailable(*service_, this) ||
         RefusedCaller(*service_, *context_, {Method::kImportSession, {}, ""}, this)) {
       return;
     }
+    import_.emplace(&service_->manager());
     StartRead(&chunk_);
   }
   void OnReadDone(bool ok) override {
@@ -644,7 +638,7 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
         return Finish(ToGrpcStatus(s));
       }
       ++chunks_read_;
-      if (chunk_.has_header() && !import_.has_header()) {
+      if (chunk_.has_header() && !import_->has_header()) {
         if (absl::StatusOr<Caller> c = service_->Authorize(
                 *context_, {Method::kImportSession, {Named(chunk_.header().name())}, ""});
             !c.ok()) {
@@ -656,7 +650,7 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
           return Finish(ToGrpcStatus(s));
         }
       }
-      if (absl::Status s = import_.Add(std::move(chunk_)); !s.ok()) {
+      if (absl::Status s = import_->Add(std::move(chunk_)); !s.ok()) {
         return Finish(ToGrpcStatus(s));
       }
       chunk_.Clear();
@@ -668,7 +662,7 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
     if (context_->IsCancelled()) {
       return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the import was cancelled"));
     }
-    absl::StatusOr<std::shared_ptr<Session>> session = import_.Finish();
+    absl::StatusOr<std::shared_ptr<Session>> session = import_->Finish();
     if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
     Finish(ToGrpcStatus(ToProto((*session)->info(), response_)));
   }
@@ -684,7 +678,7 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
   v1::Session* const response_;
   v1::SessionChunk chunk_;
   size_t chunks_read_ = 0;
-  ImportStream import_;
+  std::optional<ImportStream> import_;  // once the call is admitted
 };
 
 // For a call that concerns every session at once: PERMISSION_DENIED unless `caller` is admin on
@@ -705,7 +699,7 @@ class BackupReactor final
  public:
   BackupReactor(DynamemService* service, grpc::CallbackServerContext* context)
       : in_flight_(service) {
-    if (RefusedAtShutdown(*service, this)) return;
+    if (RefusedUnavailable(*service, this)) return;
     // The copy holds every session: the admin role on every one of them.
     absl::StatusOr<Caller> caller = service->Authorize(*context, {Method::kBackupDatabase, {}, ""});
     absl::Status allowed =
@@ -819,7 +813,7 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     if (ref.ref_case() == v1::SessionRef::kId) {
       // An id names no session to match: the session's own name does (NOT_FOUND says nothing
       // of any name).
-      absl::StatusOr<std::shared_ptr<Session>> session = manager_->Find(FromProto(ref));
+      absl::StatusOr<std::shared_ptr<Session>> session = manager().Find(FromProto(ref));
       if (!session.ok()) return session.status();
       name = (*session)->name();
     }
@@ -827,7 +821,7 @@ absl::StatusOr<Caller> DynamemService::Authorize(const grpc::CallbackServerConte
     if (!name.empty() && !caller->May(role, name)) return Denied(access.method, name);
   }
   if (!access.snapshot.empty()) {
-    absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager_->ListSnapshots();
+    absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager().ListSnapshots();
     if (!snapshots.ok()) return snapshots.status();
     for (const SnapshotInfo& s : *snapshots) {
       if (s.name == access.snapshot && !caller->May(role, s.session_name)) {
@@ -860,7 +854,7 @@ absl::Status DynamemService::CheckServed(Method method, const std::string& name)
   const uint32_t owner = OwnerOf(name, place.count);
   const std::string self = place.leaving() ? absl::StrCat("replica ", place.index, ", leaving")
                                            : absl::StrCat("replica ", place.index);
-  if (manager_->Find(server::SessionRef::Named(name)).ok()) {
+  if (manager().Find(server::SessionRef::Named(name)).ok()) {
     switch (method) {
       case Method::kControl:
       case Method::kIngest:
@@ -883,6 +877,16 @@ absl::Status DynamemService::CheckServed(Method method, const std::string& name)
                     reason::kWrongReplica);
 }
 
+absl::Status DynamemService::Availability() const {
+  if (shutting_down_.load()) {
+    return WithReason(absl::UnavailableError("dynamemd is shutting down"), reason::kShuttingDown);
+  }
+  if (manager_.load(std::memory_order_acquire) == nullptr) {
+    return WithReason(absl::UnavailableError("dynamemd is loading its sessions"), reason::kLoading);
+  }
+  return absl::OkStatus();
+}
+
 bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
   absl::MutexLock lock(&calls_mu_);
   bool (*const none)(int*) = [](int* calls) { return *calls == 0; };
@@ -895,7 +899,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerCont
   return Unary(this, context, *request, {Method::kCreateSession, {Named(request->name())}, ""},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->Create(FromProto(*request));
+                     manager().Create(FromProto(*request));
                  if (!session.ok()) return session.status();
                  return ToProto((*session)->info(), response);
                });
@@ -913,7 +917,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
                                                        v1::ListSessionsResponse* response) {
   return Unary(this, context, *request, {Method::kListSessions, {}, ""},
                [&](const Caller& caller) -> absl::Status {
-                 const std::vector<ListedSession> readable = Readable(caller, *manager_);
+                 const std::vector<ListedSession> readable = Readable(caller, manager());
                  absl::Status converted;
                  absl::Status paged =
                      Page("sessions", readable, request->page_size(), request->page_token(),
@@ -929,7 +933,7 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerCont
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSession, {request->session()}, ""},
-               [&](const Caller&) { return manager_->Delete(FromProto(request->session())); });
+               [&](const Caller&) { return manager().Delete(FromProto(request->session())); });
 }
 
 grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerContext* context,
@@ -939,7 +943,7 @@ grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerCont
       this, context, *request, {Method::kRepairSession, {request->session()}, ""},
       [&](const Caller&) -> absl::Status {
         absl::StatusOr<SessionManager::Repaired> repaired =
-            manager_->Repair(FromProto(request->session()));
+            manager().Repair(FromProto(request->session()));
         if (!repaired.ok()) return repaired.status();
         if (absl::Status s = ToProto(repaired->session->info(), response->mutable_session());
             !s.ok()) {
@@ -1032,8 +1036,8 @@ grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* 
                                                    v1::Stats* response) {
   return UnaryOnSession(this, context, *request, Method::kGetStats, [&](Session& session) {
     ToProto(session.Stats(), response);
-    response->set_daemon_estimated_bytes(manager_->EstimatedBytes());
-    response->set_memory_budget_bytes(manager_->memory_budget_bytes());
+    response->set_daemon_estimated_bytes(manager().EstimatedBytes());
+    response->set_memory_budget_bytes(manager().memory_budget_bytes());
     return absl::OkStatus();
   });
 }
@@ -1044,7 +1048,7 @@ grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerCon
   return Unary(this, context, *request, {Method::kCreateSnapshot, {request->session()}, ""},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<SnapshotInfo> snapshot =
-                     manager_->CreateSnapshot(FromProto(*request));
+                     manager().CreateSnapshot(FromProto(*request));
                  if (!snapshot.ok()) return snapshot.status();
                  ToProto(*snapshot, response);
                  return absl::OkStatus();
@@ -1056,7 +1060,7 @@ grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerCont
                                                         v1::ListSnapshotsResponse* response) {
   return Unary(this, context, *request, {Method::kListSnapshots, {}, ""},
                [&](const Caller& caller) -> absl::Status {
-                 absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager_->ListSnapshots();
+                 absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager().ListSnapshots();
                  if (!snapshots.ok()) return snapshots.status();
                  std::vector<SnapshotInfo> readable;
                  for (SnapshotInfo& s : *snapshots) {
@@ -1075,7 +1079,7 @@ grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerCo
                {Method::kRestoreSnapshot, {RestoreTarget(*request)}, request->snapshot()},
                [&](const Caller&) -> absl::Status {
                  absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager_->RestoreSnapshot(FromProto(*request));
+                     manager().RestoreSnapshot(FromProto(*request));
                  if (!session.ok()) return session.status();
                  return ToProto((*session)->info(), response);
                });
@@ -1085,7 +1089,7 @@ grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerCon
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
   return Unary(this, context, *request, {Method::kDeleteSnapshot, {}, request->snapshot()},
-               [&](const Caller&) { return manager_->DeleteSnapshot(request->snapshot()); });
+               [&](const Caller&) { return manager().DeleteSnapshot(request->snapshot()); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(

@@ -12,8 +12,10 @@
 //
 // Borrows the manager and the authorizer (they must outlive the gRPC server); owns the
 // LearningQueue (its destructor runs the learning still posted, so destroy the service before the
-// manager and the store). Thread-safe; after BeginShutdown, new calls and new stream messages are
-// answered UNAVAILABLE so that the server can drain, and AwaitNoCalls tells when it has.
+// manager and the store). Thread-safe. Built without a manager, it answers every call
+// UNAVAILABLE (LOADING) until Serve hands it one, so that the daemon can listen while it loads
+// its sessions; after BeginShutdown, new calls and new stream messages are answered UNAVAILABLE
+// (SHUTTING_DOWN) so that the server can drain, and AwaitNoCalls tells when it has.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
@@ -44,8 +46,8 @@ struct ServiceLimits {
 
 class DynamemService final : public v1::Dynamem::CallbackService {
  public:
-  // `learning_threads`: the LearningQueue's threads (default: one per core). `authorizer`: null
-  // checks no tokens.
+  // `manager`: null until Serve. `learning_threads`: the LearningQueue's threads (default: one
+  // per core). `authorizer`: null checks no tokens.
   explicit DynamemService(SessionManager* manager,
                           int learning_threads = std::thread::hardware_concurrency(),
                           const Authorizer* authorizer = nullptr, ServiceLimits limits = {})
@@ -54,14 +56,19 @@ class DynamemService final : public v1::Dynamem::CallbackService {
         limits_(limits),
         learning_queue_(learning_threads) {}
 
+  // From now on the calls are served by `manager` (once: the service was built without one).
+  void Serve(SessionManager* manager) { manager_.store(manager, std::memory_order_release); }
   // New calls are refused and streams end (UNAVAILABLE, "shutting down") at their next message.
   void BeginShutdown() { shutting_down_ = true; }
-  bool shutting_down() const { return shutting_down_.load(); }
+  // OK while calls are served; UNAVAILABLE (LOADING) before Serve and (SHUTTING_DOWN) after
+  // BeginShutdown. Every call checks it before anything else.
+  absl::Status Availability() const;
   // Waits until no call is in flight or `timeout` has passed; true if none is. After
   // BeginShutdown this is the drain: the server can then stop at once (grpc::Server::Shutdown
   // with a deadline waits it out whenever a client is connected, even an idle one).
   bool AwaitNoCalls(absl::Duration timeout);
-  SessionManager& manager() { return *manager_; }
+  // Only for a call that found the service available.
+  SessionManager& manager() { return *manager_.load(std::memory_order_acquire); }
 
   // The daemon's place in its fleet of replicas (docs/scaling.md; default: the only one), set
   // by dynamemd's flags and by the SetReplica RPC. `place` must pass CheckReplicaPlace (a
@@ -191,7 +198,7 @@ class DynamemService final : public v1::Dynamem::CallbackService {
       grpc::CallbackServerContext* context, const v1::BackupDatabaseRequest* request) override;
 
  private:
-  SessionManager* const manager_;
+  std::atomic<SessionManager*> manager_;
   const Authorizer* const authorizer_;
   const ServiceLimits limits_;
   std::atomic<int> open_streams_{0};

@@ -242,11 +242,8 @@ class HealthTest(unittest.TestCase):
                     with self.assertRaises(grpc.RpcError) as loading:
                         channel.unary_unary("/dynamem.v1.Dynamem/GetServerInfo")(b"", timeout=1)
                     self.assertEqual(loading.exception.code(), grpc.StatusCode.UNAVAILABLE)
-                    # Unless the call fell in the moment the API's server takes the address over
-                    # from the loading one (no listener, as in a restart).
-                    if "failed to connect" not in loading.exception.details():
-                        self.assertEqual(loading.exception.details(),
-                                         "dynamemd is loading its sessions")
+                    self.assertEqual(loading.exception.details(),
+                                     "dynamemd is loading its sessions")
             seen.add((alive, ready))
             if ready == "SERVING":
                 break

@@ -17,6 +17,10 @@ dynamem_test(service_storm_test E2E SOURCES service_storm_test.cc
   LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
+# The service before its sessions are loaded (every call refused LOADING) and once they are,
+# on one in-process server.
+dynamem_test(service_loading_test SOURCES service_loading_test.cc LIBS dynamem_server)
+
 # Tokens, roles and session patterns: the token file's rules in process (every RPC through the
 # real daemon over TLS is tests/client/lib/auth_test.cc).
 dynamem_test(auth_rules_test SOURCES auth_rules_test.cc LIBS dynamem_server)

@@ -1,0 +1,127 @@
+// DynamemService built before its sessions are loaded, in process on a loopback port: every
+// kind of call (unary, Control, Ingest, export, import, backup) is refused UNAVAILABLE with the
+// reason LOADING until Serve hands it the manager, and the same server serves them from then on.
+#include <chrono>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "dynamem/v1/dynamem.grpc.pb.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "proto/convert/status_details.h"
+#include "server/service/dynamem_service.h"
+#include "tests/testing/manager_test.h"
+#include "tests/testing/pendulum_sessions.h"
+
+namespace dynamem::server {
+namespace {
+
+// The status of a call as the client library reads it: its code, message and reason.
+absl::Status Received(const grpc::Status& status) {
+  return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
+                       status.error_details());
+}
+
+void ExpectLoading(const grpc::Status& status, const std::string& call) {
+  const absl::Status received = Received(status);
+  EXPECT_TRUE(absl::IsUnavailable(received)) << call << ": " << received;
+  EXPECT_EQ(ReasonOf(received), reason::kLoading) << call << ": " << received;
+  EXPECT_EQ(received.message(), "dynamemd is loading its sessions") << call;
+}
+
+class ServiceLoadingTest : public testing::ManagerTest {
+ protected:
+  ServiceLoadingTest() : ManagerTest("service_loading_test") {}
+
+  void SetUp() override {
+    service_ = std::make_unique<DynamemService>(nullptr, 1);
+    grpc::ServerBuilder builder;
+    int port = 0;
+    builder.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    builder.RegisterService(service_.get());
+    server_ = builder.BuildAndStart();
+    ASSERT_NE(server_, nullptr);
+    ASSERT_NE(port, 0);
+    stub_ = v1::Dynamem::NewStub(
+        grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials()));
+  }
+  void TearDown() override {
+    server_->Shutdown(std::chrono::system_clock::now());
+    server_->Wait();
+    service_.reset();
+    ManagerTest::TearDown();
+  }
+
+  grpc::Status CreatePendulum() {
+    grpc::ClientContext context;
+    v1::CreateSessionRequest request;
+    request.set_name("p");
+    *request.mutable_options() = testing::PendulumSession(v1::ALGORITHM_SARSA);
+    v1::Session session;
+    return stub_->CreateSession(&context, request, &session);
+  }
+
+  std::unique_ptr<DynamemService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<v1::Dynamem::Stub> stub_;
+};
+
+TEST_F(ServiceLoadingTest, EveryKindOfCallIsRefusedUntilTheSessionsAreServed) {
+  ExpectLoading(CreatePendulum(), "CreateSession");
+  {
+    grpc::ClientContext context;
+    v1::ServerInfo info;
+    ExpectLoading(stub_->GetServerInfo(&context, v1::GetServerInfoRequest(), &info),
+                  "GetServerInfo");
+  }
+  {
+    grpc::ClientContext context;
+    auto control = stub_->Control(&context);
+    control->WritesDone();
+    ExpectLoading(control->Finish(), "Control");
+  }
+  {
+    grpc::ClientContext context;
+    auto ingest = stub_->Ingest(&context);
+    ingest->WritesDone();
+    ExpectLoading(ingest->Finish(), "Ingest");
+  }
+  {
+    grpc::ClientContext context;
+    v1::ExportSessionRequest request;
+    request.mutable_session()->set_name("p");
+    auto reader = stub_->ExportSession(&context, request);
+    v1::SessionChunk chunk;
+    EXPECT_FALSE(reader->Read(&chunk));
+    ExpectLoading(reader->Finish(), "ExportSession");
+  }
+  {
+    grpc::ClientContext context;
+    v1::Session session;
+    auto writer = stub_->ImportSession(&context, &session);
+    writer->WritesDone();
+    ExpectLoading(writer->Finish(), "ImportSession");
+  }
+  {
+    grpc::ClientContext context;
+    auto reader = stub_->BackupDatabase(&context, v1::BackupDatabaseRequest());
+    v1::BackupDatabaseResponse response;
+    EXPECT_FALSE(reader->Read(&response));
+    ExpectLoading(reader->Finish(), "BackupDatabase");
+  }
+
+  Open();
+  service_->Serve(manager_.get());
+  EXPECT_TRUE(CreatePendulum().ok());
+  grpc::ClientContext context;
+  v1::GetSessionRequest request;
+  request.mutable_session()->set_name("p");
+  v1::Session session;
+  ASSERT_TRUE(stub_->GetSession(&context, request, &session).ok());
+  EXPECT_EQ(session.name(), "p");
+}
+
+}  // namespace
+}  // namespace dynamem::server
