@@ -150,14 +150,16 @@ class LoadTest : public testing::DaemonTest {
     for (auto& stream : idle_) stream->Finish();
   }
 
-  // Client `c`'s Control loop at 100 Hz until end_: episodes of 200 steps on one stream.
-  void ControlLoop(int c) {
+  // Client `c` of `clients`' Control loop at 100 Hz until end_: episodes of 200 steps on one
+  // stream. Each robot has a clock of its own: the loops' ticks are spread over the period, not
+  // all at once.
+  void ControlLoop(int c, int clients) {
     const PendulumDynamics dynamics = *PendulumDynamics::Create({});
     const std::string session = absl::StrCat("s", c % kSessions);
     grpc::ClientContext context;
     auto stream = stubs_[c % stubs_.size()]->Control(&context);
     uint64_t step = 0;
-    Clock::time_point tick = Clock::now();
+    Clock::time_point tick = start_ + std::chrono::microseconds(10000 * c / clients);
     while (Clock::now() < end_) {
       double state[2] = {3.0, 0.0};
       const std::string first = step == 0 ? session : "";  // the stream's first message
@@ -325,9 +327,12 @@ class LoadTest : public testing::DaemonTest {
 
   // Runs `clients` Control loops and the other clients for `seconds`, each on a thread.
   void RunClients(int clients, int seconds) {
-    end_ = Clock::now() + std::chrono::seconds(seconds);
+    start_ = Clock::now();
+    end_ = start_ + std::chrono::seconds(seconds);
     std::vector<std::thread> threads;
-    for (int c = 0; c < clients; ++c) threads.emplace_back([this, c] { ControlLoop(c); });
+    for (int c = 0; c < clients; ++c) {
+      threads.emplace_back([this, c, clients] { ControlLoop(c, clients); });
+    }
     threads.emplace_back([this] { IngestLoop(); });
     threads.emplace_back([this] { PredictLoop(); });
     threads.emplace_back([this] { SnapshotLoop(); });
@@ -355,6 +360,7 @@ class LoadTest : public testing::DaemonTest {
   std::vector<std::unique_ptr<ControlStream>> idle_;
   Record record_;
   std::atomic<int> refused_{0};
+  Clock::time_point start_;
   Clock::time_point end_;
 };
 
