@@ -13,7 +13,7 @@ add_library(dynamem_server STATIC
   service/tls.cc
   service/dynamem_service.cc
   service/session_stream.cc
-  service/learning_queue.cc
+  service/work_queue.cc
   service/replica_record.cc
   service/rpc_metrics.cc
   service/daemon_metrics.cc)

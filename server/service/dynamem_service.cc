@@ -15,6 +15,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/functional/any_invocable.h"
 #include "absl/functional/function_ref.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
@@ -99,25 +100,60 @@ absl::Status CheckRoutedAndServed(DynamemService& service,
   return service.CheckServed(method, name);
 }
 
-// Runs `handler` on the callback thread and finishes the call with its status. A call that
-// begins after SIGTERM is refused: the server may cancel it any moment, even once it took
-// effect. (It is counted in flight before the check, so the drain waits for the calls that
+// A unary call's status: `handler`'s once the call is admitted. A call that begins while the
+// sessions load or after SIGTERM is refused: the server may cancel it any moment, even once it
+// took effect. (It is counted in flight before the check, so the drain waits for the calls that
 // passed it.) The caller is authorized for `access` first (DynamemService::Authorize) and
 // handed to `handler`; a call whose metadata names another session, or a session this replica
 // does not serve, is refused (CheckRoutedAndServed).
+template <typename Request>
+absl::Status RunUnary(DynamemService* service, const grpc::CallbackServerContext& context,
+                      const Request& request, const DynamemService::Access& access,
+                      absl::FunctionRef<absl::Status(const Caller&)> handler) {
+  const absl::Status available = service->Availability();
+  absl::StatusOr<Caller> caller =
+      available.ok() ? service->Authorize(context, access) : absl::StatusOr<Caller>(available);
+  const absl::Status status = caller.ok()
+                                  ? CheckRoutedAndServed(*service, context, access.method, request)
+                                  : caller.status();
+  return status.ok() ? handler(*caller) : status;
+}
+
+// Runs the call (RunUnary) on the callback thread and finishes it with its status: for the
+// calls that only read what is in memory.
 template <typename Request>
 grpc::ServerUnaryReactor* Unary(DynamemService* service, grpc::CallbackServerContext* context,
                                 const Request& request, const DynamemService::Access& access,
                                 absl::FunctionRef<absl::Status(const Caller&)> handler) {
   UnaryReactor* reactor = new UnaryReactor(service);
-  const absl::Status available = service->Availability();
-  absl::StatusOr<Caller> caller =
-      available.ok() ? service->Authorize(*context, access) : absl::StatusOr<Caller>(available);
-  const absl::Status status = caller.ok()
-                                  ? CheckRoutedAndServed(*service, *context, access.method, request)
-                                  : caller.status();
-  reactor->Finish(ToGrpcStatus(status.ok() ? handler(*caller) : status));
+  reactor->Finish(ToGrpcStatus(RunUnary(service, *context, request, access, handler)));
   return reactor;
+}
+
+// As Unary, on the service's call threads (DynamemService::call_queue): for the calls that
+// write the store or compute for long, which on the callback thread would hold up the streams
+// it serves. `handler` runs later: it holds copies, not references, of what it uses (the
+// context, request and response live until the call finishes).
+template <typename Request>
+grpc::ServerUnaryReactor* OffloadedUnary(
+    DynamemService* service, grpc::CallbackServerContext* context, const Request* request,
+    DynamemService::Access access, absl::AnyInvocable<absl::Status(const Caller&) const> handler) {
+  UnaryReactor* reactor = new UnaryReactor(service);
+  service->call_queue().Post([service, context, request, access = std::move(access),
+                              handler = std::move(handler), reactor]() mutable {
+    reactor->Finish(ToGrpcStatus(RunUnary(service, *context, *request, access, handler)));
+  });
+  return reactor;
+}
+
+// The session that `request` names, for `handler`.
+template <typename Request>
+absl::Status OnSession(DynamemService* service, const Request& request,
+                       absl::FunctionRef<absl::Status(Session&)> handler) {
+  absl::StatusOr<std::shared_ptr<Session>> session =
+      service->manager().Find(FromProto(request.session()));
+  if (!session.ok()) return session.status();
+  return handler(**session);
 }
 
 // Unary `method` on the session that `request` names: `handler` runs with it once the caller
@@ -128,12 +164,18 @@ grpc::ServerUnaryReactor* UnaryOnSession(DynamemService* service,
                                          const Request& request, Method method,
                                          absl::FunctionRef<absl::Status(Session&)> handler) {
   return Unary(service, context, request, {method, {request.session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     service->manager().Find(FromProto(request.session()));
-                 if (!session.ok()) return session.status();
-                 return handler(**session);
-               });
+               [&](const Caller&) { return OnSession(service, request, handler); });
+}
+
+// As UnaryOnSession, on the service's call threads (OffloadedUnary).
+template <typename Request>
+grpc::ServerUnaryReactor* OffloadedUnaryOnSession(
+    DynamemService* service, grpc::CallbackServerContext* context, const Request* request,
+    Method method, absl::AnyInvocable<absl::Status(Session&) const> handler) {
+  return OffloadedUnary(service, context, request, {method, {request->session()}, ""},
+                        [service, request, handler = std::move(handler)](const Caller&) {
+                          return OnSession(service, *request, handler);
+                        });
 }
 
 const std::string& Name(const SnapshotInfo& snapshot) { return snapshot.name; }
@@ -277,7 +319,7 @@ bool Names(const v1::SessionRef& ref, const Session& session) {
 
 // One observation in, one answer out, strictly alternating: the robot's loop. The answer goes
 // out before the step is learned (Session::Control); once it is written the learning goes to the
-// LearningQueue, to run while the robot applies the action (a next observation that comes sooner
+// WorkQueue, to run while the robot applies the action (a next observation that comes sooner
 // has the session make it first). When the client half-closes, the stream finishes once every step
 // it sent is durable, so an OK status tells the robot that nothing it sent can be lost.
 class ControlReactor final
@@ -896,13 +938,13 @@ bool DynamemService::AwaitNoCalls(absl::Duration timeout) {
 grpc::ServerUnaryReactor* DynamemService::CreateSession(grpc::CallbackServerContext* context,
                                                         const v1::CreateSessionRequest* request,
                                                         v1::Session* response) {
-  return Unary(this, context, *request, {Method::kCreateSession, {Named(request->name())}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager().Create(FromProto(*request));
-                 if (!session.ok()) return session.status();
-                 return ToProto((*session)->info(), response);
-               });
+  return OffloadedUnary(
+      this, context, request, {Method::kCreateSession, {Named(request->name())}, ""},
+      [this, request, response](const Caller&) -> absl::Status {
+        absl::StatusOr<std::shared_ptr<Session>> session = manager().Create(FromProto(*request));
+        if (!session.ok()) return session.status();
+        return ToProto((*session)->info(), response);
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::GetSession(grpc::CallbackServerContext* context,
@@ -932,16 +974,17 @@ grpc::ServerUnaryReactor* DynamemService::ListSessions(grpc::CallbackServerConte
 grpc::ServerUnaryReactor* DynamemService::DeleteSession(grpc::CallbackServerContext* context,
                                                         const v1::DeleteSessionRequest* request,
                                                         v1::DeleteSessionResponse* response) {
-  return Unary(this, context, *request, {Method::kDeleteSession, {request->session()}, ""},
-               [&](const Caller&) { return manager().Delete(FromProto(request->session())); });
+  return OffloadedUnary(
+      this, context, request, {Method::kDeleteSession, {request->session()}, ""},
+      [this, request](const Caller&) { return manager().Delete(FromProto(request->session())); });
 }
 
 grpc::ServerUnaryReactor* DynamemService::RepairSession(grpc::CallbackServerContext* context,
                                                         const v1::RepairSessionRequest* request,
                                                         v1::RepairSessionResponse* response) {
-  return Unary(
-      this, context, *request, {Method::kRepairSession, {request->session()}, ""},
-      [&](const Caller&) -> absl::Status {
+  return OffloadedUnary(
+      this, context, request, {Method::kRepairSession, {request->session()}, ""},
+      [this, request, response](const Caller&) -> absl::Status {
         absl::StatusOr<SessionManager::Repaired> repaired =
             manager().Repair(FromProto(request->session()));
         if (!repaired.ok()) return repaired.status();
@@ -987,22 +1030,24 @@ grpc::ServerUnaryReactor* DynamemService::Act(grpc::CallbackServerContext* conte
 grpc::ServerUnaryReactor* DynamemService::Predict(grpc::CallbackServerContext* context,
                                                   const v1::PredictRequest* request,
                                                   v1::PredictResponse* response) {
-  return UnaryOnSession(this, context, *request, Method::kPredict,
-                        [&](Session& session) -> absl::Status {
-                          const auto predictions = session.Predict(FromProto(request->queries()));
-                          if (!predictions.ok()) return predictions.status();
-                          for (const ForwardAnswer& p : *predictions) {
-                            dynamem::ToProto(p, session.state_names(), response->add_predictions());
-                          }
-                          return absl::OkStatus();
-                        });
+  return OffloadedUnaryOnSession(
+      this, context, request, Method::kPredict,
+      [request, response](Session& session) -> absl::Status {
+        const auto predictions = session.Predict(FromProto(request->queries()));
+        if (!predictions.ok()) return predictions.status();
+        for (const ForwardAnswer& p : *predictions) {
+          dynamem::ToProto(p, session.state_names(), response->add_predictions());
+        }
+        return absl::OkStatus();
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::LeadIn(grpc::CallbackServerContext* context,
                                                  const v1::LeadInRequest* request,
                                                  v1::LeadInResponse* response) {
-  return UnaryOnSession(
-      this, context, *request, Method::kLeadIn, [&](Session& session) -> absl::Status {
+  return OffloadedUnaryOnSession(
+      this, context, request, Method::kLeadIn,
+      [request, response](Session& session) -> absl::Status {
         absl::StatusOr<std::vector<LeadInAnswer>> lead_ins =
             session.LeadIn(absl::MakeConstSpan(request->target().data(), request->target().size()));
         if (!lead_ins.ok()) return lead_ins.status();
@@ -1045,51 +1090,53 @@ grpc::ServerUnaryReactor* DynamemService::GetStats(grpc::CallbackServerContext* 
 grpc::ServerUnaryReactor* DynamemService::CreateSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::CreateSnapshotRequest* request,
                                                          v1::Snapshot* response) {
-  return Unary(this, context, *request, {Method::kCreateSnapshot, {request->session()}, ""},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<SnapshotInfo> snapshot =
-                     manager().CreateSnapshot(FromProto(*request));
-                 if (!snapshot.ok()) return snapshot.status();
-                 ToProto(*snapshot, response);
-                 return absl::OkStatus();
-               });
+  return OffloadedUnary(this, context, request, {Method::kCreateSnapshot, {request->session()}, ""},
+                        [this, request, response](const Caller&) -> absl::Status {
+                          absl::StatusOr<SnapshotInfo> snapshot =
+                              manager().CreateSnapshot(FromProto(*request));
+                          if (!snapshot.ok()) return snapshot.status();
+                          ToProto(*snapshot, response);
+                          return absl::OkStatus();
+                        });
 }
 
 grpc::ServerUnaryReactor* DynamemService::ListSnapshots(grpc::CallbackServerContext* context,
                                                         const v1::ListSnapshotsRequest* request,
                                                         v1::ListSnapshotsResponse* response) {
-  return Unary(this, context, *request, {Method::kListSnapshots, {}, ""},
-               [&](const Caller& caller) -> absl::Status {
-                 absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager().ListSnapshots();
-                 if (!snapshots.ok()) return snapshots.status();
-                 std::vector<SnapshotInfo> readable;
-                 for (SnapshotInfo& s : *snapshots) {
-                   if (caller.May(Role::kRead, s.session_name)) readable.push_back(std::move(s));
-                 }
-                 return Page("snapshots", readable, request->page_size(), request->page_token(),
-                             response->mutable_next_page_token(),
-                             [&](const SnapshotInfo& s) { ToProto(s, response->add_snapshots()); });
-               });
+  return OffloadedUnary(
+      this, context, request, {Method::kListSnapshots, {}, ""},
+      [this, request, response](const Caller& caller) -> absl::Status {
+        absl::StatusOr<std::vector<SnapshotInfo>> snapshots = manager().ListSnapshots();
+        if (!snapshots.ok()) return snapshots.status();
+        std::vector<SnapshotInfo> readable;
+        for (SnapshotInfo& s : *snapshots) {
+          if (caller.May(Role::kRead, s.session_name)) readable.push_back(std::move(s));
+        }
+        return Page("snapshots", readable, request->page_size(), request->page_token(),
+                    response->mutable_next_page_token(),
+                    [&](const SnapshotInfo& s) { ToProto(s, response->add_snapshots()); });
+      });
 }
 
 grpc::ServerUnaryReactor* DynamemService::RestoreSnapshot(grpc::CallbackServerContext* context,
                                                           const v1::RestoreSnapshotRequest* request,
                                                           v1::Session* response) {
-  return Unary(this, context, *request,
-               {Method::kRestoreSnapshot, {RestoreTarget(*request)}, request->snapshot()},
-               [&](const Caller&) -> absl::Status {
-                 absl::StatusOr<std::shared_ptr<Session>> session =
-                     manager().RestoreSnapshot(FromProto(*request));
-                 if (!session.ok()) return session.status();
-                 return ToProto((*session)->info(), response);
-               });
+  return OffloadedUnary(this, context, request,
+                        {Method::kRestoreSnapshot, {RestoreTarget(*request)}, request->snapshot()},
+                        [this, request, response](const Caller&) -> absl::Status {
+                          absl::StatusOr<std::shared_ptr<Session>> session =
+                              manager().RestoreSnapshot(FromProto(*request));
+                          if (!session.ok()) return session.status();
+                          return ToProto((*session)->info(), response);
+                        });
 }
 
 grpc::ServerUnaryReactor* DynamemService::DeleteSnapshot(grpc::CallbackServerContext* context,
                                                          const v1::DeleteSnapshotRequest* request,
                                                          v1::DeleteSnapshotResponse* response) {
-  return Unary(this, context, *request, {Method::kDeleteSnapshot, {}, request->snapshot()},
-               [&](const Caller&) { return manager().DeleteSnapshot(request->snapshot()); });
+  return OffloadedUnary(
+      this, context, request, {Method::kDeleteSnapshot, {}, request->snapshot()},
+      [this, request](const Caller&) { return manager().DeleteSnapshot(request->snapshot()); });
 }
 
 grpc::ServerWriteReactor<v1::SessionChunk>* DynamemService::ExportSession(
@@ -1133,9 +1180,9 @@ grpc::ServerUnaryReactor* DynamemService::GetReplica(grpc::CallbackServerContext
 grpc::ServerUnaryReactor* DynamemService::SetReplica(grpc::CallbackServerContext* context,
                                                      const v1::SetReplicaRequest* request,
                                                      v1::Replica* response) {
-  return Unary(
-      this, context, *request, {Method::kSetReplica, {}, ""},
-      [&](const Caller& caller) -> absl::Status {
+  return OffloadedUnary(
+      this, context, request, {Method::kSetReplica, {}, ""},
+      [this, request, response](const Caller& caller) -> absl::Status {
         // The place decides which sessions this replica serves: every session's admin.
         if (absl::Status s = AdminEverywhere(caller, "SetReplica"); !s.ok()) return s;
         const ReplicaPlace place{request->replica().count(), request->replica().index()};

@@ -2,8 +2,11 @@
 // API (the performance guide's advice for servers with many streams). Each handler works only on
 // the session it names, so a request never waits for the learning work of another session; a
 // Control stream answers each observation as soon as its action is chosen and has the step
-// learned on the LearningQueue's threads meanwhile (Session's "answer first, learn after"), and an
+// learned on a WorkQueue's threads meanwhile (Session's "answer first, learn after"), and an
 // Ingest stream acknowledges each batch once the store has committed it, reading on meanwhile.
+// The unary calls that write the store or compute over many queries (creates, deletes,
+// snapshots, Predict, LeadIn) run on a second WorkQueue's threads, so that they never hold up
+// the streams' reactions on gRPC's callback threads.
 //
 // With an Authorizer, every call is checked at its start against the bearer token it carries
 // (server/service/auth.h): the role its method needs, on every session it names (a stream: its
@@ -11,11 +14,11 @@
 // the token may read. Without one, anyone may call anything.
 //
 // Borrows the manager and the authorizer (they must outlive the gRPC server); owns the
-// LearningQueue (its destructor runs the learning still posted, so destroy the service before the
-// manager and the store). Thread-safe. Built without a manager, it answers every call
-// UNAVAILABLE (LOADING) until Serve hands it one, so that the daemon can listen while it loads
-// its sessions; after BeginShutdown, new calls and new stream messages are answered UNAVAILABLE
-// (SHUTTING_DOWN) so that the server can drain, and AwaitNoCalls tells when it has.
+// WorkQueues (their destructors run the work still posted, so destroy the service after the
+// server and before the manager and the store). Thread-safe. Built without a manager, it answers
+// every call UNAVAILABLE (LOADING) until Serve hands it one, so that the daemon can listen while it
+// loads its sessions; after BeginShutdown, new calls and new stream messages are answered
+// UNAVAILABLE (SHUTTING_DOWN) so that the server can drain, and AwaitNoCalls tells when it has.
 #ifndef DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 #define DYNAMEM_SERVER_SERVICE_DYNAMEM_SERVICE_H_
 
@@ -32,7 +35,7 @@
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "proto/convert/replica.h"
 #include "server/service/auth.h"
-#include "server/service/learning_queue.h"
+#include "server/service/work_queue.h"
 #include "server/session/session_manager.h"
 
 namespace dynamem::server {
@@ -42,19 +45,23 @@ struct ServiceLimits {
   // Control and Ingest streams open at once, over every connection; the next one is refused
   // RESOURCE_EXHAUSTED (QUOTA_EXCEEDED) before it reads anything. Default 10000. >= 1.
   int max_streams = 10000;
+  // Threads for the unary calls that wait on the store or compute for long; more than the
+  // cores, since most of them wait on the disk. Default 4. >= 1.
+  int call_threads = 4;
 };
 
 class DynamemService final : public v1::Dynamem::CallbackService {
  public:
-  // `manager`: null until Serve. `learning_threads`: the LearningQueue's threads (default: one
-  // per core). `authorizer`: null checks no tokens.
+  // `manager`: null until Serve. `learning_threads`: the threads that learn the answered steps
+  // (default: one per core). `authorizer`: null checks no tokens.
   explicit DynamemService(SessionManager* manager,
                           int learning_threads = std::thread::hardware_concurrency(),
                           const Authorizer* authorizer = nullptr, ServiceLimits limits = {})
       : manager_(manager),
         authorizer_(authorizer),
         limits_(limits),
-        learning_queue_(learning_threads) {}
+        learning_queue_(learning_threads),
+        call_queue_(limits.call_threads) {}
 
   // From now on the calls are served by `manager` (once: the service was built without one).
   void Serve(SessionManager* manager) { manager_.store(manager, std::memory_order_release); }
@@ -86,7 +93,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   absl::Status CheckServed(Method method, const std::string& name);
   // A number for each stream, unique in the daemon's life (Session::Attach).
   uint64_t NextStreamId() { return ++streams_; }
-  LearningQueue& learning_queue() { return learning_queue_; }
+  WorkQueue& learning_queue() { return learning_queue_; }
+  WorkQueue& call_queue() { return call_queue_; }
 
   // What a call touches, for Authorize: its method, the sessions it names, and the snapshot
   // whose session it reads or deletes ("" for none).
@@ -210,7 +218,8 @@ class DynamemService final : public v1::Dynamem::CallbackService {
   ReplicaPlace replica_ ABSL_GUARDED_BY(replica_mu_);
   std::string replica_db_path_ ABSL_GUARDED_BY(replica_mu_);  // "": SetReplica records nothing
   ReplicaPlace replica_flags_ ABSL_GUARDED_BY(replica_mu_);
-  LearningQueue learning_queue_;
+  WorkQueue learning_queue_;
+  WorkQueue call_queue_;
   std::vector<std::string> features_;  // constant once serving
   absl::Time started_ = absl::Now();   // constant once serving
 };

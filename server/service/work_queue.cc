@@ -1,16 +1,16 @@
-#include "server/service/learning_queue.h"
+#include "server/service/work_queue.h"
 
 #include <algorithm>
 #include <utility>
 
 namespace dynamem::server {
 
-LearningQueue::LearningQueue(int threads, size_t max_queued)
+WorkQueue::WorkQueue(int threads, size_t max_queued)
     : max_queued_(std::max<size_t>(max_queued, 1)) {
   for (int i = 0; i < std::max(threads, 1); ++i) threads_.emplace_back([this] { Run(); });
 }
 
-LearningQueue::~LearningQueue() {
+WorkQueue::~WorkQueue() {
   {
     absl::MutexLock lock(&mu_);
     stopping_ = true;
@@ -18,7 +18,7 @@ LearningQueue::~LearningQueue() {
   for (std::thread& t : threads_) t.join();
 }
 
-void LearningQueue::Post(absl::AnyInvocable<void() &&> work) {
+void WorkQueue::Post(absl::AnyInvocable<void() &&> work) {
   {
     absl::MutexLock lock(&mu_);
     if (queue_.size() < max_queued_) {
@@ -29,13 +29,13 @@ void LearningQueue::Post(absl::AnyInvocable<void() &&> work) {
   std::move(work)();
 }
 
-void LearningQueue::Run() {
+void WorkQueue::Run() {
   for (;;) {
     absl::AnyInvocable<void() &&> work;
     {
       absl::MutexLock lock(&mu_);
       mu_.Await(absl::Condition(
-          +[](LearningQueue* l)
+          +[](WorkQueue* l)
                ABSL_EXCLUSIVE_LOCKS_REQUIRED(l->mu_) { return l->stopping_ || !l->queue_.empty(); },
           this));
       if (queue_.empty()) return;  // stopping, and everything posted has run

@@ -17,16 +17,17 @@ dynamem_test(service_storm_test E2E SOURCES service_storm_test.cc
   LIBS dynamem_wire dynamem_proto)
 add_dependencies(service_storm_test dynamemd)
 
-# The service before its sessions are loaded (every call refused LOADING) and once they are,
-# on one in-process server.
-dynamem_test(service_loading_test SOURCES service_loading_test.cc LIBS dynamem_server)
+# The service in process: before its sessions are loaded (every call refused LOADING) and once
+# they are, and its streams answered while unary calls wait on a slowed disk (FaultVfs).
+dynamem_test(service_in_process_test SOURCES service_in_process_test.cc
+  LIBS dynamem_server store_fault_vfs)
 
 # Tokens, roles and session patterns: the token file's rules in process (every RPC through the
 # real daemon over TLS is tests/client/lib/auth_test.cc).
 dynamem_test(auth_rules_test SOURCES auth_rules_test.cc LIBS dynamem_server)
 
-# The service's LearningQueue: its order, and its bounded queue (the caller runs past it).
-dynamem_test(learning_queue_test SOURCES learning_queue_test.cc LIBS dynamem_server)
+# The service's WorkQueue: its order, and its bounded queue (the caller runs past it).
+dynamem_test(work_queue_test SOURCES work_queue_test.cc LIBS dynamem_server)
 
 # The place SetReplica records beside the database, and the precedence against the flags.
 dynamem_test(replica_record_test SOURCES replica_record_test.cc LIBS dynamem_server)

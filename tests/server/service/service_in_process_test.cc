@@ -1,17 +1,25 @@
-// DynamemService built before its sessions are loaded, in process on a loopback port: every
-// kind of call (unary, Control, Ingest, export, import, backup) is refused UNAVAILABLE with the
-// reason LOADING until Serve hands it the manager, and the same server serves them from then on.
+// DynamemService in process on a loopback port, over a real manager and store on a disk that
+// can be slowed (FaultVfs). Built before its sessions are loaded, it refuses every kind of call
+// (unary, Control, Ingest, export, import, backup) UNAVAILABLE with the reason LOADING until
+// Serve hands it the manager, and the same server serves them from then on. The unary calls
+// that wait on the disk run off gRPC's callback threads: a Control stream is answered while
+// they wait.
+#include <atomic>
 #include <chrono>
 #include <memory>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "proto/convert/status_details.h"
 #include "server/service/dynamem_service.h"
+#include "tests/server/store/store_fault_vfs.h"
 #include "tests/testing/manager_test.h"
 #include "tests/testing/pendulum_sessions.h"
 
@@ -31,11 +39,12 @@ void ExpectLoading(const grpc::Status& status, const std::string& call) {
   EXPECT_EQ(received.message(), "dynamemd is loading its sessions") << call;
 }
 
-class ServiceLoadingTest : public testing::ManagerTest {
+class ServiceInProcessTest : public ::dynamem::testing::ManagerTest {
  protected:
-  ServiceLoadingTest() : ManagerTest("service_loading_test") {}
+  ServiceInProcessTest() : ManagerTest("service_in_process_test") {}
 
   void SetUp() override {
+    testing::FaultVfs::Install().SlowDown(std::chrono::milliseconds(0));
     service_ = std::make_unique<DynamemService>(nullptr, 1);
     grpc::ServerBuilder builder;
     int port = 0;
@@ -54,11 +63,11 @@ class ServiceLoadingTest : public testing::ManagerTest {
     ManagerTest::TearDown();
   }
 
-  grpc::Status CreatePendulum() {
+  grpc::Status CreatePendulum(const std::string& name = "p") {
     grpc::ClientContext context;
     v1::CreateSessionRequest request;
-    request.set_name("p");
-    *request.mutable_options() = testing::PendulumSession(v1::ALGORITHM_SARSA);
+    request.set_name(name);
+    *request.mutable_options() = ::dynamem::testing::PendulumSession(v1::ALGORITHM_SARSA);
     v1::Session session;
     return stub_->CreateSession(&context, request, &session);
   }
@@ -68,7 +77,7 @@ class ServiceLoadingTest : public testing::ManagerTest {
   std::unique_ptr<v1::Dynamem::Stub> stub_;
 };
 
-TEST_F(ServiceLoadingTest, EveryKindOfCallIsRefusedUntilTheSessionsAreServed) {
+TEST_F(ServiceInProcessTest, EveryKindOfCallIsRefusedUntilTheSessionsAreServed) {
   ExpectLoading(CreatePendulum(), "CreateSession");
   {
     grpc::ClientContext context;
@@ -121,6 +130,44 @@ TEST_F(ServiceLoadingTest, EveryKindOfCallIsRefusedUntilTheSessionsAreServed) {
   v1::Session session;
   ASSERT_TRUE(stub_->GetSession(&context, request, &session).ok());
   EXPECT_EQ(session.name(), "p");
+}
+
+TEST_F(ServiceInProcessTest, AControlStreamIsAnsweredWhileCreatesWaitOnASlowDisk) {
+  Open();
+  service_->Serve(manager_.get());
+  ASSERT_TRUE(CreatePendulum().ok());
+  grpc::ClientContext context;
+  auto control = stub_->Control(&context);
+  double state[2] = {3.0, 0.0};
+  v1::ControlResponse response;
+  ASSERT_TRUE(control->Write(::dynamem::testing::PendulumStartRequest("p", "robot", 1, state)) &&
+              control->Read(&response));
+
+  // Each write of the store now takes 100 ms: each create waits on the disk far longer than a
+  // step takes, more of them at once than gRPC has callback threads.
+  testing::FaultVfs::Install().SlowDown(std::chrono::milliseconds(100));
+  std::atomic<int> created{0};
+  std::vector<std::thread> creates;
+  for (int i = 0; i < 4; ++i) {
+    creates.emplace_back([&, i] {
+      EXPECT_TRUE(CreatePendulum(absl::StrCat("slow-", i)).ok());
+      ++created;
+    });
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the creates are in the handlers
+  const PendulumDynamics dynamics = *PendulumDynamics::Create({});
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_TRUE(control->Write(
+                  ::dynamem::testing::PendulumStepRequest(dynamics, 2, response.action(), state)) &&
+              control->Read(&response));
+  const auto answered_in = std::chrono::duration_cast<std::chrono::milliseconds>(
+      std::chrono::steady_clock::now() - start);
+  EXPECT_EQ(created.load(), 0) << "the step waited for a create";
+  EXPECT_LT(answered_in.count(), 500);  // a create takes several writes of 100 ms
+  for (std::thread& t : creates) t.join();
+  testing::FaultVfs::Install().SlowDown(std::chrono::milliseconds(0));
+  control->WritesDone();
+  EXPECT_TRUE(control->Finish().ok());
 }
 
 }  // namespace

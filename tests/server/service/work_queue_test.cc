@@ -1,6 +1,6 @@
-// The service's LearningQueue: closures run in the order posted, on its threads, and past
+// The service's WorkQueue: closures run in the order posted, on its threads, and past
 // max_queued waiting closures Post runs the next one on the caller's thread instead of queueing it.
-#include "server/service/learning_queue.h"
+#include "server/service/work_queue.h"
 
 #include <atomic>
 #include <thread>
@@ -24,7 +24,7 @@ TEST(LearnerTest, PastItsQueueTheCallerRunsTheWork) {
     threads.push_back(std::this_thread::get_id());
   };
   {
-    LearningQueue queue(/*threads=*/1, /*max_queued=*/2);
+    WorkQueue queue(/*threads=*/1, /*max_queued=*/2);
     queue.Post([&] {
       started.Notify();
       release.WaitForNotification();

@@ -1,6 +1,6 @@
 // SessionManager and Session over a real Store in a temporary folder, in process: what the
 // service tests cannot time or provoke, such as a Control step answered but not yet learned when
-// its session is replaced (the service's LearningQueue makes it a moment later), or a full disk at
+// its session is replaced (the service's WorkQueue makes it a moment later), or a full disk at
 // a checkpoint.
 #include "server/session/session_manager.h"
 
@@ -164,7 +164,7 @@ TEST_F(SessionManagerTest, AStepPendingWhenItsSessionIsReplacedIsNotStoredInTheR
   restore.target = SnapshotRestore::Target::kReplace;
   restore.replace = Ref("arm");
   ASSERT_TRUE(manager_->RestoreSnapshot(restore).ok());
-  old->LearnPending();  // as the service's LearningQueue would, after the answer was written
+  old->LearnPending();  // as the service's WorkQueue would, after the answer was written
   old->Stats();         // a closed session still answers Stats; its calls answer NOT_FOUND
   ControlAnswer response;
   double state[2] = {0.0, 0.0};

@@ -3,12 +3,15 @@
 #include <sqlite3.h>
 
 #include <atomic>
+#include <cstdint>
 #include <cstdlib>
+#include <thread>
 
 namespace dynamem::server::testing {
 namespace {
 
 std::atomic<bool> g_armed{false};
+std::atomic<int64_t> g_write_sleep_ms{0};
 std::atomic<int> g_writes_failed{0};
 sqlite3_vfs* real_vfs = nullptr;
 
@@ -25,6 +28,9 @@ int Read(sqlite3_file* f, void* buffer, int amount, sqlite3_int64 offset) {
   return Real(f)->pMethods->xRead(Real(f), buffer, amount, offset);
 }
 int Write(sqlite3_file* f, const void* buffer, int amount, sqlite3_int64 offset) {
+  if (const int64_t ms = g_write_sleep_ms.load(); ms > 0) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+  }
   if (g_armed.load()) {
     g_writes_failed.fetch_add(1);
     return SQLITE_FULL;
@@ -120,6 +126,9 @@ FaultVfs& FaultVfs::Install() {
 
 void FaultVfs::Arm() { g_armed.store(true); }
 void FaultVfs::Disarm() { g_armed.store(false); }
+void FaultVfs::SlowDown(std::chrono::milliseconds per_write) {
+  g_write_sleep_ms.store(per_write.count());
+}
 int FaultVfs::writes_failed() const { return g_writes_failed.load(); }
 
 }  // namespace dynamem::server::testing
