@@ -10,8 +10,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v clang++ >/dev/null || bash deploy/install-deps.sh
 targets=(dynamemd dynamem store_test session_manager_test work_queue_test service_test
-  bad_request_test service_storm_test auth_test api_contract_test client_library_test
-  crash_loop_test)
+  bad_request_test service_storm_test service_in_process_test auth_test api_contract_test
+  client_library_test crash_loop_test)
 # -O1 with line tables: symbolized reports at a fraction of -O2 -g's compile time.
 # ccache, when there is one, makes a rerun rebuild only what changed.
 launcher=()

@@ -612,7 +612,7 @@ class ExportReactor final : public TsanHandOff<grpc::ServerWriteReactor<v1::Sess
  public:
   ExportReactor(DynamemService* service, grpc::CallbackServerContext* context,
                 const v1::ExportSessionRequest& request)
-      : in_flight_(service) {
+      : service_(service), in_flight_(service) {
     if (RefusedUnavailable(*service, this) ||
         RefusedCaller(*service, *context, {Method::kExportSession, {request.session()}, ""},
                       this)) {
@@ -623,19 +623,12 @@ class ExportReactor final : public TsanHandOff<grpc::ServerWriteReactor<v1::Sess
       Finish(ToGrpcStatus(s));
       return;
     }
-    absl::StatusOr<std::unique_ptr<ExportStream>> stream =
-        ExportStream::Begin(service->manager(), FromProto(request.session()));
-    if (!stream.ok()) {
-      Finish(ToGrpcStatus(stream.status()));
-      return;
-    }
-    stream_ = *std::move(stream);
-    Next();
+    service->call_queue().Post([this, &request] { Begin(request); });
   }
   void OnWriteDone(bool ok) override {
     const Reaction reaction(this, Channel::kWrite);
     if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
-    Next();
+    service_->call_queue().Post([this] { Next(); });
   }
   void OnDone() override {
     JoinReactions();
@@ -643,6 +636,14 @@ class ExportReactor final : public TsanHandOff<grpc::ServerWriteReactor<v1::Sess
   }
 
  private:
+  // On the call threads, as Next: both read the store.
+  void Begin(const v1::ExportSessionRequest& request) {
+    absl::StatusOr<std::unique_ptr<ExportStream>> stream =
+        ExportStream::Begin(service_->manager(), FromProto(request.session()));
+    if (!stream.ok()) return Finish(ToGrpcStatus(stream.status()));
+    stream_ = *std::move(stream);
+    Next();
+  }
   void Next() {
     chunk_.Clear();
     absl::StatusOr<bool> more = stream_->Next(&chunk_);
@@ -651,6 +652,7 @@ class ExportReactor final : public TsanHandOff<grpc::ServerWriteReactor<v1::Sess
     SealChunk(&chunk_);
     StartWrite(&chunk_);
   }
+  DynamemService* const service_;
   DynamemService::InFlight in_flight_;
   std::unique_ptr<ExportStream> stream_;
   v1::SessionChunk chunk_;
@@ -692,11 +694,7 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
           return Finish(ToGrpcStatus(s));
         }
       }
-      if (absl::Status s = import_->Add(std::move(chunk_)); !s.ok()) {
-        return Finish(ToGrpcStatus(s));
-      }
-      chunk_.Clear();
-      StartRead(&chunk_);
+      service_->call_queue().Post([this] { Add(); });
       return;
     }
     // A read fails when the client half-closes, the end of the stream, and also when it
@@ -704,9 +702,7 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
     if (context_->IsCancelled()) {
       return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the import was cancelled"));
     }
-    absl::StatusOr<std::shared_ptr<Session>> session = import_->Finish();
-    if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
-    Finish(ToGrpcStatus(ToProto((*session)->info(), response_)));
+    service_->call_queue().Post([this] { Complete(); });
   }
   void OnDone() override {
     JoinReactions();
@@ -714,6 +710,18 @@ class ImportReactor final : public TsanHandOff<grpc::ServerReadReactor<v1::Sessi
   }
 
  private:
+  // On the call threads: both write the store.
+  void Add() {
+    if (absl::Status s = import_->Add(std::move(chunk_)); !s.ok()) return Finish(ToGrpcStatus(s));
+    chunk_.Clear();
+    StartRead(&chunk_);
+  }
+  void Complete() {
+    absl::StatusOr<std::shared_ptr<Session>> session = import_->Finish();
+    if (!session.ok()) return Finish(ToGrpcStatus(session.status()));
+    Finish(ToGrpcStatus(ToProto((*session)->info(), response_)));
+  }
+
   DynamemService* const service_;
   DynamemService::InFlight in_flight_;
   grpc::CallbackServerContext* const context_;
@@ -740,7 +748,7 @@ class BackupReactor final
     : public TsanHandOff<grpc::ServerWriteReactor<v1::BackupDatabaseResponse>> {
  public:
   BackupReactor(DynamemService* service, grpc::CallbackServerContext* context)
-      : in_flight_(service) {
+      : service_(service), in_flight_(service) {
     if (RefusedUnavailable(*service, this)) return;
     // The copy holds every session: the admin role on every one of them.
     absl::StatusOr<Caller> caller = service->Authorize(*context, {Method::kBackupDatabase, {}, ""});
@@ -750,7 +758,25 @@ class BackupReactor final
       Finish(ToGrpcStatus(allowed));
       return;
     }
-    const std::string& db = service->manager().store().path();
+    service->call_queue().Post([this] { Copy(); });
+  }
+  ~BackupReactor() override {
+    if (fd_ >= 0) close(fd_);
+  }
+  void OnWriteDone(bool ok) override {
+    const Reaction reaction(this, Channel::kWrite);
+    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
+    service_->call_queue().Post([this] { Next(); });
+  }
+  void OnDone() override {
+    JoinReactions();
+    delete this;
+  }
+
+ private:
+  // On the call threads, as Next: the copy and the reads of it wait on the disk.
+  void Copy() {
+    const std::string& db = service_->manager().store().path();
     static std::atomic<uint64_t> backups{0};
     const std::string copy = absl::StrCat(db, ".backup-", getpid(), "-", ++backups);
     absl::Status s = server::BackupDatabase(db, copy);
@@ -759,27 +785,10 @@ class BackupReactor final
       if (fd_ < 0) s = absl::InternalError(absl::StrCat("reopening the backup ", copy));
     }
     std::remove(copy.c_str());
-    if (!s.ok()) {
-      Finish(ToGrpcStatus(s));
-      return;
-    }
+    if (!s.ok()) return Finish(ToGrpcStatus(s));
     created_unix_micros_ = absl::ToUnixMicros(absl::Now());
     Next();
   }
-  ~BackupReactor() override {
-    if (fd_ >= 0) close(fd_);
-  }
-  void OnWriteDone(bool ok) override {
-    const Reaction reaction(this, Channel::kWrite);
-    if (!ok) return Finish(grpc::Status(grpc::StatusCode::CANCELLED, "the client went away"));
-    Next();
-  }
-  void OnDone() override {
-    JoinReactions();
-    delete this;
-  }
-
- private:
   void Next() {
     if (trailer_sent_) return Finish(grpc::Status::OK);
     response_.Clear();
@@ -805,6 +814,7 @@ class BackupReactor final
     StartWrite(&response_);
   }
 
+  DynamemService* const service_;
   DynamemService::InFlight in_flight_;
   int fd_ = -1;
   int64_t created_unix_micros_ = 0;

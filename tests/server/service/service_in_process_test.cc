@@ -1,9 +1,8 @@
 // DynamemService in process on a loopback port, over a real manager and store on a disk that
 // can be slowed (FaultVfs). Built before its sessions are loaded, it refuses every kind of call
 // (unary, Control, Ingest, export, import, backup) UNAVAILABLE with the reason LOADING until
-// Serve hands it the manager, and the same server serves them from then on. The unary calls
-// that wait on the disk run off gRPC's callback threads: a Control stream is answered while
-// they wait.
+// Serve hands it the manager, and the same server serves them from then on. The calls that wait
+// on the disk run off gRPC's callback threads: a Control stream is answered while they wait.
 #include <atomic>
 #include <chrono>
 #include <memory>
@@ -132,7 +131,7 @@ TEST_F(ServiceInProcessTest, EveryKindOfCallIsRefusedUntilTheSessionsAreServed) 
   EXPECT_EQ(session.name(), "p");
 }
 
-TEST_F(ServiceInProcessTest, AControlStreamIsAnsweredWhileCreatesWaitOnASlowDisk) {
+TEST_F(ServiceInProcessTest, AControlStreamIsAnsweredWhileCreatesAndBackupsWaitOnASlowDisk) {
   Open();
   service_->Serve(manager_.get());
   ASSERT_TRUE(CreatePendulum().ok());
@@ -143,18 +142,27 @@ TEST_F(ServiceInProcessTest, AControlStreamIsAnsweredWhileCreatesWaitOnASlowDisk
   ASSERT_TRUE(control->Write(::dynamem::testing::PendulumStartRequest("p", "robot", 1, state)) &&
               control->Read(&response));
 
-  // Each write of the store now takes 100 ms: each create waits on the disk far longer than a
-  // step takes, more of them at once than gRPC has callback threads.
+  // Each write of the store now takes 100 ms: each create, and each backup's copy, waits on the
+  // disk far longer than a step takes, more of them at once than gRPC has callback threads.
   testing::FaultVfs::Install().SlowDown(std::chrono::milliseconds(100));
-  std::atomic<int> created{0};
+  std::atomic<int> finished{0};
   std::vector<std::thread> creates;
   for (int i = 0; i < 4; ++i) {
     creates.emplace_back([&, i] {
-      EXPECT_TRUE(CreatePendulum(absl::StrCat("slow-", i)).ok());
-      ++created;
+      if (i % 2 == 0) {
+        EXPECT_TRUE(CreatePendulum(absl::StrCat("slow-", i)).ok());
+      } else {
+        grpc::ClientContext backup;
+        auto reader = stub_->BackupDatabase(&backup, v1::BackupDatabaseRequest());
+        v1::BackupDatabaseResponse chunk;
+        while (reader->Read(&chunk)) {
+        }
+        EXPECT_TRUE(reader->Finish().ok());
+      }
+      ++finished;
     });
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the creates are in the handlers
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the calls are in the handlers
   const PendulumDynamics dynamics = *PendulumDynamics::Create({});
   const auto start = std::chrono::steady_clock::now();
   ASSERT_TRUE(control->Write(
@@ -162,8 +170,8 @@ TEST_F(ServiceInProcessTest, AControlStreamIsAnsweredWhileCreatesWaitOnASlowDisk
               control->Read(&response));
   const auto answered_in = std::chrono::duration_cast<std::chrono::milliseconds>(
       std::chrono::steady_clock::now() - start);
-  EXPECT_EQ(created.load(), 0) << "the step waited for a create";
-  EXPECT_LT(answered_in.count(), 500);  // a create takes several writes of 100 ms
+  EXPECT_EQ(finished.load(), 0) << "the step waited for a create or a backup";
+  EXPECT_LT(answered_in.count(), 500);  // each takes several writes of 100 ms
   for (std::thread& t : creates) t.join();
   testing::FaultVfs::Install().SlowDown(std::chrono::milliseconds(0));
   control->WritesDone();
