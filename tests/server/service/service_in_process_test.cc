@@ -56,6 +56,9 @@ class ServiceInProcessTest : public ::dynamem::testing::ManagerTest {
         grpc::CreateChannel(absl::StrCat("127.0.0.1:", port), grpc::InsecureChannelCredentials()));
   }
   void TearDown() override {
+    // As dynamemd's drain: gRPC may run a call's OnDone after the client has its answer, and
+    // the reactor's last act is to leave the service's count of calls in flight.
+    EXPECT_TRUE(service_->AwaitNoCalls(absl::Seconds(10)));
     server_->Shutdown(std::chrono::system_clock::now());
     server_->Wait();
     service_.reset();
