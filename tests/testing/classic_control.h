@@ -33,6 +33,31 @@ struct ClassicControlSystem {
   std::function<bool(int steps, bool goal)> criterion;
 };
 
+// The cart-pole over `dynamics` and `task` (MakeCartPoleTask): a trial meets the criterion when
+// it balances for the task's every step; a reward of -1 at the failure, else 0.
+inline ClassicControlSystem CartPoleSystem(const Dynamics& dynamics, const BoxTask& task) {
+  const int max_steps = task.max_steps();
+  return {"cart-pole (balance 500 steps)",
+          &dynamics,
+          &task,
+          -1.0,
+          0.0,
+          1000,
+          [max_steps](int steps, bool) { return steps == max_steps; }};
+}
+
+// The mountain car over `dynamics` and `task` (MakeMountainCarTask): a trial meets the
+// criterion when it reaches the goal within 200 steps; a reward of -1 per step (gamma 0.98).
+inline ClassicControlSystem MountainCarSystem(const Dynamics& dynamics, const BoxTask& task) {
+  return {"mountain car (goal within 200 steps)",
+          &dynamics,
+          &task,
+          -1.0 / (1 - 0.98),
+          0.0,
+          500,
+          [](int steps, bool goal) { return goal && steps <= 200; }};
+}
+
 }  // namespace dynamem::testing
 
 #endif  // DYNAMEM_TESTS_TESTING_CLASSIC_CONTROL_H_

@@ -192,17 +192,14 @@ class ClassicControlDaemonTest : public ::testing::Test {
 TEST_F(ClassicControlDaemonTest, CartPole) {
   const CartPoleDynamics dynamics = *CartPoleDynamics::Create();
   const BoxTask task = *MakeCartPoleTask();
-  const int max_steps = task.max_steps();
-  LearnEach({"cart-pole (balance 500 steps)", &dynamics, &task, -1.0, 0.0, 1000,
-             [max_steps](int steps, bool goal) { return steps == max_steps; }});
+  LearnEach(::dynamem::testing::CartPoleSystem(dynamics, task));
 }
 
 TEST_F(ClassicControlDaemonTest, MountainCar) {
   const MountainCarDynamics dynamics;
   const BoxTask task = *MakeMountainCarTask();
   const std::vector<double> means =
-      LearnEach({"mountain car (goal within 200 steps)", &dynamics, &task, -1.0 / (1 - 0.98), 0.0,
-                 500, [](int steps, bool goal) { return goal && steps <= 200; }});
+      LearnEach(::dynamem::testing::MountainCarSystem(dynamics, task));
   EXPECT_LE(means[1], 0.5 * means[0]) << "Dyna against SARSA";
   EXPECT_LT(means[2], means[0]) << "PS against SARSA";
 }

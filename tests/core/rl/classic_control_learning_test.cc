@@ -101,17 +101,13 @@ std::vector<double> LearnEach(const System& system) {
 TEST(ClassicControlLearningTest, CartPole) {
   const CartPoleDynamics dynamics = *CartPoleDynamics::Create();
   const BoxTask task = *MakeCartPoleTask();
-  const int max_steps = task.max_steps();
-  LearnEach({"cart-pole (balance 500 steps)", &dynamics, &task, -1.0, 0.0, 1000,
-             [max_steps](int steps, bool goal) { return steps == max_steps; }});
+  LearnEach(testing::CartPoleSystem(dynamics, task));
 }
 
 TEST(ClassicControlLearningTest, MountainCar) {
   const MountainCarDynamics dynamics;
   const BoxTask task = *MakeMountainCarTask();
-  const std::vector<double> means =
-      LearnEach({"mountain car (goal within 200 steps)", &dynamics, &task, -1.0 / (1 - 0.98), 0.0,
-                 500, [](int steps, bool goal) { return goal && steps <= 200; }});
+  const std::vector<double> means = LearnEach(testing::MountainCarSystem(dynamics, task));
   EXPECT_LE(means[1], 0.5 * means[0]) << "Dyna against SARSA";
   EXPECT_LT(means[2], means[0]) << "PS against SARSA";
 }
