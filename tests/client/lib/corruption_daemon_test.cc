@@ -10,7 +10,6 @@
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -132,16 +131,6 @@ Answers ReadEverything(const Client& client, const std::vector<std::string>& sna
     answer.bytes.insert(0, it->SerializeAsString());
   }
   return answers;
-}
-
-void FlipBit(const std::string& file, uint64_t byte, int bit) {
-  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
-  f.seekg(static_cast<std::streamoff>(byte));
-  char c = 0;
-  f.get(c);
-  c = static_cast<char>(c ^ (1 << bit));
-  f.seekp(static_cast<std::streamoff>(byte));
-  f.put(c);
 }
 
 // The tally of the flips of one kind of file.
@@ -411,7 +400,7 @@ TEST_F(CorruptionDaemonTest, RandomBitFlipsAreHarmlessOrDetectedThroughTheDaemon
     const uint64_t size = std::filesystem::file_size(file);
     const uint64_t byte = std::uniform_int_distribution<uint64_t>(0, size - 1)(random);
     const int bit = std::uniform_int_distribution<int>(0, 7)(random);
-    FlipBit(file, byte, bit);
+    testing::FlipBit(file, byte, bit);
     const std::string where = absl::StrCat("flip ", flip, " (seed ", seed,
                                            "): ", std::filesystem::path(file).filename().string(),
                                            " byte ", byte, " bit ", bit);

@@ -1,7 +1,6 @@
 // An import through the real dynamemd that is cut short: SIGKILLed while its rows are staged,
 // the restarted daemon has no session of that name and no staged row; cancelled by its client,
 // the running daemon drops what it staged.
-#include <sqlite3.h>
 
 #include <chrono>
 #include <memory>
@@ -12,6 +11,7 @@
 #include "gtest/gtest.h"
 #include "tests/testing/daemon_test.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/sqlite_query.h"
 
 namespace dynamem {
 namespace {
@@ -22,17 +22,7 @@ class ImportDaemonTest : public testing::DaemonTest {
 
   // The rows staged in the daemon's database, read with SQLite beside it.
   int64_t Staged() {
-    sqlite3* db = nullptr;
-    EXPECT_EQ(sqlite3_open(daemon_->db().c_str(), &db), SQLITE_OK);
-    sqlite3_busy_timeout(db, 10000);
-    sqlite3_stmt* stmt = nullptr;
-    EXPECT_EQ(sqlite3_prepare_v2(db, "SELECT count(*) FROM import_staging", -1, &stmt, nullptr),
-              SQLITE_OK);
-    EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW);
-    const int64_t rows = sqlite3_column_int64(stmt, 0);
-    sqlite3_finalize(stmt);
-    sqlite3_close(db);
-    return rows;
+    return testing::QueryInt(daemon_->db(), "SELECT count(*) FROM import_staging");
   }
   // Waits up to 20 s for at least `rows` staged rows; the count last seen.
   int64_t WaitStaged(int64_t rows) {

@@ -3,7 +3,6 @@
 // stream's end, at the store's next open); the watermarks of many clients travel in chunks of
 // their own both ways; and an import of a compacted export keeps what the compacted rows left in
 // the memory (repeats, reward range), as a restart of the exported session does.
-#include <sqlite3.h>
 
 #include <algorithm>
 #include <filesystem>
@@ -26,6 +25,7 @@
 #include "server/store/store.h"
 #include "tests/testing/manager_test.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/sqlite_query.h"
 #include "tests/testing/test_dir.h"
 
 namespace dynamem::server {
@@ -40,20 +40,9 @@ class ImportTest : public dynamem::testing::ManagerTest {
   ImportTest() : ManagerTest("import_test") {}
   void SetUp() override { Open(); }
 
-  // The one integer `sql` selects, read with SQLite itself.
-  int64_t QueryRaw(const std::string& sql) {
-    sqlite3* raw = nullptr;
-    EXPECT_EQ(sqlite3_open(db().c_str(), &raw), SQLITE_OK);
-    sqlite3_busy_timeout(raw, 10000);
-    sqlite3_stmt* stmt = nullptr;
-    EXPECT_EQ(sqlite3_prepare_v2(raw, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
-    EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
-    const int64_t value = sqlite3_column_int64(stmt, 0);
-    sqlite3_finalize(stmt);
-    sqlite3_close(raw);
-    return value;
+  int64_t Staged() {
+    return ::dynamem::testing::QueryInt(db(), "SELECT count(*) FROM import_staging");
   }
-  int64_t Staged() { return QueryRaw("SELECT count(*) FROM import_staging"); }
 
   // Every chunk of the export of session `name`.
   std::vector<v1::SessionChunk> Export(const std::string& name) {
@@ -153,7 +142,8 @@ TEST_F(ImportTest, AnImportStagesItsRowsAndAFailedOrDroppedOneLeavesNothing) {
   ASSERT_TRUE(whole.ok()) << whole.status();
   EXPECT_EQ(Staged(), 0);
   EXPECT_EQ(
-      QueryRaw(absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", (*whole)->id())),
+      ::dynamem::testing::QueryInt(
+          db(), absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", (*whole)->id())),
       300);
   EXPECT_EQ((*whole)->Stats().logged_transitions, 300u);
 }

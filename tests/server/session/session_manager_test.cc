@@ -11,7 +11,6 @@
 #include <cstdlib>
 #include <deque>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -39,8 +38,10 @@
 #include "server/session/session.h"
 #include "server/store/store.h"
 #include "tests/server/store/store_fault_vfs.h"
+#include "tests/testing/files.h"
 #include "tests/testing/manager_test.h"
 #include "tests/testing/pendulum_sessions.h"
+#include "tests/testing/sqlite_query.h"
 #include "tests/testing/test_dir.h"
 
 namespace dynamem::server {
@@ -646,17 +647,6 @@ Served ReadEverything(const std::string& path, const std::map<std::string, int64
   return served;
 }
 
-// Flips bit `bit` of byte `byte` of `file`, in place.
-void FlipBit(const std::string& file, uint64_t byte, int bit) {
-  std::fstream f(file, std::ios::in | std::ios::out | std::ios::binary);
-  f.seekg(static_cast<std::streamoff>(byte));
-  char c = 0;
-  f.get(c);
-  c = static_cast<char>(c ^ (1 << bit));
-  f.seekp(static_cast<std::streamoff>(byte));
-  f.put(c);
-}
-
 // Whether `trial` answers other than `reference` where it reports no damage: a session or
 // snapshot that reads differently, one gone unreported, or any other error.
 bool Changed(const Served& trial, const Served& reference) {
@@ -730,7 +720,7 @@ class BitFlipTest : public SessionManagerTest {
     const uint64_t size = std::filesystem::file_size(file);
     const uint64_t byte = std::uniform_int_distribution<uint64_t>(0, size - 1)(random);
     const int bit = std::uniform_int_distribution<int>(0, 7)(random);
-    FlipBit(file, byte, bit);
+    ::dynamem::testing::FlipBit(file, byte, bit);
     const std::string where =
         absl::StrCat("flip ", flip, " (seed ", seed, "): ", file, " byte ", byte, " bit ", bit);
     const Served trial = ReadEverything(db, ids);
@@ -788,19 +778,6 @@ TEST_F(BitFlipTest, RandomBitFlipsInTheDatabaseAndItsWalAreNeverSilent) {
 }
 
 // ---- Compaction ----
-
-// The one integer `sql` selects from the database at `path`, read with SQLite itself.
-int64_t QueryRaw(const std::string& path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  sqlite3_stmt* stmt = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
-  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
-  const int64_t value = sqlite3_column_int64(stmt, 0);
-  sqlite3_finalize(stmt);
-  sqlite3_close(db);
-  return value;
-}
 
 constexpr int kCapacity = 1000, kTotal = 20000, kBatch = 500, kInterval = 2000;
 
@@ -865,17 +842,19 @@ class CompactionTest : public SessionManagerTest {
       durable.WaitForNotification();
       ASSERT_TRUE(committed.ok()) << committed;
       if ((first + kBatch) % kInterval == 0) {
-        *most_held = std::max(*most_held, QueryRaw(db(), rows_held));
+        *most_held = std::max(*most_held, ::dynamem::testing::QueryInt(db(), rows_held));
         ASSERT_TRUE(manager_->CheckpointAll().ok());
         // The memory's window: its 1000 transitions and the repeats among them.
-        EXPECT_LE(QueryRaw(db(), rows_held), kCapacity * 3 / 2) << "after " << first + kBatch;
+        EXPECT_LE(::dynamem::testing::QueryInt(db(), rows_held), kCapacity * 3 / 2)
+            << "after " << first + kBatch;
       }
     }
   }
 
   // The rows of session `id` on disk.
   int64_t RowsHeld(int64_t id) {
-    return QueryRaw(db(), absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", id));
+    return ::dynamem::testing::QueryInt(
+        db(), absl::StrCat("SELECT count(*) FROM transitions WHERE session = ", id));
   }
 
   // `s` holds the brute-force memory `fifo`, sample by sample, with its `repeats`, and has

@@ -13,6 +13,7 @@
 #include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
 #include "server/store/store.h"
+#include "tests/testing/sqlite_query.h"
 #include "tests/testing/test_dir.h"
 
 namespace dynamem::server {
@@ -28,21 +29,8 @@ Transition Row(int64_t tag, int dimension) {
   return t;
 }
 
-// The integer `sql` answers in the file at `path`, read on a connection of its own.
-int64_t Int(const std::string& path, const std::string& sql) {
-  sqlite3* db = nullptr;
-  EXPECT_EQ(sqlite3_open(path.c_str(), &db), SQLITE_OK);
-  sqlite3_stmt* stmt = nullptr;
-  EXPECT_EQ(sqlite3_prepare_v2(db, sql.c_str(), -1, &stmt, nullptr), SQLITE_OK) << sql;
-  EXPECT_EQ(sqlite3_step(stmt), SQLITE_ROW) << sql;
-  const int64_t value = sqlite3_column_int64(stmt, 0);
-  sqlite3_finalize(stmt);
-  sqlite3_close(db);
-  return value;
-}
-
 int64_t Pragma(const std::string& path, const std::string& name) {
-  return Int(path, "PRAGMA " + name);
+  return ::dynamem::testing::QueryInt(path, "PRAGMA " + name);
 }
 
 void Exec(const std::string& path, const std::string& sql) {
@@ -202,7 +190,8 @@ TEST_F(StoreVacuumTest, RowsLeftBeforeTheStartAreNobodysAndTheNextCompactionDele
   EXPECT_TRUE(findings->empty()) << ToString(findings->front());
   trim.index = 13000;
   ASSERT_TRUE(store->PutCheckpoint(session, {"agent", 20000, 0}, &trim).ok());
-  EXPECT_EQ(Int(options_.path, absl::StrCat("SELECT count(*) FROM transitions WHERE session = ",
+  EXPECT_EQ(::dynamem::testing::QueryInt(
+                options_.path, absl::StrCat("SELECT count(*) FROM transitions WHERE session = ",
                                             session, " AND idx < ", trim.index)),
             0);
   ExpectRows(*store, session, trim.index, 7000);
