@@ -7,6 +7,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/lib/client.h"
+#include "client/lib/grpc_status.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gtest/gtest.h"
 #include "proto/convert/status_details.h"
@@ -31,12 +32,6 @@ v1::SessionOptions Robot(int dims, v1::Algorithm algorithm) {
   return options;
 }
 
-// A gRPC status as the client library sees it: its details decoded.
-absl::Status Decoded(const grpc::Status& status) {
-  return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
-                       status.error_details());
-}
-
 class ApiContractTest : public testing::DaemonTest {
  protected:
   ApiContractTest() : DaemonTest("api_contract_test") {}
@@ -47,7 +42,7 @@ class ApiContractTest : public testing::DaemonTest {
     request.set_name(name);
     *request.mutable_options() = options;
     v1::Session session;
-    return Decoded(stub_->CreateSession(&context, request, &session));
+    return FromGrpcStatus(stub_->CreateSession(&context, request, &session));
   }
 };
 
@@ -102,7 +97,7 @@ TEST_F(ApiContractTest, RefusalsCarryAStableReason) {
   v1::GetSessionRequest missing;
   *missing.mutable_session() = Ref("nobody");
   v1::Session session;
-  const absl::Status not_found = Decoded(stub_->GetSession(&get, missing, &session));
+  const absl::Status not_found = FromGrpcStatus(stub_->GetSession(&get, missing, &session));
   EXPECT_EQ(not_found.code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(ReasonOf(not_found), reason::kSessionNotFound);
 
@@ -112,14 +107,14 @@ TEST_F(ApiContractTest, RefusalsCarryAStableReason) {
   request.add_state(0.0);
   request.add_state(0.0);
   v1::ActResponse answer;
-  EXPECT_EQ(ReasonOf(Decoded(stub_->Act(&act, request, &answer))), reason::kNoAgent);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(stub_->Act(&act, request, &answer))), reason::kNoAgent);
 
   grpc::ClientContext restore;
   v1::RestoreSnapshotRequest from_nothing;
   from_nothing.set_snapshot("none");
   from_nothing.set_new_session("x");
   const absl::Status no_snapshot =
-      Decoded(stub_->RestoreSnapshot(&restore, from_nothing, &session));
+      FromGrpcStatus(stub_->RestoreSnapshot(&restore, from_nothing, &session));
   EXPECT_EQ(no_snapshot.code(), absl::StatusCode::kNotFound);
   EXPECT_EQ(ReasonOf(no_snapshot), reason::kSnapshotNotFound);
   EXPECT_EQ(FieldOf(no_snapshot), std::nullopt);
@@ -162,7 +157,7 @@ absl::Status StartEpisode(
   request.set_episode_start(true);
   v1::ControlResponse response;
   if ((*stream)->Write(request) && (*stream)->Read(&response)) return absl::OkStatus();
-  return Decoded((*stream)->Finish());
+  return FromGrpcStatus((*stream)->Finish());
 }
 
 TEST_F(ApiContractTest, OneStreamDrivesAClientIdUnlessItIsTakenOver) {
@@ -186,7 +181,7 @@ TEST_F(ApiContractTest, OneStreamDrivesAClientIdUnlessItIsTakenOver) {
   v1::ControlResponse response;
   EXPECT_TRUE(first->Write(step));
   EXPECT_FALSE(first->Read(&response));
-  const absl::Status taken = Decoded(first->Finish());
+  const absl::Status taken = FromGrpcStatus(first->Finish());
   EXPECT_EQ(taken.code(), absl::StatusCode::kAborted) << taken;
   EXPECT_EQ(ReasonOf(taken), reason::kClientTakenOver);
   // The stream that took over goes on.
@@ -212,7 +207,7 @@ TEST_F(ApiContractTest, MetadataThatNamesAnotherSessionIsRefused) {
   EXPECT_TRUE(stub_->GetStats(&agreeing, request, &stats).ok());
   grpc::ClientContext misrouted;
   misrouted.AddMetadata("dynamem-session", "b");
-  const absl::Status status = Decoded(stub_->GetStats(&misrouted, request, &stats));
+  const absl::Status status = FromGrpcStatus(stub_->GetStats(&misrouted, request, &stats));
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
   EXPECT_EQ(ReasonOf(status), reason::kSessionMetadataMismatch);
   EXPECT_EQ(FieldOf(status), "session.name");  // the request's field, not the message's first word
@@ -224,7 +219,7 @@ TEST_F(ApiContractTest, AnImportWithoutChunksNamesTheHeader) {
   std::unique_ptr<grpc::ClientWriter<v1::SessionChunk>> writer =
       stub_->ImportSession(&context, &session);
   writer->WritesDone();
-  const absl::Status status = Decoded(writer->Finish());
+  const absl::Status status = FromGrpcStatus(writer->Finish());
   EXPECT_EQ(status.code(), absl::StatusCode::kInvalidArgument) << status;
   EXPECT_EQ(FieldOf(status), "header");
 }
@@ -275,7 +270,7 @@ TEST_F(ApiContractTest, ListsArePagedInNameOrder) {
     grpc::ClientContext context;
     request.set_page_token(token);
     v1::ListSessionsResponse response;
-    const absl::Status refused = Decoded(stub_->ListSessions(&context, request, &response));
+    const absl::Status refused = FromGrpcStatus(stub_->ListSessions(&context, request, &response));
     EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument) << token;
     EXPECT_EQ(FieldOf(refused), "page_token") << token;
   }
@@ -303,7 +298,7 @@ TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
     request.set_name(name);
     request.set_request_id(request_id);
     *request.mutable_options() = Robot(2, v1::ALGORITHM_SARSA);
-    return Decoded(stub_->CreateSession(&context, request, session));
+    return FromGrpcStatus(stub_->CreateSession(&context, request, session));
   };
   v1::Session first, retry, other;
   ASSERT_TRUE(create("x", "req-1", &first).ok());
@@ -324,7 +319,7 @@ TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
     *request.mutable_session() = Ref(of);
     request.set_name("snap");
     request.set_request_id(request_id);
-    return Decoded(stub_->CreateSnapshot(&context, request, out));
+    return FromGrpcStatus(stub_->CreateSnapshot(&context, request, out));
   };
   v1::Snapshot taken, again;
   ASSERT_TRUE(snapshot("snap-1", &taken).ok());
@@ -344,7 +339,7 @@ TEST_F(ApiContractTest, ARetryWithTheSameRequestIdGetsTheFirstAnswer) {
     request.set_snapshot("snap");
     *request.mutable_replace() = Ref("x");
     request.set_request_id(request_id);
-    return Decoded(stub_->RestoreSnapshot(&context, request, out));
+    return FromGrpcStatus(stub_->RestoreSnapshot(&context, request, out));
   };
   v1::Session restored;
   ASSERT_TRUE(restore("restore-1", &restored).ok());

@@ -1,11 +1,11 @@
 # --check, quarantine, RepairSession and the export chunks' checksums through dynamemd.
 dynamem_test(integrity_daemon_test E2E SOURCES integrity_daemon_test.cc
-  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+  LIBS dynamem_client dynamem_wire dynamem_proto SQLite::SQLite3)
 add_dependencies(integrity_daemon_test dynamemd)
 
 # The daemon's limits (the database file, sessions, allocation failure, messages, streams,
 # planning time) through the real daemon.
-dynamem_test(limits_test E2E SOURCES limits_test.cc LIBS dynamem_wire dynamem_proto)
+dynamem_test(limits_test E2E SOURCES limits_test.cc LIBS dynamem_client dynamem_wire dynamem_proto)
 add_dependencies(limits_test dynamemd)
 
 # A bounded load through the real daemon: Control loops at 100 Hz, Ingest, Predict, snapshots,
@@ -17,16 +17,16 @@ add_dependencies(load_test dynamemd)
 
 # Quarantined sessions in ListSessions and `dynamem sessions`, through dynamemd.
 dynamem_test(quarantine_listing_test E2E SOURCES quarantine_listing_test.cc
-  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+  LIBS dynamem_client dynamem_wire dynamem_proto SQLite::SQLite3)
 target_compile_definitions(quarantine_listing_test PRIVATE DYNAMEM_BINARY="$<TARGET_FILE:dynamem>")
 add_dependencies(quarantine_listing_test dynamemd dynamem)
 
 # An import SIGKILLed or cancelled mid-stream through dynamemd: no session, no staged rows.
 dynamem_test(import_daemon_test E2E SOURCES import_daemon_test.cc
-  LIBS dynamem_wire dynamem_proto SQLite::SQLite3)
+  LIBS dynamem_client dynamem_wire dynamem_proto SQLite::SQLite3)
 add_dependencies(import_daemon_test dynamemd)
 
 # A session's default and maximum capacity through the real daemon (--default_capacity,
 # --max_capacity).
-dynamem_test(capacity_test E2E SOURCES capacity_test.cc LIBS dynamem_wire dynamem_proto)
+dynamem_test(capacity_test E2E SOURCES capacity_test.cc LIBS dynamem_client dynamem_wire dynamem_proto)
 add_dependencies(capacity_test dynamemd)

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "client/lib/grpc_status.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -21,11 +22,6 @@ using ::testing::HasSubstr;
 using testing::PendulumSession;
 using testing::PendulumTransitions;
 using testing::Ref;
-
-absl::Status Decoded(const grpc::Status& status) {
-  return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
-                       status.error_details());
-}
 
 class CapacityTest : public testing::DaemonTest {
  protected:
@@ -87,7 +83,7 @@ class CapacityTest : public testing::DaemonTest {
   static void ExpectCapacityRefused(const grpc::Status& status, const std::string& field) {
     EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
     EXPECT_THAT(status.error_message(), HasSubstr("--max_capacity"));
-    EXPECT_EQ(FieldOf(Decoded(status)), field);
+    EXPECT_EQ(FieldOf(FromGrpcStatus(status)), field);
   }
 };
 
@@ -122,7 +118,7 @@ TEST_F(CapacityTest, TheDefaultBoundsTheMemoryAndTheMaximumIsEnforced) {
   options.mutable_model()->set_unbounded_capacity(true);
   const grpc::Status both = Create("both", options);
   EXPECT_EQ(both.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_EQ(FieldOf(Decoded(both)), "options.model.capacity");
+  EXPECT_EQ(FieldOf(FromGrpcStatus(both)), "options.model.capacity");
 }
 
 // An import's header chooses its defaults as a create does, but a log longer than the default
@@ -151,7 +147,7 @@ TEST_F(CapacityTest, AnImportWithoutACapacityGetsTheDefaultUnlessItsLogIsLonger)
   const grpc::Status refused = import("long", 6000);
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("--default_capacity"));
-  EXPECT_EQ(FieldOf(Decoded(refused)), "header.options.model.capacity");
+  EXPECT_EQ(FieldOf(FromGrpcStatus(refused)), "header.options.model.capacity");
 }
 
 TEST_F(CapacityTest, UnboundedOnlyWithoutAMaximumAndImportsAreHeldToIt) {

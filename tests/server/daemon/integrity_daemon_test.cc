@@ -13,6 +13,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "client/lib/grpc_status.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -33,12 +34,8 @@ class IntegrityDaemonTest : public testing::DaemonTest {
   IntegrityDaemonTest() : DaemonTest("integrity_daemon_test") {}
 
   void Create(const std::string& name) {
-    grpc::ClientContext context;
-    v1::CreateSessionRequest request;
-    request.set_name(name);
-    *request.mutable_options() = testing::PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING);
-    v1::Session session;
-    const grpc::Status status = stub_->CreateSession(&context, request, &session);
+    const grpc::Status status =
+        DaemonTest::Create(name, testing::PendulumSession(v1::ALGORITHM_PRIORITIZED_SWEEPING));
     ASSERT_TRUE(status.ok()) << status.error_message();
   }
   grpc::Status Get(const std::string& name, v1::Session* session) {
@@ -68,11 +65,6 @@ class IntegrityDaemonTest : public testing::DaemonTest {
   }
 };
 
-std::string Reason(const grpc::Status& status) {
-  return ReasonOf(DecodeDetails(static_cast<absl::StatusCode>(status.error_code()),
-                                status.error_message(), status.error_details()));
-}
-
 TEST_F(IntegrityDaemonTest, CheckQuarantineAndRepairThroughTheDaemon) {
   Create("damaged");
   Create("sound");
@@ -93,7 +85,7 @@ TEST_F(IntegrityDaemonTest, CheckQuarantineAndRepairThroughTheDaemon) {
   v1::Session session;
   const grpc::Status quarantined = Get("damaged", &session);
   EXPECT_EQ(quarantined.error_code(), grpc::StatusCode::DATA_LOSS);
-  EXPECT_EQ(Reason(quarantined), reason::kSessionQuarantined);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(quarantined)), reason::kSessionQuarantined);
   EXPECT_THAT(quarantined.error_message(), HasSubstr("sessions row"));
   EXPECT_TRUE(Get("sound", &session).ok());
 
@@ -187,7 +179,7 @@ TEST_F(IntegrityDaemonTest, TheBackgroundCheckQuarantinesASessionDamagedWhileSer
   v1::Session session;
   const grpc::Status quarantined = Get("damaged", &session);
   EXPECT_EQ(quarantined.error_code(), grpc::StatusCode::DATA_LOSS);
-  EXPECT_EQ(Reason(quarantined), reason::kSessionQuarantined);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(quarantined)), reason::kSessionQuarantined);
   EXPECT_THAT(quarantined.error_message(), HasSubstr("transitions, session 'damaged'"));
   EXPECT_THAT(quarantined.error_message(), HasSubstr("row 10: does not match its checksum"));
   EXPECT_TRUE(Get("sound", &session).ok());

@@ -22,6 +22,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "client/lib/grpc_status.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -39,12 +40,6 @@ using testing::PendulumStepRequest;
 using testing::PendulumTransitions;
 using testing::Ref;
 using ::testing::UnorderedElementsAre;
-
-// The status as the client library sees it: code, message and dynamem's details.
-absl::Status Decoded(const grpc::Status& status) {
-  return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
-                       status.error_details());
-}
 
 // A loopback TCP relay to the daemon for one connection, which Blackhole turns into a robot that
 // vanished without a FIN: from then on nothing is forwarded either way, and nothing is closed,
@@ -189,7 +184,7 @@ TEST_F(LimitsTest, TheSessionsLimitHoldsOnCreateRestoreAndImport) {
   const auto expect_quota = [](const grpc::Status& status) {
     EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << status.error_message();
     EXPECT_THAT(status.error_message(), HasSubstr("maximum of 2 sessions (--max_sessions)"));
-    EXPECT_EQ(ReasonOf(Decoded(status)), reason::kQuotaExceeded);
+    EXPECT_EQ(ReasonOf(FromGrpcStatus(status)), reason::kQuotaExceeded);
   };
   expect_quota(Create("c", PendulumSession(v1::ALGORITHM_NONE)));
   {
@@ -264,7 +259,7 @@ TEST_F(LimitsTest, AFailedAllocationLeavesNoSessionBehind) {
   ASSERT_EQ(prlimit(daemon_->pid(), RLIMIT_AS, &unlimited, nullptr), 0);
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("could not be allocated"));
-  EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kOutOfMemory);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(refused)), reason::kOutOfMemory);
   EXPECT_EQ(Get("big").error_code(), grpc::StatusCode::NOT_FOUND);
   EXPECT_TRUE(Names().empty());
   ASSERT_EQ(daemon_->Stop(), 0);
@@ -293,7 +288,7 @@ TEST_F(LimitsTest, TheMemoryBudgetRefusesWhatWouldGrowPastIt) {
   }
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("--memory_budget_bytes"));
-  EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kMemoryBudgetExceeded);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(refused)), reason::kMemoryBudgetExceeded);
   const v1::Stats stats = Stats("open");
   EXPECT_EQ(stats.memory_budget_bytes(), kBudget);
   EXPECT_GE(stats.daemon_estimated_bytes(), kBudget);
@@ -304,7 +299,7 @@ TEST_F(LimitsTest, TheMemoryBudgetRefusesWhatWouldGrowPastIt) {
   EXPECT_TRUE(IngestBatch("capped", 2, PendulumTransitions(200, 2)).ok());
   const grpc::Status create = Create("more", PendulumSession(v1::ALGORITHM_SARSA));
   EXPECT_EQ(create.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << create.error_message();
-  EXPECT_EQ(ReasonOf(Decoded(create)), reason::kMemoryBudgetExceeded);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(create)), reason::kMemoryBudgetExceeded);
   EXPECT_THAT(Names(), UnorderedElementsAre("capped", "open"));
 }
 
@@ -346,7 +341,7 @@ TEST_F(LimitsTest, ACreatePastTheBudgetIsRefusedBeforeItsWeightsAreAllocated) {
   for (const grpc::Status& refused : answers) {
     EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED)
         << refused.error_message();
-    EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kMemoryBudgetExceeded);
+    EXPECT_EQ(ReasonOf(FromGrpcStatus(refused)), reason::kMemoryBudgetExceeded);
     EXPECT_THAT(refused.error_message(), HasSubstr(absl::StrCat(" ", planned, " bytes")))
         << "the 'warm' session holds no samples and no weights";
   }
@@ -368,7 +363,7 @@ TEST_F(LimitsTest, AMessagePastTheReceiveLimitIsRefused) {
 TEST_F(LimitsTest, TheDefaultReceiveLimitIsFourMiB) {
   const grpc::Status read = Create(std::string(3 << 20, 'n'), PendulumSession(v1::ALGORITHM_NONE));
   EXPECT_EQ(read.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << read.error_message();
-  EXPECT_EQ(FieldOf(Decoded(read)), "name");
+  EXPECT_EQ(FieldOf(FromGrpcStatus(read)), "name");
   const grpc::Status unread =
       Create(std::string(5 << 20, 'n'), PendulumSession(v1::ALGORITHM_NONE));
   EXPECT_EQ(unread.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << unread.error_message();
@@ -395,7 +390,7 @@ TEST_F(LimitsTest, StreamsPastTheLimitAreRefusedUntilOneEnds) {
   const grpc::Status refused = s3->Finish();
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("2 open Control and Ingest streams"));
-  EXPECT_EQ(ReasonOf(Decoded(refused)), reason::kQuotaExceeded);
+  EXPECT_EQ(ReasonOf(FromGrpcStatus(refused)), reason::kQuotaExceeded);
   s1->WritesDone();
   ASSERT_TRUE(s1->Finish().ok());
   // The place is free once the daemon has let the first stream go (just after its status).
@@ -499,7 +494,7 @@ TEST_F(LimitsTest, PlanningTimeIsBoundedByTheDaemon) {
   const grpc::Status refused = Create("p", options);
   EXPECT_EQ(refused.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << refused.error_message();
   EXPECT_THAT(refused.error_message(), HasSubstr("--max_planning_time_us"));
-  EXPECT_EQ(FieldOf(Decoded(refused)), "options.agent.planning.time_us");
+  EXPECT_EQ(FieldOf(FromGrpcStatus(refused)), "options.agent.planning.time_us");
   options.mutable_agent()->mutable_planning()->set_time_us(1e6);
   EXPECT_TRUE(Create("p", options).ok());
 }

@@ -20,7 +20,7 @@ add_dependencies(service_storm_test dynamemd)
 # The service in process: before its sessions are loaded (every call refused LOADING) and once
 # they are, and its streams answered while unary calls wait on a slowed disk (FaultVfs).
 dynamem_test(service_in_process_test SOURCES service_in_process_test.cc
-  LIBS dynamem_server store_fault_vfs)
+  LIBS dynamem_server dynamem_client store_fault_vfs)
 
 # Tokens, roles and session patterns: the token file's rules in process (every RPC through the
 # real daemon over TLS is tests/client/lib/auth_test.cc).

@@ -12,6 +12,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "client/lib/grpc_status.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
@@ -25,14 +26,8 @@
 namespace dynamem::server {
 namespace {
 
-// The status of a call as the client library reads it: its code, message and reason.
-absl::Status Received(const grpc::Status& status) {
-  return DecodeDetails(static_cast<absl::StatusCode>(status.error_code()), status.error_message(),
-                       status.error_details());
-}
-
 void ExpectLoading(const grpc::Status& status, const std::string& call) {
-  const absl::Status received = Received(status);
+  const absl::Status received = FromGrpcStatus(status);
   EXPECT_TRUE(absl::IsUnavailable(received)) << call << ": " << received;
   EXPECT_EQ(ReasonOf(received), reason::kLoading) << call << ": " << received;
   EXPECT_EQ(received.message(), "dynamemd is loading its sessions") << call;
