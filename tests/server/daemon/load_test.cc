@@ -7,6 +7,10 @@
 //
 // Short by default (16 loops, 100 idle streams, 5 s); DYNAMEM_LOAD_CLIENTS,
 // DYNAMEM_LOAD_IDLE_STREAMS and DYNAMEM_LOAD_SECONDS give the full size (64, 1000, 60).
+// DYNAMEM_LOAD_WITHOUT, a comma-separated list of parts (ingest, predict, snapshots, abusive,
+// sessions_past_limit, large_messages), leaves them out, to see what each costs the loops.
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -16,11 +20,15 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "core/sim/pendulum.h"
 #include "dynamem/v1/dynamem.grpc.pb.h"
@@ -54,6 +62,21 @@ int64_t RssBytes(pid_t pid) {
     if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
   }
   return -1;
+}
+
+// The CPU time the daemon has used, seconds (user and system, from /proc/PID/stat).
+double CpuSeconds(pid_t pid) {
+  std::ifstream stat(absl::StrCat("/proc/", pid, "/stat"));
+  std::string line;
+  std::getline(stat, line);
+  // The fields after the command's closing parenthesis; utime and stime are the 12th and 13th.
+  std::istringstream fields(line.substr(line.rfind(')') + 2));
+  std::string field;
+  double ticks = 0;
+  for (int i = 1; i <= 13 && fields >> field; ++i) {
+    if (i >= 12) ticks += std::stod(field);
+  }
+  return ticks / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
 // The machine's load averages over 1, 5 and 15 minutes, as /proc/loadavg gives them.
@@ -266,8 +289,8 @@ class LoadTest : public testing::DaemonTest {
   // every 50 ms until end_.
   void AbusiveClient() {
     for (int i = 0; Clock::now() < end_; ++i) {
-      SessionsPastTheLimit();
-      AMessagePastTheReceiveLimit();
+      if (Runs("sessions_past_limit")) SessionsPastTheLimit();
+      if (Runs("large_messages")) AMessagePastTheReceiveLimit();
       ABadStep(i);
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
@@ -333,16 +356,16 @@ class LoadTest : public testing::DaemonTest {
     for (int c = 0; c < clients; ++c) {
       threads.emplace_back([this, c, clients] { ControlLoop(c, clients); });
     }
-    threads.emplace_back([this] { IngestLoop(); });
-    threads.emplace_back([this] { PredictLoop(); });
-    threads.emplace_back([this] { SnapshotLoop(); });
-    threads.emplace_back([this] { AbusiveClient(); });
+    if (Runs("ingest")) threads.emplace_back([this] { IngestLoop(); });
+    if (Runs("predict")) threads.emplace_back([this] { PredictLoop(); });
+    if (Runs("snapshots")) threads.emplace_back([this] { SnapshotLoop(); });
+    if (Runs("abusive")) threads.emplace_back([this] { AbusiveClient(); });
     for (std::thread& t : threads) t.join();
   }
 
   // p50 and p99 per RPC, the refusals and the daemon's RSS.
   void PrintReport(int clients, int idle_streams, int seconds, int64_t rss_before,
-                   int64_t rss_after) {
+                   int64_t rss_after, double cpu_seconds) {
     std::cout << "load: " << clients << " Control loops at 100 Hz, " << idle_streams
               << " idle streams, " << seconds << " s; load average at the end " << LoadAverage()
               << "\n";
@@ -352,9 +375,30 @@ class LoadTest : public testing::DaemonTest {
     }
     std::cout << "  abusive client refused as expected " << refused_.load() << " times\n";
     std::cout << "  daemon RSS " << rss_before / (1 << 20) << " MiB before, "
-              << rss_after / (1 << 20) << " MiB after" << std::endl;
+              << rss_after / (1 << 20) << " MiB after\n";
+    std::cout << "  daemon CPU " << cpu_seconds << " s (" << cpu_seconds / seconds << " cores), "
+              << 1e6 * cpu_seconds / std::max(1.0, record_.Summary()["Control"][0])
+              << " us per Control step" << std::endl;
   }
 
+  // Reads DYNAMEM_LOAD_WITHOUT into without_; false (with a failure) for a part it does not know.
+  bool ReadParts() {
+    const char* value = std::getenv("DYNAMEM_LOAD_WITHOUT");
+    if (value == nullptr) return true;
+    for (absl::string_view part : absl::StrSplit(value, ',', absl::SkipEmpty())) {
+      if (!kParts.contains(part)) {
+        ADD_FAILURE() << "DYNAMEM_LOAD_WITHOUT: no part '" << part << "'";
+        return false;
+      }
+      without_.insert(std::string(part));
+    }
+    return true;
+  }
+  bool Runs(absl::string_view part) const { return !without_.contains(part); }
+
+  static inline const absl::flat_hash_set<absl::string_view> kParts = {
+      "ingest", "predict", "snapshots", "abusive", "sessions_past_limit", "large_messages"};
+  absl::flat_hash_set<std::string> without_;
   std::vector<std::unique_ptr<v1::Dynamem::Stub>> stubs_;
   std::vector<std::unique_ptr<grpc::ClientContext>> idle_contexts_;
   std::vector<std::unique_ptr<ControlStream>> idle_;
@@ -368,18 +412,23 @@ TEST_F(LoadTest, ManyClientsWithinTheLimits) {
   const int clients = EnvInt("DYNAMEM_LOAD_CLIENTS", 16);
   const int idle_streams = EnvInt("DYNAMEM_LOAD_IDLE_STREAMS", 100);
   const int seconds = EnvInt("DYNAMEM_LOAD_SECONDS", 5);
+  ASSERT_TRUE(ReadParts());
   StartWithSessions();
   ASSERT_FALSE(HasFailure());
   ConnectChannels();
   const int64_t rss_before = RssBytes(daemon_->pid());
   OpenIdleStreams(idle_streams);
+  const double cpu_before = CpuSeconds(daemon_->pid());
   RunClients(clients, seconds);
+  const double cpu_seconds = CpuSeconds(daemon_->pid()) - cpu_before;
   const int64_t rss_after = RssBytes(daemon_->pid());
   CloseIdleStreams();
-  PrintReport(clients, idle_streams, seconds, rss_before, rss_after);
+  PrintReport(clients, idle_streams, seconds, rss_before, rss_after, cpu_seconds);
 
   EXPECT_EQ(record_.failed(), 0) << ::testing::PrintToString(record_.failures());
-  EXPECT_GT(refused_.load(), 0);
+  if (Runs("abusive")) {
+    EXPECT_GT(refused_.load(), 0);
+  }
   const auto summary = record_.Summary();
   ASSERT_TRUE(summary.count("Control"));
   // No loop stalled: each made a tenth of its ticks at least, on a machine shared with builds.
