@@ -194,9 +194,21 @@ void Session::Estimate() {
   const TransitionModel& model = model_->transitions();
   uint64_t estimate = weight_bytes_ + bytes(model.forward_memory());
   if (model.has_lead_ins()) estimate += bytes(model.inverse_memory());
-  estimated_bytes_ = estimate;
+  {
+    absl::MutexLock lock(&tally_mu_);
+    // Unsigned arithmetic wraps: adding the difference also lowers the total.
+    if (tally_ != nullptr) *tally_ += estimate - estimated_bytes_.load();
+    estimated_bytes_ = estimate;
+  }
   const size_t capacity = model.forward_memory().options().capacity;
   memory_full_ = capacity != 0 && model.forward_memory().size() >= capacity;
+}
+
+void Session::CountInto(std::shared_ptr<std::atomic<uint64_t>> total) {
+  absl::MutexLock lock(&tally_mu_);
+  if (tally_ != nullptr) *tally_ -= estimated_bytes_.load();
+  tally_ = std::move(total);
+  if (tally_ != nullptr) *tally_ += estimated_bytes_.load();
 }
 
 SessionInfo Session::info() const {

@@ -174,6 +174,11 @@ class Session {
   // grows no more): for the daemon's memory budget, read without the lock.
   uint64_t estimated_bytes() const { return estimated_bytes_.load(); }
   bool memory_full() const { return memory_full_.load(); }
+  // From now on the session keeps its estimated_bytes counted in `total` (its estimate is added
+  // at once, and each change of it as it learns), and no longer in the total it counted into
+  // before, which loses its estimate; nullptr: counted in none. Lets a daemon hold the sum over
+  // its sessions without visiting each.
+  void CountInto(std::shared_ptr<std::atomic<uint64_t>> total) ABSL_LOCKS_EXCLUDED(tally_mu_);
   // The bytes of the agent's weights (0 without an agent), which TakeCut encodes into a string
   // of about their size: what a checkpoint or snapshot of the session holds besides it.
   uint64_t weight_bytes() const { return weight_bytes_; }
@@ -387,7 +392,10 @@ class Session {
   std::atomic<bool> dirty_{false};
   std::atomic<int64_t> last_checkpoint_{0};
   uint64_t weight_bytes_ = 0;  // of the agent's value function, set by the constructor
+  // A leaf: held only to change estimated_bytes_ and the total it is counted in together.
+  absl::Mutex tally_mu_ ABSL_ACQUIRED_AFTER(mu_);
   std::atomic<uint64_t> estimated_bytes_{0};
+  std::shared_ptr<std::atomic<uint64_t>> tally_ ABSL_GUARDED_BY(tally_mu_);  // see CountInto
   std::atomic<bool> memory_full_{false};
 };
 

@@ -196,16 +196,24 @@ absl::StatusOr<std::unique_ptr<Session>> SessionManager::Build(
 }
 
 void SessionManager::Register(std::shared_ptr<Session> session) {
+  session->CountInto(registered_bytes_);
   by_name_[session->name()] = session->id();
-  by_id_[session->id()] = std::move(session);
+  std::shared_ptr<Session>& slot = by_id_[session->id()];
+  if (slot != nullptr) slot->CountInto(nullptr);  // reloaded: the old one is gone
+  slot = std::move(session);
+  RecountLocked();
 }
 
-uint64_t SessionManager::EstimatedBytes() const {
-  absl::MutexLock lock(&mu_);
-  uint64_t bytes = 0;
-  for (const auto& [id, session] : by_id_) bytes += session->estimated_bytes();
-  return bytes;
+void SessionManager::UnregisterLocked(int64_t id) {
+  const auto it = by_id_.find(id);
+  if (it == by_id_.end()) return;
+  it->second->CountInto(nullptr);
+  by_name_.erase(it->second->name());
+  by_id_.erase(it);
+  RecountLocked();
 }
+
+uint64_t SessionManager::EstimatedBytes() const { return registered_bytes_->load(); }
 
 namespace {
 
@@ -219,27 +227,25 @@ absl::Status OverBudget(uint64_t estimate, uint64_t budget, absl::string_view wh
 
 }  // namespace
 
-uint64_t SessionManager::CommittedBytesLocked() const {
+void SessionManager::RecountLocked() {
   uint64_t bytes = 0;
   uint64_t largest_weights = 0;
   for (const auto& [id, session] : by_id_) {
-    bytes += session->estimated_bytes();
     largest_weights = std::max(largest_weights, session->weight_bytes());
   }
   for (const auto& [name, in_flight] : reserved_) {
     bytes += in_flight.bytes;
     largest_weights = std::max(largest_weights, in_flight.weight_bytes);
   }
-  return bytes + largest_weights;
+  pending_bytes_ = bytes + largest_weights;
 }
+
+uint64_t SessionManager::CommittedBytesLocked() const { return CommittedBytes(); }
 
 absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
   if (options_.memory_budget_bytes == 0 || session.memory_full()) return absl::OkStatus();
-  uint64_t estimate = 0;
-  {
-    absl::MutexLock lock(&mu_);
-    estimate = CommittedBytesLocked();
-  }
+  // Without the lock, whatever the number of sessions: every step of every session asks.
+  const uint64_t estimate = CommittedBytes();
   if (estimate < options_.memory_budget_bytes) return absl::OkStatus();
   return OverBudget(estimate, options_.memory_budget_bytes,
                     absl::StrCat("session '", session.name(), "' learns no more"));
@@ -260,9 +266,11 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::ReserveReplace(
   // Counted as what it adds to the old session until it replaces it.
   reserved_[name] = {std::string(request_id), planned - std::min(planned, replaced), weight_bytes,
                      /*replaces=*/true};
+  RecountLocked();
   if (const uint64_t estimate = CommittedBytesLocked();
       options_.memory_budget_bytes != 0 && estimate > options_.memory_budget_bytes) {
     reserved_.erase(name);
+    RecountLocked();
     return OverBudget(estimate, options_.memory_budget_bytes,
                       absl::StrCat("session '", name, "' is not replaced"));
   }
@@ -309,9 +317,11 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
                       reason::kQuotaExceeded);
   }
   reserved_[name] = {claim.request_id, claim.bytes, claim.weight_bytes};
+  RecountLocked();
   if (const uint64_t estimate = CommittedBytesLocked();
       options_.memory_budget_bytes != 0 && estimate > options_.memory_budget_bytes) {
     reserved_.erase(name);
+    RecountLocked();
     return OverBudget(estimate, options_.memory_budget_bytes,
                       absl::StrCat("session '", name, "' is not made"));
   }
@@ -321,8 +331,8 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
 void SessionManager::Reservation::Commit(std::shared_ptr<Session> session) {
   absl::MutexLock lock(&manager_->mu_);
   manager_->reserved_.erase(name_);
-  manager_->quarantined_.erase(name_);  // a restore over a quarantined session serves it again
-  manager_->Register(std::move(session));
+  manager_->quarantined_.erase(name_);     // a restore over a quarantined session serves it again
+  manager_->Register(std::move(session));  // recounts
   committed_ = true;
 }
 
@@ -330,6 +340,7 @@ SessionManager::Reservation::~Reservation() {
   if (committed_) return;
   absl::MutexLock lock(&manager_->mu_);
   manager_->reserved_.erase(name_);
+  manager_->RecountLocked();
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_view request_id,
@@ -487,8 +498,7 @@ absl::Status SessionManager::Delete(const SessionRef& ref) {
   (*session)->Close();
   if (absl::Status s = store_->DeleteSession((*session)->id()); !s.ok()) return s;
   absl::MutexLock lock(&mu_);
-  by_name_.erase((*session)->name());
-  by_id_.erase((*session)->id());
+  UnregisterLocked((*session)->id());
   LogSession(ops::LogLevel::kInfo, "session_deleted", **session);
   return absl::OkStatus();
 }
@@ -563,8 +573,7 @@ absl::StatusOr<std::vector<Finding>> SessionManager::CheckStore() {
       LogSession(ops::LogLevel::kError, "session_quarantined", *session,
                  {{"finding", ToString(*finding)}});
       absl::MutexLock lock(&mu_);
-      by_name_.erase(q.name);
-      by_id_.erase(id);
+      UnregisterLocked(id);
       quarantined_[q.name] = q;
       ++quarantined;
     }

@@ -15,6 +15,7 @@
 #ifndef DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
 #define DYNAMEM_SERVER_SESSION_SESSION_MANAGER_H_
 
+#include <atomic>
 #include <cstddef>
 #include <functional>
 #include <memory>
@@ -279,6 +280,12 @@ class SessionManager {
   // largest weights among them: checkpoints, snapshots and restores run one at a time
   // (admin_mu_), and each holds one agent's state encoded besides the sessions.
   uint64_t CommittedBytesLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // The same, read without the lock: what a Control step or an Ingest batch asks of the budget.
+  uint64_t CommittedBytes() const { return registered_bytes_->load() + pending_bytes_.load(); }
+  // Sets pending_bytes_ from reserved_ and by_id_; after every change of either.
+  void RecountLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Takes the session `id` out of by_id_ and by_name_, and out of the estimate.
+  void UnregisterLocked(int64_t id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Reserve for a restore over the session `name`: the request_id as Retried checks it, then
   // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes in place of
   // the `replaced` bytes of the old one would take the sessions, with the reservations in
@@ -304,6 +311,11 @@ class SessionManager {
     bool replaces = false;  // a restore over an existing session (ReserveReplace)
   };
   absl::flat_hash_map<std::string, InFlight> reserved_ ABSL_GUARDED_BY(mu_);
+  // The estimated bytes of the sessions in by_id_, which count themselves in (Session::CountInto).
+  const std::shared_ptr<std::atomic<uint64_t>> registered_bytes_ =
+      std::make_shared<std::atomic<uint64_t>>(0);
+  // The reservations' bytes and the largest weights among the sessions and the reservations.
+  std::atomic<uint64_t> pending_bytes_{0};
   // The open ExportCursors of each session, by id: its log is not compacted meanwhile.
   absl::flat_hash_map<int64_t, int> exports_ ABSL_GUARDED_BY(mu_);
   CheckCounters check_counters_ ABSL_GUARDED_BY(mu_);

@@ -1,6 +1,7 @@
 // Snapshots and restores over a real Store in a temporary folder, in process: restores over
 // existing sessions racing with creates for a memory budget that holds one more session, the
-// counters a restored session reports, and a snapshot of a schema-4 file.
+// daemon's estimate after each kind of change, the counters a restored session reports, and a
+// snapshot of a schema-4 file.
 #include <sqlite3.h>
 
 #include <filesystem>
@@ -127,6 +128,45 @@ TEST_F(SnapshotRestoreTest, ReplacingRestoresAndCreatesCannotEachPassTheBudgetAl
   Open();
   EXPECT_THAT(Names(), ::testing::UnorderedElementsAreArray(expected));
   EXPECT_LE(manager_->EstimatedBytes(), manager_options_.memory_budget_bytes);
+}
+
+// The daemon's estimate, kept as the sessions learn rather than summed when asked, is the sum
+// of its sessions' estimates after each kind of change: creates, learning, a restore into a
+// new session and over one, a delete, a restart.
+TEST_F(SnapshotRestoreTest, TheEstimateIsTheSumOfTheSessionsAfterEveryChange) {
+  Open();
+  const auto sum = [&] {
+    uint64_t bytes = 0;
+    for (const auto& session : manager_->List()) bytes += session->estimated_bytes();
+    return bytes;
+  };
+  EXPECT_EQ(manager_->EstimatedBytes(), 0u);
+  ASSERT_TRUE(manager_->Create(Pendulum("agent", v1::ALGORITHM_SARSA)).ok());
+  ASSERT_TRUE(manager_->Create(Pendulum("model", v1::ALGORITHM_NONE)).ok());
+  EXPECT_EQ(manager_->EstimatedBytes(), sum());
+  const uint64_t created = manager_->EstimatedBytes();
+  Ingest(**manager_->Find(SessionRef::Named("model")), 1, 300);
+  Ingest(**manager_->Find(SessionRef::Named("agent")), 1, 100);
+  EXPECT_GT(manager_->EstimatedBytes(), created);
+  EXPECT_EQ(manager_->EstimatedBytes(), sum());
+
+  ASSERT_TRUE(manager_->CreateSnapshot({SessionRef::Named("model"), "model-300", ""}).ok());
+  SnapshotRestore copy;
+  copy.snapshot = "model-300";
+  copy.target = SnapshotRestore::Target::kNewSession;
+  copy.new_session = "copy";
+  ASSERT_TRUE(manager_->RestoreSnapshot(copy).ok());
+  EXPECT_EQ(manager_->EstimatedBytes(), sum());
+  ASSERT_TRUE(manager_->RestoreSnapshot(Replace("model-300", "agent")).ok());
+  EXPECT_EQ(manager_->EstimatedBytes(), sum());
+  ASSERT_TRUE(manager_->Delete(SessionRef::Named("model")).ok());
+  EXPECT_EQ(manager_->EstimatedBytes(), sum());
+  const uint64_t kept = manager_->EstimatedBytes();
+
+  Close();
+  Open();
+  EXPECT_EQ(manager_->EstimatedBytes(), sum());
+  EXPECT_EQ(manager_->EstimatedBytes(), kept);
 }
 
 // A session restored from a snapshot, into a new session or over the one it was taken of,
