@@ -195,7 +195,9 @@ void TransitionModel::DeferIndexing() {
 }
 
 void TransitionModel::IndexDeferred() {
-  if (inverse_memory_ == nullptr) {
+  // A new model's memories are empty: no thread to start for them.
+  if (inverse_memory_ == nullptr || inverse_memory_->size() == 0) {
+    if (inverse_memory_ != nullptr) inverse_memory_->IndexDeferred();
     forward_memory_->IndexDeferred();
     return;
   }
