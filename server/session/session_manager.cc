@@ -240,7 +240,15 @@ void SessionManager::RecountLocked() {
   pending_bytes_ = bytes + largest_weights;
 }
 
-uint64_t SessionManager::CommittedBytesLocked() const { return CommittedBytes(); }
+void SessionManager::AddReservedLocked(std::string name, InFlight in_flight) {
+  reserved_[std::move(name)] = std::move(in_flight);
+  RecountLocked();
+}
+
+void SessionManager::EraseReservedLocked(absl::string_view name) {
+  reserved_.erase(name);
+  RecountLocked();
+}
 
 absl::Status SessionManager::CheckMemoryBudget(const Session& session) const {
   if (options_.memory_budget_bytes == 0 || session.memory_full()) return absl::OkStatus();
@@ -264,13 +272,12 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::ReserveReplace(
   // Restores are serialized (admin_mu_), and a create or import never reserves a taken name.
   assert(!reserved_.contains(name));
   // Counted as what it adds to the old session until it replaces it.
-  reserved_[name] = {std::string(request_id), planned - std::min(planned, replaced), weight_bytes,
-                     /*replaces=*/true};
-  RecountLocked();
-  if (const uint64_t estimate = CommittedBytesLocked();
+  AddReservedLocked(std::string(name),
+                    {std::string(request_id), planned - std::min(planned, replaced), weight_bytes,
+                     /*replaces=*/true});
+  if (const uint64_t estimate = CommittedBytes();
       options_.memory_budget_bytes != 0 && estimate > options_.memory_budget_bytes) {
-    reserved_.erase(name);
-    RecountLocked();
+    EraseReservedLocked(name);
     return OverBudget(estimate, options_.memory_budget_bytes,
                       absl::StrCat("session '", name, "' is not replaced"));
   }
@@ -282,11 +289,7 @@ absl::Status SessionManager::CheckImportFits(absl::string_view name, absl::strin
   if (options_.memory_budget_bytes == 0) return absl::OkStatus();
   absl::StatusOr<uint64_t> planned = Session::PlannedBytes(options, rows);
   if (!planned.ok()) return InField("header", planned.status());
-  uint64_t estimate = 0;
-  {
-    absl::MutexLock lock(&mu_);
-    estimate = CommittedBytesLocked() + *planned;
-  }
+  const uint64_t estimate = CommittedBytes() + *planned;
   if (estimate <= options_.memory_budget_bytes) return absl::OkStatus();
   return OverBudget(estimate, options_.memory_budget_bytes,
                     absl::StrCat("session '", name, "' is not imported"));
@@ -316,12 +319,10 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
                                                                 " sessions (--max_sessions)")),
                       reason::kQuotaExceeded);
   }
-  reserved_[name] = {claim.request_id, claim.bytes, claim.weight_bytes};
-  RecountLocked();
-  if (const uint64_t estimate = CommittedBytesLocked();
+  AddReservedLocked(name, {claim.request_id, claim.bytes, claim.weight_bytes});
+  if (const uint64_t estimate = CommittedBytes();
       options_.memory_budget_bytes != 0 && estimate > options_.memory_budget_bytes) {
-    reserved_.erase(name);
-    RecountLocked();
+    EraseReservedLocked(name);
     return OverBudget(estimate, options_.memory_budget_bytes,
                       absl::StrCat("session '", name, "' is not made"));
   }
@@ -330,17 +331,17 @@ absl::StatusOr<SessionManager::Reserved> SessionManager::Reserve(const Claim& cl
 
 void SessionManager::Reservation::Commit(std::shared_ptr<Session> session) {
   absl::MutexLock lock(&manager_->mu_);
-  manager_->reserved_.erase(name_);
-  manager_->quarantined_.erase(name_);     // a restore over a quarantined session serves it again
-  manager_->Register(std::move(session));  // recounts
+  // Counted before its reservation goes: a budget check meanwhile sees too much, never too little.
+  manager_->Register(std::move(session));
+  manager_->EraseReservedLocked(name_);
+  manager_->quarantined_.erase(name_);  // a restore over a quarantined session serves it again
   committed_ = true;
 }
 
 SessionManager::Reservation::~Reservation() {
   if (committed_) return;
   absl::MutexLock lock(&manager_->mu_);
-  manager_->reserved_.erase(name_);
-  manager_->RecountLocked();
+  manager_->EraseReservedLocked(name_);
 }
 
 absl::StatusOr<std::shared_ptr<Session>> SessionManager::Retried(absl::string_view request_id,

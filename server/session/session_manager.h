@@ -278,14 +278,17 @@ class SessionManager {
   absl::StatusOr<Reserved> Reserve(const Claim& claim);
   // The estimated bytes of the sessions and of the reservations in flight, and once more the
   // largest weights among them: checkpoints, snapshots and restores run one at a time
-  // (admin_mu_), and each holds one agent's state encoded besides the sessions.
-  uint64_t CommittedBytesLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // The same, read without the lock: what a Control step or an Ingest batch asks of the budget.
+  // (admin_mu_), and each holds one agent's state encoded besides the sessions. Read without
+  // the lock (every Control step and Ingest batch asks); exact under it.
   uint64_t CommittedBytes() const { return registered_bytes_->load() + pending_bytes_.load(); }
   // Sets pending_bytes_ from reserved_ and by_id_; after every change of either.
   void RecountLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Takes the session `id` out of by_id_ and by_name_, and out of the estimate.
   void UnregisterLocked(int64_t id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  struct InFlight;  // a reservation, below
+  // reserved_[name] = in_flight, or its erasure, recounted.
+  void AddReservedLocked(std::string name, InFlight in_flight) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  void EraseReservedLocked(absl::string_view name) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Reserve for a restore over the session `name`: the request_id as Retried checks it, then
   // RESOURCE_EXHAUSTED (MEMORY_BUDGET_EXCEEDED) when a session of `planned` bytes in place of
   // the `replaced` bytes of the old one would take the sessions, with the reservations in
