@@ -2,8 +2,8 @@
 // google.rpc.Code numbers, so the code maps 1:1, the message is kept as the server wrote it
 // (it names the offending field), and the details of its grpc-status-details-bin trailer become
 // the status' payloads (ReasonOf, FieldOf, RetryDelayOf of proto/convert/status_details.h).
-// Internal to client/lib (and the tests that read a raw stub's status as the library does): the
-// public headers expose no grpc::Status. Pure and thread-safe.
+// Not one of the library's public headers, which expose no grpc::Status: client/lib decodes
+// every answer with it, and so do the tests that call a raw stub. Pure and thread-safe.
 #ifndef DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_
 #define DYNAMEM_CLIENT_LIB_GRPC_STATUS_H_
 
