@@ -369,16 +369,18 @@ class LoadTest : public testing::DaemonTest {
     std::cout << "load: " << clients << " Control loops at 100 Hz, " << idle_streams
               << " idle streams, " << seconds << " s; load average at the end " << LoadAverage()
               << "\n";
-    for (const auto& [rpc, s] : record_.Summary()) {
+    const auto summary = record_.Summary();
+    for (const auto& [rpc, s] : summary) {
       std::cout << "  " << rpc << ": " << s[0] << " calls, p50 " << s[1] << " us, p99 " << s[2]
                 << " us\n";
     }
+    const auto control = summary.find("Control");
+    const double steps = control == summary.end() ? 0 : control->second[0];
     std::cout << "  abusive client refused as expected " << refused_.load() << " times\n";
     std::cout << "  daemon RSS " << rss_before / (1 << 20) << " MiB before, "
               << rss_after / (1 << 20) << " MiB after\n";
     std::cout << "  daemon CPU " << cpu_seconds << " s (" << cpu_seconds / seconds << " cores), "
-              << 1e6 * cpu_seconds / std::max(1.0, record_.Summary()["Control"][0])
-              << " us per Control step" << std::endl;
+              << 1e6 * cpu_seconds / std::max(1.0, steps) << " us per Control step" << std::endl;
   }
 
   // Reads DYNAMEM_LOAD_WITHOUT into without_; false (with a failure) for a part it does not know.
